@@ -1,0 +1,22 @@
+"""The two ways a run can fail, each carrying one line for the user.
+
+``InputError``: the data, a parameter file or an option cannot be used (exit 1).
+``FitError``: the input was fine but the fit failed or the result cannot be trusted
+(did not converge, parameter at its bound, not identifiable) (exit 1).
+The message is a single line naming the file, column or row, and what is wrong.
+"""
+
+
+class HeliIdError(Exception):
+    """Base class: a refusal with a one-line explanation."""
+
+    def __init__(self, message: str):
+        super().__init__(" ".join(str(message).split()))
+
+
+class InputError(HeliIdError):
+    """Input refused: file, column or row, and what is wrong."""
+
+
+class FitError(HeliIdError):
+    """The fit failed, or its result cannot be trusted; says what to try."""

@@ -1,0 +1,74 @@
+"""Identifiability from the scaled Jacobian.
+
+The columns of J are scaled by the parameters' magnitudes (J·diag|θ|: sensitivity to a
+relative change, free of the parameters' units; a parameter at zero is scaled by 1); its
+singular values show which combinations of parameters the data see. A column that is
+negligible next to the largest (below 1e-10 of it) means the data do not depend on that
+parameter at all, as on a plateau where an exponential has died out.
+A condition number past ~1e8, or a singular value that is numerically zero, means a
+combination is not determined: its right singular vector names the parameters in it.
+Strong pairwise correlations (|ρ| > 0.999) are reported too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+CONDITION_LIMIT = 1e8
+CORRELATION_LIMIT = 0.999
+
+
+@dataclass
+class Identifiability:
+    condition: float
+    singular_values: np.ndarray
+    null_directions: list[dict[str, float]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def identifiable(self) -> bool:
+        return not self.null_directions
+
+
+def analyse(J: np.ndarray, names: list[str], values: np.ndarray | None = None) -> Identifiability:
+    J = np.asarray(J, float)
+    if J.size == 0 or J.shape[1] == 0:
+        return Identifiability(1.0, np.array([]))
+    if values is not None:
+        scale = np.where(np.asarray(values, float) != 0, np.abs(values), 1.0)
+        J = J * scale
+    norms = np.linalg.norm(J, axis=0)
+    warnings: list[str] = []
+    top = np.nanmax(norms) if np.isfinite(norms).any() else 0.0
+    dead = [names[j] for j in range(J.shape[1])
+            if not np.isfinite(norms[j]) or norms[j] <= 1e-10 * top]
+    for name in dead:
+        warnings.append(f"the data do not depend on {name}: it is not identifiable from this record")
+    Js = np.where(np.isfinite(J), J, 0.0)
+    _, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    nulls: list[dict[str, float]] = []
+    if dead:
+        nulls.append({n: 1.0 for n in dead})
+    for k in range(sv.size):
+        if (sv[k] == 0 or sv[0] / sv[k] > CONDITION_LIMIT) and not dead:
+            v = Vt[k]
+            v = v / v[np.argmax(np.abs(v))]
+            combo = {names[j]: float(v[j]) for j in range(v.size) if abs(v[j]) > 0.05}
+            if combo not in nulls:
+                nulls.append(combo)
+                warnings.append("near-null direction (condition %.3g): %s are not separable "
+                                "from this record" % (cond, ", ".join(combo)))
+    if J.shape[0] > J.shape[1]:
+        G = Js.T @ Js
+        d = np.sqrt(np.diag(G))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            C = G / np.outer(d, d)
+        for i in range(len(names)):
+            for j in range(i + 1, len(names)):
+                if np.isfinite(C[i, j]) and abs(C[i, j]) > CORRELATION_LIMIT and not nulls:
+                    warnings.append(f"{names[i]} and {names[j]} are strongly correlated "
+                                    f"(|ρ| = {abs(C[i, j]):.5f}): they are poorly separated")
+    return Identifiability(cond, sv, nulls, warnings)

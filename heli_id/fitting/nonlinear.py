@@ -1,0 +1,159 @@
+"""Nonlinear least squares over scipy's ``least_squares``.
+
+Levenberg-Marquardt (MINPACK) when the problem is unbounded, trust-region reflective when
+bounds keep physical parameters positive. The Jacobian is the caller's, or a complex-step
+derivative (exact to rounding for analytic residuals: J_j = Im r(θ + i·h·e_j)/h), or finite
+differences. Starting values come from the data (the caller's estimate); when that first
+solution is poor a deterministic multi-start (an unscrambled Halton design around it, in
+log scale for positive parameters) is tried and the best solution kept.
+
+Ref.: Moré, "The Levenberg-Marquardt algorithm: implementation and theory" (1978);
+Squire & Trapp, "Using complex variables to estimate derivatives of real functions" (1998).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from heli_id.errors import FitError
+from heli_id.fitting.result import FitResult, build_result
+
+Residual = Callable[[np.ndarray], np.ndarray]
+
+
+def complex_step_jacobian(fun: Residual, h: float = 1e-20) -> Callable[[np.ndarray], np.ndarray]:
+    def jac(x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, float)
+        cols = []
+        for j in range(x.size):
+            xc = x.astype(complex)
+            xc[j] += 1j * h
+            cols.append(np.imag(fun(xc)) / h)
+        return np.column_stack(cols)
+    return jac
+
+
+def deterministic_starts(x0: Sequence[float], n: int, *, lower=None, upper=None,
+                         spread: float = 10.0) -> list[np.ndarray]:
+    """``n`` starting points around ``x0``: an unscrambled Halton design, in log scale
+    (factor 1/spread to spread) for positive entries, ±spread·|x| otherwise, clipped to the
+    bounds. Deterministic: the same inputs give the same starts."""
+    from scipy.stats import qmc
+
+    x0 = np.asarray(x0, float)
+    p = x0.size
+    lo = np.full(p, -np.inf) if lower is None else np.asarray(lower, float)
+    hi = np.full(p, np.inf) if upper is None else np.asarray(upper, float)
+    if n <= 0:
+        return []
+    u = qmc.Halton(d=p, scramble=False).random(n + 1)[1:]
+    out = []
+    for row in u:
+        x = np.empty(p)
+        for j in range(p):
+            if x0[j] > 0:
+                x[j] = x0[j] * spread ** (2 * row[j] - 1)
+            else:
+                scale = abs(x0[j]) if x0[j] != 0 else 1.0
+                x[j] = x0[j] + spread * scale * (2 * row[j] - 1)
+        span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+        out.append(np.clip(x, lo + 1e-9 * span, hi - 1e-9 * span) if np.isfinite(lo).any()
+                   or np.isfinite(hi).any() else x)
+    return out
+
+
+def _solve(fun, x0, jac, bounds, x_scale, tol, max_nfev):
+    from scipy.optimize import least_squares
+
+    bounded = bounds is not None and (np.isfinite(bounds[0]).any() or np.isfinite(bounds[1]).any())
+    method = "trf" if bounded else "lm"
+    kw = dict(jac=jac, method=method, x_scale=x_scale, ftol=tol, xtol=tol, gtol=tol,
+              max_nfev=max_nfev)
+    if bounded:
+        kw["bounds"] = bounds
+    with np.errstate(all="ignore"):
+        return least_squares(fun, x0, **kw), method
+
+
+def nonlinear_lsq(fun: Residual, x0: Sequence[float], names: Sequence[str],
+                  units: Sequence[str], *, jac: str | Callable = "complex-step",
+                  bounds: tuple[Sequence[float], Sequence[float]] | None = None,
+                  x_scale: str | Sequence[float] = "jac", tol: float = 1e-14,
+                  max_nfev: int | None = None, restarts: int = 8,
+                  poor: Callable[[FitResult], bool] | None = None,
+                  spread: float = 10.0, sigma_known: bool = False,
+                  method_label: str | None = None) -> FitResult:
+    """Minimise ½‖fun(θ)‖² from ``x0``; see the module docstring.
+
+    ``poor(result)`` says when a solution is not acceptable (default: not converged or a
+    non-finite cost, or a Jacobian that lost rank: a solution on a plateau); then up to ``restarts`` deterministic starts are tried.
+    """
+    x0 = np.asarray(x0, float)
+    p = x0.size
+    if len(names) != p or len(units) != p:
+        raise ValueError("names, units and x0 must have one entry per parameter")
+    if bounds is not None:
+        lo = np.asarray(bounds[0], float) * np.ones(p)
+        hi = np.asarray(bounds[1], float) * np.ones(p)
+        if np.any(lo >= hi):
+            raise ValueError("every lower bound must be below its upper bound")
+        x0 = np.clip(x0, lo, hi)
+        # strictly inside for the trust-region method
+        inside = np.where(np.isfinite(hi - lo), 1e-10 * (hi - lo), 1e-10 * (1 + np.abs(x0)))
+        x0 = np.minimum(np.maximum(x0, lo + inside), hi - inside)
+        bounds = (lo, hi)
+    if callable(jac):
+        jfun = jac
+    elif jac == "complex-step":
+        jfun = complex_step_jacobian(fun)
+    elif jac in ("2-point", "3-point"):
+        jfun = jac
+    else:
+        raise ValueError(f"jac must be a callable, 'complex-step', '2-point' or '3-point'")
+
+    def real_fun(x):
+        return np.real(fun(x))
+
+    r0 = real_fun(x0)
+    if r0.ndim != 1:
+        raise ValueError("the residual function must return a 1-D array")
+    if r0.size < p:
+        raise FitError(f"{r0.size} residuals for {p} parameters ({', '.join(names)})")
+    if poor is None:
+        def poor(res: FitResult) -> bool:
+            return ((not res.success) or not np.isfinite(res.ssr)
+                    or not res.identifiability.identifiable)
+
+    def one(start) -> FitResult:
+        sol, meth = _solve(real_fun, start, jfun, bounds, x_scale, tol, max_nfev or 2000 * p)
+        J = sol.jac if not callable(jfun) else jfun(sol.x)
+        at_b = []
+        if bounds is not None:
+            span = np.where(np.isfinite(bounds[1] - bounds[0]), bounds[1] - bounds[0],
+                            1 + np.abs(sol.x))
+            for j in range(p):
+                if (sol.x[j] - bounds[0][j] < 1e-6 * span[j]
+                        or bounds[1][j] - sol.x[j] < 1e-6 * span[j]):
+                    at_b.append(names[j])
+        label = method_label or ("Levenberg-Marquardt" if meth == "lm"
+                                 else "trust-region reflective (bounded)")
+        # MINPACK reports "tolerance too small" (status 2-4 style) when it already
+        # converged to rounding: treat any status > 0 as converged.
+        return build_result(names, units, sol.x, sol.fun, J, method=label,
+                            success=bool(sol.status > 0), message=str(sol.message),
+                            nfev=int(sol.nfev), sigma_known=sigma_known, at_bound=at_b)
+
+    best = one(x0)
+    tried = 1
+    if poor(best) and restarts > 0:
+        lo, hi = (bounds if bounds is not None else (None, None))
+        cands = [best] + [one(s) for s in deterministic_starts(x0, restarts, lower=lo,
+                                                               upper=hi, spread=spread)]
+        tried = len(cands)
+        good = [c for c in cands if not poor(c) and np.isfinite(c.ssr)]
+        pool = good or [c for c in cands if np.isfinite(c.ssr)] or cands
+        best = min(pool, key=lambda c: c.ssr if np.isfinite(c.ssr) else np.inf)
+    best.starts_tried = tried
+    return best

@@ -1,0 +1,87 @@
+"""Residual analysis: fit %, autocorrelation and input-residual cross-correlation tests.
+
+fit % = 100·(1 − ‖y − ŷ‖/‖y − ȳ‖), as MATLAB's ``compare`` defines it.
+For N residuals the sample autocorrelation at lags 1..m of white noise is approximately
+N(0, 1/N): the 99 % band is ±2.576/√N. The portmanteau statistic Q = N·Σ ρ_k² (Box-Pierce)
+is χ²(m) under whiteness. The cross-correlation of residuals with a past input has the same
+band when the residuals are white (Ljung, System Identification, 2nd ed., §16.6).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+Z99 = 2.5758293035489
+
+
+def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
+    y = np.asarray(y, float)
+    yhat = np.asarray(yhat, float)
+    den = np.linalg.norm(y - y.mean())
+    if den == 0:
+        return float("nan")
+    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
+
+
+def _xcorr(a: np.ndarray, b: np.ndarray, lags: np.ndarray) -> np.ndarray:
+    a = a - a.mean()
+    b = b - b.mean()
+    n = a.size
+    den = np.sqrt((a @ a) * (b @ b))
+    if den == 0:
+        return np.zeros(lags.size)
+    out = np.empty(lags.size)
+    for i, k in enumerate(lags):
+        if k >= 0:
+            out[i] = a[k:] @ b[: n - k]
+        else:
+            out[i] = a[: n + k] @ b[-k:]
+    return out / den
+
+
+def autocorrelation_test(e: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
+    """Whiteness of ``e``: ρ_k for k = 1..max_lag, the 99 % band and a χ² p-value."""
+    from scipy.stats import chi2
+
+    e = np.asarray(e, float)
+    n = e.size
+    m = int(max(1, min(max_lag, n // 4)))
+    lags = np.arange(1, m + 1)
+    rho = _xcorr(e, e, lags)
+    band = Z99 / np.sqrt(n)
+    q = float(n * np.sum(rho ** 2))
+    p = float(chi2.sf(q, m))
+    outside = int(np.sum(np.abs(rho) > band))
+    return {"lags": lags.tolist(), "rho": rho.tolist(), "band99": float(band),
+            "outside": outside, "q": q, "p_value": p, "white": bool(p > 0.01)}
+
+
+def cross_correlation_test(u: np.ndarray, e: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
+    """Correlation of residuals e(k) with inputs u(k − τ), τ = −max_lag..max_lag."""
+    u = np.asarray(u, float)
+    e = np.asarray(e, float)
+    n = e.size
+    m = int(max(1, min(max_lag, n // 4)))
+    lags = np.arange(-m, m + 1)
+    r = _xcorr(e, u, lags)
+    band = Z99 / np.sqrt(n)
+    outside = int(np.sum(np.abs(r) > band))
+    return {"lags": lags.tolist(), "r": r.tolist(), "band99": float(band), "outside": outside,
+            "independent": bool(outside <= max(1, int(0.01 * lags.size + 0.5)))}
+
+
+def residual_report(e: np.ndarray, u: np.ndarray | None = None, max_lag: int = 25) -> dict[str, Any]:
+    """The residual diagnostics of a fit, with a warning when far from white."""
+    out: dict[str, Any] = {"autocorrelation": autocorrelation_test(e, max_lag)}
+    warn = []
+    if not out["autocorrelation"]["white"]:
+        warn.append("residuals are far from white (p = %.2g): the model structure may be off"
+                    % out["autocorrelation"]["p_value"])
+    if u is not None:
+        out["cross_correlation"] = cross_correlation_test(u, e, max_lag)
+        if not out["cross_correlation"]["independent"]:
+            warn.append("residuals correlate with the input beyond the 99 % band")
+    out["warnings"] = warn
+    return out

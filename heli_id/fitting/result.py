@@ -1,0 +1,146 @@
+"""The one result shape of every fit.
+
+For residuals r(θ) (weighted where weights are given) with Jacobian J at the estimate,
+
+    s² = ‖r‖² / (n − p),     Cov(θ) = s² · (JᵀJ)⁻¹,     se = √diag Cov,
+
+computed from the singular value decomposition of J so that a rank-deficient problem is seen
+rather than inverted blindly. Information criteria use the Gaussian log-likelihood with the
+variance concentrated out: AIC = n·ln(SSR/n) + 2p, BIC = n·ln(SSR/n) + p·ln n.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from heli_id.fitting.identifiability import Identifiability, analyse
+
+
+@dataclass
+class FitResult:
+    """Estimates with their uncertainty and the diagnostics of one least-squares fit."""
+
+    names: list[str]
+    values: np.ndarray
+    stderr: np.ndarray
+    covariance: np.ndarray
+    units: list[str]
+    residuals: np.ndarray
+    n_obs: int
+    dof: int
+    ssr: float
+    identifiability: Identifiability
+    success: bool = True
+    message: str = ""
+    method: str = ""
+    nfev: int = 0
+    jacobian: np.ndarray | None = field(default=None, repr=False)
+    at_bound: list[str] = field(default_factory=list)
+    starts_tried: int = 1
+
+    # ------------------------------------------------------------ statistics
+    @property
+    def s2(self) -> float:
+        """Residual variance ‖r‖²/(n − p)."""
+        return self.ssr / self.dof if self.dof > 0 else float("nan")
+
+    @property
+    def rmse(self) -> float:
+        return float(np.sqrt(self.ssr / self.n_obs)) if self.n_obs else float("nan")
+
+    @property
+    def aic(self) -> float:
+        n, p = self.n_obs, len(self.names)
+        return float(n * np.log(max(self.ssr, 1e-300) / n) + 2 * p)
+
+    @property
+    def bic(self) -> float:
+        n, p = self.n_obs, len(self.names)
+        return float(n * np.log(max(self.ssr, 1e-300) / n) + p * np.log(n))
+
+    @property
+    def condition(self) -> float:
+        return self.identifiability.condition
+
+    @property
+    def correlation(self) -> np.ndarray:
+        se = np.sqrt(np.clip(np.diag(self.covariance), 0, None))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            c = self.covariance / np.outer(se, se)
+        return c
+
+    def __getitem__(self, name: str) -> float:
+        return float(self.values[self.names.index(name)])
+
+    def se(self, name: str) -> float:
+        return float(self.stderr[self.names.index(name)])
+
+    def diagnostics(self) -> dict[str, Any]:
+        """Plain values for parameter files, JSON and reports."""
+        return {
+            "method": self.method,
+            "n_obs": int(self.n_obs),
+            "dof": int(self.dof),
+            "ssr": float(self.ssr),
+            "rmse": self.rmse,
+            "s": float(np.sqrt(self.s2)) if self.dof > 0 else float("nan"),
+            "aic": self.aic,
+            "bic": self.bic,
+            "condition": float(self.condition),
+            "singular_values": [float(x) for x in self.identifiability.singular_values],
+            "correlation": {"names": list(self.names),
+                            "matrix": np.round(np.nan_to_num(self.correlation), 6).tolist()},
+            "converged": bool(self.success),
+            "nfev": int(self.nfev),
+            "starts_tried": int(self.starts_tried),
+        }
+
+    def summary(self) -> str:
+        lines = [f"{self.method}: n = {self.n_obs}, dof = {self.dof}, RMSE = {self.rmse:.4g}, "
+                 f"AIC = {self.aic:.2f}, condition = {self.condition:.3g}"]
+        for n, v, s, u in zip(self.names, self.values, self.stderr, self.units):
+            lines.append(f"  {n:>10} = {v: .6g} ± {s:.3g} {u}")
+        lines += [f"  warning: {w}" for w in self.identifiability.warnings]
+        return "\n".join(lines)
+
+
+def covariance_from_jacobian(J: np.ndarray, ssr: float, dof: int,
+                             sigma_known: bool = False) -> np.ndarray:
+    """s²·(JᵀJ)⁻¹ by SVD (``sigma_known``: residuals already divided by the true σ, s² = 1).
+
+    Directions with singular values below machine precision relative to the largest get an
+    infinite variance instead of a confident number.
+    """
+    p = J.shape[1]
+    if J.size == 0:
+        return np.zeros((p, p))
+    U, sv, Vt = np.linalg.svd(J, full_matrices=False)
+    tol = sv[0] * max(J.shape) * np.finfo(float).eps if sv.size else 0.0
+    inv = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0) ** 2, np.inf)
+    s2 = 1.0 if sigma_known else (ssr / dof if dof > 0 else np.nan)
+    with np.errstate(invalid="ignore"):
+        finite = np.isfinite(inv)
+        cov = (Vt[finite].T * inv[finite]) @ Vt[finite]
+        if not finite.all():
+            # a null direction: every parameter touching it has unbounded variance
+            touched = np.abs(Vt[~finite]).max(axis=0) > 1e-8
+            cov[np.ix_(touched, touched)] = np.inf
+    return cov * s2
+
+
+def build_result(names, units, values, residuals, J, *, method, success=True, message="",
+                 nfev=0, sigma_known=False, at_bound=(), starts_tried=1) -> FitResult:
+    residuals = np.asarray(residuals, float)
+    J = np.asarray(J, float)
+    n, p = residuals.size, len(names)
+    dof = n - p
+    ssr = float(residuals @ residuals)
+    cov = covariance_from_jacobian(J, ssr, dof, sigma_known)
+    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    ident = analyse(J, names, np.asarray(values, float))
+    return FitResult(list(names), np.asarray(values, float), se, cov, list(units), residuals,
+                     n, dof, ssr, ident, success, message, method, nfev, J, list(at_bound),
+                     starts_tried)

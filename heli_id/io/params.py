@@ -1,0 +1,183 @@
+"""Parameter files (TOML) as fixed by ``interface.md``.
+
+A :class:`ParameterSet` holds the identified parameters (value, standard error, unit, the
+experiment that gave it), matrices, the rig, and one provenance entry per contributing
+experiment (inputs with SHA-256, options, diagnostics). Reading uses :mod:`tomllib`, writing
+the maintained ``tomli_w``; files are written atomically.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
+
+from heli_id.errors import InputError
+from heli_id.io.atomic import write_text
+
+SCHEMA = 1
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One identified parameter. ``stderr`` is one standard error (None where none exists)."""
+
+    value: float
+    unit: str
+    stderr: float | None = None
+    experiment: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"value": float(self.value)}
+        if self.stderr is not None and math.isfinite(self.stderr):
+            d["stderr"] = float(self.stderr)
+        d["unit"] = self.unit
+        if self.experiment:
+            d["experiment"] = self.experiment
+        return d
+
+
+@dataclass
+class ParameterSet:
+    """Parameters, matrices, rig and provenance of one rig (or one experiment's output)."""
+
+    parameters: dict[str, Parameter] = field(default_factory=dict)
+    matrices: dict[str, dict[str, Any]] = field(default_factory=dict)
+    rig_id: str | None = None
+    rig_kind: str | None = None
+    provenance: list[dict[str, Any]] = field(default_factory=list)
+    sources: dict[str, str] = field(default_factory=dict)  # parameter -> file it came from
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.parameters
+
+    def get(self, name: str, *, needed_by: str = "") -> Parameter:
+        if name not in self.parameters:
+            who = f"{needed_by} needs" if needed_by else "needs"
+            raise InputError(f"{who} parameter '{name}': give a parameter file holding it "
+                             f"with --params (or --set {name}=VALUE)")
+        return self.parameters[name]
+
+    def value(self, name: str, *, needed_by: str = "") -> float:
+        return self.get(name, needed_by=needed_by).value
+
+    def update(self, other: "ParameterSet") -> "ParameterSet":
+        """A new set: this one overlaid by ``other`` (later values win)."""
+        if other.rig_id and self.rig_id and other.rig_id != self.rig_id:
+            raise InputError(f"parameter files are of different rigs: '{self.rig_id}' and "
+                             f"'{other.rig_id}'")
+        if other.rig_kind and self.rig_kind and other.rig_kind != self.rig_kind:
+            raise InputError(f"parameter files are of different rig kinds: '{self.rig_kind}' "
+                             f"and '{other.rig_kind}'")
+        prov = list(self.provenance)
+        for p in other.provenance:
+            if p not in prov:
+                prov.append(p)
+        return ParameterSet(
+            parameters={**self.parameters, **other.parameters},
+            matrices={**self.matrices, **other.matrices},
+            rig_id=other.rig_id or self.rig_id,
+            rig_kind=other.rig_kind or self.rig_kind,
+            provenance=prov,
+            sources={**self.sources, **other.sources},
+        )
+
+    # ------------------------------------------------------------ TOML
+    def to_dict(self, version: str | None = None) -> dict[str, Any]:
+        from heli_id import __version__
+
+        doc: dict[str, Any] = {
+            "heli_id": {
+                "schema": SCHEMA,
+                "version": version or __version__,
+                "created": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            },
+            "rig": {"id": self.rig_id or "unknown", "kind": self.rig_kind or "unknown"},
+            "parameters": {k: p.to_dict() for k, p in self.parameters.items()},
+        }
+        if self.matrices:
+            doc["matrices"] = {k: clean(v) for k, v in self.matrices.items()}
+        if self.provenance:
+            doc["provenance"] = [clean(p) for p in self.provenance]
+        return doc
+
+    def to_toml(self) -> str:
+        import tomli_w
+
+        return tomli_w.dumps(self.to_dict())
+
+    def write(self, path: str | os.PathLike) -> None:
+        write_text(path, self.to_toml())
+
+
+def clean(obj: Any) -> Any:
+    """Make a structure TOML/JSON-ready: numpy scalars and arrays to Python, None dropped."""
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover
+        np = None
+    if isinstance(obj, Mapping):
+        return {str(k): clean(v) for k, v in obj.items() if v is not None}
+    if np is not None and isinstance(obj, np.ndarray):
+        return clean(obj.tolist())
+    if isinstance(obj, (list, tuple)):
+        return [clean(v) for v in obj if v is not None]
+    if np is not None and isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def _parameter(path: str, name: str, d: Any) -> Parameter:
+    if not isinstance(d, Mapping) or "value" not in d:
+        raise InputError(f"{path}: [parameters.{name}] has no 'value'")
+    v = d["value"]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(f"{path}: [parameters.{name}] value {v!r} is not a number")
+    se = d.get("stderr")
+    if se is not None and (isinstance(se, bool) or not isinstance(se, (int, float))):
+        raise InputError(f"{path}: [parameters.{name}] stderr {se!r} is not a number")
+    unit = d.get("unit")
+    if not isinstance(unit, str):
+        raise InputError(f"{path}: [parameters.{name}] has no unit")
+    return Parameter(float(v), unit, None if se is None else float(se),
+                     str(d.get("experiment", "")))
+
+
+def read_params(path: str | os.PathLike) -> ParameterSet:
+    """Read one parameter file; refuse with one line naming the file and what is wrong."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such parameter file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{path}: not a valid TOML parameter file ({e})") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read parameter file ({e})") from None
+    head = doc.get("heli_id")
+    if not isinstance(head, Mapping) or "schema" not in head:
+        raise InputError(f"{path}: not a heli-id parameter file (no [heli_id] schema)")
+    if head["schema"] != SCHEMA:
+        raise InputError(f"{path}: parameter file schema {head['schema']} is not supported "
+                         f"(this version reads schema {SCHEMA})")
+    rig = doc.get("rig", {}) if isinstance(doc.get("rig", {}), Mapping) else {}
+    params = {k: _parameter(path, k, d) for k, d in doc.get("parameters", {}).items()}
+    mats = dict(doc.get("matrices", {}))
+    prov = list(doc.get("provenance", []))
+    rid = rig.get("id")
+    kind = rig.get("kind")
+    return ParameterSet(params, mats, None if rid in (None, "unknown") else rid,
+                        None if kind in (None, "unknown") else kind, prov,
+                        {k: path for k in params})
+
+
+def merge_params(paths: Iterable[str | os.PathLike]) -> ParameterSet:
+    """Read files in order, later values winning (``--params``, ``params merge``)."""
+    out = ParameterSet()
+    for p in paths:
+        out = out.update(read_params(p))
+    return out

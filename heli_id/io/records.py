@@ -1,0 +1,425 @@
+"""Logged records: CSV and HDF5 loading as fixed by ``interface.md``.
+
+A :class:`Record` is one run: equal-length numeric signals in canonical units, optional
+text columns an experiment declared categorical, metadata, and where it came from (path,
+SHA-256, run name) for provenance. Every refusal is an :class:`InputError` whose one line
+names the file, the column or line, and what is wrong.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import math
+import os
+from dataclasses import dataclass, field, replace
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from heli_id.errors import InputError
+from heli_id.units import factor, split_name_unit
+
+_DELIMITERS = (",", ";", "\t")
+
+
+@dataclass(frozen=True)
+class Record:
+    """One run of logged data.
+
+    ``columns`` hold float arrays in canonical units (time in s, angles in rad, ...);
+    ``text`` holds categorical columns (such as ``axis``) as lists of strings;
+    ``lines`` gives the source line (CSV) or index (HDF5) of every row, for messages.
+    """
+
+    path: str
+    columns: dict[str, np.ndarray]
+    meta: dict[str, Any] = field(default_factory=dict)
+    text: dict[str, list[str]] = field(default_factory=dict)
+    sha256: str = ""
+    run: str | None = None
+    lines: np.ndarray | None = None
+
+    # ----------------------------------------------------------------- access
+    @property
+    def label(self) -> str:
+        """File name, with the HDF5 run when there is one."""
+        return f"{self.path}:{self.run}" if self.run else self.path
+
+    @property
+    def n(self) -> int:
+        for v in self.columns.values():
+            return len(v)
+        for v in self.text.values():
+            return len(v)
+        return 0
+
+    def has(self, name: str) -> bool:
+        return name in self.columns or name in self.text
+
+    def line_of(self, index: int) -> str:
+        if self.lines is not None:
+            return f"line {int(self.lines[index])}"
+        return f"row {index}"
+
+    def signal(self, name: str) -> np.ndarray:
+        """A used numeric signal: present and finite everywhere, or refused."""
+        if name in self.text:
+            raise InputError(f"{self.label}: column '{name}' is not numeric")
+        if name not in self.columns:
+            have = ", ".join(list(self.columns) + list(self.text)) or "none"
+            raise InputError(f"{self.label}: missing column '{name}' (columns: {have})")
+        x = self.columns[name]
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(f"{self.label}: column '{name}', {self.line_of(i)}: "
+                             f"{'NaN or empty' if np.isnan(x[i]) else 'Inf'} in a used signal")
+        return x
+
+    def categorical(self, name: str) -> list[str]:
+        if name not in self.text:
+            if name in self.columns:
+                raise InputError(f"{self.label}: column '{name}' must hold text labels")
+            raise InputError(f"{self.label}: missing column '{name}'")
+        return self.text[name]
+
+    def meta_float(self, key: str, default: float | None = None, *, hint: str = "") -> float:
+        """A numeric metadata value; missing without default is an error naming --set."""
+        if key in self.meta:
+            v = self.meta[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise InputError(f"{self.label}: metadata '{key}' = {v!r} is not a number")
+            if not math.isfinite(v):
+                raise InputError(f"{self.label}: metadata '{key}' is not finite")
+            return float(v)
+        if default is not None:
+            return float(default)
+        extra = f" ({hint})" if hint else ""
+        raise InputError(f"{self.label}: needs metadata '{key}'{extra}; supply it in the file "
+                         f"header ('# {key}: VALUE') or with --set {key}=VALUE")
+
+    def value_per_row(self, key: str, default: float | None = None, *, hint: str = "") -> np.ndarray:
+        """``key`` as a column if there is one, else the metadata value repeated."""
+        if key in self.columns:
+            return self.signal(key)
+        return np.full(self.n, self.meta_float(key, default, hint=hint))
+
+    def require_samples(self, minimum: int, what: str) -> None:
+        if self.n < minimum:
+            raise InputError(f"{self.label}: {self.n} rows, too few for {what} (needs {minimum})")
+
+    # ------------------------------------------------------------ transforms
+    def select(self, mask: np.ndarray) -> "Record":
+        mask = np.asarray(mask)
+        cols = {k: v[mask] for k, v in self.columns.items()}
+        idx = np.flatnonzero(mask) if mask.dtype == bool else mask
+        text = {k: [v[i] for i in idx] for k, v in self.text.items()}
+        lines = self.lines[mask] if self.lines is not None else None
+        return replace(self, columns=cols, text=text, lines=lines)
+
+    def window(self, t_start: float | None = None, t_end: float | None = None) -> "Record":
+        """Only the part with t_start <= t <= t_end (``--t-start``, ``--t-end``)."""
+        if t_start is None and t_end is None:
+            return self
+        t = self.signal("t")
+        mask = np.ones(t.size, bool)
+        if t_start is not None:
+            mask &= t >= t_start
+        if t_end is not None:
+            mask &= t <= t_end
+        if mask.sum() < 2:
+            raise InputError(f"{self.label}: no samples between --t-start {t_start} and "
+                             f"--t-end {t_end} s (record spans {t[0]:g} to {t[-1]:g} s)")
+        return self.select(mask)
+
+    def with_meta(self, overrides: Mapping[str, Any]) -> "Record":
+        if not overrides:
+            return self
+        return replace(self, meta={**self.meta, **overrides})
+
+
+# ---------------------------------------------------------------- parsing
+def parse_value(text: str) -> Any:
+    """Metadata value: numbers as numbers, true/false as booleans, else the text."""
+    s = text.strip()
+    low = s.lower()
+    if low == "true":
+        return True
+    if low == "false":
+        return False
+    try:
+        return int(s)
+    except ValueError:
+        pass
+    try:
+        return float(s)
+    except ValueError:
+        return s
+
+
+def _meta_entry(where: str, key_text: str, value_text: str) -> tuple[str, Any]:
+    try:
+        key, unit = split_name_unit(key_text)
+    except ValueError as e:
+        raise InputError(f"{where}: {e}") from None
+    value = parse_value(value_text)
+    if unit is not None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"{where}: '{key_text}' has a unit but {value_text.strip()!r} "
+                             "is not a number")
+        try:
+            value = float(value) * factor(key, unit)
+        except ValueError as e:
+            raise InputError(f"{where}: '{key_text}': {e}") from None
+    return key, value
+
+
+def parse_assignment(text: str, option: str = "--set") -> tuple[str, Any]:
+    """``KEY=VALUE`` (``--set``, ``--init``); ``KEY [unit]=VALUE`` converts the value."""
+    if "=" not in text:
+        raise InputError(f"{option} {text!r}: expected KEY=VALUE")
+    k, v = text.split("=", 1)
+    if not k.strip():
+        raise InputError(f"{option} {text!r}: empty key")
+    return _meta_entry(f"{option} {text!r}", k, v)
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _columns_from_header(path: str, cells: list[str], lineno: int) -> list[tuple[str, float]]:
+    out, seen = [], set()
+    for cell in cells:
+        try:
+            name, unit = split_name_unit(cell)
+        except ValueError:
+            raise InputError(f"{path}: line {lineno}: empty or unreadable column name "
+                             f"{cell!r}") from None
+        if name in seen:
+            raise InputError(f"{path}: duplicate column '{name}' (line {lineno})")
+        seen.add(name)
+        try:
+            f = factor(name, unit)
+        except ValueError as e:
+            raise InputError(f"{path}: column '{cell.strip()}': {e}") from None
+        out.append((name, f))
+    return out
+
+
+def _parse_float(cell: str) -> float | None:
+    s = cell.strip()
+    if s == "":
+        return math.nan
+    try:
+        return float(s)
+    except ValueError:
+        return None
+
+
+def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = ()) -> Record:
+    """Read one CSV record (see the module docstring and ``interface.md``)."""
+    if data is None:
+        data = _read_bytes(path)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        try:
+            text = data.decode("latin-1")
+        except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes anything
+            raise InputError(f"{path}: not a text file") from None
+    if "\x00" in text:
+        raise InputError(f"{path}: not a text file (NUL bytes)")
+    lines = text.splitlines()
+    meta: dict[str, Any] = {}
+    i = 0
+    # leading comment lines: metadata "# key: value"; other comments are skipped
+    while i < len(lines) and (lines[i].lstrip().startswith("#") or not lines[i].strip()):
+        body = lines[i].lstrip()[1:].strip() if lines[i].strip() else ""
+        if ":" in body:
+            k, v = body.split(":", 1)
+            if k.strip() and " " not in k.strip().split("[")[0].strip():
+                key, value = _meta_entry(f"{path}: line {i + 1}", k, v)
+                meta[key] = value
+        i += 1
+    if i >= len(lines):
+        raise InputError(f"{path}: no header row (the file is empty or only comments)")
+    header_line = lines[i]
+    delim = max(_DELIMITERS, key=header_line.count)
+    if header_line.count(delim) == 0:
+        delim = ","
+    reader = csv.reader(io.StringIO("\n".join(lines[i:])), delimiter=delim)
+    header = next(reader)
+    cols = _columns_from_header(path, header, i + 1)
+    names = [c[0] for c in cols]
+    cat = set(categorical)
+    ncol = len(cols)
+    values: list[list[float]] = [[] for _ in range(ncol)]
+    texts: dict[int, list[str]] = {j: [] for j, n in enumerate(names) if n in cat}
+    rowlines: list[int] = []
+    for k, row in enumerate(reader):
+        lineno = i + 2 + k
+        if not row or all(not c.strip() for c in row):
+            continue
+        if row[0].lstrip().startswith("#"):
+            continue
+        if len(row) != ncol:
+            raise InputError(f"{path}: line {lineno}: {len(row)} cells, but the header has "
+                             f"{ncol} columns")
+        for j, cell in enumerate(row):
+            if j in texts:
+                texts[j].append(cell.strip())
+                values[j].append(math.nan)
+                continue
+            v = _parse_float(cell)
+            if v is None:
+                raise InputError(f"{path}: column '{names[j]}', line {lineno}: "
+                                 f"{cell.strip()!r} is not a number")
+            values[j].append(v)
+        rowlines.append(lineno)
+    columns = {}
+    for j, (name, f) in enumerate(cols):
+        if j in texts:
+            continue
+        columns[name] = np.asarray(values[j], float) * f
+    text_cols = {names[j]: v for j, v in texts.items()}
+    rec = Record(path=path, columns=columns, meta=meta, text=text_cols, sha256=_sha256(data),
+                 lines=np.asarray(rowlines, int))
+    _check_time(rec)
+    return rec
+
+
+def _check_time(rec: Record) -> None:
+    if "t" not in rec.columns:
+        return
+    t = rec.columns["t"]
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        raise InputError(f"{rec.label}: column 't', {rec.line_of(int(bad[0]))}: time is not finite")
+    d = np.diff(t)
+    bad = np.flatnonzero(d <= 0)
+    if bad.size:
+        j = int(bad[0]) + 1
+        raise InputError(f"{rec.label}: column 't', {rec.line_of(j)}: time is not strictly "
+                         f"increasing ({t[j - 1]:g} then {t[j]:g} s)")
+
+
+def _read_bytes(path: str) -> bytes:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, not a data file") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+
+
+def _is_hdf5(data: bytes) -> bool:
+    return data[:8] == b"\x89HDF\r\n\x1a\n"
+
+
+def load_hdf5(path: str, data: bytes, run: str | None = None,
+              table_columns: Iterable[str] = (), categorical: Iterable[str] = ()) -> list[Record]:
+    """Runs of an HDF5 file: the root if it holds ``t`` (or the table columns), else each
+    group of equal-length 1-D datasets, in creation (or name) order; ``run`` picks one."""
+    import h5py
+
+    digest = _sha256(data)
+    cat = set(categorical)
+    try:
+        fh = h5py.File(io.BytesIO(data), "r")
+    except OSError as e:
+        raise InputError(f"{path}: not a readable HDF5 file ({e})") from None
+
+    def datasets(group) -> dict[str, Any]:
+        return {k: v for k, v in group.items() if isinstance(v, h5py.Dataset) and v.ndim == 1}
+
+    def to_record(group, name: str | None) -> Record:
+        label = f"{path}:{name}" if name else path
+        meta: dict[str, Any] = {}
+        for k, v in group.attrs.items():
+            if isinstance(v, bytes):
+                v = v.decode()
+            if isinstance(v, np.generic):
+                v = v.item()
+            if isinstance(v, str):
+                key, val = _meta_entry(f"{label}: attribute", k, v)
+            else:
+                key, val = _meta_entry(f"{label}: attribute", k, str(v))
+            meta[key] = val
+        cols: dict[str, np.ndarray] = {}
+        text: dict[str, list[str]] = {}
+        lengths = set()
+        for k, ds in datasets(group).items():
+            try:
+                name_, unit = split_name_unit(k)
+            except ValueError as e:
+                raise InputError(f"{label}: dataset {k!r}: {e}") from None
+            if unit is None and "unit" in ds.attrs:
+                u = ds.attrs["unit"]
+                unit = u.decode() if isinstance(u, bytes) else str(u)
+            if name_ in cols or name_ in text:
+                raise InputError(f"{label}: duplicate column '{name_}'")
+            arr = ds[()]
+            lengths.add(len(arr))
+            if arr.dtype.kind in "SUO":
+                if name_ in cat:
+                    text[name_] = [a.decode() if isinstance(a, bytes) else str(a) for a in arr]
+                    continue
+                raise InputError(f"{label}: column '{name_}' is not numeric")
+            if arr.dtype.kind not in "biuf":
+                raise InputError(f"{label}: column '{name_}' is not numeric")
+            try:
+                f = factor(name_, unit)
+            except ValueError as e:
+                raise InputError(f"{label}: column '{k}': {e}") from None
+            cols[name_] = np.asarray(arr, float) * f
+        if len(lengths) > 1:
+            raise InputError(f"{label}: datasets have different lengths {sorted(lengths)}")
+        rec = Record(path=path, columns=cols, meta=meta, text=text, sha256=digest, run=name)
+        _check_time(rec)
+        return rec
+
+    with fh:
+        root = datasets(fh)
+        tc = list(table_columns)
+        if "t" in root or (tc and all(c in root for c in tc)):
+            if run is not None:
+                raise InputError(f"{path}: --run {run}: the file's root is its only run")
+            return [to_record(fh, None)]
+        groups: list[tuple[str, Any]] = []
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Group) and datasets(obj):
+                groups.append((name, obj))
+        fh.visititems(visit)
+        if not groups:
+            raise InputError(f"{path}: no run found (no group of 1-D datasets)")
+        if run is not None:
+            for name, g in groups:
+                if name == run or name.rsplit("/", 1)[-1] == run:
+                    return [to_record(g, name)]
+            raise InputError(f"{path}: no run named {run!r} (runs: "
+                             f"{', '.join(n for n, _ in groups)})")
+        return [to_record(g, name) for name, g in groups]
+
+
+def load_records(path: str | os.PathLike, *, run: str | None = None,
+                 overrides: Mapping[str, Any] | None = None, categorical: Iterable[str] = (),
+                 table_columns: Iterable[str] = ()) -> list[Record]:
+    """Every run in ``path`` (CSV: one; HDF5: see :func:`load_hdf5`), with ``--set``
+    overrides applied to the metadata."""
+    path = os.fspath(path)
+    data = _read_bytes(path)
+    if _is_hdf5(data):
+        recs = load_hdf5(path, data, run=run, table_columns=table_columns,
+                         categorical=categorical)
+    else:
+        if run is not None:
+            raise InputError(f"{path}: --run {run}: only HDF5 files hold named runs")
+        recs = [load_csv(path, data, categorical=categorical)]
+    return [r.with_meta(overrides or {}) for r in recs]
