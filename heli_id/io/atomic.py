@@ -20,6 +20,9 @@ def atomic_path(target: str | os.PathLike) -> Iterator[str]:
     suffix = os.path.splitext(target)[1]
     fd, tmp = tempfile.mkstemp(prefix=".heli-id-", suffix=suffix, dir=folder)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         yield tmp
         os.replace(tmp, target)

@@ -423,3 +423,33 @@ def load_records(path: str | os.PathLike, *, run: str | None = None,
             raise InputError(f"{path}: --run {run}: only HDF5 files hold named runs")
         recs = [load_csv(path, data, categorical=categorical)]
     return [r.with_meta(overrides or {}) for r in recs]
+
+
+def csv_text(columns: Mapping[str, Any], meta: Mapping[str, Any] | None = None,
+             precision: int = 9) -> str:
+    """A CSV document in the interface's convention: ``# key: value`` metadata, a header
+    (names may carry ``[unit]``), numeric or text rows."""
+    out = io.StringIO()
+    for k, v in (meta or {}).items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        out.write(f"# {k}: {v}\n")
+    names = list(columns)
+    out.write(",".join(names) + "\n")
+    cols = [columns[n] for n in names]
+    n = len(cols[0]) if cols else 0
+
+    def cell(v):
+        if isinstance(v, str):
+            return v
+        return f"{float(v):.{precision}g}"
+    for i in range(n):
+        out.write(",".join(cell(c[i]) for c in cols) + "\n")
+    return out.getvalue()
+
+
+def write_csv(path: str | os.PathLike, columns: Mapping[str, Any],
+              meta: Mapping[str, Any] | None = None, precision: int = 9) -> None:
+    from heli_id.io.atomic import write_text
+
+    write_text(path, csv_text(columns, meta, precision))

@@ -1,0 +1,62 @@
+"""The command line: a thin skin over the library.
+
+Each command body calls one library function and turns :class:`heli_id.HeliIdError` into one
+line on stderr with exit status 1 (click's usage errors exit 2). Commands and the experiments
+under ``fit`` are loaded lazily, so ``heli-id --help`` imports nothing numerical.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import click
+
+from heli_id import __version__
+
+COMMANDS = {
+    # name: (module, attribute, short help)
+    "fit": ("heli_id.cli.fit", "fit", "Identify parameters with one experiment."),
+    "params": ("heli_id.cli.params", "params", "Work with parameter files (merge)."),
+    "datasets": ("heli_id.cli.datasets", "datasets", "Generate virtual-rig datasets."),
+    "demo": ("heli_id.cli.demo", "demo", "Run every experiment on the bundled datasets."),
+}
+
+
+class LazyGroup(click.Group):
+    """A group whose subcommands are imported only when used."""
+
+    def __init__(self, *args, lazy: dict[str, tuple[str, str, str]] | None = None, **kw):
+        super().__init__(*args, **kw)
+        self.lazy = lazy or {}
+
+    def list_commands(self, ctx):
+        return sorted(set(super().list_commands(ctx)) | set(self.lazy))
+
+    def get_command(self, ctx, name):
+        if name in self.lazy:
+            mod, attr, _ = self.lazy[name]
+            return getattr(importlib.import_module(mod), attr)
+        return super().get_command(ctx, name)
+
+    def format_commands(self, ctx, formatter):
+        rows = [(n, self.lazy[n][2]) for n in sorted(self.lazy)]
+        rows += [(n, c.get_short_help_str()) for n, c in self.commands.items()]
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(sorted(rows))
+
+
+@click.group(cls=LazyGroup, lazy=COMMANDS,
+             context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="heli-id")
+def cli():
+    """heli-id: system identification for laboratory helicopter rigs.
+
+    Each experiment of the CE150 manual is one `heli-id fit NAME` command: it reads logged
+    CSV or HDF5, fits with standard errors, and writes a parameter file (TOML) and a PDF
+    report. See `heli-id fit --help` for the experiments.
+    """
+
+
+def main():  # console-script entry point
+    cli(prog_name="heli-id")

@@ -1,0 +1,46 @@
+"""Shared option bundles and error handling for the commands."""
+
+from __future__ import annotations
+
+import functools
+import shlex
+import sys
+
+import click
+
+from heli_id.errors import HeliIdError
+
+
+def refuse(message: str) -> "NoReturn":  # noqa: F821
+    click.echo(f"heli-id: error: {message}", err=True)
+    sys.exit(1)
+
+
+def handle_errors(fn):
+    """Turn library refusals into one line on stderr and exit status 1."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kw):
+        try:
+            return fn(*args, **kw)
+        except HeliIdError as e:
+            refuse(str(e))
+    return wrapper
+
+
+def command_line() -> str:
+    return "heli-id " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def parse_pairs(values, option: str) -> dict:
+    from heli_id.io.records import parse_assignment
+
+    return dict(parse_assignment(v, option) for v in values)
+
+
+def parse_init(values) -> dict[str, float]:
+    out = {}
+    for k, v in parse_pairs(values, "--init").items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise HeliIdError(f"--init {k}={v!r}: the starting value must be a number")
+        out[k] = float(v)
+    return out

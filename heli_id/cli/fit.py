@@ -1,0 +1,125 @@
+"""``heli-id fit EXPERIMENT DATA...``: one subcommand per registered experiment, its options
+built from the experiment's declarations."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import click
+
+from heli_id import experiments
+from heli_id.cli.common import command_line, handle_errors, parse_init, parse_pairs
+
+
+def shared_options(fn):
+    opts = [
+        click.argument("data", nargs=-1, required=True, type=click.Path(dir_okay=False)),
+        click.option("--params", "params", multiple=True, type=click.Path(dir_okay=False),
+                     help="Upstream parameter file (repeatable; later files win)."),
+        click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
+                     help="Override record metadata (repeatable), e.g. --set delta_m=0.02."),
+        click.option("--init", "inits", multiple=True, metavar="KEY=VALUE",
+                     help="Starting value for a fitted parameter (repeatable)."),
+        click.option("-o", "--output", type=click.Path(dir_okay=False),
+                     help="Write the parameter file (identified + upstream used)."),
+        click.option("--report", type=click.Path(dir_okay=False),
+                     help="PDF report path (default: beside -o, same name, .pdf)."),
+        click.option("--no-report", is_flag=True, help="Write no report."),
+        click.option("--json", "as_json", is_flag=True,
+                     help="Print one JSON object to stdout and nothing else."),
+        click.option("--run", help="HDF5 run (group) to read."),
+        click.option("--rig", help="Rig id (default: metadata 'rig' or the --params files)."),
+        click.option("--figures", type=click.Path(file_okay=False),
+                     help="Also write each figure on its own into this folder."),
+        click.option("--format", "fig_format", default="pdf", show_default=True,
+                     type=click.Choice(["pdf", "png", "svg", "pgf"]),
+                     help="Format of --figures."),
+    ]
+    for o in reversed(opts):
+        fn = o(fn)
+    return fn
+
+
+def _option_decorator(opt):
+    flag = "--" + opt.name.replace("_", "-")
+    kw = dict(default=opt.default, show_default=opt.default is not None, help=opt.help)
+    if opt.choices:
+        kw["type"] = click.Choice(opt.choices)
+    elif opt.type is bool:
+        return click.option(flag + "/--no-" + opt.name.replace("_", "-"), opt.name, **kw)
+    else:
+        kw["type"] = opt.type
+    return click.option(flag, opt.name, **kw)
+
+
+def make_command(name: str) -> click.Command:
+    exp = experiments.get(name)
+    doc = sys.modules[type(exp).__module__].__doc__ or exp.summary
+
+    @handle_errors
+    def body(data, params, sets, inits, output, report, no_report, as_json, run, rig, figures,
+             fig_format, **exp_opts):
+        from heli_id.runner import json_document, run_experiment
+
+        if report and no_report:
+            raise click.UsageError("--report and --no-report exclude each other")
+        outcome = run_experiment(name, data, params=params, sets=parse_pairs(sets, "--set"),
+                                 init=parse_init(inits), options=exp_opts, run=run, rig=rig,
+                                 command=command_line())
+        report_path = None if no_report else (report or (
+            os.path.splitext(output)[0] + ".pdf" if output else None))
+        if report_path or figures:
+            from heli_id.report import write_figures, write_report
+            if report_path:
+                write_report(outcome, report_path)
+            if figures:
+                write_figures(outcome, figures, fig_format)
+        if output:
+            outcome.params.write(output)
+        r = outcome.result
+        if as_json:
+            click.echo(json.dumps(json_document(outcome), allow_nan=False))
+        else:
+            click.echo(f"{name}: {outcome.params.rig_id or 'unknown rig'}")
+            for k, p in r.parameters.items():
+                se = "" if p.stderr is None else f" ± {p.stderr:.3g}"
+                click.echo(f"  {k:>10} = {p.value:.6g}{se} {p.unit}")
+            for n in r.notes:
+                click.echo(f"  note: {n}")
+            written = [p for p in (output, report_path) if p]
+            if written:
+                click.echo(f"  wrote {', '.join(written)}")
+        for w in r.warnings:
+            click.echo(f"heli-id: warning: {w}", err=True)
+
+    cmd = click.Command(name, callback=body, help=doc, short_help=experiments.summary(name))
+    # options in the order of the decorators, then the experiment's own
+    cmd.params = list(reversed(shared_options(lambda **kw: None).__click_params__))
+    for opt in exp.all_options():
+        cmd.params.extend(_option_decorator(opt)(lambda **kw: None).__click_params__)
+    return cmd
+
+
+class ExperimentGroup(click.Group):
+    def list_commands(self, ctx):
+        return experiments.names()
+
+    def get_command(self, ctx, name):
+        if name not in experiments.REGISTRY:
+            return None
+        return make_command(name)
+
+    def format_commands(self, ctx, formatter):
+        with formatter.section("Experiments"):
+            formatter.write_dl([(n, experiments.summary(n)) for n in experiments.names()])
+
+
+@click.group(cls=ExperimentGroup)
+def fit():
+    """Identify parameters with one experiment: heli-id fit EXPERIMENT DATA... [options].
+
+    Reads CSV or HDF5 logs, fits with standard errors, writes the parameter file (-o) and a
+    PDF report. Exit status: 0 success, 1 refused input or failed fit, 2 usage.
+    """

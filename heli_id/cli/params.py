@@ -1,0 +1,26 @@
+"""``heli-id params merge FILE... -o RIG.toml``."""
+
+from __future__ import annotations
+
+import click
+
+from heli_id.cli.common import handle_errors
+
+
+@click.group()
+def params():
+    """Work with parameter files."""
+
+
+@params.command()
+@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="The merged parameter file.")
+@handle_errors
+def merge(files, output):
+    """Merge parameter files in order (later values win; provenance kept)."""
+    from heli_id.io.params import merge_params
+
+    merged = merge_params(files)
+    merged.write(output)
+    click.echo(f"merged {len(files)} file(s), {len(merged.parameters)} parameters -> {output}")

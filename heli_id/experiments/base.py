@@ -1,0 +1,256 @@
+"""The small protocol every experiment follows.
+
+An experiment declares what it needs (upstream parameters, by option), what it gives
+(parameters with units), its options, and the categorical columns it reads. The CLI, the batch
+runner and the reports are driven by those declarations: adding an experiment is one module
+and one line in :mod:`heli_id.experiments` (the registry).
+
+The public :meth:`Experiment.fit` validates everything once, at the edge (options, upstream
+parameters, ``--init`` keys, the time window), then calls the private hook ``_fit``.
+Experiments return figures as plain data (:class:`Figure`); only :mod:`heli_id.report` draws.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Mapping, Sequence
+
+import numpy as np
+
+from heli_id.errors import InputError
+from heli_id.io.params import Parameter, ParameterSet
+from heli_id.io.records import Record
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    key: str
+    unit: str
+    description: str
+
+
+@dataclass(frozen=True)
+class Option:
+    """One experiment option (``--name`` on the command line, ``options`` in manifests)."""
+
+    name: str
+    type: type
+    default: Any
+    help: str
+    choices: tuple[str, ...] | None = None
+
+    def coerce(self, value: Any, experiment: str) -> Any:
+        where = f"{experiment}: option '{self.name}'"
+        if self.choices is not None:
+            if str(value) not in self.choices:
+                raise InputError(f"{where} is {value!r}; choose one of {', '.join(self.choices)}")
+            return str(value)
+        try:
+            if self.type is bool:
+                if isinstance(value, str):
+                    if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                        raise ValueError
+                    return value.lower() in ("true", "1", "yes")
+                return bool(value)
+            if self.type is int and isinstance(value, float) and not value.is_integer():
+                raise ValueError
+            v = self.type(value)
+        except (TypeError, ValueError):
+            raise InputError(f"{where} = {value!r} is not a {self.type.__name__}") from None
+        if isinstance(v, float) and not math.isfinite(v):
+            raise InputError(f"{where} must be finite")
+        return v
+
+
+@dataclass
+class Series:
+    x: Sequence[float]
+    y: Sequence[float]
+    label: str = ""
+    style: str = "line"          # line | points | step | errorbar | dashed
+    yerr: Sequence[float] | None = None
+
+
+@dataclass
+class Figure:
+    """A figure as data: axes labels carry units; ``band`` draws ±band lines (99 % bands)."""
+
+    name: str
+    xlabel: str
+    ylabel: str
+    series: list[Series]
+    caption: str = ""
+    band: float | None = None
+    kind: str = "xy"             # xy | stem
+
+
+@dataclass
+class Table:
+    title: str
+    columns: list[str]
+    rows: list[list[Any]]
+
+
+@dataclass
+class ExperimentResult:
+    experiment: str
+    parameters: dict[str, Parameter]
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+    matrices: dict[str, dict[str, Any]] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    figures: list[Figure] = field(default_factory=list)
+    tables: list[Table] = field(default_factory=list)
+    options: dict[str, Any] = field(default_factory=dict)
+    upstream_used: dict[str, Parameter] = field(default_factory=dict)
+
+
+COMMON_TIME_OPTIONS = (
+    Option("t_start", float, None, "use only samples with t >= T_START [s]"),
+    Option("t_end", float, None, "use only samples with t <= T_END [s]"),
+)
+
+
+class Experiment:
+    """Base of every experiment. Subclasses set the class attributes and implement ``_fit``."""
+
+    name: ClassVar[str]
+    summary: ClassVar[str]
+    rig_kind: ClassVar[str] = "ce150"
+    options: ClassVar[tuple[Option, ...]] = ()
+    categorical: ClassVar[tuple[str, ...]] = ()
+    table_columns: ClassVar[tuple[str, ...]] = ()
+    time_series: ClassVar[bool] = True
+
+    # ---------------------------------------------------------- declarations
+    def needs(self, options: Mapping[str, Any]) -> tuple[str, ...]:
+        """Upstream parameter keys that must be present (may depend on options)."""
+        return ()
+
+    def uses(self, options: Mapping[str, Any]) -> tuple[str, ...]:
+        """Upstream parameter keys read when present (needed only for some inputs)."""
+        return ()
+
+    def gives(self, options: Mapping[str, Any]) -> tuple[ParamSpec, ...]:
+        raise NotImplementedError
+
+    def all_options(self) -> tuple[Option, ...]:
+        return self.options + (COMMON_TIME_OPTIONS if self.time_series else ())
+
+    def resolve_options(self, options: Mapping[str, Any] | None) -> dict[str, Any]:
+        spec = {o.name: o for o in self.all_options()}
+        given = dict(options or {})
+        unknown = sorted(set(given) - set(spec))
+        if unknown:
+            raise InputError(f"{self.name}: unknown option {', '.join(repr(u) for u in unknown)} "
+                             f"(options: {', '.join(spec) or 'none'})")
+        out = {}
+        for name, o in spec.items():
+            v = given.get(name, o.default)
+            out[name] = None if v is None else o.coerce(v, self.name)
+        return out
+
+    # ---------------------------------------------------------------- fitting
+    def fit(self, records: Sequence[Record], upstream: ParameterSet | None = None,
+            options: Mapping[str, Any] | None = None,
+            init: Mapping[str, float] | None = None) -> ExperimentResult:
+        """Validate at the edge, then fit. See the experiment's module docstring."""
+        opts = self.resolve_options(options)
+        upstream = upstream or ParameterSet()
+        if not records:
+            raise InputError(f"{self.name}: no data given")
+        for key in self.needs(opts):
+            upstream.get(key, needed_by=self.name)
+        gives = {p.key for p in self.gives(opts)}
+        init = dict(init or {})
+        bad = sorted(set(init) - gives)
+        if bad:
+            raise InputError(f"{self.name}: --init {bad[0]}: not a parameter this experiment "
+                             f"fits (it fits {', '.join(sorted(gives))})")
+        if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):
+            records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
+                       for r in records]
+        result = self._fit(list(records), upstream, opts, init)
+        result.options = {k: v for k, v in opts.items() if v is not None}
+        return result
+
+    def _fit(self, records: list[Record], upstream: ParameterSet, options: dict[str, Any],
+             init: dict[str, float]) -> ExperimentResult:
+        raise NotImplementedError
+
+
+# ------------------------------------------------------------------ helpers
+def upstream_values(upstream: ParameterSet, keys: Sequence[str], who: str) -> dict[str, float]:
+    return {k: upstream.value(k, needed_by=who) for k in keys}
+
+
+def propagate_upstream(core: Callable[[dict[str, float]], np.ndarray],
+                       upstream: Mapping[str, Parameter]) -> np.ndarray:
+    """Covariance contributed by upstream parameters' uncertainty (delta method).
+
+    ``core(values)`` recomputes the estimate from the same data with the given upstream
+    values; G = ∂θ/∂upstream by central differences; returns G·Σ_up·Gᵀ (upstream parameters
+    treated as independent: their files carry standard errors, not cross-covariances).
+    """
+    base = {k: p.value for k, p in upstream.items()}
+    theta0 = np.asarray(core(base), float)
+    cov = np.zeros((theta0.size, theta0.size))
+    for k, p in upstream.items():
+        if p.stderr is None or not np.isfinite(p.stderr) or p.stderr == 0:
+            continue
+        h = max(1e-6 * abs(p.value), 1e-3 * p.stderr)
+        up = np.asarray(core({**base, k: p.value + h}), float)
+        dn = np.asarray(core({**base, k: p.value - h}), float)
+        g = (up - dn) / (2 * h)
+        cov += np.outer(g, g) * p.stderr ** 2
+    return cov
+
+
+def params_from_fit(fit, experiment: str, extra_cov: np.ndarray | None = None,
+                    keys: Sequence[str] | None = None) -> dict[str, Parameter]:
+    """Parameters of a FitResult, with upstream covariance added when given."""
+    cov = fit.covariance if extra_cov is None else fit.covariance + extra_cov
+    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    names = list(keys or fit.names)
+    return {n: Parameter(float(v), u, float(s), experiment)
+            for n, v, s, u in zip(names, fit.values, se, fit.units)}
+
+
+def fit_diagnostics(fit, extra_cov: np.ndarray | None = None) -> dict[str, Any]:
+    d = fit.diagnostics()
+    if extra_cov is not None and np.any(extra_cov):
+        d["stderr_fit_only"] = {n: float(s) for n, s in zip(fit.names, fit.stderr)}
+        d["stderr_note"] = ("standard errors include the upstream parameters' uncertainty "
+                            "(delta method); stderr_fit_only is this record's alone")
+    return d
+
+
+def effective_gravity(rec: Record, base_torque: float, *, g_factor: float = 1.0) -> float:
+    """τg' = τg + Δm·g·l0 (·sin(incline) for the inclined azimuth) from the record's metadata;
+    without ``delta_m`` there is no extra mass."""
+    if "delta_m" not in rec.meta and "delta_m" not in rec.columns:
+        return base_torque
+    if "delta_m" in rec.columns:
+        raise InputError(f"{rec.label}: 'delta_m' must be metadata for this experiment "
+                         "(one extra mass per record)")
+    dm = rec.meta_float("delta_m")
+    l0 = rec.meta_float("l0", hint="lever of the extra mass delta_m, m")
+    g = rec.meta_float("g", 9.81)
+    return base_torque + dm * g * g_factor * l0
+
+
+def angle_from_record(rec: Record, axis: str, upstream: Mapping[str, float] | None):
+    """Calibrated angle [rad] of ``axis`` ('elev'|'azim'): the ``elev``/``azim`` column, or
+    the raw ``y_elev``/``y_azim`` through the calibration (k, y0)."""
+    if rec.has(axis):
+        return rec.signal(axis), False
+    raw = f"y_{axis}"
+    if not rec.has(raw):
+        raise InputError(f"{rec.label}: missing column '{axis}' or '{raw}'")
+    if upstream is None:
+        raise InputError(f"{rec.label}: column '{raw}' is raw: give the sensor calibration "
+                         f"(k_{axis}, y_{axis}0) with --params")
+    k = upstream[f"k_{axis}"]
+    y0 = upstream[f"y_{axis}0"]
+    return (rec.signal(raw) - y0) / k, True

@@ -1,0 +1,2 @@
+"""One symbolic model definition per rig (CasADi), used for simulation, fitting and
+linearisation."""

@@ -1,0 +1,1 @@
+"""The virtual rigs: simulated experiment logs with known truth, from the model definitions."""
