@@ -65,11 +65,16 @@ def cross_correlation_test(u: np.ndarray, e: np.ndarray, max_lag: int = 25) -> d
     n = e.size
     m = int(max(1, min(max_lag, n // 4)))
     lags = np.arange(-m, m + 1)
+    from scipy.stats import chi2
+
     r = _xcorr(e, u, lags)
     band = Z99 / np.sqrt(n)
     outside = int(np.sum(np.abs(r) > band))
+    # N·Σ r² is χ²(2m+1) when e is white and independent of u (Ljung §16.6; exact for white u)
+    q = float(n * np.sum(r ** 2))
+    p = float(chi2.sf(q, lags.size))
     return {"lags": lags.tolist(), "r": r.tolist(), "band99": float(band), "outside": outside,
-            "independent": bool(outside <= max(1, int(0.01 * lags.size + 0.5)))}
+            "q": q, "p_value": p, "independent": bool(p > 0.01)}
 
 
 def residual_report(e: np.ndarray, u: np.ndarray | None = None, max_lag: int = 25) -> dict[str, Any]:

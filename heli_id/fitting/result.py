@@ -78,8 +78,16 @@ class FitResult:
     def se(self, name: str) -> float:
         return float(self.stderr[self.names.index(name)])
 
+    def confidence_interval(self, level: float = 0.95) -> np.ndarray:
+        """Two-sided intervals θ ± t_{dof}·se (Student t: s² is estimated)."""
+        from scipy.stats import t as student
+
+        q = student.ppf(0.5 + level / 2, max(self.dof, 1))
+        return np.column_stack([self.values - q * self.stderr, self.values + q * self.stderr])
+
     def diagnostics(self) -> dict[str, Any]:
         """Plain values for parameter files, JSON and reports."""
+        ci = self.confidence_interval()
         return {
             "method": self.method,
             "n_obs": int(self.n_obs),
@@ -96,6 +104,7 @@ class FitResult:
             "converged": bool(self.success),
             "nfev": int(self.nfev),
             "starts_tried": int(self.starts_tried),
+            "ci95": {n: [float(a), float(b)] for n, (a, b) in zip(self.names, ci)},
         }
 
     def summary(self) -> str:
@@ -119,7 +128,8 @@ def covariance_from_jacobian(J: np.ndarray, ssr: float, dof: int,
         return np.zeros((p, p))
     U, sv, Vt = np.linalg.svd(J, full_matrices=False)
     tol = sv[0] * max(J.shape) * np.finfo(float).eps if sv.size else 0.0
-    inv = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0) ** 2, np.inf)
+    with np.errstate(over="ignore", divide="ignore"):
+        inv = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0) ** 2, np.inf)
     s2 = 1.0 if sigma_known else (ssr / dof if dof > 0 else np.nan)
     with np.errstate(invalid="ignore"):
         finite = np.isfinite(inv)

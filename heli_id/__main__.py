@@ -1,0 +1,3 @@
+from heli_id.cli import main
+
+main()

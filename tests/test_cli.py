@@ -1,0 +1,172 @@
+"""The command line: help everywhere, the fit/merge/demo contract, exit codes, refusals that
+write nothing."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+import tomllib
+
+import click
+import pytest
+
+from heli_id import experiments
+from heli_id.cli import cli
+
+from conftest import write
+
+
+def _walk(cmd, ctx, path=()):
+    yield path, cmd
+    if isinstance(cmd, click.Group):
+        for name in cmd.list_commands(ctx):
+            sub = cmd.get_command(ctx, name)
+            yield from _walk(sub, ctx, path + (name,))
+
+
+def test_every_command_has_help(runner):
+    ctx = click.Context(cli)
+    seen = 0
+    for path, cmd in _walk(cli, ctx):
+        assert (cmd.help or "").strip(), f"{' '.join(path)} has no help text"
+        res = runner.invoke(cli, [*path, "--help"])
+        assert res.exit_code == 0, (path, res.output)
+        for p in cmd.params:
+            if isinstance(p, click.Option) and not p.hidden:
+                assert p.help, f"{' '.join(path)} {p.opts[0]} has no help"
+        seen += 1
+    assert seen >= 3 + len(experiments.names())
+
+
+def test_help_is_fast_and_light():
+    code = ("import sys, time; t = time.perf_counter(); from heli_id.cli import cli; "
+            "heavy = [m for m in ('numpy', 'scipy', 'pandas', 'casadi', 'matplotlib') "
+            "if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "heli_id", "--help"], capture_output=True, check=True)
+    assert time.perf_counter() - t0 < 5.0   # generous in CI; the benchmark measures it
+
+
+def test_fit_chain_writes_params_report_and_json(rig, runner, tmp_path):
+    f = rig["files"]
+    cal = tmp_path / "cal.toml"
+    res = runner.invoke(cli, ["fit", "sensor-calibration", f["calibration.csv"], "-o", str(cal)])
+    assert res.exit_code == 0, res.output
+    assert cal.exists() and (tmp_path / "cal.pdf").exists()
+    g = tmp_path / "g.toml"
+    res = runner.invoke(cli, ["fit", "gravity-torque", f["gravity_torque.csv"], "--params",
+                              str(cal), "-o", str(g), "--no-report", "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc["experiment"] == "gravity-torque"
+    assert set(doc["parameters"]["tau_g"]) == {"value", "stderr", "unit"}
+    assert doc["parameters"]["tau_g"]["unit"] == "N*m" and "rmse" in doc["diagnostics"]
+    assert not (tmp_path / "g.pdf").exists()
+    toml = tomllib.loads(g.read_text())
+    assert toml["rig"]["id"] == "ce150-test"
+    assert {"k_elev", "tau_g"} <= set(toml["parameters"])
+    prov = toml["provenance"][-1]
+    assert prov["experiment"] == "gravity-torque" and len(prov["inputs"][0]["sha256"]) == 64
+    assert "command" in prov and prov["diagnostics"]["dof"] == 7
+    m = tmp_path / "m.toml"
+    figs = tmp_path / "figs"
+    res = runner.invoke(cli, ["fit", "motor-static", f["motor_static.csv"], "--params", str(g),
+                              "-o", str(m), "--report", str(tmp_path / "motor.pdf"),
+                              "--figures", str(figs), "--format", "svg"])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "motor.pdf").read_bytes()[:5] == b"%PDF-"
+    assert any(p.endswith(".svg") for p in os.listdir(figs))
+    # merge
+    rigf = tmp_path / "rig.toml"
+    res = runner.invoke(cli, ["params", "merge", str(cal), str(g), str(m), "-o", str(rigf)])
+    assert res.exit_code == 0, res.output
+    merged = tomllib.loads(rigf.read_text())
+    assert {"k_elev", "tau_g", "a1", "b1"} <= set(merged["parameters"])
+    assert [p["experiment"] for p in merged["provenance"]] == [
+        "sensor-calibration", "gravity-torque", "motor-static"]
+
+
+def test_init_and_window_options(rig, runner, tmp_path):
+    f = rig["files"]
+    res = runner.invoke(cli, ["fit", "gravity-torque", f["gravity_torque.csv"], "--set",
+                              "rig=x", "--init", "tau_g=0.02", "--json", "--params",
+                              str(_cal(runner, rig, tmp_path))])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(cli, ["fit", "gravity-torque", f["gravity_torque.csv"], "--init",
+                              "a1=0.1"])
+    assert res.exit_code == 1 and "not a parameter this experiment fits" in res.stderr
+
+
+def _cal(runner, rig, tmp_path):
+    p = tmp_path / "cal0.toml"
+    runner.invoke(cli, ["fit", "sensor-calibration", rig["files"]["calibration.csv"], "-o",
+                        str(p), "--no-report"])
+    return p
+
+
+BAD = {
+    "missing column": ("t,u1\n0,0.1\n1,0.2\n2,0.3\n", r"missing column 'elev' or 'y_elev'"),
+    "non-numeric cell": ("t,u1,y_elev\n0,0.1,x\n1,0.2,0.1\n", r"column 'y_elev', line 2: 'x' is not a number"),
+    "NaN in a used signal": ("t,u1,y_elev\n0,0.1,nan\n1,0.2,0.1\n2,0.3,0.2\n", r"column 'y_elev', line 2: NaN"),
+    "Inf in a used signal": ("t,u1,y_elev\n0,inf,0.1\n1,0.2,0.1\n2,0.3,0.2\n", r"column 'u1', line 2: Inf"),
+    "time not increasing": ("t,u1,y_elev\n0,0.1,0\n0,0.2,0.1\n", r"column 't', line 3: time is not strictly increasing"),
+    "unknown unit": ("t [parsec],u1,y_elev\n0,0.1,0\n", r"unknown unit \[parsec\]"),
+    "duplicate column": ("t,u1,u1,y_elev\n0,0.1,0.1,0\n", r"duplicate column 'u1'"),
+    "too few points": ("u1,y_elev\n0.1,-0.4\n0.2,-0.3\n", r"too few"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_refusals_exit_1_one_line_nothing_written(runner, tmp_path, case):
+    import re
+
+    text, pattern = BAD[case]
+    data = write(tmp_path / "bad.csv", text)
+    g = tmp_path / "g.toml"
+    g.write_text('[heli_id]\nschema = 1\n[parameters.tau_g]\nvalue = 0.04\nunit = "N*m"\n'
+                 '[parameters.k_elev]\nvalue = 0.318\nunit = "MU/rad"\n'
+                 '[parameters.y_elev0]\nvalue = -0.5\nunit = "MU"\n')
+    before = set(os.listdir(tmp_path))
+    res = runner.invoke(cli, ["fit", "motor-static", data, "--params", str(g),
+                              "-o", str(tmp_path / "out.toml")])
+    assert res.exit_code == 1, (case, res.output)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("heli-id: error: "), lines
+    assert re.search(pattern, lines[0]), lines[0]
+    if case != "too few points":
+        assert data in lines[0]
+    assert set(os.listdir(tmp_path)) == before
+    assert res.stdout == ""
+
+
+def test_missing_constant_names_the_set_option(runner, tmp_path):
+    data = write(tmp_path / "g.csv", "delta_m,elev\n0.01,0.3\n0.02,0.5\n0.03,0.7\n")
+    res = runner.invoke(cli, ["fit", "gravity-torque", data])
+    assert res.exit_code == 1
+    assert "needs metadata 'l0'" in res.stderr and "--set l0=VALUE" in res.stderr
+
+
+def test_usage_errors_exit_2(runner):
+    assert runner.invoke(cli, ["fit", "motor-static"]).exit_code == 2
+    assert runner.invoke(cli, ["fit", "motor-static", "x.csv", "--model", "magic"]).exit_code == 2
+    assert runner.invoke(cli, ["nonsense"]).exit_code == 2
+
+
+def test_demo_runs_on_bundled_datasets(runner, tmp_path):
+    out = tmp_path / "reports"
+    cwd = os.getcwd()
+    os.chdir(os.path.dirname(os.path.dirname(__file__)))
+    try:
+        res = runner.invoke(cli, ["demo", "--out", str(out)])
+    finally:
+        os.chdir(cwd)
+    assert res.exit_code == 0, res.output
+    files = set(os.listdir(out))
+    assert {"rig.toml", "calibration.pdf", "motor_main.toml", "motor_side.pdf"} <= files
+    rig = tomllib.loads((out / "rig.toml").read_text())
+    assert {"k_elev", "tau_g", "tau_gext", "a1", "b1", "a2", "b2"} <= set(rig["parameters"])

@@ -1,0 +1,87 @@
+"""Monte Carlo checks of the reported uncertainty (quality.md).
+
+Over many noisy synthetic records with known truth, the 95 % intervals (θ ± t_dof·se) must
+cover the truth 92-98 % of the time for the linear-in-parameters experiments, and the
+estimates must scatter no more than 1.2× the reported standard error on average.
+A light run (fixed seeds, 400 records) is the default; the full one (2 000) is marked slow.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import t as student
+
+from heli_id import experiments
+from heli_id.experiments.gravity_torque import GravityTorque
+from heli_id.io.params import Parameter, ParameterSet
+
+from conftest import make_record
+
+
+def _coverage(estimates, stderrs, dofs, truth):
+    est, se = np.asarray(estimates), np.asarray(stderrs)
+    q = student.ppf(0.975, np.asarray(dofs))
+    covered = np.abs(est - truth) <= q * se
+    return covered.mean(), est.std(ddof=1) / se.mean()
+
+
+def gravity_mc(n, seed=11):
+    rng = np.random.default_rng(seed)
+    tau, sigma = 0.0383, 2e-3
+    dm = np.array([0.005, 0.01, 0.02, 0.03, 0.005, 0.01, 0.02, 0.03])
+    l0 = np.repeat([0.10, 0.15], 4)
+    M = dm * 9.81 * l0
+    psi = GravityTorque.rest_angle(tau, M, np.pi / 2)
+    exp = experiments.get("gravity-torque")
+    est, se, dof = [], [], []
+    for _ in range(n):
+        rec = make_record({"delta_m": dm, "l0": l0, "elev": psi + sigma * rng.standard_normal(8)})
+        r = exp.fit([rec])
+        p = r.parameters["tau_g"]
+        est.append(p.value); se.append(p.stderr); dof.append(r.diagnostics["dof"])
+    return _coverage(est, se, dof, tau)
+
+
+def motor_mc(n, seed=12):
+    rng = np.random.default_rng(seed)
+    a, b, tg, sigma = 0.105, 0.00936, 0.136, 2e-3
+    u = np.r_[np.linspace(-0.4, -0.1, 4), np.linspace(0.1, 1.0, 10)]
+    psi = np.arcsin((a * u * np.abs(u) + b * u) / tg)
+    exp = experiments.get("motor-static")
+    up = ParameterSet({"tau_g": Parameter(tg, "N*m")})
+    out = {"a1": ([], []), "b1": ([], [])}
+    dofs = []
+    for _ in range(n):
+        rec = make_record({"u1": u, "elev": psi + sigma * rng.standard_normal(u.size)})
+        r = exp.fit([rec], up)
+        for k in out:
+            out[k][0].append(r.parameters[k].value); out[k][1].append(r.parameters[k].stderr)
+        dofs.append(r.diagnostics["dof"])
+    return {k: _coverage(e, s, dofs, {"a1": a, "b1": b}[k]) for k, (e, s) in out.items()}
+
+
+def test_gravity_torque_coverage_light():
+    cov, scatter = gravity_mc(400)
+    assert 0.92 <= cov <= 0.98, cov
+    assert scatter <= 1.2, scatter
+
+
+def test_motor_static_coverage_light():
+    for k, (cov, scatter) in motor_mc(400).items():
+        assert 0.92 <= cov <= 0.98, (k, cov)
+        assert scatter <= 1.2, (k, scatter)
+
+
+@pytest.mark.slow
+def test_gravity_torque_coverage_full():
+    cov, scatter = gravity_mc(2000, seed=21)
+    assert 0.93 <= cov <= 0.97, cov
+    assert 0.8 <= scatter <= 1.2, scatter
+
+
+@pytest.mark.slow
+def test_motor_static_coverage_full():
+    for k, (cov, scatter) in motor_mc(2000, seed=22).items():
+        assert 0.93 <= cov <= 0.97, (k, cov)
+        assert 0.8 <= scatter <= 1.2, (k, scatter)
