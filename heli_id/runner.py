@@ -104,3 +104,26 @@ def json_document(outcome: Outcome) -> dict[str, Any]:
         "warnings": list(r.warnings),
         "notes": list(r.notes),
     }
+
+
+def sampling_outcome(rig, analysis, figures, command: str | None = None) -> Outcome:
+    """An Outcome for the sampling report (no fit): rules as diagnostics, plots as figures."""
+    import hashlib
+
+    from heli_id.experiments.base import Table
+
+    rows = []
+    for key, r in analysis["sampling"].items():
+        rng = r.get("step_Ts_range_s", [float("nan")] * 2)
+        rows.append([key, r.get("bode_Ts_s", float("nan")), rng[0], rng[1], r.get("note", "")])
+    res = ExperimentResult("sampling", {}, json_safe({"setpoint": analysis["setpoint"],
+                                                      "sampling": analysis["sampling"]}),
+                           figures=figures,
+                           tables=[Table("sampling period per channel",
+                                         ["channel", "Bode Ts [s]", "step Ts min [s]",
+                                          "step Ts max [s]", "note"], rows)])
+    with open(rig.path, "rb") as fh:
+        digest = hashlib.sha256(fh.read()).hexdigest()
+    prov = {"experiment": "sampling", "inputs": [{"path": rig.path, "sha256": digest}],
+            "command": command or ""}
+    return Outcome("sampling", res, ParameterSet(rig_kind="ce150"), [], prov)

@@ -19,6 +19,9 @@ COMMANDS = {
     "params": ("heli_id.cli.params", "params", "Work with parameter files (merge)."),
     "datasets": ("heli_id.cli.datasets", "datasets", "Generate virtual-rig datasets."),
     "demo": ("heli_id.cli.demo", "demo", "Run every experiment on the bundled datasets."),
+    "model": ("heli_id.cli.model", "model", "Linearise the rig model at a setpoint."),
+    "simulate": ("heli_id.cli.model", "simulate", "Simulate the rig model on given inputs."),
+    "sampling": ("heli_id.cli.model", "sampling", "Choose the sampling period (manual ch. 4)."),
 }
 
 

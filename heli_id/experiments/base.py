@@ -83,6 +83,8 @@ class Figure:
     caption: str = ""
     band: float | None = None
     kind: str = "xy"             # xy | stem
+    xscale: str = "linear"       # linear | log
+    yscale: str = "linear"
 
 
 @dataclass

@@ -12,6 +12,10 @@ the delayed command u_d) and the state r of the reaction-torque lead-lag. Inputs
     Iφ·φ'' = τ2 − Bφ·φ' − τr − τgext·sin φ
     y_elev = kψ·ψ + yψ0,   y_azim = kφ·φ + yφ0
 
+An external torque input d = [d_elev, d_azim] (N·m, added to the right-hand sides) stands for
+a hand on the body: the virtual rig uses it to turn the azimuth by hand; it is zero
+everywhere else (linearisation, fitting).
+
 Configurations (:class:`Config`) cover the identification set-ups: azimuth fixed (elevation
 experiments), elevation fixed with the azimuth axis inclined (τgext), or the free standard
 position (τgext = 0). A fixed axis keeps its angle and has zero rate.
@@ -82,12 +86,13 @@ def _lag(ca, u, xa, xb, T, n):
 
 @lru_cache(maxsize=32)
 def dynamics(config: Config = STANDARD):
-    """CasADi Function f(x[9], u[2], p[20]) -> (x' [9], y [2])."""
+    """CasADi Function f(x[9], u[2], p[20], d[2]) -> (x' [9], y [2])."""
     import casadi as ca
 
     x = ca.SX.sym("x", len(STATES))
     u = ca.SX.sym("u", len(INPUTS))
     p = ca.SX.sym("p", len(PARAMS))
+    d = ca.SX.sym("d", 2)
     P = {k: p[i] for i, k in enumerate(PARAMS)}
     psi, dpsi, phi, dphi, m1a, m1b, m2a, m2b, r = (x[i] for i in range(9))
     u1, u2 = u[0], u[1]
@@ -99,9 +104,9 @@ def dynamics(config: Config = STANDARD):
     tau_r = P["K_r"] * (P["T0r"] / P["Tpr"] * u1 + (1 - P["T0r"] / P["Tpr"]) * r)
     rate_phi = 0 if config.fix_azim else dphi
     ddpsi = (tau1 - P["B_elev"] * dpsi - P["tau_g"] * ca.sin(psi)
-             - P["K_gyro"] * rate_phi * u1 * ca.cos(psi)) / P["I_elev"]
+             - P["K_gyro"] * rate_phi * u1 * ca.cos(psi) + d[0]) / P["I_elev"]
     gext = P["tau_gext"] * ca.sin(phi) if config.inclined else 0
-    ddphi = (tau2 - P["B_azim"] * dphi - tau_r - gext) / P["I_azim"]
+    ddphi = (tau2 - P["B_azim"] * dphi - tau_r - gext + d[1]) / P["I_azim"]
     if config.fix_elev:
         dpsi_out, ddpsi = 0 * dpsi, 0 * ddpsi
     else:
@@ -112,33 +117,35 @@ def dynamics(config: Config = STANDARD):
         dphi_out = dphi
     xdot = ca.vertcat(dpsi_out, ddpsi, dphi_out, ddphi, d1a, d1b, d2a, d2b, dr)
     y = ca.vertcat(P["k_elev"] * psi + P["y_elev0"], P["k_azim"] * phi + P["y_azim0"])
-    return ca.Function("ce150", [x, u, p], [xdot, y], ["x", "u", "p"], ["xdot", "y"])
+    return ca.Function("ce150", [x, u, p, d], [xdot, y], ["x", "u", "p", "d"], ["xdot", "y"])
 
 
 @lru_cache(maxsize=64)
 def rk4_step(config: Config, dt: float, substeps: int = 4):
-    """CasADi Function F(x, u, p) -> x after one sample time ``dt`` (input held)."""
+    """CasADi Function F(x, u, p, d) -> x after one sample time ``dt`` (inputs held)."""
     import casadi as ca
 
     f = dynamics(config)
     x = ca.SX.sym("x", len(STATES))
     u = ca.SX.sym("u", len(INPUTS))
     p = ca.SX.sym("p", len(PARAMS))
+    d = ca.SX.sym("d", 2)
     h = dt / substeps
     xk = x
     for _ in range(substeps):
-        k1 = f(xk, u, p)[0]
-        k2 = f(xk + h / 2 * k1, u, p)[0]
-        k3 = f(xk + h / 2 * k2, u, p)[0]
-        k4 = f(xk + h * k3, u, p)[0]
+        k1 = f(xk, u, p, d)[0]
+        k2 = f(xk + h / 2 * k1, u, p, d)[0]
+        k3 = f(xk + h / 2 * k2, u, p, d)[0]
+        k4 = f(xk + h * k3, u, p, d)[0]
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("ce150_rk4", [x, u, p], [xk])
+    return ca.Function("ce150_rk4", [x, u, p, d], [xk])
 
 
 def simulate(params: Mapping[str, float], t: np.ndarray, u: np.ndarray, x0=None,
-             config: Config = STANDARD, substeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    """States (N×9) and outputs (N×2) at the times ``t`` (uniform), inputs ``u`` (N×2)
-    held over each sample."""
+             config: Config = STANDARD, substeps: int = 4,
+             disturbance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """States (N×9) and outputs (N×2) at the times ``t`` (uniform), inputs ``u`` (N×2) and
+    the optional external torques ``disturbance`` (N×2, N·m) held over each sample."""
     import casadi as ca
 
     t = np.asarray(t, float)
@@ -146,15 +153,144 @@ def simulate(params: Mapping[str, float], t: np.ndarray, u: np.ndarray, x0=None,
     if u.shape[0] != t.size:
         u = u.T
     n = t.size
+    dist = np.zeros((n, 2)) if disturbance is None else np.asarray(disturbance, float)
     dt = float(np.median(np.diff(t))) if n > 1 else 0.01
     if n > 1 and np.max(np.abs(np.diff(t) - dt)) > 1e-6 * max(dt, 1e-12) + 1e-9:
         raise ValueError("simulate needs a uniform time grid")
     p = param_vector(params)
     x0 = np.zeros(len(STATES)) if x0 is None else np.asarray(x0, float)
     F = rk4_step(config, round(dt, 12), substeps)
-    sim = F.mapaccum("sim", max(n - 1, 1))
-    X = np.array(sim(x0, u[:-1].T if n > 1 else u.T, ca.repmat(p, 1, max(n - 1, 1))))
+    m = max(n - 1, 1)
+    sim = F.mapaccum("sim", m)
+    X = np.array(sim(x0, u[:m].T, ca.repmat(p, 1, m), dist[:m].T))
     states = np.vstack([x0, X.T])[:n]
     out = dynamics(config).map(n)
-    Y = np.array(out(states.T, u.T, ca.repmat(p, 1, n))[1]).T
+    Y = np.array(out(states.T, u.T, ca.repmat(p, 1, n), dist.T)[1]).T
     return states, Y
+
+
+def values_from(params) -> tuple[dict[str, float], Config]:
+    """Parameter values and motor-lag configuration from a (merged) ParameterSet or mapping;
+    the lag orders come from ``n1``/``n2`` when identified (default 2)."""
+    vals = {k: (p.value if hasattr(p, "value") else float(p))
+            for k, p in (params.parameters.items() if hasattr(params, "parameters")
+                         else dict(params).items())}
+    n1 = int(round(vals.get("n1", 2)))
+    n2 = int(round(vals.get("n2", 2)))
+    return vals, Config(n1=n1, n2=n2)
+
+
+def tau_static(a: float, b: float, u):
+    return a * u * np.abs(u) + b * u
+
+
+def input_for_torque(a: float, b: float, tau: float) -> float:
+    """Solve a·u|u| + b·u = τ for u (the static curve is odd and monotone)."""
+    s = 1.0 if tau >= 0 else -1.0
+    t = abs(tau)
+    if a == 0:
+        return s * t / b
+    return s * (-b + np.sqrt(b * b + 4 * a * t)) / (2 * a)
+
+
+def equilibrium(vals: Mapping[str, float], *, elev: float | None = None,
+                u1: float | None = None, config: Config = STANDARD) -> dict[str, object]:
+    """Steady state at a chosen elevation ψ̄ or main command ū1.
+
+    Elevation: τ1(ū1) = τg·sin ψ̄. Standard position: the azimuth is at rest only when the
+    side rotor cancels the reaction torque's steady value, τ2(ū2) = Kr·ū1 (the lead-lag has
+    unit static gain); φ̄ is arbitrary (taken as 0). Raises ValueError when the setpoint is
+    out of reach (|τ1| > τg, or |u| > 1 MU).
+    """
+    from heli_id.errors import InputError
+
+    if (elev is None) == (u1 is None):
+        raise InputError("equilibrium: give exactly one of --elev RAD or --u1 MU")
+    a1, b1, tg = vals["a1"], vals["b1"], vals["tau_g"]
+    if elev is not None:
+        u1 = input_for_torque(a1, b1, tg * np.sin(elev))
+    else:
+        tau1 = float(tau_static(a1, b1, u1))
+        if abs(tau1) > tg:
+            raise InputError(f"equilibrium: u1 = {u1} MU gives {tau1:.4g} N*m, more than "
+                             f"tau_g = {tg:.4g} N*m: the body would pass the vertical")
+        elev = float(np.arcsin(tau1 / tg))
+    if abs(u1) > 1 + 1e-12:
+        raise InputError(f"equilibrium: elevation {elev:.4g} rad needs u1 = {u1:.4g} MU, beyond "
+                         "the ±1 MU saturation")
+    u2 = 0.0
+    if not config.fix_azim and not config.inclined:
+        u2 = input_for_torque(vals["a2"], vals["b2"], vals["K_r"] * u1)
+        if abs(u2) > 1 + 1e-12:
+            raise InputError(f"equilibrium: the azimuth needs u2 = {u2:.4g} MU to cancel the "
+                             "reaction torque, beyond the ±1 MU saturation")
+    x = np.array([elev, 0.0, 0.0, 0.0, u1, u1, u2, u2, u1])
+    return {"x": x, "u": np.array([u1, u2]), "elev": float(elev), "u1": float(u1),
+            "u2": float(u2)}
+
+
+def linearize(vals: Mapping[str, float], x: np.ndarray, u: np.ndarray,
+              config: Config = STANDARD) -> tuple[np.ndarray, ...]:
+    """Exact Jacobians A, B, C, D of the model at (x, u) (CasADi AD)."""
+    import casadi as ca
+
+    f = dynamics(config)
+    xs = ca.SX.sym("x", len(STATES))
+    us = ca.SX.sym("u", len(INPUTS))
+    p = param_vector(vals)
+    xdot, y = f(xs, us, p, ca.DM.zeros(2))
+    J = ca.Function("J", [xs, us], [ca.jacobian(xdot, xs), ca.jacobian(xdot, us),
+                                    ca.jacobian(y, xs), ca.jacobian(y, us)])
+    return tuple(np.array(M) for M in J(x, u))
+
+
+def reduce_states(A, B, C, D, config: Config):
+    """Drop the states that the configuration does not use (unused lag states, a fixed
+    axis): the linear model keeps only what moves."""
+    keep = [0, 1, 2, 3]
+    if config.fix_elev:
+        keep = [k for k in keep if k not in (0, 1)]
+    if config.fix_azim:
+        keep = [k for k in keep if k not in (2, 3)]
+    keep += [4, 5][: config.n1] + [6, 7][: config.n2]
+    if not config.fix_azim:
+        keep.append(8)
+    idx = np.array(keep)
+    return A[np.ix_(idx, idx)], B[idx], C[:, idx], D, [STATES[i] for i in idx]
+
+
+def analyse(vals: Mapping[str, float], *, elev: float | None = None, u1: float | None = None,
+            config: Config | None = None) -> dict[str, object]:
+    """Equilibrium, linear model, transfer matrix, poles, couplings and sampling rules at a
+    setpoint: the content of ``heli-id model linearize`` and ``heli-id sampling``."""
+    from heli_id.models import linear as lin
+
+    config = config or Config(n1=int(round(vals.get("n1", 2))), n2=int(round(vals.get("n2", 2))))
+    eq = equilibrium(vals, elev=elev, u1=u1, config=config)
+    A, B, C, D = linearize(vals, eq["x"], eq["u"], config)
+    A, B, C, D, states = reduce_states(A, B, C, D, config)
+    tfs = {(i, j): lin.channel_tf(A, B, C, D, i, j) for i in range(2) for j in range(2)}
+    transfer = {}
+    sampling = {}
+    for (i, j), tf in tfs.items():
+        key = f"{OUTPUTS[i]}/{INPUTS[j]}"
+        transfer[key] = {"num": tf["num"], "den": tf["den"],
+                         "poles": lin.poles_list(tf["poles"]),
+                         "zeros": lin.poles_list(tf["zeros"]),
+                         "static_gain": lin.static_gain(tf)}
+        sampling[key] = lin.sampling_rules(tf)
+    coupling = lin.coupling_sizes(tfs, OUTPUTS, INPUTS)
+    return {
+        "A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(),
+        "states": states, "inputs": list(INPUTS), "outputs": list(OUTPUTS),
+        "setpoint": {"elev": eq["elev"], "u1": eq["u1"], "u2": eq["u2"],
+                     "x": dict(zip(STATES, eq["x"].tolist()))},
+        "poles": lin.poles_list(np.linalg.eigvals(A)),
+        "transfer": transfer,
+        "coupling": {"relative_peak": coupling,
+                     "droppable": {k: bool(v < 0.1) for k, v in coupling.items()},
+                     "rule": "a coupling may be dropped when its peak gain is below 10 % of "
+                             "the direct channel's (manual 3.10.2)"},
+        "sampling": sampling,
+        "_tfs": tfs,
+    }

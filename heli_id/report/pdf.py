@@ -52,6 +52,8 @@ def draw(ax, fig_spec) -> None:
     if fig_spec.band is not None:
         ax.axhline(fig_spec.band, color="k", ls=":", lw=0.8)
         ax.axhline(-fig_spec.band, color="k", ls=":", lw=0.8, label="99 % band")
+    ax.set_xscale(fig_spec.xscale)
+    ax.set_yscale(fig_spec.yscale)
     ax.set_xlabel(fig_spec.xlabel)
     ax.set_ylabel(fig_spec.ylabel)
     if any(s.label for s in fig_spec.series) or fig_spec.band is not None:

@@ -105,16 +105,117 @@ def motor_staircase(truth, rng, motor: str, dm: float, l0: float, levels, hold: 
     return {"t": t, "u2": u, "y_azim": y}
 
 
-def truth_set(truth, rig_id: str) -> ParameterSet:
+def _release(truth, rng, axis: str, level: float, offset: float, duration: float,
+             B: float):
+    """Body displaced by ``offset`` from the settled angle at constant input, then released."""
+    p = dict(truth)
+    t = np.arange(int(round(duration / DT))) * DT
+    if axis == "elev":
+        p["B_elev"] = B
+        psi_bar = math.asin((truth["a1"] * level * abs(level) + truth["b1"] * level) / truth["tau_g"])
+        x0 = np.array([psi_bar + offset, 0, 0, 0, level, level, 0, 0, level])
+        U = np.column_stack([np.full(t.size, level), np.zeros(t.size)])
+        X, Y = ce150.simulate(p, t, U, x0=x0, config=ce150.AZIMUTH_FIXED)
+        return {"t": t, "u1": U[:, 0], "y_elev": Sensor(rng, truth["k_elev"])(Y[:, 0])}
+    p["B_azim"] = B
+    p["K_r"] = 0.0
+    tau2 = truth["a2"] * level * abs(level) + truth["b2"] * level
+    phi_bar = math.asin(tau2 / truth["tau_gext"])
+    x0 = np.array([0, 0, phi_bar + offset, 0, 0, 0, level, level, 0])
+    U = np.column_stack([np.zeros(t.size), np.full(t.size, level)])
+    X, Y = ce150.simulate(p, t, U, x0=x0, config=ce150.ELEVATION_FIXED_INCLINED)
+    return {"t": t, "u2": U[:, 1], "y_azim": Sensor(rng, truth["k_azim"])(Y[:, 1])}
+
+
+def _step(truth, rng, motor: str, before: float, after: float, t_step: float, duration: float):
+    """A step of one command from a settled setpoint (the other motor off or constant)."""
+    t = np.arange(int(round(duration / DT))) * DT
+    u = np.where(t < t_step, before, after)
+    if motor == "main":
+        psi_bar = math.asin((truth["a1"] * before * abs(before) + truth["b1"] * before) / truth["tau_g"])
+        x0 = np.array([psi_bar, 0, 0, 0, before, before, 0, 0, before])
+        U = np.column_stack([u, np.zeros(t.size)])
+        X, Y = ce150.simulate(truth, t, U, x0=x0, config=ce150.AZIMUTH_FIXED)
+        return {"t": t, "u1": u, "y_elev": Sensor(rng, truth["k_elev"])(Y[:, 0])}
+    p = dict(truth, K_r=0.0)
+    tau2 = truth["a2"] * before * abs(before) + truth["b2"] * before
+    x0 = np.array([0, 0, math.asin(tau2 / truth["tau_gext"]), 0, 0, 0, before, before, 0])
+    U = np.column_stack([np.zeros(t.size), u])
+    X, Y = ce150.simulate(p, t, U, x0=x0, config=ce150.ELEVATION_FIXED_INCLINED)
+    return {"t": t, "u2": u, "y_azim": Sensor(rng, truth["k_azim"])(Y[:, 1])}
+
+
+def _cross_coupling(truth, rng, u2: float, steps, duration: float):
+    """Inclined azimuth, side motor constant, steps of u1: the reaction torque moves φ."""
+    t = np.arange(int(round(duration / DT))) * DT
+    u1 = np.zeros(t.size)
+    for t0, level in steps:
+        u1[t >= t0] = level
+    tau2 = truth["a2"] * u2 * abs(u2) + truth["b2"] * u2
+    x0 = np.array([0, 0, math.asin(tau2 / truth["tau_gext"]), 0, 0, 0, u2, u2, 0])
+    U = np.column_stack([u1, np.full(t.size, u2)])
+    X, Y = ce150.simulate(truth, t, U, x0=x0, config=ce150.ELEVATION_FIXED_INCLINED)
+    return {"t": t, "u1": u1, "u2": U[:, 1], "y_azim": Sensor(rng, truth["k_azim"])(Y[:, 1])}
+
+
+def _bump(t, t0, t1, ramp=0.5):
+    """Smooth 0→1→0 profile over [t0, t1] with raised-cosine ramps."""
+    w = np.zeros_like(t)
+    up = (t >= t0) & (t < t0 + ramp)
+    w[up] = 0.5 - 0.5 * np.cos(np.pi * (t[up] - t0) / ramp)
+    w[(t >= t0 + ramp) & (t < t1 - ramp)] = 1.0
+    dn = (t >= t1 - ramp) & (t < t1)
+    w[dn] = 0.5 + 0.5 * np.cos(np.pi * (t[dn] - (t1 - ramp)) / ramp)
+    return w
+
+
+def _gyro(truth, rng, elev: float, rate: float, duration: float):
+    """Standard position, main motor constant, side motor at the azimuth equilibrium; the
+    azimuth turned by hand (stop, clockwise, stop, anticlockwise …) by an external torque."""
+    eq = ce150.equilibrium(truth, elev=elev)
+    t = np.arange(int(round(duration / DT))) * DT
+    torque = rate * truth["B_azim"]
+    d = np.zeros((t.size, 2))
+    cycle = 14.0
+    for k in range(int(duration // cycle)):
+        base = 2.0 + k * cycle
+        d[:, 1] += torque * _bump(t, base, base + 5.0) - torque * _bump(t, base + 7.0, base + 12.0)
+    U = np.tile(eq["u"], (t.size, 1))
+    X, Y = ce150.simulate(truth, t, U, x0=eq["x"], config=ce150.STANDARD, disturbance=d)
+    return {"t": t, "u1": U[:, 0], "u2": U[:, 1],
+            "y_elev": Sensor(rng, truth["k_elev"])(Y[:, 0]),
+            "y_azim": Sensor(rng, truth["k_azim"])(Y[:, 1])}
+
+
+def _prbs_log(truth, rng, elev: float, amplitude: float, clock: float, duration: float,
+              seed: int):
+    """Azimuth fixed, u1 a PRBS about the equilibrium of ``elev``."""
+    from heli_id.excitation import prbs
+
+    eq = ce150.equilibrium(truth, elev=elev, config=ce150.AZIMUTH_FIXED)
+    t, u1 = prbs(duration, DT, clock, amplitude, eq["u1"], seed=seed)
+    U = np.column_stack([u1, np.zeros(t.size)])
+    X, Y = ce150.simulate(truth, t, U, x0=eq["x"], config=ce150.AZIMUTH_FIXED)
+    return {"t": t, "u1": u1, "y_elev": Sensor(rng, truth["k_elev"])(Y[:, 0])}, eq
+
+
+def truth_set(truth, rig_id: str, extra: dict | None = None) -> ParameterSet:
     params = {k: Parameter(v, ce150.UNITS[k], None, "virtual-rig") for k, v in truth.items()}
+    params["n1"] = Parameter(2.0, "1", None, "virtual-rig")
+    params["n2"] = Parameter(2.0, "1", None, "virtual-rig")
     return ParameterSet(params, {}, rig_id, "ce150",
-                        [{"experiment": "virtual-rig", "options": {"note": "truth of the "
-                          "simulated rig; n1 = n2 = 2 lags; encoders 4096 counts/rev; "
-                          "dt = 0.01 s"}}])
+                        [{"experiment": "virtual-rig", "options": {
+                            "note": "truth of the simulated rig; n1 = n2 = 2 lags; encoders "
+                                    "4096 counts/rev; dt = 0.01 s", **(extra or {})}}])
+
+
+# body-dynamics releases: damping grows with rotor speed (manual 3.4.3)
+B_SLOPE = 1.2      # B_elev(u1) = B_elev·(1 + B_SLOPE·(u1 − u1 of the middle level))
+RELEASE_ELEVS = (0.3, 0.6, 0.9)
 
 
 def generate(out: str | os.PathLike, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
-    """Write every log of this issue's experiments and ``truth.toml`` into ``out``."""
+    """Write every experiment's log and ``truth.toml`` into ``out``."""
     out = os.fspath(out)
     os.makedirs(out, exist_ok=True)
     rig_id = rig_id or f"ce150-seed{seed}"
@@ -123,30 +224,59 @@ def generate(out: str | os.PathLike, seed: int = 1, rig_id: str | None = None) -
     files = {}
     meta = {"rig": rig_id, "source": f"heli-id virtual CE150, seed {seed}"}
 
-    def put(name, cols, extra=None, precision=9):
+    def put(name, cols, extra=None, precision=7):
         path = os.path.join(out, name)
         write_csv(path, cols, {**meta, **(extra or {})}, precision)
         files[name] = path
 
     put("calibration.csv", calibration(truth, rng),
-        {"experiment": "sensor-calibration: body held at protractor angles / full turns"})
+        {"experiment": "sensor-calibration: body held at protractor angles / full turns"}, 9)
     put("gravity_torque.csv", gravity_trials(truth, rng, "elev"),
-        {"experiment": "gravity-torque: motors off, extra mass along the beam", "alpha0": math.pi / 2})
+        {"experiment": "gravity-torque: motors off, extra mass along the beam",
+         "alpha0": math.pi / 2}, 9)
     put("gravity_torque_azim.csv", gravity_trials(truth, rng, "azim"),
         {"experiment": "gravity-torque --axis azim: azimuth axis inclined", "incline": math.pi / 2,
-         "alpha0": math.pi / 2})
+         "alpha0": math.pi / 2}, 9)
     # small steps, as a lab does it: a large step swings the lightly damped body for minutes
     main_levels = [0.0, -0.1, -0.2, -0.3, -0.4, -0.2, 0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7,
                    0.8, 0.9, 1.0]
     put("motor_static.csv", motor_staircase(truth, rng, "main", 0.1, 0.1, main_levels, 28.0),
-        {"experiment": "motor-static: azimuth fixed, u1 staircase", "delta_m": 0.1, "l0": 0.1},
-        precision=7)
+        {"experiment": "motor-static: azimuth fixed, u1 staircase", "delta_m": 0.1, "l0": 0.1})
     side_levels = [0.0, -0.3, -0.6, -0.3, 0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
     put("motor_static_side.csv", motor_staircase(truth, rng, "side", 0.05, 0.1, side_levels,
                                                  15.0),
         {"experiment": "motor-static --motor side: azimuth inclined, u2 staircase",
-         "delta_m": 0.05, "l0": 0.1, "incline": math.pi / 2}, precision=7)
+         "delta_m": 0.05, "l0": 0.1, "incline": math.pi / 2})
+    levels = [ce150.input_for_torque(truth["a1"], truth["b1"], truth["tau_g"] * math.sin(e))
+              for e in RELEASE_ELEVS]
+    b_levels = {}
+    for e, u in zip(RELEASE_ELEVS, levels):
+        B = truth["B_elev"] * (1 + B_SLOPE * (u - levels[1]))
+        b_levels[f"{u:.4f}"] = B
+        put(f"body_dynamics_{int(round(e * 10)):02d}.csv",
+            _release(truth, rng, "elev", u, 0.25, 40.0, B),
+            {"experiment": "body-dynamics: azimuth fixed, constant u1, displaced and released"})
+    put("body_dynamics_azim.csv", _release(truth, rng, "azim", 0.25, 0.3, 30.0, truth["B_azim"]),
+        {"experiment": "body-dynamics --axis azim: azimuth inclined, constant u2, released",
+         "incline": math.pi / 2})
+    put("motor_dynamics.csv", _step(truth, rng, "main", levels[0], levels[1], 5.0, 25.0),
+        {"experiment": "motor-dynamics: azimuth fixed, step in u1"})
+    put("motor_dynamics_side.csv", _step(truth, rng, "side", 0.2, 0.45, 5.0, 20.0),
+        {"experiment": "motor-dynamics --motor side: azimuth inclined, step in u2",
+         "incline": math.pi / 2})
+    put("cross_coupling.csv", _cross_coupling(truth, rng, 0.3, [(5.0, 0.8), (35.0, 0.2)], 65.0),
+        {"experiment": "cross-coupling: azimuth inclined, u2 constant, steps in u1",
+         "incline": math.pi / 2})
+    put("gyro.csv", _gyro(truth, rng, 0.6, 1.0, 44.0),
+        {"experiment": "gyro-gain: standard position, azimuth turned by hand"})
+    arx, eq = _prbs_log(truth, rng, 0.6, 0.04, 0.3, 150.0, seed=seed)
+    put("arx_prbs.csv", arx, {"experiment": "arx: azimuth fixed, PRBS on u1 about a setpoint",
+                              "u1_setpoint": eq["u1"]})
+    arx_v, _ = _prbs_log(truth, rng, 0.6, 0.04, 0.3, 60.0, seed=seed + 17)
+    put("arx_prbs_validation.csv", arx_v, {"experiment": "arx validation record",
+                                           "u1_setpoint": eq["u1"]})
     tpath = os.path.join(out, "truth.toml")
-    truth_set(truth, rig_id).write(tpath)
+    truth_set(truth, rig_id, {"B_elev_vs_u1": b_levels,
+                              "arx_setpoint": {"elev": eq["elev"], "u1": eq["u1"]}}).write(tpath)
     files["truth.toml"] = tpath
     return files

@@ -1,0 +1,140 @@
+"""``heli-id model linearize``, ``heli-id simulate`` and ``heli-id sampling``: the model
+builders over a merged parameter file."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from heli_id.cli.common import command_line, handle_errors
+
+
+def model_options(fn):
+    for o in reversed([
+        click.option("--setup", default="standard", show_default=True,
+                     type=click.Choice(["standard", "azimuth-fixed", "elevation-fixed"]),
+                     help="Configuration: free standard position, azimuth fixed, or elevation "
+                          "fixed with the azimuth axis inclined."),
+        click.option("--typical", is_flag=True,
+                     help="Fill parameters the file lacks with the manual's typical values."),
+    ]):
+        fn = o(fn)
+    return fn
+
+
+def setpoint_options(fn):
+    for o in reversed([
+        click.option("--elev", type=float, help="Setpoint elevation [rad]."),
+        click.option("--u1", type=float, help="Setpoint main-motor command [MU] "
+                     "(default 0.5 when neither is given)."),
+    ]):
+        fn = o(fn)
+    return fn
+
+
+@click.group()
+def model():
+    """The CE150 model built from a merged parameter file."""
+
+
+@model.command()
+@click.argument("rig", type=click.Path(dir_okay=False))
+@setpoint_options
+@model_options
+@click.option("--json", "as_json", is_flag=True, help="Print the linear model as one JSON object.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="Also write the linear model as a MATLAB .mat file.")
+@handle_errors
+def linearize(rig, elev, u1, setup, typical, as_json, output):
+    """Equilibrium, exact-Jacobian linearisation (A, B, C, D), the 2×2 transfer matrix, poles,
+    zeros, static gains and the relative size of the couplings."""
+    from heli_id import rigmodel
+    from heli_id.runner import json_safe
+
+    if elev is not None and u1 is not None:
+        raise click.UsageError("give --elev or --u1, not both")
+    m = rigmodel.load_rig(rig, setup, typical)
+    res = rigmodel.linearize(m, elev=elev, u1=u1)
+    if output:
+        rigmodel.save_mat(res, output)
+    if as_json:
+        click.echo(json.dumps(json_safe(res), allow_nan=False))
+        return
+    sp = res["setpoint"]
+    click.echo(f"setpoint: elev = {sp['elev']:.4g} rad, u1 = {sp['u1']:.4g} MU, "
+               f"u2 = {sp['u2']:.4g} MU")
+    click.echo("poles [1/s]: " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in res["poles"]))
+    for k, v in res["transfer"].items():
+        click.echo(f"  {k}: static gain {v['static_gain']:.4g}")
+    for k, v in res["coupling"]["relative_peak"].items():
+        d = "may be dropped" if res["coupling"]["droppable"][k] else "not negligible"
+        click.echo(f"  coupling {k}: {v:.3g} of the direct channel ({d})")
+    if output:
+        click.echo(f"wrote {output}")
+
+
+@click.command()
+@click.argument("rig", type=click.Path(dir_okay=False))
+@click.argument("inputs", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="CSV of outputs y_elev, y_azim [MU] and the states.")
+@click.option("--noise", is_flag=True, help="Add the sensor model (noise, encoder quantisation).")
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of --noise.")
+@click.option("--from-equilibrium", is_flag=True,
+              help="Start at the equilibrium of the first input sample (default: at rest).")
+@model_options
+@handle_errors
+def simulate(rig, inputs, output, noise, seed, from_equilibrium, setup, typical):
+    """Simulate the nonlinear model on logged or designed inputs (columns t, u1[, u2])."""
+    from heli_id import rigmodel
+    from heli_id.io.records import write_csv
+
+    m = rigmodel.load_rig(rig, setup, typical)
+    out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
+                                 from_equilibrium=from_equilibrium)
+    write_csv(output, out, {"source": f"heli-id simulate {rig} {inputs}",
+                            "setup": setup, "noise": noise})
+    click.echo(f"wrote {output} ({out['t'].size} samples)")
+
+
+@click.command()
+@click.argument("rig", type=click.Path(dir_okay=False))
+@setpoint_options
+@model_options
+@click.option("--report", type=click.Path(dir_okay=False),
+              help="PDF with the Bode and step plots of every channel.")
+@click.option("--json", "as_json", is_flag=True, help="Print the rules as one JSON object.")
+@handle_errors
+def sampling(rig, elev, u1, setup, typical, report, as_json):
+    """Sampling period from the Bode magnitude (3 % of peak = Nyquist) and from step responses
+    (rise time over 4-10 samples), for every input-output pair (manual chapter 4)."""
+    from heli_id import rigmodel
+    from heli_id.models import ce150
+    from heli_id.runner import json_safe
+
+    m = rigmodel.load_rig(rig, setup, typical)
+    if elev is None and u1 is None:
+        u1 = 0.5
+    res = ce150.analyse(m.values, elev=elev, u1=u1, config=m.config)
+    tfs = res.pop("_tfs")
+    rules = res["sampling"]
+    if report:
+        from heli_id.report import write_report
+        from heli_id.runner import sampling_outcome
+
+        write_report(sampling_outcome(m, res, rigmodel.sampling_figures(m, tfs),
+                                      command_line()), report)
+    if as_json:
+        click.echo(json.dumps(json_safe({"setpoint": res["setpoint"], "sampling": rules}),
+                              allow_nan=False))
+        return
+    for key, r in rules.items():
+        parts = []
+        if "bode_Ts_s" in r:
+            parts.append(f"Bode: Ts <= {r['bode_Ts_s']:.3g} s")
+        if "step_Ts_range_s" in r:
+            lo, hi = r["step_Ts_range_s"]
+            parts.append(f"step: Ts in [{lo:.3g}, {hi:.3g}] s (Tr = {r['rise_time_s']:.3g} s)")
+        parts += [r[k] for k in ("note", "bode_note", "step_note") if k in r]
+        click.echo(f"  {key}: " + "; ".join(parts))

@@ -1,0 +1,80 @@
+"""Input signals for identification experiments, written from their definitions.
+
+PRBS: a maximum-length sequence from a Fibonacci linear-feedback shift register of n bits
+(period 2ⁿ − 1 clock periods; primitive feedback taps from the standard tables), held for
+``clock`` seconds per bit, mapped to offset ± amplitude. Its spectrum is flat up to about
+0.44/clock Hz.
+
+Multisine: Σ_k A·cos(2π·f_k·t + φ_k) over the harmonics f_k = k/T of the period T inside the
+band, with Schroeder phases φ_k = −π·k(k − 1)/K (low crest factor), scaled to the amplitude.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from heli_id.errors import InputError
+
+# primitive polynomial taps (bit positions, 1-based) for maximum-length LFSRs
+TAPS = {2: (2, 1), 3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4),
+        9: (9, 5), 10: (10, 7), 11: (11, 9), 12: (12, 11, 10, 4), 13: (13, 12, 11, 8),
+        14: (14, 13, 12, 2), 15: (15, 14), 16: (16, 15, 13, 4), 17: (17, 14), 18: (18, 11),
+        19: (19, 18, 17, 14), 20: (20, 17)}
+
+
+def mls(bits: int, seed: int = 1) -> np.ndarray:
+    """One period (2ⁿ − 1) of a maximum-length sequence of 0/1."""
+    if bits not in TAPS:
+        raise InputError(f"prbs: register length {bits} not in 2..20")
+    state = (seed % ((1 << bits) - 1)) + 1          # any non-zero state
+    out = np.empty((1 << bits) - 1, np.int8)
+    taps = TAPS[bits]
+    for i in range(out.size):
+        out[i] = state & 1
+        fb = 0
+        for t in taps:
+            fb ^= (state >> (bits - t)) & 1
+        state = (state >> 1) | (fb << (bits - 1))
+    return out
+
+
+def prbs(duration: float, dt: float, clock: float, amplitude: float, offset: float = 0.0,
+         bits: int | None = None, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """(t, u): a PRBS of ``duration`` s sampled at ``dt``, one bit per ``clock`` s."""
+    if not (dt > 0 and clock >= dt and duration > clock):
+        raise InputError("prbs: need 0 < dt <= clock < duration")
+    n = int(round(duration / dt))
+    per_bit = max(1, int(round(clock / dt)))
+    nbits_needed = int(np.ceil(n / per_bit))
+    if bits is None:
+        bits = int(min(20, max(2, np.ceil(np.log2(nbits_needed + 1)))))
+    seq = mls(bits, seed)
+    seq = np.resize(seq, nbits_needed)
+    u = offset + amplitude * (2.0 * np.repeat(seq, per_bit)[:n] - 1.0)
+    return np.arange(n) * dt, u
+
+
+def multisine(duration: float, dt: float, f_min: float, f_max: float, amplitude: float,
+              offset: float = 0.0, period: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(t, u): a Schroeder-phased multisine with harmonics of ``period`` in [f_min, f_max] Hz,
+    peak amplitude ``amplitude``."""
+    period = period or duration
+    if not (0 < f_min < f_max < 0.5 / dt):
+        raise InputError(f"multisine: need 0 < f_min < f_max < Nyquist ({0.5 / dt:g} Hz)")
+    t = np.arange(int(round(duration / dt))) * dt
+    k = np.arange(int(np.ceil(f_min * period)), int(np.floor(f_max * period)) + 1)
+    if k.size == 0:
+        raise InputError("multisine: no harmonic of the period lies in the band")
+    K = k.size
+    phases = -np.pi * np.arange(1, K + 1) * np.arange(K) / K
+    x = np.cos(2 * np.pi * np.outer(t, k / period) + phases).sum(axis=1)
+    x *= amplitude / np.max(np.abs(x))
+    return t, offset + x
+
+
+def spectrum(u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided power spectral density (Welch) of the signal about its mean."""
+    from scipy.signal import welch
+
+    f, p = welch(u - np.mean(u), fs=1.0 / dt, nperseg=min(4096, u.size))
+    return f, p

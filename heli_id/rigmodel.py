@@ -1,0 +1,148 @@
+"""The model builders behind ``heli-id model linearize``, ``simulate`` and ``sampling``: a
+merged parameter file in, the CE150 model of :mod:`heli_id.models.ce150` out."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from heli_id.errors import InputError
+from heli_id.experiments.base import Figure, Series
+from heli_id.io.params import read_params
+from heli_id.models import ce150
+
+REQUIRED = {
+    "standard": ("k_elev", "y_elev0", "k_azim", "tau_g", "a1", "b1", "a2", "b2", "I_elev",
+                 "B_elev", "I_azim", "B_azim", "T1", "T2", "K_r", "T0r", "Tpr", "K_gyro"),
+    "azimuth-fixed": ("k_elev", "y_elev0", "tau_g", "a1", "b1", "I_elev", "B_elev", "T1"),
+    "elevation-fixed": ("k_azim", "tau_gext", "a2", "b2", "I_azim", "B_azim", "T2", "K_r",
+                        "T0r", "Tpr"),
+}
+CONFIGS = ("standard", "azimuth-fixed", "elevation-fixed")
+
+
+@dataclass
+class RigModel:
+    path: str
+    values: dict[str, float]
+    config: ce150.Config
+    setup: str
+    filled: list[str] = field(default_factory=list)
+
+
+def load_rig(path: str | os.PathLike, setup: str = "standard", typical: bool = False) -> RigModel:
+    """Read a merged parameter file for the model; missing parameters are an error naming
+    them (``typical=True`` fills them from the manual's typical values, and says so)."""
+    path = os.fspath(path)
+    if setup not in CONFIGS:
+        raise InputError(f"unknown configuration '{setup}' (choose {', '.join(CONFIGS)})")
+    ps = read_params(path)
+    if ps.rig_kind not in (None, "ce150"):
+        raise InputError(f"{path}: a '{ps.rig_kind}' parameter file, not a CE150 one")
+    vals, cfg = ce150.values_from(ps)
+    missing = [k for k in REQUIRED[setup] if k not in vals]
+    filled = []
+    if missing:
+        if not typical:
+            raise InputError(f"{path}: the {setup} model needs {', '.join(missing)} (identify "
+                             "them, or use --typical to take the manual's typical values)")
+        for k in missing:
+            vals[k] = ce150.TYPICAL[k]
+        filled = missing
+    vals.setdefault("y_azim0", 0.0)
+    for k in ("I_elev", "I_azim", "T1", "T2", "Tpr", "tau_g"):
+        if k in REQUIRED[setup] and not vals[k] > 0:
+            raise InputError(f"{path}: parameter '{k}' must be positive (is {vals[k]})")
+    cfg = ce150.Config(n1=cfg.n1, n2=cfg.n2, fix_azim=setup == "azimuth-fixed",
+                       fix_elev=setup == "elevation-fixed", inclined=setup == "elevation-fixed")
+    return RigModel(path, vals, cfg, setup, filled)
+
+
+def linearize(rig: RigModel, elev: float | None = None, u1: float | None = None) -> dict[str, Any]:
+    if elev is None and u1 is None:
+        u1 = 0.5
+    res = ce150.analyse(rig.values, elev=elev, u1=u1, config=rig.config)
+    res.pop("_tfs")
+    if rig.filled:
+        res["typical_values_used"] = rig.filled
+    return res
+
+
+def save_mat(result: dict[str, Any], path: str) -> None:
+    """The linear model as a MATLAB .mat file (A, B, C, D, names, setpoint)."""
+    from scipy.io import savemat
+
+    from heli_id.io.atomic import atomic_path
+
+    data = {k: np.asarray(result[k], float) for k in ("A", "B", "C", "D")}
+    data["states"] = np.array(result["states"], dtype=object)
+    data["inputs"] = np.array(result["inputs"], dtype=object)
+    data["outputs"] = np.array(result["outputs"], dtype=object)
+    data["setpoint_elev"] = result["setpoint"]["elev"]
+    data["setpoint_u"] = np.array([result["setpoint"]["u1"], result["setpoint"]["u2"]])
+    with atomic_path(path) as tmp:
+        savemat(tmp, data)
+
+
+def simulate_file(rig: RigModel, inputs_path: str, *, noise: bool = False, seed: int = 0,
+                  from_equilibrium: bool = False) -> dict[str, np.ndarray]:
+    """Simulate the rig on a CSV/HDF5 of inputs (t, u1[, u2]); outputs y_elev, y_azim and the
+    states. Inputs are saturated to ±1 MU as the rig does; --noise adds the encoder model."""
+    from heli_id.io.records import load_records
+
+    (rec,) = load_records(inputs_path)[:1]
+    t = rec.signal("t")
+    if t.size < 2:
+        raise InputError(f"{rec.label}: needs at least two samples")
+    dt = np.diff(t)
+    if np.max(np.abs(dt - dt.mean())) > 1e-6 * dt.mean() + 1e-9:
+        raise InputError(f"{rec.label}: column 't' is not uniformly sampled")
+    u1 = np.clip(rec.signal("u1"), -1, 1)
+    u2 = np.clip(rec.signal("u2"), -1, 1) if rec.has("u2") else np.zeros_like(u1)
+    x0 = None
+    if from_equilibrium:
+        eq = ce150.equilibrium(rig.values, u1=float(u1[0]), config=rig.config)
+        x0 = eq["x"]
+    X, Y = ce150.simulate(rig.values, t, np.column_stack([u1, u2]), x0=x0, config=rig.config)
+    if noise:
+        from heli_id.virtual.ce150 import Sensor
+
+        rng = np.random.default_rng(seed)
+        Y = np.column_stack([Sensor(rng, rig.values["k_elev"])(Y[:, 0]),
+                             Sensor(rng, rig.values.get("k_azim", 1 / np.pi))(Y[:, 1])])
+    out = {"t": t, "u1": u1, "u2": u2, "y_elev": Y[:, 0], "y_azim": Y[:, 1]}
+    units = dict(zip(ce150.STATES, ce150.STATE_UNITS))
+    for i, name in enumerate(ce150.STATES):
+        out[f"{name} [{units[name]}]" if units[name] not in ("rad", "rad/s") else name] = X[:, i]
+    return out
+
+
+def sampling_figures(rig: RigModel, result_tfs) -> list[Figure]:
+    from scipy import signal
+
+    from heli_id.models import linear as lin
+
+    figs = []
+    for (i, j), tf in result_tfs.items():
+        if tf.get("zero"):
+            continue
+        key = f"{ce150.OUTPUTS[i]}/{ce150.INPUTS[j]}"
+        g, k = lin._rate_form(tf)
+        mag = np.abs(lin.freqresp(g))
+        lab = key if not k else f"s·{key}"
+        figs.append(Figure(f"bode_{ce150.OUTPUTS[i]}_{ce150.INPUTS[j]}", "ω [rad/s]",
+                           f"|{lab}| [MU/MU{'·1/s' if k else ''}]",
+                           [Series(lin.W, mag, lab), Series(lin.W, np.full(lin.W.size, 0.03 * mag.max()),
+                                                            "3 % of peak", "dashed")],
+                           caption=f"Bode magnitude of {lab}", xscale="log", yscale="log"))
+        poles = np.asarray(g["poles"])
+        slow = min((abs(p.real) for p in poles if abs(p.real) > 1e-9), default=1.0)
+        T = np.linspace(0, 8.0 / slow, 4000)
+        _, y = signal.step((g["num"], g["den"]), T=T)
+        figs.append(Figure(f"step_{ce150.OUTPUTS[i]}_{ce150.INPUTS[j]}", "t [s]",
+                           f"step response of {lab} [MU]", [Series(T, y, lab)],
+                           caption=f"step response of {lab}"))
+    return figs
