@@ -16,6 +16,14 @@ REGISTRY: dict[str, tuple[str, str]] = {
                        "CE150 gravity torque tau_g (or tau_gext, --axis azim) from extra masses"),
     "motor-static": ("heli_id.experiments.motor_static:MotorStatic",
                      "CE150 propeller static curve a1, b1 (or kappa1, s1; --motor side)"),
+    "body-dynamics": ("heli_id.experiments.body_dynamics:BodyDynamics",
+                      "CE150 inertia and damping I_elev, B_elev (--axis azim) from a release"),
+    "motor-dynamics": ("heli_id.experiments.motor_dynamics:MotorDynamics",
+                       "CE150 motor time constant T1 and lag order (--motor side: T2)"),
+    "cross-coupling": ("heli_id.experiments.cross_coupling:CrossCoupling",
+                       "CE150 reaction torque lead-lag K_r, T0r, Tpr on the inclined azimuth"),
+    "gyro-gain": ("heli_id.experiments.gyro_gain:GyroGain",
+                  "CE150 gyroscopic gain K_gyro from hand-turned azimuth"),
 }
 
 

@@ -70,6 +70,13 @@ AZIMUTH_FIXED = Config(fix_azim=True)
 ELEVATION_FIXED_INCLINED = Config(fix_elev=True, inclined=True)
 
 
+def complete(values: Mapping[str, float]) -> dict[str, float]:
+    """All of :data:`PARAMS`: the given values, and the manual's typical values for those not
+    given. Experiments pass every parameter their set-up uses (their ``needs``); the ones
+    filled here are those the set-up does not use (a fixed axis, a constant command's lag)."""
+    return {**TYPICAL, **{k: v for k, v in values.items()}}
+
+
 def param_vector(values: Mapping[str, float]) -> np.ndarray:
     """Parameters in :data:`PARAMS` order (missing ones from the manual's typical values,
     which only matter where the configuration uses them)."""
@@ -294,3 +301,24 @@ def analyse(vals: Mapping[str, float], *, elev: float | None = None, u1: float |
         "sampling": sampling,
         "_tfs": tfs,
     }
+
+
+@lru_cache(maxsize=32)
+def ode(config: Config = STANDARD):
+    """ẋ = f(x, u, p) without the external torque: the form the grey-box fits use."""
+    import casadi as ca
+
+    f = dynamics(config)
+    x, u, p = ca.SX.sym("x", len(STATES)), ca.SX.sym("u", len(INPUTS)), ca.SX.sym("p", len(PARAMS))
+    return ca.Function("ce150_ode", [x, u, p], [f(x, u, p, ca.DM.zeros(2))[0]])
+
+
+@lru_cache(maxsize=32)
+def output(config: Config = STANDARD, which: tuple[int, ...] = (0, 1)):
+    """y = h(x, u, p): the selected outputs (0: y_elev, 1: y_azim)."""
+    import casadi as ca
+
+    f = dynamics(config)
+    x, u, p = ca.SX.sym("x", len(STATES)), ca.SX.sym("u", len(INPUTS)), ca.SX.sym("p", len(PARAMS))
+    y = f(x, u, p, ca.DM.zeros(2))[1]
+    return ca.Function("ce150_y", [x, u, p], [ca.vertcat(*[y[i] for i in which])])

@@ -1,0 +1,405 @@
+"""Grey-box fitting of a CasADi model to logged records (the dynamic experiments).
+
+The model is one CasADi function ẋ = f(x, u, p) with outputs y = h(x, u, p) (from
+:mod:`heli_id.models`). Each record is integrated with a fixed-step RK4 matched to its sample
+time, the measured input held over each sample and entering the integrator as a parameter.
+Unknowns are the fitted model parameters (shared by all records, or local: one value per
+record), and each record's free initial states.
+
+Cost: ½·Σ_records Σ_k ‖w ⊙ (h(x_k, u_k, p) − y_k)‖².
+
+- ``shooting="single"``: x_k comes from simulating the record from its initial state.
+- ``shooting="multiple"``: each record is cut into intervals; every interval starts from its
+  own state variable and continuity x_end(interval j) = s_{j+1} is a constraint. Long or lightly
+  damped records are then no longer a badly nonlinear function of the initial state
+  (Bock & Plitt 1984; Ljung, System Identification §12).
+
+Both are solved by IPOPT with the Gauss-Newton Hessian of the Lagrangian, JᵀJ of the
+residuals (constraint curvature dropped), with bounds keeping physical parameters positive;
+variables are scaled by their starting values. The covariance comes from the final Jacobian of
+the single-shooting residuals at the solution (s²·(JᵀJ)⁻¹) and the result is the same
+:class:`FitResult` as every other fit, with the residual tests attached.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from heli_id.errors import FitError
+from heli_id.fitting.nonlinear import deterministic_starts
+from heli_id.fitting.result import FitResult, build_result
+
+
+@dataclass
+class GreyBoxRecord:
+    """One record: uniform times t (N), inputs u (N×nu), measured outputs y (N×ny)."""
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    x0: np.ndarray                       # initial state guess (all states)
+    x0_free: Sequence[bool]              # which initial states are estimated
+    label: str = ""
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+
+@dataclass
+class GreyBoxProblem:
+    """What to fit. ``param_names`` name the model's p vector; ``fit`` the fitted subset with
+    starting values; ``local`` those of them that take one value per record."""
+
+    f: Any                               # casadi Function (x, u, p) -> xdot (first output)
+    h: Any                               # casadi Function (x, u, p) -> y
+    param_names: Sequence[str]
+    values: dict[str, float]             # fixed values and starting values
+    fit: Sequence[str]
+    units: dict[str, str]
+    records: list[GreyBoxRecord]
+    local: Sequence[str] = ()
+    lower: dict[str, float] = field(default_factory=dict)
+    upper: dict[str, float] = field(default_factory=dict)
+    state_names: Sequence[str] = ()
+    state_units: Sequence[str] = ()
+    output_weights: np.ndarray | None = None
+    substeps: int = 1
+    upstream_se: dict[str, float] = field(default_factory=dict)   # fixed params' stderrs
+
+
+@dataclass
+class GreyBoxFit:
+    result: FitResult
+    predictions: list[np.ndarray]        # per record, N×ny simulated outputs
+    states: list[np.ndarray]             # per record, N×nx
+    values: dict[str, Any]               # fitted parameters (local ones as lists)
+    x0: list[np.ndarray]
+    shooting: str
+    iterations: int
+    solver_status: str
+    param_index: dict[str, list[int]]    # name -> indices into result.values
+    upstream_cov: np.ndarray | None = None   # covariance added by the upstream parameters
+
+
+def _rk4(f, nx, nu, npar, dt, substeps):
+    import casadi as ca
+
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    p = ca.SX.sym("p", npar)
+    h = dt / substeps
+    xk = x
+    for _ in range(substeps):
+        k1 = f(xk, u, p)
+        k2 = f(xk + h / 2 * k1, u, p)
+        k3 = f(xk + h / 2 * k2, u, p)
+        k4 = f(xk + h * k3, u, p)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("F", [x, u, p], [xk])
+
+
+class _Layout:
+    """Decision vector: [fitted globals, locals per record, free x0 per record] (scaled)."""
+
+    def __init__(self, prob: GreyBoxProblem):
+        self.prob = prob
+        self.glob = [n for n in prob.fit if n not in prob.local]
+        self.loc = [n for n in prob.fit if n in prob.local]
+        R = len(prob.records)
+        names, units, x0v, lo, hi = [], [], [], [], []
+        for n in self.glob:
+            names.append(n); units.append(prob.units.get(n, ""))
+            x0v.append(prob.values[n]); lo.append(prob.lower.get(n, -np.inf)); hi.append(prob.upper.get(n, np.inf))
+        for r in range(R):
+            for n in self.loc:
+                names.append(f"{n}[{r}]" if R > 1 else n); units.append(prob.units.get(n, ""))
+                v = prob.values[n]
+                x0v.append(v[r] if np.ndim(v) else v)
+                lo.append(prob.lower.get(n, -np.inf)); hi.append(prob.upper.get(n, np.inf))
+        self.n_par = len(names)
+        sn = list(prob.state_names) or [f"x{i}" for i in range(len(prob.records[0].x0))]
+        su = list(prob.state_units) or [""] * len(sn)
+        for r, rec in enumerate(prob.records):
+            for i, free in enumerate(rec.x0_free):
+                if free:
+                    names.append(f"x0.{sn[i]}" + (f"[{r}]" if R > 1 else ""))
+                    units.append(su[i]); x0v.append(rec.x0[i]); lo.append(-np.inf); hi.append(np.inf)
+        self.names, self.units = names, units
+        self.start = np.array(x0v, float)
+        self.lo, self.hi = np.array(lo, float), np.array(hi, float)
+        scale = np.abs(self.start)
+        self.scale = np.where(scale > 0, scale, 1.0)
+
+    def pieces(self, w):
+        """Symbolic or numeric split: per record (p vector, x0 vector)."""
+        import casadi as ca
+
+        prob = self.prob
+        R = len(prob.records)
+        g = {n: w[i] for i, n in enumerate(self.glob)}
+        k = len(self.glob)
+        out = []
+        xi = self.n_par
+        for r, rec in enumerate(prob.records):
+            vals = dict(g)
+            for j, n in enumerate(self.loc):
+                vals[n] = w[k + r * len(self.loc) + j]
+            p = ca.vertcat(*[vals[n] if n in vals else float(np.ravel(prob.values[n])[r]
+                                                             if np.ndim(prob.values[n]) else prob.values[n])
+                             for n in prob.param_names])
+            xs = []
+            for i, free in enumerate(rec.x0_free):
+                if free:
+                    xs.append(w[xi]); xi += 1
+                else:
+                    xs.append(float(rec.x0[i]))
+            out.append((p, ca.vertcat(*xs)))
+        return out
+
+
+def _single_shooting_residual(prob: GreyBoxProblem, lay: _Layout, w, F_cache):
+    """Residual expression (MX) of all records for the decision vector w (unscaled)."""
+    import casadi as ca
+
+    res = []
+    for rec, (p, x0) in zip(prob.records, lay.pieces(w)):
+        F = F_cache[rec.dt]
+        N = rec.t.size
+        sim = F.mapaccum("sim", N - 1)
+        X = sim(x0, ca.DM(rec.u[:-1].T), ca.repmat(p, 1, N - 1))
+        Xall = ca.horzcat(x0, X)
+        Y = prob.h.map(N)(Xall, ca.DM(rec.u.T), ca.repmat(p, 1, N))
+        W = prob.output_weights if prob.output_weights is not None else np.ones(rec.y.shape[1])
+        E = (Y - ca.DM(rec.y.T)) * ca.DM(np.asarray(W, float))
+        res.append(ca.vec(E))
+    return ca.vertcat(*res)
+
+
+def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float = 2.0,
+                max_iter: int = 200, restarts: int = 6,
+                poor: Callable[[GreyBoxFit], bool] | None = None) -> GreyBoxFit:
+    """Fit ``prob``; see the module docstring. ``interval`` is the multiple-shooting interval
+    [s]; ``shooting="auto"`` uses multiple shooting when a record is longer than 20 s."""
+    import casadi as ca
+
+    if not prob.records:
+        raise FitError("grey-box fit: no records")
+    for rec in prob.records:
+        if rec.t.size < 3:
+            raise FitError(f"{rec.label}: too few samples for a dynamic fit")
+        d = np.diff(rec.t)
+        if np.max(np.abs(d - d.mean())) > 1e-6 * d.mean() + 1e-9:
+            raise FitError(f"{rec.label}: the record is not uniformly sampled (a dynamic fit "
+                           "integrates at the sample time)")
+    if shooting == "auto":
+        shooting = "multiple" if max(r.t[-1] - r.t[0] for r in prob.records) > 20.0 else "single"
+    lay = _Layout(prob)
+    nx = len(prob.records[0].x0)
+    nu = prob.records[0].u.shape[1]
+    npar = len(prob.param_names)
+    fx = prob.f
+    F_cache = {}
+    for rec in prob.records:
+        if rec.dt not in F_cache:
+            F_cache[rec.dt] = _rk4(fx, nx, nu, npar, rec.dt, prob.substeps)
+
+    z = ca.MX.sym("z", len(lay.names))
+    w = z * ca.DM(lay.scale)
+    r_ss = _single_shooting_residual(prob, lay, w, F_cache)
+    R_fun = ca.Function("R", [z], [r_ss])
+    J_fun = ca.Function("J", [z], [ca.jacobian(r_ss, z)])
+
+    def solve_from(z0) -> tuple[np.ndarray, str, int]:
+        if shooting == "single":
+            return _ipopt_ls(z, r_ss, None, z0, lay, max_iter)
+        return _multiple_shooting(prob, lay, F_cache, z0, interval, max_iter)
+
+    def finish(zs, status, iters) -> GreyBoxFit:
+        r = np.array(R_fun(zs)).ravel()
+        Jz = np.array(J_fun(zs))
+        J = Jz / lay.scale                     # d r / d w
+        wv = zs * lay.scale
+        at_b = [n for n, v, a, b in zip(lay.names, wv, lay.lo, lay.hi)
+                if (np.isfinite(a) and v - a < 1e-6 * max(abs(v), 1e-12)) or
+                   (np.isfinite(b) and b - v < 1e-6 * max(abs(v), 1e-12))]
+        res = build_result(lay.names, lay.units, wv, -r, -J, method=f"CasADi/IPOPT Gauss-Newton, "
+                           f"{shooting} shooting", success=status in ("Solve_Succeeded",
+                           "Solved_To_Acceptable_Level"), message=status, nfev=iters,
+                           at_bound=at_b)
+        preds, states, x0s = [], [], []
+        for rec, (p, x0) in zip(prob.records, lay.pieces(ca.DM(wv))):
+            p = np.array(ca.evalf(p)).ravel(); x0 = np.array(ca.evalf(x0)).ravel()
+            F = F_cache[rec.dt]
+            X = np.array(F.mapaccum(rec.t.size - 1)(x0, rec.u[:-1].T, np.tile(p, (rec.t.size - 1, 1)).T))
+            Xall = np.column_stack([x0, X]).T
+            Y = np.array(prob.h.map(rec.t.size)(Xall.T, rec.u.T, np.tile(p, (rec.t.size, 1)).T)).T
+            preds.append(Y); states.append(Xall); x0s.append(x0)
+        vals: dict[str, Any] = {}
+        idx: dict[str, list[int]] = {}
+        for i, n in enumerate(lay.names[:lay.n_par]):
+            base = n.split("[")[0]
+            idx.setdefault(base, []).append(i)
+        for base, ii in idx.items():
+            vals[base] = wv[ii[0]] if len(ii) == 1 and base in lay.glob or len(prob.records) == 1 \
+                else [float(wv[i]) for i in ii]
+        return GreyBoxFit(res, preds, states, vals, x0s, shooting, iters, status, idx)
+
+    def add_upstream(g: GreyBoxFit) -> GreyBoxFit:
+        """Linearised propagation of the fixed parameters' uncertainty: at the solution,
+        Δθ = −(JθᵀJθ)⁻¹·Jθᵀ·J_up·Δup, so Cov += G·Σ_up·Gᵀ."""
+        ups = {k: v for k, v in prob.upstream_se.items()
+               if v and np.isfinite(v) and k in prob.param_names and k not in prob.fit}
+        if not ups:
+            return g
+        names = list(ups)
+        vals = dict(prob.values)
+        for base, ii in g.param_index.items():
+            vals[base] = g.values[base]
+        recs = [GreyBoxRecord(r.t, r.u, r.y, x0, [False] * len(x0), r.label)
+                for r, x0 in zip(prob.records, g.x0)]
+        aug = GreyBoxProblem(prob.f, prob.h, prob.param_names, vals, names, prob.units, recs,
+                             state_names=prob.state_names, output_weights=prob.output_weights,
+                             substeps=prob.substeps)
+        la = _Layout(aug)
+        zu = ca.MX.sym("zu", len(la.names))
+        ru = _single_shooting_residual(aug, la, zu * ca.DM(la.scale), F_cache)
+        Ju = np.array(ca.Function("Ju", [zu], [ca.jacobian(ru, zu)])(la.start / la.scale)) / la.scale
+        Jt = g.result.jacobian          # d(−r)/dθ from build_result (sign irrelevant here)
+        JtJ = Jt.T @ Jt
+        try:
+            G = -np.linalg.solve(JtJ, Jt.T @ (-Ju))
+        except np.linalg.LinAlgError:
+            return g
+        S = np.diag([ups[n] ** 2 for n in names])
+        extra = G @ S @ G.T
+        g.upstream_cov = extra
+        r = g.result
+        r.covariance = r.covariance + extra
+        r.stderr = np.sqrt(np.clip(np.diag(r.covariance), 0, None))
+        return g
+
+    z0 = lay.start / lay.scale
+    best = finish(*solve_from(z0))
+    if poor is None:
+        def poor(g: GreyBoxFit) -> bool:
+            return not g.result.success or not np.isfinite(g.result.ssr)
+    if poor(best) and restarts > 0:
+        cands = [best]
+        npar_fit = lay.n_par
+        lo = np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf)[:npar_fit]
+        hi = np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf)[:npar_fit]
+        for s in deterministic_starts(z0[:npar_fit], restarts, lower=lo, upper=hi, spread=3.0):
+            zz = z0.copy(); zz[:npar_fit] = s
+            try:
+                cands.append(finish(*solve_from(zz)))
+            except RuntimeError:
+                continue
+        good = [c for c in cands if not poor(c)]
+        best = min(good or cands, key=lambda c: c.result.ssr)
+        best.result.starts_tried = len(cands)
+    return add_upstream(best)
+
+
+def _ipopt_opts(max_iter: int, hess):
+    return {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": max_iter, "ipopt.tol": 1e-10,
+            "ipopt.acceptable_tol": 1e-7, "hess_lag": hess}
+
+
+def _gn_hessian(x, p, r, g_dim):
+    """Gauss-Newton Hessian of the Lagrangian: lam_f·JᵀJ (constraint curvature dropped)."""
+    import casadi as ca
+
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", g_dim)
+    J = ca.jacobian(r, x)
+    H = lam_f * ca.mtimes(J.T, J)
+    return ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(H)],
+                       ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+
+
+def _ipopt_ls(z, r, g, z0, lay, max_iter):
+    import casadi as ca
+
+    p = ca.MX.sym("p", 0)
+    f = 0.5 * ca.sumsqr(r)
+    nlp = {"x": z, "f": f}
+    gd = 0
+    if g is not None:
+        nlp["g"] = g
+        gd = g.shape[0]
+    solver = ca.nlpsol("gb", "ipopt", nlp, _ipopt_opts(max_iter, _gn_hessian(z, p, r, gd)))
+    lbx = np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf)
+    ubx = np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf)
+    kw = dict(x0=z0, lbx=lbx, ubx=ubx)
+    if g is not None:
+        kw.update(lbg=0, ubg=0)
+    sol = solver(**kw)
+    st = solver.stats()
+    return np.array(sol["x"]).ravel(), st["return_status"], int(st.get("iter_count", 0))
+
+
+def _multiple_shooting(prob, lay, F_cache, z0, interval, max_iter):
+    """Lifted problem: interval start states as extra variables, continuity constraints."""
+    import casadi as ca
+
+    nz = len(lay.names)
+    z = ca.MX.sym("z", nz)
+    w = z * ca.DM(lay.scale)
+    pieces = lay.pieces(w)
+    extra, extra0, extra_scale = [], [], []
+    res, cons = [], []
+    for rec, (p, x0) in zip(prob.records, pieces):
+        F = F_cache[rec.dt]
+        N = rec.t.size
+        M = max(2, int(round(interval / rec.dt)))
+        starts = list(range(0, N - 1, M))
+        # initial guess of interval states: simulate from the start
+        pn = np.array(ca.evalf(ca.substitute(p, z, ca.DM(z0)))).ravel()
+        xn = np.array(ca.evalf(ca.substitute(x0, z, ca.DM(z0)))).ravel()
+        Xg = np.array(F.mapaccum(N - 1)(xn, rec.u[:-1].T, np.tile(pn, (N - 1, 1)).T))
+        Xg = np.column_stack([xn, Xg])
+        s_prev_end = None
+        Ys = []
+        for j, a in enumerate(starts):
+            b = min(a + M, N - 1)
+            if j == 0:
+                s = x0
+            else:
+                sc = np.maximum(np.abs(Xg[:, a]), 1e-2)
+                sv = ca.MX.sym(f"s{j}", Xg.shape[0])
+                extra.append(sv); extra0.append(Xg[:, a] / sc); extra_scale.append(sc)
+                s = sv * ca.DM(sc)
+                cons.append(s_prev_end - s)
+            X = F.mapaccum(b - a)(s, ca.DM(rec.u[a:b].T), ca.repmat(p, 1, b - a))
+            Xseg = ca.horzcat(s, X[:, :-1]) if b < N - 1 else ca.horzcat(s, X)
+            Ys.append(prob.h.map(Xseg.shape[1])(Xseg, ca.DM(rec.u[a:a + Xseg.shape[1]].T),
+                                               ca.repmat(p, 1, Xseg.shape[1])))
+            s_prev_end = X[:, -1]
+        Y = ca.horzcat(*Ys)
+        Wt = prob.output_weights if prob.output_weights is not None else np.ones(rec.y.shape[1])
+        res.append(ca.vec((Y - ca.DM(rec.y.T)) * ca.DM(np.asarray(Wt, float))))
+    allx = ca.vertcat(z, *extra)
+    r = ca.vertcat(*res)
+    g = ca.vertcat(*cons) if cons else None
+    p0 = ca.MX.sym("p", 0)
+    nlp = {"x": allx, "f": 0.5 * ca.sumsqr(r)}
+    if g is not None:
+        nlp["g"] = g
+    solver = ca.nlpsol("gbms", "ipopt", nlp,
+                       _ipopt_opts(max_iter, _gn_hessian(allx, p0, r, 0 if g is None else g.shape[0])))
+    lbx = np.concatenate([np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf),
+                          np.full(sum(e.shape[0] for e in extra), -np.inf)])
+    ubx = np.concatenate([np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf),
+                          np.full(sum(e.shape[0] for e in extra), np.inf)])
+    x_init = np.concatenate([z0] + extra0) if extra0 else z0
+    kw = dict(x0=x_init, lbx=lbx, ubx=ubx)
+    if g is not None:
+        kw.update(lbg=0, ubg=0)
+    sol = solver(**kw)
+    st = solver.stats()
+    return np.array(sol["x"]).ravel()[:nz], st["return_status"], int(st.get("iter_count", 0))
