@@ -10,17 +10,26 @@ from typing import Iterator
 from heli_id.report import write_report
 from heli_id.runner import run_experiment
 
-# (output name, experiment, data file, options, upstream output names)
+# (output name, experiment, data files, options, upstream output names)
 CHAIN = [
-    ("calibration", "sensor-calibration", "calibration.csv", {}, []),
-    ("gravity", "gravity-torque", "gravity_torque.csv", {}, ["calibration"]),
-    ("gravity_azim", "gravity-torque", "gravity_torque_azim.csv", {"axis": "azim"},
+    ("calibration", "sensor-calibration", ["calibration.csv"], {}, []),
+    ("gravity", "gravity-torque", ["gravity_torque.csv"], {}, ["calibration"]),
+    ("gravity_azim", "gravity-torque", ["gravity_torque_azim.csv"], {"axis": "azim"},
      ["calibration"]),
-    ("motor_main", "motor-static", "motor_static.csv", {}, ["gravity"]),
-    ("motor_main_physical", "motor-static", "motor_static.csv", {"model": "physical"},
+    ("motor_main", "motor-static", ["motor_static.csv"], {}, ["gravity"]),
+    ("motor_main_physical", "motor-static", ["motor_static.csv"], {"model": "physical"},
      ["gravity"]),
-    ("motor_side", "motor-static", "motor_static_side.csv", {"motor": "side"},
+    ("motor_side", "motor-static", ["motor_static_side.csv"], {"motor": "side"},
      ["gravity_azim"]),
+    ("body", "body-dynamics", ["body_dynamics_03.csv", "body_dynamics_06.csv",
+                               "body_dynamics_09.csv"], {}, ["motor_main"]),
+    ("body_azim", "body-dynamics", ["body_dynamics_azim.csv"], {"axis": "azim"},
+     ["motor_side"]),
+    ("motor_dynamics", "motor-dynamics", ["motor_dynamics.csv"], {}, ["body"]),
+    ("motor_dynamics_side", "motor-dynamics", ["motor_dynamics_side.csv"], {"motor": "side"},
+     ["body_azim"]),
+    ("cross_coupling", "cross-coupling", ["cross_coupling.csv"], {}, ["body_azim"]),
+    ("gyro", "gyro-gain", ["gyro.csv"], {}, ["motor_dynamics"]),
 ]
 
 
@@ -41,12 +50,13 @@ def run_demo(out: str, data: str | None = None) -> Iterator[str]:
     done: dict[str, str] = {}
     outcomes = []
     for name, exp, file, opts, ups in CHAIN:
-        path = os.path.join(data, file)
-        if not os.path.exists(path):
-            yield f"skip {name}: {path} not found"
+        paths = [os.path.join(data, f) for f in file]
+        missing = [p for p in paths if not os.path.exists(p)]
+        if missing:
+            yield f"skip {name}: {missing[0]} not found"
             continue
-        o = run_experiment(exp, [path], params=[done[u] for u in ups if u in done],
-                           options=opts, command=f"heli-id fit {exp} {path} ...")
+        o = run_experiment(exp, paths, params=[done[u] for u in ups if u in done],
+                           options=opts, command=f"heli-id fit {exp} {' '.join(paths)} ...")
         pfile = os.path.join(out, f"{name}.toml")
         write_report(o, os.path.join(out, f"{name}.pdf"))
         o.params.write(pfile)

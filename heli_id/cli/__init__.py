@@ -22,6 +22,7 @@ COMMANDS = {
     "model": ("heli_id.cli.model", "model", "Linearise the rig model at a setpoint."),
     "simulate": ("heli_id.cli.model", "simulate", "Simulate the rig model on given inputs."),
     "sampling": ("heli_id.cli.model", "sampling", "Choose the sampling period (manual ch. 4)."),
+    "validate": ("heli_id.cli.model", "validate", "Compare the rig model with a record."),
 }
 
 

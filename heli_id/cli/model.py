@@ -138,3 +138,34 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
             parts.append(f"step: Ts in [{lo:.3g}, {hi:.3g}] s (Tr = {r['rise_time_s']:.3g} s)")
         parts += [r[k] for k in ("note", "bode_note", "step_note") if k in r]
         click.echo(f"  {key}: " + "; ".join(parts))
+
+
+@click.command()
+@click.argument("rig", type=click.Path(dir_okay=False))
+@click.argument("data", type=click.Path(dir_okay=False))
+@click.option("--setup", default="auto", show_default=True,
+              type=click.Choice(["auto", "standard", "azimuth-fixed", "elevation-fixed"]),
+              help="Configuration (auto: from the outputs the record holds).")
+@click.option("--typical", is_flag=True,
+              help="Fill parameters the file lacks with the manual's typical values.")
+@click.option("--report", type=click.Path(dir_okay=False), help="PDF with the comparison plots.")
+@click.option("--json", "as_json", is_flag=True, help="Print the diagnostics as one JSON object.")
+@handle_errors
+def validate(rig, data, setup, typical, report, as_json):
+    """Simulate the merged model on a record's inputs from its estimated initial state: fit %
+    per output (simulation), residual tests, plots."""
+    from heli_id.validation import validate as run
+
+    out = run(rig, data, setup=setup, typical=typical, command=command_line())
+    if report:
+        from heli_id.report import write_report
+
+        write_report(out, report)
+    d = out.result.diagnostics
+    if as_json:
+        click.echo(json.dumps({"experiment": "validate", "diagnostics": d}, allow_nan=False))
+    else:
+        for k, v in d["fit_percent"].items():
+            click.echo(f"  {k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} MU")
+    for w in out.result.warnings:
+        click.echo(f"heli-id: warning: {w}", err=True)

@@ -28,7 +28,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
-                                      Series, fit_diagnostics)
+                                      Series, fit_diagnostics, propagate_upstream)
 from heli_id.experiments.dynamic import angle, check_uniform, input_signal, measured_output
 from heli_id.fitting import linear_lsq
 from heli_id.fitting.residuals import fit_percent
@@ -80,13 +80,9 @@ class GyroGain(Experiment):
     def gives(self, options):
         return (ParamSpec("K_gyro", "N*m*s/(rad*MU)", "gyroscopic gain"),)
 
-    def _fit(self, records, upstream, options, init):
+    def _regress(self, records, vals, options):
         from scipy.signal import savgol_filter
 
-        vals = {k: upstream.value(k) for k in self.needs(options)}
-        for k in self.uses(options):
-            if k in upstream:
-                vals[k] = upstream.value(k)
         X, Y, T_all, parts = [], [], [], []
         for rec in records:
             t = check_uniform(rec, 100)
@@ -119,7 +115,14 @@ class GyroGain(Experiment):
             keep = slice(win, t.size - win)
             X.append(x[keep]); Y.append(lhs[keep]); T_all.append(t[keep])
             parts.append((rec, win, dphi[keep]))
-        x = np.concatenate(X); yv = np.concatenate(Y)
+        return np.concatenate(X), np.concatenate(Y), np.concatenate(T_all), parts
+
+    def _fit(self, records, upstream, options, init):
+        vals = {k: upstream.value(k) for k in self.needs(options)}
+        for k in self.uses(options):
+            if k in upstream:
+                vals[k] = upstream.value(k)
+        x, yv, t, parts = self._regress(records, vals, options)
         rate = np.concatenate([p[2] for p in parts])
         if np.max(np.abs(rate)) < 0.05:
             raise InputError(f"{records[0].label}: the azimuth was hardly turned (|φ'| < 0.05 "
@@ -133,12 +136,20 @@ class GyroGain(Experiment):
         if not K > 0:
             raise FitError(f"gyro-gain: K_gyro = {K:.3g} is not positive: check the sign "
                            "convention of y_azim and that the main motor ran")
-        params = {"K_gyro": Parameter(K, "N*m*s/(rad*MU)", se_hac, self.name)}
+        used = {k: upstream.get(k) for k in self.needs(options) + self.uses(options)
+                if k in upstream and k != "n1"}
+
+        def core(v):
+            xx, yy, _, _ = self._regress(records, {**vals, **v}, options)
+            return np.array([(xx @ yy) / (xx @ xx)])
+        extra = float(propagate_upstream(core, used)[0, 0])
+        se_total = math.sqrt(se_hac ** 2 + extra)
+        params = {"K_gyro": Parameter(K, "N*m*s/(rad*MU)", se_total, self.name)}
         diags = {**fit_diagnostics(fit), "stderr_white_noise": float(fit.stderr[0]),
+                 "stderr_newey_west": se_hac, "stderr_upstream": math.sqrt(extra),
                  "stderr_newey_west_lag": int(lag), "fit_percent": fit_percent(yv, x * K),
                  "fit_percent_kind": "regression", "method": options["method"],
                  "max_azimuth_rate": float(np.max(np.abs(rate)))}
-        t = np.concatenate(T_all)
         figs = [Figure("balance", "t [s]", "torque [N·m]",
                        [Series(t, yv, "τ1 − τg·sin ψ" + (" − I·ψ'' − B·ψ'" if options["method"]
                                                         == "dynamic" else "")),
@@ -150,7 +161,6 @@ class GyroGain(Experiment):
                        caption="regression through the origin"),
                 Figure("rate", "t [s]", "φ' [rad/s]", [Series(t, rate, "azimuth rate")],
                        caption="azimuth rate from the smoothing differentiator")]
-        used = {k: upstream.get(k) for k in self.needs(options) + self.uses(options) if k in upstream}
         notes = [f"standard error from Newey-West with lag {lag} (the white-noise value "
                  f"{fit.stderr[0]:.3g} ignores the smoothing's correlation)"]
         return ExperimentResult(self.name, params, diags, notes=notes, figures=figs,

@@ -4,7 +4,8 @@ fit % = 100·(1 − ‖y − ŷ‖/‖y − ȳ‖), as MATLAB's ``compare`` defi
 For N residuals the sample autocorrelation at lags 1..m of white noise is approximately
 N(0, 1/N): the 99 % band is ±2.576/√N. The portmanteau statistic Q = N·Σ ρ_k² (Box-Pierce)
 is χ²(m) under whiteness. The cross-correlation of residuals with a past input has the same
-band when the residuals are white (Ljung, System Identification, 2nd ed., §16.6).
+band when the residuals are white; its joint test weighs the lags by the input's own
+autocorrelation (Ljung, System Identification, 2nd ed., §16.6).
 """
 
 from __future__ import annotations
@@ -67,12 +68,20 @@ def cross_correlation_test(u: np.ndarray, e: np.ndarray, max_lag: int = 25) -> d
     lags = np.arange(-m, m + 1)
     from scipy.stats import chi2
 
+    from scipy.linalg import toeplitz
+
     r = _xcorr(e, u, lags)
     band = Z99 / np.sqrt(n)
     outside = int(np.sum(np.abs(r) > band))
-    # N·Σ r² is χ²(2m+1) when e is white and independent of u (Ljung §16.6; exact for white u)
-    q = float(n * np.sum(r ** 2))
-    p = float(chi2.sf(q, lags.size))
+    # When e is white and independent of u, √N·r is asymptotically normal with covariance
+    # the input's autocorrelation matrix R_u (Ljung §16.6): ζ = N·rᵀR_u⁻¹r is χ²(2m+1).
+    # (A coloured input correlates neighbouring lags: N·Σr² alone would over-reject.)
+    ru = _xcorr(u, u, np.arange(lags.size))
+    Ru = toeplitz(ru)
+    sol = np.linalg.lstsq(Ru, r, rcond=1e-10)[0]
+    q = float(n * r @ sol)
+    rank = int(np.linalg.matrix_rank(Ru, tol=1e-10 * max(1.0, np.abs(Ru).max())))
+    p = float(chi2.sf(q, max(rank, 1)))
     return {"lags": lags.tolist(), "r": r.tolist(), "band99": float(band), "outside": outside,
             "q": q, "p_value": p, "independent": bool(p > 0.01)}
 
