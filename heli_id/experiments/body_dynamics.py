@@ -87,7 +87,7 @@ class BodyDynamics(Experiment):
         Option("method", str, "nonlinear", "peaks (log decrement), linear (damped sinusoid) "
                "or nonlinear (CasADi simulation fit)", choices=("peaks", "linear", "nonlinear")),
         Option("shooting", str, "auto", "single or multiple shooting for the nonlinear fit "
-               "(auto: multiple for records over 20 s)", choices=("auto", "single", "multiple")),
+               "(auto: single, lifted to multiple when that fails)", choices=("auto", "single", "multiple")),
     )
 
     def needs(self, options):

@@ -38,8 +38,8 @@ class CrossCoupling(Experiment):
     summary = "reaction torque of the main rotor on the azimuth (lead-lag)"
     table_columns = ("t",)
     options = (
-        Option("shooting", str, "auto", "single or multiple shooting (auto: multiple for records "
-               "over 20 s)", choices=("auto", "single", "multiple")),
+        Option("shooting", str, "auto", "single or multiple shooting (auto: single, lifted to "
+               "multiple when that fails)", choices=("auto", "single", "multiple")),
     )
 
     def needs(self, options):

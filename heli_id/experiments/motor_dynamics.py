@@ -46,8 +46,8 @@ class MotorDynamics(Experiment):
                "azimuth)", choices=("main", "side")),
         Option("order", str, "both", "lag order 1, 2, or both compared by AIC",
                choices=("1", "2", "both")),
-        Option("shooting", str, "auto", "single or multiple shooting (auto: multiple for records "
-               "over 20 s)", choices=("auto", "single", "multiple")),
+        Option("shooting", str, "auto", "single or multiple shooting (auto: single, lifted to "
+               "multiple when that fails)", choices=("auto", "single", "multiple")),
     )
 
     def needs(self, options):

@@ -8,7 +8,9 @@ record), and each record's free initial states.
 
 Cost: ½·Σ_records Σ_k ‖w ⊙ (h(x_k, u_k, p) − y_k)‖².
 
-- ``shooting="single"``: x_k comes from simulating the record from its initial state.
+- ``shooting="single"``: x_k comes from simulating the record from its initial state; the
+  residuals' Jacobian comes from forward sensitivities propagated with the state through the
+  same RK4 step (one pass, no AD through the long graph), handed to IPOPT by a callback.
 - ``shooting="multiple"``: each record is cut into intervals; every interval starts from its
   own state variable and continuity x_end(interval j) = s_{j+1} is a constraint. Long or lightly
   damped records are then no longer a badly nonlinear function of the initial state
@@ -102,6 +104,46 @@ def _rk4(f, nx, nu, npar, dt, substeps):
     return ca.Function("F", [x, u, p], [xk])
 
 
+def _sens_functions(f, h, nx, nu, npar, ny, fit_idx, dt, substeps, n_x0):
+    """Forward sensitivities through the RK4 step: S = ∂x/∂[x_start, p_fit] is propagated with
+    the state, S⁺ = (∂F/∂x)·S + [0, ∂F/∂p_fit], so one pass gives the outputs and their exact
+    Jacobian (no AD through the long graph). Returns (step map factory, output map)."""
+    import casadi as ca
+
+    F = _rk4(f, nx, nu, npar, dt, substeps)
+    nc = n_x0 + len(fit_idx)
+    x = ca.SX.sym("x", nx)
+    S = ca.SX.sym("S", nx, nc)
+    u = ca.SX.sym("u", nu)
+    p = ca.SX.sym("p", npar)
+    xn = F(x, u, p)
+    A = ca.jacobian(xn, x)
+    Bp = ca.jacobian(xn, p)
+    Bf = ca.horzcat(ca.SX.zeros(nx, n_x0), *[Bp[:, i] for i in fit_idx])
+    Sn = ca.mtimes(A, S) + Bf
+    step = ca.Function("sens_step", [ca.vertcat(x, ca.vec(S)), u, p],
+                       [ca.vertcat(xn, ca.vec(Sn))])
+    yv = h(x, u, p)
+    Hx = ca.jacobian(yv, x)
+    Hp = ca.jacobian(yv, p)
+    Hf = ca.horzcat(ca.SX.zeros(ny, n_x0), *[Hp[:, i] for i in fit_idx])
+    dY = ca.mtimes(Hx, S) + Hf
+    out = ca.Function("sens_out", [ca.vertcat(x, ca.vec(S)), u, p], [yv, ca.vec(dY)])
+    return step, out, nc
+
+
+def _sens_record_function(step, out, nxa, nu, npar, N):
+    """One Function (x_a0, U, P) -> (Y, dY) over a whole record: the states stay inside."""
+    import casadi as ca
+
+    xa0 = ca.MX.sym("xa0", nxa)
+    U = ca.MX.sym("U", nu, N)
+    P = ca.MX.sym("P", npar, N)
+    Xa = step.mapaccum("sim", N - 1)(xa0, U[:, :-1], P[:, :-1])
+    Y, dY = out.map(N)(ca.horzcat(xa0, Xa), U, P)
+    return ca.Function("record_sens", [xa0, U, P], [Y, dY])
+
+
 class _Layout:
     """Decision vector: [fitted globals, locals per record, free x0 per record] (scaled)."""
 
@@ -161,6 +203,130 @@ class _Layout:
         return out
 
 
+class _SensEval:
+    """Residuals and their exact Jacobian w.r.t. the (unscaled) decision vector, by forward
+    sensitivities, record by record."""
+
+    def __init__(self, prob: GreyBoxProblem, lay: "_Layout"):
+        self.prob, self.lay = prob, lay
+        self.nx = len(prob.records[0].x0)
+        self.nu = prob.records[0].u.shape[1]
+        self.npar = len(prob.param_names)
+        self.ny = prob.records[0].y.shape[1]
+        names = list(prob.param_names)
+        self.fit_names = lay.glob + lay.loc
+        self.fit_idx = [names.index(n) for n in self.fit_names]
+        self.funcs = {}
+        self.cache = (None, None, None)
+        # column maps per record: w index of each sensitivity column (or -1)
+        R = len(prob.records)
+        self.cols = []
+        xi = lay.n_par
+        for r, rec in enumerate(prob.records):
+            cmap = []
+            for i, free in enumerate(rec.x0_free):
+                if free:
+                    cmap.append(xi); xi += 1
+            for j, n in enumerate(lay.glob):
+                cmap.append(j)
+            for j, n in enumerate(lay.loc):
+                cmap.append(len(lay.glob) + r * len(lay.loc) + j)
+            self.cols.append(np.array(cmap))
+
+    def _f(self, dt, N, n_x0):
+        key = (round(dt, 12), N, n_x0)
+        if key not in self.funcs:
+            step, out, nc = _sens_functions(self.prob.f, self.prob.h, self.nx, self.nu,
+                                            self.npar, self.ny, self.fit_idx, dt,
+                                            self.prob.substeps, n_x0)
+            fn = _sens_record_function(step, out, self.nx * (1 + nc), self.nu, self.npar, N)
+            self.funcs[key] = (fn, nc)
+        return self.funcs[key]
+
+    def __call__(self, w: np.ndarray):
+        w = np.asarray(w, float).ravel()
+        if self.cache[0] is not None and np.array_equal(self.cache[0], w):
+            return self.cache[1], self.cache[2]
+        import casadi as ca
+
+        prob, lay = self.prob, self.lay
+        rs, Js = [], []
+        pieces = lay.pieces(ca.DM(w))
+        for r, (rec, (p, x0)) in enumerate(zip(prob.records, pieces)):
+            p = np.array(ca.evalf(p)).ravel()
+            x0 = np.array(ca.evalf(x0)).ravel()
+            N = rec.t.size
+            free = np.flatnonzero(rec.x0_free)
+            fn, nc = self._f(rec.dt, N, free.size)
+            S0 = np.zeros((self.nx, nc))
+            S0[free, np.arange(free.size)] = 1.0
+            xa0 = np.concatenate([x0, S0.ravel(order="F")])
+            P = np.tile(p, (N, 1)).T
+            Y, dY = fn(xa0, rec.u.T, P)
+            Y = np.array(Y); dY = np.array(dY)
+            W = prob.output_weights if prob.output_weights is not None else np.ones(self.ny)
+            W = np.asarray(W, float)
+            rs.append(((Y - rec.y.T) * W[:, None]).ravel(order="F"))
+            # dY[:, k] is vec (column-major) of the ny×nc output sensitivity at sample k
+            D = dY.reshape(nc, self.ny, N, order="C")       # [c, i, k]
+            D = np.transpose(D, (2, 1, 0)) * W[None, :, None]  # [k, i, c]
+            Jr = np.zeros((N * self.ny, len(lay.names)))
+            Dm = D.reshape(N * self.ny, nc)
+            for c, wi in enumerate(self.cols[r]):
+                Jr[:, wi] += Dm[:, c]
+            Js.append(Jr)
+        rv, Jv = np.concatenate(rs), np.vstack(Js)
+        self.cache = (w.copy(), rv, Jv)
+        return rv, Jv
+
+
+def _callbacks(ev: _SensEval, scale: np.ndarray):
+    """CasADi callbacks r(z) with an exact Jacobian for IPOPT (z = w / scale)."""
+    import casadi as ca
+
+    n = scale.size
+    m = sum(r.t.size * r.y.shape[1] for r in ev.prob.records)
+
+    class Jac(ca.Callback):
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.construct("jac_res", {})
+
+        def get_n_in(self): return 2
+        def get_n_out(self): return 1
+
+        def get_sparsity_in(self, i):
+            return ca.Sparsity.dense(n, 1) if i == 0 else ca.Sparsity.dense(m, 1)
+
+        def get_sparsity_out(self, i): return ca.Sparsity.dense(m, n)
+
+        def eval(self, arg):
+            z = np.array(arg[0]).ravel()
+            return [ev(z * scale)[1] * scale]
+
+    class Res(ca.Callback):
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.jac = Jac()
+            self.construct("res", {"enable_fd": False})
+
+        def get_n_in(self): return 1
+        def get_n_out(self): return 1
+        def get_sparsity_in(self, i): return ca.Sparsity.dense(n, 1)
+        def get_sparsity_out(self, i): return ca.Sparsity.dense(m, 1)
+
+        def eval(self, arg):
+            z = np.array(arg[0]).ravel()
+            return [ev(z * scale)[0]]
+
+        def has_jacobian(self): return True
+
+        def get_jacobian(self, name, inames, onames, opts):
+            return self.jac
+
+    return Res()
+
+
 def _single_shooting_residual(prob: GreyBoxProblem, lay: _Layout, w, F_cache):
     """Residual expression (MX) of all records for the decision vector w (unscaled)."""
     import casadi as ca
@@ -183,7 +349,8 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float
                 max_iter: int = 200, restarts: int = 6,
                 poor: Callable[[GreyBoxFit], bool] | None = None) -> GreyBoxFit:
     """Fit ``prob``; see the module docstring. ``interval`` is the multiple-shooting interval
-    [s]; ``shooting="auto"`` uses multiple shooting when a record is longer than 20 s."""
+    [s]; ``shooting="auto"`` solves by single shooting (exact forward sensitivities) and lifts
+    to multiple shooting when that solution is poor (not converged)."""
     import casadi as ca
 
     if not prob.records:
@@ -195,8 +362,9 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float
         if np.max(np.abs(d - d.mean())) > 1e-6 * d.mean() + 1e-9:
             raise FitError(f"{rec.label}: the record is not uniformly sampled (a dynamic fit "
                            "integrates at the sample time)")
-    if shooting == "auto":
-        shooting = "multiple" if max(r.t[-1] - r.t[0] for r in prob.records) > 20.0 else "single"
+    auto = shooting == "auto"
+    if auto:
+        shooting = "single"
     lay = _Layout(prob)
     nx = len(prob.records[0].x0)
     nu = prob.records[0].u.shape[1]
@@ -207,11 +375,10 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float
         if rec.dt not in F_cache:
             F_cache[rec.dt] = _rk4(fx, nx, nu, npar, rec.dt, prob.substeps)
 
+    ev = _SensEval(prob, lay)
+    cb = _callbacks(ev, lay.scale)
     z = ca.MX.sym("z", len(lay.names))
-    w = z * ca.DM(lay.scale)
-    r_ss = _single_shooting_residual(prob, lay, w, F_cache)
-    R_fun = ca.Function("R", [z], [r_ss])
-    J_fun = ca.Function("J", [z], [ca.jacobian(r_ss, z)])
+    r_ss = cb(z)
 
     def solve_from(z0) -> tuple[np.ndarray, str, int]:
         if shooting == "single":
@@ -219,9 +386,7 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float
         return _multiple_shooting(prob, lay, F_cache, z0, interval, max_iter)
 
     def finish(zs, status, iters) -> GreyBoxFit:
-        r = np.array(R_fun(zs)).ravel()
-        Jz = np.array(J_fun(zs))
-        J = Jz / lay.scale                     # d r / d w
+        r, J = ev(zs * lay.scale)              # J = d r / d w
         wv = zs * lay.scale
         at_b = [n for n, v, a, b in zip(lay.names, wv, lay.lo, lay.hi)
                 if (np.isfinite(a) and v - a < 1e-6 * max(abs(v), 1e-12)) or
@@ -265,9 +430,7 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float
                              state_names=prob.state_names, output_weights=prob.output_weights,
                              substeps=prob.substeps)
         la = _Layout(aug)
-        zu = ca.MX.sym("zu", len(la.names))
-        ru = _single_shooting_residual(aug, la, zu * ca.DM(la.scale), F_cache)
-        Ju = np.array(ca.Function("Ju", [zu], [ca.jacobian(ru, zu)])(la.start / la.scale)) / la.scale
+        Ju = _SensEval(aug, la)(la.start)[1]
         Jt = g.result.jacobian          # d(−r)/dθ from build_result (sign irrelevant here)
         JtJ = Jt.T @ Jt
         try:
@@ -287,6 +450,13 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float
     if poor is None:
         def poor(g: GreyBoxFit) -> bool:
             return not g.result.success or not np.isfinite(g.result.ssr)
+    if auto and poor(best):
+        # a long or lightly damped record makes single shooting a badly nonlinear problem:
+        # lift it (multiple shooting) before trying other starts
+        shooting = "multiple"
+        ms = finish(*solve_from(z0))
+        if not poor(ms) or ms.result.ssr < best.result.ssr:
+            best = ms
     if poor(best) and restarts > 0:
         cands = [best]
         npar_fit = lay.n_par
