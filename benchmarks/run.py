@@ -43,13 +43,18 @@ def _release_record(duration):
 
 
 def _stair_record():
+    """A 600 s staircase of u1 (azimuth fixed) that starts settled at its first level."""
+    from heli_id.models import ce150
     from heli_id.virtual import ce150 as v
 
     tr = _truth()
     rng = np.random.default_rng(4)
     levels = [0.3, 0.35, 0.4, 0.32, 0.25, 0.3, 0.38, 0.42, 0.36, 0.3] * 2
-    rec = v.motor_staircase(tr, rng, "main", 0.0, 0.0, levels, 30.0)
-    return tr, rec["t"], rec["u1"], rec["y_elev"]
+    t, u = v.staircase(levels, 30.0)
+    eq = ce150.equilibrium(tr, u1=levels[0], config=ce150.AZIMUTH_FIXED)
+    _, Y = ce150.simulate(tr, t, np.column_stack([u, 0 * u]), x0=eq["x"],
+                          config=ce150.AZIMUTH_FIXED)
+    return tr, t, u, v.Sensor(rng, tr["k_elev"])(Y[:, 0])
 
 
 def heli_fit(tr, t, u1, y):

@@ -23,6 +23,7 @@ COMMANDS = {
     "simulate": ("heli_id.cli.model", "simulate", "Simulate the rig model on given inputs."),
     "sampling": ("heli_id.cli.model", "sampling", "Choose the sampling period (manual ch. 4)."),
     "validate": ("heli_id.cli.model", "validate", "Compare the rig model with a record."),
+    "excite": ("heli_id.cli.excite", "excite", "Design PRBS or multisine input signals."),
 }
 
 

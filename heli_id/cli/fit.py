@@ -13,7 +13,8 @@ from heli_id import experiments
 from heli_id.cli.common import command_line, handle_errors, parse_init, parse_pairs
 
 
-def shared_options(fn):
+def shared_options(fn, long_output: bool = True):
+    out_flags = ("-o", "--output") if long_output else ("-o",)
     opts = [
         click.argument("data", nargs=-1, required=True, type=click.Path(dir_okay=False)),
         click.option("--params", "params", multiple=True, type=click.Path(dir_okay=False),
@@ -22,7 +23,7 @@ def shared_options(fn):
                      help="Override record metadata (repeatable), e.g. --set delta_m=0.02."),
         click.option("--init", "inits", multiple=True, metavar="KEY=VALUE",
                      help="Starting value for a fitted parameter (repeatable)."),
-        click.option("-o", "--output", type=click.Path(dir_okay=False),
+        click.option(*out_flags, "out_file", type=click.Path(dir_okay=False),
                      help="Write the parameter file (identified + upstream used)."),
         click.option("--report", type=click.Path(dir_okay=False),
                      help="PDF report path (default: beside -o, same name, .pdf)."),
@@ -42,8 +43,14 @@ def shared_options(fn):
     return fn
 
 
+REPEATABLE = {"input", "output"}   # arx: --input u1 --input u2 (joined for the library)
+
+
 def _option_decorator(opt):
     flag = "--" + opt.name.replace("_", "-")
+    if opt.name in REPEATABLE:
+        return click.option(flag, opt.name, multiple=True, help=opt.help + " [repeatable; "
+                            f"default {opt.default}]")
     kw = dict(default=opt.default, show_default=opt.default is not None, help=opt.help)
     if opt.choices:
         kw["type"] = click.Choice(opt.choices)
@@ -59,9 +66,14 @@ def make_command(name: str) -> click.Command:
     doc = sys.modules[type(exp).__module__].__doc__ or exp.summary
 
     @handle_errors
-    def body(data, params, sets, inits, output, report, no_report, as_json, run, rig, figures,
+    def body(data, params, sets, inits, out_file, report, no_report, as_json, run, rig, figures,
              fig_format, **exp_opts):
+        output = out_file
         from heli_id.runner import json_document, run_experiment
+
+        for k in REPEATABLE & set(exp_opts):
+            exp_opts[k] = ",".join(exp_opts[k]) if exp_opts[k] else None
+        exp_opts = {k: v for k, v in exp_opts.items() if v is not None}
 
         if report and no_report:
             raise click.UsageError("--report and --no-report exclude each other")
@@ -96,7 +108,10 @@ def make_command(name: str) -> click.Command:
 
     cmd = click.Command(name, callback=body, help=doc, short_help=experiments.summary(name))
     # options in the order of the decorators, then the experiment's own
-    cmd.params = list(reversed(shared_options(lambda **kw: None).__click_params__))
+    # an experiment with an option named "output" (arx: the output signal) keeps -o alone
+    # for the parameter file
+    long_output = "output" not in {o.name for o in exp.all_options()}
+    cmd.params = list(reversed(shared_options(lambda **kw: None, long_output).__click_params__))
     for opt in exp.all_options():
         cmd.params.extend(_option_decorator(opt)(lambda **kw: None).__click_params__)
     return cmd

@@ -24,6 +24,8 @@ REGISTRY: dict[str, tuple[str, str]] = {
                        "CE150 reaction torque lead-lag K_r, T0r, Tpr on the inclined azimuth"),
     "gyro-gain": ("heli_id.experiments.gyro_gain:GyroGain",
                   "CE150 gyroscopic gain K_gyro from hand-turned azimuth"),
+    "arx": ("heli_id.experiments.arx:Arx",
+            "ARX polynomials with order selection, validation and poles"),
 }
 
 

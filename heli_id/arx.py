@@ -1,0 +1,189 @@
+"""ARX identification (CE150 manual 3.11), written from the definitions.
+
+    y(k) + a1·y(k−1) + … + a_na·y(k−na) = Σ_j [b_j1·u_j(k−nk_j) + … + b_j,nb_j·u_j(k−nk_j−nb_j+1)] + e(k)
+
+Least squares on a vectorised regressor (each column one lagged slice of the data, no Python
+loop over samples), solved through the column-scaled Gram matrix with a Cholesky factor (and
+the QR-based ``lstsq`` when that matrix is ill-conditioned); covariance s²·(ΦᵀΦ)⁻¹.
+MISO directly; MIMO as one MISO model per output.
+
+Validation: one-step prediction ŷ(k|k−1) = φ(k)ᵀθ, and simulation (the model driven by the
+inputs only, its own past outputs fed back; initial conditions from the first samples); fit %
+of both, labelled. Poles: the roots of A(z); continuous equivalents s = ln(z)/Ts.
+Order selection: loss V = ‖e‖²/N, AIC = N·ln V + 2d, FPE = V·(1 + d/N)/(1 − d/N).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from heli_id.errors import FitError, InputError
+from heli_id.fitting.identifiability import Identifiability
+from heli_id.fitting.result import FitResult
+
+
+def arx_regressor(y: np.ndarray, U: np.ndarray, na: int, nb: Sequence[int], nk: Sequence[int]):
+    """(Φ, Y): rows k = n0 … N−1, columns −y(k−1)…−y(k−na), then u_j(k−nk_j−i), i < nb_j."""
+    y = np.asarray(y, float)
+    U = np.asarray(U, float).reshape(y.size, -1)
+    N = y.size
+    n0 = max([na] + [nk[j] + nb[j] - 1 for j in range(U.shape[1])] + [1])
+    if N - n0 < 2:
+        raise InputError(f"ARX: {N} samples are too few for na={na}, nb={list(nb)}, nk={list(nk)}")
+    cols = [-y[n0 - l:N - l] for l in range(1, na + 1)]
+    for j in range(U.shape[1]):
+        for i in range(nb[j]):
+            lag = nk[j] + i
+            cols.append(U[n0 - lag:N - lag, j])
+    Phi = np.empty((N - n0, len(cols)))
+    for c, col in enumerate(cols):
+        Phi[:, c] = col
+    return Phi, y[n0:]
+
+
+def _solve(Phi: np.ndarray, Y: np.ndarray):
+    """θ, (ΦᵀΦ)⁻¹ and the condition number of the column-scaled problem."""
+    from scipy.linalg import cho_factor, cho_solve
+
+    d = np.sqrt(np.einsum("ij,ij->j", Phi, Phi))
+    d = np.where(d > 0, d, 1.0)
+    G = (Phi.T @ Phi) / np.outer(d, d)
+    g = (Phi.T @ Y) / d
+    ev = np.linalg.eigvalsh(G)
+    cond = float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
+    if cond < 1e7:
+        c = cho_factor(G)
+        ts = cho_solve(c, g)
+        Ginv = cho_solve(c, np.eye(G.shape[0]))
+    else:   # ill-conditioned: QR/SVD on the data itself
+        ts, *_ = np.linalg.lstsq(Phi / d, Y, rcond=None)
+        Ginv = np.linalg.pinv(G)
+    return ts / d, Ginv / np.outer(d, d), cond, np.sqrt(np.clip(ev[::-1], 0, None))
+
+
+@dataclass
+class ArxModel:
+    output: str
+    inputs: list[str]
+    na: int
+    nb: list[int]
+    nk: list[int]
+    Ts: float
+    theta: np.ndarray
+    fit: FitResult
+    names: list[str] = field(default_factory=list)
+
+    @property
+    def A(self) -> np.ndarray:
+        return np.r_[1.0, self.theta[: self.na]]
+
+    def B(self, j: int) -> np.ndarray:
+        """Numerator of input j in powers of z⁻¹ from z⁻⁰ (leading nk_j zeros)."""
+        start = self.na + sum(self.nb[:j])
+        b = self.theta[start:start + self.nb[j]]
+        return np.r_[np.zeros(self.nk[j]), b]
+
+    def poles(self) -> np.ndarray:
+        return np.roots(self.A) if self.na else np.array([])
+
+    def poles_continuous(self) -> np.ndarray:
+        z = self.poles().astype(complex)
+        return np.log(z) / self.Ts
+
+    def predict(self, y, U) -> np.ndarray:
+        """One-step prediction ŷ(k|k−1) (first n0 samples: the data)."""
+        Phi, _ = arx_regressor(y, U, self.na, self.nb, self.nk)
+        out = np.array(y, float)
+        out[y.size - Phi.shape[0]:] = Phi @ self.theta
+        return out
+
+    def simulate(self, y, U) -> np.ndarray:
+        """Simulation from the inputs; the first n0 outputs of the data start it."""
+        from scipy.signal import lfilter, lfiltic
+
+        y = np.asarray(y, float)
+        U = np.asarray(U, float).reshape(y.size, -1)
+        n0 = max([self.na] + [self.nk[j] + self.nb[j] - 1 for j in range(U.shape[1])] + [1])
+        # y = Σ_j B_j/A·u_j + initial-condition response; done as one recursion
+        x = np.zeros(y.size)
+        for j in range(U.shape[1]):
+            x += lfilter(self.B(j), [1.0], U[:, j])
+        zi = lfiltic([1.0], self.A, y[:n0][::-1], x[:n0][::-1])
+        out = np.empty_like(y)
+        out[:n0] = y[:n0]
+        out[n0:], _ = lfilter([1.0], self.A, x[n0:], zi=zi)
+        return out
+
+
+def fit_arx_ls(y, U, na: int, nb: Sequence[int], nk: Sequence[int], names=None) -> FitResult:
+    """Least-squares ARX estimate as a :class:`FitResult` (see the module docstring)."""
+    Phi, Y = arx_regressor(y, U, na, nb, nk)
+    n, p = Phi.shape
+    if n <= p:
+        raise FitError(f"ARX: {n} equations for {p} parameters")
+    theta, Ginv, cond, sv = _solve(Phi, Y)
+    r = Y - Phi @ theta
+    ssr = float(r @ r)
+    dof = n - p
+    cov = Ginv * (ssr / dof)
+    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    names = names or [f"theta{i}" for i in range(p)]
+    warns = []
+    nulls = []
+    if cond > 1e8:
+        warns.append(f"the regressor is nearly collinear (condition {cond:.3g}): lower the order "
+                     "or excite the system more")
+        nulls.append({n_: 1.0 for n_ in names})
+    ident = Identifiability(cond, sv, nulls, warns)
+    return FitResult(list(names), theta, se, cov, ["1"] * p, r, n, dof, ssr, ident,
+                     method="ARX least squares")
+
+
+def coefficient_names(output: str, inputs: Sequence[str], na: int, nb: Sequence[int]) -> list[str]:
+    names = [f"arx_{output}_a{i}" for i in range(1, na + 1)]
+    for j, u in enumerate(inputs):
+        names += [f"arx_{output}_b{i}_{u}" for i in range(1, nb[j] + 1)]
+    return names
+
+
+def fit_arx(y, U, output: str, inputs: Sequence[str], na: int, nb: Sequence[int],
+            nk: Sequence[int], Ts: float) -> ArxModel:
+    names = coefficient_names(output, inputs, na, nb)
+    fit = fit_arx_ls(y, U, na, nb, nk, names)
+    return ArxModel(output, list(inputs), na, list(nb), list(nk), Ts, fit.values, fit, names)
+
+
+def parse_range(text: str | int, what: str) -> list[int]:
+    """``3`` or ``1:6`` (inclusive)."""
+    s = str(text).strip()
+    try:
+        if ":" in s:
+            a, b = (int(x) for x in s.split(":", 1))
+            if a > b:
+                raise ValueError
+            return list(range(a, b + 1))
+        return [int(s)]
+    except ValueError:
+        raise InputError(f"--{what} {text!r}: give an order N or a range A:B") from None
+
+
+def order_table(y, U, na_r, nb_r, nk_r, inputs) -> list[dict[str, Any]]:
+    rows = []
+    for na in na_r:
+        for nb in nb_r:
+            for nk in nk_r:
+                try:
+                    f = fit_arx_ls(y, U, na, [nb] * len(inputs), [nk] * len(inputs))
+                except (FitError, InputError):
+                    continue
+                N, d = f.n_obs, len(f.names)
+                V = f.ssr / N
+                A = np.r_[1.0, f.values[:na]]
+                stable = bool(np.all(np.abs(np.roots(A)) < 1.0)) if na else True
+                rows.append({"na": na, "nb": nb, "nk": nk, "d": d, "loss": V, "stable": stable,
+                             "aic": float(N * np.log(V) + 2 * d),
+                             "fpe": float(V * (1 + d / N) / (1 - d / N))})
+    return rows

@@ -1,0 +1,87 @@
+"""``heli-id excite prbs|multisine``: identification input signals as CSV."""
+
+from __future__ import annotations
+
+import click
+
+from heli_id.cli.common import command_line, handle_errors
+
+
+def common(fn):
+    for o in reversed([
+        click.option("--amplitude", type=float, required=True, help="Amplitude about the offset [MU]."),
+        click.option("--offset", type=float, default=0.0, show_default=True,
+                     help="Setpoint the signal varies about [MU]."),
+        click.option("--duration", type=float, required=True, help="Length [s]."),
+        click.option("--dt", type=float, default=0.01, show_default=True, help="Sample time [s]."),
+        click.option("--column", default="u1", show_default=True, help="Name of the signal column."),
+        click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+                     help="CSV to write (t and the signal)."),
+        click.option("--report", type=click.Path(dir_okay=False),
+                     help="PDF with the signal and its spectrum."),
+    ]):
+        fn = o(fn)
+    return fn
+
+
+@click.group()
+def excite():
+    """Input signals to drive a rig for identification."""
+
+
+def _write(t, u, column, output, report, meta, kind):
+    import numpy as np
+
+    from heli_id.excitation import spectrum
+    from heli_id.io.records import write_csv
+
+    if np.any(np.abs(u) > 1 + 1e-12) and column in ("u1", "u2"):
+        click.echo("heli-id: warning: the signal exceeds the ±1 MU saturation", err=True)
+    write_csv(output, {"t": t, column: u}, meta)
+    if report:
+        from heli_id.experiments.base import ExperimentResult, Figure, Series
+        from heli_id.io.params import ParameterSet
+        from heli_id.report import write_report
+        from heli_id.runner import Outcome
+
+        f, p = spectrum(u, float(t[1] - t[0]))
+        figs = [Figure("signal", "t [s]", f"{column} [MU]", [Series(t, u, column, "step")],
+                       caption=f"{kind} signal"),
+                Figure("spectrum", "f [Hz]", "PSD [MU²/Hz]", [Series(f[1:], p[1:], "Welch PSD")],
+                       caption="power spectral density", xscale="log", yscale="log")]
+        res = ExperimentResult(f"excite {kind}", {}, dict(meta), figures=figs)
+        write_report(Outcome(f"excite-{kind}", res, ParameterSet(), [],
+                             {"inputs": [], "command": command_line()}), report)
+    click.echo(f"wrote {output} ({t.size} samples)")
+
+
+@excite.command()
+@common
+@click.option("--clock", type=float, required=True, help="Clock period: time per bit [s].")
+@click.option("--bits", type=int, default=None, help="Shift-register length (default: enough "
+              "for one period to cover the duration).")
+@click.option("--seed", type=int, default=1, show_default=True, help="Initial register state.")
+@handle_errors
+def prbs(amplitude, offset, duration, dt, column, output, report, clock, bits, seed):
+    """Maximum-length pseudo-random binary sequence (flat spectrum up to ~0.44/clock Hz)."""
+    from heli_id.excitation import prbs as make
+
+    t, u = make(duration, dt, clock, amplitude, offset, bits=bits, seed=seed)
+    _write(t, u, column, output, report, {"signal": "prbs", "clock": clock, "amplitude": amplitude,
+                                          "offset": offset, "seed": seed}, "prbs")
+
+
+@excite.command()
+@common
+@click.option("--f-min", type=float, required=True, help="Lowest frequency [Hz].")
+@click.option("--f-max", type=float, required=True, help="Highest frequency [Hz].")
+@click.option("--period", type=float, default=None, help="Period of the multisine [s] "
+              "(default: the duration).")
+@handle_errors
+def multisine(amplitude, offset, duration, dt, column, output, report, f_min, f_max, period):
+    """Schroeder-phased multisine over a frequency band (low crest factor)."""
+    from heli_id.excitation import multisine as make
+
+    t, u = make(duration, dt, f_min, f_max, amplitude, offset, period)
+    _write(t, u, column, output, report, {"signal": "multisine", "f_min": f_min, "f_max": f_max,
+                                          "amplitude": amplitude, "offset": offset}, "multisine")

@@ -1,0 +1,115 @@
+"""ARX: least squares against a known equation-error system, order selection, residual tests
+that pass on the right order and flag a too-low one, MISO, the virtual rig's mechanical poles
+against the linearised model, and the excitation signals."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from heli_id import experiments
+from heli_id.arx import fit_arx, order_table
+from heli_id.cli import cli
+from heli_id.excitation import mls, multisine, prbs
+from heli_id.io.records import write_csv
+from heli_id.models import ce150
+
+from conftest import make_record, within
+
+A_TRUE = [1.0, -1.5, 0.7]
+B_TRUE = [0.0, 0.5, 0.25]     # nk = 1, nb = 2
+
+
+def _arx_data(n=4000, seed=0, noise=0.05):
+    rng = np.random.default_rng(seed)
+    u = np.sign(rng.standard_normal(n))
+    e = noise * rng.standard_normal(n)
+    y = lfilter(B_TRUE, A_TRUE, u) + lfilter([1.0], A_TRUE, e)
+    return u, y
+
+
+def test_arx_recovers_equation_error_system():
+    u, y = _arx_data()
+    m = fit_arx(y, u[:, None], "y", ["u"], 2, [2], [1], 0.1)
+    truth = [-1.5, 0.7, 0.5, 0.25]
+    for v, s, t in zip(m.theta, m.fit.stderr, truth):
+        assert within(v, t, s, k=4, rel=0.02), (v, s, t)
+    np.testing.assert_allclose(np.sort_complex(m.poles()), np.sort_complex(np.roots(A_TRUE)),
+                               rtol=1e-2)
+
+
+def test_order_selection_and_residual_tests():
+    u, y = _arx_data(seed=1)
+    t = np.arange(y.size) * 0.1
+    rec = make_record({"t": t, "u1": u, "y_elev": y})
+    r = experiments.get("arx").fit([rec], options={"na": "1:4", "nb": "1:3", "nk": "1:2",
+                                                   "detrend": "none"})
+    o = r.diagnostics["outputs"]["y_elev"]
+    assert (o["na"], o["nb"], o["nk"]) == (2, 2, 1)
+    assert o["residuals_white"] and o["input_residual_p"] > 0.01
+    assert r.diagnostics["fit_percent"] > 90
+    low = experiments.get("arx").fit([rec], options={"na": "1", "nb": "1", "nk": "1",
+                                                     "detrend": "none"})
+    ol = low.diagnostics["outputs"]["y_elev"]
+    assert not ol["residuals_white"]          # a too-low order is flagged
+    assert any("far from white" in w for w in low.warnings)
+
+
+def test_miso_two_inputs():
+    rng = np.random.default_rng(2)
+    n = 3000
+    u1, u2 = np.sign(rng.standard_normal(n)), np.sign(rng.standard_normal(n))
+    y = lfilter([0, 0.4], [1, -0.8], u1) + lfilter([0, 0, -0.3], [1, -0.8], u2) \
+        + lfilter([1], [1, -0.8], 0.02 * rng.standard_normal(n))
+    m = fit_arx(y, np.column_stack([u1, u2]), "y", ["u1", "u2"], 1, [1, 1], [1, 2], 0.1)
+    np.testing.assert_allclose(m.theta, [-0.8, 0.4, -0.3], atol=0.02)
+
+
+def test_virtual_rig_mechanical_poles_match_linearised_model(rig, runner):
+    f = rig["files"]
+    res = runner.invoke(cli, ["fit", "arx", f["arx_prbs.csv"], "--validate",
+                              f["arx_prbs_validation.csv"], "--input", "u1", "--output", "y_elev",
+                              "--decimate", "5", "--na", "2:10", "--nb", "1:6", "--nk", "1:2",
+                              "--params", f["truth.toml"], "--json"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)["diagnostics"]
+    assert "poles_continuous" in d and "fit_percent" in d
+    lin = ce150.analyse(rig["truth"], elev=0.6, config=ce150.Config(fix_azim=True))
+    mech = [complex(*p) for p in lin["poles"] if abs(p[1]) > 0.1]
+    arx = np.array([complex(*p) for p in d["poles_continuous"]])
+    for p in mech:
+        assert np.min(np.abs(arx - p)) / abs(p) < 0.05, (p, arx)
+    assert max(d["pole_distance_relative"]) < 0.05
+
+
+def test_prbs_is_a_maximum_length_sequence():
+    s = mls(7)
+    assert s.size == 127 and s.sum() == 64          # 2^(n-1) ones per period
+    t, u = prbs(10.0, 0.01, 0.1, 0.2, 0.5, seed=3)
+    assert set(np.round(np.unique(u), 12)) == {0.3, 0.7}
+    assert np.all(np.diff(np.flatnonzero(np.diff(u) != 0)) % 10 == 0)
+
+
+def test_multisine_band_and_amplitude():
+    t, u = multisine(20.0, 0.01, 0.5, 2.0, 0.1, 0.4)
+    assert np.max(np.abs(u - 0.4)) == pytest.approx(0.1)
+    spec = np.abs(np.fft.rfft(u - u.mean()))
+    f = np.fft.rfftfreq(u.size, 0.01)
+    inband = (f >= 0.5) & (f <= 2.0)
+    assert spec[inband].sum() > 0.999 * spec.sum()
+
+
+def test_excite_command(runner, tmp_path):
+    out = tmp_path / "u.csv"
+    res = runner.invoke(cli, ["excite", "prbs", "--amplitude", "0.05", "--offset", "0.4",
+                              "--duration", "30", "--clock", "0.2", "-o", str(out),
+                              "--report", str(tmp_path / "u.pdf")])
+    assert res.exit_code == 0, res.output
+    from heli_id.io.records import load_records
+
+    (r,) = load_records(out)
+    assert r.n == 3000 and np.allclose(np.unique(r.signal("u1")), [0.35, 0.45])
+    assert (tmp_path / "u.pdf").exists()
