@@ -24,6 +24,7 @@ COMMANDS = {
     "sampling": ("heli_id.cli.model", "sampling", "Choose the sampling period (manual ch. 4)."),
     "validate": ("heli_id.cli.model", "validate", "Compare the rig model with a record."),
     "excite": ("heli_id.cli.excite", "excite", "Design PRBS or multisine input signals."),
+    "batch": ("heli_id.cli.batch", "batch", "Re-identify a lab's rigs from manifests."),
 }
 
 

@@ -52,7 +52,7 @@ class Arx(Experiment):
                choices=("prefix", "mean", "setpoint", "none")),
         Option("prefix", float, 2.0, "length of the settled prefix for --detrend prefix [s]"),
         Option("decimate", int, 1, "keep every q-th sample after anti-alias filtering"),
-        Option("validate", str, None, "validation record (CSV/HDF5 file)"),
+        Option("validate", str, None, "validation record (CSV/HDF5 file)", path=True),
         Option("holdout", float, 0.3, "fraction at the end held out for validation when no "
                "--validate file is given"),
     )

@@ -39,6 +39,7 @@ class Option:
     default: Any
     help: str
     choices: tuple[str, ...] | None = None
+    path: bool = False           # a file name: manifests resolve it relative to themselves
 
     def coerce(self, value: Any, experiment: str) -> Any:
         where = f"{experiment}: option '{self.name}'"

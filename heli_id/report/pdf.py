@@ -30,10 +30,30 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def envelope(x: np.ndarray, y: np.ndarray, n: int = 2000):
+    """Min-max downsampling of a long line to about 2n points: the drawn envelope is the same,
+    the vector file stays small."""
+    if x.size <= 2 * n:
+        return x, y
+    k = int(np.ceil(x.size / n))
+    m = (x.size // k) * k
+    yb = y[:m].reshape(-1, k)
+    xb = x[:m].reshape(-1, k)
+    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)
+    first = np.minimum(lo, hi)
+    second = np.maximum(lo, hi)
+    rows = np.arange(yb.shape[0])
+    xs = np.column_stack([xb[rows, first], xb[rows, second]]).ravel()
+    ys = np.column_stack([yb[rows, first], yb[rows, second]]).ravel()
+    return np.r_[xs, x[m:]], np.r_[ys, y[m:]]
+
+
 def draw(ax, fig_spec) -> None:
     """Draw one Figure spec on a matplotlib Axes."""
     for s in fig_spec.series:
         x, y = np.asarray(s.x, float), np.asarray(s.y, float)
+        if s.style in ("line", "dashed", "step") and fig_spec.kind == "xy":
+            x, y = envelope(x, y)
         label = s.label or None
         if fig_spec.kind == "stem":
             ax.vlines(x, 0, y, lw=1.2, label=label)
@@ -181,7 +201,7 @@ def write_figures(outcome, folder: str | os.PathLike, fmt: str = "pdf") -> list[
         target = os.path.join(os.fspath(folder), f"{outcome.experiment}_{spec.name}.{fmt}")
         try:
             with atomic_path(target) as tmp:
-                fig.savefig(tmp, format=fmt)
+                fig.savefig(tmp, format=fmt, bbox_inches="tight")
         except (RuntimeError, OSError) as e:
             plt.close(fig)
             raise InputError(f"{target}: cannot write the {fmt} figure ({e})") from None

@@ -20,7 +20,6 @@ RC = {
     "pdf.fonttype": 42,
     "svg.fonttype": "none",
     "figure.dpi": 150,
-    "savefig.bbox": "tight",
 }
 
 

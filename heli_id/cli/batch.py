@@ -1,0 +1,74 @@
+"""``heli-id batch MANIFEST.toml...``: re-identify a lab's rigs."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import click
+
+from heli_id.cli.common import handle_errors
+
+
+class Progress:
+    """One updating line on a terminal (rig, run, elapsed), plain lines otherwise."""
+
+    def __init__(self):
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+
+    def __call__(self, text: str) -> None:
+        line = f"{time.perf_counter() - self.t0:7.1f} s  {text}"
+        if self.tty:
+            click.echo("\r\x1b[2K" + line, err=True, nl=False)
+            if "FAILED" in text or text.endswith("done"):
+                click.echo("", err=True)
+        else:
+            click.echo(line, err=True)
+
+    def close(self):
+        if self.tty:
+            click.echo("", err=True)
+
+
+@click.command()
+@click.argument("manifests", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--jobs", default=1, show_default=True, type=click.IntRange(1, 256),
+              help="Rigs identified in parallel processes.")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Run on a dask distributed cluster (e.g. tcp://host:8786).")
+@click.option("--out", default="batch", show_default=True, type=click.Path(file_okay=False),
+              help="Output folder: RIG/params.toml, RIG/report.pdf, summary.csv, comparison.pdf.")
+@click.option("--force", is_flag=True, help="Redo every run, even those whose inputs are unchanged.")
+@click.option("--baseline", type=click.Path(file_okay=False),
+              help="An earlier batch folder: mark parameters that drifted since.")
+@click.option("--drift-sigma", default=3.0, show_default=True, type=float,
+              help="Drift threshold in combined standard errors.")
+@handle_errors
+def batch(manifests, jobs, scheduler, out, force, baseline, drift_sigma):
+    """Identify every rig of the manifests: runs ordered by their parameter dependencies, each
+    fed what was identified before it; failures isolated (exit 1 if any)."""
+    from heli_id.batch import run_batch
+
+    prog = Progress()
+    results = run_batch(list(manifests), out, jobs=jobs, scheduler=scheduler, force=force,
+                        baseline=baseline, drift_sigma=drift_sigma, progress=prog)
+    prog.close()
+    bad = 0
+    for r in results:
+        n_ok = sum(s.state in ("done", "reused") for s in r.statuses)
+        reused = sum(s.state == "reused" for s in r.statuses)
+        click.echo(f"{r.rig_id}: {n_ok}/{len(r.statuses)} runs ok ({reused} reused)"
+                   + (f", {r.params_path}" if r.params_path else ""))
+        for s in r.statuses:
+            if s.state in ("failed", "skipped"):
+                bad += 1
+                click.echo(f"  {s.state}: {s.name} ({s.experiment}): {s.message}")
+        moved = [d for d in r.drift if d.get("drifted")]
+        for d in moved:
+            click.echo(f"  drift: {d['parameter']} {d['old']:.6g} -> {d['new']:.6g} {d['unit']} "
+                       f"({d['sigma']:.1f} sigma)")
+    click.echo(f"wrote {out}/summary.csv and {out}/comparison.pdf")
+    if bad:
+        click.echo(f"heli-id: error: {bad} run(s) failed or were skipped", err=True)
+        sys.exit(1)

@@ -1,0 +1,121 @@
+"""Batch: dependency ordering, failure isolation, reuse and --force, the dask path, drift."""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from heli_id.batch import load_manifest, order_runs, run_batch
+from heli_id.cli import cli
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _manifest(path: Path, rig_id: str, files: dict, runs: list[tuple[str, str, str, dict]]):
+    lines = [f'[rig]\nid = "{rig_id}"\nkind = "ce150"\n']
+    for name, exp, key, opts in runs:
+        rel = os.path.relpath(files[key], path.parent)
+        lines.append(f'[[run]]\nname = "{name}"\nexperiment = "{exp}"\ndata = ["{rel}"]')
+        if opts:
+            lines.append("options = { " + ", ".join(f'{k} = "{v}"' for k, v in opts.items()) + " }")
+        lines.append("")
+    path.write_text("\n".join(lines))
+    return str(path)
+
+
+STATIC = [  # deliberately in the wrong order
+    ("motor", "motor-static", "motor_static.csv", {}),
+    ("gravity", "gravity-torque", "gravity_torque.csv", {}),
+    ("calibration", "sensor-calibration", "calibration.csv", {}),
+]
+
+
+def test_runs_are_ordered_by_dependencies(rig, tmp_path):
+    m = _manifest(tmp_path / "m.toml", "r1", rig["files"], STATIC)
+    order, deps = order_runs(load_manifest(m))
+    assert [r.name for r in order] == ["calibration", "gravity", "motor"]
+    assert deps["motor"] == {"gravity", "calibration"}
+
+
+def test_broken_run_is_isolated_and_reuse_and_force(rig, tmp_path, runner):
+    files = dict(rig["files"])
+    bad = tmp_path / "bad_gravity.csv"
+    bad.write_text("delta_m,l0,y_elev\n0.01,0.1,abc\n")
+    files["bad"] = str(bad)
+    m = _manifest(tmp_path / "m.toml", "r2", files,
+                  [("calibration", "sensor-calibration", "calibration.csv", {}),
+                   ("gravity", "gravity-torque", "bad", {}),
+                   ("motor", "motor-static", "motor_static.csv", {}),
+                   ("gravity_azim", "gravity-torque", "gravity_torque_azim.csv", {"axis": "azim"})])
+    out = tmp_path / "out"
+    res = runner.invoke(cli, ["batch", m, "--out", str(out)])
+    assert res.exit_code == 1
+    assert "failed: gravity" in res.stdout and "skipped: motor" in res.stdout
+    params = (out / "r2" / "params.toml").read_text()
+    assert "k_elev" in params and "tau_gext" in params and "[parameters.a1]" not in params
+    assert (out / "summary.csv").exists() and (out / "comparison.pdf").exists()
+    # fix the file: the calibration and the azimuth run are reused, the rest is done
+    shutil.copy(rig["files"]["gravity_torque.csv"], bad)
+    res = runner.invoke(cli, ["batch", m, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "4/4 runs ok (2 reused)" in res.stdout
+    res = runner.invoke(cli, ["batch", m, "--out", str(out)])
+    assert "4/4 runs ok (4 reused)" in res.stdout
+    res = runner.invoke(cli, ["batch", m, "--out", str(out), "--force"])
+    assert "4/4 runs ok (0 reused)" in res.stdout
+
+
+def test_dask_local_cluster(rig, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    m1 = _manifest(tmp_path / "a.toml", "ra", rig["files"], STATIC[1:])
+    m2 = _manifest(tmp_path / "b.toml", "rb", rig["files"], STATIC[1:])
+    with distributed.LocalCluster(n_workers=2, processes=False, threads_per_worker=1,
+                                  dashboard_address=None) as cluster:
+        results = run_batch([m1, m2], str(tmp_path / "out"), scheduler=cluster.scheduler_address)
+    assert sorted(r.rig_id for r in results) == ["ra", "rb"]
+    assert all(not r.failed and "tau_g" in r.parameters for r in results)
+    rows = list(csv.DictReader(open(tmp_path / "out" / "summary.csv")))
+    assert {r["rig"] for r in rows} == {"ra", "rb"}
+
+
+def test_drift_is_flagged_on_a_changed_rig(tmp_path):
+    from heli_id.virtual import ce150 as v
+    from heli_id.io.records import write_csv
+    import numpy as np
+
+    truth = v.draw_truth(5)
+    files = {}
+    for sem, scale in (("old", 1.0), ("new", 1.15)):      # the gravity torque moved by 15 %
+        d = tmp_path / sem
+        d.mkdir()
+        rng = np.random.default_rng(1)
+        write_csv(d / "calibration.csv", v.calibration(truth, rng))
+        t2 = dict(truth, tau_g=truth["tau_g"] * scale)
+        write_csv(d / "gravity_torque.csv", v.gravity_trials(t2, np.random.default_rng(2), "elev"),
+                  {"alpha0": np.pi / 2})
+        files[sem] = {"calibration.csv": str(d / "calibration.csv"),
+                      "gravity_torque.csv": str(d / "gravity_torque.csv")}
+    runs = [("calibration", "sensor-calibration", "calibration.csv", {}),
+            ("gravity", "gravity-torque", "gravity_torque.csv", {})]
+    old = run_batch([_manifest(tmp_path / "old.toml", "lab-1", files["old"], runs)],
+                    str(tmp_path / "semester1"))
+    new = run_batch([_manifest(tmp_path / "new.toml", "lab-1", files["new"], runs)],
+                    str(tmp_path / "semester2"), baseline=str(tmp_path / "semester1"))
+    drift = {d["parameter"]: d for d in new[0].drift}
+    assert drift["tau_g"]["drifted"] and not drift["k_elev"]["drifted"]
+    rows = {r["parameter"]: r for r in csv.DictReader(open(tmp_path / "semester2" / "summary.csv"))}
+    assert rows["tau_g"]["drifted"] == "true" and rows["k_elev"]["drifted"] == "false"
+
+
+def test_bundled_lab_batch_from_the_manifests(tmp_path, runner):
+    manifests = sorted(str(p) for p in (ROOT / "experiments").glob("*.toml"))
+    assert len(manifests) >= 2
+    res = runner.invoke(cli, ["batch", *manifests, "--out", str(tmp_path), "--jobs", "2"])
+    assert res.exit_code == 0, res.output
+    for m in manifests:
+        rid = load_manifest(m).rig_id
+        assert (tmp_path / rid / "params.toml").exists() and (tmp_path / rid / "report.pdf").exists()
