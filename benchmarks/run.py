@@ -102,7 +102,8 @@ def scipy_fit(tr, t, u1, y):
         return k * sol.y[0] + y0 - y
 
     th0 = [tr["I_elev"] * 1.3e3, tr["B_elev"] * 0.7e3, (y[0] - y0) / k, 0.0]
-    sol = least_squares(res, th0, method="trf", x_scale="jac")
+    sol = least_squares(res, th0, method="trf", x_scale="jac", diff_step=1e-7,
+                        ftol=1e-12, xtol=1e-12, gtol=1e-12)
     r = sol.fun
     return float(r @ r), sol.x[:2] * 1e-3
 

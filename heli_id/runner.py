@@ -48,7 +48,9 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
         raise InputError(f"{name}: no data file given")
     records = load_all(exp, data, run, dict(sets or {}))
     result = exp.fit(records, base, options, init)
-    rig_ids = {r.meta["rig"] for r in records if isinstance(r.meta.get("rig"), str)}
+    # a rig id is one word: "quanser-3dof (encoders: …)" names the rig quanser-3dof
+    rig_ids = {r.meta["rig"].split()[0] for r in records
+               if isinstance(r.meta.get("rig"), str) and r.meta["rig"].strip()}
     rig_id = rig or (sorted(rig_ids)[0] if len(rig_ids) == 1 else None) or base.rig_id
     if rig is None and len(rig_ids) > 1:
         raise InputError(f"{name}: the records are of different rigs ({', '.join(sorted(rig_ids))})")

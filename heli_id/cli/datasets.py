@@ -13,7 +13,8 @@ def datasets():
 
 
 @datasets.command()
-@click.option("--rig", "kind", default="ce150", show_default=True, type=click.Choice(["ce150"]),
+@click.option("--rig", "kind", default="ce150", show_default=True,
+              type=click.Choice(["ce150", "quanser"]),
               help="Kind of rig to simulate.")
 @click.option("--seed", default=1, show_default=True, type=int, help="Draw of the rig and noise.")
 @click.option("--id", "rig_id", default=None, help="Rig id (default: KIND-seedN).")
@@ -23,8 +24,11 @@ def datasets():
 def generate(kind, seed, rig_id, out):
     """Write a full set of experiment logs for a rig drawn around the typical values, with
     the truth as truth.toml."""
-    from heli_id.virtual import ce150
+    if kind == "quanser":
+        from heli_id.virtual import quanser as rig
+    else:
+        from heli_id.virtual import ce150 as rig
 
-    files = ce150.generate(out, seed=seed, rig_id=rig_id)
+    files = rig.generate(out, seed=seed, rig_id=rig_id)
     for name in files:
         click.echo(f"  {files[name]}")

@@ -26,6 +26,30 @@ REGISTRY: dict[str, tuple[str, str]] = {
                   "CE150 gyroscopic gain K_gyro from hand-turned azimuth"),
     "arx": ("heli_id.experiments.arx:Arx",
             "ARX polynomials with order selection, validation and poles"),
+    # Quanser 3-DOF helicopter
+    "encoder-offset": ("heli_id.experiments.encoder_offset:EncoderOffset",
+                       "Quanser resting attitude (encoder zero) e_offset"),
+    "hover": ("heli_id.experiments.hover:Hover",
+              "Quanser hover voltage V_s0, K_f and the point-mass gains"),
+    "elevation-static": ("heli_id.experiments.elevation_static:ElevationStatic",
+                         "Quanser static elevation vs voltage, models by AIC"),
+    "elevation-dynamics": ("heli_id.experiments.elevation_dynamics:ElevationDynamics",
+                           "Quanser elevation oscillation per voltage, Je/|L2|, J_e"),
+    "flight-dynamics": ("heli_id.experiments.flight_dynamics:FlightDynamics",
+                        "Quanser K1, K2, K3 fitted to logged flight"),
+    "imu-noise": ("heli_id.experiments.imu_noise:ImuNoise",
+                  "Quanser IMU measurement covariance R_d, spectra, gyro biases"),
+    "kalman-tune": ("heli_id.experiments.kalman_tune:KalmanTune",
+                    "Quanser Kalman filter process noise Q_d tuned against the encoders"),
+    # twin rotor
+    "center-of-mass": ("heli_id.experiments.center_of_mass:CenterOfMass",
+                       "twin rotor: centre of mass and weight from two load cells"),
+    "pendulum-inertia": ("heli_id.experiments.pendulum_inertia:PendulumInertia",
+                         "twin rotor: inertia from a pendulum swing"),
+    "principal-inertia": ("heli_id.experiments.principal_inertia:PrincipalInertia",
+                          "twin rotor: product of inertia and principal axes (Mohr circle)"),
+    "thrust-curve": ("heli_id.experiments.thrust_curve:ThrustCurve",
+                     "twin rotor: thrust against PWM duty (models compared by AICc)"),
 }
 
 

@@ -88,20 +88,9 @@ class GreyBoxFit:
 
 
 def _rk4(f, nx, nu, npar, dt, substeps):
-    import casadi as ca
+    from heli_id.models.integrate import rk4
 
-    x = ca.SX.sym("x", nx)
-    u = ca.SX.sym("u", nu)
-    p = ca.SX.sym("p", npar)
-    h = dt / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = f(xk, u, p)
-        k2 = f(xk + h / 2 * k1, u, p)
-        k3 = f(xk + h / 2 * k2, u, p)
-        k4 = f(xk + h * k3, u, p)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("F", [x, u, p], [xk])
+    return rk4(f, nx, nu, npar, dt, substeps, name="F")
 
 
 def _sens_functions(f, h, nx, nu, npar, ny, fit_idx, dt, substeps, n_x0):

@@ -129,23 +129,21 @@ def dynamics(config: Config = STANDARD):
 
 @lru_cache(maxsize=64)
 def rk4_step(config: Config, dt: float, substeps: int = 4):
-    """CasADi Function F(x, u, p, d) -> x after one sample time ``dt`` (inputs held)."""
+    """CasADi Function F(x, u, p, d) -> x after one sample time ``dt`` (inputs held):
+    the external torque d rides along with u as a held input."""
     import casadi as ca
+
+    from heli_id.models.integrate import rk4
 
     f = dynamics(config)
     x = ca.SX.sym("x", len(STATES))
-    u = ca.SX.sym("u", len(INPUTS))
+    ud = ca.SX.sym("ud", len(INPUTS) + 2)
     p = ca.SX.sym("p", len(PARAMS))
+    g = ca.Function("f_ud", [x, ud, p], [f(x, ud[:2], p, ud[2:])[0]])
+    F = rk4(g, len(STATES), len(INPUTS) + 2, len(PARAMS), dt, substeps, name="ce150_rk4_ud")
+    u = ca.SX.sym("u", len(INPUTS))
     d = ca.SX.sym("d", 2)
-    h = dt / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = f(xk, u, p, d)[0]
-        k2 = f(xk + h / 2 * k1, u, p, d)[0]
-        k3 = f(xk + h / 2 * k2, u, p, d)[0]
-        k4 = f(xk + h * k3, u, p, d)[0]
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("ce150_rk4", [x, u, p, d], [xk])
+    return ca.Function("ce150_rk4", [x, u, p, d], [F(x, ca.vertcat(u, d), p)])
 
 
 def simulate(params: Mapping[str, float], t: np.ndarray, u: np.ndarray, x0=None,

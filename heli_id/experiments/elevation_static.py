@@ -1,0 +1,187 @@
+"""Quanser elevation static characteristic → V_s0 (and e_c, V_dz for the richer models), K_f.
+
+Several open-loop logs, each with both motors at one constant voltage, each settling to a rest
+elevation: the settled elevation against Vs = Vf + Vb is the static characteristic. Fitted
+(residuals in elevation, where the encoder measures) and compared by AIC:
+
+- ``point-mass``:           Vs = Vs0·cos e
+- ``cg-offset``:            Vs = Vs0·cos(e − ec)
+- ``dead-band``:            Vs − 2·Vdz = Vs0·cos e
+- ``cg-offset+dead-band``:  Vs − 2·Vdz = Vs0·cos(e − ec)
+
+(e below the balance, e = ec − acos((Vs − 2·Vdz)/Vs0)), within physical ranges (|ec| ≤ 90°,
+0 ≤ Vdz < the lowest voltage that lifted the arm); a model whose fit runs to such a limit is not
+a candidate, and that is said. Starting values come from the linear
+least squares of Vs on [1, cos e, sin e], which is the last model rearranged. The settled
+elevation of a log is the mean of its last ``--tail`` fraction (the oscillation is lightly
+damped; its amplitude there is reported), or better the centre of a damped sinusoid fitted
+to the swing after lift-off when that fit holds; a log whose arm never lifted off its resting elevation
+(the first half second) is left out with a warning. ``diagnostics.rmse_deg`` is the RMS of the
+chosen model's residual in degrees; the point-mass model's miss is stated. With the geometry,
+Kf follows from the chosen Vs0 (Vs0 = −L2/L3).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from heli_id.errors import FitError, InputError
+from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
+                                      Series, Table, fit_diagnostics)
+from heli_id.experiments.encoder_offset import block_se
+from heli_id.experiments.pendulum_inertia import damped_sinusoid_fit
+from heli_id.experiments.quanser_common import elevation, geometry, voltages
+from heli_id.fitting import nonlinear_lsq
+from heli_id.io.params import Parameter
+from heli_id.models import quanser
+
+MODELS = {"point-mass": ("V_s0",), "cg-offset": ("V_s0", "e_c"),
+          "dead-band": ("V_s0", "V_dz"), "cg-offset+dead-band": ("V_s0", "e_c", "V_dz")}
+UNIT = {"V_s0": "V", "e_c": "rad", "V_dz": "V"}
+
+
+def acos_c(x):
+    """arccos that passes complex-step perturbations; real parts clipped to [−1, 1]."""
+    xr = np.real(x)
+    return np.arccos(np.where(np.abs(xr) > 1, np.sign(xr) * (1 - 1e-12) + 0 * x, x))
+
+
+def predict(model, th, vs):
+    p = dict(zip(MODELS[model], th))
+    arg = (vs - 2 * p.get("V_dz", 0.0)) / p["V_s0"]
+    return p.get("e_c", 0.0) - acos_c(arg)
+
+
+def settled_points(records, upstream, tail, warns):
+    pts = []
+    for rec in records:
+        t = rec.signal("t")
+        e = elevation(rec, upstream)
+        vf, vb = voltages(rec)
+        k = int((1 - tail) * rec.n)
+        rest = float(np.median(e[t <= t[0] + 0.5]))
+        es = e[k:]
+        vs = float(np.median((vf + vb)[k:]))
+        amp = float((np.percentile(es, 98) - np.percentile(es, 2)) / 2)
+        if np.mean(es) < rest + math.radians(2.0):
+            warns.append(f"{rec.label}: at Vs = {vs:g} V the arm did not lift off its resting "
+                         f"elevation ({math.degrees(rest):.1f}°): left out")
+            continue
+        level, level_se, how = float(np.mean(es)), block_se(es), "tail mean"
+        # a lightly damped swing is still going at the end of the log: its equilibrium is the
+        # centre of the damped sinusoid fitted from the first maximum after lift-off
+        lifted = np.flatnonzero(e > rest + 0.5 * (level - rest))
+        if lifted.size:
+            dt = float(t[1] - t[0])
+            j = lifted[0] + int(np.argmax(e[lifted[0]:lifted[0] + int(5 / dt)]))
+            seg = slice(j, min(t.size, j + int(40 / dt)))
+            try:
+                fit, _ = damped_sinusoid_fit(t[seg], e[seg])
+                if fit.success and abs(fit.values[0] - level) < 3 * amp + math.radians(1):
+                    level, level_se, how = float(fit.values[0]), float(fit.stderr[0]), \
+                        "damped-sinusoid centre"
+            except Exception:
+                pass
+        pts.append({"source": rec.label, "vs": vs, "e": level, "e_se": level_se, "how": how,
+                    "amplitude": amp, "rest": rest, "t": t, "elev": e, "k": k})
+    return pts
+
+
+class ElevationStatic(Experiment):
+    name = "elevation-static"
+    summary = "static elevation against voltage: point mass, cg offset, dead band by AIC"
+    rig_kind = "quanser"
+    table_columns = ("t", "elev")
+    options = (Option("tail", float, 0.4, "fraction at the end of each log taken as settled"),)
+
+    def uses(self, options):
+        return ("e_offset",) + quanser.GEOMETRY_KEYS
+
+    def gives(self, options):
+        return (ParamSpec("V_s0", "V", "hover voltage of the balance"),
+                ParamSpec("K_f", "N/V", "motor force constant (with the geometry)"),
+                ParamSpec("e_c", "rad", "centre-of-gravity offset angle"),
+                ParamSpec("V_dz", "V", "thrust dead band per motor"))
+
+    def _fit(self, records, upstream, options, init):
+        warns, notes = [], []
+        pts = settled_points(records, upstream, options["tail"], warns)
+        if len(pts) < 2:
+            raise InputError(f"{records[0].label}: {len(pts)} usable log(s): the static "
+                             "characteristic needs several voltages at which the arm lifts")
+        vs = np.array([p["vs"] for p in pts])
+        e = np.array([p["e"] for p in pts])
+        if np.unique(vs).size < 2:
+            raise InputError("elevation-static: every log has the same voltage")
+        # linear start: Vs = 2Vdz + Vs0·cos ec·cos e + Vs0·sin ec·sin e
+        X = np.column_stack([np.ones_like(e), np.cos(e), np.sin(e)])
+        c = np.linalg.lstsq(X, vs, rcond=None)[0] if vs.size >= 3 else np.array([0, vs.mean(), 0])
+        vs0_l = float(math.hypot(c[1], c[2])) or float(vs.max())
+        ec_l = float(math.atan2(c[2], c[1]))
+        dz_l = float(c[0] / 2)
+        starts = {"point-mass": [max(vs.max() / np.cos(e[np.argmax(vs)]), vs.max()) * 1.001],
+                  "cg-offset": [vs0_l, ec_l], "dead-band": [vs0_l, max(dz_l, 0.0)],
+                  "cg-offset+dead-band": [vs0_l, ec_l, dz_l]}
+        # physical ranges: a centre of gravity anywhere from straight above to straight below
+        # the pivot (|ec| ≤ 90°), a dead band below
+        # the lowest voltage that lifted the arm, a positive hover voltage
+        lim = {"V_s0": (1e-6, np.inf), "e_c": (-math.pi / 2, math.pi / 2),
+               "V_dz": (0.0, 0.5 * float(vs.min()) * 0.999)}
+        fits = {}
+        for m, names in MODELS.items():
+            if len(names) >= vs.size:
+                warns.append(f"{m}: {len(names)} parameters for {vs.size} points: not fitted")
+                continue
+            lo = [lim[n][0] for n in names]
+            hi = [lim[n][1] for n in names]
+            x0 = [min(max(v, a + 1e-6 * (1 + abs(a))), b - 1e-6 * (1 + abs(b)) if np.isfinite(b) else v)
+                  for v, a, b in zip(starts[m], lo, hi)]
+            f = nonlinear_lsq(lambda th, m=m: e - predict(m, th, vs), x0, list(names),
+                              [UNIT[n] for n in names], bounds=(lo, hi))
+            if not (f.success and np.all(np.isfinite(f.values))):
+                continue
+            if f.at_bound:
+                warns.append(f"{m}: {', '.join(f.at_bound)} at its physical limit: not a candidate")
+                continue
+            fits[m] = f
+        if not fits:
+            raise FitError("elevation-static: no model could be fitted")
+        best = min(fits, key=lambda m: fits[m].aic)
+        f = fits[best]
+        rmse = {m: math.degrees(fi.rmse) for m, fi in fits.items()}
+        params = {n: Parameter(float(v), UNIT[n], float(s), self.name)
+                  for n, v, s in zip(f.names, f.values, f.stderr)}
+        geom = geometry(records[0], upstream, needed_by=self.name, required=False)
+        if geom is not None:
+            vs0, se = params["V_s0"].value, params["V_s0"].stderr
+            kf = quanser.kf_from_hover(vs0, geom, geom["g"])
+            params["K_f"] = Parameter(kf, "N/V", abs(kf) * se / vs0, self.name)
+        diags = {**fit_diagnostics(f), "model": best, "rmse_deg": rmse[best],
+                 "rmse_deg_by_model": rmse, "aic_by_model": {m: fi.aic for m, fi in fits.items()},
+                 "n_logs": len(pts)}
+        notes.append(f"{best} chosen by AIC; RMS residual {rmse[best]:.2f}°")
+        if "point-mass" in rmse and best != "point-mass":
+            notes.append(f"the point-mass balance Vs = Vs0·cos e misses by {rmse['point-mass']:.2f}° "
+                         f"RMS (against {rmse[best]:.2f}° for {best})")
+        vv = np.linspace(vs.min() * 0.95, vs.max() * 1.02, 200)
+        ser = [Series(vs, np.degrees(e), "settled elevation", "points")]
+        for m, fi in fits.items():
+            ser.append(Series(vv, np.degrees(np.real(predict(m, fi.values, vv))), m,
+                              "line" if m == best else "dashed"))
+        figs = [Figure("static", "Vs = Vf + Vb [V]", "settled elevation [deg]", ser,
+                       caption="static characteristic: data and every model"),
+                Figure("residuals", "Vs [V]", "residual [deg]",
+                       [Series(vs, np.degrees(e - np.real(predict(m, fi.values, vs))), m, "points")
+                        for m, fi in fits.items()], caption="residuals")]
+        table = Table("logs", ["log", "Vs [V]", "elevation [deg]", "stderr [deg]",
+                               "oscillation amplitude [deg]"],
+                      [[p["source"], p["vs"], math.degrees(p["e"]), math.degrees(p["e_se"]),
+                        math.degrees(p["amplitude"])] for p in pts])
+        models = Table("models", ["model", "AIC", "RMSE [deg]", "parameters"],
+                       [[m, fi.aic, rmse[m], ", ".join(f"{n} = {v:.4g} ± {s:.2g}" for n, v, s in
+                                                        zip(fi.names, fi.values, fi.stderr))]
+                        for m, fi in fits.items()])
+        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+                                figures=figs, tables=[table, models])

@@ -1,0 +1,102 @@
+"""Quanser IMU noise → R_d (measurement covariance), gyro biases, spectra and their peaks.
+
+Two logs: the helicopter still on the table (motors off) and held at the equilibrium with
+the motors running (metadata ``motors: false|true``, or the first record still and the second
+running). The measurement vector of the Kalman filter is z = [p_acc, e_acc, ṗ, ė, λ̇]:
+accelerometer angles p = atan2(ay, az), e = atan2(ax, √(ay² + az²)), and gyro rates turned into
+Euler rates with T(p, e). R_d is the covariance of z about its mean in the running log
+(``matrices.R_d``; the still log's as ``R_d_still``); gyro biases are the still log's mean gyro
+rates. Each channel's power spectral density (Welch) is plotted and its peaks standing more
+than ``--peak-db`` above the spectrum's median are listed (``diagnostics.psd_peaks_hz``: rotor
+vibration lines; report 003 found ≈ 80 Hz and 190 Hz). Whiteness of each channel (Box-Pierce).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from heli_id.errors import InputError
+from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
+                                      Series, Table)
+from heli_id.experiments.quanser_common import euler_rates, imu_angles
+from heli_id.fitting.residuals import autocorrelation_test
+from heli_id.io.params import Parameter
+
+CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z")
+Z_NAMES = ["p_acc", "e_acc", "pitch_rate", "elev_rate", "travel_rate"]
+
+
+def measurement_vector(rec):
+    p, e = imu_angles(rec)
+    dp, de, dl = euler_rates(p, e, *(rec.signal(f"gyro_{c}") for c in "xyz"))
+    return np.column_stack([p, e, dp, de, dl])
+
+
+class ImuNoise(Experiment):
+    name = "imu-noise"
+    summary = "IMU measurement covariance, spectra with peaks, gyro biases, whiteness"
+    rig_kind = "quanser"
+    table_columns = ("t",)
+    options = (Option("peak_db", float, 10.0, "a PSD peak stands this many dB above the median"),)
+
+    def gives(self, options):
+        return tuple(ParamSpec(f"gyro_bias_{c}", "rad/s", f"gyro {c} bias") for c in "xyz")
+
+    def _fit(self, records, upstream, options, init):
+        from scipy.signal import find_peaks, welch
+
+        if len(records) != 2:
+            raise InputError(f"imu-noise: give two logs, still and motors running (got "
+                             f"{len(records)})")
+        flags = [r.meta.get("motors") for r in records]
+        still, running = (records[1], records[0]) if flags == [True, False] else records
+        for r in (still, running):
+            r.require_samples(256, "a spectrum")
+            for c in CHANNELS:
+                r.signal(c)
+        params = {f"gyro_bias_{c}": Parameter(float(still.signal(f"gyro_{c}").mean()), "rad/s",
+                                              float(still.signal(f"gyro_{c}").std(ddof=1) /
+                                                    np.sqrt(still.n)), self.name) for c in "xyz"}
+        Zr, Zs = measurement_vector(running), measurement_vector(still)
+        Rd = np.cov(Zr.T)
+        Rs = np.cov(Zs.T)
+        figs, peaks_all, white = [], {}, {}
+        fs = 1.0 / float(np.median(np.diff(running.signal("t"))))
+        for c in CHANNELS:
+            series = []
+            for label, r in (("still", still), ("motors running", running)):
+                x = r.signal(c)
+                f, P = welch(x - x.mean(), fs=fs, nperseg=min(1024, x.size))
+                series.append(Series(f[1:], P[1:], label))
+                if r is running:
+                    db = 10 * np.log10(np.maximum(P[1:], 1e-300))
+                    idx, _ = find_peaks(db, height=np.median(db) + options["peak_db"],
+                                        distance=max(1, int(5 / (f[1] - f[0]))))
+                    peaks_all[c] = [float(f[1:][i]) for i in idx]
+                white[f"{c}_{'still' if r is still else 'running'}_p"] = \
+                    autocorrelation_test(x - x.mean())["p_value"]
+            figs.append(Figure(f"psd_{c}", "f [Hz]", f"PSD of {c} [unit²/Hz]", series,
+                               caption=f"{c}: power spectral density", xscale="log",
+                               yscale="log"))
+        # peaks seen in most channels: the vibration lines
+        allp = sorted(p for v in peaks_all.values() for p in v)
+        lines = []
+        for p in allp:
+            if not lines or p - lines[-1][-1] > 3.0:
+                lines.append([p])
+            else:
+                lines[-1].append(p)
+        psd_peaks = [float(np.mean(l)) for l in lines if len(l) >= 2] or [float(np.mean(l))
+                                                                         for l in lines]
+        diags = {"psd_peaks_hz": psd_peaks, "psd_peaks_by_channel": peaks_all,
+                 "whiteness_p": white, "sample_rate_hz": fs,
+                 "measurement_vector": Z_NAMES}
+        mats = {"R_d": {"value": Rd.tolist(), "unit": "rad^2, (rad/s)^2", "names": Z_NAMES},
+                "R_d_still": {"value": Rs.tolist(), "unit": "rad^2, (rad/s)^2", "names": Z_NAMES}}
+        tables = [Table("standard deviations", ["measurement", "still", "motors running"],
+                        [[n, float(np.sqrt(Rs[i, i])), float(np.sqrt(Rd[i, i]))]
+                         for i, n in enumerate(Z_NAMES)])]
+        notes = [f"vibration lines at {', '.join(f'{p:.0f}' for p in psd_peaks)} Hz with the motors "
+                 "running" if psd_peaks else "no spectral line stands out"]
+        return ExperimentResult(self.name, params, diags, matrices=mats, notes=notes,
+                                figures=figs, tables=tables)

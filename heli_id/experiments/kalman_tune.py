@@ -1,0 +1,174 @@
+"""Quanser Kalman filter tuning → Q_d (the diagonal of the discrete process noise).
+
+From one log holding encoders (pitch, elev, travel), the IMU (gyro, acc) and the inputs
+(v_f, v_b): the discrete Kalman filter of the linearised model (states [p, e, λ, ṗ, ė, λ̇],
+p'' = K1·Ṽd, e'' = K2·(Vs − Vs0), λ'' = K3·p, discretised exactly at the log's step) uses the
+IMU measurements only, z = [p_acc, e_acc, ṗ, ė, λ̇] with covariance R_d (from ``imu-noise``,
+else estimated from the log), and corrects only at samples where the IMU has new data. The
+diagonal of Qd is chosen, on a log10 scale within ``--log-bounds``, to minimise the mean
+squared error between the filter's angles and the encoder angles, by L-BFGS-B with the exact
+gradient (the filter is one CasADi function over the record). The initial state is the
+encoders' first angles with zero rates; the initial covariance that of one measurement.
+Reported: the MSE with the starting Qd and with the tuned one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from heli_id.errors import FitError, InputError
+from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
+                                      Series, Table)
+from heli_id.experiments.dynamic import check_uniform
+from heli_id.experiments.imu_noise import measurement_vector
+from heli_id.experiments.quanser_common import elevation, voltages
+from heli_id.io.params import Parameter
+
+STATE = ["p", "e", "lambda", "p_rate", "e_rate", "lambda_rate"]
+
+
+def discretise(K1, K2, K3, dt):
+    from scipy.linalg import expm
+
+    A = np.zeros((6, 6))
+    A[0, 3] = A[1, 4] = A[2, 5] = 1.0
+    A[5, 0] = K3
+    B = np.zeros((6, 2))
+    B[3, 0] = K1
+    B[4, 1] = K2
+    M = np.zeros((8, 8))
+    M[:6, :6], M[:6, 6:] = A * dt, B * dt
+    E = expm(M)
+    return E[:6, :6], E[:6, 6:]
+
+
+def filter_function(Ad, Bd, R, N):
+    """CasADi function (log10 q[6], U[2×N], Z[5×N], flag[N], Y[3×N], x0, P0) → MSE."""
+    import casadi as ca
+
+    H = np.zeros((5, 6))
+    H[0, 0] = H[1, 1] = H[2, 3] = H[3, 4] = H[4, 5] = 1.0
+    x = ca.SX.sym("x", 6)
+    P = ca.SX.sym("P", 6, 6)
+    acc = ca.SX.sym("acc")
+    u, z, fl, y = ca.SX.sym("u", 2), ca.SX.sym("z", 5), ca.SX.sym("f"), ca.SX.sym("y", 3)
+    lq = ca.SX.sym("lq", 6)
+    Q = ca.diag(10 ** lq)
+    xp = ca.mtimes(Ad, x) + ca.mtimes(Bd, u)
+    Pp = ca.mtimes([Ad, P, Ad.T]) + Q
+    S = ca.mtimes([H, Pp, H.T]) + R
+    Kg = ca.mtimes(Pp, ca.solve(S, H).T)
+    xn = xp + fl * ca.mtimes(Kg, z - ca.mtimes(H, xp))
+    Pn = Pp - fl * ca.mtimes([Kg, H, Pp])
+    Pn = 0.5 * (Pn + Pn.T)
+    err = xn[:3] - y
+    accn = acc + ca.sumsqr(err)
+    state = ca.vertcat(x, ca.vec(P), acc)
+    state_n = ca.vertcat(xn, ca.vec(Pn), accn)
+    step = ca.Function("kf", [state, ca.vertcat(u, z, fl, y), lq], [state_n])
+    run = step.mapaccum("kf_run", N)
+    L = ca.SX.sym("L", 6)
+    W = ca.MX.sym("W", 11, N)
+    s0 = ca.MX.sym("s0", 6 + 36 + 1)
+    lqm = ca.MX.sym("lq", 6)
+    out = run(s0, W, lqm)
+    mse = out[-1, -1] / (3 * N)
+    f = ca.Function("mse", [lqm, s0, W], [mse])
+    g = ca.Function("mse_grad", [lqm, s0, W], [mse, ca.gradient(mse, lqm)])
+    est = ca.Function("est", [lqm, s0, W], [out[:6, :]])
+    return f, g, est
+
+
+class KalmanTune(Experiment):
+    name = "kalman-tune"
+    summary = "Kalman filter process noise tuned against the encoders"
+    rig_kind = "quanser"
+    table_columns = ("t",)
+    options = (
+        Option("q_start", float, -4.0, "starting log10 of every Qd diagonal entry"),
+        Option("log_bounds", str, "-12:2", "bounds of log10 Qd, LOW:HIGH"),
+    )
+
+    def needs(self, options):
+        return ("K1", "K2", "K3", "V_s0")
+
+    def uses(self, options):
+        return ("e_offset",)
+
+    def gives(self, options):
+        return ()
+
+    def _fit(self, records, upstream, options, init):
+        from scipy.optimize import minimize
+
+        rec = records[0]
+        t = check_uniform(rec, 100)
+        dt = float(t[1] - t[0])
+        vf, vb = voltages(rec)
+        Z = measurement_vector(rec)
+        Y = np.column_stack([rec.signal("pitch"), elevation(rec, upstream), rec.signal("travel")])
+        imu = np.column_stack([rec.signal(f"gyro_{c}") for c in "xyz"] +
+                              [rec.signal(f"acc_{c}") for c in "xyz"])
+        flag = np.r_[1.0, np.any(np.diff(imu, axis=0) != 0, axis=1).astype(float)]
+        K = {k: upstream.value(k) for k in ("K1", "K2", "K3", "V_s0")}
+        Ad, Bd = discretise(K["K1"], K["K2"], K["K3"], dt)
+        U = np.column_stack([vf - vb, vf + vb - K["V_s0"]])
+        if "R_d" in upstream.matrices:
+            R = np.asarray(upstream.matrices["R_d"]["value"], float)
+            r_src = "imu-noise R_d"
+        else:
+            d = np.diff(Z[flag.astype(bool)], axis=0)
+            R = np.diag(np.maximum((1.4826 * np.median(np.abs(d - np.median(d, axis=0)), axis=0))
+                                   ** 2 / 2, 1e-12))
+            r_src = "estimated from the log's sample-to-sample scatter"
+        if R.shape != (5, 5):
+            raise InputError(f"kalman-tune: R_d must be 5×5 (p_acc, e_acc, three rates), is "
+                             f"{R.shape}")
+        try:
+            lo, hi = (float(v) for v in options["log_bounds"].split(":"))
+        except ValueError:
+            raise InputError(f"kalman-tune: --log-bounds {options['log_bounds']!r}: LOW:HIGH") from None
+        N = t.size
+        W = np.vstack([U.T, Z.T, flag[None, :], Y.T])
+        x0 = np.r_[Y[0], 0, 0, 0]
+        P0 = np.diag(np.r_[np.diag(R)[:2], np.diag(R)[1], np.diag(R)[2:]])
+        s0 = np.r_[x0, P0.ravel(order="F"), 0.0]
+        f, g, est = filter_function(Ad, Bd, R, N)
+        q0 = np.full(6, options["q_start"])
+        mse0 = float(f(q0, s0, W))
+
+        def fun(q):
+            v, gr = g(q, s0, W)
+            return float(v), np.array(gr).ravel()
+        sol = minimize(fun, q0, jac=True, method="L-BFGS-B", bounds=[(lo, hi)] * 6)
+        if not np.isfinite(sol.fun):
+            raise FitError("kalman-tune: the filter diverged; check K1-K3, V_s0 and R_d")
+        q = sol.x
+        mse1 = float(sol.fun)
+        Xh = np.array(est(q, s0, W)).T
+        Xh0 = np.array(est(q0, s0, W)).T
+        Qd = np.diag(10 ** q)
+        at_bound = [STATE[i] for i in range(6) if q[i] <= lo + 1e-6 or q[i] >= hi - 1e-6]
+        diags = {"mse_start_rad2": mse0, "mse_tuned_rad2": mse1,
+                 "rmse_start_deg": math.degrees(math.sqrt(mse0)),
+                 "rmse_tuned_deg": math.degrees(math.sqrt(mse1)),
+                 "Qd_diagonal": (10 ** q).tolist(), "log10_Qd": q.tolist(), "R_source": r_src,
+                 "imu_updates": int(flag.sum()), "optimizer": "L-BFGS-B, exact gradient",
+                 "converged": bool(sol.success), "iterations": int(sol.nit)}
+        warns = [f"log10 Qd of {', '.join(at_bound)} at its bound"] if at_bound else []
+        figs = []
+        for i, name in enumerate(("pitch", "elev", "travel")):
+            figs.append(Figure(f"estimate_{name}", "t [s]", f"{name} [rad]",
+                               [Series(t, Y[:, i], "encoder"), Series(t, Xh0[:, i], "start Qd", "dashed"),
+                                Series(t, Xh[:, i], "tuned Qd", "dashed")],
+                               caption=f"{name}: Kalman estimate from the IMU against the encoder"))
+        notes = [f"MSE {mse0:.3g} rad² with the starting Qd, {mse1:.3g} rad² tuned "
+                 f"(RMS {math.degrees(math.sqrt(mse0)):.2f}° → {math.degrees(math.sqrt(mse1)):.2f}°)"]
+        table = Table("Qd diagonal", ["state", "log10 Qd", "Qd"], [[s, float(v), float(10 ** v)]
+                                                               for s, v in zip(STATE, q)])
+        return ExperimentResult(self.name, {}, diags,
+                                matrices={"Q_d": {"value": Qd.tolist(), "unit": "state units^2",
+                                                  "names": STATE}},
+                                warnings=warns, notes=notes, figures=figs, tables=[table])
