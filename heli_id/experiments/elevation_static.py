@@ -15,7 +15,8 @@ a candidate, and that is said. Starting values come from the linear
 least squares of Vs on [1, cos e, sin e], which is the last model rearranged. The settled
 elevation of a log is the mean of its last ``--tail`` fraction (the oscillation is lightly
 damped; its amplitude there is reported), or better the centre of a damped sinusoid fitted
-to the swing after lift-off when that fit holds; a log whose arm never lifted off its resting elevation
+to that settled part when the fit holds (a large swing's centre is shifted by the nonlinear
+balance: a log still swinging by more than 3° is flagged); a log whose arm never lifted off its resting elevation
 (the first half second) is left out with a warning. ``diagnostics.rmse_deg`` is the RMS of the
 chosen model's residual in degrees; the point-mass model's miss is stated. With the geometry,
 Kf follows from the chosen Vs0 (Vs0 = −L2/L3).
@@ -65,18 +66,21 @@ def settled_points(records, upstream, tail, warns):
         es = e[k:]
         vs = float(np.median((vf + vb)[k:]))
         amp = float((np.percentile(es, 98) - np.percentile(es, 2)) / 2)
+        if np.max(np.abs(e)) > math.pi / 2:
+            warns.append(f"{rec.label}: at Vs = {vs:g} V the arm swung past the vertical (no "
+                         "settled elevation): left out")
+            continue
         if np.mean(es) < rest + math.radians(2.0):
             warns.append(f"{rec.label}: at Vs = {vs:g} V the arm did not lift off its resting "
                          f"elevation ({math.degrees(rest):.1f}°): left out")
             continue
         level, level_se, how = float(np.mean(es)), block_se(es), "tail mean"
         # a lightly damped swing is still going at the end of the log: its equilibrium is the
-        # centre of the damped sinusoid fitted from the first maximum after lift-off
+        # centre of a damped sinusoid fitted to the settled part, where the swing is smallest
+        # (a large swing's centre is shifted by the nonlinear balance)
         lifted = np.flatnonzero(e > rest + 0.5 * (level - rest))
         if lifted.size:
-            dt = float(t[1] - t[0])
-            j = lifted[0] + int(np.argmax(e[lifted[0]:lifted[0] + int(5 / dt)]))
-            seg = slice(j, min(t.size, j + int(40 / dt)))
+            seg = slice(k, None)
             try:
                 fit, _ = damped_sinusoid_fit(t[seg], e[seg])
                 if fit.success and abs(fit.values[0] - level) < 3 * amp + math.radians(1):
@@ -84,6 +88,9 @@ def settled_points(records, upstream, tail, warns):
                         "damped-sinusoid centre"
             except Exception:
                 pass
+        if amp > math.radians(3.0):
+            warns.append(f"{rec.label}: still swinging ±{math.degrees(amp):.1f}° at the end: the "
+                         "centre of a large swing is shifted by the nonlinear balance (log longer)")
         pts.append({"source": rec.label, "vs": vs, "e": level, "e_se": level_se, "how": how,
                     "amplitude": amp, "rest": rest, "t": t, "elev": e, "k": k})
     return pts

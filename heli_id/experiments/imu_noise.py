@@ -18,6 +18,7 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
                                       Series, Table)
+from heli_id.experiments.encoder_offset import block_se
 from heli_id.experiments.quanser_common import euler_rates, imu_angles
 from heli_id.fitting.residuals import autocorrelation_test
 from heli_id.io.params import Parameter
@@ -26,9 +27,10 @@ CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z")
 Z_NAMES = ["p_acc", "e_acc", "pitch_rate", "elev_rate", "travel_rate"]
 
 
-def measurement_vector(rec):
+def measurement_vector(rec, gyro_bias=(0.0, 0.0, 0.0)):
     p, e = imu_angles(rec)
-    dp, de, dl = euler_rates(p, e, *(rec.signal(f"gyro_{c}") for c in "xyz"))
+    dp, de, dl = euler_rates(p, e, *(rec.signal(f"gyro_{c}") - b
+                                     for c, b in zip("xyz", gyro_bias)))
     return np.column_stack([p, e, dp, de, dl])
 
 
@@ -54,9 +56,10 @@ class ImuNoise(Experiment):
             r.require_samples(256, "a spectrum")
             for c in CHANNELS:
                 r.signal(c)
+        # gyro noise is correlated (drift, vibration): the bias's standard error from block means
         params = {f"gyro_bias_{c}": Parameter(float(still.signal(f"gyro_{c}").mean()), "rad/s",
-                                              float(still.signal(f"gyro_{c}").std(ddof=1) /
-                                                    np.sqrt(still.n)), self.name) for c in "xyz"}
+                                              block_se(still.signal(f"gyro_{c}")), self.name)
+                  for c in "xyz"}
         Zr, Zs = measurement_vector(running), measurement_vector(still)
         Rd = np.cov(Zr.T)
         Rs = np.cov(Zs.T)

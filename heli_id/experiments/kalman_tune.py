@@ -4,10 +4,12 @@ From one log holding encoders (pitch, elev, travel), the IMU (gyro, acc) and the
 (v_f, v_b): the discrete Kalman filter of the linearised model (states [p, e, λ, ṗ, ė, λ̇],
 p'' = K1·Ṽd, e'' = K2·(Vs − Vs0), λ'' = K3·p, discretised exactly at the log's step) uses the
 IMU measurements only, z = [p_acc, e_acc, ṗ, ė, λ̇] with covariance R_d (from ``imu-noise``,
-else estimated from the log), and corrects only at samples where the IMU has new data. The
+else estimated from the log) and the gyro biases of ``imu-noise`` removed (travel is seen only
+through its rate: an uncorrected bias is a drift no Qd can tune away), and corrects only at samples where the IMU has new data. The
 diagonal of Qd is chosen, on a log10 scale within ``--log-bounds``, to minimise the mean
 squared error between the filter's angles and the encoder angles, by L-BFGS-B with the exact
-gradient (the filter is one CasADi function over the record). The initial state is the
+gradient (the filter is one CasADi function over the record), from the given start and a
+decade either side. The initial state is the
 encoders' first angles with zero rates; the initial covariance that of one measurement.
 Reported: the MSE with the starting Qd and with the tuned one.
 """
@@ -95,7 +97,7 @@ class KalmanTune(Experiment):
         return ("K1", "K2", "K3", "V_s0")
 
     def uses(self, options):
-        return ("e_offset",)
+        return ("e_offset", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z")
 
     def gives(self, options):
         return ()
@@ -107,7 +109,9 @@ class KalmanTune(Experiment):
         t = check_uniform(rec, 100)
         dt = float(t[1] - t[0])
         vf, vb = voltages(rec)
-        Z = measurement_vector(rec)
+        bias = [upstream.value(f"gyro_bias_{c}") if f"gyro_bias_{c}" in upstream else 0.0
+                for c in "xyz"]
+        Z = measurement_vector(rec, bias)
         Y = np.column_stack([rec.signal("pitch"), elevation(rec, upstream), rec.signal("travel")])
         imu = np.column_stack([rec.signal(f"gyro_{c}") for c in "xyz"] +
                               [rec.signal(f"acc_{c}") for c in "xyz"])
@@ -142,7 +146,10 @@ class KalmanTune(Experiment):
         def fun(q):
             v, gr = g(q, s0, W)
             return float(v), np.array(gr).ravel()
-        sol = minimize(fun, q0, jac=True, method="L-BFGS-B", bounds=[(lo, hi)] * 6)
+        # deterministic multi-start: the given start, then a decade lower and higher
+        sols = [minimize(fun, np.clip(q0 + d, lo, hi), jac=True, method="L-BFGS-B",
+                         bounds=[(lo, hi)] * 6) for d in (0.0, -2.0, 2.0)]
+        sol = min(sols, key=lambda s_: s_.fun if np.isfinite(s_.fun) else np.inf)
         if not np.isfinite(sol.fun):
             raise FitError("kalman-tune: the filter diverged; check K1-K3, V_s0 and R_d")
         q = sol.x

@@ -28,8 +28,12 @@ def draw_truth(seed: int) -> dict[str, float]:
     rng = np.random.default_rng(seed)
     g = dict(quanser.COURSE_GEOMETRY)
     t = {**g, "g": 9.81, "K_f": 0.133 * (1 + 0.1 * (2 * rng.random() - 1)),
-         "V_dz": 0.3 + 0.3 * rng.random(), "B_p": 0.004, "B_e": 0.02 * (1 + 0.3 * rng.random()),
-         "B_lambda": 0.03, "e_rest": -0.5 + 0.05 * (2 * rng.random() - 1)}
+         "V_dz": 0.3 + 0.3 * rng.random(), "B_p": 0.004, "B_lambda": 0.03,
+         "e_rest": -0.5 + 0.05 * (2 * rng.random() - 1)}
+    # the real arm is lighter than its point masses say (both reports): J_e below the geometry's
+    pm = quanser.point_mass_inertias(t)
+    t["J_e"] = pm["J_e"] * (0.3 + 0.1 * rng.random())
+    t["B_e"] = 0.08 * t["J_e"] * (1 + 0.3 * rng.random())     # ζ ≈ 0.05-0.1 at the test levels
     return quanser.complete(t)
 
 
@@ -146,9 +150,9 @@ def generate(out, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
     vs0 = quanser.gains(tr)["V_s0"]
     # below the runaway point: the swing from the table must not pass +|e_target| (the
     # point-mass balance has no stable equilibrium above the horizontal)
-    for e_target in (-0.40, -0.34, -0.28, -0.22):
+    for e_target in (-0.42, -0.37, -0.32, -0.27):
         v = (2 * tr["V_dz"] + vs0 * math.cos(e_target)) / 2
-        t = np.arange(0, 60, 0.005)
+        t = np.arange(0, 90, 0.005)
         X, V = simulate(tr, t, v_const=lambda k, v=v: np.array([v, v]) if t[k] >= 1.4 else
                         np.zeros(2), x0=rest)
         el, _, _ = encoders(tr, X)

@@ -1,0 +1,71 @@
+"""Twin rotor: the paper's thrust table (check figure), centre of mass, pendulum inertia and
+principal inertia against simulated truths."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli_id import experiments
+from heli_id.runner import run_experiment
+
+from conftest import make_record, within
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_thrust_curve_check_figure():
+    o = run_experiment("thrust-curve", [str(ROOT / "datasets/twin-rotor/thrust_pwm.csv")],
+                       options={"direction": "duty"})
+    k = o.result.parameters["thrust_proportional_k"]
+    assert k.value == pytest.approx(46.9, abs=0.1) and k.unit == "%/N"
+    assert abs(k.value - 46.9345) < 2 * k.stderr
+    assert set(o.result.diagnostics["aicc"]) == {"proportional", "affine", "quadratic"}
+    f = run_experiment("thrust-curve", [str(ROOT / "datasets/twin-rotor/thrust_pwm.csv")])
+    assert f.result.parameters["thrust_proportional_k"].unit == "N/%"
+
+
+def test_center_of_mass():
+    rng = np.random.default_rng(0)
+    W, a, d = 4.2, 0.137, 0.30
+    F2 = W * a / d + 0.01 * rng.standard_normal(20)
+    F1 = W - W * a / d + 0.01 * rng.standard_normal(20)
+    r = experiments.get("center-of-mass").fit([make_record({"F1": F1, "F2": F2}, {"d": d})])
+    p = r.parameters["com_a"]
+    assert within(p.value, a, p.stderr, k=4, rel=0.02)
+    assert within(r.parameters["weight"].value, W, r.parameters["weight"].stderr, k=4, rel=0.01)
+
+
+def test_pendulum_inertia():
+    m, L, g, I_C = 0.85, 0.12, 9.81, 0.004
+    I_O = I_C + m * L * L
+    wn = math.sqrt(m * g * L / I_O)
+    zeta = 0.01
+    wd = wn * math.sqrt(1 - zeta ** 2)
+    t = np.arange(0, 30, 0.01)
+    rng = np.random.default_rng(1)
+    th = 0.08 * np.exp(-zeta * wn * t) * np.cos(wd * t) + 2e-4 * rng.standard_normal(t.size)
+    r = experiments.get("pendulum-inertia").fit(
+        [make_record({"t": t, "theta": th}, {"mass": m, "L": L, "mass_stderr": 0.001,
+                                             "L_stderr": 0.0005})])
+    for k, v, rel in (("I_O", I_O, 0.01), ("I_C", I_C, 0.05), ("period", 2 * math.pi / wn, 0.002)):
+        p = r.parameters[k]
+        assert within(p.value, v, p.stderr, k=4, rel=rel), (k, p, v)
+
+
+def test_principal_inertia_mohr():
+    Imax, Imin, alpha = 38_442_548.43e-9, 672_100.80e-9, math.radians(5.35)  # the paper's arm
+    c, R = (Imax + Imin) / 2, (Imax - Imin) / 2
+    Ix = c + R * math.cos(2 * alpha)
+    Iy = c - R * math.cos(2 * alpha)
+    Ixy = -R * math.sin(2 * alpha)
+    th = np.radians([30.0, 60.0])
+    IL = Ix * np.cos(th) ** 2 + Iy * np.sin(th) ** 2 - 2 * Ixy * np.sin(th) * np.cos(th)
+    IL = IL * (1 + 1e-4 * np.array([1, -1]))
+    r = experiments.get("principal-inertia").fit(
+        [make_record({"theta": th, "I_L": IL}, {"I_x": Ix, "I_y": Iy})])
+    assert math.degrees(r.parameters["alpha"].value) == pytest.approx(5.35, abs=0.05)
+    assert r.parameters["I_max"].value == pytest.approx(Imax, rel=1e-3)
