@@ -1,73 +1,128 @@
-"""The demo: the CE150 identification chain on the bundled datasets (or on freshly generated
-virtual-rig logs when the bundled folder is absent), each step fed the parameters identified
-before it, with a parameter file and a PDF report per experiment and a merged rig file."""
+"""The demo: every experiment on the bundled datasets, through the batch runner.
+
+Each bundled rig has a chain of runs (below); the manifests in ``experiments/`` are written from
+the same chains (``heli-id demo --write-manifests``). From a clone the demo reads
+``datasets/`` and ``experiments/``; installed elsewhere it generates the virtual rigs' logs
+afresh into the output folder (the twin rotor's thrust table is packaged with heli-id).
+"""
 
 from __future__ import annotations
 
 import os
+import shutil
 from typing import Iterator
 
-from heli_id.report import write_report
-from heli_id.runner import run_experiment
-
-# (output name, experiment, data files, options, upstream output names)
-CHAIN = [
-    ("calibration", "sensor-calibration", ["calibration.csv"], {}, []),
-    ("gravity", "gravity-torque", ["gravity_torque.csv"], {}, ["calibration"]),
-    ("gravity_azim", "gravity-torque", ["gravity_torque_azim.csv"], {"axis": "azim"},
-     ["calibration"]),
-    ("motor_main", "motor-static", ["motor_static.csv"], {}, ["gravity"]),
-    ("motor_main_physical", "motor-static", ["motor_static.csv"], {"model": "physical"},
-     ["gravity"]),
-    ("motor_side", "motor-static", ["motor_static_side.csv"], {"motor": "side"},
-     ["gravity_azim"]),
+# (run name, experiment, data files, options)
+CE150 = [
+    ("calibration", "sensor-calibration", ["calibration.csv"], {}),
+    ("gravity", "gravity-torque", ["gravity_torque.csv"], {}),
+    ("gravity_azim", "gravity-torque", ["gravity_torque_azim.csv"], {"axis": "azim"}),
+    ("motor_main", "motor-static", ["motor_static.csv"], {}),
+    ("motor_main_physical", "motor-static", ["motor_static.csv"], {"model": "physical"}),
+    ("motor_side", "motor-static", ["motor_static_side.csv"], {"motor": "side"}),
     ("body", "body-dynamics", ["body_dynamics_03.csv", "body_dynamics_06.csv",
-                               "body_dynamics_09.csv"], {}, ["motor_main"]),
-    ("body_azim", "body-dynamics", ["body_dynamics_azim.csv"], {"axis": "azim"},
-     ["motor_side"]),
-    ("motor_dynamics", "motor-dynamics", ["motor_dynamics.csv"], {}, ["body"]),
-    ("motor_dynamics_side", "motor-dynamics", ["motor_dynamics_side.csv"], {"motor": "side"},
-     ["body_azim"]),
-    ("cross_coupling", "cross-coupling", ["cross_coupling.csv"], {}, ["body_azim"]),
-    ("gyro", "gyro-gain", ["gyro.csv"], {}, ["motor_dynamics"]),
+                               "body_dynamics_09.csv"], {}),
+    ("body_azim", "body-dynamics", ["body_dynamics_azim.csv"], {"axis": "azim"}),
+    ("motor_dynamics", "motor-dynamics", ["motor_dynamics.csv"], {}),
+    ("motor_dynamics_side", "motor-dynamics", ["motor_dynamics_side.csv"], {"motor": "side"}),
+    ("cross_coupling", "cross-coupling", ["cross_coupling.csv"], {}),
+    ("gyro", "gyro-gain", ["gyro.csv"], {}),
+    ("arx", "arx", ["arx_prbs.csv"], {"validate": "arx_prbs_validation.csv", "decimate": 5,
+                                      "na": "2:8", "nb": "1:4", "nk": "1:2"}),
 ]
+QUANSER = [
+    ("offset", "encoder-offset", ["rest.csv"], {}),
+    ("hover", "hover", ["hover.csv"], {}),
+    ("static", "elevation-static", ["elev_27.csv", "elev_32.csv", "elev_37.csv", "elev_42.csv"], {}),
+    ("dynamics", "elevation-dynamics", ["elev_27.csv", "elev_32.csv", "elev_37.csv",
+                                        "elev_42.csv"], {}),
+    ("flight", "flight-dynamics", ["flight.csv"], {}),
+    ("imu", "imu-noise", ["imu_still.csv", "imu_running.csv"], {}),
+    ("kalman", "kalman-tune", ["flight.csv"], {}),
+]
+TWIN = [("thrust", "thrust-curve", ["thrust_pwm.csv"], {"direction": "duty"})]
+
+RIGS = [  # rig id, kind, chain, virtual-rig generator (module, seed) or None
+    ("ce150-a", "ce150", CE150, ("ce150", 1)),
+    ("ce150-b", "ce150", CE150, ("ce150", 2)),
+    ("quanser-a", "quanser", QUANSER, ("quanser", 1)),
+    ("twin-rotor", "twin-rotor", TWIN, None),
+]
+DEMO_RIGS = ("ce150-a", "quanser-a", "twin-rotor")
 
 
-def bundled_dataset() -> str | None:
-    here = os.path.join(os.getcwd(), "datasets", "ce150-a")
-    return here if os.path.isdir(here) else None
+def manifest_text(rig_id: str, kind: str, chain, data_dir: str) -> str:
+    """A batch manifest; ``data_dir`` is relative to the manifest's folder."""
+    def q(p):
+        return '"' + p.replace("\\", "/") + '"'
+    lines = [f'[rig]\nid = "{rig_id}"\nkind = "{kind}"\n']
+    for name, exp, files, opts in chain:
+        data = ", ".join(q(os.path.join(data_dir, f)) for f in files)
+        lines.append(f'[[run]]\nname = "{name}"\nexperiment = "{exp}"\ndata = [{data}]')
+        if opts:
+            vals = []
+            for k, v in opts.items():
+                if k == "validate":
+                    v = os.path.join(data_dir, v)
+                vals.append(f"{k} = {v}" if isinstance(v, (int, float)) else f"{k} = {q(str(v))}")
+            lines.append("options = { " + ", ".join(vals) + " }")
+        lines.append("")
+    return "\n".join(lines)
 
 
-def run_demo(out: str, data: str | None = None) -> Iterator[str]:
-    os.makedirs(out, exist_ok=True)
-    data = data or bundled_dataset()
-    if data is None:
-        from heli_id.virtual import ce150
+def write_manifests(folder: str, data_root: str) -> list[str]:
+    from heli_id.io.atomic import write_text
 
-        data = os.path.join(out, "virtual-ce150-a")
-        ce150.generate(data, seed=1, rig_id="ce150-a")
-        yield f"generated virtual-rig logs in {data}"
-    done: dict[str, str] = {}
-    outcomes = []
-    for name, exp, file, opts, ups in CHAIN:
-        paths = [os.path.join(data, f) for f in file]
-        missing = [p for p in paths if not os.path.exists(p)]
-        if missing:
-            yield f"skip {name}: {missing[0]} not found"
+    paths = []
+    for rig_id, kind, chain, _ in RIGS:
+        p = os.path.join(folder, f"{rig_id}.toml")
+        write_text(p, manifest_text(rig_id, kind, chain,
+                                    os.path.relpath(os.path.join(data_root, rig_id), folder)))
+        paths.append(p)
+    return paths
+
+
+def _prepare(out: str) -> tuple[list[str], list[str]]:
+    """Manifests of the demo rigs: the clone's, or generated ones with fresh virtual data."""
+    here = os.getcwd()
+    mans = [os.path.join(here, "experiments", f"{r}.toml") for r in DEMO_RIGS]
+    if all(os.path.exists(m) for m in mans):
+        return mans, []
+    data_root = os.path.join(out, "datasets")
+    made = []
+    for rig_id, kind, chain, gen in RIGS:
+        if rig_id not in DEMO_RIGS:
             continue
-        o = run_experiment(exp, paths, params=[done[u] for u in ups if u in done],
-                           options=opts, command=f"heli-id fit {exp} {' '.join(paths)} ...")
-        pfile = os.path.join(out, f"{name}.toml")
-        write_report(o, os.path.join(out, f"{name}.pdf"))
-        o.params.write(pfile)
-        done[name] = pfile
-        outcomes.append(o)
-        vals = ", ".join(f"{k} = {p.value:.4g} ± {p.stderr or 0:.2g} {p.unit}"
-                         for k, p in o.result.parameters.items())
-        yield f"{exp:<20} {vals}"
-    if outcomes:
-        from heli_id.io.params import merge_params
+        target = os.path.join(data_root, rig_id)
+        if gen is None:
+            os.makedirs(target, exist_ok=True)
+            src = os.path.join(os.path.dirname(__file__), "data", "thrust_pwm.csv")
+            shutil.copy(src, os.path.join(target, "thrust_pwm.csv"))
+        else:
+            import importlib
 
-        rig = merge_params([done[n] for n in done if n != "motor_main_physical"])
-        rig.write(os.path.join(out, "rig.toml"))
-        yield f"wrote {len(done)} parameter files and reports, and rig.toml, in {out}"
+            importlib.import_module(f"heli_id.virtual.{gen[0]}").generate(target, seed=gen[1],
+                                                                           rig_id=rig_id)
+        made.append(target)
+    folder = os.path.join(out, "manifests")
+    paths = write_manifests(folder, data_root)
+    return [p for p in paths if os.path.basename(p)[:-5] in DEMO_RIGS], made
+
+
+def run_demo(out: str) -> Iterator[str]:
+    from heli_id.batch import run_batch
+
+    os.makedirs(out, exist_ok=True)
+    manifests, made = _prepare(out)
+    for m in made:
+        yield f"generated virtual-rig logs in {m}"
+    lines: list[str] = []
+    results = run_batch(manifests, out, progress=lines.append)
+    yield from lines
+    for r in results:
+        yield f"{r.rig_id}: {sum(s.state in ('done', 'reused') for s in r.statuses)}/" \
+              f"{len(r.statuses)} runs, parameters in {r.params_path}, report {r.report_path}"
+        for s in r.statuses:
+            if s.state in ("failed", "skipped"):
+                yield f"  {s.state}: {s.name}: {s.message}"
+    yield f"summary: {os.path.join(out, 'summary.csv')}, {os.path.join(out, 'comparison.pdf')}"

@@ -166,7 +166,19 @@ def test_demo_runs_on_bundled_datasets(runner, tmp_path):
     finally:
         os.chdir(cwd)
     assert res.exit_code == 0, res.output
-    files = set(os.listdir(out))
-    assert {"rig.toml", "calibration.pdf", "motor_main.toml", "motor_side.pdf"} <= files
-    rig = tomllib.loads((out / "rig.toml").read_text())
-    assert {"k_elev", "tau_g", "tau_gext", "a1", "b1", "a2", "b2"} <= set(rig["parameters"])
+    for rig in ("ce150-a", "quanser-a", "twin-rotor"):
+        assert (out / rig / "params.toml").exists() and (out / rig / "report.pdf").exists()
+    rig = tomllib.loads((out / "ce150-a" / "params.toml").read_text())
+    assert {"k_elev", "tau_g", "tau_gext", "a1", "b1", "a2", "b2", "I_elev", "B_elev", "T1",
+            "K_r", "K_gyro"} <= set(rig["parameters"])
+    assert "failed" not in res.stdout and "skipped" not in res.stdout
+
+
+def test_manifests_are_the_demo_chains(tmp_path):
+    """experiments/*.toml are written from the same chains as the demo (no drift)."""
+    from heli_id.demo import write_manifests
+
+    root = os.path.dirname(os.path.dirname(__file__))
+    for p in write_manifests(str(tmp_path / "experiments"), str(tmp_path / "datasets")):
+        ours = open(os.path.join(root, "experiments", os.path.basename(p))).read()
+        assert ours == open(p).read(), p

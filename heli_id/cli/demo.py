@@ -13,12 +13,18 @@ from heli_id.cli.common import handle_errors
 @click.command()
 @click.option("--out", default="reports", show_default=True, type=click.Path(file_okay=False),
               help="Folder for the parameter files and reports.")
-@click.option("--data", default=None, type=click.Path(file_okay=False),
-              help="Dataset folder (default: datasets/ce150-a, else generated afresh).")
+@click.option("--write-manifests", "manifests_dir", type=click.Path(file_okay=False),
+              help="Only write the bundled rigs' batch manifests into this folder (for "
+                   "experiments/) and exit.")
 @handle_errors
-def demo(out, data):
-    """Identify the bundled CE150 rig end to end and write the reports."""
-    from heli_id.demo import run_demo
+def demo(out, manifests_dir):
+    """Identify the bundled rigs (a CE150, a Quanser, the twin rotor's thrust table) end to end
+    through the batch runner and write parameter files and reports."""
+    from heli_id.demo import run_demo, write_manifests
 
-    for line in run_demo(out, data):
+    if manifests_dir:
+        for p in write_manifests(manifests_dir, "datasets"):
+            click.echo(f"  {p}")
+        return
+    for line in run_demo(out):
         click.echo(line)
