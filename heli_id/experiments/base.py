@@ -182,12 +182,20 @@ class Experiment:
              init: dict[str, float]) -> ExperimentResult:
         raise NotImplementedError
 
+    # -------------------------------------------------- helpers for _fit
+    def upstream_values(self, upstream: ParameterSet, options: Mapping[str, Any]) -> dict[str, float]:
+        """Values of every needed parameter, and of the used ones that are present."""
+        vals = {k: upstream.value(k, needed_by=self.name) for k in self.needs(options)}
+        vals.update({k: upstream.value(k) for k in self.uses(options) if k in upstream})
+        return vals
+
+    def one_record(self, records: Sequence[Record], what: str = "record") -> Record:
+        if len(records) != 1:
+            raise InputError(f"{self.name}: give one {what} (got {len(records)})")
+        return records[0]
+
 
 # ------------------------------------------------------------------ helpers
-def upstream_values(upstream: ParameterSet, keys: Sequence[str], who: str) -> dict[str, float]:
-    return {k: upstream.value(k, needed_by=who) for k in keys}
-
-
 def propagate_upstream(core: Callable[[dict[str, float]], np.ndarray],
                        upstream: Mapping[str, Parameter]) -> np.ndarray:
     """Covariance contributed by upstream parameters' uncertainty (delta method).

@@ -37,7 +37,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
-                                      Series, Table, fit_diagnostics, upstream_values)
+                                      Series, Table, fit_diagnostics)
 from heli_id.experiments.dynamic import (upstream_stderrs, angle, check_uniform, fit_figures, input_signal,
                                          measured_output, noise_level, settled_value)
 from heli_id.fitting import linear_lsq, nonlinear_lsq
@@ -205,10 +205,7 @@ class BodyDynamics(Experiment):
     def _fit(self, records, upstream, options, init):
         axis = options["axis"]
         cmd, other, gkey, akey, bkey, Ikey, Bkey, config, si = SETUP[axis]
-        base = upstream_values(upstream, self.needs(options), self.name)
-        for k in self.uses(options):
-            if k in upstream:
-                base[k] = upstream.value(k)
+        base = self.upstream_values(upstream, options)
         sets = []
         for rec in records:
             t = check_uniform(rec)

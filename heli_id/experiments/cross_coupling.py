@@ -54,14 +54,9 @@ class CrossCoupling(Experiment):
                 ParamSpec("Tpr", "s", "reaction lead-lag pole time constant"))
 
     def _fit(self, records, upstream, options, init):
-        if len(records) != 1:
-            raise InputError(f"{self.name}: give one record (got {len(records)})")
-        rec = records[0]
+        rec = self.one_record(records)
         t = check_uniform(rec)
-        base = {k: upstream.value(k) for k in NEEDS}
-        for k in self.uses(options):
-            if k in upstream:
-                base[k] = upstream.value(k)
+        base = self.upstream_values(upstream, options)
         u1 = input_signal(rec, "u1")
         u2 = input_signal(rec, "u2")
         if np.ptp(u2) > 1e-9:

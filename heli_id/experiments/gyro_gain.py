@@ -118,10 +118,7 @@ class GyroGain(Experiment):
         return np.concatenate(X), np.concatenate(Y), np.concatenate(T_all), parts
 
     def _fit(self, records, upstream, options, init):
-        vals = {k: upstream.value(k) for k in self.needs(options)}
-        for k in self.uses(options):
-            if k in upstream:
-                vals[k] = upstream.value(k)
+        vals = self.upstream_values(upstream, options)
         x, yv, t, parts = self._regress(records, vals, options)
         rate = np.concatenate([p[2] for p in parts])
         if np.max(np.abs(rate)) < 0.05:

@@ -63,14 +63,9 @@ class MotorDynamics(Experiment):
 
     def _fit(self, records, upstream, options, init):
         cmd, axis, Tkey, nkey, needs, si = SETUP[options["motor"]]
-        if len(records) != 1:
-            raise InputError(f"{self.name}: give one step record (got {len(records)})")
-        rec = records[0]
+        rec = self.one_record(records, "step record")
         t = check_uniform(rec)
-        base = {k: upstream.value(k) for k in needs}
-        for k in self.uses(options):
-            if k in upstream:
-                base[k] = upstream.value(k)
+        base = self.upstream_values(upstream, options)
         u = input_signal(rec, cmd)
         if np.ptp(u) < 1e-6:
             raise InputError(f"{rec.label}: '{cmd}' never changes: motor-dynamics needs a step")
