@@ -135,9 +135,12 @@ def case_arx():
     y = np.zeros(n)
     for k in range(2, n):   # y(k) = 1.5 y(k-1) - 0.7 y(k-2) + 0.5 u(k-1) + e
         y[k] = 1.5 * y[k - 1] - 0.7 * y[k - 2] + 0.5 * u[k - 1] + e[k]
-    th, _ = timed(fit_arx_ls, y, u[:, None], 2, [2], [1])
+    # warm (first-touch allocation, imports), then the best of three for both
+    fit_arx_ls(y, u[:, None], 2, [2], [1])
+    th = min(timed(fit_arx_ls, y, u[:, None], 2, [2], [1])[0] for _ in range(3))
     Phi, Y = arx_regressor(y, u[:, None], 2, [2], [1])
-    tb, _ = timed(np.linalg.lstsq, Phi, Y, None)
+    np.linalg.lstsq(Phi, Y, None)
+    tb = min(timed(np.linalg.lstsq, Phi, Y, None)[0] for _ in range(3))
     return ("arx1m", f"{n} samples", th, tb, tb / th, float("nan"), "na=2 nb=2 nk=1")
 
 
