@@ -85,3 +85,60 @@ def test_motor_static_coverage_full():
     for k, (cov, scatter) in motor_mc(2000, seed=22).items():
         assert 0.93 <= cov <= 0.97, (k, cov)
         assert 0.8 <= scatter <= 1.2, (k, scatter)
+
+
+def calibration_mc(n, seed=13):
+    rng = np.random.default_rng(seed)
+    k, y0, sigma = 1 / np.pi, -0.5, 3e-4
+    ang = np.radians(np.arange(-30, 61, 10.0))
+    exp = experiments.get("sensor-calibration")
+    est, se, dof = [], [], []
+    for _ in range(n):
+        y = k * ang + y0 + sigma * rng.standard_normal(ang.size)
+        rec = make_record({"angle": ang, "y": y}, text={"axis": ["elev"] * ang.size})
+        r = exp.fit([rec])
+        est.append(r.parameters["k_elev"].value); se.append(r.parameters["k_elev"].stderr)
+        dof.append(r.diagnostics["elev"]["dof"])
+    return _coverage(est, se, dof, k)
+
+
+def test_sensor_calibration_coverage_light():
+    cov, scatter = calibration_mc(400)
+    assert 0.92 <= cov <= 0.98, cov
+    assert scatter <= 1.2, scatter
+
+
+def body_mc(n, seed=14):
+    """The grey-box engine's covariance: scatter of I, B over noisy releases."""
+    from heli_id.virtual import ce150 as v
+
+    tr = v.draw_truth(1)
+    est, se = [], []
+    for k in range(n):
+        rng = np.random.default_rng(seed + k)
+        d = v._release(tr, rng, "elev", 0.35, 0.2, 20.0, tr["B_elev"])
+        rec = make_record({"t": d["t"], "u1": d["u1"], "y_elev": d["y_elev"]})
+        up = ParameterSet({k_: Parameter(tr[k_], "") for k_ in ("tau_g", "a1", "b1", "k_elev",
+                                                                "y_elev0")})
+        r = experiments.get("body-dynamics").fit([rec], up, {"shooting": "single"})
+        est.append([r.parameters["I_elev"].value, r.parameters["B_elev"].value])
+        se.append([r.parameters["I_elev"].stderr, r.parameters["B_elev"].stderr])
+    est, se = np.array(est), np.array(se)
+    truth = np.array([tr["I_elev"], tr["B_elev"]])
+    return est, se, truth
+
+
+def test_greybox_scatter_matches_stderr_light():
+    est, se, truth = body_mc(12)
+    ratio = est.std(axis=0, ddof=1) / se.mean(axis=0)
+    assert np.all(ratio < 1.6), ratio          # 12 draws: the ratio itself scatters by ~20 %
+    assert np.all(np.abs(est.mean(axis=0) - truth) < 4 * se.mean(axis=0) / np.sqrt(12))
+
+
+@pytest.mark.slow
+def test_greybox_scatter_matches_stderr_full():
+    est, se, truth = body_mc(100, seed=114)
+    ratio = est.std(axis=0, ddof=1) / se.mean(axis=0)
+    assert np.all(ratio < 1.2), ratio
+    z = (est - truth) / se
+    assert np.all(np.abs(z.mean(axis=0)) < 0.4)

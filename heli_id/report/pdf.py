@@ -74,6 +74,9 @@ def draw(ax, fig_spec) -> None:
         ax.axhline(-fig_spec.band, color="k", ls=":", lw=0.8, label="99 % band")
     ax.set_xscale(fig_spec.xscale)
     ax.set_yscale(fig_spec.yscale)
+    for axis, scale in ((ax.xaxis, fig_spec.xscale), (ax.yaxis, fig_spec.yscale)):
+        if scale == "linear":          # plain tick labels: an offset "+8" is easily missed
+            axis.get_major_formatter().set_useOffset(False)
     ax.set_xlabel(fig_spec.xlabel)
     ax.set_ylabel(fig_spec.ylabel)
     if any(s.label for s in fig_spec.series) or fig_spec.band is not None:
