@@ -180,7 +180,7 @@ def main():
             rows.append(case_batch(2))
         elif c == "help":
             rows.append(case_help())
-    print(f"| case | data | heli-id [s] | baseline [s] | ratio | cost rel. diff | note |")
+    print("| case | data | heli-id [s] | baseline [s] | ratio | cost rel. diff | note |")
     print("|---|---|---|---|---|---|---|")
     for name, data, th, tb, ratio, dc, note in rows:
         f = lambda v, p=3: "" if v != v else f"{v:.{p}g}"

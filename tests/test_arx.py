@@ -11,10 +11,9 @@ import pytest
 from scipy.signal import lfilter
 
 from heli_id import experiments
-from heli_id.arx import fit_arx, order_table
+from heli_id.arx import fit_arx
 from heli_id.cli import cli
 from heli_id.excitation import mls, multisine, prbs
-from heli_id.io.records import write_csv
 from heli_id.models import ce150
 
 from conftest import make_record, within

@@ -101,7 +101,7 @@ def test_drift_is_flagged_on_a_changed_rig(tmp_path):
                       "gravity_torque.csv": str(d / "gravity_torque.csv")}
     runs = [("calibration", "sensor-calibration", "calibration.csv", {}),
             ("gravity", "gravity-torque", "gravity_torque.csv", {})]
-    old = run_batch([_manifest(tmp_path / "old.toml", "lab-1", files["old"], runs)],
+    run_batch([_manifest(tmp_path / "old.toml", "lab-1", files["old"], runs)],
                     str(tmp_path / "semester1"))
     new = run_batch([_manifest(tmp_path / "new.toml", "lab-1", files["new"], runs)],
                     str(tmp_path / "semester2"), baseline=str(tmp_path / "semester1"))

@@ -55,7 +55,7 @@ def test_encoder_offset_and_hover(qrig, tmp_path):
 
 
 def test_elevation_static_and_dynamics(qrig):
-    f, t = qrig["files"], qrig["truth"]
+    t = qrig["truth"]
     logs = sorted(glob.glob(os.path.join(qrig["dir"], "elev_*.csv")))
     s = run_experiment("elevation-static", logs, params=[qrig["truth_file"]])
     d = s.result.diagnostics

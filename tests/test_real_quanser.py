@@ -5,7 +5,6 @@ how closely the repetitions agree, and K1-K3 from the closed-loop runs."""
 from __future__ import annotations
 
 import glob
-import math
 import os
 
 import numpy as np

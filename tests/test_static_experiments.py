@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from heli_id import experiments
-from heli_id.errors import FitError, InputError
+from heli_id.errors import InputError
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.runner import run_experiment
 

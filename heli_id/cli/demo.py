@@ -3,7 +3,6 @@ under ``reports/``."""
 
 from __future__ import annotations
 
-import os
 
 import click
 

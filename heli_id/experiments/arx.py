@@ -28,8 +28,7 @@ import numpy as np
 
 from heli_id.arx import fit_arx, order_table, parse_range
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
-                                      Series, Table)
+from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, Series, Table)
 from heli_id.experiments.dynamic import check_uniform
 from heli_id.fitting.residuals import fit_percent, residual_report
 from heli_id.io.params import Parameter
@@ -155,7 +154,7 @@ class Arx(Experiment):
                 params[n] = Parameter(float(v), "1", float(s), self.name)
             mats[f"arx_A_{out}"] = {"value": m.A.tolist(), "unit": "1"}
             for k, u in enumerate(inputs):
-                mats[f"arx_B_{out}_{u}"] = {"value": m.B(k).tolist(), "unit": f"MU/MU"}
+                mats[f"arx_B_{out}_{u}"] = {"value": m.B(k).tolist(), "unit": "MU/MU"}
             ysim = m.simulate(yv, Uv)
             ypred = m.predict(yv, Uv)
             fsim, fpred = fit_percent(yv, ysim), fit_percent(yv, ypred)

@@ -341,7 +341,7 @@ class BodyDynamics(Experiment):
                 figs.append(Figure(f"{Bkey}_vs_{cmd}", f"{cmd} [MU]", f"{Bkey} [N*m*s]",
                                    [Series(U, Bv, "per level", "errorbar", yerr=Bse),
                                     Series(uu, line.values[0] + line.values[1] * uu, "weighted line")],
-                                   caption=f"damping against the command (manual 3.4.3)"))
+                                   caption="damping against the command (manual 3.4.3)"))
             else:
                 params[Bkey] = Parameter(float(np.mean(Bv)), "N*m*s",
                                          float(np.sqrt(np.sum(Bse ** 2)) / Bse.size), self.name)

@@ -122,7 +122,7 @@ def fit_figures(name: str, records, preds, ylabel: str, yunit: str, inputs: Sequ
     if "cross_correlation" in rr:
         cc = rr["cross_correlation"]
         figs.append(Figure(f"{name}_crosscorrelation", "lag [samples]",
-                           f"input-residual correlation [1]", [Series(cc["lags"], cc["r"], "r(k)")],
+                           "input-residual correlation [1]", [Series(cc["lags"], cc["r"], "r(k)")],
                            band=cc["band99"], kind="stem",
                            caption=f"cross-correlation of residuals with {inputs[0]}, 99 % band"))
     diags["fit_percent"] = float(np.mean(diags["fit_percent_records"]))

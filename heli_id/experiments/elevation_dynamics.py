@@ -50,7 +50,7 @@ class ElevationDynamics(Experiment):
         pts = settled_points(records, upstream, options["tail"], warns)
         if not pts:
             raise InputError(f"{records[0].label}: no log in which the arm lifted off")
-        rows, figs = [], []
+        figs = []
         geom = geometry(records[0], upstream, needed_by=self.name, required=False)
         L2 = abs(quanser.constants({**geom, "K_f": 1.0})["L2"]) if geom else None
         res = []
@@ -66,7 +66,6 @@ class ElevationDynamics(Experiment):
                 continue
             i0 = lifted[0]
             # from the first maximum after lift-off
-            seg = slice(i0, None)
             j = i0 + int(np.argmax(e[i0:i0 + int(5 / (t[1] - t[0]))]))
             stop = min(t.size, j + int(40 / (t[1] - t[0])))    # the decay is over by then
             tt, ee = t[j:stop], e[j:stop]

@@ -24,11 +24,10 @@ import math
 
 import numpy as np
 
-from heli_id.errors import FitError, InputError
+from heli_id.errors import InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
                                       Series, Table)
 from heli_id.experiments.dynamic import check_uniform
-from heli_id.experiments.gyro_gain import newey_west_se
 from heli_id.experiments.quanser_common import elevation, geometry, voltages
 from heli_id.fitting import linear_lsq
 from heli_id.io.params import Parameter

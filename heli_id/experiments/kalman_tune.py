@@ -21,12 +21,10 @@ import math
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
-                                      Series, Table)
+from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, Series, Table)
 from heli_id.experiments.dynamic import check_uniform
 from heli_id.experiments.imu_noise import measurement_vector
 from heli_id.experiments.quanser_common import elevation, voltages
-from heli_id.io.params import Parameter
 
 STATE = ["p", "e", "lambda", "p_rate", "e_rate", "lambda_rate"]
 
@@ -71,7 +69,6 @@ def filter_function(Ad, Bd, R, N):
     state_n = ca.vertcat(xn, ca.vec(Pn), accn)
     step = ca.Function("kf", [state, ca.vertcat(u, z, fl, y), lq], [state_n])
     run = step.mapaccum("kf_run", N)
-    L = ca.SX.sym("L", 6)
     W = ca.MX.sym("W", 11, N)
     s0 = ca.MX.sym("s0", 6 + 36 + 1)
     lqm = ca.MX.sym("lq", 6)

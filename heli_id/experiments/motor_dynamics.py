@@ -104,8 +104,8 @@ class MotorDynamics(Experiment):
                 continue
             fits[n] = (g, T0)
         if not fits:
-            raise FitError(f"motor-dynamics: no order could be fitted; check the step record "
-                           f"and the upstream body parameters")
+            raise FitError("motor-dynamics: no order could be fitted; check the step record "
+                           "and the upstream body parameters")
         best = min(fits, key=lambda n: fits[n][0].result.aic)
         g, T0 = fits[best]
         res = g.result

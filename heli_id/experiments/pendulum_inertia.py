@@ -20,7 +20,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, ParamSpec, Series,
-                                      Table, fit_diagnostics)
+                                      Table)
 from heli_id.experiments.body_dynamics import dominant_period
 from heli_id.fitting import nonlinear_lsq
 from heli_id.io.params import Parameter

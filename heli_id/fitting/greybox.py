@@ -170,7 +170,6 @@ class _Layout:
         import casadi as ca
 
         prob = self.prob
-        R = len(prob.records)
         g = {n: w[i] for i, n in enumerate(self.glob)}
         k = len(self.glob)
         out = []
@@ -207,8 +206,7 @@ class _SensEval:
         self.fit_idx = [names.index(n) for n in self.fit_names]
         self.funcs = {}
         self.cache = (None, None, None)
-        # column maps per record: w index of each sensitivity column (or -1)
-        R = len(prob.records)
+        # column maps per record: the w index of each sensitivity column
         self.cols = []
         xi = lay.n_par
         for r, rec in enumerate(prob.records):

@@ -111,7 +111,7 @@ def nonlinear_lsq(fun: Residual, x0: Sequence[float], names: Sequence[str],
     elif jac in ("2-point", "3-point"):
         jfun = jac
     else:
-        raise ValueError(f"jac must be a callable, 'complex-step', '2-point' or '3-point'")
+        raise ValueError("jac must be a callable, 'complex-step', '2-point' or '3-point'")
 
     def real_fun(x):
         return np.real(fun(x))

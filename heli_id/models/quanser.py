@@ -17,7 +17,6 @@ p'' = K1·Ṽd, e'' = K2·Ṽs, λ'' = K3·p with K1 = L1/Jp, K2 = L3/Je, K3 = L
 
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 from typing import Mapping
 

@@ -207,7 +207,9 @@ def write_figures(outcome, folder: str | os.PathLike, fmt: str = "pdf") -> list[
                 fig.savefig(tmp, format=fmt, bbox_inches="tight")
         except (RuntimeError, OSError) as e:
             plt.close(fig)
-            raise InputError(f"{target}: cannot write the {fmt} figure ({e})") from None
+            hint = "; --format pgf needs a LaTeX installation (xelatex): use pdf or svg" \
+                if fmt == "pgf" else ""
+            raise InputError(f"{target}: cannot write the {fmt} figure ({e}){hint}") from None
         plt.close(fig)
         written.append(target)
     return written
