@@ -91,6 +91,20 @@ def simulate_cost(vals, t, U, x0, config, y, which: int) -> float:
     return float(e @ e) if np.all(np.isfinite(e)) else float("inf")
 
 
+def profile_figures(fit, units: dict[str, str] | None = None) -> list[Figure]:
+    """The cost along each parameter (quality.md), with the 1-σ and 95 % levels."""
+    figs = []
+    for name, (g, d) in fit.profiles.items():
+        unit = (units or {}).get(name.split("[")[0], "")
+        figs.append(Figure(f"profile_{name}", f"{name} [{unit}]" if unit else name,
+                           "Δ cost / s² [1]",
+                           [Series(g, d, fit.profile_kind or "cost"),
+                            Series([g[0], g[-1]], [1.0, 1.0], "1 σ", "dashed"),
+                            Series([g[0], g[-1]], [3.84, 3.84], "95 %", "dashed")],
+                           caption=f"cost along {name}: {fit.profile_kind}"))
+    return figs
+
+
 def fit_figures(name: str, records, preds, ylabel: str, yunit: str, inputs: Sequence[str],
                 fit) -> tuple[list[Figure], dict[str, Any], list[str]]:
     """Data with the simulated fit, residuals, residual autocorrelation and input
@@ -125,6 +139,7 @@ def fit_figures(name: str, records, preds, ylabel: str, yunit: str, inputs: Sequ
                            "input-residual correlation [1]", [Series(cc["lags"], cc["r"], "r(k)")],
                            band=cc["band99"], kind="stem",
                            caption=f"cross-correlation of residuals with {inputs[0]}, 99 % band"))
+    figs.extend(profile_figures(fit, dict(zip(fit.names, fit.units))))
     diags["fit_percent"] = float(np.mean(diags["fit_percent_records"]))
     diags["fit_percent_kind"] = "simulation"
     diags["residual_whiteness_p"] = ac["p_value"]

@@ -145,6 +145,10 @@ class GravityTorque(Experiment):
                 P2 = self._trials(records, axis, vals)[2]
                 return self._estimate(M, A, P2, fit.values[0])[0].values
             extra = propagate_upstream(core, used)
+        from heli_id.experiments.dynamic import profile_figures
+        from heli_id.fitting.profiles import profile
+
+        profile(lambda th: P - self.rest_angle(th[0], M, A), fit)
         params = params_from_fit(fit, self.name, extra)
         pred = self.rest_angle(fit.values[0], M, A)
         diags = {**fit_diagnostics(fit, extra), "tau_linear": tau_lin,
@@ -168,7 +172,7 @@ class GravityTorque(Experiment):
                    caption="rest angle against the extra-mass torque"),
             Figure("residuals", "extra-mass torque Δm·g·l0 [N·m]", "residual [rad]",
                    [Series(M, P - pred, "residual", "points")], caption="rest-angle residuals"),
-        ]
+        ] + profile_figures(fit, {key: "N*m"})
         table = Table("trials", ["source", "Δm·g·l0 [N·m]", "α0 [rad]", f"{sym} [rad]",
                                  "residual [rad]"],
                       [[s, float(m), float(a), float(p), float(r)]

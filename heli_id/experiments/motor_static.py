@@ -131,7 +131,7 @@ class MotorStatic(Experiment):
         if model == "empirical":
             X = np.column_stack([U * np.abs(U), U])
             return linear_lsq(X, tau, names, ["N*m/MU^2", "N*m/MU"], weights=w,
-                              method="weighted linear least squares"), tau, w
+                              method="weighted linear least squares"), tau, w, None
         sw = np.sqrt(w)
         umax = float(np.max(np.abs(U)))
         if init and all(n in init for n in names):
@@ -150,9 +150,11 @@ class MotorStatic(Experiment):
                     best = (r @ r, kappa, s)
             x0 = [init.get(names[0], best[1]) if init else best[1],
                   init.get(names[1], best[2]) if init else best[2]]
-        fit = nonlinear_lsq(lambda th: sw * (tau - tau_physical(U, th[0], th[1])), x0, names,
-                            ["N*m/MU", "MU"], bounds=([1e-12, 1e-12], [np.inf, np.inf]))
-        return fit, tau, w
+        def resid(th):
+            return sw * (tau - tau_physical(U, th[0], th[1]))
+        fit = nonlinear_lsq(resid, x0, names, ["N*m/MU", "MU"],
+                            bounds=([1e-12, 1e-12], [np.inf, np.inf]))
+        return fit, tau, w, resid
 
     def _symmetry_note(self, U, kappa, s, sfx):
         """Find the null direction of the (a, b, c) Jacobian numerically and name it."""
@@ -194,7 +196,7 @@ class MotorStatic(Experiment):
                              "extra mass (delta_m, l0) so every level settles below it")
         if model == "physical" and np.any(U < 0) and np.any(U > 0):
             warns.append("physical model fitted with its odd extension to negative inputs")
-        fit, tau, w = self._estimate(U, PSI, TG, model, names, init)
+        fit, tau, w, resid = self._estimate(U, PSI, TG, model, names, init)
         if not fit.success:
             raise FitError(f"motor-static: the {model} fit did not converge ({fit.message}); "
                            "try --init or the empirical model")
@@ -258,11 +260,18 @@ class MotorStatic(Experiment):
             if ofit is not None:
                 curves.append(Series(uu, ofit.values[0] * uu * np.abs(uu) + ofit.values[1] * uu,
                                      "empirical", "dashed"))
+        if resid is not None:
+            from heli_id.fitting.profiles import profile
+
+            profile(resid, fit, bounds=([1e-12, 1e-12], [np.inf, np.inf]))
+        from heli_id.experiments.dynamic import profile_figures
+
+        figs = profile_figures(fit, dict(zip(fit.names, fit.units)))
         figs = [Figure("static_curve", f"{uname} [MU]", f"τ{sfx} = τg'·sin angle [N·m]", curves,
                        caption="propeller static characteristic"),
                 Figure("residuals", f"{uname} [MU]", "torque residual [N·m]",
                        [Series(U[order], (tau - pred)[order], "residual", "points")],
-                       caption="static-curve residuals")]
+                       caption="static-curve residuals")] + figs
         for rec in records:
             if "t" in rec.columns:
                 psi, _ = angle_from_record(rec, axis, upvals if f"k_{axis}" in upvals else None)

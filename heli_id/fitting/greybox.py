@@ -432,6 +432,13 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float
         r.stderr = np.sqrt(np.clip(np.diag(r.covariance), 0, None))
         return g
 
+    def add_slices(g: GreyBoxFit) -> GreyBoxFit:
+        from heli_id.fitting.profiles import slices
+
+        r = g.result
+        slices(lambda w: ev(w)[0], r.values, r.stderr, r.names, range(lay.n_par), r.ssr, r.s2, r)
+        return g
+
     z0 = lay.start / lay.scale
     best = finish(*solve_from(z0))
     if poor is None:
@@ -458,7 +465,7 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float
         good = [c for c in cands if not poor(c)]
         best = min(good or cands, key=lambda c: c.result.ssr)
         best.result.starts_tried = len(cands)
-    return add_upstream(best)
+    return add_slices(add_upstream(best))
 
 
 def _ipopt_opts(max_iter: int, hess):

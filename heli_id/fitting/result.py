@@ -40,6 +40,9 @@ class FitResult:
     jacobian: np.ndarray | None = field(default=None, repr=False)
     at_bound: list[str] = field(default_factory=list)
     starts_tried: int = 1
+    # name -> (parameter values, Δcost/s²): the cost along each parameter (see profiles.py)
+    profiles: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
+    profile_kind: str = ""
 
     # ------------------------------------------------------------ statistics
     @property
