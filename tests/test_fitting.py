@@ -4,6 +4,7 @@ steady-state detector and the residual tests."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from heli_id.fitting import (deterministic_starts, find_steady_levels, linear_lsq,
                              nonlinear_lsq)
