@@ -24,6 +24,7 @@ import json
 import math
 import os
 import pickle
+import sys
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -345,7 +346,7 @@ def _rig_job(args):
     manifest, out, force, baseline, sigma = args
     try:
         return run_rig(manifest, out, force=force, baseline=baseline, drift_sigma=sigma,
-                       progress=lambda s: print(s, flush=True))
+                       progress=lambda s: print(s, file=sys.stderr, flush=True))
     except HeliIdError as e:
         return RigResult(os.path.basename(manifest), manifest,
                          [RunStatus("manifest", "-", "failed", message=str(e))], None, None, {})
