@@ -61,6 +61,44 @@ def load_rig(path: str | os.PathLike, setup: str = "standard", typical: bool = F
     return RigModel(path, vals, cfg, setup, filled)
 
 
+def linearize_quanser(path: str) -> dict[str, Any]:
+    """The Quanser model of a parameter file linearised at hover (p = e = 0): A, B, C, D with
+    the encoder angles as outputs, the K-form gains, poles and transfer functions."""
+    from heli_id.models import linear as lin
+    from heli_id.models import quanser
+
+    ps = read_params(path)
+    vals = {k: p.value for k, p in ps.parameters.items()}
+    missing = [k for k in quanser.GEOMETRY_KEYS + ("K_f",) if k not in vals]
+    if missing:
+        raise InputError(f"{path}: the Quanser model needs {', '.join(missing)} (hover or "
+                         "elevation-static with the geometry writes them)")
+    res = quanser.linearize(vals)
+    A, B = res["A"], res["B"]
+    C = np.zeros((3, 6))
+    C[0, 0] = C[1, 1] = C[2, 2] = 1.0
+    D = np.zeros((3, 2))
+    outputs = ["pitch", "elev", "travel"]
+    transfer = {}
+    for i, y in enumerate(outputs):
+        for j, u in enumerate(quanser.INPUTS):
+            tf = lin.channel_tf(A, B, C, D, i, j)
+            transfer[f"{y}/{u}"] = {"num": tf["num"], "den": tf["den"],
+                                    "poles": lin.poles_list(tf["poles"]),
+                                    "zeros": lin.poles_list(tf["zeros"]),
+                                    "static_gain": lin.static_gain(tf)}
+    return {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(),
+            "states": list(quanser.STATES), "inputs": list(quanser.INPUTS), "outputs": outputs,
+            "setpoint": {"pitch": 0.0, "elev": 0.0, "v_f": float(res["u0"][0]),
+                         "v_b": float(res["u0"][1]), "V_s0": res["V_s0"]},
+            "poles": lin.poles_list(np.linalg.eigvals(A)), "transfer": transfer,
+            "gains": {"K1": res["K1"], "K2": res["K2"], "K3": res["K3"]}}
+
+
+def rig_kind(path: str) -> str | None:
+    return read_params(path).rig_kind
+
+
 def linearize(rig: RigModel, elev: float | None = None, u1: float | None = None) -> dict[str, Any]:
     if elev is None and u1 is None:
         u1 = 0.5

@@ -115,3 +115,23 @@ def test_flight_transient_is_refused_with_advice(qrig, tmp_path):
     bad.write_text("\n".join(text))
     with pytest.raises(InputError, match="logging transient: trim it with --t-start"):
         run_experiment("flight-dynamics", [str(bad)], params=[qrig["truth_file"]])
+
+
+def test_linearize_command_on_a_quanser_file(qrig, runner, tmp_path):
+    import json
+
+    from heli_id.cli import cli
+
+    res = runner.invoke(cli, ["model", "linearize", qrig["truth_file"], "--json"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    t = qrig["truth"]
+    for k in ("K1", "K2", "K3"):
+        assert d["gains"][k] == pytest.approx(t[k], rel=1e-6)
+    assert np.asarray(d["A"]).shape == (6, 6) and d["outputs"] == ["pitch", "elev", "travel"]
+    # hover writes the geometry it used, so its file alone builds the model
+    h = run_experiment("hover", [qrig["files"]["hover.csv"]])
+    h.params.write(tmp_path / "hover.toml")
+    res = runner.invoke(cli, ["model", "linearize", str(tmp_path / "hover.toml"), "--json"])
+    assert res.exit_code == 0, res.output
+    assert runner.invoke(cli, ["model", "linearize", qrig["truth_file"], "--elev", "0.1"]).exit_code == 2

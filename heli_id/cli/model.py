@@ -48,12 +48,28 @@ def model():
 @handle_errors
 def linearize(rig, elev, u1, setup, typical, as_json, output):
     """Equilibrium, exact-Jacobian linearisation (A, B, C, D), the 2×2 transfer matrix, poles,
-    zeros, static gains and the relative size of the couplings."""
+    zeros, static gains and the relative size of the couplings (CE150); for a Quanser parameter
+    file, the linearisation at hover in the K1, K2, K3 form."""
     from heli_id import rigmodel
     from heli_id.runner import json_safe
 
     if elev is not None and u1 is not None:
         raise click.UsageError("give --elev or --u1, not both")
+    if rigmodel.rig_kind(rig) == "quanser":
+        if elev is not None or u1 is not None:
+            raise click.UsageError("the Quanser helicopter is linearised at hover "
+                                   "(no --elev or --u1)")
+        res = rigmodel.linearize_quanser(rig)
+        if output:
+            rigmodel.save_mat({**res, "setpoint": {"elev": 0.0, "u1": res["setpoint"]["v_f"],
+                                                   "u2": res["setpoint"]["v_b"]}}, output)
+        if as_json:
+            click.echo(json.dumps(json_safe(res), allow_nan=False))
+        else:
+            click.echo(f"hover: Vs0 = {res['setpoint']['V_s0']:.4g} V; " + ", ".join(
+                f"{k} = {v:.4g}" for k, v in res["gains"].items()))
+            click.echo("poles [1/s]: " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in res["poles"]))
+        return
     m = rigmodel.load_rig(rig, setup, typical)
     res = rigmodel.linearize(m, elev=elev, u1=u1)
     if output:

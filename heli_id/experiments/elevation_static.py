@@ -33,7 +33,8 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Opti
                                       Series, Table, fit_diagnostics)
 from heli_id.experiments.encoder_offset import block_se
 from heli_id.experiments.pendulum_inertia import damped_sinusoid_fit
-from heli_id.experiments.quanser_common import elevation, geometry, voltages
+from heli_id.experiments.quanser_common import (elevation, geometry,
+                                                 geometry_parameters, voltages)
 from heli_id.fitting import nonlinear_lsq
 from heli_id.io.params import Parameter
 from heli_id.models import quanser
@@ -165,6 +166,7 @@ class ElevationStatic(Experiment):
             vs0, se = params["V_s0"].value, params["V_s0"].stderr
             kf = quanser.kf_from_hover(vs0, geom, geom["g"])
             params["K_f"] = Parameter(kf, "N/V", abs(kf) * se / vs0, self.name)
+            params.update(geometry_parameters(geom, self.name))
         diags = {**fit_diagnostics(f), "model": best, "rmse_deg": rmse[best],
                  "rmse_deg_by_model": rmse, "aic_by_model": {m: fi.aic for m, fi in fits.items()},
                  "n_logs": len(pts)}

@@ -19,7 +19,8 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Figure, Option, ParamSpec, Series
 from heli_id.experiments.encoder_offset import block_se
-from heli_id.experiments.quanser_common import elevation, geometry, voltages
+from heli_id.experiments.quanser_common import (elevation, geometry,
+                                                 geometry_parameters, voltages)
 from heli_id.io.params import Parameter
 from heli_id.models import quanser
 
@@ -69,6 +70,7 @@ class Hover(Experiment):
             for key, val, d in zip(("K_f", "J_p", "J_e", "J_lambda", "K1", "K2", "K3"), v, dv):
                 params[key] = Parameter(float(val), quanser.UNITS[key], float(abs(d) * vs0_se),
                                         self.name)
+            params.update(geometry_parameters(geom, self.name))
             notes.append("J_p, J_e, J_lambda, K1, K2, K3 follow from the point-mass model of the "
                          "geometry (both lab reports found it inaccurate: compare with "
                          "flight-dynamics)")

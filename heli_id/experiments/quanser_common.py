@@ -29,6 +29,15 @@ def geometry(rec: Record, upstream, *, needed_by: str, required: bool = True):
     return g
 
 
+def geometry_parameters(geom, experiment: str) -> dict:
+    """The geometry an experiment used, as parameters (no standard error: given, not fitted),
+    so that the rig's parameter file is enough to build its model."""
+    from heli_id.io.params import Parameter
+
+    return {k: Parameter(float(geom[k]), quanser.UNITS[k], None, f"{experiment} (geometry given)")
+            for k in quanser.GEOMETRY_KEYS}
+
+
 def elevation(rec: Record, upstream) -> np.ndarray:
     """Encoder elevation [rad], horizontal = 0: the column plus ``e_offset`` when identified."""
     e = rec.signal("elev")
