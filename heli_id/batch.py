@@ -26,14 +26,13 @@ import os
 import pickle
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from heli_id import experiments
 from heli_id.errors import HeliIdError, InputError
 from heli_id.io.atomic import write_bytes, write_text
-from heli_id.io.params import ParameterSet, read_params
+from heli_id.io.params import ParameterSet, load_toml, read_params
 
 CACHE_VERSION = 1
 
@@ -57,13 +56,7 @@ class Manifest:
 
 
 def load_manifest(path: str) -> Manifest:
-    try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such manifest") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{path}: not a valid TOML manifest ({e})") from None
+    doc = load_toml(path, "manifest")
     rig = doc.get("rig")
     if not isinstance(rig, dict) or not isinstance(rig.get("id"), str):
         raise InputError(f"{path}: the manifest needs [rig] with id = \"…\"")

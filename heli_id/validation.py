@@ -75,7 +75,7 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
         name = ce150.OUTPUTS[i]
         f, d, wn = fit_figures(name, [(t, Y[:, j], g.predictions[0][:, j],
                                         u1 if i == 0 else (u2 if np.ptp(u2) else u1))],
-                               g.predictions, name, "MU", ["u1" if i == 0 else "u2"], g.result)
+                               name, "MU", ["u1" if i == 0 else "u2"], g.result)
         figs += f
         warns += [f"{name}: {x}" for x in wn]
         diags["fit_percent"][name] = d["fit_percent"]

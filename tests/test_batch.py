@@ -119,3 +119,16 @@ def test_bundled_lab_batch_from_the_manifests(tmp_path, runner):
     for m in manifests:
         rid = load_manifest(m).rig_id
         assert (tmp_path / rid / "params.toml").exists() and (tmp_path / rid / "report.pdf").exists()
+
+
+@pytest.mark.parametrize("setup, message", [
+    (lambda d: d / "missing.toml", "no such manifest"),
+    (lambda d: d, "cannot read manifest"),
+    (lambda d: (d / "bad.toml").write_text("[rig\n") and d / "bad.toml", "not a valid TOML manifest"),
+    (lambda d: (d / "norig.toml").write_text("[[run]]\n") and d / "norig.toml", r"needs \[rig\]"),
+])
+def test_bad_manifests_are_refused_in_one_line(tmp_path, setup, message):
+    from heli_id.errors import InputError
+
+    with pytest.raises(InputError, match=message):
+        load_manifest(str(setup(tmp_path)))

@@ -104,9 +104,6 @@ class BodyDynamics(Experiment):
                 ParamSpec(s[6], "N*m*s", "viscous damping"))
 
     # --------------------------------------------------------------- linear
-    def _linear_setpoint(self, psi_bar, tau):
-        return tau * math.cos(psi_bar)
-
     def _peaks_method(self, t, psi, tau):
         psi_bar = settled_value(psi)
         x = psi - psi_bar
@@ -264,7 +261,7 @@ class BodyDynamics(Experiment):
             I_se = I_se_fit      # includes the upstream parameters (engine's propagation)
             f, d, w = fit_figures("oscillation", [(s["t"], s["y"], yp[:, 0], None)
                                                    for s, yp in zip(sets, g.predictions)],
-                                  g.predictions, f"y_{axis}" if sets[0]["yunit"] == "MU" else axis,
+                                  f"y_{axis}" if sets[0]["yunit"] == "MU" else axis,
                                   sets[0]["yunit"], [cmd], res)
             figs += f; diags.update(d); warns += w
             diags.update(fit_diagnostics(res))

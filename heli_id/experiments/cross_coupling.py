@@ -114,7 +114,7 @@ class CrossCoupling(Experiment):
         params = {n: Parameter(float(res.values[res.names.index(n)]), ce150.UNITS[n],
                                float(res.stderr[res.names.index(n)]), self.name)
                   for n in ("K_r", "T0r", "Tpr")}
-        figs, d, w = fit_figures("azimuth", [(t, y, g.predictions[0][:, 0], u1)], g.predictions,
+        figs, d, w = fit_figures("azimuth", [(t, y, g.predictions[0][:, 0], u1)],
                                  "y_azim" if yunit == "MU" else "azim", yunit, ["u1"], res)
         diags = {**fit_diagnostics(res), **d, "shooting": g.shooting, "start": start}
         used = {k: upstream.get(k) for k in NEEDS + self.uses(options) if k in upstream}

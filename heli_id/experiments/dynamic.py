@@ -105,13 +105,13 @@ def profile_figures(fit, units: dict[str, str] | None = None) -> list[Figure]:
     return figs
 
 
-def fit_figures(name: str, records, preds, ylabel: str, yunit: str, inputs: Sequence[str],
+def fit_figures(name: str, records, ylabel: str, yunit: str, inputs: Sequence[str],
                 fit) -> tuple[list[Figure], dict[str, Any], list[str]]:
     """Data with the simulated fit, residuals, residual autocorrelation and input
     cross-correlation; fit % per record (simulation) and the residual tests."""
     figs, diags, warns = [], {"fit_percent_records": []}, []
     allres = []
-    for k, (rec, yp) in enumerate(zip(records, preds)):
+    for k, rec in enumerate(records):
         t, y, yhat, u = rec
         fp = fit_percent(y, yhat)
         diags["fit_percent_records"].append(fp)

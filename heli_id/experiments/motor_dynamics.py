@@ -118,7 +118,7 @@ class MotorDynamics(Experiment):
         i = res.names.index(Tkey)
         params = {Tkey: Parameter(float(res.values[i]), "s", float(res.stderr[i]), self.name),
                   nkey: Parameter(float(best), "1", None, self.name)}
-        figs, d, w = fit_figures("step", [(t, y, g.predictions[0][:, 0], u)], g.predictions,
+        figs, d, w = fit_figures("step", [(t, y, g.predictions[0][:, 0], u)],
                                  f"y_{axis}" if yunit == "MU" else axis, yunit, [cmd], res)
         diags = {**fit_diagnostics(res), **d, "shooting": g.shooting, "start_T": T0,
                  "aic_by_order": {str(n): f[0].result.aic for n, f in fits.items()},

@@ -314,24 +314,6 @@ def _callbacks(ev: _SensEval, scale: np.ndarray):
     return Res()
 
 
-def _single_shooting_residual(prob: GreyBoxProblem, lay: _Layout, w, F_cache):
-    """Residual expression (MX) of all records for the decision vector w (unscaled)."""
-    import casadi as ca
-
-    res = []
-    for rec, (p, x0) in zip(prob.records, lay.pieces(w)):
-        F = F_cache[rec.dt]
-        N = rec.t.size
-        sim = F.mapaccum("sim", N - 1)
-        X = sim(x0, ca.DM(rec.u[:-1].T), ca.repmat(p, 1, N - 1))
-        Xall = ca.horzcat(x0, X)
-        Y = prob.h.map(N)(Xall, ca.DM(rec.u.T), ca.repmat(p, 1, N))
-        W = prob.output_weights if prob.output_weights is not None else np.ones(rec.y.shape[1])
-        E = (Y - ca.DM(rec.y.T)) * ca.DM(np.asarray(W, float))
-        res.append(ca.vec(E))
-    return ca.vertcat(*res)
-
-
 def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float = 2.0,
                 max_iter: int = 200, restarts: int = 6,
                 poor: Callable[[GreyBoxFit], bool] | None = None) -> GreyBoxFit:

@@ -146,18 +146,23 @@ def _parameter(path: str, name: str, d: Any) -> Parameter:
                      str(d.get("experiment", "")))
 
 
+def load_toml(path: str, what: str) -> dict[str, Any]:
+    """A TOML document, or one line naming the file and what is wrong with it."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such {what}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{path}: not a valid TOML {what} ({e})") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read {what} ({e})") from None
+
+
 def read_params(path: str | os.PathLike) -> ParameterSet:
     """Read one parameter file; refuse with one line naming the file and what is wrong."""
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such parameter file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{path}: not a valid TOML parameter file ({e})") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read parameter file ({e})") from None
+    doc = load_toml(path, "parameter file")
     head = doc.get("heli_id")
     if not isinstance(head, Mapping) or "schema" not in head:
         raise InputError(f"{path}: not a heli-id parameter file (no [heli_id] schema)")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import os
 import textwrap
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -213,7 +213,3 @@ def write_figures(outcome, folder: str | os.PathLike, fmt: str = "pdf") -> list[
         plt.close(fig)
         written.append(target)
     return written
-
-
-def plain_lines(blocks: Iterable[tuple[str, list[str]]]) -> str:
-    return "\n".join(f"{h}:\n" + "\n".join("  " + b for b in body) for h, body in blocks if body)
