@@ -126,7 +126,7 @@ def case_fit(name, data):
 
 
 def case_arx():
-    from heli_id.arx import arx_regressor, fit_arx_ls
+    from heli_id.fitting.arx import arx_regressor, fit_arx_ls
 
     rng = np.random.default_rng(0)
     n = 1_000_000

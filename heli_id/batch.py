@@ -26,7 +26,7 @@ import os
 import pickle
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from heli_id import experiments
@@ -97,8 +97,10 @@ def load_manifest(path: str) -> Manifest:
 
 
 def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
-    """Topological order by needs/uses → gives; ties in file order. Returns the order and
-    each run's direct dependencies."""
+    """Topological order by needs/uses → gives (:class:`graphlib.TopologicalSorter`), ties in
+    file order. Returns the order and each run's direct dependencies."""
+    from graphlib import CycleError, TopologicalSorter
+
     gives, wants = {}, {}
     for r in man.runs:
         e = experiments.get(r.experiment)
@@ -112,17 +114,20 @@ def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
             if providers:
                 # the last provider in file order wins, as with --params files
                 deps[r.name].add(providers[-1].name)
-    order, done = [], set()
-    pending = list(man.runs)
-    while pending:
-        ready = [r for r in pending if deps[r.name] <= done]
-        if not ready:
-            cyc = ", ".join(r.name for r in pending)
-            raise InputError(f"{man.path}: the runs depend on each other in a cycle ({cyc})")
-        r = min(ready, key=lambda q: q.index)
+    ts = TopologicalSorter(deps)
+    try:
+        ts.prepare()
+    except CycleError as e:
+        raise InputError(f"{man.path}: the runs depend on each other in a cycle "
+                         f"({', '.join(e.args[1])})") from None
+    by_name = {r.name: r for r in man.runs}
+    order, ready = [], []
+    while ts.is_active():
+        ready.extend(by_name[n] for n in ts.get_ready())
+        r = min(ready, key=lambda q: q.index)        # one at a time: ties in file order
+        ready.remove(r)
         order.append(r)
-        done.add(r.name)
-        pending.remove(r)
+        ts.done(r.name)
     return order, deps
 
 
@@ -170,12 +175,39 @@ class RigResult:
         return any(s.state in ("failed", "skipped") for s in self.statuses)
 
 
+def _cached(cache: str, key: str):
+    """The stored outcome of an unchanged run, or None."""
+    if not os.path.exists(cache):
+        return None
+    try:
+        with open(cache, "rb") as fh:
+            stored = pickle.load(fh)
+        return stored["outcome"] if stored.get("key") == key else None
+    except Exception:       # a damaged cache entry is redone, not trusted
+        return None
+
+
+def _execute(run: Run, merged: ParameterSet, man: Manifest, say):
+    """Run one experiment: (outcome, None) or (None, failure message)."""
+    from heli_id.runner import run_experiment
+
+    say(f"[{man.rig_id}] {run.name}: running")
+    try:
+        outcome = run_experiment(run.experiment, run.data, upstream=merged, sets=run.sets,
+                                 options=run.options, rig=man.rig_id,
+                                 command=f"heli-id batch {man.path} (run {run.name})")
+    except HeliIdError as e:
+        return None, str(e)
+    except Exception as e:  # a bug in one run must not stop the lab's batch
+        return None, f"internal error: {type(e).__name__}: {e}"
+    # the cache keeps results (figures computed), not the raw data
+    return replace(outcome, records=[], result=outcome.result.materialized()), None
+
+
 def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str | None = None,
             drift_sigma: float = 3.0, progress: Callable[[str], None] | None = None,
             reports: bool = True) -> RigResult:
     """Identify one rig: every run of its manifest in dependency order."""
-    from heli_id.runner import run_experiment
-
     say = progress or (lambda s: None)
     man = load_manifest(manifest_path)
     order, deps = order_runs(man)
@@ -195,37 +227,16 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
         key = run_key(run, merged)
         cache = os.path.join(runs_dir, f"{run.name}.pkl")
         t0 = time.perf_counter()
-        outcome = None
-        if not force and os.path.exists(cache):
-            try:
-                with open(cache, "rb") as fh:
-                    stored = pickle.load(fh)
-                if stored.get("key") == key:
-                    outcome = stored["outcome"]
-            except Exception:       # a damaged cache entry is redone, not trusted
-                outcome = None
-        if outcome is not None:
-            state = "reused"
-        else:
-            say(f"[{man.rig_id}] {run.name}: running")
-            try:
-                outcome = run_experiment(run.experiment, run.data, upstream=merged,
-                                         sets=run.sets, options=run.options, rig=man.rig_id,
-                                         command=f"heli-id batch {man.path} (run {run.name})")
-            except HeliIdError as e:
+        outcome = None if force else _cached(cache, key)
+        state = "reused"
+        if outcome is None:
+            outcome, error = _execute(run, merged, man, say)
+            if outcome is None:
                 statuses.append(RunStatus(run.name, run.experiment, "failed",
-                                          time.perf_counter() - t0, str(e)))
+                                          time.perf_counter() - t0, error))
                 failed.add(run.name)
-                say(f"[{man.rig_id}] {run.name}: FAILED: {e}")
+                say(f"[{man.rig_id}] {run.name}: FAILED: {error}")
                 continue
-            except Exception as e:  # a bug in one run must not stop the lab's batch
-                statuses.append(RunStatus(run.name, run.experiment, "failed",
-                                          time.perf_counter() - t0,
-                                          f"internal error: {type(e).__name__}: {e}"))
-                failed.add(run.name)
-                say(f"[{man.rig_id}] {run.name}: FAILED (internal error): {e}")
-                continue
-            outcome.records = []          # the cache keeps results, not the raw data
             write_bytes(cache, pickle.dumps({"key": key, "outcome": outcome}))
             state = "done"
         merged = merged.update(ParameterSet(dict(outcome.result.parameters),
@@ -235,6 +246,11 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
         dt = time.perf_counter() - t0
         statuses.append(RunStatus(run.name, run.experiment, state, dt))
         say(f"[{man.rig_id}] {run.name}: {state} in {dt:.1f} s")
+    return _finish_rig(man, rig_dir, merged, outcomes, statuses, baseline, drift_sigma, reports)
+
+
+def _finish_rig(man, rig_dir, merged, outcomes, statuses, baseline, drift_sigma,
+                reports) -> RigResult:
     params_path = os.path.join(rig_dir, "params.toml")
     merged.write(params_path)
     drift = []
@@ -243,11 +259,12 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
                                  drift_sigma)
     report_path = None
     if reports and outcomes:
-        from heli_id.report import write_report
+        from heli_id.report import Document, write_report
 
         report_path = os.path.join(rig_dir, "report.pdf")
-        write_report(outcomes, report_path, title=f"heli-id batch — {man.rig_id}",
-                     preface=summary_blocks(man, statuses, merged, drift))
+        title = f"heli-id batch — {man.rig_id}"
+        write_report([Document(title, summary_blocks(man, statuses, merged, drift))]
+                     + [o.document() for o in outcomes], report_path, title=title)
     params = {k: {"value": p.value, "stderr": p.stderr, "unit": p.unit,
                   "experiment": p.experiment} for k, p in merged.parameters.items()}
     return RigResult(man.rig_id, man.path, statuses, params_path, report_path, params, drift)

@@ -52,22 +52,19 @@ DEMO_RIGS = ("ce150-a", "quanser-a", "twin-rotor")
 
 
 def manifest_text(rig_id: str, kind: str, chain, data_dir: str) -> str:
-    """A batch manifest; ``data_dir`` is relative to the manifest's folder."""
-    def q(p):
-        return '"' + p.replace("\\", "/") + '"'
-    lines = [f'[rig]\nid = "{rig_id}"\nkind = "{kind}"\n']
+    """A batch manifest (TOML, written by ``tomli_w``); ``data_dir`` is relative to the
+    manifest's folder. Paths use forward slashes on every platform."""
+    import tomli_w
+
+    def rel(f):
+        return os.path.join(data_dir, f).replace("\\", "/")
+    runs = []
     for name, exp, files, opts in chain:
-        data = ", ".join(q(os.path.join(data_dir, f)) for f in files)
-        lines.append(f'[[run]]\nname = "{name}"\nexperiment = "{exp}"\ndata = [{data}]')
+        run = {"name": name, "experiment": exp, "data": [rel(f) for f in files]}
         if opts:
-            vals = []
-            for k, v in opts.items():
-                if k == "validate":
-                    v = os.path.join(data_dir, v)
-                vals.append(f"{k} = {v}" if isinstance(v, (int, float)) else f"{k} = {q(str(v))}")
-            lines.append("options = { " + ", ".join(vals) + " }")
-        lines.append("")
-    return "\n".join(lines)
+            run["options"] = {k: rel(v) if k == "validate" else v for k, v in opts.items()}
+        runs.append(run)
+    return tomli_w.dumps({"rig": {"id": rig_id, "kind": kind}, "run": runs})
 
 
 def write_manifests(folder: str, data_root: str) -> list[str]:

@@ -78,3 +78,20 @@ def spectrum(u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
     f, p = welch(u - np.mean(u), fs=1.0 / dt, nperseg=min(4096, u.size))
     return f, p
+
+
+def signal_document(t: np.ndarray, u: np.ndarray, column: str, kind: str,
+                    meta: dict, command: str):
+    """The report of a designed signal: its settings, the signal and its spectrum."""
+    from heli_id.report.document import Document
+    from heli_id.report.figures import Figure, Series
+
+    f, p = spectrum(u, float(t[1] - t[0]))
+    figs = [Figure("signal", "t [s]", f"{column} [MU]", [Series(t, u, column, "step")],
+                   caption=f"{kind} signal"),
+            Figure("spectrum", "f [Hz]", "PSD [MU²/Hz]", [Series(f[1:], p[1:], "Welch PSD")],
+                   caption="power spectral density", xscale="log", yscale="log")]
+    settings = [f"{k} = {v}" for k, v in meta.items()] + [
+        f"{t.size} samples, dt = {t[1] - t[0]:g} s, range {u.min():.4g} … {u.max():.4g}"]
+    return Document(f"heli-id excite {kind}: {column}",
+                    [("Signal", settings), ("Reproduce with", [command])], figs)

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.experiments.base import Figure, Series
+from heli_id.report.figures import Figure, Series, Table
 from heli_id.io.params import read_params
 from heli_id.models import ce150
 
@@ -102,8 +102,7 @@ def rig_kind(path: str) -> str | None:
 def linearize(rig: RigModel, elev: float | None = None, u1: float | None = None) -> dict[str, Any]:
     if elev is None and u1 is None:
         u1 = 0.5
-    res = ce150.analyse(rig.values, elev=elev, u1=u1, config=rig.config)
-    res.pop("_tfs")
+    res = dict(ce150.analyse(rig.values, elev=elev, u1=u1, config=rig.config).summary)
     if rig.filled:
         res["typical_values_used"] = rig.filled
     return res
@@ -158,17 +157,42 @@ def simulate_file(rig: RigModel, inputs_path: str, *, noise: bool = False, seed:
     return out
 
 
-def sampling_figures(rig: RigModel, result_tfs) -> list[Figure]:
+def sampling_document(rig: RigModel, analysis, command: str):
+    """The sampling report: the rules per channel as a table, Bode and step plots."""
+    import hashlib
+
+    from heli_id.report.document import Document
+
+    rows = []
+    for key, r in analysis.summary["sampling"].items():
+        rng = r.get("step_Ts_range_s", [float("nan")] * 2)
+        rows.append([key, r.get("bode_Ts_s", float("nan")), rng[0], rng[1], r.get("note", "")])
+    sp = analysis.summary["setpoint"]
+    with open(rig.path, "rb") as fh:
+        digest = hashlib.sha256(fh.read()).hexdigest()
+    sections = [("Setpoint", [f"elev = {sp['elev']:.4g} rad, u1 = {sp['u1']:.4g} MU, "
+                              f"u2 = {sp['u2']:.4g} MU ({rig.setup})"]),
+                ("Inputs", [f"{rig.path}  sha256 {digest}"]), ("Reproduce with", [command])]
+    if rig.filled:
+        sections.insert(1, ("Typical values used", [", ".join(rig.filled)]))
+    return Document(f"heli-id sampling — {rig.path}", sections,
+                    sampling_figures(rig, analysis.channels),
+                    [Table("sampling period per channel", ["channel", "Bode Ts [s]",
+                                                           "step Ts min [s]", "step Ts max [s]",
+                                                           "note"], rows)])
+
+
+def sampling_figures(rig: RigModel, channels) -> list[Figure]:
     from scipy import signal
 
     from heli_id.models import linear as lin
 
     figs = []
-    for (i, j), tf in result_tfs.items():
+    for (i, j), tf in channels.items():
         if tf.get("zero"):
             continue
         key = f"{ce150.OUTPUTS[i]}/{ce150.INPUTS[j]}"
-        g, k = lin._rate_form(tf)
+        g, k = lin.rate_form(tf)
         mag = np.abs(lin.freqresp(g))
         lab = key if not k else f"s·{key}"
         figs.append(Figure(f"bode_{ce150.OUTPUTS[i]}_{ce150.INPUTS[j]}", "ω [rad/s]",

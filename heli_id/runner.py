@@ -25,6 +25,16 @@ class Outcome:
     records: list[Record]
     provenance: dict[str, Any]
 
+    def figures(self):
+        """Every figure, the deferred ones (cost profiles) computed now."""
+        return self.result.all_figures()
+
+    def document(self, figures=None):
+        """The report of this run (``figures``: already computed ones, to draw them once)."""
+        from heli_id.report.document import from_outcome
+
+        return from_outcome(self, figures=(lambda: figures) if figures is not None else None)
+
 
 def load_all(exp, data: Sequence[str], run: str | None, sets: Mapping[str, Any]) -> list[Record]:
     recs: list[Record] = []
@@ -74,7 +84,8 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
     if command:
         prov["command"] = command
     own = ParameterSet(parameters=dict(result.parameters), matrices=dict(result.matrices),
-                       rig_id=rig_id, rig_kind=exp.rig_kind, provenance=[clean(prov)])
+                       rig_id=rig_id, rig_kind=exp.rig_kind or base.rig_kind,
+                       provenance=[clean(prov)])
     merged = ParameterSet(base.parameters, base.matrices, None, base.rig_kind,
                           base.provenance).update(own)
     merged.rig_id = rig_id or base.rig_id
@@ -106,26 +117,3 @@ def json_document(outcome: Outcome) -> dict[str, Any]:
         "warnings": list(r.warnings),
         "notes": list(r.notes),
     }
-
-
-def sampling_outcome(rig, analysis, figures, command: str | None = None) -> Outcome:
-    """An Outcome for the sampling report (no fit): rules as diagnostics, plots as figures."""
-    import hashlib
-
-    from heli_id.experiments.base import Table
-
-    rows = []
-    for key, r in analysis["sampling"].items():
-        rng = r.get("step_Ts_range_s", [float("nan")] * 2)
-        rows.append([key, r.get("bode_Ts_s", float("nan")), rng[0], rng[1], r.get("note", "")])
-    res = ExperimentResult("sampling", {}, json_safe({"setpoint": analysis["setpoint"],
-                                                      "sampling": analysis["sampling"]}),
-                           figures=figures,
-                           tables=[Table("sampling period per channel",
-                                         ["channel", "Bode Ts [s]", "step Ts min [s]",
-                                          "step Ts max [s]", "note"], rows)])
-    with open(rig.path, "rb") as fh:
-        digest = hashlib.sha256(fh.read()).hexdigest()
-    prov = {"experiment": "sampling", "inputs": [{"path": rig.path, "sha256": digest}],
-            "command": command or ""}
-    return Outcome("sampling", res, ParameterSet(rig_kind="ce150"), [], prov)

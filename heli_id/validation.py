@@ -11,59 +11,86 @@ y_elev only → azimuth fixed, y_azim only → elevation fixed with the inclined
 from __future__ import annotations
 
 import hashlib
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.base import ExperimentResult
-from heli_id.experiments.dynamic import check_uniform, fit_figures, input_signal
 from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord, fit_greybox
-from heli_id.io.params import ParameterSet
+from heli_id.fitting.residuals import Trace, check_simulation
 from heli_id.io.records import load_records
 from heli_id.models import ce150
+from heli_id.report.figures import Figure, simulation_figures
 from heli_id.rigmodel import load_rig
+
+SETUPS = {(0, 1): "standard", (0,): "azimuth-fixed", (1,): "elevation-fixed"}
+
+
+@dataclass
+class Validation:
+    """Fit % per output of the model simulated on a record, with the residual tests."""
+
+    diagnostics: dict[str, Any]
+    figures: list[Figure]
+    warnings: list[str]
+    inputs: list[dict[str, str]]
+    command: str
+    notes: list[str] = field(default_factory=list)
+
+    def document(self):
+        from heli_id.report.document import Document, diagnostic_rows
+
+        d = self.diagnostics
+        fits = [f"{k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} MU"
+                for k, v in d["fit_percent"].items()]
+        return Document(f"heli-id validate — {self.inputs[1]['path']}",
+                        [("Fit of the model", fits), ("Diagnostics", diagnostic_rows(d)),
+                         ("Warnings", self.warnings),
+                         ("Inputs", [f"{i['path']}  sha256 {i['sha256']}" for i in self.inputs]),
+                         ("Reproduce with", [self.command] if self.command else [])],
+                        self.figures)
+
+
+def _initial_state(Y, outs, vals, u1, u2, config):
+    """The state at the first sample (angles from the outputs, lags settled at the first
+    commands) and which initial states are estimated: the angles and rates of the measured
+    axes, and the motor-lag states (not measured: a record rarely starts settled)."""
+    angles = {}
+    names = []
+    if 0 in outs:
+        angles["elev"] = (Y[0, outs.index(0)] - vals["y_elev0"]) / vals["k_elev"]
+        names += ["elev", "elev_rate"]
+    if 1 in outs:
+        angles["azim"] = (Y[0, outs.index(1)] - vals["y_azim0"]) / vals["k_azim"]
+        names += ["azim", "azim_rate"]
+    x0 = ce150.state(**angles, u1=float(u1[0]), u2=float(u2[0]))
+    if 0 in outs or not config.fix_azim and not config.fix_elev:
+        names += list(ce150.LAG_STATES["u1"][: config.n1])
+    if 1 in outs:
+        names += list(ce150.LAG_STATES["u2"][: config.n2]) + ["r"]
+    return x0, ce150.free_states(*names)
 
 
 def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: bool = False,
-             command: str | None = None):
-    from heli_id.runner import Outcome, json_safe
-
+             command: str | None = None) -> Validation:
     (rec,) = load_records(data_path)[:1]
-    t = check_uniform(rec)
+    t = rec.uniform_time()
     outs = [i for i, n in enumerate(ce150.OUTPUTS) if rec.has(n)]
     if not outs:
         raise InputError(f"{rec.label}: needs y_elev and/or y_azim to compare with the model")
-    if setup == "auto":
-        setup = {(0, 1): "standard", (0,): "azimuth-fixed", (1,): "elevation-fixed"}[tuple(outs)]
+    setup = SETUPS[tuple(outs)] if setup == "auto" else setup
     m = load_rig(rig_path, setup, typical)
     vals = ce150.complete(m.values)
-    u1 = input_signal(rec, "u1", 0.0 if setup == "elevation-fixed" else None)
-    u2 = input_signal(rec, "u2", 0.0)
-    U = np.column_stack([u1, u2])
+    u1 = rec.signal_or_level("u1", 0.0 if setup == "elevation-fixed" else None)
+    u2 = rec.signal_or_level("u2", 0.0)
     Y = np.column_stack([rec.signal(ce150.OUTPUTS[i]) for i in outs])
-    x0 = np.zeros(len(ce150.STATES))
-    free = [False] * len(ce150.STATES)
-    if 0 in outs:
-        x0[0] = (Y[0, outs.index(0)] - vals["y_elev0"]) / vals["k_elev"]
-        free[0] = free[1] = True
-    if 1 in outs:
-        x0[2] = (Y[0, outs.index(1)] - vals["y_azim0"]) / vals["k_azim"]
-        free[2] = free[3] = True
-    x0[[4, 5, 8]] = u1[0]
-    x0[[6, 7]] = u2[0]
-    # the lag states are not measured: estimated too (a record rarely starts settled)
-    if 0 in outs or setup == "standard":
-        for i in (4, 5)[: m.config.n1]:
-            free[i] = True
-    if 1 in outs:
-        for i in (6, 7)[: m.config.n2]:
-            free[i] = True
-        free[8] = True
+    x0, free = _initial_state(Y, outs, vals, u1, u2, m.config)
     # outputs weighted by their spread so that both count
     w = 1.0 / np.maximum(Y.std(axis=0), 1e-9)
     prob = GreyBoxProblem(ce150.ode(m.config), ce150.output(m.config, tuple(outs)), ce150.PARAMS,
                           vals, [], ce150.UNITS,
-                          [GreyBoxRecord(t, U, Y, x0, free, rec.label)],
+                          [GreyBoxRecord(t, np.column_stack([u1, u2]), Y, x0, free, rec.label)],
                           state_names=ce150.STATES, state_units=ce150.STATE_UNITS,
                           output_weights=w)
     g = fit_greybox(prob, shooting="single", restarts=0)
@@ -73,23 +100,24 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
                               "fit_percent_kind": "simulation"}, []
     for j, i in enumerate(outs):
         name = ce150.OUTPUTS[i]
-        f, d, wn = fit_figures(name, [(t, Y[:, j], g.predictions[0][:, j],
-                                        u1 if i == 0 else (u2 if np.ptp(u2) else u1))],
-                               name, "MU", ["u1" if i == 0 else "u2"], g.result)
-        figs += f
-        warns += [f"{name}: {x}" for x in wn]
-        diags["fit_percent"][name] = d["fit_percent"]
+        u = u1 if i == 0 else (u2 if np.ptp(u2) else u1)
+        traces = [Trace(t, Y[:, j], g.predictions[0][:, j], u, rec.label)]
+        check = check_simulation(traces)
+        figs += simulation_figures(name, traces, check, name, "MU", "u1" if i == 0 else "u2")
+        warns += [f"{name}: {x}" for x in check.warnings]
+        cd = check.diagnostics()
+        diags["fit_percent"][name] = cd["fit_percent"]
         diags["rmse"][name] = float(np.sqrt(np.mean((Y[:, j] - g.predictions[0][:, j]) ** 2)))
-        diags[f"{name}_whiteness_p"] = d["residual_whiteness_p"]
-        if "input_residual_p" in d:
-            diags[f"{name}_input_residual_p"] = d["input_residual_p"]
+        diags[f"{name}_whiteness_p"] = cd["residual_whiteness_p"]
+        if "input_residual_p" in cd:
+            diags[f"{name}_input_residual_p"] = cd["input_residual_p"]
     diags["x0"] = dict(zip(ce150.STATES, g.x0[0].tolist()))
     if m.filled:
         warns.append("typical values used for " + ", ".join(m.filled))
-    res = ExperimentResult("validate", {}, json_safe(diags), warnings=warns, figures=figs)
-    digest = [hashlib.sha256(open(p, "rb").read()).hexdigest() for p in (rig_path, data_path)]
-    prov = {"experiment": "validate",
-            "inputs": [{"path": rig_path, "sha256": digest[0]},
-                       {"path": data_path, "sha256": digest[1]}],
-            "command": command or ""}
-    return Outcome("validate", res, ParameterSet(rig_id=None, rig_kind="ce150"), [rec], prov)
+    inputs = []
+    for p in (rig_path, data_path):
+        with open(p, "rb") as fh:
+            inputs.append({"path": p, "sha256": hashlib.sha256(fh.read()).hexdigest()})
+    from heli_id.runner import json_safe
+
+    return Validation(json_safe(diags), figs, warns, inputs, command or "")

@@ -11,7 +11,7 @@ import pytest
 from scipy.signal import lfilter
 
 from heli_id import experiments
-from heli_id.arx import fit_arx
+from heli_id.fitting.arx import fit_arx
 from heli_id.cli import cli
 from heli_id.excitation import mls, multisine, prbs
 from heli_id.models import ce150
@@ -77,7 +77,7 @@ def test_virtual_rig_mechanical_poles_match_linearised_model(rig, runner):
     d = json.loads(res.stdout)["diagnostics"]
     assert "poles_continuous" in d and "fit_percent" in d
     lin = ce150.analyse(rig["truth"], elev=0.6, config=ce150.Config(fix_azim=True))
-    mech = [complex(*p) for p in lin["poles"] if abs(p[1]) > 0.1]
+    mech = [complex(*p) for p in lin.summary["poles"] if abs(p[1]) > 0.1]
     arx = np.array([complex(*p) for p in d["poles_continuous"]])
     for p in mech:
         assert np.min(np.abs(arx - p)) / abs(p) < 0.05, (p, arx)

@@ -102,9 +102,9 @@ def test_profiles_show_what_is_determined():
     y = 3.0 * np.exp(-0.8 * x) + 0.01 * rng.standard_normal(x.size)
     fun = lambda b: y - b[0] * np.exp(-b[1] * x)
     f = nonlinear_lsq(fun, [2.0, 1.0], ["a", "b"], ["1", "1"])
-    profile(fun, f)
+    curves = profile(fun, f)
     for name in ("a", "b"):
-        g, d = f.profiles[name]
+        g, d = curves.curves[name]
         assert min(d) > -1e-6 and d[len(d) // 2] == pytest.approx(0, abs=1e-6)
         # a profile likelihood reaches about 1 at ±1 se, 9 at ±3 se for a well-determined parameter
         assert d[0] == pytest.approx(9, rel=0.3) and d[-1] == pytest.approx(9, rel=0.3)

@@ -70,7 +70,7 @@ def test_linearisation_matches_finite_differences():
     np.testing.assert_allclose(A, Afd, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(B, Bfd, rtol=1e-6, atol=1e-6)
     # the elevation pendulum's poles: I s² + B s + τg cos ψ̄
-    res = ce150.analyse(vals, u1=0.45)
+    res = ce150.analyse(vals, u1=0.45).summary
     I, Bp, tg = vals["I_elev"], vals["B_elev"], vals["tau_g"]
     expect = np.roots([I, Bp, tg * math.cos(res["setpoint"]["elev"])])
     poles = np.array([complex(*p) for p in res["poles"]])

@@ -13,7 +13,7 @@ import pytest
 from scipy.stats import t as student
 
 from heli_id import experiments
-from heli_id.experiments.gravity_torque import GravityTorque
+from heli_id.experiments.ce150.gravity_torque import rest_angle
 from heli_id.io.params import Parameter, ParameterSet
 
 from conftest import make_record
@@ -32,7 +32,7 @@ def gravity_mc(n, seed=11):
     dm = np.array([0.005, 0.01, 0.02, 0.03, 0.005, 0.01, 0.02, 0.03])
     l0 = np.repeat([0.10, 0.15], 4)
     M = dm * 9.81 * l0
-    psi = GravityTorque.rest_angle(tau, M, np.pi / 2)
+    psi = rest_angle(tau, M, np.pi / 2)
     exp = experiments.get("gravity-torque")
     est, se, dof = [], [], []
     for _ in range(n):

@@ -84,7 +84,7 @@ def test_physical_model_symmetry_is_detected(rig, tmp_path):
 
 
 def _physical_points(kappa, s, tau_g, noise, seed, n_levels=12):
-    from heli_id.experiments.motor_static import tau_physical
+    from heli_id.experiments.ce150.motor_static import tau_physical
 
     rng = np.random.default_rng(seed)
     u = np.linspace(0.1, 1.0, n_levels)

@@ -5,13 +5,14 @@ from __future__ import annotations
 import functools
 import shlex
 import sys
+from typing import NoReturn
 
 import click
 
 from heli_id.errors import HeliIdError
 
 
-def refuse(message: str) -> "NoReturn":  # noqa: F821
+def refuse(message: str) -> NoReturn:
     click.echo(f"heli-id: error: {message}", err=True)
     sys.exit(1)
 

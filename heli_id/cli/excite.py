@@ -32,27 +32,19 @@ def excite():
 def _write(t, u, column, output, report, meta, kind):
     import numpy as np
 
-    from heli_id.excitation import spectrum
     from heli_id.io.records import write_csv
 
     if np.any(np.abs(u) > 1 + 1e-12) and column in ("u1", "u2"):
         click.echo("heli-id: warning: the signal exceeds the ±1 MU saturation", err=True)
     write_csv(output, {"t": t, column: u}, meta)
+    written = [output]
     if report:
-        from heli_id.experiments.base import ExperimentResult, Figure, Series
-        from heli_id.io.params import ParameterSet
+        from heli_id.excitation import signal_document
         from heli_id.report import write_report
-        from heli_id.runner import Outcome
 
-        f, p = spectrum(u, float(t[1] - t[0]))
-        figs = [Figure("signal", "t [s]", f"{column} [MU]", [Series(t, u, column, "step")],
-                       caption=f"{kind} signal"),
-                Figure("spectrum", "f [Hz]", "PSD [MU²/Hz]", [Series(f[1:], p[1:], "Welch PSD")],
-                       caption="power spectral density", xscale="log", yscale="log")]
-        res = ExperimentResult(f"excite {kind}", {}, dict(meta), figures=figs)
-        write_report(Outcome(f"excite-{kind}", res, ParameterSet(), [],
-                             {"inputs": [], "command": command_line()}), report)
-    click.echo(f"wrote {output} ({t.size} samples)")
+        write_report(signal_document(t, u, column, kind, meta, command_line()), report)
+        written.append(report)
+    click.echo(f"wrote {', '.join(written)} ({t.size} samples)")
 
 
 @excite.command()

@@ -82,12 +82,15 @@ def make_command(name: str) -> click.Command:
                                  command=command_line())
         report_path = None if no_report else (report or (
             os.path.splitext(output)[0] + ".pdf" if output else None))
+        written_figures = []
         if report_path or figures:
             from heli_id.report import write_figures, write_report
+
+            figs = outcome.figures()
             if report_path:
-                write_report(outcome, report_path)
+                write_report(outcome.document(figs), report_path)
             if figures:
-                write_figures(outcome, figures, fig_format)
+                written_figures = write_figures(figs, figures, name, fig_format)
         if output:
             outcome.params.write(output)
         r = outcome.result
@@ -103,6 +106,8 @@ def make_command(name: str) -> click.Command:
             written = [p for p in (output, report_path) if p]
             if written:
                 click.echo(f"  wrote {', '.join(written)}")
+            if written_figures:
+                click.echo(f"  wrote {len(written_figures)} figures into {figures}")
         for w in r.warnings:
             click.echo(f"heli-id: warning: {w}", err=True)
 
@@ -127,8 +132,9 @@ class ExperimentGroup(click.Group):
         return make_command(name)
 
     def format_commands(self, ctx, formatter):
-        with formatter.section("Experiments"):
-            formatter.write_dl([(n, experiments.summary(n)) for n in experiments.names()])
+        for rig, names in experiments.by_rig().items():
+            with formatter.section(f"Experiments: {experiments.RIGS[rig]}"):
+                formatter.write_dl([(n, experiments.summary(n)) for n in names])
 
 
 @click.group(cls=ExperimentGroup)

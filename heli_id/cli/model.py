@@ -132,15 +132,13 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
     m = rigmodel.load_rig(rig, setup, typical)
     if elev is None and u1 is None:
         u1 = 0.5
-    res = ce150.analyse(m.values, elev=elev, u1=u1, config=m.config)
-    tfs = res.pop("_tfs")
+    an = ce150.analyse(m.values, elev=elev, u1=u1, config=m.config)
+    res = an.summary
     rules = res["sampling"]
     if report:
         from heli_id.report import write_report
-        from heli_id.runner import sampling_outcome
 
-        write_report(sampling_outcome(m, res, rigmodel.sampling_figures(m, tfs),
-                                      command_line()), report)
+        write_report(rigmodel.sampling_document(m, an, command_line()), report)
     if as_json:
         click.echo(json.dumps(json_safe({"setpoint": res["setpoint"], "sampling": rules}),
                               allow_nan=False))
@@ -176,12 +174,14 @@ def validate(rig, data, setup, typical, report, as_json):
     if report:
         from heli_id.report import write_report
 
-        write_report(out, report)
-    d = out.result.diagnostics
+        write_report(out.document(), report)
+    d = out.diagnostics
     if as_json:
         click.echo(json.dumps({"experiment": "validate", "diagnostics": d}, allow_nan=False))
     else:
         for k, v in d["fit_percent"].items():
             click.echo(f"  {k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} MU")
-    for w in out.result.warnings:
+    if report and not as_json:
+        click.echo(f"  wrote {report}")
+    for w in out.warnings:
         click.echo(f"heli-id: warning: {w}", err=True)

@@ -1,55 +1,75 @@
-"""The experiments, one module each, registered by name.
+"""The experiments, one module each, grouped by rig, registered by name.
 
-The registry maps command names to ``module:Class`` so that listing the experiments (for
-``heli-id fit --help``) imports nothing numerical.
+The registry is the one place where an experiment's command name, its rig and its one-line
+summary are declared; the class it points to carries the same name and rig (a test checks
+that every entry loads and agrees). Listing the experiments (``heli-id fit --help``) imports
+nothing numerical.
+
+Layout: ``ce150/``, ``quanser/``, ``twin_rotor/`` hold each rig's experiments and their own
+shared helpers (``common.py``); ``generic/`` holds the experiments that fit any rig (rig
+``None``). An experiment module imports no other rig's experiments: what rigs share lives in
+:mod:`heli_id.fitting` (numbers) and :mod:`heli_id.report` (figures).
 """
 
 from __future__ import annotations
 
 import importlib
+from typing import NamedTuple
 
-REGISTRY: dict[str, tuple[str, str]] = {
-    # name: (module:Class, one-line summary)
-    "sensor-calibration": ("heli_id.experiments.sensor_calibration:SensorCalibration",
-                           "CE150 encoder gains and offsets (k_elev, y_elev0, k_azim, y_azim0)"),
-    "gravity-torque": ("heli_id.experiments.gravity_torque:GravityTorque",
-                       "CE150 gravity torque tau_g (or tau_gext, --axis azim) from extra masses"),
-    "motor-static": ("heli_id.experiments.motor_static:MotorStatic",
-                     "CE150 propeller static curve a1, b1 (or kappa1, s1; --motor side)"),
-    "body-dynamics": ("heli_id.experiments.body_dynamics:BodyDynamics",
-                      "CE150 inertia and damping I_elev, B_elev (--axis azim) from a release"),
-    "motor-dynamics": ("heli_id.experiments.motor_dynamics:MotorDynamics",
-                       "CE150 motor time constant T1 and lag order (--motor side: T2)"),
-    "cross-coupling": ("heli_id.experiments.cross_coupling:CrossCoupling",
-                       "CE150 reaction torque lead-lag K_r, T0r, Tpr on the inclined azimuth"),
-    "gyro-gain": ("heli_id.experiments.gyro_gain:GyroGain",
-                  "CE150 gyroscopic gain K_gyro from hand-turned azimuth"),
-    "arx": ("heli_id.experiments.arx:Arx",
-            "ARX polynomials with order selection, validation and poles"),
-    # Quanser 3-DOF helicopter
-    "encoder-offset": ("heli_id.experiments.encoder_offset:EncoderOffset",
-                       "Quanser resting attitude (encoder zero) e_offset"),
-    "hover": ("heli_id.experiments.hover:Hover",
-              "Quanser hover voltage V_s0, K_f and the point-mass gains"),
-    "elevation-static": ("heli_id.experiments.elevation_static:ElevationStatic",
-                         "Quanser static elevation vs voltage, models by AIC"),
-    "elevation-dynamics": ("heli_id.experiments.elevation_dynamics:ElevationDynamics",
-                           "Quanser elevation oscillation per voltage, Je/|L2|, J_e"),
-    "flight-dynamics": ("heli_id.experiments.flight_dynamics:FlightDynamics",
-                        "Quanser K1, K2, K3 fitted to logged flight"),
-    "imu-noise": ("heli_id.experiments.imu_noise:ImuNoise",
-                  "Quanser IMU measurement covariance R_d, spectra, gyro biases"),
-    "kalman-tune": ("heli_id.experiments.kalman_tune:KalmanTune",
-                    "Quanser Kalman filter process noise Q_d tuned against the encoders"),
-    # twin rotor
-    "center-of-mass": ("heli_id.experiments.center_of_mass:CenterOfMass",
-                       "twin rotor: centre of mass and weight from two load cells"),
-    "pendulum-inertia": ("heli_id.experiments.pendulum_inertia:PendulumInertia",
-                         "twin rotor: inertia from a pendulum swing"),
-    "principal-inertia": ("heli_id.experiments.principal_inertia:PrincipalInertia",
-                          "twin rotor: product of inertia and principal axes (Mohr circle)"),
-    "thrust-curve": ("heli_id.experiments.thrust_curve:ThrustCurve",
-                     "twin rotor: thrust against PWM duty (models compared by AICc)"),
+
+class Entry(NamedTuple):
+    target: str               # "module:Class"
+    rig: str | None           # rig kind, None for experiments on any rig
+    summary: str              # one line for `heli-id fit --help`
+
+
+RIGS = {"ce150": "Humusoft CE150 (2-DOF)", "quanser": "Quanser 3-DOF helicopter",
+        "twin-rotor": "twin rotor (3-DOF)", None: "any rig"}
+
+_CE = "heli_id.experiments.ce150."
+_QU = "heli_id.experiments.quanser."
+_TW = "heli_id.experiments.twin_rotor."
+_GE = "heli_id.experiments.generic."
+
+REGISTRY: dict[str, Entry] = {
+    "sensor-calibration": Entry(_CE + "sensor_calibration:SensorCalibration", "ce150",
+                                "encoder gains and offsets (k_elev, y_elev0, k_azim, y_azim0)"),
+    "gravity-torque": Entry(_CE + "gravity_torque:GravityTorque", "ce150",
+                            "gravity torque tau_g (or tau_gext, --axis azim) from extra masses"),
+    "motor-static": Entry(_CE + "motor_static:MotorStatic", "ce150",
+                          "propeller static curve a1, b1 (or kappa1, s1; --motor side)"),
+    "body-dynamics": Entry(_CE + "body_dynamics:BodyDynamics", "ce150",
+                           "inertia and damping I_elev, B_elev (--axis azim) from a release"),
+    "motor-dynamics": Entry(_CE + "motor_dynamics:MotorDynamics", "ce150",
+                            "motor time constant T1 and lag order (--motor side: T2)"),
+    "cross-coupling": Entry(_CE + "cross_coupling:CrossCoupling", "ce150",
+                            "reaction torque lead-lag K_r, T0r, Tpr on the inclined azimuth"),
+    "gyro-gain": Entry(_CE + "gyro_gain:GyroGain", "ce150",
+                       "gyroscopic gain K_gyro from hand-turned azimuth"),
+    "encoder-offset": Entry(_QU + "encoder_offset:EncoderOffset", "quanser",
+                            "resting attitude (encoder zero) e_offset"),
+    "hover": Entry(_QU + "hover:Hover", "quanser",
+                   "hover voltage, K_f and the point-mass gains"),
+    "elevation-static": Entry(_QU + "elevation_static:ElevationStatic", "quanser",
+                              "static elevation vs voltage, models by AIC"),
+    "elevation-dynamics": Entry(_QU + "elevation_dynamics:ElevationDynamics", "quanser",
+                                "elevation oscillation per voltage, Je/|L2|, J_e"),
+    "flight-dynamics": Entry(_QU + "flight_dynamics:FlightDynamics", "quanser",
+                             "K1, K2, K3 fitted to logged flight"),
+    "imu-noise": Entry(_QU + "imu_noise:ImuNoise", "quanser",
+                       "IMU measurement covariance R_d, spectra, gyro biases"),
+    "kalman-tune": Entry(_QU + "kalman_tune:KalmanTune", "quanser",
+                         "Kalman filter process noise Q_d tuned against the encoders"),
+    "center-of-mass": Entry(_TW + "center_of_mass:CenterOfMass", "twin-rotor",
+                            "centre of mass and weight from two load cells"),
+    "pendulum-inertia": Entry(_TW + "pendulum_inertia:PendulumInertia", "twin-rotor",
+                              "inertia from a pendulum swing"),
+    "principal-inertia": Entry(_TW + "principal_inertia:PrincipalInertia", "twin-rotor",
+                               "product of inertia and principal axes (Mohr circle)"),
+    "thrust-curve": Entry(_TW + "thrust_curve:ThrustCurve", "twin-rotor",
+                          "thrust against PWM duty (models compared by AICc)"),
+    "arx": Entry(_GE + "arx:Arx", None,
+                 "ARX polynomials with order selection, validation and poles"),
 }
 
 
@@ -58,7 +78,15 @@ def names() -> list[str]:
 
 
 def summary(name: str) -> str:
-    return REGISTRY[name][1]
+    return REGISTRY[name].summary
+
+
+def by_rig() -> dict[str | None, list[str]]:
+    """Experiment names grouped by rig, in the order of :data:`RIGS`."""
+    out: dict[str | None, list[str]] = {r: [] for r in RIGS}
+    for n, e in REGISTRY.items():
+        out[e.rig].append(n)
+    return {r: v for r, v in out.items() if v}
 
 
 def get(name: str):
@@ -67,5 +95,5 @@ def get(name: str):
 
     if name not in REGISTRY:
         raise InputError(f"unknown experiment '{name}' (experiments: {', '.join(REGISTRY)})")
-    mod, cls = REGISTRY[name][0].split(":")
+    mod, cls = REGISTRY[name].target.split(":")
     return getattr(importlib.import_module(mod), cls)()

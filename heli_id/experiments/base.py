@@ -3,17 +3,20 @@
 An experiment declares what it needs (upstream parameters, by option), what it gives
 (parameters with units), its options, and the categorical columns it reads. The CLI, the batch
 runner and the reports are driven by those declarations: adding an experiment is one module
-and one line in :mod:`heli_id.experiments` (the registry).
+and one entry in :mod:`heli_id.experiments` (the registry, which holds its name, rig and
+summary).
 
 The public :meth:`Experiment.fit` validates everything once, at the edge (options, upstream
 parameters, ``--init`` keys, the time window), then calls the private hook ``_fit``.
-Experiments return figures as plain data (:class:`Figure`); only :mod:`heli_id.report` draws.
+Experiments return figures as plain data (:class:`heli_id.report.figures.Figure`); only
+:mod:`heli_id.report` draws. Figures that cost computation of their own (cost profiles) are
+returned as ``deferred`` callables, evaluated only when a report is drawn.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
@@ -21,6 +24,7 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.io.records import Record
+from heli_id.report.figures import Figure, Table
 
 
 @dataclass(frozen=True)
@@ -65,37 +69,6 @@ class Option:
 
 
 @dataclass
-class Series:
-    x: Sequence[float]
-    y: Sequence[float]
-    label: str = ""
-    style: str = "line"          # line | points | step | errorbar | dashed
-    yerr: Sequence[float] | None = None
-
-
-@dataclass
-class Figure:
-    """A figure as data: axes labels carry units; ``band`` draws ±band lines (99 % bands)."""
-
-    name: str
-    xlabel: str
-    ylabel: str
-    series: list[Series]
-    caption: str = ""
-    band: float | None = None
-    kind: str = "xy"             # xy | stem
-    xscale: str = "linear"       # linear | log
-    yscale: str = "linear"
-
-
-@dataclass
-class Table:
-    title: str
-    columns: list[str]
-    rows: list[list[Any]]
-
-
-@dataclass
 class ExperimentResult:
     experiment: str
     parameters: dict[str, Parameter]
@@ -107,6 +80,15 @@ class ExperimentResult:
     tables: list[Table] = field(default_factory=list)
     options: dict[str, Any] = field(default_factory=dict)
     upstream_used: dict[str, Parameter] = field(default_factory=dict)
+    # figures that cost computation of their own (cost profiles): drawn only with a report
+    deferred: list[Callable[[], list[Figure]]] = field(default_factory=list)
+
+    def all_figures(self) -> list[Figure]:
+        return list(self.figures) + [f for make in self.deferred for f in make()]
+
+    def materialized(self) -> "ExperimentResult":
+        """The same result with the deferred figures computed (plain data throughout)."""
+        return replace(self, figures=self.all_figures(), deferred=[])
 
 
 COMMON_TIME_OPTIONS = (
@@ -119,12 +101,17 @@ class Experiment:
     """Base of every experiment. Subclasses set the class attributes and implement ``_fit``."""
 
     name: ClassVar[str]
-    summary: ClassVar[str]
-    rig_kind: ClassVar[str] = "ce150"
+    rig_kind: ClassVar[str | None] = None      # as in the registry; None: any rig
     options: ClassVar[tuple[Option, ...]] = ()
     categorical: ClassVar[tuple[str, ...]] = ()
     table_columns: ClassVar[tuple[str, ...]] = ()
     time_series: ClassVar[bool] = True
+
+    @property
+    def summary(self) -> str:
+        from heli_id import experiments
+
+        return experiments.summary(self.name)
 
     # ---------------------------------------------------------- declarations
     def needs(self, options: Mapping[str, Any]) -> tuple[str, ...]:
@@ -175,8 +162,7 @@ class Experiment:
             records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
                        for r in records]
         result = self._fit(list(records), upstream, opts, init)
-        result.options = {k: v for k, v in opts.items() if v is not None}
-        return result
+        return replace(result, options={k: v for k, v in opts.items() if v is not None})
 
     def _fit(self, records: list[Record], upstream: ParameterSet, options: dict[str, Any],
              init: dict[str, float]) -> ExperimentResult:
@@ -189,6 +175,11 @@ class Experiment:
         vals.update({k: upstream.value(k) for k in self.uses(options) if k in upstream})
         return vals
 
+    def upstream_used(self, upstream: ParameterSet, options: Mapping[str, Any]) -> dict[str, Parameter]:
+        """The needed and used upstream parameters that are present (for the provenance)."""
+        keys = tuple(self.needs(options)) + tuple(self.uses(options))
+        return {k: upstream.get(k) for k in keys if k in upstream}
+
     def one_record(self, records: Sequence[Record], what: str = "record") -> Record:
         if len(records) != 1:
             raise InputError(f"{self.name}: give one {what} (got {len(records)})")
@@ -198,24 +189,14 @@ class Experiment:
 # ------------------------------------------------------------------ helpers
 def propagate_upstream(core: Callable[[dict[str, float]], np.ndarray],
                        upstream: Mapping[str, Parameter]) -> np.ndarray:
-    """Covariance contributed by upstream parameters' uncertainty (delta method).
-
+    """Covariance contributed by upstream parameters' uncertainty (delta method):
     ``core(values)`` recomputes the estimate from the same data with the given upstream
-    values; G = ∂θ/∂upstream by central differences; returns G·Σ_up·Gᵀ (upstream parameters
-    treated as independent: their files carry standard errors, not cross-covariances).
-    """
-    base = {k: p.value for k, p in upstream.items()}
-    theta0 = np.asarray(core(base), float)
-    cov = np.zeros((theta0.size, theta0.size))
-    for k, p in upstream.items():
-        if p.stderr is None or not np.isfinite(p.stderr) or p.stderr == 0:
-            continue
-        h = max(1e-6 * abs(p.value), 1e-3 * p.stderr)
-        up = np.asarray(core({**base, k: p.value + h}), float)
-        dn = np.asarray(core({**base, k: p.value - h}), float)
-        g = (up - dn) / (2 * h)
-        cov += np.outer(g, g) * p.stderr ** 2
-    return cov
+    values; the upstream parameters are independent (their files carry standard errors,
+    not cross-covariances)."""
+    from heli_id.fitting.uncertainty import propagate_independent
+
+    return propagate_independent(core, {k: p.value for k, p in upstream.items()},
+                                 {k: p.stderr for k, p in upstream.items()})
 
 
 def params_from_fit(fit, experiment: str, extra_cov: np.ndarray | None = None,
@@ -235,33 +216,3 @@ def fit_diagnostics(fit, extra_cov: np.ndarray | None = None) -> dict[str, Any]:
         d["stderr_note"] = ("standard errors include the upstream parameters' uncertainty "
                             "(delta method); stderr_fit_only is this record's alone")
     return d
-
-
-def effective_gravity(rec: Record, base_torque: float, *, g_factor: float = 1.0) -> float:
-    """τg' = τg + Δm·g·l0 (·sin(incline) for the inclined azimuth) from the record's metadata;
-    without ``delta_m`` there is no extra mass."""
-    if "delta_m" not in rec.meta and "delta_m" not in rec.columns:
-        return base_torque
-    if "delta_m" in rec.columns:
-        raise InputError(f"{rec.label}: 'delta_m' must be metadata for this experiment "
-                         "(one extra mass per record)")
-    dm = rec.meta_float("delta_m")
-    l0 = rec.meta_float("l0", hint="lever of the extra mass delta_m, m")
-    g = rec.meta_float("g", 9.81)
-    return base_torque + dm * g * g_factor * l0
-
-
-def angle_from_record(rec: Record, axis: str, upstream: Mapping[str, float] | None):
-    """Calibrated angle [rad] of ``axis`` ('elev'|'azim'): the ``elev``/``azim`` column, or
-    the raw ``y_elev``/``y_azim`` through the calibration (k, y0)."""
-    if rec.has(axis):
-        return rec.signal(axis), False
-    raw = f"y_{axis}"
-    if not rec.has(raw):
-        raise InputError(f"{rec.label}: missing column '{axis}' or '{raw}'")
-    if upstream is None:
-        raise InputError(f"{rec.label}: column '{raw}' is raw: give the sensor calibration "
-                         f"(k_{axis}, y_{axis}0) with --params")
-    k = upstream[f"k_{axis}"]
-    y0 = upstream[f"y_{axis}0"]
-    return (rec.signal(raw) - y0) / k, True

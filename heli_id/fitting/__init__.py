@@ -1,8 +1,13 @@
-"""Fitting core: linear and nonlinear least squares returning one :class:`FitResult`,
-identifiability analysis, residual tests and the steady-state detector.
+"""Fitting core, shared by every rig's experiments.
 
-Every backend (the linear solver, scipy's Levenberg-Marquardt / trust-region reflective,
-and later the CasADi grey-box engine) returns the same :class:`FitResult`.
+- ``result``, ``linear``, ``nonlinear``, ``greybox``: least squares (linear, scipy's
+  Levenberg-Marquardt / trust-region reflective, the CasADi grey-box engine), every backend
+  returning the same :class:`FitResult`; ``arx`` the ARX regressions;
+- ``identifiability``, ``profiles``: what the data determine, and the cost along each parameter;
+- ``uncertainty``: the delta method, block-mean and Newey-West standard errors;
+- ``residuals``: fit %, whiteness and input cross-correlation tests;
+- ``steady``, ``oscillation``, ``noise``: settled levels of staircases, free oscillations
+  (dominant period, maxima, damped sinusoid), and robust noise levels.
 """
 
 from heli_id.fitting.result import FitResult

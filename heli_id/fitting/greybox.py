@@ -25,7 +25,7 @@ the single-shooting residuals at the solution (s²·(JᵀJ)⁻¹) and the result
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -85,6 +85,17 @@ class GreyBoxFit:
     solver_status: str
     param_index: dict[str, list[int]]    # name -> indices into result.values
     upstream_cov: np.ndarray | None = None   # covariance added by the upstream parameters
+    # residuals r(w) of the decision vector (for the report's cost slices)
+    residual: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
+    n_params: int = 0                    # model parameters among result.names (then x0s)
+
+    def slices(self):
+        """The cost along each fitted model parameter, the others held at the estimate."""
+        from heli_id.fitting.profiles import slices
+
+        r = self.result
+        return slices(self.residual, r.values, r.stderr, r.names, range(self.n_params), r.ssr,
+                      r.s2)
 
 
 def _rk4(f, nx, nu, npar, dt, substeps):
@@ -314,14 +325,7 @@ def _callbacks(ev: _SensEval, scale: np.ndarray):
     return Res()
 
 
-def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float = 2.0,
-                max_iter: int = 200, restarts: int = 6,
-                poor: Callable[[GreyBoxFit], bool] | None = None) -> GreyBoxFit:
-    """Fit ``prob``; see the module docstring. ``interval`` is the multiple-shooting interval
-    [s]; ``shooting="auto"`` solves by single shooting (exact forward sensitivities) and lifts
-    to multiple shooting when that solution is poor (not converged)."""
-    import casadi as ca
-
+def _check_records(prob: GreyBoxProblem) -> None:
     if not prob.records:
         raise FitError("grey-box fit: no records")
     for rec in prob.records:
@@ -331,123 +335,147 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float
         if np.max(np.abs(d - d.mean())) > 1e-6 * d.mean() + 1e-9:
             raise FitError(f"{rec.label}: the record is not uniformly sampled (a dynamic fit "
                            "integrates at the sample time)")
-    auto = shooting == "auto"
-    if auto:
-        shooting = "single"
-    lay = _Layout(prob)
-    nx = len(prob.records[0].x0)
-    nu = prob.records[0].u.shape[1]
-    npar = len(prob.param_names)
-    fx = prob.f
-    F_cache = {}
-    for rec in prob.records:
-        if rec.dt not in F_cache:
-            F_cache[rec.dt] = _rk4(fx, nx, nu, npar, rec.dt, prob.substeps)
 
-    ev = _SensEval(prob, lay)
-    cb = _callbacks(ev, lay.scale)
-    z = ca.MX.sym("z", len(lay.names))
-    r_ss = cb(z)
 
-    def solve_from(z0) -> tuple[np.ndarray, str, int]:
+class _Engine:
+    """One problem's solvers (single and multiple shooting) and the finishing of a solution
+    into a :class:`GreyBoxFit`."""
+
+    def __init__(self, prob: GreyBoxProblem, interval: float, max_iter: int):
+        import casadi as ca
+
+        self.prob, self.interval, self.max_iter = prob, interval, max_iter
+        self.lay = _Layout(prob)
+        nx, nu = len(prob.records[0].x0), prob.records[0].u.shape[1]
+        npar = len(prob.param_names)
+        self.F = {rec.dt: _rk4(prob.f, nx, nu, npar, rec.dt, prob.substeps)
+                  for rec in prob.records}
+        self.ev = _SensEval(prob, self.lay)
+        self.z = ca.MX.sym("z", len(self.lay.names))
+        self.callback = _callbacks(self.ev, self.lay.scale)   # must outlive the solvers
+        self.r_ss = self.callback(self.z)
+
+    def solve(self, z0: np.ndarray, shooting: str) -> GreyBoxFit:
         if shooting == "single":
-            return _ipopt_ls(z, r_ss, None, z0, lay, max_iter)
-        return _multiple_shooting(prob, lay, F_cache, z0, interval, max_iter)
+            zs, status, iters = _ipopt_ls(self.z, self.r_ss, None, z0, self.lay, self.max_iter)
+        else:
+            zs, status, iters = _multiple_shooting(self.prob, self.lay, self.F, z0,
+                                                   self.interval, self.max_iter)
+        return self.finish(zs, status, iters, shooting)
 
-    def finish(zs, status, iters) -> GreyBoxFit:
-        r, J = ev(zs * lay.scale)              # J = d r / d w
-        wv = zs * lay.scale
-        at_b = [n for n, v, a, b in zip(lay.names, wv, lay.lo, lay.hi)
+    def _at_bounds(self, wv) -> list[str]:
+        lay = self.lay
+        return [n for n, v, a, b in zip(lay.names, wv, lay.lo, lay.hi)
                 if (np.isfinite(a) and v - a < 1e-6 * max(abs(v), 1e-12)) or
-                   (np.isfinite(b) and b - v < 1e-6 * max(abs(v), 1e-12))]
-        res = build_result(lay.names, lay.units, wv, -r, -J, method=f"CasADi/IPOPT Gauss-Newton, "
-                           f"{shooting} shooting", success=status in ("Solve_Succeeded",
-                           "Solved_To_Acceptable_Level"), message=status, nfev=iters,
-                           at_bound=at_b)
+                (np.isfinite(b) and b - v < 1e-6 * max(abs(v), 1e-12))]
+
+    def simulate(self, wv):
+        """Simulated outputs, states and initial states of every record at w."""
+        import casadi as ca
+
         preds, states, x0s = [], [], []
-        for rec, (p, x0) in zip(prob.records, lay.pieces(ca.DM(wv))):
-            p = np.array(ca.evalf(p)).ravel(); x0 = np.array(ca.evalf(x0)).ravel()
-            F = F_cache[rec.dt]
-            X = np.array(F.mapaccum(rec.t.size - 1)(x0, rec.u[:-1].T, np.tile(p, (rec.t.size - 1, 1)).T))
+        for rec, (p, x0) in zip(self.prob.records, self.lay.pieces(ca.DM(wv))):
+            p = np.array(ca.evalf(p)).ravel()
+            x0 = np.array(ca.evalf(x0)).ravel()
+            N = rec.t.size
+            X = np.array(self.F[rec.dt].mapaccum(N - 1)(x0, rec.u[:-1].T, np.tile(p, (N - 1, 1)).T))
             Xall = np.column_stack([x0, X]).T
-            Y = np.array(prob.h.map(rec.t.size)(Xall.T, rec.u.T, np.tile(p, (rec.t.size, 1)).T)).T
+            Y = np.array(self.prob.h.map(N)(Xall.T, rec.u.T, np.tile(p, (N, 1)).T)).T
             preds.append(Y); states.append(Xall); x0s.append(x0)
-        vals: dict[str, Any] = {}
+        return preds, states, x0s
+
+    def finish(self, zs, status: str, iters: int, shooting: str) -> GreyBoxFit:
+        lay, prob = self.lay, self.prob
+        wv = zs * lay.scale
+        r, J = self.ev(wv)              # J = d r / d w
+        res = build_result(lay.names, lay.units, wv, -r, -J,
+                           method=f"CasADi/IPOPT Gauss-Newton, {shooting} shooting",
+                           success=status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
+                           message=status, nfev=iters, at_bound=self._at_bounds(wv))
+        preds, states, x0s = self.simulate(wv)
         idx: dict[str, list[int]] = {}
         for i, n in enumerate(lay.names[:lay.n_par]):
-            base = n.split("[")[0]
-            idx.setdefault(base, []).append(i)
-        for base, ii in idx.items():
-            vals[base] = wv[ii[0]] if len(ii) == 1 and base in lay.glob or len(prob.records) == 1 \
-                else [float(wv[i]) for i in ii]
-        return GreyBoxFit(res, preds, states, vals, x0s, shooting, iters, status, idx)
+            idx.setdefault(n.split("[")[0], []).append(i)
+        vals: dict[str, Any] = {
+            base: (wv[ii[0]] if len(ii) == 1 and base in lay.glob or len(prob.records) == 1
+                   else [float(wv[i]) for i in ii]) for base, ii in idx.items()}
+        return GreyBoxFit(res, preds, states, vals, x0s, shooting, iters, status, idx,
+                          residual=lambda w: self.ev(w)[0], n_params=lay.n_par)
 
-    def add_upstream(g: GreyBoxFit) -> GreyBoxFit:
-        """Linearised propagation of the fixed parameters' uncertainty: at the solution,
-        Δθ = −(JθᵀJθ)⁻¹·Jθᵀ·J_up·Δup, so Cov += G·Σ_up·Gᵀ."""
-        ups = {k: v for k, v in prob.upstream_se.items()
-               if v and np.isfinite(v) and k in prob.param_names and k not in prob.fit}
-        if not ups:
-            return g
-        names = list(ups)
-        vals = dict(prob.values)
-        for base, ii in g.param_index.items():
-            vals[base] = g.values[base]
-        recs = [GreyBoxRecord(r.t, r.u, r.y, x0, [False] * len(x0), r.label)
-                for r, x0 in zip(prob.records, g.x0)]
-        aug = GreyBoxProblem(prob.f, prob.h, prob.param_names, vals, names, prob.units, recs,
-                             state_names=prob.state_names, output_weights=prob.output_weights,
-                             substeps=prob.substeps)
-        la = _Layout(aug)
-        Ju = _SensEval(aug, la)(la.start)[1]
-        Jt = g.result.jacobian          # d(−r)/dθ from build_result (sign irrelevant here)
-        JtJ = Jt.T @ Jt
-        try:
-            G = -np.linalg.solve(JtJ, Jt.T @ (-Ju))
-        except np.linalg.LinAlgError:
-            return g
-        S = np.diag([ups[n] ** 2 for n in names])
-        extra = G @ S @ G.T
-        g.upstream_cov = extra
-        r = g.result
-        r.covariance = r.covariance + extra
-        r.stderr = np.sqrt(np.clip(np.diag(r.covariance), 0, None))
-        return g
-
-    def add_slices(g: GreyBoxFit) -> GreyBoxFit:
-        from heli_id.fitting.profiles import slices
-
-        r = g.result
-        slices(lambda w: ev(w)[0], r.values, r.stderr, r.names, range(lay.n_par), r.ssr, r.s2, r)
-        return g
-
-    z0 = lay.start / lay.scale
-    best = finish(*solve_from(z0))
-    if poor is None:
-        def poor(g: GreyBoxFit) -> bool:
-            return not g.result.success or not np.isfinite(g.result.ssr)
-    if auto and poor(best):
-        # a long or lightly damped record makes single shooting a badly nonlinear problem:
-        # lift it (multiple shooting) before trying other starts
-        shooting = "multiple"
-        ms = finish(*solve_from(z0))
-        if not poor(ms) or ms.result.ssr < best.result.ssr:
-            best = ms
-    if poor(best) and restarts > 0:
+    def restarts(self, best: GreyBoxFit, z0, shooting: str, n: int, poor) -> GreyBoxFit:
+        """Deterministic starts of the model parameters around z0; the best acceptable."""
+        lay = self.lay
+        k = lay.n_par
+        lo = np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf)[:k]
+        hi = np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf)[:k]
         cands = [best]
-        npar_fit = lay.n_par
-        lo = np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf)[:npar_fit]
-        hi = np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf)[:npar_fit]
-        for s in deterministic_starts(z0[:npar_fit], restarts, lower=lo, upper=hi, spread=3.0):
-            zz = z0.copy(); zz[:npar_fit] = s
+        for s in deterministic_starts(z0[:k], n, lower=lo, upper=hi, spread=3.0):
+            zz = z0.copy()
+            zz[:k] = s
             try:
-                cands.append(finish(*solve_from(zz)))
+                cands.append(self.solve(zz, shooting))
             except RuntimeError:
                 continue
         good = [c for c in cands if not poor(c)]
         best = min(good or cands, key=lambda c: c.result.ssr)
-        best.result.starts_tried = len(cands)
-    return add_slices(add_upstream(best))
+        return replace(best, result=replace(best.result, starts_tried=len(cands)))
+
+
+def _with_upstream(g: GreyBoxFit, prob: GreyBoxProblem) -> GreyBoxFit:
+    """Linearised propagation of the fixed parameters' uncertainty: at the solution,
+    Δθ = −(JθᵀJθ)⁻¹·Jθᵀ·J_up·Δup, so Cov += G·Σ_up·Gᵀ (a new fit; ``g`` is unchanged)."""
+    ups = {k: v for k, v in prob.upstream_se.items()
+           if v and np.isfinite(v) and k in prob.param_names and k not in prob.fit}
+    if not ups:
+        return g
+    names = list(ups)
+    vals = dict(prob.values)
+    for base in g.param_index:
+        vals[base] = g.values[base]
+    recs = [GreyBoxRecord(r.t, r.u, r.y, x0, [False] * len(x0), r.label)
+            for r, x0 in zip(prob.records, g.x0)]
+    aug = GreyBoxProblem(prob.f, prob.h, prob.param_names, vals, names, prob.units, recs,
+                         state_names=prob.state_names, output_weights=prob.output_weights,
+                         substeps=prob.substeps)
+    la = _Layout(aug)
+    Ju = _SensEval(aug, la)(la.start)[1]
+    Jt = g.result.jacobian          # d(−r)/dθ from build_result (sign irrelevant here)
+    try:
+        G = -np.linalg.solve(Jt.T @ Jt, Jt.T @ (-Ju))
+    except np.linalg.LinAlgError:
+        return g
+    extra = G @ np.diag([ups[n] ** 2 for n in names]) @ G.T
+    cov = g.result.covariance + extra
+    res = replace(g.result, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)))
+    return replace(g, result=res, upstream_cov=extra)
+
+
+def _default_poor(g: GreyBoxFit) -> bool:
+    return not g.result.success or not np.isfinite(g.result.ssr)
+
+
+def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float = 2.0,
+                max_iter: int = 200, restarts: int = 6,
+                poor: Callable[[GreyBoxFit], bool] | None = None) -> GreyBoxFit:
+    """Fit ``prob``; see the module docstring. ``interval`` is the multiple-shooting interval
+    [s]; ``shooting="auto"`` solves by single shooting (exact forward sensitivities) and lifts
+    to multiple shooting when that solution is poor (not converged)."""
+    _check_records(prob)
+    poor = poor or _default_poor
+    eng = _Engine(prob, interval, max_iter)
+    mode = "single" if shooting == "auto" else shooting
+    z0 = eng.lay.start / eng.lay.scale
+    best = eng.solve(z0, mode)
+    if shooting == "auto" and poor(best):
+        # a long or lightly damped record makes single shooting a badly nonlinear problem:
+        # lift it (multiple shooting) before trying other starts
+        mode = "multiple"
+        ms = eng.solve(z0, mode)
+        if not poor(ms) or ms.result.ssr < best.result.ssr:
+            best = ms
+    if poor(best) and restarts > 0:
+        best = eng.restarts(best, z0, mode, restarts, poor)
+    return _with_upstream(best, prob)
 
 
 def _ipopt_opts(max_iter: int, hess):

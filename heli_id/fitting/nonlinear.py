@@ -13,6 +13,7 @@ Squire & Trapp, "Using complex variables to estimate derivatives of real functio
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -35,32 +36,50 @@ def complex_step_jacobian(fun: Residual, h: float = 1e-20) -> Callable[[np.ndarr
     return jac
 
 
+def _primes(n: int) -> list[int]:
+    out, k = [], 2
+    while len(out) < n:
+        if all(k % q for q in out):
+            out.append(k)
+        k += 1
+    return out
+
+
+def halton(d: int, n: int) -> np.ndarray:
+    """The first n points of the unscrambled Halton sequence in d dimensions (radical
+    inverses of 0, 1, 2, … in the first d prime bases; Halton 1960)."""
+    out = np.empty((n, d))
+    for j, b in enumerate(_primes(d)):
+        for i in range(n):
+            f, r, k = 1.0, 0.0, i
+            while k > 0:
+                f /= b
+                r += f * (k % b)
+                k //= b
+            out[i, j] = r
+    return out
+
+
 def deterministic_starts(x0: Sequence[float], n: int, *, lower=None, upper=None,
                          spread: float = 10.0) -> list[np.ndarray]:
     """``n`` starting points around ``x0``: an unscrambled Halton design, in log scale
     (factor 1/spread to spread) for positive entries, ±spread·|x| otherwise, clipped to the
     bounds. Deterministic: the same inputs give the same starts."""
-    from scipy.stats import qmc
-
     x0 = np.asarray(x0, float)
     p = x0.size
     lo = np.full(p, -np.inf) if lower is None else np.asarray(lower, float)
     hi = np.full(p, np.inf) if upper is None else np.asarray(upper, float)
     if n <= 0:
         return []
-    u = qmc.Halton(d=p, scramble=False).random(n + 1)[1:]
+    u = halton(p, n + 1)[1:]
+    pos = x0 > 0
+    scale = np.where(x0 != 0, np.abs(x0), 1.0)
+    bounded = np.isfinite(lo).any() or np.isfinite(hi).any()
+    span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
     out = []
     for row in u:
-        x = np.empty(p)
-        for j in range(p):
-            if x0[j] > 0:
-                x[j] = x0[j] * spread ** (2 * row[j] - 1)
-            else:
-                scale = abs(x0[j]) if x0[j] != 0 else 1.0
-                x[j] = x0[j] + spread * scale * (2 * row[j] - 1)
-        span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
-        out.append(np.clip(x, lo + 1e-9 * span, hi - 1e-9 * span) if np.isfinite(lo).any()
-                   or np.isfinite(hi).any() else x)
+        x = np.where(pos, x0 * spread ** (2 * row - 1), x0 + spread * scale * (2 * row - 1))
+        out.append(np.clip(x, lo + 1e-9 * span, hi - 1e-9 * span) if bounded else x)
     return out
 
 
@@ -77,6 +96,42 @@ def _solve(fun, x0, jac, bounds, x_scale, tol, max_nfev):
         return least_squares(fun, x0, **kw), method
 
 
+def _inside_bounds(x0: np.ndarray, bounds, p: int):
+    """Bounds as arrays, and the start moved strictly inside them (trust-region reflective
+    needs an interior start)."""
+    lo = np.asarray(bounds[0], float) * np.ones(p)
+    hi = np.asarray(bounds[1], float) * np.ones(p)
+    if np.any(lo >= hi):
+        raise ValueError("every lower bound must be below its upper bound")
+    x0 = np.clip(x0, lo, hi)
+    inside = np.where(np.isfinite(hi - lo), 1e-10 * (hi - lo), 1e-10 * (1 + np.abs(x0)))
+    return np.minimum(np.maximum(x0, lo + inside), hi - inside), (lo, hi)
+
+
+def _jacobian_function(jac, fun):
+    if callable(jac):
+        return jac
+    if jac == "complex-step":
+        return complex_step_jacobian(fun)
+    if jac in ("2-point", "3-point"):
+        return jac
+    raise ValueError("jac must be a callable, 'complex-step', '2-point' or '3-point'")
+
+
+def _at_bounds(x: np.ndarray, bounds, names) -> list[str]:
+    if bounds is None:
+        return []
+    lo, hi = bounds
+    span = np.where(np.isfinite(hi - lo), hi - lo, 1 + np.abs(x))
+    return [names[j] for j in range(x.size)
+            if x[j] - lo[j] < 1e-6 * span[j] or hi[j] - x[j] < 1e-6 * span[j]]
+
+
+def _default_poor(res: FitResult) -> bool:
+    """Not converged, a non-finite cost, or a Jacobian that lost rank (a plateau)."""
+    return (not res.success) or not np.isfinite(res.ssr) or not res.identifiability.identifiable
+
+
 def nonlinear_lsq(fun: Residual, x0: Sequence[float], names: Sequence[str],
                   units: Sequence[str], *, jac: str | Callable = "complex-step",
                   bounds: tuple[Sequence[float], Sequence[float]] | None = None,
@@ -87,31 +142,17 @@ def nonlinear_lsq(fun: Residual, x0: Sequence[float], names: Sequence[str],
                   method_label: str | None = None) -> FitResult:
     """Minimise ½‖fun(θ)‖² from ``x0``; see the module docstring.
 
-    ``poor(result)`` says when a solution is not acceptable (default: not converged or a
-    non-finite cost, or a Jacobian that lost rank: a solution on a plateau); then up to ``restarts`` deterministic starts are tried.
+    ``poor(result)`` says when a solution is not acceptable (default: not converged, a
+    non-finite cost, or a Jacobian that lost rank: a solution on a plateau); then up to
+    ``restarts`` deterministic starts are tried and the best acceptable solution kept.
     """
     x0 = np.asarray(x0, float)
     p = x0.size
     if len(names) != p or len(units) != p:
         raise ValueError("names, units and x0 must have one entry per parameter")
     if bounds is not None:
-        lo = np.asarray(bounds[0], float) * np.ones(p)
-        hi = np.asarray(bounds[1], float) * np.ones(p)
-        if np.any(lo >= hi):
-            raise ValueError("every lower bound must be below its upper bound")
-        x0 = np.clip(x0, lo, hi)
-        # strictly inside for the trust-region method
-        inside = np.where(np.isfinite(hi - lo), 1e-10 * (hi - lo), 1e-10 * (1 + np.abs(x0)))
-        x0 = np.minimum(np.maximum(x0, lo + inside), hi - inside)
-        bounds = (lo, hi)
-    if callable(jac):
-        jfun = jac
-    elif jac == "complex-step":
-        jfun = complex_step_jacobian(fun)
-    elif jac in ("2-point", "3-point"):
-        jfun = jac
-    else:
-        raise ValueError("jac must be a callable, 'complex-step', '2-point' or '3-point'")
+        x0, bounds = _inside_bounds(x0, bounds, p)
+    jfun = _jacobian_function(jac, fun)
 
     def real_fun(x):
         return np.real(fun(x))
@@ -121,29 +162,19 @@ def nonlinear_lsq(fun: Residual, x0: Sequence[float], names: Sequence[str],
         raise ValueError("the residual function must return a 1-D array")
     if r0.size < p:
         raise FitError(f"{r0.size} residuals for {p} parameters ({', '.join(names)})")
-    if poor is None:
-        def poor(res: FitResult) -> bool:
-            return ((not res.success) or not np.isfinite(res.ssr)
-                    or not res.identifiability.identifiable)
+    poor = poor or _default_poor
 
     def one(start) -> FitResult:
         sol, meth = _solve(real_fun, start, jfun, bounds, x_scale, tol, max_nfev or 2000 * p)
         J = sol.jac if not callable(jfun) else jfun(sol.x)
-        at_b = []
-        if bounds is not None:
-            span = np.where(np.isfinite(bounds[1] - bounds[0]), bounds[1] - bounds[0],
-                            1 + np.abs(sol.x))
-            for j in range(p):
-                if (sol.x[j] - bounds[0][j] < 1e-6 * span[j]
-                        or bounds[1][j] - sol.x[j] < 1e-6 * span[j]):
-                    at_b.append(names[j])
         label = method_label or ("Levenberg-Marquardt" if meth == "lm"
                                  else "trust-region reflective (bounded)")
         # MINPACK reports "tolerance too small" (status 2-4 style) when it already
         # converged to rounding: treat any status > 0 as converged.
         return build_result(names, units, sol.x, sol.fun, J, method=label,
                             success=bool(sol.status > 0), message=str(sol.message),
-                            nfev=int(sol.nfev), sigma_known=sigma_known, at_bound=at_b)
+                            nfev=int(sol.nfev), sigma_known=sigma_known,
+                            at_bound=_at_bounds(sol.x, bounds, names))
 
     best = one(x0)
     tried = 1
@@ -155,5 +186,4 @@ def nonlinear_lsq(fun: Residual, x0: Sequence[float], names: Sequence[str],
         good = [c for c in cands if not poor(c) and np.isfinite(c.ssr)]
         pool = good or [c for c in cands if np.isfinite(c.ssr)] or cands
         best = min(pool, key=lambda c: c.ssr if np.isfinite(c.ssr) else np.inf)
-    best.starts_tried = tried
-    return best
+    return replace(best, starts_tried=tried)

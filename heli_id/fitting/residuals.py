@@ -10,7 +10,8 @@ autocorrelation (Ljung, System Identification, 2nd ed., §16.6).
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
@@ -44,7 +45,7 @@ def _xcorr(a: np.ndarray, b: np.ndarray, lags: np.ndarray) -> np.ndarray:
 
 def autocorrelation_test(e: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
     """Whiteness of ``e``: ρ_k for k = 1..max_lag, the 99 % band and a χ² p-value."""
-    from scipy.stats import chi2
+    from scipy.special import chdtrc
 
     e = np.asarray(e, float)
     n = e.size
@@ -53,7 +54,7 @@ def autocorrelation_test(e: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
     rho = _xcorr(e, e, lags)
     band = Z99 / np.sqrt(n)
     q = float(n * np.sum(rho ** 2))
-    p = float(chi2.sf(q, m))
+    p = float(chdtrc(m, q))
     outside = int(np.sum(np.abs(rho) > band))
     return {"lags": lags.tolist(), "rho": rho.tolist(), "band99": float(band),
             "outside": outside, "q": q, "p_value": p, "white": bool(p > 0.01)}
@@ -66,9 +67,8 @@ def cross_correlation_test(u: np.ndarray, e: np.ndarray, max_lag: int = 25) -> d
     n = e.size
     m = int(max(1, min(max_lag, n // 4)))
     lags = np.arange(-m, m + 1)
-    from scipy.stats import chi2
-
     from scipy.linalg import toeplitz
+    from scipy.special import chdtrc
 
     r = _xcorr(e, u, lags)
     band = Z99 / np.sqrt(n)
@@ -81,7 +81,7 @@ def cross_correlation_test(u: np.ndarray, e: np.ndarray, max_lag: int = 25) -> d
     sol = np.linalg.lstsq(Ru, r, rcond=1e-10)[0]
     q = float(n * r @ sol)
     rank = int(np.linalg.matrix_rank(Ru, tol=1e-10 * max(1.0, np.abs(Ru).max())))
-    p = float(chi2.sf(q, max(rank, 1)))
+    p = float(chdtrc(max(rank, 1), q))
     return {"lags": lags.tolist(), "r": r.tolist(), "band99": float(band), "outside": outside,
             "q": q, "p_value": p, "independent": bool(p > 0.01)}
 
@@ -99,3 +99,46 @@ def residual_report(e: np.ndarray, u: np.ndarray | None = None, max_lag: int = 2
             warn.append("residuals correlate with the input beyond the 99 % band")
     out["warnings"] = warn
     return out
+
+
+class Trace(NamedTuple):
+    """One record of a simulation fit: times, measured and simulated output, the input the
+    residuals are tested against (None: no cross-correlation test), and a label."""
+
+    t: np.ndarray
+    y: np.ndarray
+    yhat: np.ndarray
+    u: np.ndarray | None = None
+    label: str = ""
+
+
+@dataclass
+class SimulationCheck:
+    """Fit % per record (simulation) and the residual tests over all records."""
+
+    fit_percent: list[float]
+    tests: dict[str, Any]
+    warnings: list[str] = field(default_factory=list)
+
+    def diagnostics(self) -> dict[str, Any]:
+        ac = self.tests["autocorrelation"]
+        d = {"fit_percent_records": list(self.fit_percent),
+             "fit_percent": float(np.mean(self.fit_percent)),
+             "fit_percent_kind": "simulation",
+             "residual_whiteness_p": ac["p_value"],
+             "residual_acf_outside_99": ac["outside"]}
+        if "cross_correlation" in self.tests:
+            d["input_residual_p"] = self.tests["cross_correlation"]["p_value"]
+        return d
+
+
+def check_simulation(traces: Sequence[Trace], max_lag: int = 25) -> SimulationCheck:
+    """Fit % of every trace and the residual tests of all residuals together."""
+    fps = [fit_percent(tr.y, tr.yhat) for tr in traces]
+    e = np.concatenate([tr.y - tr.yhat for tr in traces])
+    u = (np.concatenate([tr.u for tr in traces]) if all(tr.u is not None for tr in traces)
+         else None)
+    if u is not None and np.ptp(u) == 0:
+        u = None
+    rr = residual_report(e, u, max_lag)
+    return SimulationCheck(fps, rr, list(rr["warnings"]))

@@ -40,9 +40,6 @@ class FitResult:
     jacobian: np.ndarray | None = field(default=None, repr=False)
     at_bound: list[str] = field(default_factory=list)
     starts_tried: int = 1
-    # name -> (parameter values, Δcost/s²): the cost along each parameter (see profiles.py)
-    profiles: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
-    profile_kind: str = ""
 
     # ------------------------------------------------------------ statistics
     @property
@@ -83,9 +80,9 @@ class FitResult:
 
     def confidence_interval(self, level: float = 0.95) -> np.ndarray:
         """Two-sided intervals θ ± t_{dof}·se (Student t: s² is estimated)."""
-        from scipy.stats import t as student
+        from scipy.special import stdtrit
 
-        q = student.ppf(0.5 + level / 2, max(self.dof, 1))
+        q = float(stdtrit(max(self.dof, 1), 0.5 + level / 2))
         return np.column_stack([self.values - q * self.stderr, self.values + q * self.stderr])
 
     def diagnostics(self) -> dict[str, Any]:

@@ -22,6 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from heli_id.fitting.noise import difference_sigma, quantum
+from heli_id.fitting.uncertainty import block_mean_se
+
 
 @dataclass
 class SteadyLevel:
@@ -49,15 +52,6 @@ def segments(u: np.ndarray, tol: float | None = None) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
-def _quantum(y: np.ndarray) -> float:
-    v = np.unique(np.round(y, 12))
-    if v.size < 2:
-        return 0.0
-    d = np.diff(v)
-    d = d[d > 1e-12]
-    return float(d.min()) if d.size else 0.0
-
-
 def settle_segment(t: np.ndarray, y: np.ndarray, *, min_samples: int = 10,
                    k_sigma: float = 4.0) -> tuple[int, float, str]:
     """(first settled index, band, reason) for one constant-input segment."""
@@ -65,9 +59,8 @@ def settle_segment(t: np.ndarray, y: np.ndarray, *, min_samples: int = 10,
     if n < max(min_samples, 5):
         return n, 0.0, f"only {n} samples at this level"
     third = y[-max(n // 3, 5):]
-    d = np.diff(third)
-    sigma = 1.4826 * float(np.median(np.abs(d - np.median(d)))) / np.sqrt(2.0)
-    q = _quantum(third)
+    sigma = difference_sigma(third)
+    q = quantum(third)
     tail = y[-max(n // 5, min_samples // 2, 3):]
     ref = float(np.median(tail))
     band = max(k_sigma * sigma, 2.0 * q, 1e-12 * (1 + abs(ref)))
@@ -100,13 +93,15 @@ def find_steady_levels(t: np.ndarray, u: np.ndarray, y: np.ndarray, *, min_sampl
             mean = float(ys.mean())
             # samples are correlated (slow residual oscillation, quantisation): use the
             # scatter of block means as the standard error rather than σ/√n
-            nb = max(2, min(10, ys.size // 5))
-            blocks = np.array_split(ys, nb)
-            bm = np.array([blk.mean() for blk in blocks])
-            se = float(bm.std(ddof=1) / np.sqrt(nb)) if nb > 1 else float("nan")
+            se = block_mean_se(ys)
         else:
             mean, se = float("nan"), float("nan")
         out.append(SteadyLevel(float(np.median(u[a:b])), mean, se, int(ys.size), b - a,
                                float(t[a + start]) if start < b - a else float(t[b - 1]),
                                float(t[b - 1]), ok, reason))
     return out
+
+
+def settled_value(x: np.ndarray, frac: float = 0.2) -> float:
+    """Mean of the last fraction ``frac`` of x (at least 10 samples): a settled level."""
+    return float(np.mean(x[-max(int(frac * x.size), 10):]))

@@ -64,6 +64,11 @@ class ParameterSet:
     def value(self, name: str, *, needed_by: str = "") -> float:
         return self.get(name, needed_by=needed_by).value
 
+    def stderrs(self, keys: Iterable[str]) -> dict[str, float]:
+        """Standard errors of those of ``keys`` present with one (for propagation)."""
+        return {k: float(self.parameters[k].stderr) for k in keys
+                if k in self.parameters and self.parameters[k].stderr}
+
     def update(self, other: "ParameterSet") -> "ParameterSet":
         """A new set: this one overlaid by ``other`` (later values win)."""
         if other.rig_id and self.rig_id and other.rig_id != self.rig_id:

@@ -1,4 +1,4 @@
-"""Logged records: CSV and HDF5 loading as fixed by ``interface.md``.
+"""Logged records, and CSV loading as fixed by ``interface.md`` (HDF5: :mod:`heli_id.io.hdf5`).
 
 A :class:`Record` is one run: equal-length numeric signals in canonical units, optional
 text columns an experiment declared categorical, metadata, and where it came from (path,
@@ -19,9 +19,10 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.units import factor, split_name_unit
+from heli_id.io.units import factor, split_name_unit
 
 _DELIMITERS = (",", ";", "\t")
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,27 @@ class Record:
         if self.n < minimum:
             raise InputError(f"{self.label}: {self.n} rows, too few for {what} (needs {minimum})")
 
+    def uniform_time(self, minimum: int = 50, what: str = "a dynamic fit") -> np.ndarray:
+        """The time column of a uniformly sampled record with at least ``minimum`` samples
+        (dynamic fits integrate at the sample time)."""
+        t = self.signal("t")
+        self.require_samples(minimum, what)
+        d = np.diff(t)
+        if np.max(np.abs(d - d.mean())) > 1e-3 * d.mean():
+            i = int(np.argmax(np.abs(d - d.mean()))) + 1
+            raise InputError(f"{self.label}: column 't', {self.line_of(i)}: the record is not "
+                             f"uniformly sampled (dynamic fits integrate at the sample time)")
+        return t
+
+    def signal_or_level(self, name: str, default: float | None = None) -> np.ndarray:
+        """A command as a column, or a constant level from the metadata (``--set u1=…``)."""
+        if self.has(name):
+            return self.signal(name)
+        if name in self.meta or default is not None:
+            return np.full(self.n, self.meta_float(name, default))
+        raise InputError(f"{self.label}: needs the command '{name}' as a column or as metadata "
+                         f"(--set {name}=VALUE)")
+
     # ------------------------------------------------------------ transforms
     def select(self, mask: np.ndarray) -> "Record":
         mask = np.asarray(mask)
@@ -159,7 +181,7 @@ def parse_value(text: str) -> Any:
         return s
 
 
-def _meta_entry(where: str, key_text: str, value_text: str) -> tuple[str, Any]:
+def metadata_entry(where: str, key_text: str, value_text: str) -> tuple[str, Any]:
     try:
         key, unit = split_name_unit(key_text)
     except ValueError as e:
@@ -183,10 +205,10 @@ def parse_assignment(text: str, option: str = "--set") -> tuple[str, Any]:
     k, v = text.split("=", 1)
     if not k.strip():
         raise InputError(f"{option} {text!r}: empty key")
-    return _meta_entry(f"{option} {text!r}", k, v)
+    return metadata_entry(f"{option} {text!r}", k, v)
 
 
-def _sha256(data: bytes) -> str:
+def sha256_hex(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
@@ -241,7 +263,7 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
         if ":" in body:
             k, v = body.split(":", 1)
             if k.strip() and " " not in k.strip().split("[")[0].strip():
-                key, value = _meta_entry(f"{path}: line {i + 1}", k, v)
+                key, value = metadata_entry(f"{path}: line {i + 1}", k, v)
                 meta[key] = value
         i += 1
     if i >= len(lines):
@@ -285,13 +307,13 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
             continue
         columns[name] = np.asarray(values[j], float) * f
     text_cols = {names[j]: v for j, v in texts.items()}
-    rec = Record(path=path, columns=columns, meta=meta, text=text_cols, sha256=_sha256(data),
+    rec = Record(path=path, columns=columns, meta=meta, text=text_cols, sha256=sha256_hex(data),
                  lines=np.asarray(rowlines, int))
-    _check_time(rec)
+    check_time(rec)
     return rec
 
 
-def _check_time(rec: Record) -> None:
+def check_time(rec: Record) -> None:
     if "t" not in rec.columns:
         return
     t = rec.columns["t"]
@@ -318,96 +340,6 @@ def _read_bytes(path: str) -> bytes:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
 
 
-def _is_hdf5(data: bytes) -> bool:
-    return data[:8] == b"\x89HDF\r\n\x1a\n"
-
-
-def load_hdf5(path: str, data: bytes, run: str | None = None,
-              table_columns: Iterable[str] = (), categorical: Iterable[str] = ()) -> list[Record]:
-    """Runs of an HDF5 file: the root if it holds ``t`` (or the table columns), else each
-    group of equal-length 1-D datasets, in creation (or name) order; ``run`` picks one."""
-    import h5py
-
-    digest = _sha256(data)
-    cat = set(categorical)
-    try:
-        fh = h5py.File(io.BytesIO(data), "r")
-    except OSError as e:
-        raise InputError(f"{path}: not a readable HDF5 file ({e})") from None
-
-    def datasets(group) -> dict[str, Any]:
-        return {k: v for k, v in group.items() if isinstance(v, h5py.Dataset) and v.ndim == 1}
-
-    def to_record(group, name: str | None) -> Record:
-        label = f"{path}:{name}" if name else path
-        meta: dict[str, Any] = {}
-        for k, v in group.attrs.items():
-            if isinstance(v, bytes):
-                v = v.decode()
-            if isinstance(v, np.generic):
-                v = v.item()
-            if isinstance(v, str):
-                key, val = _meta_entry(f"{label}: attribute", k, v)
-            else:
-                key, val = _meta_entry(f"{label}: attribute", k, str(v))
-            meta[key] = val
-        cols: dict[str, np.ndarray] = {}
-        text: dict[str, list[str]] = {}
-        lengths = set()
-        for k, ds in datasets(group).items():
-            try:
-                name_, unit = split_name_unit(k)
-            except ValueError as e:
-                raise InputError(f"{label}: dataset {k!r}: {e}") from None
-            if unit is None and "unit" in ds.attrs:
-                u = ds.attrs["unit"]
-                unit = u.decode() if isinstance(u, bytes) else str(u)
-            if name_ in cols or name_ in text:
-                raise InputError(f"{label}: duplicate column '{name_}'")
-            arr = ds[()]
-            lengths.add(len(arr))
-            if arr.dtype.kind in "SUO":
-                if name_ in cat:
-                    text[name_] = [a.decode() if isinstance(a, bytes) else str(a) for a in arr]
-                    continue
-                raise InputError(f"{label}: column '{name_}' is not numeric")
-            if arr.dtype.kind not in "biuf":
-                raise InputError(f"{label}: column '{name_}' is not numeric")
-            try:
-                f = factor(name_, unit)
-            except ValueError as e:
-                raise InputError(f"{label}: column '{k}': {e}") from None
-            cols[name_] = np.asarray(arr, float) * f
-        if len(lengths) > 1:
-            raise InputError(f"{label}: datasets have different lengths {sorted(lengths)}")
-        rec = Record(path=path, columns=cols, meta=meta, text=text, sha256=digest, run=name)
-        _check_time(rec)
-        return rec
-
-    with fh:
-        root = datasets(fh)
-        tc = list(table_columns)
-        if "t" in root or (tc and all(c in root for c in tc)):
-            if run is not None:
-                raise InputError(f"{path}: --run {run}: the file's root is its only run")
-            return [to_record(fh, None)]
-        groups: list[tuple[str, Any]] = []
-
-        def visit(name, obj):
-            if isinstance(obj, h5py.Group) and datasets(obj):
-                groups.append((name, obj))
-        fh.visititems(visit)
-        if not groups:
-            raise InputError(f"{path}: no run found (no group of 1-D datasets)")
-        if run is not None:
-            for name, g in groups:
-                if name == run or name.rsplit("/", 1)[-1] == run:
-                    return [to_record(g, name)]
-            raise InputError(f"{path}: no run named {run!r} (runs: "
-                             f"{', '.join(n for n, _ in groups)})")
-        return [to_record(g, name) for name, g in groups]
-
-
 def load_records(path: str | os.PathLike, *, run: str | None = None,
                  overrides: Mapping[str, Any] | None = None, categorical: Iterable[str] = (),
                  table_columns: Iterable[str] = ()) -> list[Record]:
@@ -415,7 +347,9 @@ def load_records(path: str | os.PathLike, *, run: str | None = None,
     overrides applied to the metadata."""
     path = os.fspath(path)
     data = _read_bytes(path)
-    if _is_hdf5(data):
+    if data[:8] == HDF5_SIGNATURE:
+        from heli_id.io.hdf5 import load_hdf5
+
         recs = load_hdf5(path, data, run=run, table_columns=table_columns,
                          categorical=categorical)
     else:

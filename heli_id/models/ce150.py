@@ -52,6 +52,24 @@ TYPICAL = {"k_elev": 1 / np.pi, "y_elev0": -0.5, "k_azim": 1 / np.pi, "y_azim0":
            "Tpr": 0.75, "K_gyro": 0.015}
 
 
+def state(*, elev: float = 0.0, elev_rate: float = 0.0, azim: float = 0.0,
+          azim_rate: float = 0.0, u1: float = 0.0, u2: float = 0.0) -> np.ndarray:
+    """A state vector whose motor lags and reaction lead-lag have settled at the commands
+    (m1a = m1b = r = u1, m2a = m2b = u2): a rig held at constant commands before a record."""
+    return np.array([elev, elev_rate, azim, azim_rate, u1, u1, u2, u2, u1], float)
+
+
+def free_states(*names: str) -> list[bool]:
+    """The estimated-initial-state mask of the grey-box fits: True for the named states."""
+    unknown = set(names) - set(STATES)
+    if unknown:
+        raise ValueError(f"unknown CE150 states {sorted(unknown)}")
+    return [s in names for s in STATES]
+
+
+LAG_STATES = {"u1": ("m1a", "m1b"), "u2": ("m2a", "m2b")}   # in chain order
+
+
 @dataclass(frozen=True)
 class Config:
     n1: int = 2
@@ -210,7 +228,8 @@ def equilibrium(vals: Mapping[str, float], *, elev: float | None = None,
     from heli_id.errors import InputError
 
     if (elev is None) == (u1 is None):
-        raise InputError("equilibrium: give exactly one of --elev RAD or --u1 MU")
+        raise InputError("equilibrium: give either the elevation setpoint or the main-motor "
+                         "command u1, not both and not neither")
     a1, b1, tg = vals["a1"], vals["b1"], vals["tau_g"]
     if elev is not None:
         u1 = input_for_torque(a1, b1, tg * np.sin(elev))
@@ -229,7 +248,7 @@ def equilibrium(vals: Mapping[str, float], *, elev: float | None = None,
         if abs(u2) > 1 + 1e-12:
             raise InputError(f"equilibrium: the azimuth needs u2 = {u2:.4g} MU to cancel the "
                              "reaction torque, beyond the ±1 MU saturation")
-    x = np.array([elev, 0.0, 0.0, 0.0, u1, u1, u2, u2, u1])
+    x = state(elev=elev, u1=u1, u2=u2)
     return {"x": x, "u": np.array([u1, u2]), "elev": float(elev), "u1": float(u1),
             "u2": float(u2)}
 
@@ -264,8 +283,17 @@ def reduce_states(A, B, C, D, config: Config):
     return A[np.ix_(idx, idx)], B[idx], C[:, idx], D, [STATES[i] for i in idx]
 
 
+@dataclass
+class Analysis:
+    """The linear model at a setpoint (``summary``: plain values for JSON and the terminal)
+    and its channel transfer functions keyed by (output index, input index)."""
+
+    summary: dict[str, object]
+    channels: dict[tuple[int, int], dict]
+
+
 def analyse(vals: Mapping[str, float], *, elev: float | None = None, u1: float | None = None,
-            config: Config | None = None) -> dict[str, object]:
+            config: Config | None = None) -> Analysis:
     """Equilibrium, linear model, transfer matrix, poles, couplings and sampling rules at a
     setpoint: the content of ``heli-id model linearize`` and ``heli-id sampling``."""
     from heli_id.models import linear as lin
@@ -285,7 +313,7 @@ def analyse(vals: Mapping[str, float], *, elev: float | None = None, u1: float |
                          "static_gain": lin.static_gain(tf)}
         sampling[key] = lin.sampling_rules(tf)
     coupling = lin.coupling_sizes(tfs, OUTPUTS, INPUTS)
-    return {
+    return Analysis({
         "A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(),
         "states": states, "inputs": list(INPUTS), "outputs": list(OUTPUTS),
         "setpoint": {"elev": eq["elev"], "u1": eq["u1"], "u2": eq["u2"],
@@ -297,8 +325,7 @@ def analyse(vals: Mapping[str, float], *, elev: float | None = None, u1: float |
                      "rule": "a coupling may be dropped when its peak gain is below 10 % of "
                              "the direct channel's (manual 3.10.2)"},
         "sampling": sampling,
-        "_tfs": tfs,
-    }
+    }, tfs)
 
 
 @lru_cache(maxsize=32)

@@ -65,7 +65,7 @@ def _integrators(tf) -> int:
     return int(sum(1 for p in tf["poles"] if abs(p) < 1e-9))
 
 
-def _rate_form(tf):
+def rate_form(tf):
     """s^k·G(s): integrators removed."""
     k = _integrators(tf)
     if k == 0:
@@ -83,7 +83,7 @@ def sampling_rules(tf) -> dict[str, Any]:
 
     if tf.get("zero"):
         return {"note": "no path from this input to this output"}
-    g, k = _rate_form(tf)
+    g, k = rate_form(tf)
     note = f"integrating channel: rules applied to s^{k}·G(s) (the rate)" if k else ""
     mag = np.abs(freqresp(g))
     peak = mag.max()
@@ -136,7 +136,7 @@ def coupling_sizes(tfs, outputs, inputs) -> dict[str, Any]:
             if off.get("zero"):
                 out[f"{yname}<-{uname}"] = 0.0
                 continue
-            md = np.abs(freqresp(_rate_form(diag)[0]))
+            md = np.abs(freqresp(rate_form(diag)[0]))
             band = md >= 0.03 * md.max()
             ratio = np.abs(freqresp(off)) / np.maximum(np.abs(freqresp(diag)), 1e-300)
             out[f"{yname}<-{uname}"] = float(np.max(ratio[band]))

@@ -22,6 +22,8 @@ from typing import Mapping
 
 import numpy as np
 
+from heli_id.constants import GRAVITY
+
 STATES = ("pitch", "elev", "travel", "pitch_rate", "elev_rate", "travel_rate")
 INPUTS = ("v_f", "v_b")
 PARAMS = ("K_f", "l_c", "l_h", "l_p", "m_c", "m_p", "g", "J_p", "J_e", "J_lambda", "V_dz",
@@ -36,7 +38,7 @@ GEOMETRY_KEYS = ("l_c", "l_h", "l_p", "m_c", "m_p")
 
 
 def constants(v: Mapping[str, float]) -> dict[str, float]:
-    g = v.get("g", 9.81)
+    g = v.get("g", GRAVITY)
     L1 = v["l_p"] * v["K_f"]
     L2 = g * (v["m_c"] * v["l_c"] - 2 * v["m_p"] * v["l_h"])
     L3 = v["l_h"] * v["K_f"]
@@ -50,7 +52,7 @@ def point_mass_inertias(v: Mapping[str, float]) -> dict[str, float]:
             "J_lambda": mc * lc ** 2 + 2 * mp * (lh ** 2 + lp ** 2)}
 
 
-def kf_from_hover(vs0: float, geom: Mapping[str, float], g: float = 9.81) -> float:
+def kf_from_hover(vs0: float, geom: Mapping[str, float], g: float = GRAVITY) -> float:
     """Kf from the hover voltage: Vs0 = −L2/L3  ⇒  Kf = −g·(mc·lc − 2·mp·lh)/(lh·Vs0)."""
     return -g * (geom["m_c"] * geom["l_c"] - 2 * geom["m_p"] * geom["l_h"]) / (geom["l_h"] * vs0)
 
@@ -64,7 +66,7 @@ def gains(v: Mapping[str, float]) -> dict[str, float]:
 
 
 def complete(v: Mapping[str, float]) -> dict[str, float]:
-    out = {"g": 9.81, "V_dz": 0.0, "B_p": 0.0, "B_e": 0.0, "B_lambda": 0.0}
+    out = {"g": GRAVITY, "V_dz": 0.0, "B_p": 0.0, "B_e": 0.0, "B_lambda": 0.0}
     out.update(v)
     missing = [k for k in PARAMS if k not in out and k not in ("J_p", "J_e", "J_lambda")]
     if missing:

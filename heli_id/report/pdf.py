@@ -1,33 +1,26 @@
-"""The PDF report of an experiment and the stand-alone figures for lab reports.
+"""The PDF report and the stand-alone figures for lab reports.
 
-The report (``quality.md``): a first page with the parameter table (values, standard errors,
-units), the diagnostics, warnings and notes, the inputs with their SHA-256, and the command that
+A report is one or more :class:`heli_id.report.document.Document`: for an experiment
+(``quality.md``) a first page with the parameter table (values, standard errors, units), the
+diagnostics, warnings and notes, the inputs with their SHA-256, and the command that
 reproduces it; then the data with the fitted model, residuals and the experiment's other
-figures, and its tables. Figures arrive as plain data (:class:`heli_id.experiments.base.Figure`).
+figures, and its tables. Figures arrive as plain data (:class:`heli_id.report.figures.Figure`).
 """
 
 from __future__ import annotations
 
-import math
 import os
 import textwrap
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from heli_id.errors import InputError
 from heli_id.io.atomic import atomic_path
+from heli_id.report.document import Document, fmt
 from heli_id.report.style import A4, COLUMN, matplotlib
 
 FORMATS = ("pdf", "png", "svg", "pgf")
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            return str(v)
-        return f"{v:.6g}"
-    return str(v)
 
 
 def envelope(x: np.ndarray, y: np.ndarray, n: int = 2000):
@@ -110,35 +103,6 @@ def _text_page(pdf, plt, title: str, blocks: Sequence[tuple[str, list[str]]]) ->
         plt.close(fig)
 
 
-def summary_blocks(outcome) -> list[tuple[str, list[str]]]:
-    r = outcome.result
-    rows = [f"{'parameter':<12} {'value':>14} {'std. error':>12} {'rel.':>8}  unit"]
-    for k, p in r.parameters.items():
-        se = "" if p.stderr is None else f"{p.stderr:.4g}"
-        rel = "" if not p.stderr or p.value == 0 else f"{100 * p.stderr / abs(p.value):.2f} %"
-        rows.append(f"{k:<12} {p.value:>14.6g} {se:>12} {rel:>8}  {p.unit}")
-    diag = []
-    for k, v in r.diagnostics.items():
-        if isinstance(v, (int, float, str, bool)):
-            diag.append(f"{k} = {_fmt(v)}")
-        elif isinstance(v, dict) and all(isinstance(x, (int, float, str, bool)) for x in v.values()):
-            diag.append(f"{k}: " + ", ".join(f"{a} = {_fmt(b)}" for a, b in v.items()))
-    corr = r.diagnostics.get("correlation")
-    if isinstance(corr, dict) and len(corr.get("names", [])) > 1:
-        names = corr["names"]
-        diag.append("correlation: " + "; ".join(
-            f"{names[i]}~{names[j]} {corr['matrix'][i][j]:+.3f}"
-            for i in range(len(names)) for j in range(i + 1, len(names))))
-    up = [f"{k} = {p.value:.6g} ± {p.stderr or 0:.3g} {p.unit}" for k, p in r.upstream_used.items()]
-    inputs = [f"{i['path']}{':' + i['run'] if i.get('run') else ''}  sha256 {i['sha256']}"
-              for i in outcome.provenance["inputs"]]
-    opts = [", ".join(f"{k} = {v}" for k, v in r.options.items())] if r.options else []
-    cmd = [outcome.provenance.get("command", "")] if outcome.provenance.get("command") else []
-    return [("Parameters", rows), ("Upstream parameters used", up), ("Diagnostics", diag),
-            ("Warnings", list(r.warnings)), ("Notes", list(r.notes)), ("Options", opts),
-            ("Inputs", inputs), ("Reproduce with", cmd)]
-
-
 def _figure_pages(pdf, plt, figures, per_page: int = 3) -> None:
     for k in range(0, len(figures), per_page):
         chunk = figures[k:k + per_page]
@@ -156,52 +120,49 @@ def _figure_pages(pdf, plt, figures, per_page: int = 3) -> None:
 def _table_blocks(tables) -> list[tuple[str, list[str]]]:
     out = []
     for t in tables:
-        widths = [max(len(str(c)), *(len(_fmt(r[i])) for r in t.rows)) if t.rows else len(str(c))
+        widths = [max(len(str(c)), *(len(fmt(r[i])) for r in t.rows)) if t.rows else len(str(c))
                   for i, c in enumerate(t.columns)]
         widths = [min(w, 48) for w in widths]
         head = "  ".join(f"{c:>{w}}" for c, w in zip(t.columns, widths))
-        body = ["  ".join(f"{_fmt(v)[:48]:>{w}}" for v, w in zip(row, widths)) for row in t.rows]
+        body = ["  ".join(f"{fmt(v)[:48]:>{w}}" for v, w in zip(row, widths)) for row in t.rows]
         out.append((t.title, [head] + body))
     return out
 
 
-def render_outcome(pdf, plt, outcome, title: str | None = None) -> None:
-    r = outcome.result
-    rig = outcome.params.rig_id or "unknown rig"
-    _text_page(pdf, plt, title or f"heli-id {r.experiment} — {rig}", summary_blocks(outcome))
-    if r.figures:
-        _figure_pages(pdf, plt, r.figures)
-    if r.tables:
-        _text_page(pdf, plt, f"{r.experiment}: tables", _table_blocks(r.tables))
+def render(pdf, plt, doc: Document) -> None:
+    """The pages of one document: its text sections, figures, then tables."""
+    _text_page(pdf, plt, doc.title, doc.sections)
+    if doc.figures:
+        _figure_pages(pdf, plt, doc.figures)
+    if doc.tables:
+        _text_page(pdf, plt, f"{doc.title}: tables", _table_blocks(doc.tables))
 
 
-def write_report(outcomes, path: str | os.PathLike, *, title: str | None = None,
-                 preface: Sequence[tuple[str, list[str]]] | None = None) -> None:
-    """Write the PDF report of one outcome (or several, for a rig) atomically."""
+def write_report(documents: Document | Sequence[Document], path: str | os.PathLike, *,
+                 title: str | None = None) -> None:
+    """Write the PDF of one document (or several, for a rig) atomically."""
     _, plt = matplotlib()
     from matplotlib.backends.backend_pdf import PdfPages
 
-    if not isinstance(outcomes, (list, tuple)):
-        outcomes = [outcomes]
+    docs = [documents] if isinstance(documents, Document) else list(documents)
     with atomic_path(path) as tmp:
-        with PdfPages(tmp, metadata={"Creator": "heli-id", "Title": title or "heli-id report"}) as pdf:
-            if preface:
-                _text_page(pdf, plt, title or "heli-id", list(preface))
-            for o in outcomes:
-                render_outcome(pdf, plt, o)
+        with PdfPages(tmp, metadata={"Creator": "heli-id",
+                                     "Title": title or docs[0].title}) as pdf:
+            for d in docs:
+                render(pdf, plt, d)
 
 
-def write_figures(outcome, folder: str | os.PathLike, fmt: str = "pdf") -> list[str]:
-    """Each figure on its own, LaTeX-column sized, for a lab report."""
+def write_figures(figures, folder: str | os.PathLike, prefix: str, fmt: str = "pdf") -> list[str]:
+    """Each figure on its own, LaTeX-column sized, for a lab report: ``PREFIX_NAME.FMT``."""
     if fmt not in FORMATS:
         raise InputError(f"--format {fmt}: choose one of {', '.join(FORMATS)}")
     _, plt = matplotlib()
     os.makedirs(folder, exist_ok=True)
     written = []
-    for spec in outcome.result.figures:
+    for spec in figures:
         fig, ax = plt.subplots(figsize=COLUMN)
         draw(ax, spec)
-        target = os.path.join(os.fspath(folder), f"{outcome.experiment}_{spec.name}.{fmt}")
+        target = os.path.join(os.fspath(folder), f"{prefix}_{spec.name}.{fmt}")
         try:
             with atomic_path(target) as tmp:
                 fig.savefig(tmp, format=fmt, bbox_inches="tight")

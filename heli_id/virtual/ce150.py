@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from heli_id.constants import GRAVITY
+
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.io.records import write_csv
 from heli_id.models import ce150
@@ -77,7 +79,7 @@ def gravity_trials(truth, rng, axis: str) -> dict[str, Any]:
     dms = np.array([0.005, 0.01, 0.02, 0.03, 0.005, 0.01, 0.02, 0.03])
     l0s = np.array([0.10, 0.10, 0.10, 0.10, 0.15, 0.15, 0.15, 0.15])
     tau = truth["tau_g"] if axis == "elev" else truth["tau_gext"]
-    M = dms * 9.81 * l0s
+    M = dms * GRAVITY * l0s
     psi = np.arctan2(M, tau)              # alpha0 = pi/2, incline = pi/2
     k, y0 = truth[f"k_{axis}"], truth[f"y_{axis}0"]
     sens = Sensor(rng, k)
@@ -90,13 +92,13 @@ def motor_staircase(truth, rng, motor: str, dm: float, l0: float, levels, hold: 
     t, u = staircase(levels, hold)
     p = dict(truth)
     if motor == "main":
-        p["tau_g"] = truth["tau_g"] + dm * 9.81 * l0
+        p["tau_g"] = truth["tau_g"] + dm * GRAVITY * l0
         p["I_elev"] = truth["I_elev"] + dm * l0 ** 2
         U = np.column_stack([u, np.zeros_like(u)])
         X, Y = ce150.simulate(p, t, U, config=ce150.AZIMUTH_FIXED)
         y = Sensor(rng, truth["k_elev"])(Y[:, 0])
         return {"t": t, "u1": u, "y_elev": y}
-    p["tau_gext"] = truth["tau_gext"] + dm * 9.81 * l0
+    p["tau_gext"] = truth["tau_gext"] + dm * GRAVITY * l0
     p["I_azim"] = truth["I_azim"] + dm * l0 ** 2
     p["K_r"] = 0.0                         # main motor off
     U = np.column_stack([np.zeros_like(u), u])
@@ -113,7 +115,7 @@ def _release(truth, rng, axis: str, level: float, offset: float, duration: float
     if axis == "elev":
         p["B_elev"] = B
         psi_bar = math.asin((truth["a1"] * level * abs(level) + truth["b1"] * level) / truth["tau_g"])
-        x0 = np.array([psi_bar + offset, 0, 0, 0, level, level, 0, 0, level])
+        x0 = ce150.state(elev=psi_bar + offset, u1=level)
         U = np.column_stack([np.full(t.size, level), np.zeros(t.size)])
         X, Y = ce150.simulate(p, t, U, x0=x0, config=ce150.AZIMUTH_FIXED)
         return {"t": t, "u1": U[:, 0], "y_elev": Sensor(rng, truth["k_elev"])(Y[:, 0])}
@@ -121,7 +123,7 @@ def _release(truth, rng, axis: str, level: float, offset: float, duration: float
     p["K_r"] = 0.0
     tau2 = truth["a2"] * level * abs(level) + truth["b2"] * level
     phi_bar = math.asin(tau2 / truth["tau_gext"])
-    x0 = np.array([0, 0, phi_bar + offset, 0, 0, 0, level, level, 0])
+    x0 = ce150.state(azim=phi_bar + offset, u2=level)
     U = np.column_stack([np.zeros(t.size), np.full(t.size, level)])
     X, Y = ce150.simulate(p, t, U, x0=x0, config=ce150.ELEVATION_FIXED_INCLINED)
     return {"t": t, "u2": U[:, 1], "y_azim": Sensor(rng, truth["k_azim"])(Y[:, 1])}
@@ -133,13 +135,13 @@ def _step(truth, rng, motor: str, before: float, after: float, t_step: float, du
     u = np.where(t < t_step, before, after)
     if motor == "main":
         psi_bar = math.asin((truth["a1"] * before * abs(before) + truth["b1"] * before) / truth["tau_g"])
-        x0 = np.array([psi_bar, 0, 0, 0, before, before, 0, 0, before])
+        x0 = ce150.state(elev=psi_bar, u1=before)
         U = np.column_stack([u, np.zeros(t.size)])
         X, Y = ce150.simulate(truth, t, U, x0=x0, config=ce150.AZIMUTH_FIXED)
         return {"t": t, "u1": u, "y_elev": Sensor(rng, truth["k_elev"])(Y[:, 0])}
     p = dict(truth, K_r=0.0)
     tau2 = truth["a2"] * before * abs(before) + truth["b2"] * before
-    x0 = np.array([0, 0, math.asin(tau2 / truth["tau_gext"]), 0, 0, 0, before, before, 0])
+    x0 = ce150.state(azim=math.asin(tau2 / truth["tau_gext"]), u2=before)
     U = np.column_stack([np.zeros(t.size), u])
     X, Y = ce150.simulate(p, t, U, x0=x0, config=ce150.ELEVATION_FIXED_INCLINED)
     return {"t": t, "u2": u, "y_azim": Sensor(rng, truth["k_azim"])(Y[:, 1])}
@@ -152,7 +154,7 @@ def _cross_coupling(truth, rng, u2: float, steps, duration: float):
     for t0, level in steps:
         u1[t >= t0] = level
     tau2 = truth["a2"] * u2 * abs(u2) + truth["b2"] * u2
-    x0 = np.array([0, 0, math.asin(tau2 / truth["tau_gext"]), 0, 0, 0, u2, u2, 0])
+    x0 = ce150.state(azim=math.asin(tau2 / truth["tau_gext"]), u2=u2)
     U = np.column_stack([u1, np.full(t.size, u2)])
     X, Y = ce150.simulate(truth, t, U, x0=x0, config=ce150.ELEVATION_FIXED_INCLINED)
     return {"t": t, "u1": u1, "u2": U[:, 1], "y_azim": Sensor(rng, truth["k_azim"])(Y[:, 1])}

@@ -17,6 +17,8 @@ import os
 
 import numpy as np
 
+from heli_id.constants import GRAVITY
+
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.io.records import write_csv
 from heli_id.models import quanser
@@ -27,7 +29,7 @@ VIBRATION_HZ = (80.0, 190.0)
 def draw_truth(seed: int) -> dict[str, float]:
     rng = np.random.default_rng(seed)
     g = dict(quanser.COURSE_GEOMETRY)
-    t = {**g, "g": 9.81, "K_f": 0.133 * (1 + 0.1 * (2 * rng.random() - 1)),
+    t = {**g, "g": GRAVITY, "K_f": 0.133 * (1 + 0.1 * (2 * rng.random() - 1)),
          "V_dz": 0.3 + 0.3 * rng.random(), "B_p": 0.004, "B_lambda": 0.03,
          "e_rest": -0.5 + 0.05 * (2 * rng.random() - 1)}
     # the real arm is lighter than its point masses say (both reports): J_e below the geometry's
@@ -91,12 +93,13 @@ def imu(truth, t, X, rng, rate_hz, running):
     n = t.size
 
     def ar1(sigma, tau):
+        """First-order correlated noise x_k = a·x_{k−1} + w_k, x_0 = 0, stationary σ."""
+        from scipy.signal import lfilter
+
         a = math.exp(-(t[1] - t[0]) / tau)
         w = rng.standard_normal((n, 3)) * sigma * math.sqrt(1 - a * a)
-        out = np.zeros((n, 3))
-        for k in range(1, n):
-            out[k] = a * out[k - 1] + w[k]
-        return out
+        w[0] = 0.0
+        return lfilter([1.0], [1.0, -a], w, axis=0)
     gyro = gyro + bias_g + 0.004 * rng.standard_normal((n, 3)) + ar1(0.002, 0.2)
     acc = acc + bias_a + 0.03 * rng.standard_normal((n, 3)) + ar1(0.01, 0.2)
     if running:
@@ -115,7 +118,83 @@ def encoders(truth, X):
             quantise(X[:, 2], 8192))
 
 
+def _imu_columns(gy, ac) -> dict:
+    return {**{f"gyro_{c}": gy[:, i] for i, c in enumerate("xyz")},
+            **{f"acc_{c}": ac[:, i] for i, c in enumerate("xyz")}}
+
+
+def _rest_log(tr, rng, rest):
+    """At rest on the table, IMU on (encoder-offset)."""
+    t = np.arange(0, 5, 0.005)
+    X = np.tile(rest, (t.size, 1))
+    el, pi, tv = encoders(tr, X)
+    return {"t": t, "elev": el, "pitch": pi, "travel": tv,
+            **_imu_columns(*imu(tr, t, X, rng, 100, False))}
+
+
+def _hover_log(tr):
+    """Closed loop at e = 0, starting lifted (hover)."""
+    t = np.arange(0, 30, 0.005)
+    X, V = simulate(tr, t, pd_controller(tr, lambda k: 0.0), x0=[0, -0.05, 0, 0, 0, 0])
+    el, pi, tv = encoders(tr, X)
+    return {"t": t, "v_f": V[:, 0], "v_b": V[:, 1], "elev": el, "pitch": pi, "travel": tv}
+
+
+def _step_logs(tr, rest):
+    """Open-loop steps of both motors to one voltage each (elevation-static, -dynamics); below
+    the runaway point: the swing from the table must not pass +|e_target| (the point-mass
+    balance has no stable equilibrium above the horizontal). Yields (name, columns, v)."""
+    vs0 = quanser.gains(tr)["V_s0"]
+    for e_target in (-0.42, -0.37, -0.32, -0.27):
+        v = (2 * tr["V_dz"] + vs0 * math.cos(e_target)) / 2
+        t = np.arange(0, 90, 0.005)
+        X, V = simulate(tr, t, v_const=lambda k, v=v: np.array([v, v]) if t[k] >= 1.4 else
+                        np.zeros(2), x0=rest)
+        el, _, _ = encoders(tr, X)
+        yield f"elev_{int(round(-e_target * 100)):02d}.csv", {"t": t, "elev": el}, v
+
+
+def _flight_log(tr, rng):
+    """Closed-loop flight: elevation reference a ±0.15 rad square wave every 5 s, travel
+    ±0.4 rad every 8 s (so that pitch moves too), IMU at 100 Hz."""
+    t = np.arange(0, 40, 0.005)
+
+    def ref(k):
+        return 0.15 * (1 if (t[k] // 5) % 2 == 0 else -1)
+
+    def lref(k):
+        return 0.4 * (1 if (t[k] // 8) % 2 == 0 else -1)
+    X, V = simulate(tr, t, pd_controller(tr, ref, lref), x0=[0, 0, 0, 0, 0, 0])
+    el, pi, tv = encoders(tr, X)
+    return {"t": t, "v_f": V[:, 0], "v_b": V[:, 1], "elev": el, "pitch": pi, "travel": tv,
+            **_imu_columns(*imu(tr, t, X, rng, 100, True))}
+
+
+def _imu_log(tr, rng, rest, running: bool):
+    """IMU at 1 kHz: still, or hovering with the motors on (imu-noise)."""
+    t = np.arange(0, 4, 0.001)
+    if running:
+        X, _ = simulate(tr, t, pd_controller(tr, lambda k: 0.0), x0=[0, 0, 0, 0, 0, 0])
+    else:
+        X = np.tile(rest, (t.size, 1))
+    return {"t": t, **_imu_columns(*imu(tr, t, X, rng, 1000, running))}
+
+
+def truth_set(tr, geom, rig_id: str) -> ParameterSet:
+    truth = {k: tr[k] for k in ("K_f", "V_dz", "B_p", "B_e", "B_lambda", "J_p", "J_e", "J_lambda")}
+    truth.update(quanser.gains(tr))
+    truth["e_offset"] = tr["e_rest"]
+    params = {k: Parameter(float(v), quanser.UNITS.get(k, ""), None, "virtual-rig")
+              for k, v in {**truth, **geom}.items()}
+    return ParameterSet(params, {}, rig_id, "quanser",
+                        [{"experiment": "virtual-rig", "options": {
+                            "note": "truth of the simulated Quanser rig; imu gyro bias [0.01, "
+                                    "-0.02, 0.015] rad/s, white noise 0.004 rad/s, acc 0.03 m/s^2; "
+                                    "vibration 80 and 190 Hz with the motors on"}}])
+
+
 def generate(out, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
+    """Write every Quanser experiment's log and ``truth.toml`` into ``out``."""
     out = os.fspath(out)
     os.makedirs(out, exist_ok=True)
     rig_id = rig_id or f"quanser-seed{seed}"
@@ -131,68 +210,19 @@ def generate(out, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
         files[name] = path
 
     rest = np.array([0, tr["e_rest"], 0, 0, 0, 0])
-    # at rest, IMU on
-    t = np.arange(0, 5, 0.005)
-    X = np.tile(rest, (t.size, 1))
-    gy, ac = imu(tr, t, X, rng, 100, False)
-    el, pi, tv = encoders(tr, X)
-    put("rest.csv", {"t": t, "elev": el, "pitch": pi, "travel": tv,
-                     **{f"gyro_{c}": gy[:, i] for i, c in enumerate("xyz")},
-                     **{f"acc_{c}": ac[:, i] for i, c in enumerate("xyz")}},
+    put("rest.csv", _rest_log(tr, rng, rest),
         {"experiment": "encoder-offset: arm resting on the table"})
-    # hover (closed loop at e = 0), starting lifted
-    t = np.arange(0, 30, 0.005)
-    X, V = simulate(tr, t, pd_controller(tr, lambda k: 0.0), x0=[0, -0.05, 0, 0, 0, 0])
-    el, pi, tv = encoders(tr, X)
-    put("hover.csv", {"t": t, "v_f": V[:, 0], "v_b": V[:, 1], "elev": el, "pitch": pi,
-                      "travel": tv}, {"experiment": "hover: closed loop at e = 0"})
-    # open-loop steps to constant voltages
-    vs0 = quanser.gains(tr)["V_s0"]
-    # below the runaway point: the swing from the table must not pass +|e_target| (the
-    # point-mass balance has no stable equilibrium above the horizontal)
-    for e_target in (-0.42, -0.37, -0.32, -0.27):
-        v = (2 * tr["V_dz"] + vs0 * math.cos(e_target)) / 2
-        t = np.arange(0, 90, 0.005)
-        X, V = simulate(tr, t, v_const=lambda k, v=v: np.array([v, v]) if t[k] >= 1.4 else
-                        np.zeros(2), x0=rest)
-        el, _, _ = encoders(tr, X)
-        put(f"elev_{int(round(-e_target * 100)):02d}.csv", {"t": t, "elev": el},
-            {"experiment": "elevation-static: both motors stepped to one voltage at t = 1.4 s",
-             "v_f": round(v, 4), "v_b": round(v, 4)})
-    # closed-loop flight: elevation reference a ±0.15 rad square wave every 5 s, travel ±0.4 rad
-    # every 8 s (so that pitch moves too), IMU at 100 Hz
-    t = np.arange(0, 40, 0.005)
-    ref = lambda k: 0.15 * (1 if (t[k] // 5) % 2 == 0 else -1)
-    lref = lambda k: 0.4 * (1 if (t[k] // 8) % 2 == 0 else -1)
-    X, V = simulate(tr, t, pd_controller(tr, ref, lref), x0=[0, 0, 0, 0, 0, 0])
-    gy, ac = imu(tr, t, X, rng, 100, True)
-    el, pi, tv = encoders(tr, X)
-    put("flight.csv", {"t": t, "v_f": V[:, 0], "v_b": V[:, 1], "elev": el, "pitch": pi,
-                       "travel": tv, **{f"gyro_{c}": gy[:, i] for i, c in enumerate("xyz")},
-                       **{f"acc_{c}": ac[:, i] for i, c in enumerate("xyz")}},
+    put("hover.csv", _hover_log(tr), {"experiment": "hover: closed loop at e = 0"})
+    for name, cols, v in _step_logs(tr, rest):
+        put(name, cols, {"experiment": "elevation-static: both motors stepped to one voltage at "
+                                       "t = 1.4 s", "v_f": round(v, 4), "v_b": round(v, 4)})
+    put("flight.csv", _flight_log(tr, rng),
         {"experiment": "flight-dynamics / kalman-tune: closed loop, square-wave elevation"})
-    # IMU noise logs at 1 kHz: still, and hovering with the motors on
     for name, running in (("imu_still.csv", False), ("imu_running.csv", True)):
-        t = np.arange(0, 4, 0.001)
-        if running:
-            X, _ = simulate(tr, t, pd_controller(tr, lambda k: 0.0), x0=[0, 0, 0, 0, 0, 0])
-        else:
-            X = np.tile(rest, (t.size, 1))
-        gy, ac = imu(tr, t, X, rng, 1000, running)
-        put(name, {"t": t, **{f"gyro_{c}": gy[:, i] for i, c in enumerate("xyz")},
-                   **{f"acc_{c}": ac[:, i] for i, c in enumerate("xyz")}},
+        put(name, _imu_log(tr, rng, rest, running),
             {"experiment": f"imu-noise: {'motors running at hover' if running else 'still'}",
              "motors": running})
-    truth = {k: tr[k] for k in ("K_f", "V_dz", "B_p", "B_e", "B_lambda", "J_p", "J_e", "J_lambda")}
-    truth.update(quanser.gains(tr))
-    truth["e_offset"] = tr["e_rest"]
-    params = {k: Parameter(float(v), quanser.UNITS.get(k, ""), None, "virtual-rig")
-              for k, v in {**truth, **geom}.items()}
     tpath = os.path.join(out, "truth.toml")
-    ParameterSet(params, {}, rig_id, "quanser",
-                 [{"experiment": "virtual-rig", "options": {
-                     "note": "truth of the simulated Quanser rig; imu gyro bias [0.01, -0.02, "
-                             "0.015] rad/s, white noise 0.004 rad/s, acc 0.03 m/s^2; vibration "
-                             "80 and 190 Hz with the motors on"}}]).write(tpath)
+    truth_set(tr, geom, rig_id).write(tpath)
     files["truth.toml"] = tpath
     return files

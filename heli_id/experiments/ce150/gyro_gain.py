@@ -27,43 +27,34 @@ import math
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
-                                      Series, fit_diagnostics, propagate_upstream)
-from heli_id.experiments.dynamic import angle, check_uniform, input_signal, measured_output
+from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
+                                      fit_diagnostics, propagate_upstream)
+from heli_id.experiments.ce150.common import angle, measured_output
 from heli_id.fitting import linear_lsq
 from heli_id.fitting.residuals import fit_percent
+from heli_id.fitting.uncertainty import hac_covariance
 from heli_id.io.params import Parameter
+from heli_id.report.figures import Figure, Series
 
 NEEDS = ("tau_g", "a1", "b1")
 DYNAMIC = ("I_elev", "B_elev")
 
 
-def newey_west_se(x: np.ndarray, e: np.ndarray, lag: int) -> float:
-    """HAC standard error of the slope of a regression through the origin."""
-    g = x * e
-    s = g @ g
-    for l in range(1, lag + 1):
-        w = 1 - l / (lag + 1)
-        s += 2 * w * (g[l:] @ g[:-l])
-    return float(math.sqrt(max(s, 0.0)) / (x @ x))
-
-
 def lagged(u: np.ndarray, dt: float, T: float, n: int) -> np.ndarray:
-    """u through n first-order lags of time constant T (exact discretisation, input held)."""
+    """u through n first-order lags of time constant T (exact discretisation, input held):
+    y_k = a·y_{k−1} + (1 − a)·u_{k−1}, a = e^(−dt/T), starting settled at u_0."""
+    from scipy.signal import lfilter
+
     a = math.exp(-dt / T)
-    out = u.astype(float).copy()
+    out = np.asarray(u, float).copy()
     for _ in range(n):
-        y = np.empty_like(out)
-        y[0] = out[0]
-        for k in range(1, out.size):
-            y[k] = a * y[k - 1] + (1 - a) * out[k - 1]
-        out = y
+        out, _ = lfilter([0.0, 1 - a], [1.0, -a], out, zi=[out[0]])
     return out
 
 
 class GyroGain(Experiment):
     name = "gyro-gain"
-    summary = "gyroscopic coupling gain from the elevation response to azimuth rate"
+    rig_kind = "ce150"
     table_columns = ("t",)
     options = (
         Option("method", str, "dynamic", "dynamic elevation balance, or the manual's "
@@ -85,9 +76,9 @@ class GyroGain(Experiment):
 
         X, Y, T_all, parts = [], [], [], []
         for rec in records:
-            t = check_uniform(rec, 100)
+            t = rec.uniform_time(100)
             dt = float(t[1] - t[0])
-            u1 = input_signal(rec, "u1")
+            u1 = rec.signal_or_level("u1")
             ye, ve, _ = measured_output(rec, "elev", vals, self.name)
             ya, va, _ = measured_output(rec, "azim", vals, self.name)
             psi = angle(ye, "elev", ve)
@@ -128,7 +119,7 @@ class GyroGain(Experiment):
                          method="least squares through the origin")
         e = yv - x * fit.values[0]
         lag = max(p[1] for p in parts)
-        se_hac = newey_west_se(x, e, lag)
+        se_hac = float(math.sqrt(hac_covariance(x, e, lag)[0, 0]))
         K = float(fit.values[0])
         if not K > 0:
             raise FitError(f"gyro-gain: K_gyro = {K:.3g} is not positive: check the sign "

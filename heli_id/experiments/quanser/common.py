@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from heli_id.constants import GRAVITY
 from heli_id.errors import InputError
 from heli_id.io.records import Record
 from heli_id.models import quanser
@@ -20,7 +21,7 @@ def geometry(rec: Record, upstream, *, needed_by: str, required: bool = True):
             g[k] = upstream.value(k)
         else:
             missing.append(k)
-    g["g"] = rec.meta_float("g", 9.81)
+    g["g"] = rec.meta_float("g", GRAVITY)
     if missing:
         if not required:
             return None

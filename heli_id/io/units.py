@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 import re
 
+from heli_id.constants import KGF
+
 # unit -> (dimension, factor to the canonical unit of that dimension)
 UNITS: dict[str, tuple[str, float]] = {
     "s": ("time", 1.0),
@@ -34,8 +36,8 @@ UNITS: dict[str, tuple[str, float]] = {
     "mV": ("voltage", 1e-3),
     "N": ("force", 1.0),
     "mN": ("force", 1e-3),
-    "kgf": ("force", 9.80665),
-    "gf": ("force", 9.80665e-3),
+    "kgf": ("force", KGF),
+    "gf": ("force", KGF * 1e-3),
     "N*m": ("torque", 1.0),
     "N·m": ("torque", 1.0),
     "Nm": ("torque", 1.0),

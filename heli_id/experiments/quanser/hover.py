@@ -17,9 +17,10 @@ import math
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.experiments.base import Experiment, ExperimentResult, Figure, Option, ParamSpec, Series
-from heli_id.experiments.encoder_offset import block_se
-from heli_id.experiments.quanser_common import (elevation, geometry,
+from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec
+from heli_id.report.figures import Figure, Series
+from heli_id.fitting.uncertainty import block_mean_se
+from heli_id.experiments.quanser.common import (elevation, geometry,
                                                  geometry_parameters, voltages)
 from heli_id.io.params import Parameter
 from heli_id.models import quanser
@@ -27,7 +28,6 @@ from heli_id.models import quanser
 
 class Hover(Experiment):
     name = "hover"
-    summary = "hover voltage, motor force constant and the point-mass gains"
     rig_kind = "quanser"
     table_columns = ("t", "elev")
     options = (Option("tail", float, 0.5, "fraction at the end of the log taken as settled"),)
@@ -51,7 +51,7 @@ class Hover(Experiment):
             raise InputError(f"{rec.label}: the elevation is {math.degrees(np.mean(e[k:])):.1f}° "
                              "in the settled part: not a hover")
         vs0 = float(vs0_t.mean())
-        vs0_se = block_se(vs0_t)
+        vs0_se = block_mean_se(vs0_t)
         params = {"V_s0": Parameter(vs0, "V", vs0_se, self.name)}
         diags = {"settled_from_s": float(rec.signal("t")[k]) if rec.has("t") else k,
                  "mean_elev_deg": math.degrees(float(np.mean(e[k:]))),

@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
-                                      Series, Table)
+from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec
+from heli_id.report.figures import Figure, Series, Table
 from heli_id.fitting import linear_lsq
 from heli_id.io.params import Parameter
 
@@ -34,7 +34,6 @@ def design(x, model):
 
 class ThrustCurve(Experiment):
     name = "thrust-curve"
-    summary = "thrust against PWM duty: proportional, affine, quadratic by AICc"
     rig_kind = "twin-rotor"
     time_series = False
     table_columns = ("pwm", "thrust")

@@ -15,19 +15,19 @@ import math
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.experiments.base import Experiment, ExperimentResult, Figure, ParamSpec, Series
-from heli_id.experiments.quanser_common import imu_angles
+from heli_id.experiments.base import Experiment, ExperimentResult, ParamSpec
+from heli_id.report.figures import Figure, Series
+from heli_id.experiments.quanser.common import imu_angles
 from heli_id.io.params import Parameter
 
 
-def block_se(x: np.ndarray, blocks: int = 10) -> float:
+def block_mean_se(x: np.ndarray, blocks: int = 10) -> float:
     b = np.array([c.mean() for c in np.array_split(x, min(blocks, max(2, x.size // 5)))])
     return float(b.std(ddof=1) / math.sqrt(b.size))
 
 
 class EncoderOffset(Experiment):
     name = "encoder-offset"
-    summary = "resting attitude of the arm (encoder zero) from a log at rest"
     rig_kind = "quanser"
     table_columns = ("t", "elev")
 
@@ -52,7 +52,7 @@ class EncoderOffset(Experiment):
             raise InputError(f"{rec.label}: the encoder moves by {math.degrees(np.ptp(enc)):.2f}° "
                              "during the log: the arm was not at rest")
         off = float(d.mean())
-        se = block_se(d) if d.size >= 10 and np.ptp(d) > 0 else 0.0
+        se = block_mean_se(d) if d.size >= 10 and np.ptp(d) > 0 else 0.0
         figs = [Figure("rest", "t [s]" if rec.has("t") else "sample [1]", "offset estimate [rad]",
                        [Series(rec.signal("t") if rec.has("t") else np.arange(d.size), d,
                                f"{source} − encoder")], caption="resting attitude")]

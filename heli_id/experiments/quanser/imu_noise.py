@@ -16,10 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
-                                      Series, Table)
-from heli_id.experiments.encoder_offset import block_se
-from heli_id.experiments.quanser_common import euler_rates, imu_angles
+from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec
+from heli_id.report.figures import Figure, Series, Table
+from heli_id.fitting.uncertainty import block_mean_se
+from heli_id.experiments.quanser.common import euler_rates, imu_angles
 from heli_id.fitting.residuals import autocorrelation_test
 from heli_id.io.params import Parameter
 
@@ -36,7 +36,6 @@ def measurement_vector(rec, gyro_bias=(0.0, 0.0, 0.0)):
 
 class ImuNoise(Experiment):
     name = "imu-noise"
-    summary = "IMU measurement covariance, spectra with peaks, gyro biases, whiteness"
     rig_kind = "quanser"
     table_columns = ("t",)
     options = (Option("peak_db", float, 10.0, "a PSD peak stands this many dB above the median"),)
@@ -58,7 +57,7 @@ class ImuNoise(Experiment):
                 r.signal(c)
         # gyro noise is correlated (drift, vibration): the bias's standard error from block means
         params = {f"gyro_bias_{c}": Parameter(float(still.signal(f"gyro_{c}").mean()), "rad/s",
-                                              block_se(still.signal(f"gyro_{c}")), self.name)
+                                              block_mean_se(still.signal(f"gyro_{c}")), self.name)
                   for c in "xyz"}
         Zr, Zs = measurement_vector(running), measurement_vector(still)
         Rd = np.cov(Zr.T)

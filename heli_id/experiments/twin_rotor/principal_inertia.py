@@ -19,15 +19,15 @@ import math
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, ParamSpec, Series,
-                                      fit_diagnostics)
+from heli_id.experiments.base import Experiment, ExperimentResult, ParamSpec, fit_diagnostics
+from heli_id.report.figures import Figure, Series
 from heli_id.fitting import linear_lsq
+from heli_id.fitting.uncertainty import delta_method
 from heli_id.io.params import Parameter
 
 
 class PrincipalInertia(Experiment):
     name = "principal-inertia"
-    summary = "product of inertia and principal axes from oblique measurements (Mohr)"
     rig_kind = "twin-rotor"
     time_series = False
     table_columns = ("theta", "I_L")
@@ -67,16 +67,14 @@ class PrincipalInertia(Experiment):
             Ixy, Ixy_se = float(y[0] / x[0]), float("nan")
             diags = {"note": "one oblique measurement: no residual, no standard error"}
 
-        def core(a, b, c):
+        def core(x):
+            a, b, c = x
             mean, R = (a + b) / 2, math.sqrt(((a - b) / 2) ** 2 + c * c)
             return np.array([mean + R, mean - R, 0.5 * math.atan2(-2 * c, a - b)])
-        v = core(Ix, Iy, Ixy)
         scale = max(abs(Ix), abs(Iy), 1e-30)
-        J = np.column_stack([(core(*(np.array([Ix, Iy, Ixy]) + h * e)) -
-                              core(*(np.array([Ix, Iy, Ixy]) - h * e))) / (2 * h)
-                             for e, h in zip(np.eye(3), [1e-7 * scale] * 3)])
         S = np.diag([Ix_se ** 2, Iy_se ** 2, Ixy_se ** 2 if np.isfinite(Ixy_se) else 0.0])
-        se = np.sqrt(np.diag(J @ S @ J.T))
+        v, cov = delta_method(core, [Ix, Iy, Ixy], S, steps=[1e-7 * scale] * 3)
+        se = np.sqrt(np.diag(cov))
         params = {"I_xy": Parameter(Ixy, "kg*m^2", Ixy_se if np.isfinite(Ixy_se) else None,
                                     self.name)}
         for k, val, s, u in zip(("I_max", "I_min", "alpha"), v, se, ("kg*m^2", "kg*m^2", "rad")):

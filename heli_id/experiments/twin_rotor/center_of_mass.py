@@ -13,14 +13,15 @@ import math
 
 import numpy as np
 
+from heli_id.constants import GRAVITY
 from heli_id.errors import InputError
-from heli_id.experiments.base import Experiment, ExperimentResult, Figure, ParamSpec, Series, Table
+from heli_id.experiments.base import Experiment, ExperimentResult, ParamSpec
+from heli_id.report.figures import Figure, Series, Table
 from heli_id.io.params import Parameter
 
 
 class CenterOfMass(Experiment):
     name = "center-of-mass"
-    summary = "centre of mass and weight from two load cells"
     rig_kind = "twin-rotor"
     time_series = False
     table_columns = ("F1", "F2")
@@ -36,6 +37,7 @@ class CenterOfMass(Experiment):
         d = np.concatenate([r.value_per_row("d", hint="distance between the load cells, m")
                             for r in records])
         W = F1 + F2
+        g = records[0].meta_float("g", GRAVITY)
         if np.any(W <= 0):
             raise InputError(f"{records[0].label}: F1 + F2 must be positive (a weight)")
         a = F2 * d / W
@@ -55,5 +57,5 @@ class CenterOfMass(Experiment):
         table = Table("placements", ["F1 [N]", "F2 [N]", "d [m]", "W [N]", "a [m]"],
                       [[float(x) for x in row] for row in zip(F1, F2, d, W, a)])
         return ExperimentResult(self.name, params, {"n_placements": int(n),
-                                                    "mass_kg": float(W.mean() / 9.81)},
+                                                    "mass_kg": float(W.mean() / g)},
                                 figures=figs, tables=[table])

@@ -24,17 +24,19 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
-                                      Series, Table, fit_diagnostics, params_from_fit)
+from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
+                                      fit_diagnostics, params_from_fit)
 from heli_id.fitting import find_steady_levels, linear_lsq
 from heli_id.fitting.residuals import fit_percent
+from heli_id.io.params import Parameter
+from heli_id.report.figures import Figure, Series, Table
 
 AXES = ("elev", "azim")
 
 
 class SensorCalibration(Experiment):
     name = "sensor-calibration"
-    summary = "encoder gain and offset per axis, y = k*angle + y0"
+    rig_kind = "ce150"
     categorical = ("axis",)
     table_columns = ("angle",)
     time_series = False
@@ -128,7 +130,6 @@ class SensorCalibration(Experiment):
                                                      if f"y_{a}0" in params else 0.0))) ** 2
              for a, (ang, y) in pts.items()]))))
         if "azim" in pts and options["azim_offset"] == "zero":
-            from heli_id.io.params import Parameter
             params["y_azim0"] = Parameter(0.0, "MU", None, self.name)
         if not any(np.isfinite(p.stderr) for p in params.values() if p.stderr is not None):
             raise FitError("sensor-calibration: no standard error could be computed")

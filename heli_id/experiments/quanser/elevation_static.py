@@ -29,11 +29,12 @@ import math
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.base import (Experiment, ExperimentResult, Figure, Option, ParamSpec,
-                                      Series, Table, fit_diagnostics)
-from heli_id.experiments.encoder_offset import block_se
-from heli_id.experiments.pendulum_inertia import damped_sinusoid_fit
-from heli_id.experiments.quanser_common import (elevation, geometry,
+from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
+                                      fit_diagnostics)
+from heli_id.report.figures import Figure, Series, Table
+from heli_id.fitting.uncertainty import block_mean_se
+from heli_id.fitting.oscillation import damped_sinusoid_fit
+from heli_id.experiments.quanser.common import (elevation, geometry,
                                                  geometry_parameters, voltages)
 from heli_id.fitting import nonlinear_lsq
 from heli_id.io.params import Parameter
@@ -75,7 +76,7 @@ def settled_points(records, upstream, tail, warns):
             warns.append(f"{rec.label}: at Vs = {vs:g} V the arm did not lift off its resting "
                          f"elevation ({math.degrees(rest):.1f}°): left out")
             continue
-        level, level_se, how = float(np.mean(es)), block_se(es), "tail mean"
+        level, level_se, how = float(np.mean(es)), block_mean_se(es), "tail mean"
         # a lightly damped swing is still going at the end of the log: its equilibrium is the
         # centre of a damped sinusoid fitted to the settled part, where the swing is smallest
         # (a large swing's centre is shifted by the nonlinear balance)
@@ -99,7 +100,6 @@ def settled_points(records, upstream, tail, warns):
 
 class ElevationStatic(Experiment):
     name = "elevation-static"
-    summary = "static elevation against voltage: point mass, cg offset, dead band by AIC"
     rig_kind = "quanser"
     table_columns = ("t", "elev")
     options = (Option("tail", float, 0.4, "fraction at the end of each log taken as settled"),)
@@ -123,39 +123,7 @@ class ElevationStatic(Experiment):
         e = np.array([p["e"] for p in pts])
         if np.unique(vs).size < 2:
             raise InputError("elevation-static: every log has the same voltage")
-        # linear start: Vs = 2Vdz + Vs0·cos ec·cos e + Vs0·sin ec·sin e
-        X = np.column_stack([np.ones_like(e), np.cos(e), np.sin(e)])
-        c = np.linalg.lstsq(X, vs, rcond=None)[0] if vs.size >= 3 else np.array([0, vs.mean(), 0])
-        vs0_l = float(math.hypot(c[1], c[2])) or float(vs.max())
-        ec_l = float(math.atan2(c[2], c[1]))
-        dz_l = float(c[0] / 2)
-        starts = {"point-mass": [max(vs.max() / np.cos(e[np.argmax(vs)]), vs.max()) * 1.001],
-                  "cg-offset": [vs0_l, ec_l], "dead-band": [vs0_l, max(dz_l, 0.0)],
-                  "cg-offset+dead-band": [vs0_l, ec_l, dz_l]}
-        # physical ranges: a centre of gravity anywhere from straight above to straight below
-        # the pivot (|ec| ≤ 90°), a dead band below
-        # the lowest voltage that lifted the arm, a positive hover voltage
-        lim = {"V_s0": (1e-6, np.inf), "e_c": (-math.pi / 2, math.pi / 2),
-               "V_dz": (0.0, 0.5 * float(vs.min()) * 0.999)}
-        fits = {}
-        for m, names in MODELS.items():
-            if len(names) >= vs.size:
-                warns.append(f"{m}: {len(names)} parameters for {vs.size} points: not fitted")
-                continue
-            lo = [lim[n][0] for n in names]
-            hi = [lim[n][1] for n in names]
-            x0 = [min(max(v, a + 1e-6 * (1 + abs(a))), b - 1e-6 * (1 + abs(b)) if np.isfinite(b) else v)
-                  for v, a, b in zip(starts[m], lo, hi)]
-            f = nonlinear_lsq(lambda th, m=m: e - predict(m, th, vs), x0, list(names),
-                              [UNIT[n] for n in names], bounds=(lo, hi))
-            if not (f.success and np.all(np.isfinite(f.values))):
-                continue
-            if f.at_bound:
-                warns.append(f"{m}: {', '.join(f.at_bound)} at its physical limit: not a candidate")
-                continue
-            fits[m] = f
-        if not fits:
-            raise FitError("elevation-static: no model could be fitted")
+        fits = fit_models(vs, e, warns)
         best = min(fits, key=lambda m: fits[m].aic)
         f = fits[best]
         rmse = {m: math.degrees(fi.rmse) for m, fi in fits.items()}
@@ -174,23 +142,75 @@ class ElevationStatic(Experiment):
         if "point-mass" in rmse and best != "point-mass":
             notes.append(f"the point-mass balance Vs = Vs0·cos e misses by {rmse['point-mass']:.2f}° "
                          f"RMS (against {rmse[best]:.2f}° for {best})")
-        vv = np.linspace(vs.min() * 0.95, vs.max() * 1.02, 200)
-        ser = [Series(vs, np.degrees(e), "settled elevation", "points")]
-        for m, fi in fits.items():
-            ser.append(Series(vv, np.degrees(np.real(predict(m, fi.values, vv))), m,
-                              "line" if m == best else "dashed"))
-        figs = [Figure("static", "Vs = Vf + Vb [V]", "settled elevation [deg]", ser,
-                       caption="static characteristic: data and every model"),
-                Figure("residuals", "Vs [V]", "residual [deg]",
-                       [Series(vs, np.degrees(e - np.real(predict(m, fi.values, vs))), m, "points")
-                        for m, fi in fits.items()], caption="residuals")]
-        table = Table("logs", ["log", "Vs [V]", "elevation [deg]", "stderr [deg]",
-                               "oscillation amplitude [deg]"],
-                      [[p["source"], p["vs"], math.degrees(p["e"]), math.degrees(p["e_se"]),
-                        math.degrees(p["amplitude"])] for p in pts])
-        models = Table("models", ["model", "AIC", "RMSE [deg]", "parameters"],
-                       [[m, fi.aic, rmse[m], ", ".join(f"{n} = {v:.4g} ± {s:.2g}" for n, v, s in
-                                                        zip(fi.names, fi.values, fi.stderr))]
-                        for m, fi in fits.items()])
         return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
-                                figures=figs, tables=[table, models])
+                                figures=figures(vs, e, fits, best),
+                                tables=tables(pts, fits, rmse))
+
+
+def starts_and_limits(vs, e):
+    """Starting values from the linear least squares of Vs on [1, cos e, sin e] (the richest
+    model rearranged: Vs = 2Vdz + Vs0·cos ec·cos e + Vs0·sin ec·sin e), and the physical
+    ranges: a centre of gravity anywhere from straight above to straight below the pivot
+    (|ec| ≤ 90°), a dead band below the lowest voltage that lifted the arm, a positive hover
+    voltage."""
+    X = np.column_stack([np.ones_like(e), np.cos(e), np.sin(e)])
+    c = np.linalg.lstsq(X, vs, rcond=None)[0] if vs.size >= 3 else np.array([0, vs.mean(), 0])
+    vs0_l = float(math.hypot(c[1], c[2])) or float(vs.max())
+    ec_l = float(math.atan2(c[2], c[1]))
+    dz_l = float(c[0] / 2)
+    starts = {"point-mass": [max(vs.max() / np.cos(e[np.argmax(vs)]), vs.max()) * 1.001],
+              "cg-offset": [vs0_l, ec_l], "dead-band": [vs0_l, max(dz_l, 0.0)],
+              "cg-offset+dead-band": [vs0_l, ec_l, dz_l]}
+    lim = {"V_s0": (1e-6, np.inf), "e_c": (-math.pi / 2, math.pi / 2),
+           "V_dz": (0.0, 0.5 * float(vs.min()) * 0.999)}
+    return starts, lim
+
+
+def fit_models(vs, e, warns) -> dict:
+    """Every model that has fewer parameters than points, fitted within its physical ranges;
+    one that runs to a limit is not a candidate (and that is said)."""
+    starts, lim = starts_and_limits(vs, e)
+    fits = {}
+    for m, names in MODELS.items():
+        if len(names) >= vs.size:
+            warns.append(f"{m}: {len(names)} parameters for {vs.size} points: not fitted")
+            continue
+        lo = [lim[n][0] for n in names]
+        hi = [lim[n][1] for n in names]
+        x0 = [min(max(v, a + 1e-6 * (1 + abs(a))), b - 1e-6 * (1 + abs(b)) if np.isfinite(b) else v)
+              for v, a, b in zip(starts[m], lo, hi)]
+        f = nonlinear_lsq(lambda th, m=m: e - predict(m, th, vs), x0, list(names),
+                          [UNIT[n] for n in names], bounds=(lo, hi))
+        if not (f.success and np.all(np.isfinite(f.values))):
+            continue
+        if f.at_bound:
+            warns.append(f"{m}: {', '.join(f.at_bound)} at its physical limit: not a candidate")
+            continue
+        fits[m] = f
+    if not fits:
+        raise FitError("elevation-static: no model could be fitted")
+    return fits
+
+
+def figures(vs, e, fits, best) -> list[Figure]:
+    vv = np.linspace(vs.min() * 0.95, vs.max() * 1.02, 200)
+    ser = [Series(vs, np.degrees(e), "settled elevation", "points")]
+    for m, fi in fits.items():
+        ser.append(Series(vv, np.degrees(np.real(predict(m, fi.values, vv))), m,
+                          "line" if m == best else "dashed"))
+    return [Figure("static", "Vs = Vf + Vb [V]", "settled elevation [deg]", ser,
+                   caption="static characteristic: data and every model"),
+            Figure("residuals", "Vs [V]", "residual [deg]",
+                   [Series(vs, np.degrees(e - np.real(predict(m, fi.values, vs))), m, "points")
+                    for m, fi in fits.items()], caption="residuals")]
+
+
+def tables(pts, fits, rmse) -> list[Table]:
+    return [Table("logs", ["log", "Vs [V]", "elevation [deg]", "stderr [deg]",
+                           "oscillation amplitude [deg]"],
+                  [[p["source"], p["vs"], math.degrees(p["e"]), math.degrees(p["e_se"]),
+                    math.degrees(p["amplitude"])] for p in pts]),
+            Table("models", ["model", "AIC", "RMSE [deg]", "parameters"],
+                  [[m, fi.aic, rmse[m], ", ".join(f"{n} = {v:.4g} ± {s:.2g}" for n, v, s in
+                                                   zip(fi.names, fi.values, fi.stderr))]
+                   for m, fi in fits.items()])]

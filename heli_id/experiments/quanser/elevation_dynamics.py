@@ -1,0 +1,146 @@
+"""Quanser elevation dynamics → natural frequency, damping and Je/|L2| per voltage; J_e.
+
+The open-loop logs of ``elevation-static``: after the step the arm lifts and oscillates,
+lightly damped, about its rest elevation ē. A damped sinusoid c + A·e^(−σt)·cos(ωd·t + φ) is
+fitted to the oscillation (from the first maximum after lift-off), giving ωn² = σ² + ωd² and
+ζ = σ/ωn. Linearised about ē as the CE150 body dynamics,
+
+    Je·δe'' + Be·δe' + L2·sin(ē − ec)·δe = 0   ⇒   Je/|L2| = |sin(ē − ec)|/ωn²,   Be/Je = 2ζωn,
+
+with the centre-of-gravity offset ec of the chosen static model when a parameter file gives it
+(``e_c`` from ``elevation-static``; 0, the point-mass balance, otherwise),
+
+reported per voltage (a table and a plot across voltages). With the geometry, L2 = g·(mc·lc −
+2·mp·lh) turns the ratio into Je per voltage; J_e is their weighted mean, and its point-mass
+value is compared.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from heli_id.errors import InputError
+from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec
+from heli_id.report.figures import Figure, Series, Table
+from heli_id.experiments.quanser.elevation_static import settled_points
+from heli_id.experiments.quanser.common import geometry
+from heli_id.fitting.oscillation import damped_sinusoid_fit, natural_frequency
+from heli_id.io.params import Parameter
+from heli_id.models import quanser
+
+
+class ElevationDynamics(Experiment):
+    name = "elevation-dynamics"
+    rig_kind = "quanser"
+    table_columns = ("t", "elev")
+    options = (Option("tail", float, 0.4, "fraction at the end of each log taken as settled"),)
+
+    def uses(self, options):
+        return ("e_offset", "e_c") + quanser.GEOMETRY_KEYS
+
+    def gives(self, options):
+        return (ParamSpec("J_e", "kg*m^2", "elevation inertia (with the geometry)"),
+                ParamSpec("B_e", "N*m*s", "elevation damping (with the geometry)"))
+
+    def _fit(self, records, upstream, options, init):
+        warns = []
+        pts = settled_points(records, upstream, options["tail"], warns)
+        if not pts:
+            raise InputError(f"{records[0].label}: no log in which the arm lifted off")
+        geom = geometry(records[0], upstream, needed_by=self.name, required=False)
+        L2 = abs(quanser.constants({**geom, "K_f": 1.0})["L2"]) if geom else None
+        # the stiffness of the static model: L2·sin(ē − ec), ec from elevation-static if given
+        ec = upstream.value("e_c") if "e_c" in upstream else 0.0
+        notes = [f"linearised with the centre-of-gravity offset e_c = {math.degrees(ec):.1f}° "
+                 "from the parameter files" if ec else "linearised with the point-mass "
+                 "balance (no e_c given; elevation-static identifies it)"]
+        res, figs = [], []
+        for p in pts:
+            out = oscillation(p, ec, L2, warns)
+            if out is not None:
+                res.append(out[0])
+                figs.append(replace(out[1], name=f"oscillation_{len(res)}"))
+        if not res:
+            raise InputError("elevation-dynamics: no oscillation could be fitted")
+        params, diags = {}, {"per_voltage": res}
+        if L2:
+            params, pm = inertia_parameters(res, geom, self.name)
+            diags["J_e_point_mass"] = pm
+            Jm = params["J_e"].value
+            notes.append(f"J_e = {Jm:.4g} kg·m² from the oscillations against {pm:.4g} from the "
+                         f"point-mass geometry ({100 * (Jm / pm - 1):+.0f} %)")
+        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+                                figures=across_voltages(res) + figs, tables=[table(res, L2)])
+
+
+def oscillation(p, ec: float, L2: float | None, warns):
+    """The damped sinusoid of one log from its first maximum after lift-off: (row, figure),
+    or None (and a warning) when the log holds no lightly damped oscillation."""
+    t, e = p["t"], p["elev"]
+    lifted = np.flatnonzero(e > p["rest"] + 0.5 * (p["e"] - p["rest"]))
+    if lifted.size == 0:
+        return None
+    i0 = lifted[0]
+    j = i0 + int(np.argmax(e[i0:i0 + int(5 / (t[1] - t[0]))]))
+    stop = min(t.size, j + int(40 / (t[1] - t[0])))    # the decay is over by then
+    tt, ee = t[j:stop], e[j:stop]
+    if tt.size < 50:
+        warns.append(f"{p['source']}: too short after lift-off")
+        return None
+    fit, model = damped_sinusoid_fit(tt, ee)
+    wn, wn_se, zeta = natural_frequency(fit)
+    wd, eb = fit.values[3], fit.values[0]
+    if not fit.success or zeta >= 0.9 or wd * (tt[-1] - tt[0]) < 4 * math.pi:
+        warns.append(f"{p['source']}: no lightly damped oscillation to fit (ζ = {zeta:.2f}, "
+                     f"{wd * (tt[-1] - tt[0]) / (2 * math.pi):.1f} periods): left out")
+        return None
+    ratio = abs(math.sin(eb - ec)) / wn ** 2
+    ratio_se = 2 * ratio * wn_se / wn
+    row = {"vs": p["vs"], "e_bar": eb, "omega_n": wn, "omega_n_se": wn_se, "zeta": zeta,
+           "ratio": ratio, "ratio_se": ratio_se}
+    if L2:
+        row.update({"J_e": ratio * L2, "J_e_se": ratio_se * L2,
+                    "B_e": 2 * zeta * wn * ratio * L2})
+    fig = Figure("oscillation", "t [s]", "elevation [deg]",
+                 [Series(t, np.degrees(e), "measured"),
+                  Series(tt, np.degrees(model(fit.values)), "damped sinusoid", "dashed")],
+                 caption=f"{p['source']}: Vs = {p['vs']:g} V, ωn = {wn:.3g} rad/s, "
+                         f"ζ = {zeta:.3g}")
+    return row, fig
+
+
+def inertia_parameters(res, geom, experiment: str):
+    """J_e: the weighted mean over the voltages, its standard error the larger of the fits'
+    and the spread across voltages (the honest one when they disagree); B_e the mean."""
+    J = np.array([r["J_e"] for r in res])
+    w = 1 / np.array([r["J_e_se"] for r in res]) ** 2
+    Jm = float(np.sum(w * J) / np.sum(w))
+    se = max(float(math.sqrt(1 / np.sum(w))),
+             float(J.std(ddof=1) / math.sqrt(J.size)) if J.size > 1 else 0.0)
+    B = np.array([r["B_e"] for r in res])
+    params = {"J_e": Parameter(Jm, "kg*m^2", se, experiment),
+              "B_e": Parameter(float(B.mean()), "N*m*s",
+                               float(B.std(ddof=1) / math.sqrt(B.size)) if B.size > 1 else None,
+                               experiment)}
+    return params, quanser.point_mass_inertias(geom)["J_e"]
+
+
+def across_voltages(res) -> list[Figure]:
+    vs = np.array([r["vs"] for r in res])
+    return [Figure("ratio_vs_voltage", "Vs [V]", "Je/|L2| [s²]",
+                   [Series(vs, [r["ratio"] for r in res], "per voltage", "errorbar",
+                           yerr=[r["ratio_se"] for r in res])],
+                   caption="Je/|L2| across voltages"),
+            Figure("damping_vs_voltage", "Vs [V]", "ζ [1]",
+                   [Series(vs, [r["zeta"] for r in res], "damping ratio", "points")],
+                   caption="damping ratio across voltages")]
+
+
+def table(res, L2) -> Table:
+    return Table("per voltage", ["Vs [V]", "ē [deg]", "ωn [rad/s]", "ζ", "Je/|L2| [s²]"]
+                 + (["Je [kg·m²]"] if L2 else []),
+                 [[r["vs"], math.degrees(r["e_bar"]), r["omega_n"], r["zeta"], r["ratio"]]
+                  + ([r["J_e"]] if L2 else []) for r in res])

@@ -1,0 +1,42 @@
+"""Robust noise level of a measured signal.
+
+σ of white measurement noise from first differences, robust to the signal's own slow motion
+and to outliers: σ = 1.4826·MAD(Δx)/√2 (the MAD of a normal variable is 0.6745·σ, and a
+difference of two independent samples has variance 2σ²). For an encoder, the quantum q
+(smallest step between distinct values) sets a floor q/√12. The MAD is written here in
+numpy rather than taken from ``scipy.stats``, whose import alone costs most of a second.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+MAD_TO_SIGMA = 1.4826
+
+
+def mad_sigma(x: np.ndarray) -> float:
+    """1.4826·median(|x − median x|): σ of normal data, robust to outliers."""
+    x = np.asarray(x, float)
+    return MAD_TO_SIGMA * float(np.median(np.abs(x - np.median(x)))) if x.size else 0.0
+
+
+def difference_sigma(x: np.ndarray) -> float:
+    """White-noise σ from the first differences of x."""
+    return mad_sigma(np.diff(np.asarray(x, float))) / math.sqrt(2.0)
+
+
+def quantum(x: np.ndarray) -> float:
+    """Smallest step between distinct values (an encoder's resolution), 0 if none."""
+    v = np.unique(np.round(np.asarray(x, float), 12))
+    if v.size < 2:
+        return 0.0
+    d = np.diff(v)
+    d = d[d > 1e-12]
+    return float(d.min()) if d.size else 0.0
+
+
+def noise_level(x: np.ndarray) -> float:
+    """σ of the measurement noise: the difference estimate, floored by the quantum's q/√12."""
+    return max(difference_sigma(x), quantum(x) / math.sqrt(12), 1e-12)

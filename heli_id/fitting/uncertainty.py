@@ -1,0 +1,89 @@
+"""Standard errors beyond s²·(JᵀJ)⁻¹, each written once.
+
+- The delta method: for θ = f(x) with Cov(x) = Σ, Cov(θ) ≈ G·Σ·Gᵀ with G = ∂f/∂x by central
+  differences (``jacobian``, ``delta_method``); several independent inputs with one standard
+  error each (the upstream parameters of a fit) through ``propagate_independent``.
+- Block means: a mean of correlated samples (slow drift, quantisation, vibration) has the
+  standard error of the scatter of its block means, not σ/√n (``block_mean_se``).
+- Newey-West: least-squares coefficients whose residuals are correlated (smoothed derivatives)
+  get the heteroscedasticity-and-autocorrelation-consistent covariance
+  (XᵀX)⁻¹·S·(XᵀX)⁻¹, S = Σ_l w_l·Σ_k g_k·g_{k−l}ᵀ with Bartlett weights w_l = 1 − l/(L + 1)
+  (Newey & West, Econometrica 1987) (``hac_covariance``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+
+def jacobian(f: Callable[[np.ndarray], np.ndarray], x: Sequence[float],
+             steps: Sequence[float] | None = None, rel: float = 1e-6) -> np.ndarray:
+    """∂f/∂x by central differences; ``steps`` per coordinate (default rel·max(|x|, 1e-6))."""
+    x = np.asarray(x, float)
+    h = (np.asarray(steps, float) if steps is not None
+         else rel * np.maximum(np.abs(x), 1e-6))
+    cols = []
+    for j in range(x.size):
+        if h[j] == 0:
+            cols.append(np.zeros(np.size(f(x))))
+            continue
+        e = np.zeros(x.size)
+        e[j] = h[j]
+        cols.append((np.asarray(f(x + e), float) - np.asarray(f(x - e), float)) / (2 * h[j]))
+    return np.column_stack(cols) if cols else np.zeros((np.size(f(x)), 0))
+
+
+def delta_method(f: Callable[[np.ndarray], np.ndarray], x: Sequence[float],
+                 cov: np.ndarray, steps: Sequence[float] | None = None,
+                 rel: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """(f(x), G·cov·Gᵀ)."""
+    x = np.asarray(x, float)
+    G = jacobian(f, x, steps, rel)
+    return np.atleast_1d(np.asarray(f(x), float)), G @ np.asarray(cov, float) @ G.T
+
+
+def propagate_independent(f: Callable[[dict[str, float]], np.ndarray],
+                          values: Mapping[str, float],
+                          stderrs: Mapping[str, float | None]) -> np.ndarray:
+    """Covariance of f(values) from independent inputs with the given standard errors (those
+    without one, or with 0, contribute nothing). f takes a dict of all the values."""
+    keys = [k for k in values if stderrs.get(k) and math.isfinite(stderrs[k])]
+    base = dict(values)
+    if not keys:
+        n = np.size(f(base))
+        return np.zeros((n, n))
+
+    def g(x):
+        return np.asarray(f({**base, **dict(zip(keys, x))}), float)
+    x = np.array([base[k] for k in keys], float)
+    se = np.array([stderrs[k] for k in keys], float)
+    steps = np.maximum(1e-6 * np.abs(x), 1e-3 * se)
+    return delta_method(g, x, np.diag(se ** 2), steps)[1]
+
+
+def block_mean_se(x: np.ndarray, blocks: int = 10) -> float:
+    """Standard error of the mean of correlated samples from the scatter of block means."""
+    x = np.asarray(x, float)
+    nb = min(blocks, max(2, x.size // 5))
+    if x.size < 2:
+        return float("nan")
+    means = np.array([c.mean() for c in np.array_split(x, nb)])
+    return float(means.std(ddof=1) / math.sqrt(means.size))
+
+
+def hac_covariance(X: np.ndarray, e: np.ndarray, lag: int) -> np.ndarray:
+    """Newey-West covariance of the least-squares coefficients of y = Xθ + e."""
+    X = np.asarray(X, float)
+    if X.ndim == 1:
+        X = X[:, None]
+    G = X * np.asarray(e, float)[:, None]
+    S = G.T @ G
+    for k in range(1, lag + 1):
+        w = 1 - k / (lag + 1)
+        Gk = G[k:].T @ G[:-k]
+        S += w * (Gk + Gk.T)
+    XtX_inv = np.linalg.inv(X.T @ X)
+    return XtX_inv @ S @ XtX_inv

@@ -1,0 +1,89 @@
+"""The layout keeps the architecture visible: one registry, rigs kept apart, short functions,
+click and matplotlib only where they belong."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+from heli_id import experiments
+
+PACKAGE = Path(experiments.__file__).resolve().parent.parent
+RIG_FOLDERS = {"ce150": "ce150", "quanser": "quanser", "twin-rotor": "twin_rotor", None: "generic"}
+
+
+def _modules(folder: Path):
+    for p in sorted(folder.rglob("*.py")):
+        yield p, ast.parse(p.read_text(encoding="utf-8"), filename=str(p))
+
+
+def _imports(tree) -> set[str]:
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            out.add(node.module)
+    return out
+
+
+@pytest.mark.parametrize("name", experiments.names())
+def test_every_registry_entry_loads_and_agrees(name):
+    entry = experiments.REGISTRY[name]
+    exp = experiments.get(name)
+    assert exp.name == name
+    assert exp.rig_kind == entry.rig
+    assert exp.summary == entry.summary and entry.summary
+    # the module sits in its rig's folder
+    assert type(exp).__module__.split(".")[2] == RIG_FOLDERS[entry.rig]
+    # and the summary is declared once: not again on the class
+    assert "summary" not in type(exp).__dict__
+
+
+def test_experiments_import_no_other_rigs_experiments():
+    root = PACKAGE / "experiments"
+    for folder in RIG_FOLDERS.values():
+        others = {f"heli_id.experiments.{f}" for f in RIG_FOLDERS.values() if f != folder}
+        for path, tree in _modules(root / folder):
+            bad = [m for m in _imports(tree) if any(m == o or m.startswith(o + ".")
+                                                     for o in others)]
+            assert not bad, f"{path.relative_to(PACKAGE)} imports {bad}"
+
+
+def test_no_function_over_80_lines():
+    long = []
+    for path, tree in _modules(PACKAGE):
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > 80:
+                    long.append(f"{path.relative_to(PACKAGE)}:{node.lineno} {node.name} ({n})")
+    assert not long, long
+
+
+def test_click_only_in_cli_and_matplotlib_only_in_report():
+    for path, tree in _modules(PACKAGE):
+        rel = path.relative_to(PACKAGE).parts
+        mods = _imports(tree)
+        if rel[0] != "cli":
+            assert not any(m == "click" or m.startswith("click.") for m in mods), path
+        if rel[0] != "report":
+            assert not any(m.startswith("matplotlib") for m in mods), path
+
+
+def test_no_private_names_imported_across_modules():
+    for path, tree in _modules(PACKAGE):
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("heli_id"):
+                private = [a.name for a in node.names
+                           if a.name.startswith("_") and not a.name.startswith("__")]
+                assert not private, f"{path.relative_to(PACKAGE)} imports {private}"
+
+
+def test_model_layer_names_no_command_line_flags():
+    for path, _ in _modules(PACKAGE / "models"):
+        text = path.read_text(encoding="utf-8")
+        for flag in ("--elev", "--u1", "--typical", "--params", "--set", "--init"):
+            assert flag not in text, f"{path.name} names {flag}"
