@@ -5,7 +5,7 @@ Heavy numerical imports happen inside the modules that need them, so that import
 :mod:`heli_id` (and ``heli-id --help``) stays fast.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 from heli_id.errors import FitError, HeliIdError, InputError  # noqa: E402
 

@@ -6,13 +6,17 @@ Runs are ordered by what each experiment needs and gives (its declarations, not 
 order: a run that reads a parameter comes after the run that identifies it; ties keep the file
 order), and each run is fed the parameters identified before it. Per rig: ``RIG/params.toml``
 (merged, with provenance) and ``RIG/report.pdf`` (a summary page, then every experiment's
-pages); across rigs ``summary.csv`` and ``comparison.pdf``.
+pages); across rigs ``summary.csv`` and ``comparison.pdf``, covering every rig folder in the
+output folder (rigs of earlier batches included, and said).
 
-A failing run stops only the runs that depend on it. A run whose inputs (file hashes, options,
-the upstream values it reads) are unchanged is reused from ``RIG/runs/`` (``force`` redoes it),
-so an interrupted batch resumes where it stopped. ``baseline`` marks the parameters that moved
-beyond ``drift_sigma`` combined standard errors since an earlier batch. Rigs run in parallel
-processes (``jobs``) or on a dask distributed cluster (``scheduler``).
+A failing run stops only the runs that depend on it. A run whose inputs (the hashes of its data
+and of the files its options name, its options, ``set`` and ``run``, the upstream values and
+matrices it reads, and the package version) are unchanged is reused from ``RIG/runs/NAME/``, a
+data-only cache (:mod:`heli_id.io.cache`) holding its results and its own report pages, so an
+unchanged rerun draws nothing but the summary page; ``force`` redoes every run, and an
+interrupted batch resumes where it stopped. ``baseline`` marks the parameters that moved beyond
+``drift_sigma`` combined standard errors since an earlier batch. Rigs run in parallel processes
+(``jobs``) or on a dask distributed cluster (``scheduler``, with TLS when given).
 """
 
 from __future__ import annotations
@@ -23,7 +27,6 @@ import io
 import json
 import math
 import os
-import pickle
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -31,10 +34,11 @@ from typing import Any, Callable
 
 from heli_id import experiments
 from heli_id.errors import HeliIdError, InputError
-from heli_id.io.atomic import write_bytes, write_text
+from heli_id.io import cache
+from heli_id.io.atomic import atomic_path, write_text
 from heli_id.io.params import ParameterSet, load_toml, read_params
 
-CACHE_VERSION = 1
+KEY_VERSION = 2
 
 
 @dataclass
@@ -45,6 +49,7 @@ class Run:
     options: dict[str, Any]
     sets: dict[str, Any] = field(default_factory=dict)
     index: int = 0
+    runs: list[str] = field(default_factory=list)     # HDF5 runs to read (``run = …``)
 
 
 @dataclass
@@ -91,8 +96,15 @@ def load_manifest(path: str) -> Manifest:
                 k += 1
             name = f"{name}-{k}"
         names.add(name)
+        sel = r.get("run", [])
+        sel = [sel] if isinstance(sel, str) else sel
+        if not isinstance(sel, list) or not all(isinstance(x, str) for x in sel):
+            raise InputError(f"{where}: 'run' must name an HDF5 run or a list of them")
+        sets = r.get("set", {})
+        if not isinstance(sets, dict):
+            raise InputError(f"{where}: 'set' must be a table of metadata")
         runs.append(Run(name, exp, [os.path.normpath(os.path.join(base, d)) for d in data],
-                        dict(opts), dict(r.get("set", {})), i))
+                        dict(opts), dict(sets), i, list(sel)))
     return Manifest(os.path.abspath(path), rig["id"], rig.get("kind", "ce150"), runs)
 
 
@@ -140,14 +152,20 @@ def _sha(path: str) -> str:
 
 
 def run_key(run: Run, upstream: ParameterSet) -> str:
+    """What a run's result depends on, hashed: unchanged key, reusable result."""
+    from heli_id import __version__
+
     e = experiments.get(run.experiment)
     opts = e.resolve_options(run.options)
     keys = sorted(set(e.needs(opts)) | set(e.uses(opts)))
     ups = {k: [upstream.parameters[k].value, upstream.parameters[k].stderr]
            for k in keys if k in upstream.parameters}
-    blob = json.dumps({"v": CACHE_VERSION, "experiment": run.experiment, "options": run.options,
-                       "set": run.sets, "inputs": [[os.path.basename(d), _sha(d)] for d in run.data],
-                       "upstream": ups}, sort_keys=True, default=str)
+    files = {name: [os.path.basename(p), _sha(p)] for name, p in e.path_options(opts).items()}
+    blob = json.dumps({"v": KEY_VERSION, "heli_id": __version__, "experiment": run.experiment,
+                       "options": run.options, "set": run.sets, "run": run.runs,
+                       "inputs": [[os.path.basename(d), _sha(d)] for d in run.data],
+                       "option_files": files, "upstream": ups,
+                       "matrices": upstream.matrices}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -175,18 +193,6 @@ class RigResult:
         return any(s.state in ("failed", "skipped") for s in self.statuses)
 
 
-def _cached(cache: str, key: str):
-    """The stored outcome of an unchanged run, or None."""
-    if not os.path.exists(cache):
-        return None
-    try:
-        with open(cache, "rb") as fh:
-            stored = pickle.load(fh)
-        return stored["outcome"] if stored.get("key") == key else None
-    except Exception:       # a damaged cache entry is redone, not trusted
-        return None
-
-
 def _execute(run: Run, merged: ParameterSet, man: Manifest, say):
     """Run one experiment: (outcome, None) or (None, failure message)."""
     from heli_id.runner import run_experiment
@@ -194,7 +200,7 @@ def _execute(run: Run, merged: ParameterSet, man: Manifest, say):
     say(f"[{man.rig_id}] {run.name}: running")
     try:
         outcome = run_experiment(run.experiment, run.data, upstream=merged, sets=run.sets,
-                                 options=run.options, rig=man.rig_id,
+                                 options=run.options, rig=man.rig_id, run=run.runs,
                                  command=f"heli-id batch {man.path} (run {run.name})")
     except HeliIdError as e:
         return None, str(e)
@@ -202,6 +208,37 @@ def _execute(run: Run, merged: ParameterSet, man: Manifest, say):
         return None, f"internal error: {type(e).__name__}: {e}"
     # the cache keeps results (figures computed), not the raw data
     return replace(outcome, records=[], result=outcome.result.materialized()), None
+
+
+def _one_run(run: Run, merged: ParameterSet, man: Manifest, runs_dir: str, force: bool,
+             reports: bool, say):
+    """(outcome or None, state, failure message): reused from the cache when its key is
+    unchanged, else run, stored, and its report pages drawn."""
+    folder = os.path.join(runs_dir, run.name)
+    key = run_key(run, merged)
+    if not force:
+        try:
+            outcome = cache.load(folder, key)
+            if reports and not os.path.exists(os.path.join(folder, "report.pdf")):
+                _draw_run(outcome, folder)
+            return outcome, "reused", ""
+        except cache.CacheMiss as why:
+            if str(why) != "no cache entry":
+                say(f"[{man.rig_id}] {run.name}: warning: cache entry ignored ({why}); "
+                    "the run is redone")
+    outcome, error = _execute(run, merged, man, say)
+    if outcome is None:
+        return None, "failed", error
+    cache.save(folder, key, outcome)
+    if reports:
+        _draw_run(outcome, folder)
+    return outcome, "done", ""
+
+
+def _draw_run(outcome, folder: str) -> None:
+    from heli_id.report import write_report
+
+    write_report(outcome.document(), os.path.join(folder, "report.pdf"))
 
 
 def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str | None = None,
@@ -215,7 +252,7 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
     runs_dir = os.path.join(rig_dir, "runs")
     os.makedirs(runs_dir, exist_ok=True)
     merged = ParameterSet(rig_id=man.rig_id, rig_kind=man.kind)
-    outcomes, statuses, failed = [], [], set()
+    done, statuses, failed = [], [], set()
     for run in order:
         bad = sorted(d for d in deps[run.name] if d in failed)
         if bad:
@@ -224,32 +261,23 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
             failed.add(run.name)
             say(f"[{man.rig_id}] {run.name}: skipped (depends on {', '.join(bad)})")
             continue
-        key = run_key(run, merged)
-        cache = os.path.join(runs_dir, f"{run.name}.pkl")
         t0 = time.perf_counter()
-        outcome = None if force else _cached(cache, key)
-        state = "reused"
+        outcome, state, error = _one_run(run, merged, man, runs_dir, force, reports, say)
+        dt = time.perf_counter() - t0
+        statuses.append(RunStatus(run.name, run.experiment, state, dt, error))
         if outcome is None:
-            outcome, error = _execute(run, merged, man, say)
-            if outcome is None:
-                statuses.append(RunStatus(run.name, run.experiment, "failed",
-                                          time.perf_counter() - t0, error))
-                failed.add(run.name)
-                say(f"[{man.rig_id}] {run.name}: FAILED: {error}")
-                continue
-            write_bytes(cache, pickle.dumps({"key": key, "outcome": outcome}))
-            state = "done"
+            failed.add(run.name)
+            say(f"[{man.rig_id}] {run.name}: FAILED: {error}")
+            continue
         merged = merged.update(ParameterSet(dict(outcome.result.parameters),
                                             dict(outcome.result.matrices), man.rig_id, man.kind,
                                             [outcome.provenance]))
-        outcomes.append(outcome)
-        dt = time.perf_counter() - t0
-        statuses.append(RunStatus(run.name, run.experiment, state, dt))
+        done.append(run.name)
         say(f"[{man.rig_id}] {run.name}: {state} in {dt:.1f} s")
-    return _finish_rig(man, rig_dir, merged, outcomes, statuses, baseline, drift_sigma, reports)
+    return _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma, reports)
 
 
-def _finish_rig(man, rig_dir, merged, outcomes, statuses, baseline, drift_sigma,
+def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
                 reports) -> RigResult:
     params_path = os.path.join(rig_dir, "params.toml")
     merged.write(params_path)
@@ -258,31 +286,67 @@ def _finish_rig(man, rig_dir, merged, outcomes, statuses, baseline, drift_sigma,
         drift = compare_baseline(merged, os.path.join(baseline, man.rig_id, "params.toml"),
                                  drift_sigma)
     report_path = None
-    if reports and outcomes:
-        from heli_id.report import Document, write_report
-
+    if reports and done:
         report_path = os.path.join(rig_dir, "report.pdf")
         title = f"heli-id batch — {man.rig_id}"
-        write_report([Document(title, summary_blocks(man, statuses, merged, drift))]
-                     + [o.document() for o in outcomes], report_path, title=title)
+        assemble_report(report_path, title, summary_blocks(man, statuses, merged, drift),
+                        [os.path.join(rig_dir, "runs", n, "report.pdf") for n in done])
     params = {k: {"value": p.value, "stderr": p.stderr, "unit": p.unit,
                   "experiment": p.experiment} for k, p in merged.parameters.items()}
     return RigResult(man.rig_id, man.path, statuses, params_path, report_path, params, drift)
 
 
+def assemble_report(path: str, title: str, summary, run_reports: list[str]) -> None:
+    """The rig's report: a fresh summary page, then each run's stored pages (not redrawn)."""
+    from pypdf import PdfWriter
+
+    from heli_id.report import Document, write_report
+
+    with atomic_path(path) as tmp:
+        write_report(Document(title, summary), tmp, title=title)
+        writer = PdfWriter()
+        for p in [tmp] + run_reports:
+            writer.append(p)
+        writer.add_metadata({"/Title": title, "/Creator": "heli-id"})
+        with open(tmp + ".part", "wb") as fh:
+            writer.write(fh)
+        os.replace(tmp + ".part", tmp)
+
+
+def check_baseline(baseline: str) -> None:
+    """A baseline is an earlier batch's output folder: one with rig folders holding
+    params.toml (not a rig folder itself, not a missing path)."""
+    if not os.path.isdir(baseline):
+        raise InputError(f"{baseline}: no such baseline folder (give the --out folder of an "
+                         "earlier batch)")
+    if os.path.exists(os.path.join(baseline, "params.toml")):
+        raise InputError(f"{baseline}: this is one rig's folder; --baseline takes the whole "
+                         f"earlier batch folder ({os.path.dirname(os.path.abspath(baseline))})")
+    if not any(os.path.exists(os.path.join(baseline, d, "params.toml"))
+               for d in os.listdir(baseline)):
+        raise InputError(f"{baseline}: holds no rig's params.toml: not the output folder of a "
+                         "batch")
+
+
 def compare_baseline(now: ParameterSet, old_path: str, k: float) -> list[dict[str, Any]]:
+    """Parameters that moved since the baseline, in combined standard errors. A value without
+    a standard error (given, not fitted) has drifted only if it changed at all."""
     if not os.path.exists(old_path):
         return [{"parameter": "*", "note": f"no baseline at {old_path}"}]
     old = read_params(old_path)
     rows = []
     for name, p in now.parameters.items():
         q = old.parameters.get(name)
-        if q is None or p.stderr is None or q.stderr is None:
+        if q is None:
             continue
-        comb = math.hypot(p.stderr, q.stderr)
-        z = abs(p.value - q.value) / comb if comb > 0 else float("inf")
+        change = p.value - q.value
+        comb = math.hypot(p.stderr or 0.0, q.stderr or 0.0)
+        if comb > 0:
+            z = abs(change) / comb
+        else:
+            z = 0.0 if change == 0 else float("inf")
         rows.append({"parameter": name, "old": q.value, "new": p.value, "unit": p.unit,
-                     "change": p.value - q.value, "sigma": z, "drifted": bool(z > k)})
+                     "change": change, "sigma": z, "drifted": bool(z > k)})
     return rows
 
 
@@ -296,13 +360,34 @@ def summary_blocks(man, statuses, merged, drift):
               ("Parameters", pars)]
     if drift:
         moved = [f"{d['parameter']:<12} {d['old']:.6g} -> {d['new']:.6g} {d['unit']} "
-                 f"({d['sigma']:.1f} sigma)" for d in drift if d.get("drifted")]
+                 f"({sigma_text(d['sigma'])})" for d in drift if d.get("drifted")]
         blocks.append(("Drift since the baseline", moved or ["no parameter moved beyond its "
                                                              "combined uncertainty"]))
     return blocks
 
 
+def sigma_text(z: float) -> str:
+    return f"{z:.1f} sigma" if math.isfinite(z) else "changed, no standard error"
+
+
 # ------------------------------------------------------------------ across rigs
+def other_rigs(out: str, ids: set[str]) -> list[RigResult]:
+    """Rigs identified by earlier batches into the same output folder (their params.toml)."""
+    found = []
+    for d in sorted(os.listdir(out)):
+        p = os.path.join(out, d, "params.toml")
+        if d in ids or not os.path.exists(p):
+            continue
+        try:
+            ps = read_params(p)
+        except HeliIdError:
+            continue
+        found.append(RigResult(ps.rig_id or d, "", [], p, None,
+                               {k: {"value": q.value, "stderr": q.stderr, "unit": q.unit,
+                                    "experiment": q.experiment} for k, q in ps.parameters.items()}))
+    return found
+
+
 def write_summary(results: list[RigResult], out: str) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
@@ -353,19 +438,43 @@ def write_comparison(results: list[RigResult], out: str) -> str:
 
 
 def _rig_job(args):
-    manifest, out, force, baseline, sigma = args
+    return _one_rig(*args, lambda s: print(s, file=sys.stderr, flush=True))
+
+
+def _client(scheduler, tls: dict | None):
     try:
-        return run_rig(manifest, out, force=force, baseline=baseline, drift_sigma=sigma,
-                       progress=lambda s: print(s, file=sys.stderr, flush=True))
+        from distributed import Client
+    except ImportError:
+        raise InputError("--scheduler needs dask's distributed scheduler: "
+                         "pip install 'heli-id[distributed]'") from None
+    if not isinstance(scheduler, str):
+        return scheduler, False
+    security = None
+    if tls:
+        from distributed.security import Security
+
+        security = Security(tls_ca_file=tls.get("ca_file"), tls_client_cert=tls.get("cert"),
+                            tls_client_key=tls.get("key"), require_encryption=True)
+    return Client(scheduler, security=security), True
+
+
+def _one_rig(m, out, force, baseline, sigma, say) -> RigResult:
+    try:
+        return run_rig(m, out, force=force, baseline=baseline, drift_sigma=sigma, progress=say)
     except HeliIdError as e:
-        return RigResult(os.path.basename(manifest), manifest,
-                         [RunStatus("manifest", "-", "failed", message=str(e))], None, None, {})
+        return RigResult(os.path.basename(m), m, [RunStatus("manifest", "-", "failed",
+                                                            message=str(e))], None, None, {})
 
 
-def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler: str | None = None,
+def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
               force: bool = False, baseline: str | None = None, drift_sigma: float = 3.0,
-              progress: Callable[[str], None] | None = None) -> list[RigResult]:
+              progress: Callable[[str], None] | None = None,
+              tls: dict | None = None) -> list[RigResult]:
+    """Every rig of the manifests; then summary.csv and comparison.pdf over every rig in
+    ``out`` (those of earlier batches too: ``merged_rigs`` on the first result says which)."""
     say = progress or (lambda s: None)
+    if baseline:
+        check_baseline(baseline)
     os.makedirs(out, exist_ok=True)
     ids = {}
     for m in manifests:
@@ -375,17 +484,11 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler: str |
         ids[man.rig_id] = m
     args = [(m, out, force, baseline, drift_sigma) for m in manifests]
     if scheduler:
+        client, own = _client(scheduler, tls)
         try:
-            from distributed import Client
-        except ImportError:
-            raise InputError("--scheduler needs dask's distributed scheduler: "
-                             "pip install 'heli-id[distributed]'") from None
-        client = scheduler if not isinstance(scheduler, str) else Client(scheduler)
-        try:
-            futures = client.map(_rig_job, args, pure=False)
-            results = client.gather(futures)
+            results = client.gather(client.map(_rig_job, args, pure=False))
         finally:
-            if isinstance(scheduler, str):
+            if own:
                 client.close()
     elif jobs > 1 and len(args) > 1:
         from concurrent.futures import ProcessPoolExecutor
@@ -393,15 +496,13 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler: str |
         with ProcessPoolExecutor(max_workers=jobs) as ex:
             results = list(ex.map(_rig_job, args))
     else:
-        results = []
-        for m, *_ in args:
-            try:
-                results.append(run_rig(m, out, force=force, baseline=baseline,
-                                       drift_sigma=drift_sigma, progress=say))
-            except HeliIdError as e:
-                results.append(RigResult(os.path.basename(m), m, [RunStatus(
-                    "manifest", "-", "failed", message=str(e))], None, None, {}))
-    write_summary(results, out)
-    if any(r.parameters for r in results):
-        write_comparison(results, out)
+        results = [_one_rig(*a, say) for a in args]
+    earlier = other_rigs(out, {r.rig_id for r in results})
+    if earlier:
+        say(f"summary.csv and comparison.pdf also hold the rigs of earlier batches in {out}: "
+            + ", ".join(r.rig_id for r in earlier))
+    everything = results + earlier
+    write_summary(everything, out)
+    if any(r.parameters for r in everything):
+        write_comparison(everything, out)
     return results

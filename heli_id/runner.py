@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping, Sequence
 
 from heli_id import experiments
@@ -36,7 +36,10 @@ class Outcome:
         return from_outcome(self, figures=(lambda: figures) if figures is not None else None)
 
 
-def load_all(exp, data: Sequence[str], run: str | None, sets: Mapping[str, Any]) -> list[Record]:
+Runs = Sequence[str] | str | None
+
+
+def load_all(exp, data: Sequence[str], run: Runs, sets: Mapping[str, Any]) -> list[Record]:
     recs: list[Record] = []
     for path in data:
         recs.extend(load_records(path, run=run, overrides=sets, categorical=exp.categorical,
@@ -44,11 +47,95 @@ def load_all(exp, data: Sequence[str], run: str | None, sets: Mapping[str, Any])
     return recs
 
 
+def refuse_overwriting(outputs: Sequence[str | os.PathLike | None],
+                       inputs: Sequence[str | os.PathLike]) -> None:
+    """An output path (``-o``, ``--report``) that names an input file would destroy it."""
+    real = {os.path.realpath(os.fspath(p)): os.fspath(p) for p in inputs}
+    for out in outputs:
+        if out and os.path.realpath(os.fspath(out)) in real:
+            raise InputError(f"{os.fspath(out)}: this output would overwrite the input "
+                             f"{real[os.path.realpath(os.fspath(out))]}: choose another name")
+
+
+def check_rigs(name: str, exp, base: ParameterSet, params: Sequence, records,
+               rig: str | None = None) -> list[str]:
+    """Refuse parameter files of another rig kind, and data of another rig than the parameter
+    files; warnings where a file names no rig to check, or where the rig given (``--rig``, a
+    batch manifest) overrides the one the data name."""
+    warns = []
+    if exp.rig_kind and base.rig_kind and base.rig_kind != exp.rig_kind:
+        src = ", ".join(os.fspath(p) for p in params) or "the upstream parameters"
+        raise InputError(f"{src}: parameters of a {base.rig_kind} rig, but {name} is a "
+                         f"{exp.rig_kind} experiment")
+    if exp.rig_kind and params and not base.rig_kind and base.parameters:
+        warns.append(f"{', '.join(os.fspath(p) for p in params)} names no rig kind: cannot "
+                     f"check that it holds {exp.rig_kind} parameters")
+    rig_ids = record_rigs(records)
+    if len(rig_ids) > 1 and rig is None:
+        raise InputError(f"{name}: the records are of different rigs ({', '.join(sorted(rig_ids))})")
+    named = rig or base.rig_id
+    if rig_ids and named and named not in rig_ids:
+        msg = (f"{records[0].label}: data of rig '{sorted(rig_ids)[0]}', but the parameter files "
+               f"are of rig '{base.rig_id}'")
+        if rig is None:
+            raise InputError(msg)
+        warns.append(f"{records[0].label} names rig '{sorted(rig_ids)[0]}': taken as rig "
+                     f"'{rig}' as given")
+    return warns
+
+
+def record_rigs(records) -> set[str]:
+    """Rig ids the records name (metadata ``rig``: its first word)."""
+    out = set()
+    for r in records:
+        v = r.meta_value("rig")
+        if isinstance(v, str) and v.strip():
+            out.add(v.split()[0])
+    return out
+
+
+def check_sets_read(sets: Mapping[str, Any], records, name: str) -> None:
+    """A --set key that no part of the experiment read is a mistake, not something to ignore."""
+    read = set().union(*(r.reads for r in records)) if records else set()
+    unread = [k for k in sets if k not in read and k != "rig"]
+    if unread:
+        key = unread[0]
+        why = (f" (the data have a column '{key}', which is used instead)"
+               if any(key in r.columns for r in records) else "")
+        raise InputError(f"--set {key}: {name} reads no metadata '{key}' from these records"
+                         f"{why}; it read: {', '.join(sorted(read)) or 'none'}; nothing was "
+                         "written")
+
+
+def _provenance(name, records, attached, result, sets, init, command) -> dict[str, Any]:
+    def entry(r, role=None):
+        return {"path": r.path, "sha256": r.sha256, **({"run": r.run} if r.run else {}),
+                **({"role": role} if role else {})}
+    prov = {
+        "experiment": name,
+        "inputs": [entry(r) for r in records] + [entry(r, role) for role, rs in attached.items()
+                                                  for r in rs],
+        "options": dict(result.options),
+        "upstream": {k: {"value": p.value, **({"stderr": p.stderr} if p.stderr else {}),
+                         "unit": p.unit} for k, p in result.upstream_used.items()},
+        "diagnostics": json_safe(result.diagnostics),
+    }
+    for key, value in (("init", dict(init or {})), ("set", dict(sets or {})),
+                       ("warnings", list(result.warnings)), ("notes", list(result.notes)),
+                       ("command", command)):
+        if value:
+            prov[key] = value
+    return prov
+
+
 def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
                    params: Sequence[str | os.PathLike] = (), upstream: ParameterSet | None = None,
                    sets: Mapping[str, Any] | None = None, init: Mapping[str, float] | None = None,
-                   options: Mapping[str, Any] | None = None, run: str | None = None,
-                   rig: str | None = None, command: str | None = None) -> Outcome:
+                   options: Mapping[str, Any] | None = None, run: Runs = None,
+                   rig: str | None = None, command: str | None = None,
+                   outputs: Sequence[str | os.PathLike | None] = ()) -> Outcome:
+    """Load, check and fit; ``outputs`` are the paths the caller will write (refused when
+    they name an input)."""
     exp = experiments.get(name)
     base = merge_params(params)
     if upstream is not None:
@@ -56,33 +143,20 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
     data = [os.fspath(p) for p in data]
     if not data:
         raise InputError(f"{name}: no data file given")
-    records = load_all(exp, data, run, dict(sets or {}))
-    result = exp.fit(records, base, options, init)
-    # a rig id is one word: "quanser-3dof (encoders: …)" names the rig quanser-3dof
-    rig_ids = {r.meta["rig"].split()[0] for r in records
-               if isinstance(r.meta.get("rig"), str) and r.meta["rig"].strip()}
-    rig_id = rig or (sorted(rig_ids)[0] if len(rig_ids) == 1 else None) or base.rig_id
-    if rig is None and len(rig_ids) > 1:
-        raise InputError(f"{name}: the records are of different rigs ({', '.join(sorted(rig_ids))})")
-    prov = {
-        "experiment": name,
-        "inputs": [{"path": r.path, "sha256": r.sha256, **({"run": r.run} if r.run else {})}
-                   for r in records],
-        "options": dict(result.options),
-        "upstream": {k: {"value": p.value, **({"stderr": p.stderr} if p.stderr else {}),
-                         "unit": p.unit} for k, p in result.upstream_used.items()},
-        "diagnostics": json_safe(result.diagnostics),
-    }
-    if init:
-        prov["init"] = dict(init)
-    if sets:
-        prov["set"] = {k: v for k, v in sets.items()}
-    if result.warnings:
-        prov["warnings"] = list(result.warnings)
-    if result.notes:
-        prov["notes"] = list(result.notes)
-    if command:
-        prov["command"] = command
+    sets = dict(sets or {})
+    paths = exp.path_options(options)
+    refuse_overwriting(outputs, data + [os.fspath(p) for p in params] + list(paths.values()))
+    records = load_all(exp, data, run, sets)
+    attached = {k: load_records(p, run=run, overrides=sets, categorical=exp.categorical,
+                                table_columns=exp.table_columns) for k, p in paths.items()}
+    warns = check_rigs(name, exp, base, params, records, rig)
+    result = exp.fit(records, base, options, init, attached)
+    check_sets_read(sets, records + [r for rs in attached.values() for r in rs], name)
+    if warns:
+        result = replace(result, warnings=warns + list(result.warnings))
+    rig_ids = record_rigs(records)
+    rig_id = rig or (sorted(rig_ids)[0] if rig_ids else None) or base.rig_id
+    prov = _provenance(name, records, attached, result, sets, init, command)
     own = ParameterSet(parameters=dict(result.parameters), matrices=dict(result.matrices),
                        rig_id=rig_id, rig_kind=exp.rig_kind or base.rig_kind,
                        provenance=[clean(prov)])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import shutil
 from pathlib import Path
@@ -11,6 +12,8 @@ import pytest
 
 from heli_id.batch import load_manifest, order_runs, run_batch
 from heli_id.cli import cli
+
+from conftest import within
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -77,7 +80,10 @@ def test_dask_local_cluster(rig, tmp_path):
                                   dashboard_address=None) as cluster:
         results = run_batch([m1, m2], str(tmp_path / "out"), scheduler=cluster.scheduler_address)
     assert sorted(r.rig_id for r in results) == ["ra", "rb"]
-    assert all(not r.failed and "tau_g" in r.parameters for r in results)
+    for r in results:
+        assert not r.failed
+        p = r.parameters["tau_g"]
+        assert within(p["value"], rig["truth"]["tau_g"], p["stderr"], k=4, rel=0.01)
     rows = list(csv.DictReader(open(tmp_path / "out" / "summary.csv")))
     assert {r["rig"] for r in rows} == {"ra", "rb"}
 
@@ -132,3 +138,120 @@ def test_bad_manifests_are_refused_in_one_line(tmp_path, setup, message):
 
     with pytest.raises(InputError, match=message):
         load_manifest(str(setup(tmp_path)))
+
+
+# ------------------------------------------------ option files, version, cache, output folder
+def _arx_manifest(tmp_path, rig, validation: str):
+    files = dict(rig["files"], validation=validation)
+    m = _manifest(tmp_path / "arx.toml", "ce150-test", files,
+                  [("arx", "arx", "arx_prbs.csv", {"decimate": 5, "na": "2", "nb": "2"})])
+    text = open(m).read().replace('decimate = "5"', 'decimate = 5')
+    rel = os.path.relpath(validation, tmp_path)
+    text = text.replace('options = { ', f'options = {{ validate = "{rel}", ')
+    Path(m).write_text(text)
+    return m
+
+
+def test_files_named_by_options_go_through_the_runner(rig, tmp_path):
+    """arx's validation file is hashed into the provenance and the reuse key: a changed
+    validation file redoes the run."""
+    val = tmp_path / "validation.csv"
+    shutil.copy(rig["files"]["arx_prbs_validation.csv"], val)
+    m = _arx_manifest(tmp_path, rig, str(val))
+    out = tmp_path / "out"
+    r1 = run_batch([m], str(out))[0]
+    assert [s.state for s in r1.statuses] == ["done"]
+    entry = json.load(open(out / "ce150-test" / "runs" / "arx" / "entry.json"))
+    roles = {i.get("role"): i for i in entry["provenance"]["inputs"]}
+    assert roles["validate"]["path"] == str(val) and len(roles["validate"]["sha256"]) == 64
+    assert [s.state for s in run_batch([m], str(out))[0].statuses] == ["reused"]
+    shutil.copy(rig["files"]["arx_prbs.csv"], val)             # another validation record
+    assert [s.state for s in run_batch([m], str(out))[0].statuses] == ["done"]
+
+
+def test_the_cache_is_data_only_and_damaged_entries_are_redone(rig, tmp_path):
+    import pickle
+
+    m = _manifest(tmp_path / "m.toml", "r5", rig["files"],
+                  [("calibration", "sensor-calibration", "calibration.csv", {})])
+    out = tmp_path / "out"
+    assert [s.state for s in run_batch([m], str(out))[0].statuses] == ["done"]
+    assert [s.state for s in run_batch([m], str(out))[0].statuses] == ["reused"]
+    runs = out / "r5" / "runs"
+    marker = tmp_path / "MARKER"
+
+    class Evil:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+    # a planted pickle beside the entry, and one in place of the arrays
+    (runs / "calibration.pkl").write_bytes(pickle.dumps({"key": "x", "outcome": Evil()}))
+    (runs / "calibration" / "arrays.npz").write_bytes(pickle.dumps(Evil()))
+    said = []
+    r = run_batch([m], str(out), progress=said.append)[0]
+    assert not marker.exists()
+    assert [s.state for s in r.statuses] == ["done"]
+    assert any("cache entry ignored" in s and "SHA-256" in s for s in said), said
+    # malformed JSON: ignored, redone; then reused again
+    (runs / "calibration" / "entry.json").write_text("{not json")
+    said = []
+    assert [s.state for s in run_batch([m], str(out), progress=said.append)[0].statuses] \
+        == ["done"]
+    assert any("unreadable" in s for s in said)
+    assert [s.state for s in run_batch([m], str(out))[0].statuses] == ["reused"]
+    # an entry written by another version of heli-id is not reused
+    e = runs / "calibration" / "entry.json"
+    doc = json.load(open(e))
+    doc["version"] = "0.0.1"
+    e.write_text(json.dumps(doc))
+    said = []
+    assert [s.state for s in run_batch([m], str(out), progress=said.append)[0].statuses] \
+        == ["done"]
+    assert any("written by heli-id 0.0.1" in s for s in said)
+    assert not marker.exists()
+
+
+def test_summary_keeps_the_rigs_of_earlier_batches(rig, tmp_path):
+    runs = [("calibration", "sensor-calibration", "calibration.csv", {})]
+    out = tmp_path / "out"
+    run_batch([_manifest(tmp_path / "a.toml", "lab-a", rig["files"], runs)], str(out))
+    said = []
+    run_batch([_manifest(tmp_path / "b.toml", "lab-b", rig["files"], runs)], str(out),
+              progress=said.append)
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert {r["rig"] for r in rows} == {"lab-a", "lab-b"}
+    assert any("earlier batches" in s and "lab-a" in s for s in said)
+
+
+def test_baseline_must_be_an_earlier_batch_folder(rig, tmp_path):
+    from heli_id.errors import InputError
+
+    runs = [("calibration", "sensor-calibration", "calibration.csv", {})]
+    m = _manifest(tmp_path / "a.toml", "lab-a", rig["files"], runs)
+    run_batch([m], str(tmp_path / "s1"))
+    with pytest.raises(InputError, match="no such baseline folder"):
+        run_batch([m], str(tmp_path / "s2"), baseline=str(tmp_path / "nowhere"))
+    with pytest.raises(InputError, match="this is one rig's folder"):
+        run_batch([m], str(tmp_path / "s2"), baseline=str(tmp_path / "s1" / "lab-a"))
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="holds no rig's params.toml"):
+        run_batch([m], str(tmp_path / "s2"), baseline=str(tmp_path / "empty"))
+    # unchanged values without a standard error are not drift
+    new = run_batch([m], str(tmp_path / "s2"), baseline=str(tmp_path / "s1"))[0]
+    assert not any(d.get("drifted") for d in new.drift)
+
+
+def test_bit_identical_values_without_errors_are_not_drift(tmp_path):
+    from heli_id.batch import compare_baseline
+    from heli_id.io.params import Parameter, ParameterSet
+
+    old = ParameterSet({"J_p": Parameter(0.0441, "kg*m^2", None, "hover"),
+                        "l_c": Parameter(0.46, "m", None, "hover"),
+                        "K_f": Parameter(0.133, "N/V", 0.001, "hover")}, rig_id="q")
+    old.write(tmp_path / "old.toml")
+    now = ParameterSet({"J_p": Parameter(0.0441, "kg*m^2", None, "hover"),
+                        "l_c": Parameter(0.47, "m", None, "hover"),
+                        "K_f": Parameter(0.133, "N/V", 0.001, "hover")}, rig_id="q")
+    rows = {r["parameter"]: r for r in compare_baseline(now, str(tmp_path / "old.toml"), 3.0)}
+    assert rows["J_p"]["sigma"] == 0 and not rows["J_p"]["drifted"]
+    assert rows["K_f"]["sigma"] == 0 and not rows["K_f"]["drifted"]
+    assert rows["l_c"]["drifted"]          # a given value that changed did change

@@ -16,7 +16,7 @@ import pytest
 from heli_id import experiments
 from heli_id.cli import cli
 
-from conftest import write
+from conftest import within, write
 
 
 def _walk(cmd, ctx, path=()):
@@ -69,7 +69,10 @@ def test_fit_chain_writes_params_report_and_json(rig, runner, tmp_path):
     assert not (tmp_path / "g.pdf").exists()
     toml = tomllib.loads(g.read_text())
     assert toml["rig"]["id"] == "ce150-test"
-    assert {"k_elev", "tau_g"} <= set(toml["parameters"])
+    for k, rel in (("k_elev", 2e-3), ("tau_g", 0.01)):     # written as fitted, truth within
+        p = toml["parameters"][k]
+        assert within(p["value"], rig["truth"][k], p["stderr"], k=4, rel=rel), (k, p)
+    assert doc["parameters"]["tau_g"]["value"] == toml["parameters"]["tau_g"]["value"]
     prov = toml["provenance"][-1]
     assert prov["experiment"] == "gravity-torque" and len(prov["inputs"][0]["sha256"]) == 64
     assert "command" in prov and prov["diagnostics"]["dof"] == 7
@@ -86,7 +89,8 @@ def test_fit_chain_writes_params_report_and_json(rig, runner, tmp_path):
     res = runner.invoke(cli, ["params", "merge", str(cal), str(g), str(m), "-o", str(rigf)])
     assert res.exit_code == 0, res.output
     merged = tomllib.loads(rigf.read_text())
-    assert {"k_elev", "tau_g", "a1", "b1"} <= set(merged["parameters"])
+    for k, src in (("k_elev", cal), ("tau_g", g), ("a1", m), ("b1", m)):
+        assert merged["parameters"][k] == tomllib.loads(src.read_text())["parameters"][k]
     assert [p["experiment"] for p in merged["provenance"]] == [
         "sensor-calibration", "gravity-torque", "motor-static"]
 
@@ -94,7 +98,7 @@ def test_fit_chain_writes_params_report_and_json(rig, runner, tmp_path):
 def test_init_and_window_options(rig, runner, tmp_path):
     f = rig["files"]
     res = runner.invoke(cli, ["fit", "gravity-torque", f["gravity_torque.csv"], "--set",
-                              "rig=x", "--init", "tau_g=0.02", "--json", "--params",
+                              "rig=ce150-test", "--init", "tau_g=0.02", "--json", "--params",
                               str(_cal(runner, rig, tmp_path))])
     assert res.exit_code == 0, res.output
     res = runner.invoke(cli, ["fit", "gravity-torque", f["gravity_torque.csv"], "--init",
@@ -168,9 +172,17 @@ def test_demo_runs_on_bundled_datasets(runner, tmp_path):
     assert res.exit_code == 0, res.output
     for rig in ("ce150-a", "quanser-a", "twin-rotor"):
         assert (out / rig / "params.toml").exists() and (out / rig / "report.pdf").exists()
-    rig = tomllib.loads((out / "ce150-a" / "params.toml").read_text())
-    assert {"k_elev", "tau_g", "tau_gext", "a1", "b1", "a2", "b2", "I_elev", "B_elev", "T1",
-            "K_r", "K_gyro"} <= set(rig["parameters"])
+    root = os.path.dirname(os.path.dirname(__file__))
+    for name in ("ce150-a", "quanser-a"):
+        rig = tomllib.loads((out / name / "params.toml").read_text())["parameters"]
+        truth = tomllib.loads(open(os.path.join(root, "datasets", name, "truth.toml")).read())
+        keys = (("k_elev", 2e-3), ("tau_g", 0.01), ("tau_gext", 0.02), ("a1", 0.05),
+                ("I_elev", 0.01), ("T1", 0.05), ("K_r", 0.2), ("K_gyro", 0.1)) \
+            if name == "ce150-a" else (("V_s0", 0.02), ("V_dz", 0.1), ("K1", 0.05),
+                                       ("K2", 0.05), ("K3", 0.05))
+        for k, rel in keys:
+            p, t = rig[k], truth["parameters"][k]["value"]
+            assert within(p["value"], t, p["stderr"], k=5, rel=rel), (name, k, p, t)
     assert "failed" not in res.stdout and "skipped" not in res.stdout
 
 

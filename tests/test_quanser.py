@@ -42,16 +42,53 @@ def test_linearisation_gives_the_k_form():
     assert g["K1"] == pytest.approx(vals["l_p"] * 0.133 / vals["J_p"])
 
 
-def test_encoder_offset_and_hover(qrig, tmp_path):
+def test_encoder_offset_carries_the_accelerometer_bias(qrig):
     f, t = qrig["files"], qrig["truth"]
     off = run_experiment("encoder-offset", [f["rest.csv"]])
     p = off.result.parameters["e_offset"]
-    assert abs(p.value - t["e_offset"]) < 0.012      # the accelerometer bias, as noted
+    # the accelerometer's bias (about 0.45° here) is in the stated error, not hidden by it
+    assert within(p.value, t["e_offset"], p.stderr, k=3, rel=0.03), (p, t["e_offset"])
+    parts = off.result.diagnostics["stderr_parts_rad"]
+    assert parts["acc_bias"] > 10 * parts["noise"]
+    # told the accelerometer has no bias, the log's own |a| − g still shows one, and it is used
+    naive = run_experiment("encoder-offset", [f["rest.csv"]], options={"acc_bias": 0.0})
+    q = naive.result.parameters["e_offset"]
+    assert q.stderr > 10 * parts["noise"] and "more than --acc-bias 0" in naive.result.notes[0]
+    assert within(q.value, t["e_offset"], q.stderr, k=3, rel=0.03)
+
+
+def test_hover_numbers_carry_their_errors(qrig, tmp_path):
+    f, t = qrig["files"], qrig["truth"]
     h = run_experiment("hover", [f["hover.csv"]], params=[qrig["truth_file"]])
-    p = h.result.parameters["V_s0"]
-    hover_voltage = t["V_s0"] + 2 * t["V_dz"]       # the dead band adds to the hover voltage
-    assert abs(p.value - hover_voltage) < 0.005 * hover_voltage
-    assert {"K_f", "K1", "K2", "K3", "J_e"} <= set(h.result.parameters)
+    P = h.result.parameters
+    # the hover voltage includes the dead band; V_s0 (the balance) does not
+    for k in ("V_hover", "V_s0", "K_f", "K1"):
+        assert P[k].stderr is not None and P[k].stderr > 0, k
+        assert within(P[k].value, t[k], P[k].stderr, k=4, rel=1e-4), (k, P[k], t[k])
+    # from the geometry alone: no standard error, and exactly the point-mass values
+    pm = quanser.point_mass_inertias(t)
+    for k in ("J_p", "J_e", "J_lambda"):
+        assert P[k].stderr is None and P[k].value == pytest.approx(pm[k], rel=1e-12)
+    assert P["K3"].stderr is None and P["K3"].value == pytest.approx(t["K3"], rel=1e-9)
+    # K2 is the point-mass one (the virtual arm is lighter than its point masses say)
+    k2_pm = t["K_f"] * t["l_h"] / pm["J_e"]
+    assert within(P["K2"].value, k2_pm, P["K2"].stderr, k=4, rel=1e-4)
+
+
+def test_hover_without_dead_band_warns_and_without_offset_says_so(qrig, tmp_path):
+    from heli_id.errors import InputError
+    from heli_id.io.params import ParameterSet, Parameter
+
+    f, t = qrig["files"], qrig["truth"]
+    up = ParameterSet({"e_offset": Parameter(t["e_offset"], "rad", 0.01, "test")},
+                      rig_kind="quanser")
+    h = run_experiment("hover", [f["hover.csv"]], upstream=up)
+    assert "V_s0" not in h.result.parameters
+    assert any("no dead band V_dz" in w for w in h.result.warnings)
+    p = h.result.parameters["V_hover"]
+    assert within(p.value, t["V_hover"], p.stderr, k=4, rel=1e-3)
+    with pytest.raises(InputError, match="hover needs parameter 'e_offset'"):
+        run_experiment("hover", [f["hover.csv"]])
 
 
 def test_elevation_static_and_dynamics(qrig):
@@ -66,7 +103,7 @@ def test_elevation_static_and_dynamics(qrig):
         assert within(p.value, t[k], p.stderr, k=4, rel=rel), (k, p, t[k])
     dyn = run_experiment("elevation-dynamics", logs, params=[qrig["truth_file"]])
     p = dyn.result.parameters["J_e"]
-    assert abs(p.value - t["J_e"]) < 0.03 * t["J_e"], (p, t["J_e"])
+    assert within(p.value, t["J_e"], p.stderr, k=4, rel=0.03), (p, t["J_e"])
     assert len(dyn.result.diagnostics["per_voltage"]) >= 3
 
 
@@ -80,7 +117,7 @@ def test_flight_dynamics(qrig):
 
 
 def test_imu_noise_and_kalman_tune(qrig, tmp_path):
-    f = qrig["files"]
+    f, t = qrig["files"], qrig["truth"]
     o = run_experiment("imu-noise", [f["imu_still.csv"], f["imu_running.csv"]])
     peaks = o.result.diagnostics["psd_peaks_hz"]
     for line in (80.0, 190.0):
@@ -90,6 +127,22 @@ def test_imu_noise_and_kalman_tune(qrig, tmp_path):
         assert within(p.value, b, p.stderr, k=5, rel=0.1)
     Rd = np.array(o.result.matrices["R_d"]["value"])
     assert Rd.shape == (5, 5) and np.all(np.linalg.eigvalsh(Rd) > 0)
+    # the still log against the virtual IMU's noise: gyro white 0.004 rad/s plus first-order
+    # 0.002 rad/s (τ = 0.2 s), acc white 0.03 plus first-order 0.01 m/s², at e = e_rest, p = 0
+    Rs = np.diag(o.result.matrices["R_d_still"]["value"])
+    e, g, n = t["e_offset"], 9.81, 4000
+    a = math.exp(-0.001 / 0.2)
+    ar = (1 + a * a) / (1 - a * a)          # the first-order part's variance is known to less
+
+    def expect(white, slow, gain):
+        var = gain * (white ** 2 + slow ** 2)
+        sd = gain * math.hypot(white ** 2 * math.sqrt(2 / n), slow ** 2 * math.sqrt(2 * ar / n))
+        return var, sd
+    rows = [expect(0.03, 0.01, 1 / (g * math.cos(e)) ** 2), expect(0.03, 0.01, 1 / g ** 2),
+            expect(0.004, 0.002, 1 + math.tan(e) ** 2), expect(0.004, 0.002, 1.0),
+            expect(0.004, 0.002, 1 / math.cos(e) ** 2)]
+    for name, value, (var, sd) in zip(o.result.matrices["R_d"]["names"], Rs, rows):
+        assert within(value, var, sd, k=4, rel=0.3), (name, value, var, sd)
     o.params.write(tmp_path / "imu.toml")
     # the filter's model: K1-K3 and the effective hover voltage as flight-dynamics fits them
     fl = run_experiment("flight-dynamics", [f["flight.csv"]], params=[qrig["truth_file"]])
@@ -130,8 +183,47 @@ def test_linearize_command_on_a_quanser_file(qrig, runner, tmp_path):
         assert d["gains"][k] == pytest.approx(t[k], rel=1e-6)
     assert np.asarray(d["A"]).shape == (6, 6) and d["outputs"] == ["pitch", "elev", "travel"]
     # hover writes the geometry it used, so its file alone builds the model
-    h = run_experiment("hover", [qrig["files"]["hover.csv"]])
+    off = run_experiment("encoder-offset", [qrig["files"]["rest.csv"]])
+    off.params.write(tmp_path / "offset.toml")
+    h = run_experiment("hover", [qrig["files"]["hover.csv"]], params=[tmp_path / "offset.toml"])
     h.params.write(tmp_path / "hover.toml")
     res = runner.invoke(cli, ["model", "linearize", str(tmp_path / "hover.toml"), "--json"])
     assert res.exit_code == 0, res.output
     assert runner.invoke(cli, ["model", "linearize", qrig["truth_file"], "--elev", "0.1"]).exit_code == 2
+
+
+def test_imu_noise_finds_a_line_8db_above_the_floor():
+    """A line 8 dB above a white floor, 30 averaged Welch segments: found at its frequency,
+    with no other line; the Welch χ² spread sets the threshold (about 2.5 dB here)."""
+    from conftest import make_record
+
+    fs, L = 1000.0, 1024
+    n = L * 31 // 2                             # 30 half-overlapping segments
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(11)
+    sigma = 0.004
+    f_line = 125 * fs / L                       # on a frequency bin
+    # Hann-windowed periodogram: a sine of amplitude A peaks A²·L/(3·fs); the floor 2σ²/fs
+    A = sigma * math.sqrt(6 * 10 ** 0.8 / L)
+
+    def log(line: bool, motors: bool):
+        cols = {"t": t}
+        for c in ("gyro_x", "gyro_y", "gyro_z"):
+            cols[c] = sigma * rng.standard_normal(n)
+        for c, mean in (("acc_x", 0.0), ("acc_y", 0.0), ("acc_z", 9.81)):
+            cols[c] = mean + 0.03 * rng.standard_normal(n)
+        if line:
+            cols["gyro_x"] = cols["gyro_x"] + A * np.sin(2 * np.pi * f_line * t)
+        return make_record(cols, {"motors": motors})
+    o = experiments_fit("imu-noise", [log(False, False), log(True, True)])
+    d = o.diagnostics
+    assert d["psd_threshold_db"] < 4.0
+    assert d["psd_peaks_by_channel"]["gyro_x"] == pytest.approx([f_line], abs=fs / L)
+    assert d["psd_line_excess_db"]["gyro_x"][0] == pytest.approx(8.0, abs=2.0)
+    assert sum(len(v) for v in d["psd_peaks_by_channel"].values()) == 1
+
+
+def experiments_fit(name, records):
+    from heli_id import experiments
+
+    return experiments.get(name).fit(records)

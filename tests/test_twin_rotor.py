@@ -57,15 +57,25 @@ def test_pendulum_inertia():
 
 
 def test_principal_inertia_mohr():
+    """The paper's arm, measured about eight oblique axes with 0.1 % noise, and I_x, I_y with
+    their own uncertainty: every number within a few standard errors of the truth."""
     Imax, Imin, alpha = 38_442_548.43e-9, 672_100.80e-9, math.radians(5.35)  # the paper's arm
     c, R = (Imax + Imin) / 2, (Imax - Imin) / 2
     Ix = c + R * math.cos(2 * alpha)
     Iy = c - R * math.cos(2 * alpha)
     Ixy = -R * math.sin(2 * alpha)
-    th = np.radians([30.0, 60.0])
+    rng = np.random.default_rng(3)
+    th = np.radians(np.linspace(15.0, 165.0, 8))
     IL = Ix * np.cos(th) ** 2 + Iy * np.sin(th) ** 2 - 2 * Ixy * np.sin(th) * np.cos(th)
-    IL = IL * (1 + 1e-4 * np.array([1, -1]))
+    IL = IL + 1e-3 * Ix * rng.standard_normal(th.size)
+    se_x, se_y = 2e-4 * Ix, 2e-4 * Iy
+    Ix_m, Iy_m = Ix + se_x * rng.standard_normal(), Iy + se_y * rng.standard_normal()
     r = experiments.get("principal-inertia").fit(
-        [make_record({"theta": th, "I_L": IL}, {"I_x": Ix, "I_y": Iy})])
-    assert math.degrees(r.parameters["alpha"].value) == pytest.approx(5.35, abs=0.05)
-    assert r.parameters["I_max"].value == pytest.approx(Imax, rel=1e-3)
+        [make_record({"theta": th, "I_L": IL}, {"I_x": Ix_m, "I_y": Iy_m, "I_x_stderr": se_x,
+                                                "I_y_stderr": se_y})])
+    assert r.diagnostics["dof"] == th.size - 1
+    for k, v, rel in (("I_xy", Ixy, 0.05), ("I_max", Imax, 2e-3), ("I_min", Imin, 0.05),
+                      ("alpha", alpha, 0.05)):
+        p = r.parameters[k]
+        assert within(p.value, v, p.stderr, k=4, rel=rel), (k, p, v)
+    assert math.degrees(r.parameters["alpha"].value) == pytest.approx(5.35, abs=0.3)

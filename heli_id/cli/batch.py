@@ -36,7 +36,15 @@ class Progress:
 @click.option("--jobs", default=1, show_default=True, type=click.IntRange(1, 256),
               help="Rigs identified in parallel processes.")
 @click.option("--scheduler", metavar="ADDRESS",
-              help="Run on a dask distributed cluster (e.g. tcp://host:8786).")
+              help="Run on a dask distributed cluster (e.g. tls://host:8786). Without TLS the "
+                   "scheduler and its workers must be on a trusted network: dask sends tasks "
+                   "as pickles.")
+@click.option("--tls-ca-file", type=click.Path(dir_okay=False, exists=True),
+              help="CA certificate of the cluster (TLS; or dask's own configuration).")
+@click.option("--tls-cert", type=click.Path(dir_okay=False, exists=True),
+              help="This client's certificate (TLS).")
+@click.option("--tls-key", type=click.Path(dir_okay=False, exists=True),
+              help="This client's private key (TLS).")
 @click.option("--out", default="batch", show_default=True, type=click.Path(file_okay=False),
               help="Output folder: RIG/params.toml, RIG/report.pdf, summary.csv, comparison.pdf.")
 @click.option("--force", is_flag=True, help="Redo every run, even those whose inputs are unchanged.")
@@ -45,14 +53,18 @@ class Progress:
 @click.option("--drift-sigma", default=3.0, show_default=True, type=float,
               help="Drift threshold in combined standard errors.")
 @handle_errors
-def batch(manifests, jobs, scheduler, out, force, baseline, drift_sigma):
+def batch(manifests, jobs, scheduler, tls_ca_file, tls_cert, tls_key, out, force, baseline,
+          drift_sigma):
     """Identify every rig of the manifests: runs ordered by their parameter dependencies, each
     fed what was identified before it; failures isolated (exit 1 if any)."""
-    from heli_id.batch import run_batch
+    from heli_id.batch import run_batch, sigma_text
 
+    tls = {k: v for k, v in (("ca_file", tls_ca_file), ("cert", tls_cert), ("key", tls_key)) if v}
+    if tls and not scheduler:
+        raise click.UsageError("--tls-* options go with --scheduler")
     prog = Progress()
     results = run_batch(list(manifests), out, jobs=jobs, scheduler=scheduler, force=force,
-                        baseline=baseline, drift_sigma=drift_sigma, progress=prog)
+                        baseline=baseline, drift_sigma=drift_sigma, progress=prog, tls=tls or None)
     prog.close()
     bad = 0
     for r in results:
@@ -67,7 +79,7 @@ def batch(manifests, jobs, scheduler, out, force, baseline, drift_sigma):
         moved = [d for d in r.drift if d.get("drifted")]
         for d in moved:
             click.echo(f"  drift: {d['parameter']} {d['old']:.6g} -> {d['new']:.6g} {d['unit']} "
-                       f"({d['sigma']:.1f} sigma)")
+                       f"({sigma_text(d['sigma'])})")
     click.echo(f"wrote {out}/summary.csv and {out}/comparison.pdf")
     if bad:
         click.echo(f"heli-id: error: {bad} run(s) failed or were skipped", err=True)

@@ -30,7 +30,8 @@ def shared_options(fn, long_output: bool = True):
         click.option("--no-report", is_flag=True, help="Write no report."),
         click.option("--json", "as_json", is_flag=True,
                      help="Print one JSON object to stdout and nothing else."),
-        click.option("--run", help="HDF5 run (group) to read."),
+        click.option("--run", "runs", multiple=True, metavar="NAME",
+                     help="HDF5 run (group) to read (repeatable: several runs, in order)."),
         click.option("--rig", help="Rig id (default: metadata 'rig' or the --params files)."),
         click.option("--figures", type=click.Path(file_okay=False),
                      help="Also write each figure on its own into this folder."),
@@ -66,7 +67,7 @@ def make_command(name: str) -> click.Command:
     doc = sys.modules[type(exp).__module__].__doc__ or exp.summary
 
     @handle_errors
-    def body(data, params, sets, inits, out_file, report, no_report, as_json, run, rig, figures,
+    def body(data, params, sets, inits, out_file, report, no_report, as_json, runs, rig, figures,
              fig_format, **exp_opts):
         output = out_file
         from heli_id.runner import json_document, run_experiment
@@ -77,11 +78,12 @@ def make_command(name: str) -> click.Command:
 
         if report and no_report:
             raise click.UsageError("--report and --no-report exclude each other")
-        outcome = run_experiment(name, data, params=params, sets=parse_pairs(sets, "--set"),
-                                 init=parse_init(inits), options=exp_opts, run=run, rig=rig,
-                                 command=command_line())
         report_path = None if no_report else (report or (
             os.path.splitext(output)[0] + ".pdf" if output else None))
+        outcome = run_experiment(name, data, params=params, sets=parse_pairs(sets, "--set"),
+                                 init=parse_init(inits), options=exp_opts, run=list(runs),
+                                 rig=rig, command=command_line(),
+                                 outputs=[output, report_path])
         written_figures = []
         if report_path or figures:
             from heli_id.report import write_figures, write_report

@@ -144,8 +144,13 @@ class Experiment:
     # ---------------------------------------------------------------- fitting
     def fit(self, records: Sequence[Record], upstream: ParameterSet | None = None,
             options: Mapping[str, Any] | None = None,
-            init: Mapping[str, float] | None = None) -> ExperimentResult:
-        """Validate at the edge, then fit. See the experiment's module docstring."""
+            init: Mapping[str, float] | None = None,
+            attached: Mapping[str, list[Record]] | None = None) -> ExperimentResult:
+        """Validate at the edge, then fit. See the experiment's module docstring.
+
+        Options naming files (``Option.path``) reach ``_fit`` as the records of those files:
+        ``attached`` holds them as the runner loaded them (with ``--set``, ``--run``, hashes);
+        without it they are loaded here."""
         opts = self.resolve_options(options)
         upstream = upstream or ParameterSet()
         if not records:
@@ -157,12 +162,27 @@ class Experiment:
         bad = sorted(set(init) - gives)
         if bad:
             raise InputError(f"{self.name}: --init {bad[0]}: not a parameter this experiment "
-                             f"fits (it fits {', '.join(sorted(gives))})")
+                             f"fits (it fits {', '.join(sorted(gives)) or 'nothing'})")
         if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):
             records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
                        for r in records]
-        result = self._fit(list(records), upstream, opts, init)
+        run_opts = dict(opts)
+        for o in self.all_options():
+            if o.path and opts.get(o.name) is not None:
+                recs = (attached or {}).get(o.name)
+                if recs is None:
+                    from heli_id.io.records import load_records
+
+                    recs = load_records(opts[o.name], categorical=self.categorical)
+                run_opts[o.name] = list(recs)
+        result = self._fit(list(records), upstream, run_opts, init)
         return replace(result, options={k: v for k, v in opts.items() if v is not None})
+
+    def path_options(self, options: Mapping[str, Any]) -> dict[str, str]:
+        """The options that name files, as given (for the runner to load and hash)."""
+        opts = self.resolve_options(options)
+        return {o.name: opts[o.name] for o in self.all_options()
+                if o.path and opts.get(o.name) is not None}
 
     def _fit(self, records: list[Record], upstream: ParameterSet, options: dict[str, Any],
              init: dict[str, float]) -> ExperimentResult:
@@ -181,8 +201,14 @@ class Experiment:
         return {k: upstream.get(k) for k in keys if k in upstream}
 
     def one_record(self, records: Sequence[Record], what: str = "record") -> Record:
+        """The one record this experiment takes; several are refused, not ignored."""
         if len(records) != 1:
-            raise InputError(f"{self.name}: give one {what} (got {len(records)})")
+            runs = [r.run for r in records if r.run]
+            if runs and len({r.path for r in records}) == 1:
+                raise InputError(f"{records[0].path}: holds {len(runs)} runs ({', '.join(runs)}); "
+                                 f"{self.name} takes one {what}: pick it with --run NAME")
+            raise InputError(f"{self.name}: give one {what} (got {len(records)}: "
+                             f"{', '.join(r.label for r in records)})")
         return records[0]
 
 

@@ -40,3 +40,15 @@ def quantum(x: np.ndarray) -> float:
 def noise_level(x: np.ndarray) -> float:
     """σ of the measurement noise: the difference estimate, floored by the quantum's q/√12."""
     return max(difference_sigma(x), quantum(x) / math.sqrt(12), 1e-12)
+
+
+def resolution(x: np.ndarray) -> float:
+    """The resolution of a recorded signal: its quantum when it takes several values, else the
+    last decimal place of its one value as stored (0 when that value is exactly 0: unknown)."""
+    x = np.asarray(x, float)
+    q = quantum(x)
+    if q > 0 or x.size == 0 or x[0] == 0:
+        return q
+    text = np.format_float_positional(abs(float(x[0])), unique=True, trim="-")
+    decimals = len(text.split(".")[1]) if "." in text else 0
+    return 10.0 ** (-decimals)

@@ -6,7 +6,7 @@ otherwise every such group is a run, in creation (or name) order, chosen with ``
 from __future__ import annotations
 
 import io
-from typing import Any, Iterable
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -34,7 +34,7 @@ def _metadata(group, label: str) -> dict[str, Any]:
 
 
 def _column(label: str, key: str, ds, categorical: set[str]):
-    """(name, float array in canonical units | list of text)."""
+    """(name, float array in canonical units | list of text, unit stated)."""
     try:
         name, unit = split_name_unit(key)
     except ValueError as e:
@@ -45,7 +45,7 @@ def _column(label: str, key: str, ds, categorical: set[str]):
     arr = ds[()]
     if arr.dtype.kind in "SUO":
         if name in categorical:
-            return name, [a.decode() if isinstance(a, bytes) else str(a) for a in arr]
+            return name, [a.decode() if isinstance(a, bytes) else str(a) for a in arr], False
         raise InputError(f"{label}: column '{name}' is not numeric")
     if arr.dtype.kind not in "biuf":
         raise InputError(f"{label}: column '{name}' is not numeric")
@@ -53,16 +53,18 @@ def _column(label: str, key: str, ds, categorical: set[str]):
         f = factor(name, unit)
     except ValueError as e:
         raise InputError(f"{label}: column '{key}': {e}") from None
-    return name, np.asarray(arr, float) * f
+    return name, np.asarray(arr, float) * f, bool(unit)
 
 
 def _record(path: str, digest: str, group, name: str | None, categorical: set[str]) -> Record:
     label = f"{path}:{name}" if name else path
     cols: dict[str, np.ndarray] = {}
     text: dict[str, list[str]] = {}
-    lengths = set()
+    lengths, labelled = set(), set()
     for key, ds in _datasets(group).items():
-        col, values = _column(label, key, ds, categorical)
+        col, values, given = _column(label, key, ds, categorical)
+        if given:
+            labelled.add(col)
         if col in cols or col in text:
             raise InputError(f"{label}: duplicate column '{col}'")
         lengths.add(len(values))
@@ -70,7 +72,7 @@ def _record(path: str, digest: str, group, name: str | None, categorical: set[st
     if len(lengths) > 1:
         raise InputError(f"{label}: datasets have different lengths {sorted(lengths)}")
     rec = Record(path=path, columns=cols, meta=_metadata(group, label), text=text, sha256=digest,
-                 run=name)
+                 run=name, labelled=frozenset(labelled))
     check_time(rec)
     return rec
 
@@ -87,9 +89,10 @@ def _runs(fh) -> list[tuple[str, Any]]:
     return groups
 
 
-def load_hdf5(path: str, data: bytes, run: str | None = None,
+def load_hdf5(path: str, data: bytes, run: str | Sequence[str] | None = None,
               table_columns: Iterable[str] = (), categorical: Iterable[str] = ()) -> list[Record]:
-    """Runs of an HDF5 file (see the module docstring); ``run`` picks one."""
+    """Runs of an HDF5 file (see the module docstring); ``run`` picks one or several, by
+    their path in the file or its last part, in the order given."""
     import h5py
 
     digest = sha256_hex(data)
@@ -101,17 +104,21 @@ def load_hdf5(path: str, data: bytes, run: str | None = None,
     with fh:
         root = _datasets(fh)
         tc = list(table_columns)
+        wanted = [run] if isinstance(run, str) else list(run or [])
         if "t" in root or (tc and all(c in root for c in tc)):
-            if run is not None:
-                raise InputError(f"{path}: --run {run}: the file's root is its only run")
+            if wanted:
+                raise InputError(f"{path}: --run {wanted[0]}: the file's root is its only run")
             return [_record(path, digest, fh, None, cat)]
         groups = _runs(fh)
         if not groups:
             raise InputError(f"{path}: no run found (no group of 1-D datasets)")
-        if run is None:
+        if not wanted:
             return [_record(path, digest, g, name, cat) for name, g in groups]
-        for name, g in groups:
-            if name == run or name.rsplit("/", 1)[-1] == run:
-                return [_record(path, digest, g, name, cat)]
-        raise InputError(f"{path}: no run named {run!r} (runs: "
-                         f"{', '.join(n for n, _ in groups)})")
+        out = []
+        for want in wanted:
+            hit = [(n, g) for n, g in groups if n == want or n.rsplit("/", 1)[-1] == want]
+            if not hit:
+                raise InputError(f"{path}: no run named {want!r} (runs: "
+                                 f"{', '.join(n for n, _ in groups)})")
+            out.extend(_record(path, digest, g, n, cat) for n, g in hit)
+        return out

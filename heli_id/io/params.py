@@ -58,7 +58,7 @@ class ParameterSet:
         if name not in self.parameters:
             who = f"{needed_by} needs" if needed_by else "needs"
             raise InputError(f"{who} parameter '{name}': give a parameter file holding it "
-                             f"with --params (or --set {name}=VALUE)")
+                             "with --params")
         return self.parameters[name]
 
     def value(self, name: str, *, needed_by: str = "") -> float:

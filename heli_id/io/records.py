@@ -19,7 +19,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.io.units import factor, split_name_unit
+from heli_id.io.units import factor, implausible, split_name_unit
 
 _DELIMITERS = (",", ";", "\t")
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
@@ -41,6 +41,11 @@ class Record:
     sha256: str = ""
     run: str | None = None
     lines: np.ndarray | None = None
+    # metadata keys an experiment looked at (shared by the windows of one record): a --set
+    # key that nothing reads is refused rather than ignored
+    reads: set[str] = field(default_factory=set, compare=False, repr=False)
+    # columns whose unit the file states ([unit] or a unit attribute)
+    labelled: frozenset[str] = frozenset()
 
     # ----------------------------------------------------------------- access
     @property
@@ -86,8 +91,17 @@ class Record:
             raise InputError(f"{self.label}: missing column '{name}'")
         return self.text[name]
 
+    def has_meta(self, key: str) -> bool:
+        self.reads.add(key)
+        return key in self.meta
+
+    def meta_value(self, key: str, default: Any = None) -> Any:
+        self.reads.add(key)
+        return self.meta.get(key, default)
+
     def meta_float(self, key: str, default: float | None = None, *, hint: str = "") -> float:
         """A numeric metadata value; missing without default is an error naming --set."""
+        self.reads.add(key)
         if key in self.meta:
             v = self.meta[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -117,6 +131,12 @@ class Record:
         t = self.signal("t")
         self.require_samples(minimum, what)
         d = np.diff(t)
+        dt = float(np.median(d))
+        if dt > 1.0 or dt < 1e-5:
+            guess = "milliseconds? name the column 't [ms]'" if dt > 1.0 else \
+                "microseconds read as seconds? check the unit of 't'"
+            raise InputError(f"{self.label}: column 't': a sample time of {dt:g} s is not "
+                             f"a rig's ({what} needs 1e-5 … 1 s): {guess}")
         if np.max(np.abs(d - d.mean())) > 1e-3 * d.mean():
             i = int(np.argmax(np.abs(d - d.mean()))) + 1
             raise InputError(f"{self.label}: column 't', {self.line_of(i)}: the record is not "
@@ -127,7 +147,7 @@ class Record:
         """A command as a column, or a constant level from the metadata (``--set u1=…``)."""
         if self.has(name):
             return self.signal(name)
-        if name in self.meta or default is not None:
+        if self.has_meta(name) or default is not None:
             return np.full(self.n, self.meta_float(name, default))
         raise InputError(f"{self.label}: needs the command '{name}' as a column or as metadata "
                          f"(--set {name}=VALUE)")
@@ -212,7 +232,9 @@ def sha256_hex(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _columns_from_header(path: str, cells: list[str], lineno: int) -> list[tuple[str, float]]:
+def _columns_from_header(path: str, cells: list[str],
+                         lineno: int) -> list[tuple[str, float, bool]]:
+    """(name, factor to canonical units, unit stated) of every header cell."""
     out, seen = [], set()
     for cell in cells:
         try:
@@ -227,7 +249,7 @@ def _columns_from_header(path: str, cells: list[str], lineno: int) -> list[tuple
             f = factor(name, unit)
         except ValueError as e:
             raise InputError(f"{path}: column '{cell.strip()}': {e}") from None
-        out.append((name, f))
+        out.append((name, f, bool(unit)))
     return out
 
 
@@ -241,23 +263,21 @@ def _parse_float(cell: str) -> float | None:
         return None
 
 
-def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = ()) -> Record:
-    """Read one CSV record (see the module docstring and ``interface.md``)."""
-    if data is None:
-        data = _read_bytes(path)
+def _decode(path: str, data: bytes) -> list[str]:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
-        try:
-            text = data.decode("latin-1")
-        except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes anything
-            raise InputError(f"{path}: not a text file") from None
+        text = data.decode("latin-1")          # decodes anything
     if "\x00" in text:
         raise InputError(f"{path}: not a text file (NUL bytes)")
-    lines = text.splitlines()
+    return text.splitlines()
+
+
+def _leading_metadata(path: str, lines: list[str]) -> tuple[dict[str, Any], int]:
+    """Metadata of the leading comment lines ``# key: value`` (other comments skipped), and
+    the index of the header row."""
     meta: dict[str, Any] = {}
     i = 0
-    # leading comment lines: metadata "# key: value"; other comments are skipped
     while i < len(lines) and (lines[i].lstrip().startswith("#") or not lines[i].strip()):
         body = lines[i].lstrip()[1:].strip() if lines[i].strip() else ""
         if ":" in body:
@@ -268,24 +288,18 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
         i += 1
     if i >= len(lines):
         raise InputError(f"{path}: no header row (the file is empty or only comments)")
-    header_line = lines[i]
-    delim = max(_DELIMITERS, key=header_line.count)
-    if header_line.count(delim) == 0:
-        delim = ","
-    reader = csv.reader(io.StringIO("\n".join(lines[i:])), delimiter=delim)
-    header = next(reader)
-    cols = _columns_from_header(path, header, i + 1)
-    names = [c[0] for c in cols]
-    cat = set(categorical)
-    ncol = len(cols)
+    return meta, i
+
+
+def _table(path: str, reader, names: list[str], first_line: int, text_cols: set[int]):
+    """The numeric values (column-wise), text cells and source line of every data row."""
+    ncol = len(names)
     values: list[list[float]] = [[] for _ in range(ncol)]
-    texts: dict[int, list[str]] = {j: [] for j, n in enumerate(names) if n in cat}
+    texts: dict[int, list[str]] = {j: [] for j in text_cols}
     rowlines: list[int] = []
     for k, row in enumerate(reader):
-        lineno = i + 2 + k
-        if not row or all(not c.strip() for c in row):
-            continue
-        if row[0].lstrip().startswith("#"):
+        lineno = first_line + k
+        if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
             continue
         if len(row) != ncol:
             raise InputError(f"{path}: line {lineno}: {len(row)} cells, but the header has "
@@ -301,14 +315,31 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
                                  f"{cell.strip()!r} is not a number")
             values[j].append(v)
         rowlines.append(lineno)
-    columns = {}
-    for j, (name, f) in enumerate(cols):
-        if j in texts:
-            continue
-        columns[name] = np.asarray(values[j], float) * f
-    text_cols = {names[j]: v for j, v in texts.items()}
-    rec = Record(path=path, columns=columns, meta=meta, text=text_cols, sha256=sha256_hex(data),
-                 lines=np.asarray(rowlines, int))
+    return values, texts, rowlines
+
+
+def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = ()) -> Record:
+    """Read one CSV record (see the module docstring and ``interface.md``)."""
+    if data is None:
+        data = _read_bytes(path)
+    lines = _decode(path, data)
+    meta, i = _leading_metadata(path, lines)
+    header_line = lines[i]
+    delim = max(_DELIMITERS, key=header_line.count)
+    if header_line.count(delim) == 0:
+        delim = ","
+    reader = csv.reader(io.StringIO("\n".join(lines[i:])), delimiter=delim)
+    cols = _columns_from_header(path, next(reader), i + 1)
+    names = [c[0] for c in cols]
+    cat = set(categorical)
+    values, texts, rowlines = _table(path, reader, names, i + 2,
+                                     {j for j, n in enumerate(names) if n in cat})
+    columns = {name: np.asarray(values[j], float) * f for j, (name, f, _) in enumerate(cols)
+               if j not in texts}
+    rec = Record(path=path, columns=columns, meta=meta,
+                 text={names[j]: v for j, v in texts.items()}, sha256=sha256_hex(data),
+                 lines=np.asarray(rowlines, int),
+                 labelled=frozenset(n for n, _, given in cols if given))
     check_time(rec)
     return rec
 
@@ -340,7 +371,7 @@ def _read_bytes(path: str) -> bytes:
         raise InputError(f"{path}: cannot read ({e.strerror})") from None
 
 
-def load_records(path: str | os.PathLike, *, run: str | None = None,
+def load_records(path: str | os.PathLike, *, run: str | Iterable[str] | None = None,
                  overrides: Mapping[str, Any] | None = None, categorical: Iterable[str] = (),
                  table_columns: Iterable[str] = ()) -> list[Record]:
     """Every run in ``path`` (CSV: one; HDF5: see :func:`load_hdf5`), with ``--set``
@@ -353,10 +384,31 @@ def load_records(path: str | os.PathLike, *, run: str | None = None,
         recs = load_hdf5(path, data, run=run, table_columns=table_columns,
                          categorical=categorical)
     else:
-        if run is not None:
-            raise InputError(f"{path}: --run {run}: only HDF5 files hold named runs")
+        if run:
+            name = run if isinstance(run, str) else list(run)[0]
+            raise InputError(f"{path}: --run {name}: only HDF5 files hold named runs")
         recs = [load_csv(path, data, categorical=categorical)]
-    return [r.with_meta(overrides or {}) for r in recs]
+    recs = [r.with_meta(overrides or {}) for r in recs]
+    for r in recs:
+        check_plausible(r, set(overrides or {}))
+    return recs
+
+
+def check_plausible(rec: Record, overridden: set[str] = frozenset()) -> None:
+    """Refuse columns and metadata whose values no rig can show (a unit mistake)."""
+    for name, values in rec.columns.items():
+        if name in rec.labelled:        # the file states the unit: not a unit mistake
+            continue
+        why = implausible(name, values)
+        if why:
+            raise InputError(f"{rec.label}: column '{name}' {why}")
+    for key, value in rec.meta.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        why = implausible(key, [value])
+        if why:
+            where = f"--set {key}" if key in overridden else f"metadata '{key}'"
+            raise InputError(f"{rec.label}: {where} = {value:g} {why}")
 
 
 def csv_text(columns: Mapping[str, Any], meta: Mapping[str, Any] | None = None,

@@ -99,3 +99,53 @@ def factor(name: str, unit: str | None) -> float:
         raise ValueError(f"unit [{unit}] is a {dim.replace('_', ' ')}, but {name} is a "
                          f"{expected.replace('_', ' ')}")
     return f
+
+
+# What the rigs can physically show, in canonical units: a value outside is a unit mistake
+# (degrees read as radians, milliseconds as seconds, grams as kilograms) far more often than
+# a measurement. name -> (largest magnitude, unit, the likely mistake and its fix)
+PLAUSIBLE: dict[str, tuple[float, str, str]] = {
+    "elev": (2.0, "rad", "degrees? name it 'elev [deg]'"),
+    "pitch": (2.0, "rad", "degrees? name it 'pitch [deg]'"),
+    "theta": (3.2, "rad", "degrees? name it 'theta [deg]'"),
+    "alpha0": (6.3, "rad", "degrees? write 'alpha0 [deg]'"),
+    "incline": (3.2, "rad", "degrees? write 'incline [deg]'"),
+    "u1": (2.0, "MU", "percent? the CE150 commands are in MU, ±1"),
+    "u2": (2.0, "MU", "percent? the CE150 commands are in MU, ±1"),
+    "delta_m": (1.0, "kg", "grams? write 'delta_m [g]'"),
+    "l0": (1.0, "m", "millimetres? write 'l0 [mm]'"),
+    "l_c": (3.0, "m", "millimetres? write 'l_c [mm]'"),
+    "l_h": (3.0, "m", "millimetres? write 'l_h [mm]'"),
+    "l_p": (3.0, "m", "millimetres? write 'l_p [mm]'"),
+    "L": (5.0, "m", "millimetres? write 'L [mm]'"),
+    "d": (5.0, "m", "millimetres? write 'd [mm]'"),
+    "m_c": (20.0, "kg", "grams? write 'm_c [g]'"),
+    "m_p": (20.0, "kg", "grams? write 'm_p [g]'"),
+    "mass": (100.0, "kg", "grams? write 'mass [g]'"),
+    "pwm": (100.0, "%", "a duty cycle lies between 0 and 100 %"),
+}
+GRAVITY_RANGE = (9.7, 9.9)       # m/s², anywhere a lab stands
+
+
+def implausible(name: str, values) -> str | None:
+    """Why values of signal or metadata ``name`` cannot be what they claim, or None."""
+    import numpy as np
+
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return None
+    if name == "g":
+        lo, hi = GRAVITY_RANGE
+        if v.min() < lo or v.max() > hi:
+            return (f"g = {v.min():g} m/s² is not the local gravity ({lo}–{hi} m/s²): give it "
+                    "in m/s²")
+        return None
+    if name not in PLAUSIBLE:
+        return None
+    top, unit, hint = PLAUSIBLE[name]
+    worst = float(np.max(np.abs(v)))
+    if worst > top:
+        return (f"reaches {worst:g} {unit}, beyond what the rigs can show (±{top:g} {unit}): "
+                f"{hint}")
+    return None

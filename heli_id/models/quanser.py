@@ -30,7 +30,7 @@ PARAMS = ("K_f", "l_c", "l_h", "l_p", "m_c", "m_p", "g", "J_p", "J_e", "J_lambda
           "B_p", "B_e", "B_lambda")
 UNITS = {"K_f": "N/V", "l_c": "m", "l_h": "m", "l_p": "m", "m_c": "kg", "m_p": "kg",
          "g": "m/s^2", "J_p": "kg*m^2", "J_e": "kg*m^2", "J_lambda": "kg*m^2", "V_dz": "V",
-         "B_p": "N*m*s", "B_e": "N*m*s", "B_lambda": "N*m*s", "V_s0": "V", "e_offset": "rad",
+         "B_p": "N*m*s", "B_e": "N*m*s", "B_lambda": "N*m*s", "V_s0": "V", "V_hover": "V", "e_offset": "rad",
          "K1": "1/(V*s^2)", "K2": "1/(V*s^2)", "K3": "1/s^2"}
 # the geometry the course uses in both lab reports (reproduces both reports' Kf)
 COURSE_GEOMETRY = {"l_c": 0.46, "l_h": 0.66, "l_p": 0.175, "m_c": 1.92, "m_p": 0.72}

@@ -183,6 +183,7 @@ def _imu_log(tr, rng, rest, running: bool):
 def truth_set(tr, geom, rig_id: str) -> ParameterSet:
     truth = {k: tr[k] for k in ("K_f", "V_dz", "B_p", "B_e", "B_lambda", "J_p", "J_e", "J_lambda")}
     truth.update(quanser.gains(tr))
+    truth["V_hover"] = truth["V_s0"] + 2 * tr["V_dz"]     # applied at hover: dead band included
     truth["e_offset"] = tr["e_rest"]
     params = {k: Parameter(float(v), quanser.UNITS.get(k, ""), None, "virtual-rig")
               for k, v in {**truth, **geom}.items()}

@@ -40,7 +40,7 @@ def extra_mass_torque(rec: Record, axis: str, *, required: bool = False,
     inclined azimuth (gravity acts with g·sin(incline) there; ``incline`` defaults to π/2).
     ``delta_m`` and ``l0`` are metadata or columns; without ``delta_m`` there is no extra mass
     (zeros) unless ``required``."""
-    if not required and "delta_m" not in rec.meta and "delta_m" not in rec.columns:
+    if not required and not rec.has_meta("delta_m") and "delta_m" not in rec.columns:
         return np.zeros(rec.n)
     dm = rec.value_per_row("delta_m", hint="extra mass of this trial, kg")
     l0 = rec.value_per_row("l0", hint=lever_hint)

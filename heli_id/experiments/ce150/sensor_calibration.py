@@ -21,6 +21,8 @@ or fixed at zero (``zero``: an incremental encoder reset at φ = 0).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from heli_id.errors import FitError, InputError
@@ -32,6 +34,9 @@ from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, Table
 
 AXES = ("elev", "azim")
+# the largest reference angle each axis can be held at [rad]: beyond it, degrees were read
+# as radians (the elevation cannot pass the vertical; the azimuth is turned a few times)
+REACH = {"elev": math.pi / 2 * 1.1, "azim": 4 * math.pi * 1.05}
 
 
 class SensorCalibration(Experiment):
@@ -98,6 +103,11 @@ class SensorCalibration(Experiment):
             if ang.size < need:
                 raise InputError(f"{records[0].label}: {ang.size} {axis} point(s), too few for "
                                  f"a line with standard errors (needs {need})")
+            if np.max(np.abs(ang)) > REACH[axis]:
+                raise InputError(f"{records[0].label}: {axis} reference angles reach "
+                                 f"{np.max(np.abs(ang)):g} rad, beyond what the CE150's {axis} "
+                                 f"axis can be held at (±{REACH[axis]:.3g} rad): degrees? name "
+                                 "the column 'angle [deg]'")
             if np.ptp(ang) == 0:
                 raise InputError(f"{records[0].label}: every {axis} point is at the same "
                                  "angle: the gain is not identifiable; hold the body at several "

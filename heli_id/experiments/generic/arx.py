@@ -32,7 +32,6 @@ from heli_id.experiments.base import Experiment, ExperimentResult, Option
 from heli_id.fitting.arx import fit_arx, order_table, parse_range
 from heli_id.fitting.residuals import fit_percent, residual_report
 from heli_id.io.params import Parameter
-from heli_id.io.records import load_records
 from heli_id.report.figures import Figure, Series, Table
 
 
@@ -180,7 +179,11 @@ class Arx(Experiment):
     def _split(self, rec, prep: Prepared, inputs, outputs, options):
         """(estimation U, Y; validation U, Y; what the validation data are)."""
         if options["validate"]:
-            (vrec,) = load_records(options["validate"])[:1]
+            if len(options["validate"]) != 1:
+                raise InputError(f"arx: the validation file holds {len(options['validate'])} runs "
+                                 f"({', '.join(r.run or r.label for r in options['validate'])}): "
+                                 "pick one with --run")
+            vrec = options["validate"][0]
             v = prepare(vrec, inputs, outputs, options)
             if abs(v.Ts - prep.Ts) > 1e-9 * prep.Ts:
                 raise InputError(f"{vrec.label}: sample time {v.Ts:g} s differs from the "

@@ -15,7 +15,7 @@ def geometry(rec: Record, upstream, *, needed_by: str, required: bool = True):
     """lc, lh, lp, mc, mp from the record's metadata (``--set``) or a ``--params`` file."""
     g, missing = {}, []
     for k in quanser.GEOMETRY_KEYS:
-        if k in rec.meta:
+        if rec.has_meta(k):
             g[k] = rec.meta_float(k)
         elif k in upstream:
             g[k] = upstream.value(k)
@@ -68,7 +68,7 @@ def voltages(rec: Record) -> tuple[np.ndarray, np.ndarray]:
     for k in ("v_f", "v_b"):
         if rec.has(k):
             out.append(rec.signal(k))
-        elif k in rec.meta:
+        elif rec.has_meta(k):
             out.append(np.full(rec.n, rec.meta_float(k)))
         else:
             raise InputError(f"{rec.label}: needs '{k}' as a column or metadata (--set {k}=VALUE)")

@@ -1,17 +1,18 @@
 """Quanser flight dynamics → K1, K2, K3 fitted to logged flight (closed loop is fine).
 
-The linearised model about hover, p'' = K1·Ṽd, e'' = K2·(Vs − Vs0), λ'' = K3·p, is fitted
+The linearised model about hover, p'' = K1·Ṽd, e'' = K2·(Vs − V_hover), λ'' = K3·p, is fitted
 directly to encoders and voltages rather than computed from the point-mass geometry (both lab
-reports found those values inaccurate): p'', e'', λ'' come from a Savitzky-Golay second-derivative
-filter D (window ``--window`` s, cubic), and the same D is applied to the double integral of each
-regressor (D(∬u) is u smoothed exactly as D(x) smooths x''), so that the filtering does not bias
-the gains. By default the regressors are the model's own terms (``--regressors nonlinear``:
-e'' on Vs·cos p and cos e, λ'' on Vs·cos e·sin p, K3 then taken at hover), which removes the
-bias of the small-angle form on flights that swing the arm; each equation is a least-squares regression
-(e'' on [Vs, 1], which also gives Vs0 = −intercept/K2), with the rate as a further regressor
-(``--damping``, default on: the viscous damping that the controller correlates with the
-inputs would otherwise bias the gains). Only samples within ``--max-angle``
-of the linearisation point (|p|, |e|) are used. The derivatives' smoothing correlates the
+reports found those values inaccurate): p'', e'', λ'' come from a Savitzky-Golay
+second-derivative filter D (window ``--window`` s, cubic), and the same D is applied to the
+double integral of each regressor (D(∬u) is u smoothed exactly as D(x) smooths x''), so that
+the filtering does not bias the gains. By default the regressors are the model's own terms
+(``--regressors nonlinear``: e'' on Vs·cos p and cos e, λ'' on Vs·cos e·sin p, K3 then taken
+at hover), which removes the bias of the small-angle form on flights that swing the arm.
+Each equation is a least-squares regression (e'' on [Vs, 1], which also gives the hover
+voltage V_hover = −intercept/K2 as applied, dead band included), with the rate as a further
+regressor (``--damping``, default on: the viscous damping that the controller correlates with
+the inputs would otherwise bias the gains). Only samples within ``--max-angle`` of the
+linearisation point (|p|, |e|) are used. The derivatives' smoothing correlates the
 residuals, so the standard errors are Newey-West (lag one window). A logging transient of
 hundreds of volts at the start is refused with the advice to trim it (``--t-start``).
 When the geometry and K_f are known (``hover`` or ``elevation-static``), the point-mass K1,
@@ -98,7 +99,8 @@ def regress(name, x, y, rate, const, options, lag):
 
 
 def hover_voltage(f2, C2):
-    """Vs0 = −c/K2 of the elevation regression e'' = K2·Vs + c, with its standard error."""
+    """V_hover = −c/K2 of the elevation regression e'' = K2·Vs + c (Vs as applied: the dead
+    band is in the intercept), with its standard error."""
     K2, c = f2.values[:2]
     g = np.array([c / K2 ** 2, -1 / K2])
     return float(-c / K2), float(math.sqrt(g @ C2[:2, :2] @ g))
@@ -118,11 +120,11 @@ class FlightDynamics(Experiment):
     )
 
     def uses(self, options):
-        return ("e_offset", "K_f", "V_s0") + quanser.GEOMETRY_KEYS
+        return ("e_offset", "K_f") + quanser.GEOMETRY_KEYS
 
     def gives(self, options):
         return (ParamSpec("K1", "1/(V*s^2)", "pitch gain"), ParamSpec("K2", "1/(V*s^2)", "elevation gain"),
-                ParamSpec("K3", "1/s^2", "travel gain"), ParamSpec("V_s0", "V", "hover voltage"))
+                ParamSpec("K3", "1/s^2", "travel gain"), ParamSpec("V_hover", "V", "hover voltage (applied, dead band included)"))
 
     def _fit(self, records, upstream, options, init):
         logs = [log_regressors(rec, upstream, options) for rec in records]
@@ -155,7 +157,7 @@ class FlightDynamics(Experiment):
                                 Series(np.sort(x), (X @ f.values)[np.argsort(x)], "fitted")],
                                caption=f"{name} regression"))
         vs0, vs0_se = hover_voltage(*out["K2"])
-        params["V_s0"] = Parameter(vs0, "V", vs0_se, self.name)
+        params["V_hover"] = Parameter(vs0, "V", vs0_se, self.name)
         if options["regressors"] == "nonlinear":
             # λ'' = (L4/Jλ)·Vs·cos e·sin p: linearised at hover K3 = (L4/Jλ)·Vs0
             k3c, k3c_se = params["K3"].value, params["K3"].stderr

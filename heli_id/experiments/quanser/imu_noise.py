@@ -6,9 +6,11 @@ running). The measurement vector of the Kalman filter is z = [p_acc, e_acc, ṗ,
 accelerometer angles p = atan2(ay, az), e = atan2(ax, √(ay² + az²)), and gyro rates turned into
 Euler rates with T(p, e). R_d is the covariance of z about its mean in the running log
 (``matrices.R_d``; the still log's as ``R_d_still``); gyro biases are the still log's mean gyro
-rates. Each channel's power spectral density (Welch) is plotted and its peaks standing more
-than ``--peak-db`` above the spectrum's median are listed (``diagnostics.psd_peaks_hz``: rotor
-vibration lines; report 003 found ≈ 80 Hz and 190 Hz). Whiteness of each channel (Box-Pierce).
+rates. Each channel's power spectral density (Welch) is plotted and its lines are listed
+(``diagnostics.psd_peaks_hz``: rotor vibration lines; report 003 found ≈ 80 Hz and 190 Hz):
+a line stands out of the noise floor by the χ² spread of the Welch estimate for its number of
+averaged segments, at a false-alarm probability ``--false-alarm`` over the whole spectrum
+(:mod:`heli_id.fitting.spectra`). Whiteness of each channel (Box-Pierce).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from heli_id.report.figures import Figure, Series, Table
 from heli_id.fitting.uncertainty import block_mean_se
 from heli_id.experiments.quanser.common import euler_rates, imu_angles
 from heli_id.fitting.residuals import autocorrelation_test
+from heli_id.fitting.spectra import spectral_lines, welch_dof
 from heli_id.io.params import Parameter
 
 CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z")
@@ -38,18 +41,20 @@ class ImuNoise(Experiment):
     name = "imu-noise"
     rig_kind = "quanser"
     table_columns = ("t",)
-    options = (Option("peak_db", float, 10.0, "a PSD peak stands this many dB above the median"),)
+    options = (Option("false_alarm", float, 0.01, "probability that noise alone shows a line "
+                      "somewhere in a spectrum"),)
 
     def gives(self, options):
         return tuple(ParamSpec(f"gyro_bias_{c}", "rad/s", f"gyro {c} bias") for c in "xyz")
 
     def _fit(self, records, upstream, options, init):
-        from scipy.signal import find_peaks, welch
-
         if len(records) != 2:
             raise InputError(f"imu-noise: give two logs, still and motors running (got "
                              f"{len(records)})")
-        flags = [r.meta.get("motors") for r in records]
+        if not 0 < options["false_alarm"] < 1:
+            raise InputError(f"imu-noise: --false-alarm {options['false_alarm']} must lie "
+                             "between 0 and 1")
+        flags = [r.meta_value("motors") for r in records]
         still, running = (records[1], records[0]) if flags == [True, False] else records
         for r in (still, running):
             r.require_samples(256, "a spectrum")
@@ -60,45 +65,61 @@ class ImuNoise(Experiment):
                                               block_mean_se(still.signal(f"gyro_{c}")), self.name)
                   for c in "xyz"}
         Zr, Zs = measurement_vector(running), measurement_vector(still)
-        Rd = np.cov(Zr.T)
-        Rs = np.cov(Zs.T)
-        figs, peaks_all, white = [], {}, {}
-        fs = 1.0 / float(np.median(np.diff(running.signal("t"))))
-        for c in CHANNELS:
-            series = []
-            for label, r in (("still", still), ("motors running", running)):
-                x = r.signal(c)
-                f, P = welch(x - x.mean(), fs=fs, nperseg=min(1024, x.size))
-                series.append(Series(f[1:], P[1:], label))
-                if r is running:
-                    db = 10 * np.log10(np.maximum(P[1:], 1e-300))
-                    idx, _ = find_peaks(db, height=np.median(db) + options["peak_db"],
-                                        distance=max(1, int(5 / (f[1] - f[0]))))
-                    peaks_all[c] = [float(f[1:][i]) for i in idx]
-                white[f"{c}_{'still' if r is still else 'running'}_p"] = \
-                    autocorrelation_test(x - x.mean())["p_value"]
-            figs.append(Figure(f"psd_{c}", "f [Hz]", f"PSD of {c} [unit²/Hz]", series,
-                               caption=f"{c}: power spectral density", xscale="log",
-                               yscale="log"))
-        # peaks seen in most channels: the vibration lines
-        allp = sorted(p for v in peaks_all.values() for p in v)
-        lines = []
-        for p in allp:
-            if not lines or p - lines[-1][-1] > 3.0:
-                lines.append([p])
-            else:
-                lines[-1].append(p)
-        psd_peaks = [float(np.mean(l)) for l in lines if len(l) >= 2] or [float(np.mean(l))
-                                                                         for l in lines]
-        diags = {"psd_peaks_hz": psd_peaks, "psd_peaks_by_channel": peaks_all,
-                 "whiteness_p": white, "sample_rate_hz": fs,
+        Rd, Rs = np.cov(Zr.T), np.cov(Zs.T)
+        figs, lines_by, white, threshold = spectra(still, running, options["false_alarm"])
+        psd_peaks = common_lines(lines_by)
+        diags = {"psd_peaks_hz": psd_peaks,
+                 "psd_peaks_by_channel": {c: [ln.frequency for ln in v] for c, v in lines_by.items()},
+                 "psd_line_excess_db": {c: [ln.excess_db for ln in v] for c, v in lines_by.items()},
+                 "psd_threshold_db": threshold, "whiteness_p": white,
+                 "sample_rate_hz": 1.0 / float(np.median(np.diff(running.signal("t")))),
                  "measurement_vector": Z_NAMES}
         mats = {"R_d": {"value": Rd.tolist(), "unit": "rad^2, (rad/s)^2", "names": Z_NAMES},
                 "R_d_still": {"value": Rs.tolist(), "unit": "rad^2, (rad/s)^2", "names": Z_NAMES}}
         tables = [Table("standard deviations", ["measurement", "still", "motors running"],
                         [[n, float(np.sqrt(Rs[i, i])), float(np.sqrt(Rd[i, i]))]
                          for i, n in enumerate(Z_NAMES)])]
-        notes = [f"vibration lines at {', '.join(f'{p:.0f}' for p in psd_peaks)} Hz with the motors "
-                 "running" if psd_peaks else "no spectral line stands out"]
+        notes = [f"vibration lines at {', '.join(f'{p:.0f}' for p in psd_peaks)} Hz with the "
+                 f"motors running (more than {threshold:.1f} dB above the noise floor: "
+                 f"false-alarm probability {options['false_alarm']:g} per spectrum)"
+                 if psd_peaks else "no spectral line stands out of the noise floor"]
         return ExperimentResult(self.name, params, diags, matrices=mats, notes=notes,
                                 figures=figs, tables=tables)
+
+
+def spectra(still, running, alpha: float):
+    """Welch spectra of every channel in both logs (figures), the running log's lines, the
+    whiteness p-values and the detection threshold over the floor [dB]."""
+    from scipy.signal import welch
+
+    figs, lines_by, white, threshold = [], {}, {}, float("nan")
+    fs = 1.0 / float(np.median(np.diff(running.signal("t"))))
+    for c in CHANNELS:
+        series = []
+        for label, r in (("still", still), ("motors running", running)):
+            x = r.signal(c)
+            nper = min(1024, x.size)
+            f, P = welch(x - x.mean(), fs=fs, nperseg=nper)
+            series.append(Series(f[1:], P[1:], label))
+            if r is running:
+                lines_by[c], threshold = spectral_lines(f[1:], P[1:], welch_dof(x.size, nper),
+                                                        alpha=alpha, min_spacing_hz=5.0)
+            white[f"{c}_{'still' if r is still else 'running'}_p"] = \
+                autocorrelation_test(x - x.mean())["p_value"]
+        figs.append(Figure(f"psd_{c}", "f [Hz]", f"PSD of {c} [unit²/Hz]", series,
+                           caption=f"{c}: power spectral density", xscale="log", yscale="log"))
+    return figs, lines_by, white, threshold
+
+
+def common_lines(lines_by) -> list[float]:
+    """Lines within 3 Hz of each other across channels, merged; those seen in two channels or
+    more (a vibration shakes every axis), or every line when none is."""
+    allp = sorted(ln.frequency for v in lines_by.values() for ln in v)
+    groups: list[list[float]] = []
+    for p in allp:
+        if not groups or p - groups[-1][-1] > 3.0:
+            groups.append([p])
+        else:
+            groups[-1].append(p)
+    return ([float(np.mean(g)) for g in groups if len(g) >= 2]
+            or [float(np.mean(g)) for g in groups])

@@ -2,10 +2,11 @@
 
 From one log holding encoders (pitch, elev, travel), the IMU (gyro, acc) and the inputs
 (v_f, v_b): the discrete Kalman filter of the linearised model (states [p, e, λ, ṗ, ė, λ̇],
-p'' = K1·Ṽd, e'' = K2·(Vs − Vs0), λ'' = K3·p, discretised exactly at the log's step) uses the
+p'' = K1·Ṽd, e'' = K2·(Vs − V_hover), λ'' = K3·p, discretised exactly at the log's step) uses the
 IMU measurements only, z = [p_acc, e_acc, ṗ, ė, λ̇] with covariance R_d (from ``imu-noise``,
-else estimated from the log) and the gyro biases of ``imu-noise`` removed (travel is seen only
-through its rate: an uncorrected bias is a drift no Qd can tune away), and corrects only at samples where the IMU has new data. The
+else estimated from the log) and the gyro biases of ``imu-noise`` removed (travel is seen
+only through its rate: an uncorrected bias is a drift no Qd can tune away), and corrects only
+at samples where the IMU has new data. The
 diagonal of Qd is chosen, on a log10 scale within ``--log-bounds``, to minimise the mean
 squared error between the filter's angles and the encoder angles, by L-BFGS-B with the exact
 gradient (the filter is one CasADi function over the record), from the given start and a
@@ -92,7 +93,7 @@ class KalmanTune(Experiment):
     )
 
     def needs(self, options):
-        return ("K1", "K2", "K3", "V_s0")
+        return ("K1", "K2", "K3", "V_hover")
 
     def uses(self, options):
         return ("e_offset", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z")
@@ -161,9 +162,9 @@ def filter_inputs(rec, upstream) -> FilterLog:
     imu = np.column_stack([rec.signal(f"gyro_{c}") for c in "xyz"] +
                           [rec.signal(f"acc_{c}") for c in "xyz"])
     flag = np.r_[1.0, np.any(np.diff(imu, axis=0) != 0, axis=1).astype(float)]
-    K = {k: upstream.value(k) for k in ("K1", "K2", "K3", "V_s0")}
+    K = {k: upstream.value(k) for k in ("K1", "K2", "K3", "V_hover")}
     Ad, Bd = discretise(K["K1"], K["K2"], K["K3"], float(t[1] - t[0]))
-    U = np.column_stack([vf - vb, vf + vb - K["V_s0"]])
+    U = np.column_stack([vf - vb, vf + vb - K["V_hover"]])
     if "R_d" in upstream.matrices:
         R = np.asarray(upstream.matrices["R_d"]["value"], float)
         r_src = "imu-noise R_d"
@@ -188,7 +189,7 @@ def tune(fun, q0, lo, hi):
                      bounds=[(lo, hi)] * 6) for d in (0.0, -2.0, 2.0)]
     sol = min(sols, key=lambda s_: s_.fun if np.isfinite(s_.fun) else np.inf)
     if not np.isfinite(sol.fun):
-        raise FitError("kalman-tune: the filter diverged; check K1-K3, V_s0 and R_d")
+        raise FitError("kalman-tune: the filter diverged; check K1-K3, V_hover and R_d")
     return sol
 
 

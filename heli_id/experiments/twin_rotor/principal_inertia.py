@@ -42,7 +42,7 @@ class PrincipalInertia(Experiment):
         if rec.has(key):
             v = rec.signal(key)
             return float(v[0]), 0.0
-        if key in rec.meta:
+        if rec.has_meta(key):
             return rec.meta_float(key), rec.meta_float(f"{key}_stderr", 0.0)
         if key in upstream:
             p = upstream.get(key)

@@ -1,0 +1,158 @@
+"""The batch runner's reuse cache, as data only.
+
+One folder per run, ``OUT/RIG/runs/NAME/``: ``entry.json`` (the reuse key, the package version,
+the run's parameters, matrices, diagnostics, warnings, notes, tables, provenance and the
+figures' labels) and ``arrays.npz`` (the figures' data), written atomically, the arrays last
+read with ``allow_pickle=False``. Nothing in an output folder is executed or unpickled: lab
+output folders live on shared drives, where anyone who can write there could otherwise make
+the next batch run code as the person running it. An entry that is missing, corrupt,
+tampered with (its arrays' SHA-256 is in the JSON), from another version of heli-id or for
+other inputs is not used: the run is redone, and the reason is returned for one warning line.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+import zipfile
+from typing import Any
+
+import numpy as np
+
+from heli_id.io.atomic import write_bytes, write_text
+from heli_id.io.params import Parameter, ParameterSet
+
+FORMAT = "heli-id run cache"
+SCHEMA = 1
+
+
+class CacheMiss(Exception):
+    """Why an entry cannot be used (one line)."""
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-ready: numpy to Python, non-finite floats as strings, None kept (null)."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj
+
+
+def _figures_out(figures, arrays: dict[str, np.ndarray]) -> list[dict]:
+    out = []
+    for f in figures:
+        series = []
+        for s in f.series:
+            refs = {}
+            for part in ("x", "y", "yerr"):
+                v = getattr(s, part)
+                if v is None:
+                    refs[part] = None
+                    continue
+                key = f"a{len(arrays)}"
+                arrays[key] = np.asarray(v, float)
+                refs[part] = key
+            series.append({"label": s.label, "style": s.style, **refs})
+        out.append({"name": f.name, "xlabel": f.xlabel, "ylabel": f.ylabel, "caption": f.caption,
+                    "band": f.band, "kind": f.kind, "xscale": f.xscale, "yscale": f.yscale,
+                    "series": series})
+    return out
+
+
+def _figures_in(doc: list[dict], arrays) -> list:
+    from heli_id.report.figures import Figure, Series
+
+    figs = []
+    for f in doc:
+        series = [Series(arrays[s["x"]], arrays[s["y"]], s["label"], s["style"],
+                         None if s["yerr"] is None else arrays[s["yerr"]]) for s in f["series"]]
+        figs.append(Figure(f["name"], f["xlabel"], f["ylabel"], series, f["caption"], f["band"],
+                           f["kind"], f["xscale"], f["yscale"]))
+    return figs
+
+
+def _params_out(params: dict[str, Parameter]) -> dict:
+    return {k: {"value": p.value, "stderr": p.stderr, "unit": p.unit, "experiment": p.experiment}
+            for k, p in params.items()}
+
+
+def _params_in(doc: dict) -> dict[str, Parameter]:
+    return {k: Parameter(float(v["value"]), str(v["unit"]),
+                         None if v["stderr"] is None else float(v["stderr"]), str(v["experiment"]))
+            for k, v in doc.items()}
+
+
+def save(folder: str, key: str, outcome) -> None:
+    """Store a run's outcome (its figures already computed)."""
+    from heli_id import __version__
+
+    r = outcome.result
+    arrays: dict[str, np.ndarray] = {}
+    figures = _figures_out(r.figures, arrays)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    blob = buf.getvalue()
+    doc = {"format": FORMAT, "schema": SCHEMA, "version": __version__, "key": key,
+           "experiment": outcome.experiment, "rig_id": outcome.params.rig_id,
+           "rig_kind": outcome.params.rig_kind, "arrays_sha256": hashlib.sha256(blob).hexdigest(),
+           "result": {"parameters": _params_out(r.parameters), "diagnostics": r.diagnostics,
+                      "matrices": r.matrices, "warnings": r.warnings, "notes": r.notes,
+                      "options": r.options, "upstream_used": _params_out(r.upstream_used),
+                      "tables": [{"title": t.title, "columns": t.columns, "rows": t.rows}
+                                 for t in r.tables], "figures": figures},
+           "provenance": outcome.provenance}
+    os.makedirs(folder, exist_ok=True)
+    write_bytes(os.path.join(folder, "arrays.npz"), blob)
+    write_text(os.path.join(folder, "entry.json"), json.dumps(_plain(doc), allow_nan=False))
+
+
+def load(folder: str, key: str):
+    """The stored outcome of an unchanged run; raises :class:`CacheMiss` saying why not."""
+    from heli_id import __version__
+    from heli_id.experiments.base import ExperimentResult
+    from heli_id.report.figures import Table
+    from heli_id.runner import Outcome
+
+    path = os.path.join(folder, "entry.json")
+    if not os.path.exists(path):
+        raise CacheMiss("no cache entry")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+        if doc.get("format") != FORMAT or doc.get("schema") != SCHEMA:
+            raise CacheMiss("not a heli-id cache entry of this schema")
+        if doc.get("version") != __version__:
+            raise CacheMiss(f"written by heli-id {doc.get('version')}, this is {__version__}")
+        if doc.get("key") != key:
+            raise CacheMiss("inputs, options or upstream values changed")
+        with open(os.path.join(folder, "arrays.npz"), "rb") as fh:
+            blob = fh.read()
+        if hashlib.sha256(blob).hexdigest() != doc["arrays_sha256"]:
+            raise CacheMiss("its arrays do not match their recorded SHA-256")
+        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        r = doc["result"]
+        result = ExperimentResult(
+            doc["experiment"], _params_in(r["parameters"]), dict(r["diagnostics"]),
+            dict(r["matrices"]), list(r["warnings"]), list(r["notes"]),
+            _figures_in(r["figures"], arrays),
+            [Table(t["title"], list(t["columns"]), [list(x) for x in t["rows"]])
+             for t in r["tables"]], dict(r["options"]), _params_in(r["upstream_used"]))
+        params = ParameterSet(dict(result.parameters), dict(result.matrices), doc["rig_id"],
+                              doc["rig_kind"], [doc["provenance"]])
+        return Outcome(doc["experiment"], result, params, [], dict(doc["provenance"]))
+    except CacheMiss:
+        raise
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError,
+            zipfile.BadZipFile) as e:
+        raise CacheMiss(f"unreadable ({type(e).__name__}: {e})") from None

@@ -1,0 +1,172 @@
+"""Defaults that must not destroy work or mislead (issue: honest numbers and safe defaults):
+inputs never overwritten, unit mistakes refused with the likely cause, rig mix-ups refused,
+extra files and unread --set keys refused, HDF5 runs chosen explicitly."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from heli_id.cli import cli
+from heli_id.errors import InputError
+from heli_id.runner import run_experiment
+
+from conftest import write
+
+
+def _one_error_line(res):
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.exit_code == 1 and len(lines) == 1 and lines[0].startswith("heli-id: error: "), \
+        (res.exit_code, res.stderr)
+    return lines[0]
+
+
+@pytest.mark.parametrize("flag", ["-o", "--report"])
+def test_an_output_naming_an_input_is_refused(rig, runner, tmp_path, flag):
+    data = tmp_path / "calibration.csv"
+    data.write_bytes(open(rig["files"]["calibration.csv"], "rb").read())
+    before = data.read_bytes()
+    res = runner.invoke(cli, ["fit", "sensor-calibration", str(data), flag, str(data)])
+    line = _one_error_line(res)
+    assert "would overwrite the input" in line
+    assert data.read_bytes() == before
+
+
+def test_an_output_naming_a_parameter_file_is_refused(rig, runner, tmp_path):
+    cal = tmp_path / "cal.toml"
+    assert runner.invoke(cli, ["fit", "sensor-calibration", rig["files"]["calibration.csv"],
+                               "-o", str(cal), "--no-report"]).exit_code == 0
+    before = cal.read_bytes()
+    res = runner.invoke(cli, ["fit", "gravity-torque", rig["files"]["gravity_torque.csv"],
+                              "--params", str(cal), "-o", str(cal)])
+    assert "would overwrite the input" in _one_error_line(res)
+    assert cal.read_bytes() == before
+
+
+def test_calibration_in_degrees_without_a_unit_is_refused(tmp_path):
+    text = "axis,angle,y\n" + "".join(f"elev,{a},{a / 180:.6f}\n" for a in (-30, 0, 30, 60))
+    p = write(tmp_path / "cal.csv", text)
+    with pytest.raises(InputError, match=r"degrees\? name the column 'angle \[deg\]'"):
+        run_experiment("sensor-calibration", [p])
+    ok = write(tmp_path / "cal_deg.csv", text.replace("angle", "angle [deg]"))
+    k = run_experiment("sensor-calibration", [ok]).result.parameters["k_elev"]
+    assert k.value == pytest.approx(1 / np.pi, rel=1e-4)
+
+
+def test_elevation_in_degrees_is_refused(tmp_path):
+    t = np.arange(0, 20, 0.01)
+    e = 20 * np.exp(-0.1 * t) * np.cos(3 * t)          # degrees, labelled as radians
+    p = write(tmp_path / "release.csv", "t,u1,elev\n" + "".join(
+        f"{a:.2f},0.3,{b:.5f}\n" for a, b in zip(t, e)))
+    with pytest.raises(InputError, match=r"column 'elev' reaches 20 rad.*degrees\?"):
+        run_experiment("body-dynamics", [p], params=[])
+
+
+def test_time_in_milliseconds_is_refused(rig, tmp_path):
+    lines = open(rig["files"]["body_dynamics_06.csv"]).read().splitlines()
+    head = next(i for i, ln in enumerate(lines) if ln.startswith("t,"))
+    rows = [ln.split(",") for ln in lines[head + 1:]]
+    text = "\n".join(lines[:head + 1] + [",".join([f"{float(r[0]) * 1000:g}"] + r[1:])
+                                         for r in rows])
+    p = write(tmp_path / "ms.csv", text)
+    with pytest.raises(InputError, match=r"sample time of 10 s .*milliseconds\? name the column "
+                                         r"'t \[ms\]'"):
+        run_experiment("body-dynamics", [p], params=[rig["files"]["truth.toml"]])
+
+
+def test_a_mass_in_grams_is_refused_and_the_unit_form_accepted(rig, runner):
+    f = rig["files"]
+    res = runner.invoke(cli, ["fit", "motor-static", f["motor_static.csv"], "--params",
+                              f["truth.toml"], "--set", "delta_m=100", "--no-report"])
+    assert "--set delta_m = 100 reaches 100 kg" in _one_error_line(res)
+    res = runner.invoke(cli, ["fit", "motor-static", f["motor_static.csv"], "--params",
+                              f["truth.toml"], "--set", "delta_m [g]=100", "--no-report"])
+    assert res.exit_code == 0, res.output
+
+
+def test_a_set_key_nothing_reads_is_an_error(rig, runner, tmp_path):
+    f = rig["files"]
+    res = runner.invoke(cli, ["fit", "sensor-calibration", f["calibration.csv"], "--set",
+                              "delta_m=0.01", "-o", str(tmp_path / "x.toml")])
+    line = _one_error_line(res)
+    assert "--set delta_m: sensor-calibration reads no metadata 'delta_m'" in line
+    assert not (tmp_path / "x.toml").exists()
+    # a column of that name wins over the metadata, and the message says so
+    res = runner.invoke(cli, ["fit", "gravity-torque", f["gravity_torque.csv"], "--params",
+                              f["truth.toml"], "--set", "delta_m=0.01", "--no-report"])
+    assert "have a column 'delta_m', which is used instead" in _one_error_line(res)
+
+
+def test_rig_mix_ups_are_refused(rig, tmp_path):
+    from heli_id.virtual import quanser
+
+    q = quanser.generate(tmp_path / "q", seed=2, rig_id="quanser-x")
+    f = rig["files"]
+    with pytest.raises(InputError, match="parameters of a quanser rig, but gravity-torque is a "
+                                         "ce150 experiment"):
+        run_experiment("gravity-torque", [f["gravity_torque.csv"]], params=[q["truth.toml"]])
+    with pytest.raises(InputError, match="data of rig 'ce150-test', but the parameter files are "
+                                         "of rig 'quanser-x'"):
+        run_experiment("encoder-offset", [f["motor_dynamics.csv"]], params=[q["truth.toml"]])
+    with pytest.raises(InputError, match="not a CE150 one"):
+        from heli_id.validation import validate
+
+        validate(q["truth.toml"], f["arx_prbs_validation.csv"])
+
+
+def test_arx_is_of_no_rig_and_takes_any_rigs_parameters(tmp_path):
+    from heli_id.virtual import quanser
+
+    q = quanser.generate(tmp_path / "q", seed=2, rig_id="quanser-x")
+    o = run_experiment("arx", [q["flight.csv"]], params=[q["truth.toml"]],
+                       options={"input": "v_f", "output": "elev", "decimate": 5})
+    assert o.params.rig_kind == "quanser" and o.params.rig_id == "quanser-x"
+
+
+@pytest.mark.parametrize("name, files", [("encoder-offset", ["rest.csv", "rest.csv"]),
+                                         ("hover", ["hover.csv", "hover.csv"]),
+                                         ("kalman-tune", ["flight.csv", "flight.csv"])])
+def test_one_record_experiments_refuse_extra_files(tmp_path, name, files):
+    from heli_id.virtual import quanser
+
+    q = quanser.generate(tmp_path / "q", seed=2, rig_id="quanser-x")
+    with pytest.raises(InputError, match=f"{name}: give one .* \\(got 2"):
+        run_experiment(name, [q[f] for f in files], params=[q["truth.toml"]])
+
+
+def test_hdf5_runs_are_chosen_explicitly(rig, runner, tmp_path):
+    import h5py
+
+    from heli_id.io.records import load_records
+
+    src = load_records(rig["files"]["calibration.csv"], categorical=("axis",))[0]
+    path = tmp_path / "two.h5"
+    with h5py.File(path, "w") as h:
+        for run in ("monday", "tuesday"):
+            g = h.create_group(run)
+            g.attrs["rig"] = "ce150-test"
+            g["axis"] = np.array(src.text["axis"], dtype="S4")
+            g["angle"] = src.columns["angle"]
+            g["y"] = src.columns["y"]
+    both = load_records(path, run=["monday", "tuesday"], categorical=("axis",))
+    assert [r.run for r in both] == ["monday", "tuesday"]
+    res = runner.invoke(cli, ["fit", "sensor-calibration", str(path), "--run", "monday",
+                              "--run", "tuesday", "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["diagnostics"]["elev"]["n_points"] == 2 * 10
+    # a one-record experiment and a file of several runs: the runs are listed, --run said
+    rest = tmp_path / "rest.h5"
+    with h5py.File(rest, "w") as h:
+        for run in ("a", "b"):
+            g = h.create_group(run)
+            g["t"] = np.arange(20) * 0.01
+            g["elev"] = np.zeros(20)
+    res = runner.invoke(cli, ["fit", "encoder-offset", str(rest), "--set", "elev_rest=-0.5"])
+    assert "holds 2 runs (a, b); encoder-offset takes one log at rest: pick it with --run" \
+        in _one_error_line(res)
+    res = runner.invoke(cli, ["fit", "encoder-offset", str(rest), "--run", "b", "--set",
+                              "elev_rest=-0.5", "--no-report", "--json"])
+    assert res.exit_code == 0, res.output
