@@ -27,8 +27,7 @@ CE150 = [
     ("motor_dynamics_side", "motor-dynamics", ["motor_dynamics_side.csv"], {"motor": "side"}),
     ("cross_coupling", "cross-coupling", ["cross_coupling.csv"], {}),
     ("gyro", "gyro-gain", ["gyro.csv"], {}),
-    ("arx", "arx", ["arx_prbs.csv"], {"validate": "arx_prbs_validation.csv", "decimate": 5,
-                                      "na": "2:8", "nb": "1:4", "nk": "1:2"}),
+    ("arx", "arx", ["arx_prbs.csv"], {"validate": "arx_prbs_validation.csv", "na": "2:6"}),
 ]
 QUANSER = [
     ("offset", "encoder-offset", ["rest.csv"], {}),

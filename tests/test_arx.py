@@ -44,14 +44,16 @@ def test_order_selection_and_residual_tests():
     u, y = _arx_data(seed=1)
     t = np.arange(y.size) * 0.1
     rec = make_record({"t": t, "u1": u, "y_elev": y})
+    # an equation-error system in discrete time: no decimation, AIC's choice
     r = experiments.get("arx").fit([rec], options={"na": "1:4", "nb": "1:3", "nk": "1:2",
-                                                   "detrend": "none"})
+                                                   "detrend": "none", "decimate": "1",
+                                                   "select": "aic", "holdout": 0.3})
     o = r.diagnostics["outputs"]["y_elev"]
     assert (o["na"], o["nb"], o["nk"]) == (2, 2, 1)
     assert o["residuals_white"] and o["input_residual_p"] > 0.01
     assert r.diagnostics["fit_percent"] > 90
     low = experiments.get("arx").fit([rec], options={"na": "1", "nb": "1", "nk": "1",
-                                                     "detrend": "none"})
+                                                     "detrend": "none", "decimate": "1"})
     ol = low.diagnostics["outputs"]["y_elev"]
     assert not ol["residuals_white"]          # a too-low order is flagged
     assert any("far from white" in w for w in low.warnings)
@@ -67,15 +69,20 @@ def test_miso_two_inputs():
     np.testing.assert_allclose(m.theta, [-0.8, 0.4, -0.3], atol=0.02)
 
 
-def test_virtual_rig_mechanical_poles_match_linearised_model(rig, runner):
+@pytest.mark.parametrize("args", [[], ["--decimate", "5", "--na", "2:10", "--nb", "1:6",
+                                         "--nk", "1:2"]])
+def test_virtual_rig_mechanical_poles_match_linearised_model(rig, runner, args):
+    """The raw 100 Hz PRBS log with the defaults (decimation chosen by chapter 4's rule),
+    and with a hand-picked decimation and wide order ranges."""
     f = rig["files"]
     res = runner.invoke(cli, ["fit", "arx", f["arx_prbs.csv"], "--validate",
                               f["arx_prbs_validation.csv"], "--input", "u1", "--output", "y_elev",
-                              "--decimate", "5", "--na", "2:10", "--nb", "1:6", "--nk", "1:2",
-                              "--params", f["truth.toml"], "--json"])
+                              *args, "--params", f["truth.toml"], "--json"])
     assert res.exit_code == 0, res.output
     d = json.loads(res.stdout)["diagnostics"]
-    assert "poles_continuous" in d and "fit_percent" in d
+    assert d["fit_percent"] > 80 and d["fit_percent_kind"].startswith("simulation on the valid")
+    if not args:
+        assert d["decimation"]["q"] > 10 and "Bode" in d["decimation"]["rule"]
     lin = ce150.analyse(rig["truth"], elev=0.6, config=ce150.Config(fix_azim=True))
     mech = [complex(*p) for p in lin.summary["poles"] if abs(p[1]) > 0.1]
     arx = np.array([complex(*p) for p in d["poles_continuous"]])

@@ -70,6 +70,8 @@ REGISTRY: dict[str, Entry] = {
                           "thrust against PWM duty (models compared by AICc)"),
     "arx": Entry(_GE + "arx:Arx", None,
                  "ARX polynomials with order selection, validation and poles"),
+    "tf": Entry(_GE + "tf:TransferFunction", None,
+                "continuous-time transfer function by output error (as MATLAB tfest)"),
 }
 
 

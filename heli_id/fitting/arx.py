@@ -15,7 +15,7 @@ Order selection: loss V = ‖e‖²/N, AIC = N·ln V + 2d, FPE = V·(1 + d/N)/(1
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -187,3 +187,93 @@ def order_table(y, U, na_r, nb_r, nk_r, inputs) -> list[dict[str, Any]]:
                              "aic": float(N * np.log(V) + 2 * d),
                              "fpe": float(V * (1 + d / N) / (1 - d / N))})
     return rows
+
+
+# ------------------------------------------------------------------ raw logs
+def downsample(x: np.ndarray, q: int) -> np.ndarray:
+    """Every q-th sample after a zero-phase low-pass (FIR, Hamming, 20q + 1 taps, cut-off at
+    the new Nyquist frequency), the record's ends extended by their own values rather than by
+    zeros: a zero-padded filter invents a transient at both ends of a raw log."""
+    if q <= 1:
+        return np.asarray(x, float)
+    from scipy.signal import firwin, resample_poly
+
+    return resample_poly(np.asarray(x, float), 1, q, window=firwin(20 * q + 1, 1.0 / q,
+                                                                   window="hamming"),
+                         padtype="edge")
+
+
+def continuous_bandwidth(m: "ArxModel", level: float = 0.03) -> float:
+    """ω [rad/s] where the continuous equivalent of an ARX model (poles ln z/Ts, its static
+    gain) falls to ``level`` of its peak magnitude (chapter 4's Bode rule)."""
+    s = m.poles_continuous()
+    w = np.geomspace(1e-4, 1e4, 4000) * max(float(np.abs(s).min()), 1e-9)
+    mag = np.abs(np.prod(-s) / np.prod([1j * w - p for p in s], axis=0))
+    k = int(np.argmax(mag))
+    after = np.flatnonzero(mag[k:] <= level * mag[k])
+    return float(w[k + after[0]]) if after.size else float(w[-1])
+
+
+def decimation_auto(u: np.ndarray, y: np.ndarray, T: float, level: float = 0.03,
+                    min_samples: int = 60) -> tuple[int, dict[str, Any]]:
+    """The decimation of chapter 4's Bode rule on a first estimate: (1) q₀ from the record's
+    spectrum (the output's amplitude spectrum falls to 3 % of its peak at ω_N, q₀·T = π/ω_N);
+    (2) ARX(2, 2, 1) on the block-mean copy at q₀, its continuous equivalent; (3) where that
+    falls to 3 % of its peak is ω_N, Ts = π/ω_N, q = Ts/T, at most n/``min_samples``."""
+    from heli_id.fitting.tf import output_bandwidth
+
+    qmax = max(1, y.size // min_samples)
+    q0 = int(np.clip(round(np.pi / (output_bandwidth(y, T, level) * T)), 1, qmax))
+    n = (y.size // q0) * q0
+    yb = y[:n].reshape(-1, q0).mean(axis=1)
+    ub = u[:n].reshape(-1, q0).mean(axis=1)
+    info: dict[str, Any] = {"rule": "Bode magnitude at 3 % of its peak (chapter 4) on a first "
+                                    "ARX(2,2,1) estimate", "q_spectrum": q0, "max_q": qmax}
+    try:
+        first = fit_arx(yb - yb.mean(), (ub - ub.mean())[:, None], "y", ["u"], 2, [2], [1], q0 * T)
+        wN = continuous_bandwidth(first, level)
+    except (FitError, InputError, np.linalg.LinAlgError, ValueError):
+        wN = np.pi / (q0 * T)
+    q = int(np.clip(round(np.pi / (wN * T)), 1, qmax))
+    info.update({"omega_N_rad_s": wN, "Ts_rule_s": float(np.pi / wN), "q": q,
+                 "Ts_s": q * T, "capped": bool(q == qmax and round(np.pi / (wN * T)) > qmax)})
+    return q, info
+
+
+def fit_arx_iv(y, U, output: str, inputs: Sequence[str], na: int, nb: Sequence[int],
+               nk: Sequence[int], Ts: float, iterations: int = 8) -> ArxModel:
+    """Instrumental variables: the regressors' past outputs replaced by the noise-free
+    simulation of the previous estimate, all of it prefiltered by 1/Â (the refined IV of
+    Young; consistent under output noise, where least squares is biased). Starts from least
+    squares; the covariance is s²·(ZᵀΦ)⁻¹ZᵀZ(ΦᵀZ)⁻¹ at the last iterate."""
+    from scipy.signal import lfilter
+
+    y = np.asarray(y, float)
+    U = np.asarray(U, float).reshape(y.size, -1)
+    m = fit_arx(y, U, output, inputs, na, nb, nk, Ts)
+    A, theta = m.A, m.theta
+    for _ in range(iterations):
+        x = sum(lfilter(ArxModel(output, list(inputs), na, list(nb), list(nk), Ts, theta,
+                                 m.fit).B(j), A, U[:, j]) for j in range(U.shape[1]))
+        yf, xf = lfilter([1.0], A, y), lfilter([1.0], A, x)
+        Uf = np.column_stack([lfilter([1.0], A, U[:, j]) for j in range(U.shape[1])])
+        Phi, Y = arx_regressor(yf, Uf, na, nb, nk)
+        Z, _ = arx_regressor(xf, Uf, na, nb, nk)
+        new = np.linalg.lstsq(Z.T @ Phi, Z.T @ Y, rcond=None)[0]
+        if not np.all(np.isfinite(new)) or np.any(np.abs(np.roots(np.r_[1.0, new[:na]])) >= 1):
+            break                   # the prefilter must stay stable: keep the last good one
+        theta, A = new, np.r_[1.0, new[:na]]
+    x = sum(lfilter(ArxModel(output, list(inputs), na, list(nb), list(nk), Ts, theta,
+                             m.fit).B(j), A, U[:, j]) for j in range(U.shape[1]))
+    Phi, Y = arx_regressor(y, U, na, nb, nk)
+    Z, _ = arx_regressor(x, U, na, nb, nk)
+    r = Y - Phi @ theta
+    n, p = Phi.shape
+    s2 = float(r @ r) / (n - p)
+    G = np.linalg.pinv(Z.T @ Phi)
+    cov = s2 * G @ (Z.T @ Z) @ G.T
+    names = coefficient_names(output, inputs, na, nb)
+    fit = replace(m.fit, values=theta, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)),
+                  covariance=cov, residuals=r, ssr=float(r @ r), method="ARX instrumental "
+                  "variables (refined, prefiltered by 1/A)")
+    return ArxModel(output, list(inputs), na, list(nb), list(nk), Ts, theta, fit, names)

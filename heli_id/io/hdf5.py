@@ -34,7 +34,7 @@ def _metadata(group, label: str) -> dict[str, Any]:
 
 
 def _column(label: str, key: str, ds, categorical: set[str]):
-    """(name, float array in canonical units | list of text, unit stated)."""
+    """(name, float array in canonical units | list of text, the unit stated or "")."""
     try:
         name, unit = split_name_unit(key)
     except ValueError as e:
@@ -45,7 +45,7 @@ def _column(label: str, key: str, ds, categorical: set[str]):
     arr = ds[()]
     if arr.dtype.kind in "SUO":
         if name in categorical:
-            return name, [a.decode() if isinstance(a, bytes) else str(a) for a in arr], False
+            return name, [a.decode() if isinstance(a, bytes) else str(a) for a in arr], ""
         raise InputError(f"{label}: column '{name}' is not numeric")
     if arr.dtype.kind not in "biuf":
         raise InputError(f"{label}: column '{name}' is not numeric")
@@ -53,18 +53,18 @@ def _column(label: str, key: str, ds, categorical: set[str]):
         f = factor(name, unit)
     except ValueError as e:
         raise InputError(f"{label}: column '{key}': {e}") from None
-    return name, np.asarray(arr, float) * f, bool(unit)
+    return name, np.asarray(arr, float) * f, unit or ""
 
 
 def _record(path: str, digest: str, group, name: str | None, categorical: set[str]) -> Record:
     label = f"{path}:{name}" if name else path
     cols: dict[str, np.ndarray] = {}
     text: dict[str, list[str]] = {}
-    lengths, labelled = set(), set()
+    lengths, stated = set(), []
     for key, ds in _datasets(group).items():
-        col, values, given = _column(label, key, ds, categorical)
-        if given:
-            labelled.add(col)
+        col, values, unit = _column(label, key, ds, categorical)
+        if unit:
+            stated.append((col, unit))
         if col in cols or col in text:
             raise InputError(f"{label}: duplicate column '{col}'")
         lengths.add(len(values))
@@ -72,7 +72,7 @@ def _record(path: str, digest: str, group, name: str | None, categorical: set[st
     if len(lengths) > 1:
         raise InputError(f"{label}: datasets have different lengths {sorted(lengths)}")
     rec = Record(path=path, columns=cols, meta=_metadata(group, label), text=text, sha256=digest,
-                 run=name, labelled=frozenset(labelled))
+                 run=name, stated=tuple(stated))
     check_time(rec)
     return rec
 

@@ -44,8 +44,19 @@ class Record:
     # metadata keys an experiment looked at (shared by the windows of one record): a --set
     # key that nothing reads is refused rather than ignored
     reads: set[str] = field(default_factory=set, compare=False, repr=False)
-    # columns whose unit the file states ([unit] or a unit attribute)
-    labelled: frozenset[str] = frozenset()
+    # columns whose unit the file states ([unit] or a unit attribute), and that unit
+    stated: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def labelled(self) -> frozenset[str]:
+        return frozenset(n for n, _ in self.stated)
+
+    def unit(self, name: str) -> str:
+        """The canonical unit of a signal (its values are in it): from its name when the
+        interface knows it, else from the unit its file states; '1' when neither says."""
+        from heli_id.io.units import canonical_unit
+
+        return canonical_unit(name, dict(self.stated).get(name))
 
     # ----------------------------------------------------------------- access
     @property
@@ -233,8 +244,8 @@ def sha256_hex(data: bytes) -> str:
 
 
 def _columns_from_header(path: str, cells: list[str],
-                         lineno: int) -> list[tuple[str, float, bool]]:
-    """(name, factor to canonical units, unit stated) of every header cell."""
+                         lineno: int) -> list[tuple[str, float, str]]:
+    """(name, factor to canonical units, the unit stated or "") of every header cell."""
     out, seen = [], set()
     for cell in cells:
         try:
@@ -249,7 +260,7 @@ def _columns_from_header(path: str, cells: list[str],
             f = factor(name, unit)
         except ValueError as e:
             raise InputError(f"{path}: column '{cell.strip()}': {e}") from None
-        out.append((name, f, bool(unit)))
+        out.append((name, f, unit or ""))
     return out
 
 
@@ -339,7 +350,7 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
     rec = Record(path=path, columns=columns, meta=meta,
                  text={names[j]: v for j, v in texts.items()}, sha256=sha256_hex(data),
                  lines=np.asarray(rowlines, int),
-                 labelled=frozenset(n for n, _, given in cols if given))
+                 stated=tuple((n, u) for n, _, u in cols if u))
     check_time(rec)
     return rec
 

@@ -59,6 +59,7 @@ SIGNAL_DIMENSION: dict[str, str] = {
     "u1": "machine_unit", "u2": "machine_unit",
     "y_elev": "machine_unit", "y_azim": "machine_unit", "y": "machine_unit",
     "elev": "angle", "azim": "angle", "angle": "angle", "pitch": "angle", "travel": "angle",
+    "yaw": "angle", "roll": "angle",
     "theta": "angle", "alpha0": "angle", "incline": "angle",
     "delta_m": "mass", "mass": "mass", "m_c": "mass", "m_p": "mass",
     "l0": "length", "L": "length", "d": "length", "l_c": "length", "l_h": "length", "l_p": "length",
@@ -69,6 +70,19 @@ SIGNAL_DIMENSION: dict[str, str] = {
     "pwm": "percent", "thrust": "force", "F1": "force", "F2": "force",
     "I_L": "inertia", "I_x": "inertia", "I_y": "inertia",
 }
+
+CANONICAL = {"time": "s", "angle": "rad", "angular_rate": "rad/s", "mass": "kg",
+             "length": "m", "machine_unit": "MU", "percent": "%", "voltage": "V",
+             "force": "N", "torque": "N*m", "acceleration": "m/s^2", "inertia": "kg*m^2",
+             "dimensionless": "1"}
+
+
+def canonical_unit(name: str, stated: str | None = None) -> str:
+    """The unit a signal's values are in after loading: its interface dimension's canonical
+    unit, else that of the unit its file stated, else '1'."""
+    dim = SIGNAL_DIMENSION.get(name) or (UNITS[stated][0] if stated in UNITS else None)
+    return CANONICAL.get(dim, "1") if dim else "1"
+
 
 _NAME_UNIT = re.compile(r"^\s*(?P<name>[^\[\]]*?)\s*(\[\s*(?P<unit>[^\[\]]*?)\s*\])?\s*$")
 

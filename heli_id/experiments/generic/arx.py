@@ -1,18 +1,33 @@
-"""ARX identification (CE150 manual 3.11) → ARX polynomials, poles, validation.
+"""ARX identification (CE150 manual 3.11) → ARX polynomials, poles, validation, on any rig.
 
     y(k) + a1·y(k−1) + … + a_na·y(k−na) = b1·u(k−nk) + … + b_nb·u(k−nk−nb+1) + e(k)
 
 per output (``--output``, repeatable: MIMO as one MISO model per output), with one or more
-inputs (``--input``). The operating point is removed first (``--detrend``: the mean of a
-settled prefix of ``--prefix`` s, the record mean, the metadata ``<signal>_setpoint`` values,
-or none); ``--decimate q`` resamples with a zero-phase anti-alias filter (CE150 logs at
-100 Hz oversample its dynamics, which biases an equation-error model towards z = 1).
+inputs (``--input``). Defaults that work on raw logs:
 
-Orders: ``--na``, ``--nb``, ``--nk`` take N or a range A:B; over ranges every combination is
-fitted and the table of loss, AIC and FPE reported; the order with the lowest AIC is chosen
-(and said, with what FPE says), among the orders whose A(z) is stable. Validation (``--validate FILE`` or ``--holdout F``, the last
-fraction F of the record): fit % of the simulation and of the one-step prediction, each
-labelled; residual whiteness and input-residual cross-correlation tests with 99 % bands.
+- ``--detrend auto``: the metadata ``<signal>_setpoint`` values when the log has them; else a
+  log that starts at rest (the input constant until it first changes, the output settled
+  there) keeps its step, and only that rest level is removed; else the record mean. Also
+  ``prefix`` (the mean of the first ``--prefix`` s), ``mean``, ``setpoint``, ``none``.
+- ``--decimate auto``: chapter 4's rule on the record itself (the Bode magnitude of a first
+  ARX(2,2,1) estimate falls to 3 % of its peak at the Nyquist frequency ω_N: Ts = π/ω_N),
+  at most n/60; ``diagnostics.decimation`` says what was chosen and why. A raw 50-100 Hz log
+  oversamples a rig's mechanics, which drives an equation-error model to poles near z = 1
+  and noise modes near the Nyquist frequency. The anti-alias filter is a zero-phase FIR whose
+  ends are padded with the record's own end values (no invented end transient).
+- Orders: ``--na``, ``--nb``, ``--nk`` take N or a range A:B. Every combination is fitted
+  (loss, AIC, FPE in a table); the model is the one with the fewest parameters within one
+  point of the best simulation fit on the estimation data (``--select simulation``; ``aic``
+  takes the lowest AIC), among orders whose A(z) is stable. An order on the top of its range
+  is warned about.
+- ``--method ls`` (least squares) or ``iv`` (refined instrumental variables: consistent under
+  output noise, where least squares is biased).
+- Validation: simulation (the model driven by the inputs from the record's start, its own
+  past outputs fed back) and one-step prediction fit %, each labelled, on ``--validate FILE``,
+  or on the last ``--holdout`` fraction of the record (simulated from the record's start, and
+  scored there only when that part moves: at least 10 % of the record's spread), or else on
+  the estimation record itself (and said). A simulation fit below 0 % is warned about with
+  what to try.
 
 Poles: discrete (roots of A) and continuous s = ln(z)/Ts (``diagnostics.poles_continuous``).
 Given body-dynamics parameters (I_elev, B_elev, tau_g; the calibration for raw outputs) the
@@ -29,7 +44,8 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option
-from heli_id.fitting.arx import fit_arx, order_table, parse_range
+from heli_id.fitting.arx import (decimation_auto, downsample, fit_arx, fit_arx_iv, order_table,
+                                 parse_range)
 from heli_id.fitting.residuals import fit_percent, residual_report
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, Table
@@ -42,62 +58,117 @@ class Prepared(NamedTuple):
     u0: np.ndarray           # operating point of the inputs
     y0: np.ndarray           # and of the outputs
     ymean: np.ndarray        # mean of the raw outputs
+    detrend: str             # what was removed
+    decimation: dict
+
+
+def at_rest_start(U, Y) -> int | None:
+    """The number of samples before the inputs first change, when the outputs stay settled
+    there (a log from rest); None otherwise."""
+    ch = np.flatnonzero(np.any(np.abs(np.diff(U, axis=0)) > 1e-9 * (1 + np.abs(U).max()), axis=1))
+    k = int(ch[0]) + 1 if ch.size else U.shape[0]
+    if k < 1:
+        return None
+    step = np.median(np.abs(np.diff(Y, axis=0)), axis=0) if Y.shape[0] > 1 else 0
+    return k if np.all(np.ptp(Y[:k], axis=0) <= 3 * step + 1e-12) else None
 
 
 def operating_point(rec, t, U, Y, inputs, outputs, options):
+    """(u0, y0, what was removed) by ``--detrend``."""
     mode = options["detrend"]
+    if mode == "auto":
+        if all(rec.has_meta(f"{u}_setpoint") for u in inputs):
+            mode = "setpoint"
+        else:
+            k = at_rest_start(U, Y)
+            if k is not None:
+                return U[0], Y[:k].mean(axis=0), "rest level before the first input change"
+            mode = "mean"
     if mode == "prefix":
         k = max(2, int(np.searchsorted(t, t[0] + options["prefix"])))
         if k >= t.size // 2:
             raise InputError(f"{rec.label}: --prefix {options['prefix']} s is half the record "
                              "or more")
-        return U[:k].mean(axis=0), Y[:k].mean(axis=0)
+        return U[:k].mean(axis=0), Y[:k].mean(axis=0), f"mean of the first {options['prefix']} s"
     if mode == "mean":
-        return U.mean(axis=0), Y.mean(axis=0)
+        return U.mean(axis=0), Y.mean(axis=0), "record mean"
     if mode == "setpoint":
         return (np.array([rec.meta_float(f"{u}_setpoint", hint="operating point") for u in inputs]),
                 np.array([rec.meta_float(f"{y}_setpoint", Y[:, j].mean())
-                          for j, y in enumerate(outputs)]))
-    return np.zeros(U.shape[1]), np.zeros(Y.shape[1])
+                          for j, y in enumerate(outputs)]), "metadata setpoints")
+    return np.zeros(U.shape[1]), np.zeros(Y.shape[1]), "nothing"
 
 
-def prepare(rec, inputs, outputs, options) -> Prepared:
+def prepare(rec, inputs, outputs, options, q_fixed: int | None = None) -> Prepared:
     t = rec.uniform_time(20, "an ARX fit")
     U = np.column_stack([rec.signal(u) for u in inputs])
     Y = np.column_stack([rec.signal(y) for y in outputs])
-    u0, y0 = operating_point(rec, t, U, Y, inputs, outputs, options)
+    u0, y0, how = operating_point(rec, t, U, Y, inputs, outputs, options)
     Ud, Yd = U - u0, Y - y0
-    q = options["decimate"]
     dt = float(t[1] - t[0])
-    if q > 1:
-        from scipy.signal import decimate
+    if q_fixed is not None:
+        q, info = q_fixed, {"q": q_fixed, "rule": "that of the estimation record"}
+    elif options["decimate"] == "auto":
+        q, info = decimation_auto(Ud[:, 0], Yd[:, 0], dt)
+    else:
+        try:
+            q = int(options["decimate"])
+        except ValueError:
+            raise InputError(f"arx: --decimate {options['decimate']!r}: give a factor or "
+                             "'auto'") from None
+        info = {"q": q, "rule": "given (--decimate)"}
+    if q < 1 or t.size // q < 20:
+        raise InputError(f"{rec.label}: --decimate {q} leaves too few samples")
+    Ud = np.column_stack([downsample(c, q) for c in Ud.T])
+    Yd = np.column_stack([downsample(c, q) for c in Yd.T])
+    return Prepared(Ud, Yd, dt * q, u0, y0, Y.mean(axis=0), how, {**info, "Ts_s": dt * q})
 
-        if t.size // q < 20:
-            raise InputError(f"{rec.label}: --decimate {q} leaves too few samples")
-        Ud = np.column_stack([decimate(c, q, ftype="fir", zero_phase=True) for c in Ud.T])
-        Yd = np.column_stack([decimate(c, q, ftype="fir", zero_phase=True) for c in Yd.T])
-        dt *= q
-    return Prepared(Ud, Yd, dt, u0, y0, Y.mean(axis=0))
 
-
-def choose_order(rows, out: str) -> tuple[dict, list[str]]:
-    """The lowest-AIC order among those with a stable A(z), and what was said about it."""
+def choose_order(rows, sims, out: str, select: str) -> tuple[dict, list[str]]:
+    """Among the stable orders: the fewest parameters within one point of the best simulation
+    fit (``simulation``) or the lowest AIC (``aic``); and what was said about it."""
     if not rows:
         raise FitError(f"arx: no order in the ranges could be fitted to {out}")
     stable = [r for r in rows if r["stable"]] or rows
-    best = min(stable, key=lambda r: r["aic"])
-    fpe_best = min(stable, key=lambda r: r["fpe"])
-    lowest = min(rows, key=lambda r: r["aic"])
+    if select == "aic":
+        best = min(stable, key=lambda r: r["aic"])
+        how = f"the lowest AIC ({best['aic']:.1f})"
+    else:
+        top = max(sims[id(r)] for r in stable)
+        best = min((r for r in stable if sims[id(r)] >= top - 1.0),
+                   key=lambda r: (r["d"], -sims[id(r)]))
+        how = (f"the fewest parameters within one point of the best simulation fit on the "
+               f"estimation data ({sims[id(best)]:.1f} %, best {top:.1f} %)")
     notes = []
-    if lowest is not best:
-        notes.append(f"{out}: the lowest-AIC order (na={lowest['na']}, nb={lowest['nb']}, "
-                     f"nk={lowest['nk']}) has an unstable A(z) and was passed over")
     if len(rows) > 1:
         notes.append(f"{out}: order na={best['na']}, nb={best['nb']}, nk={best['nk']} chosen by "
-                     f"the lowest AIC ({best['aic']:.1f}); FPE " + (
-                         "agrees" if fpe_best is best else
-                         f"prefers na={fpe_best['na']}, nb={fpe_best['nb']}, nk={fpe_best['nk']}"))
+                     f"{how}; AIC prefers " + ("the same" if best is min(
+                         stable, key=lambda r: r["aic"]) else
+                         "na={na}, nb={nb}, nk={nk}".format(**min(stable,
+                                                                  key=lambda r: r["aic"]))))
+    if not any(r["stable"] for r in rows):
+        notes.append(f"{out}: no order in the ranges has a stable A(z)")
     return best, notes
+
+
+def edge_warnings(out, best, ranges) -> list[str]:
+    return [f"{out}: {k}={best[k]} is the top of the searched range {r[0]}:{r[-1]}: widen --{k}"
+            for k, r in zip(("na", "nb", "nk"), ranges) if len(r) > 1 and best[k] == r[-1]]
+
+
+def pole_warnings(out, sp, Ts, fsim) -> list[str]:
+    w = []
+    if np.any(sp.real >= 0):
+        w.append(f"{out}: a pole on or right of the imaginary axis (s = "
+                 f"{sp[np.argmax(sp.real)]:.3g}): an integrator or an unstable model")
+    if np.any(np.abs(sp.imag) > 0.8 * np.pi / Ts):
+        w.append(f"{out}: poles near the Nyquist frequency ({np.pi / Ts:.3g} rad/s): noise modes; "
+                 "decimate more (--decimate)")
+    if fsim < 0:
+        w.append(f"{out}: the model simulates the data poorly (fit {fsim:.1f} %): its poles "
+                 "describe one-step prediction, not the system; try fit tf (output error), "
+                 "--method iv, another --decimate, or another order range")
+    return w
 
 
 def pendulum_poles(upstream, out, ymean):
@@ -116,7 +187,7 @@ def pendulum_poles(upstream, out, ymean):
 
 
 def output_figures(out, inputs, rows, tv, yv, ysim, ypred, fsim, fpred, rr, sp, phys, vlabel):
-    figs = [Figure(f"validation_{out}", "t [s]", f"{out} − operating point [MU]",
+    figs = [Figure(f"validation_{out}", "t [s]", f"{out} − operating point",
                    [Series(tv, yv, "measured"),
                     Series(tv, ysim, f"simulation ({fsim:.1f} %)", "dashed"),
                     Series(tv, ypred, f"one-step prediction ({fpred:.1f} %)", "dashed")],
@@ -143,15 +214,26 @@ def output_figures(out, inputs, rows, tv, yv, ysim, ypred, fsim, fpred, rr, sp, 
     return figs
 
 
-def order_rows_table(out, rows) -> Table:
+def order_rows_table(out, rows, sims) -> Table:
     return Table(f"order selection for {out} (estimation data)",
-                 ["na", "nb", "nk", "parameters", "loss", "AIC", "FPE", "stable"],
+                 ["na", "nb", "nk", "parameters", "loss", "AIC", "FPE", "stable",
+                  "simulation fit [%]"],
                  [[r["na"], r["nb"], r["nk"], r["d"], r["loss"], r["aic"], r["fpe"],
-                   "yes" if r["stable"] else "no"] for r in rows])
+                   "yes" if r["stable"] else "no", sims.get(id(r), float("nan"))] for r in rows])
+
+
+class Split(NamedTuple):
+    Ue: np.ndarray
+    Ye: np.ndarray
+    Uv: np.ndarray           # the record the model is simulated on, from its start
+    Yv: np.ndarray
+    score: slice             # the part of it the fit % is taken on
+    label: str
 
 
 class Arx(Experiment):
     name = "arx"
+    rig_kind = None
     table_columns = ("t",)
     options = (
         Option("input", str, "u1", "input signal(s), comma separated (repeat --input on the "
@@ -160,14 +242,19 @@ class Arx(Experiment):
         Option("na", str, "2:4", "order of A: N or a range A:B"),
         Option("nb", str, "1:3", "order of each B: N or a range A:B"),
         Option("nk", str, "1", "input delay in samples: N or a range A:B"),
-        Option("detrend", str, "prefix", "remove the operating point: mean of a settled prefix, "
-               "the record mean, metadata <signal>_setpoint, or none",
-               choices=("prefix", "mean", "setpoint", "none")),
+        Option("detrend", str, "auto", "remove the operating point: auto (the rest level of a "
+               "log from rest, else setpoints or the mean), prefix, mean, setpoint, none",
+               choices=("auto", "prefix", "mean", "setpoint", "none")),
         Option("prefix", float, 2.0, "length of the settled prefix for --detrend prefix [s]"),
-        Option("decimate", int, 1, "keep every q-th sample after anti-alias filtering"),
+        Option("decimate", str, "auto", "keep every q-th sample after anti-alias filtering: "
+               "a factor, or auto (chapter 4's rule on the record)"),
+        Option("method", str, "ls", "least squares, or refined instrumental variables",
+               choices=("ls", "iv")),
+        Option("select", str, "simulation", "order choice: fewest parameters within one point "
+               "of the best simulation fit, or the lowest AIC", choices=("simulation", "aic")),
         Option("validate", str, None, "validation record (CSV/HDF5 file)", path=True),
-        Option("holdout", float, 0.3, "fraction at the end held out for validation when no "
-               "--validate file is given"),
+        Option("holdout", float, 0.0, "fraction at the end held out for validation when no "
+               "--validate file is given (0: validate on the estimation record, and say so)"),
     )
 
     def uses(self, options):
@@ -176,25 +263,29 @@ class Arx(Experiment):
     def gives(self, options):
         return ()
 
-    def _split(self, rec, prep: Prepared, inputs, outputs, options):
-        """(estimation U, Y; validation U, Y; what the validation data are)."""
+    def _split(self, prep: Prepared, inputs, outputs, options) -> Split:
         if options["validate"]:
             if len(options["validate"]) != 1:
                 raise InputError(f"arx: the validation file holds {len(options['validate'])} runs "
                                  f"({', '.join(r.run or r.label for r in options['validate'])}): "
                                  "pick one with --run")
             vrec = options["validate"][0]
-            v = prepare(vrec, inputs, outputs, options)
+            v = prepare(vrec, inputs, outputs, options,
+                        q_fixed=int(round(prep.decimation["q"])))
             if abs(v.Ts - prep.Ts) > 1e-9 * prep.Ts:
                 raise InputError(f"{vrec.label}: sample time {v.Ts:g} s differs from the "
                                  f"estimation record's {prep.Ts:g} s")
-            return prep.U, prep.Y, v.U, v.Y, f"validation file {vrec.label}"
+            return Split(prep.U, prep.Y, v.U, v.Y, slice(None), f"validation file {vrec.label}")
         h = options["holdout"]
+        if h == 0:
+            return Split(prep.U, prep.Y, prep.U, prep.Y, slice(None),
+                         "estimation record (no validation data: give --validate FILE or "
+                         "--holdout F)")
         if not 0 < h < 0.9:
             raise InputError(f"arx: --holdout {h} must be between 0 and 0.9")
         cut = int(round((1 - h) * prep.U.shape[0]))
-        return (prep.U[:cut], prep.Y[:cut], prep.U[cut:], prep.Y[cut:],
-                f"held-out last {100 * h:.0f} % of the record")
+        return Split(prep.U[:cut], prep.Y[:cut], prep.U, prep.Y, slice(cut, None),
+                     f"held-out last {100 * h:.0f} % of the record (simulated from its start)")
 
     def _fit(self, records, upstream, options, init):
         inputs = [s.strip() for s in options["input"].split(",") if s.strip()]
@@ -205,20 +296,21 @@ class Arx(Experiment):
             raise InputError(f"arx: give one estimation record (got {len(records)}); use "
                              "--validate for a second one")
         prep = prepare(records[0], inputs, outputs, options)
-        Ue, Ye, Uv, Yv, vlabel = self._split(records[0], prep, inputs, outputs, options)
+        sp = self._split(prep, inputs, outputs, options)
         ranges = [parse_range(options[k], k) for k in ("na", "nb", "nk")]
         res = ExperimentResult(self.name, {}, {
-            "Ts": prep.Ts, "validation": vlabel,
+            "Ts": prep.Ts, "validation": sp.label, "decimation": prep.decimation,
+            "detrend": prep.detrend, "method": options["method"],
             "operating_point": {**{u: float(v) for u, v in zip(inputs, prep.u0)},
                                 **{y: float(v) for y, v in zip(outputs, prep.y0)}}})
         per_output = {}
         for j, out in enumerate(outputs):
-            per_output[out] = self._one_output(res, out, inputs, Ue, Ye[:, j], Uv, Yv[:, j],
-                                               ranges, prep, upstream, vlabel, j)
+            per_output[out] = self._one_output(res, out, inputs, sp, j, ranges, prep, upstream,
+                                               options)
         first = per_output[outputs[0]]
         res.diagnostics.update({"outputs": per_output,
                                 "fit_percent": first["fit_percent_simulation"],
-                                "fit_percent_kind": "simulation on the validation data",
+                                "fit_percent_kind": f"simulation on the {sp.label}",
                                 "poles_continuous": first["poles_continuous"]})
         for k in ("pole_distance_relative", "pendulum_poles"):
             if k in first:
@@ -226,41 +318,66 @@ class Arx(Experiment):
         res.upstream_used.update(self.upstream_used(upstream, options))
         return res
 
-    def _one_output(self, res, out, inputs, Ue, ye, Uv, yv, ranges, prep, upstream, vlabel, j):
+    def _estimate(self, out, inputs, sp: Split, j, ranges, prep, options):
+        """The order table, every stable candidate's simulation fit, the chosen model."""
+        ye = sp.Ye[:, j]
+        rows = order_table(ye, sp.Ue, *ranges, inputs)
+        sims = {}
+        for r in rows:
+            if r["stable"] or not any(x["stable"] for x in rows):
+                m = fit_arx(ye, sp.Ue, out, inputs, r["na"], [r["nb"]] * len(inputs),
+                            [r["nk"]] * len(inputs), prep.Ts)
+                sims[id(r)] = fit_percent(ye, m.simulate(ye, sp.Ue))
+        best, notes = choose_order(rows, sims, out, options["select"])
+        fitter = fit_arx_iv if options["method"] == "iv" else fit_arx
+        m = fitter(ye, sp.Ue, out, inputs, best["na"], [best["nb"]] * len(inputs),
+                   [best["nk"]] * len(inputs), prep.Ts)
+        return rows, sims, best, notes, m
+
+    def _one_output(self, res, out, inputs, sp: Split, j, ranges, prep, upstream, options):
         """Order selection, the fit, validation, poles: numbers into ``res``, then figures."""
-        rows = order_table(ye, Ue, *ranges, inputs)
-        best, notes = choose_order(rows, out)
+        rows, sims, best, notes, m = self._estimate(out, inputs, sp, j, ranges, prep, options)
         res.notes.extend(notes)
-        na, nb, nk = best["na"], best["nb"], best["nk"]
-        m = fit_arx(ye, Ue, out, inputs, na, [nb] * len(inputs), [nk] * len(inputs), prep.Ts)
+        res.warnings.extend(edge_warnings(out, best, ranges))
         if not m.fit.identifiability.identifiable:
             res.warnings.extend(f"{out}: {w}" for w in m.fit.identifiability.warnings)
         for n, v, s in zip(m.names, m.theta, m.fit.stderr):
             res.parameters[n] = Parameter(float(v), "1", float(s), self.name)
         res.matrices[f"arx_A_{out}"] = {"value": m.A.tolist(), "unit": "1"}
         for k, u in enumerate(inputs):
-            res.matrices[f"arx_B_{out}_{u}"] = {"value": m.B(k).tolist(), "unit": "MU/MU"}
-        ysim, ypred = m.simulate(yv, Uv), m.predict(yv, Uv)
+            res.matrices[f"arx_B_{out}_{u}"] = {"value": m.B(k).tolist(), "unit": "1"}
+        yv_all = sp.Yv[:, j]
+        ysim_all, ypred_all = m.simulate(yv_all, sp.Uv), m.predict(yv_all, sp.Uv)
+        yv, ysim, ypred = yv_all[sp.score], ysim_all[sp.score], ypred_all[sp.score]
+        if sp.score != slice(None) and np.linalg.norm(yv - yv.mean()) < \
+                0.1 * np.linalg.norm(yv_all - yv_all.mean()):
+            res.warnings.append(f"{out}: the held-out part hardly moves (under 10 % of the "
+                                "record's spread): its fit % means little; the whole record's "
+                                "is reported")
+            yv, ysim, ypred = yv_all, ysim_all, ypred_all
         fsim, fpred = fit_percent(yv, ysim), fit_percent(yv, ypred)
-        rr = residual_report((yv - ypred)[na:], Uv[na:, 0])
+        na = best["na"]
+        rr = residual_report((yv - ypred)[na:], sp.Uv[sp.score][na:, 0] if yv.size <
+                             yv_all.size else sp.Uv[na:, 0])
         res.warnings.extend(f"{out}: {w}" for w in rr["warnings"])
-        zp, sp = m.poles(), m.poles_continuous()
-        d = {"na": na, "nb": nb, "nk": nk, "fit_percent_simulation": fsim,
+        zp, spc = m.poles(), m.poles_continuous()
+        res.warnings.extend(pole_warnings(out, spc, prep.Ts, fsim))
+        d = {"na": na, "nb": best["nb"], "nk": best["nk"], "fit_percent_simulation": fsim,
              "fit_percent_prediction": fpred,
              "poles_discrete": [[float(z.real), float(z.imag)] for z in zp],
-             "poles_continuous": [[float(s.real), float(s.imag)] for s in sp],
+             "poles_continuous": [[float(s.real), float(s.imag)] for s in spc],
              "whiteness_p": rr["autocorrelation"]["p_value"],
              "input_residual_p": rr["cross_correlation"]["p_value"],
              "residuals_white": rr["autocorrelation"]["white"]}
         phys = pendulum_poles(upstream, out, prep.ymean[j])
         if phys is not None:
-            dist = [float(np.min(np.abs(sp - p))) for p in phys]
+            dist = [float(np.min(np.abs(spc - p))) for p in phys]
             rel = [dd / abs(p) for dd, p in zip(dist, phys)]
             d.update({"pendulum_poles": [[float(p.real), float(p.imag)] for p in phys],
                       "pole_distance": dist, "pole_distance_relative": rel})
             res.notes.append(f"{out}: the ARX poles nearest the body-dynamics pendulum lie "
                              f"{100 * max(rel):.1f} % of |s| away")
-        res.tables.append(order_rows_table(out, rows))
+        res.tables.append(order_rows_table(out, rows, sims))
         res.figures.extend(output_figures(out, inputs, rows, np.arange(yv.size) * prep.Ts, yv,
-                                          ysim, ypred, fsim, fpred, rr, sp, phys, vlabel))
+                                          ysim, ypred, fsim, fpred, rr, spc, phys, sp.label))
         return d

@@ -1,0 +1,663 @@
+"""Continuous-time transfer functions by output error (``heli-id fit tf``).
+
+Model
+-----
+    Y(s) = B(s)/A(s) · e^(−sτ) U(s) + C(s)/A(s) [+ d],
+    A(s) = s^N + a_1 s^(N−1) + … + a_N,   B(s) = b_0 s^M + … + b_M   (M < N),
+
+sampled at t_k = t_0 + kT with the input held between samples (zero-order hold), τ ≥ 0 an input
+delay, C(s) of degree < N the initial-condition polynomial (``x0 = "estimate"``: every initial
+state of every realisation of B/A gives a free response L⁻¹{C/A} for some C, and conversely), d
+an optional constant output offset. The cost is the output (simulation) error ‖y − ŷ‖², ŷ the
+noise-free simulation, as MATLAB's ``tfest`` minimises it; fit % = 100·(1 − ‖y − ŷ‖/‖y − ȳ‖).
+
+Exact ZOH simulation
+--------------------
+Controllable canonical form of 1/A: z = (ξ, ξ', …, ξ^(N−1)), ż = A_c z + e_N u(t − τ). With
+τ = (d + f)T (d integer, 0 ≤ f < 1), one period is exactly z_{k+1} = Φ z_k + Γ_0 u_{k−d} +
+Γ_1 u_{k−d−1} (blocks of matrix exponentials of [[A_c, e_N], [0, 0]]). The sampled ξ^(m) are the
+outputs of discrete filters N_m(z)/D(z), D(z) = Π(1 − e^(p_i T) z⁻¹) with the poles p_i of A,
+whose numerators come from the Markov parameters Φ^(j−1)Γ; each is applied as second-order
+sections built from the exact poles (direct-form filtering loses ~1e-9 relative at 100 Hz and
+~1e-5 at 1 kHz on a 4th-order CE150-like model; the sections keep 1e-13 … 1e-11).
+
+Separable structure (variable projection; Golub & Pereyra 1973)
+---------------------------------------------------------------
+For fixed A (and τ) the simulated output is linear in (b, c, d): ŷ = Ψ(a)β, Ψ = [ξ^(M) … ξ^(0)
+| f_0 … f_(N−1) | 1], f_j a basis of the sampled free responses (impulse responses of
+z^(−j)/D). So V(a) = min_β ‖y − Ψ(a)β‖² is the exact profile of the cost over the N
+denominator coefficients: b and x0 need no starting values and the nonlinear search runs over N
+numbers. The denominator is searched as A = Π(s² + e^(θ₁)s + e^(θ₂)) [· (s + e^(θ))], always
+stable, smooth across the real/complex boundary and scale-free; a final polish runs on the raw
+coefficients, where the covariance is computed.
+
+Starts and the global search
+----------------------------
+From the data: the decimation q of chapter 4's rule applied to the record (the output's
+amplitude spectrum falls to 3 % of its peak at ω_N, q·T = π/ω_N); ARX(N, M + 1) on block-mean
+copies at q and q/4 (continuous poles ln z/(qT)); and SRIVC, the simplified refined
+instrumental-variable method for continuous-time models (Young & Jakeman 1980; Garnier, Wang &
+Young 2008), at the full rate from the ARX start, whose fixed point is the output-error optimum
+for white noise. Then a deterministic multi-start: every factor of A swept over a data-derived
+(ω_n, ζ) grid (ω_n log-spaced from a tenth of a cycle per record to the Nyquist frequency, plus
+the peaks of the empirical transfer function; ζ from 0.02 to 10, real pairs included), V
+evaluated at each grid point and local Levenberg-Marquardt searches started from the lowest
+grid minima (the full product grid for N ≤ 3, factor by factor beyond).
+
+Covariance: s²·(JᵀJ)⁻¹ with J = ∂ŷ/∂(a, b, c, d[, τ]) (central differences in a and τ, the
+exact columns Ψ for the linear ones), through :func:`heli_id.fitting.result.build_result`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from heli_id.errors import FitError
+from heli_id.fitting.result import FitResult, build_result
+
+ZETAS = (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0, 1.5, 3.0, 10.0)
+
+
+# ------------------------------------------------------------------------- polynomials
+def den_from_theta(theta) -> np.ndarray:
+    """A(s) = Π (s² + e^θ₀ s + e^θ₁) [· (s + e^θ_last)]; returns [1, a_1 … a_N]."""
+    theta = np.asarray(theta, float)
+    A = np.array([1.0])
+    for k in range(theta.size // 2):
+        A = np.convolve(A, [1.0, math.exp(theta[2 * k]), math.exp(theta[2 * k + 1])])
+    if theta.size % 2:
+        A = np.convolve(A, [1.0, math.exp(theta[-1])])
+    return A
+
+
+def theta_from_poles(poles) -> np.ndarray:
+    """Inverse of :func:`den_from_theta` (complex pairs, then real poles paired by magnitude);
+    poles with Re ≥ 0 are moved just into the left half plane."""
+    p = np.asarray(poles, complex)
+    p = np.where(p.real < 0, p, -np.abs(p.real) - 1e-6 * (1 + np.abs(p)) + 1j * p.imag)
+    cplx = sorted([q for q in p if q.imag > 1e-12 * max(1.0, abs(q))], key=abs)
+    real = sorted([q.real for q in p if abs(q.imag) <= 1e-12 * max(1.0, abs(q))], key=abs)
+    th = []
+    for q in cplx:
+        th += [math.log(-2 * q.real), math.log(abs(q) ** 2)]
+    while len(real) >= 2:
+        r1, r2 = real.pop(0), real.pop(0)
+        th += [math.log(-(r1 + r2)), math.log(r1 * r2)]
+    if real:
+        th += [math.log(-real[0])]
+    return np.array(th)
+
+
+def theta_from_den(A) -> np.ndarray:
+    return theta_from_poles(np.roots(np.asarray(A, float)))
+
+
+def quad_theta(wn: float, zeta: float) -> list[float]:
+    """θ of the factor s² + 2ζω s + ω² (ζ > 1: a real pair)."""
+    return [math.log(2 * zeta * wn), math.log(wn * wn)]
+
+
+# ------------------------------------------------------------------------- exact ZOH
+def expm_small(M: np.ndarray) -> np.ndarray:
+    """e^M of a small matrix: scaling and squaring of an 18-term Taylor series (relative error
+    ~1e-15 once ‖M/2^s‖ ≤ 1/2). Here rather than scipy's, whose compiled Padé routine spends
+    milliseconds on a 3×3 matrix when the BLAS runs threads, and the fits call it hundreds of
+    times."""
+    norm = float(np.max(np.sum(np.abs(M), axis=1)))
+    sq = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    A = M / (2.0 ** sq)
+    E = np.eye(M.shape[0])
+    term = np.eye(M.shape[0])
+    for k in range(1, 19):
+        term = term @ A / k
+        E = E + term
+    for _ in range(sq):
+        E = E @ E
+    return E
+
+
+def companion(A) -> np.ndarray:
+    """Controllable canonical A_c of 1/A(s), state (ξ, ξ', …, ξ^(N−1))."""
+    N = len(A) - 1
+    Ac = np.zeros((N, N))
+    Ac[:-1, 1:] = np.eye(N - 1)
+    Ac[-1, :] = -np.asarray(A[1:], float)[::-1]
+    return Ac
+
+
+def zoh_blocks(A, T: float, frac: float = 0.0):
+    """(Φ, Γ_0, Γ_1) of the exact ZOH discretisation with a fractional delay f·T."""
+    expm = expm_small
+    Ac = companion(A)
+    N = Ac.shape[0]
+    Mx = np.zeros((N + 1, N + 1))
+    Mx[:N, :N] = Ac
+    Mx[N - 1, N] = 1.0
+    if frac <= 0.0:
+        E = expm(Mx * T)
+        return E[:N, :N], E[:N, N].copy(), np.zeros(N)
+    E1 = expm(Mx * (1 - frac) * T)
+    E2 = expm(Mx * frac * T)
+    return E1[:N, :N] @ E2[:N, :N], E1[:N, N].copy(), E1[:N, :N] @ E2[:N, N]
+
+
+def _markov_num(Dz, Phi, G) -> np.ndarray:
+    """Numerators (rows: state index) of (zI − Φ)⁻¹Γ = N(z⁻¹)/D(z⁻¹)."""
+    N = Phi.shape[0]
+    h = np.zeros((N + 1, N))
+    v = G.copy()
+    for j in range(1, N + 1):
+        h[j] = v
+        v = Phi @ v
+    num = np.zeros((N, N + 1))
+    for j in range(N + 1):
+        num[:, j] = sum(Dz[i] * h[j - i] for i in range(j + 1))
+    return num
+
+
+def discrete_den(A, T: float) -> np.ndarray:
+    return np.real(np.poly(np.exp(np.roots(A) * T)))
+
+
+def state_filters(A, T: float, delay: float = 0.0):
+    """Filters u → ξ^(m): (numerators N × L with the integer delay folded in, d, f)."""
+    A = np.asarray(A, float)
+    N = len(A) - 1
+    d = int(math.floor(delay / T + 1e-12))
+    f = delay / T - d
+    f = 0.0 if f < 1e-12 else f
+    Phi, G0, G1 = zoh_blocks(A, T, f)
+    Dz = discrete_den(A, T)
+    num = np.zeros((N, N + 2 + d))
+    num[:, d:d + N + 1] += _markov_num(Dz, Phi, G0)
+    if f > 0:
+        num[:, d + 1:d + N + 2] += _markov_num(Dz, Phi, G1)
+    return num, d, f
+
+
+def sos_apply(numz, pz, x) -> np.ndarray:
+    """x filtered by Σ n_j z^(−j) / Π(1 − p z⁻¹) as second-order sections, the poles exact."""
+    from scipy.signal import sosfilt, zpk2sos
+
+    nz = np.flatnonzero(numz != 0)
+    if nz.size == 0:
+        return np.zeros_like(x)
+    k, last = nz[0], nz[-1]
+    sos = zpk2sos(np.roots(numz[k:last + 1]), pz, numz[k])
+    xs = np.r_[np.zeros(k), x][:x.size] if k else x
+    return sosfilt(sos, xs)
+
+
+def free_basis(A, T: float, n: int) -> np.ndarray:
+    """n × N basis of the sampled free responses of 1/A(s) (impulse responses of z^(−j)/D)."""
+    from scipy.signal import sosfilt, zpk2sos
+
+    N = len(A) - 1
+    sos = zpk2sos([], np.exp(np.roots(A) * T), 1.0)
+    F = np.empty((n, N))
+    for j in range(N):
+        imp = np.zeros(n)
+        imp[j] = 1.0
+        F[:, j] = sosfilt(sos, imp)
+    return F
+
+
+def regressors(A, u, T: float, M: int, x0: str = "estimate", delay: float = 0.0,
+               offset: bool = False) -> np.ndarray:
+    """Ψ(a): columns for b_0 … b_M (descending powers of s), the N free-response columns
+    (``x0 = "estimate"``) and a constant (``offset``): ŷ = Ψβ exactly."""
+    A = np.asarray(A, float)
+    N, n = len(A) - 1, u.size
+    num, d, f = state_filters(A, T, delay)
+    pz = np.exp(np.roots(A) * T)
+    X = np.column_stack([sos_apply(num[m], pz, u) for m in range(N)])
+    cols = []
+    for i in range(M + 1):                 # b_i multiplies s^(M−i) ξ
+        m = M - i
+        if m < N:
+            cols.append(X[:, m])
+        else:                              # s^N ξ = u(t − τ) − Σ a_j ξ^(N−j)
+            cols.append(np.r_[np.zeros(d + (1 if f > 0 else 0)), u][:n] - X @ A[1:][::-1])
+    out = np.column_stack(cols)
+    if x0 == "estimate":
+        out = np.column_stack([out, free_basis(A, T, n)])
+    if offset:
+        out = np.column_stack([out, np.ones(n)])
+    return out
+
+
+# ------------------------------------------------------------------------- FOH (SRIVC)
+def foh_filter_states(A, w, T: float) -> np.ndarray:
+    """(n × N) samples of s^m/A(s)·w(t), m < N, w interpolated linearly between samples."""
+    expm = expm_small
+    A = np.asarray(A, float)
+    N = len(A) - 1
+    Mx = np.zeros((N + 2, N + 2))
+    Mx[:N, :N] = companion(A)
+    Mx[N - 1, N] = 1.0
+    Mx[N, N + 1] = 1.0
+    E = expm(Mx * T)
+    Phi, G, L = E[:N, :N], E[:N, N], E[:N, N + 1] / T
+    Dz = discrete_den(A, T)
+    num = np.zeros((N, N + 2))
+    num[:, :N + 1] += _markov_num(Dz, Phi, L)          # applied to w_{k+1}
+    num[:, 1:N + 2] += _markov_num(Dz, Phi, G - L)
+    pz = np.exp(np.roots(A) * T)
+    v = np.r_[w[1:], w[-1]]
+    return np.column_stack([sos_apply(num[m], pz, v) for m in range(N)])
+
+
+def srivc(u, y, T: float, N: int, M: int, A0, x0: str = "estimate", offset: bool = False,
+          iters: int = 30, tol: float = 1e-6):
+    """Simplified refined instrumental variables for CT models, with the initial-condition
+    (and offset) terms as extra regressors; returns the denominator and its iterations."""
+    A, B, n = np.asarray(A0, float), None, y.size
+    for k in range(iters):
+        Uf = regressors(A, u, T, N, "zero")[:, ::-1]                 # s^m/Â u, m = 0 … N
+        Yf = foh_filter_states(A, y, T)
+        Xf = Yf if B is None else foh_filter_states(A, regressors(A, u, T, M, "zero") @ B, T)
+        yN = y - Yf @ A[1:][::-1]
+        G = free_basis(A, T, n) if x0 == "estimate" else np.zeros((n, 0))
+        if offset:
+            G = np.column_stack([G, regressors(A, np.ones(n), T, 0, "zero")[:, 0]])
+        phi = np.column_stack([-Yf[:, ::-1], Uf[:, :M + 1][:, ::-1], G])
+        zeta = np.column_stack([-Xf[:, ::-1], Uf[:, :M + 1][:, ::-1], G])
+        d = np.where((dn := np.linalg.norm(phi, axis=0)) > 0, dn, 1.0)
+        th = np.linalg.lstsq((zeta / d).T @ (phi / d), (zeta / d).T @ yN, rcond=None)[0] / d
+        Anew, B = np.r_[1.0, th[:N]], th[N:N + M + 1]
+        if not np.all(np.isfinite(Anew)):
+            break
+        p = np.roots(Anew)
+        if np.any(p.real >= 0):                                    # keep the filter stable
+            Anew = np.real(np.poly(np.where(p.real < 0, p, -np.abs(p.real) - 1e-6 + 1j * p.imag)))
+        step = np.linalg.norm(Anew - A) / np.linalg.norm(A)
+        A = Anew
+        if step < tol:
+            return A, k + 1
+    return A, iters
+
+
+# ------------------------------------------------------------------------- projection
+@dataclass(frozen=True)
+class Setup:
+    """What a fit is of: the record, the orders and the nuisance terms."""
+
+    u: np.ndarray
+    y: np.ndarray
+    T: float
+    N: int
+    M: int
+    x0: str = "estimate"         # estimate | zero
+    offset: bool = False
+    delay: float = 0.0
+
+    def psi(self, A, delay: float | None = None) -> np.ndarray:
+        return regressors(A, self.u, self.T, self.M, self.x0,
+                          self.delay if delay is None else delay, self.offset)
+
+
+def solve_linear(Psi, y):
+    """Column-scaled least squares: β and the residual."""
+    from scipy.linalg import lstsq
+
+    d = np.where((dn := np.linalg.norm(Psi, axis=0)) > 0, dn, 1.0)
+    beta = lstsq(Psi / d, y, lapack_driver="gelsy", check_finite=False)[0] / d
+    return beta, y - Psi @ beta
+
+
+def residual(s: Setup, theta, delay: float | None = None) -> np.ndarray:
+    """r(θ) of the concentrated cost, or y itself where θ is absurd (|θ| > 60, poles beyond
+    10⁴·π/T, a non-finite simulation): the step is then rejected and shrunk."""
+    theta = np.asarray(theta, float)
+    if np.any(np.abs(theta) > 60):
+        return s.y.copy()
+    A = den_from_theta(theta)
+    if np.max(np.abs(np.roots(A))) > 1e4 * np.pi / s.T:
+        return s.y.copy()
+    try:
+        r = solve_linear(s.psi(A, delay), s.y)[1]
+    except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+        return s.y.copy()
+    return r if np.all(np.isfinite(r)) else s.y.copy()
+
+
+def cost(s: Setup, theta) -> float:
+    r = residual(s, theta)
+    return float(r @ r)
+
+
+def local_search(s: Setup, theta0, max_nfev: int = 400, delay: float | None = None):
+    """Levenberg-Marquardt on the N log-factor parameters of the concentrated cost."""
+    from scipy.optimize import least_squares
+
+    return least_squares(lambda th: residual(s, th, delay), np.asarray(theta0, float),
+                         method="lm", x_scale=1.0, max_nfev=max_nfev, xtol=1e-12, ftol=1e-12,
+                         gtol=1e-12, diff_step=1e-6)
+
+
+def polish(s: Setup, A):
+    """A last LM on the raw coefficients a (unconstrained: a pole may cross into the right
+    half plane here, and is then refused), in units of |a_i| + 10⁻³·ω^i about the start."""
+    from scipy.optimize import least_squares
+
+    A = np.asarray(A, float)
+    N = len(A) - 1
+    # a pole at the origin must still be free to move: the slowest frequency the record shows
+    w = max(abs(np.roots(A)).max(), 2 * np.pi / (s.u.size * s.T))
+    sc = np.abs(A[1:]) + 1e-3 * w ** np.arange(1, N + 1)
+
+    def coeffs(p):
+        return np.r_[1.0, A[1:] + (p - 1.0) * sc]
+    res = least_squares(lambda p: solve_linear(s.psi(coeffs(p)), s.y)[1], np.ones(N),
+                        method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14, diff_step=1e-7,
+                        max_nfev=200)
+    return coeffs(res.x), int(res.nfev)
+
+
+# ------------------------------------------------------------------------- starts
+def output_bandwidth(y, T: float, level: float = 0.03) -> float:
+    """ω [rad/s] above which the (trend-removed) output's amplitude spectrum stays below
+    ``level`` × its peak: chapter 4's rule applied to the record."""
+    t = np.arange(y.size)
+    yd = y - np.polyval(np.polyfit(t, y, 1), t)
+    Y = np.abs(np.fft.rfft(yd * np.hanning(y.size)))
+    w = 2 * np.pi * np.fft.rfftfreq(y.size, T)
+    Y[0] = 0.0
+    k = max(1, y.size // 200)
+    Ys = np.convolve(Y, np.ones(k) / k, mode="same")
+    above = np.flatnonzero(Ys >= level * Ys.max())
+    return float(w[above[-1]]) if above.size else float(np.pi / T)
+
+
+def choose_decimation(y, T: float, level: float = 0.03, qmax: int = 50) -> int:
+    """q with q·T ≈ π/ω_N (Ts = π/ω_N, chapter 4), ω_N the record's 3 % bandwidth."""
+    return int(np.clip(math.floor(math.pi / (output_bandwidth(y, T, level) * T)), 1, qmax))
+
+
+def arx_start(u, y, T: float, N: int, M: int, q: int) -> np.ndarray:
+    """ARX(N, M + 1, 1) with an offset on block-mean copies at q; its continuous poles
+    s = ln z/(qT) (negative real z → ln|z|, unstable ones mirrored) as a denominator."""
+    n = (y.size // q) * q
+    yd = y[:n].reshape(-1, q).mean(axis=1)
+    ud = u[:n].reshape(-1, q).mean(axis=1)
+    n0 = max(N, M + 1)
+    cols = [-yd[n0 - lag:yd.size - lag] for lag in range(1, N + 1)]
+    cols += [ud[n0 - lag:ud.size - lag] for lag in range(1, M + 2)] + [np.ones(yd.size - n0)]
+    th = np.linalg.lstsq(np.column_stack(cols), yd[n0:], rcond=None)[0]
+    s = []
+    for z in np.roots(np.r_[1.0, th[:N]]).astype(complex):
+        if abs(z.imag) < 1e-12 and z.real <= 0:
+            s.append(math.log(max(abs(z), 1e-6)) / (q * T))
+        else:
+            s.append(np.log(z) / (q * T))
+    s = np.array(s)
+    s = np.where(s.real < 0, s, -np.abs(s.real) - 1e-3 / (q * T) + 1j * s.imag)
+    return np.real(np.poly(s))
+
+
+def etfe_peaks(u, y, T: float, count: int = 2) -> list[float]:
+    """Frequencies of the largest peaks of the smoothed |Y/U| where the input has power."""
+    n = y.size
+    t = np.arange(n)
+
+    def spec(x):
+        return np.fft.rfft((x - np.polyval(np.polyfit(t, x, 1), t)) * np.hanning(n))
+    Y, U = spec(y), spec(u)
+    w = 2 * np.pi * np.fft.rfftfreq(n, T)
+    ker = np.ones(max(3, n // 100)) / max(3, n // 100)
+    Pyu = np.convolve(np.abs(Y * np.conj(U)), ker, "same")
+    Puu = np.convolve(np.abs(U) ** 2, ker, "same")
+    ok = Puu >= 1e-4 * Puu.max()
+    G = np.where(ok, Pyu / np.maximum(Puu, 1e-300), 0.0)
+    idx = [i for i in range(1, G.size - 1) if ok[i] and G[i] > G[i - 1] and G[i] >= G[i + 1]]
+    return [float(w[i]) for i in sorted(idx, key=lambda i: -G[i])[:count]]
+
+
+def frequency_grid(T: float, n: int, peaks=(), per_decade: int = 5) -> np.ndarray:
+    """ω_n of the multi-start: a tenth of a cycle per record up to the Nyquist frequency."""
+    lo, hi = 0.1 * 2 * np.pi / (n * T), np.pi / T
+    k = max(2, int(round(per_decade * math.log10(hi / lo))) + 1)
+    return np.unique(np.r_[np.geomspace(lo, hi, k), np.asarray(peaks, float)])
+
+
+def grid_minima(C: np.ndarray, count: int) -> list[tuple]:
+    """The ``count`` lowest discrete local minima of C (full neighbourhood, any dimension)."""
+    Cf = np.where(np.isfinite(C), C, np.inf)
+    P = np.pad(Cf, 1, constant_values=np.inf)
+    low = np.ones(C.shape, bool)
+    for off in itertools.product((0, 1, 2), repeat=C.ndim):
+        low &= Cf <= P[tuple(slice(o, o + n) for o, n in zip(off, C.shape))]
+    low &= np.isfinite(C)
+    idx = np.argwhere(low)
+    return [tuple(i) for i in idx[np.argsort(Cf[low])][:count]]
+
+
+# ------------------------------------------------------------------------- global search
+@dataclass
+class Optimum:
+    cost: float
+    den: np.ndarray
+    start: str
+    nfev: int
+
+
+def _slots(N: int) -> list[str]:
+    return ["quad"] * (N // 2) + (["real"] if N % 2 else [])
+
+
+def _factor(kind: str, w: float, z: float) -> list[float]:
+    return quad_theta(w, z) if kind == "quad" else [math.log(w)]
+
+
+def _run(s: Setup, theta0, label: str, optima: list) -> None:
+    try:
+        res = local_search(s, theta0)
+    except (np.linalg.LinAlgError, ValueError):
+        return
+    optima.append(Optimum(float(2 * res.cost), den_from_theta(res.x), label, int(res.nfev)))
+
+
+def _full_grid(s: Setup, wgrid, optima, n_local) -> int:
+    """N ≤ 3: the product grid of every factor's (ω, ζ); local searches from its minima."""
+    slots = _slots(s.N)
+    axes = [(range(len(wgrid)), range(len(ZETAS)) if k == "quad" else range(1)) for k in slots]
+    shape = tuple(len(r) for pair in axes for r in pair)
+
+    def theta(idx):
+        return np.concatenate([_factor(k, wgrid[idx[2 * j]], ZETAS[idx[2 * j + 1]])
+                               for j, k in enumerate(slots)])
+    C = np.full(shape, np.inf)
+    for idx in np.ndindex(*shape):
+        C[idx] = cost(s, theta(idx))
+    for idx in grid_minima(C, n_local):
+        _run(s, theta(idx), f"grid {tuple(int(i) for i in idx)}", optima)
+    return C.size
+
+
+def _factor_sweeps(s: Setup, wgrid, optima, n_local, rounds: int = 2) -> int:
+    """N ≥ 4: each factor swept over (ω, ζ) with the others at the incumbent, twice."""
+    slots = _slots(s.N)
+    if not optima:
+        ws = np.geomspace(wgrid[0], wgrid[-1], len(slots) + 2)[1:-1]
+        _run(s, np.concatenate([_factor(k, w, 0.5) for k, w in zip(slots, ws)]), "spread",
+             optima)
+    n = 0
+    for rnd in range(rounds):
+        before = min(o.cost for o in optima)
+        for si, kind in enumerate(slots):
+            th = theta_from_den(min(optima, key=lambda o: o.cost).den)
+            parts = np.split(th, np.cumsum([2 if k == "quad" else 1 for k in slots])[:-1])
+            zs = ZETAS if kind == "quad" else (1.0,)
+            C = np.full((len(wgrid), len(zs)), np.inf)
+            for a, b in np.ndindex(*C.shape):
+                C[a, b] = cost(s, np.concatenate([*parts[:si], _factor(kind, wgrid[a], zs[b]),
+                                                  *parts[si + 1:]]))
+            n += C.size
+            for a, b in grid_minima(C, n_local):
+                _run(s, np.concatenate([*parts[:si], _factor(kind, wgrid[a], zs[b]),
+                                        *parts[si + 1:]]), f"round {rnd} factor {si}", optima)
+        if min(o.cost for o in optima) >= before * (1 - 1e-9):
+            break
+    return n
+
+
+def global_search(s: Setup, data_starts, n_local: int = 6):
+    """The data-driven starts refined, then the deterministic multi-start (module doc):
+    (best optimum, every local optimum, grid evaluations)."""
+    optima: list[Optimum] = []
+    for label, A0 in data_starts:
+        _run(s, theta_from_den(A0), label, optima)
+    wgrid = frequency_grid(s.T, s.u.size, etfe_peaks(s.u, s.y, s.T))
+    n_grid = (_full_grid if s.N <= 3 else _factor_sweeps)(s, wgrid, optima, n_local)
+    if not optima:
+        raise FitError("tf: no local search converged; try fewer poles or a longer record")
+    return min(optima, key=lambda o: o.cost), optima, n_grid
+
+
+# ------------------------------------------------------------------------- the estimator
+@dataclass
+class TFModel:
+    num: np.ndarray              # b_0 … b_M (descending powers of s)
+    den: np.ndarray              # 1, a_1 … a_N
+    delay: float                 # s
+    setup: Setup
+    beta: np.ndarray             # all linear coefficients (b, c, d)
+    fit: FitResult               # over (a, b, c, d[, τ])
+    yhat: np.ndarray
+    starts: dict = field(default_factory=dict)
+    iterations: dict = field(default_factory=dict)
+
+    @property
+    def poles(self) -> np.ndarray:
+        return np.roots(self.den)
+
+    @property
+    def zeros(self) -> np.ndarray:
+        return np.roots(self.num) if self.num.size > 1 else np.zeros(0, complex)
+
+
+def starts_from_data(s: Setup) -> tuple[list, dict]:
+    q = choose_decimation(s.y, s.T)
+    starts = [(f"ARX q={qq}", arx_start(s.u, s.y, s.T, s.N, s.M, qq))
+              for qq in sorted({q, max(1, q // 4)})]
+    info = {"decimation": q}
+    try:
+        A, k = srivc(s.u, s.y, s.T, s.N, s.M, starts[0][1], s.x0, s.offset)
+        starts.append(("SRIVC", A))
+        info["srivc_iterations"] = k
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    return starts, info
+
+
+def _estimate_delay(s: Setup, A, tau_max: float):
+    """τ on the sample grid (each point warm-started from its neighbour and from the no-delay
+    optimum), then θ and τ jointly with τ continuous (the fractional-delay ZOH)."""
+    from scipy.optimize import least_squares
+
+    prof, th_prev = [], theta_from_den(A)
+    for tau in np.arange(0.0, tau_max + 1e-12, s.T):
+        r1, r0 = local_search(s, th_prev, delay=tau), local_search(s, theta_from_den(A), delay=tau)
+        best = r1 if r1.cost <= r0.cost else r0
+        th_prev = best.x
+        prof.append((2 * best.cost, tau, best.x))
+    _, tau, th = min(prof, key=lambda p: p[0])
+    res = least_squares(lambda p: residual(s, p[:-1], max(p[-1], 0.0) * s.T),
+                        np.r_[th, min(tau, tau_max) / s.T * (1 - 1e-9)], method="trf",
+                        jac="3-point", bounds=(np.r_[np.full(s.N, -np.inf), 0.0],
+                                               np.r_[np.full(s.N, np.inf), tau_max / s.T]),
+                        xtol=1e-12, ftol=1e-12)
+    return den_from_theta(res.x[:-1]), float(res.x[-1] * s.T), [(float(p[1]), float(p[0]))
+                                                                  for p in prof]
+
+
+def output_jacobian(s: Setup, A, beta, with_delay: bool, rel: float = 1e-5) -> np.ndarray:
+    """∂ŷ/∂(a_1 … a_N, β[, τ]): central differences in a (and τ), Ψ for β."""
+    A = np.asarray(A, float)
+    w = max(np.abs(np.roots(A)).max(), 1e-12)
+    cols = []
+    for i in range(1, s.N + 1):
+        h = rel * max(abs(A[i]), 1e-2 * w ** i)
+        Ap, Am = A.copy(), A.copy()
+        Ap[i] += h
+        Am[i] -= h
+        cols.append((s.psi(Ap) @ beta - s.psi(Am) @ beta) / (2 * h))
+    J = np.column_stack(cols + [s.psi(A)])
+    if with_delay:
+        h = 1e-4 * s.T
+        lo = max(s.delay - h, 0.0)
+        J = np.column_stack([J, (s.psi(A, s.delay + h) @ beta - s.psi(A, lo) @ beta)
+                             / (s.delay + h - lo)])
+    return J
+
+
+def fit_tf(u, y, T: float, N: int, M: int, *, x0: str = "estimate", offset: bool = False,
+           delay: float | str = 0.0, tau_max: float | None = None, units=None) -> TFModel:
+    """Output-error CT transfer function (see the module docstring). ``delay``: a number [s]
+    (fixed) or ``"estimate"``; ``units``: (num units, den units) for the FitResult."""
+    if x0 not in ("estimate", "zero"):
+        raise ValueError("x0 must be 'estimate' or 'zero'")
+    if not 0 <= M < N:
+        raise ValueError(f"need 0 ≤ M < N (got M = {M}, N = {N})")
+    u, y = np.asarray(u, float), np.asarray(y, float)
+    s = Setup(u, y, float(T), N, M, x0, offset, 0.0 if delay == "estimate" else float(delay))
+    starts, info = starts_from_data(s)
+    best, optima, n_grid = global_search(s, starts)
+    A = best.den
+    if delay == "estimate":
+        A, tau, info["delay_profile"] = _estimate_delay(
+            s, A, tau_max if tau_max is not None else min(0.1 * y.size * T, 50 * T))
+        s = Setup(u, y, s.T, N, M, x0, offset, tau)
+    A, n_polish = polish(s, A)
+    beta, r = solve_linear(s.psi(A), y)
+    J = output_jacobian(s, A, beta, delay == "estimate")
+    names = ([f"den_{i}" for i in range(1, N + 1)] + [f"num_{i}" for i in range(M + 1)]
+             + ([f"x0_{j}" for j in range(N)] if x0 == "estimate" else [])
+             + (["offset"] if offset else []) + (["delay"] if delay == "estimate" else []))
+    values = np.r_[A[1:], beta, [s.delay] if delay == "estimate" else []]
+    nu, du = units or (["1"] * (M + 1), ["1"] * N)
+    unit_list = (list(du) + list(nu) + ["1"] * (len(names) - N - M - 1 - (delay == "estimate"))
+                 + (["s"] if delay == "estimate" else []))
+    fit = build_result(names, unit_list, values, r, J, method="output-error transfer function "
+                       "(variable projection, Levenberg-Marquardt)",
+                       nfev=sum(o.nfev for o in optima) + n_grid + n_polish,
+                       starts_tried=len(optima))
+    its = {"local_searches": len(optima), "grid_evaluations": n_grid,
+           "best_start": best.start, "distinct_optima": len(distinct(optima))}
+    return TFModel(beta[:M + 1], A, s.delay, s, beta, fit, y - r, info, its)
+
+
+def distinct(optima, rtol: float = 1e-4) -> list[Optimum]:
+    """The local optima, one per cost level and pole set."""
+    out: list[Optimum] = []
+    for o in sorted(optima, key=lambda o: o.cost):
+        p = np.sort_complex(np.roots(o.den))
+        if not any(abs(c.cost - o.cost) <= rtol * c.cost and
+                   np.allclose(np.sort_complex(np.roots(c.den)), p, rtol=1e-3, atol=1e-6)
+                   for c in out):
+            out.append(o)
+    return out
+
+
+def simulate_on(model: TFModel, u, y) -> tuple[np.ndarray, np.ndarray]:
+    """The model on another record: its numerator and denominator fixed, the record's own
+    initial state (and offset) estimated as in the fit (MATLAB ``compare`` with estimated
+    initial conditions). Returns (ŷ, the linear coefficients used)."""
+    s = replace_setup(model.setup, u, y)
+    Psi = s.psi(model.den)
+    M = model.setup.M
+    forced = Psi[:, :M + 1] @ model.num
+    rest = Psi[:, M + 1:]
+    if rest.shape[1] == 0:
+        return forced, model.num
+    c = solve_linear(rest, np.asarray(y, float) - forced)[0]
+    return forced + rest @ c, np.r_[model.num, c]
+
+
+def replace_setup(s: Setup, u, y) -> Setup:
+    return Setup(np.asarray(u, float), np.asarray(y, float), s.T, s.N, s.M, s.x0, s.offset,
+                 s.delay)

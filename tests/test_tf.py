@@ -1,0 +1,187 @@
+"""fit tf: output-error transfer functions against known truths (an independent ZOH simulation:
+scipy's cont2discrete and dlsim), Monte Carlo coverage of the 95 % intervals, the real 2-DOF
+lab helicopter's logs against MATLAB tfest's published fits, the default ARX on the same raw
+logs, and every refusal."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli_id.cli import cli
+from heli_id.errors import FitError, InputError
+from heli_id.runner import run_experiment
+
+from conftest import make_record, within
+
+REAL = Path(__file__).resolve().parent.parent.parent / "shared" / "real" / "heli2dof-lab"
+needs_real = pytest.mark.skipif(not REAL.exists(), reason="../shared/real/heli2dof-lab absent")
+
+NUM, DEN = [0.5, 2.0], [1.0, 0.8, 4.0]     # (0.5 s + 2)/(s² + 0.8 s + 4)
+
+
+def zoh_record(seed: int, n: int = 600, T: float = 0.05, noise: float = 0.05, x0=(0.3, 0.0),
+               num=NUM, den=DEN):
+    """y of num/den for a held random binary input, from the initial state x0 of scipy's
+    realisation, plus white output noise: an implementation independent of heli-id's."""
+    from scipy.signal import cont2discrete, dlsim, tf2ss
+
+    rng = np.random.default_rng(seed)
+    u = np.repeat(np.sign(rng.standard_normal(n // 10)), 10)[:n]
+    A, B, C, D = tf2ss(num, den)
+    Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, D), T, method="zoh")
+    _, y, _ = dlsim((Ad, Bd, Cd, Dd, T), u, x0=np.asarray(x0, float))
+    y = y.ravel()
+    return np.arange(n) * T, u, y + noise * np.std(y) * rng.standard_normal(n)
+
+
+def fit_record(t, u, y, **opts):
+    rec = make_record({"t": t, "u1": u, "y_elev": y})
+    from heli_id import experiments
+
+    return experiments.get("tf").fit([rec], options={"poles": 2, "zeros": 1, **opts})
+
+
+def test_known_transfer_function_within_its_errors():
+    t, u, y = zoh_record(seed=1)
+    r = fit_record(t, u, y)
+    truth = {"num_0": NUM[0], "num_1": NUM[1], "den_1": DEN[1], "den_2": DEN[2]}
+    for k, v in truth.items():
+        p = r.parameters[k]
+        assert within(p.value, v, p.stderr, k=4, rel=0.05), (k, p, v)
+    assert r.parameters["den_2"].unit == "1/s^2" and r.parameters["num_1"].unit.endswith("s^2)")
+    poles = np.sort_complex([complex(*p) for p in r.diagnostics["poles_continuous"]])
+    np.testing.assert_allclose(poles, np.sort_complex(np.roots(DEN)), rtol=0.03)
+    assert r.diagnostics["x0"] == "estimate" and r.diagnostics["fit_percent"] > 90
+    # from rest the same record is fitted worse: its initial state is not zero
+    r0 = fit_record(t, u, y, x0="zero")
+    assert r0.diagnostics["fit_percent"] < r.diagnostics["fit_percent"]
+
+
+def test_an_input_delay_is_estimated():
+    from scipy.signal import cont2discrete, dlsim, tf2ss
+
+    T, n, tau = 0.05, 800, 0.35                 # 7 samples
+    rng = np.random.default_rng(4)
+    u = np.repeat(np.sign(rng.standard_normal(n // 10)), 10)[:n]
+    Ad, Bd, Cd, Dd, _ = cont2discrete(tf2ss(NUM, DEN), T, method="zoh")
+    _, y, _ = dlsim((Ad, Bd, Cd, Dd, T), np.r_[np.zeros(7), u[:-7]])
+    y = y.ravel() + 0.02 * rng.standard_normal(n)
+    r = fit_record(np.arange(n) * T, u, y, delay="estimate", x0="zero", offset="none")
+    assert r.diagnostics["delay_s"] == pytest.approx(tau, abs=0.02)
+    assert within(r.parameters["den_2"].value, DEN[2], r.parameters["den_2"].stderr, 4, 0.05)
+
+
+def _coverage(draws: int):
+    hits = {k: 0 for k in ("num_0", "num_1", "den_1", "den_2")}
+    truth = {"num_0": NUM[0], "num_1": NUM[1], "den_1": DEN[1], "den_2": DEN[2]}
+    for s in range(draws):
+        t, u, y = zoh_record(seed=100 + s, n=400, noise=0.1)
+        r = fit_record(t, u, y, offset="none")
+        for k in hits:
+            p = r.parameters[k]
+            lo, hi = p.value - 1.96 * p.stderr, p.value + 1.96 * p.stderr
+            hits[k] += lo <= truth[k] <= hi
+    return {k: v / draws for k, v in hits.items()}
+
+
+def test_coverage_light():
+    cov = _coverage(30)
+    assert all(0.8 <= c <= 1.0 for c in cov.values()), cov
+
+
+@pytest.mark.slow
+def test_coverage_full():
+    cov = _coverage(300)
+    assert all(0.92 <= c <= 0.98 for c in cov.values()), cov
+
+
+# ----------------------------------------------------------------- refusals
+def test_bad_orders_constant_input_and_short_windows(tmp_path):
+    t, u, y = zoh_record(seed=2)
+    with pytest.raises(InputError, match="needs fewer zeros than poles"):
+        fit_record(t, u, y, zeros=2)
+    with pytest.raises(InputError, match="is constant: it excites nothing"):
+        fit_record(t, np.ones_like(u), y)
+    with pytest.raises(InputError, match="too few for a transfer function"):
+        fit_record(t[:30], u[:30], y[:30])
+    with pytest.raises(InputError, match="--delay 'soon'"):
+        fit_record(t, u, y, delay="soon")
+
+
+def test_an_unstable_result_is_refused():
+    T, n = 0.05, 300
+    t = np.arange(n) * T
+    u = np.ones(n)
+    u[:20] = 0.0
+    y = np.where(t > 1.0, np.exp(0.8 * (t - 1.0)) - 1.0, 0.0)     # a growing response
+    with pytest.raises(FitError, match="unstable"):
+        fit_record(t, u, y, poles=1, zeros=0, x0="zero", offset="none")
+
+
+def test_cli_json_and_nothing_written_on_refusal(runner, tmp_path):
+    t, u, y = zoh_record(seed=3)
+    p = tmp_path / "step.csv"
+    p.write_text("t,u1,y_elev\n" + "".join(f"{a:.4f},{b:g},{c:.6f}\n" for a, b, c in zip(t, u, y)))
+    out = tmp_path / "tf.toml"
+    res = runner.invoke(cli, ["fit", "tf", str(p), "--poles", "2", "--zeros", "1", "-o", str(out),
+                              "--no-report", "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert set(doc["parameters"]) == {"num_0", "num_1", "den_1", "den_2"}
+    assert len(doc["matrices"]["den"]["value"]) == 3 and len(doc["matrices"]["num"]["value"]) == 2
+    for k in ("fit_percent", "poles_continuous", "zeros_continuous", "x0"):
+        assert k in doc["diagnostics"]
+    bad = tmp_path / "bad.toml"
+    res = runner.invoke(cli, ["fit", "tf", str(p), "--poles", "1", "--zeros", "1", "-o", str(bad)])
+    assert res.exit_code == 1 and not bad.exists()
+
+
+# ----------------------------------------------------------------- real logs
+PITCH = dict(input="v_pitch", output="pitch", poles=2, zeros=1, t_start=0.019, t_end=12.061)
+YAW = dict(input="v_yaw", output="yaw", poles=2, zeros=0, t_start=0.019)
+TFEST = {"pitch": (73.25, [0.04814, 0.04420], [1, 0.5432, 1.2434]),
+         "yaw": (99.04, [-0.04106], [1, 0.01358, 0.001220])}
+
+
+@needs_real
+@pytest.mark.parametrize("name, opts, margin", [("pitch", PITCH, 2.0), ("yaw", YAW, 0.0)])
+def test_real_logs_beat_matlab_tfest(name, opts, margin):
+    o = run_experiment("tf", [REAL / f"{name}_may19_1.csv"], options=opts)
+    d = o.result.diagnostics
+    published, num, den = TFEST[name]
+    assert d["fit_percent"] >= published + margin, d["fit_percent"]
+    # the same cost: tfest's published model, its initial state re-estimated, scores its fit
+    from heli_id.fitting.tf import TFModel, simulate_on
+
+    rec = o.records[0].window(opts["t_start"], opts.get("t_end"))
+    u, y = rec.signal(opts["input"]), rec.signal(opts["output"])
+    from heli_id.fitting.residuals import fit_percent
+    from heli_id.fitting.tf import Setup
+
+    s = Setup(u, y, 0.02, 2, len(num) - 1)
+    m = TFModel(np.array(num), np.array(den), 0.0, s, np.zeros(0), None, y)
+    assert fit_percent(y, simulate_on(m, u, y)[0]) == pytest.approx(published, abs=0.02)
+    # and the poles are those of a lightly damped pair, stable
+    poles = [complex(*p) for p in d["poles_continuous"]]
+    assert all(p.real < 0 for p in poles) and abs(poles[0].imag) > 0
+
+
+@needs_real
+@pytest.mark.parametrize("name, opts", [("pitch", PITCH), ("yaw", YAW)])
+def test_default_arx_on_raw_logs(name, opts):
+    """The default ARX (decimation, detrending and order chosen from the record): a positive,
+    sensible simulation fit and mechanical poles near tfest's."""
+    o = run_experiment("arx", [REAL / f"{name}_may19_1.csv"],
+                       options={k: v for k, v in opts.items() if k not in ("poles", "zeros")})
+    d = o.result.diagnostics
+    assert d["fit_percent"] > 50, d["fit_percent"]
+    ref = np.roots(TFEST[name][2])[0]
+    poles = np.array([complex(*p) for p in d["poles_continuous"]])
+    near = poles[np.argmin(np.abs(poles - ref))]
+    assert abs(near - ref) / abs(ref) < 0.3, (near, ref)
+    assert d["decimation"]["q"] > 1
