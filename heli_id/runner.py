@@ -39,11 +39,12 @@ class Outcome:
 Runs = Sequence[str] | str | None
 
 
-def load_all(exp, data: Sequence[str], run: Runs, sets: Mapping[str, Any]) -> list[Record]:
+def load_all(exp, data: Sequence[str], run: Runs, sets: Mapping[str, Any],
+             columns=None, var: str | None = None) -> list[Record]:
     recs: list[Record] = []
     for path in data:
         recs.extend(load_records(path, run=run, overrides=sets, categorical=exp.categorical,
-                                 table_columns=exp.table_columns))
+                                 table_columns=exp.table_columns, columns=columns, var=var))
     return recs
 
 
@@ -133,9 +134,10 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
                    sets: Mapping[str, Any] | None = None, init: Mapping[str, float] | None = None,
                    options: Mapping[str, Any] | None = None, run: Runs = None,
                    rig: str | None = None, command: str | None = None,
-                   outputs: Sequence[str | os.PathLike | None] = ()) -> Outcome:
+                   outputs: Sequence[str | os.PathLike | None] = (), columns=None,
+                   var: str | None = None) -> Outcome:
     """Load, check and fit; ``outputs`` are the paths the caller will write (refused when
-    they name an input)."""
+    they name an input); ``columns``/``var`` name the columns of MATLAB logs."""
     exp = experiments.get(name)
     base = merge_params(params)
     if upstream is not None:
@@ -146,9 +148,8 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
     sets = dict(sets or {})
     paths = exp.path_options(options)
     refuse_overwriting(outputs, data + [os.fspath(p) for p in params] + list(paths.values()))
-    records = load_all(exp, data, run, sets)
-    attached = {k: load_records(p, run=run, overrides=sets, categorical=exp.categorical,
-                                table_columns=exp.table_columns) for k, p in paths.items()}
+    records = load_all(exp, data, run, sets, columns, var)
+    attached = {k: load_all(exp, [p], run, sets, columns, var) for k, p in paths.items()}
     warns = check_rigs(name, exp, base, params, records, rig)
     result = exp.fit(records, base, options, init, attached)
     check_sets_read(sets, records + [r for rs in attached.values() for r in rs], name)

@@ -25,6 +25,8 @@ COMMANDS = {
     "validate": ("heli_id.cli.model", "validate", "Compare the rig model with a record."),
     "excite": ("heli_id.cli.excite", "excite", "Design PRBS or multisine input signals."),
     "batch": ("heli_id.cli.batch", "batch", "Re-identify a lab's rigs from manifests."),
+    "convert": ("heli_id.cli.convert", "convert", "Join MATLAB .mat (or CSV, HDF5) logs into one "
+                "record."),
 }
 
 

@@ -32,6 +32,12 @@ def shared_options(fn, long_output: bool = True):
                      help="Print one JSON object to stdout and nothing else."),
         click.option("--run", "runs", multiple=True, metavar="NAME",
                      help="HDF5 run (group) to read (repeatable: several runs, in order)."),
+        click.option("--columns", metavar="A,B,…",
+                     help="MATLAB .mat logs: names of the matrix's rows (time first) or of the "
+                          "structure's signals.values columns, '-' skips one, units in "
+                          "brackets ('t,elev [deg],-,u1')."),
+        click.option("--var", metavar="NAME", help="MATLAB .mat logs: the variable holding the "
+                                                   "log, when several could."),
         click.option("--rig", help="Rig id (default: metadata 'rig' or the --params files)."),
         click.option("--figures", type=click.Path(file_okay=False),
                      help="Also write each figure on its own into this folder."),
@@ -67,8 +73,8 @@ def make_command(name: str) -> click.Command:
     doc = sys.modules[type(exp).__module__].__doc__ or exp.summary
 
     @handle_errors
-    def body(data, params, sets, inits, out_file, report, no_report, as_json, runs, rig, figures,
-             fig_format, **exp_opts):
+    def body(data, params, sets, inits, out_file, report, no_report, as_json, runs, columns,
+             var, rig, figures, fig_format, **exp_opts):
         output = out_file
         from heli_id.runner import json_document, run_experiment
 
@@ -83,7 +89,7 @@ def make_command(name: str) -> click.Command:
         outcome = run_experiment(name, data, params=params, sets=parse_pairs(sets, "--set"),
                                  init=parse_init(inits), options=exp_opts, run=list(runs),
                                  rig=rig, command=command_line(),
-                                 outputs=[output, report_path])
+                                 outputs=[output, report_path], columns=columns, var=var)
         written_figures = []
         if report_path or figures:
             from heli_id.report import write_figures, write_report

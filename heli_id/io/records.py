@@ -86,7 +86,9 @@ class Record:
             raise InputError(f"{self.label}: column '{name}' is not numeric")
         if name not in self.columns:
             have = ", ".join(list(self.columns) + list(self.text)) or "none"
-            raise InputError(f"{self.label}: missing column '{name}' (columns: {have})")
+            hint = ("; name the columns of this MATLAB log with --columns"
+                    if self.meta.get("mat_columns_named_by") == "default" else "")
+            raise InputError(f"{self.label}: missing column '{name}' (columns: {have}){hint}")
         x = self.columns[name]
         bad = np.flatnonzero(~np.isfinite(x))
         if bad.size:
@@ -384,12 +386,25 @@ def _read_bytes(path: str) -> bytes:
 
 def load_records(path: str | os.PathLike, *, run: str | Iterable[str] | None = None,
                  overrides: Mapping[str, Any] | None = None, categorical: Iterable[str] = (),
-                 table_columns: Iterable[str] = ()) -> list[Record]:
+                 table_columns: Iterable[str] = (), columns=None,
+                 var: str | None = None) -> list[Record]:
     """Every run in ``path`` (CSV: one; HDF5: see :func:`load_hdf5`), with ``--set``
     overrides applied to the metadata."""
     path = os.fspath(path)
     data = _read_bytes(path)
-    if data[:8] == HDF5_SIGNATURE:
+    from heli_id.io.matlab import is_mat
+
+    if is_mat(data[:520]):
+        from heli_id.io.matlab import load_mat
+
+        if run:
+            raise InputError(f"{path}: --run names HDF5 runs; a .mat file holds variables: "
+                             "pick one with --var NAME")
+        recs = [load_mat(path, data, columns, var)]
+    elif columns is not None or var is not None:
+        raise InputError(f"{path}: --columns and --var are for MATLAB .mat files; this is "
+                         f"{'an HDF5' if data[:8] == HDF5_SIGNATURE else 'a CSV'} file")
+    elif data[:8] == HDF5_SIGNATURE:
         from heli_id.io.hdf5 import load_hdf5
 
         recs = load_hdf5(path, data, run=run, table_columns=table_columns,

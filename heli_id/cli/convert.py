@@ -1,0 +1,33 @@
+"""``heli-id convert FILE[:COLUMNS]... -o OUT.csv|OUT.h5``: MATLAB (and other) logs joined."""
+
+from __future__ import annotations
+
+import click
+
+from heli_id.cli.common import handle_errors, parse_pairs
+
+
+@click.command(epilog="""\b
+Example (QUARC writes one file per scope):
+  heli-id convert Log_Input_Voltage.mat:t,v_pitch Log_Theta_Response.mat:t,-,-,pitch -o pitch.csv""")
+@click.argument("sources", nargs=-1, required=True, metavar="FILE[:COLUMNS]...")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="The joined record: .csv or .h5.")
+@click.option("--var", metavar="NAME", help="The variable holding the log in every .mat file.")
+@click.option("--resample", type=float, metavar="TS",
+              help="Put logs on different time grids onto one of sample time TS [s] (linear "
+                   "interpolation); without it they must share their time vector.")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
+              help="Metadata to add (repeatable), e.g. --set rig=aero-1.")
+@handle_errors
+def convert(sources, output, var, resample, sets):
+    """Join logs that share a time vector into one record (CSV or HDF5)."""
+    from heli_id.convert import join, parse_source, write
+    from heli_id.runner import refuse_overwriting
+
+    refuse_overwriting([output], [parse_source(s)[0] for s in sources])
+    cols, meta, recs = join(sources, resample=resample, var=var, sets=parse_pairs(sets, "--set"))
+    write(output, cols, meta)
+    n = len(next(iter(cols.values())))
+    click.echo(f"wrote {output}: {n} samples, columns {', '.join(cols)} (from "
+               f"{', '.join(r.meta.get('mat_layout', r.path) for r in recs)})")

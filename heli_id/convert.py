@@ -1,0 +1,123 @@
+"""``heli-id convert``: logs that share a time vector joined into one record (QUARC writes one
+.mat file per scope), written as CSV or HDF5 in the interface's convention.
+
+Each source is ``FILE`` or ``FILE:COLUMNS`` (the ``--columns`` of that file: ``t,-,pitch``).
+Their time vectors must agree (same length, values equal to rounding: 1e-9 of the span); logs
+on different grids are refused rather than interpolated silently, and ``--resample TS`` is
+the explicit way to put them on one grid (linear interpolation over the span they share).
+Column names must be unique across the sources. ``--set`` adds metadata.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from heli_id.errors import InputError
+from heli_id.io.records import Record, load_records
+
+
+def parse_source(text: str) -> tuple[str, str | None]:
+    """``FILE`` or ``FILE:COLUMNS``: the last ':' splits when the part before it is a file
+    (a drive letter or a ':' in a file name stays part of the name)."""
+    if os.path.exists(text) or ":" not in text:
+        return text, None
+    path, cols = text.rsplit(":", 1)
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such file")
+    return path, cols
+
+
+def _read(sources: Sequence[str], var: str | None) -> list[Record]:
+    recs = []
+    for src in sources:
+        path, cols = parse_source(src)
+        got = load_records(path, columns=cols, var=var)
+        if len(got) != 1:
+            raise InputError(f"{path}: holds {len(got)} runs: convert takes one record per file")
+        recs.append(got[0])
+    return recs
+
+
+def _same_time(recs: list[Record]) -> np.ndarray:
+    t0 = recs[0].signal("t")
+    for r in recs[1:]:
+        t = r.signal("t")
+        if t.size != t0.size:
+            raise InputError(f"{r.label}: {t.size} samples, {recs[0].label} has {t0.size}: the "
+                             "time vectors differ; put them on one grid with --resample TS")
+        tol = 1e-9 * max(float(np.ptp(t0)), 1e-12) + 1e-12
+        bad = np.flatnonzero(np.abs(t - t0) > tol)
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(f"{r.label}: its time {t[i]:.9g} s at sample {i} differs from "
+                             f"{recs[0].label}'s {t0[i]:.9g} s: put them on one grid with "
+                             "--resample TS")
+    return t0
+
+
+def _resampled(recs: list[Record], ts: float) -> tuple[np.ndarray, list[dict]]:
+    if not ts > 0:
+        raise InputError(f"--resample {ts}: give a sample time in seconds (> 0)")
+    lo = max(float(r.signal("t")[0]) for r in recs)
+    hi = min(float(r.signal("t")[-1]) for r in recs)
+    if hi - lo < ts:
+        raise InputError("the logs share no stretch of time to resample onto")
+    t = lo + ts * np.arange(int(np.floor((hi - lo) / ts + 1e-9)) + 1)
+    return t, [{k: np.interp(t, r.signal("t"), r.signal(k)) for k in r.columns if k != "t"}
+               for r in recs]
+
+
+def join(sources: Sequence[str], *, resample: float | None = None, var: str | None = None,
+         sets: Mapping[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict, list]:
+    """(columns in canonical units with their header names, metadata, the records read)."""
+    recs = _read(sources, var)
+    if resample is None:
+        t = _same_time(recs)
+        parts = [{k: r.signal(k) for k in r.columns if k != "t"} for r in recs]
+    else:
+        t, parts = _resampled(recs, resample)
+    cols: dict[str, np.ndarray] = {"t [s]": t}
+    seen = {"t": recs[0].label}
+    for r, part in zip(recs, parts):
+        for k, v in part.items():
+            if k in seen:
+                raise InputError(f"{r.label}: column '{k}' is also in {seen[k]}: name them "
+                                 "apart with FILE:COLUMNS")
+            seen[k] = r.label
+            unit = r.unit(k)
+            cols[f"{k} [{unit}]" if unit != "1" else k] = v
+    meta = {"source": "heli-id convert " + " ".join(sources)}
+    for r in recs:
+        meta.update({k: v for k, v in r.meta.items() if not k.startswith("mat_")})
+    meta.update(dict(sets or {}))
+    return cols, meta, recs
+
+
+def write(path: str, cols: dict[str, np.ndarray], meta: dict) -> None:
+    """CSV (``.csv``) or HDF5 (``.h5``/``.hdf5``), atomically."""
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".csv":
+        from heli_id.io.records import write_csv
+
+        write_csv(path, cols, meta, precision=12)
+        return
+    if ext not in (".h5", ".hdf5"):
+        raise InputError(f"{path}: write .csv or .h5")
+    import h5py
+
+    from heli_id.io.atomic import atomic_path
+
+    from heli_id.io.units import split_name_unit
+
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as h:
+            for k, v in meta.items():
+                h.attrs[k] = v
+            for label, v in cols.items():       # "rad/s" would make a group: an attribute
+                name, unit = split_name_unit(label)
+                h[name] = np.asarray(v, float)
+                if unit:
+                    h[name].attrs["unit"] = unit
