@@ -105,6 +105,31 @@ def _prepare(out: str) -> tuple[list[str], list[str]]:
     return [p for p in paths if os.path.basename(p)[:-5] in DEMO_RIGS], made
 
 
+def _closed_loop(result, manifests) -> Iterator[str]:
+    """The identified CE150 in the loop with the virtual rig's PID, against its closed-loop
+    log (manual 3.11.2), the nonlinear and the linearised model on one plot."""
+    from heli_id.batch import load_manifest
+    from heli_id.report import write_report
+    from heli_id.validation import validate_closed_loop
+
+    man = next((load_manifest(m) for m in manifests if load_manifest(m).rig_id == result.rig_id),
+               None)
+    if man is None or man.kind != "ce150" or not result.params_path or result.failed:
+        return
+    data = os.path.dirname(man.runs[0].data[0])
+    log, pid = os.path.join(data, "closed_loop_pid.csv"), os.path.join(data, "pid.toml")
+    if not (os.path.exists(log) and os.path.exists(pid)):
+        return
+    v = validate_closed_loop(result.params_path, log, pid, linear=True,
+                             command=f"heli-id validate {result.params_path} {log} "
+                                     f"--controller {pid} --linear")
+    path = os.path.join(os.path.dirname(result.params_path), "closed_loop.pdf")
+    write_report(v.document(), path)
+    for model, fits in v.diagnostics["fit_percent_by_model"].items():
+        yield (f"  closed loop, {model}: " + ", ".join(f"{k} {f:.1f} %" for k, f in fits.items())
+               + f" ({path})")
+
+
 def run_demo(out: str) -> Iterator[str]:
     from heli_id.batch import run_batch
 
@@ -121,4 +146,5 @@ def run_demo(out: str) -> Iterator[str]:
         for s in r.statuses:
             if s.state in ("failed", "skipped"):
                 yield f"  {s.state}: {s.name}: {s.message}"
+        yield from _closed_loop(r, manifests)
     yield f"summary: {os.path.join(out, 'summary.csv')}, {os.path.join(out, 'comparison.pdf')}"

@@ -125,12 +125,13 @@ def save_mat(result: dict[str, Any], path: str) -> None:
 
 
 def simulate_file(rig: RigModel, inputs_path: str, *, noise: bool = False, seed: int = 0,
-                  from_equilibrium: bool = False) -> dict[str, np.ndarray]:
+                  from_equilibrium: bool = False, columns=None,
+                  var: str | None = None) -> dict[str, np.ndarray]:
     """Simulate the rig on a CSV/HDF5 of inputs (t, u1[, u2]); outputs y_elev, y_azim and the
     states. Inputs are saturated to ±1 MU as the rig does; --noise adds the encoder model."""
     from heli_id.io.records import load_records
 
-    (rec,) = load_records(inputs_path)[:1]
+    (rec,) = load_records(inputs_path, columns=columns, var=var)[:1]
     t = rec.signal("t")
     if t.size < 2:
         raise InputError(f"{rec.label}: needs at least two samples")

@@ -18,7 +18,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord, fit_greybox
-from heli_id.fitting.residuals import Trace, check_simulation
+from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
 from heli_id.io.records import load_records
 from heli_id.models import ce150
 from heli_id.report.figures import Figure, simulation_figures
@@ -42,8 +42,12 @@ class Validation:
         from heli_id.report.document import Document, diagnostic_rows
 
         d = self.diagnostics
-        fits = [f"{k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} MU"
-                for k, v in d["fit_percent"].items()]
+        if "fit_percent_by_model" in d:
+            fits = [f"{m}: " + ", ".join(f"{k} {v:.2f} %" for k, v in f.items())
+                    for m, f in d["fit_percent_by_model"].items()]
+        else:
+            fits = [f"{k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} MU"
+                    for k, v in d["fit_percent"].items()]
         return Document(f"heli-id validate — {self.inputs[1]['path']}",
                         [("Fit of the model", fits), ("Diagnostics", diagnostic_rows(d)),
                          ("Warnings", self.warnings),
@@ -73,8 +77,8 @@ def _initial_state(Y, outs, vals, u1, u2, config):
 
 
 def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: bool = False,
-             command: str | None = None) -> Validation:
-    (rec,) = load_records(data_path)[:1]
+             command: str | None = None, columns=None, var=None) -> Validation:
+    (rec,) = load_records(data_path, columns=columns, var=var)[:1]
     t = rec.uniform_time()
     outs = [i for i, n in enumerate(ce150.OUTPUTS) if rec.has(n)]
     if not outs:
@@ -116,6 +120,89 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
         warns.append("typical values used for " + ", ".join(m.filled))
     inputs = []
     for p in (rig_path, data_path):
+        with open(p, "rb") as fh:
+            inputs.append({"path": p, "sha256": hashlib.sha256(fh.read()).hexdigest()})
+    from heli_id.runner import json_safe
+
+    return Validation(json_safe(diags), figs, warns, inputs, command or "")
+
+
+# ------------------------------------------------------------------ closed loop
+def log_on_grid(rec, loops, resample: bool):
+    """(t, signals) of the log, on the controller's grid when ``resample``."""
+    t = rec.uniform_time(20, "a closed-loop comparison")
+    sig = {k: rec.signal(k) for k in rec.columns if k != "t"}
+    Ts = loops[0].Ts
+    if resample and abs(Ts - (t[1] - t[0])) > 1e-9:
+        tn = t[0] + Ts * np.arange(int(np.floor((t[-1] - t[0]) / Ts + 1e-9)) + 1)
+        sig = {k: np.interp(tn, t, v) for k, v in sig.items()}
+        t = tn
+    return t, sig
+
+
+def setup_for_loops(loops) -> str:
+    outs = {lp.output for lp in loops} | {lp.input for lp in loops}
+    if {"y_elev", "y_azim"} & outs == {"y_elev", "y_azim"} or {"u1", "u2"} <= outs:
+        return "standard"
+    return "elevation-fixed" if outs & {"y_azim", "u2"} else "azimuth-fixed"
+
+
+def _models(rig, loops, t, sig, linear: bool, model_files):
+    """(label, plant) of every model to put in the loop: the nonlinear one first."""
+    from heli_id.plants import CE150Plant, linearised_ce150, transfer_function_plant
+
+    dt = float(t[1] - t[0])
+    plants = [("nonlinear model", CE150Plant(rig, dt))]
+    if linear:
+        u1 = float(np.mean(sig["u1"])) if "u1" in sig else 0.0
+        plants.append((f"linearised at u1 = {u1:.3g} MU", linearised_ce150(rig, u1, dt)))
+    for path in model_files or ():
+        plants.append((f"model {path}", transfer_function_plant(path, dt)))
+    return plants
+
+
+def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, linear: bool = False,
+                         models=(), resample: bool = False, typical: bool = False,
+                         command: str | None = None, columns=None, var=None) -> Validation:
+    """The identified models in the loop with the log's controller, on the log's references:
+    fit % of every loop's output and input against the log (manual 3.11.2, 5.1.3)."""
+    from heli_id.control import check_loops, closed_loop, load_controller
+    from heli_id.report.figures import Figure, Series
+
+    loops = load_controller(controller)
+    (rec,) = load_records(data_path, columns=columns, var=var)[:1]
+    t, sig = log_on_grid(rec, loops, resample)
+    rig = load_rig(rig_path, setup_for_loops(loops), typical)
+    plants = _models(rig, loops, t, sig, linear, models)
+    fits, figs, warns, diags = {}, [], [], {}
+    runs = {}
+    for label, plant in plants:
+        check_loops(loops, plant, list(sig), float(t[1] - t[0]), rec.label)
+        out = closed_loop(plant, loops, t, sig)
+        if not all(np.all(np.isfinite(v)) for v in out.values()):
+            raise FitError(f"validate: the {label} diverges in the loop on {rec.label}")
+        runs[label] = out
+        fits[label] = {name: fit_percent(sig[name], out[name])
+                       for lp in loops for name in (lp.output, lp.input) if name in sig}
+    first = next(iter(fits))
+    diags["fit_percent"] = fits[first]
+    diags["fit_percent_kind"] = "closed-loop simulation on the logged references"
+    diags["fit_percent_by_model"] = fits
+    diags["setup"] = rig.setup
+    for lp in loops:
+        for name, what in ((lp.output, "output"), (lp.input, "input")):
+            series = [Series(t, sig[lp.reference], "reference", "dashed")] if what == "output" \
+                else []
+            series += [Series(t, sig[name], "logged")] if name in sig else []
+            series += [Series(t, runs[m][name], f"{m} ({fits[m].get(name, float('nan')):.1f} %)",
+                              "line") for m in runs]
+            figs.append(Figure(f"loop_{lp.name}_{what}".replace(" ", "_"), "t [s]",
+                               f"{name} [{rec.unit(name)}]", series,
+                               caption=f"loop '{lp.name}': {what} {name}, logged and simulated"))
+    if rig.filled:
+        warns.append("typical values used for " + ", ".join(rig.filled))
+    inputs = []
+    for p in (rig_path, data_path, controller, *models):
         with open(p, "rb") as fh:
             inputs.append({"path": p, "sha256": hashlib.sha256(fh.read()).hexdigest()})
     from heli_id.runner import json_safe

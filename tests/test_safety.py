@@ -5,7 +5,6 @@ extra files and unread --set keys refused, HDF5 runs chosen explicitly."""
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pytest

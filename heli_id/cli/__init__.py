@@ -20,9 +20,11 @@ COMMANDS = {
     "datasets": ("heli_id.cli.datasets", "datasets", "Generate virtual-rig datasets."),
     "demo": ("heli_id.cli.demo", "demo", "Run every experiment on the bundled datasets."),
     "model": ("heli_id.cli.model", "model", "Linearise the rig model at a setpoint."),
-    "simulate": ("heli_id.cli.model", "simulate", "Simulate the rig model on given inputs."),
+    "simulate": ("heli_id.cli.validate", "simulate", "Simulate an identified model on inputs, "
+                 "or in the loop with a controller."),
     "sampling": ("heli_id.cli.model", "sampling", "Choose the sampling period (manual ch. 4)."),
-    "validate": ("heli_id.cli.model", "validate", "Compare the rig model with a record."),
+    "validate": ("heli_id.cli.validate", "validate", "Compare an identified model with a record, "
+                 "open or closed loop."),
     "excite": ("heli_id.cli.excite", "excite", "Design PRBS or multisine input signals."),
     "batch": ("heli_id.cli.batch", "batch", "Re-identify a lab's rigs from manifests."),
     "convert": ("heli_id.cli.convert", "convert", "Join MATLAB .mat (or CSV, HDF5) logs into one "

@@ -92,30 +92,6 @@ def linearize(rig, elev, u1, setup, typical, as_json, output):
 
 @click.command()
 @click.argument("rig", type=click.Path(dir_okay=False))
-@click.argument("inputs", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="CSV of outputs y_elev, y_azim [MU] and the states.")
-@click.option("--noise", is_flag=True, help="Add the sensor model (noise, encoder quantisation).")
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed of --noise.")
-@click.option("--from-equilibrium", is_flag=True,
-              help="Start at the equilibrium of the first input sample (default: at rest).")
-@model_options
-@handle_errors
-def simulate(rig, inputs, output, noise, seed, from_equilibrium, setup, typical):
-    """Simulate the nonlinear model on logged or designed inputs (columns t, u1[, u2])."""
-    from heli_id import rigmodel
-    from heli_id.io.records import write_csv
-
-    m = rigmodel.load_rig(rig, setup, typical)
-    out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
-                                 from_equilibrium=from_equilibrium)
-    write_csv(output, out, {"source": f"heli-id simulate {rig} {inputs}",
-                            "setup": setup, "noise": noise})
-    click.echo(f"wrote {output} ({out['t'].size} samples)")
-
-
-@click.command()
-@click.argument("rig", type=click.Path(dir_okay=False))
 @setpoint_options
 @model_options
 @click.option("--report", type=click.Path(dir_okay=False),
@@ -152,36 +128,3 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
             parts.append(f"step: Ts in [{lo:.3g}, {hi:.3g}] s (Tr = {r['rise_time_s']:.3g} s)")
         parts += [r[k] for k in ("note", "bode_note", "step_note") if k in r]
         click.echo(f"  {key}: " + "; ".join(parts))
-
-
-@click.command()
-@click.argument("rig", type=click.Path(dir_okay=False))
-@click.argument("data", type=click.Path(dir_okay=False))
-@click.option("--setup", default="auto", show_default=True,
-              type=click.Choice(["auto", "standard", "azimuth-fixed", "elevation-fixed"]),
-              help="Configuration (auto: from the outputs the record holds).")
-@click.option("--typical", is_flag=True,
-              help="Fill parameters the file lacks with the manual's typical values.")
-@click.option("--report", type=click.Path(dir_okay=False), help="PDF with the comparison plots.")
-@click.option("--json", "as_json", is_flag=True, help="Print the diagnostics as one JSON object.")
-@handle_errors
-def validate(rig, data, setup, typical, report, as_json):
-    """Simulate the merged model on a record's inputs from its estimated initial state: fit %
-    per output (simulation), residual tests, plots."""
-    from heli_id.validation import validate as run
-
-    out = run(rig, data, setup=setup, typical=typical, command=command_line())
-    if report:
-        from heli_id.report import write_report
-
-        write_report(out.document(), report)
-    d = out.diagnostics
-    if as_json:
-        click.echo(json.dumps({"experiment": "validate", "diagnostics": d}, allow_nan=False))
-    else:
-        for k, v in d["fit_percent"].items():
-            click.echo(f"  {k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} MU")
-    if report and not as_json:
-        click.echo(f"  wrote {report}")
-    for w in out.warnings:
-        click.echo(f"heli-id: warning: {w}", err=True)

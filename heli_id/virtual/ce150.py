@@ -201,6 +201,64 @@ def _prbs_log(truth, rng, elev: float, amplitude: float, clock: float, duration:
     return {"t": t, "u1": u1, "y_elev": Sensor(rng, truth["k_elev"])(Y[:, 0])}, eq
 
 
+# the PID loops of the closed-loop log (manual 5.1.3: elevation on u1, azimuth on u2)
+PID_LOOPS = (("elevation", "u1", "y_elev", "w_elev", 0.15, 3.0, 1.0),
+             ("azimuth", "u2", "y_azim", "w_azim", 0.5, 5.0, 0.8))
+
+
+class _Measured:
+    """A plant whose outputs are read through the encoders (noise, quantisation): the loop
+    feeds back what a real rig's controller sees."""
+
+    def __init__(self, plant, sensors):
+        self.plant, self.sensors = plant, sensors
+        self.inputs, self.outputs = plant.inputs, plant.outputs
+
+    def start(self, u0, y0):
+        return self.plant.start(u0, y0)
+
+    def step(self, x, u):
+        return self.plant.step(x, u)
+
+    def output(self, x, u):
+        y = self.plant.output(x, u)
+        return np.array([s(np.array([v]))[0] for s, v in zip(self.sensors, y)])
+
+
+def controller_doc(eq) -> dict:
+    """The controller file (pid.toml) of the closed-loop log."""
+    offsets = {"u1": eq["u1"], "u2": eq["u2"]}
+    return {"loop": [{"name": n, "input": i, "output": o, "reference": r, "type": "pid", "K": K,
+                      "Ti": Ti, "Td": Td, "N": 5.0, "Ts": DT, "u_min": -1.0, "u_max": 1.0,
+                      "offset": float(offsets[i]), "anti_windup": "clamp"}
+                     for n, i, o, r, K, Ti, Td in PID_LOOPS]}
+
+
+def _closed_loop(truth, rng, duration: float = 60.0):
+    """Standard position, both PID loops closed (:mod:`heli_id.control`) on encoder
+    readings; elevation reference steps 0.4 ↔ 0.6 rad every 10 s, azimuth 0 ↔ 0.5 rad every
+    15 s. Returns the log's columns and the controller file."""
+    from heli_id.control import closed_loop, parse_loop
+    from heli_id.plants import CE150Plant
+    from heli_id.rigmodel import RigModel
+
+    eq = ce150.equilibrium(truth, elev=0.4)
+    t = np.arange(int(round(duration / DT))) * DT
+    ke, ka = truth["k_elev"], truth["k_azim"]
+    w_e = np.where((t // 10) % 2 == 0, ke * 0.4, ke * 0.6) + truth["y_elev0"]
+    w_a = np.where((t // 15) % 2 == 0, 0.0, ka * 0.5) + truth["y_azim0"]
+    doc = controller_doc(eq)
+    loops = [parse_loop("pid.toml", i, d) for i, d in enumerate(doc["loop"])]
+    plant = _Measured(CE150Plant(RigModel("truth", truth, ce150.STANDARD, "standard"), DT),
+                      [Sensor(rng, ke), Sensor(rng, ka)])
+    sig = {"w_elev": w_e, "w_azim": w_a, "u1": np.full(t.size, eq["u1"]),
+           "u2": np.full(t.size, eq["u2"]), "y_elev": np.full(t.size, w_e[0]),
+           "y_azim": np.full(t.size, w_a[0])}
+    out = closed_loop(plant, loops, t, sig)
+    return {"t": t, "w_elev": w_e, "w_azim": w_a, "u1": out["u1"], "u2": out["u2"],
+            "y_elev": out["y_elev"], "y_azim": out["y_azim"]}, doc
+
+
 def truth_set(truth, rig_id: str, extra: dict | None = None) -> ParameterSet:
     params = {k: Parameter(v, ce150.UNITS[k], None, "virtual-rig") for k, v in truth.items()}
     params["n1"] = Parameter(2.0, "1", None, "virtual-rig")
@@ -277,6 +335,15 @@ def generate(out: str | os.PathLike, seed: int = 1, rig_id: str | None = None) -
     arx_v, _ = _prbs_log(truth, rng, 0.6, 0.04, 0.3, 60.0, seed=seed + 17)
     put("arx_prbs_validation.csv", arx_v, {"experiment": "arx validation record",
                                            "u1_setpoint": eq["u1"]})
+    cl, pid = _closed_loop(truth, rng)
+    put("closed_loop_pid.csv", cl, {"experiment": "validate --controller: standard position, "
+                                                  "elevation and azimuth PID loops (pid.toml)"})
+    import tomli_w
+
+    from heli_id.io.atomic import write_text
+
+    write_text(os.path.join(out, "pid.toml"), tomli_w.dumps(pid))
+    files["pid.toml"] = os.path.join(out, "pid.toml")
     tpath = os.path.join(out, "truth.toml")
     truth_set(truth, rig_id, {"B_elev_vs_u1": b_levels,
                               "arx_setpoint": {"elev": eq["elev"], "u1": eq["u1"]}}).write(tpath)

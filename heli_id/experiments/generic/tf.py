@@ -156,6 +156,7 @@ class TransferFunction(Experiment):
                 "poles_continuous": [[float(p.real), float(p.imag)] for p in m.poles],
                 "zeros_continuous": [[float(z.real), float(z.imag)] for z in m.zeros],
                 "offset": "estimated" if offset else "none", "delay_s": m.delay,
+                "output_offset": float(m.beta[-1]) if offset else 0.0,
                 "decimation_for_start": m.starts["decimation"], **m.iterations}
         # the initial state and the offset are nuisance parameters: what the data cannot tell
         # about them alone stays in the diagnostics; about the coefficients it is a warning

@@ -1,0 +1,139 @@
+"""``heli-id simulate`` and ``heli-id validate``: the identified models on a file, open loop or
+in the loop with a controller file."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from heli_id.cli.common import command_line, handle_errors
+
+
+def data_options(fn):
+    for o in reversed([
+        click.option("--columns", metavar="A,B,…",
+                     help="MATLAB .mat logs: names of the matrix's rows or the structure's "
+                          "columns."),
+        click.option("--var", metavar="NAME", help="MATLAB .mat logs: the variable to read."),
+        click.option("--typical", is_flag=True,
+                     help="Fill CE150 parameters the file lacks with the manual's typical "
+                          "values (and say so)."),
+    ]):
+        fn = o(fn)
+    return fn
+
+
+@click.command(epilog="""\b
+Examples:
+  heli-id simulate rig.toml datasets/ce150-a/arx_prbs.csv -o sim.csv
+  heli-id simulate rig.toml refs.csv --controller datasets/ce150-a/pid.toml -o loop.csv""")
+@click.argument("rig", type=click.Path(dir_okay=False))
+@click.argument("inputs", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="CSV of the simulated outputs (and inputs, states).")
+@click.option("--controller", type=click.Path(dir_okay=False),
+              help="A controller file (TOML, [[loop]] tables): simulate the closed loop on the "
+                   "references in INPUTS.")
+@click.option("--resample", is_flag=True,
+              help="Put the file on the controller's sample time (linear interpolation).")
+@click.option("--setup", default="standard", show_default=True,
+              type=click.Choice(["standard", "azimuth-fixed", "elevation-fixed"]),
+              help="CE150 configuration of an open-loop simulation.")
+@click.option("--noise", is_flag=True, help="Add the sensor model (noise, encoder quantisation).")
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of --noise.")
+@click.option("--from-equilibrium", is_flag=True,
+              help="Start at the equilibrium of the first input sample (default: at rest).")
+@data_options
+@handle_errors
+def simulate(rig, inputs, output, controller, resample, setup, noise, seed, from_equilibrium,
+             columns, var, typical):
+    """Simulate the identified model on a file of inputs (t, u1[, u2]), or with --controller
+    the closed loop on a file of references."""
+    from heli_id.io.records import write_csv
+    from heli_id.runner import refuse_overwriting
+
+    refuse_overwriting([output], [rig, inputs] + ([controller] if controller else []))
+    if controller:
+        from heli_id.simulation import closed_loop_file
+
+        out = closed_loop_file(rig, inputs, controller, typical=typical, resample=resample,
+                               columns=columns, var=var)
+        meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"}
+    else:
+        from heli_id import rigmodel
+
+        m = rigmodel.load_rig(rig, setup, typical)
+        out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
+                                     from_equilibrium=from_equilibrium, columns=columns, var=var)
+        meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
+    write_csv(output, out, meta)
+    click.echo(f"wrote {output} ({len(out['t'])} samples)")
+
+
+@click.command(epilog="""\b
+Examples:
+  heli-id validate rig.toml datasets/ce150-a/arx_prbs_validation.csv
+  heli-id validate rig.toml datasets/ce150-a/closed_loop_pid.csv \\
+      --controller datasets/ce150-a/pid.toml --linear --report loop.pdf""")
+@click.argument("rig", type=click.Path(dir_okay=False))
+@click.argument("data", type=click.Path(dir_okay=False))
+@click.option("--controller", type=click.Path(dir_okay=False),
+              help="The log's controller file (TOML): compare in closed loop, driven by the "
+                   "logged references (manual 3.11.2).")
+@click.option("--linear", is_flag=True,
+              help="Closed loop: also the model linearised at the log's mean operating point.")
+@click.option("--model", "models", multiple=True, type=click.Path(dir_okay=False),
+              help="Closed loop: also this fit tf or fit arx parameter file (repeatable).")
+@click.option("--resample", is_flag=True,
+              help="Put the log on the controller's sample time (linear interpolation).")
+@click.option("--setup", default="auto", show_default=True,
+              type=click.Choice(["auto", "standard", "azimuth-fixed", "elevation-fixed"]),
+              help="CE150 configuration (auto: from the outputs the record holds).")
+@click.option("--report", type=click.Path(dir_okay=False), help="PDF with the comparison plots.")
+@click.option("--no-report", is_flag=True, help="Write no report.")
+@click.option("--json", "as_json", is_flag=True, help="Print the diagnostics as one JSON object.")
+@data_options
+@handle_errors
+def validate(rig, data, controller, linear, models, resample, setup, report, no_report, as_json,
+             columns, var, typical):
+    """Compare the identified model with a record it was not fitted to: open loop on the
+    record's inputs (its initial state estimated), or with --controller in the loop with the
+    record's controller; fit % per signal, residual tests, plots."""
+    from heli_id.runner import refuse_overwriting
+    from heli_id import validation
+
+    if report and no_report:
+        raise click.UsageError("--report and --no-report exclude each other")
+    refuse_overwriting([report], [rig, data, *models] + ([controller] if controller else []))
+    if controller:
+        out = validation.validate_closed_loop(rig, data, controller, linear=linear,
+                                              models=models, resample=resample, typical=typical,
+                                              command=command_line(), columns=columns, var=var)
+    elif linear or models:
+        raise click.UsageError("--linear and --model compare closed loops: give --controller")
+    else:
+        out = validation.validate(rig, data, setup=setup, typical=typical,
+                                  command=command_line(), columns=columns, var=var)
+    if report and not no_report:
+        from heli_id.report import write_report
+
+        write_report(out.document(), report)
+    _print(out, as_json, report if report and not no_report else None)
+
+
+def _print(out, as_json: bool, report) -> None:
+    d = out.diagnostics
+    if as_json:
+        click.echo(json.dumps({"experiment": "validate", "diagnostics": d}, allow_nan=False))
+    elif "fit_percent_by_model" in d:
+        for model, fits in d["fit_percent_by_model"].items():
+            click.echo(f"  {model}: " + ", ".join(f"{k} fit {v:.2f} %" for k, v in fits.items())
+                       + " (closed loop)")
+    else:
+        for k, v in d["fit_percent"].items():
+            click.echo(f"  {k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} MU")
+    if report and not as_json:
+        click.echo(f"  wrote {report}")
+    for w in out.warnings:
+        click.echo(f"heli-id: warning: {w}", err=True)
