@@ -1,19 +1,27 @@
-"""Performance against baselines, measured in one process on the same data (quality.md).
+"""Performance against baselines, measured in one run on the same data (quality.md, issue 14).
 
     python benchmarks/run.py [--quick] [CASE ...]
 
-Cases: body40 (nonlinear body-dynamics fit, 40 s at 100 Hz) and stair600 (the same model
-on a 600 s staircase, 60 000 samples), each against scipy ``least_squares`` over ``solve_ivp``
-single shooting; arx1m (ARX on 1 000 000 samples against a bare ``numpy.linalg.lstsq`` on the
-same regressor); batch (a whole bundled lab's batch, reports included); help
-(``heli-id --help``). Prints a table: case, heli-id time, baseline time, ratio, and the
-relative cost difference where both minimise the same cost.
+Cases (default: all):
+  body        the body-dynamics fit (I, B, ψ0, ψ'0 of a release) on 4 000 samples and on a
+              60 000-sample staircase, heli-id's engine against the scipy approach
+              (least_squares over solve_ivp) and an expert's hand-written CasADi multiple
+              shooting with IPOPT, in process; --quick skips the 60 000-sample scipy fit
+  process     the same as whole processes (imports included): heli-id fit body-dynamics
+              (the command) and the engine's driver against each baseline's script
+  greybox     fit greybox on the CTU lab's real 3-DOF log from nlgreyest's poor start,
+              whole process, against least_squares over a numpy RK4 (needs ../shared/real)
+  arx         ARX on 1 000 000 samples against a bare numpy.linalg.lstsq of the regressor
+  batch       the bundled lab's batch, first run and an unchanged rerun (--jobs 2)
+  report      a fit with its PDF report and without
+  help        heli-id --help
+Prints one table: case, heli-id time, baseline time, ratio (baseline / heli-id), and the
+relative cost difference where both minimise the same cost; then the machine's core count.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import subprocess
 import sys
@@ -24,6 +32,28 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import baselines  # noqa: E402
+
+REAL = os.path.join(os.path.dirname(ROOT), "shared", "real", "quanser-3dof-ctu", "meas3b.csv")
+ROWS: list[tuple] = []
+
+
+def row(name, data, th, tb, dc=float("nan"), note=""):
+    ROWS.append((name, data, th, tb, tb / th if th and tb == tb else float("nan"), dc, note))
+
+
+def timed(fn, *a):
+    t0 = time.perf_counter()
+    out = fn(*a)
+    return time.perf_counter() - t0, out
+
+
+def process(cmd) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+    return time.perf_counter() - t0
 
 
 def _truth():
@@ -32,97 +62,93 @@ def _truth():
     return v.draw_truth(1)
 
 
-def _release_record(duration):
+def release_record(duration=40.0):
     from heli_id.virtual import ce150 as v
 
     tr = _truth()
-    rng = np.random.default_rng(3)
-    u = 0.35
-    rec = v._release(tr, rng, "elev", u, 0.25, duration, tr["B_elev"])
+    rec = v._release(tr, np.random.default_rng(3), "elev", 0.35, 0.25, duration, tr["B_elev"])
     return tr, rec["t"], rec["u1"], rec["y_elev"]
 
 
-def _stair_record():
-    """A 600 s staircase of u1 (azimuth fixed) that starts settled at its first level."""
+def stair_record():
+    """A 600 s staircase of u1 (azimuth fixed), settled at its first level: 60 000 samples."""
     from heli_id.models import ce150
     from heli_id.virtual import ce150 as v
 
     tr = _truth()
-    rng = np.random.default_rng(4)
     levels = [0.3, 0.35, 0.4, 0.32, 0.25, 0.3, 0.38, 0.42, 0.36, 0.3] * 2
     t, u = v.staircase(levels, 30.0)
     eq = ce150.equilibrium(tr, u1=levels[0], config=ce150.AZIMUTH_FIXED)
     _, Y = ce150.simulate(tr, t, np.column_stack([u, 0 * u]), x0=eq["x"],
                           config=ce150.AZIMUTH_FIXED)
-    return tr, t, u, v.Sensor(rng, tr["k_elev"])(Y[:, 0])
+    return tr, t, u, v.Sensor(np.random.default_rng(4), tr["k_elev"])(Y[:, 0])
 
 
-def heli_fit(tr, t, u1, y):
-    """The engine as body-dynamics uses it: I, B and (ψ0, ψ'0) free, the rest known."""
-    from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord, fit_greybox
+def _files(data, folder):
+    """The record as a CSV and the truth as a parameter file, for the whole processes."""
+    from heli_id.io.params import Parameter, ParameterSet
+    from heli_id.io.records import write_csv
     from heli_id.models import ce150
 
-    cfg = ce150.AZIMUTH_FIXED
-    U = np.column_stack([u1, np.zeros_like(u1)])
-    x0 = np.zeros(9)
-    x0[0] = (y[0] - tr["y_elev0"]) / tr["k_elev"]
-    x0[[4, 5, 8]] = u1[0]
-    vals = dict(tr, I_elev=tr["I_elev"] * 1.3, B_elev=tr["B_elev"] * 0.7)
-    prob = GreyBoxProblem(ce150.ode(cfg), ce150.output(cfg, (0,)), ce150.PARAMS, vals,
-                          ["I_elev", "B_elev"], ce150.UNITS,
-                          [GreyBoxRecord(t, U, y[:, None], x0, [True, True] + [False] * 7)],
-                          lower={"I_elev": 1e-7, "B_elev": 1e-8})
-    g = fit_greybox(prob, shooting="auto")
-    return g.result.ssr, g.result.values[:2]
-
-
-def scipy_fit(tr, t, u1, y):
-    """Baseline: least_squares (TRF, finite differences) over solve_ivp single shooting, the
-    same equations and the same held input, parameters (I, B, ψ0, ψ'0)."""
-    from scipy.integrate import solve_ivp
-    from scipy.optimize import least_squares
-
-    a1, b1, tg, T = tr["a1"], tr["b1"], tr["tau_g"], tr["T1"]
-    k, y0 = tr["k_elev"], tr["y_elev0"]
-    dt = t[1] - t[0]
-
-    def rhs(tt, x, I, B):
-        i = min(int(tt / dt + 1e-9), u1.size - 1)
-        u = u1[i]
-        ud = x[3]
-        tau = a1 * ud * abs(ud) + b1 * ud
-        return [x[1], (tau - B * x[1] - tg * math.sin(x[0])) / I, (u - x[2]) / T, (x[2] - x[3]) / T]
-
-    def res(th):
-        I, B, p0, v0 = th[0] * 1e-3, th[1] * 1e-3, th[2], th[3]
-        sol = solve_ivp(rhs, (t[0], t[-1]), [p0, v0, u1[0], u1[0]], t_eval=t, args=(I, B),
-                        rtol=1e-9, atol=1e-11, max_step=dt)
-        if sol.y.shape[1] != t.size:
-            return np.full(t.size, 1e3)
-        return k * sol.y[0] + y0 - y
-
-    th0 = [tr["I_elev"] * 1.3e3, tr["B_elev"] * 0.7e3, (y[0] - y0) / k, 0.0]
-    sol = least_squares(res, th0, method="trf", x_scale="jac", diff_step=1e-7,
-                        ftol=1e-12, xtol=1e-12, gtol=1e-12)
-    r = sol.fun
-    return float(r @ r), sol.x[:2] * 1e-3
-
-
-def timed(fn, *a):
-    t0 = time.perf_counter()
-    if fn is subprocess.run:
-        out = fn(a[0], capture_output=True)
-    else:
-        out = fn(*a)
-    return time.perf_counter() - t0, out
-
-
-def case_fit(name, data):
     tr, t, u1, y = data
-    th, (ch, vh) = timed(heli_fit, tr, t, u1, y)
-    tb, (cb, vb) = timed(scipy_fit, tr, t, u1, y)
-    return (name, f"{t.size} samples", th, tb, tb / th, abs(ch - cb) / cb,
-            f"I {vh[0]:.6g} vs {vb[0]:.6g}")
+    rec = os.path.join(folder, f"body_{t.size}.csv")
+    write_csv(rec, {"t": t, "u1": u1, "y_elev": y}, {"rig": "bench", "u1": float(u1[0])})
+    truth = os.path.join(folder, "truth.toml")
+    ParameterSet({k: Parameter(float(v), ce150.UNITS.get(k, "1")) for k, v in tr.items()
+                  if isinstance(v, (int, float))}, rig_id="bench",
+                 rig_kind="ce150").write(truth)
+    return rec, truth
+
+
+def case_body(quick):
+    for label, data in (("4 000", release_record()), ("60 000", stair_record())):
+        tr, t, u1, y = data
+        timed(baselines.heli_body, *data)                    # warm: kernels built and cached
+        th, (ch, vh) = timed(baselines.heli_body, *data)
+        te, (ce, ve) = timed(baselines.expert_body, *data)
+        row("body-dynamics engine vs expert CasADi MS (in process)", f"{label} samples", th,
+            te, abs(ch - ce) / ce, f"I {vh[0]:.6g} vs {ve[0]:.6g}")
+        if quick and t.size > 10000:
+            continue
+        ts, (cs, vs) = timed(baselines.scipy_body, *data)
+        row("body-dynamics engine vs scipy (in process)", f"{label} samples", th, ts,
+            abs(ch - cs) / cs, f"I {vh[0]:.6g} vs {vs[0]:.6g}")
+
+
+def case_process(quick):
+    py = sys.executable
+    here = os.path.join(ROOT, "benchmarks", "baselines.py")
+    with tempfile.TemporaryDirectory() as d:
+        for label, data in (("4 000", release_record()), ("60 000", stair_record())):
+            rec, truth = _files(data, d)
+            process([py, here, "heli-body", rec, truth])         # warm the kernel cache
+            th = min(process([py, here, "heli-body", rec, truth]) for _ in range(2))
+            te = process([py, here, "expert-body", rec, truth])
+            row("engine driver vs expert CasADi MS (whole process)", f"{label} samples", th, te)
+            if not (quick and data[1].size > 10000):
+                ts = process([py, here, "scipy-body", rec, truth])
+                row("engine driver vs scipy (whole process)", f"{label} samples", th, ts)
+            if data[1].size < 10000:
+                cmd = [py, "-m", "heli_id", "fit", "body-dynamics", rec, "--params", truth,
+                       "--no-report", "--json"]
+                process(cmd)
+                tc = min(process(cmd) for _ in range(2))
+                ts = ts if not quick else process([py, here, "scipy-body", rec, truth])
+                row("heli-id fit body-dynamics vs scipy (whole process)", f"{label} samples",
+                    tc, ts, note="the command: start estimate, checks, JSON")
+
+
+def case_greybox():
+    if not os.path.exists(REAL):
+        return
+    py = sys.executable
+    cmd = [py, "-m", "heli_id", "fit", "greybox", REAL, "--model", "quanser-laas", "--x0",
+           "zero", "--no-report", "--json"]
+    process(cmd)
+    th = min(process(cmd) for _ in range(2))
+    tb = process([py, os.path.join(ROOT, "benchmarks", "baselines.py"), "scipy-greybox", REAL])
+    row("fit greybox meas3b (nlgreyest's start) vs scipy (whole process)", "7 328 samples, 9 "
+        "parameters", th, tb, note="heli-id lifts to multiple shooting by itself")
 
 
 def case_arx():
@@ -135,56 +161,65 @@ def case_arx():
     y = np.zeros(n)
     for k in range(2, n):   # y(k) = 1.5 y(k-1) - 0.7 y(k-2) + 0.5 u(k-1) + e
         y[k] = 1.5 * y[k - 1] - 0.7 * y[k - 2] + 0.5 * u[k - 1] + e[k]
-    # warm (first-touch allocation, imports), then the best of three for both
     fit_arx_ls(y, u[:, None], 2, [2], [1])
     th = min(timed(fit_arx_ls, y, u[:, None], 2, [2], [1])[0] for _ in range(3))
     Phi, Y = arx_regressor(y, u[:, None], 2, [2], [1])
     np.linalg.lstsq(Phi, Y, None)
     tb = min(timed(np.linalg.lstsq, Phi, Y, None)[0] for _ in range(3))
-    return ("arx1m", f"{n} samples", th, tb, tb / th, float("nan"), "na=2 nb=2 nk=1")
+    row("ARX vs bare lstsq", "1 000 000 samples", th, tb, note="na=2 nb=2 nk=1")
 
 
-def case_batch(jobs):
-    out = tempfile.mkdtemp()
-    cmd = [sys.executable, "-m", "heli_id", "batch", *sorted(
-        os.path.join(ROOT, "experiments", f) for f in os.listdir(os.path.join(ROOT, "experiments"))
-        if f.endswith(".toml")), "--out", out, "--jobs", str(jobs), "--force"]
-    t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True)
-    return (f"batch (jobs={jobs})", "experiments/*.toml", time.perf_counter() - t0,
-            float("nan"), float("nan"), float("nan"), out)
+def case_batch():
+    manifests = sorted(os.path.join(ROOT, "experiments", f)
+                       for f in os.listdir(os.path.join(ROOT, "experiments"))
+                       if f.endswith(".toml"))
+    with tempfile.TemporaryDirectory() as out:
+        cmd = [sys.executable, "-m", "heli_id", "batch", *manifests, "--out", out, "--jobs", "2"]
+        first = process(cmd)
+        rerun = process(cmd)
+    row("batch rerun, unchanged (heli-id) vs first run (baseline)", "experiments/*.toml, "
+        "--jobs 2", rerun, first, note="goal: rerun <= 10 % of the first run")
+
+
+def case_report():
+    from heli_id.virtual import ce150 as v
+
+    with tempfile.TemporaryDirectory() as d:
+        files = v.generate(d, seed=2, rig_id="bench")
+        for exp, rec in (("body-dynamics", "body_dynamics_06.csv"),
+                         ("sensor-calibration", "calibration.csv")):
+            base = [sys.executable, "-m", "heli_id", "fit", exp, os.path.join(d, rec),
+                    "--params", files["truth.toml"]]
+            process(base + ["--no-report"])
+            tn = min(process(base + ["--no-report"]) for _ in range(2))
+            tr = min(process(base + ["-o", os.path.join(d, "o.toml")]) for _ in range(2))
+            row(f"fit {exp}: with report (heli-id) vs without (baseline)", "whole process", tr,
+                tn, note="goal: ratio >= 0.5 (a report at most 2x the fit)")
 
 
 def case_help():
-    best = min(timed(subprocess.run, [sys.executable, "-m", "heli_id", "--help"],
-                     True)[0]
-               for _ in range(5))
-    return ("heli-id --help", "", best, float("nan"), float("nan"), float("nan"), "goal < 0.5 s")
+    best = min(process([sys.executable, "-m", "heli_id", "--help"]) for _ in range(5))
+    row("heli-id --help", "whole process", best, float("nan"), note="goal < 0.5 s")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("cases", nargs="*", default=["body40", "stair600", "arx1m", "batch", "help"])
-    ap.add_argument("--quick", action="store_true", help="skip the 600 s baseline")
+    ap.add_argument("cases", nargs="*", default=["body", "process", "greybox", "arx", "batch",
+                                                  "report", "help"])
+    ap.add_argument("--quick", action="store_true", help="skip the 60 000-sample scipy fits")
     args = ap.parse_args()
-    rows = []
     for c in args.cases:
-        if c == "body40":
-            rows.append(case_fit("body-dynamics 40 s", _release_record(40.0)))
-        elif c == "stair600" and not args.quick:
-            rows.append(case_fit("staircase 600 s", _stair_record()))
-        elif c == "arx1m":
-            rows.append(case_arx())
-        elif c == "batch":
-            rows.append(case_batch(1))
-            rows.append(case_batch(2))
-        elif c == "help":
-            rows.append(case_help())
+        {"body": lambda: case_body(args.quick), "process": lambda: case_process(args.quick),
+         "greybox": case_greybox, "arx": case_arx, "batch": case_batch,
+         "report": case_report, "help": case_help}[c]()
     print("| case | data | heli-id [s] | baseline [s] | ratio | cost rel. diff | note |")
     print("|---|---|---|---|---|---|---|")
-    for name, data, th, tb, ratio, dc, note in rows:
-        f = lambda v, p=3: "" if v != v else f"{v:.{p}g}"
+    for name, data, th, tb, ratio, dc, note in ROWS:
+        def f(v, p=3):
+            return "" if v != v else f"{v:.{p}g}"
         print(f"| {name} | {data} | {f(th)} | {f(tb)} | {f(ratio)} | {f(dc, 2)} | {note} |")
+    print(f"\n{os.cpu_count()} cores; kernels compiled: "
+          f"{'no (HELI_ID_NO_COMPILE)' if os.environ.get('HELI_ID_NO_COMPILE') else 'yes'}")
 
 
 if __name__ == "__main__":

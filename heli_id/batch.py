@@ -86,10 +86,12 @@ def load_manifest(path: str) -> Manifest:
             raise InputError(f"{where}: 'options' must be a table")
         opts = dict(opts)
         for o in experiments.get(exp).all_options():
-            if o.path and isinstance(opts.get(o.name), str):
-                opts[o.name] = os.path.normpath(os.path.join(base, opts[o.name]))
-        name = r.get("name") or exp + "".join(f"-{v}" for k, v in sorted(opts.items())
-                                               if k in ("axis", "motor", "model"))
+            v = opts.get(o.name)
+            if isinstance(v, str) and (o.path or (o.file and any(c in v for c in "./\\"))):
+                opts[o.name] = os.path.normpath(os.path.join(base, v))
+        name = r.get("name") or exp + "".join(
+            f"-{os.path.splitext(os.path.basename(str(v)))[0]}" for k, v in sorted(opts.items())
+            if k in ("axis", "motor", "model"))
         if name in names:
             k = 2
             while f"{name}-{k}" in names:
@@ -160,7 +162,8 @@ def run_key(run: Run, upstream: ParameterSet) -> str:
     keys = sorted(set(e.needs(opts)) | set(e.uses(opts)))
     ups = {k: [upstream.parameters[k].value, upstream.parameters[k].stderr]
            for k in keys if k in upstream.parameters}
-    files = {name: [os.path.basename(p), _sha(p)] for name, p in e.path_options(opts).items()}
+    files = {name: [os.path.basename(p), _sha(p)] for name, p in
+             {**e.path_options(opts), **e.file_options(opts)}.items()}
     blob = json.dumps({"v": KEY_VERSION, "heli_id": __version__, "experiment": run.experiment,
                        "options": run.options, "set": run.sets, "run": run.runs,
                        "inputs": [[os.path.basename(d), _sha(d)] for d in run.data],

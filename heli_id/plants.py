@@ -135,3 +135,34 @@ def _arx_plant(path, ps, diag, u_name, y_name, dt) -> LinearPlant:
     Bc = np.linalg.solve(Ad - np.eye(n), Ac @ Bd)
     return LinearPlant(Ac, Bc, Cd, Dd, np.zeros(n), [float(op.get(u_name, 0.0))],
                        [float(op.get(y_name, 0.0))], dt, [u_name], [y_name])
+
+
+class ModelFilePlant:
+    """A model file's ODE (:mod:`heli_id.models.modelfile`) with parameter values: inputs and
+    outputs as the file names them; RK4 with the substeps its fastest eigenvalue needs."""
+
+    def __init__(self, model, values: Mapping[str, float], dt: float):
+        self.model = model
+        self.inputs, self.outputs = tuple(model.inputs), tuple(model.outputs)
+        self.p = np.array([values[k] for k in model.param_names], float)
+        self._dt = dt
+        self._F = None
+
+    def start(self, u0, y0: Mapping[str, float]) -> np.ndarray:
+        """The states measured as outputs at their first logged values, the others 0."""
+        from heli_id.models.integrate import rk4
+        from heli_id.models.modelfile import substeps_at
+
+        x = np.zeros(len(self.model.states))
+        for name, i in zip(self.outputs, self.model.output_states()):
+            if i is not None and name in y0:
+                x[i] = y0[name]
+        n = substeps_at(self.model, [(x, np.asarray(u0, float))], self.p, self._dt)
+        self._F = rk4(self.model.f, len(x), len(self.inputs), self.p.size, self._dt, n)
+        return x
+
+    def step(self, x, u) -> np.ndarray:
+        return np.array(self._F(x, np.asarray(u, float), self.p)).ravel()
+
+    def output(self, x, u) -> np.ndarray:
+        return np.array(self.model.h(x, np.asarray(u, float), self.p)).ravel()

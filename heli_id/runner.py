@@ -147,7 +147,8 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
         raise InputError(f"{name}: no data file given")
     sets = dict(sets or {})
     paths = exp.path_options(options)
-    refuse_overwriting(outputs, data + [os.fspath(p) for p in params] + list(paths.values()))
+    refuse_overwriting(outputs, data + [os.fspath(p) for p in params] + list(paths.values())
+                       + [p for p in exp.file_options(options).values() if os.path.isfile(p)])
     records = load_all(exp, data, run, sets, columns, var)
     attached = {k: load_all(exp, [p], run, sets, columns, var) for k, p in paths.items()}
     warns = check_rigs(name, exp, base, params, records, rig)

@@ -46,8 +46,8 @@ class Validation:
             fits = [f"{m}: " + ", ".join(f"{k} {v:.2f} %" for k, v in f.items())
                     for m, f in d["fit_percent_by_model"].items()]
         else:
-            fits = [f"{k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} MU"
-                    for k, v in d["fit_percent"].items()]
+            fits = [f"{k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} "
+                    f"{d.get('units', {}).get(k, 'MU')}" for k, v in d["fit_percent"].items()]
         return Document(f"heli-id validate — {self.inputs[1]['path']}",
                         [("Fit of the model", fits), ("Diagnostics", diagnostic_rows(d)),
                          ("Warnings", self.warnings),
@@ -127,6 +127,73 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
     return Validation(json_safe(diags), figs, warns, inputs, command or "")
 
 
+# ------------------------------------------------------------------ model files
+def model_and_values(rig_path: str, model_spec: str):
+    """A model file and its parameter values from a parameter file (``fit greybox -o``); a
+    parameter the file lacks is refused (fixed ones take the model file's value)."""
+    from heli_id.io.params import read_params
+    from heli_id.models.modelfile import parameter_values
+
+    from heli_id.experiments.generic.greybox import model_for
+
+    model = model_for(model_spec)
+    values, missing = parameter_values(model, read_params(rig_path))
+    if missing:
+        raise InputError(f"{rig_path}: lacks the parameters {', '.join(missing)} of the model "
+                         f"{model.path} (fit them: heli-id fit greybox DATA --model "
+                         f"{model_spec} -o {rig_path})")
+    return model, values
+
+
+def _hashes(*paths):
+    out = []
+    for p in paths:
+        with open(p, "rb") as fh:
+            out.append({"path": p, "sha256": hashlib.sha256(fh.read()).hexdigest()})
+    return out
+
+
+def validate_model(rig_path: str, data_path: str, model_spec: str, *, x0: str = "estimate",
+                   command: str | None = None, columns=None, var=None) -> Validation:
+    """A model file with the values of ``rig_path`` simulated on a record's inputs (initial
+    states per ``x0`` as in ``fit greybox``): fit % per output, residual tests, plots."""
+    from heli_id.experiments.generic.greybox import simulate_model
+    from heli_id.models.modelfile import prepare
+    from heli_id.runner import json_safe
+
+    model, values = model_and_values(rig_path, model_spec)
+    recs = load_records(data_path, columns=columns, var=var)
+    preps = prepare(model, recs, x0, "a validation")
+    g = simulate_model(model, values, preps)
+    figs, warns = [], []
+    diags = {"fit_percent": {}, "rmse": {}, "fit_percent_kind": "simulation", "x0": x0,
+             "model": {"path": model.path, "sha256": model.sha256}}
+    for j, name in enumerate(model.outputs):
+        traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, 0] if p.U.shape[1] else None, p.label)
+                  for p, yp in zip(preps, g.predictions)]
+        check = check_simulation(traces)
+        unit = recs[0].unit(name)
+        figs += simulation_figures(name, traces, check, name, unit,
+                                   model.inputs[0] if model.inputs else "input")
+        warns += [f"{name}: {w}" for w in check.warnings]
+        ys, yh = (np.concatenate([getattr(tr, a) for tr in traces]) for a in ("y", "yhat"))
+        diags["fit_percent"][name] = fit_percent(ys, yh)
+        diags["rmse"][name] = float(np.sqrt(np.mean((ys - yh) ** 2)))
+        diags.setdefault("units", {})[name] = unit
+    diags["initial_states"] = [dict(zip(model.states, map(float, x))) for x in g.x0]
+    inputs = _hashes(rig_path, data_path) + ([] if model.path.startswith(_bundled_dir())
+                                             else _hashes(model.path))
+    return Validation(json_safe(diags), figs, warns, inputs, command or "")
+
+
+def _bundled_dir() -> str:
+    import os
+
+    from heli_id.models.modelfile import bundled_path
+
+    return os.path.dirname(bundled_path("ce150"))
+
+
 # ------------------------------------------------------------------ closed loop
 def log_on_grid(rec, loops, resample: bool):
     """(t, signals) of the log, on the controller's grid when ``resample``."""
@@ -147,23 +214,35 @@ def setup_for_loops(loops) -> str:
     return "elevation-fixed" if outs & {"y_azim", "u2"} else "azimuth-fixed"
 
 
-def _models(rig, loops, t, sig, linear: bool, model_files):
-    """(label, plant) of every model to put in the loop: the nonlinear one first."""
-    from heli_id.plants import CE150Plant, linearised_ce150, transfer_function_plant
+def loop_plants(rig_path, loops, t, sig, linear: bool, compare, typical, model_spec):
+    """(label, plant) of every model to put in the loop: the main one first (the CE150's
+    nonlinear model, or the model file's), then its linearisation and the compared files."""
+    from heli_id.plants import (CE150Plant, ModelFilePlant, linearised_ce150,
+                                transfer_function_plant)
 
     dt = float(t[1] - t[0])
-    plants = [("nonlinear model", CE150Plant(rig, dt))]
-    if linear:
-        u1 = float(np.mean(sig["u1"])) if "u1" in sig else 0.0
-        plants.append((f"linearised at u1 = {u1:.3g} MU", linearised_ce150(rig, u1, dt)))
-    for path in model_files or ():
+    if model_spec:
+        if linear:
+            raise InputError("--linear linearises the CE150 model: not with --model (compare a "
+                             "fit tf model with --compare instead)")
+        model, values = model_and_values(rig_path, model_spec)
+        plants, setup, filled = [(f"model {model_spec}", ModelFilePlant(model, values, dt))], \
+            None, []
+    else:
+        rig = load_rig(rig_path, setup_for_loops(loops), typical)
+        plants, setup, filled = [("nonlinear model", CE150Plant(rig, dt))], rig.setup, rig.filled
+        if linear:
+            u1 = float(np.mean(sig["u1"])) if "u1" in sig else 0.0
+            plants.append((f"linearised at u1 = {u1:.3g} MU", linearised_ce150(rig, u1, dt)))
+    for path in compare or ():
         plants.append((f"model {path}", transfer_function_plant(path, dt)))
-    return plants
+    return plants, setup, filled
 
 
 def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, linear: bool = False,
-                         models=(), resample: bool = False, typical: bool = False,
-                         command: str | None = None, columns=None, var=None) -> Validation:
+                         compare=(), resample: bool = False, typical: bool = False,
+                         command: str | None = None, columns=None, var=None,
+                         model: str | None = None) -> Validation:
     """The identified models in the loop with the log's controller, on the log's references:
     fit % of every loop's output and input against the log (manual 3.11.2, 5.1.3)."""
     from heli_id.control import check_loops, closed_loop, load_controller
@@ -172,8 +251,7 @@ def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, line
     loops = load_controller(controller)
     (rec,) = load_records(data_path, columns=columns, var=var)[:1]
     t, sig = log_on_grid(rec, loops, resample)
-    rig = load_rig(rig_path, setup_for_loops(loops), typical)
-    plants = _models(rig, loops, t, sig, linear, models)
+    plants, setup, filled = loop_plants(rig_path, loops, t, sig, linear, compare, typical, model)
     fits, figs, warns, diags = {}, [], [], {}
     runs = {}
     for label, plant in plants:
@@ -188,7 +266,8 @@ def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, line
     diags["fit_percent"] = fits[first]
     diags["fit_percent_kind"] = "closed-loop simulation on the logged references"
     diags["fit_percent_by_model"] = fits
-    diags["setup"] = rig.setup
+    if setup:
+        diags["setup"] = setup
     for lp in loops:
         for name, what in ((lp.output, "output"), (lp.input, "input")):
             series = [Series(t, sig[lp.reference], "reference", "dashed")] if what == "output" \
@@ -199,12 +278,9 @@ def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, line
             figs.append(Figure(f"loop_{lp.name}_{what}".replace(" ", "_"), "t [s]",
                                f"{name} [{rec.unit(name)}]", series,
                                caption=f"loop '{lp.name}': {what} {name}, logged and simulated"))
-    if rig.filled:
-        warns.append("typical values used for " + ", ".join(rig.filled))
-    inputs = []
-    for p in (rig_path, data_path, controller, *models):
-        with open(p, "rb") as fh:
-            inputs.append({"path": p, "sha256": hashlib.sha256(fh.read()).hexdigest()})
+    if filled:
+        warns.append("typical values used for " + ", ".join(filled))
+    inputs = _hashes(rig_path, data_path, controller, *compare)
     from heli_id.runner import json_safe
 
     return Validation(json_safe(diags), figs, warns, inputs, command or "")

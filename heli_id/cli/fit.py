@@ -50,7 +50,7 @@ def shared_options(fn, long_output: bool = True):
     return fn
 
 
-REPEATABLE = {"input", "output"}   # arx: --input u1 --input u2 (joined for the library)
+REPEATABLE = {"input", "output", "fix"}   # --input u1 --input u2 (joined for the library)
 
 
 def _option_decorator(opt):
@@ -66,6 +66,23 @@ def _option_decorator(opt):
     else:
         kw["type"] = opt.type
     return click.option(flag, opt.name, **kw)
+
+
+def fit_lines(diags) -> list[str]:
+    """The fit % lines of a result (simulation or prediction, estimation and validation)."""
+    out = []
+    kind = diags.get("fit_percent_kind")
+    for key, what in (("fit_percent", f"fit ({kind})" if kind else "fit"),
+                      ("validation_fit_percent", "fit (simulation on the validation record)")):
+        v = diags.get(key)
+        if isinstance(v, dict):
+            v = ", ".join(f"{k} {x:.2f} %" for k, x in v.items() if isinstance(x, (int, float)))
+        elif isinstance(v, (int, float)):
+            v = f"{v:.2f} %"
+        else:
+            continue
+        out.append(f"  {what}: {v}")
+    return out
 
 
 def make_command(name: str) -> click.Command:
@@ -109,6 +126,8 @@ def make_command(name: str) -> click.Command:
             for k, p in r.parameters.items():
                 se = "" if p.stderr is None else f" ± {p.stderr:.3g}"
                 click.echo(f"  {k:>10} = {p.value:.6g}{se} {p.unit}")
+            for line in fit_lines(r.diagnostics):
+                click.echo(line)
             for n in r.notes:
                 click.echo(f"  note: {n}")
             written = [p for p in (output, report_path) if p]

@@ -24,10 +24,15 @@ def data_options(fn):
     return fn
 
 
+MODEL_HELP = ("A model file (Python, see fit greybox) or a bundled model (ce150, quanser, "
+              "quanser-laas), with the values of RIG (a fit greybox -o file).")
+
+
 @click.command(epilog="""\b
 Examples:
   heli-id simulate rig.toml datasets/ce150-a/arx_prbs.csv -o sim.csv
-  heli-id simulate rig.toml refs.csv --controller datasets/ce150-a/pid.toml -o loop.csv""")
+  heli-id simulate rig.toml refs.csv --controller datasets/ce150-a/pid.toml -o loop.csv
+  heli-id simulate heli.toml forces.csv --model quanser-laas -o sim.csv""")
 @click.argument("rig", type=click.Path(dir_okay=False))
 @click.argument("inputs", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
@@ -35,6 +40,7 @@ Examples:
 @click.option("--controller", type=click.Path(dir_okay=False),
               help="A controller file (TOML, [[loop]] tables): simulate the closed loop on the "
                    "references in INPUTS.")
+@click.option("--model", "model", help=MODEL_HELP)
 @click.option("--resample", is_flag=True,
               help="Put the file on the controller's sample time (linear interpolation).")
 @click.option("--setup", default="standard", show_default=True,
@@ -46,20 +52,26 @@ Examples:
               help="Start at the equilibrium of the first input sample (default: at rest).")
 @data_options
 @handle_errors
-def simulate(rig, inputs, output, controller, resample, setup, noise, seed, from_equilibrium,
-             columns, var, typical):
-    """Simulate the identified model on a file of inputs (t, u1[, u2]), or with --controller
-    the closed loop on a file of references."""
+def simulate(rig, inputs, output, controller, model, resample, setup, noise, seed,
+             from_equilibrium, columns, var, typical):
+    """Simulate the identified model on a file of inputs (t, u1[, u2]; with --model the model
+    file's inputs, from rest), or with --controller the closed loop on a file of references."""
     from heli_id.io.records import write_csv
     from heli_id.runner import refuse_overwriting
 
-    refuse_overwriting([output], [rig, inputs] + ([controller] if controller else []))
+    refuse_overwriting([output], [rig, inputs] + [p for p in (controller, model) if p])
     if controller:
         from heli_id.simulation import closed_loop_file
 
         out = closed_loop_file(rig, inputs, controller, typical=typical, resample=resample,
-                               columns=columns, var=var)
-        meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"}
+                               columns=columns, var=var, model=model)
+        meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
+                + (f" --model {model}" if model else "")}
+    elif model:
+        from heli_id.simulation import model_file_open_loop
+
+        out = model_file_open_loop(rig, inputs, model, columns=columns, var=var)
+        meta = {"source": f"heli-id simulate {rig} {inputs} --model {model}"}
     else:
         from heli_id import rigmodel
 
@@ -68,14 +80,15 @@ def simulate(rig, inputs, output, controller, resample, setup, noise, seed, from
                                      from_equilibrium=from_equilibrium, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
     write_csv(output, out, meta)
-    click.echo(f"wrote {output} ({len(out['t'])} samples)")
+    click.echo(f"wrote {output} ({len(next(iter(out.values())))} samples)")
 
 
 @click.command(epilog="""\b
 Examples:
   heli-id validate rig.toml datasets/ce150-a/arx_prbs_validation.csv
   heli-id validate rig.toml datasets/ce150-a/closed_loop_pid.csv \\
-      --controller datasets/ce150-a/pid.toml --linear --report loop.pdf""")
+      --controller datasets/ce150-a/pid.toml --linear --report loop.pdf
+  heli-id validate heli.toml meas3c.csv --model quanser-laas --report check.pdf""")
 @click.argument("rig", type=click.Path(dir_okay=False))
 @click.argument("data", type=click.Path(dir_okay=False))
 @click.option("--controller", type=click.Path(dir_okay=False),
@@ -83,7 +96,11 @@ Examples:
                    "logged references (manual 3.11.2).")
 @click.option("--linear", is_flag=True,
               help="Closed loop: also the model linearised at the log's mean operating point.")
-@click.option("--model", "models", multiple=True, type=click.Path(dir_okay=False),
+@click.option("--model", "model", help=MODEL_HELP)
+@click.option("--x0", default="estimate", show_default=True,
+              type=click.Choice(["zero", "estimate", "data"]),
+              help="With --model, open loop: the initial states, as in fit greybox.")
+@click.option("--compare", "compare", multiple=True, type=click.Path(dir_okay=False),
               help="Closed loop: also this fit tf or fit arx parameter file (repeatable).")
 @click.option("--resample", is_flag=True,
               help="Put the log on the controller's sample time (linear interpolation).")
@@ -95,8 +112,8 @@ Examples:
 @click.option("--json", "as_json", is_flag=True, help="Print the diagnostics as one JSON object.")
 @data_options
 @handle_errors
-def validate(rig, data, controller, linear, models, resample, setup, report, no_report, as_json,
-             columns, var, typical):
+def validate(rig, data, controller, linear, model, x0, compare, resample, setup, report,
+             no_report, as_json, columns, var, typical):
     """Compare the identified model with a record it was not fitted to: open loop on the
     record's inputs (its initial state estimated), or with --controller in the loop with the
     record's controller; fit % per signal, residual tests, plots."""
@@ -105,13 +122,17 @@ def validate(rig, data, controller, linear, models, resample, setup, report, no_
 
     if report and no_report:
         raise click.UsageError("--report and --no-report exclude each other")
-    refuse_overwriting([report], [rig, data, *models] + ([controller] if controller else []))
+    refuse_overwriting([report], [rig, data, *compare] + [p for p in (controller, model) if p])
     if controller:
         out = validation.validate_closed_loop(rig, data, controller, linear=linear,
-                                              models=models, resample=resample, typical=typical,
-                                              command=command_line(), columns=columns, var=var)
-    elif linear or models:
-        raise click.UsageError("--linear and --model compare closed loops: give --controller")
+                                              compare=compare, resample=resample,
+                                              typical=typical, command=command_line(),
+                                              columns=columns, var=var, model=model)
+    elif linear or compare:
+        raise click.UsageError("--linear and --compare compare closed loops: give --controller")
+    elif model:
+        out = validation.validate_model(rig, data, model, x0=x0, command=command_line(),
+                                        columns=columns, var=var)
     else:
         out = validation.validate(rig, data, setup=setup, typical=typical,
                                   command=command_line(), columns=columns, var=var)
@@ -132,7 +153,8 @@ def _print(out, as_json: bool, report) -> None:
                        + " (closed loop)")
     else:
         for k, v in d["fit_percent"].items():
-            click.echo(f"  {k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} MU")
+            click.echo(f"  {k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} "
+                       f"{d.get('units', {}).get(k, 'MU')}")
     if report and not as_json:
         click.echo(f"  wrote {report}")
     for w in out.warnings:

@@ -72,6 +72,8 @@ REGISTRY: dict[str, Entry] = {
                  "ARX polynomials with order selection, validation and poles"),
     "tf": Entry(_GE + "tf:TransferFunction", None,
                 "continuous-time transfer function by output error (as MATLAB tfest)"),
+    "greybox": Entry(_GE + "greybox:GreyBox", None,
+                     "a grey-box ODE model file fitted by output error (as MATLAB nlgreyest)"),
 }
 
 

@@ -43,7 +43,9 @@ class Option:
     default: Any
     help: str
     choices: tuple[str, ...] | None = None
-    path: bool = False           # a file name: manifests resolve it relative to themselves
+    path: bool = False           # a data file: loaded as records; manifests resolve it
+    file: bool = False           # a file the experiment reads itself (a model file), or a
+    #                              bundled name (no '.' nor '/'): manifests resolve the former
 
     def coerce(self, value: Any, experiment: str) -> Any:
         where = f"{experiment}: option '{self.name}'"
@@ -183,6 +185,12 @@ class Experiment:
         opts = self.resolve_options(options)
         return {o.name: opts[o.name] for o in self.all_options()
                 if o.path and opts.get(o.name) is not None}
+
+    def file_options(self, options: Mapping[str, Any]) -> dict[str, str]:
+        """The options naming files the experiment reads itself (hashed, never overwritten)."""
+        opts = self.resolve_options(options)
+        return {o.name: opts[o.name] for o in self.all_options()
+                if o.file and opts.get(o.name) is not None}
 
     def _fit(self, records: list[Record], upstream: ParameterSet, options: dict[str, Any],
              init: dict[str, float]) -> ExperimentResult:

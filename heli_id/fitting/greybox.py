@@ -10,15 +10,19 @@ Cost: ½·Σ_records Σ_k ‖w ⊙ (h(x_k, u_k, p) − y_k)‖².
 
 - ``shooting="single"``: x_k comes from simulating the record from its initial state; the
   residuals' Jacobian comes from forward sensitivities propagated with the state through the
-  same RK4 step (one pass, no AD through the long graph), handed to IPOPT by a callback.
-- ``shooting="multiple"``: each record is cut into intervals; every interval starts from its
-  own state variable and continuity x_end(interval j) = s_{j+1} is a constraint. Long or lightly
-  damped records are then no longer a badly nonlinear function of the initial state
-  (Bock & Plitt 1984; Ljung, System Identification §12).
+  same RK4 step (one pass, no AD through the long graph, :mod:`heli_id.fitting.sensitivity`);
+  Levenberg–Marquardt with bounds (:mod:`heli_id.fitting.lm`) keeps physical parameters
+  positive, one Jacobian per accepted step and a plain simulation per trial.
+- ``shooting="multiple"``: each record is cut into intervals, every interval started from its
+  own state, continuity a constraint; nodes from the data, a frozen-node start and a
+  generalised Gauss–Newton (:mod:`heli_id.fitting.shooting`), then single shooting polishes.
+  Long, lightly damped or unstable records are then no longer a wildly nonlinear function of
+  the parameters far from the optimum (Bock & Plitt 1984; Ljung, System Identification §12).
+- ``shooting="auto"``: single, unless the start shows it would be lost (a non-finite or
+  meaningless simulation, parameters without effect, a model growing by 1e6 over the record)
+  or it ends poorly.
 
-Both are solved by IPOPT with the Gauss-Newton Hessian of the Lagrangian, JᵀJ of the
-residuals (constraint curvature dropped), with bounds keeping physical parameters positive;
-variables are scaled by their starting values. The covariance comes from the final Jacobian of
+Variables are scaled by their starting values. The covariance comes from the final Jacobian of
 the single-shooting residuals at the solution (s²·(JᵀJ)⁻¹) and the result is the same
 :class:`FitResult` as every other fit, with the residual tests attached.
 """
@@ -32,6 +36,8 @@ import numpy as np
 
 from heli_id.errors import FitError
 from heli_id.fitting.nonlinear import deterministic_starts
+from heli_id.fitting.compiled import record_loop
+from heli_id.fitting.sensitivity import rk4_step, sens_functions
 from heli_id.fitting.result import FitResult, build_result
 
 
@@ -88,6 +94,8 @@ class GreyBoxFit:
     # residuals r(w) of the decision vector (for the report's cost slices)
     residual: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     n_params: int = 0                    # model parameters among result.names (then x0s)
+    lift_reasons: list[str] = field(default_factory=list)   # why multiple shooting was used
+    lift_info: dict[str, Any] = field(default_factory=dict)  # its intervals and stages
 
     def slices(self):
         """The cost along each fitted model parameter, the others held at the estimate."""
@@ -96,52 +104,6 @@ class GreyBoxFit:
         r = self.result
         return slices(self.residual, r.values, r.stderr, r.names, range(self.n_params), r.ssr,
                       r.s2)
-
-
-def _rk4(f, nx, nu, npar, dt, substeps):
-    from heli_id.models.integrate import rk4
-
-    return rk4(f, nx, nu, npar, dt, substeps, name="F")
-
-
-def _sens_functions(f, h, nx, nu, npar, ny, fit_idx, dt, substeps, n_x0):
-    """Forward sensitivities through the RK4 step: S = ∂x/∂[x_start, p_fit] is propagated with
-    the state, S⁺ = (∂F/∂x)·S + [0, ∂F/∂p_fit], so one pass gives the outputs and their exact
-    Jacobian (no AD through the long graph). Returns (step map factory, output map)."""
-    import casadi as ca
-
-    F = _rk4(f, nx, nu, npar, dt, substeps)
-    nc = n_x0 + len(fit_idx)
-    x = ca.SX.sym("x", nx)
-    S = ca.SX.sym("S", nx, nc)
-    u = ca.SX.sym("u", nu)
-    p = ca.SX.sym("p", npar)
-    xn = F(x, u, p)
-    A = ca.jacobian(xn, x)
-    Bp = ca.jacobian(xn, p)
-    Bf = ca.horzcat(ca.SX.zeros(nx, n_x0), *[Bp[:, i] for i in fit_idx])
-    Sn = ca.mtimes(A, S) + Bf
-    step = ca.Function("sens_step", [ca.vertcat(x, ca.vec(S)), u, p],
-                       [ca.vertcat(xn, ca.vec(Sn))])
-    yv = h(x, u, p)
-    Hx = ca.jacobian(yv, x)
-    Hp = ca.jacobian(yv, p)
-    Hf = ca.horzcat(ca.SX.zeros(ny, n_x0), *[Hp[:, i] for i in fit_idx])
-    dY = ca.mtimes(Hx, S) + Hf
-    out = ca.Function("sens_out", [ca.vertcat(x, ca.vec(S)), u, p], [yv, ca.vec(dY)])
-    return step, out, nc
-
-
-def _sens_record_function(step, out, nxa, nu, npar, N):
-    """One Function (x_a0, U, P) -> (Y, dY) over a whole record: the states stay inside."""
-    import casadi as ca
-
-    xa0 = ca.MX.sym("xa0", nxa)
-    U = ca.MX.sym("U", nu, N)
-    P = ca.MX.sym("P", npar, N)
-    Xa = step.mapaccum("sim", N - 1)(xa0, U[:, :-1], P[:, :-1])
-    Y, dY = out.map(N)(ca.horzcat(xa0, Xa), U, P)
-    return ca.Function("record_sens", [xa0, U, P], [Y, dY])
 
 
 class _Layout:
@@ -217,6 +179,7 @@ class _SensEval:
         self.fit_idx = [names.index(n) for n in self.fit_names]
         self.funcs = {}
         self.cache = (None, None, None)
+        self.rcache = (None, None)
         # column maps per record: the w index of each sensitivity column
         self.cols = []
         xi = lay.n_par
@@ -234,11 +197,40 @@ class _SensEval:
     def _f(self, dt, N, n_x0):
         key = (round(dt, 12), N, n_x0)
         if key not in self.funcs:
-            step, out, nc = _sens_functions(self.prob.f, self.prob.h, self.nx, self.nu,
-                                            self.npar, self.ny, self.fit_idx, dt,
-                                            self.prob.substeps, n_x0)
-            fn = _sens_record_function(step, out, self.nx * (1 + nc), self.nu, self.npar, N)
+            step, out, nc = sens_functions(self.prob.f, self.prob.h, self.nx, self.nu,
+                                           self.npar, self.ny, self.fit_idx, dt,
+                                           self.prob.substeps, n_x0)
+            fn = record_loop(step, out, self.nx * (1 + nc), self.nu, self.npar, N, sens=True)
             self.funcs[key] = (fn, nc)
+        return self.funcs[key]
+
+    def residual(self, w: np.ndarray) -> np.ndarray:
+        """The residuals alone (a simulation without sensitivities: the solvers' trials)."""
+        w = np.asarray(w, float).ravel()
+        if self.cache[0] is not None and np.array_equal(self.cache[0], w):
+            return self.cache[1]
+        if self.rcache[0] is not None and np.array_equal(self.rcache[0], w):
+            return self.rcache[1]
+        import casadi as ca
+
+        prob = self.prob
+        W = np.ones(self.ny) if prob.output_weights is None else \
+            np.asarray(prob.output_weights, float)
+        rs = []
+        for rec, (p, x0) in zip(prob.records, self.lay.pieces(ca.DM(w))):
+            p = np.array(ca.evalf(p)).ravel()
+            x0 = np.array(ca.evalf(x0)).ravel()
+            Y = self._sim(rec.dt, rec.t.size)(x0, rec.u.T, p)[0]
+            rs.append(((Y - rec.y.T) * W[:, None]).ravel(order="F"))
+        self.rcache = (w.copy(), np.concatenate(rs))
+        return self.rcache[1]
+
+    def _sim(self, dt, N):
+        key = ("sim", round(dt, 12), N)
+        if key not in self.funcs:
+            F = rk4_step(self.prob.f, self.nx, self.nu, self.npar, dt, self.prob.substeps)
+            self.funcs[key] = record_loop(F, self.prob.h, self.nx, self.nu, self.npar, N,
+                                          sens=False)
         return self.funcs[key]
 
     def __call__(self, w: np.ndarray):
@@ -259,9 +251,7 @@ class _SensEval:
             S0 = np.zeros((self.nx, nc))
             S0[free, np.arange(free.size)] = 1.0
             xa0 = np.concatenate([x0, S0.ravel(order="F")])
-            P = np.tile(p, (N, 1)).T
-            Y, dY = fn(xa0, rec.u.T, P)
-            Y = np.array(Y); dY = np.array(dY)
+            Y, dY = fn(xa0, rec.u.T, p)
             W = prob.output_weights if prob.output_weights is not None else np.ones(self.ny)
             W = np.asarray(W, float)
             rs.append(((Y - rec.y.T) * W[:, None]).ravel(order="F"))
@@ -276,53 +266,6 @@ class _SensEval:
         rv, Jv = np.concatenate(rs), np.vstack(Js)
         self.cache = (w.copy(), rv, Jv)
         return rv, Jv
-
-
-def _callbacks(ev: _SensEval, scale: np.ndarray):
-    """CasADi callbacks r(z) with an exact Jacobian for IPOPT (z = w / scale)."""
-    import casadi as ca
-
-    n = scale.size
-    m = sum(r.t.size * r.y.shape[1] for r in ev.prob.records)
-
-    class Jac(ca.Callback):
-        def __init__(self):
-            ca.Callback.__init__(self)
-            self.construct("jac_res", {})
-
-        def get_n_in(self): return 2
-        def get_n_out(self): return 1
-
-        def get_sparsity_in(self, i):
-            return ca.Sparsity.dense(n, 1) if i == 0 else ca.Sparsity.dense(m, 1)
-
-        def get_sparsity_out(self, i): return ca.Sparsity.dense(m, n)
-
-        def eval(self, arg):
-            z = np.array(arg[0]).ravel()
-            return [ev(z * scale)[1] * scale]
-
-    class Res(ca.Callback):
-        def __init__(self):
-            ca.Callback.__init__(self)
-            self.jac = Jac()
-            self.construct("res", {"enable_fd": False})
-
-        def get_n_in(self): return 1
-        def get_n_out(self): return 1
-        def get_sparsity_in(self, i): return ca.Sparsity.dense(n, 1)
-        def get_sparsity_out(self, i): return ca.Sparsity.dense(m, 1)
-
-        def eval(self, arg):
-            z = np.array(arg[0]).ravel()
-            return [ev(z * scale)[0]]
-
-        def has_jacobian(self): return True
-
-        def get_jacobian(self, name, inames, onames, opts):
-            return self.jac
-
-    return Res()
 
 
 def _check_records(prob: GreyBoxProblem) -> None:
@@ -341,27 +284,70 @@ class _Engine:
     """One problem's solvers (single and multiple shooting) and the finishing of a solution
     into a :class:`GreyBoxFit`."""
 
-    def __init__(self, prob: GreyBoxProblem, interval: float, max_iter: int):
-        import casadi as ca
-
-        self.prob, self.interval, self.max_iter = prob, interval, max_iter
+    def __init__(self, prob: GreyBoxProblem, max_iter: int):
+        self.prob, self.max_iter = prob, max_iter
+        self.lift_info: dict[str, Any] = {}
         self.lay = _Layout(prob)
         nx, nu = len(prob.records[0].x0), prob.records[0].u.shape[1]
         npar = len(prob.param_names)
-        self.F = {rec.dt: _rk4(prob.f, nx, nu, npar, rec.dt, prob.substeps)
+        self.F = {rec.dt: rk4_step(prob.f, nx, nu, npar, rec.dt, prob.substeps)
                   for rec in prob.records}
         self.ev = _SensEval(prob, self.lay)
-        self.z = ca.MX.sym("z", len(self.lay.names))
-        self.callback = _callbacks(self.ev, self.lay.scale)   # must outlive the solvers
-        self.r_ss = self.callback(self.z)
 
     def solve(self, z0: np.ndarray, shooting: str) -> GreyBoxFit:
-        if shooting == "single":
-            zs, status, iters = _ipopt_ls(self.z, self.r_ss, None, z0, self.lay, self.max_iter)
-        else:
-            zs, status, iters = _multiple_shooting(self.prob, self.lay, self.F, z0,
-                                                   self.interval, self.max_iter)
-        return self.finish(zs, status, iters, shooting)
+        """Single shooting from z0; or the lifted problem (:mod:`heli_id.fitting.shooting`)
+        polished by single shooting (whose Jacobian gives the covariance)."""
+        from heli_id.fitting.shooting import lifted_solve
+
+        iters = 0
+        if shooting == "multiple":
+            zm, _, iters, self.lift_info = lifted_solve(self, z0, min(self.max_iter, 100))
+            if np.all(np.isfinite(zm)) and np.all(np.isfinite(self.ev.residual(zm * self.lay.scale))):
+                z0 = zm
+        zs, status, it = self.single(z0)
+        return self.finish(zs, status, iters + it, shooting)
+
+    def single(self, z0: np.ndarray):
+        """Single shooting by Levenberg–Marquardt on the exact sensitivities (scaled z)."""
+        from heli_id.fitting.lm import levenberg_marquardt
+
+        lay, sc = self.lay, self.lay.scale
+
+        def rj(z):
+            r, J = self.ev(z * sc)
+            return r, J * sc
+
+        lo = np.where(np.isfinite(lay.lo), lay.lo / sc, -np.inf)
+        hi = np.where(np.isfinite(lay.hi), lay.hi / sc, np.inf)
+        with np.errstate(all="ignore"):
+            try:
+                out = levenberg_marquardt(rj, lambda z: self.ev.residual(z * sc), z0, lo, hi,
+                                          max_iter=self.max_iter)
+            except (RuntimeError, np.linalg.LinAlgError):
+                return z0, "failed", 0
+        return out.x, out.status, out.iterations
+
+    def lift_reasons(self, z0: np.ndarray) -> list[str]:
+        """Why single shooting from z0 would be lost (:func:`shooting.lift_reasons`)."""
+        from heli_id.fitting.shooting import data_states, eigen_scales, lift_reasons
+
+        w0 = z0 * self.lay.scale
+        with np.errstate(all="ignore"):
+            try:
+                r0, J0 = self.ev(w0)
+            except (RuntimeError, np.linalg.LinAlgError):
+                return ["the simulation from the start fails"]
+        growth = 0.0
+        for rec, (p, _) in zip(self.prob.records, self._numeric_pieces(w0)):
+            Xd = data_states(self.prob.f, self.prob.h, rec, p, 51)
+            growth = max(growth, eigen_scales(self.prob.f, rec, Xd, p)[1] * (rec.t[-1] - rec.t[0]))
+        return lift_reasons(self.prob, r0, J0, growth)
+
+    def _numeric_pieces(self, w):
+        import casadi as ca
+
+        return [(np.array(ca.evalf(p)).ravel(), np.array(ca.evalf(x)).ravel())
+                for p, x in self.lay.pieces(ca.DM(w))]
 
     def _at_bounds(self, wv) -> list[str]:
         lay = self.lay
@@ -387,10 +373,15 @@ class _Engine:
     def finish(self, zs, status: str, iters: int, shooting: str) -> GreyBoxFit:
         lay, prob = self.lay, self.prob
         wv = zs * lay.scale
-        r, J = self.ev(wv)              # J = d r / d w
+        with np.errstate(all="ignore"):
+            r, J = self.ev(wv)          # J = d r / d w
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+            r, J = np.full_like(r, np.inf), np.zeros_like(J)
+            status = "diverged"
         res = build_result(lay.names, lay.units, wv, -r, -J,
-                           method=f"CasADi/IPOPT Gauss-Newton, {shooting} shooting",
-                           success=status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
+                           method=f"Levenberg-Marquardt on CasADi sensitivities, {shooting} "
+                                  "shooting",
+                           success=status == "converged",
                            message=status, nfev=iters, at_bound=self._at_bounds(wv))
         preds, states, x0s = self.simulate(wv)
         idx: dict[str, list[int]] = {}
@@ -450,130 +441,39 @@ def _with_upstream(g: GreyBoxFit, prob: GreyBoxProblem) -> GreyBoxFit:
     return replace(g, result=res, upstream_cov=extra)
 
 
-def _default_poor(g: GreyBoxFit) -> bool:
-    return not g.result.success or not np.isfinite(g.result.ssr)
+def _default_poor(g: GreyBoxFit, prob: GreyBoxProblem) -> bool:
+    """Not converged, not finite, or an output simulated no better than its mean."""
+    if not g.result.success or not np.isfinite(g.result.ssr):
+        return True
+    from heli_id.fitting.shooting import output_fits
+
+    return bool(np.any(output_fits(prob, g.result.residuals) <= 0))
 
 
-def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", interval: float = 2.0,
-                max_iter: int = 200, restarts: int = 6,
-                poor: Callable[[GreyBoxFit], bool] | None = None) -> GreyBoxFit:
-    """Fit ``prob``; see the module docstring. ``interval`` is the multiple-shooting interval
-    [s]; ``shooting="auto"`` solves by single shooting (exact forward sensitivities) and lifts
-    to multiple shooting when that solution is poor (not converged)."""
+def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int = 200,
+                restarts: int = 6, poor: Callable[[GreyBoxFit], bool] | None = None) -> GreyBoxFit:
+    """Fit ``prob``; see the module docstring. ``shooting="auto"`` lifts to multiple shooting
+    when the start says single shooting would be lost (:func:`shooting.lift_reasons`), and
+    when single shooting ends poorly (not converged, or an output fitting no better than its
+    mean); ``restarts`` deterministic starts are tried when the fit is still poor."""
     _check_records(prob)
-    poor = poor or _default_poor
-    eng = _Engine(prob, interval, max_iter)
-    mode = "single" if shooting == "auto" else shooting
+    poor = poor or (lambda g: _default_poor(g, prob))
+    eng = _Engine(prob, max_iter)
     z0 = eng.lay.start / eng.lay.scale
+    mode, reasons = shooting, []
+    if shooting == "auto":
+        reasons = eng.lift_reasons(z0)
+        mode = "multiple" if reasons else "single"
     best = eng.solve(z0, mode)
-    if shooting == "auto" and poor(best):
-        # a long or lightly damped record makes single shooting a badly nonlinear problem:
-        # lift it (multiple shooting) before trying other starts
+    if shooting == "auto" and mode == "single" and poor(best):
         mode = "multiple"
+        reasons = ["single shooting from the start ended poorly"]
         ms = eng.solve(z0, mode)
         if not poor(ms) or ms.result.ssr < best.result.ssr:
             best = ms
-    if poor(best) and restarts > 0:
+    if poor(best) and restarts > 0 and mode == "single":
+        # other starts are cheap in single shooting; a lifted fit that ends poorly is
+        # reported as it is (the data or the model say so, not the start)
         best = eng.restarts(best, z0, mode, restarts, poor)
+    best = replace(best, lift_reasons=reasons, lift_info=dict(eng.lift_info))
     return _with_upstream(best, prob)
-
-
-def _ipopt_opts(max_iter: int, hess):
-    return {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": max_iter, "ipopt.tol": 1e-10,
-            "ipopt.acceptable_tol": 1e-7, "hess_lag": hess}
-
-
-def _gn_hessian(x, p, r, g_dim):
-    """Gauss-Newton Hessian of the Lagrangian: lam_f·JᵀJ (constraint curvature dropped)."""
-    import casadi as ca
-
-    lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", g_dim)
-    J = ca.jacobian(r, x)
-    H = lam_f * ca.mtimes(J.T, J)
-    return ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(H)],
-                       ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-
-
-def _ipopt_ls(z, r, g, z0, lay, max_iter):
-    import casadi as ca
-
-    p = ca.MX.sym("p", 0)
-    f = 0.5 * ca.sumsqr(r)
-    nlp = {"x": z, "f": f}
-    gd = 0
-    if g is not None:
-        nlp["g"] = g
-        gd = g.shape[0]
-    solver = ca.nlpsol("gb", "ipopt", nlp, _ipopt_opts(max_iter, _gn_hessian(z, p, r, gd)))
-    lbx = np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf)
-    ubx = np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf)
-    kw = dict(x0=z0, lbx=lbx, ubx=ubx)
-    if g is not None:
-        kw.update(lbg=0, ubg=0)
-    sol = solver(**kw)
-    st = solver.stats()
-    return np.array(sol["x"]).ravel(), st["return_status"], int(st.get("iter_count", 0))
-
-
-def _multiple_shooting(prob, lay, F_cache, z0, interval, max_iter):
-    """Lifted problem: interval start states as extra variables, continuity constraints."""
-    import casadi as ca
-
-    nz = len(lay.names)
-    z = ca.MX.sym("z", nz)
-    w = z * ca.DM(lay.scale)
-    pieces = lay.pieces(w)
-    extra, extra0, extra_scale = [], [], []
-    res, cons = [], []
-    for rec, (p, x0) in zip(prob.records, pieces):
-        F = F_cache[rec.dt]
-        N = rec.t.size
-        M = max(2, int(round(interval / rec.dt)))
-        starts = list(range(0, N - 1, M))
-        # initial guess of interval states: simulate from the start
-        pn = np.array(ca.evalf(ca.substitute(p, z, ca.DM(z0)))).ravel()
-        xn = np.array(ca.evalf(ca.substitute(x0, z, ca.DM(z0)))).ravel()
-        Xg = np.array(F.mapaccum(N - 1)(xn, rec.u[:-1].T, np.tile(pn, (N - 1, 1)).T))
-        Xg = np.column_stack([xn, Xg])
-        s_prev_end = None
-        Ys = []
-        for j, a in enumerate(starts):
-            b = min(a + M, N - 1)
-            if j == 0:
-                s = x0
-            else:
-                sc = np.maximum(np.abs(Xg[:, a]), 1e-2)
-                sv = ca.MX.sym(f"s{j}", Xg.shape[0])
-                extra.append(sv); extra0.append(Xg[:, a] / sc); extra_scale.append(sc)
-                s = sv * ca.DM(sc)
-                cons.append(s_prev_end - s)
-            X = F.mapaccum(b - a)(s, ca.DM(rec.u[a:b].T), ca.repmat(p, 1, b - a))
-            Xseg = ca.horzcat(s, X[:, :-1]) if b < N - 1 else ca.horzcat(s, X)
-            Ys.append(prob.h.map(Xseg.shape[1])(Xseg, ca.DM(rec.u[a:a + Xseg.shape[1]].T),
-                                               ca.repmat(p, 1, Xseg.shape[1])))
-            s_prev_end = X[:, -1]
-        Y = ca.horzcat(*Ys)
-        Wt = prob.output_weights if prob.output_weights is not None else np.ones(rec.y.shape[1])
-        res.append(ca.vec((Y - ca.DM(rec.y.T)) * ca.DM(np.asarray(Wt, float))))
-    allx = ca.vertcat(z, *extra)
-    r = ca.vertcat(*res)
-    g = ca.vertcat(*cons) if cons else None
-    p0 = ca.MX.sym("p", 0)
-    nlp = {"x": allx, "f": 0.5 * ca.sumsqr(r)}
-    if g is not None:
-        nlp["g"] = g
-    solver = ca.nlpsol("gbms", "ipopt", nlp,
-                       _ipopt_opts(max_iter, _gn_hessian(allx, p0, r, 0 if g is None else g.shape[0])))
-    lbx = np.concatenate([np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf),
-                          np.full(sum(e.shape[0] for e in extra), -np.inf)])
-    ubx = np.concatenate([np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf),
-                          np.full(sum(e.shape[0] for e in extra), np.inf)])
-    x_init = np.concatenate([z0] + extra0) if extra0 else z0
-    kw = dict(x0=x_init, lbx=lbx, ubx=ubx)
-    if g is not None:
-        kw.update(lbg=0, ubg=0)
-    sol = solver(**kw)
-    st = solver.stats()
-    return np.array(sol["x"]).ravel()[:nz], st["return_status"], int(st.get("iter_count", 0))

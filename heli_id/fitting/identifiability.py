@@ -52,15 +52,19 @@ def analyse(J: np.ndarray, names: list[str], values: np.ndarray | None = None) -
     nulls: list[dict[str, float]] = []
     if dead:
         nulls.append({n: 1.0 for n in dead})
-    for k in range(sv.size):
-        if (sv[k] == 0 or sv[0] / sv[k] > CONDITION_LIMIT) and not dead:
-            v = Vt[k]
+    # near-null directions among the parameters the data do depend on
+    live = [j for j in range(J.shape[1]) if names[j] not in dead]
+    _, sl, Vl = np.linalg.svd(Js[:, live], full_matrices=False) if live else (None, [], None)
+    for k in range(len(sl)):
+        if sl[k] == 0 or sl[0] / sl[k] > CONDITION_LIMIT:
+            v = Vl[k]
             v = v / v[np.argmax(np.abs(v))]
-            combo = {names[j]: float(v[j]) for j in range(v.size) if abs(v[j]) > 0.05}
+            combo = {names[live[j]]: float(v[j]) for j in range(v.size) if abs(v[j]) > 0.05}
             if combo not in nulls:
                 nulls.append(combo)
+                c_live = sl[0] / sl[k] if sl[k] > 0 else float("inf")
                 warnings.append("near-null direction (condition %.3g): %s are not separable "
-                                "from this record" % (cond, ", ".join(combo)))
+                                "from this record" % (c_live, ", ".join(combo)))
     if J.shape[0] > J.shape[1]:
         G = Js.T @ Js
         d = np.sqrt(np.diag(G))

@@ -1,0 +1,262 @@
+"""A user's grey-box model fitted to logs (``heli-id fit greybox DATA... --model FILE|NAME``),
+the way MATLAB's nlgreyest fits an idnlgrey model, on the engine of the CE150 dynamic
+experiments (heli_id.fitting.greybox).
+
+The model is a model file (states, inputs and outputs named like the data's columns,
+parameters with start values, bounds and units, an ode and optionally an output function;
+see the README) or a bundled one: ce150, quanser, quanser-laas. One output-error fit over
+every output and every record jointly: the records are simulated with a fixed-step RK4 (as
+many substeps per sample as the model's fastest eigenvalue needs), the measured inputs held
+over each sample, and the Jacobian comes from exact forward sensitivities.
+
+Outputs are weighted (--weights) by the inverse of their noise, estimated with the fit
+(noise, the default: maximum likelihood with one unknown noise level per output, as
+nlgreyest's default output weight), or by the inverse of their spread (spread). The engine
+starts with single shooting and lifts the problem to multiple shooting by itself when single
+shooting fails or diverges (lightly damped or nearly integrating axes far from the optimum);
+--shooting chooses.
+
+Initial states (--x0): zero starts every record from rest (nlgreyest's default); estimate
+estimates them all (started from the measured outputs); data holds the states measured as
+outputs at their first values and estimates the rest. --fix NAME holds a parameter at its
+value; --params files give values (and standard errors, propagated into the fitted ones when
+held fixed). --validate FILE simulates the fitted model on another record (its initial states
+treated as in the fit) and reports the fit % per output there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from heli_id.errors import FitError, InputError
+from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
+                                      fit_diagnostics)
+from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
+from heli_id.io.params import Parameter
+from heli_id.report.figures import cost_figures, simulation_figures
+
+_MODELS: dict = {}
+
+
+def model_for(spec: str):
+    """The model a --model names, loaded once per file content."""
+    import hashlib
+
+    from heli_id.models.modelfile import load_model, resolve
+
+    path = resolve(spec)
+    with open(path, "rb") as fh:
+        key = (path, hashlib.sha256(fh.read()).hexdigest())
+    if key not in _MODELS:
+        _MODELS[key] = load_model(spec)
+    return _MODELS[key]
+
+
+def build_problem(model, preps, values, fit, weights, upstream_se=None, substeps=None):
+    """The engine's problem: the model's functions, the records, bounds and weights."""
+    from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord
+    from heli_id.models.modelfile import check_finite, substeps_for
+
+    p0 = np.array([values[k] for k in model.parameters])
+    for pr in preps:
+        check_finite(model, pr.x0, pr.U[0], p0, f"the start of {pr.label}")
+    return GreyBoxProblem(
+        model.f, model.h, model.param_names, dict(values), list(fit),
+        {k: d.unit for k, d in model.parameters.items()},
+        [GreyBoxRecord(p.t, p.U, p.Y, p.x0, p.free, p.label) for p in preps],
+        lower={k: d.lower for k, d in model.parameters.items() if np.isfinite(d.lower)},
+        upper={k: d.upper for k, d in model.parameters.items() if np.isfinite(d.upper)},
+        state_names=model.states, state_units=model.state_units,
+        output_weights=np.asarray(weights, float), upstream_se=dict(upstream_se or {}),
+        substeps=substeps or substeps_for(model, preps, p0))
+
+
+def spread_weights(preps) -> np.ndarray:
+    spread = np.std(np.vstack([p.Y for p in preps]), axis=0)
+    return 1.0 / np.maximum(spread, 1e-12)
+
+
+def residual_weights(preps, predictions) -> np.ndarray:
+    """1/σ per output from the simulation residuals (the noise levels' ML estimates)."""
+    res = np.vstack([p.Y - yp for p, yp in zip(preps, predictions)])
+    rms = np.sqrt(np.mean(res ** 2, axis=0))
+    return 1.0 / np.maximum(rms, 1e-12 * np.max(rms) + 1e-300)
+
+
+def simulate_model(model, values, preps, weights=None):
+    """The model with fixed parameter values on records (free initial states estimated):
+    a :class:`heli_id.fitting.greybox.GreyBoxFit` whose predictions are the simulations."""
+    from heli_id.fitting.greybox import fit_greybox
+
+    prob = build_problem(model, preps, values, [], spread_weights(preps) if weights is None
+                         else weights)
+    g = fit_greybox(prob, shooting="single", restarts=0)
+    if not all(np.all(np.isfinite(y)) for y in g.predictions):
+        raise FitError(f"the model {model.path} diverges on "
+                       f"{', '.join(p.label for p in preps)}")
+    return g
+
+
+class GreyBox(Experiment):
+    name = "greybox"
+    rig_kind = None
+    table_columns = ("t",)
+    options = (
+        Option("model", str, None, "the model: a model file (Python) or a bundled name "
+               "(ce150, quanser, quanser-laas)", file=True),
+        Option("x0", str, "estimate", "initial states: zero, estimate, or data (states "
+               "measured as outputs held at their first values, the rest estimated)",
+               choices=("zero", "estimate", "data")),
+        Option("fix", str, None, "a parameter held at its value"),
+        Option("weights", str, "spread", "output weights: spread (1/standard deviation of "
+               "each output), noise (1/noise level, estimated with the fit: maximum "
+               "likelihood) or none (raw squared errors: outputs in one unit only)",
+               choices=("spread", "noise", "none")),
+        Option("shooting", str, "auto", "single, multiple, or auto (single, lifted to "
+               "multiple when that fails)", choices=("auto", "single", "multiple")),
+        Option("validate", str, None, "validation record: fit % per output on it", path=True),
+    )
+
+    def gives(self, options):
+        if not options.get("model"):
+            return ()
+        return tuple(ParamSpec(k, d.unit, f"model parameter {k}")
+                     for k, d in self._model(options).parameters.items())
+
+    def _model(self, options):
+        if not options["model"]:
+            raise InputError("greybox: give the model: --model FILE or a bundled name (ce150, "
+                             "quanser, quanser-laas)")
+        return model_for(options["model"])
+
+    def _start(self, model, upstream, options, init):
+        """Start values (model file, then --params, then --init) and the fitted names."""
+        fix = {s.strip() for s in str(options["fix"] or "").split(",") if s.strip()}
+        unknown = sorted(fix - set(model.parameters))
+        if unknown:
+            raise InputError(f"greybox: --fix {unknown[0]}: the model has no such parameter "
+                             f"(parameters: {', '.join(model.parameters)})")
+        values = {k: (upstream.value(k) if k in upstream else d.value)
+                  for k, d in model.parameters.items()}
+        values.update({k: v for k, v in init.items() if k in values})
+        for k, d in model.parameters.items():
+            if not d.lower <= values[k] <= d.upper:
+                raise InputError(f"greybox: the start {k} = {values[k]:g} lies outside its "
+                                 f"bounds [{d.lower:g}, {d.upper:g}] in {model.path}")
+        fit = [k for k, d in model.parameters.items() if not d.fixed and k not in fix]
+        if not fit:
+            raise InputError("greybox: every parameter is fixed: nothing to fit")
+        return values, fit
+
+    def _solve(self, model, preps, values, fit, upstream, options):
+        """The fit; with --weights noise refitted (from the solution) with the outputs'
+        estimated noise levels until they settle (at most three refits)."""
+        from heli_id.fitting.greybox import fit_greybox
+
+        w = spread_weights(preps) if options["weights"] != "none" else \
+            np.ones(len(model.outputs))
+        se = upstream.stderrs(model.parameters)
+        prob = build_problem(model, preps, values, fit, w, se)
+        g = fit_greybox(prob, shooting=options["shooting"])
+        passes = 0
+        while options["weights"] == "noise" and np.isfinite(g.result.ssr) and passes < 3:
+            w_new = residual_weights(preps, g.predictions)
+            if np.all(np.abs(np.log(w_new / w)) < 0.02):
+                break
+            w, passes = w_new, passes + 1
+            start = dict(values, **{k: g.values[k] for k in fit})
+            prob = build_problem(model, _with_x0(preps, g.x0), start, fit, w, se,
+                                 prob.substeps)
+            g = fit_greybox(prob, shooting=options["shooting"])
+        return prob, g, w
+
+    def _fit(self, records, upstream, options, init):
+        from heli_id.models.modelfile import prepare
+
+        model = self._model(options)
+        preps = prepare(model, records, options["x0"])
+        values, fit = self._start(model, upstream, options, init)
+        prob, g, w = self._solve(model, preps, values, fit, upstream, options)
+        res = g.result
+        if not np.isfinite(res.ssr):
+            raise FitError("greybox: the fit diverged; try --x0 zero, --shooting multiple or "
+                           "other start values (--init NAME=VALUE)")
+        params = self._parameters(model, prob, res, upstream)
+        diags, figs, warns = self._checks(model, preps, g)
+        diags.update({**fit_diagnostics(res, g.upstream_cov), "shooting": g.shooting,
+                      "iterations": g.iterations, "solver_status": g.solver_status,
+                      "x0": options["x0"], "rk4_substeps": prob.substeps,
+                      **({"lifted_because": g.lift_reasons, "multiple_shooting": g.lift_info}
+                         if g.lift_reasons else {}),
+                      "output_weights": dict(zip(model.outputs, map(float, w))),
+                      "weights": options["weights"],
+                      "model": {"path": model.path, "sha256": model.sha256},
+                      "initial_states": [dict(zip(model.states, map(float, x))) for x in g.x0]})
+        if res.at_bound:
+            warns.append(f"{', '.join(res.at_bound)} at a bound: the data pull it beyond")
+        warns.extend(res.identifiability.warnings)
+        if options["validate"]:
+            diags["validation_fit_percent"] = self._validate(model, prob, g, options, figs)
+        notes = [f"{len(prob.fit)} parameters and {sum(sum(p.free) for p in preps)} initial "
+                 f"states fitted to {len(preps)} record(s), {res.n_obs} residuals; "
+                 f"{g.shooting} shooting, {g.iterations} iterations ({g.solver_status}); "
+                 f"RK4 with {prob.substeps} substep(s) per sample"]
+        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+                                figures=figs, upstream_used=self.upstream_used(upstream, options),
+                                deferred=[lambda: cost_figures(g.slices(),
+                                                               dict(zip(res.names, res.units)))])
+
+    def _parameters(self, model, prob, res, upstream) -> dict[str, Parameter]:
+        params = {n: Parameter(float(res.values[res.names.index(n)]), prob.units[n],
+                               float(res.stderr[res.names.index(n)]), self.name)
+                  for n in prob.fit}
+        for k in model.parameters:
+            if k not in params:
+                params[k] = Parameter(float(prob.values[k]), prob.units[k],
+                                      upstream.get(k).stderr if k in upstream else None,
+                                      f"{self.name} (fixed)")
+        return params
+
+    def uses(self, options):
+        if not options.get("model"):
+            return ()
+        return tuple(self._model(options).parameters)
+
+    @staticmethod
+    def _checks(model, preps, g):
+        """Fit % per output (all records together), residual tests and figures per output."""
+        diags, figs, warns = {"fit_percent": {}, "fit_percent_records": {}}, [], []
+        for j, out in enumerate(model.outputs):
+            traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, 0] if p.U.shape[1] else None,
+                            f"{p.label}: {out}") for p, yp in zip(preps, g.predictions)]
+            check = check_simulation(traces)
+            ys = np.concatenate([tr.y for tr in traces])
+            yh = np.concatenate([tr.yhat for tr in traces])
+            diags["fit_percent"][out] = fit_percent(ys, yh)
+            diags["fit_percent_records"][out] = check.fit_percent
+            warns.extend(f"{out}: {w}" for w in check.warnings)
+            figs += simulation_figures(f"greybox_{out}", traces, check, out, "",
+                                       model.inputs[0] if model.inputs else "input")
+        diags["fit_percent_kind"] = "simulation"
+        return diags, figs, warns
+
+    def _validate(self, model, prob, g, options, figs) -> dict:
+        from heli_id.models.modelfile import prepare
+
+        preps = prepare(model, options["validate"], options["x0"], "a validation")
+        vals = dict(prob.values, **{k: g.values[k] for k in prob.fit})
+        vg = simulate_model(model, vals, preps, prob.output_weights)
+        out = {}
+        for j, name in enumerate(model.outputs):
+            traces = [Trace(p.t, p.Y[:, j], yp[:, j], None, f"validation {p.label}: {name}")
+                      for p, yp in zip(preps, vg.predictions)]
+            out[name] = fit_percent(np.concatenate([tr.y for tr in traces]),
+                                    np.concatenate([tr.yhat for tr in traces]))
+            figs += simulation_figures(f"greybox_validation_{name}", traces,
+                                       check_simulation(traces), name, "", "input")[:1]
+        return out
+
+
+def _with_x0(preps, x0s):
+    """The records started from the fitted initial states (a refit's start)."""
+    return [p._replace(x0=np.asarray(x, float)) for p, x in zip(preps, x0s)]

@@ -1,0 +1,39 @@
+"""The Quanser 3-DOF helicopter in the lab reports' structure (spec/rigs-3dof.md), in the
+combinations a log can identify: with Vs = Vf + Vb, Vd = Vf − Vb [V],
+
+    pitch''  = K1·Vd − d_p·pitch'                   K1 = lp·Kf/Jp
+    elev''   = K_g·cos(elev) + K2·Vs·cos(pitch) − d_e·elev'
+                                                    K_g = g·(mc·lc − 2·mp·lh)/Je, K2 = lh·Kf/Je
+    travel'' = K_l·Vs·cos(elev)·sin(pitch) − d_l·travel'
+                                                    K_l = −lh·Kf/Jλ
+
+(the physical Kf, J's and lengths cannot be told apart from a log: only these ratios). The
+start values are the course geometry's point-mass ones with Kf = 0.133 N/V; the dampings
+start at zero. At hover, V_s0 = −K_g/K2 and K3 = K_l·V_s0.
+"""
+
+import casadi as ca
+
+RIG_KIND = "quanser"
+STATES = ["pitch", "elev", "travel", "pitch_rate", "elev_rate", "travel_rate"]
+STATE_UNITS = ["rad", "rad", "rad", "rad/s", "rad/s", "rad/s"]
+INPUTS = ["v_f", "v_b"]
+OUTPUTS = ["pitch", "elev", "travel"]
+PARAMETERS = {
+    "K1": {"value": 0.528, "unit": "1/(V*s^2)"},
+    "K_g": {"value": -0.638, "unit": "1/s^2"},
+    "K2": {"value": 0.0849, "unit": "1/(V*s^2)"},
+    "K_l": {"value": -0.0815, "unit": "1/(V*s^2)"},
+    "d_p": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
+    "d_e": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
+    "d_l": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
+}
+
+
+def ode(x, u, p):
+    pitch, elev, travel, dp, de, dl = (x[i] for i in range(6))
+    vs, vd = u[0] + u[1], u[0] - u[1]
+    ddp = p["K1"] * vd - p["d_p"] * dp
+    dde = p["K_g"] * ca.cos(elev) + p["K2"] * vs * ca.cos(pitch) - p["d_e"] * de
+    ddl = p["K_l"] * vs * ca.cos(elev) * ca.sin(pitch) - p["d_l"] * dl
+    return ca.vertcat(dp, de, dl, ddp, dde, ddl)

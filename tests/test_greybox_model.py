@@ -1,0 +1,272 @@
+"""fit greybox --model FILE: a user's model file fitted to records simulated independently of
+heli-id (scipy's solve_ivp, inputs held) with a known truth; x0 modes; simulate and validate
+--model; manifests with a model file; every bad model file refused in one line; and the CTU
+lab's real Quanser log against MATLAB nlgreyest's published fit."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli_id.cli import cli
+from heli_id.errors import InputError
+from heli_id.io.records import write_csv
+from heli_id.runner import run_experiment
+
+from conftest import within, write
+
+REAL = Path(__file__).resolve().parent.parent.parent / "shared" / "real" / "quanser-3dof-ctu"
+needs_real = pytest.mark.skipif(not (REAL / "meas3b.csv").exists(),
+                                reason="../shared/real/quanser-3dof-ctu absent")
+
+MODEL = '''
+import casadi as ca
+
+STATES = ["theta", "omega", "m"]
+STATE_UNITS = ["rad", "rad/s", "1"]
+INPUTS = ["u"]
+OUTPUTS = ["theta", "m"]
+PARAMETERS = {
+    "a": {"value": 1.0, "lower": 0.0, "unit": "1/s^2"},
+    "b": {"value": 0.1, "lower": 0.0, "unit": "1/s"},
+    "c": {"value": 0.5, "unit": "1/s^2"},
+    "T": {"value": 0.5, "lower": 0.01, "unit": "s"},
+}
+
+def ode(x, u, p):
+    return ca.vertcat(x[1], -p["a"] * ca.sin(x[0]) - p["b"] * x[1] + p["c"] * x[2],
+                      (u[0] - x[2]) / p["T"])
+'''
+TRUTH = {"a": 4.0, "b": 0.5, "c": 2.0, "T": 0.2}
+
+
+def simulate_truth(seed, n=1000, dt=0.02, x0=(0.3, 0.0, 0.0), noise=(0.005, 0.01),
+                   truth=TRUTH):
+    """The model's truth by scipy's adaptive integrator, sample by sample (input held)."""
+    from scipy.integrate import solve_ivp
+
+    rng = np.random.default_rng(seed)
+    u = np.repeat(np.sign(rng.standard_normal(n // 25 + 1)), 25)[:n] * 0.4
+    a, b, c, T = (truth[k] for k in "abcT")
+    x = np.array(x0, float)
+    X = np.zeros((n, 3))
+    for k in range(n):
+        X[k] = x
+        if k + 1 < n:
+            x = solve_ivp(lambda t, s: [s[1], -a * np.sin(s[0]) - b * s[1] + c * s[2],
+                                        (u[k] - s[2]) / T], (0, dt), x, rtol=1e-10,
+                          atol=1e-12).y[:, -1]
+    y = X[:, [0, 2]] + rng.standard_normal((n, 2)) * np.asarray(noise)
+    return {"t": np.arange(n) * dt, "u": u, "theta": y[:, 0], "m": y[:, 1]}
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("greybox")
+    model = write(d / "pend.py", MODEL)
+    est, val = d / "est.csv", d / "val.csv"
+    write_csv(est, {("t [s]" if k == "t" else k): v for k, v in simulate_truth(1).items()})
+    write_csv(val, {("t [s]" if k == "t" else k): v
+                    for k, v in simulate_truth(2, x0=(-0.2, 0.5, 0.1)).items()})
+    return {"dir": d, "model": model, "est": os.fspath(est), "val": os.fspath(val)}
+
+
+@pytest.mark.parametrize("weights", ["noise", "spread"])
+def test_truth_recovered_from_a_poor_start(files, weights):
+    out = run_experiment("greybox", [files["est"]], options={"model": files["model"],
+                                                             "weights": weights,
+                                                             "validate": files["val"]})
+    r = out.result
+    for k, v in TRUTH.items():
+        p = r.parameters[k]
+        assert p.stderr > 0
+        assert within(p.value, v, p.stderr, k=4, rel=0.03), (k, p.value, p.stderr)
+    assert r.diagnostics["fit_percent"]["theta"] > 95
+    assert r.diagnostics["validation_fit_percent"]["theta"] > 95
+    x0 = r.diagnostics["initial_states"][0]
+    assert abs(x0["theta"] - 0.3) < 0.02 and abs(x0["omega"]) < 0.1
+    if weights == "noise":
+        # the noise levels estimated with the fit: 0.005 and 0.01 as simulated
+        w = r.diagnostics["output_weights"]
+        assert 1 / w["theta"] == pytest.approx(0.005, rel=0.15)
+        assert 1 / w["m"] == pytest.approx(0.01, rel=0.15)
+
+
+def test_a_far_start_is_lifted_to_multiple_shooting(files):
+    """Gains of the wrong sign and a pendulum ten times too slow: single shooting from there
+    is lost; auto lifts it (nodes from the data) and reaches the truth."""
+    out = run_experiment("greybox", [files["est"]], options={"model": files["model"]},
+                         init={"a": 0.4, "b": 3.0, "c": -4.0, "T": 2.0}).result
+    assert out.diagnostics["shooting"] == "multiple" and out.diagnostics["lifted_because"]
+    for k, v in TRUTH.items():
+        p = out.parameters[k]
+        assert within(p.value, v, p.stderr, k=4, rel=0.03), (k, p.value, p.stderr)
+    single = run_experiment("greybox", [files["est"]],
+                            options={"model": files["model"], "shooting": "multiple"}).result
+    for k in TRUTH:
+        assert single.parameters[k].value == pytest.approx(out.parameters[k].value, rel=1e-4)
+
+
+def test_x0_modes_and_fix(files):
+    # zero initial state where the record starts at 0.3 rad: a worse fit than estimating it
+    z = run_experiment("greybox", [files["est"]], options={"model": files["model"],
+                                                           "x0": "zero"}).result
+    e = run_experiment("greybox", [files["est"]], options={"model": files["model"],
+                                                           "x0": "data"}).result
+    assert z.diagnostics["initial_states"][0]["theta"] == 0.0
+    assert e.diagnostics["initial_states"][0]["theta"] == pytest.approx(
+        simulate_truth(1)["theta"][0])
+    assert z.diagnostics["fit_percent"]["theta"] < e.diagnostics["fit_percent"]["theta"]
+    # --fix holds T at a wrong value: the others absorb it, T is reported fixed
+    f = run_experiment("greybox", [files["est"]], options={"model": files["model"],
+                                                           "fix": "T"}).result
+    assert f.parameters["T"].value == 0.5 and f.parameters["T"].experiment.endswith("(fixed)")
+    assert f.parameters["T"].stderr is None
+    assert f.diagnostics["fit_percent"]["m"] < 90
+
+
+def test_cli_fit_simulate_validate(files, runner, tmp_path):
+    out = tmp_path / "pend.toml"
+    res = runner.invoke(cli, ["fit", "greybox", files["est"], "--model", files["model"],
+                              "-o", str(out), "--no-report", "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert set(doc["diagnostics"]["fit_percent"]) == {"theta", "m"}
+    res = runner.invoke(cli, ["validate", str(out), files["val"], "--model", files["model"],
+                              "--json"])
+    assert res.exit_code == 0, res.output
+    fits = json.loads(res.stdout)["diagnostics"]["fit_percent"]
+    assert fits["theta"] > 95 and fits["m"] > 90
+    sim = tmp_path / "sim.csv"
+    res = runner.invoke(cli, ["simulate", str(out), files["val"], "--model", files["model"],
+                              "-o", str(sim)])
+    assert res.exit_code == 0, res.output
+    from heli_id.io.records import load_records
+
+    (rec,) = load_records(sim)
+    assert rec.unit("theta") == "rad" and rec.has("omega")
+    # from rest, no noise: the simulated m is the first-order lag of u exactly
+    truth = simulate_truth(2, x0=(0.0, 0.0, 0.0), noise=(0.0, 0.0))
+    assert np.max(np.abs(rec.signal("m") - truth["m"])) < 0.02
+
+
+def test_manifest_resolves_the_model_file(files, tmp_path):
+    from heli_id.batch import load_manifest, run_key
+
+    man = write(tmp_path / "m.toml", f'''
+[rig]
+id = "pend-1"
+[[run]]
+experiment = "greybox"
+data = ["{files['est']}"]
+options = {{ model = "{os.path.relpath(files['model'], tmp_path)}" }}
+''')
+    m = load_manifest(man)
+    (run,) = m.runs
+    assert run.options["model"] == os.path.normpath(files["model"])
+    assert run.name == "greybox-pend"
+    from heli_id.io.params import ParameterSet
+
+    key = run_key(run, ParameterSet())
+    Path(files["model"]).write_text(MODEL + "\n# edited\n")
+    try:
+        assert run_key(run, ParameterSet()) != key     # the model file is in the reuse key
+    finally:
+        Path(files["model"]).write_text(MODEL)
+
+
+BAD = {
+    "import": ("import casadi as ca\nimport no_such_module_xyz\n", "line 2"),
+    "syntax": ("STATES = [\n", "does not parse"),
+    "no_states": (MODEL.replace('STATES = ["theta", "omega", "m"]', ""), "STATES"),
+    "bad_param": (MODEL.replace('"c": {"value": 0.5, "unit": "1/s^2"}', '"c": "big"'),
+                  "parameter 'c'"),
+    "out_of_bounds": (MODEL.replace('"value": 0.5, "lower": 0.01', '"value": 0.0, "lower": 0.01'),
+                      "outside its bounds"),
+    "ode_size": (MODEL.replace("(u[0] - x[2]) / p[\"T\"])", "(u[0] - x[2]) / p[\"T\"], 0)"),
+                 "returns 4 values for 3 states"),
+    "output_size": (MODEL + "\ndef output(x, u, p):\n    return x[0]\n",
+                    "returns 1 values for 2 outputs"),
+    "nan": (MODEL.replace("- p[\"b\"] * x[1]", "- p[\"b\"] * x[1] + ca.sqrt(x[2] - 1)"),
+            "gives nan"),
+    "column": (MODEL.replace('INPUTS = ["u"]', 'INPUTS = ["v_f"]'), "column 'v_f'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_model_files_refused_in_one_line(files, runner, tmp_path, case):
+    text, what = BAD[case]
+    path = write(tmp_path / f"{case}.py", text)
+    out = tmp_path / "x.toml"
+    res = runner.invoke(cli, ["fit", "greybox", files["est"], "--model", path, "-o", str(out)])
+    assert res.exit_code == 1, res.output
+    err = res.stderr.strip()
+    assert len(err.splitlines()) == 1, err
+    assert what in err and ("x.toml" not in err)
+    assert (path in err) or ("est.csv" in err)
+    assert not out.exists() and not out.with_suffix(".pdf").exists()
+
+
+def test_unknown_model_fix_and_init(files):
+    with pytest.raises(InputError, match="no such model file"):
+        run_experiment("greybox", [files["est"]], options={"model": "nosuch.py"})
+    with pytest.raises(InputError, match="--fix zz"):
+        run_experiment("greybox", [files["est"]], options={"model": files["model"], "fix": "zz"})
+    with pytest.raises(InputError, match="--init q"):
+        run_experiment("greybox", [files["est"]], options={"model": files["model"]},
+                       init={"q": 1.0})
+    with pytest.raises(InputError, match="give the model"):
+        run_experiment("greybox", [files["est"]])
+
+
+def test_bundled_models_load():
+    from heli_id.models.modelfile import BUNDLED, load_model
+
+    for name in BUNDLED:
+        m = load_model(name)
+        assert m.states and m.outputs and m.parameters
+
+
+@needs_real
+def test_ctu_meas3b_beats_nlgreyest():
+    """models-and-linear.md: nlgreyest from the lab's poor start, zero initial state, gave
+    88.44 / 93.72 / 91.78 % (travel, elev, pitch). Same start, same initial state."""
+    out = run_experiment("greybox", [str(REAL / "meas3b.csv")],
+                         options={"model": "quanser-laas", "x0": "zero"})
+    fit = out.result.diagnostics["fit_percent"]
+    matlab = {"travel": 88.44, "elev": 93.72, "pitch": 91.78}
+    assert sum(fit.values()) > sum(matlab.values())
+    for k, v in matlab.items():
+        assert fit[k] > v - 0.5, fit
+    p = out.result.parameters
+    # the physics: gravity restoring elevation, input gains positive, damping positive
+    assert p["ae1"].value + p["ae2"].value > 0 and p["be"].value > 0 and p["bt"].value > 0
+    assert p["cl"].value > 0 and p["ce"].value > 0
+
+
+@needs_real
+def test_ctu_meas3b_nlgreyest_criterion():
+    """On nlgreyest's own criterion (raw squared errors, which its parameters evidently
+    minimise) heli-id reaches a lower cost than the published parameters do, simulated by the
+    same integrator: nlgreyest stopped short."""
+    from heli_id.experiments.generic.greybox import model_for, simulate_model
+    from heli_id.io.records import load_records
+    from heli_id.models.modelfile import prepare
+
+    data = str(REAL / "meas3b.csv")
+    ours = run_experiment("greybox", [data], options={"model": "quanser-laas", "x0": "zero",
+                                                      "weights": "none"}).result
+    model = model_for("quanser-laas")
+    preps = prepare(model, load_records(data), "zero")
+    published = dict(cl=0.20246, bl=0.10316, ae1=1.36231, ae2=-0.37872, ce=0.044697,
+                     be=0.11631, at=-0.46380, ct=0.0076276, bt=0.96212)
+    g = simulate_model(model, published, preps, np.ones(3))
+    cost_matlab = float(np.sum((g.predictions[0] - preps[0].Y) ** 2))
+    assert ours.diagnostics["ssr"] < cost_matlab * 0.999
+    fit = ours.diagnostics["fit_percent"]
+    for k, v in {"travel": 88.44, "elev": 93.72, "pitch": 91.78}.items():
+        assert abs(fit[k] - v) < 0.2, fit
