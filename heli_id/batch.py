@@ -13,7 +13,8 @@ A failing run stops only the runs that depend on it. A run whose inputs (the has
 and of the files its options name, its options, ``set`` and ``run``, the upstream values and
 matrices it reads, and the package version) are unchanged is reused from ``RIG/runs/NAME/``, a
 data-only cache (:mod:`heli_id.io.cache`) holding its results and its own report pages, so an
-unchanged rerun draws nothing but the summary page; ``force`` redoes every run, and an
+unchanged rerun draws nothing (the rig report and comparison.pdf are redrawn only when what
+they show changed); ``force`` redoes every run, and an
 interrupted batch resumes where it stopped. ``baseline`` marks the parameters that moved beyond
 ``drift_sigma`` combined standard errors since an earlier batch. Rigs run in parallel processes
 (``jobs``) or on a dask distributed cluster (``scheduler``, with TLS when given).
@@ -277,11 +278,36 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
                                             [outcome.provenance]))
         done.append(run.name)
         say(f"[{man.rig_id}] {run.name}: {state} in {dt:.1f} s")
-    return _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma, reports)
+    return _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma, reports,
+                       say)
+
+
+def _sha256(path: str) -> str:
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
+
+
+def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None]) -> bool:
+    """Draw ``pdf`` unless it exists and was drawn from this very content: the content's hash
+    is kept beside it in ``.NAME.key`` (a line of text), written after a drawing succeeded.
+    Returns whether it drew."""
+    key = hashlib.sha256(json.dumps(content, sort_keys=True, default=lambda o: sorted(o)
+                                    if isinstance(o, (set, frozenset)) else str(o)
+                                    ).encode()).hexdigest()
+    side = os.path.join(os.path.dirname(pdf), f".{os.path.basename(pdf)}.key")
+    try:
+        with open(side, encoding="utf-8") as fh:
+            if fh.read().strip() == key and os.path.exists(pdf):
+                return False
+    except OSError:
+        pass
+    draw()
+    write_text(side, key + "\n")
+    return True
 
 
 def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
-                reports) -> RigResult:
+                reports, say=lambda s: None) -> RigResult:
     params_path = os.path.join(rig_dir, "params.toml")
     merged.write(params_path)
     drift = []
@@ -292,8 +318,12 @@ def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
     if reports and done:
         report_path = os.path.join(rig_dir, "report.pdf")
         title = f"heli-id batch — {man.rig_id}"
-        assemble_report(report_path, title, summary_blocks(man, statuses, merged, drift),
-                        [os.path.join(rig_dir, "runs", n, "report.pdf") for n in done])
+        pages = [os.path.join(rig_dir, "runs", n, "report.pdf") for n in done]
+        blocks = summary_blocks(man, statuses, merged, drift)
+        if not draw_if_changed(report_path, {"title": title, "summary": blocks,
+                                             "runs": [_sha256(p) for p in pages]},
+                               lambda: assemble_report(report_path, title, blocks, pages)):
+            say(f"[{man.rig_id}] report.pdf unchanged: not redrawn")
     params = {k: {"value": p.value, "stderr": p.stderr, "unit": p.unit,
                   "experiment": p.experiment} for k, p in merged.parameters.items()}
     return RigResult(man.rig_id, man.path, statuses, params_path, report_path, params, drift)
@@ -354,9 +384,12 @@ def compare_baseline(now: ParameterSet, old_path: str, k: float) -> list[dict[st
 
 
 def summary_blocks(man, statuses, merged, drift):
-    rows = [f"{'run':<28} {'experiment':<20} {'state':<8} {'time':>7}  note"]
+    """The rig report's first page: what was identified (not how this batch went, reused or
+    redone: an unchanged rerun keeps the page, and the PDF is not redrawn)."""
+    rows = [f"{'run':<28} {'experiment':<20} {'result':<10} note"]
     for s in statuses:
-        rows.append(f"{s.name:<28} {s.experiment:<20} {s.state:<8} {s.seconds:>6.1f}s  {s.message}")
+        state = "identified" if s.state in ("done", "reused") else s.state
+        rows.append(f"{s.name:<28} {s.experiment:<20} {state:<10} {s.message}")
     pars = [f"{k:<12} {p.value:>14.6g} ± {p.stderr or 0:<10.3g} {p.unit:<16} {p.experiment}"
             for k, p in merged.parameters.items()]
     blocks = [("Manifest", [man.path]), ("Runs (in dependency order)", rows),
@@ -434,9 +467,9 @@ def write_comparison(results: list[RigResult], out: str) -> str:
         vals = [(r.rig_id, r.parameters[k]["value"], r.parameters[k]["stderr"] or 0.0)
                 for r in results if k in r.parameters]
         unit = next(r.parameters[k]["unit"] for r in results if k in r.parameters)
-        table[k] = (unit, vals, outliers(vals))
+        table[k] = (unit, vals, outliers(vals) if len(vals) >= 3 else set())
     path = os.path.join(out, "comparison.pdf")
-    comparison_pdf(table, path)
+    draw_if_changed(path, table, lambda: comparison_pdf(table, path))
     return path
 
 

@@ -3,13 +3,12 @@
 Each bundled rig has a chain of runs (below); the manifests in ``experiments/`` are written from
 the same chains (``heli-id demo --write-manifests``). From a clone the demo reads
 ``datasets/`` and ``experiments/``; installed elsewhere it generates the virtual rigs' logs
-afresh into the output folder (the twin rotor's thrust table is packaged with heli-id).
+afresh into the output folder (the twin rotor's real thrust table is packaged with heli-id).
 """
 
 from __future__ import annotations
 
 import os
-import shutil
 from typing import Iterator
 
 # (run name, experiment, data files, options)
@@ -39,13 +38,18 @@ QUANSER = [
     ("imu", "imu-noise", ["imu_still.csv", "imu_running.csv"], {}),
     ("kalman", "kalman-tune", ["flight.csv"], {}),
 ]
-TWIN = [("thrust", "thrust-curve", ["thrust_pwm.csv"], {"direction": "duty"})]
+TWIN = [
+    ("com", "center-of-mass", ["center_of_mass.csv"], {}),
+    ("pendulum", "pendulum-inertia", ["pendulum_1.csv", "pendulum_2.csv"], {}),
+    ("principal", "principal-inertia", ["principal_inertia.csv"], {}),
+    ("thrust", "thrust-curve", ["thrust_pwm.csv"], {"direction": "duty"}),
+]
 
-RIGS = [  # rig id, kind, chain, virtual-rig generator (module, seed) or None
+RIGS = [  # rig id, kind, chain, virtual-rig generator (module, seed)
     ("ce150-a", "ce150", CE150, ("ce150", 1)),
     ("ce150-b", "ce150", CE150, ("ce150", 2)),
     ("quanser-a", "quanser", QUANSER, ("quanser", 1)),
-    ("twin-rotor", "twin-rotor", TWIN, None),
+    ("twin-rotor", "twin-rotor", TWIN, ("twin_rotor", 1)),
 ]
 DEMO_RIGS = ("ce150-a", "quanser-a", "twin-rotor")
 
@@ -90,15 +94,10 @@ def _prepare(out: str) -> tuple[list[str], list[str]]:
         if rig_id not in DEMO_RIGS:
             continue
         target = os.path.join(data_root, rig_id)
-        if gen is None:
-            os.makedirs(target, exist_ok=True)
-            src = os.path.join(os.path.dirname(__file__), "data", "thrust_pwm.csv")
-            shutil.copy(src, os.path.join(target, "thrust_pwm.csv"))
-        else:
-            import importlib
+        import importlib
 
-            importlib.import_module(f"heli_id.virtual.{gen[0]}").generate(target, seed=gen[1],
-                                                                           rig_id=rig_id)
+        importlib.import_module(f"heli_id.virtual.{gen[0]}").generate(target, seed=gen[1],
+                                                                       rig_id=rig_id)
         made.append(target)
     folder = os.path.join(out, "manifests")
     paths = write_manifests(folder, data_root)

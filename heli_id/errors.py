@@ -20,3 +20,16 @@ class InputError(HeliIdError):
 
 class FitError(HeliIdError):
     """The fit failed, or its result cannot be trusted; says what to try."""
+
+
+def suggestion(name: str, choices) -> str:
+    """" (did you mean 'x'?)" for a mistyped name, or ""."""
+    import difflib
+
+    close = difflib.get_close_matches(name, list(choices), n=2, cutoff=0.6)
+    return f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
+
+
+def plural(n: int, word: str) -> str:
+    """``1 zero``, ``2 zeros``."""
+    return f"{n} {word}{'' if n == 1 else 's'}"

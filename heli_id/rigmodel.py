@@ -40,8 +40,9 @@ def load_rig(path: str | os.PathLike, setup: str = "standard", typical: bool = F
     if setup not in CONFIGS:
         raise InputError(f"unknown configuration '{setup}' (choose {', '.join(CONFIGS)})")
     ps = read_params(path)
-    if ps.rig_kind not in (None, "ce150"):
-        raise InputError(f"{path}: a '{ps.rig_kind}' parameter file, not a CE150 one")
+    what = not_a_ce150_file(ps, path)
+    if what:
+        raise InputError(what)
     vals, cfg = ce150.values_from(ps)
     missing = [k for k in REQUIRED[setup] if k not in vals]
     filled = []
@@ -59,6 +60,26 @@ def load_rig(path: str | os.PathLike, setup: str = "standard", typical: bool = F
     cfg = ce150.Config(n1=cfg.n1, n2=cfg.n2, fix_azim=setup == "azimuth-fixed",
                        fix_elev=setup == "elevation-fixed", inclined=setup == "elevation-fixed")
     return RigModel(path, vals, cfg, setup, filled)
+
+
+def not_a_ce150_file(ps, path: str) -> str:
+    """Why a parameter file cannot give the CE150 model, and what to do instead ("" when it
+    can): a fit tf, arx or greybox file, or another rig's."""
+    made_by = {p.get("experiment") for p in ps.provenance} - {None}
+    if made_by and made_by <= {"tf", "arx"}:
+        exp = sorted(made_by)[0]
+        return (f"{path}: a fit {exp} parameter file (one channel's "
+                f"{'transfer function' if exp == 'tf' else 'ARX model'}, not a rig model): check "
+                f"it on another record with heli-id fit {exp} DATA --validate FILE, or in the "
+                f"loop with heli-id validate RIG.toml LOG --controller PID.toml --compare {path}")
+    if "greybox" in made_by and not any(k in ps.parameters for k in ("k_elev", "I_elev")):
+        return (f"{path}: a fit greybox parameter file: give its model too, --model NAME|FILE "
+                "(the one it was fitted with)")
+    if ps.rig_kind not in (None, "ce150"):
+        hint = (" (validate and simulate take it with --model quanser or quanser-laas after fit "
+                "greybox; model linearize takes it as it is)" if ps.rig_kind == "quanser" else "")
+        return f"{path}: a '{ps.rig_kind}' parameter file, not a CE150 one{hint}"
+    return ""
 
 
 def linearize_quanser(path: str) -> dict[str, Any]:
@@ -93,6 +114,14 @@ def linearize_quanser(path: str) -> dict[str, Any]:
                          "v_b": float(res["u0"][1]), "V_s0": res["V_s0"]},
             "poles": lin.poles_list(np.linalg.eigvals(A)), "transfer": transfer,
             "gains": {"K1": res["K1"], "K2": res["K2"], "K3": res["K3"]}}
+
+
+def typical_text(rig: RigModel) -> str:
+    """What ``--typical`` filled in, with values and units ("" when nothing)."""
+    if not rig.filled:
+        return ""
+    return (f"the manual's typical values for what {rig.path} lacks: " + ", ".join(
+        f"{k} = {rig.values[k]:.4g} {ce150.UNITS[k]}".rstrip() for k in rig.filled))
 
 
 def rig_kind(path: str) -> str | None:
@@ -174,16 +203,25 @@ def sampling_document(rig: RigModel, analysis, command: str):
     sections = [("Setpoint", [f"elev = {sp['elev']:.4g} rad, u1 = {sp['u1']:.4g} MU, "
                               f"u2 = {sp['u2']:.4g} MU ({rig.setup})"]),
                 ("Inputs", [f"{rig.path}  sha256 {digest}"]), ("Reproduce with", [command])]
+    rec = analysis.summary["recommended_sampling"]
+    if rec:
+        sections.insert(0, ("Recommended sampling period", [
+            f"Ts = {rec['Ts_s']:g} s: every channel's bound holds; the tightest is "
+            f"{rec['channel']} ({rec['rule']}: Ts <= {rec['bound_s']:.3g} s). The plots mark "
+            f"the Nyquist frequency π/Ts and the samples of the step responses at this Ts."]))
     if rig.filled:
-        sections.insert(1, ("Typical values used", [", ".join(rig.filled)]))
-    return Document(f"heli-id sampling — {rig.path}", sections,
-                    sampling_figures(rig, analysis.channels),
+        sections.insert(2, ("Typical values used", [typical_text(rig)]))
+    rig_id = read_params(rig.path).rig_id
+    return Document(f"heli-id sampling — {f'rig {rig_id} ({rig.path})' if rig_id else rig.path}",
+                    sections, sampling_figures(rig, analysis.channels, rec.get("Ts_s")),
                     [Table("sampling period per channel", ["channel", "Bode Ts [s]",
                                                            "step Ts min [s]", "step Ts max [s]",
                                                            "note"], rows)])
 
 
-def sampling_figures(rig: RigModel, channels) -> list[Figure]:
+def sampling_figures(rig: RigModel, channels, ts: float | None = None) -> list[Figure]:
+    """Bode magnitude and step response of every channel; with ``ts`` the Nyquist frequency
+    π/ts on the Bode plots and the samples at ts on the step responses."""
     from scipy import signal
 
     from heli_id.models import linear as lin
@@ -196,16 +234,28 @@ def sampling_figures(rig: RigModel, channels) -> list[Figure]:
         g, k = lin.rate_form(tf)
         mag = np.abs(lin.freqresp(g))
         lab = key if not k else f"s·{key}"
+        bode = [Series(lin.W, mag, lab),
+                Series(lin.W, np.full(lin.W.size, 0.03 * mag.max()), "3 % of peak", "dashed")]
+        if ts:
+            bode.append(Series([np.pi / ts] * 2, [mag.min(), mag.max()],
+                               f"π/Ts, Ts = {ts:g} s", "dashed"))
         figs.append(Figure(f"bode_{ce150.OUTPUTS[i]}_{ce150.INPUTS[j]}", "ω [rad/s]",
-                           f"|{lab}| [MU/MU{'·1/s' if k else ''}]",
-                           [Series(lin.W, mag, lab), Series(lin.W, np.full(lin.W.size, 0.03 * mag.max()),
-                                                            "3 % of peak", "dashed")],
+                           f"|{lab}| [MU/MU{'·1/s' if k else ''}]", bode,
                            caption=f"Bode magnitude of {lab}", xscale="log", yscale="log"))
         poles = np.asarray(g["poles"])
         slow = min((abs(p.real) for p in poles if abs(p.real) > 1e-9), default=1.0)
         T = np.linspace(0, 8.0 / slow, 4000)
         _, y = signal.step((g["num"], g["den"]), T=T)
+        step = [Series(T, y, lab)]
+        final = y[-1]
+        if abs(final) > 1e-12 * (1 + np.abs(y).max()):
+            t10, t90 = T[np.argmax(y / final >= 0.1)], T[np.argmax(y / final >= 0.9)]
+            lo, hi = float(np.min(y)), float(np.max(y))
+            text = f"rise 10–90 %: {t90 - t10:.3g} s" + (
+                f" = {(t90 - t10) / ts:.0f} samples at Ts = {ts:g} s" if ts else "")
+            step.append(Series([t10, t10, np.nan, t90, t90], [lo, hi, np.nan, lo, hi], text,
+                               "dashed"))
         figs.append(Figure(f"step_{ce150.OUTPUTS[i]}_{ce150.INPUTS[j]}", "t [s]",
-                           f"step response of {lab} [MU]", [Series(T, y, lab)],
+                           f"step response of {lab} [MU]", step,
                            caption=f"step response of {lab}"))
     return figs

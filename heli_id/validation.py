@@ -50,7 +50,7 @@ class Validation:
                     f"{d.get('units', {}).get(k, 'MU')}" for k, v in d["fit_percent"].items()]
         return Document(f"heli-id validate — {self.inputs[1]['path']}",
                         [("Fit of the model", fits), ("Diagnostics", diagnostic_rows(d)),
-                         ("Warnings", self.warnings),
+                         ("Warnings", self.warnings), ("Notes", self.notes),
                          ("Inputs", [f"{i['path']}  sha256 {i['sha256']}" for i in self.inputs]),
                          ("Reproduce with", [self.command] if self.command else [])],
                         self.figures)
@@ -76,9 +76,24 @@ def _initial_state(Y, outs, vals, u1, u2, config):
     return x0, ce150.free_states(*names)
 
 
+def read_log(data_path: str, columns=None, var=None, window=(None, None)) -> list:
+    """The records of a log, each cut to ``window`` (--t-start, --t-end [s]) when given."""
+    recs = load_records(data_path, columns=columns, var=var)
+    if window[0] is None and window[1] is None:
+        return recs
+    return [r.window(*window) for r in recs]
+
+
 def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: bool = False,
-             command: str | None = None, columns=None, var=None) -> Validation:
-    (rec,) = load_records(data_path, columns=columns, var=var)[:1]
+             command: str | None = None, columns=None, var=None,
+             window=(None, None)) -> Validation:
+    from heli_id.io.params import read_params
+    from heli_id.rigmodel import not_a_ce150_file
+
+    what = not_a_ce150_file(read_params(rig_path), rig_path)
+    if what:
+        raise InputError(what)
+    (rec,) = read_log(data_path, columns, var, window)[:1]
     t = rec.uniform_time()
     outs = [i for i, n in enumerate(ce150.OUTPUTS) if rec.has(n)]
     if not outs:
@@ -117,7 +132,9 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
             diags[f"{name}_input_residual_p"] = cd["input_residual_p"]
     diags["x0"] = dict(zip(ce150.STATES, g.x0[0].tolist()))
     if m.filled:
-        warns.append("typical values used for " + ", ".join(m.filled))
+        from heli_id.rigmodel import typical_text
+
+        warns.append(typical_text(m))
     inputs = []
     for p in (rig_path, data_path):
         with open(p, "rb") as fh:
@@ -141,7 +158,7 @@ def model_and_values(rig_path: str, model_spec: str):
     if missing:
         raise InputError(f"{rig_path}: lacks the parameters {', '.join(missing)} of the model "
                          f"{model.path} (fit them: heli-id fit greybox DATA --model "
-                         f"{model_spec} -o {rig_path})")
+                         f"{model_spec} -o model.toml, then validate model.toml)")
     return model, values
 
 
@@ -153,16 +170,35 @@ def _hashes(*paths):
     return out
 
 
-def validate_model(rig_path: str, data_path: str, model_spec: str, *, x0: str = "estimate",
-                   command: str | None = None, columns=None, var=None) -> Validation:
+def fitted_x0(rig_path: str) -> str | None:
+    """The --x0 the parameter file's grey-box fit used (its provenance), if it says."""
+    from heli_id.io.params import read_params
+
+    for p in reversed(read_params(rig_path).provenance):
+        x0 = (p.get("options") or {}).get("x0")
+        if p.get("experiment") == "greybox" and x0 in ("zero", "estimate", "data"):
+            return x0
+    return None
+
+
+def validate_model(rig_path: str, data_path: str, model_spec: str, *, x0: str | None = None,
+                   command: str | None = None, columns=None, var=None,
+                   window=(None, None)) -> Validation:
     """A model file with the values of ``rig_path`` simulated on a record's inputs (initial
-    states per ``x0`` as in ``fit greybox``): fit % per output, residual tests, plots."""
+    states per ``x0`` as in ``fit greybox``; by default as the file's fit treated them):
+    fit % per output, residual tests, plots."""
     from heli_id.experiments.generic.greybox import simulate_model
     from heli_id.models.modelfile import prepare
     from heli_id.runner import json_safe
 
     model, values = model_and_values(rig_path, model_spec)
-    recs = load_records(data_path, columns=columns, var=var)
+    notes = []
+    if x0 is None:
+        fitted = fitted_x0(rig_path)
+        x0 = fitted or "estimate"
+        notes.append(f"initial states: --x0 {x0}, as " + (f"the fit of {rig_path} took them"
+                                                          if fitted else "by default"))
+    recs = read_log(data_path, columns, var, window)
     preps = prepare(model, recs, x0, "a validation")
     g = simulate_model(model, values, preps)
     figs, warns = [], []
@@ -183,7 +219,7 @@ def validate_model(rig_path: str, data_path: str, model_spec: str, *, x0: str = 
     diags["initial_states"] = [dict(zip(model.states, map(float, x))) for x in g.x0]
     inputs = _hashes(rig_path, data_path) + ([] if model.path.startswith(_bundled_dir())
                                              else _hashes(model.path))
-    return Validation(json_safe(diags), figs, warns, inputs, command or "")
+    return Validation(json_safe(diags), figs, warns, inputs, command or "", notes)
 
 
 def _bundled_dir() -> str:
@@ -242,14 +278,14 @@ def loop_plants(rig_path, loops, t, sig, linear: bool, compare, typical, model_s
 def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, linear: bool = False,
                          compare=(), resample: bool = False, typical: bool = False,
                          command: str | None = None, columns=None, var=None,
-                         model: str | None = None) -> Validation:
+                         model: str | None = None, window=(None, None)) -> Validation:
     """The identified models in the loop with the log's controller, on the log's references:
     fit % of every loop's output and input against the log (manual 3.11.2, 5.1.3)."""
     from heli_id.control import check_loops, closed_loop, load_controller
     from heli_id.report.figures import Figure, Series
 
     loops = load_controller(controller)
-    (rec,) = load_records(data_path, columns=columns, var=var)[:1]
+    (rec,) = read_log(data_path, columns, var, window)[:1]
     t, sig = log_on_grid(rec, loops, resample)
     plants, setup, filled = loop_plants(rig_path, loops, t, sig, linear, compare, typical, model)
     fits, figs, warns, diags = {}, [], [], {}

@@ -27,6 +27,24 @@ def rig(tmp_path_factory):
             "dir": out}
 
 
+@pytest.fixture(scope="session")
+def demo(tmp_path_factory):
+    """``heli-id demo`` run once from the top folder, into a temporary reports folder:
+    (click result, reports folder)."""
+    from click.testing import CliRunner
+
+    from heli_id.cli import cli
+
+    out = tmp_path_factory.mktemp("demo") / "reports"
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        res = CliRunner().invoke(cli, ["demo", "--out", str(out)])
+    finally:
+        os.chdir(cwd)
+    return res, out
+
+
 @pytest.fixture()
 def runner():
     from click.testing import CliRunner

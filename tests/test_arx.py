@@ -15,6 +15,8 @@ from heli_id.fitting.arx import fit_arx
 from heli_id.cli import cli
 from heli_id.excitation import mls, multisine, prbs
 from heli_id.models import ce150
+from heli_id.errors import InputError
+from heli_id.runner import run_experiment
 
 from conftest import make_record, within
 
@@ -119,3 +121,40 @@ def test_excite_command(runner, tmp_path):
     (r,) = load_records(out)
     assert r.n == 3000 and np.allclose(np.unique(r.signal("u1")), [0.35, 0.45])
     assert (tmp_path / "u.pdf").exists()
+
+
+def _arx_csv(path, t, u, y):
+    from heli_id.io.records import write_csv
+
+    write_csv(path, {"t": t, "u1": u, "y_elev": y})
+    return str(path)
+
+
+def test_a_constant_input_is_refused_and_points_a_step_to_fit_tf(tmp_path):
+    u, y = _arx_data(n=600)
+    t = np.arange(y.size) * 0.1
+    with pytest.raises(InputError, match="column 'u1' is constant: it excites nothing.*fit tf "
+                                         "--x0 zero"):
+        run_experiment("arx", [_arx_csv(tmp_path / "c.csv", t, np.full(t.size, 0.4), y)],
+                       options={"input": "u1", "output": "y_elev", "decimate": "1"})
+
+
+def test_an_input_the_output_does_not_follow_is_said(tmp_path):
+    """y driven by its own noise only: every b coefficient within its errors, and the run
+    says the input's effect (even its sign) is not resolved."""
+    rng = np.random.default_rng(3)
+    n = 3000
+    u = np.sign(rng.standard_normal(n))
+    y = lfilter([1.0], A_TRUE, 0.1 * rng.standard_normal(n))
+    o = run_experiment("arx", [_arx_csv(tmp_path / "n.csv", np.arange(n) * 0.1, u, y)],
+                       options={"input": "u1", "output": "y_elev", "decimate": "1",
+                                "na": "2", "nb": "2", "nk": "1"})
+    assert any("every b coefficient of u1 lies within 2 standard errors of zero" in w
+               for w in o.result.warnings), o.result.warnings
+    u2, y2 = _arx_data(n=3000)
+    ok = run_experiment("arx", [_arx_csv(tmp_path / "ok.csv", np.arange(3000) * 0.1, u2, y2)],
+                        options={"input": "u1", "output": "y_elev", "decimate": "1",
+                                 "na": "2", "nb": "2", "nk": "1"})
+    assert not any("every b coefficient" in w for w in ok.result.warnings)
+    g = ok.result.diagnostics["outputs"]["y_elev"]["static_gain"]["u1"]
+    assert g == pytest.approx(sum(B_TRUE) / sum(A_TRUE), rel=0.05)

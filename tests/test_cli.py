@@ -114,7 +114,7 @@ def _cal(runner, rig, tmp_path):
 
 
 BAD = {
-    "missing column": ("t,u1\n0,0.1\n1,0.2\n2,0.3\n", r"missing column 'elev' or 'y_elev'"),
+    "missing column": ("t,u1\n0,0.1\n1,0.2\n2,0.3\n", r"missing column '(y_elev' or 'elev|elev' or 'y_elev)'"),
     "non-numeric cell": ("t,u1,y_elev\n0,0.1,x\n1,0.2,0.1\n", r"column 'y_elev', line 2: 'x' is not a number"),
     "NaN in a used signal": ("t,u1,y_elev\n0,0.1,nan\n1,0.2,0.1\n2,0.3,0.2\n", r"column 'y_elev', line 2: NaN"),
     "Inf in a used signal": ("t,u1,y_elev\n0,inf,0.1\n1,0.2,0.1\n2,0.3,0.2\n", r"column 'u1', line 2: Inf"),
@@ -161,25 +161,22 @@ def test_usage_errors_exit_2(runner):
     assert runner.invoke(cli, ["nonsense"]).exit_code == 2
 
 
-def test_demo_runs_on_bundled_datasets(runner, tmp_path):
-    out = tmp_path / "reports"
-    cwd = os.getcwd()
-    os.chdir(os.path.dirname(os.path.dirname(__file__)))
-    try:
-        res = runner.invoke(cli, ["demo", "--out", str(out)])
-    finally:
-        os.chdir(cwd)
+def test_demo_runs_on_bundled_datasets(demo):
+    res, out = demo
     assert res.exit_code == 0, res.output
     for rig in ("ce150-a", "quanser-a", "twin-rotor"):
         assert (out / rig / "params.toml").exists() and (out / rig / "report.pdf").exists()
     root = os.path.dirname(os.path.dirname(__file__))
-    for name in ("ce150-a", "quanser-a"):
+    checks = {"ce150-a": (("k_elev", 2e-3), ("tau_g", 0.01), ("tau_gext", 0.02), ("a1", 0.05),
+                          ("I_elev", 0.01), ("T1", 0.05), ("K_r", 0.2), ("K_gyro", 0.1)),
+              "quanser-a": (("V_s0", 0.02), ("V_dz", 0.1), ("K1", 0.05), ("K2", 0.05),
+                            ("K3", 0.05)),
+              "twin-rotor": (("com_a", 0.02), ("weight", 0.005), ("period", 1e-4),
+                             ("I_O", 0.02), ("I_C", 0.05), ("I_xy", 0.02), ("I_max", 0.01),
+                             ("alpha", 0.02))}
+    for name, keys in checks.items():
         rig = tomllib.loads((out / name / "params.toml").read_text())["parameters"]
         truth = tomllib.loads(open(os.path.join(root, "datasets", name, "truth.toml")).read())
-        keys = (("k_elev", 2e-3), ("tau_g", 0.01), ("tau_gext", 0.02), ("a1", 0.05),
-                ("I_elev", 0.01), ("T1", 0.05), ("K_r", 0.2), ("K_gyro", 0.1)) \
-            if name == "ce150-a" else (("V_s0", 0.02), ("V_dz", 0.1), ("K1", 0.05),
-                                       ("K2", 0.05), ("K3", 0.05))
         for k, rel in keys:
             p, t = rig[k], truth["parameters"][k]["value"]
             assert within(p["value"], t, p["stderr"], k=5, rel=rel), (name, k, p, t)

@@ -111,6 +111,26 @@ def test_a_far_start_is_lifted_to_multiple_shooting(files):
         assert single.parameters[k].value == pytest.approx(out.parameters[k].value, rel=1e-4)
 
 
+def test_a_model_that_does_not_follow_the_data_says_so(files, tmp_path):
+    """theta logged from another experiment (noise only): the fit cannot follow it, and the
+    run says so in words; validation on a record it does not describe, worse than its mean,
+    is said too."""
+    cols = simulate_truth(1)
+    rng = np.random.default_rng(5)
+    noisy = tmp_path / "noise.csv"
+    write_csv(noisy, {**{("t [s]" if k == "t" else k): v for k, v in cols.items()},
+                      "theta": 0.3 * rng.standard_normal(cols["t"].size)})
+    r = run_experiment("greybox", [str(noisy)], options={"model": files["model"]}).result
+    assert r.diagnostics["fit_percent"]["theta"] < 50
+    assert any(w.startswith("the model follows theta at only") for w in r.warnings), r.warnings
+    good = run_experiment("greybox", [files["est"]], options={"model": files["model"],
+                                                              "validate": str(noisy)}).result
+    assert good.diagnostics["validation_fit_percent"]["theta"] < 0
+    assert any("on the validation record the model does worse than its mean" in w
+               for w in good.warnings)
+    assert not any(w.startswith("the model follows") for w in good.warnings)
+
+
 def test_x0_modes_and_fix(files):
     # zero initial state where the record starts at 0.3 rad: a worse fit than estimating it
     z = run_experiment("greybox", [files["est"]], options={"model": files["model"],
@@ -141,6 +161,20 @@ def test_cli_fit_simulate_validate(files, runner, tmp_path):
     assert res.exit_code == 0, res.output
     fits = json.loads(res.stdout)["diagnostics"]["fit_percent"]
     assert fits["theta"] > 95 and fits["m"] > 90
+    # a window of the record, and the initial states as the fit took them (estimate) by default
+    res = runner.invoke(cli, ["validate", str(out), files["val"], "--model", files["model"],
+                              "--t-start", "10"])
+    assert res.exit_code == 0, res.output
+    assert "note: initial states: --x0 estimate, as the fit of" in res.output
+    zero = tmp_path / "pend_zero.toml"
+    assert runner.invoke(cli, ["fit", "greybox", files["est"], "--model", files["model"],
+                               "--x0", "zero", "-o", str(zero), "--no-report"]).exit_code == 0
+    res = runner.invoke(cli, ["validate", str(zero), files["val"], "--model", files["model"],
+                              "--json"])
+    assert json.loads(res.stdout)["diagnostics"]["x0"] == "zero"
+    res = runner.invoke(cli, ["validate", str(out), files["val"], "--model", files["model"],
+                              "--t-start", "500"])
+    assert res.exit_code == 1 and "no samples with --t-start 500 s" in res.stderr
     sim = tmp_path / "sim.csv"
     res = runner.invoke(cli, ["simulate", str(out), files["val"], "--model", files["model"],
                               "-o", str(sim)])

@@ -87,7 +87,7 @@ def test_hover_without_dead_band_warns_and_without_offset_says_so(qrig, tmp_path
     assert any("no dead band V_dz" in w for w in h.result.warnings)
     p = h.result.parameters["V_hover"]
     assert within(p.value, t["V_hover"], p.stderr, k=4, rel=1e-3)
-    with pytest.raises(InputError, match="hover needs parameter 'e_offset'"):
+    with pytest.raises(InputError, match=r"hover needs e_offset \(fit encoder-offset\): give"):
         run_experiment("hover", [f["hover.csv"]])
 
 
@@ -227,3 +227,69 @@ def experiments_fit(name, records):
     from heli_id import experiments
 
     return experiments.get(name).fit(records)
+
+
+def _shifted(path, tmp_path, name, edit):
+    """A copy of a virtual log with its columns changed by ``edit(columns)``."""
+    from heli_id.io.records import load_records, write_csv
+
+    rec = load_records(path)[0]
+    cols = edit({k: np.array(v) for k, v in rec.columns.items()})
+    out = tmp_path / name
+    write_csv(out, cols, rec.meta)
+    return str(out)
+
+
+def test_flight_dynamics_says_a_gain_of_the_wrong_sign(qrig, tmp_path):
+    """The elevation logged upside down about its operating point (another lab's sign
+    convention): K2 comes out negative, and the run says that no rig has that, instead of
+    writing it silently."""
+    f = _shifted(qrig["files"]["flight.csv"], tmp_path, "flipped.csv",
+                 lambda c: {**c, "elev": 2 * np.median(c["elev"]) - c["elev"]})
+    o = run_experiment("flight-dynamics", [f], params=[qrig["truth_file"]])
+    assert o.result.parameters["K2"].value < 0
+    assert any(w.startswith("K2 = ") and "has the wrong sign (thrust lifts the arm)" in w
+               for w in o.result.warnings), o.result.warnings
+    ok = run_experiment("flight-dynamics", [qrig["files"]["flight.csv"]],
+                        params=[qrig["truth_file"]])
+    assert not any("wrong sign" in w or "negative damping" in w for w in ok.result.warnings)
+
+
+def test_encoder_offset_of_a_still_encoder_carries_its_resolution(tmp_path):
+    """An encoder that never moves (the arm on the table, a typed-in resting attitude): the
+    standard error is the quantisation's q/√12 of a 4096-count encoder, not round-off."""
+    from heli_id.io.records import write_csv
+
+    f = tmp_path / "rest.csv"
+    write_csv(f, {"t": np.arange(40) * 0.005, "elev [deg]": np.full(40, -27.5)},
+              {"rig": "q", "elev_rest": -0.479966})
+    o = run_experiment("encoder-offset", [str(f)])
+    p = o.result.parameters["e_offset"]
+    assert p.stderr == pytest.approx(2 * math.pi / 4096 / math.sqrt(12), rel=1e-9)
+    assert abs(p.value - (-0.479966 + math.radians(27.5))) < 1e-9
+
+
+def test_elevation_dynamics_with_a_creeping_rest_elevation(qrig, tmp_path):
+    """The logged elevation creeping up by 0.05°/s after lift-off, as a real rig's does: the
+    oscillation is still followed closely, its frequency and damping are those of the log
+    without the creep, and the creep is measured; every voltage's numbers are notes."""
+    logs = sorted(glob.glob(os.path.join(qrig["dir"], "elev_*.csv")))
+
+    def creep(c):
+        return {**c, "elev": c["elev"] + math.radians(0.05) * np.clip(c["t"] - 1.4, 0, None)}
+    crept = [_shifted(f, tmp_path, os.path.basename(f), creep) for f in logs]
+    plain = run_experiment("elevation-dynamics", logs, params=[qrig["truth_file"]])
+    dyn = run_experiment("elevation-dynamics", crept, params=[qrig["truth_file"]])
+    rows = dyn.result.diagnostics["per_voltage"]
+    ref = {r["vs"]: r for r in plain.result.diagnostics["per_voltage"]}
+    assert len(ref) >= 3 and set(ref) <= {r["vs"] for r in rows}
+    for r in rows:
+        r0 = ref.get(r["vs"])
+        if r0 is None:       # a log that did not lift off without the creep
+            continue
+        assert r["fit_percent"] > 85, r
+        assert r["omega_n"] == pytest.approx(r0["omega_n"], rel=2e-3)
+        assert r["zeta"] == pytest.approx(r0["zeta"], rel=0.05)
+        creep = r["centre_drift_deg_per_s"] - r0["centre_drift_deg_per_s"]
+        assert creep == pytest.approx(0.05, rel=0.2)
+    assert sum(n.startswith("Vs = ") for n in dyn.result.notes) == len(rows)

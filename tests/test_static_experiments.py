@@ -107,7 +107,7 @@ def test_motor_static_refuses_unidentifiable_input():
     up = ParameterSet({"tau_g": Parameter(0.04, "N*m")})
     with pytest.raises(InputError, match="same |u1|"):
         experiments.get("motor-static").fit([rec], up)
-    with pytest.raises(InputError, match="needs parameter 'tau_g'"):
+    with pytest.raises(InputError, match=r"needs tau_g \(fit gravity-torque\)"):
         experiments.get("motor-static").fit([rec], ParameterSet())
 
 

@@ -52,7 +52,9 @@ def test_known_transfer_function_within_its_errors():
     for k, v in truth.items():
         p = r.parameters[k]
         assert within(p.value, v, p.stderr, k=4, rel=0.05), (k, p, v)
-    assert r.parameters["den_2"].unit == "1/s^2" and r.parameters["num_1"].unit.endswith("s^2)")
+    # y_elev and u1 both in MU: the gain is dimensionless, the units are powers of 1/s
+    assert r.parameters["den_2"].unit == "1/s^2" and r.parameters["num_1"].unit == "1/s^2"
+    assert r.parameters["num_0"].unit == "1/s"
     poles = np.sort_complex([complex(*p) for p in r.diagnostics["poles_continuous"]])
     np.testing.assert_allclose(poles, np.sort_complex(np.roots(DEN)), rtol=0.03)
     assert r.diagnostics["x0"] == "estimate" and r.diagnostics["fit_percent"] > 90
@@ -73,6 +75,95 @@ def test_an_input_delay_is_estimated():
     r = fit_record(np.arange(n) * T, u, y, delay="estimate", x0="zero", offset="none")
     assert r.diagnostics["delay_s"] == pytest.approx(tau, abs=0.02)
     assert within(r.parameters["den_2"].value, DEN[2], r.parameters["den_2"].stderr, 4, 0.05)
+
+
+def test_a_third_order_system_is_found_by_the_factor_sweeps():
+    """Three poles (a lightly damped pair and a real pole) and a zero: the factor-by-factor
+    multi-start reaches the truth."""
+    den = np.polymul([1.0, 0.8, 4.0], [1.0, 1.5])
+    t, u, y = zoh_record(seed=12, n=1200, noise=0.03, x0=(0.2, 0.0, 0.0), num=[1.0, 3.0],
+                         den=den)
+    from heli_id import experiments
+
+    r = experiments.get("tf").fit([make_record({"t": t, "u1": u, "y_elev": y})],
+                                  options={"poles": 3, "zeros": 1, "offset": "none"})
+    truth = {"num_0": 1.0, "num_1": 3.0, "den_1": den[1], "den_2": den[2], "den_3": den[3]}
+    for k, v in truth.items():
+        p = r.parameters[k]
+        assert within(p.value, v, p.stderr, k=4, rel=0.05), (k, p, v)
+
+
+def test_a_step_at_the_first_sample_is_fitted_from_rest():
+    """A log that starts with the input already stepped (both .mat examples do): constant
+    input, but from rest (--x0 zero) it is a step response, and the truth comes back; the
+    estimated delay is a parameter of the file, in seconds."""
+    t = np.arange(600) * 0.05
+    u = np.ones_like(t)
+    from scipy.signal import cont2discrete, dlsim, tf2ss
+
+    Ad, Bd, Cd, Dd, _ = cont2discrete(tf2ss(NUM, DEN), 0.05, method="zoh")
+    _, y, _ = dlsim((Ad, Bd, Cd, Dd, 0.05), u)
+    y = y.ravel() + 0.005 * np.random.default_rng(7).standard_normal(u.size)
+    with pytest.raises(InputError, match="or --x0 zero if the record starts at rest"):
+        fit_record(t, u, y)
+    r = fit_record(t, u, y, x0="zero", offset="none")
+    truth = {"num_0": NUM[0], "num_1": NUM[1], "den_1": DEN[1], "den_2": DEN[2]}
+    for k, v in truth.items():
+        p = r.parameters[k]
+        assert within(p.value, v, p.stderr, k=4, rel=0.05), (k, p, v)
+
+
+def test_the_delay_is_a_parameter_and_nuisance_confusions_are_said():
+    from scipy.signal import cont2discrete, dlsim, tf2ss
+
+    T, n = 0.05, 800
+    rng = np.random.default_rng(4)
+    u = np.repeat(np.sign(rng.standard_normal(n // 10)), 10)[:n]
+    Ad, Bd, Cd, Dd, _ = cont2discrete(tf2ss(NUM, DEN), T, method="zoh")
+    _, y, _ = dlsim((Ad, Bd, Cd, Dd, T), np.r_[np.zeros(7), u[:-7]])
+    y = y.ravel() + 0.02 * rng.standard_normal(n)
+    r = fit_record(np.arange(n) * T, u, y, delay="estimate", x0="zero", offset="none")
+    p = r.parameters["delay"]
+    assert p.unit == "s" and within(p.value, 0.35, p.stderr, k=4, rel=0.05), p
+    # a step at the first sample, fitted with a free initial state: the gain and the initial
+    # state trade off, and the run says so
+    t2, _, y2 = zoh_record(seed=8, n=400, x0=(0.0, 0.0), noise=0.0)
+    _, ys, _ = dlsim((Ad, Bd, Cd, Dd, T), np.ones(400))
+    ys = ys.ravel() + 0.01 * rng.standard_normal(400)
+    u2 = np.ones(400)
+    u2[0] = 0.0
+    r2 = fit_record(t2, u2, ys)
+    assert any("x0_" in w and "num_" in w for w in r2.warnings), r2.warnings
+    from types import SimpleNamespace
+
+    from heli_id.experiments.generic.tf import nuisance_correlations
+
+    C = np.eye(4)
+    C[0, 2] = C[2, 0] = -0.9998                   # AERO's num_0 ~ x0_1
+    fake = SimpleNamespace(names=["num_0", "den_1", "x0_0", "x0_1"], correlation=C)
+    w = nuisance_correlations(fake, 2)
+    assert len(w) == 1 and w[0].startswith("num_0 is hardly separable from x0_0 (ρ = -0.9998)")
+
+
+def test_one_input_and_a_poor_validation_are_said(tmp_path):
+    t, u, y = zoh_record(seed=9)
+    rec = make_record({"t": t, "u1": u, "u2": u[::-1].copy(), "y_elev": y})
+    from heli_id import experiments
+
+    with pytest.raises(InputError, match="a transfer function has one input"):
+        experiments.get("tf").fit([rec], options={"input": "u1,u2", "poles": 2})
+    r = run_experiment("tf", [_csv(tmp_path / "est.csv", t, u, y)],
+                       options={"poles": 2, "zeros": 1,
+                                "validate": _csv(tmp_path / "val.csv", t, u, -y)})
+    assert r.result.diagnostics["validation_fit_percent"] < 0
+    assert any("simulates the validation record" in w for w in r.result.warnings)
+
+
+def _csv(path, t, u, y) -> str:
+    from heli_id.io.records import write_csv
+
+    write_csv(path, {"t": t, "u1": u, "y_elev": y})
+    return str(path)
 
 
 def _coverage(draws: int):

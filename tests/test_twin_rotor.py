@@ -40,18 +40,21 @@ def test_center_of_mass():
 
 
 def test_pendulum_inertia():
-    m, L, g, I_C = 0.85, 0.12, 9.81, 0.004
-    I_O = I_C + m * L * L
-    wn = math.sqrt(m * g * L / I_O)
-    zeta = 0.01
-    wd = wn * math.sqrt(1 - zeta ** 2)
-    t = np.arange(0, 30, 0.01)
-    rng = np.random.default_rng(1)
-    th = 0.08 * np.exp(-zeta * wn * t) * np.cos(wd * t) + 2e-4 * rng.standard_normal(t.size)
-    r = experiments.get("pendulum-inertia").fit(
-        [make_record({"t": t, "theta": th}, {"mass": m, "L": L, "mass_stderr": 0.001,
-                                             "L_stderr": 0.0005})])
-    for k, v, rel in (("I_O", I_O, 0.01), ("I_C", I_C, 0.05), ("period", 2 * math.pi / wn, 0.002)):
+    """Two swings of the nonlinear pendulum (the virtual twin rotor): the small-oscillation
+    period within a few standard errors, although a 0.06 rad swing is 2e-4 slower (about 60
+    of the fit's standard errors) than a vanishing one."""
+    from heli_id.virtual import twin_rotor
+
+    tr = twin_rotor.draw_truth(5)
+    rng = np.random.default_rng(11)
+    m, L = tr["mass"], tr["L"]
+    I_O = tr["I_C"] + m * L * L
+    recs = [make_record(twin_rotor._pendulum(tr, rng, amp),
+                        {"mass": m, "L": L, "mass_stderr": 0.001, "L_stderr": 0.0005})
+            for amp in (0.06, 0.045)]
+    r = experiments.get("pendulum-inertia").fit(recs)
+    period = 2 * math.pi * math.sqrt(I_O / (m * 9.81 * L))
+    for k, v, rel in (("I_O", I_O, 0.01), ("I_C", tr["I_C"], 0.05), ("period", period, 1e-4)):
         p = r.parameters[k]
         assert within(p.value, v, p.stderr, k=4, rel=rel), (k, p, v)
 

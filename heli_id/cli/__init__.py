@@ -12,6 +12,7 @@ import importlib
 import click
 
 from heli_id import __version__
+from heli_id.cli.common import SuggestingGroup
 
 COMMANDS = {
     # name: (module, attribute, short help)
@@ -19,7 +20,8 @@ COMMANDS = {
     "params": ("heli_id.cli.params", "params", "Work with parameter files (merge)."),
     "datasets": ("heli_id.cli.datasets", "datasets", "Generate virtual-rig datasets."),
     "demo": ("heli_id.cli.demo", "demo", "Run every experiment on the bundled datasets."),
-    "model": ("heli_id.cli.model", "model", "Linearise the rig model at a setpoint."),
+    "model": ("heli_id.cli.model", "model", "Linearise a rig's model (CE150 at a setpoint, "
+              "Quanser at hover)."),
     "simulate": ("heli_id.cli.validate", "simulate", "Simulate an identified model on inputs, "
                  "or in the loop with a controller."),
     "sampling": ("heli_id.cli.model", "sampling", "Choose the sampling period (manual ch. 4)."),
@@ -32,7 +34,22 @@ COMMANDS = {
 }
 
 
-class LazyGroup(click.Group):
+def dress(cmd: click.Command, path: str) -> click.Command:
+    """Plain-text help (from the reST docstring) and the examples of ``heli_id.cli.examples``
+    for a command and its subcommands (``path``: ``"model linearize"``)."""
+    from heli_id.cli import examples
+    from heli_id.cli.help import examples_epilog, plain
+
+    if not getattr(cmd, "_dressed", False):
+        cmd.help = plain(cmd.help)
+        cmd.epilog = cmd.epilog or examples_epilog(examples.lines(path))
+        cmd._dressed = True
+        for name, sub in getattr(cmd, "commands", {}).items():
+            dress(sub, f"{path} {name}")
+    return cmd
+
+
+class LazyGroup(SuggestingGroup):
     """A group whose subcommands are imported only when used."""
 
     def __init__(self, *args, lazy: dict[str, tuple[str, str, str]] | None = None, **kw):
@@ -45,7 +62,7 @@ class LazyGroup(click.Group):
     def get_command(self, ctx, name):
         if name in self.lazy:
             mod, attr, _ = self.lazy[name]
-            return getattr(importlib.import_module(mod), attr)
+            return dress(getattr(importlib.import_module(mod), attr), name)
         return super().get_command(ctx, name)
 
     def format_commands(self, ctx, formatter):
@@ -60,12 +77,17 @@ class LazyGroup(click.Group):
              context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="heli-id")
 def cli():
-    """heli-id: system identification for laboratory helicopter rigs.
+    """heli-id: system identification for laboratory helicopter rigs (Humusoft CE150, Quanser
+    3-DOF helicopter, twin rotor).
 
-    Each experiment of the CE150 manual is one `heli-id fit NAME` command: it reads logged
-    CSV or HDF5, fits with standard errors, and writes a parameter file (TOML) and a PDF
-    report. See `heli-id fit --help` for the experiments.
+    Each experiment is one `heli-id fit NAME` command: it reads logged CSV, HDF5 or MATLAB
+    .mat, fits with standard errors, and writes a parameter file (TOML, -o) and a PDF report.
+    `heli-id fit --help` lists the experiments by rig; every command's --help ends with
+    examples on the bundled data.
     """
+
+
+dress(cli, "")
 
 
 def main():  # console-script entry point

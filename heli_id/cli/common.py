@@ -12,6 +12,31 @@ import click
 from heli_id.errors import HeliIdError
 
 
+class SuggestingGroup(click.Group):
+    """A group that answers a mistyped command with the nearest names ("did you mean")."""
+
+    def resolve_command(self, ctx, args):
+        name = click.utils.make_str(args[0]) if args else ""
+        if name and not name.startswith("-"):
+            known = self.list_commands(ctx)
+            if name not in known:
+                from heli_id.errors import suggestion
+
+                hint = suggestion(name, known)[2:-1]
+                ctx.fail(f"No such command '{name}'. {hint[0].upper()}{hint[1:]}" if hint
+                         else f"No such command '{name}' (commands: {', '.join(known)}).")
+        return super().resolve_command(ctx, args)
+
+
+def note_typical(rig) -> None:
+    """Say on stderr which parameters ``--typical`` took from the manual."""
+    from heli_id.rigmodel import typical_text
+
+    text = typical_text(rig)
+    if text:
+        click.echo(f"heli-id: note: {text}", err=True)
+
+
 def refuse(message: str) -> NoReturn:
     click.echo(f"heli-id: error: {message}", err=True)
     sys.exit(1)

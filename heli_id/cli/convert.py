@@ -7,9 +7,7 @@ import click
 from heli_id.cli.common import handle_errors, parse_pairs
 
 
-@click.command(epilog="""\b
-Example (QUARC writes one file per scope):
-  heli-id convert Log_Input_Voltage.mat:t,v_pitch Log_Theta_Response.mat:t,-,-,pitch -o pitch.csv""")
+@click.command()
 @click.argument("sources", nargs=-1, required=True, metavar="FILE[:COLUMNS]...")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="The joined record: .csv or .h5.")

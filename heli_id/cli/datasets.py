@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import click
 
-from heli_id.cli.common import handle_errors
+from heli_id.cli.common import SuggestingGroup, handle_errors
 
 
-@click.group()
+@click.group(cls=SuggestingGroup)
 def datasets():
     """Virtual-rig datasets."""
 
 
 @datasets.command()
 @click.option("--rig", "kind", default="ce150", show_default=True,
-              type=click.Choice(["ce150", "quanser"]),
+              type=click.Choice(["ce150", "quanser", "twin-rotor"]),
               help="Kind of rig to simulate.")
 @click.option("--seed", default=1, show_default=True, type=int, help="Draw of the rig and noise.")
 @click.option("--id", "rig_id", default=None, help="Rig id (default: KIND-seedN).")
@@ -23,11 +23,11 @@ def datasets():
 @handle_errors
 def generate(kind, seed, rig_id, out):
     """Write a full set of experiment logs for a rig drawn around the typical values, with
-    the truth as truth.toml."""
-    if kind == "quanser":
-        from heli_id.virtual import quanser as rig
-    else:
-        from heli_id.virtual import ce150 as rig
+    the truth as truth.toml (the twin rotor: its arm's characterisation, beside the paper's
+    real thrust table)."""
+    import importlib
+
+    rig = importlib.import_module(f"heli_id.virtual.{kind.replace('-', '_')}")
 
     files = rig.generate(out, seed=seed, rig_id=rig_id)
     for name in files:

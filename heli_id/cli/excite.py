@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from heli_id.cli.common import command_line, handle_errors
+from heli_id.cli.common import SuggestingGroup, command_line, handle_errors
 
 
 def common(fn):
@@ -24,7 +24,7 @@ def common(fn):
     return fn
 
 
-@click.group()
+@click.group(cls=SuggestingGroup)
 def excite():
     """Input signals to drive a rig for identification."""
 

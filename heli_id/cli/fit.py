@@ -10,7 +10,8 @@ import sys
 import click
 
 from heli_id import experiments
-from heli_id.cli.common import command_line, handle_errors, parse_init, parse_pairs
+from heli_id.cli.common import (SuggestingGroup, command_line, handle_errors, parse_init,
+                                parse_pairs)
 
 
 def shared_options(fn, long_output: bool = True):
@@ -85,9 +86,40 @@ def fit_lines(diags) -> list[str]:
     return out
 
 
+def _keys(keys) -> str:
+    return ", ".join(keys) if keys else "nothing"
+
+
+def needs_help(exp) -> str:
+    """What an experiment reads from --params and what it gives, for each choice of its
+    options that changes either (a \\b block, one line each)."""
+    from heli_id.experiments.base import needs_list
+
+    rows = []
+    for flag, opts in experiments.variants(exp):
+        needs, uses = tuple(exp.needs(opts)), tuple(exp.uses(opts))
+        gives = [f"{p.key} [{p.unit}]" if p.unit not in ("", "1") else p.key
+                 for p in exp.gives(opts)]
+        key = (needs, uses, tuple(gives))
+        if rows and any(key == r[1] for r in rows):
+            continue
+        head = f"With {flag}: needs" if flag else "Needs (--params):"
+        text = (f"{head} {needs_list(needs) if needs else 'nothing'}"
+                + (f"; reads when present: {_keys(uses)}" if uses else "")
+                + (f". Gives: {', '.join(gives)}" if gives else "") + ".")
+        rows.append((text, key))
+    from heli_id.cli.help import wrapped_block
+
+    return wrapped_block([r[0] for r in rows])
+
+
 def make_command(name: str) -> click.Command:
+    from heli_id.cli import examples
+    from heli_id.cli.help import examples_epilog, plain
+
     exp = experiments.get(name)
-    doc = sys.modules[type(exp).__module__].__doc__ or exp.summary
+    doc = plain(sys.modules[type(exp).__module__].__doc__ or exp.summary) + "\n\n" + \
+        needs_help(exp)
 
     @handle_errors
     def body(data, params, sets, inits, out_file, report, no_report, as_json, runs, columns,
@@ -101,6 +133,15 @@ def make_command(name: str) -> click.Command:
 
         if report and no_report:
             raise click.UsageError("--report and --no-report exclude each other")
+        if output and not output.lower().endswith(".toml"):
+            from heli_id.errors import InputError
+            from heli_id.runner import refuse_overwriting
+
+            refuse_overwriting([output], list(data) + list(params))   # the worse mistake first
+            raise InputError(f"-o {output}: the parameter file is TOML: give a name ending in "
+                             ".toml" + (" (-o and --output name the parameter file here; the "
+                                        "signals fitted are the model's OUTPUTS)"
+                                        if long_output else ""))
         report_path = None if no_report else (report or (
             os.path.splitext(output)[0] + ".pdf" if output else None))
         outcome = run_experiment(name, data, params=params, sets=parse_pairs(sets, "--set"),
@@ -122,34 +163,34 @@ def make_command(name: str) -> click.Command:
         if as_json:
             click.echo(json.dumps(json_document(outcome), allow_nan=False))
         else:
-            click.echo(f"{name}: {outcome.params.rig_id or 'unknown rig'}")
+            click.echo(f"{name}: " + (f"rig {outcome.params.rig_id}" if outcome.params.rig_id
+                                      else ", ".join(data)))
             for k, p in r.parameters.items():
                 se = "" if p.stderr is None else f" ± {p.stderr:.3g}"
-                click.echo(f"  {k:>10} = {p.value:.6g}{se} {p.unit}")
+                unit = "" if p.unit in ("", "1") else f" {p.unit}"
+                click.echo(f"  {k:>10} = {p.value:.6g}{se}{unit}")
             for line in fit_lines(r.diagnostics):
                 click.echo(line)
             for n in r.notes:
                 click.echo(f"  note: {n}")
-            written = [p for p in (output, report_path) if p]
+            written = [p for p in (output, report_path) if p] + written_figures
             if written:
                 click.echo(f"  wrote {', '.join(written)}")
-            if written_figures:
-                click.echo(f"  wrote {len(written_figures)} figures into {figures}")
         for w in r.warnings:
             click.echo(f"heli-id: warning: {w}", err=True)
 
-    cmd = click.Command(name, callback=body, help=doc, short_help=experiments.summary(name))
-    # options in the order of the decorators, then the experiment's own
-    # an experiment with an option named "output" (arx: the output signal) keeps -o alone
-    # for the parameter file
     long_output = "output" not in {o.name for o in exp.all_options()}
+    cmd = click.Command(name, callback=body, help=doc, short_help=experiments.summary(name),
+                        epilog=examples_epilog(examples.lines(f"fit {name}")))
+    # options in the order of the decorators, then the experiment's own; an experiment with
+    # an option named "output" (arx: the output signal) keeps -o alone for the parameter file
     cmd.params = list(reversed(shared_options(lambda **kw: None, long_output).__click_params__))
     for opt in exp.all_options():
         cmd.params.extend(_option_decorator(opt)(lambda **kw: None).__click_params__)
     return cmd
 
 
-class ExperimentGroup(click.Group):
+class ExperimentGroup(SuggestingGroup):
     def list_commands(self, ctx):
         return experiments.names()
 

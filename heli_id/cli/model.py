@@ -7,7 +7,7 @@ import json
 
 import click
 
-from heli_id.cli.common import command_line, handle_errors
+from heli_id.cli.common import SuggestingGroup, command_line, handle_errors, note_typical
 
 
 def model_options(fn):
@@ -33,9 +33,10 @@ def setpoint_options(fn):
     return fn
 
 
-@click.group()
+@click.group(cls=SuggestingGroup)
 def model():
-    """The CE150 model built from a merged parameter file."""
+    """A rig's model built from a merged parameter file: the CE150 linearised at a setpoint,
+    the Quanser 3-DOF helicopter at hover (K1, K2, K3 form)."""
 
 
 @model.command()
@@ -71,6 +72,7 @@ def linearize(rig, elev, u1, setup, typical, as_json, output):
             click.echo("poles [1/s]: " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in res["poles"]))
         return
     m = rigmodel.load_rig(rig, setup, typical)
+    note_typical(m)
     res = rigmodel.linearize(m, elev=elev, u1=u1)
     if output:
         rigmodel.save_mat(res, output)
@@ -106,6 +108,7 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
     from heli_id.runner import json_safe
 
     m = rigmodel.load_rig(rig, setup, typical)
+    note_typical(m)
     if elev is None and u1 is None:
         u1 = 0.5
     an = ce150.analyse(m.values, elev=elev, u1=u1, config=m.config)
@@ -115,9 +118,10 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
         from heli_id.report import write_report
 
         write_report(rigmodel.sampling_document(m, an, command_line()), report)
+    rec = res["recommended_sampling"]
     if as_json:
-        click.echo(json.dumps(json_safe({"setpoint": res["setpoint"], "sampling": rules}),
-                              allow_nan=False))
+        click.echo(json.dumps(json_safe({"setpoint": res["setpoint"], "sampling": rules,
+                                         "recommended": rec}), allow_nan=False))
         return
     for key, r in rules.items():
         parts = []
@@ -128,3 +132,8 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
             parts.append(f"step: Ts in [{lo:.3g}, {hi:.3g}] s (Tr = {r['rise_time_s']:.3g} s)")
         parts += [r[k] for k in ("note", "bode_note", "step_note") if k in r]
         click.echo(f"  {key}: " + "; ".join(parts))
+    if rec:
+        click.echo(f"recommended: Ts = {rec['Ts_s']:g} s (every channel's bound holds; the "
+                   f"tightest is {rec['channel']}, {rec['rule']}: Ts <= {rec['bound_s']:.3g} s)")
+    if report:
+        click.echo(f"wrote {report}")

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import click
 
-from heli_id.cli.common import handle_errors
+from heli_id.cli.common import SuggestingGroup, handle_errors
 
 
-@click.group()
+@click.group(cls=SuggestingGroup)
 def params():
     """Work with parameter files."""
 

@@ -7,7 +7,7 @@ import json
 
 import click
 
-from heli_id.cli.common import command_line, handle_errors
+from heli_id.cli.common import command_line, handle_errors, note_typical
 
 
 def data_options(fn):
@@ -28,11 +28,7 @@ MODEL_HELP = ("A model file (Python, see fit greybox) or a bundled model (ce150,
               "quanser-laas), with the values of RIG (a fit greybox -o file).")
 
 
-@click.command(epilog="""\b
-Examples:
-  heli-id simulate rig.toml datasets/ce150-a/arx_prbs.csv -o sim.csv
-  heli-id simulate rig.toml refs.csv --controller datasets/ce150-a/pid.toml -o loop.csv
-  heli-id simulate heli.toml forces.csv --model quanser-laas -o sim.csv""")
+@click.command()
 @click.argument("rig", type=click.Path(dir_okay=False))
 @click.argument("inputs", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
@@ -76,6 +72,7 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
         from heli_id import rigmodel
 
         m = rigmodel.load_rig(rig, setup, typical)
+        note_typical(m)
         out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
                                      from_equilibrium=from_equilibrium, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
@@ -83,12 +80,7 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
     click.echo(f"wrote {output} ({len(next(iter(out.values())))} samples)")
 
 
-@click.command(epilog="""\b
-Examples:
-  heli-id validate rig.toml datasets/ce150-a/arx_prbs_validation.csv
-  heli-id validate rig.toml datasets/ce150-a/closed_loop_pid.csv \\
-      --controller datasets/ce150-a/pid.toml --linear --report loop.pdf
-  heli-id validate heli.toml meas3c.csv --model quanser-laas --report check.pdf""")
+@click.command()
 @click.argument("rig", type=click.Path(dir_okay=False))
 @click.argument("data", type=click.Path(dir_okay=False))
 @click.option("--controller", type=click.Path(dir_okay=False),
@@ -97,9 +89,11 @@ Examples:
 @click.option("--linear", is_flag=True,
               help="Closed loop: also the model linearised at the log's mean operating point.")
 @click.option("--model", "model", help=MODEL_HELP)
-@click.option("--x0", default="estimate", show_default=True,
-              type=click.Choice(["zero", "estimate", "data"]),
-              help="With --model, open loop: the initial states, as in fit greybox.")
+@click.option("--x0", default=None, type=click.Choice(["zero", "estimate", "data"]),
+              help="With --model, open loop: the initial states, as in fit greybox (default: "
+                   "as the fit of RIG took them, else estimate).")
+@click.option("--t-start", type=float, help="Use only samples with t >= T_START [s].")
+@click.option("--t-end", type=float, help="Use only samples with t <= T_END [s].")
 @click.option("--compare", "compare", multiple=True, type=click.Path(dir_okay=False),
               help="Closed loop: also this fit tf or fit arx parameter file (repeatable).")
 @click.option("--resample", is_flag=True,
@@ -112,8 +106,8 @@ Examples:
 @click.option("--json", "as_json", is_flag=True, help="Print the diagnostics as one JSON object.")
 @data_options
 @handle_errors
-def validate(rig, data, controller, linear, model, x0, compare, resample, setup, report,
-             no_report, as_json, columns, var, typical):
+def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, resample, setup,
+             report, no_report, as_json, columns, var, typical):
     """Compare the identified model with a record it was not fitted to: open loop on the
     record's inputs (its initial state estimated), or with --controller in the loop with the
     record's controller; fit % per signal, residual tests, plots."""
@@ -127,15 +121,20 @@ def validate(rig, data, controller, linear, model, x0, compare, resample, setup,
         out = validation.validate_closed_loop(rig, data, controller, linear=linear,
                                               compare=compare, resample=resample,
                                               typical=typical, command=command_line(),
-                                              columns=columns, var=var, model=model)
+                                              columns=columns, var=var, model=model,
+                                              window=(t_start, t_end))
     elif linear or compare:
         raise click.UsageError("--linear and --compare compare closed loops: give --controller")
     elif model:
         out = validation.validate_model(rig, data, model, x0=x0, command=command_line(),
-                                        columns=columns, var=var)
+                                        columns=columns, var=var, window=(t_start, t_end))
     else:
+        if x0:
+            raise click.UsageError("--x0 goes with --model (the CE150 model's initial state is "
+                                   "always estimated)")
         out = validation.validate(rig, data, setup=setup, typical=typical,
-                                  command=command_line(), columns=columns, var=var)
+                                  command=command_line(), columns=columns, var=var,
+                                  window=(t_start, t_end))
     if report and not no_report:
         from heli_id.report import write_report
 
@@ -155,6 +154,9 @@ def _print(out, as_json: bool, report) -> None:
         for k, v in d["fit_percent"].items():
             click.echo(f"  {k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} "
                        f"{d.get('units', {}).get(k, 'MU')}")
+    if not as_json:
+        for n in out.notes:
+            click.echo(f"  note: {n}")
     if report and not as_json:
         click.echo(f"  wrote {report}")
     for w in out.warnings:

@@ -95,9 +95,34 @@ def by_rig() -> dict[str | None, list[str]]:
 
 def get(name: str):
     """An instance of the experiment called ``name``."""
-    from heli_id.errors import InputError
+    from heli_id.errors import InputError, suggestion
 
     if name not in REGISTRY:
-        raise InputError(f"unknown experiment '{name}' (experiments: {', '.join(REGISTRY)})")
+        raise InputError(f"unknown experiment '{name}'{suggestion(name, REGISTRY)} "
+                         f"(experiments: {', '.join(REGISTRY)})")
     mod, cls = REGISTRY[name].target.split(":")
     return getattr(importlib.import_module(mod), cls)()
+
+
+def variants(exp) -> list[tuple[str, dict]]:
+    """The experiment's default options and each single choice that differs from them:
+    ``[("", defaults), ("--motor side", {...}), ...]`` (for help texts and :func:`givers`)."""
+    base = exp.resolve_options({})
+    out = [("", base)]
+    for o in exp.all_options():
+        for c in o.choices or ():
+            if c != base.get(o.name):
+                out.append((f"--{o.name.replace('_', '-')} {c}", {**base, o.name: c}))
+    return out
+
+
+def givers() -> dict[str, str]:
+    """Parameter key -> the command that identifies it (``fit motor-static --motor side``),
+    over every experiment and its choices; the first one wins."""
+    out: dict[str, str] = {}
+    for name in REGISTRY:
+        exp = get(name)
+        for flag, opts in variants(exp):
+            for k in (p.key for p in exp.gives(opts)):
+                out.setdefault(k, f"fit {name}" + (f" {flag}" if flag else ""))
+    return out

@@ -157,8 +157,11 @@ class Experiment:
         upstream = upstream or ParameterSet()
         if not records:
             raise InputError(f"{self.name}: no data given")
-        for key in self.needs(opts):
-            upstream.get(key, needed_by=self.name)
+        for rec in records:
+            self.check_record(rec, opts)
+        missing = [k for k in self.needs(opts) if k not in upstream]
+        if missing:
+            raise InputError(missing_text(self.name, missing))
         gives = {p.key for p in self.gives(opts)}
         init = dict(init or {})
         bad = sorted(set(init) - gives)
@@ -179,6 +182,10 @@ class Experiment:
                 run_opts[o.name] = list(recs)
         result = self._fit(list(records), upstream, run_opts, init)
         return replace(result, options={k: v for k, v in opts.items() if v is not None})
+
+    def check_record(self, record: Record, options: Mapping[str, Any]) -> None:
+        """Refuse a record that cannot be this experiment's with these options (before the
+        upstream parameters are looked at: the wrong axis's log is named as such)."""
 
     def path_options(self, options: Mapping[str, Any]) -> dict[str, str]:
         """The options that name files, as given (for the runner to load and hash)."""
@@ -221,6 +228,24 @@ class Experiment:
 
 
 # ------------------------------------------------------------------ helpers
+def missing_text(experiment: str, missing: Sequence[str]) -> str:
+    """Every missing upstream parameter at once, each with the command that identifies it."""
+    return (f"{experiment} needs {needs_list(missing)}: give the parameter file(s) holding "
+            f"{'it' if len(missing) == 1 else 'them'} with --params")
+
+
+def needs_list(keys: Sequence[str]) -> str:
+    """``tau_g (fit gravity-torque), a1, b1 (fit motor-static)``: keys grouped by the command
+    that identifies them, in order."""
+    from heli_id.experiments import givers
+
+    who = givers()
+    groups: dict[str, list[str]] = {}
+    for k in keys:
+        groups.setdefault(who.get(k, ""), []).append(k)
+    return ", ".join(", ".join(ks) + (f" ({g})" if g else "") for g, ks in groups.items())
+
+
 def propagate_upstream(core: Callable[[dict[str, float]], np.ndarray],
                        upstream: Mapping[str, Parameter]) -> np.ndarray:
     """Covariance contributed by upstream parameters' uncertainty (delta method):

@@ -51,4 +51,5 @@ def resolution(x: np.ndarray) -> float:
         return q
     text = np.format_float_positional(abs(float(x[0])), unique=True, trim="-")
     decimals = len(text.split(".")[1]) if "." in text else 0
-    return 10.0 ** (-decimals)
+    # a value converted between units (degrees to radians) has no meaningful last digit
+    return 10.0 ** (-decimals) if decimals <= 8 else 0.0

@@ -97,31 +97,40 @@ def oscillation_start(t: np.ndarray, x: np.ndarray, c0: float) -> tuple[float, f
 
 
 def damped_sinusoid(t0: np.ndarray, theta) -> np.ndarray:
-    """c + A·e^(−σ·t0)·cos(ωd·t0 + φ) for θ = (c, A, σ, ωd, φ)."""
-    c, A, s, w, ph = theta
-    return c + A * np.exp(-s * t0) * np.cos(w * t0 + ph)
+    """c + A·e^(−σ·t0)·cos(ωd·t0 + φ) for θ = (c, A, σ, ωd, φ); with a sixth element c1 the
+    centre drifts, c + c1·t0."""
+    c, A, s, w, ph = theta[:5]
+    drift = theta[5] * t0 if len(theta) > 5 else 0.0
+    return c + drift + A * np.exp(-s * t0) * np.cos(w * t0 + ph)
 
 
 def damped_sinusoid_fit(t: np.ndarray, x: np.ndarray, start=None, *, max_nfev: int | None = 400,
-                        restarts: int = 2, spread: float = 1.5):
-    """Least squares of c + A·e^(−σt)·cos(ωd·t + φ) (t from the record's first sample).
-    ``start`` (c, A, σ, ωd, φ) overrides the crossings-and-peaks start; the other arguments
-    go to :func:`heli_id.fitting.nonlinear.nonlinear_lsq`. Returns the FitResult and the model
-    θ ↦ x̂(t)."""
+                        restarts: int = 2, spread: float = 1.5, drift: bool = False):
+    """Least squares of c + A·e^(−σt)·cos(ωd·t + φ) (t from the record's first sample), with
+    ``drift`` a centre moving as c + c1·t (a rest position that creeps: a motor warming up).
+    ``start`` (c, A, σ, ωd, φ[, c1]) overrides the crossings-and-peaks start; the other
+    arguments go to :func:`heli_id.fitting.nonlinear.nonlinear_lsq`. Returns the FitResult
+    and the model θ ↦ x̂(t)."""
     from heli_id.fitting.nonlinear import nonlinear_lsq
 
     t0 = t - t[0]
+    names, units = ["c", "A", "sigma", "omega_d", "phase"], ["rad", "rad", "1/s", "rad/s", "rad"]
     if start is None:
-        c0 = float(np.mean(x[-max(x.size // 5, 5):]))
-        T, sig0 = oscillation_start(t, x, c0)
-        start = [c0, float(x[0] - c0), sig0, 2 * math.pi / T, 0.0]
+        if drift:
+            c1, c0 = np.polyfit(t0, x, 1)
+            T, sig0 = oscillation_start(t, x - c1 * t0, c0)
+            start = [c0, float(x[0] - c0), sig0, 2 * math.pi / T, 0.0, c1]
+        else:
+            c0 = float(np.mean(x[-max(x.size // 5, 5):]))
+            T, sig0 = oscillation_start(t, x, c0)
+            start = [c0, float(x[0] - c0), sig0, 2 * math.pi / T, 0.0]
+    if drift:
+        names, units = names + ["drift"], units + ["rad/s"]
 
     def model(th):
         return damped_sinusoid(t0, th)
-    fit = nonlinear_lsq(lambda th: x - model(th), list(start),
-                        ["c", "A", "sigma", "omega_d", "phase"],
-                        ["rad", "rad", "1/s", "rad/s", "rad"], max_nfev=max_nfev,
-                        restarts=restarts, spread=spread)
+    fit = nonlinear_lsq(lambda th: x - model(th), list(start), names, units,
+                        max_nfev=max_nfev, restarts=restarts, spread=spread)
     return fit, model
 
 

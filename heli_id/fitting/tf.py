@@ -42,7 +42,9 @@ for white noise. Then a deterministic multi-start: every factor of A swept over 
 (ω_n, ζ) grid (ω_n log-spaced from a tenth of a cycle per record to the Nyquist frequency, plus
 the peaks of the empirical transfer function; ζ from 0.02 to 10, real pairs included), V
 evaluated at each grid point and local Levenberg-Marquardt searches started from the lowest
-grid minima (the full product grid for N ≤ 3, factor by factor beyond).
+grid minima (the full product grid for N ≤ 2; factor by factor beyond, which on the CE150's
+and the lab logs' third-order fits reaches the same optimum as the full grid at a twentieth of
+its evaluations).
 
 Covariance: s²·(JᵀJ)⁻¹ with J = ∂ŷ/∂(a, b, c, d[, τ]) (central differences in a and τ, the
 exact columns Ψ for the linear ones), through :func:`heli_id.fitting.result.build_result`.
@@ -462,7 +464,7 @@ def _run(s: Setup, theta0, label: str, optima: list) -> None:
 
 
 def _full_grid(s: Setup, wgrid, optima, n_local) -> int:
-    """N ≤ 3: the product grid of every factor's (ω, ζ); local searches from its minima."""
+    """N ≤ 2: the product grid of every factor's (ω, ζ); local searches from its minima."""
     slots = _slots(s.N)
     axes = [(range(len(wgrid)), range(len(ZETAS)) if k == "quad" else range(1)) for k in slots]
     shape = tuple(len(r) for pair in axes for r in pair)
@@ -479,7 +481,7 @@ def _full_grid(s: Setup, wgrid, optima, n_local) -> int:
 
 
 def _factor_sweeps(s: Setup, wgrid, optima, n_local, rounds: int = 2) -> int:
-    """N ≥ 4: each factor swept over (ω, ζ) with the others at the incumbent, twice."""
+    """N ≥ 3: each factor swept over (ω, ζ) with the others at the incumbent, twice."""
     slots = _slots(s.N)
     if not optima:
         ws = np.geomspace(wgrid[0], wgrid[-1], len(slots) + 2)[1:-1]
@@ -512,7 +514,7 @@ def global_search(s: Setup, data_starts, n_local: int = 6):
     for label, A0 in data_starts:
         _run(s, theta_from_den(A0), label, optima)
     wgrid = frequency_grid(s.T, s.u.size, etfe_peaks(s.u, s.y, s.T))
-    n_grid = (_full_grid if s.N <= 3 else _factor_sweeps)(s, wgrid, optima, n_local)
+    n_grid = (_full_grid if s.N <= 2 else _factor_sweeps)(s, wgrid, optima, n_local)
     if not optima:
         raise FitError("tf: no local search converged; try fewer poles or a longer record")
     return min(optima, key=lambda o: o.cost), optima, n_grid

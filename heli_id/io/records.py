@@ -13,8 +13,9 @@ import hashlib
 import io
 import math
 import os
+import re
 from dataclasses import dataclass, field, replace
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -85,10 +86,7 @@ class Record:
         if name in self.text:
             raise InputError(f"{self.label}: column '{name}' is not numeric")
         if name not in self.columns:
-            have = ", ".join(list(self.columns) + list(self.text)) or "none"
-            hint = ("; name the columns of this MATLAB log with --columns"
-                    if self.meta.get("mat_columns_named_by") == "default" else "")
-            raise InputError(f"{self.label}: missing column '{name}' (columns: {have}){hint}")
+            raise self.missing([name])
         x = self.columns[name]
         bad = np.flatnonzero(~np.isfinite(x))
         if bad.size:
@@ -97,11 +95,21 @@ class Record:
                              f"{'NaN or empty' if np.isnan(x[i]) else 'Inf'} in a used signal")
         return x
 
+    def missing(self, names: Sequence[str], hint: str = "") -> InputError:
+        """The refusal of a record that lacks every one of ``names`` (alternatives), with what
+        a user most likely meant: another case, a unit in parentheses, a near name."""
+        have = list(self.columns) + list(self.text)
+        want = " or ".join(f"'{n}'" for n in names)
+        return InputError(f"{self.label}: missing column {want} (columns: "
+                          f"{', '.join(have) or 'none'}){hint or column_hint(names, have)}"
+                          + ("; name the columns of this MATLAB log with --columns"
+                             if self.meta.get("mat_columns_named_by") == "default" else ""))
+
     def categorical(self, name: str) -> list[str]:
         if name not in self.text:
             if name in self.columns:
                 raise InputError(f"{self.label}: column '{name}' must hold text labels")
-            raise InputError(f"{self.label}: missing column '{name}'")
+            raise self.missing([name])
         return self.text[name]
 
     def has_meta(self, key: str) -> bool:
@@ -184,15 +192,53 @@ class Record:
             mask &= t >= t_start
         if t_end is not None:
             mask &= t <= t_end
+        if t_start is not None and t_end is not None and t_start >= t_end:
+            raise InputError(f"--t-start {t_start:g} s is not before --t-end {t_end:g} s")
         if mask.sum() < 2:
-            raise InputError(f"{self.label}: no samples between --t-start {t_start} and "
-                             f"--t-end {t_end} s (record spans {t[0]:g} to {t[-1]:g} s)")
+            window = " and ".join(w for w in (
+                f"--t-start {t_start:g} s" if t_start is not None else "",
+                f"--t-end {t_end:g} s" if t_end is not None else "") if w)
+            raise InputError(f"{self.label}: no samples {'between' if ' and ' in window else 'with'} "
+                             f"{window} (the record spans {t[0]:g} to {t[-1]:g} s)")
         return self.select(mask)
 
     def with_meta(self, overrides: Mapping[str, Any]) -> "Record":
         if not overrides:
             return self
         return replace(self, meta={**self.meta, **overrides})
+
+
+def column_hint(names: Sequence[str], have: Sequence[str]) -> str:
+    """"; names are case-sensitive: …", "; units go in square brackets: …" or "; did you
+    mean …" for columns ``names`` that ``have`` lacks, or ""."""
+    import difflib
+
+    lower = {h.lower(): h for h in have}
+    for n in names:
+        if n.lower() in lower:
+            return (f"; names are case-sensitive: rename '{lower[n.lower()]}' to '{n}'")
+    for h in have:
+        m = re.fullmatch(r"\s*([^()\[\]]+?)\s*\(([^()]+)\)\s*", h)
+        if m and m.group(1) in names:
+            return f"; units go in square brackets: write '{m.group(1)} [{m.group(2)}]'"
+    close = [c for n in names for c in difflib.get_close_matches(n, have, n=1, cutoff=0.75)]
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def looks_like_toml(lines: Sequence[str]) -> str | None:
+    """What a TOML file given as data is ("a parameter file", "a batch manifest", …)."""
+    first = next((ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("#")),
+                 "")
+    if not re.fullmatch(r"\[\[?[A-Za-z_][\w.\-]*\]\]?", first):
+        return None
+    body = "\n".join(lines)
+    if "[heli_id]" in body or "[parameters." in body:
+        return "a heli-id parameter file: give it with --params"
+    if "[[run]]" in body:
+        return "a batch manifest: run it with heli-id batch"
+    if "[[loop]]" in body:
+        return "a controller file: give it to validate or simulate with --controller"
+    return "a TOML file, not a data log (parameter files go with --params)"
 
 
 # ---------------------------------------------------------------- parsing
@@ -304,8 +350,10 @@ def _leading_metadata(path: str, lines: list[str]) -> tuple[dict[str, Any], int]
     return meta, i
 
 
-def _table(path: str, reader, names: list[str], first_line: int, text_cols: set[int]):
-    """The numeric values (column-wise), text cells and source line of every data row."""
+def _table(path: str, reader, names: list[str], first_line: int, text_cols: set[int],
+           known: Sequence[str] = ()):
+    """The numeric values (column-wise), text cells and source line of every data row;
+    ``known``: the column names the reader expects (for the hint of a refusal)."""
     ncol = len(names)
     values: list[list[float]] = [[] for _ in range(ncol)]
     texts: dict[int, list[str]] = {j: [] for j in text_cols}
@@ -324,18 +372,26 @@ def _table(path: str, reader, names: list[str], first_line: int, text_cols: set[
                 continue
             v = _parse_float(cell)
             if v is None:
+                case = [k for k in known if k.lower() == names[j].lower() and k != names[j]]
                 raise InputError(f"{path}: column '{names[j]}', line {lineno}: "
-                                 f"{cell.strip()!r} is not a number")
+                                 f"{cell.strip()!r} is not a number" + (
+                                     f"; names are case-sensitive: rename '{names[j]}' to "
+                                     f"'{case[0]}'" if case else ""))
             values[j].append(v)
         rowlines.append(lineno)
     return values, texts, rowlines
 
 
-def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = ()) -> Record:
-    """Read one CSV record (see the module docstring and ``interface.md``)."""
+def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = (),
+             known: Iterable[str] = ()) -> Record:
+    """Read one CSV record (see the module docstring and ``interface.md``); ``known``: other
+    column names the reader expects (for the hints of refusals)."""
     if data is None:
         data = _read_bytes(path)
     lines = _decode(path, data)
+    what = looks_like_toml(lines)
+    if what:
+        raise InputError(f"{path}: this is {what}")
     meta, i = _leading_metadata(path, lines)
     header_line = lines[i]
     delim = max(_DELIMITERS, key=header_line.count)
@@ -346,7 +402,8 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
     names = [c[0] for c in cols]
     cat = set(categorical)
     values, texts, rowlines = _table(path, reader, names, i + 2,
-                                     {j for j, n in enumerate(names) if n in cat})
+                                     {j for j, n in enumerate(names) if n in cat},
+                                     sorted(cat | set(known)))
     columns = {name: np.asarray(values[j], float) * f for j, (name, f, _) in enumerate(cols)
                if j not in texts}
     rec = Record(path=path, columns=columns, meta=meta,
@@ -413,7 +470,7 @@ def load_records(path: str | os.PathLike, *, run: str | Iterable[str] | None = N
         if run:
             name = run if isinstance(run, str) else list(run)[0]
             raise InputError(f"{path}: --run {name}: only HDF5 files hold named runs")
-        recs = [load_csv(path, data, categorical=categorical)]
+        recs = [load_csv(path, data, categorical=categorical, known=table_columns)]
     recs = [r.with_meta(overrides or {}) for r in recs]
     for r in recs:
         check_plausible(r, set(overrides or {}))

@@ -123,6 +123,7 @@ PLAUSIBLE: dict[str, tuple[float, str, str]] = {
     "pitch": (2.0, "rad", "degrees? name it 'pitch [deg]'"),
     "theta": (3.2, "rad", "degrees? name it 'theta [deg]'"),
     "alpha0": (6.3, "rad", "degrees? write 'alpha0 [deg]'"),
+    "elev_rest": (2.0, "rad", "degrees? write 'elev_rest [deg]'"),
     "incline": (3.2, "rad", "degrees? write 'incline [deg]'"),
     "u1": (2.0, "MU", "percent? the CE150 commands are in MU, ±1"),
     "u2": (2.0, "MU", "percent? the CE150 commands are in MU, ±1"),

@@ -325,6 +325,7 @@ def analyse(vals: Mapping[str, float], *, elev: float | None = None, u1: float |
                      "rule": "a coupling may be dropped when its peak gain is below 10 % of "
                              "the direct channel's (manual 3.10.2)"},
         "sampling": sampling,
+        "recommended_sampling": lin.recommended_ts(sampling),
     }, tfs)
 
 

@@ -13,6 +13,7 @@ Rule 2 (step): with the 10-90 % rise time Tr, choose Ts so that Nr = Tr/Ts ∈ [
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -116,6 +117,27 @@ def sampling_rules(tf) -> dict[str, Any]:
     if note:
         out["note"] = note
     return out
+
+
+NICE = (1.0, 2.0, 2.5, 5.0)
+
+
+def recommended_ts(rules: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """One sampling period for the whole rig: every channel's bound holds (the Bode rule's Ts
+    and the step rule's upper end, rise time / 4), rounded down to a round value (1, 2, 2.5
+    or 5 × 10^k s). Says which channel and rule bound it; {} when no channel gives a bound."""
+    bounds = []
+    for key, r in rules.items():
+        if "bode_Ts_s" in r:
+            bounds.append((r["bode_Ts_s"], key, "Bode magnitude at 3 % of its peak"))
+        if "step_Ts_range_s" in r:
+            bounds.append((r["step_Ts_range_s"][1], key, "rise time over at least 4 samples"))
+    if not bounds:
+        return {}
+    bound, key, rule = min(bounds)
+    k = math.floor(math.log10(bound))
+    ts = max(n * 10.0 ** k for n in NICE + (10.0,) if n * 10.0 ** k <= bound * (1 + 1e-9))
+    return {"Ts_s": float(f"{ts:.6g}"), "bound_s": bound, "channel": key, "rule": rule}
 
 
 def poles_list(P) -> list[list[float]]:

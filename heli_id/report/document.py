@@ -41,20 +41,81 @@ def parameter_rows(parameters) -> list[str]:
     return rows
 
 
-def diagnostic_rows(diagnostics: dict[str, Any]) -> list[str]:
-    diag = []
+SCALAR = (int, float, str, bool)
+
+
+def nuisance(name: str) -> bool:
+    """Initial states and other per-record nuisance parameters (``x0.elev[1]``)."""
+    return name.startswith("x0.") or name.startswith("node")
+
+
+def _scalar_list(v) -> bool:
+    return isinstance(v, list) and 0 < len(v) <= 12 and all(isinstance(x, SCALAR) for x in v)
+
+
+def diagnostic_rows(diagnostics: dict[str, Any], prefix: str = "") -> list[str]:
+    """The diagnostics as lines: scalars, small tables and lists, 95 % intervals and the
+    correlations of the physical parameters (initial states left out but for the strongest
+    one); per-axis or per-output blocks (a dict of such dicts) under their name."""
+    diag, nested, scalars = [], [], []
     for k, v in diagnostics.items():
-        if isinstance(v, (int, float, str, bool)):
-            diag.append(f"{k} = {fmt(v)}")
-        elif isinstance(v, dict) and all(isinstance(x, (int, float, str, bool)) for x in v.values()):
-            diag.append(f"{k}: " + ", ".join(f"{a} = {fmt(b)}" for a, b in v.items()))
-    corr = diagnostics.get("correlation")
-    if isinstance(corr, dict) and len(corr.get("names", [])) > 1:
-        names = corr["names"]
-        diag.append("correlation: " + "; ".join(
-            f"{names[i]}~{names[j]} {corr['matrix'][i][j]:+.3f}"
-            for i in range(len(names)) for j in range(i + 1, len(names))))
+        if k in ("correlation", "ci95"):
+            continue
+        if isinstance(v, SCALAR):
+            scalars.append(f"{k} = {fmt(v)}")
+        elif _scalar_list(v):
+            diag.append(f"{prefix}{k}: " + ", ".join(fmt(x) for x in v))
+        elif isinstance(v, dict) and v and all(isinstance(x, SCALAR) for x in v.values()):
+            diag.append(f"{prefix}{k}: " + ", ".join(f"{a} = {fmt(b)}" for a, b in v.items()))
+        elif isinstance(v, dict) and any(isinstance(x, dict) and ("dof" in x or "rmse" in x)
+                                         for x in v.values()):
+            nested.append((k, v))
+        elif isinstance(v, dict) and "dof" in v and "rmse" in v:
+            nested.append((k, {"": v}))
+    diag[:0] = packed(scalars, prefix)
+    ci = diagnostics.get("ci95")
+    if isinstance(ci, dict):
+        rows = [f"{k} [{fmt(lo)}, {fmt(hi)}]" for k, (lo, hi) in ci.items() if not nuisance(k)]
+        if rows:
+            diag.append(f"{prefix}95 % intervals: " + "; ".join(rows))
+    diag += correlation_rows(diagnostics.get("correlation"), prefix)
+    for k, v in nested:
+        for sub, block in v.items():
+            if isinstance(block, dict):
+                diag += diagnostic_rows(block, f"{prefix}{k}{'.' + sub if sub else ''}: ")
     return diag
+
+
+def packed(items: list[str], prefix: str = "", width: int = 96) -> list[str]:
+    """Short ``key = value`` items joined into lines of at most ``width`` characters."""
+    lines, cur = [], ""
+    for it in items:
+        if cur and len(prefix) + len(cur) + 2 + len(it) > width:
+            lines.append(prefix + cur)
+            cur = ""
+        cur = f"{cur}, {it}" if cur else it
+    return lines + ([prefix + cur] if cur else [])
+
+
+def correlation_rows(corr, prefix: str = "") -> list[str]:
+    """Correlations between physical parameters, and the strongest one of a physical
+    parameter with a nuisance (an initial state), on one line."""
+    if not isinstance(corr, dict) or len(corr.get("names", [])) < 2:
+        return []
+    names, R = corr["names"], corr["matrix"]
+    pairs = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))]
+    phys = [(i, j) for i, j in pairs if not nuisance(names[i]) and not nuisance(names[j])]
+    out = []
+    if phys:
+        out.append(f"{prefix}correlation: " + "; ".join(
+            f"{names[i]}~{names[j]} {R[i][j]:+.3f}" for i, j in phys))
+    mixed = [(abs(R[i][j]), i, j) for i, j in pairs if nuisance(names[i]) != nuisance(names[j])]
+    if mixed:
+        _, i, j = max(mixed)
+        out.append(f"{prefix}strongest correlation with an initial state: {names[i]}~{names[j]} "
+                   f"{R[i][j]:+.3f} (the {sum(map(nuisance, names))} initial states' own "
+                   "correlations are in the parameter file)")
+    return out
 
 
 def input_rows(provenance: dict[str, Any]) -> list[str]:

@@ -45,18 +45,22 @@ class Table:
     rows: list[list[Any]] = field(default_factory=list)
 
 
-def cost_figures(curves, units: dict[str, str] | None = None) -> list[Figure]:
+def cost_figures(curves, units: dict[str, str] | None = None,
+                 records: dict[str, str] | None = None) -> list[Figure]:
     """The cost along each parameter (quality.md), with the 1-σ and 95 % levels;
-    ``curves`` is a :class:`heli_id.fitting.profiles.CostCurves`."""
+    ``curves`` is a :class:`heli_id.fitting.profiles.CostCurves`, ``units`` the parameters'
+    units, ``records`` the record a per-record parameter (``B_elev[1]``) belongs to."""
     figs = []
+    units, records = units or {}, records or {}
     for name, (g, d) in curves.curves.items():
-        unit = (units or {}).get(name.split("[")[0], "")
+        unit = units.get(name) or units.get(name.split("[")[0], "")
+        where = f" ({records[name]})" if name in records else ""
         figs.append(Figure(f"profile_{name}", f"{name} [{unit}]" if unit else name,
                            "Δ cost / s² [1]",
                            [Series(g, d, curves.kind or "cost"),
                             Series([g[0], g[-1]], [1.0, 1.0], "1 σ", "dashed"),
                             Series([g[0], g[-1]], [3.84, 3.84], "95 %", "dashed")],
-                           caption=f"cost along {name}: {curves.kind}"))
+                           caption=f"cost along {name}{where}: {curves.kind}"))
     return figs
 
 

@@ -76,7 +76,7 @@ def draw(ax, fig_spec) -> None:
         ax.legend(loc="best", frameon=False)
 
 
-def _text_page(pdf, plt, title: str, blocks: Sequence[tuple[str, list[str]]]) -> None:
+def text_pages(pdf, plt, title: str, blocks: Sequence[tuple[str, list[str]]]) -> None:
     """Pages of monospace text; continues onto new pages as needed."""
     lines: list[tuple[str, str]] = [("title", title), ("", "")]
     for head, body in blocks:
@@ -106,42 +106,50 @@ def _text_page(pdf, plt, title: str, blocks: Sequence[tuple[str, list[str]]]) ->
 def _figure_pages(pdf, plt, figures, per_page: int = 3) -> None:
     for k in range(0, len(figures), per_page):
         chunk = figures[k:k + per_page]
-        fig, axes = plt.subplots(len(chunk), 1, figsize=(A4[0], A4[1] * len(chunk) / 3.3))
+        h = A4[1] * len(chunk) / 3.3
+        fig, axes = plt.subplots(len(chunk), 1, figsize=(A4[0], h))
         axes = np.atleast_1d(axes)
         for ax, spec in zip(axes, chunk):
             draw(ax, spec)
             if spec.caption:
                 ax.set_title(spec.caption, loc="right", fontsize=8, style="italic")
-        fig.tight_layout()
+        # fixed margins (in inches, whatever the page height): tight_layout would draw the
+        # page twice to measure it
+        fig.subplots_adjust(left=0.9 / A4[0], right=1 - 0.3 / A4[0], top=1 - 0.45 / h,
+                            bottom=0.5 / h, hspace=0.55 * 3.3 / max(len(chunk), 1))
         pdf.savefig(fig)
         plt.close(fig)
 
 
-def _table_blocks(tables) -> list[tuple[str, list[str]]]:
+def table_blocks(tables) -> list[tuple[str, list[str]]]:
     out = []
     for t in tables:
         widths = [max(len(str(c)), *(len(fmt(r[i])) for r in t.rows)) if t.rows else len(str(c))
                   for i, c in enumerate(t.columns)]
         widths = [min(w, 48) for w in widths]
-        head = "  ".join(f"{c:>{w}}" for c, w in zip(t.columns, widths))
-        body = ["  ".join(f"{fmt(v)[:48]:>{w}}" for v, w in zip(row, widths)) for row in t.rows]
+
+        def line(cells):           # the first column (a name) left-aligned, numbers right
+            return "  ".join(f"{c[:48]:<{w}}" if i == 0 else f"{c[:48]:>{w}}"
+                             for i, (c, w) in enumerate(zip(cells, widths)))
+        head = line([str(c) for c in t.columns])
+        body = [line([fmt(v) for v in row]) for row in t.rows]
         out.append((t.title, [head] + body))
     return out
 
 
 def render(pdf, plt, doc: Document) -> None:
     """The pages of one document: its text sections, figures, then tables."""
-    _text_page(pdf, plt, doc.title, doc.sections)
+    text_pages(pdf, plt, doc.title, doc.sections)
     if doc.figures:
         _figure_pages(pdf, plt, doc.figures)
     if doc.tables:
-        _text_page(pdf, plt, f"{doc.title}: tables", _table_blocks(doc.tables))
+        text_pages(pdf, plt, f"{doc.title}: tables", table_blocks(doc.tables))
 
 
 def write_report(documents: Document | Sequence[Document], path: str | os.PathLike, *,
                  title: str | None = None) -> None:
     """Write the PDF of one document (or several, for a rig) atomically."""
-    _, plt = matplotlib()
+    _, plt = matplotlib(report=True)
     from matplotlib.backends.backend_pdf import PdfPages
 
     docs = [documents] if isinstance(documents, Document) else list(documents)

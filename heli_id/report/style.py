@@ -17,17 +17,26 @@ RC = {
     "lines.markersize": 3,
     "axes.grid": True,
     "grid.alpha": 0.3,
-    "pdf.fonttype": 42,
+    "pdf.fonttype": 42,         # the stand-alone figures: TrueType, as publishers ask
     "svg.fonttype": "none",
     "figure.dpi": 150,
 }
 
 
-def matplotlib():
+# The reports embed Type 3 fonts: subsetting TrueType (Type 42) fonts is a third of a
+# report's cost, and a report is read and printed, not edited by a publisher.
+REPORT_RC = {"pdf.fonttype": 3}
+
+
+def matplotlib(report: bool = False):
+    """(matplotlib, pyplot) on the Agg backend in the house style (``report``: the reports'
+    font embedding)."""
     import matplotlib as mpl
 
     mpl.use("Agg", force=True)
     mpl.rcParams.update(RC)
+    if report:
+        mpl.rcParams.update(REPORT_RC)
     import matplotlib.pyplot as plt
 
     return mpl, plt

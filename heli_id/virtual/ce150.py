@@ -18,7 +18,7 @@ import numpy as np
 from heli_id.constants import GRAVITY
 
 from heli_id.io.params import Parameter, ParameterSet
-from heli_id.io.records import write_csv
+from heli_id.virtual import Folder
 from heli_id.models import ce150
 
 DT = 0.01
@@ -276,18 +276,11 @@ RELEASE_ELEVS = (0.3, 0.6, 0.9)
 
 def generate(out: str | os.PathLike, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
     """Write every experiment's log and ``truth.toml`` into ``out``."""
-    out = os.fspath(out)
-    os.makedirs(out, exist_ok=True)
     rig_id = rig_id or f"ce150-seed{seed}"
     truth = draw_truth(seed)
     rng = np.random.default_rng(seed + 1000)
-    files = {}
-    meta = {"rig": rig_id, "source": f"heli-id virtual CE150, seed {seed}"}
-
-    def put(name, cols, extra=None, precision=7):
-        path = os.path.join(out, name)
-        write_csv(path, cols, {**meta, **(extra or {})}, precision)
-        files[name] = path
+    folder = Folder(out, {"rig": rig_id, "source": f"heli-id virtual CE150, seed {seed}"})
+    put = folder.put
 
     put("calibration.csv", calibration(truth, rng),
         {"experiment": "sensor-calibration: body held at protractor angles / full turns"}, 9)
@@ -342,10 +335,7 @@ def generate(out: str | os.PathLike, seed: int = 1, rig_id: str | None = None) -
 
     from heli_id.io.atomic import write_text
 
-    write_text(os.path.join(out, "pid.toml"), tomli_w.dumps(pid))
-    files["pid.toml"] = os.path.join(out, "pid.toml")
-    tpath = os.path.join(out, "truth.toml")
-    truth_set(truth, rig_id, {"B_elev_vs_u1": b_levels,
-                              "arx_setpoint": {"elev": eq["elev"], "u1": eq["u1"]}}).write(tpath)
-    files["truth.toml"] = tpath
-    return files
+    write_text(folder.path("pid.toml"), tomli_w.dumps(pid))
+    folder.truth(truth_set(truth, rig_id, {"B_elev_vs_u1": b_levels,
+                                           "arx_setpoint": {"elev": eq["elev"], "u1": eq["u1"]}}))
+    return folder.files

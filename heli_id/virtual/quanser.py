@@ -13,14 +13,13 @@ PD controller (elevation, pitch, and travel through pitch).
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
 from heli_id.constants import GRAVITY
 
 from heli_id.io.params import Parameter, ParameterSet
-from heli_id.io.records import write_csv
+from heli_id.virtual import Folder
 from heli_id.models import quanser
 
 VIBRATION_HZ = (80.0, 190.0)
@@ -196,19 +195,13 @@ def truth_set(tr, geom, rig_id: str) -> ParameterSet:
 
 def generate(out, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
     """Write every Quanser experiment's log and ``truth.toml`` into ``out``."""
-    out = os.fspath(out)
-    os.makedirs(out, exist_ok=True)
     rig_id = rig_id or f"quanser-seed{seed}"
     tr = draw_truth(seed)
     rng = np.random.default_rng(seed + 500)
     geom = {k: tr[k] for k in quanser.GEOMETRY_KEYS}
-    meta = {"rig": rig_id, "source": f"heli-id virtual Quanser 3-DOF, seed {seed}", **geom}
-    files = {}
-
-    def put(name, cols, extra=None):
-        path = os.path.join(out, name)
-        write_csv(path, cols, {**meta, **(extra or {})}, 7)
-        files[name] = path
+    folder = Folder(out, {"rig": rig_id, "source": f"heli-id virtual Quanser 3-DOF, seed {seed}",
+                          **geom})
+    put = folder.put
 
     rest = np.array([0, tr["e_rest"], 0, 0, 0, 0])
     put("rest.csv", _rest_log(tr, rng, rest),
@@ -223,7 +216,5 @@ def generate(out, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
         put(name, _imu_log(tr, rng, rest, running),
             {"experiment": f"imu-noise: {'motors running at hover' if running else 'still'}",
              "motors": running})
-    tpath = os.path.join(out, "truth.toml")
-    truth_set(tr, geom, rig_id).write(tpath)
-    files["truth.toml"] = tpath
-    return files
+    folder.truth(truth_set(tr, geom, rig_id))
+    return folder.files

@@ -40,8 +40,8 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics)
-from heli_id.experiments.ce150.common import (angle, commands, extra_mass_torque,
-                                              measured_output, simulate_cost)
+from heli_id.experiments.ce150.common import (OTHER_AXIS, angle, commands, extra_mass_torque,
+                                              measured_output, require_axis, simulate_cost)
 from heli_id.fitting import linear_lsq
 from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord, fit_greybox
 from heli_id.fitting.noise import noise_level
@@ -379,6 +379,9 @@ class BodyDynamics(Experiment):
                choices=("auto", "single", "multiple")),
     )
 
+    def check_record(self, record, options):
+        require_axis(record, options["axis"], OTHER_AXIS[options["axis"]])
+
     def needs(self, options):
         s = SETUPS[options["axis"]]
         return (s.gravity, s.a, s.b)
@@ -411,8 +414,10 @@ class BodyDynamics(Experiment):
             diags.update({**check.diagnostics(), **fit_diagnostics(g.result),
                           "shooting": g.shooting, "iterations": g.iterations, "method": method})
             warns += check.warnings
+            per_record = {f"{setup.damping}[{k}]": tr.label for k, tr in enumerate(traces)}
             deferred.append(lambda: cost_figures(g.slices(), dict(zip(g.result.names,
-                                                                      g.result.units))))
+                                                                      g.result.units)),
+                                                 per_record))
         else:
             key = "peaks" if method == "peaks" else "linear"
             I_val, I_se, levels = linear_levels(rels, key, upstream.get(setup.gravity).stderr or 0.0)

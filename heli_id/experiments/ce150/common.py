@@ -27,6 +27,24 @@ class Axis(NamedTuple):
 
 AXES = {"elev": Axis(0, "y_elev", "k_elev", "y_elev0", "elev", "elev_rate"),
         "azim": Axis(1, "y_azim", "k_azim", "y_azim0", "azim", "azim_rate")}
+AXIS_NAMES = {"elev": "elevation", "azim": "azimuth"}
+# the option that chooses the other axis, for a record of the wrong one
+OTHER_AXIS = {"elev": "--axis azim", "azim": "--axis elev (the default)"}
+OTHER_MOTOR = {"main": "--motor side", "side": "--motor main (the default)"}
+
+
+def require_axis(rec: Record, axis: str, other_flag: str) -> None:
+    """Refuse a record without the axis the options chose, saying so when it holds the other
+    one (``other_flag``: the option that chooses that one, e.g. ``--axis azim``)."""
+    ax = AXES[axis]
+    if rec.has(axis) or rec.has(ax.raw):
+        return
+    other = "azim" if axis == "elev" else "elev"
+    if rec.has(other) or rec.has(AXES[other].raw):
+        col = other if rec.has(other) else AXES[other].raw
+        raise InputError(f"{rec.label}: holds the {AXIS_NAMES[other]} ('{col}'), not the "
+                         f"{AXIS_NAMES[axis]}: give {other_flag}")
+    raise rec.missing([ax.raw, axis])
 
 
 def gravity(rec: Record) -> float:
@@ -55,7 +73,7 @@ def angle_from_record(rec: Record, axis: str, calibration: Mapping[str, float] |
         return rec.signal(axis), False
     ax = AXES[axis]
     if not rec.has(ax.raw):
-        raise InputError(f"{rec.label}: missing column '{axis}' or '{ax.raw}'")
+        raise rec.missing([axis, ax.raw])
     if calibration is None:
         raise InputError(f"{rec.label}: column '{ax.raw}' is raw: give the sensor calibration "
                          f"({ax.gain}, {ax.offset}) with --params")
@@ -79,7 +97,7 @@ def measured_output(rec: Record, axis: str, vals: dict[str, float], needed_by: s
     if rec.has(axis):
         v[ax.gain], v[ax.offset] = 1.0, 0.0
         return rec.signal(axis), v, "rad"
-    raise InputError(f"{rec.label}: missing column '{ax.raw}' or '{axis}'")
+    raise rec.missing([ax.raw, axis])
 
 
 def angle(y: np.ndarray, axis: str, v: Mapping[str, float]) -> np.ndarray:

@@ -36,7 +36,8 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics, params_from_fit, propagate_upstream)
-from heli_id.experiments.ce150.common import angle_from_record, extra_mass_torque
+from heli_id.experiments.ce150.common import (OTHER_AXIS, angle_from_record, extra_mass_torque,
+                                              require_axis)
 from heli_id.fitting import nonlinear_lsq
 from heli_id.fitting.residuals import fit_percent
 from heli_id.fitting.steady import settle_segment
@@ -112,6 +113,9 @@ class GravityTorque(Experiment):
 
     def key(self, options):
         return "tau_g" if options["axis"] == "elev" else "tau_gext"
+
+    def check_record(self, record, options):
+        require_axis(record, options["axis"], OTHER_AXIS[options["axis"]])
 
     def uses(self, options):
         a = options["axis"]

@@ -22,8 +22,8 @@ from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics)
 from heli_id.report.figures import Table
-from heli_id.experiments.ce150.common import (AXES, angle, commands, measured_output,
-                                              simulate_cost)
+from heli_id.experiments.ce150.common import (AXES, OTHER_MOTOR, angle, commands,
+                                              measured_output, require_axis, simulate_cost)
 from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord, fit_greybox
 from heli_id.fitting.residuals import Trace, check_simulation
 from heli_id.io.params import Parameter
@@ -125,6 +125,10 @@ class MotorDynamics(Experiment):
         Option("shooting", str, "auto", "single or multiple shooting (auto: single, lifted to "
                "multiple when that fails)", choices=("auto", "single", "multiple")),
     )
+
+    def check_record(self, record, options):
+        motor = options["motor"]
+        require_axis(record, SETUPS[motor].axis, OTHER_MOTOR[motor])
 
     def needs(self, options):
         return SETUPS[options["motor"]].needs

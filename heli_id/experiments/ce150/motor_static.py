@@ -39,7 +39,8 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics, params_from_fit, propagate_upstream)
-from heli_id.experiments.ce150.common import angle_from_record, extra_mass_torque
+from heli_id.experiments.ce150.common import (OTHER_MOTOR, angle_from_record, extra_mass_torque,
+                                              require_axis)
 from heli_id.fitting import find_steady_levels, linear_lsq, nonlinear_lsq
 from heli_id.fitting.identifiability import analyse
 from heli_id.fitting.residuals import fit_percent
@@ -206,6 +207,10 @@ class MotorStatic(Experiment):
                "(identifiable kappa, s)", choices=("empirical", "physical")),
         Option("min_samples", int, 20, "fewest settled samples a staircase level must have"),
     )
+
+    def check_record(self, record, options):
+        motor = options["motor"]
+        require_axis(record, SETUPS[motor].axis, OTHER_MOTOR[motor])
 
     def needs(self, options):
         return (SETUPS[options["motor"]].gravity,)

@@ -1,6 +1,7 @@
 """ARX identification (CE150 manual 3.11) → ARX polynomials, poles, validation, on any rig.
 
-    y(k) + a1·y(k−1) + … + a_na·y(k−na) = b1·u(k−nk) + … + b_nb·u(k−nk−nb+1) + e(k)
+    y(k) + a1·y(k−1) + … + a_na·y(k−na)
+        = b1·u(k−nk) + … + b_nb·u(k−nk−nb+1) + e(k)
 
 per output (``--output``, repeatable: MIMO as one MISO model per output), with one or more
 inputs (``--input``). Defaults that work on raw logs:
@@ -62,12 +63,13 @@ class Prepared(NamedTuple):
     decimation: dict
 
 
-def at_rest_start(U, Y) -> int | None:
-    """The number of samples before the inputs first change, when the outputs stay settled
-    there (a log from rest); None otherwise."""
+def at_rest_start(U, Y, min_samples: int = 10) -> int | None:
+    """The number of samples before the inputs first change, when there are at least
+    ``min_samples`` of them (a single sample tells nothing of a rest level) and the outputs
+    stay settled there (a log from rest); None otherwise."""
     ch = np.flatnonzero(np.any(np.abs(np.diff(U, axis=0)) > 1e-9 * (1 + np.abs(U).max()), axis=1))
     k = int(ch[0]) + 1 if ch.size else U.shape[0]
-    if k < 1:
+    if k < min_samples:
         return None
     step = np.median(np.abs(np.diff(Y, axis=0)), axis=0) if Y.shape[0] > 1 else 0
     return k if np.all(np.ptp(Y[:k], axis=0) <= 3 * step + 1e-12) else None
@@ -102,6 +104,12 @@ def operating_point(rec, t, U, Y, inputs, outputs, options):
 def prepare(rec, inputs, outputs, options, q_fixed: int | None = None) -> Prepared:
     t = rec.uniform_time(20, "an ARX fit")
     U = np.column_stack([rec.signal(u) for u in inputs])
+    for k, u in enumerate(inputs):
+        if np.ptp(U[:, k]) <= 1e-12 * max(1.0, float(np.max(np.abs(U[:, k])))):
+            hint = (" (a step at the record's first sample: fit tf --x0 zero fits it from rest)"
+                    if U[0, k] != 0 else "")
+            raise InputError(f"{rec.label}: column '{u}' is constant: it excites nothing; give a "
+                             f"window where the input moves{hint}")
     Y = np.column_stack([rec.signal(y) for y in outputs])
     u0, y0, how = operating_point(rec, t, U, Y, inputs, outputs, options)
     Ud, Yd = U - u0, Y - y0
@@ -151,19 +159,37 @@ def choose_order(rows, sims, out: str, select: str) -> tuple[dict, list[str]]:
     return best, notes
 
 
+def static_gains(m, out: str, inputs) -> tuple[dict[str, float], list[str]]:
+    """B_j(1)/A(1) per input, and a warning for an input whose every b coefficient lies
+    within two standard errors of zero (its effect, and the gain's sign, are not resolved)."""
+    gains, warns = {}, []
+    for k, u in enumerate(inputs):
+        start = m.na + sum(m.nb[:k])
+        b, sb = m.theta[start:start + m.nb[k]], m.fit.stderr[start:start + m.nb[k]]
+        gains[u] = float(np.sum(m.B(k)) / np.sum(m.A))
+        if np.all(np.abs(b) < 2 * sb):
+            warns.append(f"{out}: every b coefficient of {u} lies within 2 standard errors of "
+                         f"zero: the effect of {u} (static gain {gains[u]:.3g}, even its sign) "
+                         f"is not resolved; fit a window where {u} drives {out} "
+                         "(--t-start/--t-end), or fit tf")
+    return gains, warns
+
+
 def edge_warnings(out, best, ranges) -> list[str]:
     return [f"{out}: {k}={best[k]} is the top of the searched range {r[0]}:{r[-1]}: widen --{k}"
             for k, r in zip(("na", "nb", "nk"), ranges) if len(r) > 1 and best[k] == r[-1]]
 
 
-def pole_warnings(out, sp, Ts, fsim) -> list[str]:
+def pole_warnings(out, sp, Ts, fsim, capped: bool = False) -> list[str]:
     w = []
     if np.any(sp.real >= 0):
         w.append(f"{out}: a pole on or right of the imaginary axis (s = "
                  f"{sp[np.argmax(sp.real)]:.3g}): an integrator or an unstable model")
     if np.any(np.abs(sp.imag) > 0.8 * np.pi / Ts):
         w.append(f"{out}: poles near the Nyquist frequency ({np.pi / Ts:.3g} rad/s): noise modes; "
-                 "decimate more (--decimate)")
+                 + ("the automatic decimation stopped at its limit (60 samples left), so a "
+                    "longer record, a smaller --na or fit tf" if capped else
+                    "decimate more (--decimate)"))
     if fsim < 0:
         w.append(f"{out}: the model simulates the data poorly (fit {fsim:.1f} %): its poles "
                  "describe one-step prediction, not the system; try fit tf (output error), "
@@ -310,7 +336,7 @@ class Arx(Experiment):
         first = per_output[outputs[0]]
         res.diagnostics.update({"outputs": per_output,
                                 "fit_percent": first["fit_percent_simulation"],
-                                "fit_percent_kind": f"simulation on the {sp.label}",
+                                "fit_percent_kind": f"simulation on the {first['fit_percent_on']}",
                                 "poles_continuous": first["poles_continuous"]})
         for k in ("pole_distance_relative", "pendulum_poles"):
             if k in first:
@@ -349,21 +375,27 @@ class Arx(Experiment):
         yv_all = sp.Yv[:, j]
         ysim_all, ypred_all = m.simulate(yv_all, sp.Uv), m.predict(yv_all, sp.Uv)
         yv, ysim, ypred = yv_all[sp.score], ysim_all[sp.score], ypred_all[sp.score]
+        scored_on = sp.label
         if sp.score != slice(None) and np.linalg.norm(yv - yv.mean()) < \
                 0.1 * np.linalg.norm(yv_all - yv_all.mean()):
             res.warnings.append(f"{out}: the held-out part hardly moves (under 10 % of the "
-                                "record's spread): its fit % means little; the whole record's "
-                                "is reported")
+                                "record's spread): its fit % would mean little, so the fit % is "
+                                "the whole record's (estimation data included)")
             yv, ysim, ypred = yv_all, ysim_all, ypred_all
+            scored_on = "whole record (the held-out part hardly moves)"
         fsim, fpred = fit_percent(yv, ysim), fit_percent(yv, ypred)
         na = best["na"]
         rr = residual_report((yv - ypred)[na:], sp.Uv[sp.score][na:, 0] if yv.size <
                              yv_all.size else sp.Uv[na:, 0])
         res.warnings.extend(f"{out}: {w}" for w in rr["warnings"])
         zp, spc = m.poles(), m.poles_continuous()
-        res.warnings.extend(pole_warnings(out, spc, prep.Ts, fsim))
+        res.warnings.extend(pole_warnings(out, spc, prep.Ts, fsim,
+                                          bool(prep.decimation.get("capped"))))
+        gains, gain_warns = static_gains(m, out, inputs)
+        res.warnings.extend(gain_warns)
         d = {"na": na, "nb": best["nb"], "nk": best["nk"], "fit_percent_simulation": fsim,
-             "fit_percent_prediction": fpred,
+             "fit_percent_prediction": fpred, "fit_percent_on": scored_on,
+             "static_gain": gains,
              "poles_discrete": [[float(z.real), float(z.imag)] for z in zp],
              "poles_continuous": [[float(s.real), float(s.imag)] for s in spc],
              "whiteness_p": rr["autocorrelation"]["p_value"],

@@ -4,17 +4,28 @@ experiments (heli_id.fitting.greybox).
 
 The model is a model file (states, inputs and outputs named like the data's columns,
 parameters with start values, bounds and units, an ode and optionally an output function;
-see the README) or a bundled one: ce150, quanser, quanser-laas. One output-error fit over
-every output and every record jointly: the records are simulated with a fixed-step RK4 (as
-many substeps per sample as the model's fastest eigenvalue needs), the measured inputs held
-over each sample, and the Jacobian comes from exact forward sensitivities.
+see the README) or a bundled one, by name (the columns the data must hold, and the
+parameters, which --init, --fix and --params name):
 
-Outputs are weighted (--weights) by the inverse of their noise, estimated with the fit
-(noise, the default: maximum likelihood with one unknown noise level per output, as
-nlgreyest's default output weight), or by the inverse of their spread (spread). The engine
-starts with single shooting and lifts the problem to multiple shooting by itself when single
-shooting fails or diverges (lightly damped or nearly integrating axes far from the optimum);
---shooting chooses.
+- ce150: inputs u1, u2 [MU]; outputs y_elev, y_azim [MU]; the 20 parameters of the CE150
+  parameter files (k_elev … K_gyro; the encoder calibration held fixed).
+- quanser: inputs v_f, v_b [V]; outputs pitch, elev, travel [rad]; K1, K_g, K2, K_l, d_p,
+  d_e, d_l (the lab reports' structure; K1, K2 ≥ 0 and K_g, K_l ≤ 0, as the physics has
+  them).
+- quanser-laas: inputs Fs, Fd (scaled rotor forces); outputs travel, elev, pitch [rad]; cl,
+  bl, ae1, ae2, ce, be, at, ct, bt (the LAAS benchmark structure, nlgreyest's start).
+
+One output-error fit over every output and every record jointly: the records are simulated
+with a fixed-step RK4 (as many substeps per sample as the model's fastest eigenvalue needs),
+the measured inputs held over each sample, and the Jacobian comes from exact forward
+sensitivities.
+
+Outputs are weighted (--weights) by the inverse of their spread (spread, the default: each
+output's standard deviation over the records), by the inverse of their noise estimated with
+the fit (noise: maximum likelihood with one unknown noise level per output, as nlgreyest's
+default output weight), or not at all (none). The engine starts with single shooting and
+lifts the problem to multiple shooting by itself when single shooting fails or diverges
+(lightly damped or nearly integrating axes far from the optimum); --shooting chooses.
 
 Initial states (--x0): zero starts every record from rest (nlgreyest's default); estimate
 estimates them all (started from the measured outputs); data holds the states measured as
@@ -36,6 +47,10 @@ from heli_id.io.params import Parameter
 from heli_id.report.figures import cost_figures, simulation_figures
 
 _MODELS: dict = {}
+POOR_FIT_HINT = ("an open-loop simulation cannot follow a closed-loop log of an unstable or "
+                 "integrating axis for long (compare in the loop: heli-id validate "
+                 "--controller), a term may be missing from the model, or the start is poor "
+                 "(--init NAME=VALUE, --x0, a shorter window with --t-start/--t-end)")
 
 
 def model_for(spec: str):
@@ -181,8 +196,13 @@ class GreyBox(Experiment):
         if not np.isfinite(res.ssr):
             raise FitError("greybox: the fit diverged; try --x0 zero, --shooting multiple or "
                            "other start values (--init NAME=VALUE)")
-        params = self._parameters(model, prob, res, upstream)
         diags, figs, warns = self._checks(model, preps, g)
+        if g.solver_status == "max_iter":
+            worst = min(diags["fit_percent"], key=diags["fit_percent"].get)
+            raise FitError(f"greybox: the fit did not converge in {g.iterations} iterations "
+                           f"({g.shooting} shooting; {worst} followed at "
+                           f"{diags['fit_percent'][worst]:.1f} %): {POOR_FIT_HINT}")
+        params = self._parameters(model, prob, res, upstream)
         diags.update({**fit_diagnostics(res, g.upstream_cov), "shooting": g.shooting,
                       "iterations": g.iterations, "solver_status": g.solver_status,
                       "x0": options["x0"], "rk4_substeps": prob.substeps,
@@ -192,11 +212,29 @@ class GreyBox(Experiment):
                       "weights": options["weights"],
                       "model": {"path": model.path, "sha256": model.sha256},
                       "initial_states": [dict(zip(model.states, map(float, x))) for x in g.x0]})
+        if g.solver_status == "stalled":
+            warns.append(f"the fit stopped after {g.iterations} iterations without meeting the "
+                         "convergence test (no step lowered the cost): check the fit % and the "
+                         "residuals before using the values")
+        poor = {k: v for k, v in diags["fit_percent"].items() if v < 50}
+        if poor:
+            warns.append("the model follows " + ", ".join(f"{k} at only {v:.1f} %"
+                                                          for k, v in poor.items())
+                         + f": {POOR_FIT_HINT}")
         if res.at_bound:
-            warns.append(f"{', '.join(res.at_bound)} at a bound: the data pull it beyond")
+            one = len(res.at_bound) == 1
+            warns.append(f"{', '.join(res.at_bound)} at {'its bound' if one else 'their bounds'}: "
+                         f"the data pull {'it' if one else 'them'} beyond (a sign the model "
+                         "misses something, or the record does not excite it)")
         warns.extend(res.identifiability.warnings)
         if options["validate"]:
-            diags["validation_fit_percent"] = self._validate(model, prob, g, options, figs)
+            vf = diags["validation_fit_percent"] = self._validate(model, prob, g, options, figs)
+            bad = {k: v for k, v in vf.items() if v < 0}
+            if bad:
+                warns.append("on the validation record the model does worse than its mean ("
+                             + ", ".join(f"{k} {v:.1f} %" for k, v in bad.items())
+                             + "): it does not describe that record (a short or unexciting "
+                               "estimation window, another operating point, or a missing term)")
         notes = [f"{len(prob.fit)} parameters and {sum(sum(p.free) for p in preps)} initial "
                  f"states fitted to {len(preps)} record(s), {res.n_obs} residuals; "
                  f"{g.shooting} shooting, {g.iterations} iterations ({g.solver_status}); "

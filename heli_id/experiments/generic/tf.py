@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from heli_id.errors import FitError, InputError
+from heli_id.errors import FitError, InputError, plural
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
 from heli_id.io.params import Parameter
@@ -37,11 +37,19 @@ def _names(options, key) -> list[str]:
 
 def coefficient_units(yu: str, uu: str, N: int, M: int) -> tuple[list[str], list[str]]:
     """Units of b_i (multiplying s^(M−i) over s^N: [y]/[u]·s^−(N−M+i)) and of a_i (s^−i)."""
-    def per_s(k):
-        return "" if k == 0 else ("*s" if k == 1 else f"*s^{k}")
-    gain = f"{yu}/{uu}" if uu != "1" else yu
-    num = [f"{yu}/({uu}{per_s(N - M + i)})" if (N - M + i) else gain for i in range(M + 1)]
-    den = ["1/s" if i == 1 else f"1/s^{i}" for i in range(1, N + 1)]
+    def s_pow(k):
+        return "s" if k == 1 else f"s^{k}"
+
+    def unit(k):                       # [y]/[u]·s^−k, with the dimensionless parts dropped
+        top = "1" if yu in ("", "1") or yu == uu else yu
+        bottom = [b for b in ((uu if uu not in ("", "1") and uu != yu else ""),
+                              s_pow(k) if k else "") if b]
+        if not bottom:
+            return top
+        top = f"({top})" if "/" in top else top
+        return f"{top}/{bottom[0]}" if len(bottom) == 1 else f"{top}/({bottom[0]}*{bottom[1]})"
+    num = [unit(N - M + i) for i in range(M + 1)]
+    den = [f"1/{s_pow(i)}" for i in range(1, N + 1)]
     return num, den
 
 
@@ -53,13 +61,34 @@ class Data(NamedTuple):
     label: str
 
 
-def signals(rec, inp: str, out: str, need: int) -> Data:
+def signals(rec, inp: str, out: str, need: int, from_rest: bool = False) -> Data:
+    """The record's signals; a constant input is refused, unless the model starts from rest
+    (``from_rest``, --x0 zero) and the input is not zero: a step at the first sample."""
     t = rec.uniform_time(need, f"a transfer function with {need // 10} coefficients")
     u, y = rec.signal(inp), rec.signal(out)
-    if np.ptp(u) == 0:
-        raise InputError(f"{rec.label}: column '{inp}' is constant: it excites nothing (give a "
-                         "window where the input moves)")
+    if np.ptp(u) == 0 and not (from_rest and u[0] != 0):
+        hint = ("give a window where the input moves" if u[0] == 0 or from_rest else
+                "give a window where the input moves, or --x0 zero if the record starts at "
+                "rest with the input stepped at its first sample")
+        raise InputError(f"{rec.label}: column '{inp}' is constant: it excites nothing ({hint})")
     return Data(t, u, y, float(np.median(np.diff(t))), rec.label)
+
+
+def nuisance_correlations(fit, coefficients: int, limit: float = 0.99) -> list[str]:
+    """Coefficients the fit cannot tell from the initial state or the offset: one warning
+    per coefficient, with its strongest such correlation."""
+    C = np.nan_to_num(fit.correlation)
+    out = []
+    others = [j for j, n in enumerate(fit.names) if n.startswith("x0_") or n == "offset"]
+    for i in range(coefficients):
+        if not others:
+            break
+        j = max(others, key=lambda j: abs(C[i, j]))
+        if abs(C[i, j]) > limit:
+            out.append(f"{fit.names[i]} is hardly separable from {fit.names[j]} (ρ = "
+                       f"{C[i, j]:+.4f}): the record's start does not tell the model's response "
+                       "from its initial state; if the record starts at rest, fit with --x0 zero")
+    return out
 
 
 class TransferFunction(Experiment):
@@ -105,6 +134,9 @@ class TransferFunction(Experiment):
     def _fit(self, records, upstream, options, init):
         N, M, delay = self._check(options)
         inp, outs = options["input"], _names(options, "output")
+        if "," in str(inp):
+            raise InputError(f"tf: --input {inp}: a transfer function has one input (for several "
+                             "inputs, fit arx takes --input a,b)")
         rec = self.one_record(records, "estimation record")
         val = (options["validate"] or [None])
         if len(val) > 1:
@@ -128,7 +160,7 @@ class TransferFunction(Experiment):
         """One output's model: numbers into ``res``, then its figures and validation."""
         from heli_id.fitting.tf import fit_tf
 
-        d = signals(rec, inp, out, 10 * (2 * N + M + 2))
+        d = signals(rec, inp, out, 10 * (2 * N + M + 2), options["x0"] == "zero")
         offset = (options["offset"] == "estimate" or options["offset"] == "auto"
                   and not (d.u[0] == 0 and d.y[0] == 0))
         units = coefficient_units(rec.unit(out), rec.unit(inp), N, M)
@@ -144,9 +176,10 @@ class TransferFunction(Experiment):
                            "--x0 zero, or a window without drift")
         pre = f"{out}_" if prefixed else ""
         f = m.fit
-        for k, name in enumerate(f.names[:N + M + 1]):
-            res.parameters[pre + name] = Parameter(float(f.values[k]), f.units[k],
-                                                   float(f.stderr[k]), self.name)
+        for k, name in enumerate(f.names):
+            if k < N + M + 1 or name == "delay":
+                res.parameters[pre + name] = Parameter(float(f.values[k]), f.units[k],
+                                                       float(f.stderr[k]), self.name)
         res.matrices[pre + "num"] = {"value": m.num.tolist(), "unit": units[0][0]}
         res.matrices[pre + "den"] = {"value": m.den.tolist(), "unit": "1"}
         fp = fit_percent(d.y, m.yhat)
@@ -162,12 +195,14 @@ class TransferFunction(Experiment):
         # about them alone stays in the diagnostics; about the coefficients it is a warning
         coef = [w for w in f.identifiability.warnings
                 if any(k in w for k in ("num_", "den_", "delay"))]
-        res.warnings.extend(f"{out}: {w}" for w in check.warnings + coef)
+        res.warnings.extend(f"{out}: {w}" for w in check.warnings + coef
+                            + nuisance_correlations(f, N + M + 1))
         res.figures.extend(simulation_figures(f"tf_{out}", traces, check, out, rec.unit(out), inp))
         res.figures.append(pole_zero_figure(out, m))
         if vrec is not None:
             diag["validation_fit_percent"] = self._validate(res, m, vrec, inp, out)
-        res.notes.append(f"{out}/{inp}: {N} poles, {M} zeros, fit {fp:.2f} % (simulation, x0 "
+        res.notes.append(f"{out}/{inp}: {plural(N, 'pole')}, {plural(M, 'zero')}, fit {fp:.2f} % "
+                         f"(simulation, x0 "
                          f"{options['x0']}); {m.iterations['local_searches']} local searches "
                          f"from the data's starts and a {m.iterations['grid_evaluations']}-point "
                          f"grid, best from {m.iterations['best_start']}")
@@ -182,6 +217,11 @@ class TransferFunction(Experiment):
                              f"record's {m.setup.T:g} s")
         yv, _ = simulate_on(m, v.u, v.y)
         fp = fit_percent(v.y, yv)
+        if fp < 0:
+            res.warnings.append(f"{out}: the model simulates the validation record {vrec.label} "
+                                f"at {fp:.1f} %, worse than its mean: it does not describe that "
+                                "record (another operating point, or a structure that misses "
+                                "something)")
         res.figures.append(Figure(f"tf_{out}_validation", "t [s]", f"{out} [{vrec.unit(out)}]",
                                   [Series(v.t, v.y, "measured"),
                                    Series(v.t, yv, f"model ({fp:.1f} %)", "dashed")],

@@ -11,6 +11,22 @@ from heli_id.io.records import Record
 from heli_id.models import quanser
 
 
+# the Quanser 3-DOF helicopter's encoders, counts per revolution (metadata ``elev_counts``,
+# ``pitch_counts``, ``travel_counts`` give another rig's)
+ENCODER_COUNTS = {"elev": 4096, "pitch": 4096, "travel": 8192}
+
+
+def encoder_quantum(rec: Record, name: str) -> float:
+    """The resolution [rad] of encoder ``name``: the step the log shows when it moves, else
+    2π over its counts per revolution (metadata ``NAME_counts``, default the Quanser's)."""
+    from heli_id.fitting.noise import quantum
+
+    q = quantum(rec.signal(name))
+    if q > 0:
+        return q
+    return 2 * np.pi / rec.meta_float(f"{name}_counts", ENCODER_COUNTS[name])
+
+
 def geometry(rec: Record, upstream, *, needed_by: str, required: bool = True):
     """lc, lh, lp, mc, mp from the record's metadata (``--set``) or a ``--params`` file."""
     g, missing = {}, []

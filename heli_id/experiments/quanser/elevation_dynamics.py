@@ -3,9 +3,11 @@
 The open-loop logs of ``elevation-static``: after the step the arm lifts and oscillates,
 lightly damped, about its rest elevation ē. A damped sinusoid c + A·e^(−σt)·cos(ωd·t + φ) is
 fitted to the oscillation (from the first maximum after lift-off), giving ωn² = σ² + ωd² and
-ζ = σ/ωn. Linearised about ē as the CE150 body dynamics,
+ζ = σ/ωn; when the rest elevation creeps (a real rig's motors warm up), a centre drifting as
+c + c1·t is fitted with it, kept when AIC prefers it by more than 10. Linearised about ē as the CE150 body dynamics,
 
-    Je·δe'' + Be·δe' + L2·sin(ē − ec)·δe = 0   ⇒   Je/|L2| = |sin(ē − ec)|/ωn²,   Be/Je = 2ζωn,
+    Je·δe'' + Be·δe' + L2·sin(ē − ec)·δe = 0
+    ⇒   Je/|L2| = |sin(ē − ec)|/ωn²,   Be/Je = 2ζωn,
 
 with the centre-of-gravity offset ec of the chosen static model when a parameter file gives it
 (``e_c`` from ``elevation-static``; 0, the point-mass balance, otherwise),
@@ -66,12 +68,24 @@ class ElevationDynamics(Experiment):
         if not res:
             raise InputError("elevation-dynamics: no oscillation could be fitted")
         params, diags = {}, {"per_voltage": res}
+        notes += [f"Vs = {r['vs']:g} V: ē = {math.degrees(r['e_bar']):.1f}°, ωn = "
+                  f"{r['omega_n']:.4g} ± {r['omega_n_se']:.2g} rad/s, ζ = {r['zeta']:.3g}, "
+                  f"Je/|L2| = {r['ratio']:.4g} ± {r['ratio_se']:.2g} s² (damped sinusoid fit "
+                  f"{r['fit_percent']:.1f} %)" for r in res]
+        warns += [f"Vs = {r['vs']:g} V: the damped sinusoid follows the oscillation at only "
+                  f"{r['fit_percent']:.1f} % (a drifting centre or a changing frequency): its ωn "
+                  "and ζ are rough" for r in res if r["fit_percent"] < 70]
+        warns += ratio_spread(res)
         if L2:
             params, pm = inertia_parameters(res, geom, self.name)
             diags["J_e_point_mass"] = pm
             Jm = params["J_e"].value
             notes.append(f"J_e = {Jm:.4g} kg·m² from the oscillations against {pm:.4g} from the "
                          f"point-mass geometry ({100 * (Jm / pm - 1):+.0f} %)")
+        else:
+            notes.append("J_e and B_e need the geometry (l_c, l_h, l_p, m_c, m_p as metadata, "
+                         "--set, or the parameter file of hover or elevation-static run with "
+                         "it): without it this run gives Je/|L2| and ζ per voltage only")
         return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
                                 figures=across_voltages(res) + figs, tables=[table(res, L2)])
 
@@ -91,16 +105,24 @@ def oscillation(p, ec: float, L2: float | None, warns):
         warns.append(f"{p['source']}: too short after lift-off")
         return None
     fit, model = damped_sinusoid_fit(tt, ee)
+    drifting, dmodel = damped_sinusoid_fit(tt, ee, drift=True)
+    if drifting.success and drifting.aic < fit.aic - 10:    # a creeping rest elevation
+        fit, model = drifting, dmodel
     wn, wn_se, zeta = natural_frequency(fit)
-    wd, eb = fit.values[3], fit.values[0]
+    wd = fit.values[3]
+    eb = float(np.mean(fit.values[0] + (fit.values[5] * (tt - tt[0]) if fit.values.size > 5
+                                        else 0.0)))      # the mean rest elevation
     if not fit.success or zeta >= 0.9 or wd * (tt[-1] - tt[0]) < 4 * math.pi:
         warns.append(f"{p['source']}: no lightly damped oscillation to fit (ζ = {zeta:.2f}, "
                      f"{wd * (tt[-1] - tt[0]) / (2 * math.pi):.1f} periods): left out")
         return None
     ratio = abs(math.sin(eb - ec)) / wn ** 2
     ratio_se = 2 * ratio * wn_se / wn
+    from heli_id.fitting.residuals import fit_percent
+
     row = {"vs": p["vs"], "e_bar": eb, "omega_n": wn, "omega_n_se": wn_se, "zeta": zeta,
-           "ratio": ratio, "ratio_se": ratio_se}
+           "ratio": ratio, "ratio_se": ratio_se, "fit_percent": fit_percent(ee, model(fit.values)),
+           "centre_drift_deg_per_s": math.degrees(fit.values[5]) if fit.values.size > 5 else 0.0}
     if L2:
         row.update({"J_e": ratio * L2, "J_e_se": ratio_se * L2,
                     "B_e": 2 * zeta * wn * ratio * L2})
@@ -110,6 +132,24 @@ def oscillation(p, ec: float, L2: float | None, warns):
                  caption=f"{p['source']}: Vs = {p['vs']:g} V, ωn = {wn:.3g} rad/s, "
                          f"ζ = {zeta:.3g}")
     return row, fig
+
+
+def ratio_spread(res) -> list[str]:
+    """A warning when Je/|L2| changes across the voltages beyond its errors: one linearised
+    pendulum with one inertia does not describe the range."""
+    r = np.array([x["ratio"] for x in res])
+    se = np.array([x["ratio_se"] for x in res])
+    if r.size < 2:
+        return []
+    w = 1 / np.maximum(se, 1e-300) ** 2
+    m = np.sum(w * r) / np.sum(w)
+    chi2 = float(np.sum(w * (r - m) ** 2))
+    if chi2 / (r.size - 1) < 9 or np.ptp(r) < 0.05 * m:    # within errors, or within 5 %
+        return []
+    return [f"Je/|L2| goes from {r[0]:.3g} s² at {res[0]['vs']:g} V to {r[-1]:.3g} s² at "
+            f"{res[-1]['vs']:g} V, beyond its errors: the linearised pendulum's stiffness "
+            "L2·sin(ē − ec) does not hold over this range (a thrust-dependent term, a dead band "
+            "or the cg offset); J_e from it is an average"]
 
 
 def inertia_parameters(res, geom, experiment: str):

@@ -7,7 +7,8 @@ known resting attitude must be given (metadata ``elev_rest`` [rad], e.g. from an
 with its uncertainty ``elev_rest_stderr``), and e_offset = elev_rest − mean(e_encoder).
 
 Standard error: the noise, from the block-mean scatter of the samples; the encoder's
-resolution q/√12 when it does not move at all (its quantisation error does not average out);
+resolution q/√12 when it does not move at all (its quantisation error does not average out;
+q = 2π/4096 rad, the Quanser's elevation encoder, unless the metadata ``elev_counts`` says);
 and, from the accelerometer, its bias, which at rest cannot be separated from the attitude.
 A bias b per axis turns the attitude by δe = (r·bx − ax·(ay·by + az·bz)/r)/g², r = √(ay² +
 az²): for independent biases of standard uncertainty σ_b that is σ_e = σ_b/g. σ_b is the
@@ -25,8 +26,7 @@ import numpy as np
 from heli_id.constants import GRAVITY
 from heli_id.errors import InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec
-from heli_id.experiments.quanser.common import imu_angles
-from heli_id.fitting.noise import resolution
+from heli_id.experiments.quanser.common import encoder_quantum, imu_angles
 from heli_id.fitting.uncertainty import block_mean_se
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series
@@ -66,7 +66,7 @@ class EncoderOffset(Experiment):
                              "resting attitude as metadata (--set elev_rest=RAD)")
         parts["noise"] = block_mean_se(d) if np.ptp(d) > 0 else 0.0
         if np.ptp(enc) == 0:
-            parts["encoder_resolution"] = resolution(enc) / math.sqrt(12)
+            parts["encoder_resolution"] = encoder_quantum(rec, "elev") / math.sqrt(12)
         parts = {k: v for k, v in parts.items() if v > 0}
         se = math.sqrt(sum(v * v for v in parts.values()))
         off = float(d.mean())

@@ -38,6 +38,29 @@ from heli_id.models import quanser
 
 LABELS = {"K1": ("Ṽd [V]", "p'' [rad/s²]"), "K2": ("Vs [V]", "e'' [rad/s²]"),
           "K3": ("pitch [rad]", "λ'' [rad/s²]")}
+# the physics' signs: thrust pitches the front up (K1 > 0) and lifts the arm (K2 > 0); a
+# positive pitch turns the travel negative (K3 < 0)
+SIGNS = {"K1": (1, "a positive Vd raises the front motor"),
+         "K2": (1, "thrust lifts the arm"), "K3": (-1, "a positive pitch turns the travel "
+                                                      "negative")}
+
+
+def sign_warnings(params, diags, damping: bool) -> list[str]:
+    """The gains against the physics' signs, and dampings that would feed energy in."""
+    warns = []
+    for k, (sign, why) in SIGNS.items():
+        p = params[k]
+        if p.value * sign <= 0:
+            warns.append(f"{k} = {p.value:.3g} ± {p.stderr:.2g} has the wrong sign ({why}): "
+                         f"the log does not determine it (R² = {diags[f'{k}_r2']:.3f}), or its "
+                         "columns are not the rig's v_f, v_b, elev, pitch, travel in the "
+                         "Quanser convention")
+        rate = diags.get(f"{k}_rate_coefficient")
+        if damping and rate is not None and rate > 0:
+            warns.append(f"{k}: the rate coefficient is positive ({rate:.3g} 1/s), a negative "
+                         "damping no rig has: the model misses something on this axis (in closed "
+                         f"loop typically the motors' lag behind the voltage), which may bias {k}")
+    return warns
 
 
 def log_regressors(rec, upstream, options):
@@ -56,7 +79,8 @@ def log_regressors(rec, upstream, options):
     if big.size:
         raise InputError(f"{rec.label}: column 'v_f', {rec.line_of(int(big[0]))}: "
                          f"{max(abs(vf[big[0]]), abs(vb[big[0]])):.0f} V, a logging "
-                         f"transient: trim it with --t-start {t[big[-1]] + dt:.3g}")
+                         f"transient: trim it with --t-start "
+                         f"{math.ceil((t[big[-1]] + dt + 0.02) / 0.05) * 0.05:.3g}")
     p, e, lam = rec.signal("pitch"), elevation(rec, upstream), rec.signal("travel")
     win = max(7, int(round(options["window"] / dt)) | 1)
 
@@ -163,6 +187,7 @@ class FlightDynamics(Experiment):
             k3c, k3c_se = params["K3"].value, params["K3"].stderr
             params["K3"] = Parameter(k3c * vs0, "1/s^2", float(math.hypot(k3c_se * vs0,
                                                                           k3c * vs0_se)), self.name)
+        warns += sign_warnings(params, diags, options["damping"])
         notes, tables = self._point_mass(records[0], upstream, params, diags)
         diags.update({"n_samples": int(cat["p"][0].size), "newey_west_lag": int(lag)})
         return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,

@@ -29,8 +29,8 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       propagate_upstream)
-from heli_id.experiments.quanser.common import (elevation, geometry, geometry_parameters,
-                                                voltages)
+from heli_id.experiments.quanser.common import (elevation, encoder_quantum, geometry,
+                                                geometry_parameters, voltages)
 from heli_id.fitting.noise import resolution
 from heli_id.fitting.uncertainty import block_mean_se, delta_method, jacobian
 from heli_id.io.params import Parameter
@@ -40,9 +40,10 @@ from heli_id.report.figures import Figure, Series
 DERIVED = ("K_f", "J_p", "J_e", "J_lambda", "K1", "K2", "K3")
 
 
-def hover_voltage(vs, p, e, k: int) -> tuple[float, float, np.ndarray]:
+def hover_voltage(vs, p, e, k: int, quanta=None) -> tuple[float, float, np.ndarray]:
     """V_hover = mean(Vs·cos p / cos e) over samples k…, its standard error (block means, and
-    the resolution of any signal that does not move there), and the samples."""
+    the resolution of any signal that does not move there: ``quanta`` {"vs", "p", "e"}, else
+    the signals' own), and the samples."""
     vt = vs[k:] * np.cos(p[k:]) / np.cos(e[k:])
     v = float(vt.mean())
     var = block_mean_se(vt) ** 2 if np.ptp(vt) > 0 else 0.0
@@ -50,7 +51,8 @@ def hover_voltage(vs, p, e, k: int) -> tuple[float, float, np.ndarray]:
              "p": float(-v * np.mean(np.tan(p[k:]))), "e": float(v * np.mean(np.tan(e[k:])))}
     for name, x in (("vs", vs), ("p", p), ("e", e)):
         if np.ptp(x[k:]) == 0:      # not dithered: its resolution does not average out
-            var += (grads[name] * resolution(x) / math.sqrt(12)) ** 2
+            q = (quanta or {}).get(name, resolution(x))
+            var += (grads[name] * q / math.sqrt(12)) ** 2
     return v, math.sqrt(var), vt
 
 
@@ -87,7 +89,9 @@ class Hover(Experiment):
             raise InputError(f"{rec.label}: the elevation is {math.degrees(np.mean(e[k:])):.1f}° "
                              "in the settled part (e_offset applied): not a hover (is --tail "
                              "within the settled part?)")
-        vh, vh_se, _ = hover_voltage(vf + vb, p, e, k)
+        quanta = {"vs": resolution(vf + vb), "e": encoder_quantum(rec, "elev"),
+                  "p": encoder_quantum(rec, "pitch") if rec.has("pitch") else 0.0}
+        vh, vh_se, _ = hover_voltage(vf + vb, p, e, k, quanta)
         up = {k_: upstream.get(k_) for k_ in ("e_offset",)
               if k_ in upstream and options["encoder_zero"] == "table"}
         if up:
@@ -100,8 +104,15 @@ class Hover(Experiment):
             params["V_s0"] = Parameter(vs0, "V", vs0_se, self.name)
         else:
             vs0, vs0_se = vh, vh_se
-            warns.append("no dead band V_dz given (elevation-static identifies it): K_f and the "
-                         "gains assume none, and are low by 2·V_dz/V_hover if the motors have one")
+            static = [k for k in ("V_s0", "e_c") if k in upstream
+                      and upstream.get(k).experiment == "elevation-static"]
+            if static:
+                notes.append("no dead band: elevation-static preferred a model without one, so "
+                             "K_f and the gains use V_hover as the balance voltage")
+            else:
+                warns.append("no dead band V_dz given (elevation-static identifies it): K_f and "
+                             "the gains assume none, and are low by 2·V_dz/V_hover if the motors "
+                             "have one")
         geom = geometry(rec, upstream, needed_by=self.name, required=False)
         if geom is not None:
             params.update(derived(vs0, vs0_se, geom, self.name))

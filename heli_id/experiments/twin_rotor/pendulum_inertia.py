@@ -2,8 +2,10 @@
 
 The part swings about a pivot O at distance L from its centre of mass with small amplitude.
 The period comes from a least-squares fit of a damped sinusoid c + A·e^(−σt)·cos(ωd·t + φ) to
-the logged angle θ(t) (not a stopwatch); the undamped natural frequency ωn² = ωd² + σ² gives
-the small-oscillation period T = 2π/ωn. Then
+the logged angle θ(t) (not a stopwatch); the undamped natural frequency ωn² = ωd² + σ², put
+back to a vanishing amplitude (a swing of amplitude A is slower by A²/16, over the record's
+mean A²: 2·10⁻⁴ at 0.06 rad, many times the fit's own error), gives the small-oscillation
+period T = 2π/ωn. Then
 
     I_O = m·g·L·T²/(4π²),     I_C = I_O − m·L²    (parallel-axis theorem).
 
@@ -27,6 +29,15 @@ from heli_id.fitting.uncertainty import delta_method
 from heli_id.io.params import Parameter
 
 
+def mean_square_amplitude(fit, duration: float) -> float:
+    """Mean of A(t)² over the record for A(t) = A·e^(−σt) [rad²]: a pendulum's period grows with
+    its amplitude, T(A) = T0·(1 + A²/16 + …), so the small-oscillation ωn is the fitted one
+    times (1 + ⟨A²⟩/16) (the next term, 11·A⁴/3072, is below 1e-5 for A < 0.35 rad)."""
+    A, s = abs(fit.values[1]), fit.values[2]
+    x = 2 * s * duration
+    return float(A * A * (-math.expm1(-x) / x if x > 1e-9 else 1.0))
+
+
 class PendulumInertia(Experiment):
     name = "pendulum-inertia"
     rig_kind = "twin-rotor"
@@ -48,6 +59,7 @@ class PendulumInertia(Experiment):
             n, se, _ = natural_frequency(fit)
             if 2 * math.pi / fit.values[3] > (t[-1] - t[0]) / 2:
                 raise InputError(f"{rec.label}: the record holds less than two periods")
+            n = n * (1 + mean_square_amplitude(fit, t[-1] - t[0]) / 16)
             if abs(fit.values[1]) > 0.35:
                 fits.append(f"{rec.label}: amplitude {abs(fit.values[1]):.2f} rad is not small "
                             "(period grows about A²/16): swing it less")

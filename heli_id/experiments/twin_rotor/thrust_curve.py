@@ -4,7 +4,9 @@ Thrust F [N] measured against PWM duty u [%] (load cells). Three models, each fi
 least squares with standard errors, compared by AICc (AIC with the small-sample correction
 2k(k+1)/(n−k−1), as a thrust table has a handful of points):
 
-    proportional  F = k·u          affine  F = c0 + c1·u          quadratic  F = q0 + q1·u + q2·u²
+    proportional  F = k·u
+    affine        F = c0 + c1·u
+    quadratic     F = q0 + q1·u + q2·u²
 
 ``--direction thrust`` fits F(u); ``--direction duty`` fits u(F), what a controller needs to
 turn a demanded thrust into a duty (the paper's 46.9345 %/N is the proportional u(F)).

@@ -9,7 +9,11 @@ combinations a log can identify: with Vs = Vf + Vb, Vd = Vf − Vb [V],
 
 (the physical Kf, J's and lengths cannot be told apart from a log: only these ratios). The
 start values are the course geometry's point-mass ones with Kf = 0.133 N/V; the dampings
-start at zero. At hover, V_s0 = −K_g/K2 and K3 = K_l·V_s0.
+start at zero. At hover, V_s0 = −K_g/K2 and K3 = K_l·V_s0. The signs are the physics':
+thrust lifts (K2 > 0) and pitches the front up (K1 > 0), a positive pitch turns the travel
+negative (K_l < 0), and without thrust the arm falls (K_g < 0, so that V_s0 > 0); the bounds
+keep a fit from a mirror solution with every sign flipped, which an output-error fit of a
+closed-loop log can otherwise fall into.
 """
 
 import casadi as ca
@@ -20,10 +24,10 @@ STATE_UNITS = ["rad", "rad", "rad", "rad/s", "rad/s", "rad/s"]
 INPUTS = ["v_f", "v_b"]
 OUTPUTS = ["pitch", "elev", "travel"]
 PARAMETERS = {
-    "K1": {"value": 0.528, "unit": "1/(V*s^2)"},
-    "K_g": {"value": -0.638, "unit": "1/s^2"},
-    "K2": {"value": 0.0849, "unit": "1/(V*s^2)"},
-    "K_l": {"value": -0.0815, "unit": "1/(V*s^2)"},
+    "K1": {"value": 0.528, "lower": 0.0, "unit": "1/(V*s^2)"},
+    "K_g": {"value": -0.638, "upper": 0.0, "unit": "1/s^2"},
+    "K2": {"value": 0.0849, "lower": 0.0, "unit": "1/(V*s^2)"},
+    "K_l": {"value": -0.0815, "upper": 0.0, "unit": "1/(V*s^2)"},
     "d_p": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
     "d_e": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
     "d_l": {"value": 0.0, "lower": 0.0, "unit": "1/s"},

@@ -6,7 +6,8 @@ dimensionless scaled forces), outputs the three encoder angles.
     elev''   = −ae1·sin(elev) − ae2·sin(elev)·cos(pitch) − ce·elev' + be·cos(pitch)·Fs
     pitch''  = −at·cos(elev)·sin(pitch) − ct·pitch' + bt·Fd
 
-The start values are the lab's (a poor start: several parameters at 0).
+The start values are the lab's (a poor start: several parameters at 0); the three dampings
+cl, ce, ct are kept non-negative (a negative one would feed energy in: no rig does that).
 """
 
 import casadi as ca
@@ -17,14 +18,14 @@ STATE_UNITS = ["rad", "rad/s", "rad", "rad/s", "rad", "rad/s"]
 INPUTS = ["Fs", "Fd"]
 OUTPUTS = ["travel", "elev", "pitch"]
 PARAMETERS = {
-    "cl": {"value": 0.0, "unit": "1/s"},
+    "cl": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
     "bl": {"value": 0.0, "unit": "1/s^2"},
     "ae1": {"value": 1.131, "unit": "1/s^2"},
     "ae2": {"value": 0.0361, "unit": "1/s^2"},
-    "ce": {"value": 0.0829, "unit": "1/s"},
+    "ce": {"value": 0.0829, "lower": 0.0, "unit": "1/s"},
     "be": {"value": 0.0, "unit": "1/s^2"},
     "at": {"value": -0.331, "unit": "1/s^2"},
-    "ct": {"value": 0.0, "unit": "1/s"},
+    "ct": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
     "bt": {"value": 0.0, "unit": "1/s^2"},
 }
 
