@@ -75,7 +75,10 @@ def load_manifest(path: str) -> Manifest:
         where = f"{path}: run {i + 1}"
         exp = r.get("experiment")
         if exp not in experiments.REGISTRY:
-            raise InputError(f"{where}: unknown experiment {exp!r} (experiments: "
+            from heli_id.errors import suggestion
+
+            raise InputError(f"{where}: unknown experiment {exp!r}"
+                             f"{suggestion(str(exp), experiments.REGISTRY)} (experiments: "
                              f"{', '.join(experiments.names())})")
         data = r.get("data")
         if isinstance(data, str):
@@ -240,9 +243,13 @@ def _one_run(run: Run, merged: ParameterSet, man: Manifest, runs_dir: str, force
 
 
 def _draw_run(outcome, folder: str) -> None:
+    """The run's own pages, titled with the rig and the run (several runs of one experiment
+    stand apart in the rig's report)."""
     from heli_id.report import write_report
 
-    write_report(outcome.document(), os.path.join(folder, "report.pdf"))
+    title = (f"heli-id {outcome.result.experiment} — {outcome.params.rig_id or 'rig'}, run "
+             f"{os.path.basename(folder)}")
+    write_report(outcome.document(title=title), os.path.join(folder, "report.pdf"))
 
 
 def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str | None = None,
@@ -287,17 +294,20 @@ def _sha256(path: str) -> str:
         return hashlib.sha256(fh.read()).hexdigest()
 
 
-def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None]) -> bool:
-    """Draw ``pdf`` unless it exists and was drawn from this very content: the content's hash
-    is kept beside it in ``.NAME.key`` (a line of text), written after a drawing succeeded.
-    Returns whether it drew."""
-    key = hashlib.sha256(json.dumps(content, sort_keys=True, default=lambda o: sorted(o)
-                                    if isinstance(o, (set, frozenset)) else str(o)
-                                    ).encode()).hexdigest()
+def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
+                    force: bool = False) -> bool:
+    """Draw ``pdf`` unless it exists and was drawn from this very content by this version of
+    heli-id (``force``: draw anyway): the hash is kept beside it in ``.NAME.key`` (a line of
+    text), written after a drawing succeeded. Returns whether it drew."""
+    from heli_id import __version__
+
+    key = hashlib.sha256(json.dumps([__version__, content], sort_keys=True,
+                                    default=lambda o: sorted(o) if isinstance(o, (set, frozenset))
+                                    else str(o)).encode()).hexdigest()
     side = os.path.join(os.path.dirname(pdf), f".{os.path.basename(pdf)}.key")
     try:
         with open(side, encoding="utf-8") as fh:
-            if fh.read().strip() == key and os.path.exists(pdf):
+            if fh.read().strip() == key and os.path.exists(pdf) and not force:
                 return False
     except OSError:
         pass
@@ -390,8 +400,11 @@ def summary_blocks(man, statuses, merged, drift):
     for s in statuses:
         state = "identified" if s.state in ("done", "reused") else s.state
         rows.append(f"{s.name:<28} {s.experiment:<20} {state:<10} {s.message}")
-    pars = [f"{k:<12} {p.value:>14.6g} ± {p.stderr or 0:<10.3g} {p.unit:<16} {p.experiment}"
-            for k, p in merged.parameters.items()]
+    w = max([12] + [len(k) for k in merged.parameters])
+    pars = [f"{'parameter':<{w}} {'value':>14}   {'std. error':<10} {'unit':<16} experiment"] + [
+        f"{k:<{w}} {p.value:>14.6g} " + (f"± {p.stderr:<10.3g}" if p.stderr is not None
+                                         else " " * 12) + f" {p.unit:<16} {p.experiment}"
+        for k, p in merged.parameters.items()]
     blocks = [("Manifest", [man.path]), ("Runs (in dependency order)", rows),
               ("Parameters", pars)]
     if drift:
@@ -458,7 +471,7 @@ def outliers(values: list[tuple[str, float, float]], k: float = 3.0) -> set[str]
     return marked
 
 
-def write_comparison(results: list[RigResult], out: str) -> str:
+def write_comparison(results: list[RigResult], out: str, force: bool = False) -> str:
     from heli_id.report.compare import comparison_pdf
 
     names = sorted({k for r in results for k in r.parameters})
@@ -469,7 +482,7 @@ def write_comparison(results: list[RigResult], out: str) -> str:
         unit = next(r.parameters[k]["unit"] for r in results if k in r.parameters)
         table[k] = (unit, vals, outliers(vals) if len(vals) >= 3 else set())
     path = os.path.join(out, "comparison.pdf")
-    draw_if_changed(path, table, lambda: comparison_pdf(table, path))
+    draw_if_changed(path, table, lambda: comparison_pdf(table, path), force)
     return path
 
 
@@ -540,5 +553,5 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
     everything = results + earlier
     write_summary(everything, out)
     if any(r.parameters for r in everything):
-        write_comparison(everything, out)
+        write_comparison(everything, out, force)
     return results

@@ -22,11 +22,16 @@ class FitError(HeliIdError):
     """The fit failed, or its result cannot be trusted; says what to try."""
 
 
-def suggestion(name: str, choices) -> str:
-    """" (did you mean 'x'?)" for a mistyped name, or ""."""
+def close_matches(name: str, choices, cutoff: float = 0.6, n: int = 2) -> list[str]:
+    """The names among ``choices`` a mistyped ``name`` most likely meant (difflib)."""
     import difflib
 
-    close = difflib.get_close_matches(name, list(choices), n=2, cutoff=0.6)
+    return difflib.get_close_matches(name, list(choices), n=n, cutoff=cutoff)
+
+
+def suggestion(name: str, choices) -> str:
+    """" (did you mean 'x'?)" for a mistyped name, or ""."""
+    close = close_matches(name, choices)
     return f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
 
 

@@ -207,21 +207,26 @@ def sampling_document(rig: RigModel, analysis, command: str):
     if rec:
         sections.insert(0, ("Recommended sampling period", [
             f"Ts = {rec['Ts_s']:g} s: every channel's bound holds; the tightest is "
-            f"{rec['channel']} ({rec['rule']}: Ts <= {rec['bound_s']:.3g} s). The plots mark "
-            f"the Nyquist frequency π/Ts and the samples of the step responses at this Ts."]))
+            f"{rec['channel']} ({rec['rule']}: Ts <= {rec['bound_s']:.3g} s). The Bode plots "
+            "mark the Nyquist frequency π/Ts, the step plots the rise time (10-90 %) and how "
+            "many samples at this Ts it spans."]))
     if rig.filled:
-        sections.insert(2, ("Typical values used", [typical_text(rig)]))
+        at = next(i for i, (head, _) in enumerate(sections) if head == "Setpoint") + 1
+        sections.insert(at, ("Typical values used", [typical_text(rig)]))
     rig_id = read_params(rig.path).rig_id
     return Document(f"heli-id sampling — {f'rig {rig_id} ({rig.path})' if rig_id else rig.path}",
-                    sections, sampling_figures(rig, analysis.channels, rec.get("Ts_s")),
+                    sections, sampling_figures(rig, analysis.channels, rec.get("Ts_s"),
+                                               analysis.summary["sampling"]),
                     [Table("sampling period per channel", ["channel", "Bode Ts [s]",
                                                            "step Ts min [s]", "step Ts max [s]",
                                                            "note"], rows)])
 
 
-def sampling_figures(rig: RigModel, channels, ts: float | None = None) -> list[Figure]:
+def sampling_figures(rig: RigModel, channels, ts: float | None = None,
+                     rules: dict | None = None) -> list[Figure]:
     """Bode magnitude and step response of every channel; with ``ts`` the Nyquist frequency
-    π/ts on the Bode plots and the samples at ts on the step responses."""
+    π/ts on the Bode plots and, on the step responses, the rise time of the step rule
+    (``rules``: :func:`heli_id.models.linear.sampling_rules` per channel) in samples at ts."""
     from scipy import signal
 
     from heli_id.models import linear as lin
@@ -249,10 +254,13 @@ def sampling_figures(rig: RigModel, channels, ts: float | None = None) -> list[F
         step = [Series(T, y, lab)]
         final = y[-1]
         if abs(final) > 1e-12 * (1 + np.abs(y).max()):
-            t10, t90 = T[np.argmax(y / final >= 0.1)], T[np.argmax(y / final >= 0.9)]
+            t10 = T[np.argmax(y / final >= 0.1)]
+            tr = (rules or {}).get(key, {}).get("rise_time_s") or \
+                T[np.argmax(y / final >= 0.9)] - t10
+            t90 = t10 + tr
             lo, hi = float(np.min(y)), float(np.max(y))
-            text = f"rise 10–90 %: {t90 - t10:.3g} s" + (
-                f" = {(t90 - t10) / ts:.0f} samples at Ts = {ts:g} s" if ts else "")
+            text = f"rise 10–90 %: {tr:.3g} s" + (
+                f" = {tr / ts:.0f} samples at Ts = {ts:g} s" if ts else "")
             step.append(Series([t10, t10, np.nan, t90, t90], [lo, hi, np.nan, lo, hi], text,
                                "dashed"))
         figs.append(Figure(f"step_{ce150.OUTPUTS[i]}_{ce150.INPUTS[j]}", "t [s]",

@@ -29,11 +29,12 @@ class Outcome:
         """Every figure, the deferred ones (cost profiles) computed now."""
         return self.result.all_figures()
 
-    def document(self, figures=None):
+    def document(self, figures=None, title: str | None = None):
         """The report of this run (``figures``: already computed ones, to draw them once)."""
         from heli_id.report.document import from_outcome
 
-        return from_outcome(self, figures=(lambda: figures) if figures is not None else None)
+        return from_outcome(self, title,
+                            figures=(lambda: figures) if figures is not None else None)
 
 
 Runs = Sequence[str] | str | None

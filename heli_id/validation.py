@@ -78,10 +78,7 @@ def _initial_state(Y, outs, vals, u1, u2, config):
 
 def read_log(data_path: str, columns=None, var=None, window=(None, None)) -> list:
     """The records of a log, each cut to ``window`` (--t-start, --t-end [s]) when given."""
-    recs = load_records(data_path, columns=columns, var=var)
-    if window[0] is None and window[1] is None:
-        return recs
-    return [r.window(*window) for r in recs]
+    return [r.window(*window) for r in load_records(data_path, columns=columns, var=var)]
 
 
 def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: bool = False,

@@ -66,10 +66,19 @@ def test_broken_run_is_isolated_and_reuse_and_force(rig, tmp_path, runner):
     res = runner.invoke(cli, ["batch", m, "--out", str(out)])
     assert res.exit_code == 0, res.output
     assert "4/4 runs ok (2 reused)" in res.stdout
+    pdfs = [out / "r2" / "report.pdf", out / "comparison.pdf"]
+
+    def written():            # each write is a new file renamed into place
+        return [(p.stat().st_ino, p.stat().st_mtime_ns) for p in pdfs]
+    before = written()
     res = runner.invoke(cli, ["batch", m, "--out", str(out)])
     assert "4/4 runs ok (4 reused)" in res.stdout
+    # nothing changed: neither the rig report nor the comparison is drawn again
+    assert written() == before
+    assert "report.pdf unchanged: not redrawn" in res.stderr
     res = runner.invoke(cli, ["batch", m, "--out", str(out), "--force"])
     assert "4/4 runs ok (0 reused)" in res.stdout
+    assert all(a != b for a, b in zip(written(), before))
 
 
 def test_dask_local_cluster(rig, tmp_path):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import glob
 import json
+import math
 import os
 import re
 import shlex
@@ -68,6 +69,32 @@ def test_lists_and_formulas_keep_their_lines(runner):
 def test_mistyped_commands_get_a_suggestion(runner, args, suggestion):
     res = runner.invoke(cli, args)
     assert res.exit_code == 2 and suggestion in res.output + (res.stderr or "")
+
+
+def _shown_examples(text: str) -> list[str]:
+    """The example commands a --help shows, continued lines joined, comments dropped."""
+    block = text.split("Examples (from the top folder of a clone, on the bundled data):")[1]
+    out, cur = [], ""
+    for line in block.splitlines():
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        cur += (" " if cur else "") + line.rstrip("\\").strip()
+        if not line.endswith("\\"):
+            out.append(cur)
+            cur = ""
+    return out
+
+
+def test_the_examples_shown_are_the_ones_run(runner):
+    """What a user pastes from a --help is a command the suite runs (a broken line or a
+    comment swallowed by a continuation would differ)."""
+    run = {" ".join(shlex.split(c, comments=True)) for c in examples.runnable()}
+    for path, _ in walk(cli, click.Context(cli)):
+        shown = _shown_examples(runner.invoke(cli, [*path, "--help"], terminal_width=80).output)
+        assert shown, path
+        for cmd in shown:
+            assert " ".join(shlex.split(cmd, comments=True)) in run | {"heli-id demo"}, (path, cmd)
 
 
 def test_the_examples_run(demo, tmp_path, monkeypatch, runner):
@@ -212,7 +239,9 @@ def test_typical_values_and_the_recommended_sampling_period(runner, demo, tmp_pa
     bounds = [r["bode_Ts_s"] for r in out["sampling"].values() if "bode_Ts_s" in r] + \
         [r["step_Ts_range_s"][1] for r in out["sampling"].values() if "step_Ts_range_s" in r]
     ts = out["recommended"]["Ts_s"]
-    assert ts <= min(bounds) and ts > 0.4 * min(bounds)
+    k = math.floor(math.log10(min(bounds)))
+    nice = [n * 10.0 ** e for e in (k - 1, k) for n in (1, 2, 2.5, 5)]
+    assert ts == pytest.approx(max(v for v in nice if v <= min(bounds)), rel=1e-9)
     part = tmp_path / "part.toml"
     from heli_id.io.params import read_params
 
@@ -238,3 +267,23 @@ def test_validate_says_what_a_tf_or_arx_file_is(runner, tmp_path):
         res = runner.invoke(cli, cmd)
         assert res.exit_code == 1 and "a fit tf parameter file (one channel's transfer " \
             "function, not a rig model)" in _err(res), _err(res)
+
+
+def test_plain_text_of_the_docstrings():
+    from heli_id.cli.help import plain
+
+    text = plain('''Torque τ = a*u*|u| [N*m] (``--motor side``, :class:`~heli_id.io.Record`,
+    :math:`T_s < 0.1`).
+
+    - first item, wrapped
+      over two lines
+    - second: x = 2·y
+
+        F = k·u
+
+    A sentence whose wrapped line starts with a year
+    2019. is not a list.''')
+    assert "a*u*|u| [N*m] (--motor side, Record, T_s < 0.1)" in " ".join(text.split())
+    assert "- first item, wrapped over two lines\n- second: x = 2·y" in text
+    assert "\b\n    F = k·u" in text
+    assert "\b" not in text.split("F = k·u")[1]          # the last paragraph flows

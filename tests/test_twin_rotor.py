@@ -49,7 +49,7 @@ def test_pendulum_inertia():
     rng = np.random.default_rng(11)
     m, L = tr["mass"], tr["L"]
     I_O = tr["I_C"] + m * L * L
-    recs = [make_record(twin_rotor._pendulum(tr, rng, amp),
+    recs = [make_record(twin_rotor.pendulum_swing(tr, rng, amp),
                         {"mass": m, "L": L, "mass_stderr": 0.001, "L_stderr": 0.0005})
             for amp in (0.06, 0.045)]
     r = experiments.get("pendulum-inertia").fit(recs)

@@ -17,13 +17,14 @@ class SuggestingGroup(click.Group):
 
     def resolve_command(self, ctx, args):
         name = click.utils.make_str(args[0]) if args else ""
-        if name and not name.startswith("-"):
+        if name and not name.startswith("-") and not ctx.resilient_parsing:
             known = self.list_commands(ctx)
             if name not in known:
-                from heli_id.errors import suggestion
+                from heli_id.errors import close_matches
 
-                hint = suggestion(name, known)[2:-1]
-                ctx.fail(f"No such command '{name}'. {hint[0].upper()}{hint[1:]}" if hint
+                close = close_matches(name, known)
+                ctx.fail(f"No such command '{name}'. Did you mean "
+                         f"{' or '.join(repr(c) for c in close)}?" if close
                          else f"No such command '{name}' (commands: {', '.join(known)}).")
         return super().resolve_command(ctx, args)
 

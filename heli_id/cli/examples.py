@@ -46,8 +46,11 @@ STEPS: dict[str, tuple[str, tuple[str, ...]]] = {
             f"--validate {C}arx_prbs_validation.csv -o arx.toml", ()),
     "tf": (f"heli-id fit tf {C}motor_dynamics_side.csv --input u2 --output y_azim --poles 2 "
            "--zeros 0 -o tf.toml", ()),
+    "greybox_why": ("# the static experiments measure tau_g, tau_gext: held, as the closed loop "
+                    "cannot tell them from a1, b1, I, B (all torques scale together)", ()),
     "greybox": (f"heli-id fit greybox {C}closed_loop_pid.csv --model ce150 --params {RIG} "
-                "--fix K_r --fix T0r --fix Tpr -o grey.toml", ("demo",)),
+                "--fix tau_g --fix tau_gext --fix K_r --fix T0r --fix Tpr -o grey.toml",
+                ("demo",)),
     "offset": (f"heli-id fit encoder-offset {Q}rest.csv -o offset.toml", ()),
     "hover": (f"heli-id fit hover {Q}hover.csv --params offset.toml -o hover.toml", ("offset",)),
     "static": (f"heli-id fit elevation-static {Q}elev_27.csv {Q}elev_32.csv {Q}elev_37.csv "
@@ -85,9 +88,9 @@ STEPS: dict[str, tuple[str, tuple[str, ...]]] = {
     "validate_model": (f"heli-id validate grey.toml {C}closed_loop_pid.csv --model ce150 "
                        "--report grey_check.pdf", ("greybox",)),
     "convert": (f"heli-id convert {C}arx_prbs.csv -o arx_prbs.h5", ()),
-    "convert_quarc": ("# QUARC writes one .mat per scope: heli-id convert "
-                      "Log_Input_Voltage.mat:t,v_pitch Log_Theta_Response.mat:t,-,-,pitch "
-                      "-o pitch.csv", ()),
+    "convert_quarc": ("# QUARC writes one .mat per scope; two scopes' logs joined:", ()),
+    "convert_quarc2": ("#   heli-id convert volts.mat:t,v_pitch theta.mat:t,-,-,pitch "
+                       "-o pitch.csv", ()),
     "batch": ("heli-id batch experiments/quanser-a.toml experiments/twin-rotor.toml --jobs 2 "
               "--out batch", ()),
     "batch_again": ("heli-id batch experiments/quanser-a.toml --out batch --baseline batch "
@@ -121,7 +124,7 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "fit thrust-curve": ("thrust",),
     "fit arx": ("arx",),
     "fit tf": ("tf",),
-    "fit greybox": ("greybox",),
+    "fit greybox": ("greybox_why", "greybox"),
     "params": ("merge",),
     "params merge": ("merge",),
     "model": ("linearize", "linearize_q"),
@@ -132,7 +135,7 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "excite multisine": ("multisine",),
     "simulate": ("simulate", "simulate_loop", "simulate_model"),
     "validate": ("validate", "validate_loop", "validate_model"),
-    "convert": ("convert", "convert_quarc"),
+    "convert": ("convert", "convert_quarc", "convert_quarc2"),
     "batch": ("batch", "batch_again"),
     "datasets": ("generate",),
     "datasets generate": ("generate",),

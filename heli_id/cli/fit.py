@@ -165,10 +165,14 @@ def make_command(name: str) -> click.Command:
         else:
             click.echo(f"{name}: " + (f"rig {outcome.params.rig_id}" if outcome.params.rig_id
                                       else ", ".join(data)))
+            from heli_id.report.document import parameter_status
+
             for k, p in r.parameters.items():
-                se = "" if p.stderr is None else f" ± {p.stderr:.3g}"
+                status = parameter_status(p)
+                se = "" if p.stderr is None or status else f" ± {p.stderr:.3g}"
                 unit = "" if p.unit in ("", "1") else f" {p.unit}"
-                click.echo(f"  {k:>10} = {p.value:.6g}{se}{unit}")
+                click.echo(f"  {k:>10} = {p.value:.6g}{se}{unit}" + (f" ({status})" if status
+                                                                    else ""))
             for line in fit_lines(r.diagnostics):
                 click.echo(line)
             for n in r.notes:

@@ -15,9 +15,10 @@ import textwrap
 
 WIDTH = 76                     # click indents help by 2 and wraps at 78 of 80 columns
 
-_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`(~?)([^`<]+?)(?:\s*<[^>]*>)?`")
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`(~?)([^`]+?)(?:\s*<[^>`]*>)?`")
 _LITERAL = re.compile(r"``(.+?)``")
 _BULLET = re.compile(r"^(\s*)([-*•]|\d+[.)])\s+")
+_DASH = re.compile(r"^(\s*)([-*•])\s+")
 _REFERENCE = re.compile(r"`([^`<]+?)(?:\s*<[^>]*>)?`_")
 _INTERPRETED = re.compile(r"(?<![`\w])`([^`]+)`(?![`\w])")
 
@@ -79,7 +80,8 @@ def plain(doc: str | None, width: int = WIDTH) -> str:
         first = _indent(lines[0])
         if all(_indent(ln) > 0 for ln in lines):                       # a formula block
             blocks.append("\b\n" + "\n".join(inline(ln) for ln in lines))
-        elif any(_BULLET.match(ln) for ln in lines) or any(_indent(ln) > first for ln in lines):
+        elif (_BULLET.match(lines[0]) or any(_DASH.match(ln) for ln in lines)
+              or any(_indent(ln) > first for ln in lines)):
             blocks.append("\b\n" + "\n".join(_list_block(lines, width)))
         else:
             blocks.append(inline(" ".join(ln.strip() for ln in lines)))
@@ -102,7 +104,8 @@ def examples_epilog(examples: list[str], title: str = "Examples") -> str:
     lines = []
     for ex in examples:
         if ex.startswith("#"):
-            lines.append("  " + ex)
+            lines.extend(textwrap.wrap(ex, WIDTH, initial_indent="  ",
+                                       subsequent_indent="  # ", break_on_hyphens=False))
             continue
         lines.extend(_continued(ex))
     return "\b\n" + f"{title} (from the top folder of a clone, on the bundled data):\n" + \
@@ -111,7 +114,13 @@ def examples_epilog(examples: list[str], title: str = "Examples") -> str:
 
 def _continued(command: str, width: int = WIDTH) -> list[str]:
     """A long command broken before an option (an option and its value stay together), each
-    broken line ending in a backslash."""
+    broken line ending in a backslash; a trailing ``# comment`` goes on a line of its own
+    before the command (a backslash inside a comment would not continue the line)."""
+    command, _, comment = command.partition(" #")
+    head = textwrap.wrap("#" + comment, width, initial_indent="  ", subsequent_indent="  # ",
+                         break_on_hyphens=False) if comment.strip() else []
+    if head and len(command) + len(comment) + 4 <= width:
+        return [f"  {command.rstrip()}  #{comment}"]
     words = re.findall(r"(?:\"[^\"]*\"|'[^']*'|\S)+", command)
     groups: list[str] = []
     for w in words:
@@ -127,4 +136,4 @@ def _continued(command: str, width: int = WIDTH) -> list[str]:
             cur = "      "
         cur += g + " "
     lines.append(cur.rstrip())
-    return lines
+    return head + lines

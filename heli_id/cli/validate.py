@@ -117,6 +117,10 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
     if report and no_report:
         raise click.UsageError("--report and --no-report exclude each other")
     refuse_overwriting([report], [rig, data, *compare] + [p for p in (controller, model) if p])
+    if x0 and (controller or not model):
+        raise click.UsageError("--x0 goes with --model in open loop (in the loop the model "
+                               "starts settled at the log's first sample; the CE150 model's "
+                               "initial state is always estimated)")
     if controller:
         out = validation.validate_closed_loop(rig, data, controller, linear=linear,
                                               compare=compare, resample=resample,
@@ -129,9 +133,6 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
         out = validation.validate_model(rig, data, model, x0=x0, command=command_line(),
                                         columns=columns, var=var, window=(t_start, t_end))
     else:
-        if x0:
-            raise click.UsageError("--x0 goes with --model (the CE150 model's initial state is "
-                                   "always estimated)")
         out = validation.validate(rig, data, setup=setup, typical=typical,
                                   command=command_line(), columns=columns, var=var,
                                   window=(t_start, t_end))

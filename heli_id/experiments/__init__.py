@@ -14,6 +14,7 @@ shared helpers (``common.py``); ``generic/`` holds the experiments that fit any 
 from __future__ import annotations
 
 import importlib
+from functools import lru_cache
 from typing import NamedTuple
 
 
@@ -116,6 +117,7 @@ def variants(exp) -> list[tuple[str, dict]]:
     return out
 
 
+@lru_cache(maxsize=1)
 def givers() -> dict[str, str]:
     """Parameter key -> the command that identifies it (``fit motor-static --motor side``),
     over every experiment and its choices; the first one wins."""

@@ -185,7 +185,8 @@ class Experiment:
 
     def check_record(self, record: Record, options: Mapping[str, Any]) -> None:
         """Refuse a record that cannot be this experiment's with these options (before the
-        upstream parameters are looked at: the wrong axis's log is named as such)."""
+        upstream parameters are looked at: the wrong axis's log is named as such). It sees
+        the whole record, before --t-start/--t-end cut it: check columns, not samples."""
 
     def path_options(self, options: Mapping[str, Any]) -> dict[str, str]:
         """The options that name files, as given (for the runner to load and hash)."""

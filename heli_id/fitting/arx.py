@@ -80,11 +80,14 @@ class ArxModel:
     def A(self) -> np.ndarray:
         return np.r_[1.0, self.theta[: self.na]]
 
+    def b_slice(self, j: int) -> slice:
+        """Where input j's b coefficients sit in θ (and in the fit's standard errors)."""
+        start = self.na + sum(self.nb[:j])
+        return slice(start, start + self.nb[j])
+
     def B(self, j: int) -> np.ndarray:
         """Numerator of input j in powers of z⁻¹ from z⁻⁰ (leading nk_j zeros)."""
-        start = self.na + sum(self.nb[:j])
-        b = self.theta[start:start + self.nb[j]]
-        return np.r_[np.zeros(self.nk[j]), b]
+        return np.r_[np.zeros(self.nk[j]), self.theta[self.b_slice(j)]]
 
     def poles(self) -> np.ndarray:
         return np.roots(self.A) if self.na else np.array([])

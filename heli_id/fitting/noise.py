@@ -44,7 +44,9 @@ def noise_level(x: np.ndarray) -> float:
 
 def resolution(x: np.ndarray) -> float:
     """The resolution of a recorded signal: its quantum when it takes several values, else the
-    last decimal place of its one value as stored (0 when that value is exactly 0: unknown)."""
+    last decimal place of its one value as stored (0, unknown, when that value is exactly 0
+    or has more than 8 decimals: a value converted between units has no meaningful last
+    digit)."""
     x = np.asarray(x, float)
     q = quantum(x)
     if q > 0 or x.size == 0 or x[0] == 0:

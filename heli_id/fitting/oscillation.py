@@ -1,4 +1,5 @@
-"""Free oscillations: the dominant period, successive maxima, and the damped-sinusoid fit.
+"""Free oscillations: the dominant period, successive maxima, and the damped-sinusoid fit
+(optionally about a drifting centre).
 
 Every rig has a lightly damped pendulum somewhere (the CE150 body after a release, the Quanser
 arm after a voltage step, a twin-rotor part swinging about a pivot), and every one of them is
@@ -115,6 +116,8 @@ def damped_sinusoid_fit(t: np.ndarray, x: np.ndarray, start=None, *, max_nfev: i
 
     t0 = t - t[0]
     names, units = ["c", "A", "sigma", "omega_d", "phase"], ["rad", "rad", "1/s", "rad/s", "rad"]
+    if start is not None and len(start) != 5 + drift:
+        raise ValueError(f"damped_sinusoid_fit: start needs {5 + drift} values (drift={drift})")
     if start is None:
         if drift:
             c1, c0 = np.polyfit(t0, x, 1)

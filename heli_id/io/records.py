@@ -211,7 +211,7 @@ class Record:
 def column_hint(names: Sequence[str], have: Sequence[str]) -> str:
     """"; names are case-sensitive: …", "; units go in square brackets: …" or "; did you
     mean …" for columns ``names`` that ``have`` lacks, or ""."""
-    import difflib
+    from heli_id.errors import close_matches
 
     lower = {h.lower(): h for h in have}
     for n in names:
@@ -221,7 +221,7 @@ def column_hint(names: Sequence[str], have: Sequence[str]) -> str:
         m = re.fullmatch(r"\s*([^()\[\]]+?)\s*\(([^()]+)\)\s*", h)
         if m and m.group(1) in names:
             return f"; units go in square brackets: write '{m.group(1)} [{m.group(2)}]'"
-    close = [c for n in names for c in difflib.get_close_matches(n, have, n=1, cutoff=0.75)]
+    close = [c for n in names for c in close_matches(n, have, cutoff=0.75, n=1)]
     return f"; did you mean '{close[0]}'?" if close else ""
 
 

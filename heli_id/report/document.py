@@ -32,12 +32,27 @@ def fmt(v: Any) -> str:
     return str(v)
 
 
+def parameter_status(p) -> str:
+    """"held fixed" for a parameter the fit did not move, "not identifiable" for one whose
+    standard error is infinite (a null direction: the warnings name it), else ""."""
+    if p.experiment.endswith("(fixed)"):
+        return "held fixed"
+    if p.stderr is not None and not math.isfinite(p.stderr):
+        return "not identifiable (see the warnings)"
+    return ""
+
+
 def parameter_rows(parameters) -> list[str]:
-    rows = [f"{'parameter':<12} {'value':>14} {'std. error':>12} {'rel.':>8}  unit"]
+    w = max([12] + [len(k) for k in parameters])
+    rows = [f"{'parameter':<{w}} {'value':>14} {'std. error':>12} {'rel.':>8}  unit"]
     for k, p in parameters.items():
-        se = "" if p.stderr is None else f"{p.stderr:.4g}"
-        rel = "" if not p.stderr or p.value == 0 else f"{100 * p.stderr / abs(p.value):.2f} %"
-        rows.append(f"{k:<12} {p.value:>14.6g} {se:>12} {rel:>8}  {p.unit}")
+        status = parameter_status(p)
+        finite = p.stderr is not None and math.isfinite(p.stderr)
+        se = f"{p.stderr:.4g}" if finite else ""
+        rel = "" if not finite or not p.stderr or p.value == 0 else \
+            f"{100 * p.stderr / abs(p.value):.2f} %"
+        rows.append(f"{k:<{w}} {p.value:>14.6g} {se:>12} {rel:>8}  {p.unit or ''}"
+                    + (f"   {status}" if status else ""))
     return rows
 
 
@@ -53,10 +68,11 @@ def _scalar_list(v) -> bool:
     return isinstance(v, list) and 0 < len(v) <= 12 and all(isinstance(x, SCALAR) for x in v)
 
 
-def diagnostic_rows(diagnostics: dict[str, Any], prefix: str = "") -> list[str]:
+def diagnostic_rows(diagnostics: dict[str, Any], prefix: str = "", depth: int = 2) -> list[str]:
     """The diagnostics as lines: scalars, small tables and lists, 95 % intervals and the
     correlations of the physical parameters (initial states left out but for the strongest
-    one); per-axis or per-output blocks (a dict of such dicts) under their name."""
+    one); blocks per axis, output or method (dicts of such things) under their name, to
+    ``depth`` levels. Long lists and lists of tables stay in the parameter file."""
     diag, nested, scalars = [], [], []
     for k, v in diagnostics.items():
         if k in ("correlation", "ci95"):
@@ -67,11 +83,8 @@ def diagnostic_rows(diagnostics: dict[str, Any], prefix: str = "") -> list[str]:
             diag.append(f"{prefix}{k}: " + ", ".join(fmt(x) for x in v))
         elif isinstance(v, dict) and v and all(isinstance(x, SCALAR) for x in v.values()):
             diag.append(f"{prefix}{k}: " + ", ".join(f"{a} = {fmt(b)}" for a, b in v.items()))
-        elif isinstance(v, dict) and any(isinstance(x, dict) and ("dof" in x or "rmse" in x)
-                                         for x in v.values()):
+        elif isinstance(v, dict) and v and depth > 0:
             nested.append((k, v))
-        elif isinstance(v, dict) and "dof" in v and "rmse" in v:
-            nested.append((k, {"": v}))
     diag[:0] = packed(scalars, prefix)
     ci = diagnostics.get("ci95")
     if isinstance(ci, dict):
@@ -80,9 +93,7 @@ def diagnostic_rows(diagnostics: dict[str, Any], prefix: str = "") -> list[str]:
             diag.append(f"{prefix}95 % intervals: " + "; ".join(rows))
     diag += correlation_rows(diagnostics.get("correlation"), prefix)
     for k, v in nested:
-        for sub, block in v.items():
-            if isinstance(block, dict):
-                diag += diagnostic_rows(block, f"{prefix}{k}{'.' + sub if sub else ''}: ")
+        diag += diagnostic_rows(v, f"{prefix}{k}: ", depth - 1)
     return diag
 
 
@@ -106,9 +117,14 @@ def correlation_rows(corr, prefix: str = "") -> list[str]:
     pairs = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))]
     phys = [(i, j) for i, j in pairs if not nuisance(names[i]) and not nuisance(names[j])]
     out = []
-    if phys:
+    shown = phys if len(phys) <= 10 else [(i, j) for i, j in phys if abs(R[i][j]) >= 0.5]
+    if shown:
         out.append(f"{prefix}correlation: " + "; ".join(
-            f"{names[i]}~{names[j]} {R[i][j]:+.3f}" for i, j in phys))
+            f"{names[i]}~{names[j]} {R[i][j]:+.3f}" for i, j in shown)
+            + (f" (the other {len(phys) - len(shown)} pairs below 0.5)"
+               if len(shown) < len(phys) else ""))
+    elif phys:
+        out.append(f"{prefix}correlation: every pair of the {len(phys)} below 0.5 in magnitude")
     mixed = [(abs(R[i][j]), i, j) for i, j in pairs if nuisance(names[i]) != nuisance(names[j])]
     if mixed:
         _, i, j = max(mixed)
@@ -128,7 +144,8 @@ def from_outcome(outcome, title: str | None = None,
     """The report of one experiment run (:class:`heli_id.runner.Outcome`)."""
     r = outcome.result
     rig = outcome.params.rig_id or "rig not named"
-    up = [f"{k} = {p.value:.6g} ± {p.stderr or 0:.3g} {p.unit}" for k, p in r.upstream_used.items()]
+    up = [f"{k} = {p.value:.6g}" + (f" ± {p.stderr:.3g}" if p.stderr is not None else "")
+          + f" {p.unit}" for k, p in r.upstream_used.items()]
     opts = [", ".join(f"{k} = {v}" for k, v in r.options.items())] if r.options else []
     cmd = [outcome.provenance["command"]] if outcome.provenance.get("command") else []
     sections = [("Parameters", parameter_rows(r.parameters)), ("Upstream parameters used", up),

@@ -36,6 +36,7 @@ class Figure:
     kind: str = "xy"             # xy | stem
     xscale: str = "linear"       # linear | log
     yscale: str = "linear"
+    ylim: tuple[float, float] | None = None
 
 
 @dataclass
@@ -60,22 +61,28 @@ def cost_figures(curves, units: dict[str, str] | None = None,
                            [Series(g, d, curves.kind or "cost"),
                             Series([g[0], g[-1]], [1.0, 1.0], "1 σ", "dashed"),
                             Series([g[0], g[-1]], [3.84, 3.84], "95 %", "dashed")],
-                           caption=f"cost along {name}{where}: {curves.kind}"))
+                           caption=f"cost along {name}{where}: {curves.kind}",
+                           # the region that tells the uncertainty: the 1-σ and 95 % levels
+                           ylim=(0.0, 12.0) if np.nanmax(np.asarray(d, float)) > 12 else None))
     return figs
 
 
 def correlation_figures(name: str, tests: dict[str, Any], input_name: str) -> list[Figure]:
     """Residual autocorrelation and input-residual cross-correlation stems, 99 % bands."""
     ac = tests["autocorrelation"]
+
+    def verdict(t):                      # the joint test the warnings come from
+        return f"joint test p = {t['p_value']:.2g}: {'passed' if t['p_value'] > 0.01 else 'failed'}"
     figs = [Figure(f"{name}_autocorrelation", "lag [samples]", "residual autocorrelation [1]",
                    [Series(ac["lags"], ac["rho"], "ρ(k)")], band=ac["band99"], kind="stem",
-                   caption="residual autocorrelation with the 99 % band")]
+                   caption=f"residual autocorrelation, 99 % band ({verdict(ac)})")]
     if "cross_correlation" in tests:
         cc = tests["cross_correlation"]
         figs.append(Figure(f"{name}_crosscorrelation", "lag [samples]",
                            "input-residual correlation [1]", [Series(cc["lags"], cc["r"], "r(k)")],
                            band=cc["band99"], kind="stem",
-                           caption=f"cross-correlation of residuals with {input_name}, 99 % band"))
+                           caption=f"cross-correlation of residuals with {input_name}, 99 % band "
+                                   f"({verdict(cc)})"))
     return figs
 
 
@@ -85,13 +92,14 @@ def simulation_figures(name: str, traces, check, ylabel: str, yunit: str,
     (``traces``: :class:`heli_id.fitting.residuals.Trace`; ``check``: their
     :class:`heli_id.fitting.residuals.SimulationCheck`)."""
     figs = []
+    unit = f" [{yunit}]" if yunit else ""
     for k, (tr, fp) in enumerate(zip(traces, check.fit_percent)):
         lab = tr.label or (f"record {k + 1}" if len(traces) > 1 else "record")
-        figs.append(Figure(f"{name}_fit{k + 1}", "t [s]", f"{ylabel} [{yunit}]",
+        figs.append(Figure(f"{name}_fit{k + 1}", "t [s]", f"{ylabel}{unit}",
                            [Series(tr.t, tr.y, "measured", "line"),
                             Series(tr.t, tr.yhat, "simulated model", "dashed")],
                            caption=f"{lab}: measured and simulated (fit {fp:.1f} %, simulation)"))
-        figs.append(Figure(f"{name}_residuals{k + 1}", "t [s]", f"residual [{yunit}]",
+        figs.append(Figure(f"{name}_residuals{k + 1}", "t [s]", f"residual{unit}",
                            [Series(tr.t, np.asarray(tr.y) - np.asarray(tr.yhat), "residual")],
                            caption=f"residuals: {lab}"))
     return figs + correlation_figures(name, check.tests, input_name)

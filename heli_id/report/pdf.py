@@ -67,6 +67,8 @@ def draw(ax, fig_spec) -> None:
         ax.axhline(-fig_spec.band, color="k", ls=":", lw=0.8, label="99 % band")
     ax.set_xscale(fig_spec.xscale)
     ax.set_yscale(fig_spec.yscale)
+    if fig_spec.ylim is not None:
+        ax.set_ylim(*fig_spec.ylim)
     for axis, scale in ((ax.xaxis, fig_spec.xscale), (ax.yaxis, fig_spec.yscale)):
         if scale == "linear":          # plain tick labels: an offset "+8" is easily missed
             axis.get_major_formatter().set_useOffset(False)
@@ -78,7 +80,7 @@ def draw(ax, fig_spec) -> None:
 
 def text_pages(pdf, plt, title: str, blocks: Sequence[tuple[str, list[str]]]) -> None:
     """Pages of monospace text; continues onto new pages as needed."""
-    lines: list[tuple[str, str]] = [("title", title), ("", "")]
+    lines: list[tuple[str, str]] = [("title", t) for t in textwrap.wrap(title, 70)] + [("", "")]
     for head, body in blocks:
         if not body:
             continue
@@ -94,6 +96,7 @@ def text_pages(pdf, plt, title: str, blocks: Sequence[tuple[str, list[str]]]) ->
         for kind, text in lines[k:k + per_page]:
             if kind == "title":
                 fig.text(0.07, y, text, fontsize=13, weight="bold")
+                y -= 0.008
             elif kind == "head":
                 fig.text(0.07, y, text, fontsize=9.5, weight="bold")
             else:
@@ -103,7 +106,7 @@ def text_pages(pdf, plt, title: str, blocks: Sequence[tuple[str, list[str]]]) ->
         plt.close(fig)
 
 
-def _figure_pages(pdf, plt, figures, per_page: int = 3) -> None:
+def _figure_pages(pdf, plt, figures, header: str = "", per_page: int = 3) -> None:
     for k in range(0, len(figures), per_page):
         chunk = figures[k:k + per_page]
         h = A4[1] * len(chunk) / 3.3
@@ -115,8 +118,10 @@ def _figure_pages(pdf, plt, figures, per_page: int = 3) -> None:
                 ax.set_title(spec.caption, loc="right", fontsize=8, style="italic")
         # fixed margins (in inches, whatever the page height): tight_layout would draw the
         # page twice to measure it
-        fig.subplots_adjust(left=0.9 / A4[0], right=1 - 0.3 / A4[0], top=1 - 0.45 / h,
+        fig.subplots_adjust(left=0.9 / A4[0], right=1 - 0.3 / A4[0], top=1 - 0.6 / h,
                             bottom=0.5 / h, hspace=0.55 * 3.3 / max(len(chunk), 1))
+        if header:                        # which report a loose page belongs to
+            fig.text(0.9 / A4[0], 1 - 0.25 / h, header, fontsize=7, color="0.35")
         pdf.savefig(fig)
         plt.close(fig)
 
@@ -138,12 +143,11 @@ def table_blocks(tables) -> list[tuple[str, list[str]]]:
 
 
 def render(pdf, plt, doc: Document) -> None:
-    """The pages of one document: its text sections, figures, then tables."""
-    text_pages(pdf, plt, doc.title, doc.sections)
+    """The pages of one document: its text sections and tables, then its figures (each
+    figure page headed with the document's title)."""
+    text_pages(pdf, plt, doc.title, list(doc.sections) + table_blocks(doc.tables))
     if doc.figures:
-        _figure_pages(pdf, plt, doc.figures)
-    if doc.tables:
-        text_pages(pdf, plt, f"{doc.title}: tables", table_blocks(doc.tables))
+        _figure_pages(pdf, plt, doc.figures, doc.title)
 
 
 def write_report(documents: Document | Sequence[Document], path: str | os.PathLike, *,

@@ -43,7 +43,9 @@ def draw_truth(seed: int) -> dict[str, float]:
     return tr
 
 
-def _pendulum(tr, rng, amplitude: float, duration: float = 30.0) -> dict[str, np.ndarray]:
+def pendulum_swing(tr, rng, amplitude: float, duration: float = 30.0) -> dict[str, np.ndarray]:
+    """A swing of the nonlinear pendulum of ``tr`` from ``amplitude`` [rad] at rest, logged
+    at 100 Hz by a 4096-count encoder with 2e-4 rad of noise: columns t, theta."""
     from scipy.integrate import solve_ivp
 
     m, L, c = tr["mass"], tr["L"], tr["damping"]
@@ -94,7 +96,7 @@ def generate(out, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
             "L": round(tr["L"] + L_se * rng.standard_normal(), 5),
             "mass_stderr": m_se, "L_stderr": L_se}
     for k, amp in ((1, 0.06), (2, 0.045)):
-        folder.put(f"pendulum_{k}.csv", _pendulum(tr, rng, amp),
+        folder.put(f"pendulum_{k}.csv", pendulum_swing(tr, rng, amp),
                    {"experiment": f"pendulum-inertia: swing {k} about the pivot", **meta})
     cols, pmeta, mohr = _principal(tr, rng)
     folder.put("principal_inertia.csv", cols,

@@ -164,8 +164,7 @@ def static_gains(m, out: str, inputs) -> tuple[dict[str, float], list[str]]:
     within two standard errors of zero (its effect, and the gain's sign, are not resolved)."""
     gains, warns = {}, []
     for k, u in enumerate(inputs):
-        start = m.na + sum(m.nb[:k])
-        b, sb = m.theta[start:start + m.nb[k]], m.fit.stderr[start:start + m.nb[k]]
+        b, sb = m.theta[m.b_slice(k)], m.fit.stderr[m.b_slice(k)]
         gains[u] = float(np.sum(m.B(k)) / np.sum(m.A))
         if np.all(np.abs(b) < 2 * sb):
             warns.append(f"{out}: every b coefficient of {u} lies within 2 standard errors of "

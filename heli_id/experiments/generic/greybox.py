@@ -196,7 +196,8 @@ class GreyBox(Experiment):
         if not np.isfinite(res.ssr):
             raise FitError("greybox: the fit diverged; try --x0 zero, --shooting multiple or "
                            "other start values (--init NAME=VALUE)")
-        diags, figs, warns = self._checks(model, preps, g)
+        units = {o: records[0].unit(o) if records[0].has(o) else "" for o in model.outputs}
+        diags, figs, warns = self._checks(model, preps, g, units)
         if g.solver_status == "max_iter":
             worst = min(diags["fit_percent"], key=diags["fit_percent"].get)
             raise FitError(f"greybox: the fit did not converge in {g.iterations} iterations "
@@ -261,11 +262,21 @@ class GreyBox(Experiment):
         return tuple(self._model(options).parameters)
 
     @staticmethod
-    def _checks(model, preps, g):
-        """Fit % per output (all records together), residual tests and figures per output."""
+    def _checks(model, preps, g, units=None):
+        """Fit % per output (all records together), residual tests and figures per output;
+        the residuals are tested against the input that drives that output most (the one
+        it correlates with most)."""
         diags, figs, warns = {"fit_percent": {}, "fit_percent_records": {}}, [], []
+        U = np.vstack([p.U for p in preps]) if preps[0].U.shape[1] else None
+        Y = np.vstack([p.Y for p in preps])
         for j, out in enumerate(model.outputs):
-            traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, 0] if p.U.shape[1] else None,
+            k = 0
+            if U is not None and U.shape[1] > 1:
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    c = [abs(np.nan_to_num(np.corrcoef(U[:, i], Y[:, j])[0, 1]))
+                         for i in range(U.shape[1])]
+                k = int(np.argmax(c))
+            traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, k] if p.U.shape[1] else None,
                             f"{p.label}: {out}") for p, yp in zip(preps, g.predictions)]
             check = check_simulation(traces)
             ys = np.concatenate([tr.y for tr in traces])
@@ -273,8 +284,9 @@ class GreyBox(Experiment):
             diags["fit_percent"][out] = fit_percent(ys, yh)
             diags["fit_percent_records"][out] = check.fit_percent
             warns.extend(f"{out}: {w}" for w in check.warnings)
-            figs += simulation_figures(f"greybox_{out}", traces, check, out, "",
-                                       model.inputs[0] if model.inputs else "input")
+            figs += simulation_figures(f"greybox_{out}", traces, check, out,
+                                       (units or {}).get(out, ""),
+                                       model.inputs[k] if model.inputs else "input")
         diags["fit_percent_kind"] = "simulation"
         return diags, figs, warns
 

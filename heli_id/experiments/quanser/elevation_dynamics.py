@@ -3,8 +3,8 @@
 The open-loop logs of ``elevation-static``: after the step the arm lifts and oscillates,
 lightly damped, about its rest elevation ē. A damped sinusoid c + A·e^(−σt)·cos(ωd·t + φ) is
 fitted to the oscillation (from the first maximum after lift-off), giving ωn² = σ² + ωd² and
-ζ = σ/ωn; when the rest elevation creeps (a real rig's motors warm up), a centre drifting as
-c + c1·t is fitted with it, kept when AIC prefers it by more than 10. Linearised about ē as the CE150 body dynamics,
+ζ = σ/ωn; when the rest elevation creeps (a real rig's motors warm up), a centre drifting
+as c + c1·t is fitted with it, kept when AIC prefers it by more than 10. Linearised about ē as the CE150 body dynamics,
 
     Je·δe'' + Be·δe' + L2·sin(ē − ec)·δe = 0
     ⇒   Je/|L2| = |sin(ē − ec)|/ωn²,   Be/Je = 2ζωn,
@@ -146,8 +146,9 @@ def ratio_spread(res) -> list[str]:
     chi2 = float(np.sum(w * (r - m) ** 2))
     if chi2 / (r.size - 1) < 9 or np.ptp(r) < 0.05 * m:    # within errors, or within 5 %
         return []
-    return [f"Je/|L2| goes from {r[0]:.3g} s² at {res[0]['vs']:g} V to {r[-1]:.3g} s² at "
-            f"{res[-1]['vs']:g} V, beyond its errors: the linearised pendulum's stiffness "
+    lo, hi = int(np.argmin(r)), int(np.argmax(r))
+    return [f"Je/|L2| ranges from {r[lo]:.3g} s² (at {res[lo]['vs']:g} V) to {r[hi]:.3g} s² (at "
+            f"{res[hi]['vs']:g} V), beyond its errors: the linearised pendulum's stiffness "
             "L2·sin(ē − ec) does not hold over this range (a thrust-dependent term, a dead band "
             "or the cg offset); J_e from it is an average"]
 

@@ -106,7 +106,8 @@ def spectra(still, running, alpha: float):
                                                         alpha=alpha, min_spacing_hz=5.0)
             white[f"{c}_{'still' if r is still else 'running'}_p"] = \
                 autocorrelation_test(x - x.mean())["p_value"]
-        figs.append(Figure(f"psd_{c}", "f [Hz]", f"PSD of {c} [unit²/Hz]", series,
+        unit = running.unit(c)
+        figs.append(Figure(f"psd_{c}", "f [Hz]", f"PSD of {c} [({unit})²/Hz]", series,
                            caption=f"{c}: power spectral density", xscale="log", yscale="log"))
     return figs, lines_by, white, threshold
 

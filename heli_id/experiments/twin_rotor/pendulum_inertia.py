@@ -61,8 +61,9 @@ class PendulumInertia(Experiment):
                 raise InputError(f"{rec.label}: the record holds less than two periods")
             n = n * (1 + mean_square_amplitude(fit, t[-1] - t[0]) / 16)
             if abs(fit.values[1]) > 0.35:
-                fits.append(f"{rec.label}: amplitude {abs(fit.values[1]):.2f} rad is not small "
-                            "(period grows about A²/16): swing it less")
+                fits.append(f"{rec.label}: amplitude {abs(fit.values[1]):.2f} rad is not small: "
+                            "the A²/16 correction of the period is no longer enough; swing it "
+                            "less")
             wn.append(n); wn_se.append(se)
             figs.append(Figure(f"swing{len(wn)}", "t [s]", "θ [rad]",
                                [Series(t, th, "measured"), Series(t, model(fit.values),
