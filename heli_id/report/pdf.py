@@ -89,19 +89,30 @@ def text_pages(pdf, plt, title: str, blocks: Sequence[tuple[str, list[str]]]) ->
             for w in textwrap.wrap(b, 100, subsequent_indent="    ") or [""]:
                 lines.append(("", w))
         lines.append(("", ""))
-    per_page = 70
+    per_page, step = 70, 0.0131
     for k in range(0, len(lines), per_page):
         fig = plt.figure(figsize=A4)
-        y = 0.96
+        y, run, run_y = 0.96, [], 0.0
+
+        def flush():          # consecutive body lines as one text: laid out once, not 70 times
+            if run:
+                fig.text(0.07, run_y, "\n".join(run), fontsize=7, family="monospace",
+                         va="top", linespacing=step * A4[1] * 72 / 7)   # pitch = step
+                run.clear()
         for kind, text in lines[k:k + per_page]:
             if kind == "title":
+                flush()
                 fig.text(0.07, y, text, fontsize=13, weight="bold")
                 y -= 0.008
             elif kind == "head":
+                flush()
                 fig.text(0.07, y, text, fontsize=9.5, weight="bold")
             else:
-                fig.text(0.07, y, text, fontsize=7, family="monospace")
-            y -= 0.0131
+                if not run:
+                    run_y = y + 0.0085           # the top of a 7 pt line set at baseline y
+                run.append(text)
+            y -= step
+        flush()
         pdf.savefig(fig)
         plt.close(fig)
 
