@@ -75,6 +75,8 @@ def test_an_input_delay_is_estimated():
     r = fit_record(np.arange(n) * T, u, y, delay="estimate", x0="zero", offset="none")
     assert r.diagnostics["delay_s"] == pytest.approx(tau, abs=0.02)
     assert within(r.parameters["den_2"].value, DEN[2], r.parameters["den_2"].stderr, 4, 0.05)
+    p = r.parameters["delay"]            # a parameter of the file, with its error, in s
+    assert p.unit == "s" and within(p.value, tau, p.stderr, k=4, rel=0.05), p
 
 
 def test_a_third_order_system_is_found_by_the_factor_sweeps():
@@ -113,26 +115,19 @@ def test_a_step_at_the_first_sample_is_fitted_from_rest():
         assert within(p.value, v, p.stderr, k=4, rel=0.05), (k, p, v)
 
 
-def test_the_delay_is_a_parameter_and_nuisance_confusions_are_said():
+def test_coefficients_that_trade_off_with_the_initial_state_are_said():
+    """A step at the first sample, fitted with a free initial state: the gain and the initial
+    state trade off, and the run says so."""
     from scipy.signal import cont2discrete, dlsim, tf2ss
 
-    T, n = 0.05, 800
+    T = 0.05
     rng = np.random.default_rng(4)
-    u = np.repeat(np.sign(rng.standard_normal(n // 10)), 10)[:n]
     Ad, Bd, Cd, Dd, _ = cont2discrete(tf2ss(NUM, DEN), T, method="zoh")
-    _, y, _ = dlsim((Ad, Bd, Cd, Dd, T), np.r_[np.zeros(7), u[:-7]])
-    y = y.ravel() + 0.02 * rng.standard_normal(n)
-    r = fit_record(np.arange(n) * T, u, y, delay="estimate", x0="zero", offset="none")
-    p = r.parameters["delay"]
-    assert p.unit == "s" and within(p.value, 0.35, p.stderr, k=4, rel=0.05), p
-    # a step at the first sample, fitted with a free initial state: the gain and the initial
-    # state trade off, and the run says so
-    t2, _, y2 = zoh_record(seed=8, n=400, x0=(0.0, 0.0), noise=0.0)
     _, ys, _ = dlsim((Ad, Bd, Cd, Dd, T), np.ones(400))
     ys = ys.ravel() + 0.01 * rng.standard_normal(400)
     u2 = np.ones(400)
     u2[0] = 0.0
-    r2 = fit_record(t2, u2, ys)
+    r2 = fit_record(np.arange(400) * T, u2, ys)
     assert any("x0_" in w and "num_" in w for w in r2.warnings), r2.warnings
     from types import SimpleNamespace
 
