@@ -124,7 +124,7 @@ def correlation_rows(corr, prefix: str = "") -> list[str]:
             + (f" (the other {len(phys) - len(shown)} pairs below 0.5)"
                if len(shown) < len(phys) else ""))
     elif phys:
-        out.append(f"{prefix}correlation: every pair of the {len(phys)} below 0.5 in magnitude")
+        out.append(f"{prefix}correlation: all {len(phys)} pairs below 0.5 in magnitude")
     mixed = [(abs(R[i][j]), i, j) for i, j in pairs if nuisance(names[i]) != nuisance(names[j])]
     if mixed:
         _, i, j = max(mixed)
