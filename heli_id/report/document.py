@@ -8,6 +8,7 @@ experiment's outcome becomes one through :func:`from_outcome`; commands without 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -143,7 +144,9 @@ def from_outcome(outcome, title: str | None = None,
                  figures: Callable[[], list[Figure]] | None = None) -> Document:
     """The report of one experiment run (:class:`heli_id.runner.Outcome`)."""
     r = outcome.result
-    rig = outcome.params.rig_id or "rig not named"
+    files = [os.path.basename(i["path"]) for i in outcome.provenance.get("inputs", [])]
+    rig = outcome.params.rig_id or ", ".join(files[:2]) + (" …" if len(files) > 2 else "") \
+        or "rig not named"                 # a log of no named rig: say which log
     up = [f"{k} = {p.value:.6g}" + (f" ± {p.stderr:.3g}" if p.stderr is not None else "")
           + f" {p.unit}" for k, p in r.upstream_used.items()]
     opts = [", ".join(f"{k} = {v}" for k, v in r.options.items())] if r.options else []
