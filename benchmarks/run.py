@@ -181,6 +181,19 @@ def case_batch():
         "--jobs 2", rerun, first, note="goal: rerun <= 10 % of the first run")
 
 
+def cpu_process(cmd, env=None) -> tuple[float, float]:
+    """(wall, CPU of the process and its children) of one whole-process run [s]."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT,
+                   env={**os.environ, **(env or {})})
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
 def case_report():
     from heli_id.virtual import ce150 as v
 
@@ -190,11 +203,17 @@ def case_report():
                          ("sensor-calibration", "calibration.csv")):
             base = [sys.executable, "-m", "heli_id", "fit", exp, os.path.join(d, rec),
                     "--params", files["truth.toml"]]
-            process(base + ["--no-report"])
-            tn = min(process(base + ["--no-report"]) for _ in range(2))
-            tr = min(process(base + ["-o", os.path.join(d, "o.toml")]) for _ in range(2))
-            row(f"fit {exp}: with report (heli-id) vs without (baseline)", "whole process", tr,
-                tn, note="goal: ratio >= 0.5 (a report at most 2x the fit)")
+            out = base + ["-o", os.path.join(d, "o.toml")]
+            cpu_process(base + ["--no-report"])
+            tn, cn = min(cpu_process(base + ["--no-report"]) for _ in range(3))
+            th, ch = min(cpu_process(out) for _ in range(3))
+            ti, ci = min(cpu_process(out, {"HELI_ID_REPORT_HELPER": "0"}) for _ in range(3))
+            row(f"fit {exp}: with report (heli-id) vs without (baseline)", "whole process", th,
+                tn, note=f"goal: ratio >= 0.5 (with its report at most 2x the fit); the "
+                f"report's own time {(th - tn) / tn:.2f}x the fit's; CPU {ch:.2f} s vs {cn:.2f} s")
+            row(f"fit {exp}: report by the helper process (heli-id) vs in process (baseline)",
+                "whole process", th, ti, note=f"CPU {ch:.2f} s vs {ci:.2f} s: the helper "
+                "imports matplotlib while the fit runs")
 
 
 def case_help():

@@ -113,6 +113,16 @@ def needs_help(exp) -> str:
     return wrapped_block([r[0] for r in rows])
 
 
+def _draw(draw, outcome, report_path, figures, name: str, fig_format: str) -> list[str]:
+    """Write the report and the stand-alone figures; the figure files written."""
+    if not (report_path or figures):
+        return []
+    figs = outcome.figures()             # the deferred ones (cost profiles) computed once
+    if report_path:
+        draw.write_report(outcome.document(figs), report_path)
+    return draw.write_figures(figs, figures, name, fig_format) if figures else []
+
+
 def make_command(name: str) -> click.Command:
     from heli_id.cli import examples
     from heli_id.cli.help import examples_epilog, plain
@@ -144,19 +154,15 @@ def make_command(name: str) -> click.Command:
                                         if long_output else ""))
         report_path = None if no_report else (report or (
             os.path.splitext(output)[0] + ".pdf" if output else None))
-        outcome = run_experiment(name, data, params=params, sets=parse_pairs(sets, "--set"),
-                                 init=parse_init(inits), options=exp_opts, run=list(runs),
-                                 rig=rig, command=command_line(),
-                                 outputs=[output, report_path], columns=columns, var=var)
-        written_figures = []
-        if report_path or figures:
-            from heli_id.report import write_figures, write_report
+        from heli_id.report.background import drawer
 
-            figs = outcome.figures()
-            if report_path:
-                write_report(outcome.document(figs), report_path)
-            if figures:
-                written_figures = write_figures(figs, figures, name, fig_format)
+        with drawer(report_path or figures) as draw:     # matplotlib loads while the fit runs
+            outcome = run_experiment(name, data, params=params,
+                                     sets=parse_pairs(sets, "--set"), init=parse_init(inits),
+                                     options=exp_opts, run=list(runs), rig=rig,
+                                     command=command_line(), outputs=[output, report_path],
+                                     columns=columns, var=var)
+            written_figures = _draw(draw, outcome, report_path, figures, name, fig_format)
         if output:
             outcome.params.write(output)
         r = outcome.result

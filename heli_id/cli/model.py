@@ -105,19 +105,19 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
     (rise time over 4-10 samples), for every input-output pair (manual chapter 4)."""
     from heli_id import rigmodel
     from heli_id.models import ce150
+    from heli_id.report.background import drawer
     from heli_id.runner import json_safe
 
     m = rigmodel.load_rig(rig, setup, typical)
     note_typical(m)
     if elev is None and u1 is None:
         u1 = 0.5
-    an = ce150.analyse(m.values, elev=elev, u1=u1, config=m.config)
+    with drawer(report) as draw:                # matplotlib loads while the model is analysed
+        an = ce150.analyse(m.values, elev=elev, u1=u1, config=m.config)
+        if report:
+            draw.write_report(rigmodel.sampling_document(m, an, command_line()), report)
     res = an.summary
     rules = res["sampling"]
-    if report:
-        from heli_id.report import write_report
-
-        write_report(rigmodel.sampling_document(m, an, command_line()), report)
     rec = res["recommended_sampling"]
     if as_json:
         click.echo(json.dumps(json_safe({"setpoint": res["setpoint"], "sampling": rules,

@@ -121,25 +121,26 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
         raise click.UsageError("--x0 goes with --model in open loop (in the loop the model "
                                "starts settled at the log's first sample; the CE150 model's "
                                "initial state is always estimated)")
-    if controller:
-        out = validation.validate_closed_loop(rig, data, controller, linear=linear,
-                                              compare=compare, resample=resample,
-                                              typical=typical, command=command_line(),
-                                              columns=columns, var=var, model=model,
-                                              window=(t_start, t_end))
-    elif linear or compare:
+    if (linear or compare) and not controller:
         raise click.UsageError("--linear and --compare compare closed loops: give --controller")
-    elif model:
-        out = validation.validate_model(rig, data, model, x0=x0, command=command_line(),
-                                        columns=columns, var=var, window=(t_start, t_end))
-    else:
-        out = validation.validate(rig, data, setup=setup, typical=typical,
-                                  command=command_line(), columns=columns, var=var,
-                                  window=(t_start, t_end))
-    if report and not no_report:
-        from heli_id.report import write_report
+    from heli_id.report.background import drawer
 
-        write_report(out.document(), report)
+    with drawer(report and not no_report) as draw:     # matplotlib loads while the model runs
+        if controller:
+            out = validation.validate_closed_loop(rig, data, controller, linear=linear,
+                                                  compare=compare, resample=resample,
+                                                  typical=typical, command=command_line(),
+                                                  columns=columns, var=var, model=model,
+                                                  window=(t_start, t_end))
+        elif model:
+            out = validation.validate_model(rig, data, model, x0=x0, command=command_line(),
+                                            columns=columns, var=var, window=(t_start, t_end))
+        else:
+            out = validation.validate(rig, data, setup=setup, typical=typical,
+                                      command=command_line(), columns=columns, var=var,
+                                      window=(t_start, t_end))
+        if report and not no_report:
+            draw.write_report(out.document(), report)
     _print(out, as_json, report if report and not no_report else None)
 
 

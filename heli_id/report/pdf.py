@@ -21,6 +21,7 @@ from heli_id.report.document import Document, fmt
 from heli_id.report.style import A4, COLUMN, matplotlib
 
 FORMATS = ("pdf", "png", "svg", "pgf")
+DENSE = 1000          # scatter points beyond which a series is drawn as an image
 
 
 def envelope(x: np.ndarray, y: np.ndarray, n: int = 2000):
@@ -51,8 +52,8 @@ def draw(ax, fig_spec) -> None:
         if fig_spec.kind == "stem":
             ax.vlines(x, 0, y, lw=1.2, label=label)
             ax.plot(x, y, "o", ms=2.5)
-        elif s.style == "points":
-            ax.plot(x, y, "o", ms=3, mfc="none", label=label)
+        elif s.style == "points":      # a dense scatter as an image: small, fast to open
+            ax.plot(x, y, "o", ms=3, mfc="none", label=label, rasterized=x.size > DENSE)
         elif s.style == "errorbar":
             ax.errorbar(x, y, yerr=None if s.yerr is None else np.asarray(s.yerr, float),
                         fmt="o", ms=3, capsize=2, label=label)
@@ -72,6 +73,8 @@ def draw(ax, fig_spec) -> None:
     for axis, scale in ((ax.xaxis, fig_spec.xscale), (ax.yaxis, fig_spec.yscale)):
         if scale == "linear":          # plain tick labels: an offset "+8" is easily missed
             axis.get_major_formatter().set_useOffset(False)
+            if axis is ax.xaxis:
+                axis.get_major_locator().set_params(nbins=8)   # enough to read; ticks cost
     ax.set_xlabel(fig_spec.xlabel)
     ax.set_ylabel(fig_spec.ylabel)
     if any(s.label for s in fig_spec.series) or fig_spec.band is not None:
@@ -126,7 +129,8 @@ def _figure_pages(pdf, plt, figures, header: str = "", per_page: int = 3) -> Non
         for ax, spec in zip(axes, chunk):
             draw(ax, spec)
             if spec.caption:
-                ax.set_title(spec.caption, loc="right", fontsize=8, style="italic")
+                # y given: matplotlib does not measure the tick labels to place the title
+                ax.set_title(spec.caption, loc="right", fontsize=8, style="italic", y=1.0)
         # fixed margins (in inches, whatever the page height): tight_layout would draw the
         # page twice to measure it
         fig.subplots_adjust(left=0.9 / A4[0], right=1 - 0.3 / A4[0], top=1 - 0.6 / h,
@@ -176,7 +180,8 @@ def write_report(documents: Document | Sequence[Document], path: str | os.PathLi
 
 
 def write_figures(figures, folder: str | os.PathLike, prefix: str, fmt: str = "pdf") -> list[str]:
-    """Each figure on its own, LaTeX-column sized, for a lab report: ``PREFIX_NAME.FMT``."""
+    """Each figure on its own, LaTeX-column sized, for a lab report: ``PREFIX_NAME.FMT``
+    (300 dpi: a PNG, or a dense scatter drawn as an image, prints sharp)."""
     if fmt not in FORMATS:
         raise InputError(f"--format {fmt}: choose one of {', '.join(FORMATS)}")
     _, plt = matplotlib()
@@ -188,7 +193,7 @@ def write_figures(figures, folder: str | os.PathLike, prefix: str, fmt: str = "p
         target = os.path.join(os.fspath(folder), f"{prefix}_{spec.name}.{fmt}")
         try:
             with atomic_path(target) as tmp:
-                fig.savefig(tmp, format=fmt, bbox_inches="tight")
+                fig.savefig(tmp, format=fmt, bbox_inches="tight", dpi=300)   # print quality
         except (RuntimeError, OSError) as e:
             plt.close(fig)
             hint = "; --format pgf needs a LaTeX installation (xelatex): use pdf or svg" \

@@ -1,0 +1,155 @@
+"""Drawing reports. The helper process (heli_id.report.background): the reports it draws are
+the ones drawn in process, a refusal comes back as the same one line, a helper that dies
+costs nothing but time, and a failing fit leaves neither a report nor a process behind.
+Dense scatters are images."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from tests.conftest import ROOT
+
+HELPER = sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) >= 2
+needs_helper = pytest.mark.skipif(not HELPER, reason="the helper runs on Linux with 2+ cores")
+
+
+def _python(code: str, tmp_path, env=None):
+    """Run ``code`` in a fresh interpreter (no matplotlib imported yet, as in a command)."""
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})})
+
+
+DOC = """
+    import os, signal, sys
+    import numpy as np
+    from heli_id.errors import InputError
+    from heli_id.report.background import drawer
+    from heli_id.report.document import Document
+    from heli_id.report.figures import Figure, Series
+    t = np.linspace(0, 10, 500)
+    fig = Figure("step", "time [s]", "elevation [rad]",
+                 [Series(t, 1 - np.exp(-t), "measured", "points"),
+                  Series(t, 1 - np.exp(-t), "model")], caption="a step")
+    doc = Document("heli-id test report", [("Parameters", ["tau = 1 s"])], [fig])
+"""
+
+
+def _pages(path) -> int:
+    return path.read_bytes().count(b"/Type /Page\n") or path.read_bytes().count(b"/Type /Page ")
+
+
+@needs_helper
+def test_helper_draws_the_same_report_as_the_process(tmp_path):
+    r = _python(DOC + """
+    with drawer(True) as d:
+        used = d._pid is not None
+        d.write_report(doc, "helper.pdf")
+        figs = d.write_figures([fig], "figs", "test", "svg")
+    print(used, "matplotlib" in sys.modules, figs)
+    from heli_id.report import write_report
+    write_report(doc, "local.pdf")
+    """, tmp_path)
+    assert r.returncode == 0, r.stderr
+    used, imported, _ = r.stdout.split(" ", 2)
+    assert used == "True" and imported == "False"    # drawn in the helper, not here
+    helper, local = tmp_path / "helper.pdf", tmp_path / "local.pdf"
+    assert helper.read_bytes()[:5] == b"%PDF-"
+    assert _pages(helper) == _pages(local) == 2
+    # the same drawing: the sizes differ only by the creation dates
+    assert abs(helper.stat().st_size - local.stat().st_size) < 64
+    assert (tmp_path / "figs" / "test_step.svg").read_text().count("<path") > 10
+
+
+@needs_helper
+def test_refusal_in_the_helper_is_the_same_one_line(tmp_path):
+    r = _python(DOC + """
+    with drawer(True) as d:
+        try:
+            d.write_figures([fig], "figs", "test", "bmp")
+        except InputError as e:
+            print("refused:", e)
+        d.write_report(doc, "after.pdf")       # the helper goes on after a refusal
+        print("alive", d._pid is not None)
+    """, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "refused: --format bmp: choose one of pdf, png, svg, pgf" in r.stdout
+    assert "alive True" in r.stdout and (tmp_path / "after.pdf").exists()
+
+
+@needs_helper
+def test_a_dead_helper_costs_only_time(tmp_path):
+    r = _python(DOC + """
+    with drawer(True) as d:
+        os.kill(d._pid, signal.SIGKILL)
+        d.write_report(doc, "fallback.pdf")
+        print("helper", d._pid, "local", "matplotlib" in sys.modules)
+    """, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["helper", "None", "local", "True"]
+    assert _pages(tmp_path / "fallback.pdf") == 2
+
+
+def test_no_helper_where_it_cannot_pay(tmp_path):
+    r = _python("""
+    import matplotlib
+    from heli_id.report.background import drawer
+    with drawer(True) as d:
+        print(d._pid)
+    with drawer(False) as d:
+        print(d._pid)
+    """, tmp_path)
+    assert r.stdout.split() == ["None", "None"], r.stderr
+    r = _python(DOC + """
+    with drawer(True) as d:
+        print(d._pid)
+    """, tmp_path, env={"HELI_ID_REPORT_HELPER": "0"})
+    assert r.stdout.split() == ["None"], r.stderr
+
+
+def test_fit_with_a_report_as_a_command(rig, tmp_path):
+    """The command as a user runs it: the report is written with the parameter file, and a
+    refused input leaves neither (and no helper: the command returns)."""
+    cal = rig["files"]["calibration.csv"]
+    out = tmp_path / "cal.toml"
+    r = subprocess.run([sys.executable, "-m", "heli_id", "fit", "sensor-calibration", cal,
+                        "-o", str(out)], capture_output=True, text=True, cwd=tmp_path,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert _pages(tmp_path / "cal.pdf") >= 2 and out.exists()
+
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,u1\n0,0.1\n0.01,0.2\n")
+    r = subprocess.run([sys.executable, "-m", "heli_id", "fit", "body-dynamics", str(bad),
+                        "--params", str(out), "-o", str(tmp_path / "b.toml")],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "b.pdf").exists() and not (tmp_path / "b.toml").exists()
+
+
+def test_dense_scatter_is_drawn_as_an_image(tmp_path):
+    """Beyond DENSE points a scatter is an image in the PDF (small, quick to open); the
+    lines, the axes and a sparse scatter stay vectors."""
+    import numpy as np
+
+    from heli_id.report import write_report
+    from heli_id.report.document import Document
+    from heli_id.report.figures import Figure, Series
+    from heli_id.report.pdf import DENSE
+
+    rng = np.random.default_rng(1)
+    for n, image in ((DENSE // 2, False), (20 * DENSE, True)):
+        x = rng.normal(size=n)
+        fig = Figure("scatter", "x [1]", "y [1]", [Series(x, 2 * x + rng.normal(size=n),
+                                                          "samples", "points"),
+                                                   Series([-3, 3], [-6, 6], "fit")])
+        path = tmp_path / f"s{n}.pdf"
+        write_report(Document("scatter", [], [fig]), path)
+        assert (b"/Subtype /Image" in path.read_bytes()) is image, n
+    # 20 000 markers as vectors are about 320 kB (and 3x the drawing time); as an image 36 kB
+    assert (tmp_path / f"s{20 * DENSE}.pdf").stat().st_size < 100_000
