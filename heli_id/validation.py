@@ -303,14 +303,20 @@ def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, line
         diags["setup"] = setup
     for lp in loops:
         for name, what in ((lp.output, "output"), (lp.input, "input")):
-            series = [Series(t, sig[lp.reference], "reference", "dashed")] if what == "output" \
-                else []
-            series += [Series(t, sig[name], "logged")] if name in sig else []
+            series = [Series(t, sig[lp.reference], "reference", "dashed", color="C0")] \
+                if what == "output" else []
+            series += [Series(t, sig[name], "logged", color="C1")] if name in sig else []
             series += [Series(t, runs[m][name], f"{m} ({fits[m].get(name, float('nan')):.1f} %)",
-                              "line") for m in runs]
-            figs.append(Figure(f"loop_{lp.name}_{what}".replace(" ", "_"), "t [s]",
-                               f"{name} [{rec.unit(name)}]", series,
+                              color=f"C{2 + k}") for k, m in enumerate(runs)]
+            key = f"loop_{lp.name}_{what}".replace(" ", "_")
+            figs.append(Figure(key, "t [s]", f"{name} [{rec.unit(name)}]", series,
                                caption=f"loop '{lp.name}': {what} {name}, logged and simulated"))
+            if name in sig:             # under the trace: where the models part from the log
+                figs.append(Figure(f"{key}_error", "t [s]",
+                                   f"logged - simulated {name} [{rec.unit(name)}]",
+                                   [Series(t, sig[name] - runs[m][name], m, color=f"C{2 + k}")
+                                    for k, m in enumerate(runs)],
+                                   caption=f"loop '{lp.name}': simulation error of {name}"))
     if filled:
         warns.append("typical values used for " + ", ".join(filled))
     inputs = _hashes(rig_path, data_path, controller, *compare)

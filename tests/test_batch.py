@@ -264,3 +264,29 @@ def test_bit_identical_values_without_errors_are_not_drift(tmp_path):
     assert rows["J_p"]["sigma"] == 0 and not rows["J_p"]["drifted"]
     assert rows["K_f"]["sigma"] == 0 and not rows["K_f"]["drifted"]
     assert rows["l_c"]["drifted"]          # a given value that changed did change
+
+
+def test_a_reused_run_draws_the_figures_it_stored(rig, tmp_path):
+    """What the cache gives back is what was stored: every figure field (the colours that tie
+    a model to its error trace, the clipped axis of a cost profile) and every array."""
+    import numpy as np
+
+    from heli_id.io import cache
+    from heli_id.runner import run_experiment
+
+    o = run_experiment("body-dynamics", [rig["files"]["body_dynamics_06.csv"]],
+                       params=[rig["files"]["truth.toml"]])
+    o.result = o.result.materialized()
+    o.result.figures[0].series[0].color = "C3"
+    cache.save(str(tmp_path / "entry"), "k", o)
+    back = cache.load(str(tmp_path / "entry"), "k")
+    assert len(back.result.figures) == len(o.result.figures)
+    assert any(f.ylim is not None for f in o.result.figures)       # a profile's clipped axis
+    for a, b in zip(o.result.figures, back.result.figures):
+        assert (a.name, a.xlabel, a.ylabel, a.caption, a.band, a.kind, a.xscale, a.yscale,
+                a.ylim) == (b.name, b.xlabel, b.ylabel, b.caption, b.band, b.kind, b.xscale,
+                            b.yscale, b.ylim)
+        for s, t in zip(a.series, b.series, strict=True):
+            assert (s.label, s.style, s.color) == (t.label, t.style, t.color)
+            np.testing.assert_array_equal(np.asarray(s.x, float), t.x)
+            np.testing.assert_array_equal(np.asarray(s.y, float), t.y)

@@ -62,9 +62,10 @@ def _figures_out(figures, arrays: dict[str, np.ndarray]) -> list[dict]:
                 key = f"a{len(arrays)}"
                 arrays[key] = np.asarray(v, float)
                 refs[part] = key
-            series.append({"label": s.label, "style": s.style, **refs})
+            series.append({"label": s.label, "style": s.style, "color": s.color, **refs})
         out.append({"name": f.name, "xlabel": f.xlabel, "ylabel": f.ylabel, "caption": f.caption,
                     "band": f.band, "kind": f.kind, "xscale": f.xscale, "yscale": f.yscale,
+                    "ylim": None if f.ylim is None else [float(v) for v in f.ylim],
                     "series": series})
     return out
 
@@ -75,9 +76,12 @@ def _figures_in(doc: list[dict], arrays) -> list:
     figs = []
     for f in doc:
         series = [Series(arrays[s["x"]], arrays[s["y"]], s["label"], s["style"],
-                         None if s["yerr"] is None else arrays[s["yerr"]]) for s in f["series"]]
+                         None if s["yerr"] is None else arrays[s["yerr"]], s.get("color"))
+                  for s in f["series"]]
+        ylim = f.get("ylim")
         figs.append(Figure(f["name"], f["xlabel"], f["ylabel"], series, f["caption"], f["band"],
-                           f["kind"], f["xscale"], f["yscale"]))
+                           f["kind"], f["xscale"], f["yscale"],
+                           None if ylim is None else tuple(ylim)))
     return figs
 
 

@@ -21,6 +21,7 @@ class Series:
     label: str = ""
     style: str = "line"          # line | points | step | errorbar | dashed
     yerr: Sequence[float] | None = None
+    color: str | None = None     # a matplotlib colour ("C2"): the same model, the same colour
 
 
 @dataclass

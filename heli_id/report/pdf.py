@@ -53,16 +53,17 @@ def draw(ax, fig_spec) -> None:
             ax.vlines(x, 0, y, lw=1.2, label=label)
             ax.plot(x, y, "o", ms=2.5)
         elif s.style == "points":      # a dense scatter as an image: small, fast to open
-            ax.plot(x, y, "o", ms=3, mfc="none", label=label, rasterized=x.size > DENSE)
+            ax.plot(x, y, "o", ms=3, mfc="none", label=label, rasterized=x.size > DENSE,
+                    color=s.color)
         elif s.style == "errorbar":
             ax.errorbar(x, y, yerr=None if s.yerr is None else np.asarray(s.yerr, float),
                         fmt="o", ms=3, capsize=2, label=label)
         elif s.style == "step":
-            ax.step(x, y, where="post", label=label)
+            ax.step(x, y, where="post", label=label, color=s.color)
         elif s.style == "dashed":
-            ax.plot(x, y, "--", label=label)
+            ax.plot(x, y, "--", label=label, color=s.color)
         else:
-            ax.plot(x, y, "-", label=label)
+            ax.plot(x, y, "-", label=label, color=s.color)
     if fig_spec.band is not None:
         ax.axhline(fig_spec.band, color="k", ls=":", lw=0.8)
         ax.axhline(-fig_spec.band, color="k", ls=":", lw=0.8, label="99 % band")
