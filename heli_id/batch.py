@@ -5,8 +5,8 @@ A manifest holds one rig and its runs (experiment, data relative to the manifest
 Runs are ordered by what each experiment needs and gives (its declarations, not the file
 order: a run that reads a parameter comes after the run that identifies it; ties keep the file
 order), and each run is fed the parameters identified before it. Per rig: ``RIG/params.toml``
-(merged, with provenance) and ``RIG/report.pdf`` (a summary page, then every experiment's
-pages); across rigs ``summary.csv`` and ``comparison.pdf``, covering every rig folder in the
+(merged, with provenance) and ``RIG/report.pdf`` (a summary page with the contents, then
+every experiment's pages; a bookmark per run, every page numbered); across rigs ``summary.csv`` and ``comparison.pdf``, covering every rig folder in the
 output folder (rigs of earlier batches included, and said).
 
 A failing run stops only the runs that depend on it. A run whose inputs (the hashes of its data
@@ -328,28 +328,52 @@ def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
     if reports and done:
         report_path = os.path.join(rig_dir, "report.pdf")
         title = f"heli-id batch — {man.rig_id}"
-        pages = [os.path.join(rig_dir, "runs", n, "report.pdf") for n in done]
+        experiment = {s.name: s.experiment for s in statuses}
+        runs = [(n, experiment[n], os.path.join(rig_dir, "runs", n, "report.pdf")) for n in done]
         blocks = summary_blocks(man, statuses, merged, drift)
         if not draw_if_changed(report_path, {"title": title, "summary": blocks,
-                                             "runs": [_sha256(p) for p in pages]},
-                               lambda: assemble_report(report_path, title, blocks, pages)):
+                                             "runs": [_sha256(p) for _, _, p in runs]},
+                               lambda: assemble_report(report_path, title, blocks, runs)):
             say(f"[{man.rig_id}] report.pdf unchanged: not redrawn")
     params = {k: {"value": p.value, "stderr": p.stderr, "unit": p.unit,
                   "experiment": p.experiment} for k, p in merged.parameters.items()}
     return RigResult(man.rig_id, man.path, statuses, params_path, report_path, params, drift)
 
 
-def assemble_report(path: str, title: str, summary, run_reports: list[str]) -> None:
-    """The rig's report: a fresh summary page, then each run's stored pages (not redrawn)."""
-    from pypdf import PdfWriter
+def assemble_report(path: str, title: str, summary, runs: list[tuple[str, str, str]]) -> None:
+    """The rig's report: a fresh summary page with the contents (each run's first page), then
+    each run's stored pages (not redrawn), a bookmark per run, every page numbered.
+    ``runs``: (run name, experiment, its report.pdf)."""
+    from pypdf import PdfReader, PdfWriter
 
     from heli_id.report import Document, write_report
+    from heli_id.report.pdf import page_number_overlay
 
+    counts = [len(PdfReader(p).pages) for _, _, p in runs]
     with atomic_path(path) as tmp:
-        write_report(Document(title, summary), tmp, title=title)
+        first = 1                      # pages of the summary itself: known once it is drawn
+        while True:
+            start = first + 1
+            contents = [f"{'run':<28} {'experiment':<20} page"]
+            for (name, exp, _), n in zip(runs, counts):
+                contents.append(f"{name:<28} {exp:<20} {start}")
+                start += n
+            write_report(Document(title, list(summary) + [("Contents", contents)]), tmp,
+                         title=title)
+            drawn = len(PdfReader(tmp).pages)
+            if drawn == first:
+                break
+            first = drawn
         writer = PdfWriter()
-        for p in [tmp] + run_reports:
-            writer.append(p)
+        writer.append(tmp, outline_item="Summary")
+        for name, exp, p in runs:
+            writer.append(p, outline_item=f"{name} ({exp})")
+        sizes = [(float(pg.mediabox.width) / 72, float(pg.mediabox.height) / 72)
+                 for pg in writer.pages]
+        page_number_overlay(sizes, tmp + ".numbers")
+        for page, number in zip(writer.pages, PdfReader(tmp + ".numbers").pages):
+            page.merge_page(number)
+        os.remove(tmp + ".numbers")
         writer.add_metadata({"/Title": title, "/Creator": "heli-id"})
         with open(tmp + ".part", "wb") as fh:
             writer.write(fh)

@@ -290,3 +290,31 @@ def test_a_reused_run_draws_the_figures_it_stored(rig, tmp_path):
             assert (s.label, s.style, s.color) == (t.label, t.style, t.color)
             np.testing.assert_array_equal(np.asarray(s.x, float), t.x)
             np.testing.assert_array_equal(np.asarray(s.y, float), t.y)
+
+
+def test_rig_report_has_contents_bookmarks_and_page_numbers(rig, tmp_path):
+    """A lab's rig report runs to 40 pages: its first page lists where each run begins, a
+    bookmark leads to each run, and every page says which of how many it is."""
+    from pypdf import PdfReader
+
+    m = _manifest(tmp_path / "m.toml", "r7", rig["files"], STATIC)
+    r = run_batch([m], str(tmp_path / "out"))[0]
+    pdf = PdfReader(r.report_path)
+    n = len(pdf.pages)
+    texts = [p.extract_text() for p in pdf.pages]
+    assert all(f"page {k} of {n}" in t for k, t in enumerate(texts, 1))
+    contents = texts[0].split("Contents", 1)[1]
+    starts = {}
+    for line in contents.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[2].isdigit():
+            starts[parts[0]] = int(parts[2])
+    assert list(starts) == ["calibration", "gravity", "motor"]       # in dependency order
+    marks = {o.title: pdf.get_destination_page_number(o) + 1 for o in pdf.outline}
+    for (name, exp, _, _) in STATIC:
+        page = starts[name]
+        assert marks[f"{name} ({exp})"] == page
+        assert f"heli-id {exp} — r7, run {name}" in texts[page - 1]
+        # the run's pages end where the next run's begin
+        assert f"run {name}" not in texts[page - 2]
+    assert starts["calibration"] == 2 and marks["Summary"] == 1

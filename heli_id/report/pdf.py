@@ -180,6 +180,23 @@ def write_report(documents: Document | Sequence[Document], path: str | os.PathLi
                 render(pdf, plt, d)
 
 
+def page_number_overlay(sizes: Sequence[tuple[float, float]], path: str | os.PathLike) -> None:
+    """A PDF of transparent pages, one per ``(width, height)`` [in], each with only "page k of
+    N" at the top right, level with a figure page's header: stamped onto a report assembled
+    from stored pages, whose own numbering could not know where they would land."""
+    _, plt = matplotlib(report=True)
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    with PdfPages(path) as pdf:
+        for k, (w, h) in enumerate(sizes, 1):
+            fig = plt.figure(figsize=(w, h))
+            fig.patch.set_alpha(0.0)
+            fig.text(1 - 0.3 / w, 1 - 0.25 / h, f"page {k} of {len(sizes)}", fontsize=7,
+                     color="0.35", ha="right")
+            pdf.savefig(fig, transparent=True)
+            plt.close(fig)
+
+
 def write_figures(figures, folder: str | os.PathLike, prefix: str, fmt: str = "pdf") -> list[str]:
     """Each figure on its own, LaTeX-column sized, for a lab report: ``PREFIX_NAME.FMT``
     (300 dpi: a PNG, or a dense scatter drawn as an image, prints sharp)."""
