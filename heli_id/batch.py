@@ -264,6 +264,8 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
     os.makedirs(runs_dir, exist_ok=True)
     merged = ParameterSet(rig_id=man.rig_id, rig_kind=man.kind)
     done, statuses, failed = [], [], set()
+    given_by: dict[str, str] = {}          # parameter -> the run whose value the rig now holds
+    superseded: list[str] = []
     for run in order:
         bad = sorted(d for d in deps[run.name] if d in failed)
         if bad:
@@ -280,13 +282,20 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
             failed.add(run.name)
             say(f"[{man.rig_id}] {run.name}: FAILED: {error}")
             continue
+        for k, p in outcome.result.parameters.items():
+            old = merged.parameters.get(k) if k in given_by else None
+            if old is not None and (old.value, old.stderr) != (p.value, p.stderr):
+                superseded.append(                # a later run identified it again: say so
+                    f"{k:<12} {_value_text(old, unit=False)} ({given_by[k]}) -> "
+                    f"{_value_text(p)} ({run.name})")
+            given_by[k] = run.name
         merged = merged.update(ParameterSet(dict(outcome.result.parameters),
                                             dict(outcome.result.matrices), man.rig_id, man.kind,
                                             [outcome.provenance]))
         done.append(run.name)
         say(f"[{man.rig_id}] {run.name}: {state} in {dt:.1f} s")
     return _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma, reports,
-                       say)
+                       say, superseded)
 
 
 def _sha256(path: str) -> str:
@@ -316,8 +325,13 @@ def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
     return True
 
 
+def _value_text(p, unit: bool = True) -> str:
+    return f"{p.value:.6g}" + (f" ± {p.stderr:.3g}" if p.stderr is not None else "") + \
+        (f" {p.unit}" if unit and p.unit not in ("", "1") else "")
+
+
 def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
-                reports, say=lambda s: None) -> RigResult:
+                reports, say=lambda s: None, superseded=()) -> RigResult:
     params_path = os.path.join(rig_dir, "params.toml")
     merged.write(params_path)
     drift = []
@@ -330,7 +344,7 @@ def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
         title = f"heli-id batch — {man.rig_id}"
         experiment = {s.name: s.experiment for s in statuses}
         runs = [(n, experiment[n], os.path.join(rig_dir, "runs", n, "report.pdf")) for n in done]
-        blocks = summary_blocks(man, statuses, merged, drift)
+        blocks = summary_blocks(man, statuses, merged, drift, superseded)
         if not draw_if_changed(report_path, {"title": title, "summary": blocks,
                                              "runs": [_sha256(p) for _, _, p in runs]},
                                lambda: assemble_report(report_path, title, blocks, runs)):
@@ -417,7 +431,7 @@ def compare_baseline(now: ParameterSet, old_path: str, k: float) -> list[dict[st
     return rows
 
 
-def summary_blocks(man, statuses, merged, drift):
+def summary_blocks(man, statuses, merged, drift, superseded=()):
     """The rig report's first page: what was identified (not how this batch went, reused or
     redone: an unchanged rerun keeps the page, and the PDF is not redrawn)."""
     rows = [f"{'run':<28} {'experiment':<20} {'result':<10} note"]
@@ -431,6 +445,9 @@ def summary_blocks(man, statuses, merged, drift):
         for k, p in merged.parameters.items()]
     blocks = [("Manifest", [man.path]), ("Runs (in dependency order)", rows),
               ("Parameters", pars)]
+    if superseded:
+        blocks.append(("Superseded (identified again by a later run, named last: the rig "
+                       "holds its value)", list(superseded)))
     if drift:
         moved = [f"{d['parameter']:<12} {d['old']:.6g} -> {d['new']:.6g} {d['unit']} "
                  f"({sigma_text(d['sigma'])})" for d in drift if d.get("drifted")]

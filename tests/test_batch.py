@@ -318,3 +318,28 @@ def test_rig_report_has_contents_bookmarks_and_page_numbers(rig, tmp_path):
         # the run's pages end where the next run's begin
         assert f"run {name}" not in texts[page - 2]
     assert starts["calibration"] == 2 and marks["Summary"] == 1
+
+
+def test_a_value_identified_again_is_marked_superseded(rig, tmp_path):
+    """Two releases fitted one after the other: the rig holds the later run's I_elev, and the
+    summary says which value it replaced (values passed through unchanged are not listed)."""
+    from pypdf import PdfReader
+
+    from heli_id.io.params import read_params
+
+    m = _manifest(tmp_path / "m.toml", "r8", rig["files"], STATIC + [
+        ("release_a", "body-dynamics", "body_dynamics_03.csv", {}),
+        ("release_b", "body-dynamics", "body_dynamics_06.csv", {})])
+    r = run_batch([m], str(tmp_path / "out"))[0]
+    assert not r.failed
+    held = read_params(r.params_path).parameters["I_elev"]
+    page = PdfReader(r.report_path).pages[0].extract_text()
+    block = page.split("Superseded", 1)[1].split("Contents", 1)[0]
+    lines = [ln for ln in block.splitlines() if ln.strip().startswith(("I_elev", "B_elev"))]
+    assert len(lines) == 2, block
+    i_line = next(ln for ln in lines if ln.strip().startswith("I_elev"))
+    before, after = i_line.split(" -> ")
+    assert before.endswith("(release_a)")
+    assert after.strip() == f"{held.value:.6g} ± {held.stderr:.3g} kg*m^2 (release_b)"
+    assert float(before.split()[1]) != held.value
+    assert "calibration" not in block and "k_elev" not in block     # nothing else moved
