@@ -6,8 +6,9 @@ Runs are ordered by what each experiment needs and gives (its declarations, not 
 order: a run that reads a parameter comes after the run that identifies it; ties keep the file
 order), and each run is fed the parameters identified before it. Per rig: ``RIG/params.toml``
 (merged, with provenance) and ``RIG/report.pdf`` (a summary page with the contents, then
-every experiment's pages; a bookmark per run, every page numbered); across rigs ``summary.csv`` and ``comparison.pdf``, covering every rig folder in the
-output folder (rigs of earlier batches included, and said).
+every experiment's pages; a bookmark per run, every page numbered); across rigs
+``summary.csv`` and ``comparison.pdf``, covering every rig folder in the output folder (rigs
+of earlier batches included, and said).
 
 A failing run stops only the runs that depend on it. A run whose inputs (the hashes of its data
 and of the files its options name, its options, ``set`` and ``run``, the upstream values and
@@ -283,12 +284,16 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
             say(f"[{man.rig_id}] {run.name}: FAILED: {error}")
             continue
         for k, p in outcome.result.parameters.items():
+            if p.experiment.endswith("(fixed)"):
+                continue                          # held at the value it was given: passed on
             old = merged.parameters.get(k) if k in given_by else None
-            if old is not None and (old.value, old.stderr) != (p.value, p.stderr):
+            if old is None:
+                given_by[k] = run.name
+            elif (old.value, old.stderr) != (p.value, p.stderr):
                 superseded.append(                # a later run identified it again: say so
                     f"{k:<12} {_value_text(old, unit=False)} ({given_by[k]}) -> "
                     f"{_value_text(p)} ({run.name})")
-            given_by[k] = run.name
+                given_by[k] = run.name
         merged = merged.update(ParameterSet(dict(outcome.result.parameters),
                                             dict(outcome.result.matrices), man.rig_id, man.kind,
                                             [outcome.provenance]))
@@ -325,6 +330,10 @@ def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
     return True
 
 
+REPORT_LAYOUT = 2    # the rig report's layout (2: contents, bookmarks, page numbers): a new
+                     # layout redraws rig reports that their content alone would keep
+
+
 def _value_text(p, unit: bool = True) -> str:
     return f"{p.value:.6g}" + (f" ± {p.stderr:.3g}" if p.stderr is not None else "") + \
         (f" {p.unit}" if unit and p.unit not in ("", "1") else "")
@@ -345,7 +354,8 @@ def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
         experiment = {s.name: s.experiment for s in statuses}
         runs = [(n, experiment[n], os.path.join(rig_dir, "runs", n, "report.pdf")) for n in done]
         blocks = summary_blocks(man, statuses, merged, drift, superseded)
-        if not draw_if_changed(report_path, {"title": title, "summary": blocks,
+        if not draw_if_changed(report_path, {"layout": REPORT_LAYOUT, "title": title,
+                                             "summary": blocks,
                                              "runs": [_sha256(p) for _, _, p in runs]},
                                lambda: assemble_report(report_path, title, blocks, runs)):
             say(f"[{man.rig_id}] report.pdf unchanged: not redrawn")
@@ -384,14 +394,18 @@ def assemble_report(path: str, title: str, summary, runs: list[tuple[str, str, s
             writer.append(p, outline_item=f"{name} ({exp})")
         sizes = [(float(pg.mediabox.width) / 72, float(pg.mediabox.height) / 72)
                  for pg in writer.pages]
-        page_number_overlay(sizes, tmp + ".numbers")
-        for page, number in zip(writer.pages, PdfReader(tmp + ".numbers").pages):
-            page.merge_page(number)
-        os.remove(tmp + ".numbers")
-        writer.add_metadata({"/Title": title, "/Creator": "heli-id"})
-        with open(tmp + ".part", "wb") as fh:
-            writer.write(fh)
-        os.replace(tmp + ".part", tmp)
+        try:
+            page_number_overlay(sizes, tmp + ".numbers")
+            for page, number in zip(writer.pages, PdfReader(tmp + ".numbers").pages):
+                page.merge_page(number)
+            writer.add_metadata({"/Title": title, "/Creator": "heli-id"})
+            with open(tmp + ".part", "wb") as fh:
+                writer.write(fh)
+            os.replace(tmp + ".part", tmp)
+        finally:
+            for extra in (tmp + ".numbers", tmp + ".part"):
+                if os.path.exists(extra):
+                    os.remove(extra)
 
 
 def check_baseline(baseline: str) -> None:

@@ -37,6 +37,7 @@ class Validation:
     inputs: list[dict[str, str]]
     command: str
     notes: list[str] = field(default_factory=list)
+    paired: bool = False         # figures come in pairs: each trace, then its error
 
     def document(self):
         from heli_id.report.document import Document, diagnostic_rows
@@ -53,7 +54,7 @@ class Validation:
                          ("Warnings", self.warnings), ("Notes", self.notes),
                          ("Inputs", [f"{i['path']}  sha256 {i['sha256']}" for i in self.inputs]),
                          ("Reproduce with", [self.command] if self.command else [])],
-                        self.figures)
+                        self.figures, per_page=2 if self.paired else 3)
 
 
 def _initial_state(Y, outs, vals, u1, u2, config):
@@ -322,4 +323,5 @@ def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, line
     inputs = _hashes(rig_path, data_path, controller, *compare)
     from heli_id.runner import json_safe
 
-    return Validation(json_safe(diags), figs, warns, inputs, command or "")
+    paired = all(lp.output in sig and lp.input in sig for lp in loops)
+    return Validation(json_safe(diags), figs, warns, inputs, command or "", paired=paired)

@@ -343,3 +343,35 @@ def test_a_value_identified_again_is_marked_superseded(rig, tmp_path):
     assert after.strip() == f"{held.value:.6g} ± {held.stderr:.3g} kg*m^2 (release_b)"
     assert float(before.split()[1]) != held.value
     assert "calibration" not in block and "k_elev" not in block     # nothing else moved
+
+
+def test_contents_are_right_when_the_summary_runs_over_pages(tmp_path):
+    from pypdf import PdfReader
+
+    from heli_id.batch import assemble_report
+    from heli_id.report import Document, write_report
+
+    runs = []
+    for name, n_sections in (("first", 1), ("second", 200)):    # 1 page, then 3 pages
+        p = tmp_path / f"{name}.pdf"
+        write_report(Document(f"heli-id test — run {name}",
+                              [(f"s{k}", ["line"]) for k in range(n_sections)]), p)
+        runs.append((name, "sensor-calibration", str(p)))
+    summary = [("Parameters", [f"p{k} = {k}" for k in range(150)])]      # 3 pages with it
+    out = tmp_path / "rig.pdf"
+    assemble_report(str(out), "heli-id batch — long", summary, runs)
+    pdf = PdfReader(out)
+    texts = [p.extract_text() for p in pdf.pages]
+    n = len(texts)
+    marks = {o.title: pdf.get_destination_page_number(o) + 1 for o in pdf.outline}
+    contents = "".join(texts).split("Contents", 1)[1]
+    listed = {ln.split()[0]: int(ln.split()[2]) for ln in contents.splitlines()
+              if len(ln.split()) == 3 and ln.split()[2].isdigit()}
+    assert marks["Summary"] == 1 and marks["first (sensor-calibration)"] == listed["first"]
+    assert marks["second (sensor-calibration)"] == listed["second"] == listed["first"] + 1
+    assert listed["first"] > 2                     # the summary took more than one page
+    assert "run first" in texts[listed["first"] - 1] and "run first" not in \
+        texts[listed["first"] - 2]
+    assert n == listed["second"] + len(PdfReader(runs[1][2]).pages) - 1
+    assert all(f"page {k} of {n}" in t for k, t in enumerate(texts, 1))
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]

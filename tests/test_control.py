@@ -97,6 +97,29 @@ def test_the_virtual_rigs_two_loop_log_with_the_true_parameters(rig, runner, tmp
     assert linear["y_elev"] > 80
 
 
+def test_each_closed_loop_trace_has_its_error_plot_under_it(rig):
+    """Trace, then logged minus simulated for the same models in the same colours, two to a
+    page; the error's RMS is what the fit % says it is."""
+    from heli_id.validation import validate_closed_loop
+
+    f = rig["files"]
+    v = validate_closed_loop(f["truth.toml"], f["closed_loop_pid.csv"], f["pid.toml"],
+                             linear=True)
+    assert v.paired and v.document().per_page == 2 and len(v.figures) == 8
+    fits = v.diagnostics["fit_percent_by_model"]
+    for trace, err in zip(v.figures[::2], v.figures[1::2]):
+        assert err.name == trace.name + "_error"
+        name = trace.ylabel.split()[0]
+        logged = np.asarray(next(s.y for s in trace.series if s.label == "logged"))
+        models = [s for s in trace.series if s.label not in ("reference", "logged")]
+        assert [s.color for s in models] == [s.color for s in err.series] == ["C2", "C3"]
+        for m, e in zip(models, err.series):
+            np.testing.assert_allclose(e.y, logged - np.asarray(m.y), atol=1e-12)
+            model = next(k for k in fits if m.label.startswith(k))
+            nrmse = np.linalg.norm(e.y) / np.linalg.norm(logged - logged.mean())
+            assert 100 * (1 - nrmse) == pytest.approx(fits[model][name], abs=1e-6)
+
+
 def test_controller_file_refusals(rig, tmp_path):
     from heli_id.validation import validate_closed_loop
 

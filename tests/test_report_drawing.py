@@ -95,6 +95,92 @@ def test_a_dead_helper_costs_only_time(tmp_path):
     assert _pages(tmp_path / "fallback.pdf") == 2
 
 
+@needs_helper
+@pytest.mark.parametrize("how", ["dies", "fails"])
+def test_a_helper_that_dies_or_fails_mid_job_costs_only_time(tmp_path, how):
+    # the helper is a fork: what is patched here before it starts holds in it too
+    r = _python(DOC + f"""
+    import heli_id.report.background as bg
+    parent, local = os.getpid(), bg._local
+    def patched(job):
+        if os.getpid() != parent:
+            if "{how}" == "dies":
+                os._exit(3)
+            raise RuntimeError("a drawing bug")
+        return local(job)
+    bg._local = patched
+    with drawer(True) as d:
+        assert d._pid is not None
+        d.write_report(doc, "fallback.pdf")
+        print("helper", d._pid, "local", "matplotlib" in sys.modules)
+    """, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["helper", "None", "local", "True"]
+    assert _pages(tmp_path / "fallback.pdf") == 2
+    assert [p.name for p in tmp_path.iterdir()] == ["fallback.pdf"]
+
+
+@needs_helper
+def test_what_cannot_travel_is_drawn_here_and_a_closed_stdout_is_no_error(tmp_path):
+    r = _python(DOC + """
+    class Title(str):                   # a title that cannot be pickled, yet can be drawn
+        def __reduce_ex__(self, protocol):
+            raise TypeError("not picklable")
+    odd = Document(Title("heli-id odd title"), doc.sections, doc.figures)
+    out, sys.stdout = sys.stdout, None  # as when the command's stdout is closed
+    with drawer(True) as d:
+        used = d._pid is not None
+        d.write_report(odd, "odd.pdf")
+    sys.stdout = out
+    print(used, "matplotlib" in sys.modules)
+    """, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["True", "True"]          # started, then drawn here
+    assert _pages(tmp_path / "odd.pdf") == 2
+
+
+@needs_helper
+def test_an_interrupted_command_leaves_no_report_and_no_helper(tmp_path):
+    r = _python(DOC + """
+    import signal, time
+    t = np.linspace(0, 100, 20000)
+    many = Document("many pages", [], [Figure(f"f{k}", "t [s]", "y [1]",
+                                              [Series(t, np.sin(k * t), "y")])
+                                       for k in range(60)])
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+    try:
+        with drawer(True) as d:
+            pid = d._pid
+            d._wait_ready()
+            signal.signal(signal.SIGALRM, interrupt)
+            signal.setitimer(signal.ITIMER_REAL, 0.3)     # while the helper draws
+            d.write_report(many, "many.pdf")
+        print("not interrupted")
+    except KeyboardInterrupt:
+        try:
+            os.waitpid(pid, os.WNOHANG)
+            print("helper not reaped")
+        except ChildProcessError:
+            print("interrupted")
+    """, tmp_path)
+    assert r.stdout.split() == ["interrupted"], r.stdout + r.stderr
+    assert list(tmp_path.iterdir()) == []      # no report, no temporary file
+
+
+def test_a_helper_whose_command_died_writes_nothing(tmp_path):
+    from heli_id.report.background import _draw_job
+    from heli_id.report.document import Document
+
+    with pytest.raises(KeyboardInterrupt):
+        _draw_job(("report", (Document("orphan", [("a", ["b"])]), str(tmp_path / "o.pdf")),
+                   {}), parent=-1)
+    assert list(tmp_path.iterdir()) == []
+    _draw_job(("report", (Document("alive", [("a", ["b"])]), str(tmp_path / "a.pdf")), {}),
+              parent=os.getppid())
+    assert [p.name for p in tmp_path.iterdir()] == ["a.pdf"]
+
+
 def test_no_helper_where_it_cannot_pay(tmp_path):
     r = _python("""
     import matplotlib
@@ -113,8 +199,8 @@ def test_no_helper_where_it_cannot_pay(tmp_path):
 
 
 def test_fit_with_a_report_as_a_command(rig, tmp_path):
-    """The command as a user runs it: the report is written with the parameter file, and a
-    refused input leaves neither (and no helper: the command returns)."""
+    """The command as a user runs it (with the helper where it is used): the report is
+    written with the parameter file; a refused input leaves neither."""
     cal = rig["files"]["calibration.csv"]
     out = tmp_path / "cal.toml"
     r = subprocess.run([sys.executable, "-m", "heli_id", "fit", "sensor-calibration", cal,

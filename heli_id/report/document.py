@@ -23,6 +23,7 @@ class Document:
     sections: list[Section] = field(default_factory=list)
     figures: list[Figure] = field(default_factory=list)
     tables: list[Table] = field(default_factory=list)
+    per_page: int = 3            # figures per page (2: a trace with its error plot under it)
 
 
 def fmt(v: Any) -> str:

@@ -50,14 +50,14 @@ def draw(ax, fig_spec) -> None:
             x, y = envelope(x, y)
         label = s.label or None
         if fig_spec.kind == "stem":
-            ax.vlines(x, 0, y, lw=1.2, label=label)
-            ax.plot(x, y, "o", ms=2.5)
+            ax.vlines(x, 0, y, lw=1.2, label=label, colors=s.color)
+            ax.plot(x, y, "o", ms=2.5, color=s.color)
         elif s.style == "points":      # a dense scatter as an image: small, fast to open
             ax.plot(x, y, "o", ms=3, mfc="none", label=label, rasterized=x.size > DENSE,
                     color=s.color)
         elif s.style == "errorbar":
             ax.errorbar(x, y, yerr=None if s.yerr is None else np.asarray(s.yerr, float),
-                        fmt="o", ms=3, capsize=2, label=label)
+                        fmt="o", ms=3, capsize=2, label=label, color=s.color)
         elif s.style == "step":
             ax.step(x, y, where="post", label=label, color=s.color)
         elif s.style == "dashed":
@@ -163,7 +163,7 @@ def render(pdf, plt, doc: Document) -> None:
     figure page headed with the document's title)."""
     text_pages(pdf, plt, doc.title, list(doc.sections) + table_blocks(doc.tables))
     if doc.figures:
-        _figure_pages(pdf, plt, doc.figures, doc.title)
+        _figure_pages(pdf, plt, doc.figures, doc.title, doc.per_page)
 
 
 def write_report(documents: Document | Sequence[Document], path: str | os.PathLike, *,
