@@ -304,3 +304,84 @@ def test_ctu_meas3b_nlgreyest_criterion():
     fit = ours.diagnostics["fit_percent"]
     for k, v in {"travel": 88.44, "elev": 93.72, "pitch": 91.78}.items():
         assert abs(fit[k] - v) < 0.2, fit
+
+
+def _disturbed_flight(path, seed: int, sigma: float, noise_seed: int | None = None):
+    """A virtual Quanser flown in closed loop (the virtual rig's PD controller and RK4, no
+    dead band) with disturbance torques: the rates take white kicks of ``sigma``
+    [rad/s/√s]; encoders quantised. Returns the truth of the bundled quanser model's
+    parameters."""
+    from heli_id.models import quanser
+    from heli_id.virtual import quanser as v
+
+    tr = v.draw_truth(seed)
+    tr["V_dz"] = 0.0
+    tr = quanser.complete(tr)
+    dt = 0.01
+    t = np.arange(0, 30, dt)
+    ctrl = v.pd_controller(tr, lambda k: 0.15 * (1 if (t[k] // 5) % 2 == 0 else -1),
+                           lambda k: 0.4 * (1 if (t[k] // 8) % 2 == 0 else -1))
+    F, p = quanser.step(dt), quanser.param_vector(tr)
+    rng = np.random.default_rng(seed if noise_seed is None else noise_seed)
+    x, X, V = np.zeros(6), np.empty((t.size, 6)), np.empty((t.size, 2))
+    for k in range(t.size):
+        X[k] = x
+        V[k] = np.clip(ctrl(x, k), -24, 24)
+        x = np.array(F(x, V[k], p)).ravel()
+        x[3:] += sigma * np.sqrt(dt) * rng.normal(size=3)
+    write_csv(path, {"t": t, "v_f": V[:, 0], "v_b": V[:, 1],
+                     "pitch": v.quantise(X[:, 0], 4096), "elev": v.quantise(X[:, 1], 4096),
+                     "travel": v.quantise(X[:, 2], 8192)}, {"rig": "disturbed"})
+    c = quanser.constants(tr)
+    return {"K1": c["L1"] / tr["J_p"], "K_g": c["L2"] / tr["J_e"], "K2": c["L3"] / tr["J_e"],
+            "K_l": c["L4"] / tr["J_lambda"]}
+
+
+def test_horizon_fit_of_a_disturbed_closed_loop_flight(tmp_path):
+    """Disturbances take a closed-loop log away from any free-run simulation; fitted as 0.5 s
+    predictions, each piece from its own state, the gains come back, with standard errors
+    that count the disturbances (cluster-robust; the slow test checks their calibration)."""
+    truth = _disturbed_flight(tmp_path / "flight.csv", 1, 0.01)
+    r = run_experiment("greybox", [str(tmp_path / "flight.csv")],
+                       options={"model": "quanser", "horizon": 0.5}).result
+    assert r.diagnostics["pieces"] == 60
+    assert r.diagnostics["fit_percent_kind"].startswith("0.5 s predictions")
+    naive = r.diagnostics["stderr_white_residuals"]
+    for k, v in truth.items():
+        p = r.parameters[k]
+        assert within(p.value, v, p.stderr, rel=0.03), (k, p.value, p.stderr, v)
+        assert p.stderr > 0.9 * naive[k], (k, p.stderr, naive[k])
+
+
+@pytest.mark.slow
+def test_horizon_fit_standard_errors_are_calibrated(tmp_path):
+    """Over 12 disturbed flights the gains' errors divided by their standard errors have an
+    RMS near one (white-noise standard errors give about 2.5)."""
+    z = {}
+    for seed in range(1, 13):
+        truth = _disturbed_flight(tmp_path / "f.csv", seed, 0.01)
+        r = run_experiment("greybox", [str(tmp_path / "f.csv")],
+                           options={"model": "quanser", "horizon": 0.5}).result
+        for k, v in truth.items():
+            z.setdefault(k, []).append((r.parameters[k].value - v) / r.parameters[k].stderr)
+    for k, zs in z.items():
+        assert 0.4 < np.sqrt(np.mean(np.square(zs))) < 1.6, (k, np.round(zs, 2))
+
+
+def test_horizon_validation_and_refusals(tmp_path):
+    """--validate predicts another flight of the same rig piece by piece, as the fit does; a
+    horizon of fewer than 10 samples, or longer than the record, is refused in one line."""
+    _disturbed_flight(tmp_path / "a.csv", 2, 0.01)
+    _disturbed_flight(tmp_path / "b.csv", 2, 0.01, noise_seed=99)
+    r = run_experiment("greybox", [str(tmp_path / "a.csv")],
+                       options={"model": "quanser", "horizon": 0.5,
+                                "validate": str(tmp_path / "b.csv")}).result
+    fit, val = r.diagnostics["fit_percent"], r.diagnostics["validation_fit_percent"]
+    for k in ("pitch", "elev", "travel"):
+        assert val[k] > 97 and abs(val[k] - fit[k]) < 1.5, (k, fit[k], val[k])
+    for h, msg in ((0.05, r"--horizon 0.05 s is 5 samples of .*a.csv \(sampled every 0.01 s\): "
+                          r"give at least 0.1 s"),
+                   (40.0, r"--horizon 40 s is longer than .*a.csv \(30 s\)")):
+        with pytest.raises(InputError, match=msg):
+            run_experiment("greybox", [str(tmp_path / "a.csv")],
+                           options={"model": "quanser", "horizon": h})

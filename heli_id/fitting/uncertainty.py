@@ -64,6 +64,21 @@ def propagate_independent(f: Callable[[dict[str, float]], np.ndarray],
     return delta_method(g, x, np.diag(se ** 2), steps)[1]
 
 
+def cluster_covariance(J: np.ndarray, r: np.ndarray, sizes) -> np.ndarray:
+    """Cluster-robust ("sandwich") covariance of least-squares estimates whose residuals are
+    correlated within clusters of consecutive rows (``sizes``) and independent across them:
+    (JᵀJ)⁻¹·Σ_c J_cᵀ r_c r_cᵀ J_c·(JᵀJ)⁻¹, times G/(G − 1) for G clusters. Equal to s²·(JᵀJ)⁻¹
+    on average when the residuals are white."""
+    J, r = np.asarray(J, float), np.asarray(r, float)
+    edges = np.cumsum([0, *sizes])
+    if edges[-1] != r.size:
+        raise ValueError("cluster sizes do not add up to the residuals")
+    scores = np.array([J[a:b].T @ r[a:b] for a, b in zip(edges[:-1], edges[1:])])
+    A = np.linalg.pinv(J.T @ J)
+    G = len(sizes)
+    return A @ (scores.T @ scores) @ A * (G / max(G - 1, 1))
+
+
 def block_mean_se(x: np.ndarray, blocks: int = 10) -> float:
     """Standard error of the mean of correlated samples from the scatter of block means."""
     x = np.asarray(x, float)

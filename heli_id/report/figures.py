@@ -88,18 +88,20 @@ def correlation_figures(name: str, tests: dict[str, Any], input_name: str) -> li
 
 
 def simulation_figures(name: str, traces, check, ylabel: str, yunit: str,
-                       input_name: str) -> list[Figure]:
+                       input_name: str, kind: str = "simulation") -> list[Figure]:
     """Data with the simulated fit and the residuals of every trace, then the residual tests
     (``traces``: :class:`heli_id.fitting.residuals.Trace`; ``check``: their
-    :class:`heli_id.fitting.residuals.SimulationCheck`)."""
+    :class:`heli_id.fitting.residuals.SimulationCheck`; ``kind``: what the model's trace is,
+    when not a simulation of the whole record)."""
     figs = []
     unit = f" [{yunit}]" if yunit else ""
     for k, (tr, fp) in enumerate(zip(traces, check.fit_percent)):
         lab = tr.label or (f"record {k + 1}" if len(traces) > 1 else "record")
         figs.append(Figure(f"{name}_fit{k + 1}", "t [s]", f"{ylabel}{unit}",
                            [Series(tr.t, tr.y, "measured", "line"),
-                            Series(tr.t, tr.yhat, "simulated model", "dashed")],
-                           caption=f"{lab}: measured and simulated (fit {fp:.1f} %, simulation)"))
+                            Series(tr.t, tr.yhat, "simulated model" if kind == "simulation"
+                                   else "model predictions", "dashed")],
+                           caption=f"{lab}: measured and simulated (fit {fp:.1f} %, {kind})"))
         figs.append(Figure(f"{name}_residuals{k + 1}", "t [s]", f"residual{unit}",
                            [Series(tr.t, np.asarray(tr.y) - np.asarray(tr.yhat), "residual")],
                            caption=f"residuals: {lab}"))

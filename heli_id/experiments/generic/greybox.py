@@ -33,9 +33,23 @@ outputs at their first values and estimates the rest. --fix NAME holds a paramet
 value; --params files give values (and standard errors, propagated into the fitted ones when
 held fixed). --validate FILE simulates the fitted model on another record (its initial states
 treated as in the fit) and reports the fit % per output there.
+
+A closed-loop log of an unstable or integrating axis (a Quanser in flight) drifts away from
+any free-run simulation: the controller holds the rig against disturbances the model does
+not see. --horizon SECONDS cuts every record into pieces that long, each started from its
+own estimated state (the measured states and their rates from the data at its start), and
+fits the pieces' predictions jointly: the disturbances act only over a piece, so the
+parameters come back (on a virtual flight with white disturbance torques, within 1-2 % at
+0.5 s). The residuals of one piece share its disturbances, so the standard errors are
+cluster-robust, one cluster per piece (the white-noise ones, two to three times smaller there,
+are in the diagnostics); strong disturbances still leave a bias of a few per cent (a
+prediction-error fit with a noise model would remove it). Fit % is then of the predictions,
+and --validate predicts the validation record piece by piece too.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -48,9 +62,10 @@ from heli_id.report.figures import cost_figures, simulation_figures
 
 _MODELS: dict = {}
 POOR_FIT_HINT = ("an open-loop simulation cannot follow a closed-loop log of an unstable or "
-                 "integrating axis for long (compare in the loop: heli-id validate "
-                 "--controller), a term may be missing from the model, or the start is poor "
-                 "(--init NAME=VALUE, --x0, a shorter window with --t-start/--t-end)")
+                 "integrating axis for long (fit its predictions over a short horizon: "
+                 "--horizon SECONDS; compare in the loop: heli-id validate --controller), a "
+                 "term may be missing from the model, or the start is poor (--init "
+                 "NAME=VALUE, --x0, a shorter window with --t-start/--t-end)")
 
 
 def model_for(spec: str):
@@ -84,6 +99,61 @@ def build_problem(model, preps, values, fit, weights, upstream_se=None, substeps
         state_names=model.states, state_units=model.state_units,
         output_weights=np.asarray(weights, float), upstream_se=dict(upstream_se or {}),
         substeps=substeps or substeps_for(model, preps, p0))
+
+
+def horizon_pieces(model, preps, values, horizon: float):
+    """Each record cut into pieces of ``horizon`` seconds (a last piece shorter than half of
+    one joins the one before), every piece with all its initial states estimated, started
+    from the data: measured states from the outputs, their rates from a local derivative
+    (zero where the data say nothing). Returns the pieces and, per record, their count."""
+    from heli_id.fitting.greybox import GreyBoxRecord
+    from heli_id.fitting.shooting import data_states
+
+    if not horizon > 0:
+        raise InputError(f"greybox: --horizon {horizon:g} s: give a positive duration")
+    p = np.array([values[k] for k in model.parameters])
+    pieces, counts = [], []
+    for pr in preps:
+        dt = float(pr.t[1] - pr.t[0])
+        m = int(round(horizon / dt))
+        if m < 10:
+            raise InputError(f"greybox: --horizon {horizon:g} s is {m} samples of {pr.label} "
+                             f"(sampled every {dt:g} s): give at least {10 * dt:g} s")
+        n = pr.t.size
+        if m > n:
+            raise InputError(f"greybox: --horizon {horizon:g} s is longer than {pr.label} "
+                             f"({n * dt:g} s)")
+        starts = list(range(0, n, m))
+        if len(starts) > 1 and n - starts[-1] < m // 2:
+            starts.pop()                         # a short last piece joins the one before
+        Xd = data_states(model.f, model.h, GreyBoxRecord(pr.t, pr.U, pr.Y, pr.x0, pr.free),
+                         p, int(np.clip(m // 5, 5, 51)) | 1)
+        for k, a in enumerate(starts):
+            b = starts[k + 1] if k + 1 < len(starts) else n
+            x0 = np.where(np.isfinite(Xd[a]), Xd[a], 0.0)
+            pieces.append(pr._replace(t=pr.t[a:b], U=pr.U[a:b], Y=pr.Y[a:b], x0=x0,
+                                      free=[True] * len(x0),
+                                      label=f"{pr.label} [{pr.t[a]:.4g} s, {pr.t[b - 1]:.4g} s]"))
+        counts.append(len(starts))
+    return pieces, counts
+
+
+def robust_errors(res, pieces, ny: int):
+    """``res`` with cluster-robust standard errors, one cluster per piece: the disturbances
+    a piece carries correlate its residuals, which white-noise errors would ignore."""
+    from heli_id.fitting.uncertainty import cluster_covariance
+
+    cov = cluster_covariance(res.jacobian, res.residuals, [p.t.size * ny for p in pieces])
+    return replace(res, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)))
+
+
+def joined(counts, arrays) -> list[np.ndarray]:
+    """The pieces' predictions put back together, one array per record."""
+    out, k = [], 0
+    for c in counts:
+        out.append(np.vstack(arrays[k:k + c]))
+        k += c
+    return out
 
 
 def spread_weights(preps) -> np.ndarray:
@@ -129,6 +199,11 @@ class GreyBox(Experiment):
                choices=("spread", "noise", "none")),
         Option("shooting", str, "auto", "single, multiple, or auto (single, lifted to "
                "multiple when that fails)", choices=("auto", "single", "multiple")),
+        Option("horizon", float, None, "prediction horizon [s]: each record cut into pieces "
+               "this long, every piece started from its own estimated state (measured states "
+               "and their rates from the data at the start), for closed-loop logs of unstable "
+               "or integrating axes that no free-run simulation follows; fit % is then of "
+               "these predictions"),
         Option("validate", str, None, "validation record: fit % per output on it", path=True),
     )
 
@@ -189,15 +264,32 @@ class GreyBox(Experiment):
         from heli_id.models.modelfile import prepare
 
         model = self._model(options)
-        preps = prepare(model, records, options["x0"])
+        whole = preps = prepare(model, records, options["x0"])
         values, fit = self._start(model, upstream, options, init)
+        horizon = options["horizon"]
+        if horizon is not None:
+            preps, counts = horizon_pieces(model, whole, values, horizon)
         prob, g, w = self._solve(model, preps, values, fit, upstream, options)
         res = g.result
         if not np.isfinite(res.ssr):
             raise FitError("greybox: the fit diverged; try --x0 zero, --shooting multiple or "
                            "other start values (--init NAME=VALUE)")
         units = {o: records[0].unit(o) if records[0].has(o) else "" for o in model.outputs}
-        diags, figs, warns = self._checks(model, preps, g, units)
+        shown = g if horizon is None else \
+            replace(g, predictions=joined(counts, g.predictions))
+        diags, figs, warns = self._checks(model, whole, shown, units, "simulation" if
+                                          horizon is None else f"{horizon:g} s predictions")
+        if horizon is not None:
+            diags["fit_percent_kind"] = (f"{horizon:g} s predictions, each piece from its own "
+                                         "estimated state")
+            diags["horizon_s"] = horizon
+            diags["pieces"] = len(preps)
+            res, naive = robust_errors(res, preps, len(model.outputs)), res
+            g = replace(g, result=res)
+            diags["stderr_kind"] = ("cluster-robust, one cluster per piece (the residuals of a "
+                                    "piece are correlated by the disturbances it carries)")
+            diags["stderr_white_residuals"] = {k: float(naive.stderr[naive.names.index(k)])
+                                               for k in prob.fit}
         if g.solver_status == "max_iter":
             worst = min(diags["fit_percent"], key=diags["fit_percent"].get)
             raise FitError(f"greybox: the fit did not converge in {g.iterations} iterations "
@@ -236,8 +328,10 @@ class GreyBox(Experiment):
                              + ", ".join(f"{k} {v:.1f} %" for k, v in bad.items())
                              + "): it does not describe that record (a short or unexciting "
                                "estimation window, another operating point, or a missing term)")
+        where = f"{len(preps)} record(s)" if horizon is None else \
+            f"{len(preps)} pieces of {horizon:g} s of {len(whole)} record(s)"
         notes = [f"{len(prob.fit)} parameters and {sum(sum(p.free) for p in preps)} initial "
-                 f"states fitted to {len(preps)} record(s), {res.n_obs} residuals; "
+                 f"states fitted to {where}, {res.n_obs} residuals; "
                  f"{g.shooting} shooting, {g.iterations} iterations ({g.solver_status}); "
                  f"RK4 with {prob.substeps} substep(s) per sample"]
         return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
@@ -262,7 +356,7 @@ class GreyBox(Experiment):
         return tuple(self._model(options).parameters)
 
     @staticmethod
-    def _checks(model, preps, g, units=None):
+    def _checks(model, preps, g, units=None, kind="simulation"):
         """Fit % per output (all records together), residual tests and figures per output;
         the residuals are tested against the input that drives that output most (the one
         it correlates with most)."""
@@ -286,7 +380,7 @@ class GreyBox(Experiment):
             warns.extend(f"{out}: {w}" for w in check.warnings)
             figs += simulation_figures(f"greybox_{out}", traces, check, out,
                                        (units or {}).get(out, ""),
-                                       model.inputs[k] if model.inputs else "input")
+                                       model.inputs[k] if model.inputs else "input", kind)
         diags["fit_percent_kind"] = "simulation"
         return diags, figs, warns
 
@@ -295,11 +389,16 @@ class GreyBox(Experiment):
 
         preps = prepare(model, options["validate"], options["x0"], "a validation")
         vals = dict(prob.values, **{k: g.values[k] for k in prob.fit})
-        vg = simulate_model(model, vals, preps, prob.output_weights)
+        if options["horizon"] is None:
+            predictions = simulate_model(model, vals, preps, prob.output_weights).predictions
+        else:                      # the same predictions as the fit's: piece by piece
+            pieces, counts = horizon_pieces(model, preps, vals, options["horizon"])
+            predictions = joined(counts, simulate_model(model, vals, pieces,
+                                                        prob.output_weights).predictions)
         out = {}
         for j, name in enumerate(model.outputs):
             traces = [Trace(p.t, p.Y[:, j], yp[:, j], None, f"validation {p.label}: {name}")
-                      for p, yp in zip(preps, vg.predictions)]
+                      for p, yp in zip(preps, predictions)]
             out[name] = fit_percent(np.concatenate([tr.y for tr in traces]),
                                     np.concatenate([tr.yhat for tr in traces]))
             figs += simulation_figures(f"greybox_validation_{name}", traces,
