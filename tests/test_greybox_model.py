@@ -385,3 +385,29 @@ def test_horizon_validation_and_refusals(tmp_path):
         with pytest.raises(InputError, match=msg):
             run_experiment("greybox", [str(tmp_path / "a.csv")],
                            options={"model": "quanser", "horizon": h})
+
+
+def test_horizon_fit_of_a_virtual_quanser_flight(tmp_path):
+    """A virtual Quanser's closed-loop flight, its elevation as the encoder logs it: no free
+    run follows it, its 1 s predictions do. With the encoder offset from the rest log the
+    gains are the truth's; the thrust dead band, which the lab reports' structure lacks,
+    shifts K_g by −2·V_dz·K2 (both motors beyond it) and scales K_l by about (Vs − 2·V_dz)/Vs
+    at hover."""
+    from heli_id.io.params import read_params
+    from heli_id.virtual import quanser as v
+
+    files = v.generate(tmp_path, seed=4)
+    truth = {k: p.value for k, p in read_params(files["truth.toml"]).parameters.items()}
+    off = run_experiment("encoder-offset", [files["rest.csv"]])
+    off.params.write(tmp_path / "offset.toml")
+    r = run_experiment("greybox", [files["flight.csv"]], params=[str(tmp_path / "offset.toml")],
+                       options={"model": "quanser", "horizon": 1.0}).result
+    assert r.parameters["e_offset"].value == off.result.parameters["e_offset"].value
+    k2, vs0, vdz = truth["K2"], truth["V_s0"], truth["V_dz"]
+    for k, v_true in (("K1", truth["K1"]), ("K2", k2)):
+        p = r.parameters[k]
+        assert within(p.value, v_true, p.stderr, rel=0.01), (k, p.value, p.stderr, v_true)
+    assert r.parameters["K_g"].value == pytest.approx(-(vs0 + 2 * vdz) * k2, rel=0.02)
+    k_l = truth["K3"] / vs0                       # K3 = K_l·V_s0; at hover Vs = V_s0 + 2·V_dz
+    assert r.parameters["K_l"].value == pytest.approx(k_l * vs0 / (vs0 + 2 * vdz), rel=0.03)
+    assert min(r.diagnostics["fit_percent"].values()) > 98

@@ -51,6 +51,10 @@ STEPS: dict[str, tuple[str, tuple[str, ...]]] = {
     "greybox": (f"heli-id fit greybox {C}closed_loop_pid.csv --model ce150 --params {RIG} "
                 "--fix tau_g --fix tau_gext --fix K_r --fix T0r --fix Tpr -o grey.toml",
                 ("demo",)),
+    "greybox_flight_why": ("# a closed loop in flight: fitted as 1 s predictions, the encoder "
+                           "offset from the rest log", ()),
+    "greybox_flight": (f"heli-id fit greybox {Q}flight.csv --model quanser --params "
+                       "offset.toml --horizon 1 -o qgrey.toml", ("offset",)),
     "offset": (f"heli-id fit encoder-offset {Q}rest.csv -o offset.toml", ()),
     "hover": (f"heli-id fit hover {Q}hover.csv --params offset.toml -o hover.toml", ("offset",)),
     "static": (f"heli-id fit elevation-static {Q}elev_27.csv {Q}elev_32.csv {Q}elev_37.csv "
@@ -124,7 +128,7 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "fit thrust-curve": ("thrust",),
     "fit arx": ("arx",),
     "fit tf": ("tf",),
-    "fit greybox": ("greybox_why", "greybox"),
+    "fit greybox": ("greybox_why", "greybox", "greybox_flight_why", "greybox_flight"),
     "params": ("merge",),
     "params merge": ("merge",),
     "model": ("linearize", "linearize_q"),

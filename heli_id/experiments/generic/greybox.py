@@ -11,7 +11,8 @@ parameters, which --init, --fix and --params name):
   parameter files (k_elev … K_gyro; the encoder calibration held fixed).
 - quanser: inputs v_f, v_b [V]; outputs pitch, elev, travel [rad]; K1, K_g, K2, K_l, d_p,
   d_e, d_l (the lab reports' structure; K1, K2 ≥ 0 and K_g, K_l ≤ 0, as the physics has
-  them).
+  them), and e_offset, held: the logged elevation is the encoder's, the model's is that
+  plus e_offset (from fit encoder-offset through --params; 0 when not given).
 - quanser-laas: inputs Fs, Fd (scaled rotor forces); outputs travel, elev, pitch [rad]; cl,
   bl, ae1, ae2, ce, be, at, ct, bt (the LAAS benchmark structure, nlgreyest's start).
 

@@ -31,6 +31,9 @@ PARAMETERS = {
     "d_p": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
     "d_e": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
     "d_l": {"value": 0.0, "lower": 0.0, "unit": "1/s"},
+    # the logged elevation is the encoder's, zeroed with the arm on the table: the model's
+    # elevation is that plus e_offset (fit encoder-offset gives it; held, 0 when not given)
+    "e_offset": {"value": 0.0, "fixed": True, "unit": "rad"},
 }
 
 
@@ -41,3 +44,7 @@ def ode(x, u, p):
     dde = p["K_g"] * ca.cos(elev) + p["K2"] * vs * ca.cos(pitch) - p["d_e"] * de
     ddl = p["K_l"] * vs * ca.cos(elev) * ca.sin(pitch) - p["d_l"] * dl
     return ca.vertcat(dp, de, dl, ddp, dde, ddl)
+
+
+def output(x, u, p):
+    return ca.vertcat(x[0], x[1] - p["e_offset"], x[2])
