@@ -389,25 +389,33 @@ def test_horizon_validation_and_refusals(tmp_path):
 
 def test_horizon_fit_of_a_virtual_quanser_flight(tmp_path):
     """A virtual Quanser's closed-loop flight, its elevation as the encoder logs it: no free
-    run follows it, its 1 s predictions do. With the encoder offset from the rest log the
-    gains are the truth's; the thrust dead band, which the lab reports' structure lacks,
-    shifts K_g by −2·V_dz·K2 (both motors beyond it) and scales K_l by about (Vs − 2·V_dz)/Vs
-    at hover."""
+    run follows it, its 1 s predictions do. Held at what the static experiments measured
+    (the encoder offset from the rest log; the thrust dead band and balance angle from
+    elevation-static), the gains and dampings come back at the truth, their standard errors
+    carrying what the held values' do (the offset's accelerometer bias moves V_dz)."""
     from heli_id.io.params import read_params
     from heli_id.virtual import quanser as v
 
     files = v.generate(tmp_path, seed=4)
-    truth = {k: p.value for k, p in read_params(files["truth.toml"]).parameters.items()}
-    off = run_experiment("encoder-offset", [files["rest.csv"]])
-    off.params.write(tmp_path / "offset.toml")
-    r = run_experiment("greybox", [files["flight.csv"]], params=[str(tmp_path / "offset.toml")],
+    t = {k: p.value for k, p in read_params(files["truth.toml"]).parameters.items()}
+    run_experiment("encoder-offset", [files["rest.csv"]]).params.write(tmp_path / "off.toml")
+    steps = [files[f"elev_{k}.csv"] for k in (27, 32, 37, 42) if f"elev_{k}.csv" in files]
+    static = run_experiment("elevation-static", steps, params=[str(tmp_path / "off.toml")])
+    static.params.write(tmp_path / "static.toml")
+    vdz = static.result.parameters["V_dz"]
+    assert within(vdz.value, t["V_dz"], vdz.stderr, rel=0.25), (vdz, t["V_dz"])
+    r = run_experiment("greybox", [files["flight.csv"]], params=[str(tmp_path / "static.toml")],
                        options={"model": "quanser", "horizon": 1.0}).result
-    assert r.parameters["e_offset"].value == off.result.parameters["e_offset"].value
-    k2, vs0, vdz = truth["K2"], truth["V_s0"], truth["V_dz"]
-    for k, v_true in (("K1", truth["K1"]), ("K2", k2)):
+    held = static.params.parameters
+    for k in ("e_offset", "V_dz", "e_c"):
+        assert r.parameters[k].value == (held[k].value if k in held else 0.0)
+    truth = {"K1": t["K1"], "K2": t["K2"], "K_g": -t["V_s0"] * t["K2"],
+             "K_l": t["K3"] / t["V_s0"], "d_p": t["B_p"] / t["J_p"], "d_e": t["B_e"] / t["J_e"],
+             "d_l": t["B_lambda"] / t["J_lambda"]}
+    # K_g and K_l carry the held dead band's uncertainty (2·σ(V_dz)/Vs, about 3 % here)
+    rel = {"K1": 0.01, "K2": 0.01, "K_g": 0.06, "K_l": 0.06, "d_p": 0.03, "d_e": 0.03,
+           "d_l": 0.03}
+    for k, v_true in truth.items():
         p = r.parameters[k]
-        assert within(p.value, v_true, p.stderr, rel=0.01), (k, p.value, p.stderr, v_true)
-    assert r.parameters["K_g"].value == pytest.approx(-(vs0 + 2 * vdz) * k2, rel=0.02)
-    k_l = truth["K3"] / vs0                       # K3 = K_l·V_s0; at hover Vs = V_s0 + 2·V_dz
-    assert r.parameters["K_l"].value == pytest.approx(k_l * vs0 / (vs0 + 2 * vdz), rel=0.03)
+        assert within(p.value, v_true, p.stderr, rel=rel[k]), (k, p.value, p.stderr, v_true)
     assert min(r.diagnostics["fit_percent"].values()) > 98

@@ -293,3 +293,25 @@ def test_elevation_dynamics_with_a_creeping_rest_elevation(qrig, tmp_path):
         creep = r["centre_drift_deg_per_s"] - r0["centre_drift_deg_per_s"]
         assert creep == pytest.approx(0.05, rel=0.2)
     assert sum(n.startswith("Vs = ") for n in dyn.result.notes) == len(rows)
+
+
+def test_elevation_static_carries_the_encoder_offsets_uncertainty(tmp_path):
+    """Every settled elevation moves with e_offset: the balance's parameters carry its
+    standard error (the accelerometer's bias in it makes V_s0 and V_dz uncertain by more
+    than the fit alone says), and the truth lies within them."""
+    from heli_id.io.params import read_params
+    from heli_id.runner import run_experiment
+    from heli_id.virtual import quanser as v
+
+    files = v.generate(tmp_path, seed=4)
+    t = {k: p.value for k, p in read_params(files["truth.toml"]).parameters.items()}
+    off = run_experiment("encoder-offset", [files["rest.csv"]])
+    off.params.write(tmp_path / "off.toml")
+    steps = [files[f"elev_{k}.csv"] for k in (27, 32, 37, 42)]
+    r = run_experiment("elevation-static", steps, params=[str(tmp_path / "off.toml")]).result
+    alone = r.diagnostics["stderr_fit_only"]
+    for k, rel in (("V_s0", 0.05), ("V_dz", 0.3)):   # a dead band of 0.45 V, σ about 0.12 V
+        p = r.parameters[k]
+        assert p.stderr > 10 * alone[k], (k, p.stderr, alone[k])
+        assert abs(p.value - t[k]) <= min(3 * p.stderr, rel * t[k]), (k, p.value, p.stderr, t[k])
+        assert abs(p.value - t[k]) > 3 * alone[k]     # the fit's own error would not cover it

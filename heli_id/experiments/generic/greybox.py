@@ -11,8 +11,9 @@ parameters, which --init, --fix and --params name):
   parameter files (k_elev … K_gyro; the encoder calibration held fixed).
 - quanser: inputs v_f, v_b [V]; outputs pitch, elev, travel [rad]; K1, K_g, K2, K_l, d_p,
   d_e, d_l (the lab reports' structure; K1, K2 ≥ 0 and K_g, K_l ≤ 0, as the physics has
-  them), and e_offset, held: the logged elevation is the encoder's, the model's is that
-  plus e_offset (from fit encoder-offset through --params; 0 when not given).
+  them); held at what --params gives (0 otherwise): e_offset (fit encoder-offset: the model's
+  elevation is the logged one plus e_offset), V_dz and e_c (fit elevation-static: the thrust
+  dead band and the balance angle).
 - quanser-laas: inputs Fs, Fd (scaled rotor forces); outputs travel, elev, pitch [rad]; cl,
   bl, ae1, ae2, ce, be, at, ct, bt (the LAAS benchmark structure, nlgreyest's start).
 
@@ -139,12 +140,15 @@ def horizon_pieces(model, preps, values, horizon: float):
     return pieces, counts
 
 
-def robust_errors(res, pieces, ny: int):
+def robust_errors(res, pieces, ny: int, upstream_cov=None):
     """``res`` with cluster-robust standard errors, one cluster per piece: the disturbances
-    a piece carries correlate its residuals, which white-noise errors would ignore."""
+    a piece carries correlate its residuals, which white-noise errors would ignore. What the
+    held parameters' uncertainty adds (``upstream_cov``) is added again."""
     from heli_id.fitting.uncertainty import cluster_covariance
 
     cov = cluster_covariance(res.jacobian, res.residuals, [p.t.size * ny for p in pieces])
+    if upstream_cov is not None:
+        cov = cov + upstream_cov
     return replace(res, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)))
 
 
@@ -285,7 +289,7 @@ class GreyBox(Experiment):
                                          "estimated state")
             diags["horizon_s"] = horizon
             diags["pieces"] = len(preps)
-            res, naive = robust_errors(res, preps, len(model.outputs)), res
+            res, naive = robust_errors(res, preps, len(model.outputs), g.upstream_cov), res
             g = replace(g, result=res)
             diags["stderr_kind"] = ("cluster-robust, one cluster per piece (the residuals of a "
                                     "piece are correlated by the disturbances it carries)")

@@ -30,7 +30,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
-                                      fit_diagnostics)
+                                      fit_diagnostics, propagate_upstream)
 from heli_id.report.figures import Figure, Series, Table
 from heli_id.fitting.uncertainty import block_mean_se
 from heli_id.fitting.oscillation import damped_sinusoid_fit
@@ -127,15 +127,17 @@ class ElevationStatic(Experiment):
         best = min(fits, key=lambda m: fits[m].aic)
         f = fits[best]
         rmse = {m: math.degrees(fi.rmse) for m, fi in fits.items()}
+        extra = offset_covariance(vs, e, best, f, upstream)
+        cov = f.covariance if extra is None else f.covariance + extra
         params = {n: Parameter(float(v), UNIT[n], float(s), self.name)
-                  for n, v, s in zip(f.names, f.values, f.stderr)}
+                  for n, v, s in zip(f.names, f.values, np.sqrt(np.clip(np.diag(cov), 0, None)))}
         geom = geometry(records[0], upstream, needed_by=self.name, required=False)
         if geom is not None:
             vs0, se = params["V_s0"].value, params["V_s0"].stderr
             kf = quanser.kf_from_hover(vs0, geom, geom["g"])
             params["K_f"] = Parameter(kf, "N/V", abs(kf) * se / vs0, self.name)
             params.update(geometry_parameters(geom, self.name))
-        diags = {**fit_diagnostics(f), "model": best, "rmse_deg": rmse[best],
+        diags = {**fit_diagnostics(f, extra), "model": best, "rmse_deg": rmse[best],
                  "rmse_deg_by_model": rmse, "aic_by_model": {m: fi.aic for m, fi in fits.items()},
                  "n_logs": len(pts)}
         notes.append(f"{best} chosen by AIC; RMS residual {rmse[best]:.2f}°")
@@ -145,6 +147,24 @@ class ElevationStatic(Experiment):
         return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
                                 figures=figures(vs, e, fits, best),
                                 tables=tables(pts, fits, rmse))
+
+
+def offset_covariance(vs, e, model: str, f, upstream):
+    """What the encoder offset's standard error adds to the balance's parameters (delta
+    method): every settled elevation moves with e_offset, so V_s0, e_c and V_dz do too; None
+    without an offset that has a standard error."""
+    off = upstream.get("e_offset") if "e_offset" in upstream else None
+    if off is None or not off.stderr:
+        return None
+    names = MODELS[model]
+    _, lim = starts_and_limits(vs, e)
+    bounds = ([lim[n][0] for n in names], [lim[n][1] for n in names])
+
+    def core(vals):
+        shifted = e + (vals["e_offset"] - off.value)
+        return nonlinear_lsq(lambda th: shifted - predict(model, th, vs), list(f.values),
+                             list(names), [UNIT[n] for n in names], bounds=bounds).values
+    return propagate_upstream(core, {"e_offset": off})
 
 
 def starts_and_limits(vs, e):

@@ -14,6 +14,12 @@ thrust lifts (K2 > 0) and pitches the front up (K1 > 0), a positive pitch turns 
 negative (K_l < 0), and without thrust the arm falls (K_g < 0, so that V_s0 > 0); the bounds
 keep a fit from a mirror solution with every sign flipped, which an output-error fit of a
 closed-loop log can otherwise fall into.
+
+Held at what --params gives (0 when nothing does), as the other experiments measure them:
+e_offset (fit encoder-offset; the logged elevation is the encoder's, the model's is that plus
+e_offset), and the thrust dead band V_dz and balance angle e_c (fit elevation-static, when its
+data prefer them): Vf, Vb above count from V_dz beyond 0 V, and gravity acts as
+K_g·cos(elev − e_c).
 """
 
 import casadi as ca
@@ -34,14 +40,19 @@ PARAMETERS = {
     # the logged elevation is the encoder's, zeroed with the arm on the table: the model's
     # elevation is that plus e_offset (fit encoder-offset gives it; held, 0 when not given)
     "e_offset": {"value": 0.0, "fixed": True, "unit": "rad"},
+    # fit elevation-static gives these two when its data prefer them (held; 0 when not given):
+    # thrust begins V_dz beyond 0 V on each motor, and the arm balances at e_c
+    "V_dz": {"value": 0.0, "fixed": True, "unit": "V"},
+    "e_c": {"value": 0.0, "fixed": True, "unit": "rad"},
 }
 
 
 def ode(x, u, p):
     pitch, elev, travel, dp, de, dl = (x[i] for i in range(6))
-    vs, vd = u[0] + u[1], u[0] - u[1]
+    vf, vb = (ca.sign(v) * ca.fmax(ca.fabs(v) - p["V_dz"], 0) for v in (u[0], u[1]))
+    vs, vd = vf + vb, vf - vb
     ddp = p["K1"] * vd - p["d_p"] * dp
-    dde = p["K_g"] * ca.cos(elev) + p["K2"] * vs * ca.cos(pitch) - p["d_e"] * de
+    dde = p["K_g"] * ca.cos(elev - p["e_c"]) + p["K2"] * vs * ca.cos(pitch) - p["d_e"] * de
     ddl = p["K_l"] * vs * ca.cos(elev) * ca.sin(pitch) - p["d_l"] * dl
     return ca.vertcat(dp, de, dl, ddp, dde, ddl)
 
