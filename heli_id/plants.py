@@ -154,9 +154,9 @@ class ModelFilePlant:
         from heli_id.models.modelfile import substeps_at
 
         x = np.zeros(len(self.model.states))
-        for name, i in zip(self.outputs, self.model.output_states()):
-            if i is not None and name in y0:
-                x[i] = y0[name]
+        for i, (j, a, b) in self.model.readings(self.p).items():
+            if self.model.outputs[j] in y0:
+                x[i] = (y0[self.model.outputs[j]] - b) / a
         n = substeps_at(self.model, [(x, np.asarray(u0, float))], self.p, self._dt)
         self._F = rk4(self.model.f, len(x), len(self.inputs), self.p.size, self._dt, n)
         return x

@@ -197,7 +197,7 @@ def validate_model(rig_path: str, data_path: str, model_spec: str, *, x0: str | 
         notes.append(f"initial states: --x0 {x0}, as " + (f"the fit of {rig_path} took them"
                                                           if fitted else "by default"))
     recs = read_log(data_path, columns, var, window)
-    preps = prepare(model, recs, x0, "a validation")
+    preps = prepare(model, recs, x0, "a validation", p=[values[k] for k in model.parameters])
     g = simulate_model(model, values, preps)
     figs, warns = [], []
     diags = {"fit_percent": {}, "rmse": {}, "fit_percent_kind": "simulation", "x0": x0,

@@ -108,3 +108,31 @@ def test_profiles_show_what_is_determined():
         assert min(d) > -1e-6 and d[len(d) // 2] == pytest.approx(0, abs=1e-6)
         # a profile likelihood reaches about 1 at ±1 se, 9 at ±3 se for a well-determined parameter
         assert d[0] == pytest.approx(9, rel=0.3) and d[-1] == pytest.approx(9, rel=0.3)
+
+
+def test_cluster_covariance():
+    """White residuals: the sandwich agrees with s²·(JᵀJ)⁻¹ (over many clusters, columns
+    scaled 1e11 apart); residuals correlated within clusters: it is larger, by about the
+    cluster's effective size; a column the data do not see: infinite; sizes that do not add
+    up: refused."""
+    from heli_id.fitting.result import covariance_from_jacobian
+    from heli_id.fitting.uncertainty import cluster_covariance
+
+    rng = np.random.default_rng(3)
+    n, m = 20000, 50
+    J = rng.normal(size=(n, 3)) * np.array([1.0, 1e8, 1e-3])
+    r = 0.1 * rng.normal(size=n)
+    white = np.sqrt(np.diag(covariance_from_jacobian(J, r @ r, n - 3)))
+    robust = np.sqrt(np.diag(cluster_covariance(J, r, [m] * (n // m))))
+    np.testing.assert_allclose(robust / white, 1.0, atol=0.12)
+    # a shared shock per cluster, in both the residual and the regressor: about √m wider
+    shock = np.repeat(rng.normal(size=n // m), m)
+    Jc = np.column_stack([J[:, 0] + shock, J[:, 1]])
+    rc = 0.1 * (rng.normal(size=n) + shock)
+    ratio = np.sqrt(np.diag(cluster_covariance(Jc, rc, [m] * (n // m))))[0] / \
+        np.sqrt(covariance_from_jacobian(Jc, rc @ rc, n - 2)[0, 0])
+    assert 3 < ratio < 10, ratio
+    dead = cluster_covariance(np.column_stack([J, np.zeros(n)]), r, [m] * (n // m))
+    assert np.isinf(dead[3, 3]) and np.all(np.isfinite(np.diag(dead)[:3]))
+    with pytest.raises(ValueError, match="do not add up"):
+        cluster_covariance(J, r, [m] * 3)

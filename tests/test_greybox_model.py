@@ -385,6 +385,13 @@ def test_horizon_validation_and_refusals(tmp_path):
         with pytest.raises(InputError, match=msg):
             run_experiment("greybox", [str(tmp_path / "a.csv")],
                            options={"model": "quanser", "horizon": h})
+    with pytest.raises(InputError, match="--x0 zero and --horizon"):
+        run_experiment("greybox", [str(tmp_path / "a.csv")],
+                       options={"model": "quanser", "horizon": 1.0, "x0": "zero"})
+    few = run_experiment("greybox", [str(tmp_path / "a.csv")],
+                         options={"model": "quanser", "horizon": 3.0}).result  # 10 pieces
+    assert few.diagnostics["stderr_kind"].startswith("white residuals")
+    assert any("10 pieces of 3 s for 7 parameters: too few" in w for w in few.warnings)
 
 
 def test_horizon_fit_of_a_virtual_quanser_flight(tmp_path):

@@ -270,7 +270,15 @@ def params_from_fit(fit, experiment: str, extra_cov: np.ndarray | None = None,
 
 
 def fit_diagnostics(fit, extra_cov: np.ndarray | None = None) -> dict[str, Any]:
-    d = fit.diagnostics()
+    """``fit``'s diagnostics; with ``extra_cov`` (the upstream parameters' part) the intervals
+    and correlations are those of the published, combined errors, and the fit's own are kept
+    beside them."""
+    if extra_cov is not None and np.any(extra_cov):
+        cov = fit.covariance + extra_cov
+        d = replace(fit, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None))) \
+            .diagnostics()
+    else:
+        d = fit.diagnostics()
     if extra_cov is not None and np.any(extra_cov):
         d["stderr_fit_only"] = {n: float(s) for n, s in zip(fit.names, fit.stderr)}
         d["stderr_note"] = ("standard errors include the upstream parameters' uncertainty "

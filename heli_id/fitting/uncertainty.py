@@ -67,16 +67,30 @@ def propagate_independent(f: Callable[[dict[str, float]], np.ndarray],
 def cluster_covariance(J: np.ndarray, r: np.ndarray, sizes) -> np.ndarray:
     """Cluster-robust ("sandwich") covariance of least-squares estimates whose residuals are
     correlated within clusters of consecutive rows (``sizes``) and independent across them:
-    (JᵀJ)⁻¹·Σ_c J_cᵀ r_c r_cᵀ J_c·(JᵀJ)⁻¹, times G/(G − 1) for G clusters. Equal to s²·(JᵀJ)⁻¹
-    on average when the residuals are white."""
+    (JᵀJ)⁻¹·Σ_c J_cᵀ r_c r_cᵀ J_c·(JᵀJ)⁻¹, times G/(G − 1) for G clusters; equal to s²·(JᵀJ)⁻¹
+    on average when the residuals are white. Computed from the SVD of the column-scaled J (the
+    condition number not squared); a direction J does not see gets an infinite variance."""
     J, r = np.asarray(J, float), np.asarray(r, float)
     edges = np.cumsum([0, *sizes])
-    if edges[-1] != r.size:
+    if edges[-1] != r.size or J.shape[0] != r.size:
         raise ValueError("cluster sizes do not add up to the residuals")
-    scores = np.array([J[a:b].T @ r[a:b] for a, b in zip(edges[:-1], edges[1:])])
-    A = np.linalg.pinv(J.T @ J)
+    d = np.linalg.norm(J, axis=0)
+    dead = d == 0
+    Js = J / np.where(dead, 1.0, d)
+    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    tol = sv[0] * max(Js.shape) * np.finfo(float).eps if sv.size else 0.0
+    keep = sv > tol
+    # (JsᵀJs)⁻¹Jsᵀ = V·Σ⁻¹·Uᵀ on the kept directions: each cluster's influence on the estimate
+    infl = np.array([(Vt[keep].T / sv[keep]) @ (U[a:b, keep].T @ r[a:b])
+                     for a, b in zip(edges[:-1], edges[1:])])
     G = len(sizes)
-    return A @ (scores.T @ scores) @ A * (G / max(G - 1, 1))
+    cov = infl.T @ infl * (G / max(G - 1, 1)) / np.outer(np.where(dead, 1.0, d),
+                                                          np.where(dead, 1.0, d))
+    touched = dead.copy()
+    if not keep.all():
+        touched |= np.abs(Vt[~keep]).max(axis=0) > 1e-8
+    cov[np.ix_(touched, touched)] = np.inf
+    return cov
 
 
 def block_mean_se(x: np.ndarray, blocks: int = 10) -> float:

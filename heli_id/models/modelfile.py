@@ -64,6 +64,25 @@ class ModelFile:
         """For each output, the index of the state it is (the default output), else None."""
         return [self.states.index(o) if o in self.states else None for o in self.outputs]
 
+    def readings(self, p=None) -> dict[int, tuple[int, float, float]]:
+        """State → (output, a, b) for each output named as a state, y = a·x + b at the
+        parameter values ``p`` (the start values when None): an output function may offset
+        it (the Quanser's encoder elevation), and a state taken from data must undo that."""
+        import casadi as ca
+
+        from heli_id.fitting.shooting import measured_states
+
+        pv = np.array([d.value for d in self.parameters.values()] if p is None else p, float)
+        nx, nu = len(self.states), len(self.inputs)
+        meas = measured_states(self.h, nx, nu, pv)
+        y0 = np.array(self.h(np.zeros(nx), ca.DM(np.zeros(nu)), ca.DM(pv))).ravel()
+        out = {}
+        for j, i in enumerate(self.output_states()):
+            if i is not None:
+                k, a = meas.get(i, (j, 1.0))
+                out[i] = (j, a, float(y0[j])) if k == j else (j, 1.0, 0.0)
+        return out
+
 
 def bundled_path(name: str) -> str:
     from importlib.resources import files
@@ -218,13 +237,14 @@ class Prepared(NamedTuple):
 X0_MODES = ("zero", "estimate", "data")
 
 
-def prepare(model: ModelFile, records, x0: str, what: str = "a grey-box fit") -> list[Prepared]:
+def prepare(model: ModelFile, records, x0: str, what: str = "a grey-box fit",
+            p=None) -> list[Prepared]:
     """Each record's inputs and outputs (columns named as the model names them) and its initial
     state: ``zero`` every state 0 and fixed; ``estimate`` all estimated, those that are outputs
     started at their first measured value; ``data`` those taken from the data and held, the
-    rest estimated."""
+    rest estimated (states read from outputs as :meth:`ModelFile.readings` says, at ``p``)."""
     out = []
-    measured = {i: j for j, i in enumerate(model.output_states()) if i is not None}
+    measured = model.readings(p)
     for rec in records:
         missing = [c for c in model.inputs + model.outputs if not rec.has(c)]
         if missing:
@@ -236,8 +256,8 @@ def prepare(model: ModelFile, records, x0: str, what: str = "a grey-box fit") ->
         Y = np.column_stack([rec.signal(c) for c in model.outputs])
         x = np.zeros(len(model.states))
         if x0 != "zero":
-            for i, j in measured.items():
-                x[i] = Y[0, j]
+            for i, (j, a, b) in measured.items():
+                x[i] = (Y[0, j] - b) / a
         free = [x0 == "estimate" or (x0 == "data" and i not in measured)
                 for i in range(len(model.states))]
         out.append(Prepared(t, U, Y, x, free, rec.label))
@@ -250,13 +270,13 @@ def substeps_for(model: ModelFile, preps: list[Prepared], p: np.ndarray,
     the records (50 points each, measured states from the outputs): RK4 is then accurate far
     below the measurement noise, and never near its stability edge (|hλ| ≈ 2.8)."""
     points = []
+    readings = model.readings(p)
     for pr in preps:
         idx = np.unique(np.linspace(0, pr.t.size - 1, 50).astype(int))
         for k in idx:
             x = pr.x0.copy()
-            for j, i in enumerate(model.output_states()):
-                if i is not None:
-                    x[i] = pr.Y[k, j]
+            for i, (j, a, b) in readings.items():
+                x[i] = (pr.Y[k, j] - b) / a
             points.append((x, pr.U[k]))
     return substeps_at(model, points, p, max(float(pr.t[1] - pr.t[0]) for pr in preps), limit)
 

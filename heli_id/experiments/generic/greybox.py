@@ -111,7 +111,7 @@ def horizon_pieces(model, preps, values, horizon: float):
     from heli_id.fitting.greybox import GreyBoxRecord
     from heli_id.fitting.shooting import data_states
 
-    if not horizon > 0:
+    if not (horizon > 0 and np.isfinite(horizon)):
         raise InputError(f"greybox: --horizon {horizon:g} s: give a positive duration")
     p = np.array([values[k] for k in model.parameters])
     pieces, counts = [], []
@@ -138,6 +138,27 @@ def horizon_pieces(model, preps, values, horizon: float):
                                       label=f"{pr.label} [{pr.t[a]:.4g} s, {pr.t[b - 1]:.4g} s]"))
         counts.append(len(starts))
     return pieces, counts
+
+
+def horizon_errors(g, pieces, prob, horizon: float, diags: dict, warns: list):
+    """A horizon fit's diagnostics and its cluster-robust standard errors (with too few
+    pieces to estimate them the white-noise ones stay, and that is said)."""
+    diags.update({"fit_percent_kind": f"{horizon:g} s predictions, each piece from its own "
+                                      "estimated state", "horizon_s": horizon,
+                  "pieces": len(pieces)})
+    if len(pieces) < 3 * len(prob.fit):
+        warns.append(f"{len(pieces)} pieces of {horizon:g} s for {len(prob.fit)} parameters: too "
+                     "few to tell how the disturbances correlate the residuals; the standard "
+                     "errors assume white residuals and may be too small (a shorter --horizon "
+                     "or a longer record)")
+        diags["stderr_kind"] = "white residuals (too few pieces for cluster-robust ones)"
+        return g
+    res = robust_errors(g.result, pieces, prob.records[0].y.shape[1], g.upstream_cov)
+    diags["stderr_kind"] = ("cluster-robust, one cluster per piece (the residuals of a piece "
+                            "are correlated by the disturbances it carries)")
+    diags["stderr_white_residuals"] = {k: float(g.result.stderr[g.result.names.index(k)])
+                                       for k in prob.fit}
+    return replace(g, result=res)
 
 
 def robust_errors(res, pieces, ny: int, upstream_cov=None):
@@ -269,10 +290,14 @@ class GreyBox(Experiment):
         from heli_id.models.modelfile import prepare
 
         model = self._model(options)
-        whole = preps = prepare(model, records, options["x0"])
         values, fit = self._start(model, upstream, options, init)
+        whole = preps = prepare(model, records, options["x0"],
+                                p=[values[k] for k in model.parameters])
         horizon = options["horizon"]
         if horizon is not None:
+            if options["x0"] != "estimate":
+                raise InputError(f"greybox: --x0 {options['x0']} and --horizon: with a horizon "
+                                 "every piece starts from its own estimated state")
             preps, counts = horizon_pieces(model, whole, values, horizon)
         prob, g, w = self._solve(model, preps, values, fit, upstream, options)
         res = g.result
@@ -285,23 +310,18 @@ class GreyBox(Experiment):
         diags, figs, warns = self._checks(model, whole, shown, units, "simulation" if
                                           horizon is None else f"{horizon:g} s predictions")
         if horizon is not None:
-            diags["fit_percent_kind"] = (f"{horizon:g} s predictions, each piece from its own "
-                                         "estimated state")
-            diags["horizon_s"] = horizon
-            diags["pieces"] = len(preps)
-            res, naive = robust_errors(res, preps, len(model.outputs), g.upstream_cov), res
-            g = replace(g, result=res)
-            diags["stderr_kind"] = ("cluster-robust, one cluster per piece (the residuals of a "
-                                    "piece are correlated by the disturbances it carries)")
-            diags["stderr_white_residuals"] = {k: float(naive.stderr[naive.names.index(k)])
-                                               for k in prob.fit}
+            g = horizon_errors(g, preps, prob, horizon, diags, warns)
+            res = g.result
         if g.solver_status == "max_iter":
             worst = min(diags["fit_percent"], key=diags["fit_percent"].get)
             raise FitError(f"greybox: the fit did not converge in {g.iterations} iterations "
                            f"({g.shooting} shooting; {worst} followed at "
                            f"{diags['fit_percent'][worst]:.1f} %): {POOR_FIT_HINT}")
         params = self._parameters(model, prob, res, upstream)
-        diags.update({**fit_diagnostics(res, g.upstream_cov), "shooting": g.shooting,
+        own = res if g.upstream_cov is None else replace(   # the fit's own part alone
+            res, covariance=res.covariance - g.upstream_cov,
+            stderr=np.sqrt(np.clip(np.diag(res.covariance - g.upstream_cov), 0, None)))
+        diags.update({**fit_diagnostics(own, g.upstream_cov), "shooting": g.shooting,
                       "iterations": g.iterations, "solver_status": g.solver_status,
                       "x0": options["x0"], "rk4_substeps": prob.substeps,
                       **({"lifted_because": g.lift_reasons, "multiple_shooting": g.lift_info}
@@ -392,8 +412,9 @@ class GreyBox(Experiment):
     def _validate(self, model, prob, g, options, figs) -> dict:
         from heli_id.models.modelfile import prepare
 
-        preps = prepare(model, options["validate"], options["x0"], "a validation")
         vals = dict(prob.values, **{k: g.values[k] for k in prob.fit})
+        preps = prepare(model, options["validate"], options["x0"], "a validation",
+                        p=[vals[k] for k in model.parameters])
         if options["horizon"] is None:
             predictions = simulate_model(model, vals, preps, prob.output_weights).predictions
         else:                      # the same predictions as the fit's: piece by piece
@@ -407,7 +428,9 @@ class GreyBox(Experiment):
             out[name] = fit_percent(np.concatenate([tr.y for tr in traces]),
                                     np.concatenate([tr.yhat for tr in traces]))
             figs += simulation_figures(f"greybox_validation_{name}", traces,
-                                       check_simulation(traces), name, "", "input")[:1]
+                                       check_simulation(traces), name, "", "input",
+                                       "simulation" if options["horizon"] is None
+                                       else f"{options['horizon']:g} s predictions")[:1]
         return out
 
 

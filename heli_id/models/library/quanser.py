@@ -15,7 +15,7 @@ negative (K_l < 0), and without thrust the arm falls (K_g < 0, so that V_s0 > 0)
 keep a fit from a mirror solution with every sign flipped, which an output-error fit of a
 closed-loop log can otherwise fall into.
 
-Held at what --params gives (0 when nothing does), as the other experiments measure them:
+Held at the values the other experiments measured (0 when none is given):
 e_offset (fit encoder-offset; the logged elevation is the encoder's, the model's is that plus
 e_offset), and the thrust dead band V_dz and balance angle e_c (fit elevation-static, when its
 data prefer them): Vf, Vb above count from V_dz beyond 0 V, and gravity acts as
