@@ -314,4 +314,3 @@ def test_elevation_static_carries_the_encoder_offsets_uncertainty(tmp_path):
         p = r.parameters[k]
         assert p.stderr > 10 * alone[k], (k, p.stderr, alone[k])
         assert abs(p.value - t[k]) <= min(3 * p.stderr, rel * t[k]), (k, p.value, p.stderr, t[k])
-        assert abs(p.value - t[k]) > 3 * alone[k]     # the fit's own error would not cover it

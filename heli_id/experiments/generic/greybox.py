@@ -173,6 +173,20 @@ def robust_errors(res, pieces, ny: int, upstream_cov=None):
     return replace(res, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)))
 
 
+def fit_notes(prob, preps, n_records: int, g, horizon) -> list[str]:
+    where = f"{len(preps)} record(s)" if horizon is None else \
+        f"{len(preps)} pieces of {horizon:g} s of {n_records} record(s)"
+    notes = [f"{len(prob.fit)} parameters and {sum(sum(p.free) for p in preps)} initial "
+             f"states fitted to {where}, {g.result.n_obs} residuals; "
+             f"{g.shooting} shooting, {g.iterations} iterations ({g.solver_status}); "
+             f"RK4 with {prob.substeps} substep(s) per sample"]
+    if horizon is not None:
+        notes.append(f"the residual tests and figures are of the {horizon:g} s predictions put "
+                     "together: each piece restarts from its own state, so a step at a "
+                     "piece's start is the model's, not the rig's")
+    return notes
+
+
 def joined(counts, arrays) -> list[np.ndarray]:
     """The pieces' predictions put back together, one array per record."""
     out, k = [], 0
@@ -353,12 +367,7 @@ class GreyBox(Experiment):
                              + ", ".join(f"{k} {v:.1f} %" for k, v in bad.items())
                              + "): it does not describe that record (a short or unexciting "
                                "estimation window, another operating point, or a missing term)")
-        where = f"{len(preps)} record(s)" if horizon is None else \
-            f"{len(preps)} pieces of {horizon:g} s of {len(whole)} record(s)"
-        notes = [f"{len(prob.fit)} parameters and {sum(sum(p.free) for p in preps)} initial "
-                 f"states fitted to {where}, {res.n_obs} residuals; "
-                 f"{g.shooting} shooting, {g.iterations} iterations ({g.solver_status}); "
-                 f"RK4 with {prob.substeps} substep(s) per sample"]
+        notes = fit_notes(prob, preps, len(whole), g, horizon)
         return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
                                 figures=figs, upstream_used=self.upstream_used(upstream, options),
                                 deferred=[lambda: cost_figures(g.slices(),
