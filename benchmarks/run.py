@@ -51,9 +51,7 @@ def timed(fn, *a):
 
 
 def process(cmd) -> float:
-    t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
-    return time.perf_counter() - t0
+    return cpu_process(cmd)[0]
 
 
 def _truth():

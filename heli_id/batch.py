@@ -39,6 +39,7 @@ from heli_id.errors import HeliIdError, InputError
 from heli_id.io import cache
 from heli_id.io.atomic import atomic_path, write_text
 from heli_id.io.params import ParameterSet, load_toml, read_params
+from heli_id.report.document import value_text
 
 KEY_VERSION = 2
 
@@ -291,8 +292,8 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
                 given_by[k] = run.name
             elif (old.value, old.stderr) != (p.value, p.stderr):
                 superseded.append(                # a later run identified it again: say so
-                    f"{k:<12} {_value_text(old, unit=False)} ({given_by[k]}) -> "
-                    f"{_value_text(p)} ({run.name})")
+                    f"{k:<12} {value_text(old, unit=False)} ({given_by[k]}) -> "
+                    f"{value_text(p)} ({run.name})")
                 given_by[k] = run.name
         merged = merged.update(ParameterSet(dict(outcome.result.parameters),
                                             dict(outcome.result.matrices), man.rig_id, man.kind,
@@ -301,11 +302,6 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
         say(f"[{man.rig_id}] {run.name}: {state} in {dt:.1f} s")
     return _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma, reports,
                        say, superseded)
-
-
-def _sha256(path: str) -> str:
-    with open(path, "rb") as fh:
-        return hashlib.sha256(fh.read()).hexdigest()
 
 
 def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
@@ -334,11 +330,6 @@ REPORT_LAYOUT = 2    # the rig report's layout (2: contents, bookmarks, page num
                      # layout redraws rig reports that their content alone would keep
 
 
-def _value_text(p, unit: bool = True) -> str:
-    return f"{p.value:.6g}" + (f" ± {p.stderr:.3g}" if p.stderr is not None else "") + \
-        (f" {p.unit}" if unit and p.unit not in ("", "1") else "")
-
-
 def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
                 reports, say=lambda s: None, superseded=()) -> RigResult:
     params_path = os.path.join(rig_dir, "params.toml")
@@ -356,7 +347,7 @@ def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
         blocks = summary_blocks(man, statuses, merged, drift, superseded)
         if not draw_if_changed(report_path, {"layout": REPORT_LAYOUT, "title": title,
                                              "summary": blocks,
-                                             "runs": [_sha256(p) for _, _, p in runs]},
+                                             "runs": [_sha(p) for _, _, p in runs]},
                                lambda: assemble_report(report_path, title, blocks, runs)):
             say(f"[{man.rig_id}] report.pdf unchanged: not redrawn")
     params = {k: {"value": p.value, "stderr": p.stderr, "unit": p.unit,
@@ -373,7 +364,8 @@ def assemble_report(path: str, title: str, summary, runs: list[tuple[str, str, s
     from heli_id.report import Document, write_report
     from heli_id.report.pdf import page_number_overlay
 
-    counts = [len(PdfReader(p).pages) for _, _, p in runs]
+    readers = [PdfReader(p) for _, _, p in runs]          # each stored report opened once
+    counts = [len(r.pages) for r in readers]
     with atomic_path(path) as tmp:
         first = 1                      # pages of the summary itself: known once it is drawn
         while True:
@@ -390,8 +382,8 @@ def assemble_report(path: str, title: str, summary, runs: list[tuple[str, str, s
             first = drawn
         writer = PdfWriter()
         writer.append(tmp, outline_item="Summary")
-        for name, exp, p in runs:
-            writer.append(p, outline_item=f"{name} ({exp})")
+        for (name, exp, _), reader in zip(runs, readers):
+            writer.append(reader, outline_item=f"{name} ({exp})")
         sizes = [(float(pg.mediabox.width) / 72, float(pg.mediabox.height) / 72)
                  for pg in writer.pages]
         try:
@@ -453,9 +445,12 @@ def summary_blocks(man, statuses, merged, drift, superseded=()):
         state = "identified" if s.state in ("done", "reused") else s.state
         rows.append(f"{s.name:<28} {s.experiment:<20} {state:<10} {s.message}")
     w = max([12] + [len(k) for k in merged.parameters])
+    def se(p):                     # an infinite error is said, as in the runs' own reports
+        if p.stderr is None:
+            return " " * 12
+        return f"± {p.stderr:<10.3g}" if math.isfinite(p.stderr) else f"{'(not ident.)':<12}"
     pars = [f"{'parameter':<{w}} {'value':>14}   {'std. error':<10} {'unit':<16} experiment"] + [
-        f"{k:<{w}} {p.value:>14.6g} " + (f"± {p.stderr:<10.3g}" if p.stderr is not None
-                                         else " " * 12) + f" {p.unit:<16} {p.experiment}"
+        f"{k:<{w}} {p.value:>14.6g} {se(p)} {p.unit:<16} {p.experiment}"
         for k, p in merged.parameters.items()]
     blocks = [("Manifest", [man.path]), ("Runs (in dependency order)", rows),
               ("Parameters", pars)]
@@ -511,8 +506,10 @@ def write_summary(results: list[RigResult], out: str) -> str:
 
 def outliers(values: list[tuple[str, float, float]], k: float = 3.0) -> set[str]:
     """Rigs whose value differs from the weighted mean of the others by more than k combined
-    standard errors."""
-    marked = set()
+    standard errors (none among fewer than three rigs: of two, neither is the odd one)."""
+    marked: set[str] = set()
+    if len(values) < 3:
+        return marked
     for i, (rig, v, s) in enumerate(values):
         others = [(v2, s2) for j, (_, v2, s2) in enumerate(values) if j != i and s2 and s2 > 0]
         if not others or not s:
@@ -535,7 +532,7 @@ def write_comparison(results: list[RigResult], out: str, force: bool = False) ->
         vals = [(r.rig_id, r.parameters[k]["value"], r.parameters[k]["stderr"] or 0.0)
                 for r in results if k in r.parameters]
         unit = next(r.parameters[k]["unit"] for r in results if k in r.parameters)
-        table[k] = (unit, vals, outliers(vals) if len(vals) >= 3 else set())
+        table[k] = (unit, vals, outliers(vals))
     path = os.path.join(out, "comparison.pdf")
     draw_if_changed(path, table, lambda: comparison_pdf(table, path), force)
     return path

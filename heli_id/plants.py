@@ -153,10 +153,10 @@ class ModelFilePlant:
         from heli_id.models.integrate import rk4
         from heli_id.models.modelfile import substeps_at
 
-        x = np.zeros(len(self.model.states))
-        for i, (j, a, b) in self.model.readings(self.p).items():
-            if self.model.outputs[j] in y0:
-                x[i] = (y0[self.model.outputs[j]] - b) / a
+        readings = {i: r for i, r in self.model.readings(self.p).items()
+                    if self.model.outputs[r[0]] in y0}
+        x = self.model.states_from([y0.get(o, 0.0) for o in self.model.outputs],
+                                   np.zeros(len(self.model.states)), readings)
         n = substeps_at(self.model, [(x, np.asarray(u0, float))], self.p, self._dt)
         self._F = rk4(self.model.f, len(x), len(self.inputs), self.p.size, self._dt, n)
         return x

@@ -29,6 +29,23 @@ class SuggestingGroup(click.Group):
         return super().resolve_command(ctx, args)
 
 
+class LazyHelpCommand(click.Command):
+    """A command whose help text and epilog (``make_help() -> (help, epilog)``) are built when
+    first read, by --help, not at every run: building them imports every experiment."""
+
+    def __init__(self, *args, make_help, **kw):
+        self._make_help, self._built = make_help, None
+        super().__init__(*args, **kw)
+
+    def _text(self) -> tuple[str, str]:
+        if self._built is None:
+            self._built = self._make_help()
+        return self._built
+
+    help = property(lambda self: self._text()[0], lambda self, value: None)
+    epilog = property(lambda self: self._text()[1], lambda self, value: None)
+
+
 def note_typical(rig) -> None:
     """Say on stderr which parameters ``--typical`` took from the manual."""
     from heli_id.rigmodel import typical_text

@@ -10,8 +10,8 @@ import sys
 import click
 
 from heli_id import experiments
-from heli_id.cli.common import (SuggestingGroup, command_line, handle_errors, parse_init,
-                                parse_pairs)
+from heli_id.cli.common import (LazyHelpCommand, SuggestingGroup, command_line, handle_errors,
+                                parse_init, parse_pairs)
 
 
 def shared_options(fn, long_output: bool = True):
@@ -124,12 +124,15 @@ def _draw(draw, outcome, report_path, figures, name: str, fig_format: str) -> li
 
 
 def make_command(name: str) -> click.Command:
-    from heli_id.cli import examples
-    from heli_id.cli.help import examples_epilog, plain
-
     exp = experiments.get(name)
-    doc = plain(sys.modules[type(exp).__module__].__doc__ or exp.summary) + "\n\n" + \
-        needs_help(exp)
+
+    def make_help():
+        from heli_id.cli import examples
+        from heli_id.cli.help import examples_epilog, plain
+
+        doc = plain(sys.modules[type(exp).__module__].__doc__ or exp.summary) + "\n\n" + \
+            needs_help(exp)
+        return doc, examples_epilog(examples.lines(f"fit {name}"))
 
     @handle_errors
     def body(data, params, sets, inits, out_file, report, no_report, as_json, runs, columns,
@@ -190,8 +193,8 @@ def make_command(name: str) -> click.Command:
             click.echo(f"heli-id: warning: {w}", err=True)
 
     long_output = "output" not in {o.name for o in exp.all_options()}
-    cmd = click.Command(name, callback=body, help=doc, short_help=experiments.summary(name),
-                        epilog=examples_epilog(examples.lines(f"fit {name}")))
+    cmd = LazyHelpCommand(name, callback=body, make_help=make_help,
+                          short_help=experiments.summary(name))
     # options in the order of the decorators, then the experiment's own; an experiment with
     # an option named "output" (arx: the output signal) keeps -o alone for the parameter file
     cmd.params = list(reversed(shared_options(lambda **kw: None, long_output).__click_params__))

@@ -125,7 +125,7 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
         raise click.UsageError("--linear and --compare compare closed loops: give --controller")
     from heli_id.report.background import drawer
 
-    with drawer(report and not no_report) as draw:     # matplotlib loads while the model runs
+    with drawer(report) as draw:     # matplotlib loads while the model runs
         if controller:
             out = validation.validate_closed_loop(rig, data, controller, linear=linear,
                                                   compare=compare, resample=resample,
@@ -139,9 +139,9 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
             out = validation.validate(rig, data, setup=setup, typical=typical,
                                       command=command_line(), columns=columns, var=var,
                                       window=(t_start, t_end))
-        if report and not no_report:
+        if report:
             draw.write_report(out.document(), report)
-    _print(out, as_json, report if report and not no_report else None)
+    _print(out, as_json, report)
 
 
 def _print(out, as_json: bool, report) -> None:

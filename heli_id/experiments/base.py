@@ -262,8 +262,7 @@ def propagate_upstream(core: Callable[[dict[str, float]], np.ndarray],
 def params_from_fit(fit, experiment: str, extra_cov: np.ndarray | None = None,
                     keys: Sequence[str] | None = None) -> dict[str, Parameter]:
     """Parameters of a FitResult, with upstream covariance added when given."""
-    cov = fit.covariance if extra_cov is None else fit.covariance + extra_cov
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    se = fit.stderr if extra_cov is None else fit.with_covariance(fit.covariance + extra_cov).stderr
     names = list(keys or fit.names)
     return {n: Parameter(float(v), u, float(s), experiment)
             for n, v, s, u in zip(names, fit.values, se, fit.units)}
@@ -273,14 +272,10 @@ def fit_diagnostics(fit, extra_cov: np.ndarray | None = None) -> dict[str, Any]:
     """``fit``'s diagnostics; with ``extra_cov`` (the upstream parameters' part) the intervals
     and correlations are those of the published, combined errors, and the fit's own are kept
     beside them."""
-    if extra_cov is not None and np.any(extra_cov):
-        cov = fit.covariance + extra_cov
-        d = replace(fit, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None))) \
-            .diagnostics()
-    else:
-        d = fit.diagnostics()
-    if extra_cov is not None and np.any(extra_cov):
-        d["stderr_fit_only"] = {n: float(s) for n, s in zip(fit.names, fit.stderr)}
-        d["stderr_note"] = ("standard errors include the upstream parameters' uncertainty "
-                            "(delta method); stderr_fit_only is this record's alone")
+    if extra_cov is None or not np.any(extra_cov):
+        return fit.diagnostics()
+    d = fit.with_covariance(fit.covariance + extra_cov).diagnostics()
+    d["stderr_fit_only"] = {n: float(s) for n, s in zip(fit.names, fit.stderr)}
+    d["stderr_note"] = ("standard errors include the upstream parameters' uncertainty "
+                        "(delta method); stderr_fit_only is this record's alone")
     return d

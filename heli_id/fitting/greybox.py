@@ -91,6 +91,7 @@ class GreyBoxFit:
     solver_status: str
     param_index: dict[str, list[int]]    # name -> indices into result.values
     upstream_cov: np.ndarray | None = None   # covariance added by the upstream parameters
+    own: FitResult | None = None         # the result before that was added (the fit's alone)
     # residuals r(w) of the decision vector (for the report's cost slices)
     residual: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     n_params: int = 0                    # model parameters among result.names (then x0s)
@@ -436,9 +437,8 @@ def _with_upstream(g: GreyBoxFit, prob: GreyBoxProblem) -> GreyBoxFit:
     except np.linalg.LinAlgError:
         return g
     extra = G @ np.diag([ups[n] ** 2 for n in names]) @ G.T
-    cov = g.result.covariance + extra
-    res = replace(g.result, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)))
-    return replace(g, result=res, upstream_cov=extra)
+    return replace(g, result=g.result.with_covariance(g.result.covariance + extra),
+                   upstream_cov=extra, own=g.result)
 
 
 def _default_poor(g: GreyBoxFit, prob: GreyBoxProblem) -> bool:

@@ -11,7 +11,7 @@ variance concentrated out: AIC = n·ln(SSR/n) + 2p, BIC = n·ln(SSR/n) + p·ln n
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -40,6 +40,12 @@ class FitResult:
     jacobian: np.ndarray | None = field(default=None, repr=False)
     at_bound: list[str] = field(default_factory=list)
     starts_tried: int = 1
+
+    def with_covariance(self, cov: np.ndarray) -> "FitResult":
+        """The same fit with another covariance (robust, or with upstream parameters' part
+        added), its standard errors from it."""
+        cov = np.asarray(cov, float)
+        return replace(self, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)))
 
     # ------------------------------------------------------------ statistics
     @property

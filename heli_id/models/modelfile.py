@@ -83,6 +83,13 @@ class ModelFile:
                 out[i] = (j, a, float(y0[j])) if k == j else (j, 1.0, 0.0)
         return out
 
+    def states_from(self, y, x, readings) -> np.ndarray:
+        """``x`` with the states ``readings`` names set from one sample of the outputs ``y``."""
+        x = np.array(x, float)
+        for i, (j, a, b) in readings.items():
+            x[i] = (y[j] - b) / a
+        return x
+
 
 def bundled_path(name: str) -> str:
     from importlib.resources import files
@@ -256,8 +263,7 @@ def prepare(model: ModelFile, records, x0: str, what: str = "a grey-box fit",
         Y = np.column_stack([rec.signal(c) for c in model.outputs])
         x = np.zeros(len(model.states))
         if x0 != "zero":
-            for i, (j, a, b) in measured.items():
-                x[i] = (Y[0, j] - b) / a
+            x = model.states_from(Y[0], x, measured)
         free = [x0 == "estimate" or (x0 == "data" and i not in measured)
                 for i in range(len(model.states))]
         out.append(Prepared(t, U, Y, x, free, rec.label))
@@ -274,10 +280,7 @@ def substeps_for(model: ModelFile, preps: list[Prepared], p: np.ndarray,
     for pr in preps:
         idx = np.unique(np.linspace(0, pr.t.size - 1, 50).astype(int))
         for k in idx:
-            x = pr.x0.copy()
-            for i, (j, a, b) in readings.items():
-                x[i] = (pr.Y[k, j] - b) / a
-            points.append((x, pr.U[k]))
+            points.append((model.states_from(pr.Y[k], pr.x0, readings), pr.U[k]))
     return substeps_at(model, points, p, max(float(pr.t[1] - pr.t[0]) for pr in preps), limit)
 
 

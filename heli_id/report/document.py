@@ -44,6 +44,14 @@ def parameter_status(p) -> str:
     return ""
 
 
+def value_text(p, unit: bool = True) -> str:
+    """``0.0363 ± 5.3e-06 N*m``: a parameter in one line (an infinite standard error said as
+    not identifiable, not as ± inf)."""
+    se = "" if p.stderr is None else f" ± {p.stderr:.3g}" if math.isfinite(p.stderr) else \
+        " (not identifiable)"
+    return f"{p.value:.6g}{se}" + (f" {p.unit}" if unit and p.unit not in ("", "1") else "")
+
+
 def parameter_rows(parameters) -> list[str]:
     w = max([12] + [len(k) for k in parameters])
     rows = [f"{'parameter':<{w}} {'value':>14} {'std. error':>12} {'rel.':>8}  unit"]
@@ -148,8 +156,7 @@ def from_outcome(outcome, title: str | None = None,
     files = [os.path.basename(i["path"]) for i in outcome.provenance.get("inputs", [])]
     rig = outcome.params.rig_id or ", ".join(files[:2]) + (" …" if len(files) > 2 else "") \
         or "rig not named"                 # a log of no named rig: say which log
-    up = [f"{k} = {p.value:.6g}" + (f" ± {p.stderr:.3g}" if p.stderr is not None else "")
-          + f" {p.unit}" for k, p in r.upstream_used.items()]
+    up = [f"{k} = {value_text(p)}" for k, p in r.upstream_used.items()]
     opts = [", ".join(f"{k} = {v}" for k, v in r.options.items())] if r.options else []
     cmd = [outcome.provenance["command"]] if outcome.provenance.get("command") else []
     sections = [("Parameters", parameter_rows(r.parameters)), ("Upstream parameters used", up),

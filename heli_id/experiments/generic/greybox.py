@@ -153,24 +153,18 @@ def horizon_errors(g, pieces, prob, horizon: float, diags: dict, warns: list):
                      "or a longer record)")
         diags["stderr_kind"] = "white residuals (too few pieces for cluster-robust ones)"
         return g
-    res = robust_errors(g.result, pieces, prob.records[0].y.shape[1], g.upstream_cov)
-    diags["stderr_kind"] = ("cluster-robust, one cluster per piece (the residuals of a piece "
-                            "are correlated by the disturbances it carries)")
-    diags["stderr_white_residuals"] = {k: float(g.result.stderr[g.result.names.index(k)])
-                                       for k in prob.fit}
-    return replace(g, result=res)
-
-
-def robust_errors(res, pieces, ny: int, upstream_cov=None):
-    """``res`` with cluster-robust standard errors, one cluster per piece: the disturbances
-    a piece carries correlate its residuals, which white-noise errors would ignore. What the
-    held parameters' uncertainty adds (``upstream_cov``) is added again."""
     from heli_id.fitting.uncertainty import cluster_covariance
 
-    cov = cluster_covariance(res.jacobian, res.residuals, [p.t.size * ny for p in pieces])
-    if upstream_cov is not None:
-        cov = cov + upstream_cov
-    return replace(res, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)))
+    white = g.own or g.result
+    own = white.with_covariance(cluster_covariance(
+        white.jacobian, white.residuals, [p.t.size * prob.records[0].y.shape[1] for p in pieces]))
+    diags["stderr_kind"] = ("cluster-robust, one cluster per piece (the residuals of a piece "
+                            "are correlated by the disturbances it carries)")
+    diags["stderr_white_residuals"] = {k: float(white.stderr[white.names.index(k)])
+                                       for k in prob.fit}
+    res = own if g.upstream_cov is None else \
+        own.with_covariance(own.covariance + g.upstream_cov)   # the held parameters' part
+    return replace(g, result=res, own=own)
 
 
 def fit_notes(prob, preps, n_records: int, g, horizon) -> list[str]:
@@ -332,10 +326,7 @@ class GreyBox(Experiment):
                            f"({g.shooting} shooting; {worst} followed at "
                            f"{diags['fit_percent'][worst]:.1f} %): {POOR_FIT_HINT}")
         params = self._parameters(model, prob, res, upstream)
-        own = res if g.upstream_cov is None else replace(   # the fit's own part alone
-            res, covariance=res.covariance - g.upstream_cov,
-            stderr=np.sqrt(np.clip(np.diag(res.covariance - g.upstream_cov), 0, None)))
-        diags.update({**fit_diagnostics(own, g.upstream_cov), "shooting": g.shooting,
+        diags.update({**fit_diagnostics(g.own or res, g.upstream_cov), "shooting": g.shooting,
                       "iterations": g.iterations, "solver_status": g.solver_status,
                       "x0": options["x0"], "rk4_substeps": prob.substeps,
                       **({"lifted_because": g.lift_reasons, "multiple_shooting": g.lift_info}

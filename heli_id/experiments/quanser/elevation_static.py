@@ -30,7 +30,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
-                                      fit_diagnostics, propagate_upstream)
+                                      fit_diagnostics, params_from_fit, propagate_upstream)
 from heli_id.report.figures import Figure, Series, Table
 from heli_id.fitting.uncertainty import block_mean_se
 from heli_id.fitting.oscillation import damped_sinusoid_fit
@@ -128,9 +128,7 @@ class ElevationStatic(Experiment):
         f = fits[best]
         rmse = {m: math.degrees(fi.rmse) for m, fi in fits.items()}
         extra = offset_covariance(vs, e, best, f, upstream)
-        cov = f.covariance if extra is None else f.covariance + extra
-        params = {n: Parameter(float(v), UNIT[n], float(s), self.name)
-                  for n, v, s in zip(f.names, f.values, np.sqrt(np.clip(np.diag(cov), 0, None)))}
+        params = params_from_fit(f, self.name, extra)
         geom = geometry(records[0], upstream, needed_by=self.name, required=False)
         if geom is not None:
             vs0, se = params["V_s0"].value, params["V_s0"].stderr

@@ -89,7 +89,7 @@ class Hover(Experiment):
             raise InputError(f"{rec.label}: the elevation is {math.degrees(np.mean(e[k:])):.1f}° "
                              "in the settled part (e_offset applied): not a hover (is --tail "
                              "within the settled part?)")
-        quanta = {"vs": resolution(vf + vb), "e": encoder_quantum(rec, "elev"),
+        quanta = {"e": encoder_quantum(rec, "elev"),
                   "p": encoder_quantum(rec, "pitch") if rec.has("pitch") else 0.0}
         vh, vh_se, _ = hover_voltage(vf + vb, p, e, k, quanta)
         up = {k_: upstream.get(k_) for k_ in ("e_offset",)
