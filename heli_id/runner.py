@@ -51,12 +51,11 @@ def load_all(exp, data: Sequence[str], run: Runs, sets: Mapping[str, Any],
 
 def refuse_overwriting(outputs: Sequence[str | os.PathLike | None],
                        inputs: Sequence[str | os.PathLike]) -> None:
-    """An output path (``-o``, ``--report``) that names an input file would destroy it."""
-    real = {os.path.realpath(os.fspath(p)): os.fspath(p) for p in inputs}
-    for out in outputs:
-        if out and os.path.realpath(os.fspath(out)) in real:
-            raise InputError(f"{os.fspath(out)}: this output would overwrite the input "
-                             f"{real[os.path.realpath(os.fspath(out))]}: choose another name")
+    """An output path (``-o``, ``--report``) that names an input file would destroy it; the
+    other checks of every output (:func:`heli_id.io.atomic.check_outputs`) come with it."""
+    from heli_id.io.atomic import check_outputs
+
+    check_outputs(outputs, inputs)
 
 
 def check_rigs(name: str, exp, base: ParameterSet, params: Sequence, records,

@@ -169,3 +169,84 @@ def test_hdf5_runs_are_chosen_explicitly(rig, runner, tmp_path):
     res = runner.invoke(cli, ["fit", "encoder-offset", str(rest), "--run", "b", "--set",
                               "elev_rest=-0.5", "--no-report", "--json"])
     assert res.exit_code == 0, res.output
+
+
+# ---------------------------------------------------------------- outputs (issue 28)
+def _cal(rig, tmp_path, runner):
+    cal = tmp_path / "cal.toml"
+    assert runner.invoke(cli, ["fit", "sensor-calibration", rig["files"]["calibration.csv"],
+                               "-o", str(cal), "--no-report"]).exit_code == 0
+    return cal
+
+
+def test_linearize_writes_only_a_mat_file(rig, runner, tmp_path):
+    cal = tmp_path / "rig.toml"
+    cal.write_bytes(open(rig["files"]["truth.toml"], "rb").read())
+    before = cal.read_bytes()
+    res = runner.invoke(cli, ["model", "linearize", str(cal), "--typical", "-o", str(cal)])
+    assert "would overwrite the input" in _one_error_line(res)
+    assert cal.read_bytes() == before
+    res = runner.invoke(cli, ["model", "linearize", str(cal), "--typical", "-o",
+                              str(tmp_path / "lin.txt")])
+    assert "give a name ending in .mat" in _one_error_line(res)
+    assert not (tmp_path / "lin.txt").exists()
+    res = runner.invoke(cli, ["model", "linearize", str(cal), "--typical", "-o",
+                              str(tmp_path / "lin.mat")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "lin.mat").read_bytes()[:6] == b"MATLAB"
+
+
+@pytest.mark.parametrize("cmd", [
+    ["excite", "prbs", "--amplitude", "0.2", "--duration", "5", "--clock", "0.1"],
+    ["fit", "sensor-calibration", "CAL"]])
+def test_two_outputs_on_one_path_are_refused_before_any_work(rig, runner, tmp_path, cmd):
+    cmd = [rig["files"]["calibration.csv"] if c == "CAL" else c for c in cmd]
+    same = tmp_path / ("same.csv" if cmd[0] == "excite" else "same.toml")
+    res = runner.invoke(cli, cmd + ["-o", str(same), "--report", str(same)])
+    assert "name one file" in _one_error_line(res)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_read_only_output_is_refused_not_renamed_over(rig, runner, tmp_path):
+    out = tmp_path / "ro.toml"
+    out.write_text("keep me\n")
+    out.chmod(0o444)
+    res = runner.invoke(cli, ["fit", "sensor-calibration", rig["files"]["calibration.csv"],
+                              "-o", str(out), "--no-report"])
+    assert "read-only: not replaced" in _one_error_line(res)
+    assert out.read_text() == "keep me\n" and (out.stat().st_mode & 0o777) == 0o444
+
+
+def test_every_output_location_is_checked_before_the_fit(rig, runner, tmp_path):
+    ro = tmp_path / "rodir"
+    ro.mkdir()
+    ro.chmod(0o555)
+    ok = tmp_path / "ok.pdf"
+    try:
+        res = runner.invoke(cli, ["fit", "sensor-calibration", rig["files"]["calibration.csv"],
+                                  "-o", str(ro / "out.toml"), "--report", str(ok)])
+        assert "is not writable" in _one_error_line(res)
+    finally:
+        ro.chmod(0o755)
+    assert not ok.exists() and list(ro.iterdir()) == []
+    res = runner.invoke(cli, ["fit", "sensor-calibration", rig["files"]["calibration.csv"],
+                              "-o", str(tmp_path), "--no-report"])
+    assert res.exit_code != 0 and not (tmp_path / "x").exists()
+
+
+def test_an_output_in_a_missing_folder_is_refused(rig, runner, tmp_path):
+    res = runner.invoke(cli, ["fit", "sensor-calibration", rig["files"]["calibration.csv"],
+                              "-o", str(tmp_path / "no/such/dir/a.toml"), "--no-report"])
+    assert "no such folder" in _one_error_line(res)
+    assert not (tmp_path / "no").exists()
+
+
+def test_a_system_refusal_is_one_line(rig, runner, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    man = tmp_path / "m.toml"
+    man.write_text('[rig]\nid = "r"\n[[run]]\nexperiment = "sensor-calibration"\n'
+                   f'data = ["{rig["files"]["calibration.csv"]}"]\n')
+    res = runner.invoke(cli, ["batch", str(man), "--out", str(blocker / "b")])
+    line = _one_error_line(res)
+    assert str(blocker) in line and "Traceback" not in res.output

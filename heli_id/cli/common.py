@@ -68,7 +68,11 @@ def handle_errors(fn):
             return fn(*args, **kw)
         except HeliIdError as e:
             refuse(str(e))
+        except OSError as e:          # a folder or file the system refuses: one line too
+            where = f"{e.filename}: " if e.filename else ""
+            refuse(f"{where}{e.strerror or e} (nothing more was written)")
     return wrapper
+
 
 
 def command_line() -> str:

@@ -21,9 +21,10 @@ from heli_id.cli.common import handle_errors, parse_pairs
 def convert(sources, output, var, resample, sets):
     """Join logs that share a time vector into one record (CSV or HDF5)."""
     from heli_id.convert import join, parse_source, write
-    from heli_id.runner import refuse_overwriting
+    from heli_id.io.atomic import check_outputs
 
-    refuse_overwriting([output], [parse_source(s)[0] for s in sources])
+    check_outputs([("-o", output)], [parse_source(s)[0] for s in sources],
+                  {"-o": (".csv", ".h5", ".hdf5")})
     cols, meta, recs = join(sources, resample=resample, var=var, sets=parse_pairs(sets, "--set"))
     write(output, cols, meta)
     n = len(next(iter(cols.values())))

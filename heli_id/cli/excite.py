@@ -29,6 +29,13 @@ def excite():
     """Input signals to drive a rig for identification."""
 
 
+def _check(output, report) -> None:
+    from heli_id.io.atomic import check_outputs
+
+    check_outputs([("-o", output), ("--report", report)],
+                  suffixes={"-o": (".csv",), "--report": (".pdf",)})
+
+
 def _write(t, u, column, output, report, meta, kind):
     import numpy as np
 
@@ -58,6 +65,7 @@ def prbs(amplitude, offset, duration, dt, column, output, report, clock, bits, s
     """Maximum-length pseudo-random binary sequence (flat spectrum up to ~0.44/clock Hz)."""
     from heli_id.excitation import prbs as make
 
+    _check(output, report)
     t, u = make(duration, dt, clock, amplitude, offset, bits=bits, seed=seed)
     _write(t, u, column, output, report, {"signal": "prbs", "clock": clock, "amplitude": amplitude,
                                           "offset": offset, "seed": seed}, "prbs")
@@ -74,6 +82,7 @@ def multisine(amplitude, offset, duration, dt, column, output, report, f_min, f_
     """Schroeder-phased multisine over a frequency band (low crest factor)."""
     from heli_id.excitation import multisine as make
 
+    _check(output, report)
     t, u = make(duration, dt, f_min, f_max, amplitude, offset, period)
     _write(t, u, column, output, report, {"signal": "multisine", "f_min": f_min, "f_max": f_max,
                                           "amplitude": amplitude, "offset": offset}, "multisine")

@@ -157,6 +157,10 @@ def make_command(name: str) -> click.Command:
                                         if long_output else ""))
         report_path = None if no_report else (report or (
             os.path.splitext(output)[0] + ".pdf" if output else None))
+        from heli_id.io.atomic import check_outputs
+
+        check_outputs([("-o", output), ("--report", report_path), ("--figures", figures)],
+                      list(data) + list(params), {"--report": (".pdf",)}, ("--figures",))
         from heli_id.report.background import drawer
 
         with drawer(report_path or figures) as draw:     # matplotlib loads while the fit runs

@@ -56,6 +56,9 @@ def linearize(rig, elev, u1, setup, typical, as_json, output):
 
     if elev is not None and u1 is not None:
         raise click.UsageError("give --elev or --u1, not both")
+    from heli_id.io.atomic import check_outputs
+
+    check_outputs([("-o", output)], [rig], {"-o": (".mat",)})
     if rigmodel.rig_kind(rig) == "quanser":
         if elev is not None or u1 is not None:
             raise click.UsageError("the Quanser helicopter is linearised at hover "
@@ -108,6 +111,9 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
     from heli_id.report.background import drawer
     from heli_id.runner import json_safe
 
+    from heli_id.io.atomic import check_outputs
+
+    check_outputs([("--report", report)], [rig], {"--report": (".pdf",)})
     m = rigmodel.load_rig(rig, setup, typical)
     note_typical(m)
     if elev is None and u1 is None:

@@ -1,24 +1,134 @@
-"""Atomic file writes: a temporary file beside the target, then ``os.replace``.
+"""Atomic file writes (a temporary file beside the target, then ``os.replace``) and the one check
+of every output path a command will write (:func:`check_outputs`).
 
 An interrupted or failed run therefore leaves either the old file or none, never half of one.
+Every output is checked before any work (and so before anything is written): it names no input,
+no two outputs name one file, its name ends as its writer's format does, it is not a folder,
+its folder exists and is writable, and an existing file there is not read-only (a permission is
+respected: such a file is refused, never renamed over). Only ``batch --out`` (and the
+``--out`` of commands writing a folder of their own) create folders; a plain ``-o`` does not.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import tempfile
-from typing import Iterator
+from typing import Iterable, Iterator, Sequence
+
+from heli_id.errors import InputError
+
+TEMP_PREFIX = ".heli-id-"
+
+
+def _host() -> str:
+    import hashlib
+    import socket
+
+    return hashlib.sha256(socket.gethostname().encode()).hexdigest()[:8]
+
+
+def _writable(path: str) -> bool:
+    """Writable by this process and not stripped of every write bit (which root would ignore:
+    a 0444 file or a 0555 folder is read-only whoever runs)."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return os.access(path, os.W_OK) and bool(mode & (stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH))
+
+
+def _label(option: str | None, path: str) -> str:
+    return f"{option} {path}" if option else path
+
+
+def check_location(path: str | os.PathLike, option: str | None = None) -> None:
+    """One output's place: not a folder, its folder there and writable, not read-only."""
+    path = os.fspath(path)
+    where = _label(option, path)
+    if os.path.isdir(path):
+        raise InputError(f"{where}: is a folder: give a file name (nothing was written)")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise InputError(f"{where}: no such folder {os.path.dirname(path) or parent}: create it "
+                         "first (nothing was written)")
+    if not _writable(parent):
+        raise InputError(f"{where}: the folder {os.path.dirname(path) or '.'} is not writable "
+                         "(nothing was written)")
+    if os.path.lexists(path) and not os.path.islink(path) and not _writable(path):
+        raise InputError(f"{where}: the file is read-only: not replaced (nothing was written)")
+
+
+def check_folder(path: str | os.PathLike, option: str | None = None) -> None:
+    """An output folder (``--figures``): a folder or nothing yet, inside a writable folder."""
+    path = os.fspath(path)
+    where = _label(option, path)
+    if os.path.lexists(path) and not os.path.isdir(path):
+        raise InputError(f"{where}: is a file, not a folder (nothing was written)")
+    if os.path.isdir(path):
+        if not _writable(path):
+            raise InputError(f"{where}: the folder is not writable (nothing was written)")
+        return
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent) or not _writable(parent):
+        raise InputError(f"{where}: cannot be created: {os.path.dirname(path) or '.'} is not "
+                         "a writable folder (nothing was written)")
+
+
+def check_outputs(outputs: Iterable[tuple[str | None, str | os.PathLike | None]
+                                    | str | os.PathLike | None],
+                  inputs: Sequence[str | os.PathLike] = (),
+                  suffixes: dict[str, Sequence[str]] | None = None,
+                  folders: Sequence[str] = ()) -> None:
+    """Every check of the paths a command will write, before any work, in one place.
+
+    ``outputs``: ``(option, path)`` pairs (or bare paths; None: not written); ``inputs``: the
+    files read (an output naming one would destroy it); ``suffixes``: option → the endings its
+    writer's format takes (``{"-o": (".mat",)}``); ``folders``: the options naming a folder."""
+    pairs = [o if isinstance(o, tuple) else (None, o) for o in outputs]
+    pairs = [(opt, os.fspath(p)) for opt, p in pairs if p]
+    real_in = {os.path.realpath(os.fspath(p)): os.fspath(p) for p in inputs if p}
+    for opt, p in pairs:
+        if os.path.realpath(p) in real_in:
+            raise InputError(f"{p}: this output would overwrite the input "
+                             f"{real_in[os.path.realpath(p)]}: choose another name")
+    seen: dict[str, tuple[str | None, str]] = {}
+    for opt, p in pairs:
+        key = os.path.realpath(p)
+        if key in seen:
+            first = seen[key]
+            raise InputError(f"{_label(first[0], first[1])} and {_label(opt, p)} name one file: "
+                             "give each output its own name (nothing was written)")
+        seen[key] = (opt, p)
+    for opt, p in pairs:
+        ends = (suffixes or {}).get(opt or "")
+        if ends and not p.lower().endswith(tuple(e.lower() for e in ends)):
+            raise InputError(f"{_label(opt, p)}: this output is written as {ends[0][1:].upper()}"
+                             f": give a name ending in {' or '.join(ends)}")
+    for opt, p in pairs:
+        if opt in folders:
+            check_folder(p, opt)
+        else:
+            check_location(p, opt)
 
 
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike) -> Iterator[str]:
-    """Yield a temporary path to write; on success it replaces ``target``."""
+    """Yield a temporary path to write; on success it replaces ``target``. Its folder must
+    exist (nothing here creates folders); a read-only ``target`` is refused, not replaced.
+    The temporary's name carries this process's id and host (``.heli-id-PID-HOST-…``), so a
+    later run can tell a dead writer's leftover from a live one's (:func:`stale_temporaries`)."""
     target = os.fspath(target)
     folder = os.path.dirname(os.path.abspath(target))
-    os.makedirs(folder, exist_ok=True)
+    if os.path.lexists(target) and not os.path.islink(target) and not _writable(target):
+        raise InputError(f"{target}: the file is read-only: not replaced")
     suffix = os.path.splitext(target)[1]
-    fd, tmp = tempfile.mkstemp(prefix=".heli-id-", suffix=suffix, dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{os.getpid()}-{_host()}-",
+                                   suffix=suffix, dir=folder)
+    except OSError as e:
+        raise InputError(f"{target}: cannot write here ({e.strerror or e})") from None
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
@@ -30,6 +140,48 @@ def atomic_path(target: str | os.PathLike) -> Iterator[str]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True                   # someone else's live process
+    return True
+
+
+def stale_temporaries(folder: str, max_age: float = 3600.0) -> list[str]:
+    """The temporaries of :func:`atomic_path` in ``folder`` whose writer is gone: the process
+    named in the file name no longer runs on this machine, or (another machine's, or no pid)
+    the file is older than ``max_age`` seconds. A live writer's file is never listed. Symlinks are not
+    followed."""
+    import time
+
+    out = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return out
+    now, host = time.time(), _host()
+    for name in names:
+        if not name.startswith(TEMP_PREFIX):
+            continue
+        path = os.path.join(folder, name)
+        try:
+            st = os.lstat(path)
+        except OSError:
+            continue
+        if not stat.S_ISREG(st.st_mode) and not stat.S_ISLNK(st.st_mode):
+            continue
+        parts = name[len(TEMP_PREFIX):].split("-")
+        pid = int(parts[0]) if len(parts) > 2 and parts[0].isdigit() and parts[1] == host \
+            else None
+        old = now - st.st_mtime > max_age
+        if old or (pid is not None and pid != os.getpid() and not _pid_alive(pid)):
+            out.append(path)
+    return out
 
 
 def write_bytes(target: str | os.PathLike, data: bytes) -> None:
