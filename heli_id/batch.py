@@ -29,6 +29,7 @@ import io
 import json
 import math
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -37,7 +38,7 @@ from typing import Any, Callable
 from heli_id import experiments
 from heli_id.errors import HeliIdError, InputError
 from heli_id.io import cache
-from heli_id.io.atomic import atomic_path, write_text
+from heli_id.io.atomic import atomic_path, inside, read_nofollow, remove_stale, write_text
 from heli_id.io.params import ParameterSet, load_toml, read_params
 from heli_id.report.document import value_text
 
@@ -63,11 +64,24 @@ class Manifest:
     runs: list[Run]
 
 
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+def check_name(value: Any, what: str, where: str) -> str:
+    """A rig id or a run name is a folder's name inside ``--out``, never a path: letters,
+    digits, '-', '_' and '.' (not '..', not first)."""
+    if not isinstance(value, str) or not _NAME.fullmatch(value) or ".." in value:
+        raise InputError(f"{where}: {what} {value!r} is not a name: use letters, digits, '-', "
+                         "'_' and '.' (not '..', not first)")
+    return value
+
+
 def load_manifest(path: str) -> Manifest:
     doc = load_toml(path, "manifest")
     rig = doc.get("rig")
     if not isinstance(rig, dict) or not isinstance(rig.get("id"), str):
         raise InputError(f"{path}: the manifest needs [rig] with id = \"…\"")
+    check_name(rig["id"], "[rig] id", path)
     runs_doc = doc.get("run")
     if not isinstance(runs_doc, list) or not runs_doc:
         raise InputError(f"{path}: the manifest has no [[run]] entries")
@@ -93,11 +107,13 @@ def load_manifest(path: str) -> Manifest:
         opts = dict(opts)
         for o in experiments.get(exp).all_options():
             v = opts.get(o.name)
-            if isinstance(v, str) and (o.path or (o.file and any(c in v for c in "./\\"))):
+            if isinstance(v, str) and (o.path or (o.file and is_path(v))):
                 opts[o.name] = os.path.normpath(os.path.join(base, v))
         name = r.get("name") or exp + "".join(
             f"-{os.path.splitext(os.path.basename(str(v)))[0]}" for k, v in sorted(opts.items())
             if k in ("axis", "motor", "model"))
+        check_name(name, "run name" if r.get("name") else "the run's name (give name = …)",
+                   where)
         if name in names:
             k = 2
             while f"{name}-{k}" in names:
@@ -114,6 +130,12 @@ def load_manifest(path: str) -> Manifest:
         runs.append(Run(name, exp, [os.path.normpath(os.path.join(base, d)) for d in data],
                         dict(opts), dict(sets), i, list(sel)))
     return Manifest(os.path.abspath(path), rig["id"], rig.get("kind", "ce150"), runs)
+
+
+def is_path(spec: str) -> bool:
+    """A model (or other file option) given as a path, not a bundled name: it holds a '/'
+    (or '\\') or ends in '.py' (``heli_id.models.modelfile.resolve``)."""
+    return "/" in spec or "\\" in spec or spec.endswith(".py")
 
 
 def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
@@ -153,10 +175,26 @@ def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
 
 def _sha(path: str) -> str:
     try:
-        with open(path, "rb") as fh:
-            return hashlib.sha256(fh.read()).hexdigest()
+        return hashlib.sha256(read_nofollow(path)).hexdigest()
     except OSError:
         return "missing"
+
+
+def readable_pdf(path: str) -> bool:
+    """A regular file (not a link) that pypdf reads as a PDF with pages."""
+    import logging
+
+    from pypdf import PdfReader
+
+    log = logging.getLogger("pypdf")
+    level = log.level
+    log.setLevel(logging.CRITICAL)            # its complaints about a damaged file: ours below
+    try:
+        return len(PdfReader(io.BytesIO(read_nofollow(path))).pages) > 0
+    except Exception:                          # any damage: not readable, drawn again
+        return False
+    finally:
+        log.setLevel(level)
 
 
 def run_key(run: Run, upstream: ParameterSet) -> str:
@@ -223,12 +261,13 @@ def _one_run(run: Run, merged: ParameterSet, man: Manifest, runs_dir: str, force
              reports: bool, say):
     """(outcome or None, state, failure message): reused from the cache when its key is
     unchanged, else run, stored, and its report pages drawn."""
-    folder = os.path.join(runs_dir, run.name)
+    folder = inside(runs_dir, run.name)
+    remove_stale(folder)
     key = run_key(run, merged)
     if not force:
         try:
             outcome = cache.load(folder, key)
-            if reports and not os.path.exists(os.path.join(folder, "report.pdf")):
+            if reports and not readable_pdf(os.path.join(folder, "report.pdf")):
                 _draw_run(outcome, folder)
             return outcome, "reused", ""
         except cache.CacheMiss as why:
@@ -261,9 +300,10 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
     say = progress or (lambda s: None)
     man = load_manifest(manifest_path)
     order, deps = order_runs(man)
-    rig_dir = os.path.join(out, man.rig_id)
-    runs_dir = os.path.join(rig_dir, "runs")
-    os.makedirs(runs_dir, exist_ok=True)
+    os.makedirs(out, exist_ok=True)
+    rig_dir = inside(out, man.rig_id)
+    runs_dir = inside(rig_dir, "runs")
+    remove_stale(rig_dir)
     merged = ParameterSet(rig_id=man.rig_id, rig_kind=man.kind)
     done, statuses, failed = [], [], set()
     given_by: dict[str, str] = {}          # parameter -> the run whose value the rig now holds
@@ -305,22 +345,30 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
 
 
 def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
-                    force: bool = False) -> bool:
-    """Draw ``pdf`` unless it exists and was drawn from this very content by this version of
-    heli-id (``force``: draw anyway): the hash is kept beside it in ``.NAME.key`` (a line of
-    text), written after a drawing succeeded. Returns whether it drew."""
+                    force: bool = False, say: Callable[[str], None] = lambda s: None) -> bool:
+    """Draw ``pdf`` unless it is a readable PDF drawn from this very content by this version
+    of heli-id (``force``: draw anyway): the hash is kept beside it in ``.NAME.key`` (a line of
+    text), written after a drawing succeeded. A key file that cannot be read, or a PDF that
+    is damaged or a link, means "draw", said in one line. Returns whether it drew."""
     from heli_id import __version__
 
     key = hashlib.sha256(json.dumps([__version__, content], sort_keys=True,
                                     default=lambda o: sorted(o) if isinstance(o, (set, frozenset))
                                     else str(o)).encode()).hexdigest()
     side = os.path.join(os.path.dirname(pdf), f".{os.path.basename(pdf)}.key")
+    name = os.path.basename(pdf)
     try:
-        with open(side, encoding="utf-8") as fh:
-            if fh.read().strip() == key and os.path.exists(pdf) and not force:
-                return False
-    except OSError:
-        pass
+        stored = read_nofollow(side).decode("ascii").strip()
+    except FileNotFoundError:
+        stored = None
+    except (OSError, UnicodeDecodeError):
+        stored = None
+        if not force:
+            say(f"warning: {side} is unreadable: {name} redrawn")
+    if stored == key and not force:
+        if readable_pdf(pdf):
+            return False
+        say(f"warning: {pdf} is not a readable PDF: redrawn")
     draw()
     write_text(side, key + "\n")
     return True
@@ -348,7 +396,8 @@ def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
         if not draw_if_changed(report_path, {"layout": REPORT_LAYOUT, "title": title,
                                              "summary": blocks,
                                              "runs": [_sha(p) for _, _, p in runs]},
-                               lambda: assemble_report(report_path, title, blocks, runs)):
+                               lambda: assemble_report(report_path, title, blocks, runs),
+                               say=lambda s: say(f"[{man.rig_id}] {s}")):
             say(f"[{man.rig_id}] report.pdf unchanged: not redrawn")
     params = {k: {"value": p.value, "stderr": p.stderr, "unit": p.unit,
                   "experiment": p.experiment} for k, p in merged.parameters.items()}
@@ -364,7 +413,7 @@ def assemble_report(path: str, title: str, summary, runs: list[tuple[str, str, s
     from heli_id.report import Document, write_report
     from heli_id.report.pdf import page_number_overlay
 
-    readers = [PdfReader(p) for _, _, p in runs]          # each stored report opened once
+    readers = [PdfReader(io.BytesIO(read_nofollow(p))) for _, _, p in runs]   # opened once
     counts = [len(r.pages) for r in readers]
     with atomic_path(path) as tmp:
         first = 1                      # pages of the summary itself: known once it is drawn
@@ -475,8 +524,9 @@ def other_rigs(out: str, ids: set[str]) -> list[RigResult]:
     found = []
     for d in sorted(os.listdir(out)):
         p = os.path.join(out, d, "params.toml")
-        if d in ids or not os.path.exists(p):
-            continue
+        if d in ids or os.path.islink(os.path.join(out, d)) or os.path.islink(p) \
+                or not os.path.isfile(p):
+            continue                    # a link inside the output folder is never followed
         try:
             ps = read_params(p)
         except HeliIdError:
@@ -523,7 +573,8 @@ def outliers(values: list[tuple[str, float, float]], k: float = 3.0) -> set[str]
     return marked
 
 
-def write_comparison(results: list[RigResult], out: str, force: bool = False) -> str:
+def write_comparison(results: list[RigResult], out: str, force: bool = False,
+                     say: Callable[[str], None] = lambda s: None) -> str:
     from heli_id.report.compare import comparison_pdf
 
     names = sorted({k for r in results for k in r.parameters})
@@ -534,7 +585,7 @@ def write_comparison(results: list[RigResult], out: str, force: bool = False) ->
         unit = next(r.parameters[k]["unit"] for r in results if k in r.parameters)
         table[k] = (unit, vals, outliers(vals))
     path = os.path.join(out, "comparison.pdf")
-    draw_if_changed(path, table, lambda: comparison_pdf(table, path), force)
+    draw_if_changed(path, table, lambda: comparison_pdf(table, path), force, say)
     return path
 
 
@@ -551,12 +602,69 @@ def _client(scheduler, tls: dict | None):
     if not isinstance(scheduler, str):
         return scheduler, False
     security = None
-    if tls:
-        from distributed.security import Security
+    try:
+        if tls:
+            from distributed.security import Security
 
-        security = Security(tls_ca_file=tls.get("ca_file"), tls_client_cert=tls.get("cert"),
-                            tls_client_key=tls.get("key"), require_encryption=True)
-    return Client(scheduler, security=security), True
+            security = Security(tls_ca_file=tls.get("ca_file"), tls_client_cert=tls.get("cert"),
+                                tls_client_key=tls.get("key"), require_encryption=True)
+        return Client(scheduler, security=security, timeout=CONNECT_TIMEOUT), True
+    except Exception as e:       # dask's refusals: a bad address, no certificates, no answer
+        text = " ".join(str(e).split()) or "no answer"
+        raise InputError(f"--scheduler {scheduler}: cannot connect ({type(e).__name__}: "
+                         f"{text[:200]})") from None
+
+
+CONNECT_TIMEOUT = "20s"
+LOCAL_HOSTS = ("localhost", "127.0.0.1", "::1", "")
+
+
+def plain_tcp_warning(scheduler: str) -> str | None:
+    """The warning a plain ``tcp://`` address to another machine deserves: dask sends tasks
+    and results as pickles, unencrypted and unauthenticated."""
+    from urllib.parse import urlsplit
+
+    if not isinstance(scheduler, str) or not scheduler.startswith("tcp://"):
+        return None
+    try:
+        host = urlsplit(scheduler).hostname or ""
+    except ValueError:
+        return None
+    if host in LOCAL_HOSTS:
+        return None
+    return (f"--scheduler {scheduler}: a plain tcp:// address to another machine: dask sends "
+            "tasks as pickles, unencrypted; anyone on that network could run code here (use "
+            "tls:// with --tls-* certificates)")
+
+
+def _quiet_worker() -> None:
+    """A worker leaves Ctrl-C to the batch (which stops it); it would otherwise take the
+    interrupt as one rig's failure and start the next queued rig."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _in_processes(args: list, jobs: int) -> list[RigResult]:
+    """The rigs in ``jobs`` processes. Ctrl-C stops at once: queued rigs are cancelled, the
+    workers terminated (their atomic writes leave no half file: the runs that finished are
+    kept in the cache, and the next batch resumes from them)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    ex = ProcessPoolExecutor(max_workers=jobs, initializer=_quiet_worker)
+    futures: list = []
+    try:
+        futures = [ex.submit(_rig_job, a) for a in args]
+        results = [f.result() for f in futures]
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        for p in list((getattr(ex, "_processes", None) or {}).values()):
+            p.terminate()
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown()
+    return results
 
 
 def _one_rig(m, out, force, baseline, sigma, say) -> RigResult:
@@ -577,6 +685,7 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
     if baseline:
         check_baseline(baseline)
     os.makedirs(out, exist_ok=True)
+    remove_stale(out)
     ids = {}
     for m in manifests:
         man = load_manifest(m)
@@ -592,10 +701,7 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
             if own:
                 client.close()
     elif jobs > 1 and len(args) > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=jobs) as ex:
-            results = list(ex.map(_rig_job, args))
+        results = _in_processes(args, jobs)
     else:
         results = [_one_rig(*a, say) for a in args]
     earlier = other_rigs(out, {r.rig_id for r in results})
@@ -605,5 +711,5 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
     everything = results + earlier
     write_summary(everything, out)
     if any(r.parameters for r in everything):
-        write_comparison(everything, out, force)
+        write_comparison(everything, out, force, say)
     return results

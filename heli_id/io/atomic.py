@@ -192,3 +192,45 @@ def write_bytes(target: str | os.PathLike, data: bytes) -> None:
 
 def write_text(target: str | os.PathLike, text: str) -> None:
     write_bytes(target, text.encode("utf-8"))
+
+
+# ------------------------------------------------------------- inside an output folder
+# An output folder (``batch --out``) may sit on a shared drive: whatever is in it is untrusted
+# input. A symbolic link inside it is never followed: a folder that is one is refused, a file
+# that is one is read as missing (and replaced by a real file on writing, ``os.replace``
+# replacing the link itself, never its target).
+
+def inside(root: str | os.PathLike, *parts: str) -> str:
+    """The folder ``root/parts…``, created where missing, refused (one line) where any part
+    below ``root`` is a symbolic link or not a folder. ``root`` is the user's own name."""
+    path = os.fspath(root)
+    for part in parts:
+        path = os.path.join(path, part)
+        if os.path.islink(path):
+            raise InputError(f"{path}: is a symbolic link inside the output folder: not "
+                             "followed (remove it)")
+        if not os.path.lexists(path):
+            os.mkdir(path)
+        elif not os.path.isdir(path):
+            raise InputError(f"{path}: is not a folder (remove it)")
+    return path
+
+
+def read_nofollow(path: str | os.PathLike) -> bytes:
+    """A regular file's bytes, opened with ``O_NOFOLLOW`` (a symbolic link: ``OSError``)."""
+    fd = os.open(os.fspath(path), os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise OSError(f"{os.fspath(path)}: not a regular file")
+        return fh.read()
+
+
+def remove_stale(folder: str | os.PathLike) -> list[str]:
+    """Remove :func:`stale_temporaries` of ``folder`` (the entries themselves: a link is
+    unlinked, never followed); the paths removed."""
+    gone = []
+    for path in stale_temporaries(os.fspath(folder)):
+        with contextlib.suppress(OSError):
+            os.unlink(path)
+            gone.append(path)
+    return gone

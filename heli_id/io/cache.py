@@ -6,7 +6,8 @@ figures' labels) and ``arrays.npz`` (the figures' data), written atomically, the
 read with ``allow_pickle=False``. Nothing in an output folder is executed or unpickled: lab
 output folders live on shared drives, where anyone who can write there could otherwise make
 the next batch run code as the person running it. An entry that is missing, corrupt,
-tampered with (its arrays' SHA-256 is in the JSON), from another version of heli-id or for
+tampered with (the SHA-256 of its key, its JSON and its arrays together is in the JSON: an
+edited value, error or array does not match it), from another version of heli-id or for
 other inputs is not used: the run is redone, and the reason is returned for one warning line.
 """
 
@@ -22,11 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from heli_id.io.atomic import write_bytes, write_text
+from heli_id.io.atomic import inside, read_nofollow, write_bytes, write_text
 from heli_id.io.params import Parameter, ParameterSet
 
 FORMAT = "heli-id run cache"
-SCHEMA = 1
+SCHEMA = 2            # 2: the whole entry hashed with its key (entry_sha256)
 
 
 class CacheMiss(Exception):
@@ -96,6 +97,16 @@ def _params_in(doc: dict) -> dict[str, Parameter]:
             for k, v in doc.items()}
 
 
+def entry_digest(key: str, doc: dict, blob: bytes) -> str:
+    """The SHA-256 of a whole entry: its key, its JSON (without this digest, canonical form)
+    and its arrays' bytes."""
+    body = {k: v for k, v in doc.items() if k != "entry_sha256"}
+    h = hashlib.sha256(key.encode())
+    h.update(json.dumps(body, sort_keys=True, allow_nan=False, separators=(",", ":")).encode())
+    h.update(hashlib.sha256(blob).digest())
+    return h.hexdigest()
+
+
 def save(folder: str, key: str, outcome) -> None:
     """Store a run's outcome (its figures already computed)."""
     from heli_id import __version__
@@ -115,9 +126,11 @@ def save(folder: str, key: str, outcome) -> None:
                       "tables": [{"title": t.title, "columns": t.columns, "rows": t.rows}
                                  for t in r.tables], "figures": figures},
            "provenance": outcome.provenance}
-    os.makedirs(folder, exist_ok=True)
+    doc = _plain(doc)
+    doc["entry_sha256"] = entry_digest(key, doc, blob)
+    folder = inside(os.path.dirname(os.path.abspath(folder)), os.path.basename(folder))
     write_bytes(os.path.join(folder, "arrays.npz"), blob)
-    write_text(os.path.join(folder, "entry.json"), json.dumps(_plain(doc), allow_nan=False))
+    write_text(os.path.join(folder, "entry.json"), json.dumps(doc, allow_nan=False))
 
 
 def load(folder: str, key: str):
@@ -128,21 +141,25 @@ def load(folder: str, key: str):
     from heli_id.runner import Outcome
 
     path = os.path.join(folder, "entry.json")
-    if not os.path.exists(path):
+    if not os.path.lexists(path):
         raise CacheMiss("no cache entry")
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
+        if os.path.islink(folder) or os.path.islink(path):
+            raise CacheMiss("it is a symbolic link (never followed)")
+        doc = json.loads(read_nofollow(path).decode("utf-8"))
+        if not isinstance(doc, dict):
+            raise CacheMiss("not a heli-id cache entry")
         if doc.get("format") != FORMAT or doc.get("schema") != SCHEMA:
             raise CacheMiss("not a heli-id cache entry of this schema")
         if doc.get("version") != __version__:
             raise CacheMiss(f"written by heli-id {doc.get('version')}, this is {__version__}")
         if doc.get("key") != key:
             raise CacheMiss("inputs, options or upstream values changed")
-        with open(os.path.join(folder, "arrays.npz"), "rb") as fh:
-            blob = fh.read()
+        blob = read_nofollow(os.path.join(folder, "arrays.npz"))
         if hashlib.sha256(blob).hexdigest() != doc["arrays_sha256"]:
             raise CacheMiss("its arrays do not match their recorded SHA-256")
+        if doc.get("entry_sha256") != entry_digest(key, doc, blob):
+            raise CacheMiss("edited: it does not match its recorded SHA-256")
         with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
         r = doc["result"]
@@ -158,5 +175,5 @@ def load(folder: str, key: str):
     except CacheMiss:
         raise
     except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError,
-            zipfile.BadZipFile) as e:
+            UnicodeDecodeError, zipfile.BadZipFile) as e:
         raise CacheMiss(f"unreadable ({type(e).__name__}: {e})") from None
