@@ -40,6 +40,7 @@ from heli_id.errors import HeliIdError, InputError
 from heli_id.io import cache
 from heli_id.io.atomic import atomic_path, inside, read_nofollow, remove_stale, write_text
 from heli_id.io.params import ParameterSet, load_toml, read_params
+from heli_id.models.modelfile import is_path
 from heli_id.report.document import value_text
 
 KEY_VERSION = 2
@@ -107,7 +108,7 @@ def load_manifest(path: str) -> Manifest:
         opts = dict(opts)
         for o in experiments.get(exp).all_options():
             v = opts.get(o.name)
-            if isinstance(v, str) and (o.path or (o.file and is_path(v))):
+            if isinstance(v, str) and (o.path or (o.file and is_path(v))):   # not a bundled name
                 opts[o.name] = os.path.normpath(os.path.join(base, v))
         name = r.get("name") or exp + "".join(
             f"-{os.path.splitext(os.path.basename(str(v)))[0]}" for k, v in sorted(opts.items())
@@ -130,12 +131,6 @@ def load_manifest(path: str) -> Manifest:
         runs.append(Run(name, exp, [os.path.normpath(os.path.join(base, d)) for d in data],
                         dict(opts), dict(sets), i, list(sel)))
     return Manifest(os.path.abspath(path), rig["id"], rig.get("kind", "ce150"), runs)
-
-
-def is_path(spec: str) -> bool:
-    """A model (or other file option) given as a path, not a bundled name: it holds a '/'
-    (or '\\') or ends in '.py' (``heli_id.models.modelfile.resolve``)."""
-    return "/" in spec or "\\" in spec or spec.endswith(".py")
 
 
 def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
@@ -197,6 +192,13 @@ def readable_pdf(path: str) -> bool:
         log.setLevel(level)
 
 
+def _named_file(spec: str) -> str:
+    """The file an option names: a bundled model's own file for a bare name."""
+    from heli_id.models.modelfile import BUNDLED, bundled_path
+
+    return spec if is_path(spec) or spec not in BUNDLED else bundled_path(spec)
+
+
 def run_key(run: Run, upstream: ParameterSet) -> str:
     """What a run's result depends on, hashed: unchanged key, reusable result."""
     from heli_id import __version__
@@ -206,7 +208,7 @@ def run_key(run: Run, upstream: ParameterSet) -> str:
     keys = sorted(set(e.needs(opts)) | set(e.uses(opts)))
     ups = {k: [upstream.parameters[k].value, upstream.parameters[k].stderr]
            for k in keys if k in upstream.parameters}
-    files = {name: [os.path.basename(p), _sha(p)] for name, p in
+    files = {name: [os.path.basename(p), _sha(_named_file(p))] for name, p in
              {**e.path_options(opts), **e.file_options(opts)}.items()}
     blob = json.dumps({"v": KEY_VERSION, "heli_id": __version__, "experiment": run.experiment,
                        "options": run.options, "set": run.sets, "run": run.runs,

@@ -5,21 +5,26 @@ ctypes. Without a compiler (or with ``HELI_ID_NO_COMPILE=1``) the same functions
 CasADi's virtual machine: identical numbers, several times slower on long records.
 
 Cache: ``$HELI_ID_CACHE``, else ``$XDG_CACHE_HOME/heli-id``, else ``~/.cache/heli-id``, in a
-folder per CasADi version. A library's name is the sha256 of what it is made of (the
-functions' serialized expression graphs, the loop's C source, the compiler and its flags, the
-CasADi version and the machine): a changed model is a new library, an unchanged one is never
-compiled twice. A build happens in a private temporary folder and the finished library is
-moved into place atomically, so that processes of a parallel batch never load a half-written
-file. An unwritable cache folder only means the library lives for this process.
+folder per CasADi version, created 0700. A library's name is the sha256 of what it is made of
+(the generated C, the compiler with its version and flags, the CasADi version and the
+machine): a changed model is a new library, an unchanged one is never compiled twice. The
+library's own SHA-256 is stored beside it (``k_….so.sha256``) and checked before every load: a
+library loaded into this process runs with its rights, so one whose bytes were replaced is
+not loaded (said once, rebuilt), and a cache folder that others can write (or not owned by
+this user) is not used at all. A build happens in a private temporary folder and the finished
+library is moved into place atomically, so that processes of a parallel batch never load a
+half-written file. An unusable cache folder only means the library lives for this process.
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import platform
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -75,53 +80,119 @@ def find_compiler() -> str | None:
     return None
 
 
-def _key(funcs, source: str, cc: str) -> str:
+@functools.lru_cache(maxsize=None)
+def compiler_id(cc: str) -> str:
+    """The compiler's path and its version line (a new compiler is a new library)."""
+    try:
+        r = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+        return f"{cc}|{r.stdout.splitlines()[0] if r.stdout else r.returncode}"
+    except (OSError, subprocess.SubprocessError):
+        return cc
+
+
+def _key(c_source: str, cc: str) -> str:
+    """What a library is made of: the generated C, the compiler and its flags, the CasADi
+    version and the machine."""
     import casadi as ca
 
-    h = hashlib.sha256()
-    for f in funcs:
-        h.update(f.name().encode())
-        h.update(f.serialize().encode())
-    h.update(source.encode())
-    h.update(" ".join([cc, *FLAGS]).encode())
+    h = hashlib.sha256(c_source.encode())
+    h.update(" ".join([compiler_id(cc), *FLAGS]).encode())
     h.update(f"{ca.__version__}|{platform.machine()}|{sys.platform}".encode())
     return h.hexdigest()[:32]
 
 
-def _build(funcs, source: str) -> str | None:
-    """The path of a shared library holding ``funcs`` and ``source``, built once; None when
-    no compiler is there or the build fails."""
+_WARNED: set[str] = set()
+
+
+def _warn(text: str) -> None:
+    if text not in _WARNED:
+        _WARNED.add(text)
+        print(f"heli-id: warning: {text}", file=sys.stderr)
+
+
+def private_folder(folder: str) -> bool:
+    """The cache folder, created 0700 where missing; True when it and its parent folder of
+    kernels are this user's and writable by no one else (a library found there is loaded into
+    this process: a folder others can write is refused, said once)."""
+    root = os.path.dirname(folder)
+    try:
+        for f in (root, folder):
+            if not os.path.isdir(f):
+                os.makedirs(f, 0o700, exist_ok=True)
+    except OSError:
+        return False
+    for f in (root, folder):
+        st = os.lstat(f)
+        if stat.S_ISLNK(st.st_mode) or st.st_uid != os.geteuid() or st.st_mode & 0o022:
+            _warn(f"the kernel cache {f} is writable by others or not yours: not used "
+                  "(kernels are built for this process only; make it 0700)")
+            return False
+    return os.access(folder, os.W_OK)
+
+
+def _verified(lib: str) -> bool:
+    """The library exists, is a regular file, and its bytes have the SHA-256 stored beside it
+    (``NAME.so.sha256``); a mismatch is said once, and the library rebuilt."""
+    from heli_id.io.atomic import read_nofollow
+
+    if not os.path.lexists(lib):
+        return False
+    try:
+        want = read_nofollow(lib + ".sha256").decode("ascii").strip()
+        ok = hashlib.sha256(read_nofollow(lib)).hexdigest() == want
+    except (OSError, UnicodeDecodeError):
+        ok = False
+    if not ok:
+        _warn(f"the compiled kernel {lib} does not match its recorded SHA-256: not loaded, "
+              "rebuilt")
+    return ok
+
+
+def _generate(funcs, source: str, folder: str) -> str:
+    """The C of ``funcs`` and the loop, in ``folder``; returns its text."""
     import casadi as ca
+
+    cg = ca.CodeGenerator("kernel.c", {"with_header": False})
+    for f in funcs:
+        cg.add(f)
+    cg.generate(folder + os.sep)
+    src = os.path.join(folder, "kernel.c")
+    with open(src, "a") as fh:
+        fh.write("\n" + source)
+    with open(src) as fh:
+        return fh.read()
+
+
+def _build(funcs, source: str) -> str | None:
+    """The path of a shared library holding ``funcs`` and ``source``, built once and verified
+    by its SHA-256 before every load; None when no compiler is there or the build fails."""
+    from heli_id.io.atomic import write_text
 
     cc = find_compiler()
     if cc is None:
         return None
-    key = _key(funcs, source, cc)
+    tmp = tempfile.mkdtemp(prefix="heli-id-build-")            # private (0700)
+    key = _key(_generate(funcs, source, tmp), cc)
     folder = cache_dir()
+    trusted = private_folder(folder)
     target = os.path.join(folder, f"k_{key}.so")
-    if os.path.exists(target):
+    if trusted and _verified(target):
+        shutil.rmtree(tmp, ignore_errors=True)
         return target
-    try:
-        os.makedirs(folder, exist_ok=True)
-        parent = folder if os.access(folder, os.W_OK) else None
-    except OSError:
-        parent = None
-    tmp = tempfile.mkdtemp(prefix="build_", dir=parent)
-    cg = ca.CodeGenerator(f"k_{key}.c", {"with_header": False})
-    for f in funcs:
-        cg.add(f)
-    cg.generate(tmp + os.sep)
-    src = os.path.join(tmp, f"k_{key}.c")
-    with open(src, "a") as fh:
-        fh.write("\n" + source)
     so = os.path.join(tmp, f"k_{key}.so")
-    r = subprocess.run([cc, *FLAGS, src, "-o", so, "-lm"], capture_output=True, text=True)
+    r = subprocess.run([cc, *FLAGS, os.path.join(tmp, "kernel.c"), "-o", so, "-lm"],
+                       capture_output=True, text=True)
     if r.returncode != 0:
         shutil.rmtree(tmp, ignore_errors=True)
         return None
-    if parent is None:
-        return so                       # this process only (the folder is not writable)
-    os.replace(so, target)
+    if not trusted:
+        return so                       # this process only (the folder is not usable)
+    with open(so, "rb") as fh:
+        digest = hashlib.sha256(fh.read()).hexdigest()
+    write_text(target + ".sha256", digest + "\n")      # the hash first, then the library
+    staged = os.path.join(folder, f".k_{key}.{os.getpid()}.so")
+    shutil.copyfile(so, staged)
+    os.replace(staged, target)
     shutil.rmtree(tmp, ignore_errors=True)
     return target
 

@@ -97,15 +97,24 @@ def bundled_path(name: str) -> str:
     return str(files("heli_id.models.library") / BUNDLED[name])
 
 
+def is_path(spec: str) -> bool:
+    """A model given as a file: its name holds a '/' (or '\\') or ends in '.py'. Anything
+    else is the name of a bundled model, whatever the current folder holds."""
+    return "/" in spec or "\\" in spec or os.sep in spec or spec.endswith(".py")
+
+
 def resolve(spec: str, base: str | None = None) -> str:
-    """The file a model name stands for: a bundled name, or a path as given (relative to ``base``,
-    a manifest's folder, when given). Nothing is searched."""
-    if spec in BUNDLED and not os.path.exists(os.path.join(base or "", spec)):
-        return bundled_path(spec)
+    """The file a model stands for: a bare name is always a bundled model (a file or folder
+    of that name in the current folder shadows nothing); a path (:func:`is_path`) is a file,
+    relative to ``base`` (a manifest's folder) when given. Nothing is searched."""
+    if not is_path(spec):
+        if spec in BUNDLED:
+            return bundled_path(spec)
+        raise InputError(f"{spec}: no bundled model of that name (bundled: "
+                         f"{', '.join(BUNDLED)}); give a model file as a path (./{spec}.py)")
     path = os.path.join(base, spec) if base and not os.path.isabs(spec) else spec
     if not os.path.isfile(path):
-        raise InputError(f"{spec}: no such model file, and no bundled model of that name "
-                         f"(bundled: {', '.join(BUNDLED)})")
+        raise InputError(f"{spec}: no such model file")
     return os.path.normpath(path)
 
 
@@ -115,18 +124,36 @@ def _import(path: str, source: bytes):
     if spec is None or spec.loader is None:
         raise InputError(f"{path}: cannot be loaded as a Python model file")
     module = importlib.util.module_from_spec(spec)
+    if b"\0" in source:
+        raise InputError(f"{path}: the model file is not Python text (a binary file?)")
+    try:
+        source.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: the model file is not UTF-8 Python text (byte "
+                         f"{e.start})") from None
     try:
         spec.loader.exec_module(module)
     except SyntaxError as e:
-        raise InputError(f"{path}: line {e.lineno}: the model file does not parse "
-                         f"({e.msg})") from None
-    except Exception as e:
-        line = next((fr.lineno for fr in reversed(traceback.extract_tb(e.__traceback__))
-                     if os.path.abspath(fr.filename) == os.path.abspath(path)), None)
-        where = f"line {line}: " if line else ""
-        raise InputError(f"{path}: {where}the model file fails to import "
-                         f"({type(e).__name__}: {e})") from None
+        where = f"line {e.lineno}: " if e.lineno else ""
+        raise InputError(f"{path}: {where}the model file does not parse ({e.msg})") from None
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:          # its own sys.exit() too: heli-id says, exits 1
+        raise InputError(f"the model file {path} failed: {_where(e, path)}"
+                         f"{_what(e)}") from None
     return module
+
+
+def _where(e: BaseException, path: str) -> str:
+    line = next((fr.lineno for fr in reversed(traceback.extract_tb(e.__traceback__))
+                 if os.path.abspath(fr.filename) == os.path.abspath(path)), None)
+    return f"line {line}: " if line else ""
+
+
+def _what(e: BaseException) -> str:
+    if isinstance(e, SystemExit):
+        return f"it called sys.exit({e.code!r})"
+    return f"{type(e).__name__}: {e}"
 
 
 def _names(path: str, module, key: str, allow_empty: bool = False) -> list[str]:
@@ -173,15 +200,21 @@ def _functions(path: str, module, states, inputs, outputs, params):
         raise InputError(f"{path}: defines no function ode(x, u, p)")
     try:
         xdot = ca.vertcat(module.ode(x, u, pd))
-    except Exception as e:
-        raise InputError(f"{path}: ode(x, u, p) fails ({type(e).__name__}: {e})") from None
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:
+        raise InputError(f"the model file {path} failed: {_where(e, path)}ode(x, u, p): "
+                         f"{_what(e)}") from None
     if xdot.numel() != len(states):
         raise InputError(f"{path}: ode returns {xdot.numel()} values for {len(states)} states")
     if callable(getattr(module, "output", None)):
         try:
             y = ca.vertcat(module.output(x, u, pd))
-        except Exception as e:
-            raise InputError(f"{path}: output(x, u, p) fails ({type(e).__name__}: {e})") from None
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:
+            raise InputError(f"the model file {path} failed: {_where(e, path)}output(x, u, "
+                             f"p): {_what(e)}") from None
     else:
         missing = [o for o in outputs if o not in states]
         if missing:
