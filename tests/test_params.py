@@ -13,7 +13,10 @@ from heli_id.io.params import Parameter, ParameterSet, merge_params, read_params
 
 
 def _set(**vals):
-    return ParameterSet({k: Parameter(v, "N*m", 0.1 * v, "gravity-torque") for k, v in vals.items()},
+    from heli_id.models.ce150 import UNITS
+
+    return ParameterSet({k: Parameter(v, UNITS[k], 0.1 * v, "gravity-torque")
+                         for k, v in vals.items()},
                         rig_id="ce150-a", rig_kind="ce150",
                         provenance=[{"experiment": "gravity-torque",
                                      "inputs": [{"path": "x.csv", "sha256": "ab" * 32}],

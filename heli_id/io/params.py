@@ -32,8 +32,8 @@ class Parameter:
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"value": float(self.value)}
-        if self.stderr is not None and math.isfinite(self.stderr):
-            d["stderr"] = float(self.stderr)
+        if self.stderr is not None and not math.isnan(self.stderr):
+            d["stderr"] = float(self.stderr)       # inf kept: not identifiable, not exact
         d["unit"] = self.unit
         if self.experiment:
             d["experiment"] = self.experiment
@@ -135,7 +135,7 @@ def clean(obj: Any) -> Any:
     return obj
 
 
-def _parameter(path: str, name: str, d: Any) -> Parameter:
+def _parameter(path: str, name: str, d: Any, kind: str | None = None) -> Parameter:
     if not isinstance(d, Mapping) or "value" not in d:
         raise InputError(f"{path}: [parameters.{name}] has no 'value'")
     v = d["value"]
@@ -147,8 +147,46 @@ def _parameter(path: str, name: str, d: Any) -> Parameter:
     unit = d.get("unit")
     if not isinstance(unit, str):
         raise InputError(f"{path}: [parameters.{name}] has no unit")
-    return Parameter(float(v), unit, None if se is None else float(se),
-                     str(d.get("experiment", "")))
+    p = Parameter(float(v), unit, None if se is None else float(se),
+                  str(d.get("experiment", "")))
+    check_parameter(path, name, p, kind)
+    return p
+
+
+def _unit_form(unit: str) -> str:
+    """A unit written a few equivalent ways, in one form (``N·m``, ``N m``, ``Nm``: ``N*m``)."""
+    u = unit.replace("·", "*").replace("²", "^2").replace(" ", "*").strip("*")
+    return {"Nm": "N*m", "-": "1", "": "1"}.get(u, u)
+
+
+def rules(kind: str | None) -> tuple[dict[str, str], tuple[str, ...]]:
+    """A rig kind's model parameters: their units, and those positive by their physics
+    (declared beside the parameters' definitions: ``UNITS`` and ``POSITIVE`` of the rig's
+    model). Another kind's file (a generic model's) names its own parameters: none."""
+    if kind == "ce150":
+        from heli_id.models import ce150 as model
+    elif kind == "quanser":
+        from heli_id.models import quanser as model
+    else:
+        return {}, ()
+    return model.UNITS, model.POSITIVE
+
+
+def check_parameter(path: str, name: str, p: Parameter, kind: str | None = None) -> None:
+    """The one check of every parameter read, for every command: a finite value, a standard
+    error that is absent, zero or positive, or infinite (not identifiable: carried as such),
+    the unit of the rig model's parameter of that name, and the sign its physics fixes."""
+    where = f"{path}: [parameters.{name}]"
+    if not math.isfinite(p.value) or abs(p.value) > 1e150:
+        raise InputError(f"{where} value {p.value!r} is not a finite number")
+    if p.stderr is not None and (math.isnan(p.stderr) or p.stderr < 0):
+        raise InputError(f"{where} stderr {p.stderr!r}: a standard error is zero or positive "
+                         "(inf: not identifiable)")
+    units, positive = rules(kind)
+    if name in units and _unit_form(p.unit) != _unit_form(units[name]):
+        raise InputError(f"{where} unit '{p.unit}': {name} is in {units[name]}")
+    if name in positive and not p.value > 0:
+        raise InputError(f"{where} value {p.value!r}: {name} is positive")
 
 
 def load_toml(path: str, what: str) -> dict[str, Any]:
@@ -175,7 +213,8 @@ def read_params(path: str | os.PathLike) -> ParameterSet:
         raise InputError(f"{path}: parameter file schema {head['schema']} is not supported "
                          f"(this version reads schema {SCHEMA})")
     rig = doc.get("rig", {}) if isinstance(doc.get("rig", {}), Mapping) else {}
-    params = {k: _parameter(path, k, d) for k, d in doc.get("parameters", {}).items()}
+    params = {k: _parameter(path, k, d, rig.get("kind"))
+              for k, d in doc.get("parameters", {}).items()}
     mats = dict(doc.get("matrices", {}))
     prov = list(doc.get("provenance", []))
     rid = rig.get("id")

@@ -44,6 +44,9 @@ UNITS = {"k_elev": "MU/rad", "y_elev0": "MU", "k_azim": "MU/rad", "y_azim0": "MU
          "s2": "MU", "I_elev": "kg*m^2", "B_elev": "N*m*s", "I_azim": "kg*m^2",
          "B_azim": "N*m*s", "T1": "s", "n1": "1", "T2": "s", "n2": "1", "K_r": "N*m/MU",
          "T0r": "s", "Tpr": "s", "K_gyro": "N*m*s/(rad*MU)"}
+# the parameters whose value is positive by their physics (every parameter file read is
+# checked against UNITS and this, heli_id.io.params); the rest, offsets included, take any sign
+POSITIVE = ("tau_g", "I_elev", "I_azim", "T1", "T2", "n1", "n2", "T0r", "Tpr")
 # typical values of the manual (chapter 3); every real rig differs
 TYPICAL = {"k_elev": 1 / np.pi, "y_elev0": -0.5, "k_azim": 1 / np.pi, "y_azim0": 0.0,
            "tau_g": 3.83e-2, "tau_gext": 0.0, "a1": 0.105, "b1": 0.00936, "a2": 0.033,
