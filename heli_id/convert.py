@@ -5,7 +5,10 @@ Each source is ``FILE`` or ``FILE:COLUMNS`` (the ``--columns`` of that file: ``t
 Their time vectors must agree (same length, values equal to rounding: 1e-9 of the span); logs
 on different grids are refused rather than interpolated silently, and ``--resample TS`` is
 the explicit way to put them on one grid (linear interpolation over the span they share).
-Column names must be unique across the sources. ``--set`` adds metadata.
+Column names must be unique across the sources. ``--set`` adds metadata. Nothing is left
+out silently: every variable or dataset of a source that is not written (another length than
+the time vector, not one-dimensional, not numeric) is named with the reason
+(:func:`left_out`).
 """
 
 from __future__ import annotations
@@ -94,6 +97,48 @@ def join(sources: Sequence[str], *, resample: float | None = None, var: str | No
         meta.update({k: v for k, v in r.meta.items() if not k.startswith("mat_")})
     meta.update(dict(sets or {}))
     return cols, meta, recs
+
+
+def _left_out_mat(rec: Record, var: str | None, cols: str | None) -> dict[str, str]:
+    from heli_id.io.matlab import read_mat
+
+    return dict(read_mat(rec.path, cols, var)[3].get("skipped") or {})
+
+
+def _left_out_h5(rec: Record) -> dict[str, str]:
+    import h5py
+
+    out: dict[str, str] = {}
+    with h5py.File(rec.path, "r") as fh:
+        group = fh[rec.run] if rec.run else fh
+        n = len(rec.columns.get("t", ()))
+        for k, v in group.items():
+            name = k.split("[", 1)[0].strip()
+            if not isinstance(v, h5py.Dataset) or name in rec.columns or name in rec.text:
+                continue
+            if v.ndim != 1:
+                out[name] = f"{v.ndim}-D, shape {v.shape}: a column is one-dimensional"
+            elif n and v.shape[0] != n:
+                out[name] = f"{v.shape[0]} samples, t has {n}"
+            else:
+                out[name] = "not read as a column"
+    return out
+
+
+def left_out(sources: Sequence[str], recs: Sequence[Record], var: str | None = None) -> list[str]:
+    """Each variable or dataset of the sources not written, with why: ``"u1 (x.mat: 50
+    samples, t has 3000)"``."""
+    out = []
+    for src, rec in zip(sources, recs):
+        path, cols = parse_source(src)
+        if "mat_layout" in rec.meta:
+            skipped = _left_out_mat(rec, var, cols)
+        elif path.lower().endswith((".h5", ".hdf5")) or rec.run:
+            skipped = _left_out_h5(rec)
+        else:
+            skipped = {}
+        out += [f"{k} ({path}: {why})" for k, why in skipped.items()]
+    return out
 
 
 def write(path: str, cols: dict[str, np.ndarray], meta: dict) -> None:

@@ -25,8 +25,13 @@ def convert(sources, output, var, resample, sets):
 
     check_outputs([("-o", output)], [parse_source(s)[0] for s in sources],
                   {"-o": (".csv", ".h5", ".hdf5")})
+    from heli_id.convert import left_out
+
     cols, meta, recs = join(sources, resample=resample, var=var, sets=parse_pairs(sets, "--set"))
+    dropped = left_out(sources, recs, var)
     write(output, cols, meta)
     n = len(next(iter(cols.values())))
     click.echo(f"wrote {output}: {n} samples, columns {', '.join(cols)} (from "
                f"{', '.join(r.meta.get('mat_layout', r.path) for r in recs)})")
+    if dropped:
+        click.echo(f"heli-id: warning: left out of {output}: {'; '.join(dropped)}", err=True)

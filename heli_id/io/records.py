@@ -473,8 +473,26 @@ def load_records(path: str | os.PathLike, *, run: str | Iterable[str] | None = N
         recs = [load_csv(path, data, categorical=categorical, known=table_columns)]
     recs = [r.with_meta(overrides or {}) for r in recs]
     for r in recs:
+        check_magnitude(r)
         check_plausible(r, set(overrides or {}))
     return recs
+
+
+HUGE = 1e150          # beyond it x² > 1e300: a sum of squares of a record overflows a double
+
+
+def check_magnitude(rec: Record) -> None:
+    """Refuse values beyond ±1e150 (their squares overflow the sums every fit forms), in one
+    line naming the column and the line; nothing else is assumed about magnitudes."""
+    with np.errstate(invalid="ignore"):
+        for name, values in rec.columns.items():
+            v = np.asarray(values).ravel()
+            if v.dtype.kind != "f":
+                continue
+            bad = np.flatnonzero(np.abs(v) > HUGE)          # nan compares False: left alone
+            if bad.size:
+                raise InputError(f"{rec.label}: column '{name}', {rec.line_of(int(bad[0]))}: "
+                                 f"{v[bad[0]]:g} is too large to fit (|x| > {HUGE:g})")
 
 
 def check_plausible(rec: Record, overridden: set[str] = frozenset()) -> None:
