@@ -250,3 +250,87 @@ def test_a_system_refusal_is_one_line(rig, runner, tmp_path):
     res = runner.invoke(cli, ["batch", str(man), "--out", str(blocker / "b")])
     line = _one_error_line(res)
     assert str(blocker) in line and "Traceback" not in res.output
+
+
+# ---------------------------------------------------------------- upstream files (issue 28)
+@pytest.mark.parametrize("new, message", [
+    ('[parameters.tau_g]\nvalue = -0.0365\nunit = "N*m"', r"\[parameters.tau_g\] value -0.0365: "
+                                                         "tau_g is positive"),
+    ('[parameters.tau_g]\nvalue = nan\nunit = "N*m"', r"\[parameters.tau_g\] value nan is not a "
+                                                      "finite number"),
+    ('[parameters.tau_g]\nvalue = 0.0365\nunit = "kg"', r"\[parameters.tau_g\] unit 'kg': tau_g "
+                                                        r"is in N\*m"),
+    ('[parameters.tau_g]\nvalue = 0.0365\nstderr = -0.001\nunit = "N*m"',
+     r"\[parameters.tau_g\] stderr -0.001: a standard error is zero or positive"),
+])
+def test_upstream_parameters_are_validated_for_every_command(rig, runner, tmp_path, new,
+                                                             message):
+    import re
+
+    text = open(rig["files"]["truth.toml"]).read()
+    start = text.index("[parameters.tau_g]")
+    up = write(tmp_path / "up.toml", text[:start] + new + "\n" + text[text.index("experiment",
+                                                                                   start):])
+    out = tmp_path / "ms.toml"
+    for cmd in (["fit", "motor-static", rig["files"]["motor_static.csv"], "--params", up,
+                 "-o", str(out), "--no-report"],
+                ["validate", up, rig["files"]["arx_prbs_validation.csv"], "--no-report"],
+                ["params", "merge", up, "-o", str(tmp_path / "merged.toml")]):
+        line = _one_error_line(runner.invoke(cli, cmd))
+        assert up in line and re.search(message, line), (cmd, line)
+    assert not out.exists() and not (tmp_path / "merged.toml").exists()
+
+
+def test_an_infinite_stderr_is_carried_as_not_identifiable(rig, tmp_path):
+    import math
+
+    from heli_id.io.params import read_params
+
+    text = open(rig["files"]["truth.toml"]).read()
+    start = text.index("[parameters.tau_g]")
+    up = tmp_path / "up.toml"
+    up.write_text(text[:start] + '[parameters.tau_g]\nvalue = 0.0365\nstderr = inf\n'
+                  'unit = "N*m"\n' + text[text.index("experiment", start):])
+    p = read_params(up).parameters["tau_g"]
+    assert p.stderr == math.inf
+    o = run_experiment("motor-static", [rig["files"]["motor_static.csv"]], params=[str(up)])
+    o.params.write(tmp_path / "ms.toml")
+    back = read_params(tmp_path / "ms.toml")
+    assert back.parameters["tau_g"].stderr == math.inf          # written, not dropped
+    # what motor-static derives from an unidentifiable tau_g is not exact either
+    assert any(not math.isfinite(q.stderr or 0) for k, q in o.result.parameters.items())
+
+
+@pytest.mark.parametrize("cmd", [["fit", "arx", "DATA", "--input", "u1", "--output", "y_elev"],
+                                 ["fit", "motor-static", "MOTOR", "--params", "TRUTH"]])
+def test_huge_values_are_refused_in_one_line(rig, runner, tmp_path, cmd):
+    src = rig["files"]["arx_prbs_validation.csv" if "arx" in cmd else "motor_static.csv"]
+    lines = open(src).read().splitlines()
+    head = next(i for i, ln in enumerate(lines) if ln.startswith(("t,", "u1,", "u,")) or
+                (ln and not ln.startswith("#")))
+    cells = lines[head + 5].split(",")
+    cells[-1] = "1e300"
+    lines[head + 5] = ",".join(cells)
+    p = write(tmp_path / "huge.csv", "\n".join(lines) + "\n")
+    cmd = [{"DATA": p, "MOTOR": p, "TRUTH": rig["files"]["truth.toml"]}.get(c, c) for c in cmd]
+    res = runner.invoke(cli, cmd + ["--no-report"])
+    line = _one_error_line(res)
+    assert f"line {head + 6}" in line and "too large" in line
+
+
+def test_convert_names_every_column_left_out(runner, tmp_path):
+    import h5py
+    import scipy.io as sio
+
+    t = np.arange(3000) * 0.01
+    sio.savemat(tmp_path / "a.mat", {"t": t, "y_elev": np.sin(t), "u1": np.zeros(50)})
+    with h5py.File(tmp_path / "b.h5", "w") as h:
+        h["t"] = t
+        h["y_elev"] = np.sin(t)
+        h["u1"] = np.zeros((3000, 2))
+    for src, why in (("a.mat", "u1 (" + str(tmp_path / "a.mat") + ": 50 samples, t has 3000)"),
+                     ("b.h5", "u1 (" + str(tmp_path / "b.h5") + ": 2-D, shape (3000, 2)")):
+        res = runner.invoke(cli, ["convert", str(tmp_path / src), "-o",
+                                  str(tmp_path / f"{src}.csv")])
+        assert res.exit_code == 0, res.output
+        assert "left out of" in res.stderr and why in res.stderr, res.stderr

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from heli_id.batch import plain_tcp_warning, run_batch
+from heli_id.batch import run_batch
 from heli_id.cli import cli
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -196,6 +196,7 @@ def test_a_damaged_pdf_is_redrawn(done_batch, tmp_path, runner, which):
     from pypdf import PdfReader
 
     m, out = _copy(done_batch, tmp_path)
+    run_batch([m], str(out))            # drawn for the copy's manifest: every key matches now
     pdf = {"run": out / "r1" / "runs" / "calibration" / "report.pdf",
            "rig": out / "r1" / "report.pdf", "comparison": out / "comparison.pdf"}[which]
     pdf.write_bytes(pdf.read_bytes()[:300])              # truncated
@@ -203,6 +204,8 @@ def test_a_damaged_pdf_is_redrawn(done_batch, tmp_path, runner, which):
     assert res.exit_code == 0, res.output
     assert "Traceback" not in res.stderr
     assert len(PdfReader(pdf).pages) >= 1
+    if which != "run":
+        assert "is not a readable PDF: redrawn" in res.stderr
 
 
 def test_stale_temporaries_are_removed_live_ones_kept(done_batch, tmp_path):
@@ -340,6 +343,7 @@ def test_a_bare_model_name_is_always_the_bundled_model(tmp_path, monkeypatch):
 
 def test_a_bare_model_name_in_a_manifest_is_bundled(tmp_path, monkeypatch):
     from heli_id.batch import load_manifest
+    from heli_id.models.modelfile import bundled_path, resolve
 
     (tmp_path / "ce150").write_text("planted\n")
     m = tmp_path / "m.toml"
@@ -350,6 +354,7 @@ def test_a_bare_model_name_in_a_manifest_is_bundled(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     runs = load_manifest(str(m)).runs
     assert runs[0].options["model"] == "ce150"
+    assert resolve(runs[0].options["model"]) == bundled_path("ce150")    # not ./ce150
     assert runs[1].options["model"] == str(tmp_path / "models" / "mine.py")
 
 
@@ -382,6 +387,8 @@ def test_a_binary_model_file_is_one_clean_line(runner, tmp_path):
 
 # ------------------------------------------------------------------ dask
 def test_plain_tcp_to_another_host_is_warned_of():
+    from heli_id.batch import plain_tcp_warning
+
     assert plain_tcp_warning("tcp://10.0.0.5:8786")
     assert plain_tcp_warning("tcp://cluster.lab.example:8786")
     for quiet in ("tcp://localhost:8786", "tcp://127.0.0.1:8786", "tls://10.0.0.5:8786",

@@ -49,9 +49,22 @@ def propagate_independent(f: Callable[[dict[str, float]], np.ndarray],
                           values: Mapping[str, float],
                           stderrs: Mapping[str, float | None]) -> np.ndarray:
     """Covariance of f(values) from independent inputs with the given standard errors (those
-    without one, or with 0, contribute nothing). f takes a dict of all the values."""
+    without one, or with 0, contribute nothing; an infinite one, an input not identifiable,
+    makes every output that depends on it not identifiable either: an infinite variance).
+    f takes a dict of all the values."""
     keys = [k for k in values if stderrs.get(k) and math.isfinite(stderrs[k])]
     base = dict(values)
+    unknown = [k for k in values if stderrs.get(k) == math.inf]
+    if unknown:
+        cov = propagate_independent(f, values, {k: v for k, v in stderrs.items()
+                                                if k not in unknown})
+        y0 = np.asarray(f(base), float).ravel()
+        for k in unknown:
+            h = max(1e-6 * abs(base[k]), 1e-9)
+            dy = np.asarray(f({**base, k: base[k] + h}), float).ravel() - y0
+            hit = np.flatnonzero(np.abs(dy) > 1e-12 * (np.abs(y0) + 1e-300))
+            cov[hit, hit] = math.inf
+        return cov
     if not keys:
         n = np.size(f(base))
         return np.zeros((n, n))
