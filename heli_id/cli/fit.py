@@ -10,6 +10,7 @@ import sys
 import click
 
 from heli_id import experiments
+from heli_id.io.atomic import check_outputs
 from heli_id.cli.common import (LazyHelpCommand, SuggestingGroup, command_line, handle_errors,
                                 parse_init, parse_pairs)
 
@@ -157,8 +158,6 @@ def make_command(name: str) -> click.Command:
                                         if long_output else ""))
         report_path = None if no_report else (report or (
             os.path.splitext(output)[0] + ".pdf" if output else None))
-        from heli_id.io.atomic import check_outputs
-
         check_outputs([("-o", output), ("--report", report_path), ("--figures", figures)],
                       list(data) + list(params), {"--report": (".pdf",)}, ("--figures",))
         from heli_id.report.background import drawer

@@ -489,7 +489,7 @@ def check_magnitude(rec: Record) -> None:
             v = np.asarray(values).ravel()
             if v.dtype.kind != "f":
                 continue
-            bad = np.flatnonzero(np.abs(v) > HUGE)          # nan compares False: left alone
+            bad = np.flatnonzero(np.isfinite(v) & (np.abs(v) > HUGE))   # nan, inf: where used
             if bad.size:
                 raise InputError(f"{rec.label}: column '{name}', {rec.line_of(int(bad[0]))}: "
                                  f"{v[bad[0]]:g} is too large to fit (|x| > {HUGE:g})")
