@@ -73,6 +73,7 @@ def manifest_text(rig_id: str, kind: str, chain, data_dir: str) -> str:
 def write_manifests(folder: str, data_root: str) -> list[str]:
     from heli_id.io.atomic import write_text
 
+    os.makedirs(folder, exist_ok=True)             # the demo's own --out folder
     paths = []
     for rig_id, kind, chain, _ in RIGS:
         p = os.path.join(folder, f"{rig_id}.toml")

@@ -210,8 +210,9 @@ def inside(root: str | os.PathLike, *parts: str) -> str:
             raise InputError(f"{path}: is a symbolic link inside the output folder: not "
                              "followed (remove it)")
         if not os.path.lexists(path):
-            os.mkdir(path)
-        elif not os.path.isdir(path):
+            with contextlib.suppress(FileExistsError):      # a concurrent batch made it
+                os.mkdir(path)
+        if os.path.islink(path) or not os.path.isdir(path):
             raise InputError(f"{path}: is not a folder (remove it)")
     return path
 
