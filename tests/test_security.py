@@ -91,7 +91,7 @@ def _one_error_line(res):
 # ------------------------------------------------------------------ names that escape
 @pytest.mark.parametrize("rig_id, run_name", [
     ("../../sentinel/victim-batch/ce150-a", "calibration"),
-    ("/abs/ce150-a", "calibration"),
+    ("ABS", "calibration"),                      # an absolute id (in tmp_path)
     ("ok", "../../../run-escaped"),
     ("ok", ".."),
     ("a/b", "calibration"),
@@ -99,13 +99,14 @@ def _one_error_line(res):
 def test_escaping_rig_ids_and_run_names_are_refused(rig, runner, tmp_path, sentinel, rig_id,
                                                     run_name):
     before = tree_sum(sentinel)
+    rig_id = str(tmp_path / "abs-escaped") if rig_id == "ABS" else rig_id
     m = _manifest(tmp_path / "m.toml", rig_id, rig["files"]["calibration.csv"], run_name)
     out = tmp_path / "deep" / "er" / "out"
     out.parent.mkdir(parents=True)
     res = runner.invoke(cli, ["batch", m, "--out", str(out)])
     assert "is not a name" in _one_error_line(res)
     assert tree_sum(sentinel) == before
-    assert not (tmp_path / "run-escaped").exists() and not Path("/abs").exists()
+    assert not (tmp_path / "run-escaped").exists() and not (tmp_path / "abs-escaped").exists()
 
 
 # ------------------------------------------------------------------ symlinks inside --out
