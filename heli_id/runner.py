@@ -186,7 +186,7 @@ def json_document(outcome: Outcome) -> dict[str, Any]:
     r = outcome.result
     return {
         "experiment": outcome.experiment,
-        "parameters": {k: {"value": p.value, "stderr": p.stderr, "unit": p.unit}
+        "parameters": {k: {"value": p.value, "stderr": json_safe(p.stderr), "unit": p.unit}
                        for k, p in r.parameters.items()},
         "matrices": json_safe(r.matrices),
         "diagnostics": json_safe(r.diagnostics),

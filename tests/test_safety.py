@@ -281,7 +281,7 @@ def test_upstream_parameters_are_validated_for_every_command(rig, runner, tmp_pa
     assert not out.exists() and not (tmp_path / "merged.toml").exists()
 
 
-def test_an_infinite_stderr_is_carried_as_not_identifiable(rig, tmp_path):
+def test_an_infinite_stderr_is_carried_as_not_identifiable(rig, runner, tmp_path):
     import math
 
     from heli_id.io.params import read_params
@@ -299,6 +299,10 @@ def test_an_infinite_stderr_is_carried_as_not_identifiable(rig, tmp_path):
     assert back.parameters["tau_g"].stderr == math.inf          # written, not dropped
     # what motor-static derives from an unidentifiable tau_g is not exact either
     assert any(not math.isfinite(q.stderr or 0) for k, q in o.result.parameters.items())
+    res = runner.invoke(cli, ["fit", "motor-static", rig["files"]["motor_static.csv"],
+                              "--params", str(up), "--json", "--no-report"])
+    assert res.exit_code == 0, res.output
+    assert "inf" in [p["stderr"] for p in json.loads(res.stdout)["parameters"].values()]
 
 
 @pytest.mark.parametrize("cmd", [["fit", "arx", "DATA", "--input", "u1", "--output", "y_elev"],
