@@ -3,8 +3,9 @@
     y(k) + a1·y(k−1) + … + a_na·y(k−na) = Σ_j [b_j1·u_j(k−nk_j) + … + b_j,nb_j·u_j(k−nk_j−nb_j+1)] + e(k)
 
 Least squares on a vectorised regressor (each column one lagged slice of the data, no Python
-loop over samples), solved through the column-scaled Gram matrix with a Cholesky factor (and
-the QR-based ``lstsq`` when that matrix is ill-conditioned); covariance s²·(ΦᵀΦ)⁻¹.
+loop over samples), solved by the SVD of the column-scaled regressor (the normal equations are
+never formed); covariance s²·(ΦᵀΦ)⁻¹ from the same factors, or the Newey-West sandwich when the
+residuals are not white (:func:`heli_id.fitting.uncertainty.robust_covariance`).
 MISO directly; MIMO as one MISO model per output.
 
 Validation: one-step prediction ŷ(k|k−1) = φ(k)ᵀθ, and simulation (the model driven by the
@@ -45,23 +46,19 @@ def arx_regressor(y: np.ndarray, U: np.ndarray, na: int, nb: Sequence[int], nk: 
 
 
 def _solve(Phi: np.ndarray, Y: np.ndarray):
-    """θ, (ΦᵀΦ)⁻¹ and the condition number of the column-scaled problem."""
-    from scipy.linalg import cho_factor, cho_solve
+    """θ, (ΦᵀΦ)⁻¹, the condition number and the singular values of the column-scaled problem,
+    all from the SVD of Φ·D⁻¹ (columns of unit norm): the normal equations are never formed,
+    so the condition number is not squared; a direction the regressor does not see gets an
+    infinite variance."""
+    from heli_id.fitting.result import scaled_svd
 
-    d = np.sqrt(np.einsum("ij,ij->j", Phi, Phi))
-    d = np.where(d > 0, d, 1.0)
-    G = (Phi.T @ Phi) / np.outer(d, d)
-    g = (Phi.T @ Y) / d
-    ev = np.linalg.eigvalsh(G)
-    cond = float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
-    if cond < 1e7:
-        c = cho_factor(G)
-        ts = cho_solve(c, g)
-        Ginv = cho_solve(c, np.eye(G.shape[0]))
-    else:   # ill-conditioned: QR/SVD on the data itself
-        ts, *_ = np.linalg.lstsq(Phi / d, Y, rcond=None)
-        Ginv = np.linalg.pinv(G)
-    return ts / d, Ginv / np.outer(d, d), cond, np.sqrt(np.clip(ev[::-1], 0, None))
+    U, sv, Vt, d, keep, touched = scaled_svd(Phi)
+    M = (Vt[keep].T / sv[keep]) / d[:, None]          # Φ⁺ = M·U_keepᵀ
+    theta = M @ (U[:, keep].T @ Y)
+    Ginv = M @ M.T
+    Ginv[np.ix_(touched, touched)] = np.inf
+    cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else float("inf")
+    return theta, Ginv, cond, sv
 
 
 @dataclass

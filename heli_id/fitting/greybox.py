@@ -38,7 +38,7 @@ from heli_id.errors import FitError
 from heli_id.fitting.nonlinear import deterministic_starts
 from heli_id.fitting.compiled import record_loop
 from heli_id.fitting.sensitivity import rk4_step, sens_functions
-from heli_id.fitting.result import FitResult, build_result
+from heli_id.fitting.result import FitResult, build_result, solve_scaled
 
 
 @dataclass
@@ -432,10 +432,7 @@ def _with_upstream(g: GreyBoxFit, prob: GreyBoxProblem) -> GreyBoxFit:
     la = _Layout(aug)
     Ju = _SensEval(aug, la)(la.start)[1]
     Jt = g.result.jacobian          # d(−r)/dθ from build_result (sign irrelevant here)
-    try:
-        G = -np.linalg.solve(Jt.T @ Jt, Jt.T @ (-Ju))
-    except np.linalg.LinAlgError:
-        return g
+    G = solve_scaled(Jt, Ju)        # (JθᵀJθ)⁻¹JθᵀJ_up on the column-scaled Jθ, by SVD
     extra = G @ np.diag([ups[n] ** 2 for n in names]) @ G.T
     return replace(g, result=g.result.with_covariance(g.result.covariance + extra),
                    upstream_cov=extra, own=g.result)

@@ -4,8 +4,9 @@ For residuals r(θ) (weighted where weights are given) with Jacobian J at the es
 
     s² = ‖r‖² / (n − p),     Cov(θ) = s² · (JᵀJ)⁻¹,     se = √diag Cov,
 
-computed from the singular value decomposition of J so that a rank-deficient problem is seen
-rather than inverted blindly. Information criteria use the Gaussian log-likelihood with the
+computed from the singular value decomposition of J with its columns scaled to unit norm, so that
+a rank-deficient problem is seen rather than inverted blindly, and rank is decided on the
+parameters' combinations rather than on their units. Information criteria use the Gaussian log-likelihood with the
 variance concentrated out: AIC = n·ln(SSR/n) + 2p, BIC = n·ln(SSR/n) + p·ln n.
 """
 
@@ -122,28 +123,49 @@ class FitResult:
         return "\n".join(lines)
 
 
+def equilibrate(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(J·D⁻¹, d, dead): the columns scaled to unit norm (D = diag d), so that rank is decided
+    on the parameters' combinations and not on their units; ``dead`` marks columns that are
+    zero (or not finite), left unscaled."""
+    J = np.asarray(J, float)
+    d = np.linalg.norm(J, axis=0)
+    dead = ~np.isfinite(d) | (d == 0)
+    d = np.where(dead, 1.0, d)
+    return np.where(np.isfinite(J), J, 0.0) / d, d, dead
+
+
+def scaled_svd(J: np.ndarray):
+    """SVD of the column-equilibrated J: (U, sv, Vt, d, keep, touched), ``keep`` the singular
+    values above machine precision relative to the largest, ``touched`` the parameters in a
+    direction J does not see (a dead column, or a dropped singular vector)."""
+    Js, d, dead = equilibrate(J)
+    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    tol = sv[0] * max(Js.shape) * np.finfo(float).eps if sv.size else 0.0
+    keep = sv > tol
+    touched = dead.copy()
+    if not keep.all():
+        touched |= np.abs(Vt[~keep]).max(axis=0) > 1e-8
+    return U, sv, Vt, d, keep, touched
+
+
 def covariance_from_jacobian(J: np.ndarray, ssr: float, dof: int,
                              sigma_known: bool = False) -> np.ndarray:
-    """s²·(JᵀJ)⁻¹ by SVD (``sigma_known``: residuals already divided by the true σ, s² = 1).
+    """s²·(JᵀJ)⁻¹ from the SVD of the column-equilibrated J (``sigma_known``: residuals
+    already divided by the true σ, s² = 1): with J = Js·D, (JᵀJ)⁻¹ = D⁻¹·V·Σ⁻²·Vᵀ·D⁻¹.
 
-    Directions with singular values below machine precision relative to the largest get an
-    infinite variance instead of a confident number.
+    Rank is decided on Js, whose condition is that of the parameters' combinations and not of
+    their units (columns of scales 1, 1e8 and 1e-4 are as identifiable as three of scale 1).
+    Directions whose singular values fall below machine precision relative to the largest
+    get an infinite variance instead of a confident number.
     """
     p = J.shape[1]
     if J.size == 0:
         return np.zeros((p, p))
-    U, sv, Vt = np.linalg.svd(J, full_matrices=False)
-    tol = sv[0] * max(J.shape) * np.finfo(float).eps if sv.size else 0.0
-    with np.errstate(over="ignore", divide="ignore"):
-        inv = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0) ** 2, np.inf)
+    _, sv, Vt, d, keep, touched = scaled_svd(J)
     s2 = 1.0 if sigma_known else (ssr / dof if dof > 0 else np.nan)
-    with np.errstate(invalid="ignore"):
-        finite = np.isfinite(inv)
-        cov = (Vt[finite].T * inv[finite]) @ Vt[finite]
-        if not finite.all():
-            # a null direction: every parameter touching it has unbounded variance
-            touched = np.abs(Vt[~finite]).max(axis=0) > 1e-8
-            cov[np.ix_(touched, touched)] = np.inf
+    with np.errstate(over="ignore", invalid="ignore"):     # a column of norm ~1e-200
+        cov = (Vt[keep].T / sv[keep] ** 2) @ Vt[keep] / np.outer(d, d)
+    cov[np.ix_(touched, touched)] = np.inf
     return cov * s2
 
 
@@ -160,3 +182,10 @@ def build_result(names, units, values, residuals, J, *, method, success=True, me
     return FitResult(list(names), np.asarray(values, float), se, cov, list(units), residuals,
                      n, dof, ssr, ident, success, message, method, nfev, J, list(at_bound),
                      starts_tried)
+
+
+def solve_scaled(J: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """The least-squares solution X of J·X ≈ B (minimum norm along directions J does not see),
+    from the SVD of the column-equilibrated J: (JᵀJ)⁻¹JᵀB without forming JᵀJ."""
+    U, sv, Vt, d, keep, _ = scaled_svd(J)
+    return ((Vt[keep].T / sv[keep]) / d[:, None]) @ (U[:, keep].T @ np.asarray(B, float))

@@ -8,7 +8,10 @@
 - Newey-West: least-squares coefficients whose residuals are correlated (smoothed derivatives)
   get the heteroscedasticity-and-autocorrelation-consistent covariance
   (XᵀX)⁻¹·S·(XᵀX)⁻¹, S = Σ_l w_l·Σ_k g_k·g_{k−l}ᵀ with Bartlett weights w_l = 1 − l/(L + 1)
-  (Newey & West, Econometrica 1987) (``hac_covariance``).
+  (Newey & West, Econometrica 1987) (``hac_covariance``); for any least-squares fit whose
+  residuals fail the whiteness test, with the lag from the residuals' correlation length,
+  records kept apart and several outputs' rows of one sample summed (``robust_covariance``).
+  Every sandwich is formed from the SVD of the column-scaled Jacobian, never from JᵀJ.
 """
 
 from __future__ import annotations
@@ -64,6 +67,24 @@ def propagate_independent(f: Callable[[dict[str, float]], np.ndarray],
     return delta_method(g, x, np.diag(se ** 2), steps)[1]
 
 
+def _influence(J: np.ndarray, r: np.ndarray):
+    """Each row's share of the estimate's error, in the kept directions of the column-scaled
+    J = U·Σ·Vᵀ·D: θ̂ − θ ≈ D⁻¹·V·Σ⁻¹·Σ_k a_k with a_k = U_kᵀ·r_k. Returns (a, back, touched):
+    ``back`` maps a covariance of Σa to θ's (D⁻¹VΣ⁻¹ · · ΣV ᵀD⁻¹), ``touched`` the parameters
+    along a direction J does not see (infinite variance)."""
+    from heli_id.fitting.result import scaled_svd
+
+    U, sv, Vt, d, keep, touched = scaled_svd(J)
+    a = U[:, keep] * r[:, None]
+    M = (Vt[keep].T / sv[keep]) / d[:, None]
+
+    def back(S):
+        cov = M @ S @ M.T
+        cov[np.ix_(touched, touched)] = np.inf
+        return cov
+    return a, back, touched
+
+
 def cluster_covariance(J: np.ndarray, r: np.ndarray, sizes) -> np.ndarray:
     """Cluster-robust ("sandwich") covariance of least-squares estimates whose residuals are
     correlated within clusters of consecutive rows (``sizes``) and independent across them:
@@ -74,23 +95,10 @@ def cluster_covariance(J: np.ndarray, r: np.ndarray, sizes) -> np.ndarray:
     edges = np.cumsum([0, *sizes])
     if edges[-1] != r.size or J.shape[0] != r.size:
         raise ValueError("cluster sizes do not add up to the residuals")
-    d = np.linalg.norm(J, axis=0)
-    dead = d == 0
-    Js = J / np.where(dead, 1.0, d)
-    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
-    tol = sv[0] * max(Js.shape) * np.finfo(float).eps if sv.size else 0.0
-    keep = sv > tol
-    # (JsᵀJs)⁻¹Jsᵀ = V·Σ⁻¹·Uᵀ on the kept directions: each cluster's influence on the estimate
-    infl = np.array([(Vt[keep].T / sv[keep]) @ (U[a:b, keep].T @ r[a:b])
-                     for a, b in zip(edges[:-1], edges[1:])])
+    a, back, _ = _influence(J, r)
+    infl = np.array([a[i:j].sum(axis=0) for i, j in zip(edges[:-1], edges[1:])])
     G = len(sizes)
-    cov = infl.T @ infl * (G / max(G - 1, 1)) / np.outer(np.where(dead, 1.0, d),
-                                                          np.where(dead, 1.0, d))
-    touched = dead.copy()
-    if not keep.all():
-        touched |= np.abs(Vt[~keep]).max(axis=0) > 1e-8
-    cov[np.ix_(touched, touched)] = np.inf
-    return cov
+    return back(infl.T @ infl * (G / max(G - 1, 1)))
 
 
 def block_mean_se(x: np.ndarray, blocks: int = 10) -> float:
@@ -103,16 +111,90 @@ def block_mean_se(x: np.ndarray, blocks: int = 10) -> float:
     return float(means.std(ddof=1) / math.sqrt(means.size))
 
 
+def _steps(x: np.ndarray, rows_per_step: int) -> np.ndarray:
+    """Rows summed per time step (several outputs' rows of one sample: one score)."""
+    if rows_per_step == 1:
+        return x
+    return x.reshape(-1, rows_per_step, *x.shape[1:]).sum(axis=1)
+
+
+def _segments(n: int, segments, rows_per_step: int) -> list[tuple[int, int]]:
+    """(start, stop) in time steps of each independent segment (a record)."""
+    sizes = [n] if segments is None else list(segments)
+    if sum(sizes) != n or any(s % rows_per_step for s in sizes):
+        raise ValueError("segment sizes do not add up to the residuals")
+    edges = np.cumsum([0, *[s // rows_per_step for s in sizes]])
+    return list(zip(edges[:-1], edges[1:]))
+
+
+def correlation_length(residuals: np.ndarray, segments=None, rows_per_step: int = 1) -> int:
+    """The residuals' correlation length [samples]: the first lag at which their
+    autocorrelation falls inside the 99 % band of white noise (±2.576/√n), the longest over
+    the outputs (``rows_per_step`` rows of one sample, interleaved) and segments."""
+    r = np.asarray(residuals, float)
+    longest = 1
+    for i, j in _segments(r.size, segments, rows_per_step):
+        block = r[i * rows_per_step:j * rows_per_step].reshape(-1, rows_per_step)
+        for e in block.T:
+            e = e - e.mean()
+            n = e.size
+            if n < 8 or not np.any(e):
+                continue
+            f = np.fft.rfft(e, 2 * n)
+            acf = np.fft.irfft(f * np.conj(f))[: n // 2]
+            rho = acf / acf[0]
+            inside = np.flatnonzero(rho[1:] <= 2.5758293035489 / np.sqrt(n))
+            longest = max(longest, int(inside[0]) + 1 if inside.size else n // 2)
+    return longest
+
+
+def hac_lag(residuals: np.ndarray, segments=None, rows_per_step: int = 1) -> int:
+    """Bartlett truncation lag of the Newey-West covariance: three correlation lengths (the
+    kernel's bias, about ℓ/L of the variance for an AR(1) of correlation length ℓ, is then a
+    few per cent of the standard error), at least Newey & West's 4·(n/100)^(2/9), at most a
+    quarter of the shortest segment."""
+    r = np.asarray(residuals, float)
+    parts = _segments(r.size, segments, rows_per_step)
+    n = sum(j - i for i, j in parts)
+    shortest = min(j - i for i, j in parts)
+    ell = correlation_length(r, segments, rows_per_step)
+    lag = max(3 * ell, int(4 * (n / 100) ** (2 / 9)))
+    return int(max(1, min(lag, shortest // 4)))
+
+
+def robust_covariance(J: np.ndarray, residuals: np.ndarray, lag: int | None = None, *,
+                      segments: Sequence[int] | None = None, rows_per_step: int = 1,
+                      dof: int | None = None) -> np.ndarray:
+    """Newey-West (HAC) sandwich covariance of least-squares estimates whose residuals are
+    autocorrelated: (JᵀJ)⁻¹·S·(JᵀJ)⁻¹, S = Σ_{|l|≤L} (1 − |l|/(L + 1))·Σ_k g_k·g_{k−l}ᵀ over
+    the scores g_k = J_kᵀ·r_k, times n/dof (Newey & West, Econometrica 1987). J is the
+    Jacobian of the residuals (raw or column-scaled: it is equilibrated here, and the
+    sandwich is formed in the kept directions of its SVD, never from JᵀJ; a direction J does
+    not see gets an infinite variance). ``lag`` L defaults to :func:`hac_lag`. ``segments``:
+    row counts of independent records (no products across them); ``rows_per_step``: rows of
+    one time step (several outputs, interleaved), whose scores are summed before the lags."""
+    J, r = np.asarray(J, float), np.asarray(residuals, float)
+    if J.ndim == 1:
+        J = J[:, None]
+    if J.shape[0] != r.size:
+        raise ValueError("the Jacobian's rows and the residuals differ in number")
+    if lag is None:
+        lag = hac_lag(r, segments, rows_per_step)
+    a, back, _ = _influence(J, r)
+    S = np.zeros((a.shape[1], a.shape[1]))
+    for i, j in _segments(r.size, segments, rows_per_step):
+        g = _steps(a[i * rows_per_step:j * rows_per_step], rows_per_step)
+        S += g.T @ g
+        for k in range(1, min(lag, g.shape[0] - 1) + 1):
+            Gk = g[k:].T @ g[:-k]
+            S += (1 - k / (lag + 1)) * (Gk + Gk.T)
+    n, p = r.size, J.shape[1]
+    dof = n - p if dof is None else dof
+    return back(S * (n / dof if dof > 0 else np.nan))
+
+
 def hac_covariance(X: np.ndarray, e: np.ndarray, lag: int) -> np.ndarray:
-    """Newey-West covariance of the least-squares coefficients of y = Xθ + e."""
+    """Newey-West covariance of the least-squares coefficients of y = Xθ + e (the plain
+    estimator, without the n/dof factor), from the column-scaled SVD of X."""
     X = np.asarray(X, float)
-    if X.ndim == 1:
-        X = X[:, None]
-    G = X * np.asarray(e, float)[:, None]
-    S = G.T @ G
-    for k in range(1, lag + 1):
-        w = 1 - k / (lag + 1)
-        Gk = G[k:].T @ G[:-k]
-        S += w * (Gk + Gk.T)
-    XtX_inv = np.linalg.inv(X.T @ X)
-    return XtX_inv @ S @ XtX_inv
+    return robust_covariance(X, e, lag, dof=np.asarray(e).size)
