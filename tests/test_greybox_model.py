@@ -346,7 +346,7 @@ def test_horizon_fit_of_a_disturbed_closed_loop_flight(tmp_path):
                        options={"model": "quanser", "horizon": 0.5}).result
     assert r.diagnostics["pieces"] == 60
     assert r.diagnostics["fit_percent_kind"].startswith("0.5 s predictions")
-    naive = r.diagnostics["stderr_white_residuals"]
+    naive = r.diagnostics["stderr_white"]
     for k, v in truth.items():
         p = r.parameters[k]
         assert within(p.value, v, p.stderr, rel=0.03), (k, p.value, p.stderr, v)

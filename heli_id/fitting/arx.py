@@ -72,6 +72,8 @@ class ArxModel:
     theta: np.ndarray
     fit: FitResult
     names: list[str] = field(default_factory=list)
+    # an IV fit's (score rows z_k·e_k, map of their long-run covariance to θ's): its sandwich
+    scores: tuple | None = field(default=None, repr=False)
 
     @property
     def A(self) -> np.ndarray:
@@ -139,7 +141,7 @@ def fit_arx_ls(y, U, na: int, nb: Sequence[int], nk: Sequence[int], names=None) 
         nulls.append({n_: 1.0 for n_ in names})
     ident = Identifiability(cond, sv, nulls, warns)
     return FitResult(list(names), theta, se, cov, ["1"] * p, r, n, dof, ssr, ident,
-                     method="ARX least squares")
+                     method="ARX least squares", jacobian=Phi)
 
 
 def coefficient_names(output: str, inputs: Sequence[str], na: int, nb: Sequence[int]) -> list[str]:
@@ -275,5 +277,6 @@ def fit_arx_iv(y, U, output: str, inputs: Sequence[str], na: int, nb: Sequence[i
     names = coefficient_names(output, inputs, na, nb)
     fit = replace(m.fit, values=theta, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)),
                   covariance=cov, residuals=r, ssr=float(r @ r), method="ARX instrumental "
-                  "variables (refined, prefiltered by 1/A)")
-    return ArxModel(output, list(inputs), na, list(nb), list(nk), Ts, theta, fit, names)
+                  "variables (refined, prefiltered by 1/A)", jacobian=None)
+    return ArxModel(output, list(inputs), na, list(nb), list(nk), Ts, theta, fit, names,
+                    scores=(Z * r[:, None], lambda S: G @ S @ G.T))

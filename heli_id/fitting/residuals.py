@@ -27,7 +27,8 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
 
 
-def _xcorr(a: np.ndarray, b: np.ndarray, lags: np.ndarray) -> np.ndarray:
+def xcorr(a: np.ndarray, b: np.ndarray, lags: np.ndarray) -> np.ndarray:
+    """Sample cross-correlation of a(k) with b(k − τ) at the lags τ (means removed)."""
     a = a - a.mean()
     b = b - b.mean()
     n = a.size
@@ -51,7 +52,7 @@ def autocorrelation_test(e: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
     n = e.size
     m = int(max(1, min(max_lag, n // 4)))
     lags = np.arange(1, m + 1)
-    rho = _xcorr(e, e, lags)
+    rho = xcorr(e, e, lags)
     band = Z99 / np.sqrt(n)
     q = float(n * np.sum(rho ** 2))
     p = float(chdtrc(m, q))
@@ -70,13 +71,13 @@ def cross_correlation_test(u: np.ndarray, e: np.ndarray, max_lag: int = 25) -> d
     from scipy.linalg import toeplitz
     from scipy.special import chdtrc
 
-    r = _xcorr(e, u, lags)
+    r = xcorr(e, u, lags)
     band = Z99 / np.sqrt(n)
     outside = int(np.sum(np.abs(r) > band))
     # When e is white and independent of u, √N·r is asymptotically normal with covariance
     # the input's autocorrelation matrix R_u (Ljung §16.6): ζ = N·rᵀR_u⁻¹r is χ²(2m+1).
     # (A coloured input correlates neighbouring lags: N·Σr² alone would over-reject.)
-    ru = _xcorr(u, u, np.arange(lags.size))
+    ru = xcorr(u, u, np.arange(lags.size))
     Ru = toeplitz(ru)
     sol = np.linalg.lstsq(Ru, r, rcond=1e-10)[0]
     q = float(n * r @ sol)

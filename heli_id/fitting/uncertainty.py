@@ -181,16 +181,25 @@ def robust_covariance(J: np.ndarray, residuals: np.ndarray, lag: int | None = No
     if lag is None:
         lag = hac_lag(r, segments, rows_per_step)
     a, back, _ = _influence(J, r)
-    S = np.zeros((a.shape[1], a.shape[1]))
-    for i, j in _segments(r.size, segments, rows_per_step):
-        g = _steps(a[i * rows_per_step:j * rows_per_step], rows_per_step)
+    n, p = r.size, J.shape[1]
+    dof = n - p if dof is None else dof
+    S = long_run_covariance(a, lag, segments=segments, rows_per_step=rows_per_step)
+    return back(S * (n / dof if dof > 0 else np.nan))
+
+
+def long_run_covariance(scores: np.ndarray, lag: int, *, segments: Sequence[int] | None = None,
+                        rows_per_step: int = 1) -> np.ndarray:
+    """Σ_{|l|≤L} (1 − |l|/(L + 1))·Σ_k g_k·g_{k−l}ᵀ of score rows g (Bartlett weights), within
+    each segment, several rows of one time step summed first."""
+    scores = np.asarray(scores, float)
+    S = np.zeros((scores.shape[1], scores.shape[1]))
+    for i, j in _segments(scores.shape[0], segments, rows_per_step):
+        g = _steps(scores[i * rows_per_step:j * rows_per_step], rows_per_step)
         S += g.T @ g
         for k in range(1, min(lag, g.shape[0] - 1) + 1):
             Gk = g[k:].T @ g[:-k]
             S += (1 - k / (lag + 1)) * (Gk + Gk.T)
-    n, p = r.size, J.shape[1]
-    dof = n - p if dof is None else dof
-    return back(S * (n / dof if dof > 0 else np.nan))
+    return S
 
 
 def hac_covariance(X: np.ndarray, e: np.ndarray, lag: int) -> np.ndarray:
@@ -198,3 +207,34 @@ def hac_covariance(X: np.ndarray, e: np.ndarray, lag: int) -> np.ndarray:
     estimator, without the n/dof factor), from the column-scaled SVD of X."""
     X = np.asarray(X, float)
     return robust_covariance(X, e, lag, dof=np.asarray(e).size)
+
+
+def coloured_residual_errors(fit, white: bool, *, segments: Sequence[int] | None = None,
+                             rows_per_step: int = 1, scores=None):
+    """The stderr policy of the simulation fits (tf, arx, greybox, ss): white residuals keep
+    s²·(JᵀJ)⁻¹; residuals that fail the whiteness test get the Newey-West sandwich over their
+    correlation length (:func:`robust_covariance` on ``fit.jacobian`` and ``fit.residuals``).
+    ``scores``: (influence rows, back) for a fit that is not plain least squares (IV), see
+    :func:`long_run_covariance`. Returns (fit, diagnostics): the diagnostics say which errors
+    are published (``stderr_kind``) and keep the white-noise ones (``stderr_white``)."""
+    if white or fit.jacobian is None and scores is None:
+        kind = ("white residuals" if white else
+                "white residuals (no Jacobian kept for a robust estimate)")
+        return fit, {"stderr_kind": kind}
+    r = np.asarray(fit.residuals, float)
+    ell = correlation_length(r, segments, rows_per_step)
+    lag = hac_lag(r, segments, rows_per_step)
+    if scores is None:
+        cov = robust_covariance(fit.jacobian, r, lag, segments=segments,
+                                rows_per_step=rows_per_step, dof=fit.dof)
+    else:
+        h, back = scores
+        cov = back(long_run_covariance(h, lag, segments=segments, rows_per_step=rows_per_step)
+                   * (r.size / fit.dof if fit.dof > 0 else np.nan))
+    out = fit.with_covariance(cov)
+    diag = {"stderr_kind": f"Newey-West (HAC) sandwich, Bartlett lag {lag} samples: the "
+                           "residuals are not white (correlation length "
+                           f"{ell} samples), so s²·(JᵀJ)⁻¹ would be overconfident",
+            "stderr_white": {n: float(s) for n, s in zip(fit.names, fit.stderr)},
+            "hac_lag_samples": int(lag), "residual_correlation_length_samples": int(ell)}
+    return out, diag

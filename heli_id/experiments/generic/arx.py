@@ -23,6 +23,9 @@ inputs (``--input``). Defaults that work on raw logs:
   is warned about.
 - ``--method ls`` (least squares) or ``iv`` (refined instrumental variables: consistent under
   output noise, where least squares is biased).
+- Standard errors: s²·(ΦᵀΦ)⁻¹ (IV: its sandwich) when the estimation residuals are white;
+  when they fail the whiteness test, the Newey-West sandwich over their correlation length
+  (said in the notes; the white-noise ones kept as ``diagnostics.outputs.Y.stderr_white``).
 - Validation: simulation (the model driven by the inputs from the record's start, its own
   past outputs fed back) and one-step prediction fit %, each labelled, on ``--validate FILE``,
   or on the last ``--holdout`` fraction of the record (simulated from the record's start, and
@@ -39,6 +42,7 @@ same pole map and the distance of the nearest ARX poles is reported (the manual'
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -172,6 +176,17 @@ def static_gains(m, out: str, inputs) -> tuple[dict[str, float], list[str]]:
                          f"is not resolved; fit a window where {u} drives {out} "
                          "(--t-start/--t-end), or fit tf")
     return gains, warns
+
+
+def robust_model(m):
+    """The model with the stderr policy applied: the estimation residuals (one-step errors)
+    tested for whiteness; when they fail, Newey-West errors (the white-noise ones kept)."""
+    from heli_id.fitting.residuals import autocorrelation_test
+    from heli_id.fitting.uncertainty import coloured_residual_errors
+
+    white = autocorrelation_test(m.fit.residuals)["white"]
+    fit, kind = coloured_residual_errors(m.fit, white, scores=m.scores)
+    return replace(m, fit=fit), kind
 
 
 def edge_warnings(out, best, ranges) -> list[str]:
@@ -362,7 +377,10 @@ class Arx(Experiment):
     def _one_output(self, res, out, inputs, sp: Split, j, ranges, prep, upstream, options):
         """Order selection, the fit, validation, poles: numbers into ``res``, then figures."""
         rows, sims, best, notes, m = self._estimate(out, inputs, sp, j, ranges, prep, options)
-        res.notes.extend(notes)
+        m, kind = robust_model(m)
+        res.notes.extend(notes + ([f"{out}: standard errors are {kind['stderr_kind']}; the "
+                                   "white-noise ones are in the diagnostics (stderr_white)"]
+                                  if "stderr_white" in kind else []))
         res.warnings.extend(edge_warnings(out, best, ranges))
         if not m.fit.identifiability.identifiable:
             res.warnings.extend(f"{out}: {w}" for w in m.fit.identifiability.warnings)
@@ -399,7 +417,7 @@ class Arx(Experiment):
              "poles_continuous": [[float(s.real), float(s.imag)] for s in spc],
              "whiteness_p": rr["autocorrelation"]["p_value"],
              "input_residual_p": rr["cross_correlation"]["p_value"],
-             "residuals_white": rr["autocorrelation"]["white"]}
+             "residuals_white": rr["autocorrelation"]["white"], **kind}
         phys = pendulum_poles(upstream, out, prep.ymean[j])
         if phys is not None:
             dist = [float(np.min(np.abs(spc - p))) for p in phys]

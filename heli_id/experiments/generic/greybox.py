@@ -44,9 +44,14 @@ fits the pieces' predictions jointly: the disturbances act only over a piece, so
 parameters come back (on a virtual flight with white disturbance torques, within 1-2 % at
 0.5 s). The residuals of one piece share its disturbances, so the standard errors are
 cluster-robust, one cluster per piece (the white-noise ones, two to three times smaller there,
-are in the diagnostics); strong disturbances still leave a bias of a few per cent (a
+are in the diagnostics as stderr_white); strong disturbances still leave a bias of a few per cent (a
 prediction-error fit with a noise model would remove it). Fit % is then of the predictions,
 and --validate predicts the validation record piece by piece too.
+
+Standard errors of a simulation fit (no --horizon): s²·(JᵀJ)⁻¹ when every output's residuals
+pass the whiteness test; otherwise the Newey-West sandwich over the residuals' correlation
+length (each record apart, the outputs of one sample one score; the held parameters' part
+added), the white-noise ones kept as ``diagnostics.stderr_white``.
 """
 
 from __future__ import annotations
@@ -160,8 +165,31 @@ def horizon_errors(g, pieces, prob, horizon: float, diags: dict, warns: list):
         white.jacobian, white.residuals, [p.t.size * prob.records[0].y.shape[1] for p in pieces]))
     diags["stderr_kind"] = ("cluster-robust, one cluster per piece (the residuals of a piece "
                             "are correlated by the disturbances it carries)")
-    diags["stderr_white_residuals"] = {k: float(white.stderr[white.names.index(k)])
+    diags["stderr_white"] = {k: float(white.stderr[white.names.index(k)])
                                        for k in prob.fit}
+    res = own if g.upstream_cov is None else \
+        own.with_covariance(own.covariance + g.upstream_cov)   # the held parameters' part
+    return replace(g, result=res, own=own)
+
+
+def coloured_errors(g, prob, diags: dict, notes: list):
+    """A simulation fit's stderr policy: when an output's residuals fail the whiteness test,
+    Newey-West errors over their correlation length (records apart, the outputs of one sample
+    one score), the held parameters' part added back; the white-noise ones kept."""
+    from heli_id.fitting.uncertainty import coloured_residual_errors
+
+    white = g.own or g.result
+    ny = prob.records[0].y.shape[1]
+    own, kind = coloured_residual_errors(white, all(diags.pop("residuals_white").values()),
+                                         segments=[r.t.size * ny for r in prob.records],
+                                         rows_per_step=ny)
+    if "stderr_white" in kind:
+        kind["stderr_white"] = {k: kind["stderr_white"][k] for k in prob.fit}
+        notes.append(f"standard errors are {kind['stderr_kind']}; the white-noise ones are in "
+                     "the diagnostics (stderr_white)")
+    diags.update(kind)
+    if own is white:
+        return g
     res = own if g.upstream_cov is None else \
         own.with_covariance(own.covariance + g.upstream_cov)   # the held parameters' part
     return replace(g, result=res, own=own)
@@ -317,9 +345,13 @@ class GreyBox(Experiment):
             replace(g, predictions=joined(counts, g.predictions))
         diags, figs, warns = self._checks(model, whole, shown, units, "simulation" if
                                           horizon is None else f"{horizon:g} s predictions")
+        policy: list[str] = []
         if horizon is not None:
+            diags.pop("residuals_white")
             g = horizon_errors(g, preps, prob, horizon, diags, warns)
-            res = g.result
+        else:
+            g = coloured_errors(g, prob, diags, policy)
+        res = g.result
         if g.solver_status == "max_iter":
             worst = min(diags["fit_percent"], key=diags["fit_percent"].get)
             raise FitError(f"greybox: the fit did not converge in {g.iterations} iterations "
@@ -358,7 +390,7 @@ class GreyBox(Experiment):
                              + ", ".join(f"{k} {v:.1f} %" for k, v in bad.items())
                              + "): it does not describe that record (a short or unexciting "
                                "estimation window, another operating point, or a missing term)")
-        notes = fit_notes(prob, preps, len(whole), g, horizon)
+        notes = fit_notes(prob, preps, len(whole), g, horizon) + policy
         return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
                                 figures=figs, upstream_used=self.upstream_used(upstream, options),
                                 deferred=[lambda: cost_figures(g.slices(),
@@ -385,7 +417,8 @@ class GreyBox(Experiment):
         """Fit % per output (all records together), residual tests and figures per output;
         the residuals are tested against the input that drives that output most (the one
         it correlates with most)."""
-        diags, figs, warns = {"fit_percent": {}, "fit_percent_records": {}}, [], []
+        diags, figs, warns = {"fit_percent": {}, "fit_percent_records": {},
+                              "residuals_white": {}}, [], []
         U = np.vstack([p.U for p in preps]) if preps[0].U.shape[1] else None
         Y = np.vstack([p.Y for p in preps])
         for j, out in enumerate(model.outputs):
@@ -402,6 +435,7 @@ class GreyBox(Experiment):
             yh = np.concatenate([tr.yhat for tr in traces])
             diags["fit_percent"][out] = fit_percent(ys, yh)
             diags["fit_percent_records"][out] = check.fit_percent
+            diags["residuals_white"][out] = check.tests["autocorrelation"]["white"]
             warns.extend(f"{out}: {w}" for w in check.warnings)
             figs += simulation_figures(f"greybox_{out}", traces, check, out,
                                        (units or {}).get(out, ""),

@@ -12,8 +12,12 @@ as a log from a rig at rest with its encoders zeroed). ``--delay`` fixes an inpu
 estimates it (``estimate``).
 
 Reported: ``num_0 … num_M``, ``den_1 … den_N`` with standard errors (s²·(JᵀJ)⁻¹ of the
-output-error Jacobian over every coefficient, the initial state and the offset), poles and
-zeros, the simulation fit % (MATLAB ``compare``), the residual tests, and with ``--validate``
+output-error Jacobian over every coefficient, the initial state and the offset; when the
+residuals fail the whiteness test, as an output-error fit's coloured residuals do, the
+Newey-West sandwich over their correlation length instead, the white-noise ones kept in the
+diagnostics as ``stderr_white``), the estimated output offset with its standard error, poles
+and zeros, the simulation fit % (MATLAB ``compare``), the residual tests, a warning when the
+output leads the input (input and output swapped?), and with ``--validate``
 the fit % on another record (its own initial state estimated). Several ``--output`` give one
 model per output (parameters ``OUTPUT_num_0`` …, ``fit_percent`` keyed by output).
 """
@@ -150,8 +154,10 @@ class TransferFunction(Experiment):
             if key in first:
                 res.diagnostics[key] = (first[key] if len(outs) == 1
                                         else {o: per[o][key] for o in outs})
-        for key in ("poles_continuous", "zeros_continuous", "offset", "delay_s"):
+        for key in ("poles_continuous", "zeros_continuous", "offset", "delay_s", "stderr_kind"):
             res.diagnostics[key] = first[key] if len(outs) == 1 else {o: per[o][key] for o in outs}
+        if len(outs) == 1 and "stderr_white" in first:
+            res.diagnostics["stderr_white"] = first["stderr_white"]
         res.diagnostics["fit_percent_kind"] = "simulation"
         res.diagnostics["outputs"] = per
         return res
@@ -159,6 +165,7 @@ class TransferFunction(Experiment):
     def _one(self, res, rec, vrec, inp, out, N, M, delay, options, prefixed):
         """One output's model: numbers into ``res``, then its figures and validation."""
         from heli_id.fitting.tf import fit_tf
+        from heli_id.fitting.uncertainty import coloured_residual_errors
 
         d = signals(rec, inp, out, 10 * (2 * N + M + 2), options["x0"] == "zero")
         offset = (options["offset"] == "estimate" or options["offset"] == "auto"
@@ -169,43 +176,43 @@ class TransferFunction(Experiment):
                        units=units)
         except ValueError as e:
             raise FitError(f"tf: {e}") from None
+        fp = fit_percent(d.y, m.yhat)
+        swapped = swap_signs(d, m, fp, inp, out)
         unstable = [p for p in m.poles if p.real >= 0]
         if unstable:
             raise FitError(f"tf: the fitted model of {out} is unstable (pole at "
                            f"{unstable[0].real:.4g}{unstable[0].imag:+.4g}j 1/s): try fewer poles, "
-                           "--x0 zero, or a window without drift")
+                           "--x0 zero, or a window without drift" + (f"; {swapped}" if swapped
+                                                                      else ""))
+        traces = [Trace(d.t, d.y, m.yhat, d.u, f"{d.label}: {out}/{inp}")]
+        check = check_simulation(traces)
+        f, kind = coloured_residual_errors(m.fit, check.tests["autocorrelation"]["white"])
         pre = f"{out}_" if prefixed else ""
-        f = m.fit
         for k, name in enumerate(f.names):
             if k < N + M + 1 or name == "delay":
                 res.parameters[pre + name] = Parameter(float(f.values[k]), f.units[k],
                                                        float(f.stderr[k]), self.name)
         res.matrices[pre + "num"] = {"value": m.num.tolist(), "unit": units[0][0]}
         res.matrices[pre + "den"] = {"value": m.den.tolist(), "unit": "1"}
-        fp = fit_percent(d.y, m.yhat)
-        traces = [Trace(d.t, d.y, m.yhat, d.u, f"{d.label}: {out}/{inp}")]
-        check = check_simulation(traces)
-        diag = {**fit_diagnostics(f), **check.diagnostics(), "fit_percent": fp,
+        diag = {**fit_diagnostics(f), **kind, **check.diagnostics(), "fit_percent": fp,
                 "poles_continuous": [[float(p.real), float(p.imag)] for p in m.poles],
                 "zeros_continuous": [[float(z.real), float(z.imag)] for z in m.zeros],
                 "offset": "estimated" if offset else "none", "delay_s": m.delay,
                 "output_offset": float(m.beta[-1]) if offset else 0.0,
                 "decimation_for_start": m.starts["decimation"], **m.iterations}
+        if offset:
+            diag["output_offset_stderr"] = f.se("offset")
         # the initial state and the offset are nuisance parameters: what the data cannot tell
         # about them alone stays in the diagnostics; about the coefficients it is a warning
         coef = [w for w in f.identifiability.warnings
                 if any(k in w for k in ("num_", "den_", "delay"))]
         res.warnings.extend(f"{out}: {w}" for w in check.warnings + coef
-                            + nuisance_correlations(f, N + M + 1))
+                            + nuisance_correlations(f, N + M + 1) + ([swapped] if swapped else []))
         res.figures.extend(simulation_figures(f"tf_{out}", traces, check, out, rec.unit(out), inp))
         res.figures.append(pole_zero_figure(out, m))
         if vrec is not None:
             diag["validation_fit_percent"] = self._validate(res, m, vrec, inp, out)
-        res.notes.append(f"{out}/{inp}: {plural(N, 'pole')}, {plural(M, 'zero')}, fit {fp:.2f} % "
-                         f"(simulation, x0 "
-                         f"{options['x0']}); {m.iterations['local_searches']} local searches "
-                         f"from the data's starts and a {m.iterations['grid_evaluations']}-point "
-                         f"grid, best from {m.iterations['best_start']}")
+        res.notes.extend(fit_note(out, inp, N, M, fp, options["x0"], m, f, rec.unit(out), kind))
         return diag
 
     def _validate(self, res, m, vrec, inp, out) -> float:
@@ -236,3 +243,43 @@ def pole_zero_figure(out, m) -> Figure:
         series.append(Series(z.real, z.imag, "zeros", "points"))
     return Figure(f"tf_{out}_poles", "Re s [1/s]", "Im s [rad/s]", series,
                   caption=f"{out}: poles and zeros of the transfer function")
+
+
+def fit_note(out, inp, N, M, fp, x0, m, f, yu, kind) -> list[str]:
+    """The fit's line (with the estimated output offset and its standard error beside the fit
+    %: an offset changes the fit % a user compares), and which standard errors are given."""
+    from heli_id.report.document import value_text
+
+    off = (f", output offset {value_text(Parameter(f['offset'], yu, f.se('offset'), ''))} "
+           "estimated"
+           if "offset" in f.names else "")
+    notes = [f"{out}/{inp}: {plural(N, 'pole')}, {plural(M, 'zero')}, fit {fp:.2f} % "
+             f"(simulation, x0 {x0}{off}); {m.iterations['local_searches']} local searches "
+             f"from the data's starts and a {m.iterations['grid_evaluations']}-point grid, best "
+             f"from {m.iterations['best_start']}"]
+    if "stderr_white" in kind:
+        notes.append(f"{out}: standard errors are {kind['stderr_kind']}; the white-noise ones "
+                     "are in the diagnostics (stderr_white)")
+    return notes
+
+
+def swap_signs(d: Data, m, fp: float, inp: str, out: str) -> str:
+    """"input and output swapped?" when the output leads the input (the cross-correlation of
+    their increments peaks at a negative lag, above the 99 % band of white noise and above
+    every non-negative lag) or when the model reproduces the output exactly with a pole beyond
+    the Nyquist frequency (the inverse of a smoother plant: the output follows the input)."""
+    from heli_id.fitting.residuals import Z99, xcorr
+
+    du, dy = np.diff(d.u), np.diff(d.y)
+    lags = np.arange(-25, 26)
+    r = np.abs(xcorr(dy, du, lags))
+    k = int(np.argmax(r))
+    leads = lags[k] < 0 and r[k] > Z99 / np.sqrt(du.size) and r[k] > r[lags >= 0].max()
+    fast = m.poles.size and float(np.abs(m.poles).max()) > np.pi / d.T and fp > 99.0
+    if not (leads or fast):
+        return ""
+    why = (f"'{out}' leads '{inp}' by {-lags[k]} samples" if leads else
+           f"a pole at {float(np.abs(m.poles).max()):.4g} rad/s, beyond the Nyquist frequency "
+           f"{np.pi / d.T:.4g} rad/s, reproduces '{out}' at {fp:.2f} %")
+    return (f"input and output swapped? {why}: a model's output follows its input; check "
+            f"--input {inp} --output {out}")
