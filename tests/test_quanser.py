@@ -87,8 +87,13 @@ def test_hover_without_dead_band_warns_and_without_offset_says_so(qrig, tmp_path
     assert any("no dead band V_dz" in w for w in h.result.warnings)
     p = h.result.parameters["V_hover"]
     assert within(p.value, t["V_hover"], p.stderr, k=4, rel=1e-3)
-    with pytest.raises(InputError, match=r"hover needs e_offset \(fit encoder-offset\): give"):
+    with pytest.raises(InputError, match=r"hover needs e_offset \(fit encoder-offset\): give"
+                                         r".*--params; or, .* --encoder-zero horizontal .*"
+                                         r"≈ 0 rad .*≈ \+0.5 rad when zeroed on the table\); "
+                                         r"this log's settled elevation reads") as e:
         run_experiment("hover", [f["hover.csv"]])
+    # the virtual rig's encoder is zeroed on the table: its hover reads about −e_offset
+    assert f"{-t['e_offset']:+.2f} rad, as if zeroed on the table" in str(e.value)
 
 
 def test_elevation_static_and_dynamics(qrig):
@@ -166,7 +171,14 @@ def test_flight_transient_is_refused_with_advice(qrig, tmp_path):
     text[head + 1] = ",".join(row)
     bad = tmp_path / "transient.csv"
     bad.write_text("\n".join(text))
-    with pytest.raises(InputError, match="logging transient: trim it with --t-start"):
+    with pytest.raises(InputError, match="column 'v_f', line .*: 520 V, a logging transient: "
+                                         "trim it with --t-start"):
+        run_experiment("flight-dynamics", [str(bad)], params=[qrig["truth_file"]])
+    # the column named is the one holding the transient's value
+    row[cols.index("v_f")], row[cols.index("v_b")] = "3", "524"
+    text[head + 1] = ",".join(row)
+    bad.write_text("\n".join(text))
+    with pytest.raises(InputError, match=f"column 'v_b', line {head + 2}: 524 V, a logging"):
         run_experiment("flight-dynamics", [str(bad)], params=[qrig["truth_file"]])
 
 

@@ -124,6 +124,11 @@ class Experiment:
         """Upstream parameter keys read when present (needed only for some inputs)."""
         return ()
 
+    def missing_hint(self, records, options: Mapping[str, Any]) -> str:
+        """Appended to the refusal when needed parameters are missing: another way out, if the
+        experiment has one (``"; or …"``)."""
+        return ""
+
     def gives(self, options: Mapping[str, Any]) -> tuple[ParamSpec, ...]:
         raise NotImplementedError
 
@@ -161,7 +166,7 @@ class Experiment:
             self.check_record(rec, opts)
         missing = [k for k in self.needs(opts) if k not in upstream]
         if missing:
-            raise InputError(missing_text(self.name, missing))
+            raise InputError(missing_text(self.name, missing) + self.missing_hint(records, opts))
         gives = {p.key for p in self.gives(opts)}
         init = dict(init or {})
         bad = sorted(set(init) - gives)

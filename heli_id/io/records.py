@@ -198,8 +198,10 @@ class Record:
             window = " and ".join(w for w in (
                 f"--t-start {t_start:g} s" if t_start is not None else "",
                 f"--t-end {t_end:g} s" if t_end is not None else "") if w)
+            span = (f"the record spans {t[0]:g} to {t[-1]:g} s" if t.size else
+                    "the record has no rows")
             raise InputError(f"{self.label}: no samples {'between' if ' and ' in window else 'with'} "
-                             f"{window} (the record spans {t[0]:g} to {t[-1]:g} s)")
+                             f"{window} ({span})")
         return self.select(mask)
 
     def with_meta(self, overrides: Mapping[str, Any]) -> "Record":

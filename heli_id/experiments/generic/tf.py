@@ -156,8 +156,9 @@ class TransferFunction(Experiment):
                                         else {o: per[o][key] for o in outs})
         for key in ("poles_continuous", "zeros_continuous", "offset", "delay_s", "stderr_kind"):
             res.diagnostics[key] = first[key] if len(outs) == 1 else {o: per[o][key] for o in outs}
-        if len(outs) == 1 and "stderr_white" in first:
-            res.diagnostics["stderr_white"] = first["stderr_white"]
+        for key in ("stderr_white", "output_offset", "output_offset_stderr"):
+            if len(outs) == 1 and key in first:
+                res.diagnostics[key] = first[key]
         res.diagnostics["fit_percent_kind"] = "simulation"
         res.diagnostics["outputs"] = per
         return res

@@ -77,8 +77,9 @@ def log_regressors(rec, upstream, options):
     vf, vb = voltages(rec)
     big = np.flatnonzero(np.abs(vf) + np.abs(vb) > 60)
     if big.size:
-        raise InputError(f"{rec.label}: column 'v_f', {rec.line_of(int(big[0]))}: "
-                         f"{max(abs(vf[big[0]]), abs(vb[big[0]])):.0f} V, a logging "
+        i = int(big[0])
+        col, v = max((("v_f", vf[i]), ("v_b", vb[i])), key=lambda cv: abs(cv[1]))
+        raise InputError(f"{rec.label}: column '{col}', {rec.line_of(i)}: {v:.0f} V, a logging "
                          f"transient: trim it with --t-start "
                          f"{math.ceil((t[big[-1]] + dt + 0.02) / 0.05) * 0.05:.3g}")
     p, e, lam = rec.signal("pitch"), elevation(rec, upstream), rec.signal("travel")

@@ -71,6 +71,22 @@ class Hover(Experiment):
     def uses(self, options):
         return ("e_offset", "V_dz") + quanser.GEOMETRY_KEYS
 
+    def missing_hint(self, records, options):
+        """The other way out, and how to tell which applies from the log itself."""
+        seen = ""
+        rec = records[0] if len(records) == 1 else None
+        if rec is not None and rec.has("elev") and rec.n >= 2:
+            e = rec.signal("elev")[int((1 - options["tail"]) * rec.n):]
+            if e.size and np.all(np.isfinite(e)):
+                m = float(np.mean(e))
+                seen = (f"; this log's settled elevation reads {m:+.2f} rad, "
+                        + ("as if zeroed at the horizontal" if abs(m) < 0.2 else
+                           "as if zeroed on the table" if 0.3 < m < 0.7 else
+                           "neither: check the log is a hover"))
+        return ("; or, if the elevation encoder reads 0 with the arm horizontal, give "
+                "--encoder-zero horizontal (at hover the logged elevation is ≈ 0 rad when "
+                f"zeroed at the horizontal, ≈ +0.5 rad when zeroed on the table){seen}")
+
     def gives(self, options):
         return tuple(ParamSpec(k, quanser.UNITS[k], k) for k in ("V_hover", "V_s0") + DERIVED)
 
