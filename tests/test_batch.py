@@ -340,8 +340,10 @@ def test_a_value_identified_again_is_marked_superseded(rig, tmp_path):
     i_line = next(ln for ln in lines if ln.strip().startswith("I_elev"))
     before, after = i_line.split(" -> ")
     assert before.endswith("(release_a)")
-    assert after.strip() == f"{held.value:.6g} ± {held.stderr:.3g} kg*m^2 (release_b)"
-    assert float(before.split()[1]) != held.value
+    from heli_id.report.document import rounded
+
+    assert after.strip() == f"{rounded(held.value, held.stderr)} kg*m^2 (release_b)"
+    assert before.split()[1] != rounded(held.value, held.stderr).split()[0]
     assert "calibration" not in block and "k_elev" not in block     # nothing else moved
 
 

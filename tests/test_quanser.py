@@ -326,3 +326,22 @@ def test_elevation_static_carries_the_encoder_offsets_uncertainty(tmp_path):
         p = r.parameters[k]
         assert p.stderr > 10 * alone[k], (k, p.stderr, alone[k])
         assert abs(p.value - t[k]) <= min(3 * p.stderr, rel * t[k]), (k, p.value, p.stderr, t[k])
+
+
+def test_elevation_static_says_a_wrong_sign_and_help_says_per_motor(qrig, runner):
+    """A geometry whose counterweight outweighs the motors gives a negative K_f: said; the help
+    says m_p is the mass of one motor."""
+    from heli_id.cli import cli
+
+    logs = sorted(glob.glob(os.path.join(qrig["dir"], "elev_*.csv")))
+    ok = run_experiment("elevation-static", logs, params=[qrig["truth_file"]])
+    assert ok.result.parameters["K_f"].value > 0
+    assert not any("wrong sign" in w for w in ok.result.warnings)
+    g = quanser.COURSE_GEOMETRY
+    light = 0.95 * g["m_c"] * g["l_c"] / (2 * g["l_h"])       # the motors 5 % too light
+    bad = run_experiment("elevation-static", logs, params=[qrig["truth_file"]],
+                         sets={**g, "m_p": light})
+    assert bad.result.parameters["K_f"].value < 0
+    assert any("has the wrong sign" in w and "ONE motor" in w for w in bad.result.warnings)
+    text = runner.invoke(cli, ["fit", "elevation-static", "--help"], terminal_width=100).output
+    assert "mass of ONE motor" in " ".join(text.split())

@@ -185,6 +185,41 @@ def test_coverage_full():
     assert all(0.92 <= c <= 0.98 for c in cov.values()), cov
 
 
+def _coloured_coverage(draws: int):
+    """Output disturbance AR(1), φ = 0.8 (correlation length ~ 5 samples; 10 % of the output's
+    spread): coverage of the published 95 % intervals (Newey-West: the residuals fail the
+    whiteness test) and of the white-noise ones kept in the diagnostics."""
+    from scipy.signal import lfilter
+
+    truth = {"num_0": NUM[0], "num_1": NUM[1], "den_1": DEN[1], "den_2": DEN[2]}
+    hac, white = {k: 0 for k in truth}, {k: 0 for k in truth}
+    for s in range(draws):
+        t, u, y = zoh_record(seed=500 + s, n=600, noise=0.0)
+        e = lfilter([1.0], [1.0, -0.8], np.random.default_rng(9000 + s).standard_normal(800))[200:]
+        r = fit_record(t, u, y + 0.1 * np.std(y) * e / np.std(e), offset="none")
+        d = r.diagnostics
+        assert d["stderr_kind"].startswith("Newey-West") and any("Newey-West" in n
+                                                                 for n in r.notes)
+        for k in truth:
+            p = r.parameters[k]
+            hac[k] += abs(p.value - truth[k]) <= 1.96 * p.stderr
+            white[k] += abs(p.value - truth[k]) <= 1.96 * d["stderr_white"][k]
+    return ({k: v / draws for k, v in hac.items()}, {k: v / draws for k, v in white.items()})
+
+
+def test_coloured_disturbance_coverage_light():
+    """Before: the white-noise errors alone, which cover about 60 % here."""
+    hac, white = _coloured_coverage(20)
+    assert 0.85 <= np.mean(list(hac.values())) <= 1.0 and min(hac.values()) >= 0.8, hac
+    assert np.mean(list(white.values())) < 0.8, white
+
+
+@pytest.mark.slow
+def test_coloured_disturbance_coverage_full():
+    hac, white = _coloured_coverage(200)
+    assert all(0.90 <= c <= 0.98 for c in hac.values()), hac
+
+
 # ----------------------------------------------------------------- refusals
 def test_bad_orders_constant_input_and_short_windows(tmp_path):
     t, u, y = zoh_record(seed=2)

@@ -174,14 +174,13 @@ def make_command(name: str) -> click.Command:
         else:
             click.echo(f"{name}: " + (f"rig {outcome.params.rig_id}" if outcome.params.rig_id
                                       else ", ".join(data)))
-            from heli_id.report.document import parameter_status
+            from heli_id.report.document import parameter_status, value_text
 
-            for k, p in r.parameters.items():
+            for k, p in r.parameters.items():     # rounded to the error; the files keep all
                 status = parameter_status(p)
-                se = "" if p.stderr is None or status else f" ± {p.stderr:.3g}"
                 unit = "" if p.unit in ("", "1") else f" {p.unit}"
-                click.echo(f"  {k:>10} = {p.value:.6g}{se}{unit}" + (f" ({status})" if status
-                                                                    else ""))
+                click.echo(f"  {k:>10} = " + (f"{p.value:.6g}{unit} ({status})" if status
+                                              else value_text(p, minus="-")))
             for line in fit_lines(r.diagnostics):
                 click.echo(line)
             for n in r.notes:

@@ -186,7 +186,8 @@ class Experiment:
                     recs = load_records(opts[o.name], categorical=self.categorical)
                 run_opts[o.name] = list(recs)
         result = self._fit(list(records), upstream, run_opts, init)
-        return replace(result, options={k: v for k, v in opts.items() if v is not None})
+        return replace(result, options={k: v for k, v in opts.items() if v is not None},
+                       warnings=list(result.warnings) + significance_warnings(result))
 
     def check_record(self, record: Record, options: Mapping[str, Any]) -> None:
         """Refuse a record that cannot be this experiment's with these options (before the
@@ -234,6 +235,20 @@ class Experiment:
 
 
 # ------------------------------------------------------------------ helpers
+def significance_warnings(result) -> list[str]:
+    """One warning per fitted parameter whose standard error exceeds its value."""
+    from heli_id.report.document import not_significant, value_text
+
+    bad = [f"{k} = {value_text(p, minus='-')}" for k, p in result.parameters.items()
+           if not_significant(p)]
+    if not bad:
+        return []
+    one = len(bad) == 1
+    return [f"{'; '.join(bad)}: {'its' if one else 'their'} standard error exceeds "
+            f"{'its' if one else 'their'} value, so the data do not determine "
+            f"{'it' if one else 'them'}, nor {'its' if one else 'their'} sign"]
+
+
 def missing_text(experiment: str, missing: Sequence[str]) -> str:
     """Every missing upstream parameter at once, each with the command that identifies it."""
     return (f"{experiment} needs {needs_list(missing)}: give the parameter file(s) holding "

@@ -3,7 +3,9 @@ per set of rigs that share their parameters, then one panel with error bars per 
 that several rigs share. Model coefficients (ARX, transfer functions) stay in the tables:
 their meaning depends on each fit's structure. With three or more rigs, a rig that differs
 from the others beyond the uncertainty is marked; two rigs are compared with each other (z,
-their difference over its standard error)."""
+their difference over its standard error, and in per cent, over each panel). Every rig of a
+panel shares its y axis, which spans each value ± 2 standard errors and at least a fifth of
+the largest value, so that a small difference is not drawn as a large one."""
 
 from __future__ import annotations
 
@@ -24,7 +26,9 @@ def is_coefficient(name: str) -> bool:
 
 
 def _cell(v: float, s: float) -> str:
-    return f"{v:.5g} ± {s:.2g}" if s else f"{v:.5g}"
+    from heli_id.report.document import rounded
+
+    return rounded(v, s)
 
 
 def comparison_tables(table) -> list[Table]:
@@ -81,14 +85,53 @@ def comparison_pdf(table, path) -> None:
                 plt.close(fig)
 
 
+MIN_SPAN = 0.2              # a panel spans at least 20 % of the largest value
+
+
+def panel_limits(vals) -> tuple[float, float] | None:
+    """The y range of one parameter's panel, shared by every rig in it: each value with two
+    standard errors either side, and at least ``MIN_SPAN`` of the largest magnitude, so that a
+    difference of a per cent does not fill the panel as if it were a factor (an honest axis,
+    not one zoomed onto the error bars). None when no value is finite."""
+    pts = [(v, s if s is not None and math.isfinite(s) else 0.0) for _, v, s in vals
+           if v is not None and math.isfinite(v)]
+    if not pts:
+        return None
+    lo = min(v - 2 * s for v, s in pts)
+    hi = max(v + 2 * s for v, s in pts)
+    top = max(abs(v) for v, _ in pts)
+    span = max(hi - lo, MIN_SPAN * top, 1e-300)
+    mid = (lo + hi) / 2
+    return mid - 0.55 * span, mid + 0.55 * span
+
+
+def difference_text(vals) -> str:
+    """Two rigs: their difference, relative and in combined standard errors."""
+    if len(vals) != 2:
+        return ""
+    (_, a, sa), (_, b, sb) = vals
+    if not all(x is not None and math.isfinite(x) for x in (a, b)):
+        return ""
+    rel = f"{100 * (b - a) / abs(a):+.1f} %" if a else ""
+    se = math.hypot(sa or 0.0, sb or 0.0)
+    z = f"z = {abs(b - a) / se:.1f}" if se > 0 and math.isfinite(se) else ""
+    return ", ".join(x for x in (rel, z) if x)
+
+
 def _panel(ax, name, unit, vals, marked) -> None:
     x = np.arange(len(vals))
     for xi, (rig, v, s) in zip(x, vals):
-        ax.errorbar([xi], [v], yerr=[s], fmt="o", ms=3, capsize=2,
-                    color="C3" if rig in marked else "C0")
+        ax.errorbar([xi], [v], yerr=[s if s is not None and math.isfinite(s) else 0.0],
+                    fmt="o", ms=3, capsize=2, color="C3" if rig in marked else "C0")
     ax.set_xticks(x, [r + (" *" if r in marked else "") for r, _, _ in vals], fontsize=6,
                   rotation=30 if len(vals) > 3 else 0)
     ax.set_xlim(-0.5, len(vals) - 0.5)
+    lim = panel_limits(vals)
+    if lim is not None:
+        ax.set_ylim(*lim)
+    diff = difference_text(vals)
+    if diff:
+        ax.set_title(diff, fontsize=6, loc="right")
     ax.set_ylabel(f"{name} [{unit}]" if unit and unit != "1" else name, fontsize=7)
     ax.yaxis.get_major_formatter().set_useOffset(False)
     ax.tick_params(labelsize=6)

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+import re
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from heli_id.report.figures import Figure, Table
@@ -44,24 +45,60 @@ def parameter_status(p) -> str:
     return ""
 
 
-def value_text(p, unit: bool = True) -> str:
-    """``0.0363 ± 5.3e-06 N*m``: a parameter in one line (an infinite standard error said as
-    not identifiable, not as ± inf)."""
-    se = "" if p.stderr is None else f" ± {p.stderr:.3g}" if math.isfinite(p.stderr) else \
-        " (not identifiable)"
-    return f"{p.value:.6g}{se}" + (f" {p.unit}" if unit and p.unit not in ("", "1") else "")
+def not_significant(p) -> bool:
+    """A fitted value whose standard error exceeds it: its sign is not determined."""
+    return (p.stderr is not None and math.isfinite(p.stderr) and p.stderr > abs(p.value)
+            and not p.experiment.endswith("(fixed)"))
+
+
+def rounded(value: float, stderr: float | None, minus: str = "\u2212") -> str:
+    """``(−3.2 ± 9.5)e-06``, ``0.0368 ± 0.0019``: the error to two significant digits, the
+    value to the same decimal (a common exponent when the larger of the two is below 1e-4 or
+    from 1e5 up); without a finite, non-zero error the value to six digits."""
+    def sign(text):
+        return text.replace("-", minus, 1) if text.startswith("-") else text
+    if stderr is None or not math.isfinite(stderr) or stderr <= 0 or not math.isfinite(value):
+        return sign(f"{value:.6g}")
+    top = max(abs(value), stderr)
+    e_top = math.floor(math.log10(top))
+    e_err = math.floor(math.log10(stderr))
+    if float(f"{stderr:.1e}") >= 10 ** (e_err + 1):        # 9.96 → 10: one more digit up
+        e_err += 1
+    if -4 <= e_top < 5:
+        dec = max(0, 1 - e_err)
+        return f"{sign(f'{value:.{dec}f}')} ± {stderr:.{dec}f}"
+    scale = 10.0 ** e_top
+    dec = max(0, e_top - e_err + 1)
+    return f"({sign(f'{value / scale:.{dec}f}')} ± {stderr / scale:.{dec}f})e{e_top:+03d}"
+
+
+def value_text(p, unit: bool = True, minus: str = "\u2212") -> str:
+    """``0.0363 ± 0.0053 N*m``: a parameter in one line, rounded to its standard error (an
+    infinite one said as not identifiable, not as ± inf; one larger than the value said as not
+    significant)."""
+    finite = p.stderr is not None and math.isfinite(p.stderr)
+    text = rounded(p.value, p.stderr if finite else None, minus)
+    if p.stderr is not None and not finite:
+        text += " (not identifiable)"
+    u = f" {p.unit}" if unit and p.unit not in ("", "1") else ""
+    return text + u + (" (not significant)" if not_significant(p) else "")
 
 
 def parameter_rows(parameters) -> list[str]:
+    """The parameter table: values rounded to their errors (the files keep full precision)."""
+    if not parameters:
+        return []
     w = max([12] + [len(k) for k in parameters])
-    rows = [f"{'parameter':<{w}} {'value':>14} {'std. error':>12} {'rel.':>8}  unit"]
+    texts = {k: rounded(p.value, p.stderr if p.stderr is not None and math.isfinite(p.stderr)
+                        else None) for k, p in parameters.items()}
+    v = max([16] + [len(t) for t in texts.values()])
+    rows = [f"{'parameter':<{w}} {'value ± std. error':<{v}} {'rel.':>8}  unit"]
     for k, p in parameters.items():
-        status = parameter_status(p)
+        status = parameter_status(p) or ("not significant" if not_significant(p) else "")
         finite = p.stderr is not None and math.isfinite(p.stderr)
-        se = f"{p.stderr:.4g}" if finite else ""
         rel = "" if not finite or not p.stderr or p.value == 0 else \
-            f"{100 * p.stderr / abs(p.value):.2f} %"
-        rows.append(f"{k:<{w}} {p.value:>14.6g} {se:>12} {rel:>8}  {p.unit or ''}"
+            f"{100 * p.stderr / abs(p.value):.2g} %"
+        rows.append(f"{k:<{w}} {texts[k]:<{v}} {rel:>8}  {p.unit or ''}"
                     + (f"   {status}" if status else ""))
     return rows
 
@@ -82,7 +119,8 @@ def diagnostic_rows(diagnostics: dict[str, Any], prefix: str = "", depth: int = 
     """The diagnostics as lines: scalars, small tables and lists, 95 % intervals and the
     correlations of the physical parameters (initial states left out but for the strongest
     one); blocks per axis, output or method (dicts of such things) under their name, to
-    ``depth`` levels. Long lists and lists of tables stay in the parameter file."""
+    ``depth`` levels, each block headed once by its name and indented (``prefix``) under it.
+    Long lists and lists of tables stay in the parameter file."""
     diag, nested, scalars = [], [], []
     for k, v in diagnostics.items():
         if k in ("correlation", "ci95"):
@@ -102,8 +140,10 @@ def diagnostic_rows(diagnostics: dict[str, Any], prefix: str = "", depth: int = 
         if rows:
             diag.append(f"{prefix}95 % intervals: " + "; ".join(rows))
     diag += correlation_rows(diagnostics.get("correlation"), prefix)
-    for k, v in nested:
-        diag += diagnostic_rows(v, f"{prefix}{k}: ", depth - 1)
+    for k, v in nested:                 # a heading per block, its lines indented under it
+        inner = diagnostic_rows(v, prefix + "  ", depth - 1)
+        if inner:
+            diag += [f"{prefix}{k}:"] + inner
     return diag
 
 
@@ -149,6 +189,37 @@ def input_rows(provenance: dict[str, Any]) -> list[str]:
             for i in provenance.get("inputs", [])]
 
 
+def no_parameters_text(r) -> str:
+    """Why a report's parameter table is empty."""
+    if r.matrices:
+        return (f"none: {r.experiment} gives matrices ({', '.join(r.matrices)}), in the "
+                "parameter file (-o) and the JSON output, not scalar parameters")
+    return (f"none: {r.experiment} identifies no parameters from this data; its findings are "
+            "the diagnostics, tables and figures below")
+
+
+_ABSOLUTE = re.compile(r"(?<![\w.~])(?:[A-Za-z]:)?[/\\](?:[^\s/\\:,;()'\"]+[/\\])+"
+                       r"(?=[^\s/\\:,;()'\"]+)")
+
+
+def short_paths(text: str) -> str:
+    """Absolute paths in a title or caption cut to their file names (the Inputs section
+    keeps them whole, with their hashes)."""
+    return _ABSOLUTE.sub("", text) if text else text
+
+
+def titled(doc: Document) -> Document:
+    """The document as drawn: no absolute paths in its title, captions, legends and table
+    titles."""
+    figs = [replace(f, caption=short_paths(f.caption),
+                    series=[replace(s, label=short_paths(s.label)) for s in f.series])
+            for f in doc.figures]
+    tables = [replace(t, title=short_paths(t.title),
+                      rows=[[short_paths(c) if isinstance(c, str) else c for c in row]
+                            for row in t.rows]) for t in doc.tables]
+    return replace(doc, title=short_paths(doc.title), figures=figs, tables=tables)
+
+
 def from_outcome(outcome, title: str | None = None,
                  figures: Callable[[], list[Figure]] | None = None) -> Document:
     """The report of one experiment run (:class:`heli_id.runner.Outcome`)."""
@@ -159,7 +230,8 @@ def from_outcome(outcome, title: str | None = None,
     up = [f"{k} = {value_text(p)}" for k, p in r.upstream_used.items()]
     opts = [", ".join(f"{k} = {v}" for k, v in r.options.items())] if r.options else []
     cmd = [outcome.provenance["command"]] if outcome.provenance.get("command") else []
-    sections = [("Parameters", parameter_rows(r.parameters)), ("Upstream parameters used", up),
+    sections = [("Parameters", parameter_rows(r.parameters) or [no_parameters_text(r)]),
+                ("Upstream parameters used", up),
                 ("Diagnostics", diagnostic_rows(r.diagnostics)), ("Warnings", list(r.warnings)),
                 ("Notes", list(r.notes)), ("Options", opts),
                 ("Inputs", input_rows(outcome.provenance)), ("Reproduce with", cmd)]

@@ -19,7 +19,7 @@ class Series:
     x: Sequence[float]
     y: Sequence[float]
     label: str = ""
-    style: str = "line"          # line | points | step | errorbar | dashed
+    style: str = "line"          # line | points | step | errorbar | dashed | poles (×) | zeros (○)
     yerr: Sequence[float] | None = None
     color: str | None = None     # a matplotlib colour ("C2"): the same model, the same colour
 
@@ -106,3 +106,13 @@ def simulation_figures(name: str, traces, check, ylabel: str, yunit: str,
                            [Series(tr.t, np.asarray(tr.y) - np.asarray(tr.yhat), "residual")],
                            caption=f"residuals: {lab}"))
     return figs + correlation_figures(name, check.tests, input_name)
+
+
+def pole_zero_figure(name: str, poles, zeros=(), caption: str = "", pole_label: str = "poles",
+                     zero_label: str = "zeros", extra: Sequence[Series] = ()) -> Figure:
+    """A continuous-time pole-zero map, drawn as control texts do: × for poles, ○ for zeros."""
+    p, z = np.asarray(poles, complex), np.asarray(zeros, complex)
+    series = [Series(p.real, p.imag, pole_label, "poles")]
+    if z.size:
+        series.append(Series(z.real, z.imag, zero_label, "zeros"))
+    return Figure(name, "Re s [1/s]", "Im s [rad/s]", series + list(extra), caption=caption)

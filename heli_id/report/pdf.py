@@ -17,7 +17,7 @@ import numpy as np
 
 from heli_id.errors import InputError
 from heli_id.io.atomic import atomic_path
-from heli_id.report.document import Document, fmt
+from heli_id.report.document import Document, fmt, titled
 from heli_id.report.style import A4, COLUMN, matplotlib
 
 FORMATS = ("pdf", "png", "svg", "pgf")
@@ -55,6 +55,9 @@ def draw(ax, fig_spec) -> None:
         elif s.style == "points":      # a dense scatter as an image: small, fast to open
             ax.plot(x, y, "o", ms=3, mfc="none", label=label, rasterized=x.size > DENSE,
                     color=s.color)
+        elif s.style in ("poles", "zeros"):        # × poles, ○ zeros (a pole-zero map)
+            ax.plot(x, y, "x" if s.style == "poles" else "o", ms=6, mew=1.3, mfc="none",
+                    label=label, color=s.color)
         elif s.style == "errorbar":
             ax.errorbar(x, y, yerr=None if s.yerr is None else np.asarray(s.yerr, float),
                         fmt="o", ms=3, capsize=2, label=label, color=s.color)
@@ -142,25 +145,43 @@ def _figure_pages(pdf, plt, figures, header: str = "", per_page: int = 3) -> Non
         plt.close(fig)
 
 
-def table_blocks(tables) -> list[tuple[str, list[str]]]:
+def table_blocks(tables, width: int = 100) -> list[tuple[str, list[str]]]:
+    """Tables as text blocks; a table wider than the page's ``width`` characters is split into
+    column groups, each repeating the first (name) column, rather than wrapped mid-row."""
     out = []
     for t in tables:
         widths = [max(len(str(c)), *(len(fmt(r[i])) for r in t.rows)) if t.rows else len(str(c))
                   for i, c in enumerate(t.columns)]
         widths = [min(w, 48) for w in widths]
 
-        def line(cells):           # the first column (a name) left-aligned, numbers right
-            return "  ".join(f"{c[:48]:<{w}}" if i == 0 else f"{c[:48]:>{w}}"
-                             for i, (c, w) in enumerate(zip(cells, widths)))
-        head = line([str(c) for c in t.columns])
-        body = [line([fmt(v) for v in row]) for row in t.rows]
-        out.append((t.title, [head] + body))
+        def line(cells, cols):     # the first column (a name) left-aligned, numbers right
+            return "  ".join(f"{cells[i][:48]:<{widths[i]}}" if i == 0 else
+                             f"{cells[i][:48]:>{widths[i]}}" for i in cols)
+        for k, cols in enumerate(column_groups(widths, width)):
+            head = line([str(c) for c in t.columns], cols)
+            body = [line([fmt(v) for v in row], cols) for row in t.rows]
+            out.append((t.title if k == 0 else f"{t.title} (continued)", [head] + body))
     return out
+
+
+def column_groups(widths: Sequence[int], width: int) -> list[list[int]]:
+    """Column indices per group: the first column in every group, then as many of the others,
+    in order, as fit in ``width`` characters (two spaces between columns)."""
+    groups, cur = [], [0]
+    used = widths[0] if widths else 0
+    for i in range(1, len(widths)):
+        if len(cur) > 1 and used + 2 + widths[i] > width:
+            groups.append(cur)
+            cur, used = [0], widths[0]
+        cur.append(i)
+        used += 2 + widths[i]
+    return groups + [cur]
 
 
 def render(pdf, plt, doc: Document) -> None:
     """The pages of one document: its text sections and tables, then its figures (each
-    figure page headed with the document's title)."""
+    figure page headed with the document's title; absolute paths cut to file names)."""
+    doc = titled(doc)
     text_pages(pdf, plt, doc.title, list(doc.sections) + table_blocks(doc.tables))
     if doc.figures:
         _figure_pages(pdf, plt, doc.figures, doc.title, doc.per_page)

@@ -53,7 +53,7 @@ from heli_id.fitting.arx import (decimation_auto, downsample, fit_arx, fit_arx_i
                                  parse_range)
 from heli_id.fitting.residuals import fit_percent, residual_report
 from heli_id.io.params import Parameter
-from heli_id.report.figures import Figure, Series, Table
+from heli_id.report.figures import Figure, Series, Table, pole_zero_figure
 
 
 class Prepared(NamedTuple):
@@ -246,11 +246,10 @@ def output_figures(out, inputs, rows, tv, yv, ysim, ypred, fsim, fpred, rr, sp, 
     figs.append(Figure(f"crosscorr_{out}", "lag [samples]", f"correlation with {inputs[0]} [1]",
                        [Series(cc["lags"], cc["r"], "r(k)")], band=cc["band99"],
                        kind="stem", caption=f"{out}: input-residual cross-correlation"))
-    series = [Series(sp.real, sp.imag, "ARX poles (s = ln z / Ts)", "points")]
-    if phys is not None:
-        series.append(Series(phys.real, phys.imag, "body-dynamics pendulum", "points"))
-    figs.append(Figure(f"poles_{out}", "Re s [1/s]", "Im s [rad/s]", series,
-                       caption=f"{out}: continuous-time poles"))
+    extra = [] if phys is None else [Series(phys.real, phys.imag,
+                                            "body-dynamics pendulum poles", "poles", color="C3")]
+    figs.append(pole_zero_figure(f"poles_{out}", sp, pole_label="ARX poles (s = ln z / Ts)",
+                                 caption=f"{out}: continuous-time poles (×)", extra=extra))
     return figs
 
 

@@ -32,7 +32,7 @@ from heli_id.errors import FitError, InputError, plural
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
 from heli_id.io.params import Parameter
-from heli_id.report.figures import Figure, Series, simulation_figures
+from heli_id.report.figures import Figure, Series, pole_zero_figure, simulation_figures
 
 
 def _names(options, key) -> list[str]:
@@ -210,7 +210,8 @@ class TransferFunction(Experiment):
         res.warnings.extend(f"{out}: {w}" for w in check.warnings + coef
                             + nuisance_correlations(f, N + M + 1) + ([swapped] if swapped else []))
         res.figures.extend(simulation_figures(f"tf_{out}", traces, check, out, rec.unit(out), inp))
-        res.figures.append(pole_zero_figure(out, m))
+        res.figures.append(pole_zero_figure(f"tf_{out}_poles", m.poles, m.zeros, caption=f"{out}: "
+                                            "poles (×) and zeros (○) of the transfer function"))
         if vrec is not None:
             diag["validation_fit_percent"] = self._validate(res, m, vrec, inp, out)
         res.notes.extend(fit_note(out, inp, N, M, fp, options["x0"], m, f, rec.unit(out), kind))
@@ -235,15 +236,6 @@ class TransferFunction(Experiment):
                                    Series(v.t, yv, f"model ({fp:.1f} %)", "dashed")],
                                   caption=f"{v.label}: validation (initial state estimated)"))
         return fp
-
-
-def pole_zero_figure(out, m) -> Figure:
-    p, z = m.poles, m.zeros
-    series = [Series(p.real, p.imag, "poles", "points")]
-    if z.size:
-        series.append(Series(z.real, z.imag, "zeros", "points"))
-    return Figure(f"tf_{out}_poles", "Re s [1/s]", "Im s [rad/s]", series,
-                  caption=f"{out}: poles and zeros of the transfer function")
 
 
 def fit_note(out, inp, N, M, fp, x0, m, f, yu, kind) -> list[str]:

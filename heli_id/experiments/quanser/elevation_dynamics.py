@@ -12,9 +12,13 @@ as c + c1·t is fitted with it, kept when AIC prefers it by more than 10. Linear
 with the centre-of-gravity offset ec of the chosen static model when a parameter file gives it
 (``e_c`` from ``elevation-static``; 0, the point-mass balance, otherwise),
 
-reported per voltage (a table and a plot across voltages). With the geometry, L2 = g·(mc·lc −
-2·mp·lh) turns the ratio into Je per voltage; J_e is their weighted mean, and its point-mass
-value is compared.
+reported per voltage (a table and a plot across voltages). A log whose damped sinusoid follows
+it at under 60 % is flagged and left out of Je/|L2| and J_e; the errors of ωn and ζ are
+Newey-West where the sinusoid's residuals are not white, so that they carry its misfit. ē, the
+centre of the fitted oscillation, is not elevation-static's settled elevation (the centre of
+the settled end): both are in the table. With the geometry, L2 = g·(mc·lc − 2·mp·lh) (m_p the
+mass of one motor) turns the ratio into Je per voltage; J_e is their weighted mean, and its
+point-mass value is compared.
 """
 
 from __future__ import annotations
@@ -32,6 +36,14 @@ from heli_id.experiments.quanser.common import geometry
 from heli_id.fitting.oscillation import damped_sinusoid_fit, natural_frequency
 from heli_id.io.params import Parameter
 from heli_id.models import quanser
+
+
+MIN_FIT = 60.0        # % : a sinusoid that misses more is not a measurement of ωn
+REST_NOTE = ("two rest elevations per log: ē is the centre of the damped sinusoid fitted from "
+             "the first maximum after lift-off (40 s of a decaying swing, whose centre the "
+             "nonlinear balance shifts while it is large); 'settled' is elevation-static's, the "
+             "centre of the log's settled end (the equilibrium). The stiffness is linearised "
+             "about ē, where the oscillation was measured")
 
 
 class ElevationDynamics(Experiment):
@@ -68,16 +80,27 @@ class ElevationDynamics(Experiment):
         if not res:
             raise InputError("elevation-dynamics: no oscillation could be fitted")
         params, diags = {}, {"per_voltage": res}
-        notes += [f"Vs = {r['vs']:g} V: ē = {math.degrees(r['e_bar']):.1f}°, ωn = "
-                  f"{r['omega_n']:.4g} ± {r['omega_n_se']:.2g} rad/s, ζ = {r['zeta']:.3g}, "
-                  f"Je/|L2| = {r['ratio']:.4g} ± {r['ratio_se']:.2g} s² (damped sinusoid fit "
-                  f"{r['fit_percent']:.1f} %)" for r in res]
+        notes += [f"Vs = {r['vs']:g} V: ē = {math.degrees(r['e_bar']):.1f}° (settled "
+                  f"{math.degrees(r['e_settled']):.1f}°), ωn = {r['omega_n']:.4g} ± "
+                  f"{r['omega_n_se']:.2g} rad/s, ζ = {r['zeta']:.3g}, Je/|L2| = {r['ratio']:.4g} "
+                  f"± {r['ratio_se']:.2g} s² (damped sinusoid fit {r['fit_percent']:.1f} %"
+                  + (", left out" if r["excluded"] else "") + ")" for r in res]
+        notes.append(REST_NOTE)
+        if any(r["stderr_kind"] != "white residuals" for r in res):
+            notes.append("the errors of ωn, ζ and Je/|L2| are Newey-West where a sinusoid's "
+                         "residuals are not white (they carry its misfit; omega_n_se_white per "
+                         "voltage keeps the white-noise ones)")
         warns += [f"Vs = {r['vs']:g} V: the damped sinusoid follows the oscillation at only "
-                  f"{r['fit_percent']:.1f} % (a drifting centre or a changing frequency): its ωn "
-                  "and ζ are rough" for r in res if r["fit_percent"] < 70]
-        warns += ratio_spread(res)
+                  f"{r['fit_percent']:.1f} % (a drifting centre or a changing frequency): "
+                  + (f"below {MIN_FIT:g} %, left out of Je/|L2| and J_e" if r["excluded"] else
+                     "its ωn and ζ are rough") for r in res if r["fit_percent"] < 70]
+        used = [r for r in res if not r["excluded"]]
+        if not used:
+            raise InputError(f"elevation-dynamics: no damped sinusoid fits its log at "
+                             f"{MIN_FIT:g} % or better: no Je/|L2| to give")
+        warns += ratio_spread(used)
         if L2:
-            params, pm = inertia_parameters(res, geom, self.name)
+            params, pm = inertia_parameters(used, geom, self.name)
             diags["J_e_point_mass"] = pm
             Jm = params["J_e"].value
             notes.append(f"J_e = {Jm:.4g} kg·m² from the oscillations against {pm:.4g} from the "
@@ -108,6 +131,8 @@ def oscillation(p, ec: float, L2: float | None, warns):
     drifting, dmodel = damped_sinusoid_fit(tt, ee, drift=True)
     if drifting.success and drifting.aic < fit.aic - 10:    # a creeping rest elevation
         fit, model = drifting, dmodel
+    white_se = natural_frequency(fit)[1]
+    fit, kind = misfit_errors(fit)
     wn, wn_se, zeta = natural_frequency(fit)
     wd = fit.values[3]
     eb = float(np.mean(fit.values[0] + (fit.values[5] * (tt - tt[0]) if fit.values.size > 5
@@ -120,8 +145,10 @@ def oscillation(p, ec: float, L2: float | None, warns):
     ratio_se = 2 * ratio * wn_se / wn
     from heli_id.fitting.residuals import fit_percent
 
-    row = {"vs": p["vs"], "e_bar": eb, "omega_n": wn, "omega_n_se": wn_se, "zeta": zeta,
-           "ratio": ratio, "ratio_se": ratio_se, "fit_percent": fit_percent(ee, model(fit.values)),
+    fp = fit_percent(ee, model(fit.values))
+    row = {"vs": p["vs"], "e_bar": eb, "e_settled": p["e"], "omega_n": wn, "omega_n_se": wn_se,
+           "omega_n_se_white": white_se, "stderr_kind": kind, "zeta": zeta,
+           "ratio": ratio, "ratio_se": ratio_se, "fit_percent": fp, "excluded": fp < MIN_FIT,
            "centre_drift_deg_per_s": math.degrees(fit.values[5]) if fit.values.size > 5 else 0.0}
     if L2:
         row.update({"J_e": ratio * L2, "J_e_se": ratio_se * L2,
@@ -132,6 +159,17 @@ def oscillation(p, ec: float, L2: float | None, warns):
                  caption=f"{p['source']}: Vs = {p['vs']:g} V, ωn = {wn:.3g} rad/s, "
                          f"ζ = {zeta:.3g}")
     return row, fig
+
+
+def misfit_errors(fit):
+    """The sinusoid's errors with its misfit in them: Newey-West over the residuals'
+    correlation length when they are not white (a model that misses the data leaves slow,
+    correlated residuals, and s²·(JᵀJ)⁻¹ would be far too confident)."""
+    from heli_id.fitting.residuals import autocorrelation_test
+    from heli_id.fitting.uncertainty import coloured_residual_errors
+
+    out, kind = coloured_residual_errors(fit, autocorrelation_test(fit.residuals)["white"])
+    return out, "white residuals" if "stderr_white" not in kind else "Newey-West"
 
 
 def ratio_spread(res) -> list[str]:
@@ -171,17 +209,22 @@ def inertia_parameters(res, geom, experiment: str):
 
 def across_voltages(res) -> list[Figure]:
     vs = np.array([r["vs"] for r in res])
+    used = [r for r in res if not r["excluded"]]
     return [Figure("ratio_vs_voltage", "Vs [V]", "Je/|L2| [s²]",
-                   [Series(vs, [r["ratio"] for r in res], "per voltage", "errorbar",
-                           yerr=[r["ratio_se"] for r in res])],
-                   caption="Je/|L2| across voltages"),
+                   [Series([r["vs"] for r in used], [r["ratio"] for r in used], "per voltage",
+                           "errorbar", yerr=[r["ratio_se"] for r in used])],
+                   caption=f"Je/|L2| across voltages (sinusoid fits below {MIN_FIT:g} % left "
+                           "out)"),
             Figure("damping_vs_voltage", "Vs [V]", "ζ [1]",
                    [Series(vs, [r["zeta"] for r in res], "damping ratio", "points")],
                    caption="damping ratio across voltages")]
 
 
 def table(res, L2) -> Table:
-    return Table("per voltage", ["Vs [V]", "ē [deg]", "ωn [rad/s]", "ζ", "Je/|L2| [s²]"]
-                 + (["Je [kg·m²]"] if L2 else []),
-                 [[r["vs"], math.degrees(r["e_bar"]), r["omega_n"], r["zeta"], r["ratio"]]
-                  + ([r["J_e"]] if L2 else []) for r in res])
+    return Table("per voltage (ē: centre of the fitted oscillation; settled: elevation-static's)",
+                 ["Vs [V]", "ē [deg]", "settled [deg]", "ωn [rad/s]", "ζ", "Je/|L2| [s²]"]
+                 + (["Je [kg·m²]"] if L2 else []) + ["sinusoid fit [%]", "used"],
+                 [[r["vs"], math.degrees(r["e_bar"]), math.degrees(r["e_settled"]), r["omega_n"],
+                   r["zeta"], r["ratio"]] + ([r["J_e"]] if L2 else [])
+                  + [r["fit_percent"], "no (fit below %g %%)" % MIN_FIT if r["excluded"] else "yes"]
+                  for r in res])

@@ -19,7 +19,10 @@ to that settled part when the fit holds (a large swing's centre is shifted by th
 balance: a log still swinging by more than 3° is flagged); a log whose arm never lifted off its resting elevation
 (the first half second) is left out with a warning. ``diagnostics.rmse_deg`` is the RMS of the
 chosen model's residual in degrees; the point-mass model's miss is stated. With the geometry,
-Kf follows from the chosen Vs0 (Vs0 = −L2/L3).
+Kf follows from the chosen Vs0 (Vs0 = −L2/L3): the geometry is l_c, l_h, l_p [m], m_c [kg] (the
+counterweight) and m_p [kg], the mass of ONE motor with its propeller (the arm carries two:
+L2 = g·(m_c·l_c − 2·m_p·l_h)); a K_f of the wrong sign (a counterweight that outweighs the
+motors) is warned about.
 """
 
 from __future__ import annotations
@@ -135,16 +138,34 @@ class ElevationStatic(Experiment):
             kf = quanser.kf_from_hover(vs0, geom, geom["g"])
             params["K_f"] = Parameter(kf, "N/V", abs(kf) * se / vs0, self.name)
             params.update(geometry_parameters(geom, self.name))
+            warns.extend(kf_sign_warnings(kf, geom, vs0))
         diags = {**fit_diagnostics(f, extra), "model": best, "rmse_deg": rmse[best],
                  "rmse_deg_by_model": rmse, "aic_by_model": {m: fi.aic for m, fi in fits.items()},
                  "n_logs": len(pts)}
         notes.append(f"{best} chosen by AIC; RMS residual {rmse[best]:.2f}°")
+        notes.append("each log's rest elevation is its settled one: the centre of its last "
+                     f"{100 * options['tail']:.0f} % (damped-sinusoid centre, else the mean; "
+                     "elevation-dynamics' ē is the centre of the whole decaying swing, shifted "
+                     "while the swing is large)")
         if "point-mass" in rmse and best != "point-mass":
             notes.append(f"the point-mass balance Vs = Vs0·cos e misses by {rmse['point-mass']:.2f}° "
                          f"RMS (against {rmse[best]:.2f}° for {best})")
         return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
                                 figures=figures(vs, e, fits, best),
                                 tables=tables(pts, fits, rmse))
+
+
+def kf_sign_warnings(kf: float, geom, vs0: float) -> list[str]:
+    """A thrust constant of the wrong sign is said: the geometry then has the counterweight
+    outweigh the motors, so the arm would rise unpowered, against the logs."""
+    if kf > 0:
+        return []
+    back, front = geom["m_c"] * geom["l_c"], 2 * geom["m_p"] * geom["l_h"]
+    return [f"K_f = {kf:.4g} N/V has the wrong sign: with this geometry the counterweight side "
+            f"outweighs the motors (m_c·l_c = {back:.4g} kg·m ≥ 2·m_p·l_h = {front:.4g} kg·m), "
+            f"so the arm would rise unpowered, yet the logs need Vs0 = {vs0:.3g} V to hold it "
+            "level: the geometry does not describe the rig (m_p is the mass of ONE motor with "
+            "its propeller; check m_c, l_c and m_p)"]
 
 
 def offset_covariance(vs, e, model: str, f, upstream):

@@ -1,0 +1,144 @@
+"""Reports a TA would grade: values rounded to their standard errors (the files keep full
+precision), not-significant values labelled and warned about, diagnostics blocks headed once,
+no absolute paths in titles, wide tables split rather than wrapped, pole-zero maps in × and ○,
+comparison panels on an honest shared axis."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from heli_id.experiments.base import ExperimentResult, significance_warnings
+from heli_id.io.params import Parameter
+from heli_id.report.document import (Document, diagnostic_rows, no_parameters_text,
+                                     parameter_rows, rounded, short_paths, titled, value_text)
+from heli_id.report.figures import Figure, Series, Table
+
+
+@pytest.mark.parametrize("v, s, text", [
+    (-3.2e-6, 9.5e-6, "(−3.2 ± 9.5)e-06"),
+    (0.0002, 0.0016, "0.0002 ± 0.0016"),
+    (0.03683193, 0.00186579, "0.0368 ± 0.0019"),
+    (27.118759, 1.37375, "27.1 ± 1.4"),
+    (-0.0220663, 0.00112, "−0.0221 ± 0.0011"),
+    (0.996, 0.0996, "1.00 ± 0.10"),              # 0.0996 rounds up to 0.10: one digit fewer
+    (123456.0, 789.0, "(1.2346 ± 0.0079)e+05"),
+    (5.0, 0.0, "5"), (5.0, None, "5"), (5.0, float("inf"), "5"),
+])
+def test_values_are_rounded_to_two_digits_of_their_error(v, s, text):
+    assert rounded(v, s) == text
+
+
+def test_not_significant_is_labelled_and_warned():
+    ct = Parameter(0.0002, "1", 0.0016, "greybox")
+    ok = Parameter(0.96, "1", 0.0017, "greybox")
+    held = Parameter(0.0, "1", 0.5, "greybox (fixed)")
+    assert value_text(ct) == "0.0002 ± 0.0016 (not significant)"
+    assert value_text(ok) == "0.9600 ± 0.0017"
+    assert "not significant" not in value_text(held)
+    rows = parameter_rows({"ct": ct, "bt": ok})
+    assert "not significant" in rows[1] and "not significant" not in rows[2]
+    assert "0.0002 ± 0.0016" in rows[1] and "8e+02 %" in rows[1]
+    r = ExperimentResult("greybox", {"ct": ct, "bt": ok, "x": held})
+    w = significance_warnings(r)
+    assert w == ["ct = 0.0002 ± 0.0016 (not significant): its standard error exceeds its "
+                 "value, so the data do not determine it, nor its sign"]
+
+
+def test_terminal_and_files_precision(runner, tmp_path):
+    """The terminal rounds to the error; the parameter file keeps every digit."""
+    from heli_id.cli import cli
+    from heli_id.io.params import read_params
+    from heli_id.io.records import write_csv
+
+    from test_tf import zoh_record
+
+    t, u, y = zoh_record(seed=1)
+    f = tmp_path / "r.csv"
+    write_csv(f, {"t": t, "u1": u, "y_elev": y})
+    out = tmp_path / "p.toml"
+    res = runner.invoke(cli, ["fit", "tf", str(f), "--poles", "2", "--zeros", "1",
+                              "--no-report", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    p = read_params(out).parameters["den_2"]
+    line = next(ln for ln in res.output.splitlines() if ln.strip().startswith("den_2 ="))
+    assert line.split("=", 1)[1].strip() == f"{rounded(p.value, p.stderr, '-')} 1/s^2"
+    m = re.search(r"= (\S+) ± (\S+) ", line)
+    assert len(m.group(2).replace(".", "").lstrip("0")) == 2          # two digits of error
+    assert len(m.group(1).split(".")[1]) == len(m.group(2).split(".")[1])
+    assert p.value != float(m.group(1))                                 # the file: all digits
+
+
+def test_diagnostic_blocks_are_headed_once():
+    d = {"fit_percent": 85.0, "outputs": {"pitch": {"a": 1.0, "b": 2.0, "sub": {"c": 3.0}},
+                                          "yaw": {"a": 4.0}}}
+    rows = diagnostic_rows(d)
+    assert rows == ["fit_percent = 85", "outputs:", "  yaw: a = 4", "  pitch:",
+                    "    a = 1, b = 2", "    sub: c = 3"]
+    assert not any("outputs: pitch:" in r for r in rows)
+
+
+def test_no_absolute_paths_in_titles():
+    doc = Document("heli-id validate — /home/ta/logs/run 3/flight.csv",
+                   figures=[Figure("f", "t [s]", "y [rad]",
+                                   [Series([0], [0], "/data/lab/x.csv: measured")],
+                                   caption="/data/lab/x.csv: measured and simulated (fit 80 %)")],
+                   tables=[Table("logs", ["log", "Vs [V]"], [["/data/lab/1_Elev_5.csv", 10.0]])])
+    t = titled(doc)
+    assert t.figures[0].caption == "x.csv: measured and simulated (fit 80 %)"
+    assert t.figures[0].series[0].label == "x.csv: measured"
+    assert t.tables[0].rows[0][0] == "1_Elev_5.csv"
+    assert "/" not in t.title.replace("run 3/", "")
+    for keep in ("Im s [rad/s]", "K_f [N/V]", "3/4 of the record", "MU/(rad/s)"):
+        assert short_paths(keep) == keep
+
+
+def test_wide_tables_are_split_not_wrapped():
+    from heli_id.report.pdf import table_blocks
+
+    t = Table("logs", ["log"] + [f"a very long column header {i}" for i in range(6)],
+              [["1_Elev_5.csv"] + [1.0] * 6, ["1_Elev_6.csv"] + [2.0] * 6])
+    blocks = table_blocks([t])
+    assert len(blocks) > 1 and blocks[1][0] == "logs (continued)"
+    for _, lines in blocks:
+        assert all(len(ln) <= 100 for ln in lines)
+        assert lines[1].startswith("1_Elev_5.csv") and lines[2].startswith("1_Elev_6.csv")
+    shown = " ".join(blocks[0][1][0] + b[1][0] for b in blocks)
+    assert all(f"header {i}" in shown for i in range(6))
+
+
+def test_empty_parameter_table_says_why():
+    r = ExperimentResult("kalman-tune", {}, matrices={"Q_d": {}, "R_d": {}})
+    assert no_parameters_text(r).startswith("none: kalman-tune gives matrices (Q_d, R_d)")
+    assert "identifies no parameters" in no_parameters_text(ExperimentResult("x", {}))
+
+
+def test_pole_zero_map_marks_poles_and_zeros(tmp_path):
+    from heli_id.report.figures import pole_zero_figure
+    from heli_id.report.pdf import draw
+    from heli_id.report.style import matplotlib
+
+    fig = pole_zero_figure("pz", [-1 + 2j, -1 - 2j], [-3.0])
+    _, plt = matplotlib()
+    f, ax = plt.subplots()
+    draw(ax, fig)
+    markers = {ln.get_label(): ln.get_marker() for ln in ax.get_lines()}
+    plt.close(f)
+    assert markers == {"poles": "x", "zeros": "o"}
+
+
+def test_two_rig_panels_share_an_honest_axis():
+    from heli_id.report.compare import difference_text, panel_limits
+
+    vals = [("rig-a", 1.00, 0.001), ("rig-b", 1.01, 0.001)]
+    lo, hi = panel_limits(vals)
+    assert hi - lo >= 0.2 * 1.01                      # a 1 % difference stays small
+    assert lo < 1.00 - 0.002 and hi > 1.01 + 0.002    # both error bars inside
+    assert difference_text(vals) == "+1.0 %, z = 7.1"
+    wide = [("rig-a", 1.0, 0.5), ("rig-b", 3.0, 0.5)]
+    lo, hi = panel_limits(wide)
+    assert lo <= 0.0 and hi >= 4.0
+    assert panel_limits([("a", 1.0, float("inf")), ("b", float("nan"), 0.1)]) is not None
+    assert np.isfinite(panel_limits([("a", 0.0, 0.0)])[0])
