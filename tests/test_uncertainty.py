@@ -115,7 +115,7 @@ def _regression_coverage(draws: int, n: int = 800, phi: float = 0.8):
         theta = np.linalg.lstsq(X, y, rcond=None)[0]
         r = y - X @ theta
         se_w = np.sqrt(covariance_from_jacobian(X, r @ r, n - 2)[0, 0])
-        se_h = np.sqrt(robust_covariance(X, r)[0, 0])
+        se_h = np.sqrt(robust_covariance(X, r, fixed_b=True)[0, 0])
         hit_white += abs(theta[0] - 2.0) < 1.96 * se_w
         hit_hac += abs(theta[0] - 2.0) < 1.96 * se_h
     return hit_white / draws, hit_hac / draws

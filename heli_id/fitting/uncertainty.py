@@ -10,7 +10,9 @@
   (XᵀX)⁻¹·S·(XᵀX)⁻¹, S = Σ_l w_l·Σ_k g_k·g_{k−l}ᵀ with Bartlett weights w_l = 1 − l/(L + 1)
   (Newey & West, Econometrica 1987) (``hac_covariance``); for any least-squares fit whose
   residuals fail the whiteness test, with the lag from the residuals' correlation length,
-  records kept apart and several outputs' rows of one sample summed (``robust_covariance``).
+  records kept apart and several outputs' rows of one sample summed (``robust_covariance``),
+  the published errors scaled by Kiefer and Vogelsang's fixed-b factor so that ± 1.96·se is
+  a 95 % interval (``coloured_residual_errors``, the policy of the simulation fits).
   Every sandwich is formed from the SVD of the column-scaled Jacobian, never from JᵀJ.
 """
 
@@ -162,9 +164,18 @@ def hac_lag(residuals: np.ndarray, segments=None, rows_per_step: int = 1) -> int
     return int(max(1, min(lag, shortest // 4)))
 
 
+def fixed_b_factor(lag: int, steps: int) -> float:
+    """c(b)/1.96 for the Bartlett kernel at b = (L + 1)/T (Kiefer & Vogelsang, Econometric
+    Theory 2005: the 97.5 % point of the HAC t-statistic, c(b) = 1.96 + 2.9694b + 0.416b² −
+    0.5324b³): the factor that makes value ± 1.96·se a 95 % interval although the long-run
+    variance is itself estimated from the same record."""
+    b = min((lag + 1) / max(steps, 1), 1.0)
+    return (1.96 + 2.9694 * b + 0.416 * b ** 2 - 0.5324 * b ** 3) / 1.96
+
+
 def robust_covariance(J: np.ndarray, residuals: np.ndarray, lag: int | None = None, *,
                       segments: Sequence[int] | None = None, rows_per_step: int = 1,
-                      dof: int | None = None) -> np.ndarray:
+                      dof: int | None = None, fixed_b: bool = False) -> np.ndarray:
     """Newey-West (HAC) sandwich covariance of least-squares estimates whose residuals are
     autocorrelated: (JᵀJ)⁻¹·S·(JᵀJ)⁻¹, S = Σ_{|l|≤L} (1 − |l|/(L + 1))·Σ_k g_k·g_{k−l}ᵀ over
     the scores g_k = J_kᵀ·r_k, times n/dof (Newey & West, Econometrica 1987). J is the
@@ -172,7 +183,9 @@ def robust_covariance(J: np.ndarray, residuals: np.ndarray, lag: int | None = No
     sandwich is formed in the kept directions of its SVD, never from JᵀJ; a direction J does
     not see gets an infinite variance). ``lag`` L defaults to :func:`hac_lag`. ``segments``:
     row counts of independent records (no products across them); ``rows_per_step``: rows of
-    one time step (several outputs, interleaved), whose scores are summed before the lags."""
+    one time step (several outputs, interleaved), whose scores are summed before the lags.
+    ``fixed_b``: scaled by :func:`fixed_b_factor`² (the errors a 95 % interval ± 1.96·se
+    needs, the published ones)."""
     J, r = np.asarray(J, float), np.asarray(residuals, float)
     if J.ndim == 1:
         J = J[:, None]
@@ -184,7 +197,8 @@ def robust_covariance(J: np.ndarray, residuals: np.ndarray, lag: int | None = No
     n, p = r.size, J.shape[1]
     dof = n - p if dof is None else dof
     S = long_run_covariance(a, lag, segments=segments, rows_per_step=rows_per_step)
-    return back(S * (n / dof if dof > 0 else np.nan))
+    k = fixed_b_factor(lag, n // rows_per_step) ** 2 if fixed_b else 1.0
+    return back(S * (k * n / dof if dof > 0 else np.nan))
 
 
 def long_run_covariance(scores: np.ndarray, lag: int, *, segments: Sequence[int] | None = None,
@@ -224,17 +238,19 @@ def coloured_residual_errors(fit, white: bool, *, segments: Sequence[int] | None
     r = np.asarray(fit.residuals, float)
     ell = correlation_length(r, segments, rows_per_step)
     lag = hac_lag(r, segments, rows_per_step)
+    k = fixed_b_factor(lag, r.size // rows_per_step)
     if scores is None:
         cov = robust_covariance(fit.jacobian, r, lag, segments=segments,
-                                rows_per_step=rows_per_step, dof=fit.dof)
+                                rows_per_step=rows_per_step, dof=fit.dof, fixed_b=True)
     else:
         h, back = scores
         cov = back(long_run_covariance(h, lag, segments=segments, rows_per_step=rows_per_step)
-                   * (r.size / fit.dof if fit.dof > 0 else np.nan))
+                   * (k * k * r.size / fit.dof if fit.dof > 0 else np.nan))
     out = fit.with_covariance(cov)
-    diag = {"stderr_kind": f"Newey-West (HAC) sandwich, Bartlett lag {lag} samples: the "
-                           "residuals are not white (correlation length "
+    diag = {"stderr_kind": f"Newey-West (HAC) sandwich, Bartlett lag {lag} samples, fixed-b "
+                           f"factor {k:.3f}: the residuals are not white (correlation length "
                            f"{ell} samples), so s²·(JᵀJ)⁻¹ would be overconfident",
             "stderr_white": {n: float(s) for n, s in zip(fit.names, fit.stderr)},
-            "hac_lag_samples": int(lag), "residual_correlation_length_samples": int(ell)}
+            "hac_lag_samples": int(lag), "residual_correlation_length_samples": int(ell),
+            "hac_fixed_b_factor": float(k)}
     return out, diag
