@@ -426,3 +426,42 @@ def test_horizon_fit_of_a_virtual_quanser_flight(tmp_path):
         p = r.parameters[k]
         assert within(p.value, v_true, p.stderr, rel=rel[k]), (k, p.value, p.stderr, v_true)
     assert min(r.diagnostics["fit_percent"].values()) > 98
+
+
+def _coloured_greybox(draws: int, tmp_path):
+    """The pendulum's record without noise (scipy), then per draw an AR(1) disturbance
+    (φ = 0.9) on both outputs: coverage of the published 95 % intervals (Newey-West, the
+    residuals failing the whiteness test) and of the white-noise ones (stderr_white)."""
+    from scipy.signal import lfilter
+
+    clean = simulate_truth(1, n=600, noise=(0.0, 0.0))
+    model = write(tmp_path / "pend.py", MODEL)
+    hac = white = 0
+    for s in range(draws):
+        rng = np.random.default_rng(700 + s)
+        d = dict(clean)
+        for k, sd in (("theta", 0.01), ("m", 0.02)):
+            e = lfilter([1.0], [1.0, -0.9], rng.standard_normal(800))[200:]
+            d[k] = clean[k] + sd * e / np.std(e)
+        f = tmp_path / f"c{s}.csv"
+        write_csv(f, {("t [s]" if k == "t" else k): v for k, v in d.items()})
+        r = run_experiment("greybox", [str(f)], options={"model": str(model)}).result
+        assert r.diagnostics["stderr_kind"].startswith("Newey-West")
+        for k, v in TRUTH.items():
+            p = r.parameters[k]
+            hac += abs(p.value - v) <= 1.96 * p.stderr
+            white += abs(p.value - v) <= 1.96 * r.diagnostics["stderr_white"][k]
+    n = draws * len(TRUTH)
+    return hac / n, white / n
+
+
+def test_coloured_disturbance_coverage_light(tmp_path):
+    hac, white = _coloured_greybox(8, tmp_path)
+    assert 0.85 <= hac <= 1.0, hac
+    assert white < 0.75, white
+
+
+@pytest.mark.slow
+def test_coloured_disturbance_coverage_full(tmp_path):
+    hac, white = _coloured_greybox(100, tmp_path)
+    assert 0.90 <= hac <= 0.98, hac
