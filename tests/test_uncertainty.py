@@ -131,3 +131,30 @@ def test_hac_coverage_light():
 def test_hac_coverage_full():
     white, hac = _regression_coverage(2000)
     assert 0.90 <= hac <= 0.98, hac
+
+
+def test_published_robust_errors_are_never_below_the_white_noise_ones():
+    """An initial state is seen in the first samples only, where the residuals are small
+    because it fits them: a sandwich alone gives it an error 1e7 times too small (tf on the
+    2-DOF pitch log: 1.8e-09 against 0.053). The published errors keep the robust ones where
+    larger and the white-noise ones as a floor; the covariance stays a covariance."""
+    from heli_id.fitting.uncertainty import coloured_residual_errors, no_smaller_than
+
+    rng = np.random.default_rng(12)
+    n = 2000
+    t = np.arange(n) * 0.01
+    x = _ar1(rng, n, 0.95)
+    J = np.column_stack([x, np.exp(-t / 0.02)])           # the second: a fast free response
+    e = 0.1 * _ar1(rng, n, 0.9)
+    theta = np.linalg.lstsq(J, e, rcond=None)[0]
+    r = e - J @ theta
+    f = build_result(["k", "x0"], ["1", "1"], theta, r, J, method="t")
+    rob, kind = coloured_residual_errors(f, white=False)
+    raw = np.sqrt(np.diag(robust_covariance(J, r)))
+    assert raw[1] < 0.5 * f.stderr[1]                    # the sandwich's blind spot
+    assert rob.stderr[1] == pytest.approx(f.stderr[1], rel=1e-12)
+    assert rob.stderr[0] >= raw[0] and rob.stderr[0] > 2 * f.stderr[0]
+    assert np.all(np.linalg.eigvalsh(rob.covariance) > 0)
+    assert kind["stderr_white"] == {"k": f.stderr[0], "x0": f.stderr[1]}
+    c = no_smaller_than(np.array([[4.0, 1.0], [1.0, 0.0]]), np.eye(2))
+    np.testing.assert_allclose(c, [[4.0, 0.0], [0.0, 1.0]])

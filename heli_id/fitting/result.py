@@ -106,8 +106,10 @@ class FitResult:
             "bic": self.bic,
             "condition": float(self.condition),
             "singular_values": [float(x) for x in self.identifiability.singular_values],
-            "correlation": {"names": list(self.names),
-                            "matrix": np.round(np.nan_to_num(self.correlation), 6).tolist()},
+            "correlation": {"names": list(self.names),      # undefined (∞/∞, 0/0) as 0
+                            "matrix": np.round(np.clip(np.nan_to_num(
+                                self.correlation, nan=0.0, posinf=0.0, neginf=0.0), -1, 1),
+                                6).tolist()},
             "converged": bool(self.success),
             "nfev": int(self.nfev),
             "starts_tried": int(self.starts_tried),

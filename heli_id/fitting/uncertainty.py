@@ -223,6 +223,26 @@ def hac_covariance(X: np.ndarray, e: np.ndarray, lag: int) -> np.ndarray:
     return robust_covariance(X, e, lag, dof=np.asarray(e).size)
 
 
+def no_smaller_than(cov: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """``cov`` with each variance raised to at least ``floor``'s (D·cov·D, D diagonal, so it
+    stays a covariance and keeps its correlations). The published robust errors are never
+    below the white-noise ones: a sandwich underestimates a parameter whose information sits
+    in a few high-leverage samples (an initial state, seen in the first samples only, where
+    the residuals are small because that parameter fits them), and coloured residuals are no
+    reason to trust a fit more than white ones would."""
+    cov = np.array(cov, float)
+    vc, vf = np.diag(cov).copy(), np.diag(floor)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = np.isfinite(vc) & np.isfinite(vf) & (vc > 0)
+        ratio = np.where(ok, np.sqrt(np.maximum(vf / np.where(ok, vc, 1.0), 1.0)), 1.0)
+    cov = cov * np.outer(ratio, ratio)
+    lost = np.isfinite(vf) & (vf > 0) & (vc == 0)       # no robust variance at all: the floor
+    cov[lost, :] = 0.0
+    cov[:, lost] = 0.0
+    cov[lost, lost] = vf[lost]
+    return cov
+
+
 def coloured_residual_errors(fit, white: bool, *, segments: Sequence[int] | None = None,
                              rows_per_step: int = 1, scores=None):
     """The stderr policy of the simulation fits (tf, arx, greybox, ss): white residuals keep
@@ -230,7 +250,9 @@ def coloured_residual_errors(fit, white: bool, *, segments: Sequence[int] | None
     correlation length (:func:`robust_covariance` on ``fit.jacobian`` and ``fit.residuals``).
     ``scores``: (influence rows, back) for a fit that is not plain least squares (IV), see
     :func:`long_run_covariance`. Returns (fit, diagnostics): the diagnostics say which errors
-    are published (``stderr_kind``) and keep the white-noise ones (``stderr_white``)."""
+    are published (``stderr_kind``) and keep the white-noise ones (``stderr_white``). The
+    published errors are scaled by the fixed-b factor and never below the white-noise ones
+    (:func:`no_smaller_than`)."""
     if white or fit.jacobian is None and scores is None:
         kind = ("white residuals" if white else
                 "white residuals (no Jacobian kept for a robust estimate)")
@@ -246,11 +268,12 @@ def coloured_residual_errors(fit, white: bool, *, segments: Sequence[int] | None
         h, back = scores
         cov = back(long_run_covariance(h, lag, segments=segments, rows_per_step=rows_per_step)
                    * (k * k * r.size / fit.dof if fit.dof > 0 else np.nan))
-    out = fit.with_covariance(cov)
+    out = fit.with_covariance(no_smaller_than(cov, fit.covariance))
     diag = {"stderr_kind": f"Newey-West (HAC) sandwich, Bartlett lag {lag} samples, fixed-b "
                            f"factor {k:.3f}: the residuals are not white (correlation length "
                            f"{ell} samples), so s²·(JᵀJ)⁻¹ would be overconfident",
             "stderr_white": {n: float(s) for n, s in zip(fit.names, fit.stderr)},
             "hac_lag_samples": int(lag), "residual_correlation_length_samples": int(ell),
-            "hac_fixed_b_factor": float(k)}
+            "hac_fixed_b_factor": float(k),
+            "stderr_floor": "never below the white-noise errors"}
     return out, diag
