@@ -221,6 +221,6 @@ class ExperimentGroup(SuggestingGroup):
 def fit():
     """Identify parameters with one experiment: heli-id fit EXPERIMENT DATA... [options].
 
-    Reads CSV, HDF5 or MATLAB .mat logs, fits with standard errors, writes the parameter file (-o) and a
-    PDF report. Exit status: 0 success, 1 refused input or failed fit, 2 usage.
+    Reads CSV, HDF5 or MATLAB .mat logs, fits with standard errors, writes the parameter file
+    (-o) and a PDF report. Exit status: 0 success, 1 refused input or failed fit, 2 usage.
     """

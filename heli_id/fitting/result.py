@@ -4,10 +4,11 @@ For residuals r(θ) (weighted where weights are given) with Jacobian J at the es
 
     s² = ‖r‖² / (n − p),     Cov(θ) = s² · (JᵀJ)⁻¹,     se = √diag Cov,
 
-computed from the singular value decomposition of J with its columns scaled to unit norm, so that
-a rank-deficient problem is seen rather than inverted blindly, and rank is decided on the
-parameters' combinations rather than on their units. Information criteria use the Gaussian log-likelihood with the
-variance concentrated out: AIC = n·ln(SSR/n) + 2p, BIC = n·ln(SSR/n) + p·ln n.
+computed from the singular value decomposition of J with its columns scaled to unit norm, so
+that a rank-deficient problem is seen rather than inverted blindly, and rank is decided on the
+parameters' combinations rather than on their units. Information criteria use the Gaussian
+log-likelihood with the variance concentrated out: AIC = n·ln(SSR/n) + 2p,
+BIC = n·ln(SSR/n) + p·ln n.
 """
 
 from __future__ import annotations

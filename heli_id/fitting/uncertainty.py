@@ -71,9 +71,9 @@ def propagate_independent(f: Callable[[dict[str, float]], np.ndarray],
 
 def _influence(J: np.ndarray, r: np.ndarray):
     """Each row's share of the estimate's error, in the kept directions of the column-scaled
-    J = U·Σ·Vᵀ·D: θ̂ − θ ≈ D⁻¹·V·Σ⁻¹·Σ_k a_k with a_k = U_kᵀ·r_k. Returns (a, back, touched):
-    ``back`` maps a covariance of Σa to θ's (D⁻¹VΣ⁻¹ · · ΣV ᵀD⁻¹), ``touched`` the parameters
-    along a direction J does not see (infinite variance)."""
+    J = U·Σ·Vᵀ·D: θ̂ − θ ≈ M·Σ_k a_k with a_k = U_kᵀ·r_k and M = D⁻¹·V·Σ⁻¹. Returns (a, back,
+    touched): ``back`` maps a covariance S of Σa to θ's, M·S·Mᵀ (infinite along a direction J
+    does not see), ``touched`` the parameters in such a direction."""
     from heli_id.fitting.result import scaled_svd
 
     U, sv, Vt, d, keep, touched = scaled_svd(J)

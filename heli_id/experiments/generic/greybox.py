@@ -44,8 +44,8 @@ fits the pieces' predictions jointly: the disturbances act only over a piece, so
 parameters come back (on a virtual flight with white disturbance torques, within 1-2 % at
 0.5 s). The residuals of one piece share its disturbances, so the standard errors are
 cluster-robust, one cluster per piece (the white-noise ones, two to three times smaller there,
-are in the diagnostics as stderr_white); strong disturbances still leave a bias of a few per cent (a
-prediction-error fit with a noise model would remove it). Fit % is then of the predictions,
+are in the diagnostics as stderr_white); strong disturbances still leave a bias of a few per
+cent (a prediction-error fit with a noise model would remove it). Fit % is then of the predictions,
 and --validate predicts the validation record piece by piece too.
 
 Standard errors of a simulation fit (no --horizon): s²·(JᵀJ)⁻¹ when every output's residuals
@@ -165,8 +165,7 @@ def horizon_errors(g, pieces, prob, horizon: float, diags: dict, warns: list):
         white.jacobian, white.residuals, [p.t.size * prob.records[0].y.shape[1] for p in pieces]))
     diags["stderr_kind"] = ("cluster-robust, one cluster per piece (the residuals of a piece "
                             "are correlated by the disturbances it carries)")
-    diags["stderr_white"] = {k: float(white.stderr[white.names.index(k)])
-                                       for k in prob.fit}
+    diags["stderr_white"] = {k: float(white.stderr[white.names.index(k)]) for k in prob.fit}
     res = own if g.upstream_cov is None else \
         own.with_covariance(own.covariance + g.upstream_cov)   # the held parameters' part
     return replace(g, result=res, own=own)
@@ -180,9 +179,11 @@ def coloured_errors(g, prob, diags: dict, notes: list):
 
     white = g.own or g.result
     ny = prob.records[0].y.shape[1]
+    sizes = [r.t.size * ny for r in prob.records]
+    if sum(sizes) != white.residuals.size:       # not one row per sample and output
+        sizes, ny = None, 1
     own, kind = coloured_residual_errors(white, all(diags.pop("residuals_white").values()),
-                                         segments=[r.t.size * ny for r in prob.records],
-                                         rows_per_step=ny)
+                                         segments=sizes, rows_per_step=ny)
     if "stderr_white" in kind:
         kind["stderr_white"] = {k: kind["stderr_white"][k] for k in prob.fit}
         notes.append(f"standard errors are {kind['stderr_kind']}; the white-noise ones are in "
