@@ -34,6 +34,7 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics, params_from_fit, propagate_upstream)
+from heli_id.report.document import rounded
 from heli_id.report.figures import Figure, Series, Table
 from heli_id.fitting.uncertainty import block_mean_se
 from heli_id.fitting.oscillation import damped_sinusoid_fit
@@ -250,6 +251,6 @@ def tables(pts, fits, rmse) -> list[Table]:
                   [[p["source"], p["vs"], math.degrees(p["e"]), math.degrees(p["e_se"]),
                     math.degrees(p["amplitude"])] for p in pts]),
             Table("models", ["model", "AIC", "RMSE [deg]", "parameters"],
-                  [[m, fi.aic, rmse[m], ", ".join(f"{n} = {v:.4g} ± {s:.2g}" for n, v, s in
+                  [[m, fi.aic, rmse[m], ", ".join(f"{n} = {rounded(v, s)}" for n, v, s in
                                                    zip(fi.names, fi.values, fi.stderr))]
                    for m, fi in fits.items()])]
