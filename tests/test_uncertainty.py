@@ -156,5 +156,6 @@ def test_published_robust_errors_are_never_below_the_white_noise_ones():
     assert rob.stderr[0] >= raw[0] and rob.stderr[0] > 2 * f.stderr[0]
     assert np.all(np.linalg.eigvalsh(rob.covariance) > 0)
     assert kind["stderr_white"] == {"k": f.stderr[0], "x0": f.stderr[1]}
-    c = no_smaller_than(np.array([[4.0, 1.0], [1.0, 0.0]]), np.eye(2))
-    np.testing.assert_allclose(c, [[4.0, 0.0], [0.0, 1.0]])
+    for v in (0.0, -1e-20):                 # none left, or a rounding error below zero
+        c = no_smaller_than(np.array([[4.0, 1e-12], [1e-12, v]]), np.eye(2))
+        np.testing.assert_allclose(c, [[4.0, 0.0], [0.0, 1.0]])

@@ -236,7 +236,7 @@ def no_smaller_than(cov: np.ndarray, floor: np.ndarray) -> np.ndarray:
         ok = np.isfinite(vc) & np.isfinite(vf) & (vc > 0)
         ratio = np.where(ok, np.sqrt(np.maximum(vf / np.where(ok, vc, 1.0), 1.0)), 1.0)
     cov = cov * np.outer(ratio, ratio)
-    lost = np.isfinite(vf) & (vf > 0) & (vc == 0)       # no robust variance at all: the floor
+    lost = np.isfinite(vf) & (vf > 0) & (vc <= 0)       # none left (or −0 by rounding): floor
     cov[lost, :] = 0.0
     cov[:, lost] = 0.0
     cov[lost, lost] = vf[lost]

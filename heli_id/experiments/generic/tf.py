@@ -208,7 +208,8 @@ class TransferFunction(Experiment):
         coef = [w for w in f.identifiability.warnings
                 if any(k in w for k in ("num_", "den_", "delay"))]
         res.warnings.extend(f"{out}: {w}" for w in check.warnings + coef
-                            + nuisance_correlations(f, N + M + 1) + ([swapped] if swapped else []))
+                            + nuisance_correlations(m.fit, N + M + 1)   # the design's
+                            + ([swapped] if swapped else []))
         res.figures.extend(simulation_figures(f"tf_{out}", traces, check, out, rec.unit(out), inp))
         res.figures.append(pole_zero_figure(f"tf_{out}_poles", m.poles, m.zeros, caption=f"{out}: "
                                             "poles (×) and zeros (○) of the transfer function"))
