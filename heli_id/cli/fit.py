@@ -177,14 +177,13 @@ def make_command(name: str) -> click.Command:
         else:
             click.echo(f"{name}: " + (f"rig {outcome.params.rig_id}" if outcome.params.rig_id
                                       else ", ".join(data)))
-            from heli_id.report.document import parameter_status
+            from heli_id.report.document import parameter_status, value_text
 
-            for k, p in r.parameters.items():
+            for k, p in r.parameters.items():     # rounded to the error; the files keep all
                 status = parameter_status(p)
-                se = "" if p.stderr is None or status else f" ± {p.stderr:.3g}"
                 unit = "" if p.unit in ("", "1") else f" {p.unit}"
-                click.echo(f"  {k:>10} = {p.value:.6g}{se}{unit}" + (f" ({status})" if status
-                                                                    else ""))
+                click.echo(f"  {k:>10} = " + (f"{p.value:.6g}{unit} ({status})" if status
+                                              else value_text(p, minus="-")))
             for line in fit_lines(r.diagnostics):
                 click.echo(line)
             for n in r.notes:
@@ -225,6 +224,6 @@ class ExperimentGroup(SuggestingGroup):
 def fit():
     """Identify parameters with one experiment: heli-id fit EXPERIMENT DATA... [options].
 
-    Reads CSV or HDF5 logs, fits with standard errors, writes the parameter file (-o) and a
-    PDF report. Exit status: 0 success, 1 refused input or failed fit, 2 usage.
+    Reads CSV, HDF5 or MATLAB .mat logs, fits with standard errors, writes the parameter file
+    (-o) and a PDF report. Exit status: 0 success, 1 refused input or failed fit, 2 usage.
     """
