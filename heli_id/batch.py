@@ -95,6 +95,8 @@ def load_manifest(path: str) -> Manifest:
             v = opts.get(o.name)
             if isinstance(v, str) and (o.path or (o.file and any(c in v for c in "./\\"))):
                 opts[o.name] = os.path.normpath(os.path.join(base, v))
+            elif isinstance(v, list) and o.path and all(isinstance(x, str) for x in v):
+                opts[o.name] = [os.path.normpath(os.path.join(base, x)) for x in v]
         name = r.get("name") or exp + "".join(
             f"-{os.path.splitext(os.path.basename(str(v)))[0]}" for k, v in sorted(opts.items())
             if k in ("axis", "motor", "model"))
@@ -168,7 +170,8 @@ def run_key(run: Run, upstream: ParameterSet) -> str:
     keys = sorted(set(e.needs(opts)) | set(e.uses(opts)))
     ups = {k: [upstream.parameters[k].value, upstream.parameters[k].stderr]
            for k in keys if k in upstream.parameters}
-    files = {name: [os.path.basename(p), _sha(p)] for name, p in
+    files = {name: [[os.path.basename(q), _sha(q)] for q in p] if isinstance(p, list) else
+             [os.path.basename(p), _sha(p)] for name, p in
              {**e.path_options(opts), **e.file_options(opts)}.items()}
     blob = json.dumps({"v": KEY_VERSION, "heli_id": __version__, "experiment": run.experiment,
                        "options": run.options, "set": run.sets, "run": run.runs,

@@ -147,11 +147,12 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
     if not data:
         raise InputError(f"{name}: no data file given")
     sets = dict(sets or {})
-    paths = exp.path_options(options)
-    refuse_overwriting(outputs, data + [os.fspath(p) for p in params] + list(paths.values())
+    paths = {k: v if isinstance(v, list) else [v] for k, v in exp.path_options(options).items()}
+    refuse_overwriting(outputs, data + [os.fspath(p) for p in params]
+                       + [p for ps in paths.values() for p in ps]
                        + [p for p in exp.file_options(options).values() if os.path.isfile(p)])
     records = load_all(exp, data, run, sets, columns, var)
-    attached = {k: load_all(exp, [p], run, sets, columns, var) for k, p in paths.items()}
+    attached = {k: load_all(exp, ps, run, sets, columns, var) for k, ps in paths.items()}
     warns = check_rigs(name, exp, base, params, records, rig)
     result = exp.fit(records, base, options, init, attached)
     check_sets_read(sets, records + [r for rs in attached.values() for r in rs], name)

@@ -150,8 +150,9 @@ def test_one_input_and_a_poor_validation_are_said(tmp_path):
     r = run_experiment("tf", [_csv(tmp_path / "est.csv", t, u, y)],
                        options={"poles": 2, "zeros": 1,
                                 "validate": _csv(tmp_path / "val.csv", t, u, -y)})
-    assert r.result.diagnostics["validation_fit_percent"] < 0
-    assert any("simulates the validation record" in w for w in r.result.warnings)
+    (v,) = r.result.diagnostics["validation"]
+    assert v["fit_percent"] < 0 and v["file"].endswith("val.csv") and v["x0"] == "estimate"
+    assert any("does not carry over to" in w and "val.csv" in w for w in r.result.warnings)
 
 
 def _csv(path, t, u, y) -> str:

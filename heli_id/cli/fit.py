@@ -56,6 +56,10 @@ REPEATABLE = {"input", "output", "fix"}   # --input u1 --input u2 (joined for th
 
 def _option_decorator(opt):
     flag = "--" + opt.name.replace("_", "-")
+    if opt.multiple:                     # a list for the library (--validate A --validate B)
+        return click.option(flag, opt.name, multiple=True, type=opt.type,
+                            callback=lambda ctx, param, v: list(v) or None,
+                            help=opt.help + " [repeatable]")
     if opt.name in REPEATABLE:
         return click.option(flag, opt.name, multiple=True, help=opt.help + " [repeatable; "
                             f"default {opt.default}]")
@@ -73,8 +77,7 @@ def fit_lines(diags) -> list[str]:
     """The fit % lines of a result (simulation or prediction, estimation and validation)."""
     out = []
     kind = diags.get("fit_percent_kind")
-    for key, what in (("fit_percent", f"fit ({kind})" if kind else "fit"),
-                      ("validation_fit_percent", "fit (simulation on the validation record)")):
+    for key, what in (("fit_percent", f"fit ({kind})" if kind else "fit"),):
         v = diags.get(key)
         if isinstance(v, dict):
             v = ", ".join(f"{k} {x:.2f} %" for k, x in v.items() if isinstance(x, (int, float)))
@@ -83,7 +86,19 @@ def fit_lines(diags) -> list[str]:
         else:
             continue
         out.append(f"  {what}: {v}")
+    for rec in diags.get("validation") or () if isinstance(diags.get("validation"), list) else ():
+        out.append("  " + validation_line(rec))
     return out
+
+
+def validation_line(rec: dict) -> str:
+    """One validation record (``diagnostics.validation``'s entry) on one line."""
+    fp, rm = rec["fit_percent"], rec["rmse"]
+    per = (", ".join(f"{k} {v:.2f} % (RMSE {rm[k]:.4g})" for k, v in fp.items())
+           if isinstance(fp, dict) else f"{fp:.2f} % (RMSE {rm:.4g})")
+    w = rec["window"]
+    return (f"validation on {rec['file']} [{w[0]:.6g} s, {w[1]:.6g} s], x0 {rec['x0']}: "
+            f"fit {per}")
 
 
 def _keys(keys) -> str:

@@ -46,8 +46,12 @@ class Option:
     path: bool = False           # a data file: loaded as records; manifests resolve it
     file: bool = False           # a file the experiment reads itself (a model file), or a
     #                              bundled name (no '.' nor '/'): manifests resolve the former
+    multiple: bool = False       # repeatable: a list of values (one value is a list of one)
 
     def coerce(self, value: Any, experiment: str) -> Any:
+        if self.multiple:
+            values = list(value) if isinstance(value, (list, tuple)) else [value]
+            return [replace(self, multiple=False).coerce(v, experiment) for v in values]
         where = f"{experiment}: option '{self.name}'"
         if self.choices is not None:
             if str(value) not in self.choices:
@@ -178,7 +182,8 @@ class Experiment:
                 if recs is None:
                     from heli_id.io.records import load_records
 
-                    recs = load_records(opts[o.name], categorical=self.categorical)
+                    paths = opts[o.name] if o.multiple else [opts[o.name]]
+                    recs = [r for p in paths for r in load_records(p, categorical=self.categorical)]
                 run_opts[o.name] = list(recs)
         result = self._fit(list(records), upstream, run_opts, init)
         return replace(result, options={k: v for k, v in opts.items() if v is not None})
@@ -188,8 +193,9 @@ class Experiment:
         upstream parameters are looked at: the wrong axis's log is named as such). It sees
         the whole record, before --t-start/--t-end cut it: check columns, not samples."""
 
-    def path_options(self, options: Mapping[str, Any]) -> dict[str, str]:
-        """The options that name files, as given (for the runner to load and hash)."""
+    def path_options(self, options: Mapping[str, Any]) -> dict[str, str | list[str]]:
+        """The options that name files, as given (for the runner to load and hash; a
+        repeatable option's value is the list of its files)."""
         opts = self.resolve_options(options)
         return {o.name: opts[o.name] for o in self.all_options()
                 if o.path and opts.get(o.name) is not None}

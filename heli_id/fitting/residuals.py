@@ -142,3 +142,22 @@ def check_simulation(traces: Sequence[Trace], max_lag: int = 25) -> SimulationCh
         u = None
     rr = residual_report(e, u, max_lag)
     return SimulationCheck(fps, rr, list(rr["warnings"]))
+
+
+def residual_input_lag(e: np.ndarray, u: np.ndarray, beyond: int,
+                       max_lag: int | None = None) -> tuple[int, float, float] | None:
+    """The lag k > ``beyond`` (samples, input leading) at which the residuals' correlation with
+    the input u(t − k) peaks, when that peak lies outside the 99 % band and is the largest over
+    every lag 0 … max_lag (a dead time the model lacks shows there): (k, r, band), else None."""
+    e, u = np.asarray(e, float), np.asarray(u, float)
+    n = e.size
+    m = int(min(n // 4, max_lag if max_lag is not None else max(50, n // 10)))
+    if m <= beyond + 1 or np.ptp(u) == 0:
+        return None
+    lags = np.arange(0, m + 1)
+    r = _xcorr(e, u, lags)
+    band = Z99 / np.sqrt(n)
+    k = int(np.argmax(np.abs(r)))
+    if k > beyond + 1 and abs(r[k]) > band:
+        return k, float(r[k]), float(band)
+    return None

@@ -146,14 +146,18 @@ class Record:
         if self.n < minimum:
             raise InputError(f"{self.label}: {self.n} rows, too few for {what} (needs {minimum})")
 
-    def uniform_time(self, minimum: int = 50, what: str = "a dynamic fit") -> np.ndarray:
+    def uniform_time(self, minimum: int = 50, what: str = "a dynamic fit",
+                     any_rate: bool = False) -> np.ndarray:
         """The time column of a uniformly sampled record with at least ``minimum`` samples
-        (dynamic fits integrate at the sample time)."""
+        (dynamic fits integrate at the sample time). A sample time no rig has (beyond
+        1e-5 … 1 s) is refused as a unit mistake only when the column states no unit and the
+        caller knows a rig's physics (``any_rate`` False: the rigs' own experiments); the
+        generic methods take any sample time (:meth:`time_hint` says the guess)."""
         t = self.signal("t")
         self.require_samples(minimum, what)
         d = np.diff(t)
         dt = float(np.median(d))
-        if dt > 1.0 or dt < 1e-5:
+        if not any_rate and "t" not in self.labelled and (dt > 1.0 or dt < 1e-5):
             guess = "milliseconds? name the column 't [ms]'" if dt > 1.0 else \
                 "microseconds read as seconds? check the unit of 't'"
             raise InputError(f"{self.label}: column 't': a sample time of {dt:g} s is not "
@@ -163,6 +167,17 @@ class Record:
             raise InputError(f"{self.label}: column 't', {self.line_of(i)}: the record is not "
                              f"uniformly sampled (dynamic fits integrate at the sample time)")
         return t
+
+    def time_hint(self) -> str | None:
+        """A warning when a time column without a unit samples beyond 1e-5 … 1 s (a unit
+        mistake, or a slow process: a generic method believes it and says so)."""
+        if "t" in self.labelled or "t" not in self.columns or self.n < 2:
+            return None
+        dt = float(np.median(np.diff(self.columns["t"])))
+        if 1e-5 <= dt <= 1.0:
+            return None
+        return (f"{self.label}: column 't' states no unit and samples every {dt:g} s: taken as "
+                f"seconds (if it is not, name the column 't [ms]' or 't [s]')")
 
     def signal_or_level(self, name: str, default: float | None = None) -> np.ndarray:
         """A command as a column, or a constant level from the metadata (``--set u1=…``)."""

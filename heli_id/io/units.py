@@ -57,7 +57,9 @@ UNITS: dict[str, tuple[str, float]] = {
 SIGNAL_DIMENSION: dict[str, str] = {
     "t": "time",
     "u1": "machine_unit", "u2": "machine_unit",
-    "y_elev": "machine_unit", "y_azim": "machine_unit", "y": "machine_unit",
+    "y_elev": "machine_unit", "y_azim": "machine_unit",
+    # short names (y, u) carry no dimension here: a generic log's 'y [V]' is believed; the
+    # CE150's own experiments check that their 'y' is in MU
     "elev": "angle", "azim": "angle", "angle": "angle", "pitch": "angle", "travel": "angle",
     "yaw": "angle", "roll": "angle",
     "theta": "angle", "alpha0": "angle", "incline": "angle",

@@ -257,7 +257,7 @@ def prepare(model: ModelFile, records, x0: str, what: str = "a grey-box fit",
         if missing:
             raise InputError(f"{rec.label}: model {model.path} names column '{missing[0]}', "
                              f"which the data lack (columns: {', '.join(rec.columns)})")
-        t = rec.uniform_time(20, what)
+        t = rec.uniform_time(20, what, any_rate=model.rig_kind is None)   # bundled: a rig
         U = np.column_stack([rec.signal(c) for c in model.inputs]) if model.inputs else \
             np.zeros((t.size, 0))
         Y = np.column_stack([rec.signal(c) for c in model.outputs])

@@ -64,6 +64,9 @@ class SensorCalibration(Experiment):
             if rec.has("axis"):
                 axis = rec.categorical("axis")
                 ang, y = rec.signal("angle"), rec.signal("y")
+                if dict(rec.stated).get("y", "MU") != "MU":
+                    raise InputError(f"{rec.label}: column 'y [{dict(rec.stated)['y']}]': the "
+                                     "CE150's encoder outputs are in machine units, 'y [MU]'")
                 for i, (a, an, yy) in enumerate(zip(axis, ang, y)):
                     a = a.strip().lower()
                     if a not in AXES:
@@ -104,10 +107,14 @@ class SensorCalibration(Experiment):
                 raise InputError(f"{records[0].label}: {ang.size} {axis} point(s), too few for "
                                  f"a line with standard errors (needs {need})")
             if np.max(np.abs(ang)) > REACH[axis]:
-                raise InputError(f"{records[0].label}: {axis} reference angles reach "
-                                 f"{np.max(np.abs(ang)):g} rad, beyond what the CE150's {axis} "
-                                 f"axis can be held at (±{REACH[axis]:.3g} rad): degrees? name "
-                                 "the column 'angle [deg]'")
+                reach = (f"{axis} reference angles reach {np.max(np.abs(ang)):g} rad "
+                         f"({np.degrees(np.max(np.abs(ang))):.4g}°), beyond the CE150's nominal "
+                         f"{axis} range (±{REACH[axis]:.3g} rad, ±{np.degrees(REACH[axis]):.4g}°)")
+                if not all("angle" in r.labelled for r in records):
+                    raise InputError(f"{records[0].label}: {reach}: degrees? name the column "
+                                     "'angle [deg]'")
+                warns.append(f"{reach}: the unit written in the header is believed; check the "
+                             "reference angles (another rig, or a mislabelled unit)")
             if np.ptp(ang) == 0:
                 raise InputError(f"{records[0].label}: every {axis} point is at the same "
                                  "angle: the gain is not identifiable; hold the body at several "

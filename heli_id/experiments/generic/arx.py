@@ -102,7 +102,7 @@ def operating_point(rec, t, U, Y, inputs, outputs, options):
 
 
 def prepare(rec, inputs, outputs, options, q_fixed: int | None = None) -> Prepared:
-    t = rec.uniform_time(20, "an ARX fit")
+    t = rec.uniform_time(20, "an ARX fit", any_rate=True)
     U = np.column_stack([rec.signal(u) for u in inputs])
     for k, u in enumerate(inputs):
         if np.ptp(U[:, k]) <= 1e-12 * max(1.0, float(np.max(np.abs(U[:, k])))):

@@ -26,7 +26,10 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError, plural
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics
-from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
+from heli_id.experiments.generic.validating import (check_columns, record_figure, same_sample_time,
+                                                    validate_options, validation_inputs, x0_mode)
+from heli_id.fitting.residuals import Trace, check_simulation, fit_percent, residual_input_lag
+from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, simulation_figures
 
@@ -64,7 +67,8 @@ class Data(NamedTuple):
 def signals(rec, inp: str, out: str, need: int, from_rest: bool = False) -> Data:
     """The record's signals; a constant input is refused, unless the model starts from rest
     (``from_rest``, --x0 zero) and the input is not zero: a step at the first sample."""
-    t = rec.uniform_time(need, f"a transfer function with {need // 10} coefficients")
+    t = rec.uniform_time(need, f"a transfer function with {need // 10} coefficients",
+                         any_rate=True)
     u, y = rec.signal(inp), rec.signal(out)
     if np.ptp(u) == 0 and not (from_rest and u[0] != 0):
         hint = ("give a window where the input moves" if u[0] == 0 or from_rest else
@@ -106,12 +110,13 @@ class TransferFunction(Experiment):
                choices=("estimate", "zero")),
         Option("offset", str, "auto", "constant output offset: estimated, none, or auto "
                "(none when the record starts at rest at 0)", choices=("auto", "estimate", "none")),
-        Option("validate", str, None, "validation record (a file): fit % of the model on it",
-               path=True),
-    )
+    ) + validate_options()
 
     def gives(self, options):
         return ()
+
+    def check_record(self, record, options):
+        check_columns(record, self.name, options)
 
     def _check(self, options):
         N, M = options["poles"], options["zeros"]
@@ -138,25 +143,29 @@ class TransferFunction(Experiment):
             raise InputError(f"tf: --input {inp}: a transfer function has one input (for several "
                              "inputs, fit arx takes --input a,b)")
         rec = self.one_record(records, "estimation record")
-        val = (options["validate"] or [None])
-        if len(val) > 1:
-            raise InputError(f"tf: the validation file holds {len(val)} runs: pick one with --run")
         res = ExperimentResult(self.name, {}, {"x0": options["x0"]})
-        per = {}
+        res.warnings.extend(w for w in [rec.time_hint()] if w)
+        per, models = {}, {}
         for out in outs:
-            per[out] = self._one(res, rec, val[0], inp, out, N, M, delay, options, len(outs) > 1)
+            per[out], models[out] = self._one(res, rec, inp, out, N, M, delay, options,
+                                              len(outs) > 1)
         first = per[outs[0]]
-        for key in ("fit_percent", "validation_fit_percent"):
-            if key in first:
-                res.diagnostics[key] = (first[key] if len(outs) == 1
-                                        else {o: per[o][key] for o in outs})
-        for key in ("poles_continuous", "zeros_continuous", "offset", "delay_s"):
+        for key in ("fit_percent", "poles_continuous", "zeros_continuous", "offset", "delay_s"):
             res.diagnostics[key] = first[key] if len(outs) == 1 else {o: per[o][key] for o in outs}
+        lags = {o: per[o]["residual_input_lag_s"] for o in outs if "residual_input_lag_s" in per[o]}
+        if lags:
+            res.diagnostics["residual_input_lag_s"] = lags[outs[0]] if len(outs) == 1 else lags
         res.diagnostics["fit_percent_kind"] = "simulation"
         res.diagnostics["outputs"] = per
+        vrecs = validation_inputs(options)
+        if vrecs:
+            mode = x0_mode(options)
+            records = [self._validate(res, models, v, inp, mode) for v in vrecs]
+            res.diagnostics["validation"] = [r.to_json() for r in records]
+            res.warnings.extend(carry_over_warnings(res.diagnostics["fit_percent"], records))
         return res
 
-    def _one(self, res, rec, vrec, inp, out, N, M, delay, options, prefixed):
+    def _one(self, res, rec, inp, out, N, M, delay, options, prefixed):
         """One output's model: numbers into ``res``, then its figures and validation."""
         from heli_id.fitting.tf import fit_tf
 
@@ -182,6 +191,8 @@ class TransferFunction(Experiment):
                                                        float(f.stderr[k]), self.name)
         res.matrices[pre + "num"] = {"value": m.num.tolist(), "unit": units[0][0]}
         res.matrices[pre + "den"] = {"value": m.den.tolist(), "unit": "1"}
+        res.matrices[pre + "x0"] = {"value": initial_coefficients(m).tolist(),
+                                    "unit": rec.unit(out)}
         fp = fit_percent(d.y, m.yhat)
         traces = [Trace(d.t, d.y, m.yhat, d.u, f"{d.label}: {out}/{inp}")]
         check = check_simulation(traces)
@@ -190,7 +201,12 @@ class TransferFunction(Experiment):
                 "zeros_continuous": [[float(z.real), float(z.imag)] for z in m.zeros],
                 "offset": "estimated" if offset else "none", "delay_s": m.delay,
                 "output_offset": float(m.beta[-1]) if offset else 0.0,
-                "decimation_for_start": m.starts["decimation"], **m.iterations}
+                "decimation_for_start": m.starts["decimation"], "sample_time_s": d.T,
+                **m.iterations}
+        lag = dead_time_hint(d, m, out, inp)
+        if lag is not None:
+            diag["residual_input_lag_s"] = lag[0]
+            res.warnings.append(lag[1])
         # the initial state and the offset are nuisance parameters: what the data cannot tell
         # about them alone stays in the diagnostics; about the coefficients it is a warning
         coef = [w for w in f.identifiability.warnings
@@ -199,34 +215,77 @@ class TransferFunction(Experiment):
                             + nuisance_correlations(f, N + M + 1))
         res.figures.extend(simulation_figures(f"tf_{out}", traces, check, out, rec.unit(out), inp))
         res.figures.append(pole_zero_figure(out, m))
-        if vrec is not None:
-            diag["validation_fit_percent"] = self._validate(res, m, vrec, inp, out)
         res.notes.append(f"{out}/{inp}: {plural(N, 'pole')}, {plural(M, 'zero')}, fit {fp:.2f} % "
                          f"(simulation, x0 "
                          f"{options['x0']}); {m.iterations['local_searches']} local searches "
                          f"from the data's starts and a {m.iterations['grid_evaluations']}-point "
                          f"grid, best from {m.iterations['best_start']}")
-        return diag
+        return diag, m
 
-    def _validate(self, res, m, vrec, inp, out) -> float:
-        from heli_id.fitting.tf import simulate_on
+    def _validate(self, res, models, vrec, inp, mode):
+        """Every output's model simulated on one validation record (its initial state by
+        ``mode``): the record's ValidationRecord, its figures into ``res``."""
+        ys, yh = {}, {}
+        for out, m in models.items():
+            t = vrec.uniform_time(20, "a validation record", any_rate=True)
+            v = Data(t, vrec.signal(inp), vrec.signal(out), float(np.median(np.diff(t))),
+                     vrec.label)
+            same_sample_time(vrec, m.setup.T, v.T)
+            ys[out], yh[out] = v.y, simulate_tf(m.num, m.den, m.delay, v.T, v.u, v.y, mode,
+                                                initial_coefficients(m), fitted_offset(m),
+                                                m.setup.offset)
+        rec = validation_record(file=vrec.label, t=v.t, y=ys, yhat=yh, x0=mode,
+                                single=len(models) == 1)
+        for out in models:
+            res.figures.append(record_figure(f"tf_{out}", rec, v.t, ys[out], yh[out], out,
+                                             vrec.unit(out)))
+        return rec
 
-        v = signals(vrec, inp, out, 20)
-        if abs(v.T - m.setup.T) > 1e-6 * m.setup.T:
-            raise InputError(f"{vrec.label}: sample time {v.T:g} s differs from the estimation "
-                             f"record's {m.setup.T:g} s")
-        yv, _ = simulate_on(m, v.u, v.y)
-        fp = fit_percent(v.y, yv)
-        if fp < 0:
-            res.warnings.append(f"{out}: the model simulates the validation record {vrec.label} "
-                                f"at {fp:.1f} %, worse than its mean: it does not describe that "
-                                "record (another operating point, or a structure that misses "
-                                "something)")
-        res.figures.append(Figure(f"tf_{out}_validation", "t [s]", f"{out} [{vrec.unit(out)}]",
-                                  [Series(v.t, v.y, "measured"),
-                                   Series(v.t, yv, f"model ({fp:.1f} %)", "dashed")],
-                                  caption=f"{v.label}: validation (initial state estimated)"))
-        return fp
+
+def initial_coefficients(m) -> np.ndarray:
+    """The fitted initial state as the coefficients c_j of the free response Σ c_j f_j(k)
+    (f_j the impulse response of z^(−j)/D(z) at the record's sample time; zeros with
+    --x0 zero): ``[matrices.x0]``, in the output's unit."""
+    N, M = m.setup.N, m.setup.M
+    return np.asarray(m.beta[M + 1:M + 1 + N], float) if m.setup.x0 == "estimate" else \
+        np.zeros(N)
+
+
+def fitted_offset(m) -> float:
+    return float(m.beta[-1]) if m.setup.offset else 0.0
+
+
+def simulate_tf(num, den, delay, T, u, y, mode, c, offset, with_offset):
+    """num/den (delay [s]) on the input u sampled every T (ZOH). Initial state and offset by
+    ``mode``: estimate (both by least squares on y, as MATLAB ``compare``), fit (``c`` and
+    ``offset``, the estimation record's), zero (rest, the estimation record's offset)."""
+    from heli_id.fitting.tf import free_basis, regressors, solve_linear
+
+    num, den = np.asarray(num, float), np.asarray(den, float)
+    u, y = np.asarray(u, float), np.asarray(y, float)
+    forced = regressors(den, u, T, num.size - 1, "zero", delay) @ num
+    F = free_basis(den, T, u.size)
+    if mode == "estimate":
+        G = np.column_stack([F, np.ones(u.size)]) if with_offset else F
+        return forced + G @ solve_linear(G, y - forced)[0]
+    if mode == "fit":
+        return forced + F @ np.asarray(c, float) + offset
+    if mode == "zero":
+        return forced + offset
+    raise InputError(f"tf: initial state {mode!r}: choose estimate, fit or zero")
+
+
+def dead_time_hint(d, m, out, inp):
+    """(lag [s], warning) when the simulation residuals correlate with the input most, and
+    beyond the 99 % band, at a lag past the model's delay (a dead time it lacks)."""
+    beyond = int(round(m.delay / d.T))
+    peak = residual_input_lag(d.y - m.yhat, d.u, beyond)
+    if peak is None:
+        return None
+    k, r, band = peak
+    return k * d.T, (f"{out}: the residuals correlate most with {inp} {k * d.T:.4g} s earlier "
+                     f"(r = {r:+.2f}, 99 % band ±{band:.2f}), beyond the model's delay of "
+                     f"{m.delay:.4g} s: a dead time the model lacks? fit with --delay estimate")
 
 
 def pole_zero_figure(out, m) -> Figure:
