@@ -82,7 +82,9 @@ def test_virtual_rig_mechanical_poles_match_linearised_model(rig, runner, args):
                               *args, "--params", f["truth.toml"], "--json"])
     assert res.exit_code == 0, res.output
     d = json.loads(res.stdout)["diagnostics"]
-    assert d["fit_percent"] > 80 and d["fit_percent_kind"].startswith("simulation on the valid")
+    assert d["fit_percent"] > 80 and d["fit_percent_kind"] == "simulation on the estimation record"
+    (v,) = d["validation"]
+    assert v["fit_percent"] > 80 and v["file"] == f["arx_prbs_validation.csv"] and v["x0"] == "data"
     if not args:
         assert d["decimation"]["q"] > 10 and "Bode" in d["decimation"]["rule"]
     lin = ce150.analyse(rig["truth"], elev=0.6, config=ce150.Config(fix_azim=True))

@@ -86,7 +86,9 @@ def test_truth_recovered_from_a_poor_start(files, weights):
         assert p.stderr > 0
         assert within(p.value, v, p.stderr, k=4, rel=0.03), (k, p.value, p.stderr)
     assert r.diagnostics["fit_percent"]["theta"] > 95
-    assert r.diagnostics["validation_fit_percent"]["theta"] > 95
+    (v,) = r.diagnostics["validation"]
+    assert v["fit_percent"]["theta"] > 95 and v["x0"] == "estimate" and v["file"] == files["val"]
+    assert set(v["rmse"]) == {"theta", "m"} and v["rmse"]["theta"] < 0.01   # noise 0.005 rad
     x0 = r.diagnostics["initial_states"][0]
     assert abs(x0["theta"] - 0.3) < 0.02 and abs(x0["omega"]) < 0.1
     if weights == "noise":
@@ -125,9 +127,8 @@ def test_a_model_that_does_not_follow_the_data_says_so(files, tmp_path):
     assert any(w.startswith("the model follows theta at only") for w in r.warnings), r.warnings
     good = run_experiment("greybox", [files["est"]], options={"model": files["model"],
                                                               "validate": str(noisy)}).result
-    assert good.diagnostics["validation_fit_percent"]["theta"] < 0
-    assert any("on the validation record the model does worse than its mean" in w
-               for w in good.warnings)
+    assert good.diagnostics["validation"][0]["fit_percent"]["theta"] < 0
+    assert any("does not carry over to" in w and "theta" in w for w in good.warnings)
     assert not any(w.startswith("the model follows") for w in good.warnings)
 
 
@@ -376,7 +377,7 @@ def test_horizon_validation_and_refusals(tmp_path):
     r = run_experiment("greybox", [str(tmp_path / "a.csv")],
                        options={"model": "quanser", "horizon": 0.5,
                                 "validate": str(tmp_path / "b.csv")}).result
-    fit, val = r.diagnostics["fit_percent"], r.diagnostics["validation_fit_percent"]
+    fit, val = r.diagnostics["fit_percent"], r.diagnostics["validation"][0]["fit_percent"]
     for k in ("pitch", "elev", "travel"):
         assert val[k] > 97 and abs(val[k] - fit[k]) < 1.5, (k, fit[k], val[k])
     for h, msg in ((0.05, r"--horizon 0.05 s is 5 samples of .*a.csv \(sampled every 0.01 s\): "

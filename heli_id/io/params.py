@@ -115,7 +115,21 @@ class ParameterSet:
         return tomli_w.dumps(self.to_dict())
 
     def write(self, path: str | os.PathLike) -> None:
-        write_text(path, self.to_toml())
+        write_text(path, ParameterSet(self.parameters, self.matrices, self.rig_id, self.rig_kind,
+                                      relocated(self.provenance, path), self.sources).to_toml())
+
+
+def relocated(provenance: list[dict[str, Any]], path: str | os.PathLike) -> list[dict[str, Any]]:
+    """The provenance with every model file a fit recorded (``diagnostics.model.path``, an
+    absolute path) made relative to the parameter file at ``path``: the two move together."""
+    out = []
+    for p in provenance:
+        model = (p.get("diagnostics") or {}).get("model")
+        if isinstance(model, Mapping) and os.path.isabs(str(model.get("path", ""))):
+            rel = os.path.relpath(model["path"], os.path.dirname(os.path.abspath(path)))
+            p = {**p, "diagnostics": {**p["diagnostics"], "model": {**model, "path": rel}}}
+        out.append(p)
+    return out
 
 
 def clean(obj: Any) -> Any:

@@ -47,7 +47,10 @@ from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option
 from heli_id.fitting.arx import (decimation_auto, downsample, fit_arx, fit_arx_iv, order_table,
                                  parse_range)
-from heli_id.fitting.residuals import fit_percent, residual_report
+from heli_id.experiments.generic.validating import (check_columns, record_figure,
+                                                    validate_options, validation_inputs)
+from heli_id.fitting.residuals import fit_percent, residual_input_lag, residual_report
+from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, Table
 
@@ -277,35 +280,26 @@ class Arx(Experiment):
                choices=("ls", "iv")),
         Option("select", str, "simulation", "order choice: fewest parameters within one point "
                "of the best simulation fit, or the lowest AIC", choices=("simulation", "aic")),
-        Option("validate", str, None, "validation record (CSV/HDF5 file)", path=True),
         Option("holdout", float, 0.0, "fraction at the end held out for validation when no "
                "--validate file is given (0: validate on the estimation record, and say so)"),
-    )
+    ) + validate_options("simulation fit % of the model on it")[:3]   # no state: no x0
 
     def uses(self, options):
         return ("I_elev", "B_elev", "tau_g", "k_elev", "y_elev0")
+
+    def check_record(self, record, options):
+        check_columns(record, self.name, options)
 
     def gives(self, options):
         return ()
 
     def _split(self, prep: Prepared, inputs, outputs, options) -> Split:
-        if options["validate"]:
-            if len(options["validate"]) != 1:
-                raise InputError(f"arx: the validation file holds {len(options['validate'])} runs "
-                                 f"({', '.join(r.run or r.label for r in options['validate'])}): "
-                                 "pick one with --run")
-            vrec = options["validate"][0]
-            v = prepare(vrec, inputs, outputs, options,
-                        q_fixed=int(round(prep.decimation["q"])))
-            if abs(v.Ts - prep.Ts) > 1e-9 * prep.Ts:
-                raise InputError(f"{vrec.label}: sample time {v.Ts:g} s differs from the "
-                                 f"estimation record's {prep.Ts:g} s")
-            return Split(prep.U, prep.Y, v.U, v.Y, slice(None), f"validation file {vrec.label}")
         h = options["holdout"]
         if h == 0:
             return Split(prep.U, prep.Y, prep.U, prep.Y, slice(None),
-                         "estimation record (no validation data: give --validate FILE or "
-                         "--holdout F)")
+                         "estimation record" + ("" if options.get("validate") else
+                                                " (no validation data: give --validate FILE "
+                                                "or --holdout F)"))
         if not 0 < h < 0.9:
             raise InputError(f"arx: --holdout {h} must be between 0 and 0.9")
         cut = int(round((1 - h) * prep.U.shape[0]))
@@ -324,14 +318,14 @@ class Arx(Experiment):
         sp = self._split(prep, inputs, outputs, options)
         ranges = [parse_range(options[k], k) for k in ("na", "nb", "nk")]
         res = ExperimentResult(self.name, {}, {
-            "Ts": prep.Ts, "validation": sp.label, "decimation": prep.decimation,
+            "Ts": prep.Ts, "decimation": prep.decimation,
             "detrend": prep.detrend, "method": options["method"],
             "operating_point": {**{u: float(v) for u, v in zip(inputs, prep.u0)},
                                 **{y: float(v) for y, v in zip(outputs, prep.y0)}}})
-        per_output = {}
+        per_output, models = {}, {}
         for j, out in enumerate(outputs):
-            per_output[out] = self._one_output(res, out, inputs, sp, j, ranges, prep, upstream,
-                                               options)
+            per_output[out], models[out] = self._one_output(res, out, inputs, sp, j, ranges,
+                                                            prep, upstream, options)
         first = per_output[outputs[0]]
         res.diagnostics.update({"outputs": per_output,
                                 "fit_percent": first["fit_percent_simulation"],
@@ -340,8 +334,39 @@ class Arx(Experiment):
         for k in ("pole_distance_relative", "pendulum_poles"):
             if k in first:
                 res.diagnostics[k] = first[k]
+        lags = {o: d["residual_input_lag_s"] for o, d in per_output.items()
+                if "residual_input_lag_s" in d}
+        if lags:
+            res.diagnostics["residual_input_lag_s"] = lags
+        res.warnings.extend(w for w in [records[0].time_hint()] if w)
+        vrecs = validation_inputs(options)
+        if vrecs:
+            checked = [self._validate(res, models, v, inputs, outputs, prep, options)
+                       for v in vrecs]
+            res.diagnostics["validation"] = [r.to_json() for r in checked]
+            res.warnings.extend(carry_over_warnings(
+                {o: d["fit_percent_simulation"] for o, d in per_output.items()}, checked))
         res.upstream_used.update(self.upstream_used(upstream, options))
         return res
+
+    def _validate(self, res, models, vrec, inputs, outputs, prep, options):
+        """The models simulated on a validation record (its operating point removed as on
+        the estimation record, decimated alike; no state: the record's first samples start
+        each simulation): the record's ValidationRecord, its figures into ``res``."""
+        v = prepare(vrec, inputs, outputs, options, q_fixed=int(round(prep.decimation["q"])))
+        if abs(v.Ts - prep.Ts) > 1e-9 * prep.Ts:
+            raise InputError(f"{vrec.label}: sample time {v.Ts:g} s differs from the "
+                             f"estimation record's {prep.Ts:g} s")
+        t = vrec.signal("t")
+        tv = t[0] + np.arange(v.Y.shape[0]) * v.Ts
+        ys = {o: v.Y[:, j] for j, o in enumerate(outputs)}
+        yh = {o: models[o].simulate(v.Y[:, j], v.U) for j, o in enumerate(outputs)}
+        rec = validation_record(file=vrec.label, t=tv, y=ys, yhat=yh, x0="data",
+                                single=len(outputs) == 1)
+        for o in outputs:
+            res.figures.append(record_figure(f"arx_{o}", rec, tv, ys[o], yh[o], o,
+                                             vrec.unit(o)))
+        return rec
 
     def _estimate(self, out, inputs, sp: Split, j, ranges, prep, options):
         """The order table, every stable candidate's simulation fit, the chosen model."""
@@ -408,7 +433,17 @@ class Arx(Experiment):
                       "pole_distance": dist, "pole_distance_relative": rel})
             res.notes.append(f"{out}: the ARX poles nearest the body-dynamics pendulum lie "
                              f"{100 * max(rel):.1f} % of |s| away")
+        lag = residual_input_lag((yv - ypred)[na:], sp.Uv[sp.score][na:, 0] if yv.size <
+                                 yv_all.size else sp.Uv[na:, 0], best["nk"] + best["nb"] - 2)
+        if lag is not None:
+            d["residual_input_lag_s"] = lag[0] * prep.Ts
+            res.warnings.append(f"{out}: the one-step residuals correlate most with {inputs[0]} "
+                                f"{lag[0] * prep.Ts:.4g} s earlier (r = {lag[1]:+.2f}, 99 % "
+                                f"band ±{lag[2]:.2f}), beyond the model's input lags "
+                                f"({best['nk']}…{best['nk'] + best['nb'] - 1} samples of "
+                                f"{prep.Ts:.4g} s): a dead time it lacks? raise --nk (or give "
+                                "a range, --nk A:B)")
         res.tables.append(order_rows_table(out, rows, sims))
         res.figures.extend(output_figures(out, inputs, rows, np.arange(yv.size) * prep.Ts, yv,
                                           ysim, ypred, fsim, fpred, rr, spc, phys, sp.label))
-        return d
+        return d, m

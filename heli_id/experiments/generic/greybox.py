@@ -58,7 +58,10 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics)
+from heli_id.experiments.generic.validating import (record_figure, validate_options,
+                                                    validation_inputs, x0_mode)
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
+from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
 from heli_id.report.figures import cost_figures, simulation_figures
 
@@ -238,8 +241,7 @@ class GreyBox(Experiment):
                "and their rates from the data at the start), for closed-loop logs of unstable "
                "or integrating axes that no free-run simulation follows; fit % is then of "
                "these predictions"),
-        Option("validate", str, None, "validation record: fit % per output on it", path=True),
-    )
+    ) + validate_options("fit % per output on it")
 
     def gives(self, options):
         if not options.get("model"):
@@ -333,7 +335,7 @@ class GreyBox(Experiment):
                          if g.lift_reasons else {}),
                       "output_weights": dict(zip(model.outputs, map(float, w))),
                       "weights": options["weights"],
-                      "model": {"path": model.path, "sha256": model.sha256},
+                      "model": model_record(model),
                       "initial_states": [dict(zip(model.states, map(float, x))) for x in g.x0]})
         if g.solver_status == "stalled":
             warns.append(f"the fit stopped after {g.iterations} iterations without meeting the "
@@ -350,16 +352,17 @@ class GreyBox(Experiment):
                          f"the data pull {'it' if one else 'them'} beyond (a sign the model "
                          "misses something, or the record does not excite it)")
         warns.extend(res.identifiability.warnings)
-        if options["validate"]:
-            vf = diags["validation_fit_percent"] = self._validate(model, prob, g, options, figs)
-            bad = {k: v for k, v in vf.items() if v < 0}
-            if bad:
-                warns.append("on the validation record the model does worse than its mean ("
-                             + ", ".join(f"{k} {v:.1f} %" for k, v in bad.items())
-                             + "): it does not describe that record (a short or unexciting "
-                               "estimation window, another operating point, or a missing term)")
+        vrecs = validation_inputs(options)
+        if vrecs:
+            checked = self._validate(model, prob, g, options, vrecs, figs)
+            diags["validation"] = [r.to_json() for r in checked]
+            warns.extend(carry_over_warnings(diags["fit_percent"], checked))
         notes = fit_notes(prob, preps, len(whole), g, horizon)
+        warns.extend(w for w in (r.time_hint() for r in records) if w and model.rig_kind is None)
+        x0 = {"value": [float(v) for v in g.x0[0]], "unit": "", "states": list(model.states),
+              "state_units": list(model.state_units), "record": preps[0].label}
         return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+                                matrices={"x0": x0},
                                 figures=figs, upstream_used=self.upstream_used(upstream, options),
                                 deferred=[lambda: cost_figures(g.slices(),
                                                                dict(zip(res.names, res.units)))])
@@ -409,29 +412,63 @@ class GreyBox(Experiment):
         diags["fit_percent_kind"] = "simulation"
         return diags, figs, warns
 
-    def _validate(self, model, prob, g, options, figs) -> dict:
-        from heli_id.models.modelfile import prepare
-
+    def _validate(self, model, prob, g, options, vrecs, figs) -> list:
+        """The fitted model on each validation record, its initial states by --validate-x0
+        (fit: the first estimation record's fitted ones): the ValidationRecords; figures."""
         vals = dict(prob.values, **{k: g.values[k] for k in prob.fit})
-        preps = prepare(model, options["validate"], options["x0"], "a validation",
-                        p=[vals[k] for k in model.parameters])
-        if options["horizon"] is None:
-            predictions = simulate_model(model, vals, preps, prob.output_weights).predictions
-        else:                      # the same predictions as the fit's: piece by piece
-            pieces, counts = horizon_pieces(model, preps, vals, options["horizon"])
-            predictions = joined(counts, simulate_model(model, vals, pieces,
-                                                        prob.output_weights).predictions)
-        out = {}
-        for j, name in enumerate(model.outputs):
-            traces = [Trace(p.t, p.Y[:, j], yp[:, j], None, f"validation {p.label}: {name}")
-                      for p, yp in zip(preps, predictions)]
-            out[name] = fit_percent(np.concatenate([tr.y for tr in traces]),
-                                    np.concatenate([tr.yhat for tr in traces]))
-            figs += simulation_figures(f"greybox_validation_{name}", traces,
-                                       check_simulation(traces), name, "", "input",
-                                       "simulation" if options["horizon"] is None
-                                       else f"{options['horizon']:g} s predictions")[:1]
+        mode = x0_mode(options)
+        if options["horizon"] is not None and mode != "estimate":
+            raise InputError(f"greybox: --validate-x0 {mode} and --horizon: with a horizon "
+                             "every piece of the validation record starts from its own "
+                             "estimated state")
+        units = {o: vrecs[0].unit(o) if vrecs[0].has(o) else "" for o in model.outputs}
+        out = []
+        for vrec in vrecs:
+            rec, (p, yp) = validate_greybox_record(model, vals, vrec, mode, g.x0[0],
+                                                   prob.output_weights, options["horizon"])
+            out.append(rec)
+            figs.extend(record_figure(f"greybox_{name}", rec, p.t, p.Y[:, j], yp[:, j], name,
+                                      units[name]) for j, name in enumerate(model.outputs))
         return out
+
+
+def model_record(model) -> dict:
+    """What a parameter file records of its model: a bundled model's name, or the model
+    file's path (made relative to the parameter file when it is written) and SHA-256."""
+    import os
+
+    from heli_id.models.modelfile import BUNDLED, bundled_path
+
+    if model.name in BUNDLED and os.path.normpath(model.path) == os.path.normpath(
+            bundled_path(model.name)):
+        return {"name": model.name, "sha256": model.sha256}
+    return {"path": os.path.abspath(model.path), "sha256": model.sha256}
+
+
+def validate_greybox_record(model, values, vrec, mode: str, x0_fit, weights=None,
+                            horizon: float | None = None):
+    """The model with ``values`` simulated on one validation record, its initial states by
+    ``mode`` (zero, estimate, data as in the fit; fit: ``x0_fit``, held): the record's
+    ValidationRecord and (prepared record, predictions)."""
+    from heli_id.models.modelfile import prepare
+
+    p = [values[k] for k in model.parameters]
+    (prep,) = prepare(model, [vrec], "zero" if mode == "fit" else mode, "a validation", p=p)
+    if mode == "fit":
+        if len(x0_fit) != len(model.states):
+            raise InputError(f"greybox: the fitted initial state has {len(x0_fit)} values, the "
+                             f"model {model.path} {len(model.states)} states")
+        prep = prep._replace(x0=np.asarray(x0_fit, float), free=[False] * len(model.states))
+    if horizon is None:
+        yp = simulate_model(model, values, [prep], weights).predictions[0]
+    else:                      # the same predictions as the fit's: piece by piece
+        pieces, counts = horizon_pieces(model, [prep], values, horizon)
+        yp = joined(counts, simulate_model(model, values, pieces, weights).predictions)[0]
+    rec = validation_record(file=vrec.label, t=prep.t,
+                            y={o: prep.Y[:, j] for j, o in enumerate(model.outputs)},
+                            yhat={o: yp[:, j] for j, o in enumerate(model.outputs)},
+                            x0=mode, single=False)
+    return rec, (prep, yp)
 
 
 def _with_x0(preps, x0s):
