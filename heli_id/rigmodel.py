@@ -70,8 +70,8 @@ def not_a_ce150_file(ps, path: str) -> str:
         exp = sorted(made_by)[0]
         return (f"{path}: a fit {exp} parameter file (one channel's "
                 f"{'transfer function' if exp == 'tf' else 'ARX model'}, not a rig model): check "
-                f"it on another record with heli-id fit {exp} DATA --validate FILE, or in the "
-                f"loop with heli-id validate RIG.toml LOG --controller PID.toml --compare {path}")
+                f"it on another record with heli-id validate {path} LOG, or in the loop with "
+                f"heli-id validate RIG.toml LOG --controller PID.toml --compare {path}")
     if "greybox" in made_by and not any(k in ps.parameters for k in ("k_elev", "I_elev")):
         return (f"{path}: a fit greybox parameter file: give its model too, --model NAME|FILE "
                 "(the one it was fitted with)")

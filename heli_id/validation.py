@@ -19,6 +19,7 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord, fit_greybox
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
+from heli_id.fitting.validation_records import validation_record
 from heli_id.io.records import load_records
 from heli_id.models import ce150
 from heli_id.report.figures import Figure, simulation_figures
@@ -47,8 +48,9 @@ class Validation:
             fits = [f"{m}: " + ", ".join(f"{k} {v:.2f} %" for k, v in f.items())
                     for m, f in d["fit_percent_by_model"].items()]
         else:
-            fits = [f"{k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} "
-                    f"{d.get('units', {}).get(k, 'MU')}" for k, v in d["fit_percent"].items()]
+            from heli_id.model_validation import validation_lines
+
+            fits = validation_lines(d.get("validation") or [])
         return Document(f"heli-id validate — {self.inputs[1]['path']}",
                         [("Fit of the model", fits), ("Diagnostics", diagnostic_rows(d)),
                          ("Warnings", self.warnings), ("Notes", self.notes),
@@ -84,14 +86,16 @@ def read_log(data_path: str, columns=None, var=None, window=(None, None)) -> lis
 
 def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: bool = False,
              command: str | None = None, columns=None, var=None,
-             window=(None, None)) -> Validation:
+             window=(None, None), record=None) -> Validation:
+    """The CE150 model of ``rig_path`` on the first record of ``data_path`` (or on
+    ``record``, already read and cut)."""
     from heli_id.io.params import read_params
     from heli_id.rigmodel import not_a_ce150_file
 
     what = not_a_ce150_file(read_params(rig_path), rig_path)
     if what:
         raise InputError(what)
-    (rec,) = read_log(data_path, columns, var, window)[:1]
+    (rec,) = [record] if record is not None else read_log(data_path, columns, var, window)[:1]
     t = rec.uniform_time()
     outs = [i for i, n in enumerate(ce150.OUTPUTS) if rec.has(n)]
     if not outs:
@@ -129,6 +133,10 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
         if "input_residual_p" in cd:
             diags[f"{name}_input_residual_p"] = cd["input_residual_p"]
     diags["x0"] = dict(zip(ce150.STATES, g.x0[0].tolist()))
+    diags["validation"] = [validation_record(
+        file=rec.label, t=t, y={ce150.OUTPUTS[i]: Y[:, j] for j, i in enumerate(outs)},
+        yhat={ce150.OUTPUTS[i]: g.predictions[0][:, j] for j, i in enumerate(outs)},
+        x0="estimate", single=False).to_json()]
     if m.filled:
         from heli_id.rigmodel import typical_text
 
@@ -160,7 +168,7 @@ def model_and_values(rig_path: str, model_spec: str):
     return model, values
 
 
-def _hashes(*paths):
+def file_hashes(*paths):
     out = []
     for p in paths:
         with open(p, "rb") as fh:
@@ -179,12 +187,14 @@ def fitted_x0(rig_path: str) -> str | None:
     return None
 
 
-def validate_model(rig_path: str, data_path: str, model_spec: str, *, x0: str | None = None,
-                   command: str | None = None, columns=None, var=None,
-                   window=(None, None)) -> Validation:
-    """A model file with the values of ``rig_path`` simulated on a record's inputs (initial
-    states per ``x0`` as in ``fit greybox``; by default as the file's fit treated them):
-    fit % per output, residual tests, plots."""
+def validate_model(rig_path: str, data_path: str | None, model_spec: str, *,
+                   x0: str | None = None, command: str | None = None, columns=None, var=None,
+                   window=(None, None), records=None) -> Validation:
+    """A model file with the values of ``rig_path`` simulated on a record's inputs (or on
+    ``records``, already read and cut); initial states per ``x0`` as in ``fit greybox``, or
+    ``fit``: the fit's own (``[matrices.x0]``, held); by default as the file's fit treated
+    them: fit % per output (all records together, and one validation record each), residual
+    tests, plots."""
     from heli_id.experiments.generic.greybox import simulate_model
     from heli_id.models.modelfile import prepare
     from heli_id.runner import json_safe
@@ -196,8 +206,12 @@ def validate_model(rig_path: str, data_path: str, model_spec: str, *, x0: str | 
         x0 = fitted or "estimate"
         notes.append(f"initial states: --x0 {x0}, as " + (f"the fit of {rig_path} took them"
                                                           if fitted else "by default"))
-    recs = read_log(data_path, columns, var, window)
-    preps = prepare(model, recs, x0, "a validation", p=[values[k] for k in model.parameters])
+    recs = records if records is not None else read_log(data_path, columns, var, window)
+    preps = prepare(model, recs, "zero" if x0 == "fit" else x0, "a validation",
+                    p=[values[k] for k in model.parameters])
+    if x0 == "fit":
+        start = fitted_state(rig_path, model)
+        preps = [p._replace(x0=start, free=[False] * len(start)) for p in preps]
     g = simulate_model(model, values, preps)
     figs, warns = [], []
     diags = {"fit_percent": {}, "rmse": {}, "fit_percent_kind": "simulation", "x0": x0,
@@ -215,9 +229,26 @@ def validate_model(rig_path: str, data_path: str, model_spec: str, *, x0: str | 
         diags["rmse"][name] = float(np.sqrt(np.mean((ys - yh) ** 2)))
         diags.setdefault("units", {})[name] = unit
     diags["initial_states"] = [dict(zip(model.states, map(float, x))) for x in g.x0]
-    inputs = _hashes(rig_path, data_path) + ([] if model.path.startswith(_bundled_dir())
-                                             else _hashes(model.path))
+    diags["validation"] = [validation_record(
+        file=p.label, t=p.t, y={o: p.Y[:, j] for j, o in enumerate(model.outputs)},
+        yhat={o: yp[:, j] for j, o in enumerate(model.outputs)}, x0=x0, single=False).to_json()
+        for p, yp in zip(preps, g.predictions)]
+    inputs = file_hashes(rig_path, *sorted({r.path for r in recs})) + (
+        [] if model.path.startswith(_bundled_dir()) else file_hashes(model.path))
     return Validation(json_safe(diags), figs, warns, inputs, command or "", notes)
+
+
+def fitted_state(rig_path: str, model) -> np.ndarray:
+    """The initial state the file's fit estimated (``[matrices.x0]``), for ``--x0 fit``."""
+    from heli_id.io.params import read_params
+
+    x0 = read_params(rig_path).matrices.get("x0") or {}
+    v = np.asarray(x0.get("value", []), float).ravel()
+    if v.size != len(model.states):
+        raise InputError(f"{rig_path}: --x0 fit needs the fitted initial state of the model's "
+                         f"{len(model.states)} states ([matrices.x0]); the file holds "
+                         f"{v.size} values (fit it again with this version of heli-id)")
+    return v
 
 
 def _bundled_dir() -> str:
@@ -320,7 +351,7 @@ def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, line
                                    caption=f"loop '{lp.name}': simulation error of {name}"))
     if filled:
         warns.append("typical values used for " + ", ".join(filled))
-    inputs = _hashes(rig_path, data_path, controller, *compare)
+    inputs = file_hashes(rig_path, data_path, controller, *compare)
     from heli_id.runner import json_safe
 
     paired = all(lp.output in sig and lp.input in sig for lp in loops)

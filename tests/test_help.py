@@ -261,12 +261,14 @@ def test_validate_says_what_a_tf_or_arx_file_is(runner, tmp_path):
     res = runner.invoke(cli, ["fit", "tf", str(c / "motor_dynamics_side.csv"), "--input", "u2",
                               "--output", "y_azim", "--poles", "2", "-o", str(tf), "--no-report"])
     assert res.exit_code == 0, _err(res)
-    for cmd in (["validate", str(tf), str(c / "motor_dynamics_side.csv")],
-                ["simulate", str(tf), str(c / "motor_dynamics_side.csv"), "-o",
-                 str(tmp_path / "s.csv")]):
-        res = runner.invoke(cli, cmd)
-        assert res.exit_code == 1 and "a fit tf parameter file (one channel's transfer " \
-            "function, not a rig model)" in _err(res), _err(res)
+    res = runner.invoke(cli, ["simulate", str(tf), str(c / "motor_dynamics_side.csv"), "-o",
+                              str(tmp_path / "s.csv")])
+    assert res.exit_code == 1 and "a fit tf parameter file (one channel's transfer " \
+        "function, not a rig model): check it on another record with heli-id validate" \
+        in _err(res), _err(res)
+    res = runner.invoke(cli, ["validate", str(tf), str(c / "motor_dynamics_side.csv")])
+    assert res.exit_code == 0 and "validation" in res.output and "x0 estimate" in res.output, \
+        _err(res)
 
 
 def test_plain_text_of_the_docstrings():

@@ -82,16 +82,18 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
 
 @click.command()
 @click.argument("rig", type=click.Path(dir_okay=False))
-@click.argument("data", type=click.Path(dir_okay=False))
+@click.argument("data", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--controller", type=click.Path(dir_okay=False),
               help="The log's controller file (TOML): compare in closed loop, driven by the "
                    "logged references (manual 3.11.2).")
 @click.option("--linear", is_flag=True,
               help="Closed loop: also the model linearised at the log's mean operating point.")
 @click.option("--model", "model", help=MODEL_HELP)
-@click.option("--x0", default=None, type=click.Choice(["zero", "estimate", "data"]),
-              help="With --model, open loop: the initial states, as in fit greybox (default: "
-                   "as the fit of RIG took them, else estimate).")
+@click.option("--x0", default=None, type=click.Choice(["estimate", "fit", "zero", "data"]),
+              help="Open loop: the initial state of each simulation: estimated on the record, "
+                   "the fit's own ([matrices.x0] of the file), zero (rest), or data (measured "
+                   "states at their first values, the rest estimated; grey-box). Default: as "
+                   "the file's fit took it (the CE150 model's is always estimated).")
 @click.option("--t-start", type=float, help="Use only samples with t >= T_START [s].")
 @click.option("--t-end", type=float, help="Use only samples with t <= T_END [s].")
 @click.option("--compare", "compare", multiple=True, type=click.Path(dir_okay=False),
@@ -108,37 +110,38 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
 @handle_errors
 def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, resample, setup,
              report, no_report, as_json, columns, var, typical):
-    """Compare the identified model with a record it was not fitted to: open loop on the
-    record's inputs (its initial state estimated), or with --controller in the loop with the
-    record's controller; fit % per signal, residual tests, plots."""
+    """Compare a model with records it was not fitted to (MATLAB compare): the parameter file
+    of any model kind (a rig's merged file, fit tf, arx, greybox, ss) simulated open loop on
+    each LOG's inputs, or with --controller in the loop with the log's controller; fit % and
+    RMSE per output and record, residual tests, plots."""
     from heli_id.runner import refuse_overwriting
     from heli_id import validation
 
     if report and no_report:
         raise click.UsageError("--report and --no-report exclude each other")
-    refuse_overwriting([report], [rig, data, *compare] + [p for p in (controller, model) if p])
-    if x0 and (controller or not model):
-        raise click.UsageError("--x0 goes with --model in open loop (in the loop the model "
-                               "starts settled at the log's first sample; the CE150 model's "
-                               "initial state is always estimated)")
+    refuse_overwriting([report], [rig, *data, *compare] + [p for p in (controller, model) if p])
+    if x0 and controller:
+        raise click.UsageError("--x0 is for open loop (in the loop the model starts settled at "
+                               "the log's first sample)")
     if (linear or compare) and not controller:
         raise click.UsageError("--linear and --compare compare closed loops: give --controller")
+    if controller and len(data) > 1:
+        raise click.UsageError("--controller compares one log in the loop: give one LOG")
     from heli_id.report.background import drawer
 
     with drawer(report) as draw:     # matplotlib loads while the model runs
         if controller:
-            out = validation.validate_closed_loop(rig, data, controller, linear=linear,
+            out = validation.validate_closed_loop(rig, data[0], controller, linear=linear,
                                                   compare=compare, resample=resample,
                                                   typical=typical, command=command_line(),
                                                   columns=columns, var=var, model=model,
                                                   window=(t_start, t_end))
-        elif model:
-            out = validation.validate_model(rig, data, model, x0=x0, command=command_line(),
-                                            columns=columns, var=var, window=(t_start, t_end))
         else:
-            out = validation.validate(rig, data, setup=setup, typical=typical,
-                                      command=command_line(), columns=columns, var=var,
-                                      window=(t_start, t_end))
+            from heli_id.model_validation import validate_file
+
+            out = validate_file(rig, list(data), t_start=t_start, t_end=t_end, x0=x0,
+                                model=model, columns=columns, var=var, command=command_line(),
+                                setup=setup, typical=typical)
         if report:
             draw.write_report(out.document(), report)
     _print(out, as_json, report)
@@ -153,9 +156,10 @@ def _print(out, as_json: bool, report) -> None:
             click.echo(f"  {model}: " + ", ".join(f"{k} fit {v:.2f} %" for k, v in fits.items())
                        + " (closed loop)")
     else:
-        for k, v in d["fit_percent"].items():
-            click.echo(f"  {k}: fit {v:.2f} % (simulation), RMSE {d['rmse'][k]:.4g} "
-                       f"{d.get('units', {}).get(k, 'MU')}")
+        from heli_id.model_validation import validation_lines
+
+        for line in validation_lines(d.get("validation") or []):
+            click.echo(f"  {line}")
     if not as_json:
         for n in out.notes:
             click.echo(f"  note: {n}")
