@@ -58,7 +58,7 @@ class ValidationRecord:
         fp, rm = self.by_output(), self.by_output("rmse")
         parts = [f"{(k + ' ') if k else ''}fit {fp[k]:.2f} %, RMSE {rm[k]:.4g}"
                  + (f" {(units or {}).get(k, '')}" if (units or {}).get(k) else "") for k in fp]
-        return (f"validation {self.file} [{self.window[0]:.6g} s, {self.window[1]:.6g} s], "
+        return (f"validation on {self.file} [{self.window[0]:.6g} s, {self.window[1]:.6g} s], "
                 f"x0 {self.x0}: " + "; ".join(parts))
 
 
