@@ -74,10 +74,9 @@ def test_arx_says_a_dead_time_past_its_nk(tmp_path):
     rng = np.random.default_rng(3)
     n = 2000
     u = np.repeat(np.sign(rng.standard_normal(n // 8 + 1)), 8)[:n]
-    y = np.zeros(n)
-    for k in range(2, n):                       # y(k) = 0.7 y(k−1) + 0.5 u(k−6) + e
-        y[k] = 0.7 * y[k - 1] + 0.5 * (u[k - 6] if k >= 6 else 0.0)
-    y += 0.02 * rng.standard_normal(n)
+    e, y = 0.02 * rng.standard_normal(n), np.zeros(n)
+    for k in range(6, n):                       # y(k) = 0.7 y(k−1) + 0.5 u(k−6) + e(k)
+        y[k] = 0.7 * y[k - 1] + 0.5 * u[k - 6] + e[k]
     path = tmp_path / "arx.csv"
     write_csv(path, {"t [s]": np.arange(n) * 0.1, "u [V]": u, "y [V]": y})
     r = run_experiment("arx", [str(path)], options={"input": "u", "output": "y", "na": "1",
@@ -87,9 +86,9 @@ def test_arx_says_a_dead_time_past_its_nk(tmp_path):
     ok = run_experiment("arx", [str(path)], options={"input": "u", "output": "y", "na": "1",
                                                     "nb": "1", "nk": "6", "decimate": "1"}).result
     assert "residual_input_lag_s" not in ok.diagnostics
-    assert within(ok.parameters["y_a1"].value if "y_a1" in ok.parameters else
-                  next(p.value for k, p in ok.parameters.items() if "a1" in k), -0.7,
-                  next(p.stderr for k, p in ok.parameters.items() if "a1" in k), 4, 0.02)
+    for k, v in (("arx_y_a1", -0.7), ("arx_y_b1_u", 0.5)):
+        p = ok.parameters[k]
+        assert within(p.value, v, p.stderr, 4, 0.02), (k, p)
 
 
 def test_windowed_validation_equals_validation_of_a_cut_copy(tmp_path):

@@ -144,20 +144,42 @@ def check_simulation(traces: Sequence[Trace], max_lag: int = 25) -> SimulationCh
     return SimulationCheck(fps, rr, list(rr["warnings"]))
 
 
+def prewhitened(u: np.ndarray, e: np.ndarray, order: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """u and e filtered by the inverse of an AR(order) model of u (least squares): the input
+    made white, so that a cross-correlation peak marks a lag rather than the input's own
+    memory (a step or a slow input correlates with everything; Ljung §16.6)."""
+    from scipy.signal import lfilter
+
+    u0, e0 = u - u.mean(), e - e.mean()
+    order = int(max(1, min(order, u.size // 20)))
+    X = np.column_stack([u0[order - j - 1:u0.size - j - 1] for j in range(order)])
+    a = np.linalg.lstsq(X, u0[order:], rcond=None)[0]
+    A = np.r_[1.0, -a]
+    return lfilter(A, [1.0], u0)[order:], lfilter(A, [1.0], e0)[order:]
+
+
 def residual_input_lag(e: np.ndarray, u: np.ndarray, beyond: int,
                        max_lag: int | None = None) -> tuple[int, float, float] | None:
-    """The lag k > ``beyond`` (samples, input leading) at which the residuals' correlation with
-    the input u(t − k) peaks, when that peak lies outside the 99 % band and is the largest over
-    every lag 0 … max_lag (a dead time the model lacks shows there): (k, r, band), else None."""
+    """The lag k > ``beyond`` + 1 (samples, input leading) at which the residuals' correlation
+    with the prewhitened input u(t − k) peaks, when that peak lies outside the 99 % band of
+    the largest of the m + 1 lags searched, is
+    the largest over every lag 0 … max_lag and not the last of them (a trend, not a lag): a
+    dead time the model lacks shows there. (k, r, band), else None."""
     e, u = np.asarray(e, float), np.asarray(u, float)
-    n = e.size
-    m = int(min(n // 4, max_lag if max_lag is not None else max(50, n // 10)))
-    if m <= beyond + 1 or np.ptp(u) == 0:
+    if np.ptp(u) == 0 or e.size < 40:
         return None
-    lags = np.arange(0, m + 1)
-    r = _xcorr(e, u, lags)
-    band = Z99 / np.sqrt(n)
+    uf, ef = prewhitened(u, e)
+    n = ef.size
+    m = int(min(n // 4, max_lag if max_lag is not None else max(50, n // 10)))
+    if m <= beyond + 2:
+        return None
+    from scipy.special import ndtri
+
+    r = _xcorr(ef, uf, np.arange(0, m + 1))
+    # the 99 % band of the largest of m + 1 correlations (Bonferroni): the band of one lag
+    # would be crossed somewhere by chance in most records when hundreds of lags are searched
+    band = float(ndtri(1 - 0.01 / (2 * (m + 1)))) / np.sqrt(n)
     k = int(np.argmax(np.abs(r)))
-    if k > beyond + 1 and abs(r[k]) > band:
+    if beyond + 1 < k < m and abs(r[k]) > band:
         return k, float(r[k]), float(band)
     return None

@@ -439,7 +439,7 @@ class Arx(Experiment):
             d["residual_input_lag_s"] = lag[0] * prep.Ts
             res.warnings.append(f"{out}: the one-step residuals correlate most with {inputs[0]} "
                                 f"{lag[0] * prep.Ts:.4g} s earlier (r = {lag[1]:+.2f}, 99 % "
-                                f"band ±{lag[2]:.2f}), beyond the model's input lags "
+                                f"band of the largest lag ±{lag[2]:.2f}), beyond the model's input lags "
                                 f"({best['nk']}…{best['nk'] + best['nb'] - 1} samples of "
                                 f"{prep.Ts:.4g} s): a dead time it lacks? raise --nk (or give "
                                 "a range, --nk A:B)")

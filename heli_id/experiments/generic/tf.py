@@ -284,7 +284,7 @@ def dead_time_hint(d, m, out, inp):
         return None
     k, r, band = peak
     return k * d.T, (f"{out}: the residuals correlate most with {inp} {k * d.T:.4g} s earlier "
-                     f"(r = {r:+.2f}, 99 % band ±{band:.2f}), beyond the model's delay of "
+                     f"(r = {r:+.2f}, 99 % band of the largest lag ±{band:.2f}), beyond the model's delay of "
                      f"{m.delay:.4g} s: a dead time the model lacks? fit with --delay estimate")
 
 
