@@ -337,3 +337,35 @@ def test_a_degree_unit_beyond_the_nominal_range_is_a_warning(tmp_path):
     assert r.parameters["k_elev"].value == pytest.approx(0.01 * 180 / np.pi, rel=1e-6)
     with pytest.raises(InputError, match="degrees\\? name the column 'angle \\[deg\\]'"):
         run_experiment("sensor-calibration", [str(bare)])
+
+
+# ------------------------------------------------------------------ a real log
+REAL = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "real", "heli2dof-lab")
+needs_real = pytest.mark.skipif(not os.path.isdir(REAL), reason="../shared/real/heli2dof-lab absent")
+
+
+@needs_real
+def test_real_pitch_dead_time_and_validation_interface(runner, tmp_path):
+    """The 2-DOF lab pitch (t 0.02–12.06 s): the default fit names the dead time its residuals
+    hold; with --delay estimate --x0 zero the fit reaches 85 % and validate on the file gives
+    the fit's own figure on the same window, and one record per log on others."""
+    pitch, yaw = os.path.join(REAL, "pitch_may19_1.csv"), os.path.join(REAL, "yaw_may19_1.csv")
+    win = {"input": "v_pitch", "output": "pitch", "poles": 2, "zeros": 1, "t_start": 0.02,
+           "t_end": 12.06}
+    plain = run_experiment("tf", [pitch], options=win).result
+    assert any("dead time" in w and "--delay estimate" in w for w in plain.warnings)
+    out = tmp_path / "pitch.toml"
+    res = runner.invoke(cli, ["fit", "tf", pitch, "--input", "v_pitch", "--output", "pitch",
+                              "--poles", "2", "--zeros", "1", "--delay", "estimate", "--x0",
+                              "zero", "--t-start", "0.02", "--t-end", "12.06", "-o", str(out),
+                              "--no-report", "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc["diagnostics"]["fit_percent"] > 85 > plain.diagnostics["fit_percent"]
+    assert doc["parameters"]["delay"]["value"] == pytest.approx(0.6, abs=0.05)
+    res = runner.invoke(cli, ["validate", str(out), pitch, yaw, "--t-start", "0.02", "--t-end",
+                              "12.06", "--json"])
+    assert res.exit_code == 0, res.output
+    same, other = json.loads(res.stdout)["diagnostics"]["validation"]
+    assert same["fit_percent"] == pytest.approx(doc["diagnostics"]["fit_percent"], abs=1e-6)
+    assert same["x0"] == other["x0"] == "zero" and other["file"] == yaw

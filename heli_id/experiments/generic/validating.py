@@ -3,7 +3,7 @@ every fit of a model shares, the window and initial-state rule, the figure of ea
 
 - ``--validate FILE`` (repeatable; a file with several runs gives one record per run);
 - ``--validate-t-start/--validate-t-end`` [s]: the part of each validation record used
-  (default: the fit's own ``--t-start/--t-end``);
+  (either given: that window, the other end open; neither: the fit's ``--t-start/--t-end``);
 - ``--validate-x0 estimate|fit|zero``: the initial state of each validation simulation
   (default: the fit's own ``--x0``): estimated on the validation record (MATLAB ``compare``'s
   default), the estimation record's fitted one (a benchmark's rule: the test record starts
@@ -34,9 +34,9 @@ def validate_options(what: str = "fit % of the model on it") -> tuple[Option, ..
         Option("validate", str, None, f"validation record (a file; repeatable): {what}",
                path=True, multiple=True),
         Option("validate_t_start", float, None, "use only samples of the validation records "
-               "with t >= this [s] (default: --t-start)"),
+               "with t >= this [s] (default: --t-start, unless --validate-t-end is given)"),
         Option("validate_t_end", float, None, "use only samples of the validation records with "
-               "t <= this [s] (default: --t-end)"),
+               "t <= this [s] (default: --t-end, unless --validate-t-start is given)"),
         Option("validate_x0", str, None, "initial state on the validation records: estimate "
                "(on each record), fit (the estimation record's fitted one), zero (at rest); "
                "default: as --x0", choices=X0_MODES),
@@ -44,11 +44,13 @@ def validate_options(what: str = "fit % of the model on it") -> tuple[Option, ..
 
 
 def window_of(options: Mapping[str, Any]) -> tuple[float | None, float | None]:
-    """The validation window: ``--validate-t-start/--validate-t-end``, else the fit's."""
+    """The validation window: ``--validate-t-start/--validate-t-end`` when either is given
+    (the other then open: the record's start or end), else the fit's ``--t-start/--t-end``."""
     a = options.get("validate_t_start")
     b = options.get("validate_t_end")
-    return (options.get("t_start") if a is None else a,
-            options.get("t_end") if b is None else b)
+    if a is None and b is None:
+        return options.get("t_start"), options.get("t_end")
+    return a, b
 
 
 def validation_inputs(options: Mapping[str, Any]) -> list:
