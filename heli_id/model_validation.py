@@ -187,9 +187,4 @@ def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=No
 
 def validation_lines(records: list[dict]) -> list[str]:
     """The terminal lines of ``diagnostics.validation`` entries."""
-    out = []
-    for r in records:
-        rec = ValidationRecord(file=r["file"], window=tuple(r["window"]), x0=r["x0"],
-                               fit_percent=r["fit_percent"], rmse=r["rmse"])
-        out.append(rec.text())
-    return out
+    return [ValidationRecord.from_json(r).text() for r in records]

@@ -222,7 +222,8 @@ def test_terminal_output_units_and_written_files(runner, chain, tmp_path):
     lines = res.output.splitlines()
     coef = [ln for ln in lines if "arx_y_elev_a1 =" in ln][0]
     assert not coef.rstrip().endswith(" 1"), coef            # no unit "1" appended
-    assert "fit (simulation on the validation file" in res.output
+    assert "fit (simulation on the estimation record)" in res.output
+    assert f"validation on {c / 'arx_prbs_validation.csv'} [" in res.output
     wrote = [ln for ln in lines if ln.strip().startswith("wrote")][0]
     figs = sorted(os.path.join(str(tmp_path / "figs"), f) for f in os.listdir(tmp_path / "figs"))
     assert figs and all(f in wrote for f in figs)

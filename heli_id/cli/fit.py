@@ -86,19 +86,11 @@ def fit_lines(diags) -> list[str]:
         else:
             continue
         out.append(f"  {what}: {v}")
-    for rec in diags.get("validation") or () if isinstance(diags.get("validation"), list) else ():
-        out.append("  " + validation_line(rec))
+    if isinstance(diags.get("validation"), list):
+        from heli_id.fitting.validation_records import ValidationRecord
+
+        out += ["  " + ValidationRecord.from_json(v).text() for v in diags["validation"]]
     return out
-
-
-def validation_line(rec: dict) -> str:
-    """One validation record (``diagnostics.validation``'s entry) on one line."""
-    fp, rm = rec["fit_percent"], rec["rmse"]
-    per = (", ".join(f"{k} {v:.2f} % (RMSE {rm[k]:.4g})" for k, v in fp.items())
-           if isinstance(fp, dict) else f"{fp:.2f} % (RMSE {rm:.4g})")
-    w = rec["window"]
-    return (f"validation on {rec['file']} [{w[0]:.6g} s, {w[1]:.6g} s], x0 {rec['x0']}: "
-            f"fit {per}")
 
 
 def _keys(keys) -> str:

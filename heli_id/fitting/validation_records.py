@@ -48,6 +48,16 @@ class ValidationRecord:
         return {"file": self.file, "window": [float(self.window[0]), float(self.window[1])],
                 "x0": self.x0, "fit_percent": plain(self.fit_percent), "rmse": plain(self.rmse)}
 
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "ValidationRecord":
+        """The record of a ``diagnostics.validation`` entry (non-finite numbers may come as
+        the strings "nan", "inf")."""
+        def num(v):
+            return {k: float(x) for k, x in v.items()} if isinstance(v, Mapping) else float(v)
+
+        return cls(file=str(d["file"]), window=(float(d["window"][0]), float(d["window"][1])),
+                   x0=str(d["x0"]), fit_percent=num(d["fit_percent"]), rmse=num(d["rmse"]))
+
     def by_output(self, what: str = "fit_percent") -> dict[str, float]:
         """``fit_percent`` (or ``rmse``) keyed by output; a one-output record's key is ''."""
         v = getattr(self, what)
