@@ -57,6 +57,10 @@ REPEATABLE = {"input", "output", "fix"}   # --input u1 --input u2 (joined for th
 
 def _option_decorator(opt):
     flag = "--" + opt.name.replace("_", "-")
+    if opt.multiple:                     # a list for the library (--validate A --validate B)
+        return click.option(flag, opt.name, multiple=True, type=opt.type,
+                            callback=lambda ctx, param, v: list(v) or None,
+                            help=opt.help + " [repeatable]")
     if opt.name in REPEATABLE:
         return click.option(flag, opt.name, multiple=True, help=opt.help + " [repeatable; "
                             f"default {opt.default}]")
@@ -74,8 +78,7 @@ def fit_lines(diags) -> list[str]:
     """The fit % lines of a result (simulation or prediction, estimation and validation)."""
     out = []
     kind = diags.get("fit_percent_kind")
-    for key, what in (("fit_percent", f"fit ({kind})" if kind else "fit"),
-                      ("validation_fit_percent", "fit (simulation on the validation record)")):
+    for key, what in (("fit_percent", f"fit ({kind})" if kind else "fit"),):
         v = diags.get(key)
         if isinstance(v, dict):
             v = ", ".join(f"{k} {x:.2f} %" for k, x in v.items() if isinstance(x, (int, float)))
@@ -84,6 +87,10 @@ def fit_lines(diags) -> list[str]:
         else:
             continue
         out.append(f"  {what}: {v}")
+    if isinstance(diags.get("validation"), list):
+        from heli_id.fitting.validation_records import ValidationRecord
+
+        out += ["  " + ValidationRecord.from_json(v).text() for v in diags["validation"]]
     return out
 
 

@@ -51,7 +51,10 @@ from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option
 from heli_id.fitting.arx import (decimation_auto, downsample, fit_arx, fit_arx_iv, order_table,
                                  parse_range)
-from heli_id.fitting.residuals import fit_percent, residual_report
+from heli_id.experiments.generic.validating import (check_columns, record_figure,
+                                                    validate_options, validation_inputs)
+from heli_id.fitting.residuals import fit_percent, residual_input_lag, residual_report
+from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, Table, pole_zero_figure
 
@@ -106,7 +109,7 @@ def operating_point(rec, t, U, Y, inputs, outputs, options):
 
 
 def prepare(rec, inputs, outputs, options, q_fixed: int | None = None) -> Prepared:
-    t = rec.uniform_time(20, "an ARX fit")
+    t = rec.uniform_time(20, "an ARX fit", any_rate=True)
     U = np.column_stack([rec.signal(u) for u in inputs])
     for k, u in enumerate(inputs):
         if np.ptp(U[:, k]) <= 1e-12 * max(1.0, float(np.max(np.abs(U[:, k])))):
@@ -291,35 +294,26 @@ class Arx(Experiment):
                choices=("ls", "iv")),
         Option("select", str, "simulation", "order choice: fewest parameters within one point "
                "of the best simulation fit, or the lowest AIC", choices=("simulation", "aic")),
-        Option("validate", str, None, "validation record (CSV/HDF5 file)", path=True),
         Option("holdout", float, 0.0, "fraction at the end held out for validation when no "
                "--validate file is given (0: validate on the estimation record, and say so)"),
-    )
+    ) + validate_options("simulation fit % of the model on it")[:3]   # no state: no x0
 
     def uses(self, options):
         return ("I_elev", "B_elev", "tau_g", "k_elev", "y_elev0")
+
+    def check_record(self, record, options):
+        check_columns(record, self.name, options)
 
     def gives(self, options):
         return ()
 
     def _split(self, prep: Prepared, inputs, outputs, options) -> Split:
-        if options["validate"]:
-            if len(options["validate"]) != 1:
-                raise InputError(f"arx: the validation file holds {len(options['validate'])} runs "
-                                 f"({', '.join(r.run or r.label for r in options['validate'])}): "
-                                 "pick one with --run")
-            vrec = options["validate"][0]
-            v = prepare(vrec, inputs, outputs, options,
-                        q_fixed=int(round(prep.decimation["q"])))
-            if abs(v.Ts - prep.Ts) > 1e-9 * prep.Ts:
-                raise InputError(f"{vrec.label}: sample time {v.Ts:g} s differs from the "
-                                 f"estimation record's {prep.Ts:g} s")
-            return Split(prep.U, prep.Y, v.U, v.Y, slice(None), f"validation file {vrec.label}")
         h = options["holdout"]
         if h == 0:
             return Split(prep.U, prep.Y, prep.U, prep.Y, slice(None),
-                         "estimation record (no validation data: give --validate FILE or "
-                         "--holdout F)")
+                         "estimation record" + ("" if options.get("validate") else
+                                                " (no validation data: give --validate FILE "
+                                                "or --holdout F)"))
         if not 0 < h < 0.9:
             raise InputError(f"arx: --holdout {h} must be between 0 and 0.9")
         cut = int(round((1 - h) * prep.U.shape[0]))
@@ -338,14 +332,14 @@ class Arx(Experiment):
         sp = self._split(prep, inputs, outputs, options)
         ranges = [parse_range(options[k], k) for k in ("na", "nb", "nk")]
         res = ExperimentResult(self.name, {}, {
-            "Ts": prep.Ts, "validation": sp.label, "decimation": prep.decimation,
+            "Ts": prep.Ts, "decimation": prep.decimation,
             "detrend": prep.detrend, "method": options["method"],
             "operating_point": {**{u: float(v) for u, v in zip(inputs, prep.u0)},
                                 **{y: float(v) for y, v in zip(outputs, prep.y0)}}})
-        per_output = {}
+        per_output, models = {}, {}
         for j, out in enumerate(outputs):
-            per_output[out] = self._one_output(res, out, inputs, sp, j, ranges, prep, upstream,
-                                               options)
+            per_output[out], models[out] = self._one_output(res, out, inputs, sp, j, ranges,
+                                                            prep, upstream, options)
         first = per_output[outputs[0]]
         res.diagnostics.update({"outputs": per_output,
                                 "fit_percent": first["fit_percent_simulation"],
@@ -354,8 +348,39 @@ class Arx(Experiment):
         for k in ("pole_distance_relative", "pendulum_poles"):
             if k in first:
                 res.diagnostics[k] = first[k]
+        lags = {o: d["residual_input_lag_s"] for o, d in per_output.items()
+                if "residual_input_lag_s" in d}
+        if lags:
+            res.diagnostics["residual_input_lag_s"] = lags
+        res.warnings.extend(w for w in [records[0].time_hint()] if w)
+        vrecs = validation_inputs(options)
+        if vrecs:
+            checked = [self._validate(res, models, v, inputs, outputs, prep, options)
+                       for v in vrecs]
+            res.diagnostics["validation"] = [r.to_json() for r in checked]
+            res.warnings.extend(carry_over_warnings(
+                {o: d["fit_percent_simulation"] for o, d in per_output.items()}, checked))
         res.upstream_used.update(self.upstream_used(upstream, options))
         return res
+
+    def _validate(self, res, models, vrec, inputs, outputs, prep, options):
+        """The models simulated on a validation record (its operating point removed as on
+        the estimation record, decimated alike; no state: the record's first samples start
+        each simulation): the record's ValidationRecord, its figures into ``res``."""
+        v = prepare(vrec, inputs, outputs, options, q_fixed=int(round(prep.decimation["q"])))
+        if abs(v.Ts - prep.Ts) > 1e-9 * prep.Ts:
+            raise InputError(f"{vrec.label}: sample time {v.Ts:g} s differs from the "
+                             f"estimation record's {prep.Ts:g} s")
+        t = vrec.signal("t")
+        tv = t[0] + np.arange(v.Y.shape[0]) * v.Ts
+        ys = {o: v.Y[:, j] for j, o in enumerate(outputs)}
+        yh = {o: models[o].simulate(v.Y[:, j], v.U) for j, o in enumerate(outputs)}
+        rec = validation_record(file=vrec.label, t=tv, y=ys, yhat=yh, x0="data",
+                                single=len(outputs) == 1)
+        for o in outputs:
+            res.figures.append(record_figure(f"arx_{o}", rec, tv, ys[o], yh[o], o,
+                                             vrec.unit(o)))
+        return rec
 
     def _estimate(self, out, inputs, sp: Split, j, ranges, prep, options):
         """The order table, every stable candidate's simulation fit, the chosen model."""
@@ -425,7 +450,71 @@ class Arx(Experiment):
                       "pole_distance": dist, "pole_distance_relative": rel})
             res.notes.append(f"{out}: the ARX poles nearest the body-dynamics pendulum lie "
                              f"{100 * max(rel):.1f} % of |s| away")
+        lag = residual_input_lag((yv - ypred)[na:], sp.Uv[sp.score][na:, 0] if yv.size <
+                                 yv_all.size else sp.Uv[na:, 0], best["nk"] + best["nb"] - 2)
+        if lag is not None:
+            d["residual_input_lag_s"] = lag[0] * prep.Ts
+            res.warnings.append(f"{out}: the one-step residuals correlate most with {inputs[0]} "
+                                f"{lag[0] * prep.Ts:.4g} s earlier (r = {lag[1]:+.2f}, 99 % "
+                                f"band of the largest lag ±{lag[2]:.2f}), beyond the model's input lags "
+                                f"({best['nk']}…{best['nk'] + best['nb'] - 1} samples of "
+                                f"{prep.Ts:.4g} s): a dead time it lacks? raise --nk (or give "
+                                "a range, --nk A:B)")
         res.tables.append(order_rows_table(out, rows, sims))
         res.figures.extend(output_figures(out, inputs, rows, np.arange(yv.size) * prep.Ts, yv,
                                           ysim, ypred, fsim, fpred, rr, spc, phys, sp.label))
-        return d
+        return d, m
+
+
+def arx_simulate(A, Bs, y, U) -> np.ndarray:
+    """A(z)·y = Σ_j B_j(z)·u_j simulated from the inputs, the first samples of y starting it
+    (as :meth:`heli_id.fitting.arx.ArxModel.simulate`)."""
+    from scipy.signal import lfilter, lfiltic
+
+    A = np.asarray(A, float)
+    n0 = max([A.size - 1] + [len(b) - 1 for b in Bs] + [1])
+    x = sum(lfilter(np.asarray(b, float), [1.0], U[:, j]) for j, b in enumerate(Bs))
+    zi = lfiltic([1.0], A, y[:n0][::-1], x[:n0][::-1])
+    out = np.array(y, float)
+    out[n0:], _ = lfilter([1.0], A, x[n0:], zi=zi)
+    return out
+
+
+def validate_arx_file(params, records, *, t_start=None, t_end=None, x0=None, model=None):
+    """``heli-id validate`` of a ``fit arx`` parameter file (the VALIDATORS entry "arx"): the
+    polynomials simulated on every record, prepared (operating point, decimation) as the fit
+    prepared its records. ARX has no state: its simulation starts from the record's first
+    samples (``x0`` "data")."""
+    from heli_id.model_validation import last_fit, source_path, windowed
+
+    path = source_path(params)
+    if model or x0 not in (None, "data"):
+        raise InputError(f"{path}: a fit arx parameter file: no --model, and no initial state "
+                         "to choose (the simulation starts from each record's first samples)")
+    prov = last_fit(params, ("arx",))
+    opts, diag = dict(Arx().resolve_options(prov.get("options") or {})), \
+        prov.get("diagnostics") or {}
+    inputs = [s.strip() for s in opts["input"].split(",") if s.strip()]
+    outputs = [s.strip() for s in opts["output"].split(",") if s.strip()]
+    q = int(round((diag.get("decimation") or {}).get("q", 1)))
+    recs, figs = [], []
+    for rec in windowed(records, t_start, t_end):
+        v = prepare(rec, inputs, outputs, opts, q_fixed=q)
+        if diag.get("Ts") and abs(v.Ts - float(diag["Ts"])) > 1e-6 * v.Ts:
+            raise InputError(f"{rec.label}: sample time {v.Ts:g} s (decimated by {q}) differs "
+                             f"from the model's {float(diag['Ts']):g} s")
+        tv = rec.signal("t")[0] + np.arange(v.Y.shape[0]) * v.Ts
+        ys = {o: v.Y[:, j] for j, o in enumerate(outputs)}
+        yh = {}
+        for j, o in enumerate(outputs):
+            try:
+                A = params.matrices[f"arx_A_{o}"]["value"]
+                Bs = [params.matrices[f"arx_B_{o}_{u}"]["value"] for u in inputs]
+            except KeyError:
+                raise InputError(f"{path}: no ARX polynomials of {o}") from None
+            yh[o] = arx_simulate(A, Bs, v.Y[:, j], v.U)
+        r = validation_record(file=rec.label, t=tv, y=ys, yhat=yh, x0="data",
+                              single=len(outputs) == 1)
+        recs.append(r)
+        figs += [record_figure(f"arx_{o}", r, tv, ys[o], yh[o], o, rec.unit(o)) for o in outputs]
+    return recs, figs
