@@ -176,7 +176,7 @@ def residual_input_lag(e: np.ndarray, u: np.ndarray, beyond: int,
         return None
     from scipy.special import ndtri
 
-    r = _xcorr(ef, uf, np.arange(0, m + 1))
+    r = xcorr(ef, uf, np.arange(0, m + 1))
     # the 99 % band of the largest of m + 1 correlations (Bonferroni): the band of one lag
     # would be crossed somewhere by chance in most records when hundreds of lags are searched
     band = float(ndtri(1 - 0.01 / (2 * (m + 1)))) / np.sqrt(n)

@@ -35,7 +35,7 @@ from heli_id.experiments.generic.validating import (check_columns, record_figure
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent, residual_input_lag
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
-from heli_id.report.figures import Figure, Series, pole_zero_figure, simulation_figures
+from heli_id.report.figures import pole_zero_figure, simulation_figures
 
 
 def _names(options, key) -> list[str]:
