@@ -46,8 +46,6 @@ def arx_regressor(y: np.ndarray, U: np.ndarray, na: int, nb: Sequence[int], nk: 
 
 def _solve(Phi: np.ndarray, Y: np.ndarray):
     """θ, (ΦᵀΦ)⁻¹ and the condition number of the column-scaled problem."""
-    from scipy.linalg import cho_factor, cho_solve
-
     d = np.sqrt(np.einsum("ij,ij->j", Phi, Phi))
     d = np.where(d > 0, d, 1.0)
     G = (Phi.T @ Phi) / np.outer(d, d)
@@ -55,9 +53,9 @@ def _solve(Phi: np.ndarray, Y: np.ndarray):
     ev = np.linalg.eigvalsh(G)
     cond = float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
     if cond < 1e7:
-        c = cho_factor(G)
-        ts = cho_solve(c, g)
-        Ginv = cho_solve(c, np.eye(G.shape[0]))
+        Li = np.linalg.inv(np.linalg.cholesky(G))          # G = LLᵀ, G⁻¹ = L⁻ᵀL⁻¹
+        Ginv = Li.T @ Li
+        ts = Li.T @ (Li @ g)
     else:   # ill-conditioned: QR/SVD on the data itself
         ts, *_ = np.linalg.lstsq(Phi / d, Y, rcond=None)
         Ginv = np.linalg.pinv(G)
@@ -105,7 +103,7 @@ class ArxModel:
 
     def simulate(self, y, U) -> np.ndarray:
         """Simulation from the inputs; the first n0 outputs of the data start it."""
-        from scipy.signal import lfilter, lfiltic
+        from heli_id.fitting.recursion import lfilter, lfiltic
 
         y = np.asarray(y, float)
         U = np.asarray(U, float).reshape(y.size, -1)
@@ -113,7 +111,7 @@ class ArxModel:
         # y = Σ_j B_j/A·u_j + initial-condition response; done as one recursion
         x = np.zeros(y.size)
         for j in range(U.shape[1]):
-            x += lfilter(self.B(j), [1.0], U[:, j])
+            x += np.convolve(U[:, j], self.B(j))[:y.size]
         zi = lfiltic([1.0], self.A, y[:n0][::-1], x[:n0][::-1])
         out = np.empty_like(y)
         out[:n0] = y[:n0]
@@ -199,11 +197,14 @@ def downsample(x: np.ndarray, q: int) -> np.ndarray:
     zeros: a zero-padded filter invents a transient at both ends of a raw log."""
     if q <= 1:
         return np.asarray(x, float)
-    from scipy.signal import firwin, resample_poly
-
-    return resample_poly(np.asarray(x, float), 1, q, window=firwin(20 * q + 1, 1.0 / q,
-                                                                   window="hamming"),
-                         padtype="edge")
+    x = np.asarray(x, float)
+    m = np.arange(20 * q + 1) - 10 * q               # firwin(20q + 1, 1/q, window="hamming")
+    h = np.sinc(m / q) / q * np.hamming(m.size)
+    h /= h.sum()
+    # resample_poly(x, 1, q, window=h, padtype="edge"): y_k = Σ_m h_m x(qk + 10q − m)
+    xp = np.r_[np.full(10 * q, x[0]), x, np.full(11 * q, x[-1])]
+    windows = np.lib.stride_tricks.sliding_window_view(xp, h.size)[:-(-x.size // q) * q:q]
+    return windows @ h[::-1]
 
 
 def continuous_bandwidth(m: "ArxModel", level: float = 0.03) -> float:
@@ -249,7 +250,7 @@ def fit_arx_iv(y, U, output: str, inputs: Sequence[str], na: int, nb: Sequence[i
     simulation of the previous estimate, all of it prefiltered by 1/Â (the refined IV of
     Young; consistent under output noise, where least squares is biased). Starts from least
     squares; the covariance is s²·(ZᵀΦ)⁻¹ZᵀZ(ΦᵀZ)⁻¹ at the last iterate."""
-    from scipy.signal import lfilter
+    from heli_id.fitting.recursion import lfilter
 
     y = np.asarray(y, float)
     U = np.asarray(U, float).reshape(y.size, -1)

@@ -45,7 +45,7 @@ def _xcorr(a: np.ndarray, b: np.ndarray, lags: np.ndarray) -> np.ndarray:
 
 def autocorrelation_test(e: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
     """Whiteness of ``e``: ρ_k for k = 1..max_lag, the 99 % band and a χ² p-value."""
-    from scipy.special import chdtrc
+    from heli_id.fitting.distributions import chi2_sf
 
     e = np.asarray(e, float)
     n = e.size
@@ -54,7 +54,7 @@ def autocorrelation_test(e: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
     rho = _xcorr(e, e, lags)
     band = Z99 / np.sqrt(n)
     q = float(n * np.sum(rho ** 2))
-    p = float(chdtrc(m, q))
+    p = chi2_sf(m, q)
     outside = int(np.sum(np.abs(rho) > band))
     return {"lags": lags.tolist(), "rho": rho.tolist(), "band99": float(band),
             "outside": outside, "q": q, "p_value": p, "white": bool(p > 0.01)}
@@ -67,8 +67,7 @@ def cross_correlation_test(u: np.ndarray, e: np.ndarray, max_lag: int = 25) -> d
     n = e.size
     m = int(max(1, min(max_lag, n // 4)))
     lags = np.arange(-m, m + 1)
-    from scipy.linalg import toeplitz
-    from scipy.special import chdtrc
+    from heli_id.fitting.distributions import chi2_sf
 
     r = _xcorr(e, u, lags)
     band = Z99 / np.sqrt(n)
@@ -77,11 +76,11 @@ def cross_correlation_test(u: np.ndarray, e: np.ndarray, max_lag: int = 25) -> d
     # the input's autocorrelation matrix R_u (Ljung §16.6): ζ = N·rᵀR_u⁻¹r is χ²(2m+1).
     # (A coloured input correlates neighbouring lags: N·Σr² alone would over-reject.)
     ru = _xcorr(u, u, np.arange(lags.size))
-    Ru = toeplitz(ru)
+    Ru = ru[np.abs(np.subtract.outer(np.arange(ru.size), np.arange(ru.size)))]   # Toeplitz
     sol = np.linalg.lstsq(Ru, r, rcond=1e-10)[0]
     q = float(n * r @ sol)
     rank = int(np.linalg.matrix_rank(Ru, tol=1e-10 * max(1.0, np.abs(Ru).max())))
-    p = float(chdtrc(max(rank, 1), q))
+    p = chi2_sf(max(rank, 1), q)
     return {"lags": lags.tolist(), "r": r.tolist(), "band99": float(band), "outside": outside,
             "q": q, "p_value": p, "independent": bool(p > 0.01)}
 

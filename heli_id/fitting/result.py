@@ -86,9 +86,9 @@ class FitResult:
 
     def confidence_interval(self, level: float = 0.95) -> np.ndarray:
         """Two-sided intervals θ ± t_{dof}·se (Student t: s² is estimated)."""
-        from scipy.special import stdtrit
+        from heli_id.fitting.distributions import t_ppf
 
-        q = float(stdtrit(max(self.dof, 1), 0.5 + level / 2))
+        q = t_ppf(max(self.dof, 1), 0.5 + level / 2)
         return np.column_stack([self.values - q * self.stderr, self.values + q * self.stderr])
 
     def diagnostics(self) -> dict[str, Any]:

@@ -16,10 +16,11 @@ Exact ZOH simulation
 Controllable canonical form of 1/A: z = (ξ, ξ', …, ξ^(N−1)), ż = A_c z + e_N u(t − τ). With
 τ = (d + f)T (d integer, 0 ≤ f < 1), one period is exactly z_{k+1} = Φ z_k + Γ_0 u_{k−d} +
 Γ_1 u_{k−d−1} (blocks of matrix exponentials of [[A_c, e_N], [0, 0]]). The sampled ξ^(m) are the
-outputs of discrete filters N_m(z)/D(z), D(z) = Π(1 − e^(p_i T) z⁻¹) with the poles p_i of A,
-whose numerators come from the Markov parameters Φ^(j−1)Γ; each is applied as second-order
-sections built from the exact poles (direct-form filtering loses ~1e-9 relative at 100 Hz and
-~1e-5 at 1 kHz on a 4th-order CE150-like model; the sections keep 1e-13 … 1e-11).
+states of that recursion, run as such (:mod:`heli_id.fitting.recursion`: O(n) in C, or
+blocked matrix products): Φ carries the exact poles, so the sampled states keep 1e-13 … 1e-11
+relative where direct-form filtering by N_m(z)/D(z), D(z) = Π(1 − e^(p_i T) z⁻¹), loses ~1e-9 at
+100 Hz and ~1e-5 at 1 kHz on a 4th-order CE150-like model. The free responses' basis (impulse
+responses of z^(−j)/D) runs through the same recursion (:func:`free_basis`).
 
 Separable structure (variable projection; Golub & Pereyra 1973)
 ---------------------------------------------------------------
@@ -46,6 +47,11 @@ grid minima (the full product grid for N ≤ 2; factor by factor beyond, which o
 and the lab logs' third-order fits reaches the same optimum as the full grid at a twentieth of
 its evaluations).
 
+The local searches are the project's Levenberg-Marquardt (:mod:`heli_id.fitting.lm`) on
+forward differences (central ones in the delay search), the linear solves QR of the column-scaled
+Ψ; nothing here imports scipy (``scipy.signal`` and ``scipy.optimize`` alone take seconds to
+import, more than a small fit's numbers).
+
 Covariance: s²·(JᵀJ)⁻¹ with J = ∂ŷ/∂(a, b, c, d[, τ]) (central differences in a and τ, the
 exact columns Ψ for the linear ones), through :func:`heli_id.fitting.result.build_result`.
 """
@@ -55,10 +61,12 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from heli_id.errors import FitError
+from heli_id.fitting.recursion import held_input_states, state_recursion
 from heli_id.fitting.result import FitResult, build_result
 
 ZETAS = (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0, 1.5, 3.0, 10.0)
@@ -147,65 +155,52 @@ def zoh_blocks(A, T: float, frac: float = 0.0):
     return E1[:N, :N] @ E2[:N, :N], E1[:N, N].copy(), E1[:N, :N] @ E2[:N, N]
 
 
-def _markov_num(Dz, Phi, G) -> np.ndarray:
-    """Numerators (rows: state index) of (zI − Φ)⁻¹Γ = N(z⁻¹)/D(z⁻¹)."""
-    N = Phi.shape[0]
-    h = np.zeros((N + 1, N))
-    v = G.copy()
-    for j in range(1, N + 1):
-        h[j] = v
-        v = Phi @ v
-    num = np.zeros((N, N + 1))
-    for j in range(N + 1):
-        num[:, j] = sum(Dz[i] * h[j - i] for i in range(j + 1))
-    return num
-
-
 def discrete_den(A, T: float) -> np.ndarray:
     return np.real(np.poly(np.exp(np.roots(A) * T)))
 
 
-def state_filters(A, T: float, delay: float = 0.0):
-    """Filters u → ξ^(m): (numerators N × L with the integer delay folded in, d, f)."""
-    A = np.asarray(A, float)
-    N = len(A) - 1
+def state_blocks(A, T: float, delay: float = 0.0):
+    """(Φ, Γ_0, Γ_1, d) of the held input with the delay τ = (d + f)T."""
     d = int(math.floor(delay / T + 1e-12))
     f = delay / T - d
     f = 0.0 if f < 1e-12 else f
-    Phi, G0, G1 = zoh_blocks(A, T, f)
-    Dz = discrete_den(A, T)
-    num = np.zeros((N, N + 2 + d))
-    num[:, d:d + N + 1] += _markov_num(Dz, Phi, G0)
-    if f > 0:
-        num[:, d + 1:d + N + 2] += _markov_num(Dz, Phi, G1)
-    return num, d, f
+    Phi, G0, G1 = zoh_blocks(np.asarray(A, float), T, f)
+    return Phi, G0, G1, d
 
 
-def sos_apply(numz, pz, x) -> np.ndarray:
-    """x filtered by Σ n_j z^(−j) / Π(1 − p z⁻¹) as second-order sections, the poles exact."""
-    from scipy.signal import sosfilt, zpk2sos
-
-    nz = np.flatnonzero(numz != 0)
-    if nz.size == 0:
-        return np.zeros_like(x)
-    k, last = nz[0], nz[-1]
-    sos = zpk2sos(np.roots(numz[k:last + 1]), pz, numz[k])
-    xs = np.r_[np.zeros(k), x][:x.size] if k else x
-    return sosfilt(sos, xs)
+def sampled_states(A, u, T: float, delay: float = 0.0) -> np.ndarray:
+    """(n × N) samples of ξ^(m), m < N: x_k = Φ x_(k−1) + Γ_0 u_(k−1−d) + Γ_1 u_(k−2−d), x_0 = 0."""
+    Phi, G0, G1, d = state_blocks(A, T, delay)
+    n = u.size
+    q = np.r_[np.zeros(d + 1), u][:n]
+    return held_input_states(Phi, G0, G1, q)
 
 
 def free_basis(A, T: float, n: int) -> np.ndarray:
-    """n × N basis of the sampled free responses of 1/A(s) (impulse responses of z^(−j)/D)."""
-    from scipy.signal import sosfilt, zpk2sos
-
+    """n × N basis of the sampled free responses of 1/A(s): the impulse responses of z^(−j)/D,
+    f_j[k] = h[k − j]. The impulse response h of 1/D continued backwards is a free response
+    with h[1 − N … −1] = 0, h[0] = 1, so g[m] = h[m − N + 1] = ξ_m of the sampled system from
+    the initial state z* with e₁ᵀΦ^m z* = δ_(m, N−1) (m < N), run by the same recursion as the
+    forced states; it stops once it has decayed below 10⁻²⁰ of its start (zero beyond). An
+    error in z* only mixes the free responses (the span, and so every fit, is unchanged): the
+    basis is as accurate as the states (direct-form or cascaded sections of poles near z = 1
+    lose ~1e-10 relative here)."""
+    A = np.asarray(A, float)
     N = len(A) - 1
-    sos = zpk2sos([], np.exp(np.roots(A) * T), 1.0)
-    F = np.empty((n, N))
-    for j in range(N):
-        imp = np.zeros(n)
-        imp[j] = 1.0
-        F[:, j] = sosfilt(sos, imp)
-    return F
+    Phi = zoh_blocks(A, T)[0]
+    rho = float(np.max(np.abs(np.exp(np.roots(A) * T))))
+    m = n + N - 1
+    if rho < 1:
+        m = min(m, 2 * N + 64 + int(math.ceil(-46.0 * N / math.log(max(rho, 1e-300)))))
+    O = np.empty((N, N))
+    row = np.eye(N)[0]
+    for k in range(N):
+        O[k] = row
+        row = row @ Phi
+    W = np.zeros((m, N))
+    W[0] = np.linalg.solve(O, np.eye(N)[-1])
+    g = np.r_[state_recursion(Phi, W)[:, 0], np.zeros(max(0, n + N - 1 - m))]
+    return np.column_stack([g[N - 1 - j:N - 1 - j + n] for j in range(N)])
 
 
 def regressors(A, u, T: float, M: int, x0: str = "estimate", delay: float = 0.0,
@@ -214,9 +209,9 @@ def regressors(A, u, T: float, M: int, x0: str = "estimate", delay: float = 0.0,
     (``x0 = "estimate"``) and a constant (``offset``): ŷ = Ψβ exactly."""
     A = np.asarray(A, float)
     N, n = len(A) - 1, u.size
-    num, d, f = state_filters(A, T, delay)
-    pz = np.exp(np.roots(A) * T)
-    X = np.column_stack([sos_apply(num[m], pz, u) for m in range(N)])
+    d = int(math.floor(delay / T + 1e-12))
+    f = 0.0 if delay / T - d < 1e-12 else delay / T - d
+    X = sampled_states(A, u, T, delay)
     cols = []
     for i in range(M + 1):                 # b_i multiplies s^(M−i) ξ
         m = M - i
@@ -244,13 +239,8 @@ def foh_filter_states(A, w, T: float) -> np.ndarray:
     Mx[N, N + 1] = 1.0
     E = expm(Mx * T)
     Phi, G, L = E[:N, :N], E[:N, N], E[:N, N + 1] / T
-    Dz = discrete_den(A, T)
-    num = np.zeros((N, N + 2))
-    num[:, :N + 1] += _markov_num(Dz, Phi, L)          # applied to w_{k+1}
-    num[:, 1:N + 2] += _markov_num(Dz, Phi, G - L)
-    pz = np.exp(np.roots(A) * T)
-    v = np.r_[w[1:], w[-1]]
-    return np.column_stack([sos_apply(num[m], pz, v) for m in range(N)])
+    # x_k = Φ x_(k−1) + L w_k + (G − L) w_(k−1), x_0 = 0
+    return held_input_states(Phi, L, G - L, np.r_[0.0, w[1:]])
 
 
 def srivc(u, y, T: float, N: int, M: int, A0, x0: str = "estimate", offset: bool = False,
@@ -303,11 +293,17 @@ class Setup:
 
 
 def solve_linear(Psi, y):
-    """Column-scaled least squares: β and the residual."""
-    from scipy.linalg import lstsq
-
-    d = np.where((dn := np.linalg.norm(Psi, axis=0)) > 0, dn, 1.0)
-    beta = lstsq(Psi / d, y, lapack_driver="gelsy", check_finite=False)[0] / d
+    """Column-scaled least squares: β and the residual (QR of [Ψ/d | y], R only; an SVD
+    with the machine-precision rank when R is singular)."""
+    p = Psi.shape[1]
+    d = np.where((dn := np.sqrt(np.einsum("ij,ij->j", Psi, Psi))) > 0, dn, 1.0)
+    Ps = Psi / d
+    R = np.linalg.qr(np.column_stack([Ps, y]), mode="r")
+    diag = np.abs(np.diag(R)[:p])
+    if p and diag.min() > np.finfo(float).eps * max(Psi.shape) * diag.max():
+        beta = np.linalg.solve(np.triu(R[:p, :p]), R[:p, p]) / d
+    else:
+        beta = np.linalg.lstsq(Ps, y, rcond=None)[0] / d
     return beta, y - Psi @ beta
 
 
@@ -332,20 +328,59 @@ def cost(s: Setup, theta) -> float:
     return float(r @ r)
 
 
-def local_search(s: Setup, theta0, max_nfev: int = 400, delay: float | None = None):
-    """Levenberg-Marquardt on the N log-factor parameters of the concentrated cost."""
-    from scipy.optimize import least_squares
+class Search(NamedTuple):
+    x: np.ndarray
+    cost: float          # ½‖r‖²
+    nfev: int
 
-    return least_squares(lambda th: residual(s, th, delay), np.asarray(theta0, float),
-                         method="lm", x_scale=1.0, max_nfev=max_nfev, xtol=1e-12, ftol=1e-12,
-                         gtol=1e-12, diff_step=1e-6)
+
+def least_squares_fd(fun, x0, *, rel: float, ftol: float, max_nfev: int, central: bool = False,
+                     lower=None, upper=None) -> Search:
+    """½‖fun(x)‖² by :func:`heli_id.fitting.lm.levenberg_marquardt` with a finite-difference
+    Jacobian (steps rel·|x_j|, rel where x_j = 0, as MINPACK takes them; central differences
+    on request), within [lower, upper]; stops after about ``max_nfev`` residuals."""
+    from heli_id.fitting.lm import levenberg_marquardt
+
+    x0 = np.asarray(x0, float)
+    lo = np.full(x0.size, -np.inf) if lower is None else np.asarray(lower, float)
+    hi = np.full(x0.size, np.inf) if upper is None else np.asarray(upper, float)
+    count = [0]
+
+    def rr(x):
+        count[0] += 1
+        return fun(x)
+
+    def rj(x):
+        r = rr(x)
+        J = np.empty((r.size, x.size))
+        for j in range(x.size):
+            h = rel * (abs(x[j]) if x[j] != 0 else 1.0)
+            e = np.zeros(x.size)
+            up = min(x[j] + h, hi[j]) - x[j]
+            if central:
+                dn = x[j] - max(x[j] - h, lo[j])
+                e[j] = 1.0
+                J[:, j] = (rr(x + up * e) - rr(x - dn * e)) / (up + dn)
+            else:
+                e[j] = up if up > 0 else -h
+                J[:, j] = (rr(x + e) - r) / e[j]
+        return r, J
+
+    per_iter = 2 + x0.size * (2 if central else 1)
+    out = levenberg_marquardt(rj, rr, x0, lo, hi, max_iter=max(1, max_nfev // per_iter),
+                              ftol=ftol)
+    return Search(out.x, float(0.5 * out.residual @ out.residual), count[0])
+
+
+def local_search(s: Setup, theta0, max_nfev: int = 400, delay: float | None = None) -> Search:
+    """Levenberg-Marquardt on the N log-factor parameters of the concentrated cost."""
+    return least_squares_fd(lambda th: residual(s, th, delay), theta0, rel=1e-6, ftol=1e-12,
+                            max_nfev=max_nfev)
 
 
 def polish(s: Setup, A):
     """A last LM on the raw coefficients a (unconstrained: a pole may cross into the right
     half plane here, and is then refused), in units of |a_i| + 10⁻³·ω^i about the start."""
-    from scipy.optimize import least_squares
-
     A = np.asarray(A, float)
     N = len(A) - 1
     # a pole at the origin must still be free to move: the slowest frequency the record shows
@@ -354,9 +389,8 @@ def polish(s: Setup, A):
 
     def coeffs(p):
         return np.r_[1.0, A[1:] + (p - 1.0) * sc]
-    res = least_squares(lambda p: solve_linear(s.psi(coeffs(p)), s.y)[1], np.ones(N),
-                        method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14, diff_step=1e-7,
-                        max_nfev=200)
+    res = least_squares_fd(lambda p: solve_linear(s.psi(coeffs(p)), s.y)[1], np.ones(N),
+                           rel=1e-6, ftol=1e-14, max_nfev=400, central=True)
     return coeffs(res.x), int(res.nfev)
 
 
@@ -559,8 +593,6 @@ def starts_from_data(s: Setup) -> tuple[list, dict]:
 def _estimate_delay(s: Setup, A, tau_max: float):
     """τ on the sample grid (each point warm-started from its neighbour and from the no-delay
     optimum), then θ and τ jointly with τ continuous (the fractional-delay ZOH)."""
-    from scipy.optimize import least_squares
-
     prof, th_prev = [], theta_from_den(A)
     for tau in np.arange(0.0, tau_max + 1e-12, s.T):
         r1, r0 = local_search(s, th_prev, delay=tau), local_search(s, theta_from_den(A), delay=tau)
@@ -568,11 +600,11 @@ def _estimate_delay(s: Setup, A, tau_max: float):
         th_prev = best.x
         prof.append((2 * best.cost, tau, best.x))
     _, tau, th = min(prof, key=lambda p: p[0])
-    res = least_squares(lambda p: residual(s, p[:-1], max(p[-1], 0.0) * s.T),
-                        np.r_[th, min(tau, tau_max) / s.T * (1 - 1e-9)], method="trf",
-                        jac="3-point", bounds=(np.r_[np.full(s.N, -np.inf), 0.0],
-                                               np.r_[np.full(s.N, np.inf), tau_max / s.T]),
-                        xtol=1e-12, ftol=1e-12)
+    res = least_squares_fd(lambda p: residual(s, p[:-1], max(p[-1], 0.0) * s.T),
+                           np.r_[th, min(tau, tau_max) / s.T * (1 - 1e-9)], rel=1e-6,
+                           ftol=1e-12, max_nfev=100 * (s.N + 1), central=True,
+                           lower=np.r_[np.full(s.N, -np.inf), 0.0],
+                           upper=np.r_[np.full(s.N, np.inf), tau_max / s.T])
     return den_from_theta(res.x[:-1]), float(res.x[-1] * s.T), [(float(p[1]), float(p[0]))
                                                                   for p in prof]
 
