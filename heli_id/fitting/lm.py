@@ -57,7 +57,7 @@ def _step(H, g, d, mu, free, x, lower, upper):
 def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
                         rr: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
                         lower: np.ndarray, upper: np.ndarray, *, max_iter: int = 200,
-                        ftol: float = 1e-10) -> LMResult:
+                        ftol: float = 1e-10, mu0: float = 1e-3) -> LMResult:
     """Minimise ½‖r(x)‖² with ``rj(x) -> (r, J)`` and ``rr(x) -> r`` within [lower, upper]."""
     x = np.clip(np.asarray(x0, float), lower, upper)
     r, J = rj(x)
@@ -66,9 +66,12 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
     if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
         return LMResult(x, 0, "stalled", r, J)
     c = 0.5 * r @ r
-    mu, nu, slow = 1e-3, 2.0, 0
+    mu, nu, slow = mu0, 2.0, 0
     for it in range(1, max_iter + 1):
-        g, H = J.T @ r, J.T @ J
+        with np.errstate(over="ignore", invalid="ignore"):
+            g, H = J.T @ r, J.T @ J
+        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
+            return LMResult(x, it, "stalled", r, J)        # overflowed: no step to take
         d = np.diag(H).copy()
         d[d <= 0] = max(d.max(), 1.0) * 1e-12
         span = np.maximum(np.abs(x), 1.0) * 1e-12
@@ -105,3 +108,51 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
         if slow and (mu < 1.0 or slow >= 3):
             return LMResult(x, it, "converged", r, J)
     return LMResult(x, max_iter, "max_iter", r, J)
+
+
+def fd_jacobian(rr, x, r, rel: float, central: bool, lower, upper) -> np.ndarray:
+    """∂r/∂x by forward (or central) differences, steps rel·|x_j| (rel where x_j = 0, as
+    MINPACK takes them), kept within [lower, upper]."""
+    J = np.empty((r.size, x.size))
+    for j in range(x.size):
+        h = rel * (abs(x[j]) if x[j] != 0 else 1.0)
+        e = np.zeros(x.size)
+        up = min(x[j] + h, upper[j]) - x[j]
+        if central:
+            dn = x[j] - max(x[j] - h, lower[j])
+            e[j] = 1.0
+            J[:, j] = (rr(x + up * e) - rr(x - dn * e)) / (up + dn)
+        else:
+            e[j] = up if up > 0 else -h
+            J[:, j] = (rr(x + e) - r) / e[j]
+    return J
+
+
+class Search(NamedTuple):
+    x: np.ndarray
+    cost: float          # ½‖r‖²
+    nfev: int
+
+
+def least_squares_fd(fun, x0, *, rel: float, ftol: float, max_nfev: int, central: bool = False,
+                     lower=None, upper=None) -> Search:
+    """½‖fun(x)‖² by :func:`levenberg_marquardt` with a finite-difference
+    Jacobian (steps rel·|x_j|, rel where x_j = 0, as MINPACK takes them; central differences
+    on request), within [lower, upper]; stops after about ``max_nfev`` residuals."""
+    x0 = np.asarray(x0, float)
+    lo = np.full(x0.size, -np.inf) if lower is None else np.asarray(lower, float)
+    hi = np.full(x0.size, np.inf) if upper is None else np.asarray(upper, float)
+    count = [0]
+
+    def rr(x):
+        count[0] += 1
+        return fun(x)
+
+    def rj(x):
+        r = rr(x)
+        return r, fd_jacobian(rr, x, r, rel, central, lo, hi)
+
+    per_iter = 2 + x0.size * (2 if central else 1)
+    out = levenberg_marquardt(rj, rr, x0, lo, hi, max_iter=max(1, max_nfev // per_iter),
+                              ftol=ftol)
+    return Search(out.x, float(0.5 * out.residual @ out.residual), count[0])

@@ -1,7 +1,9 @@
-"""Nonlinear least squares over scipy's ``least_squares``.
+"""Nonlinear least squares on the project's Levenberg-Marquardt (:mod:`heli_id.fitting.lm`).
 
-Levenberg-Marquardt (MINPACK) when the problem is unbounded, trust-region reflective when
-bounds keep physical parameters positive. The Jacobian is the caller's, or a complex-step
+Marquardt's diagonal scaling and Nielsen's damping; bounds that keep physical parameters
+positive held by an active set. Not scipy's ``least_squares``: ``import scipy.optimize`` alone
+takes 1.2–1.8 s with scipy 1.17, more than the fits that call this (the damped-sinusoid start of
+body-dynamics, the static curves) spend on their numbers. The Jacobian is the caller's, or a complex-step
 derivative (exact to rounding for analytic residuals: J_j = Im r(θ + i·h·e_j)/h), or finite
 differences. Starting values come from the data (the caller's estimate); when that first
 solution is poor a deterministic multi-start (an unscrambled Halton design around it, in
@@ -14,7 +16,7 @@ Squire & Trapp, "Using complex variables to estimate derivatives of real functio
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Callable, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -22,6 +24,7 @@ from heli_id.errors import FitError
 from heli_id.fitting.result import FitResult, build_result
 
 Residual = Callable[[np.ndarray], np.ndarray]
+MU0 = 1.0       # the first damping, × diag(JᵀJ): cautious first steps, as MINPACK's bound
 
 
 def complex_step_jacobian(fun: Residual, h: float = 1e-20) -> Callable[[np.ndarray], np.ndarray]:
@@ -83,7 +86,99 @@ def deterministic_starts(x0: Sequence[float], n: int, *, lower=None, upper=None,
     return out
 
 
-def _solve(fun, x0, jac, bounds, x_scale, tol, max_nfev):
+class _Solution(NamedTuple):
+    x: np.ndarray
+    fun: np.ndarray
+    jac: np.ndarray
+    success: bool
+    message: str
+    nfev: int
+
+
+def _converged(res) -> bool:
+    """Converged, or stopped at the rounding floor: the Gauss-Newton step from the last
+    point would gain less than 1e-10 of the cost or move x by less than 1e-8 of itself (steps
+    only stall there; MINPACK calls it its tolerance reached)."""
+    if res.status == "converged":
+        return True
+    r, J = res.residual, res.jacobian
+    if res.status != "stalled" or not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+        return False
+    if not J.size:
+        return True
+    step = np.linalg.lstsq(J, r, rcond=None)[0]
+    gain = float(np.sum((J @ step) ** 2))
+    return (gain <= 1e-10 * float(r @ r)
+            or np.linalg.norm(step) <= 1e-8 * max(np.linalg.norm(res.x), 1e-300))
+
+
+def _gauss_newton_polish(rj, rr, res, lo, hi, steps: int = 6):
+    """Full Gauss-Newton steps (least squares on J itself, not JᵀJ) from LM's end while they
+    do not raise the cost: LM stops on the cost's relative gain, which in a flat valley (NIST's
+    ENSO) leaves x short by 1e-6 relative at a gain of 1e-14; MINPACK's step tolerance goes on."""
+    from heli_id.fitting.lm import LMResult
+
+    x, r, J = res.x, res.residual, res.jacobian
+    c = float(r @ r)
+    for _ in range(steps):
+        if not J.size or not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+            break
+        step = np.linalg.lstsq(J, -r, rcond=None)[0]
+        xt = np.clip(x + step, lo, hi)
+        if np.max(np.abs(xt - x) / np.maximum(np.abs(x), 1e-300)) <= 1e-15:
+            break
+        rt = rr(xt)
+        ct = float(rt @ rt) if np.all(np.isfinite(rt)) else np.inf
+        if not ct <= c * (1 + 4e-16 * np.sqrt(r.size)):
+            break
+        rn, Jn = rj(xt)
+        if not (np.all(np.isfinite(rn)) and np.all(np.isfinite(Jn))):
+            break
+        x, r, J = xt, rn, Jn
+        c = float(r @ r)
+    return LMResult(x, res.iterations, res.status, r, J)
+
+
+def _solve(fun, x0, jac, bounds, x_scale, tol, max_nfev) -> tuple[_Solution, str]:
+    """The project's Levenberg-Marquardt (:mod:`heli_id.fitting.lm`: Marquardt's diagonal
+    scaling, bounds by an active set) on x/x_scale; the Jacobian the caller's, complex-step or
+    finite differences."""
+    from heli_id.fitting.lm import fd_jacobian, levenberg_marquardt
+
+    p = x0.size
+    sc = np.ones(p) if isinstance(x_scale, str) else np.asarray(x_scale, float) * np.ones(p)
+    lo, hi = (np.full(p, -np.inf), np.full(p, np.inf)) if bounds is None else bounds
+    bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
+    count = [0]
+
+    def rr(z):
+        count[0] += 1
+        with np.errstate(all="ignore"):
+            return np.asarray(fun(z * sc), float)
+
+    def rj(z):
+        r = rr(z)
+        if callable(jac):
+            with np.errstate(all="ignore"):
+                return r, np.asarray(jac(z * sc), float).reshape(r.size, p) * sc
+        return r, fd_jacobian(rr, z, r, 1e-8 if jac == "2-point" else 6e-6, jac == "3-point",
+                              lo / sc, hi / sc)
+
+    per_iter = 2 + (0 if callable(jac) else p * (2 if jac == "3-point" else 1))
+    budget = max(1, max_nfev // per_iter)
+    res = levenberg_marquardt(rj, rr, x0 / sc, lo / sc, hi / sc, max_iter=budget, ftol=tol,
+                              mu0=MU0)
+    if res.status == "converged":
+        res = _gauss_newton_polish(rj, rr, res, lo / sc, hi / sc)
+    x = res.x * sc
+    J = res.jacobian / sc if res.jacobian.size else res.jacobian
+    sol = _Solution(x, res.residual, J, _converged(res), res.status, count[0])
+    return sol, ("lm-bounded" if bounded else "lm")
+
+
+def _solve_minpack(fun, x0, jac, bounds, x_scale, tol, max_nfev):
+    """scipy's ``least_squares`` (MINPACK's LM unbounded, TRF bounded): only when the first
+    answer is poor, so that a fit that converges never imports ``scipy.optimize``."""
     from scipy.optimize import least_squares
 
     bounded = bounds is not None and (np.isfinite(bounds[0]).any() or np.isfinite(bounds[1]).any())
@@ -97,8 +192,7 @@ def _solve(fun, x0, jac, bounds, x_scale, tol, max_nfev):
 
 
 def _inside_bounds(x0: np.ndarray, bounds, p: int):
-    """Bounds as arrays, and the start moved strictly inside them (trust-region reflective
-    needs an interior start)."""
+    """Bounds as arrays, and the start moved strictly inside them."""
     lo = np.asarray(bounds[0], float) * np.ones(p)
     hi = np.asarray(bounds[1], float) * np.ones(p)
     if np.any(lo >= hi):
@@ -166,11 +260,20 @@ def nonlinear_lsq(fun: Residual, x0: Sequence[float], names: Sequence[str],
 
     def one(start) -> FitResult:
         sol, meth = _solve(real_fun, start, jfun, bounds, x_scale, tol, max_nfev or 2000 * p)
-        J = sol.jac if not callable(jfun) else jfun(sol.x)
+        J = sol.jac if not callable(jfun) else np.real(jfun(sol.x))
         label = method_label or ("Levenberg-Marquardt" if meth == "lm"
+                                 else "Levenberg-Marquardt (bounded)")
+        return build_result(names, units, sol.x, sol.fun, J, method=label,
+                            success=sol.success, message=sol.message,
+                            nfev=int(sol.nfev), sigma_known=sigma_known,
+                            at_bound=_at_bounds(sol.x, bounds, names))
+
+    def minpack(start) -> FitResult:
+        sol, meth = _solve_minpack(real_fun, start, jfun, bounds, x_scale, tol,
+                                   max_nfev or 2000 * p)
+        J = sol.jac if not callable(jfun) else np.real(jfun(sol.x))
+        label = method_label or ("Levenberg-Marquardt (MINPACK)" if meth == "lm"
                                  else "trust-region reflective (bounded)")
-        # MINPACK reports "tolerance too small" (status 2-4 style) when it already
-        # converged to rounding: treat any status > 0 as converged.
         return build_result(names, units, sol.x, sol.fun, J, method=label,
                             success=bool(sol.status > 0), message=str(sol.message),
                             nfev=int(sol.nfev), sigma_known=sigma_known,
@@ -180,8 +283,10 @@ def nonlinear_lsq(fun: Residual, x0: Sequence[float], names: Sequence[str],
     tried = 1
     if poor(best) and restarts > 0:
         lo, hi = (bounds if bounds is not None else (None, None))
-        cands = [best] + [one(s) for s in deterministic_starts(x0, restarts, lower=lo,
-                                                               upper=hi, spread=spread)]
+        # a poor first answer: scipy's MINPACK/TRF from the same start too (its trust region
+        # reaches NIST's MGH17 from start 1, where this LM stops on a plateau), then the starts
+        cands = [best, minpack(x0)] + [one(s) for s in deterministic_starts(
+            x0, restarts, lower=lo, upper=hi, spread=spread)]
         tried = len(cands)
         good = [c for c in cands if not poor(c) and np.isfinite(c.ssr)]
         pool = good or [c for c in cands if np.isfinite(c.ssr)] or cands

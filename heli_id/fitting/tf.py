@@ -61,11 +61,11 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 
 from heli_id.errors import FitError
+from heli_id.fitting.lm import Search, least_squares_fd
 from heli_id.fitting.recursion import held_input_states, state_recursion
 from heli_id.fitting.result import FitResult, build_result
 
@@ -326,50 +326,6 @@ def residual(s: Setup, theta, delay: float | None = None) -> np.ndarray:
 def cost(s: Setup, theta) -> float:
     r = residual(s, theta)
     return float(r @ r)
-
-
-class Search(NamedTuple):
-    x: np.ndarray
-    cost: float          # ½‖r‖²
-    nfev: int
-
-
-def least_squares_fd(fun, x0, *, rel: float, ftol: float, max_nfev: int, central: bool = False,
-                     lower=None, upper=None) -> Search:
-    """½‖fun(x)‖² by :func:`heli_id.fitting.lm.levenberg_marquardt` with a finite-difference
-    Jacobian (steps rel·|x_j|, rel where x_j = 0, as MINPACK takes them; central differences
-    on request), within [lower, upper]; stops after about ``max_nfev`` residuals."""
-    from heli_id.fitting.lm import levenberg_marquardt
-
-    x0 = np.asarray(x0, float)
-    lo = np.full(x0.size, -np.inf) if lower is None else np.asarray(lower, float)
-    hi = np.full(x0.size, np.inf) if upper is None else np.asarray(upper, float)
-    count = [0]
-
-    def rr(x):
-        count[0] += 1
-        return fun(x)
-
-    def rj(x):
-        r = rr(x)
-        J = np.empty((r.size, x.size))
-        for j in range(x.size):
-            h = rel * (abs(x[j]) if x[j] != 0 else 1.0)
-            e = np.zeros(x.size)
-            up = min(x[j] + h, hi[j]) - x[j]
-            if central:
-                dn = x[j] - max(x[j] - h, lo[j])
-                e[j] = 1.0
-                J[:, j] = (rr(x + up * e) - rr(x - dn * e)) / (up + dn)
-            else:
-                e[j] = up if up > 0 else -h
-                J[:, j] = (rr(x + e) - r) / e[j]
-        return r, J
-
-    per_iter = 2 + x0.size * (2 if central else 1)
-    out = levenberg_marquardt(rj, rr, x0, lo, hi, max_iter=max(1, max_nfev // per_iter),
-                              ftol=ftol)
-    return Search(out.x, float(0.5 * out.residual @ out.residual), count[0])
 
 
 def local_search(s: Setup, theta0, max_nfev: int = 400, delay: float | None = None) -> Search:
