@@ -283,12 +283,16 @@ def nonlinear_lsq(fun: Residual, x0: Sequence[float], names: Sequence[str],
     tried = 1
     if poor(best) and restarts > 0:
         lo, hi = (bounds if bounds is not None else (None, None))
-        # a poor first answer: scipy's MINPACK/TRF from the same start too (its trust region
-        # reaches NIST's MGH17 from start 1, where this LM stops on a plateau), then the starts
-        cands = [best, minpack(x0)] + [one(s) for s in deterministic_starts(
-            x0, restarts, lower=lo, upper=hi, spread=spread)]
-        tried = len(cands)
+        cands = [best] + [one(s) for s in deterministic_starts(x0, restarts, lower=lo,
+                                                               upper=hi, spread=spread)]
         good = [c for c in cands if not poor(c) and np.isfinite(c.ssr)]
+        if not good:
+            # none acceptable: scipy's MINPACK/TRF from the start too (its trust region reaches
+            # NIST's MGH17 from start 1, where this LM and its starts stop on plateaus); only
+            # here, so that a fit that converges never imports scipy.optimize
+            cands.append(minpack(x0))
+            good = [c for c in cands if not poor(c) and np.isfinite(c.ssr)]
+        tried = len(cands)
         pool = good or [c for c in cands if np.isfinite(c.ssr)] or cands
         best = min(pool, key=lambda c: c.ssr if np.isfinite(c.ssr) else np.inf)
     return replace(best, starts_tried=tried)
