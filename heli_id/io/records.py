@@ -382,6 +382,25 @@ def _table(path: str, reader, names: list[str], first_line: int, text_cols: set[
     return values, texts, rowlines
 
 
+def _fast_table(lines: list[str], start: int, delim: str, ncol: int) -> np.ndarray | None:
+    """Every data row at once by numpy's C reader (no Python per row: a million rows in well
+    under a second), or None when the table needs the row-by-row reader, which then says what
+    is wrong or reads what this one does not: a comment or blank line, a quote, an empty or
+    unreadable cell, a row of another width."""
+    import warnings
+
+    body = lines[start:]
+    if not body:
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            arr = np.loadtxt(body, delimiter=delim, comments=None, ndmin=2, dtype=float)
+    except (ValueError, TypeError, Warning):
+        return None
+    return arr if arr.shape == (len(body), ncol) else None
+
+
 def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = (),
              known: Iterable[str] = ()) -> Record:
     """Read one CSV record (see the module docstring and ``interface.md``); ``known``: other
@@ -397,13 +416,17 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
     delim = max(_DELIMITERS, key=header_line.count)
     if header_line.count(delim) == 0:
         delim = ","
-    reader = csv.reader(io.StringIO("\n".join(lines[i:])), delimiter=delim)
-    cols = _columns_from_header(path, next(reader), i + 1)
+    cols = _columns_from_header(path, next(csv.reader([header_line], delimiter=delim)), i + 1)
     names = [c[0] for c in cols]
     cat = set(categorical)
-    values, texts, rowlines = _table(path, reader, names, i + 2,
-                                     {j for j, n in enumerate(names) if n in cat},
-                                     sorted(cat | set(known)))
+    fast = None if cat & set(names) else _fast_table(lines, i + 1, delim, len(names))
+    if fast is not None:
+        values, texts, rowlines = list(fast.T), {}, range(i + 2, i + 2 + fast.shape[0])
+    else:
+        reader = csv.reader(io.StringIO("\n".join(lines[i + 1:])), delimiter=delim)
+        values, texts, rowlines = _table(path, reader, names, i + 2,
+                                         {j for j, n in enumerate(names) if n in cat},
+                                         sorted(cat | set(known)))
     columns = {name: np.asarray(values[j], float) * f for j, (name, f, _) in enumerate(cols)
                if j not in texts}
     rec = Record(path=path, columns=columns, meta=meta,
