@@ -3,6 +3,7 @@ timings of each.
 
     python benchmarks/baselines.py scipy-body RECORD.csv TRUTH.toml
     python benchmarks/baselines.py expert-body RECORD.csv TRUTH.toml
+    python benchmarks/baselines.py expert-lm-body RECORD.csv TRUTH.toml
     python benchmarks/baselines.py heli-body RECORD.csv TRUTH.toml
     python benchmarks/baselines.py scipy-greybox meas3b.csv
 
@@ -12,6 +13,8 @@ timings of each.
 - expert-body: what a CasADi user writes by hand: RK4 at the sample time, full multiple
   shooting (a node per sample, initialised from the measured angle), IPOPT with the
   Gauss-Newton Hessian.
+- expert-lm-body: the same model as a CasADi user writes it in about 60 lines: RK4 unrolled by
+  ``mapaccum``, the exact Jacobian by AD, a numpy Levenberg-Marquardt (single shooting).
 - heli-body: heli-id's engine as body-dynamics calls it, on the same record and start.
 - scipy-greybox: ``least_squares`` (TRF, finite differences) over a numpy RK4 of the LAAS 3-DOF
   structure on the CTU log, from nlgreyest's start, x0 = 0, outputs weighted by 1/spread.
@@ -137,6 +140,49 @@ def expert_body(tr, t, u1, y):
     return 2 * float(sol["f"]), wv[:2] * 1e-3
 
 
+def expert_lm_body(tr, t, u1, y):
+    """What a CasADi user writes in 60 lines: RK4 at the sample time unrolled by mapaccum,
+    the residual's exact Jacobian by CasADi's AD, a plain numpy Levenberg-Marquardt; unknowns
+    I, B (×1e3) and ψ0, ψ'0, from the same start as the others."""
+    import casadi as ca
+
+    dt, N = float(t[1] - t[0]), t.size
+    a1, b1, tg, T1, k, y0 = (tr[n] for n in ("a1", "b1", "tau_g", "T1", "k_elev", "y_elev0"))
+    x, u, th = ca.SX.sym("x", 4), ca.SX.sym("u"), ca.SX.sym("th", 2)
+    m = x[3]
+    acc = (a1 * m * ca.fabs(m) + b1 * m - th[1] * 1e-3 * x[1] - tg * ca.sin(x[0])) / \
+        (th[0] * 1e-3)
+    f = ca.Function("f", [x, u, th], [ca.vertcat(x[1], acc, (u - x[2]) / T1, (x[2] - x[3]) / T1)])
+    k1 = f(x, u, th)
+    k2 = f(x + dt / 2 * k1, u, th)
+    k3 = f(x + dt / 2 * k2, u, th)
+    k4 = f(x + dt * k3, u, th)
+    F = ca.Function("F", [x, u, th], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    p = ca.MX.sym("p", 4)                                    # I·1e3, B·1e3, ψ0, ψ'0
+    X0 = ca.vertcat(p[2], p[3], u1[0], u1[0])
+    X = F.mapaccum("sim", N - 1)(X0, ca.DM(u1[:-1]).T, ca.repmat(p[:2], 1, N - 1))
+    psi = ca.horzcat(X0[0], X[0, :]).T
+    r = k * psi + y0 - ca.DM(y)
+    RJ = ca.Function("RJ", [p], [r, ca.jacobian(r, p)])
+    pv = np.array([tr["I_elev"] * 1.3e3, tr["B_elev"] * 0.7e3, (y[0] - y0) / k, 0.0])
+    rv, Jv = (np.array(v) for v in RJ(pv))
+    rv = rv.ravel()
+    lam = 1e-3
+    for _ in range(100):
+        g, H = Jv.T @ rv, Jv.T @ Jv
+        step = np.linalg.solve(H + lam * np.diag(np.diag(H)), -g)
+        rn, Jn = (np.array(v) for v in RJ(pv + step))
+        rn = rn.ravel()
+        if rn @ rn < rv @ rv:
+            done = (rv @ rv - rn @ rn) <= 1e-12 * (rv @ rv)
+            pv, rv, Jv, lam = pv + step, rn, Jn, lam / 3
+            if done:
+                break
+        else:
+            lam *= 4
+    return float(rv @ rv), pv[:2] * 1e-3
+
+
 # ------------------------------------------------------------------ the CTU grey-box log
 LAAS_START = np.array([0, 0, 1.131, 0.0361, 0.0829, 0, -0.331, 0, 0], float)
 
@@ -185,7 +231,8 @@ def main(argv):
                                   np.column_stack([d["travel"], d["elev"], d["pitch"]]))
     else:
         d, tr = load_csv(path), load_truth(argv[2])
-        fn = {"scipy-body": scipy_body, "expert-body": expert_body, "heli-body": heli_body}[case]
+        fn = {"scipy-body": scipy_body, "expert-body": expert_body, "heli-body": heli_body,
+              "expert-lm-body": expert_lm_body}[case]
         cost, est = fn(tr, d["t"], d["u1"], d["y_elev"])
     print(f"{time.perf_counter() - t0:.3f} s, cost {cost:.12g}, "
           + " ".join(f"{v:.8g}" for v in est))

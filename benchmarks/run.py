@@ -2,13 +2,22 @@
 
     python benchmarks/run.py [--quick] [CASE ...]
 
+Every whole-process figure is what a user runs: a fresh interpreter, bytecode written and
+reused (PYTHONDONTWRITEBYTECODE unset for the children), the best of several runs after a
+warm-up, and the rows compared in one run measured under the same load.
+
 Cases (default: all):
+  floor       the import floor (python -c "import numpy, casadi") and the installed scipy's
+              import times on top of it
+  small       fit tf / fit arx, 1 and 2 poles on 1 000 samples, against the floor
+  large       fit tf, 2 poles on 200 000 samples (goal 10 s); fit arx on a 1 000 000-row CSV
+              (goal 3 s), peak memory printed
   body        the body-dynamics fit (I, B, ψ0, ψ'0 of a release) on 4 000 samples and on a
               60 000-sample staircase, heli-id's engine against the scipy approach
               (least_squares over solve_ivp) and an expert's hand-written CasADi multiple
               shooting with IPOPT, in process; --quick skips the 60 000-sample scipy fit
-  process     the same as whole processes (imports included): heli-id fit body-dynamics
-              (the command) and the engine's driver against each baseline's script
+  process     whole processes: heli-id fit body-dynamics (the command) against the expert's
+              60-line CasADi LM script, the IPOPT script and the scipy script
   greybox     fit greybox on the CTU lab's real 3-DOF log from nlgreyest's poor start,
               whole process, against least_squares over a numpy RK4 (needs ../shared/real)
   arx         ARX on 1 000 000 samples against a bare numpy.linalg.lstsq of the regressor
@@ -51,7 +60,7 @@ def timed(fn, *a):
 
 
 def process(cmd) -> float:
-    return cpu_process(cmd)[0]
+    return run_process(cmd)[0]
 
 
 def _truth():
@@ -114,26 +123,30 @@ def case_body(quick):
 
 
 def case_process(quick):
+    """Whole processes on the 4 000-sample release (and the 60 000-sample staircase unless
+    --quick): the command, the expert's 60-line CasADi LM script, the IPOPT script and the
+    scipy script, measured in one run (bytecode cached, best of three after a warm-up)."""
     py = sys.executable
     here = os.path.join(ROOT, "benchmarks", "baselines.py")
+    f = floor()
     with tempfile.TemporaryDirectory() as d:
-        for label, data in (("4 000", release_record()), ("60 000", stair_record())):
+        cases = [("4 000", release_record())] + ([] if quick else [("60 000", stair_record())])
+        for label, data in cases:
             rec, truth = _files(data, d)
-            process([py, here, "heli-body", rec, truth])         # warm the kernel cache
-            th = min(process([py, here, "heli-body", rec, truth]) for _ in range(2))
-            te = process([py, here, "expert-body", rec, truth])
-            row("engine driver vs expert CasADi MS (whole process)", f"{label} samples", th, te)
-            if not (quick and data[1].size > 10000):
-                ts = process([py, here, "scipy-body", rec, truth])
-                row("engine driver vs scipy (whole process)", f"{label} samples", th, ts)
+            cmd = [py, "-m", "heli_id", "fit", "body-dynamics", rec, "--params", truth,
+                   "--method", "nonlinear", "--no-report", "--json"]
+            tc = best_of(cmd)[0]
+            te = best_of([py, here, "expert-lm-body", rec, truth])[0]
+            row("heli-id fit body-dynamics vs expert CasADi LM script (whole process)",
+                f"{label} samples", tc, te, note=f"mapaccum RK4, AD Jacobian, numpy LM; import "
+                f"floor {f:.2f} s")
+            ti = best_of([py, here, "expert-body", rec, truth], 2)[0]
+            row("heli-id fit body-dynamics vs expert CasADi MS + IPOPT (whole process)",
+                f"{label} samples", tc, ti)
             if data[1].size < 10000:
-                cmd = [py, "-m", "heli_id", "fit", "body-dynamics", rec, "--params", truth,
-                       "--no-report", "--json"]
-                process(cmd)
-                tc = min(process(cmd) for _ in range(2))
-                ts = ts if not quick else process([py, here, "scipy-body", rec, truth])
-                row("heli-id fit body-dynamics vs scipy (whole process)", f"{label} samples",
-                    tc, ts, note="the command: start estimate, checks, JSON")
+                ts = best_of([py, here, "scipy-body", rec, truth], 1)[0]
+                row("heli-id fit body-dynamics vs scipy least_squares + solve_ivp (whole "
+                    "process)", f"{label} samples", tc, ts, note="goal: ratio >= 5")
 
 
 def case_greybox():
@@ -179,17 +192,119 @@ def case_batch():
         "--jobs 2", rerun, first, note="goal: rerun <= 10 % of the first run")
 
 
-def cpu_process(cmd, env=None) -> tuple[float, float]:
-    """(wall, CPU of the process and its children) of one whole-process run [s]."""
-    import resource
+def _env(extra=None) -> dict:
+    """What a user's shell gives: bytecode written and reused (PYTHONDONTWRITEBYTECODE unset)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    return {**env, **(extra or {})}
 
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+
+def run_process(cmd, env=None) -> tuple[float, float, float]:
+    """(wall [s], CPU of the process and its children [s], peak memory [MB]) of one fresh
+    process."""
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT,
-                   env={**os.environ, **(env or {})})
+    p = subprocess.Popen(cmd, cwd=ROOT, env=_env(env), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE)
+    _, status, ru = os.wait4(p.pid, 0)
     wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    err = p.stderr.read().decode(errors="replace")
+    p.stderr.close()
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))} failed:\n{err[-2000:]}")
+    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024
+
+
+def cpu_process(cmd, env=None) -> tuple[float, float]:
+    return run_process(cmd, env)[:2]
+
+
+def best_of(cmd, k: int = 3, env=None) -> tuple[float, float, float]:
+    """The fastest of k fresh processes after one warm-up (bytecode compiled, kernels
+    cached): (wall, CPU, peak memory MB) of that run."""
+    run_process(cmd, env)
+    return min((run_process(cmd, env) for _ in range(k)), key=lambda r: r[0])
+
+
+def floor() -> float:
+    return best_of([sys.executable, "-c", "import numpy, casadi"], 5)[0]
+
+
+def case_floor():
+    """The import floor and the installed scipy's import times, fresh processes."""
+    import scipy
+
+    f = floor()
+    row("import floor: python -c 'import numpy, casadi'", "fresh process", f, float("nan"),
+        note="every whole-process row below is against this")
+    for mod in ("scipy.linalg", "scipy.optimize", "scipy.signal", "scipy.stats"):
+        t = best_of([sys.executable, "-c", f"import numpy, casadi, {mod}"], 3)[0]
+        row(f"import {mod} (scipy {scipy.__version__}) on top of the floor", "fresh process",
+            t - f, float("nan"), note="what a fit that imports it pays")
+
+
+def _tf_record(folder, n, poles=2, T=0.01, seed=5):
+    """A held random-step input through 1.5·4/(s² + 1.2s + 4) (or 3/(s + 3)) plus white noise,
+    as a CSV of n rows."""
+    from heli_id.fitting.tf import regressors
+    from heli_id.io.records import write_csv
+
+    rng = np.random.default_rng(seed)
+    u = np.repeat(rng.uniform(-1, 1, n // 50 + 1), 50)[:n]
+    A, b = (np.array([1.0, 1.2, 4.0]), 6.0) if poles == 2 else (np.array([1.0, 3.0]), 3.0)
+    y = regressors(A, u, T, 0, "zero")[:, 0] * b + 0.02 * rng.standard_normal(n)
+    path = os.path.join(folder, f"tf_{poles}_{n}.csv")
+    write_csv(path, {"t": np.arange(n) * T, "u": u, "y": y}, {"rig": "bench"})
+    return path
+
+
+def _arx_csv(folder, n):
+    """y(k) = 1.5 y(k-1) - 0.7 y(k-2) + 0.5 u(k-1) + e as an n-row CSV (numpy's writer)."""
+    from heli_id.fitting.recursion import lfilter
+
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal(n)
+    y = lfilter([0.0, 0.5], [1.0, -1.5, 0.7], u) + lfilter([1.0], [1.0, -1.5, 0.7],
+                                                           0.01 * rng.standard_normal(n))
+    path = os.path.join(folder, f"arx_{n}.csv")
+    with open(path, "w") as fh:
+        fh.write("# rig: bench\nt [s],u,y\n")
+        np.savetxt(fh, np.column_stack([np.arange(n) * 0.01, u, y]), fmt="%.10g", delimiter=",")
+    return path
+
+
+def case_small():
+    """Small fit tf / fit arx (1 000 samples) as whole processes, against the import floor."""
+    f = floor()
+    with tempfile.TemporaryDirectory() as d:
+        for poles in (1, 2):
+            rec = _tf_record(d, 1000, poles)
+            cmd = [sys.executable, "-m", "heli_id", "fit", "tf", rec, "--input", "u", "--output",
+                   "y", "--poles", str(poles), "--json", "--no-report"]
+            t = best_of(cmd)[0]
+            row(f"fit tf, {poles} pole(s) vs the import floor (whole process)", "1 000 samples",
+                t, f, note=f"goal: within 0.3 s of the floor (here +{t - f:.2f} s)")
+            cmd = [sys.executable, "-m", "heli_id", "fit", "arx", rec, "--input", "u", "--output",
+                   "y", "--na", str(poles), "--nb", "1", "--json", "--no-report"]
+            t = best_of(cmd)[0]
+            row(f"fit arx, na={poles} vs the import floor (whole process)", "1 000 samples", t, f,
+                note=f"goal: within 0.3 s of the floor (here +{t - f:.2f} s)")
+
+
+def case_large():
+    """fit tf (2 poles) on 200 000 samples; fit arx on a 1 000 000-row CSV; whole processes."""
+    with tempfile.TemporaryDirectory() as d:
+        rec = _tf_record(d, 200_000, 2)
+        cmd = [sys.executable, "-m", "heli_id", "fit", "tf", rec, "--input", "u", "--output", "y",
+               "--poles", "2", "--json", "--no-report"]
+        w, c, mem = best_of(cmd, 1)
+        row("fit tf, 2 poles (whole process)", "200 000 samples", w, 10.0,
+            note=f"baseline: the goal, 10 s; CPU {c:.1f} s, peak {mem:.0f} MB")
+        rec = _arx_csv(d, 1_000_000)
+        cmd = [sys.executable, "-m", "heli_id", "fit", "arx", rec, "--input", "u", "--output", "y",
+               "--na", "2", "--nb", "1", "--decimate", "1", "--json", "--no-report"]
+        w, c, mem = best_of(cmd, 2)
+        row("fit arx on a CSV (whole process)", "1 000 000 rows", w, 3.0,
+            note=f"baseline: the goal, 3 s; CPU {c:.1f} s, peak {mem:.0f} MB")
 
 
 def case_report():
@@ -221,12 +336,13 @@ def case_help():
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("cases", nargs="*", default=["body", "process", "greybox", "arx", "batch",
-                                                  "report", "help"])
+    ap.add_argument("cases", nargs="*", default=["floor", "process", "small", "large", "report",
+                                                  "greybox", "body", "arx", "batch", "help"])
     ap.add_argument("--quick", action="store_true", help="skip the 60 000-sample scipy fits")
     args = ap.parse_args()
     for c in args.cases:
-        {"body": lambda: case_body(args.quick), "process": lambda: case_process(args.quick),
+        {"floor": case_floor, "small": case_small, "large": case_large,
+         "body": lambda: case_body(args.quick), "process": lambda: case_process(args.quick),
          "greybox": case_greybox, "arx": case_arx, "batch": case_batch,
          "report": case_report, "help": case_help}[c]()
     print("| case | data | heli-id [s] | baseline [s] | ratio | cost rel. diff | note |")

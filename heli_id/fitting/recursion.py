@@ -37,22 +37,25 @@ import numpy as np
 BLOCK = 16
 MAX_STATES = 64
 _C = r"""
-int heli_state_recursion(const double* Phi, const double* W, const double* z0, long long n,
-                         int N, double* Z) {
+int heli_held_recursion(const double* Phi, const double* G0, const double* G1,
+                        const double* z0, const double* v, long long n, int N, double* Z) {
+  /* Z_k = Phi Z_(k-1) + G0 v_k + G1 v_(k-1), Z_(-1) = z0, v_(-1) = 0; Z row-major n x N */
   double z[%(m)d], zn[%(m)d];
+  double vp = 0.0;
   long long k;
   int r, c;
   if (N > %(m)d) return 1;
   for (r = 0; r < N; ++r) z[r] = z0[r];
   for (k = 0; k < n; ++k) {
-    const double* w = W + k * N;
+    const double vk = v[k];
     for (r = 0; r < N; ++r) {
-      double acc = w[r];
+      double acc = G0[r] * vk + G1[r] * vp;
       const double* row = Phi + r * N;
       for (c = 0; c < N; ++c) acc += row[c] * z[c];
       zn[r] = acc;
     }
     for (r = 0; r < N; ++r) { z[r] = zn[r]; Z[k * N + r] = zn[r]; }
+    vp = vk;
   }
   return 0;
 }
@@ -109,9 +112,9 @@ def _compiled():
         try:
             lib = _build()
             if lib is not None:
-                fn = ctypes.CDLL(lib).heli_state_recursion
+                fn = ctypes.CDLL(lib).heli_held_recursion
                 dp = ctypes.POINTER(ctypes.c_double)
-                fn.argtypes = [dp, dp, dp, ctypes.c_longlong, ctypes.c_int, dp]
+                fn.argtypes = [dp, dp, dp, dp, dp, ctypes.c_longlong, ctypes.c_int, dp]
                 fn.restype = ctypes.c_int
         except OSError:
             fn = None
@@ -119,12 +122,12 @@ def _compiled():
     return _kernel[0]
 
 
-def _run_compiled(fn, Phi, W, z0) -> np.ndarray:
+def _run_compiled(fn, Phi, G0, G1, z0, v) -> np.ndarray:
     dp = ctypes.POINTER(ctypes.c_double)
-    Phi, W, z0 = (np.ascontiguousarray(a, float) for a in (Phi, W, z0))
-    Z = np.empty_like(W)
-    if fn(Phi.ctypes.data_as(dp), W.ctypes.data_as(dp), z0.ctypes.data_as(dp), W.shape[0],
-          W.shape[1], Z.ctypes.data_as(dp)):
+    Phi, G0, G1, z0, v = (np.ascontiguousarray(a, float) for a in (Phi, G0, G1, z0, v))
+    Z = np.empty((v.size, Phi.shape[0]))
+    if fn(*(a.ctypes.data_as(dp) for a in (Phi, G0, G1, z0, v)), v.size, Phi.shape[0],
+          Z.ctypes.data_as(dp)):
         raise RuntimeError("the compiled recursion failed")
     return Z
 
@@ -154,10 +157,6 @@ def state_recursion(Phi, W, z0=None, block: int = BLOCK) -> np.ndarray:
     W = np.asarray(W, float)
     n, N = W.shape
     z0 = np.zeros(N) if z0 is None else np.asarray(z0, float).reshape(N)
-    if n > 2 * block and 0 < N <= MAX_STATES and block == BLOCK:
-        fn = _compiled()
-        if fn is not None:
-            return _run_compiled(fn, Phi, W, z0)
     return _blocked(Phi, W, z0, block)
 
 
@@ -182,13 +181,23 @@ def _blocked(Phi, W, z0, block: int) -> np.ndarray:
     return Z.reshape(nb * L, N)[:n]
 
 
-def held_input_states(Phi, G0, G1, v) -> np.ndarray:
-    """States of ``z_k = Φ z_(k−1) + G_0 v_k + G_1 v_(k−1)`` from rest (v_(−1) = 0)."""
+def held_input_states(Phi, G0, G1, v, z0=None) -> np.ndarray:
+    """States of ``z_k = Φ z_(k−1) + G_0 v_k + G_1 v_(k−1)`` (v_(−1) = 0, z_(−1) = z0, zero by
+    default): the compiled loop when there is one, else the blocked products."""
+    Phi = np.asarray(Phi, float)
     v = np.asarray(v, float)
+    N = Phi.shape[0]
+    G0 = np.asarray(G0, float).reshape(N)
+    G1 = np.zeros(N) if G1 is None else np.asarray(G1, float).reshape(N)
+    z0 = np.zeros(N) if z0 is None else np.asarray(z0, float).reshape(N)
+    if v.size > 2 * BLOCK and 0 < N <= MAX_STATES:
+        fn = _compiled()
+        if fn is not None:
+            return _run_compiled(fn, Phi, G0, G1, z0, v)
     W = np.outer(v, G0)
-    if G1 is not None and np.any(G1):
+    if np.any(G1) and v.size:
         W[1:] += np.outer(v[:-1], G1)
-    return state_recursion(Phi, W)
+    return state_recursion(Phi, W, z0)
 
 
 def lfilter(b, a, x, zi=None):
@@ -212,7 +221,7 @@ def lfilter(b, a, x, zi=None):
     A[:-1, 1:] = np.eye(N - 1)
     g = b[1:] - a[1:] * b[0]
     s0 = np.zeros(N) if zi is None else np.asarray(zi, float).reshape(N)
-    S = state_recursion(A, np.outer(x, g), s0) if x.size else np.zeros((0, N))
+    S = held_input_states(A, g, None, x, s0) if x.size else np.zeros((0, N))
     y = b[0] * x
     if x.size:
         y = y + np.r_[s0[0], S[:-1, 0]]

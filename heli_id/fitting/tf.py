@@ -66,7 +66,7 @@ import numpy as np
 
 from heli_id.errors import FitError
 from heli_id.fitting.lm import Search, least_squares_fd
-from heli_id.fitting.recursion import held_input_states, state_recursion
+from heli_id.fitting.recursion import held_input_states
 from heli_id.fitting.result import FitResult, build_result
 
 ZETAS = (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0, 1.5, 3.0, 10.0)
@@ -197,9 +197,10 @@ def free_basis(A, T: float, n: int) -> np.ndarray:
     for k in range(N):
         O[k] = row
         row = row @ Phi
-    W = np.zeros((m, N))
-    W[0] = np.linalg.solve(O, np.eye(N)[-1])
-    g = np.r_[state_recursion(Phi, W)[:, 0], np.zeros(max(0, n + N - 1 - m))]
+    impulse = np.zeros(m)
+    impulse[0] = 1.0
+    g = np.r_[held_input_states(Phi, np.linalg.solve(O, np.eye(N)[-1]), None, impulse)[:, 0],
+              np.zeros(max(0, n + N - 1 - m))]
     return np.column_stack([g[N - 1 - j:N - 1 - j + n] for j in range(N)])
 
 
@@ -212,18 +213,18 @@ def regressors(A, u, T: float, M: int, x0: str = "estimate", delay: float = 0.0,
     d = int(math.floor(delay / T + 1e-12))
     f = 0.0 if delay / T - d < 1e-12 else delay / T - d
     X = sampled_states(A, u, T, delay)
-    cols = []
+    p = M + 1 + (N if x0 == "estimate" else 0) + (1 if offset else 0)
+    out = np.empty((n, p), order="F")      # column-major: the solver reads it by columns
     for i in range(M + 1):                 # b_i multiplies s^(M−i) ξ
         m = M - i
         if m < N:
-            cols.append(X[:, m])
+            out[:, i] = X[:, m]
         else:                              # s^N ξ = u(t − τ) − Σ a_j ξ^(N−j)
-            cols.append(np.r_[np.zeros(d + (1 if f > 0 else 0)), u][:n] - X @ A[1:][::-1])
-    out = np.column_stack(cols)
+            out[:, i] = np.r_[np.zeros(d + (1 if f > 0 else 0)), u][:n] - X @ A[1:][::-1]
     if x0 == "estimate":
-        out = np.column_stack([out, free_basis(A, T, n)])
+        out[:, M + 1:M + 1 + N] = free_basis(A, T, n)
     if offset:
-        out = np.column_stack([out, np.ones(n)])
+        out[:, -1] = 1.0
     return out
 
 
@@ -293,10 +294,33 @@ class Setup:
 
 
 def solve_linear(Psi, y):
-    """Column-scaled least squares: β and the residual (QR of [Ψ/d | y], R only; an SVD
-    with the machine-precision rank when R is singular)."""
+    """Column-scaled least squares: β and the residual. The corrected semi-normal equations
+    (Björck 1987: Cholesky of the scaled Gram matrix, one step of refinement on the residual),
+    as accurate as QR while the scaled Ψ's condition stays below 10⁶ and reading Ψ five times
+    rather than copying and sweeping it; QR of [Ψ/d | y] beyond, an SVD when R is singular."""
     p = Psi.shape[1]
-    d = np.where((dn := np.sqrt(np.einsum("ij,ij->j", Psi, Psi))) > 0, dn, 1.0)
+    G = Psi.T @ Psi
+    d = np.sqrt(np.diag(G).copy())
+    d = np.where(d > 0, d, 1.0)
+    try:
+        L = np.linalg.cholesky(G / np.outer(d, d))
+        ld = np.abs(np.diag(L))
+        ok = bool(p) and ld.min() > 1e-6 * ld.max()
+    except np.linalg.LinAlgError:
+        ok = False
+    if not ok:
+        return _solve_qr(Psi, y, d)
+
+    def normal(v):
+        return np.linalg.solve(L.T, np.linalg.solve(L, (Psi.T @ v) / d)) / d
+    beta = normal(y)
+    r = y - Psi @ beta
+    delta = normal(r)
+    return beta + delta, r - Psi @ delta
+
+
+def _solve_qr(Psi, y, d):
+    p = Psi.shape[1]
     Ps = Psi / d
     R = np.linalg.qr(np.column_stack([Ps, y]), mode="r")
     diag = np.abs(np.diag(R)[:p])
@@ -325,7 +349,7 @@ def residual(s: Setup, theta, delay: float | None = None) -> np.ndarray:
 
 def cost(s: Setup, theta) -> float:
     r = residual(s, theta)
-    return float(r @ r)
+    return float(np.einsum("i,i->", r, r))     # not BLAS: its threads stall a busy machine
 
 
 def local_search(s: Setup, theta0, max_nfev: int = 400, delay: float | None = None) -> Search:
