@@ -8,11 +8,19 @@ under ``fit`` are loaded lazily, so ``heli-id --help`` imports nothing numerical
 from __future__ import annotations
 
 import importlib
+import os
 
-import click
+# One BLAS thread per process unless the user sets it: the fits' matrices are tall and a few
+# columns wide, where OpenBLAS's threads only wait for each other (fit tf on 50 000 samples,
+# a busy 2-core machine: 21 s → 10 s wall, CPU 6.5 → 3.0 s); a batch runs processes in
+# parallel instead. Set here, before anything imports numpy.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from heli_id import __version__
-from heli_id.cli.common import SuggestingGroup
+import click  # noqa: E402
+
+from heli_id import __version__  # noqa: E402
+from heli_id.cli.common import SuggestingGroup  # noqa: E402
 
 COMMANDS = {
     # name: (module, attribute, short help)
