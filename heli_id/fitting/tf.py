@@ -155,10 +155,6 @@ def zoh_blocks(A, T: float, frac: float = 0.0):
     return E1[:N, :N] @ E2[:N, :N], E1[:N, N].copy(), E1[:N, :N] @ E2[:N, N]
 
 
-def discrete_den(A, T: float) -> np.ndarray:
-    return np.real(np.poly(np.exp(np.roots(A) * T)))
-
-
 def state_blocks(A, T: float, delay: float = 0.0):
     """(Φ, Γ_0, Γ_1, d) of the held input with the delay τ = (d + f)T."""
     d = int(math.floor(delay / T + 1e-12))
