@@ -104,7 +104,7 @@ class ArxModel:
 
     def simulate(self, y, U) -> np.ndarray:
         """Simulation from the inputs; the first n0 outputs of the data start it."""
-        from scipy.signal import lfilter, lfiltic
+        from heli_id.fitting.recursion import lfilter, lfiltic
 
         y = np.asarray(y, float)
         U = np.asarray(U, float).reshape(y.size, -1)
@@ -112,7 +112,7 @@ class ArxModel:
         # y = Σ_j B_j/A·u_j + initial-condition response; done as one recursion
         x = np.zeros(y.size)
         for j in range(U.shape[1]):
-            x += lfilter(self.B(j), [1.0], U[:, j])
+            x += np.convolve(U[:, j], self.B(j))[:y.size]
         zi = lfiltic([1.0], self.A, y[:n0][::-1], x[:n0][::-1])
         out = np.empty_like(y)
         out[:n0] = y[:n0]
@@ -198,11 +198,14 @@ def downsample(x: np.ndarray, q: int) -> np.ndarray:
     zeros: a zero-padded filter invents a transient at both ends of a raw log."""
     if q <= 1:
         return np.asarray(x, float)
-    from scipy.signal import firwin, resample_poly
-
-    return resample_poly(np.asarray(x, float), 1, q, window=firwin(20 * q + 1, 1.0 / q,
-                                                                   window="hamming"),
-                         padtype="edge")
+    x = np.asarray(x, float)
+    m = np.arange(20 * q + 1) - 10 * q               # firwin(20q + 1, 1/q, window="hamming")
+    h = np.sinc(m / q) / q * np.hamming(m.size)
+    h /= h.sum()
+    # resample_poly(x, 1, q, window=h, padtype="edge"): y_k = Σ_m h_m x(qk + 10q − m)
+    xp = np.r_[np.full(10 * q, x[0]), x, np.full(11 * q, x[-1])]
+    windows = np.lib.stride_tricks.sliding_window_view(xp, h.size)[:-(-x.size // q) * q:q]
+    return windows @ h[::-1]
 
 
 def continuous_bandwidth(m: "ArxModel", level: float = 0.03) -> float:
@@ -248,7 +251,7 @@ def fit_arx_iv(y, U, output: str, inputs: Sequence[str], na: int, nb: Sequence[i
     simulation of the previous estimate, all of it prefiltered by 1/Â (the refined IV of
     Young; consistent under output noise, where least squares is biased). Starts from least
     squares; the covariance is s²·(ZᵀΦ)⁻¹ZᵀZ(ΦᵀZ)⁻¹ at the last iterate."""
-    from scipy.signal import lfilter
+    from heli_id.fitting.recursion import lfilter
 
     y = np.asarray(y, float)
     U = np.asarray(U, float).reshape(y.size, -1)
