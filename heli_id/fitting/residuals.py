@@ -148,7 +148,7 @@ def prewhitened(u: np.ndarray, e: np.ndarray, order: int = 10) -> tuple[np.ndarr
     """u and e filtered by the inverse of an AR(order) model of u (least squares): the input
     made white, so that a cross-correlation peak marks a lag rather than the input's own
     memory (a step or a slow input correlates with everything; Ljung §16.6)."""
-    from scipy.signal import lfilter
+    from heli_id.fitting.recursion import lfilter
 
     u0, e0 = u - u.mean(), e - e.mean()
     order = int(max(1, min(order, u.size // 20)))
@@ -173,12 +173,12 @@ def residual_input_lag(e: np.ndarray, u: np.ndarray, beyond: int,
     m = int(min(n // 4, max_lag if max_lag is not None else max(50, n // 10)))
     if m <= beyond + 2:
         return None
-    from scipy.special import ndtri
+    from heli_id.fitting.distributions import normal_ppf
 
     r = xcorr(ef, uf, np.arange(0, m + 1))
     # the 99 % band of the largest of m + 1 correlations (Bonferroni): the band of one lag
     # would be crossed somewhere by chance in most records when hundreds of lags are searched
-    band = float(ndtri(1 - 0.01 / (2 * (m + 1)))) / np.sqrt(n)
+    band = float(normal_ppf(1 - 0.01 / (2 * (m + 1)))) / np.sqrt(n)
     k = int(np.argmax(np.abs(r)))
     if beyond + 1 < k < m and abs(r[k]) > band:
         return k, float(r[k]), float(band)

@@ -469,7 +469,7 @@ class Arx(Experiment):
 def arx_simulate(A, Bs, y, U) -> np.ndarray:
     """A(z)·y = Σ_j B_j(z)·u_j simulated from the inputs, the first samples of y starting it
     (as :meth:`heli_id.fitting.arx.ArxModel.simulate`)."""
-    from scipy.signal import lfilter, lfiltic
+    from heli_id.fitting.recursion import lfilter, lfiltic
 
     A = np.asarray(A, float)
     n0 = max([A.size - 1] + [len(b) - 1 for b in Bs] + [1])
