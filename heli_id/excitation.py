@@ -55,14 +55,23 @@ def prbs(duration: float, dt: float, clock: float, amplitude: float, offset: flo
 
 
 def multisine(duration: float, dt: float, f_min: float, f_max: float, amplitude: float,
-              offset: float = 0.0, period: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+              offset: float = 0.0, period: float | None = None,
+              odd: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(t, u): a Schroeder-phased multisine with harmonics of ``period`` in [f_min, f_max] Hz,
-    peak amplitude ``amplitude``."""
+    peak amplitude ``amplitude``. ``odd``: only the odd harmonics, so that even-order
+    distortions of a nonlinear rig fall on the unexcited lines (Pintelon & Schoukens §3.4)
+    and leave the frequency response at the excited ones. The period must be a whole number
+    of samples (the signal then repeats exactly: ``fit frf`` averages over its periods)."""
     period = period or duration
     if not (0 < f_min < f_max < 0.5 / dt):
         raise InputError(f"multisine: need 0 < f_min < f_max < Nyquist ({0.5 / dt:g} Hz)")
+    if period <= 0 or abs(period / dt - round(period / dt)) > 1e-6 * (period / dt):
+        raise InputError(f"multisine: --period {period:g} s is not a whole number of samples "
+                         f"of {dt:g} s")
     t = np.arange(int(round(duration / dt))) * dt
     k = np.arange(int(np.ceil(f_min * period)), int(np.floor(f_max * period)) + 1)
+    if odd:
+        k = k[k % 2 == 1]
     if k.size == 0:
         raise InputError("multisine: no harmonic of the period lies in the band")
     K = k.size

@@ -339,3 +339,48 @@ def generate(out: str | os.PathLike, seed: int = 1, rig_id: str | None = None) -
     folder.truth(truth_set(truth, rig_id, {"B_elev_vs_u1": b_levels,
                                            "arx_setpoint": {"elev": eq["elev"], "u1": eq["u1"]}}))
     return folder.files
+
+
+# ------------------------------------------------------- records for fit ss and fit frf
+def mimo_prbs(truth, rng, *, elev: float = 0.5, amplitude=(0.05, 0.05), clock=(0.4, 0.5),
+              duration: float = 120.0, seed: int = 1, config=None):
+    """Standard position, u1 and u2 independent PRBS about the equilibrium at ``elev`` (the
+    side rotor balancing the reaction torque): a 2×2 record for ``fit ss``. ``config`` sets
+    the motor lags (default the rig's: second order). Returns (columns, equilibrium)."""
+    from heli_id.excitation import prbs
+
+    config = config or ce150.STANDARD
+    eq = ce150.equilibrium(truth, elev=elev, config=config)
+    t, u1 = prbs(duration, DT, clock[0], amplitude[0], eq["u1"], seed=seed)
+    _, u2 = prbs(duration, DT, clock[1], amplitude[1], eq["u2"], seed=seed + 101)
+    U = np.column_stack([u1, u2])
+    X, Y = ce150.simulate(truth, t, U, x0=eq["x"], config=config)
+    return {"t": t, "u1": u1, "u2": u2, "y_elev": Sensor(rng, truth["k_elev"])(Y[:, 0]),
+            "y_azim": Sensor(rng, truth["k_azim"])(Y[:, 1])}, eq
+
+
+def multisine_log(truth, rng, *, elev: float = 0.5, amplitude: float = 0.015,
+                  f_min: float = 0.05, f_max: float = 2.0, period: float = 20.0,
+                  periods: int = 6, noise: bool = True, odd: bool = True):
+    """Azimuth fixed, u1 a multisine of ``excite multisine`` (``periods`` whole periods)
+    about the equilibrium at ``elev``; the metadata carry ``period`` as that command writes
+    it. ``noise``: encoder noise and quantisation (else the exact output); ``odd``: odd
+    harmonics only (the rig's even-order distortions then miss the excited lines)."""
+    from heli_id.excitation import multisine
+
+    eq = ce150.equilibrium(truth, elev=elev, config=ce150.AZIMUTH_FIXED)
+    t, u1 = multisine(period * periods, DT, f_min, f_max, amplitude, eq["u1"], period, odd)
+    U = np.column_stack([u1, np.zeros(t.size)])
+    X, Y = ce150.simulate(truth, t, U, x0=eq["x"], config=ce150.AZIMUTH_FIXED)
+    y = Sensor(rng, truth["k_elev"])(Y[:, 0]) if noise else Y[:, 0]
+    return {"t": t, "u1": u1, "y_elev": y}, eq
+
+
+def linear_truth(truth, eq, config) -> tuple[np.ndarray, ...]:
+    """A, B, C, D of the rig linearised at the equilibrium, with the states the
+    configuration uses (the truth a fitted linear model is checked against)."""
+    A, B, C, D = ce150.linearize(truth, eq["x"], eq["u"], config)
+    A, B, C, D, _ = ce150.reduce_states(A, B, C, D, config)
+    if config.fix_azim:
+        B, C, D = B[:, :1], C[:1], D[:1, :1]
+    return A, B, C, D

@@ -1,0 +1,205 @@
+"""Frequency-response estimates with their uncertainty (``fit frf``, and the data's FRF under
+every Bode plot of a fitted model).
+
+**Periodic** (a multisine of ``excite multisine``, period P samples): the record is cut into
+whole periods, the first dropped (its transient), the DFTs of the others U_p(k), Y_p(k)
+averaged at the excited harmonics: Ĝ = Ȳ/Ū. The noise comes from the spread of the periods
+(Pintelon & Schoukens, *System Identification: a Frequency Domain Approach*, 2nd ed., §2.5):
+
+    σ²_Ŷ = Σ|Y_p − Ȳ|²/((P−1)P),  likewise σ²_Û, σ²_ŶÛ;
+    var Ĝ ≈ |Ĝ|²·(σ²_Ŷ/|Ȳ|² + σ²_Û/|Ū|² − 2 Re(σ²_ŶÛ/(Ȳ Ū*)))
+
+**spa** (Blackman–Tukey, MATLAB ``spa``): covariances for |τ| ≤ M lags under a Hann lag
+window, Φ_u, Φ_yu, Φ_y at each frequency, Ĝ = Φ_yu Φ_u⁻¹ (several inputs: the matrix
+inverse), Φ_v = Φ_y − Φ_yu Φ_u⁻¹ Φ_uy, and (Ljung, *System Identification*, 2nd ed., §6.4)
+
+    var Ĝ_ij ≈ (Σ w_τ²/N)·Φ_v,ii·(Φ_u⁻¹)_jj,      resolution ≈ 1/(M·Ts) Hz
+
+**etfe** (Welch): Hann-windowed segments of L samples, half overlapping, averaged cross and
+auto spectra; var Ĝ ≈ |Ĝ|²(1 − γ²)/(γ² n_eff) with γ² the coherence (Bendat & Piersol §9.2),
+n_eff the number of independent averages; resolution ≈ 1.5/(L·Ts) Hz (Hann).
+
+A windowed estimate is biased where |G| curves faster than the window's width: at a resonance
+sharper than the resolution the peak is flattened and widened; :func:`leakage_warnings` says
+where. "stderr" is the standard deviation of the complex estimate, √E|Ĝ − G|² (each of the
+real and imaginary parts has about stderr/√2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(kw_only=True)
+class FRF:
+    freq_hz: np.ndarray
+    G: np.ndarray                 # complex, shape (F,) SISO or (F, l, m)
+    stderr: np.ndarray            # same shape, real
+    coherence: np.ndarray         # same shape, in [0, 1]
+    method: str
+    resolution_hz: float
+    diagnostics: dict = field(default_factory=dict)
+
+
+def _periods(u: np.ndarray, y: np.ndarray, P: int, drop_first: bool):
+    n = u.size // P
+    if n < 2 + int(drop_first):
+        raise ValueError(f"the record holds {n} whole period(s) of {P} samples: periodic "
+                         f"averaging needs at least {2 + int(drop_first)}")
+    k0 = 1 if drop_first else 0
+    Up = np.fft.rfft(u[k0 * P:n * P].reshape(n - k0, P), axis=1)
+    Yp = np.fft.rfft(y[k0 * P:n * P].reshape(n - k0, P), axis=1)
+    return Up, Yp
+
+
+def periodic(u: np.ndarray, y: np.ndarray, Ts: float, period: int,
+             drop_first: bool = True) -> FRF:
+    """Averaged over whole periods at the excited harmonics (input above −40 dB of its
+    strongest harmonic)."""
+    Up, Yp = _periods(np.asarray(u, float), np.asarray(y, float), period, drop_first)
+    P = Up.shape[0]
+    Um, Ym = Up.mean(axis=0), Yp.mean(axis=0)
+    power = np.abs(Um)
+    exc = np.flatnonzero(power > 1e-2 * power[1:].max())
+    exc = exc[exc > 0]
+    dU, dY = Up[:, exc] - Um[exc], Yp[:, exc] - Ym[exc]
+    sU = (np.abs(dU) ** 2).sum(0) / ((P - 1) * P)
+    sY = (np.abs(dY) ** 2).sum(0) / ((P - 1) * P)
+    sYU = (dY * dU.conj()).sum(0) / ((P - 1) * P)
+    G = Ym[exc] / Um[exc]
+    rel = (sY / np.abs(Ym[exc]) ** 2 + sU / np.abs(Um[exc]) ** 2
+           - 2 * np.real(sYU / (Ym[exc] * Um[exc].conj())))
+    var = np.abs(G) ** 2 * np.clip(rel, 0, None)
+    coh = (np.abs((Yp[:, exc] * Up[:, exc].conj()).sum(0)) ** 2
+           / ((np.abs(Up[:, exc]) ** 2).sum(0) * (np.abs(Yp[:, exc]) ** 2).sum(0)))
+    f = exc / (period * Ts)
+    return FRF(freq_hz=f, G=G, stderr=np.sqrt(var), coherence=np.clip(coh, 0, 1),
+               method="periodic", resolution_hz=1 / (period * Ts),
+               diagnostics={"periods_used": int(P), "period_samples": int(period),
+                            "first_period_dropped": bool(drop_first),
+                            "excited_harmonics": int(exc.size),
+                            "noise": "variance from the spread of the periods"})
+
+
+def _covariances(a: np.ndarray, b: np.ndarray, M: int) -> np.ndarray:
+    """R_ab(τ) = (1/N) Σ a(k+τ) b(k) for τ = −M..M (columns of a, b: signals)."""
+    N = a.shape[0]
+    nfft = 1 << int(np.ceil(np.log2(2 * N)))
+    Fa, Fb = np.fft.rfft(a, nfft, axis=0), np.fft.rfft(b, nfft, axis=0)
+    R = np.fft.irfft(Fa[:, :, None] * Fb[:, None, :].conj(), nfft, axis=0) / N
+    return np.concatenate([R[nfft - M:], R[:M + 1]])          # lags −M..M
+
+
+def spa(u: np.ndarray, y: np.ndarray, Ts: float, lags: int | None = None,
+        freq_hz: np.ndarray | None = None) -> FRF:
+    """Blackman–Tukey estimate (u: N×m, y: N×l; 1-D for one signal)."""
+    u2 = np.asarray(u, float).reshape(len(u), -1)
+    y2 = np.asarray(y, float).reshape(len(y), -1)
+    u2, y2 = u2 - u2.mean(0), y2 - y2.mean(0)
+    N, m = u2.shape
+    l = y2.shape[1]
+    M = int(lags or max(10, min(N // 10, 4000)))
+    M = min(M, N - 1)
+    tau = np.arange(-M, M + 1)
+    w = 0.5 * (1 + np.cos(np.pi * tau / (M + 1)))                  # Hann lag window
+    if freq_hz is None:
+        freq_hz = np.linspace(0, 0.5 / Ts, 2 * M + 1)[1:]
+    E = np.exp(-2j * np.pi * np.outer(freq_hz * Ts, tau)) * w        # F × lags
+    z = np.hstack([y2, u2])
+    R = _covariances(z, z, M)                                       # lags × (l+m) × (l+m)
+    Phi = np.einsum("ft,tij->fij", E, R) * Ts
+    Pyy, Pyu, Puu = Phi[:, :l, :l], Phi[:, :l, l:], Phi[:, l:, l:]
+    Pui = np.linalg.inv(Puu)
+    G = Pyu @ Pui
+    Pv = Pyy - G @ np.conj(np.transpose(Pyu, (0, 2, 1)))
+    pv = np.real(np.diagonal(Pv, axis1=1, axis2=2))                 # F × l
+    pui = np.real(np.diagonal(Pui, axis1=1, axis2=2))               # F × m
+    c = (w ** 2).sum() / N
+    var = c * pv[:, :, None] * pui[:, None, :]
+    py = np.real(np.diagonal(Pyy, axis1=1, axis2=2))
+    coh = 1 - pv / np.where(py > 0, py, np.inf)
+    coh = np.repeat(np.clip(coh, 0, 1)[:, :, None], m, axis=2)
+    out = FRF(freq_hz=np.asarray(freq_hz, float), G=G, stderr=np.sqrt(np.clip(var, 0, None)),
+              coherence=coh, method="spa", resolution_hz=1 / (M * Ts),
+              diagnostics={"lags": M, "window": "Hann lag window",
+                           "variance_factor": float(c)})
+    return _squeeze(out, m, l)
+
+
+def _squeeze(f: FRF, m: int, l: int) -> FRF:
+    if m == 1 and l == 1:
+        f.G, f.stderr, f.coherence = f.G[:, 0, 0], f.stderr[:, 0, 0], f.coherence[:, 0, 0]
+    return f
+
+
+def etfe(u: np.ndarray, y: np.ndarray, Ts: float, segment: int | None = None) -> FRF:
+    """Welch's averaged periodograms for one input and one output."""
+    u = np.asarray(u, float) - np.mean(u)
+    y = np.asarray(y, float) - np.mean(y)
+    N = u.size
+    L = int(segment or max(32, min(N // 8, 4096)))
+    L = min(L, N)
+    step = L // 2
+    starts = np.arange(0, N - L + 1, step)
+    win = np.hanning(L)
+    Us = np.fft.rfft(u[starts[:, None] + np.arange(L)] * win, axis=1)
+    Ys = np.fft.rfft(y[starts[:, None] + np.arange(L)] * win, axis=1)
+    Suu, Syy = (np.abs(Us) ** 2).mean(0), (np.abs(Ys) ** 2).mean(0)
+    Syu = (Ys * Us.conj()).mean(0)
+    keep = np.arange(1, Suu.size)
+    G = Syu[keep] / Suu[keep]
+    coh = np.clip(np.abs(Syu[keep]) ** 2 / (Suu[keep] * Syy[keep]), 0, 1)
+    n_eff = max(1.0, starts.size * 0.9 if starts.size > 1 else 1.0)   # Hann, 50 % overlap
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var = np.abs(G) ** 2 * (1 - coh) / (np.maximum(coh, 1e-12) * n_eff)
+    return FRF(freq_hz=keep / (L * Ts), G=G, stderr=np.sqrt(var), coherence=coh,
+               method="etfe", resolution_hz=1.5 / (L * Ts),
+               diagnostics={"segment_samples": L, "segments": int(starts.size),
+                            "window": "Hann, 50 % overlap"})
+
+
+def detect_period(u: np.ndarray, min_periods: int = 3) -> int | None:
+    """The shortest P with u(k + P) = u(k) to 1e-9 of its range over the record and at least
+    ``min_periods`` whole periods, or None."""
+    u = np.asarray(u, float)
+    span = np.ptp(u)
+    if span == 0:
+        return None
+    for P in range(4, u.size // min_periods + 1):
+        if abs(u[P] - u[0]) <= 1e-9 * span and np.max(np.abs(u[P:] - u[:-P])) <= 1e-9 * span:
+            return P
+    return None
+
+
+def leakage_warnings(frf: FRF) -> list[str]:
+    """Where |Ĝ| changes by more than 6 dB within one resolution width of a peak: the
+    windowed estimate flattens such a resonance (bias the standard errors do not hold)."""
+    if frf.method == "periodic":
+        return []
+    g = np.abs(frf.G if frf.G.ndim == 1 else frf.G[:, 0, 0])
+    f = frf.freq_hz
+    out = []
+    for k in range(1, g.size - 1):
+        if g[k] >= g[k - 1] and g[k] >= g[k + 1] and g[k] > 0:
+            near = np.abs(f - f[k]) <= frf.resolution_hz
+            lo = g[near].min()
+            if lo > 0 and 20 * np.log10(g[k] / lo) > 6:
+                out.append(f"a resonance at {f[k]:.3g} Hz is sharper than the estimate's "
+                           f"resolution ({frf.resolution_hz:.3g} Hz): its peak is flattened "
+                           "by leakage (bias beyond the standard errors); use more lags or "
+                           "a periodic excitation")
+                break
+    return out
+
+
+def response(A, B, C, D, freq_hz, Ts: float | None = None) -> np.ndarray:
+    """G(jω) of a continuous model (``Ts`` None) or G(e^{jωTs}) of a discrete one: F×l×m."""
+    n = A.shape[0]
+    w = 2 * np.pi * np.asarray(freq_hz, float)
+    s = np.exp(1j * w * Ts) if Ts else 1j * w
+    out = np.empty((w.size, C.shape[0], B.shape[1]), complex)
+    for k, z in enumerate(s):
+        out[k] = C @ np.linalg.solve(z * np.eye(n) - A, B) + D
+    return out

@@ -1,0 +1,151 @@
+"""``fit ss`` end to end on arrays: subspace starts for every order of a range, each refined
+(:mod:`heli_id.fitting.ss`), the order chosen by BIC of the refined fits (the singular values
+and the start's simulation fit are reported beside it), the chosen model polished in its
+canonical form with standard errors.
+
+BIC = N·ln(SSR/N) + p·ln N over all N output samples, p the canonical form's dimension
+n(m + l) + [lm] + [nl] + x₀'s and offsets: the free parameters a minimal model really has.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from heli_id.fitting import ss, subspace as sub
+from heli_id.fitting.result import FitResult, build_result
+
+
+@dataclass(kw_only=True)
+class OrderTrial:
+    n: int
+    singular_value: float
+    start_fit: list[float]
+    fit: list[float]
+    bic: float
+    status: str
+
+
+@dataclass(kw_only=True)
+class SSFit:
+    model: ss.Model
+    canon: ss.Canonical
+    fit: FitResult
+    poles: list[dict]                 # continuous time, with re_se/im_se
+    poles_discrete: list[dict]        # as estimated when --time discrete, else the ZOH map
+    gain: np.ndarray
+    gain_se: np.ndarray
+    yhat: list[np.ndarray]
+    fit_percent: list[float]          # per output, over the records
+    singular_values: np.ndarray
+    trials: list[OrderTrial] = field(default_factory=list)
+    status: str = ""
+
+
+def _bic(r: np.ndarray, p: int) -> float:
+    n = r.size
+    return float(n * np.log(max(float(r @ r), 1e-300) / n) + p * np.log(n))
+
+
+def dimension(S: ss.Setup, nrec: int) -> int:
+    return (S.n * (S.m + S.l) + (S.l * S.m if S.direct else 0) + (S.n * S.l if S.pem else 0)
+            + (S.n * nrec if S.x0 else 0) + (S.l if S.offset else 0))
+
+
+def fit_percent(records, yhat) -> list[float]:
+    r = np.vstack([y - yh for (_, y), yh in zip(records, yhat)])
+    d = np.vstack([y - y.mean(axis=0) for _, y in records])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (100 * (1 - np.linalg.norm(r, axis=0) / np.linalg.norm(d, axis=0))).tolist()
+
+
+def _setup(base: dict, n: int) -> ss.Setup:
+    return ss.Setup(n=n, **base)
+
+
+def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200, **setup) -> SSFit:
+    """``records``: [(u N×m, y N×l)] (delays applied); ``orders``: the orders to try;
+    ``setup``: the :class:`heli_id.fitting.ss.Setup` fields but ``n``; ``units``:
+    ``(input units, output units)``."""
+    m, l = records[0][0].shape[1], records[0][1].shape[1]
+    setup = dict(setup, m=m, l=l)
+    shortest = min(u.shape[0] for u, _ in records)
+    i = sub.horizon(max(orders), l, shortest)
+    basis = sub.observability_basis(records, i)
+    best, trials = None, []
+    for n in orders:
+        S = _setup(setup, n)
+        start = sub.subspace(records, n, x0=S.x0, offset=S.offset, direct=S.direct, basis=basis)
+        model, lm = ss.refine_full(ss.start_model(S, records, start), records, max_iter)
+        r = ss.residuals(model, records)
+        bic = _bic(r, dimension(S, len(records)))
+        trials.append(OrderTrial(n=n, singular_value=float(basis[1][n - 1]),
+                                 start_fit=[float(v) for v in start.fit_percent],
+                                 fit=fit_percent(records, ss.predict(model, records)),
+                                 bic=bic, status=lm.status))
+        if np.isfinite(bic) and (best is None or bic < best[0]):
+            best = (bic, model, lm.status)
+    if best is None:
+        raise ValueError("no order gave a model that simulates the records")
+    return polish(best[1], records, basis[1], trials, names_in, names_out, units, best[2])
+
+
+def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, status) -> SSFit:
+    """The canonical form's optimum, its covariance, poles and gains with their errors."""
+    S = model.setup
+    nrec = len(records)
+    cm, canon, lm, fun = ss.refine_canonical(model, records)
+    names = ss.canonical_names(S, canon, nrec, names_in, names_out)
+    p_units = canonical_units(S, canon, nrec, *units)
+    fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,
+                           "state space, " + ("prediction" if S.pem else "output") + " error")
+    poles = ss.pole_errors(S, canon, cm, fit.stderr)
+    gain = ss.static_gain(cm)
+    gse = ss.gain_covariance(S, canon, lm.x, fit.covariance, nrec)
+    yhat = ss.predict(cm, records)
+    return SSFit(model=cm, canon=canon, fit=fit, poles=ss.continuous_poles(S, poles),
+                 poles_discrete=poles if not S.continuous else discrete_map(S, poles),
+                 gain=gain, gain_se=gse, yhat=yhat, fit_percent=fit_percent(records, yhat),
+                 singular_values=np.asarray(sv), trials=trials,
+                 status=lm.status if status == "converged" else status)
+
+
+def discrete_map(S: ss.Setup, poles: list[dict]) -> list[dict]:
+    out = []
+    for p in poles:
+        z = np.exp(complex(p["re"], p["im"]) * S.Ts)
+        out.append({"re": float(z.real), "im": float(z.imag)})
+    return out
+
+
+def _ratio(a: str, b: str) -> str:
+    a = a or "1"
+    if not b or b == "1" or b == a:
+        return "1" if b == a else a
+    return f"{a}/{b}" if "/" not in b else f"{a}/({b})"
+
+
+def canonical_units(S: ss.Setup, canon: ss.Canonical, nrec: int, u_units, y_units) -> list[str]:
+    """Units of the canonical parameters: state k carries the unit of its reference output."""
+    per_state = []
+    for size, r in canon.blocks:
+        per_state += [y_units[r]] * size
+    rate = "1/s" if S.continuous else "1"
+    out = []
+    for size, _ in canon.blocks:
+        out += [rate] * (1 if size == 1 else 2)
+    tail = "/s" if S.continuous else ""
+    out += [_ratio(per_state[i], u_units[j]) + tail for i in range(S.n) for j in range(S.m)]
+    fixed = ss._fixed_c(canon, S.l, S.n)
+    out += [_ratio(y_units[a], per_state[j]) for a in range(S.l) for j in range(S.n)
+            if not fixed[a, j]]
+    if S.direct:
+        out += [_ratio(y_units[a], u_units[j]) for a in range(S.l) for j in range(S.m)]
+    if S.pem:
+        out += [_ratio(per_state[i], y_units[a]) for i in range(S.n) for a in range(S.l)]
+    if S.x0:
+        out += [per_state[i] or "1" for _ in range(nrec) for i in range(S.n)]
+    if S.offset:
+        out += [y or "1" for y in y_units]
+    return out
