@@ -67,13 +67,23 @@ def prbs(amplitude, offset, duration, dt, column, output, report, clock, bits, s
 @common
 @click.option("--f-min", type=float, required=True, help="Lowest frequency [Hz].")
 @click.option("--f-max", type=float, required=True, help="Highest frequency [Hz].")
-@click.option("--period", type=float, default=None, help="Period of the multisine [s] "
-              "(default: the duration).")
+@click.option("--period", type=float, default=None, help="Period of the multisine [s], a whole "
+              "number of samples (default: the duration).")
+@click.option("--odd", is_flag=True, help="Odd harmonics only: a rig's even-order distortions "
+              "then fall between the excited lines.")
 @handle_errors
-def multisine(amplitude, offset, duration, dt, column, output, report, f_min, f_max, period):
-    """Schroeder-phased multisine over a frequency band (low crest factor)."""
+def multisine(amplitude, offset, duration, dt, column, output, report, f_min, f_max, period,
+              odd):
+    """Schroeder-phased multisine over a frequency band (low crest factor). The CSV's
+    metadata carry its ``period`` [s]: ``fit frf`` averages over the periods."""
     from heli_id.excitation import multisine as make
 
-    t, u = make(duration, dt, f_min, f_max, amplitude, offset, period)
+    period = period or duration
+    t, u = make(duration, dt, f_min, f_max, amplitude, offset, period, odd)
+    periods = duration / period
+    if abs(periods - round(periods)) > 1e-9 * max(periods, 1):
+        click.echo(f"heli-id: warning: the duration holds {periods:.3g} periods: fit frf "
+                   "averages over whole periods only", err=True)
     _write(t, u, column, output, report, {"signal": "multisine", "f_min": f_min, "f_max": f_max,
-                                          "amplitude": amplitude, "offset": offset}, "multisine")
+                                          "amplitude": amplitude, "offset": offset,
+                                          "period": period, "odd": odd}, "multisine")

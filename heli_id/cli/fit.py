@@ -51,7 +51,7 @@ def shared_options(fn, long_output: bool = True):
     return fn
 
 
-REPEATABLE = {"input", "output", "fix"}   # --input u1 --input u2 (joined for the library)
+REPEATABLE = {"input", "output", "fix", "delay"}   # --input u1 --input u2 (joined for the library)
 
 
 def _option_decorator(opt):
@@ -144,6 +144,13 @@ def make_command(name: str) -> click.Command:
             exp_opts[k] = ",".join(exp_opts[k]) if exp_opts[k] else None
         exp_opts = {k: v for k, v in exp_opts.items() if v is not None}
 
+        if getattr(exp, "csv_output", False):          # fit frf: a table, no parameter file
+            from heli_id.cli.frf import run_table
+
+            return run_table(name, data, sets=sets, inits=inits, out_file=output,
+                             report=report, no_report=no_report, as_json=as_json, runs=runs,
+                             columns=columns, var=var, figures=figures, fig_format=fig_format,
+                             exp_opts=exp_opts, params=params, rig=rig)
         if report and no_report:
             raise click.UsageError("--report and --no-report exclude each other")
         if output and not output.lower().endswith(".toml"):

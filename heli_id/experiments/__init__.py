@@ -73,6 +73,10 @@ REGISTRY: dict[str, Entry] = {
                  "ARX polynomials with order selection, validation and poles"),
     "tf": Entry(_GE + "tf:TransferFunction", None,
                 "continuous-time transfer function by output error (as MATLAB tfest)"),
+    "ss": Entry(_GE + "ss:StateSpace", None,
+                "MIMO state space: subspace start, output or prediction error (as ssest)"),
+    "frf": Entry(_GE + "frf:FrequencyResponse", None,
+                 "frequency response with standard errors: periodic averaging, spa, etfe"),
     "greybox": Entry(_GE + "greybox:GreyBox", None,
                      "a grey-box ODE model file fitted by output error (as MATLAB nlgreyest)"),
 }

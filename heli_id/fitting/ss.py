@@ -133,7 +133,7 @@ def _minimise(fun, theta0, max_iter: int):
         r = rr(th)
         return r, fd_jacobian(rr, th, r) if np.all(np.isfinite(r)) else np.full((r.size, th.size), np.nan)
     inf = np.full(theta0.size, np.inf)
-    return levenberg_marquardt(rj, rr, theta0, -inf, inf, max_iter=max_iter, ftol=1e-12)
+    return levenberg_marquardt(rj, rr, theta0, -inf, inf, max_iter=max_iter, ftol=1e-10)
 
 
 # ------------------------------------------------------------ full parameterisation
@@ -334,7 +334,7 @@ def canonical_stderr(S: Setup, canon: Canonical, stderr: np.ndarray, nrec: int) 
     return Model(setup=S, A=A, B=B, C=C, D=rest.D, K=rest.K, x0=rest.x0, offset=rest.offset)
 
 
-def refine_canonical(model: Model, records, max_iter: int = 30):
+def refine_canonical(model: Model, records, max_iter: int = 100):
     """The model in the modal form, polished there; (model, structure, LM result)."""
     modal, canon = to_modal(model)
     S, nrec = model.setup, len(records)

@@ -41,6 +41,7 @@ class SSFit:
     singular_values: np.ndarray
     trials: list[OrderTrial] = field(default_factory=list)
     status: str = ""
+    decimation: int = 1               # of the subspace start
 
 
 def _bic(r: np.ndarray, p: int) -> float:
@@ -64,38 +65,127 @@ def _setup(base: dict, n: int) -> ss.Setup:
     return ss.Setup(n=n, **base)
 
 
-def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200, **setup) -> SSFit:
+def _single_thread():
+    """Small matrices run fastest on one BLAS thread (and a shared machine's many threads
+    slow them ten-fold): limited for the fit when threadpoolctl is there."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:                       # pragma: no cover - optional
+        from contextlib import nullcontext
+
+        return nullcontext()
+    return threadpool_limits(1)
+
+
+def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 100,
+           **setup) -> SSFit:
     """``records``: [(u N×m, y N×l)] (delays applied); ``orders``: the orders to try;
     ``setup``: the :class:`heli_id.fitting.ss.Setup` fields but ``n``; ``units``:
-    ``(input units, output units)``."""
-    m, l = records[0][0].shape[1], records[0][1].shape[1]
-    setup = dict(setup, m=m, l=l)
+    ``(input units, output units)``. The order is the one of the lowest BIC among the
+    subspace starts; only that start is refined."""
+    with _single_thread():
+        m, l = records[0][0].shape[1], records[0][1].shape[1]
+        setup = dict(setup, m=m, l=l)
+        q, sv, starts = starts_for(records, orders, setup)
+        trials, best = [], None
+        for n, (model, fits) in starts.items():
+            S = model.setup
+            bic = _bic(ss.residuals(model, records), dimension(S, len(records)))
+            trials.append(OrderTrial(n=n, singular_value=float(sv[n - 1]) if n <= sv.size
+                                     else float("nan"), start_fit=fits, fit=fits, bic=bic,
+                                     status="start"))
+            if np.isfinite(bic) and (best is None or bic < best[0]):
+                best = (bic, model)
+        if best is None:
+            raise ValueError("no order gave a model that simulates the records")
+        model, status = refine(best[1], records, max_iter)
+        out = polish(model, records, sv, trials, names_in, names_out, units, status)
+        out.decimation = q
+        for t in trials:
+            if t.n == model.setup.n:
+                t.fit, t.status = list(out.fit_percent), out.status
+        return out
+
+
+def refine(model: ss.Model, records, max_iter: int):
+    """The start refined by output or prediction error: in the canonical form directly (its
+    dimension is the model's), else (poles colliding on the way) in the full form."""
+    c0 = float(ss.residuals(model, records) @ ss.residuals(model, records))
+    try:
+        cm, canon, lm, _ = ss.refine_canonical(model, records, max_iter)
+        if lm.status != "stalled" and float(lm.residual @ lm.residual) <= c0:
+            return cm, lm.status
+    except (np.linalg.LinAlgError, StopIteration, ValueError):
+        pass
+    full, lm = ss.refine_full(model, records, max_iter)
+    return full, lm.status
+
+
+def _decimate(x: np.ndarray, q: int) -> np.ndarray:
+    """Zero-phase Hann-window low pass (2q+1 taps, ends padded with the end values), then
+    every q-th sample."""
+    if q == 1:
+        return x
+    w = np.hanning(2 * q + 3)[1:-1]
+    w /= w.sum()
+    pad = np.vstack([np.repeat(x[:1], q, 0), x, np.repeat(x[-1:], q, 0)])
+    out = np.column_stack([np.convolve(pad[:, j], w, mode="same") for j in range(x.shape[1])])
+    return out[q:-q][::q]
+
+
+def starts_for(records, orders, setup):
+    """Subspace starts of every order, from the decimation (1, 2, 5, 10, 20: at least 300
+    samples left) whose start of the largest order simulates the full-rate records best:
+    a 100 Hz log shows a rig's slow modes to a subspace horizon of a few samples hardly at
+    all. Returns (decimation, singular values, {n: (start model, start fit per output)})."""
     shortest = min(u.shape[0] for u, _ in records)
-    i = sub.horizon(max(orders), l, shortest)
-    basis = sub.observability_basis(records, i)
-    best, trials = None, []
-    for n in orders:
-        S = _setup(setup, n)
-        start = sub.subspace(records, n, x0=S.x0, offset=S.offset, direct=S.direct, basis=basis)
-        model, lm = ss.refine_full(ss.start_model(S, records, start), records, max_iter)
-        r = ss.residuals(model, records)
-        bic = _bic(r, dimension(S, len(records)))
-        trials.append(OrderTrial(n=n, singular_value=float(basis[1][n - 1]),
-                                 start_fit=[float(v) for v in start.fit_percent],
-                                 fit=fit_percent(records, ss.predict(model, records)),
-                                 bic=bic, status=lm.status))
-        if np.isfinite(bic) and (best is None or bic < best[0]):
-            best = (bic, model, lm.status)
+    qs = [q for q in (1, 2, 5, 10, 20) if shortest // q >= 300] or [1]
+    best = None
+    for q in qs:
+        dec = [(_decimate(u, q), _decimate(y, q)) for u, y in records]
+        i = sub.horizon(max(orders), setup["l"], shortest // q)
+        try:
+            basis = sub.observability_basis(dec, i)
+        except ValueError:
+            continue
+        got = {}
+        for n in orders:
+            model = _start_at_rate(basis, n, q, records, setup)
+            if model is not None:
+                got[n] = (model, fit_percent(records, ss.predict(model, records)))
+        if max(orders) in got:
+            score = float(np.nanmean(got[max(orders)][1]))
+            if best is None or score > best[0]:
+                best = (score, q, basis[1], got)
     if best is None:
-        raise ValueError("no order gave a model that simulates the records")
-    return polish(best[1], records, basis[1], trials, names_in, names_out, units, best[2])
+        raise ValueError("the subspace start failed at every decimation")
+    return best[1], best[2], best[3]
+
+
+def _start_at_rate(basis, n, q, records, setup) -> ss.Model | None:
+    """A, C of order n from the decimated basis, brought to the full rate (through the
+    continuous model), B, D, x0, offset by least squares at the full rate."""
+    S = ss.Setup(n=n, **{k: v for k, v in setup.items()})
+    U, s = basis
+    if n > U.shape[1]:
+        return None
+    A, C = sub.ac_from_basis(U, s, n, S.l)
+    if q > 1:
+        Ac, _ = ss.d2c(A, np.zeros((n, 1)), q * S.Ts)
+        A = ss.expm(Ac * S.Ts)
+    if not np.all(np.isfinite(A)):
+        return None
+    B, D, x0s, off = sub.fit_bdx0(A, C, records, m=S.m, x0=S.x0, offset=S.offset,
+                                  direct=S.direct)
+    start = sub.SubspaceModel(sub.Discrete(A, B, C, D), x0s, off, s, np.zeros(S.l))
+    return ss.start_model(S, records, start)
 
 
 def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, status) -> SSFit:
     """The canonical form's optimum, its covariance, poles and gains with their errors."""
     S = model.setup
     nrec = len(records)
-    cm, canon, lm, fun = ss.refine_canonical(model, records)
+    cm, canon, lm, fun = ss.refine_canonical(model, records, 20)
     names = ss.canonical_names(S, canon, nrec, names_in, names_out)
     p_units = canonical_units(S, canon, nrec, *units)
     fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,
@@ -108,7 +198,7 @@ def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, sta
                  poles_discrete=poles if not S.continuous else discrete_map(S, poles),
                  gain=gain, gain_se=gse, yhat=yhat, fit_percent=fit_percent(records, yhat),
                  singular_values=np.asarray(sv), trials=trials,
-                 status=lm.status if status == "converged" else status)
+                 status=status if status != "converged" else lm.status)
 
 
 def discrete_map(S: ss.Setup, poles: list[dict]) -> list[dict]:

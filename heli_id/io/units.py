@@ -49,6 +49,8 @@ UNITS: dict[str, tuple[str, float]] = {
     "g*mm^2": ("inertia", 1e-9),
     "g·mm²": ("inertia", 1e-9),
     "m/s2": ("acceleration", 1.0),
+    "Hz": ("frequency", 1.0),          # the FRF tables of fit frf
+    "dB": ("decibel", 1.0),
     "1": ("dimensionless", 1.0),
     "-": ("dimensionless", 1.0),
 }
@@ -74,7 +76,7 @@ SIGNAL_DIMENSION: dict[str, str] = {
 CANONICAL = {"time": "s", "angle": "rad", "angular_rate": "rad/s", "mass": "kg",
              "length": "m", "machine_unit": "MU", "percent": "%", "voltage": "V",
              "force": "N", "torque": "N*m", "acceleration": "m/s^2", "inertia": "kg*m^2",
-             "dimensionless": "1"}
+             "frequency": "Hz", "decibel": "dB", "dimensionless": "1"}
 
 
 def canonical_unit(name: str, stated: str | None = None) -> str:

@@ -106,3 +106,52 @@ def simulation_figures(name: str, traces, check, ylabel: str, yunit: str,
                            [Series(tr.t, np.asarray(tr.y) - np.asarray(tr.yhat), "residual")],
                            caption=f"residuals: {lab}"))
     return figs + correlation_figures(name, check.tests, input_name)
+
+
+def _db(x):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(x > 0, 20 * np.log10(np.where(x > 0, x, 1.0)), np.nan)
+
+
+def bode_figures(name: str, freq_hz, G, stderr, models=(), *, title: str = "",
+                 coherence=None, k: float = 3.0, unit: str = "") -> list[Figure]:
+    """Bode magnitude and phase of a measured frequency response with its band (± ``k``
+    standard errors of the complex estimate; the phase band is asin(k·se/|G|)), the models'
+    responses over it (``models``: (label, freq_hz, complex response)), and the coherence
+    when given. ``unit``: the gain's unit ([y]/[u]), said on the magnitude axis."""
+    f = np.asarray(freq_hz, float)
+    G = np.asarray(G, complex)
+    se = np.asarray(stderr, float)
+    mag = np.abs(G)
+    ph = np.degrees(np.unwrap(np.angle(G)))
+    dph = np.degrees(np.arcsin(np.clip(k * se / np.where(mag > 0, mag, np.inf), 0, 1)))
+    dph = np.where(k * se >= mag, 180.0, dph)
+    sparse = f.size <= 80
+    data_style = "points" if sparse else "line"
+    mag_s = [Series(f, _db(mag), "measured FRF", data_style, color="C0"),
+             Series(f, _db(mag + k * se), f"± {k:g} stderr", "dashed", color="C7"),
+             Series(f, _db(mag - k * se), "", "dashed", color="C7")]
+    ph_s = [Series(f, ph, "measured FRF", data_style, color="C0"),
+            Series(f, ph + dph, f"± {k:g} stderr", "dashed", color="C7"),
+            Series(f, ph - dph, "", "dashed", color="C7")]
+    for i, (label, fm, Gm) in enumerate(models):
+        Gm = np.asarray(Gm, complex)
+        pm = np.degrees(np.unwrap(np.angle(Gm)))
+        if f.size and np.asarray(fm).size:       # the model's phase on the data's branch
+            ref = np.interp(np.asarray(fm, float)[0], f, ph)
+            pm = pm + 360.0 * np.round((ref - pm[0]) / 360.0)
+        mag_s.append(Series(fm, _db(np.abs(Gm)), label, "line", color=f"C{i + 1}"))
+        ph_s.append(Series(fm, pm, label, "line", color=f"C{i + 1}"))
+    u = f" [dB {unit}]" if unit else " [dB]"
+    figs = [Figure(f"{name}_bode_magnitude", "f [Hz]", "magnitude" + u, mag_s, xscale="log",
+                   caption=f"{title}: Bode magnitude, measured with its band" +
+                           (" and the model" if models else "")),
+            Figure(f"{name}_bode_phase", "f [Hz]", "phase [deg]", ph_s, xscale="log",
+                   caption=f"{title}: Bode phase")]
+    if coherence is not None:
+        figs.append(Figure(f"{name}_coherence", "f [Hz]", "coherence [1]",
+                           [Series(f, np.asarray(coherence, float), "γ²", data_style)],
+                           xscale="log", ylim=(0.0, 1.05),
+                           caption=f"{title}: coherence (1: the output is all explained by "
+                                   "the input)"))
+    return figs

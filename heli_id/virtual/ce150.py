@@ -342,7 +342,7 @@ def generate(out: str | os.PathLike, seed: int = 1, rig_id: str | None = None) -
 
 
 # ------------------------------------------------------- records for fit ss and fit frf
-def mimo_prbs(truth, rng, *, elev: float = 0.5, amplitude=(0.05, 0.05), clock=(0.4, 0.5),
+def mimo_prbs(truth, rng, *, elev: float = 0.5, amplitude=(0.001, 0.01), clock=(0.4, 0.5),
               duration: float = 120.0, seed: int = 1, config=None):
     """Standard position, u1 and u2 independent PRBS about the equilibrium at ``elev`` (the
     side rotor balancing the reaction torque): a 2×2 record for ``fit ss``. ``config`` sets
