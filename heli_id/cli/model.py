@@ -46,8 +46,13 @@ def model():
 @click.option("--json", "as_json", is_flag=True, help="Print the linear model as one JSON object.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Also write the linear model as a MATLAB .mat file.")
+@click.option("--report", type=click.Path(dir_okay=False),
+              help="PDF with the Bode plot of every channel (CE150).")
+@click.option("--frf", "frf_path", type=click.Path(dir_okay=False),
+              help="A measured frequency response (the CSV of fit frf): its channel drawn "
+                   "against the linearisation in the --report.")
 @handle_errors
-def linearize(rig, elev, u1, setup, typical, as_json, output):
+def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
     """Equilibrium, exact-Jacobian linearisation (A, B, C, D), the 2×2 transfer matrix, poles,
     zeros, static gains and the relative size of the couplings (CE150); for a Quanser parameter
     file, the linearisation at hover in the K1, K2, K3 form."""
@@ -60,6 +65,9 @@ def linearize(rig, elev, u1, setup, typical, as_json, output):
         if elev is not None or u1 is not None:
             raise click.UsageError("the Quanser helicopter is linearised at hover "
                                    "(no --elev or --u1)")
+        if report or frf_path:
+            raise click.UsageError("--report and --frf draw the CE150's channels; the Quanser "
+                                   "linearisation has no report yet")
         res = rigmodel.linearize_quanser(rig)
         if output:
             rigmodel.save_mat({**res, "setpoint": {"elev": 0.0, "u1": res["setpoint"]["v_f"],
@@ -71,9 +79,21 @@ def linearize(rig, elev, u1, setup, typical, as_json, output):
                 f"{k} = {v:.4g}" for k, v in res["gains"].items()))
             click.echo("poles [1/s]: " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in res["poles"]))
         return
+    if frf_path and not report:
+        raise click.UsageError("--frf draws the measured response in the report: give "
+                               "--report FILE.pdf too")
+    from heli_id.runner import refuse_overwriting
+
+    refuse_overwriting([output, report], [rig] + ([frf_path] if frf_path else []))
     m = rigmodel.load_rig(rig, setup, typical)
     note_typical(m)
     res = rigmodel.linearize(m, elev=elev, u1=u1)
+    notes = []
+    if report:
+        from heli_id.report import write_report
+
+        doc, notes = rigmodel.linear_document(res, command_line(), frf_path)
+        write_report(doc, report)
     if output:
         rigmodel.save_mat(res, output)
     if as_json:
@@ -88,8 +108,11 @@ def linearize(rig, elev, u1, setup, typical, as_json, output):
     for k, v in res["coupling"]["relative_peak"].items():
         d = "may be dropped" if res["coupling"]["droppable"][k] else "not negligible"
         click.echo(f"  coupling {k}: {v:.3g} of the direct channel ({d})")
-    if output:
-        click.echo(f"wrote {output}")
+    for n in notes:
+        click.echo(f"  note: {n}")
+    written = [p for p in (output, report) if p]
+    if written:
+        click.echo(f"wrote {', '.join(written)}")
 
 
 @click.command()

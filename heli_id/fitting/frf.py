@@ -104,8 +104,8 @@ def spa(u: np.ndarray, y: np.ndarray, Ts: float, lags: int | None = None,
     M = min(M, N - 1)
     tau = np.arange(-M, M + 1)
     w = 0.5 * (1 + np.cos(np.pi * tau / (M + 1)))                  # Hann lag window
-    if freq_hz is None:
-        freq_hz = np.linspace(0, 0.5 / Ts, 2 * M + 1)[1:]
+    if freq_hz is None:                 # 400 log-spaced from a quarter resolution to Nyquist
+        freq_hz = np.logspace(np.log10(0.25 / (M * Ts)), np.log10(0.5 / Ts), 400)
     E = np.exp(-2j * np.pi * np.outer(freq_hz * Ts, tau)) * w        # F × lags
     z = np.hstack([y2, u2])
     R = _covariances(z, z, M)                                       # lags × (l+m) × (l+m)
@@ -173,25 +173,31 @@ def detect_period(u: np.ndarray, min_periods: int = 3) -> int | None:
     return None
 
 
-def leakage_warnings(frf: FRF) -> list[str]:
-    """Where |Ĝ| changes by more than 6 dB within one resolution width of a peak: the
-    windowed estimate flattens such a resonance (bias the standard errors do not hold)."""
+def leakage_warnings(frf: FRF, coherent: float = 0.8) -> list[str]:
+    """A windowed estimate flattens a resonance whose half-power width is not wider than
+    about two resolutions: the largest peak among the well-determined frequencies (coherence
+    ≥ ``coherent``) is checked so."""
     if frf.method == "periodic":
         return []
     g = np.abs(frf.G if frf.G.ndim == 1 else frf.G[:, 0, 0])
+    c = frf.coherence if frf.coherence.ndim == 1 else frf.coherence[:, 0, 0]
     f = frf.freq_hz
-    out = []
-    for k in range(1, g.size - 1):
-        if g[k] >= g[k - 1] and g[k] >= g[k + 1] and g[k] > 0:
-            near = np.abs(f - f[k]) <= frf.resolution_hz
-            lo = g[near].min()
-            if lo > 0 and 20 * np.log10(g[k] / lo) > 6:
-                out.append(f"a resonance at {f[k]:.3g} Hz is sharper than the estimate's "
-                           f"resolution ({frf.resolution_hz:.3g} Hz): its peak is flattened "
-                           "by leakage (bias beyond the standard errors); use more lags or "
-                           "a periodic excitation")
-                break
-    return out
+    ok = np.flatnonzero(c >= coherent)
+    if ok.size < 3:
+        return []
+    k = ok[np.argmax(g[ok])]
+    half = g[k] / np.sqrt(2)
+    lo = np.flatnonzero(g[:k] < half)
+    hi = np.flatnonzero(g[k:] < half)
+    if not lo.size or not hi.size:
+        return []                       # no peak: a low-pass or a rising edge
+    width = f[k + hi[0]] - f[lo[-1]]
+    if width > 2 * frf.resolution_hz:
+        return []
+    return [f"the resonance at {f[k]:.3g} Hz (half-power width {width:.3g} Hz) is not wider "
+            f"than two resolutions ({frf.resolution_hz:.3g} Hz each): leakage flattens its "
+            "peak, a bias beyond the standard errors; use more lags (--lags), a longer record "
+            "or a periodic excitation"]
 
 
 def response(A, B, C, D, freq_hz, Ts: float | None = None) -> np.ndarray:

@@ -134,6 +134,8 @@ def bode_figures(name: str, freq_hz, G, stderr, models=(), *, title: str = "",
     ph_s = [Series(f, ph, "measured FRF", data_style, color="C0"),
             Series(f, ph + dph, f"± {k:g} stderr", "dashed", color="C7"),
             Series(f, ph - dph, "", "dashed", color="C7")]
+    if not f.size:                               # the models alone
+        mag_s, ph_s = [], []
     for i, (label, fm, Gm) in enumerate(models):
         Gm = np.asarray(Gm, complex)
         pm = np.degrees(np.unwrap(np.angle(Gm)))
@@ -148,7 +150,7 @@ def bode_figures(name: str, freq_hz, G, stderr, models=(), *, title: str = "",
                            (" and the model" if models else "")),
             Figure(f"{name}_bode_phase", "f [Hz]", "phase [deg]", ph_s, xscale="log",
                    caption=f"{title}: Bode phase")]
-    if coherence is not None:
+    if coherence is not None and f.size:
         figs.append(Figure(f"{name}_coherence", "f [Hz]", "coherence [1]",
                            [Series(f, np.asarray(coherence, float), "γ²", data_style)],
                            xscale="log", ylim=(0.0, 1.05),

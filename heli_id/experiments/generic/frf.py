@@ -135,7 +135,7 @@ def table(result: ExperimentResult) -> tuple[dict, dict]:
                               np.degrees(np.unwrap(np.angle(G))), f["stderr"],
                               f["coherence"])))
     meta = {"input": d["input"], "output": d["output"], "method": d["method"],
-            "resolution_hz": d["resolution_hz"], "gain_unit": d["gain_unit"],
+            "resolution_hz": d["resolution_hz"], "gain_unit": d["gain_unit"], "Ts": d["Ts"],
             "stderr": "standard deviation of the complex estimate"}
     return cols, meta
 
