@@ -127,13 +127,30 @@ def test_fit_ss_recovers_the_mechanical_poles_small_signal(tmp_path):
 
 def test_fit_ss_validates_on_a_second_record(tmp_path):
     """A PRBS of the size a lab drives (u1 ± 0.01, u2 ± 0.03 MU): the 4:6 model simulates
-    a second record of the rig at ≥ 95 % on both outputs (initial state estimated)."""
+    a second record of the rig at ≥ 95 % on both outputs (initial state estimated). The
+    parameter file it writes validates the same through ``validate_ss`` (as ``heli-id
+    validate`` calls it), and from its stored x0 reproduces the estimation fit."""
+    from heli_id.experiments.generic.ss import validate_ss
+    from heli_id.io.params import read_params
+    from heli_id.io.records import load_records
+
     _, _, files = _mimo_files(tmp_path, (0.01, 0.03))
-    d = _fit_ss(files)
+    out = tmp_path / "ss.toml"
+    d = _fit_ss(files, "-o", str(out))
     val = d["validation"][0]
     assert val["file"].endswith("mimo_val.csv")
     assert val["fit_percent"]["y_elev"] >= 95 and val["fit_percent"]["y_azim"] >= 95
     assert 4 <= d["order"] <= 6
+    params = read_params(out)
+    again = validate_ss(params, load_records(files[1]), x0="estimate")[0]
+    for y in ("y_elev", "y_azim"):
+        assert again.fit_percent[y] == pytest.approx(val["fit_percent"][y], abs=1e-6)
+    own = validate_ss(params, load_records(files[0]), x0="fit")[0]
+    for y in ("y_elev", "y_azim"):
+        assert own.fit_percent[y] == pytest.approx(d["fit_percent"][y], abs=1e-4)
+    A = np.array(params.matrices["A"]["value"])
+    assert np.allclose(np.sort_complex(np.linalg.eigvals(A)),
+                       np.sort_complex([complex(*p) for p in d["poles_continuous"]]))
 
 
 def test_fit_frf_periodic_contains_the_linearisation(tmp_path):

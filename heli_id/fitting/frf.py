@@ -111,7 +111,7 @@ def spa(u: np.ndarray, y: np.ndarray, Ts: float, lags: int | None = None,
     R = _covariances(z, z, M)                                       # lags × (l+m) × (l+m)
     Phi = np.einsum("ft,tij->fij", E, R) * Ts
     Pyy, Pyu, Puu = Phi[:, :l, :l], Phi[:, :l, l:], Phi[:, l:, l:]
-    Pui = np.linalg.inv(Puu)
+    Pui = np.linalg.pinv(Puu, hermitian=True)     # a constant input: no information, no crash
     G = Pyu @ Pui
     Pv = Pyy - G @ np.conj(np.transpose(Pyu, (0, 2, 1)))
     pv = np.real(np.diagonal(Pv, axis1=1, axis2=2))                 # F × l
@@ -175,7 +175,7 @@ def detect_period(u: np.ndarray, min_periods: int = 3) -> int | None:
 
 def leakage_warnings(frf: FRF, coherent: float = 0.8) -> list[str]:
     """A windowed estimate flattens a resonance whose half-power width is not wider than
-    about two resolutions: the largest peak among the well-determined frequencies (coherence
+    about three resolutions: the largest peak among the well-determined frequencies (coherence
     ≥ ``coherent``) is checked so."""
     if frf.method == "periodic":
         return []
@@ -192,10 +192,10 @@ def leakage_warnings(frf: FRF, coherent: float = 0.8) -> list[str]:
     if not lo.size or not hi.size:
         return []                       # no peak: a low-pass or a rising edge
     width = f[k + hi[0]] - f[lo[-1]]
-    if width > 2 * frf.resolution_hz:
+    if width > 3 * frf.resolution_hz:
         return []
     return [f"the resonance at {f[k]:.3g} Hz (half-power width {width:.3g} Hz) is not wider "
-            f"than two resolutions ({frf.resolution_hz:.3g} Hz each): leakage flattens its "
+            f"than three resolutions ({frf.resolution_hz:.3g} Hz each): leakage flattens its "
             "peak, a bias beyond the standard errors; use more lags (--lags), a longer record "
             "or a periodic excitation"]
 

@@ -411,4 +411,9 @@ class Arx(Experiment):
         res.tables.append(order_rows_table(out, rows, sims))
         res.figures.extend(output_figures(out, inputs, rows, np.arange(yv.size) * prep.Ts, yv,
                                           ysim, ypred, fsim, fpred, rr, spc, phys, sp.label))
+        from heli_id.experiments.generic.bode import arx_bode
+
+        for k, u in enumerate(inputs):
+            res.figures.extend(arx_bode(f"arx_{out}_{u}", sp.Ue[:, k], sp.Ye[:, j], m.A, m.B(k),
+                                        prep.Ts, title=f"{out}/{u}"))
         return d

@@ -233,6 +233,7 @@ class StateSpace(Experiment):
             "static_gain": gain, "singular_values": [float(v) for v in f.singular_values],
             "delays_s": dict(zip(inputs, (np.asarray(delays) * Ts).tolist())),
             "offset": "estimated" if S.offset else "none", "refinement": f.status,
+            "decimation_for_start": f.decimation,
             "orders": [{"n": t.n, "singular_value": t.singular_value, "start_fit": t.start_fit,
                         "fit": t.fit, "bic": t.bic} for t in f.trials]})
         res.tables.append(Table("orders (fit % per output: subspace start → refined)",
@@ -329,6 +330,8 @@ def model_bode(model, data, inputs, outputs, units, prefix: str = "ss") -> list[
 
     U = np.vstack([u for u, _ in data])
     Y = np.vstack([y for _, y in data])
+    if np.any(np.ptp(U, axis=0) == 0):
+        return []
     S = model.setup
     est = frf.spa(U, Y, S.Ts)
     G = est.G.reshape(est.G.shape[0], len(outputs), len(inputs))
