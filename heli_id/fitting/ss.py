@@ -44,6 +44,7 @@ class Setup:
     x0: bool = True
     offset: bool = False
     direct: bool = False          # D estimated (else D = 0: no feedthrough)
+    stable: bool = True           # poles held in the closed left half plane (continuous)
 
 
 @dataclass(kw_only=True)
@@ -123,7 +124,7 @@ def fd_jacobian(fun, theta: np.ndarray, r0: np.ndarray) -> np.ndarray:
     return J
 
 
-def _minimise(fun, theta0, max_iter: int):
+def _minimise(fun, theta0, max_iter: int, upper: np.ndarray | None = None):
     def rr(th):
         with np.errstate(all="ignore"):
             r = fun(th)
@@ -133,7 +134,9 @@ def _minimise(fun, theta0, max_iter: int):
         r = rr(th)
         return r, fd_jacobian(rr, th, r) if np.all(np.isfinite(r)) else np.full((r.size, th.size), np.nan)
     inf = np.full(theta0.size, np.inf)
-    return levenberg_marquardt(rj, rr, theta0, -inf, inf, max_iter=max_iter, ftol=1e-10)
+    hi = inf if upper is None else upper
+    return levenberg_marquardt(rj, rr, np.minimum(theta0, hi), -inf, hi, max_iter=max_iter,
+                               ftol=1e-10)
 
 
 # ------------------------------------------------------------ full parameterisation
@@ -230,7 +233,7 @@ def to_modal(model: Model) -> tuple[Model, Canonical]:
     return new, Canonical(tuple(blocks))
 
 
-def _fixed_c(canon: Canonical, l: int, n: int) -> np.ndarray:
+def fixed_c(canon: Canonical, l: int, n: int) -> np.ndarray:
     """Mask of the entries of C the normalisation fixes (1, or 0 for a pair's second)."""
     fixed = np.zeros((l, n), bool)
     k = 0
@@ -249,7 +252,7 @@ def pack_canonical(model: Model, canon: Canonical) -> np.ndarray:
         else:
             poles += [model.A[k, k], model.A[k, k + 1]]
         k += size
-    free = ~_fixed_c(canon, S.l, S.n)
+    free = ~fixed_c(canon, S.l, S.n)
     parts = [np.array(poles), model.B.ravel(), model.C[free]]
     if S.direct:
         parts.append(model.D.ravel())
@@ -276,7 +279,7 @@ def unpack_canonical(S: Setup, canon: Canonical, th: np.ndarray, nrec: int) -> M
         q += size
     B = th[k:k + n * m].reshape(n, m)
     k += n * m
-    fixed = _fixed_c(canon, l, n)
+    fixed = fixed_c(canon, l, n)
     C = np.zeros((l, n))
     q = 0
     for size, r in canon.blocks:
@@ -297,7 +300,7 @@ def canonical_names(S: Setup, canon: Canonical, nrec: int, inputs, outputs) -> l
         names += [f"pole_x{q + 1}"] if size == 1 else [f"sigma_x{q + 1}", f"omega_x{q + 1}"]
         q += size
     names += [f"B_x{i + 1}_{u}" for i in range(S.n) for u in inputs]
-    fixed = _fixed_c(canon, S.l, S.n)
+    fixed = fixed_c(canon, S.l, S.n)
     names += [f"C_{y}_x{j + 1}" for a, y in enumerate(outputs) for j in range(S.n)
               if not fixed[a, j]]
     if S.direct:
@@ -325,7 +328,7 @@ def canonical_stderr(S: Setup, canon: Canonical, stderr: np.ndarray, nrec: int) 
         q += size
     B = stderr[k:k + S.n * S.m].reshape(S.n, S.m)
     k += S.n * S.m
-    fixed = _fixed_c(canon, S.l, S.n)
+    fixed = fixed_c(canon, S.l, S.n)
     C = np.zeros((S.l, S.n))
     C[~fixed] = stderr[k:k + int((~fixed).sum())]
     k += int((~fixed).sum())
@@ -341,8 +344,24 @@ def refine_canonical(model: Model, records, max_iter: int = 100):
 
     def fun(th):
         return residuals(unpack_canonical(S, canon, th, nrec), records)
-    res = _minimise(fun, pack_canonical(modal, canon), max_iter)
+    theta = pack_canonical(modal, canon)
+    res = _minimise(fun, theta, max_iter, stability_bounds(S, canon, theta.size))
     return unpack_canonical(S, canon, res.x, nrec), canon, res, fun
+
+
+def stability_bounds(S: Setup, canon: Canonical, size: int) -> np.ndarray | None:
+    """Upper bounds that keep a continuous model stable (every real pole and every pair's σ
+    ≤ 0: integrators allowed), as a simulation-focused ``ssest`` does; a discrete model's
+    real poles ≤ 1. None when ``S.stable`` is off."""
+    if not S.stable:
+        return None
+    hi = np.full(size, np.inf)
+    k = 0
+    for n_, _ in canon.blocks:
+        if S.continuous or n_ == 1:
+            hi[k] = 0.0 if S.continuous else 1.0
+        k += 1 if n_ == 1 else 2
+    return hi
 
 
 def covariance_of(result_builder, names, units, values, residual, J, method):

@@ -113,7 +113,7 @@ def refine(model: ss.Model, records, max_iter: int):
     c0 = float(ss.residuals(model, records) @ ss.residuals(model, records))
     try:
         cm, canon, lm, _ = ss.refine_canonical(model, records, max_iter)
-        if lm.status != "stalled" and float(lm.residual @ lm.residual) <= c0:
+        if lm.status != "stalled" or float(lm.residual @ lm.residual) <= c0:
             return cm, lm.status
     except (np.linalg.LinAlgError, StopIteration, ValueError):
         pass
@@ -209,7 +209,7 @@ def discrete_map(S: ss.Setup, poles: list[dict]) -> list[dict]:
     return out
 
 
-def _ratio(a: str, b: str) -> str:
+def unit_ratio(a: str, b: str) -> str:
     a = a or "1"
     if not b or b == "1" or b == a:
         return "1" if b == a else a
@@ -226,14 +226,14 @@ def canonical_units(S: ss.Setup, canon: ss.Canonical, nrec: int, u_units, y_unit
     for size, _ in canon.blocks:
         out += [rate] * (1 if size == 1 else 2)
     tail = "/s" if S.continuous else ""
-    out += [_ratio(per_state[i], u_units[j]) + tail for i in range(S.n) for j in range(S.m)]
-    fixed = ss._fixed_c(canon, S.l, S.n)
-    out += [_ratio(y_units[a], per_state[j]) for a in range(S.l) for j in range(S.n)
+    out += [unit_ratio(per_state[i], u_units[j]) + tail for i in range(S.n) for j in range(S.m)]
+    fixed = ss.fixed_c(canon, S.l, S.n)
+    out += [unit_ratio(y_units[a], per_state[j]) for a in range(S.l) for j in range(S.n)
             if not fixed[a, j]]
     if S.direct:
-        out += [_ratio(y_units[a], u_units[j]) for a in range(S.l) for j in range(S.m)]
+        out += [unit_ratio(y_units[a], u_units[j]) for a in range(S.l) for j in range(S.m)]
     if S.pem:
-        out += [_ratio(per_state[i], y_units[a]) for i in range(S.n) for a in range(S.l)]
+        out += [unit_ratio(per_state[i], y_units[a]) for i in range(S.n) for a in range(S.l)]
     if S.x0:
         out += [per_state[i] or "1" for _ in range(nrec) for i in range(S.n)]
     if S.offset:

@@ -10,7 +10,7 @@ import numpy as np
 from heli_id.report.figures import Figure, bode_figures
 
 
-def _ratio(yu: str, uu: str) -> str:
+def gain_unit(yu: str, uu: str) -> str:
     yu, uu = yu or "1", uu or "1"
     return "1" if yu == uu else (yu if uu == "1" else f"{yu}/{uu}")
 

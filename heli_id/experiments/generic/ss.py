@@ -21,6 +21,8 @@ the operating point u0 and a constant output offset y0 is estimated. ``--x0 esti
 (default) or ``zero``. ``--delay U=SECONDS`` (repeatable) shifts an input by whole samples;
 ``--delay estimate`` picks each input's delay (0 … 0.5 s) by the subspace start's fit.
 ``--feedthrough`` estimates D (default D = 0: no rig responds within the sample).
+``--stable`` (default): every real pole and every pair's real part held ≤ 0 (continuous;
+integrators allowed), as ``ssest`` does for simulation; ``--no-stable`` frees them.
 
 Reported: the parameter file's ``[matrices.A]`` … ``[matrices.x0]`` in the canonical form
 with their standard errors, poles and static gains (``diagnostics.poles_continuous``,
@@ -114,6 +116,8 @@ class StateSpace(Experiment):
                "at 0), estimate (u0 = the inputs' mean, y0 fitted), none",
                choices=("auto", "estimate", "none")),
         Option("feedthrough", bool, False, "estimate D (default D = 0)"),
+        Option("stable", bool, True, "keep the poles in the closed left half plane (integrators "
+               "allowed), as a simulation-focused ssest does"),
         Option("validate", str, None, "validation record (a file): fit % of the model on it",
                path=True),
         Option("validate_t_start", float, None, "validation window start [s] (default: the "
@@ -167,7 +171,8 @@ class StateSpace(Experiment):
         inputs, outputs, orders, sigs, Ts, offset, u0 = self._prepare(records, options)
         setup = dict(Ts=Ts, continuous=options["time"] == "continuous",
                      pem=options["criterion"] == "pem", x0=options["x0"] == "estimate",
-                     offset=offset, direct=bool(options["feedthrough"]))
+                     offset=offset, direct=bool(options["feedthrough"]),
+                     stable=bool(options["stable"]))
         delays = self._delays(parse_delays(options["delay"], inputs), sigs, u0, Ts, orders,
                               setup)
         data = [(shift(U - u0, delays), Y) for _, U, Y, _ in sigs]
@@ -220,7 +225,7 @@ class StateSpace(Experiment):
         single = len(outputs) == 1
         fp = dict(zip(outputs, f.fit_percent))
         gain = {f"{y}/{u}": {"value": float(f.gain[a, j]), "stderr": float(f.gain_se[a, j]),
-                             "unit": _ratio(units[1][a], units[0][j])}
+                             "unit": unit_ratio(units[1][a], units[0][j])}
                 for a, y in enumerate(outputs) for j, u in enumerate(inputs)}
         res.diagnostics.update({
             **fit.diagnostics(), "order": S.n, "criterion": "pem" if S.pem else "oe",
@@ -303,8 +308,8 @@ def shift(U, delays):
     return shift_inputs(U, delays)
 
 
-def _ratio(a, b):
-    from heli_id.fitting.ssfit import _ratio as r
+def unit_ratio(a, b):
+    from heli_id.fitting.ssfit import unit_ratio as r
 
     return r(a, b)
 
@@ -345,7 +350,8 @@ def model_bode(model, data, inputs, outputs, units, prefix: str = "ss") -> list[
             figs += bode_figures(f"{prefix}_{y}_{u}", est.freq_hz, G[:, a, j], se[:, a, j],
                                  [("model", est.freq_hz, Gm[:, a, j])],
                                  title=f"{y}/{u} (spa, resolution {est.resolution_hz:.3g} Hz)",
-                                 coherence=coh[:, a, j], unit=_ratio(units[1][a], units[0][j]))
+                                 coherence=coh[:, a, j],
+                                 unit=unit_ratio(units[1][a], units[0][j]))
     return figs
 
 

@@ -199,11 +199,11 @@ class TransferFunction(Experiment):
                             + nuisance_correlations(f, N + M + 1))
         res.figures.extend(simulation_figures(f"tf_{out}", traces, check, out, rec.unit(out), inp))
         res.figures.append(pole_zero_figure(out, m))
-        from heli_id.experiments.generic.bode import _ratio, tf_bode
+        from heli_id.experiments.generic.bode import gain_unit, tf_bode
 
         res.figures.extend(tf_bode(f"tf_{out}", d.u, d.y, m.num, m.den, m.delay, d.T,
                                    title=f"{out}/{inp}",
-                                   unit=_ratio(rec.unit(out), rec.unit(inp))))
+                                   unit=gain_unit(rec.unit(out), rec.unit(inp))))
         if vrec is not None:
             diag["validation_fit_percent"] = self._validate(res, m, vrec, inp, out)
         res.notes.append(f"{out}/{inp}: {plural(N, 'pole')}, {plural(M, 'zero')}, fit {fp:.2f} % "
