@@ -246,3 +246,29 @@ def test_fit_frf_refuses_a_parameter_file_name(tmp_path):
                                    "y_elev", "-o", str(tmp_path / "x.toml")])
     assert res.exit_code == 1 and ".csv" in res.output
     assert not (tmp_path / "x.toml").exists()
+
+
+def test_prediction_error_with_an_innovations_gain():
+    """Innovations form x(k+1) = A x + B u + K e, y = C x + D u + e (coloured output noise):
+    prediction error recovers the poles within 3 standard errors and 2 %, and its one-step
+    predictions leave the innovations (their spread within 10 % of the truth's)."""
+    from heli_id.fitting.ssfit import fit_ss
+
+    rng = np.random.default_rng(5)
+    N = 1500
+    u = rng.standard_normal((N, 2))
+    e = 0.3 * rng.standard_normal((N, 2))
+    K = 0.5 * A_VODM @ np.linalg.pinv(C_VODM)          # A − KC stable: a valid predictor
+    pred = sub.Discrete(A_VODM, np.hstack([B_VODM, K]), C_VODM, np.hstack([D_VODM, np.eye(2)]))
+    y = sub.simulate(pred, np.hstack([u, e]))
+    f = fit_ss([(u, y)], [4], names_in=["u1", "u2"], names_out=["y1", "y2"],
+               units=(["1", "1"], ["1", "1"]), Ts=1.0, continuous=False, pem=True, x0=True,
+               offset=False, direct=True)
+    true = np.linalg.eigvals(A_VODM)
+    for p in f.poles_discrete:
+        z = complex(p["re"], p["im"])
+        t = true[np.argmin(np.abs(true - z))]
+        assert abs(z.real - t.real) < 3 * p["re_se"] and abs(z.imag - t.imag) < 3 * p["im_se"]
+        assert abs(z - t) < 0.02 * abs(t)
+    resid = y - f.yhat[0]
+    assert np.allclose(resid.std(axis=0), 0.3, rtol=0.1)        # the innovations are left

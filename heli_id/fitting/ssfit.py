@@ -77,7 +77,7 @@ def _single_thread():
     return threadpool_limits(1)
 
 
-def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 100,
+def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
            **setup) -> SSFit:
     """``records``: [(u N×m, y N×l)] (delays applied); ``orders``: the orders to try;
     ``setup``: the :class:`heli_id.fitting.ss.Setup` fields but ``n``; ``units``:

@@ -38,7 +38,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option
-from heli_id.experiments.generic._validation_standin import validation_record
+from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.fitting.residuals import Trace, check_simulation, cross_correlation_test
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, Table, bode_figures, simulation_figures
@@ -277,6 +277,7 @@ class StateSpace(Experiment):
             res.figures.extend(simulation_figures(f"ss_{y}", traces, check, y, units[1][a],
                                                   inputs[0], kind="simulation"
                                                   if not f.model.setup.pem else "prediction"))
+        self._contributions(res, f, data, inputs, outputs)
         res.figures.append(pole_figure(f))
         sv = f.singular_values
         res.figures.append(Figure("ss_singular_values", "index [1]", "singular value [1]",
@@ -284,6 +285,36 @@ class StateSpace(Experiment):
                                   yscale="log", caption="subspace singular values: the order "
                                   "is where they drop"))
         res.figures.extend(model_bode(f.model, data, inputs, outputs, units))
+
+    def _contributions(self, res, f, data, inputs, outputs):
+        """How much of each output's variation each input explains in the fitted model (its
+        simulation from rest with that input alone, relative to the measured spread): the
+        pairs the records excite, and those they hardly do."""
+        from heli_id.fitting import ss as ssm
+
+        share = {}
+        for j, u in enumerate(inputs):
+            alone = [(np.where(np.arange(U.shape[1]) == j, U, 0.0), Y) for U, Y in data]
+            m = ssm.Model(setup=f.model.setup, A=f.model.A, B=f.model.B, C=f.model.C,
+                          D=f.model.D, K=f.model.K, x0=[np.zeros(f.model.setup.n)] * len(data),
+                          offset=np.zeros(len(outputs)))
+            sim = ssm.predict(m, alone) if not f.model.setup.pem else None
+            if sim is None:
+                continue
+            for a, y in enumerate(outputs):
+                ys = np.concatenate([s_[:, a] - s_[:, a].mean() for s_ in sim])
+                yd = np.concatenate([Y[:, a] - Y[:, a].mean() for _, Y in data])
+                share[f"{y}/{u}"] = float(100 * np.linalg.norm(ys) / max(np.linalg.norm(yd),
+                                                                           1e-300))
+        res.diagnostics["input_contribution_percent"] = share
+        weak = [k for k, v in share.items() if v < 5]
+        if share:
+            res.notes.append("each input alone drives in the model this share of each "
+                             "output's measured spread (the pairs the records excite; over "
+                             "100 %: the inputs' parts cancel): "
+                             + ", ".join(f"{k} {v:.0f} %" for k, v in share.items())
+                             + (f"; hardly seen: {', '.join(weak)} (under 5 %: the records "
+                                "tell little about these couplings)" if weak else ""))
 
     def _validation(self, res, f, options, inputs, outputs, u0, delays, Ts):
         vx0 = options.get("validate_x0") or options["x0"]
@@ -295,11 +326,7 @@ class StateSpace(Experiment):
         res.figures.extend(figs)
         res.diagnostics["validation"] = [r.to_json() for r in recs]
         res.diagnostics["validation_fit_percent"] = recs[0].fit_percent
-        for r in recs:
-            vals = r.fit_percent.values() if isinstance(r.fit_percent, dict) else [r.fit_percent]
-            if any(v < 0 for v in vals):
-                res.warnings.append(f"the model simulates the validation record {r.file} worse "
-                                    "than its mean: it does not describe that record")
+        res.warnings.extend(carry_over_warnings(res.diagnostics["fit_percent"], recs))
 
 
 def shift(U, delays):
