@@ -46,6 +46,11 @@ STEPS: dict[str, tuple[str, tuple[str, ...]]] = {
             f"--validate {C}arx_prbs_validation.csv -o arx.toml", ()),
     "tf": (f"heli-id fit tf {C}motor_dynamics_side.csv --input u2 --output y_azim --poles 2 "
            "--zeros 0 -o tf.toml", ()),
+    "ss": (f"heli-id fit ss {C}arx_prbs.csv --input u1 --output y_elev --order 2:4 "
+           f"--validate {C}arx_prbs_validation.csv -o ss.toml", ()),
+    "frf": (f"heli-id fit frf {C}arx_prbs.csv --input u1 --output y_elev -o frf.csv", ()),
+    "linearize_frf": (f"heli-id model linearize {RIG} --setup azimuth-fixed --u1 0.3862 "
+                      "--report lin.pdf --frf frf.csv", ("demo", "frf")),
     "greybox_why": ("# the static experiments measure tau_g, tau_gext: held, as the closed loop "
                     "cannot tell them from a1, b1, I, B (all torques scale together)", ()),
     "greybox": (f"heli-id fit greybox {C}closed_loop_pid.csv --model ce150 --params {RIG} "
@@ -128,11 +133,13 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "fit thrust-curve": ("thrust",),
     "fit arx": ("arx",),
     "fit tf": ("tf",),
+    "fit ss": ("ss",),
+    "fit frf": ("frf",),
     "fit greybox": ("greybox_why", "greybox", "greybox_flight_why", "greybox_flight"),
     "params": ("merge",),
     "params merge": ("merge",),
     "model": ("linearize", "linearize_q"),
-    "model linearize": ("linearize", "linearize_json", "linearize_q"),
+    "model linearize": ("linearize", "linearize_json", "linearize_frf", "linearize_q"),
     "sampling": ("sampling",),
     "excite": ("prbs", "multisine"),
     "excite prbs": ("prbs",),
