@@ -109,8 +109,12 @@ def predict(model: Model, records) -> list[np.ndarray]:
     return out
 
 
-def residuals(model: Model, records) -> np.ndarray:
-    return np.concatenate([(y - yh).ravel() for (_, y), yh in zip(records, predict(model, records))])
+def residuals(model: Model, records, weights: np.ndarray | None = None) -> np.ndarray:
+    """y − ŷ of every record, each output times its weight (1/σ of its noise: outputs in
+    different units or sizes count by their noise, as maximum likelihood has them)."""
+    w = np.ones(model.setup.l) if weights is None else np.asarray(weights, float)
+    return np.concatenate([((y - yh) * w).ravel()
+                           for (_, y), yh in zip(records, predict(model, records))])
 
 
 def fd_jacobian(fun, theta: np.ndarray, r0: np.ndarray) -> np.ndarray:
@@ -181,12 +185,12 @@ def start_model(S: Setup, records, start: sub.SubspaceModel) -> Model:
                  x0=[np.asarray(x) for x in start.x0], offset=np.asarray(start.offset))
 
 
-def refine_full(model: Model, records, max_iter: int = 200):
+def refine_full(model: Model, records, max_iter: int = 200, weights=None):
     """Output- or prediction-error refinement in the full parameterisation."""
     S, nrec = model.setup, len(records)
 
     def fun(th):
-        return residuals(_unpack_full(S, th, nrec), records)
+        return residuals(_unpack_full(S, th, nrec), records, weights)
     res = _minimise(fun, _pack_full(model), max_iter)
     return _unpack_full(S, res.x, nrec), res
 
@@ -337,15 +341,20 @@ def canonical_stderr(S: Setup, canon: Canonical, stderr: np.ndarray, nrec: int) 
     return Model(setup=S, A=A, B=B, C=C, D=rest.D, K=rest.K, x0=rest.x0, offset=rest.offset)
 
 
-def refine_canonical(model: Model, records, max_iter: int = 100):
+def refine_canonical(model: Model, records, max_iter: int = 100, weights=None):
     """The model in the modal form, polished there; (model, structure, LM result)."""
     modal, canon = to_modal(model)
     S, nrec = model.setup, len(records)
 
     def fun(th):
-        return residuals(unpack_canonical(S, canon, th, nrec), records)
+        return residuals(unpack_canonical(S, canon, th, nrec), records, weights)
     theta = pack_canonical(modal, canon)
-    res = _minimise(fun, theta, max_iter, stability_bounds(S, canon, theta.size))
+    hi = stability_bounds(S, canon, theta.size)
+    if hi is not None:                 # an unstable start's poles reflected, not clipped
+        k = np.flatnonzero(np.isfinite(hi))
+        theta[k] = np.where(theta[k] > hi[k], (-theta[k] if S.continuous else 1 / theta[k]),
+                            theta[k])
+    res = _minimise(fun, theta, max_iter, hi)
     return unpack_canonical(S, canon, res.x, nrec), canon, res, fun
 
 

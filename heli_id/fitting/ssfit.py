@@ -98,8 +98,10 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
                 best = (bic, model)
         if best is None:
             raise ValueError("no order gave a model that simulates the records")
-        model, status = refine(best[1], records, max_iter)
-        out = polish(model, records, sv, trials, names_in, names_out, units, status)
+        w = output_weights(best[1], records)
+        model, status = refine(best[1], records, max_iter, w)
+        w = output_weights(model, records)            # once more, from the refined residuals
+        out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
         out.decimation = q
         for t in trials:
             if t.n == model.setup.n:
@@ -107,17 +109,23 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
         return out
 
 
-def refine(model: ss.Model, records, max_iter: int):
+def output_weights(model: ss.Model, records) -> np.ndarray:
+    """1/RMS of each output's residual (the noise level the weighted fit assumes)."""
+    r = np.vstack([y - yh for (_, y), yh in zip(records, ss.predict(model, records))])
+    rms = np.sqrt(np.mean(r ** 2, axis=0))
+    return 1.0 / np.where(rms > 0, rms, 1.0)
+
+
+def refine(model: ss.Model, records, max_iter: int, weights=None):
     """The start refined by output or prediction error: in the canonical form directly (its
     dimension is the model's), else (poles colliding on the way) in the full form."""
-    c0 = float(ss.residuals(model, records) @ ss.residuals(model, records))
     try:
-        cm, canon, lm, _ = ss.refine_canonical(model, records, max_iter)
-        if lm.status != "stalled" or float(lm.residual @ lm.residual) <= c0:
+        cm, canon, lm, _ = ss.refine_canonical(model, records, max_iter, weights)
+        if lm.status != "stalled":
             return cm, lm.status
     except (np.linalg.LinAlgError, StopIteration, ValueError):
         pass
-    full, lm = ss.refine_full(model, records, max_iter)
+    full, lm = ss.refine_full(model, records, max_iter, weights)
     return full, lm.status
 
 
@@ -181,11 +189,13 @@ def _start_at_rate(basis, n, q, records, setup) -> ss.Model | None:
     return ss.start_model(S, records, start)
 
 
-def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, status) -> SSFit:
-    """The canonical form's optimum, its covariance, poles and gains with their errors."""
+def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, status,
+           weights=None) -> SSFit:
+    """The canonical form's optimum, its covariance, poles and gains with their errors
+    (``weights``: per output, 1/σ: the covariance is then that of the weighted fit)."""
     S = model.setup
     nrec = len(records)
-    cm, canon, lm, fun = ss.refine_canonical(model, records, 20)
+    cm, canon, lm, fun = ss.refine_canonical(model, records, 20, weights)
     names = ss.canonical_names(S, canon, nrec, names_in, names_out)
     p_units = canonical_units(S, canon, nrec, *units)
     fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,
