@@ -1,8 +1,8 @@
 """State-space models of any rig's logs (``heli-id fit ss``), as MATLAB ``n4sid``/``ssest``.
 
-    ẋ = A x + B (u − u0),   y = C x + D (u − u0) + y0          (--time continuous, default)
+    ẋ = A x + B (u − u0),   y = C x + D (u − u0) + y0
 
-with the input held between samples (exact ZOH at the data's Ts), or x(k+1) = A x + B u at
+(``--time continuous``, the default) with the input held between samples (exact ZOH at the data's Ts), or x(k+1) = A x + B u at
 Ts (``--time discrete``). Several ``--input`` and ``--output`` give one MIMO model; several
 records are fitted jointly, each with its own initial state. Steps:
 
