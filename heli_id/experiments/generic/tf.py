@@ -230,6 +230,11 @@ class TransferFunction(Experiment):
         res.figures.extend(simulation_figures(f"tf_{out}", traces, check, out, rec.unit(out), inp))
         res.figures.append(pole_zero_figure(f"tf_{out}_poles", m.poles, m.zeros, caption=f"{out}: "
                                             "poles (×) and zeros (○) of the transfer function"))
+        from heli_id.experiments.generic.bode import gain_unit, tf_bode
+
+        res.figures.extend(tf_bode(f"tf_{out}", d.u, d.y, m.num, m.den, m.delay, d.T,
+                                   title=f"{out}/{inp}",
+                                   unit=gain_unit(rec.unit(out), rec.unit(inp))))
         res.notes.extend(fit_note(out, inp, N, M, fp, options["x0"], m, f, rec.unit(out), kind))
         return diag, m
 

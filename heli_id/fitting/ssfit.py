@@ -1,0 +1,251 @@
+"""``fit ss`` end to end on arrays: subspace starts for every order of a range, each refined
+(:mod:`heli_id.fitting.ss`), the order chosen by BIC of the refined fits (the singular values
+and the start's simulation fit are reported beside it), the chosen model polished in its
+canonical form with standard errors.
+
+BIC = N·ln(SSR/N) + p·ln N over all N output samples, p the canonical form's dimension
+n(m + l) + [lm] + [nl] + x₀'s and offsets: the free parameters a minimal model really has.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from heli_id.fitting import ss, subspace as sub
+from heli_id.fitting.result import FitResult, build_result
+
+
+@dataclass(kw_only=True)
+class OrderTrial:
+    n: int
+    singular_value: float
+    start_fit: list[float]
+    fit: list[float]
+    bic: float
+    status: str
+
+
+@dataclass(kw_only=True)
+class SSFit:
+    model: ss.Model
+    canon: ss.Canonical
+    fit: FitResult
+    poles: list[dict]                 # continuous time, with re_se/im_se
+    poles_discrete: list[dict]        # as estimated when --time discrete, else the ZOH map
+    gain: np.ndarray
+    gain_se: np.ndarray
+    yhat: list[np.ndarray]
+    fit_percent: list[float]          # per output, over the records
+    singular_values: np.ndarray
+    trials: list[OrderTrial] = field(default_factory=list)
+    status: str = ""
+    decimation: int = 1               # of the subspace start
+
+
+def _bic(r: np.ndarray, p: int) -> float:
+    n = r.size
+    return float(n * np.log(max(float(r @ r), 1e-300) / n) + p * np.log(n))
+
+
+def dimension(S: ss.Setup, nrec: int) -> int:
+    return (S.n * (S.m + S.l) + (S.l * S.m if S.direct else 0) + (S.n * S.l if S.pem else 0)
+            + (S.n * nrec if S.x0 else 0) + (S.l if S.offset else 0))
+
+
+def fit_percent(records, yhat) -> list[float]:
+    r = np.vstack([y - yh for (_, y), yh in zip(records, yhat)])
+    d = np.vstack([y - y.mean(axis=0) for _, y in records])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (100 * (1 - np.linalg.norm(r, axis=0) / np.linalg.norm(d, axis=0))).tolist()
+
+
+def _setup(base: dict, n: int) -> ss.Setup:
+    return ss.Setup(n=n, **base)
+
+
+def _single_thread():
+    """Small matrices run fastest on one BLAS thread (and a shared machine's many threads
+    slow them ten-fold): limited for the fit when threadpoolctl is there."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:                       # pragma: no cover - optional
+        from contextlib import nullcontext
+
+        return nullcontext()
+    return threadpool_limits(1)
+
+
+def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
+           **setup) -> SSFit:
+    """``records``: [(u N×m, y N×l)] (delays applied); ``orders``: the orders to try;
+    ``setup``: the :class:`heli_id.fitting.ss.Setup` fields but ``n``; ``units``:
+    ``(input units, output units)``. The order is the one of the lowest BIC among the
+    subspace starts; only that start is refined."""
+    with _single_thread():
+        m, l = records[0][0].shape[1], records[0][1].shape[1]
+        setup = dict(setup, m=m, l=l)
+        q, sv, starts = starts_for(records, orders, setup)
+        trials, best = [], None
+        for n, (model, fits) in starts.items():
+            S = model.setup
+            bic = _bic(ss.residuals(model, records), dimension(S, len(records)))
+            trials.append(OrderTrial(n=n, singular_value=float(sv[n - 1]) if n <= sv.size
+                                     else float("nan"), start_fit=fits, fit=fits, bic=bic,
+                                     status="start"))
+            if np.isfinite(bic) and (best is None or bic < best[0]):
+                best = (bic, model)
+        if best is None:
+            raise ValueError("no order gave a model that simulates the records")
+        w = output_weights(best[1], records)
+        model, status = refine(best[1], records, max_iter, w)
+        w = output_weights(model, records)            # once more, from the refined residuals
+        out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
+        out.decimation = q
+        for t in trials:
+            if t.n == model.setup.n:
+                t.fit, t.status = list(out.fit_percent), out.status
+        return out
+
+
+def output_weights(model: ss.Model, records) -> np.ndarray:
+    """1/RMS of each output's residual (the noise level the weighted fit assumes)."""
+    r = np.vstack([y - yh for (_, y), yh in zip(records, ss.predict(model, records))])
+    rms = np.sqrt(np.mean(r ** 2, axis=0))
+    return 1.0 / np.where(rms > 0, rms, 1.0)
+
+
+def refine(model: ss.Model, records, max_iter: int, weights=None):
+    """The start refined by output or prediction error: in the canonical form directly (its
+    dimension is the model's), else (poles colliding on the way) in the full form."""
+    try:
+        cm, canon, lm, _ = ss.refine_canonical(model, records, max_iter, weights)
+        if lm.status != "stalled":
+            return cm, lm.status
+    except (np.linalg.LinAlgError, StopIteration, ValueError):
+        pass
+    full, lm = ss.refine_full(model, records, max_iter, weights)
+    return full, lm.status
+
+
+def _decimate(x: np.ndarray, q: int) -> np.ndarray:
+    """Zero-phase Hann-window low pass (2q+1 taps, ends padded with the end values), then
+    every q-th sample."""
+    if q == 1:
+        return x
+    w = np.hanning(2 * q + 3)[1:-1]
+    w /= w.sum()
+    pad = np.vstack([np.repeat(x[:1], q, 0), x, np.repeat(x[-1:], q, 0)])
+    out = np.column_stack([np.convolve(pad[:, j], w, mode="same") for j in range(x.shape[1])])
+    return out[q:-q][::q]
+
+
+def starts_for(records, orders, setup):
+    """Subspace starts of every order, from the decimation (1, 2, 5, 10, 20: at least 300
+    samples left) whose start of the largest order simulates the full-rate records best:
+    a 100 Hz log shows a rig's slow modes to a subspace horizon of a few samples hardly at
+    all. Returns (decimation, singular values, {n: (start model, start fit per output)})."""
+    shortest = min(u.shape[0] for u, _ in records)
+    qs = [q for q in (1, 2, 5, 10, 20) if shortest // q >= 300] or [1]
+    best = None
+    for q in qs:
+        dec = [(_decimate(u, q), _decimate(y, q)) for u, y in records]
+        i = sub.horizon(max(orders), setup["l"], shortest // q)
+        try:
+            basis = sub.observability_basis(dec, i)
+        except ValueError:
+            continue
+        got = {}
+        for n in orders:
+            model = _start_at_rate(basis, n, q, records, setup)
+            if model is not None:
+                got[n] = (model, fit_percent(records, ss.predict(model, records)))
+        if max(orders) in got:
+            score = float(np.nanmean(got[max(orders)][1]))
+            if best is None or score > best[0]:
+                best = (score, q, basis[1], got)
+    if best is None:
+        raise ValueError("the subspace start failed at every decimation")
+    return best[1], best[2], best[3]
+
+
+def _start_at_rate(basis, n, q, records, setup) -> ss.Model | None:
+    """A, C of order n from the decimated basis, brought to the full rate (through the
+    continuous model), B, D, x0, offset by least squares at the full rate."""
+    S = ss.Setup(n=n, **{k: v for k, v in setup.items()})
+    U, s = basis
+    if n > U.shape[1]:
+        return None
+    A, C = sub.ac_from_basis(U, s, n, S.l)
+    if q > 1:
+        Ac, _ = ss.d2c(A, np.zeros((n, 1)), q * S.Ts)
+        A = ss.expm(Ac * S.Ts)
+    if not np.all(np.isfinite(A)):
+        return None
+    B, D, x0s, off = sub.fit_bdx0(A, C, records, m=S.m, x0=S.x0, offset=S.offset,
+                                  direct=S.direct)
+    start = sub.SubspaceModel(sub.Discrete(A, B, C, D), x0s, off, s, np.zeros(S.l))
+    return ss.start_model(S, records, start)
+
+
+def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, status,
+           weights=None) -> SSFit:
+    """The canonical form's optimum, its covariance, poles and gains with their errors
+    (``weights``: per output, 1/σ: the covariance is then that of the weighted fit)."""
+    S = model.setup
+    nrec = len(records)
+    cm, canon, lm, fun = ss.refine_canonical(model, records, 20, weights)
+    names = ss.canonical_names(S, canon, nrec, names_in, names_out)
+    p_units = canonical_units(S, canon, nrec, *units)
+    fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,
+                           "state space, " + ("prediction" if S.pem else "output") + " error")
+    poles = ss.pole_errors(S, canon, cm, fit.stderr)
+    gain = ss.static_gain(cm)
+    gse = ss.gain_covariance(S, canon, lm.x, fit.covariance, nrec)
+    yhat = ss.predict(cm, records)
+    return SSFit(model=cm, canon=canon, fit=fit, poles=ss.continuous_poles(S, poles),
+                 poles_discrete=poles if not S.continuous else discrete_map(S, poles),
+                 gain=gain, gain_se=gse, yhat=yhat, fit_percent=fit_percent(records, yhat),
+                 singular_values=np.asarray(sv), trials=trials,
+                 status=status if status != "converged" else lm.status)
+
+
+def discrete_map(S: ss.Setup, poles: list[dict]) -> list[dict]:
+    out = []
+    for p in poles:
+        z = np.exp(complex(p["re"], p["im"]) * S.Ts)
+        out.append({"re": float(z.real), "im": float(z.imag)})
+    return out
+
+
+def unit_ratio(a: str, b: str) -> str:
+    a = a or "1"
+    if not b or b == "1" or b == a:
+        return "1" if b == a else a
+    return f"{a}/{b}" if "/" not in b else f"{a}/({b})"
+
+
+def canonical_units(S: ss.Setup, canon: ss.Canonical, nrec: int, u_units, y_units) -> list[str]:
+    """Units of the canonical parameters: state k carries the unit of its reference output."""
+    per_state = []
+    for size, r in canon.blocks:
+        per_state += [y_units[r]] * size
+    rate = "1/s" if S.continuous else "1"
+    out = []
+    for size, _ in canon.blocks:
+        out += [rate] * (1 if size == 1 else 2)
+    tail = "/s" if S.continuous else ""
+    out += [unit_ratio(per_state[i], u_units[j]) + tail for i in range(S.n) for j in range(S.m)]
+    fixed = ss.fixed_c(canon, S.l, S.n)
+    out += [unit_ratio(y_units[a], per_state[j]) for a in range(S.l) for j in range(S.n)
+            if not fixed[a, j]]
+    if S.direct:
+        out += [unit_ratio(y_units[a], u_units[j]) for a in range(S.l) for j in range(S.m)]
+    if S.pem:
+        out += [unit_ratio(per_state[i], y_units[a]) for i in range(S.n) for a in range(S.l)]
+    if S.x0:
+        out += [per_state[i] or "1" for _ in range(nrec) for i in range(S.n)]
+    if S.offset:
+        out += [y or "1" for y in y_units]
+    return out
