@@ -463,12 +463,17 @@ class Arx(Experiment):
         res.tables.append(order_rows_table(out, rows, sims))
         res.figures.extend(output_figures(out, inputs, rows, np.arange(yv.size) * prep.Ts, yv,
                                           ysim, ypred, fsim, fpred, rr, spc, phys, sp.label))
-        from heli_id.experiments.generic.bode import arx_bode
-
-        for k, u in enumerate(inputs):
-            res.figures.extend(arx_bode(f"arx_{out}_{u}", sp.Ue[:, k], sp.Ye[:, j], m.A, m.B(k),
-                                        prep.Ts, title=f"{out}/{u}"))
+        res.deferred.append(lambda out=out, j=j, m=m: bode_of_arx(out, inputs, sp, j, m, prep.Ts))
         return d, m
+
+
+def bode_of_arx(out, inputs, sp, j, m, Ts):
+    """Each input's model Bode over the data's frequency response (a report's figures)."""
+    from heli_id.experiments.generic.bode import arx_bode
+
+    return [f for k, u in enumerate(inputs)
+            for f in arx_bode(f"arx_{out}_{u}", sp.Ue[:, k], sp.Ye[:, j], m.A, m.B(k), Ts,
+                              title=f"{out}/{u}")]
 
 
 def arx_simulate(A, Bs, y, U) -> np.ndarray:

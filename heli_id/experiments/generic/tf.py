@@ -230,11 +230,8 @@ class TransferFunction(Experiment):
         res.figures.extend(simulation_figures(f"tf_{out}", traces, check, out, rec.unit(out), inp))
         res.figures.append(pole_zero_figure(f"tf_{out}_poles", m.poles, m.zeros, caption=f"{out}: "
                                             "poles (×) and zeros (○) of the transfer function"))
-        from heli_id.experiments.generic.bode import gain_unit, tf_bode
-
-        res.figures.extend(tf_bode(f"tf_{out}", d.u, d.y, m.num, m.den, m.delay, d.T,
-                                   title=f"{out}/{inp}",
-                                   unit=gain_unit(rec.unit(out), rec.unit(inp))))
+        gu = (rec.unit(out), rec.unit(inp))
+        res.deferred.append(lambda d=d, m=m, out=out, gu=gu: bode_of_tf(d, m, out, inp, gu))
         res.notes.extend(fit_note(out, inp, N, M, fp, options["x0"], m, f, rec.unit(out), kind))
         return diag, m
 
@@ -302,6 +299,14 @@ def dead_time_hint(d, m, out, inp):
     return k * d.T, (f"{out}: the residuals correlate most with {inp} {k * d.T:.4g} s earlier "
                      f"(r = {r:+.2f}, 99 % band of the largest lag ±{band:.2f}), beyond the model's delay of "
                      f"{m.delay:.4g} s: a dead time the model lacks? fit with --delay estimate")
+
+
+def bode_of_tf(d, m, out, inp, units):
+    """The model's Bode over the data's frequency response (a report's figures)."""
+    from heli_id.experiments.generic.bode import gain_unit, tf_bode
+
+    return tf_bode(f"tf_{out}", d.u, d.y, m.num, m.den, m.delay, d.T, title=f"{out}/{inp}",
+                   unit=gain_unit(*units))
 
 
 def fit_note(out, inp, N, M, fp, x0, m, f, yu, kind) -> list[str]:
