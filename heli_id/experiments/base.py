@@ -70,7 +70,7 @@ class Option:
         return v
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ExperimentResult:
     experiment: str
     parameters: dict[str, Parameter]

@@ -15,7 +15,7 @@ Order selection: loss V = ‖e‖²/N, AIC = N·ln V + 2d, FPE = V·(1 + d/N)/(1
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
@@ -132,17 +132,25 @@ def fit_arx_ls(y, U, na: int, nb: Sequence[int], nk: Sequence[int], names=None) 
     ssr = float(r @ r)
     dof = n - p
     cov = Ginv * (ssr / dof)
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
     names = names or [f"theta{i}" for i in range(p)]
-    warns = []
-    nulls = []
+    return _arx_result(names, theta, cov, r, cond, sv, "ARX least squares")
+
+
+def _arx_result(names, theta, cov, r, cond: float, sv, method: str) -> FitResult:
+    """The :class:`FitResult` of a linear ARX estimate with covariance ``cov`` and the
+    column-scaled problem's condition number and singular values."""
+    n, p = r.size, len(names)
+    warns, nulls = [], []
     if cond > 1e8:
         warns.append(f"the regressor is nearly collinear (condition {cond:.3g}): lower the order "
                      "or excite the system more")
         nulls.append({n_: 1.0 for n_ in names})
-    ident = Identifiability(cond, sv, nulls, warns)
-    return FitResult(list(names), theta, se, cov, ["1"] * p, r, n, dof, ssr, ident,
-                     method="ARX least squares")
+    ident = Identifiability(cond, np.asarray(sv, float), nulls, warns)
+    ssr = float(r @ r)
+    return FitResult(names=list(names), values=theta,
+                     stderr=np.sqrt(np.clip(np.diag(cov), 0, None)), covariance=cov,
+                     units=["1"] * p, residuals=r, n_obs=n, dof=n - p, ssr=ssr,
+                     identifiability=ident, method=method)
 
 
 def coefficient_names(output: str, inputs: Sequence[str], na: int, nb: Sequence[int]) -> list[str]:
@@ -276,7 +284,12 @@ def fit_arx_iv(y, U, output: str, inputs: Sequence[str], na: int, nb: Sequence[i
     G = np.linalg.pinv(Z.T @ Phi)
     cov = s2 * G @ (Z.T @ Z) @ G.T
     names = coefficient_names(output, inputs, na, nb)
-    fit = replace(m.fit, values=theta, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)),
-                  covariance=cov, residuals=r, ssr=float(r @ r), method="ARX instrumental "
-                  "variables (refined, prefiltered by 1/A)")
+    # the IV estimate solves (ZᵀΦ)·θ = ZᵀY: its conditioning is that of the column-scaled
+    # ZᵀΦ, said as the least-squares one is (square roots: ZᵀΦ plays ΦᵀΦ's part)
+    dz, dp = (np.where(v > 0, v, 1.0) for v in (np.linalg.norm(Z, axis=0),
+                                                np.linalg.norm(Phi, axis=0)))
+    sv = np.sqrt(np.linalg.svd((Z / dz).T @ (Phi / dp), compute_uv=False))
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    fit = _arx_result(m.fit.names, theta, cov, r, cond, sv,
+                      "ARX instrumental variables (refined, prefiltered by 1/A)")
     return ArxModel(output, list(inputs), na, list(nb), list(nk), Ts, theta, fit, names)

@@ -30,7 +30,7 @@ the single-shooting residuals at the solution (s²·(JᵀJ)⁻¹) and the result
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -79,7 +79,7 @@ class GreyBoxProblem:
     upstream_se: dict[str, float] = field(default_factory=dict)   # fixed params' stderrs
 
 
-@dataclass
+@dataclass(kw_only=True)
 class GreyBoxFit:
     result: FitResult
     predictions: list[np.ndarray]        # per record, N×ny simulated outputs
@@ -281,19 +281,75 @@ def _check_records(prob: GreyBoxProblem) -> None:
                            "integrates at the sample time)")
 
 
-class _Engine:
+class Dimensions(NamedTuple):
+    """Sizes of a grey-box problem: states, inputs, outputs, model parameters (all of p)."""
+
+    nx: int
+    nu: int
+    ny: int
+    npar: int
+
+
+class Engine:
     """One problem's solvers (single and multiple shooting) and the finishing of a solution
-    into a :class:`GreyBoxFit`."""
+    into a :class:`GreyBoxFit`.
+
+    The public part, what :mod:`heli_id.fitting.shooting` builds its lifted problem from:
+    ``problem``, ``dims``, ``fit_index`` (indices into p of the fitted parameters), the
+    decision vector's ``names``, ``start``, ``scale``, ``lower`` and ``upper`` (unscaled),
+    :meth:`scaled_bounds`, :meth:`numeric_pieces`, :meth:`step_function`,
+    :meth:`sensitivity_columns`,
+    :meth:`residual`, :meth:`residual_jacobian`. The decision vector w is unscaled; the
+    solvers work on z = w / scale."""
 
     def __init__(self, prob: GreyBoxProblem, max_iter: int):
-        self.prob, self.max_iter = prob, max_iter
+        self.problem, self.max_iter = prob, max_iter
         self.lift_info: dict[str, Any] = {}
-        self.lay = _Layout(prob)
+        self._lay = _Layout(prob)
         nx, nu = len(prob.records[0].x0), prob.records[0].u.shape[1]
         npar = len(prob.param_names)
-        self.F = {rec.dt: rk4_step(prob.f, nx, nu, npar, rec.dt, prob.substeps)
-                  for rec in prob.records}
-        self.ev = _SensEval(prob, self.lay)
+        self.dims = Dimensions(nx, nu, prob.records[0].y.shape[1], npar)
+        self._steps = {rec.dt: rk4_step(prob.f, nx, nu, npar, rec.dt, prob.substeps)
+                       for rec in prob.records}
+        self._ev = _SensEval(prob, self._lay)
+        self.fit_index = list(self._ev.fit_idx)
+        self.names, self.scale = list(self._lay.names), self._lay.scale
+        self.lower, self.upper = self._lay.lo, self._lay.hi
+        self.start = self._lay.start
+
+    @property
+    def prob(self) -> GreyBoxProblem:
+        return self.problem
+
+    def scaled_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds on z = w / scale (infinite where there is none)."""
+        lay = self._lay
+        return (np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf),
+                np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf))
+
+    def step_function(self, dt: float):
+        """The RK4 step F(x, u, p) of records sampled at ``dt`` (CasADi Function)."""
+        return self._steps[dt]
+
+    def sensitivity_columns(self, r: int) -> np.ndarray:
+        """For record r, the w index of each sensitivity column: first its free initial
+        states, then the fitted parameters in the order of ``fit_index``."""
+        return self._ev.cols[r]
+
+    def residual(self, w: np.ndarray) -> np.ndarray:
+        """Weighted single-shooting residuals at w (a simulation without sensitivities)."""
+        return self._ev.residual(w)
+
+    def residual_jacobian(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted single-shooting residuals at w and their exact Jacobian dr/dw."""
+        return self._ev(w)
+
+    def numeric_pieces(self, w) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per record, (the p vector, the initial state) at w."""
+        import casadi as ca
+
+        return [(np.array(ca.evalf(p)).ravel(), np.array(ca.evalf(x)).ravel())
+                for p, x in self._lay.pieces(ca.DM(w))]
 
     def solve(self, z0: np.ndarray, shooting: str) -> GreyBoxFit:
         """Single shooting from z0; or the lifted problem (:mod:`heli_id.fitting.shooting`)
@@ -303,7 +359,8 @@ class _Engine:
         iters = 0
         if shooting == "multiple":
             zm, _, iters, self.lift_info = lifted_solve(self, z0, min(self.max_iter, 100))
-            if np.all(np.isfinite(zm)) and np.all(np.isfinite(self.ev.residual(zm * self.lay.scale))):
+            if np.all(np.isfinite(zm)) and \
+                    np.all(np.isfinite(self._ev.residual(zm * self._lay.scale))):
                 z0 = zm
         zs, status, it = self.single(z0)
         return self.finish(zs, status, iters + it, shooting)
@@ -312,17 +369,17 @@ class _Engine:
         """Single shooting by Levenberg–Marquardt on the exact sensitivities (scaled z)."""
         from heli_id.fitting.lm import levenberg_marquardt
 
-        lay, sc = self.lay, self.lay.scale
+        lay, sc = self._lay, self._lay.scale
 
         def rj(z):
-            r, J = self.ev(z * sc)
+            r, J = self._ev(z * sc)
             return r, J * sc
 
         lo = np.where(np.isfinite(lay.lo), lay.lo / sc, -np.inf)
         hi = np.where(np.isfinite(lay.hi), lay.hi / sc, np.inf)
         with np.errstate(all="ignore"):
             try:
-                out = levenberg_marquardt(rj, lambda z: self.ev.residual(z * sc), z0, lo, hi,
+                out = levenberg_marquardt(rj, lambda z: self._ev.residual(z * sc), z0, lo, hi,
                                           max_iter=self.max_iter)
             except (RuntimeError, np.linalg.LinAlgError):
                 return z0, "failed", 0
@@ -332,26 +389,20 @@ class _Engine:
         """Why single shooting from z0 would be lost (:func:`shooting.lift_reasons`)."""
         from heli_id.fitting.shooting import data_states, eigen_scales, lift_reasons
 
-        w0 = z0 * self.lay.scale
+        w0 = z0 * self._lay.scale
         with np.errstate(all="ignore"):
             try:
-                r0, J0 = self.ev(w0)
+                r0, J0 = self._ev(w0)
             except (RuntimeError, np.linalg.LinAlgError):
                 return ["the simulation from the start fails"]
         growth = 0.0
-        for rec, (p, _) in zip(self.prob.records, self._numeric_pieces(w0)):
+        for rec, (p, _) in zip(self.prob.records, self.numeric_pieces(w0)):
             Xd = data_states(self.prob.f, self.prob.h, rec, p, 51)
             growth = max(growth, eigen_scales(self.prob.f, rec, Xd, p)[1] * (rec.t[-1] - rec.t[0]))
         return lift_reasons(self.prob, r0, J0, growth)
 
-    def _numeric_pieces(self, w):
-        import casadi as ca
-
-        return [(np.array(ca.evalf(p)).ravel(), np.array(ca.evalf(x)).ravel())
-                for p, x in self.lay.pieces(ca.DM(w))]
-
     def _at_bounds(self, wv) -> list[str]:
-        lay = self.lay
+        lay = self._lay
         return [n for n, v, a, b in zip(lay.names, wv, lay.lo, lay.hi)
                 if (np.isfinite(a) and v - a < 1e-6 * max(abs(v), 1e-12)) or
                 (np.isfinite(b) and b - v < 1e-6 * max(abs(v), 1e-12))]
@@ -361,21 +412,22 @@ class _Engine:
         import casadi as ca
 
         preds, states, x0s = [], [], []
-        for rec, (p, x0) in zip(self.prob.records, self.lay.pieces(ca.DM(wv))):
+        for rec, (p, x0) in zip(self.prob.records, self._lay.pieces(ca.DM(wv))):
             p = np.array(ca.evalf(p)).ravel()
             x0 = np.array(ca.evalf(x0)).ravel()
             N = rec.t.size
-            X = np.array(self.F[rec.dt].mapaccum(N - 1)(x0, rec.u[:-1].T, np.tile(p, (N - 1, 1)).T))
+            X = np.array(self._steps[rec.dt].mapaccum(N - 1)(x0, rec.u[:-1].T,
+                                                             np.tile(p, (N - 1, 1)).T))
             Xall = np.column_stack([x0, X]).T
             Y = np.array(self.prob.h.map(N)(Xall.T, rec.u.T, np.tile(p, (N, 1)).T)).T
             preds.append(Y); states.append(Xall); x0s.append(x0)
         return preds, states, x0s
 
     def finish(self, zs, status: str, iters: int, shooting: str) -> GreyBoxFit:
-        lay, prob = self.lay, self.prob
+        lay, prob = self._lay, self.prob
         wv = zs * lay.scale
         with np.errstate(all="ignore"):
-            r, J = self.ev(wv)          # J = d r / d w
+            r, J = self._ev(wv)          # J = d r / d w
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
             r, J = np.full_like(r, np.inf), np.zeros_like(J)
             status = "diverged"
@@ -391,12 +443,14 @@ class _Engine:
         vals: dict[str, Any] = {
             base: (wv[ii[0]] if len(ii) == 1 and base in lay.glob or len(prob.records) == 1
                    else [float(wv[i]) for i in ii]) for base, ii in idx.items()}
-        return GreyBoxFit(res, preds, states, vals, x0s, shooting, iters, status, idx,
-                          residual=lambda w: self.ev(w)[0], n_params=lay.n_par)
+        return GreyBoxFit(result=res, predictions=preds, states=states, values=vals, x0=x0s,
+                          shooting=shooting, iterations=iters, solver_status=status,
+                          param_index=idx,
+                          residual=lambda w: self._ev(w)[0], n_params=lay.n_par)
 
     def restarts(self, best: GreyBoxFit, z0, shooting: str, n: int, poor) -> GreyBoxFit:
         """Deterministic starts of the model parameters around z0; the best acceptable."""
-        lay = self.lay
+        lay = self._lay
         k = lay.n_par
         lo = np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf)[:k]
         hi = np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf)[:k]
@@ -458,8 +512,8 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int =
     mean); ``restarts`` deterministic starts are tried when the fit is still poor."""
     _check_records(prob)
     poor = poor or (lambda g: _default_poor(g, prob))
-    eng = _Engine(prob, max_iter)
-    z0 = eng.lay.start / eng.lay.scale
+    eng = Engine(prob, max_iter)
+    z0 = eng.start / eng.scale
     mode, reasons = shooting, []
     if shooting == "auto":
         reasons = eng.lift_reasons(z0)

@@ -5,13 +5,24 @@ diagonal scaling (so the variables' scale does not matter), Nielsen's damping up
 by an active set (a variable at its bound whose gradient points outward is held there) and
 projection of the trial point. Converged when a step reduces the cost by less than ``ftol``
 relatively, or when even the Gauss–Newton step predicts no more than that (an optimum whose
-cost has reached round-off, where line searches only stall)."""
+cost has reached round-off, where line searches only stall).
+
+Every step comes from the singular value decomposition of the column-scaled Jacobian
+J̃ = J·D⁻¹ (D the columns' norms, Marquardt's scaling): the damped step is
+s̃ = −V·diag(σ/(σ² + μ))·Uᵀr, the Gauss–Newton step the same with μ = 0 and the singular
+values below 1e-6·σ_max dropped (rank decided on the scaled matrix). JᵀJ is never formed, so
+the conditioning is that of J, not its square (as in scipy's ``trf``; Moré 1978, Nocedal &
+Wright §10.3)."""
 
 from __future__ import annotations
 
 from typing import Callable, NamedTuple
 
 import numpy as np
+
+#: singular values of the column-scaled Jacobian below this fraction of the largest are a
+#: rank deficiency for the Gauss–Newton step (σ² against 1e-12 on the normal equations)
+RCOND = 1e-6
 
 
 class LMResult(NamedTuple):
@@ -22,27 +33,53 @@ class LMResult(NamedTuple):
     jacobian: np.ndarray
 
 
-def _solve(A, b):
-    try:
-        return np.linalg.solve(A, b)
-    except np.linalg.LinAlgError:
-        return np.linalg.lstsq(A, b, rcond=None)[0]
+class ScaledSVD(NamedTuple):
+    """The SVD of the free columns of J scaled by their norms: J[:, f]·diag(1/d) = U·S·Vᵀ."""
+
+    cols: np.ndarray     # the free columns' indices
+    d: np.ndarray        # their norms (the scaling)
+    U: np.ndarray
+    s: np.ndarray
+    Vt: np.ndarray
 
 
-def _step(H, g, d, mu, free, x, lower, upper):
+def scaled_svd(J: np.ndarray, cols: np.ndarray) -> ScaledSVD:
+    """:class:`ScaledSVD` of ``J[:, cols]``; a zero column keeps a tiny positive norm."""
+    A = J[:, cols]
+    d = np.linalg.norm(A, axis=0)
+    d = np.where(d > 0, d, max(d.max(initial=0.0), 1.0) * 1e-6)
+    U, s, Vt = np.linalg.svd(A / d, full_matrices=False)
+    return ScaledSVD(cols, d, U, s, Vt)
+
+
+def damped_solve(F: ScaledSVD, b: np.ndarray, mu: float) -> np.ndarray:
+    """argmin_s ‖J[:, f]·s − b‖² + μ·‖D·s‖² (Marquardt's scaled damping), from the SVD."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(F.s > 0, F.s / (F.s ** 2 + mu), 0.0)
+    return (F.Vt.T @ (w * (F.U.T @ b))) / F.d
+
+
+def gauss_newton_decrease(F: ScaledSVD, r: np.ndarray) -> float:
+    """The cost decrease ½‖P·r‖² the minimum-norm Gauss–Newton step predicts (P the
+    projection onto the numerically independent columns' span)."""
+    keep = F.s > RCOND * F.s.max(initial=0.0)
+    c = F.U[:, keep].T @ r
+    return 0.5 * float(c @ c)
+
+
+def _step(J, r, mu, free, x, lower, upper):
     """The damped step on the free variables; a variable it would carry across a bound is
     moved halfway to the bound (onto it when already close) and held there, and the rest
     re-solved, until none crosses. Halfway: one wild early step must not pin a parameter to
     its bound, where the gradient may then hold it."""
-    s = np.zeros_like(g)
+    s = np.zeros(J.shape[1])
     free = free.copy()
-    for _ in range(g.size + 1):
+    for _ in range(J.shape[1] + 1):
         f = np.flatnonzero(free)
         if not f.size:
             break
         held = np.flatnonzero(~free)
-        A = H[np.ix_(f, f)] + mu * np.diag(d[f])
-        s[f] = _solve(A, -(g[f] + H[np.ix_(f, held)] @ s[held]))
+        s[f] = damped_solve(scaled_svd(J, f), -(r + J[:, held] @ s[held]), mu)
         t = x + s
         cross = free & ((t < lower) | (t > upper))
         if not cross.any():
@@ -68,23 +105,20 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
     c = 0.5 * r @ r
     mu, nu, slow = 1e-3, 2.0, 0
     for it in range(1, max_iter + 1):
-        g, H = J.T @ r, J.T @ J
-        d = np.diag(H).copy()
-        d[d <= 0] = max(d.max(), 1.0) * 1e-12
+        g = J.T @ r
         span = np.maximum(np.abs(x), 1.0) * 1e-12
         free = ~(((x <= lower + span) & (g > 0)) | ((x >= upper - span) & (g < 0)))
         if not free.any():
             return LMResult(x, it, "converged", r, J)
-        gn = np.zeros_like(g)          # the minimum-norm Gauss-Newton step
-        gn[free] = np.linalg.lstsq(H[np.ix_(free, free)], -g[free], rcond=1e-12)[0]
-        if -(g @ gn + 0.5 * gn @ H @ gn) <= ftol * c:
+        if gauss_newton_decrease(scaled_svd(J, np.flatnonzero(free)), r) <= ftol * c:
             return LMResult(x, it, "converged", r, J)
         while True:
-            s = np.clip(x + _step(H, g, d, mu, free, x, lower, upper), lower, upper) - x
+            s = np.clip(x + _step(J, r, mu, free, x, lower, upper), lower, upper) - x
             with np.errstate(all="ignore"):
                 rt = rr(x + s)
                 ct = 0.5 * rt @ rt if np.all(np.isfinite(rt)) else np.inf
-            pred = -(g @ s + 0.5 * s @ H @ s)
+            Js = J @ s
+            pred = -(g @ s + 0.5 * Js @ Js)
             rho = (c - ct) / pred if pred > 0 else -1.0
             if rho > 0 and np.isfinite(ct):
                 mu *= max(1 / 3, 1 - (2 * rho - 1) ** 3)

@@ -19,7 +19,7 @@ import numpy as np
 from heli_id.fitting.identifiability import Identifiability, analyse
 
 
-@dataclass
+@dataclass(kw_only=True)
 class FitResult:
     """Estimates with their uncertainty and the diagnostics of one least-squares fit."""
 
@@ -157,6 +157,9 @@ def build_result(names, units, values, residuals, J, *, method, success=True, me
     cov = covariance_from_jacobian(J, ssr, dof, sigma_known)
     se = np.sqrt(np.clip(np.diag(cov), 0, None))
     ident = analyse(J, names, np.asarray(values, float))
-    return FitResult(list(names), np.asarray(values, float), se, cov, list(units), residuals,
-                     n, dof, ssr, ident, success, message, method, nfev, J, list(at_bound),
-                     starts_tried)
+    return FitResult(names=list(names), values=np.asarray(values, float), stderr=se,
+                     covariance=cov, units=list(units), residuals=residuals,
+                     n_obs=n, dof=dof, ssr=ssr, identifiability=ident, success=success,
+                     message=message, method=method, nfev=nfev, jacobian=J,
+                     at_bound=list(at_bound),
+                     starts_tried=starts_tried)

@@ -24,7 +24,7 @@ Jacobian at the start).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -191,10 +191,10 @@ class _Record:
         from heli_id.fitting.compiled import record_loop
         from heli_id.fitting.sensitivity import sens_functions
 
-        prob, ev = eng.prob, eng.ev
+        prob, dims = eng.problem, eng.dims
         rec = prob.records[r]
         self.rec, self.r = rec, r
-        nx, nu, ny = ev.nx, ev.nu, ev.ny
+        nx, nu, ny, npar = dims
         Xd0 = data_states(prob.f, prob.h, rec, p, 51)
         M = interval_samples(rec, eigen_scales(prob.f, rec, Xd0, p)[0])
         self.Xd = data_states(prob.f, prob.h, rec, p, int(np.clip(M // 5, 5, 101)) | 1)
@@ -205,16 +205,17 @@ class _Record:
         W = np.ones(ny) if prob.output_weights is None else np.asarray(prob.output_weights)
         self.Y = np.vstack([rec.y, np.zeros((pad, ny))]).reshape(self.K, M, ny)
         self.W = np.vstack([np.tile(W, (N, 1)), np.zeros((pad, ny))]).reshape(self.K, M, ny)
-        step, out, self.nc = sens_functions(prob.f, prob.h, nx, nu, ev.npar, ny, ev.fit_idx,
+        step, out, self.nc = sens_functions(prob.f, prob.h, nx, nu, npar, ny, eng.fit_index,
                                             rec.dt, prob.substeps, nx)
-        self.sens = record_loop(step, out, nx * (1 + self.nc), nu, ev.npar, M, sens=True,
+        self.sens = record_loop(step, out, nx * (1 + self.nc), nu, npar, M, sens=True,
                                 end=True)
-        self.sim1 = record_loop(eng.F[rec.dt], prob.h, nx, nu, ev.npar, M, sens=False,
+        self.sim1 = record_loop(eng.step_function(rec.dt), prob.h, nx, nu, npar, M, sens=False,
                                 end=True)
         free = np.flatnonzero(rec.x0_free)
-        self.x0_cols = ev.cols[r][:free.size]      # z indices of the free initial states
+        cols = eng.sensitivity_columns(r)
+        self.x0_cols = cols[:free.size]      # z indices of the free initial states
         self.x0_free = free
-        self.p_cols = ev.cols[r][free.size:]       # z indices of the fitted parameters
+        self.p_cols = cols[free.size:]       # z indices of the fitted parameters
         known = np.isfinite(self.Xd).any(axis=0)
         sc = np.full(nx, np.nan)
         sc[known] = np.nanstd(self.Xd[:, known], axis=0)
@@ -273,7 +274,7 @@ class _Lifted:
     scaled nodes of every record]: ½‖r(v)‖² subject to continuity d(v) = 0."""
 
     def __init__(self, eng, z0: np.ndarray):
-        self.eng, self.lay = eng, eng.lay
+        self.eng, self.scale = eng, eng.scale
         self.nz = z0.size
         pieces = self._pieces(z0)
         self.recs = [_Record(eng, r, p) for r, (p, _) in enumerate(pieces)]
@@ -285,7 +286,7 @@ class _Lifted:
         self.ncon = k - self.nz
 
     def _pieces(self, z):
-        return self.eng._numeric_pieces(z * self.lay.scale)
+        return self.eng.numeric_pieces(z * self.scale)
 
     def start(self, z: np.ndarray) -> np.ndarray:
         """v with the nodes from the data (the rest simulated with z's parameters)."""
@@ -302,7 +303,7 @@ class _Lifted:
 
     def residual_jacobian_z(self, v: np.ndarray):
         """Residuals and their Jacobian over z alone, the nodes held (stage A)."""
-        sc_z = self.lay.scale
+        sc_z = self.scale
         rs, Js = [], []
         for R, off, p, S in self.nodes(v):
             nx, nf = S.shape[1], R.p_cols.size
@@ -316,14 +317,15 @@ class _Lifted:
             Js.append(jz)
         return np.concatenate(rs), np.vstack(Js)
 
-    def gauss_newton(self, v: np.ndarray):
-        """Cost, defects, the Gauss–Newton Hessian JᵀJ and gradient Jᵀr, and the defects'
-        Jacobian C, over the scaled v (sparse: each interval couples its start and the
-        parameters)."""
-        sc_z = self.lay.scale
-        H, C = _Triplets(), _Triplets()
-        g = np.zeros(self.nv)
-        cost, defects, row = 0.0, [], 0
+    def linearize(self, v: np.ndarray) -> "Linearization":
+        """Cost, the residuals' Jacobian compressed interval by interval (each block
+        J_k = Q_k·R_k by QR, kept as R_k with Q_kᵀr_k: the same least-squares problem, JᵀJ
+        never formed), the defects and their Jacobian C, over the scaled v (sparse: each
+        interval couples its start and the parameters)."""
+        sc_z = self.scale
+        Jc, C = _Triplets(), _Triplets()
+        rc: list[np.ndarray] = []
+        cost, defects, row, crow = 0.0, [], 0, 0
         for R, off, p, S in self.nodes(v):
             nx, nf = S.shape[1], R.p_cols.size
             r, D, xe, Se = R.evaluate(S, p)
@@ -338,8 +340,10 @@ class _Lifted:
                 else:
                     idx = np.r_[R.p_cols, off + (k - 1) * nx + np.arange(nx)]
                     Jk = np.hstack([Dm[k][:, nx:] * sc_z[R.p_cols], Dm[k][:, :nx] * R.sc])
-                H.add(idx, idx, Jk.T @ Jk)
-                g[idx] += Jk.T @ rk[k]
+                Q, Rk = np.linalg.qr(Jk)
+                Jc.add(crow + np.arange(Rk.shape[0]), idx, Rk)
+                rc.append(Q.T @ rk[k])
+                crow += Rk.shape[0]
             for k in range(R.K - 1):
                 rows = row + np.arange(nx)
                 C.add(rows, R.p_cols, Se[k][:, nx:] / R.sc[:, None] * sc_z[R.p_cols])
@@ -352,7 +356,8 @@ class _Lifted:
                 row += nx
             defects.append(((xe[:-1] - S[1:]) / R.sc).ravel())
         d = np.concatenate(defects) if defects else np.zeros(0)
-        return cost, d, H.matrix((self.nv, self.nv)), g, C.matrix((self.ncon, self.nv))
+        return Linearization(cost, Jc.matrix((crow, self.nv)), np.concatenate(rc), d,
+                             C.matrix((self.ncon, self.nv)))
 
     def merit_parts(self, v: np.ndarray):
         """(cost, defects) without sensitivities (line-search trials)."""
@@ -387,44 +392,77 @@ class _Triplets:
                              shape=shape).tocsc()
 
 
-def _kkt_step(H, g, C, d, mu):
-    """The Gauss–Newton step of the lifted problem: [H + μ·diag(H), Cᵀ; C, 0]·[dv; λ] =
-    −[g; d] (sparse LU)."""
+class Linearization(NamedTuple):
+    """An equality-constrained least-squares problem linearised at v: cost ½‖r‖², a
+    Jacobian J (any row-compression of it: only ‖J·s + r‖ up to a constant matters), the
+    constraints' values d and their Jacobian C (sparse)."""
+
+    cost: float
+    J: Any
+    r: np.ndarray
+    d: np.ndarray
+    C: Any
+
+
+def kkt_step(lin: Linearization, mu: float) -> tuple[np.ndarray, np.ndarray]:
+    """The damped Gauss–Newton step of the constrained problem: min ½‖J·s + r‖² + ½μ‖D·s‖²
+    subject to C·s = −d (D the Jacobian's column norms, Marquardt's scaling), and the
+    multipliers λ. Solved as the augmented (Björck) system
+
+        [ −I   J     0  ] [e]   [−r]
+        [ Jᵀ   μD²   Cᵀ ] [s] = [ 0]      (e = J·s + r)
+        [ 0    C     0  ] [λ]   [−d]
+
+    by sparse LU: its conditioning is that of J, not of JᵀJ (which is never formed)."""
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    n = H.shape[0]
-    dg = H.diagonal().copy()
+    J, C = sp.csc_matrix(lin.J), sp.csc_matrix(lin.C)
+    m, n = J.shape
+    dg = np.asarray(J.multiply(J).sum(axis=0)).ravel()
     dg[dg <= 0] = 1e-12 * max(dg.max(initial=0.0), 1.0)
-    K = sp.bmat([[H + sp.diags(mu * dg), C.T], [C, None]], format="csc")
+    rhs = -np.concatenate([lin.r, np.zeros(n), lin.d])
+
+    def solve(eps):
+        K = sp.bmat([[-sp.identity(m), J, None],
+                     [J.T, sp.diags(mu * dg + eps), C.T],
+                     [None, C, sp.diags(np.full(C.shape[0], -eps)) if eps else None]],
+                    format="csc")
+        return splu(K).solve(rhs)
+
     try:
-        sol = splu(K).solve(-np.concatenate([g, d]))
+        sol = solve(0.0)
     except RuntimeError:                      # singular: regularise the constraints' block
-        K = sp.bmat([[H + sp.diags(mu * dg + 1e-12), C.T],
-                     [C, sp.diags(np.full(C.shape[0], -1e-12))]], format="csc")
-        sol = splu(K).solve(-np.concatenate([g, d]))
-    return sol[:n], sol[n:]
+        sol = solve(1e-12)
+    return sol[m:m + n], sol[m + n:]
 
 
-def _stage_b(L: _Lifted, v: np.ndarray, lo, hi, max_iter: int, single_cost):
-    """Generalised Gauss–Newton on the lifted problem, ℓ1 merit line search, the z part kept
-    within its bounds; hands over as soon as single shooting at the current z costs within 1 %
-    of the lifted cost. Returns (v, status, iterations)."""
-    f, d, H, g, C = L.gauss_newton(v)
+def constrained_gauss_newton(linearize: Callable[[np.ndarray], Linearization],
+                             merit: Callable[[np.ndarray], tuple[float, np.ndarray]],
+                             v: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int,
+                             handover: Callable[[np.ndarray, float], bool] | None = None):
+    """Generalised Gauss–Newton on min ½‖r(v)‖² subject to d(v) = 0, steps from
+    :func:`kkt_step`, an ℓ1 merit line search, the first ``lo.size`` entries of v kept within
+    [lo, hi]. ``linearize(v)`` gives the :class:`Linearization`, ``merit(v)`` the (cost,
+    defects) alone (the line search's trials); ``handover(v, cost)`` may stop early.
+    Returns (v, status, iterations)."""
+    nb = lo.size
+    lin = linearize(v)
     rho, mu = 1.0, 1e-8
     for it in range(1, max_iter + 1):
-        dv, lam = _kkt_step(H, g, C, d, mu)
+        dv, lam = kkt_step(lin, mu)
         if not np.all(np.isfinite(dv)):
             return v, "failed", it
+        f, d = lin.cost, lin.d
         rho = max(rho, 1.5 * float(np.abs(lam).max(initial=0.0)))
         phi0 = f + rho * np.abs(d).sum()
-        slope = g @ dv - rho * np.abs(d).sum()
+        slope = (lin.J.T @ lin.r) @ dv - rho * np.abs(d).sum()
         a = 1.0
         while a >= 1e-8:
             vt = v + a * dv
-            vt[:L.nz] = np.clip(vt[:L.nz], lo, hi)
+            vt[:nb] = np.clip(vt[:nb], lo, hi)
             with np.errstate(all="ignore"):
-                ft, dt = L.merit_parts(vt)
+                ft, dt = merit(vt)
             if np.isfinite(ft) and np.all(np.isfinite(dt)) and \
                     ft + rho * np.abs(dt).sum() <= phi0 + 1e-4 * a * min(slope, 0.0):
                 break
@@ -436,11 +474,10 @@ def _stage_b(L: _Lifted, v: np.ndarray, lo, hi, max_iter: int, single_cost):
             continue
         mu = max(mu / 10, 1e-12) if a == 1.0 else min(mu * 10, 1e6)
         f_old, v = f, vt
-        f, d, H, g, C = L.gauss_newton(v)
-        css = single_cost(v[:L.nz])
-        if np.isfinite(css) and abs(css - f) <= 0.01 * max(f, 1e-300):
+        lin = linearize(v)
+        if handover is not None and handover(v, lin.cost):
             return v, "handed over", it
-        if np.abs(d).max(initial=0.0) < 1e-9 and abs(f_old - f) <= 1e-10 * f:
+        if np.abs(lin.d).max(initial=0.0) < 1e-9 and abs(f_old - lin.cost) <= 1e-10 * lin.cost:
             return v, "converged", it
     return v, "max_iter", max_iter
 
@@ -451,9 +488,7 @@ def lifted_solve(eng, z0: np.ndarray, max_iter: int = 100) -> tuple[np.ndarray, 
     Returns the scaled decision vector z, the status, the iterations and what was done."""
     from heli_id.fitting.lm import levenberg_marquardt
 
-    lay = eng.lay
-    lo = np.where(np.isfinite(lay.lo), lay.lo / lay.scale, -np.inf)
-    hi = np.where(np.isfinite(lay.hi), lay.hi / lay.scale, np.inf)
+    lo, hi = eng.scaled_bounds()
     L = _Lifted(eng, z0)
     info: dict[str, Any] = {"interval_samples": [R.M for R in L.recs],
                             "intervals": [R.K for R in L.recs]}
@@ -470,11 +505,14 @@ def lifted_solve(eng, z0: np.ndarray, max_iter: int = 100) -> tuple[np.ndarray, 
     if L.ncon == 0:
         return z, A.status, A.iterations, info
 
-    def single_cost(zz):
+    def handover(v, f):
+        """Single shooting at v's z costs within 1 % of the lifted cost: it takes over."""
         with np.errstate(all="ignore"):
-            r = eng.ev.residual(zz * lay.scale)
-        return 0.5 * float(r @ r) if np.all(np.isfinite(r)) else np.inf
+            r = eng.residual(v[:L.nz] * eng.scale)
+        css = 0.5 * float(r @ r) if np.all(np.isfinite(r)) else np.inf
+        return bool(np.isfinite(css) and abs(css - f) <= 0.01 * max(f, 1e-300))
 
-    v, status, it = _stage_b(L, L.start(z), lo, hi, max_iter, single_cost)
+    v, status, it = constrained_gauss_newton(L.linearize, L.merit_parts, L.start(z), lo, hi,
+                                             max_iter, handover)
     info["stage_b"] = f"{status}, {it} iterations"
     return v[:L.nz], status, A.iterations + it, info

@@ -147,11 +147,13 @@ def load(folder: str, key: str):
             arrays = {k: npz[k] for k in npz.files}
         r = doc["result"]
         result = ExperimentResult(
-            doc["experiment"], _params_in(r["parameters"]), dict(r["diagnostics"]),
-            dict(r["matrices"]), list(r["warnings"]), list(r["notes"]),
-            _figures_in(r["figures"], arrays),
-            [Table(t["title"], list(t["columns"]), [list(x) for x in t["rows"]])
-             for t in r["tables"]], dict(r["options"]), _params_in(r["upstream_used"]))
+            experiment=doc["experiment"], parameters=_params_in(r["parameters"]),
+            diagnostics=dict(r["diagnostics"]),
+            matrices=dict(r["matrices"]), warnings=list(r["warnings"]), notes=list(r["notes"]),
+            figures=_figures_in(r["figures"], arrays),
+            tables=[Table(t["title"], list(t["columns"]), [list(x) for x in t["rows"]])
+                    for t in r["tables"]], options=dict(r["options"]),
+            upstream_used=_params_in(r["upstream_used"]))
         params = ParameterSet(dict(result.parameters), dict(result.matrices), doc["rig_id"],
                               doc["rig_kind"], [doc["provenance"]])
         return Outcome(doc["experiment"], result, params, [], dict(doc["provenance"]))

@@ -11,7 +11,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.io.records import Record, check_time, metadata_entry, sha256_hex
+from heli_id.io.record import Record, check_time, metadata_entry, sha256_hex
 from heli_id.io.units import factor, split_name_unit
 
 

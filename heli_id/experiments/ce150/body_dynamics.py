@@ -429,7 +429,8 @@ class BodyDynamics(Experiment):
         B, ldiags, lnotes, lfigs = damping_line(levels, setup.command, setup.damping, self.name)
         diags.update(ldiags)
         params = {setup.inertia: Parameter(I_val, "kg*m^2", I_se, self.name), setup.damping: B}
-        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes + lnotes,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, notes=notes + lnotes,
                                 figures=figs + lfigs,
                                 tables=[level_table(levels, rels, setup.command, setup.damping)],
                                 upstream_used=self.upstream_used(upstream, options),

@@ -125,7 +125,8 @@ class CrossCoupling(Experiment):
                                   yunit, "u1")
         diags = {**fit_diagnostics(res), **check.diagnostics(), "shooting": g.shooting,
                  "start": start}
-        return ExperimentResult(self.name, params, diags, warnings=check.warnings, figures=figs,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=check.warnings, figures=figs,
                                 upstream_used=self.upstream_used(upstream, options),
                                 deferred=[lambda: cost_figures(g.slices(),
                                                                dict(zip(res.names, res.units)))])

@@ -159,7 +159,9 @@ class GravityTorque(Experiment):
 
             return cost_figures(profile(lambda th: tr.angle - rest_angle(th[0], tr.M, tr.alpha0),
                                         fit), {key: "N*m"})
-        return ExperimentResult(self.name, params_from_fit(fit, self.name, extra), diags,
+        return ExperimentResult(experiment=self.name,
+                                parameters=params_from_fit(fit, self.name, extra),
+                                diagnostics=diags,
                                 warnings=warns, figures=figures(tr, fit.values[0], key, axis),
                                 tables=[trial_table(tr, pred, axis)], upstream_used=used,
                                 deferred=[profiles])

@@ -151,5 +151,6 @@ class GyroGain(Experiment):
                        caption="azimuth rate from the smoothing differentiator")]
         notes = [f"standard error from Newey-West with lag {lag} (the white-noise value "
                  f"{fit.stderr[0]:.3g} ignores the smoothing's correlation)"]
-        return ExperimentResult(self.name, params, diags, notes=notes, figures=figs,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                notes=notes, figures=figs,
                                 upstream_used=used)

@@ -178,7 +178,8 @@ class MotorDynamics(Experiment):
             other = [n for n in fits if n != best][0]
             notes.append(f"lag order {best} preferred by AIC ({fits[best][0].result.aic:.1f} "
                          f"against {fits[other][0].result.aic:.1f} for order {other})")
-        return ExperimentResult(self.name, params, diags, warnings=warns + check.warnings,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns + check.warnings,
                                 notes=notes, figures=figs, tables=[order_table(fits, setup.T)],
                                 upstream_used=self.upstream_used(upstream, options),
                                 deferred=[lambda: cost_figures(g.slices(),

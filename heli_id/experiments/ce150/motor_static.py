@@ -254,7 +254,9 @@ class MotorStatic(Experiment):
             notes += symmetry_notes(pts.u, phys.values, setup.suffix, diags)
         deferred = [] if resid is None else [
             lambda: cost_figures(_profile(resid, fit), dict(zip(fit.names, fit.units)))]
-        return ExperimentResult(self.name, params_from_fit(fit, self.name, extra), diags,
+        return ExperimentResult(experiment=self.name,
+                                parameters=params_from_fit(fit, self.name, extra),
+                                diagnostics=diags,
                                 warnings=warns, notes=notes,
                                 figures=figures(records, pts, tau, model, fit, ofit, setup, upvals),
                                 tables=[level_table(pts, setup.input)], upstream_used=used,

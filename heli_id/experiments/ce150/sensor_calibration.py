@@ -143,5 +143,6 @@ class SensorCalibration(Experiment):
             params["y_azim0"] = Parameter(0.0, "MU", None, self.name)
         if not any(np.isfinite(p.stderr) for p in params.values() if p.stderr is not None):
             raise FitError("sensor-calibration: no standard error could be computed")
-        return ExperimentResult(self.name, params, diags, warnings=warns, figures=figs,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, figures=figs,
                                 tables=tables)

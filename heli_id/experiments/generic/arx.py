@@ -323,7 +323,7 @@ class Arx(Experiment):
         prep = prepare(records[0], inputs, outputs, options)
         sp = self._split(prep, inputs, outputs, options)
         ranges = [parse_range(options[k], k) for k in ("na", "nb", "nk")]
-        res = ExperimentResult(self.name, {}, {
+        res = ExperimentResult(experiment=self.name, parameters={}, diagnostics={
             "Ts": prep.Ts, "validation": sp.label, "decimation": prep.decimation,
             "detrend": prep.detrend, "method": options["method"],
             "operating_point": {**{u: float(v) for u, v in zip(inputs, prep.u0)},

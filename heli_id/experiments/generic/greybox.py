@@ -359,7 +359,8 @@ class GreyBox(Experiment):
                              + "): it does not describe that record (a short or unexciting "
                                "estimation window, another operating point, or a missing term)")
         notes = fit_notes(prob, preps, len(whole), g, horizon)
-        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, notes=notes,
                                 figures=figs, upstream_used=self.upstream_used(upstream, options),
                                 deferred=[lambda: cost_figures(g.slices(),
                                                                dict(zip(res.names, res.units)))])

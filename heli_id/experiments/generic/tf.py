@@ -141,7 +141,8 @@ class TransferFunction(Experiment):
         val = (options["validate"] or [None])
         if len(val) > 1:
             raise InputError(f"tf: the validation file holds {len(val)} runs: pick one with --run")
-        res = ExperimentResult(self.name, {}, {"x0": options["x0"]})
+        res = ExperimentResult(experiment=self.name, parameters={},
+                               diagnostics={"x0": options["x0"]})
         per = {}
         for out in outs:
             per[out] = self._one(res, rec, val[0], inp, out, N, M, delay, options, len(outs) > 1)

@@ -86,7 +86,8 @@ class ElevationDynamics(Experiment):
             notes.append("J_e and B_e need the geometry (l_c, l_h, l_p, m_c, m_p as metadata, "
                          "--set, or the parameter file of hover or elevation-static run with "
                          "it): without it this run gives Je/|L2| and ζ per voltage only")
-        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, notes=notes,
                                 figures=across_voltages(res) + figs, tables=[table(res, L2)])
 
 

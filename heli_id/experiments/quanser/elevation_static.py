@@ -142,7 +142,8 @@ class ElevationStatic(Experiment):
         if "point-mass" in rmse and best != "point-mass":
             notes.append(f"the point-mass balance Vs = Vs0·cos e misses by {rmse['point-mass']:.2f}° "
                          f"RMS (against {rmse[best]:.2f}° for {best})")
-        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, notes=notes,
                                 figures=figures(vs, e, fits, best),
                                 tables=tables(pts, fits, rmse))
 

@@ -75,8 +75,9 @@ class EncoderOffset(Experiment):
                        [Series(t, d, f"{source} − encoder")], caption="resting attitude")]
         diags = {"source": source, "e_offset_deg": math.degrees(off),
                  "stderr_parts_rad": parts}
-        return ExperimentResult(self.name, {"e_offset": Parameter(off, "rad", se, self.name)},
-                                diags, notes=[note], figures=figs)
+        return ExperimentResult(experiment=self.name,
+                                parameters={"e_offset": Parameter(off, "rad", se, self.name)},
+                                diagnostics=diags, notes=[note], figures=figs)
 
     @staticmethod
     def _bias(rec, sigma_b: float):

@@ -190,7 +190,8 @@ class FlightDynamics(Experiment):
         warns += sign_warnings(params, diags, options["damping"])
         notes, tables = self._point_mass(records[0], upstream, params, diags)
         diags.update({"n_samples": int(cat["p"][0].size), "newey_west_lag": int(lag)})
-        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, notes=notes,
                                 figures=figs, tables=tables)
 
     def _point_mass(self, rec, upstream, params, diags):

@@ -131,7 +131,8 @@ class Hover(Experiment):
                        [Series(t, (vf + vb) * np.cos(p) / np.cos(e), "instantaneous"),
                         Series([t[k], t[-1]], [vh, vh], "settled mean", "dashed")],
                        caption="hover voltage")]
-        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, notes=notes,
                                 figures=figs, upstream_used=self.upstream_used(upstream, options))
 
 

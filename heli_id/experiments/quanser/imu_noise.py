@@ -83,7 +83,8 @@ class ImuNoise(Experiment):
                  f"motors running (more than {threshold:.1f} dB above the noise floor: "
                  f"false-alarm probability {options['false_alarm']:g} per spectrum)"
                  if psd_peaks else "no spectral line stands out of the noise floor"]
-        return ExperimentResult(self.name, params, diags, matrices=mats, notes=notes,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                matrices=mats, notes=notes,
                                 figures=figs, tables=tables)
 
 

@@ -130,7 +130,7 @@ class KalmanTune(Experiment):
                                 np.array(est(q, log.s0, log.W)).T)
         table = Table("Qd diagonal", ["state", "log10 Qd", "Qd"],
                       [[s_, float(v), float(10 ** v)] for s_, v in zip(STATE, q)])
-        return ExperimentResult(self.name, {}, diags,
+        return ExperimentResult(experiment=self.name, parameters={}, diagnostics=diags,
                                 matrices={"Q_d": {"value": np.diag(10 ** q).tolist(),
                                                   "unit": "state units^2", "names": STATE}},
                                 warnings=[f"log10 Qd of {', '.join(at_bound)} at its bound"]

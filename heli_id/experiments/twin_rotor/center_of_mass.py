@@ -56,6 +56,7 @@ class CenterOfMass(Experiment):
                        caption="centre of mass per placement")]
         table = Table("placements", ["F1 [N]", "F2 [N]", "d [m]", "W [N]", "a [m]"],
                       [[float(x) for x in row] for row in zip(F1, F2, d, W, a)])
-        return ExperimentResult(self.name, params, {"n_placements": int(n),
+        return ExperimentResult(experiment=self.name, parameters=params,
+                                diagnostics={"n_placements": int(n),
                                                     "mass_kg": float(W.mean() / g)},
                                 figures=figs, tables=[table])

@@ -97,7 +97,8 @@ class PendulumInertia(Experiment):
         if v[2] <= 0:
             raise FitError(f"pendulum-inertia: I_C = {v[2]:.3g} kg·m² is not positive: check L "
                            "(pivot to centre of mass) and the mass")
-        return ExperimentResult(self.name, params, {"omega_n": W, "omega_n_stderr": W_se,
+        return ExperimentResult(experiment=self.name, parameters=params,
+                                diagnostics={"omega_n": W, "omega_n_stderr": W_se,
                                                     "n_swings": int(wn.size)},
                                 warnings=fits, notes=notes, figures=figs,
                                 tables=[Table("swings", ["record", "T [s]", "stderr [s]",

@@ -87,4 +87,5 @@ class PrincipalInertia(Experiment):
                        [Series(th, IL, "measured", "points"), Series(tt, curve, "fitted")],
                        caption=f"moment about an axis at θ; principal axis at "
                                f"{math.degrees(v[2]):.2f}°")]
-        return ExperimentResult(self.name, params, diags, figures=figs)
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                figures=figs)

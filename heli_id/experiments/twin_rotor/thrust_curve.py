@@ -93,5 +93,6 @@ class ThrustCurve(Experiment):
                  + ", ".join(f"{m} {v[1]:.2f}" for m, v in fits.items() if m != best) + ")"]
         tables = [Table("models", ["model", f"RMSE [{yu}]", "AIC", "AICc", "coefficients"],
                         [r[:4] + [", ".join(r[4:])] for r in rows])]
-        return ExperimentResult(self.name, params, diags, notes=notes, figures=figs,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                notes=notes, figures=figs,
                                 tables=tables)
