@@ -175,7 +175,7 @@ def simulate_file(rig: RigModel, inputs_path: str, *, noise: bool = False, seed:
         x0 = eq["x"]
     X, Y = ce150.simulate(rig.values, t, np.column_stack([u1, u2]), x0=x0, config=rig.config)
     if noise:
-        from heli_id.virtual.ce150 import Sensor
+        from heli_id.models.sensors import Sensor
 
         rng = np.random.default_rng(seed)
         Y = np.column_stack([Sensor(rng, rig.values["k_elev"])(Y[:, 0]),

@@ -7,34 +7,14 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any, Mapping, Sequence
 
 from heli_id import experiments
 from heli_id.errors import InputError
-from heli_id.experiments.base import ExperimentResult
+from heli_id.io.outcome import ExperimentResult, Outcome  # noqa: F401 (re-exported)
 from heli_id.io.params import ParameterSet, clean, merge_params
 from heli_id.io.records import Record, load_records
-
-
-@dataclass
-class Outcome:
-    experiment: str
-    result: ExperimentResult
-    params: ParameterSet          # upstream + identified, with provenance: the -o file
-    records: list[Record]
-    provenance: dict[str, Any]
-
-    def figures(self):
-        """Every figure, the deferred ones (cost profiles) computed now."""
-        return self.result.all_figures()
-
-    def document(self, figures=None, title: str | None = None):
-        """The report of this run (``figures``: already computed ones, to draw them once)."""
-        from heli_id.report.document import from_outcome
-
-        return from_outcome(self, title,
-                            figures=(lambda: figures) if figures is not None else None)
 
 
 Runs = Sequence[str] | str | None

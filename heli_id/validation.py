@@ -149,7 +149,7 @@ def model_and_values(rig_path: str, model_spec: str):
     from heli_id.io.params import read_params
     from heli_id.models.modelfile import parameter_values
 
-    from heli_id.experiments.generic.greybox import model_for
+    from heli_id.models.modelfile import model_for
 
     model = model_for(model_spec)
     values, missing = parameter_values(model, read_params(rig_path))
@@ -185,7 +185,7 @@ def validate_model(rig_path: str, data_path: str, model_spec: str, *, x0: str | 
     """A model file with the values of ``rig_path`` simulated on a record's inputs (initial
     states per ``x0`` as in ``fit greybox``; by default as the file's fit treated them):
     fit % per output, residual tests, plots."""
-    from heli_id.experiments.generic.greybox import simulate_model
+    from heli_id.fitting.greybox_model import simulate_model
     from heli_id.models.modelfile import prepare
     from heli_id.runner import json_safe
 

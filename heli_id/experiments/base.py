@@ -16,7 +16,7 @@ returned as ``deferred`` callables, evaluated only when a report is drawn.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
@@ -24,7 +24,7 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.io.records import Record
-from heli_id.report.figures import Figure, Table
+from heli_id.io.outcome import ExperimentResult  # noqa: F401 (the result type, re-exported)
 
 
 @dataclass(frozen=True)
@@ -68,29 +68,6 @@ class Option:
         if isinstance(v, float) and not math.isfinite(v):
             raise InputError(f"{where} must be finite")
         return v
-
-
-@dataclass(kw_only=True)
-class ExperimentResult:
-    experiment: str
-    parameters: dict[str, Parameter]
-    diagnostics: dict[str, Any] = field(default_factory=dict)
-    matrices: dict[str, dict[str, Any]] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-    notes: list[str] = field(default_factory=list)
-    figures: list[Figure] = field(default_factory=list)
-    tables: list[Table] = field(default_factory=list)
-    options: dict[str, Any] = field(default_factory=dict)
-    upstream_used: dict[str, Parameter] = field(default_factory=dict)
-    # figures that cost computation of their own (cost profiles): drawn only with a report
-    deferred: list[Callable[[], list[Figure]]] = field(default_factory=list)
-
-    def all_figures(self) -> list[Figure]:
-        return list(self.figures) + [f for make in self.deferred for f in make()]
-
-    def materialized(self) -> "ExperimentResult":
-        """The same result with the deferred figures computed (plain data throughout)."""
-        return replace(self, figures=self.all_figures(), deferred=[])
 
 
 COMMON_TIME_OPTIONS = (

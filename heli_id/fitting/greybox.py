@@ -78,6 +78,12 @@ class GreyBoxProblem:
     substeps: int = 1
     upstream_se: dict[str, float] = field(default_factory=dict)   # fixed params' stderrs
 
+    def weights(self) -> np.ndarray:
+        """The output weights w (ny), ones when none are given: residuals are w ⊙ (ŷ − y)."""
+        ny = self.records[0].y.shape[1]
+        return np.ones(ny) if self.output_weights is None else \
+            np.asarray(self.output_weights, float)
+
 
 @dataclass(kw_only=True)
 class GreyBoxFit:
@@ -215,8 +221,7 @@ class _SensEval:
         import casadi as ca
 
         prob = self.prob
-        W = np.ones(self.ny) if prob.output_weights is None else \
-            np.asarray(prob.output_weights, float)
+        W = prob.weights()
         rs = []
         for rec, (p, x0) in zip(prob.records, self.lay.pieces(ca.DM(w))):
             p = np.array(ca.evalf(p)).ravel()
@@ -253,8 +258,7 @@ class _SensEval:
             S0[free, np.arange(free.size)] = 1.0
             xa0 = np.concatenate([x0, S0.ravel(order="F")])
             Y, dY = fn(xa0, rec.u.T, p)
-            W = prob.output_weights if prob.output_weights is not None else np.ones(self.ny)
-            W = np.asarray(W, float)
+            W = prob.weights()
             rs.append(((Y - rec.y.T) * W[:, None]).ravel(order="F"))
             # dY[:, k] is vec (column-major) of the ny×nc output sensitivity at sample k
             D = dY.reshape(nc, self.ny, N, order="C")       # [c, i, k]

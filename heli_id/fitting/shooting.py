@@ -28,53 +28,10 @@ from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
-
-# ------------------------------------------------------------------ model structure
-def _probe(fn, nx: int, nu: int, p: np.ndarray, n: int = 3, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    return [(rng.normal(size=nx), rng.normal(size=nu)) for _ in range(n)]
+from heli_id.models.structure import measured_states, rate_states
 
 
-def measured_states(h, nx: int, nu: int, p: np.ndarray) -> dict[int, tuple[int, float]]:
-    """State j → (output i, slope a) for every output y_i = a·x_j + b(p) (b may depend on the
-    parameters, as an encoder offset does)."""
-    import casadi as ca
-
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-    pv = ca.DM(p)
-    y = h(x, u, pv)
-    J = ca.Function("dh", [x, u], [ca.jacobian(y, x), y])
-    pts = _probe(J, nx, nu, p)
-    vals = [(np.array(J(xx, uu)[0]), np.array(J(xx, uu)[1]).ravel(), xx) for xx, uu in pts]
-    out: dict[int, tuple[int, float]] = {}
-    for i in range(vals[0][0].shape[0]):
-        rows = [v[0][i] for v in vals]
-        nz = np.flatnonzero(np.abs(rows[0]) > 1e-12)
-        if nz.size != 1 or not all(np.allclose(r, rows[0], rtol=1e-12, atol=1e-14) for r in rows):
-            continue
-        j, a = int(nz[0]), float(rows[0][nz[0]])
-        offsets = [v[1][i] - a * v[2][j] for v in vals]
-        if np.allclose(offsets, offsets[0], rtol=1e-10, atol=1e-12) and j not in out:
-            out[j] = (i, a)
-    return out
-
-
-def rate_states(f, nx: int, nu: int, p: np.ndarray) -> dict[int, int]:
-    """State j → state i for every kinematic pair ẋ_i = x_j."""
-    import casadi as ca
-
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-    fx = ca.Function("fx", [x, u], [f(x, u, ca.DM(p))])
-    pts = _probe(fx, nx, nu, p, seed=1)
-    vals = [(np.array(fx(xx, uu)).ravel(), xx) for xx, uu in pts]
-    out = {}
-    for i in range(nx):
-        for j in range(nx):
-            if i != j and j not in out and all(abs(v[0][i] - v[1][j]) < 1e-12 for v in vals):
-                out[j] = i
-    return out
-
-
+# ------------------------------------------------------------------ nodes from the data
 def local_slope(y: np.ndarray, dt: float, window: int) -> np.ndarray:
     """dy/dt by a least-squares line over ``window`` samples (Savitzky–Golay, orders 1 and 2
     give the same derivative at the centre), one-sided fits at the ends."""
@@ -169,7 +126,7 @@ def lift_reasons(prob, r0: np.ndarray, J0: np.ndarray, growth: float) -> list[st
 def output_fits(prob, r: np.ndarray) -> np.ndarray:
     """Fit % per output (all records) from weighted single-shooting residuals."""
     ny = prob.records[0].y.shape[1]
-    W = np.ones(ny) if prob.output_weights is None else np.asarray(prob.output_weights, float)
+    W = prob.weights()
     E, Y = [], []
     k = 0
     for rec in prob.records:
@@ -202,7 +159,7 @@ class _Record:
         self.M, self.K = M, int(np.ceil(N / M))
         pad = self.K * M - N
         self.U = np.vstack([rec.u, np.repeat(rec.u[-1:], pad, axis=0)]).T
-        W = np.ones(ny) if prob.output_weights is None else np.asarray(prob.output_weights)
+        W = prob.weights()
         self.Y = np.vstack([rec.y, np.zeros((pad, ny))]).reshape(self.K, M, ny)
         self.W = np.vstack([np.tile(W, (N, 1)), np.zeros((pad, ny))]).reshape(self.K, M, ny)
         step, out, self.nc = sens_functions(prob.f, prob.h, nx, nu, npar, ny, eng.fit_index,

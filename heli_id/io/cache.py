@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from heli_id.io.atomic import write_bytes, write_text
+from heli_id.io.outcome import ExperimentResult, Outcome
 from heli_id.io.params import Parameter, ParameterSet
 
 FORMAT = "heli-id run cache"
@@ -123,9 +124,7 @@ def save(folder: str, key: str, outcome) -> None:
 def load(folder: str, key: str):
     """The stored outcome of an unchanged run; raises :class:`CacheMiss` saying why not."""
     from heli_id import __version__
-    from heli_id.experiments.base import ExperimentResult
     from heli_id.report.figures import Table
-    from heli_id.runner import Outcome
 
     path = os.path.join(folder, "entry.json")
     if not os.path.exists(path):

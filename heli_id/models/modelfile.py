@@ -70,7 +70,7 @@ class ModelFile:
         it (the Quanser's encoder elevation), and a state taken from data must undo that."""
         import casadi as ca
 
-        from heli_id.fitting.shooting import measured_states
+        from heli_id.models.structure import measured_states
 
         pv = np.array([d.value for d in self.parameters.values()] if p is None else p, float)
         nx, nu = len(self.states), len(self.inputs)
@@ -311,3 +311,18 @@ def parameter_values(model: ModelFile, params) -> tuple[dict[str, float], list[s
             if not d.fixed:
                 missing.append(k)
     return vals, missing
+
+
+_MODELS: dict = {}
+
+
+def model_for(spec: str):
+    """The model a --model names, loaded once per file content."""
+    import hashlib
+
+    path = resolve(spec)
+    with open(path, "rb") as fh:
+        key = (path, hashlib.sha256(fh.read()).hexdigest())
+    if key not in _MODELS:
+        _MODELS[key] = load_model(spec)
+    return _MODELS[key]

@@ -20,9 +20,9 @@ from heli_id.constants import GRAVITY
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.virtual import Folder
 from heli_id.models import ce150
+from heli_id.models.sensors import COUNTS_PER_REV, Sensor  # noqa: F401 (re-exported)
 
 DT = 0.01
-COUNTS_PER_REV = 4096
 # relative spread of a real rig about the typical values (uniform ±)
 SPREAD = {"k_elev": 0.02, "y_elev0": 0.05, "k_azim": 0.02, "tau_g": 0.12, "a1": 0.15,
           "b1": 0.25, "a2": 0.15, "b2": 0.2, "I_elev": 0.1, "B_elev": 0.2, "I_azim": 0.1,
@@ -40,19 +40,6 @@ def draw_truth(seed: int) -> dict[str, float]:
     truth["tau_gext"] = float(TAU_GEXT_TYPICAL * (1 + 0.15 * (2 * rng.random() - 1)))
     truth["y_azim0"] = 0.0
     return truth
-
-
-class Sensor:
-    """Encoder quantisation with vibration noise; quantum in MU from the gain."""
-
-    def __init__(self, rng, k: float, noise_counts: float = 0.6):
-        self.rng = rng
-        self.q = 2 * math.pi * k / COUNTS_PER_REV
-        self.noise = noise_counts * self.q
-
-    def __call__(self, y: np.ndarray) -> np.ndarray:
-        y = np.asarray(y, float) + self.noise * self.rng.standard_normal(np.shape(y))
-        return np.round(y / self.q) * self.q
 
 
 def staircase(levels, hold: float, dt: float = DT):

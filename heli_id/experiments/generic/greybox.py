@@ -58,49 +58,18 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics)
+from heli_id.fitting.greybox_model import (build_problem, residual_weights,  # noqa: F401
+                                          simulate_model, spread_weights)
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
 from heli_id.io.params import Parameter
+from heli_id.models.modelfile import model_for  # noqa: F401 (re-exported)
 from heli_id.report.figures import cost_figures, simulation_figures
 
-_MODELS: dict = {}
 POOR_FIT_HINT = ("an open-loop simulation cannot follow a closed-loop log of an unstable or "
                  "integrating axis for long (fit its predictions over a short horizon: "
                  "--horizon SECONDS; compare in the loop: heli-id validate --controller), a "
                  "term may be missing from the model, or the start is poor (--init "
                  "NAME=VALUE, --x0, a shorter window with --t-start/--t-end)")
-
-
-def model_for(spec: str):
-    """The model a --model names, loaded once per file content."""
-    import hashlib
-
-    from heli_id.models.modelfile import load_model, resolve
-
-    path = resolve(spec)
-    with open(path, "rb") as fh:
-        key = (path, hashlib.sha256(fh.read()).hexdigest())
-    if key not in _MODELS:
-        _MODELS[key] = load_model(spec)
-    return _MODELS[key]
-
-
-def build_problem(model, preps, values, fit, weights, upstream_se=None, substeps=None):
-    """The engine's problem: the model's functions, the records, bounds and weights."""
-    from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord
-    from heli_id.models.modelfile import check_finite, substeps_for
-
-    p0 = np.array([values[k] for k in model.parameters])
-    for pr in preps:
-        check_finite(model, pr.x0, pr.U[0], p0, f"the start of {pr.label}")
-    return GreyBoxProblem(
-        model.f, model.h, model.param_names, dict(values), list(fit),
-        {k: d.unit for k, d in model.parameters.items()},
-        [GreyBoxRecord(p.t, p.U, p.Y, p.x0, p.free, p.label) for p in preps],
-        lower={k: d.lower for k, d in model.parameters.items() if np.isfinite(d.lower)},
-        upper={k: d.upper for k, d in model.parameters.items() if np.isfinite(d.upper)},
-        state_names=model.states, state_units=model.state_units,
-        output_weights=np.asarray(weights, float), upstream_se=dict(upstream_se or {}),
-        substeps=substeps or substeps_for(model, preps, p0))
 
 
 def horizon_pieces(model, preps, values, horizon: float):
@@ -188,32 +157,6 @@ def joined(counts, arrays) -> list[np.ndarray]:
         out.append(np.vstack(arrays[k:k + c]))
         k += c
     return out
-
-
-def spread_weights(preps) -> np.ndarray:
-    spread = np.std(np.vstack([p.Y for p in preps]), axis=0)
-    return 1.0 / np.maximum(spread, 1e-12)
-
-
-def residual_weights(preps, predictions) -> np.ndarray:
-    """1/σ per output from the simulation residuals (the noise levels' ML estimates)."""
-    res = np.vstack([p.Y - yp for p, yp in zip(preps, predictions)])
-    rms = np.sqrt(np.mean(res ** 2, axis=0))
-    return 1.0 / np.maximum(rms, 1e-12 * np.max(rms) + 1e-300)
-
-
-def simulate_model(model, values, preps, weights=None):
-    """The model with fixed parameter values on records (free initial states estimated):
-    a :class:`heli_id.fitting.greybox.GreyBoxFit` whose predictions are the simulations."""
-    from heli_id.fitting.greybox import fit_greybox
-
-    prob = build_problem(model, preps, values, [], spread_weights(preps) if weights is None
-                         else weights)
-    g = fit_greybox(prob, shooting="single", restarts=0)
-    if not all(np.all(np.isfinite(y)) for y in g.predictions):
-        raise FitError(f"the model {model.path} diverges on "
-                       f"{', '.join(p.label for p in preps)}")
-    return g
 
 
 class GreyBox(Experiment):
