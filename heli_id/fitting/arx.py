@@ -195,7 +195,7 @@ def order_table(y, U, na_r, nb_r, nk_r, inputs) -> list[dict[str, Any]]:
                 A = np.r_[1.0, f.values[:na]]
                 stable = bool(np.all(np.abs(np.roots(A)) < 1.0)) if na else True
                 rows.append({"na": na, "nb": nb, "nk": nk, "d": d, "loss": V, "stable": stable,
-                             "aic": float(N * np.log(V) + 2 * d),
+                             "aic": f.aic,
                              "fpe": float(V * (1 + d / N) / (1 - d / N))})
     return rows
 
@@ -231,13 +231,12 @@ def decimation_auto(u: np.ndarray, y: np.ndarray, T: float, level: float = 0.03,
     spectrum (the output's amplitude spectrum falls to 3 % of its peak at ω_N, q₀·T = π/ω_N);
     (2) ARX(2, 2, 1) on the block-mean copy at q₀, its continuous equivalent; (3) where that
     falls to 3 % of its peak is ω_N, Ts = π/ω_N, q = Ts/T, at most n/``min_samples``."""
+    from heli_id.fitting.decimation import block_means, decimation_factor
     from heli_id.fitting.tf import output_bandwidth
 
     qmax = max(1, y.size // min_samples)
-    q0 = int(np.clip(round(np.pi / (output_bandwidth(y, T, level) * T)), 1, qmax))
-    n = (y.size // q0) * q0
-    yb = y[:n].reshape(-1, q0).mean(axis=1)
-    ub = u[:n].reshape(-1, q0).mean(axis=1)
+    q0 = decimation_factor(output_bandwidth(y, T, level), T, qmax)
+    yb, ub = block_means(y, q0), block_means(u, q0)
     info: dict[str, Any] = {"rule": "Bode magnitude at 3 % of its peak (chapter 4) on a first "
                                     "ARX(2,2,1) estimate", "q_spectrum": q0, "max_q": qmax}
     try:
@@ -245,9 +244,9 @@ def decimation_auto(u: np.ndarray, y: np.ndarray, T: float, level: float = 0.03,
         wN = continuous_bandwidth(first, level)
     except (FitError, InputError, np.linalg.LinAlgError, ValueError):
         wN = np.pi / (q0 * T)
-    q = int(np.clip(round(np.pi / (wN * T)), 1, qmax))
+    q = decimation_factor(wN, T, qmax)
     info.update({"omega_N_rad_s": wN, "Ts_rule_s": float(np.pi / wN), "q": q,
-                 "Ts_s": q * T, "capped": bool(q == qmax and round(np.pi / (wN * T)) > qmax)})
+                 "Ts_s": q * T, "capped": bool(q == qmax and np.pi / (wN * T) >= qmax + 1)})
     return q, info
 
 

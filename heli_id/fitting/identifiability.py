@@ -7,7 +7,9 @@ negligible next to the largest (below 1e-10 of it) means the data do not depend 
 parameter at all, as on a plateau where an exponential has died out.
 A condition number past ~1e8, or a singular value that is numerically zero, means a
 combination is not determined: its right singular vector names the parameters in it.
-Strong pairwise correlations (|ρ| > 0.999) are reported too.
+Nearly parallel pairs of scaled columns (|cos∠(J̃_i, J̃_j)| > 0.999, the *column cosine*, a
+property of the design; not the covariance correlation ρ of :attr:`FitResult.correlation`,
+though for two parameters alone they agree up to sign) are reported too.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 CONDITION_LIMIT = 1e8
-CORRELATION_LIMIT = 0.999
+COSINE_LIMIT = 0.999      # |cos| between two scaled Jacobian columns
 
 
 @dataclass
@@ -66,13 +68,25 @@ def analyse(J: np.ndarray, names: list[str], values: np.ndarray | None = None) -
                 warnings.append("near-null direction (condition %.3g): %s are not separable "
                                 "from this record" % (c_live, ", ".join(combo)))
     if J.shape[0] > J.shape[1]:
-        G = Js.T @ Js
-        d = np.sqrt(np.diag(G))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            C = G / np.outer(d, d)
+        cosine = column_cosines(Js)
         for i in range(len(names)):
             for j in range(i + 1, len(names)):
-                if np.isfinite(C[i, j]) and abs(C[i, j]) > CORRELATION_LIMIT and not nulls:
-                    warnings.append(f"{names[i]} and {names[j]} are strongly correlated "
-                                    f"(|ρ| = {abs(C[i, j]):.5f}): they are poorly separated")
+                c = cosine[i, j]
+                if np.isfinite(c) and abs(c) > COSINE_LIMIT and not nulls:
+                    warnings.append(f"{names[i]} and {names[j]} move the outputs almost alike "
+                                    f"(Jacobian columns' |cos| = {abs(c):.5f}): they are "
+                                    "poorly separated")
     return Identifiability(cond, sv, nulls, warnings)
+
+
+def column_cosines(J: np.ndarray) -> np.ndarray:
+    """cos∠(J_i, J_j) of every pair of columns (the Gram matrix of the unit columns; NaN
+    for a zero column)."""
+    d = np.linalg.norm(J, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        Ju = J / np.where(d > 0, d, np.nan)
+    Ju = np.nan_to_num(Ju)
+    C = Ju.T @ Ju
+    C[:, d == 0] = np.nan
+    C[d == 0, :] = np.nan
+    return C

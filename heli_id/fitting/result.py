@@ -6,7 +6,8 @@ For residuals r(θ) (weighted where weights are given) with Jacobian J at the es
 
 computed from the singular value decomposition of J so that a rank-deficient problem is seen
 rather than inverted blindly. Information criteria use the Gaussian log-likelihood with the
-variance concentrated out: AIC = n·ln(SSR/n) + 2p, BIC = n·ln(SSR/n) + p·ln n.
+variance concentrated out: AIC = n·ln(SSR/n) + 2p, BIC = n·ln(SSR/n) + p·ln n, and AICc
+= AIC + 2k(k + 1)/(n − k − 1) with k = p + 1 (the noise variance counted).
 """
 
 from __future__ import annotations
@@ -61,6 +62,13 @@ class FitResult:
     def aic(self) -> float:
         n, p = self.n_obs, len(self.names)
         return float(n * np.log(max(self.ssr, 1e-300) / n) + 2 * p)
+
+    @property
+    def aicc(self) -> float:
+        """AIC with the small-sample correction 2k(k + 1)/(n − k − 1), k = p + 1 (the
+        coefficients and the noise variance; Hurvich & Tsai 1989); infinite when n ≤ k + 1."""
+        n, k = self.n_obs, len(self.names) + 1
+        return self.aic + 2 * k * (k + 1) / (n - k - 1) if n - k - 1 > 0 else float("inf")
 
     @property
     def bic(self) -> float:

@@ -377,15 +377,17 @@ def output_bandwidth(y, T: float, level: float = 0.03) -> float:
 
 def choose_decimation(y, T: float, level: float = 0.03, qmax: int = 50) -> int:
     """q with q·T ≈ π/ω_N (Ts = π/ω_N, chapter 4), ω_N the record's 3 % bandwidth."""
-    return int(np.clip(math.floor(math.pi / (output_bandwidth(y, T, level) * T)), 1, qmax))
+    from heli_id.fitting.decimation import decimation_factor
+
+    return decimation_factor(output_bandwidth(y, T, level), T, qmax)
 
 
 def arx_start(u, y, T: float, N: int, M: int, q: int) -> np.ndarray:
     """ARX(N, M + 1, 1) with an offset on block-mean copies at q; its continuous poles
     s = ln z/(qT) (negative real z → ln|z|, unstable ones mirrored) as a denominator."""
-    n = (y.size // q) * q
-    yd = y[:n].reshape(-1, q).mean(axis=1)
-    ud = u[:n].reshape(-1, q).mean(axis=1)
+    from heli_id.fitting.decimation import block_means
+
+    yd, ud = block_means(y, q), block_means(u, q)
     n0 = max(N, M + 1)
     cols = [-yd[n0 - lag:yd.size - lag] for lag in range(1, N + 1)]
     cols += [ud[n0 - lag:ud.size - lag] for lag in range(1, M + 2)] + [np.ones(yd.size - n0)]

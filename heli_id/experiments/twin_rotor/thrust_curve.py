@@ -68,8 +68,7 @@ class ThrustCurve(Experiment):
         for m, cs in MODELS.items():
             names = [f"thrust_{m}_{c}" for c in cs]
             f = linear_lsq(design(x, m), y, names, [units[k] for k in names])
-            k = len(cs) + 1                       # coefficients and the noise variance
-            aicc = f.aic + 2 * k * (k + 1) / (n - k - 1) if n - k - 1 > 0 else float("inf")
+            aicc = f.aicc
             fits[m] = (f, aicc)
             for nm, v, s in zip(names, f.values, f.stderr):
                 params[nm] = Parameter(float(v), units[nm], float(s), self.name)
