@@ -33,9 +33,11 @@ class RigModel:
     filled: list[str] = field(default_factory=list)
 
 
-def load_rig(path: str | os.PathLike, setup: str = "standard", typical: bool = False) -> RigModel:
+def load_rig(path: str | os.PathLike, setup: str = "standard", typical: bool = False,
+             typical_hint: str = "pass typical=True") -> RigModel:
     """Read a merged parameter file for the model; missing parameters are an error naming
-    them (``typical=True`` fills them from the manual's typical values, and says so)."""
+    them (``typical=True`` fills them from the manual's typical values, and says so;
+    ``typical_hint`` says how the caller asks for that, as the command line's option)."""
     path = os.fspath(path)
     if setup not in CONFIGS:
         raise InputError(f"unknown configuration '{setup}' (choose {', '.join(CONFIGS)})")
@@ -49,7 +51,7 @@ def load_rig(path: str | os.PathLike, setup: str = "standard", typical: bool = F
     if missing:
         if not typical:
             raise InputError(f"{path}: the {setup} model needs {', '.join(missing)} (identify "
-                             "them, or use --typical to take the manual's typical values)")
+                             f"them, or {typical_hint} to take the manual's typical values)")
         for k in missing:
             vals[k] = ce150.TYPICAL[k]
         filled = missing
@@ -117,7 +119,7 @@ def linearize_quanser(path: str) -> dict[str, Any]:
 
 
 def typical_text(rig: RigModel) -> str:
-    """What ``--typical`` filled in, with values and units ("" when nothing)."""
+    """What ``typical=True`` filled in, with values and units ("" when nothing)."""
     if not rig.filled:
         return ""
     return (f"the manual's typical values for what {rig.path} lacks: " + ", ".join(

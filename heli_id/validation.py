@@ -24,6 +24,8 @@ from heli_id.models import ce150
 from heli_id.report.figures import Figure, simulation_figures
 from heli_id.rigmodel import load_rig
 
+TYPICAL_HINT = "use --typical"      # how the commands ask for the typical values
+
 SETUPS = {(0, 1): "standard", (0,): "azimuth-fixed", (1,): "elevation-fixed"}
 
 
@@ -97,7 +99,7 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
     if not outs:
         raise InputError(f"{rec.label}: needs y_elev and/or y_azim to compare with the model")
     setup = SETUPS[tuple(outs)] if setup == "auto" else setup
-    m = load_rig(rig_path, setup, typical)
+    m = load_rig(rig_path, setup, typical, TYPICAL_HINT)
     vals = ce150.complete(m.values)
     u1 = rec.signal_or_level("u1", 0.0 if setup == "elevation-fixed" else None)
     u2 = rec.signal_or_level("u2", 0.0)
@@ -263,7 +265,7 @@ def loop_plants(rig_path, loops, t, sig, linear: bool, compare, typical, model_s
         plants, setup, filled = [(f"model {model_spec}", ModelFilePlant(model, values, dt))], \
             None, []
     else:
-        rig = load_rig(rig_path, setup_for_loops(loops), typical)
+        rig = load_rig(rig_path, setup_for_loops(loops), typical, TYPICAL_HINT)
         plants, setup, filled = [("nonlinear model", CE150Plant(rig, dt))], rig.setup, rig.filled
         if linear:
             u1 = float(np.mean(sig["u1"])) if "u1" in sig else 0.0

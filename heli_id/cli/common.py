@@ -46,6 +46,9 @@ class LazyHelpCommand(click.Command):
     epilog = property(lambda self: self._text()[1], lambda self, value: None)
 
 
+TYPICAL_HINT = "use --typical"      # the rig model's hint for a missing parameter
+
+
 def note_typical(rig) -> None:
     """Say on stderr which parameters ``--typical`` took from the manual."""
     from heli_id.rigmodel import typical_text

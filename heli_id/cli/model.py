@@ -7,7 +7,8 @@ import json
 
 import click
 
-from heli_id.cli.common import SuggestingGroup, command_line, handle_errors, note_typical
+from heli_id.cli.common import (TYPICAL_HINT, SuggestingGroup, command_line, handle_errors,
+                               note_typical)
 
 
 def model_options(fn):
@@ -71,7 +72,7 @@ def linearize(rig, elev, u1, setup, typical, as_json, output):
                 f"{k} = {v:.4g}" for k, v in res["gains"].items()))
             click.echo("poles [1/s]: " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in res["poles"]))
         return
-    m = rigmodel.load_rig(rig, setup, typical)
+    m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
     note_typical(m)
     res = rigmodel.linearize(m, elev=elev, u1=u1)
     if output:
@@ -108,7 +109,7 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
     from heli_id.report.background import drawer
     from heli_id.runner import json_safe
 
-    m = rigmodel.load_rig(rig, setup, typical)
+    m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
     note_typical(m)
     if elev is None and u1 is None:
         u1 = 0.5

@@ -7,7 +7,7 @@ import json
 
 import click
 
-from heli_id.cli.common import command_line, handle_errors, note_typical
+from heli_id.cli.common import TYPICAL_HINT, command_line, handle_errors, note_typical
 
 
 def data_options(fn):
@@ -71,7 +71,7 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
     else:
         from heli_id import rigmodel
 
-        m = rigmodel.load_rig(rig, setup, typical)
+        m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
         note_typical(m)
         out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
                                      from_equilibrium=from_equilibrium, columns=columns, var=var)

@@ -150,7 +150,7 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
     """Read one CSV record (see the module docstring and ``interface.md``); ``known``: other
     column names the reader expects (for the hints of refusals)."""
     if data is None:
-        data = _read_bytes(path)
+        data = read_bytes(path)
     lines = _decode(path, data)
     what = looks_like_toml(lines)
     if what:
@@ -177,7 +177,7 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
     return rec
 
 
-def _read_bytes(path: str) -> bytes:
+def read_bytes(path: str) -> bytes:
     try:
         with open(path, "rb") as fh:
             return fh.read()
@@ -196,7 +196,7 @@ def load_records(path: str | os.PathLike, *, run: str | Iterable[str] | None = N
     """Every run in ``path`` (CSV: one; HDF5: see :func:`load_hdf5`), with ``--set``
     overrides applied to the metadata."""
     path = os.fspath(path)
-    data = _read_bytes(path)
+    data = read_bytes(path)
     from heli_id.io.matlab import is_mat
 
     if is_mat(data[:520]):
