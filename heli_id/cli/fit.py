@@ -138,7 +138,8 @@ def make_command(name: str) -> click.Command:
     def body(data, params, sets, inits, out_file, report, no_report, as_json, runs, columns,
              var, rig, figures, fig_format, **exp_opts):
         output = out_file
-        from heli_id.runner import json_document, run_experiment
+        from heli_id.api import run_fit
+        from heli_id.runner import json_document
 
         for k in REPEATABLE & set(exp_opts):
             exp_opts[k] = ",".join(exp_opts[k]) if exp_opts[k] else None
@@ -160,11 +161,10 @@ def make_command(name: str) -> click.Command:
         from heli_id.report.background import drawer
 
         with drawer(report_path or figures) as draw:     # matplotlib loads while the fit runs
-            outcome = run_experiment(name, data, params=params,
-                                     sets=parse_pairs(sets, "--set"), init=parse_init(inits),
-                                     options=exp_opts, run=list(runs), rig=rig,
-                                     command=command_line(), outputs=[output, report_path],
-                                     columns=columns, var=var)
+            outcome = run_fit(name, data, params=params, set=parse_pairs(sets, "--set"),
+                              init=parse_init(inits), options=exp_opts, run=list(runs),
+                              rig=rig, command=command_line(), outputs=[output, report_path],
+                              columns=columns, var=var).outcome
             written_figures = _draw(draw, outcome, report_path, figures, name, fig_format)
         if output:
             outcome.params.write(output)

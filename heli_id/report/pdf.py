@@ -197,6 +197,19 @@ def page_number_overlay(sizes: Sequence[tuple[float, float]], path: str | os.Pat
             plt.close(fig)
 
 
+def draw_figures(figures) -> list:
+    """Each figure drawn on its own matplotlib figure, LaTeX-column sized (the caller shows
+    or closes them)."""
+    _, plt = matplotlib()
+    out = []
+    for spec in figures:
+        fig, ax = plt.subplots(figsize=COLUMN)
+        draw(ax, spec)
+        ax.set_title(spec.caption or spec.name, fontsize="small")
+        out.append(fig)
+    return out
+
+
 def write_figures(figures, folder: str | os.PathLike, prefix: str, fmt: str = "pdf") -> list[str]:
     """Each figure on its own, LaTeX-column sized, for a lab report: ``PREFIX_NAME.FMT``
     (300 dpi: a PNG, or a dense scatter drawn as an image, prints sharp)."""
