@@ -30,8 +30,6 @@ from heli_id.io.outcome import Outcome
 PathLike = str | os.PathLike
 Paths = PathLike | Sequence[PathLike]
 
-#: options given several times on the command line (``--input u1 --input u2``): a list here
-REPEATABLE = frozenset({"input", "output", "fix"})
 #: keywords of :func:`fit` beside the experiment's own options (the shared ``fit`` options)
 FIT_KEYWORDS = ("params", "set", "init", "run", "columns", "var", "rig")
 
@@ -220,7 +218,8 @@ def fit(experiment: str, data: Paths, params: Paths | None = None, **options) ->
                          (f"; did you mean '{near[0]}'?" if near else ""))
     _refuse_unknown(f"fit({experiment!r})", options, option_names(experiment))
     shared = {k: options.pop(k) for k in FIT_KEYWORDS if k in options}
-    for k in REPEATABLE & set(options):
+    repeatable = {o.name for o in experiments.get(experiment).all_options() if o.repeatable}
+    for k in repeatable & set(options):
         v = options[k]
         options[k] = v if isinstance(v, str) or v is None else ",".join(v)
     options = {k: v for k, v in options.items() if v is not None}

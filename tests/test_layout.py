@@ -38,8 +38,10 @@ def test_every_registry_entry_loads_and_agrees(name):
     assert exp.summary == entry.summary and entry.summary
     # the module sits in its rig's folder
     assert type(exp).__module__.split(".")[2] == RIG_FOLDERS[entry.rig]
-    # and the summary is declared once: not again on the class
-    assert "summary" not in type(exp).__dict__
+    # name, rig, summary and examples are declared once, on the class: the registry reads
+    # them from its source (without importing it), and they agree with the imported class
+    assert type(exp).__dict__["summary"] == entry.summary
+    assert experiments.EXAMPLES[name] == type(exp).examples and type(exp).examples
 
 
 def test_experiments_import_no_other_rigs_experiments():

@@ -17,60 +17,10 @@ RIG = "reports/ce150-a/params.toml"        # written by `heli-id demo`
 QRIG = "reports/quanser-a/params.toml"
 DEMO = "heli-id demo    # once: identifies the bundled rigs into reports/"
 
-# one step: (command, the steps whose files it reads)
+# one step: (command, the steps whose files it reads); the experiments' own steps are
+# declared by each experiment (``examples``, read with the registry) and joined in below
 STEPS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "cal": (f"heli-id fit sensor-calibration {C}calibration.csv -o cal.toml", ()),
-    "grav": (f"heli-id fit gravity-torque {C}gravity_torque.csv --params cal.toml -o grav.toml",
-             ("cal",)),
-    "grav_azim": (f"heli-id fit gravity-torque {C}gravity_torque_azim.csv --axis azim "
-                  "--params cal.toml -o grav_azim.toml", ("cal",)),
-    "motor": (f"heli-id fit motor-static {C}motor_static.csv --params grav.toml -o motor.toml "
-              "--report motor.pdf", ("grav",)),
-    "motor_phys": (f"heli-id fit motor-static {C}motor_static.csv --model physical "
-                   "--params grav.toml -o motor_physical.toml", ("grav",)),
-    "motor_side": (f"heli-id fit motor-static {C}motor_static_side.csv --motor side "
-                   "--params grav_azim.toml -o motor_side.toml", ("grav_azim",)),
-    "body": (f"heli-id fit body-dynamics {C}body_dynamics_03.csv {C}body_dynamics_06.csv "
-             f"{C}body_dynamics_09.csv --params motor.toml -o body.toml", ("motor",)),
-    "body_azim": (f"heli-id fit body-dynamics {C}body_dynamics_azim.csv --axis azim "
-                  "--params motor_side.toml -o body_azim.toml", ("motor_side",)),
-    "lag": (f"heli-id fit motor-dynamics {C}motor_dynamics.csv --params body.toml -o lag.toml",
-            ("body",)),
     "demo": (DEMO, ()),
-    "lag_side": (f"heli-id fit motor-dynamics {C}motor_dynamics_side.csv --motor side "
-                 f"--params {RIG} -o lag_side.toml", ("demo",)),
-    "cross": (f"heli-id fit cross-coupling {C}cross_coupling.csv --params {RIG} -o cross.toml",
-              ("demo",)),
-    "gyro": (f"heli-id fit gyro-gain {C}gyro.csv --params {RIG} -o gyro.toml", ("demo",)),
-    "arx": (f"heli-id fit arx {C}arx_prbs.csv --input u1 --output y_elev "
-            f"--validate {C}arx_prbs_validation.csv -o arx.toml", ()),
-    "tf": (f"heli-id fit tf {C}motor_dynamics_side.csv --input u2 --output y_azim --poles 2 "
-           "--zeros 0 -o tf.toml", ()),
-    "greybox_why": ("# the static experiments measure tau_g, tau_gext: held, as the closed loop "
-                    "cannot tell them from a1, b1, I, B (all torques scale together)", ()),
-    "greybox": (f"heli-id fit greybox {C}closed_loop_pid.csv --model ce150 --params {RIG} "
-                "--fix tau_g --fix tau_gext --fix K_r --fix T0r --fix Tpr -o grey.toml",
-                ("demo",)),
-    "greybox_flight_why": ("# a closed loop in flight: fitted as 1 s predictions, the encoder "
-                           "offset from the rest log", ()),
-    "greybox_flight": (f"heli-id fit greybox {Q}flight.csv --model quanser --params "
-                       "offset.toml --horizon 1 -o qgrey.toml", ("offset",)),
-    "offset": (f"heli-id fit encoder-offset {Q}rest.csv -o offset.toml", ()),
-    "hover": (f"heli-id fit hover {Q}hover.csv --params offset.toml -o hover.toml", ("offset",)),
-    "static": (f"heli-id fit elevation-static {Q}elev_27.csv {Q}elev_32.csv {Q}elev_37.csv "
-               f"{Q}elev_42.csv --params offset.toml -o static.toml", ("offset",)),
-    "edyn": (f"heli-id fit elevation-dynamics {Q}elev_27.csv {Q}elev_32.csv {Q}elev_37.csv "
-             f"{Q}elev_42.csv --params static.toml -o edyn.toml", ("static",)),
-    "flight": (f"heli-id fit flight-dynamics {Q}flight.csv --params hover.toml -o flight.toml",
-               ("hover",)),
-    "imu": (f"heli-id fit imu-noise {Q}imu_still.csv {Q}imu_running.csv -o imu.toml", ()),
-    "kalman": (f"heli-id fit kalman-tune {Q}flight.csv --params {QRIG} -o kalman.toml",
-               ("demo",)),
-    "com": (f"heli-id fit center-of-mass {T}center_of_mass.csv -o com.toml", ()),
-    "pendulum": (f"heli-id fit pendulum-inertia {T}pendulum_1.csv {T}pendulum_2.csv "
-                 "-o pendulum.toml", ()),
-    "mohr": (f"heli-id fit principal-inertia {T}principal_inertia.csv -o mohr.toml", ()),
-    "thrust": (f"heli-id fit thrust-curve {T}thrust_pwm.csv --direction duty -o thrust.toml", ()),
     "merge": (f"heli-id params merge {RIG} grav.toml -o rig.toml", ("demo", "grav")),
     "linearize": (f"heli-id model linearize {RIG} --elev 0.5", ("demo",)),
     "linearize_json": (f"heli-id model linearize {RIG} --u1 0.4 --json -o linear.mat", ("demo",)),
@@ -108,27 +58,6 @@ STEPS: dict[str, tuple[str, tuple[str, ...]]] = {
 COMMANDS: dict[str, tuple[str, ...]] = {
     "": ("demo", "cal", "fit_help"),
     "fit": ("cal", "grav", "fit_help"),
-    "fit sensor-calibration": ("cal",),
-    "fit gravity-torque": ("grav", "grav_azim"),
-    "fit motor-static": ("motor", "motor_phys", "motor_side"),
-    "fit body-dynamics": ("body", "body_azim"),
-    "fit motor-dynamics": ("lag", "lag_side"),
-    "fit cross-coupling": ("cross",),
-    "fit gyro-gain": ("gyro",),
-    "fit encoder-offset": ("offset",),
-    "fit hover": ("hover",),
-    "fit elevation-static": ("static",),
-    "fit elevation-dynamics": ("edyn",),
-    "fit flight-dynamics": ("flight",),
-    "fit imu-noise": ("imu",),
-    "fit kalman-tune": ("kalman",),
-    "fit center-of-mass": ("com",),
-    "fit pendulum-inertia": ("pendulum",),
-    "fit principal-inertia": ("mohr",),
-    "fit thrust-curve": ("thrust",),
-    "fit arx": ("arx",),
-    "fit tf": ("tf",),
-    "fit greybox": ("greybox_why", "greybox", "greybox_flight_why", "greybox_flight"),
     "params": ("merge",),
     "params merge": ("merge",),
     "model": ("linearize", "linearize_q"),
@@ -145,6 +74,25 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "datasets generate": ("generate",),
     "demo": ("demo",),
 }
+
+def _experiment_steps() -> None:
+    """Join every experiment's declared examples into STEPS and COMMANDS ("fit NAME"), its
+    placeholders filled in; ``fit NAME`` entries in the registry's order."""
+    from heli_id import experiments
+
+    where = {"C": C, "Q": Q, "T": T, "RIG": RIG, "QRIG": QRIG}
+    fits = {}
+    for name, steps in experiments.EXAMPLES.items():
+        for step, (command, needs) in steps.items():
+            STEPS[step] = (command.format(**where), tuple(needs))
+        fits[f"fit {name}"] = tuple(steps)
+    order = list(COMMANDS.items())          # the fit commands right after "fit"
+    at = [k for k, _ in order].index("fit") + 1
+    COMMANDS.clear()
+    COMMANDS.update(order[:at] + list(fits.items()) + order[at:])
+
+
+_experiment_steps()
 
 SHOWN_CHAIN = 4       # longer chains are left to `heli-id demo` (and said)
 

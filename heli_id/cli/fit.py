@@ -51,12 +51,9 @@ def shared_options(fn, long_output: bool = True):
     return fn
 
 
-REPEATABLE = {"input", "output", "fix"}   # --input u1 --input u2 (joined for the library)
-
-
 def _option_decorator(opt):
     flag = "--" + opt.name.replace("_", "-")
-    if opt.name in REPEATABLE:
+    if opt.repeatable:          # --input u1 --input u2 (joined for the library)
         return click.option(flag, opt.name, multiple=True, help=opt.help + " [repeatable; "
                             f"default {opt.default}]")
     kw = dict(default=opt.default, show_default=opt.default is not None, help=opt.help)
@@ -141,7 +138,7 @@ def make_command(name: str) -> click.Command:
         from heli_id.api import run_fit
         from heli_id.runner import json_document
 
-        for k in REPEATABLE & set(exp_opts):
+        for k in {o.name for o in exp.all_options() if o.repeatable} & set(exp_opts):
             exp_opts[k] = ",".join(exp_opts[k]) if exp_opts[k] else None
         exp_opts = {k: v for k, v in exp_opts.items() if v is not None}
 

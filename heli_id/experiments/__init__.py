@@ -1,9 +1,11 @@
 """The experiments, one module each, grouped by rig, registered by name.
 
-The registry is the one place where an experiment's command name, its rig and its one-line
-summary are declared; the class it points to carries the same name and rig (a test checks
-that every entry loads and agrees). Listing the experiments (``heli-id fit --help``) imports
-nothing numerical.
+Each experiment's class declares its command name, its rig (``rig_kind``), its one-line
+summary, its place in the listing and its help examples (:class:`base.Experiment`); the
+registry finds the classes by reading the modules' source (literal class attributes, so
+listing the experiments, ``heli-id fit --help``, imports nothing numerical). Adding an
+experiment is adding its module (and, for a rig experiment, the virtual rig's generator and
+the bundled data).
 
 Layout: ``ce150/``, ``quanser/``, ``twin_rotor/`` hold each rig's experiments and their own
 shared helpers (``common.py``); ``generic/`` holds the experiments that fit any rig (rig
@@ -13,8 +15,10 @@ shared helpers (``common.py``); ``generic/`` holds the experiments that fit any 
 
 from __future__ import annotations
 
+import ast
 import importlib
 from functools import lru_cache
+from pathlib import Path
 from typing import NamedTuple
 
 
@@ -26,56 +30,50 @@ class Entry(NamedTuple):
 
 RIGS = {"ce150": "Humusoft CE150 (2-DOF)", "quanser": "Quanser 3-DOF helicopter",
         "twin-rotor": "twin rotor (3-DOF)", None: "any rig"}
+FOLDERS = ("ce150", "quanser", "twin_rotor", "generic")
 
-_CE = "heli_id.experiments.ce150."
-_QU = "heli_id.experiments.quanser."
-_TW = "heli_id.experiments.twin_rotor."
-_GE = "heli_id.experiments.generic."
 
-REGISTRY: dict[str, Entry] = {
-    "sensor-calibration": Entry(_CE + "sensor_calibration:SensorCalibration", "ce150",
-                                "encoder gains and offsets (k_elev, y_elev0, k_azim, y_azim0)"),
-    "gravity-torque": Entry(_CE + "gravity_torque:GravityTorque", "ce150",
-                            "gravity torque tau_g (or tau_gext, --axis azim) from extra masses"),
-    "motor-static": Entry(_CE + "motor_static:MotorStatic", "ce150",
-                          "propeller static curve a1, b1 (or kappa1, s1; --motor side)"),
-    "body-dynamics": Entry(_CE + "body_dynamics:BodyDynamics", "ce150",
-                           "inertia and damping I_elev, B_elev (--axis azim) from a release"),
-    "motor-dynamics": Entry(_CE + "motor_dynamics:MotorDynamics", "ce150",
-                            "motor time constant T1 and lag order (--motor side: T2)"),
-    "cross-coupling": Entry(_CE + "cross_coupling:CrossCoupling", "ce150",
-                            "reaction torque lead-lag K_r, T0r, Tpr on the inclined azimuth"),
-    "gyro-gain": Entry(_CE + "gyro_gain:GyroGain", "ce150",
-                       "gyroscopic gain K_gyro from hand-turned azimuth"),
-    "encoder-offset": Entry(_QU + "encoder_offset:EncoderOffset", "quanser",
-                            "resting attitude (encoder zero) e_offset"),
-    "hover": Entry(_QU + "hover:Hover", "quanser",
-                   "hover voltage, K_f and the point-mass gains"),
-    "elevation-static": Entry(_QU + "elevation_static:ElevationStatic", "quanser",
-                              "static elevation vs voltage, models by AIC"),
-    "elevation-dynamics": Entry(_QU + "elevation_dynamics:ElevationDynamics", "quanser",
-                                "elevation oscillation per voltage, Je/|L2|, J_e"),
-    "flight-dynamics": Entry(_QU + "flight_dynamics:FlightDynamics", "quanser",
-                             "K1, K2, K3 fitted to logged flight"),
-    "imu-noise": Entry(_QU + "imu_noise:ImuNoise", "quanser",
-                       "IMU measurement covariance R_d, spectra, gyro biases"),
-    "kalman-tune": Entry(_QU + "kalman_tune:KalmanTune", "quanser",
-                         "Kalman filter process noise Q_d tuned against the encoders"),
-    "center-of-mass": Entry(_TW + "center_of_mass:CenterOfMass", "twin-rotor",
-                            "centre of mass and weight from two load cells"),
-    "pendulum-inertia": Entry(_TW + "pendulum_inertia:PendulumInertia", "twin-rotor",
-                              "inertia from a pendulum swing"),
-    "principal-inertia": Entry(_TW + "principal_inertia:PrincipalInertia", "twin-rotor",
-                               "product of inertia and principal axes (Mohr circle)"),
-    "thrust-curve": Entry(_TW + "thrust_curve:ThrustCurve", "twin-rotor",
-                          "thrust against PWM duty (models compared by AICc)"),
-    "arx": Entry(_GE + "arx:Arx", None,
-                 "ARX polynomials with order selection, validation and poles"),
-    "tf": Entry(_GE + "tf:TransferFunction", None,
-                "continuous-time transfer function by output error (as MATLAB tfest)"),
-    "greybox": Entry(_GE + "greybox:GreyBox", None,
-                     "a grey-box ODE model file fitted by output error (as MATLAB nlgreyest)"),
-}
+def _declared(cls: ast.ClassDef) -> dict:
+    """The class's literal attributes (name, rig_kind, summary, listing, examples)."""
+    out = {}
+    for n in cls.body:
+        if isinstance(n, ast.Assign) and len(n.targets) == 1 and \
+                isinstance(n.targets[0], ast.Name) and \
+                n.targets[0].id in ("name", "rig_kind", "summary", "listing", "examples"):
+            try:
+                out[n.targets[0].id] = ast.literal_eval(n.value)
+            except ValueError:
+                pass
+    return out
+
+
+def discover() -> dict[str, Entry]:
+    """Every experiment class of the rig folders: a class with a literal ``name``, in the
+    order of the rigs, then of ``listing``, then of the name."""
+    root = Path(__file__).resolve().parent
+    found = []
+    for folder in FOLDERS:
+        for path in sorted((root / folder).glob("*.py")):
+            if path.name in ("__init__.py", "common.py"):
+                continue
+            tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+            for cls in tree.body:
+                d = _declared(cls) if isinstance(cls, ast.ClassDef) else {}
+                if isinstance(d.get("name"), str):
+                    target = f"{__name__}.{folder}.{path.stem}:{cls.name}"
+                    entry = Entry(target, d.get("rig_kind"), d.get("summary", ""))
+                    found.append((d["name"], entry, d.get("listing", 1000),
+                                  d.get("examples", {})))
+    rank = {r: i for i, r in enumerate(RIGS)}
+    found.sort(key=lambda f: (rank.get(f[1].rig, len(rank)), f[2], f[0]))
+    EXAMPLES.clear()
+    EXAMPLES.update({name: ex for name, _, _, ex in found})
+    return {name: entry for name, entry, _, _ in found}
+
+
+#: experiment name -> its declared help examples (read with the registry, not imported)
+EXAMPLES: dict[str, dict[str, tuple[str, tuple[str, ...]]]] = {}
+REGISTRY: dict[str, Entry] = discover()
 
 
 def names() -> list[str]:

@@ -46,6 +46,8 @@ class Option:
     path: bool = False           # a data file: loaded as records; manifests resolve it
     file: bool = False           # a file the experiment reads itself (a model file), or a
     #                              bundled name (no '.' nor '/'): manifests resolve the former
+    repeatable: bool = False     # given several times on the command line (--input u1
+    #                              --input u2), joined by commas for the experiment
 
     def coerce(self, value: Any, experiment: str) -> Any:
         where = f"{experiment}: option '{self.name}'"
@@ -86,11 +88,15 @@ class Experiment:
     table_columns: ClassVar[tuple[str, ...]] = ()
     time_series: ClassVar[bool] = True
 
-    @property
-    def summary(self) -> str:
-        from heli_id import experiments
-
-        return experiments.summary(self.name)
+    # the registry (heli_id.experiments) reads name, rig_kind, summary and listing from the
+    # class's source, without importing it: plain literals here
+    summary: ClassVar[str] = ""           # one line for `heli-id fit --help`
+    listing: ClassVar[int] = 1000         # its place among its rig's experiments there
+    # the examples of `fit NAME --help`, run in order by tests/test_help.py: step name ->
+    # (command, the steps whose files it reads); {C}, {Q}, {T} stand for the bundled CE150,
+    # Quanser and twin-rotor data folders, {RIG}, {QRIG} for the rig files `heli-id demo`
+    # writes; a command starting with "#" is a comment, shown and not run
+    examples: ClassVar[dict[str, tuple[str, tuple[str, ...]]]] = {}
 
     # ---------------------------------------------------------- declarations
     def needs(self, options: Mapping[str, Any]) -> tuple[str, ...]:

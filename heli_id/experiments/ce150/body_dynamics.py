@@ -368,6 +368,16 @@ def level_table(levels: list[Level], rels: list[Release], cmd: str, Bkey: str) -
 class BodyDynamics(Experiment):
     name = "body-dynamics"
     rig_kind = "ce150"
+    summary = "inertia and damping I_elev, B_elev (--axis azim) from a release"
+    listing = 40                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "body": ("heli-id fit body-dynamics {C}body_dynamics_03.csv {C}body_dynamics_06.csv "
+                 "{C}body_dynamics_09.csv --params motor.toml -o body.toml",
+                 ("motor",)),
+        "body_azim": ("heli-id fit body-dynamics {C}body_dynamics_azim.csv --axis azim --params "
+                      "motor_side.toml -o body_azim.toml",
+                      ("motor_side",)),
+    }
     table_columns = ("t",)
     options = (
         Option("axis", str, "elev", "elevation (I_elev, B_elev) or inclined azimuth "

@@ -73,6 +73,12 @@ def check_fit(g) -> None:
 class CrossCoupling(Experiment):
     name = "cross-coupling"
     rig_kind = "ce150"
+    summary = "reaction torque lead-lag K_r, T0r, Tpr on the inclined azimuth"
+    listing = 60                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "cross": ("heli-id fit cross-coupling {C}cross_coupling.csv --params {RIG} -o cross.toml",
+                  ("demo",)),
+    }
     table_columns = ("t",)
     options = (
         Option("shooting", str, "auto", "single or multiple shooting (auto: single, lifted to "

@@ -104,6 +104,16 @@ def estimate(tr: Trials, key: str, start: float | None = None):
 class GravityTorque(Experiment):
     name = "gravity-torque"
     rig_kind = "ce150"
+    summary = "gravity torque tau_g (or tau_gext, --axis azim) from extra masses"
+    listing = 20                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "grav": ("heli-id fit gravity-torque {C}gravity_torque.csv --params cal.toml -o "
+                 "grav.toml",
+                 ("cal",)),
+        "grav_azim": ("heli-id fit gravity-torque {C}gravity_torque_azim.csv --axis azim "
+                      "--params cal.toml -o grav_azim.toml",
+                      ("cal",)),
+    }
     table_columns = ("delta_m", "l0")
     time_series = False
     options = (

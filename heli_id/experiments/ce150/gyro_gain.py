@@ -55,6 +55,12 @@ def lagged(u: np.ndarray, dt: float, T: float, n: int) -> np.ndarray:
 class GyroGain(Experiment):
     name = "gyro-gain"
     rig_kind = "ce150"
+    summary = "gyroscopic gain K_gyro from hand-turned azimuth"
+    listing = 70                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "gyro": ("heli-id fit gyro-gain {C}gyro.csv --params {RIG} -o gyro.toml",
+                 ("demo",)),
+    }
     table_columns = ("t",)
     options = (
         Option("method", str, "dynamic", "dynamic elevation balance, or the manual's "

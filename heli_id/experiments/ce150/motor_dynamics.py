@@ -116,6 +116,15 @@ def order_table(fits, Tkey: str) -> Table:
 class MotorDynamics(Experiment):
     name = "motor-dynamics"
     rig_kind = "ce150"
+    summary = "motor time constant T1 and lag order (--motor side: T2)"
+    listing = 50                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "lag": ("heli-id fit motor-dynamics {C}motor_dynamics.csv --params body.toml -o lag.toml",
+                ("body",)),
+        "lag_side": ("heli-id fit motor-dynamics {C}motor_dynamics_side.csv --motor side "
+                     "--params {RIG} -o lag_side.toml",
+                     ("demo",)),
+    }
     table_columns = ("t",)
     options = (
         Option("motor", str, "main", "main motor (u1, elevation) or side motor (u2, inclined "

@@ -199,6 +199,19 @@ def check_fit(fit, model: str) -> None:
 class MotorStatic(Experiment):
     name = "motor-static"
     rig_kind = "ce150"
+    summary = "propeller static curve a1, b1 (or kappa1, s1; --motor side)"
+    listing = 30                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "motor": ("heli-id fit motor-static {C}motor_static.csv --params grav.toml -o motor.toml "
+                  "--report motor.pdf",
+                  ("grav",)),
+        "motor_phys": ("heli-id fit motor-static {C}motor_static.csv --model physical --params "
+                       "grav.toml -o motor_physical.toml",
+                       ("grav",)),
+        "motor_side": ("heli-id fit motor-static {C}motor_static_side.csv --motor side --params "
+                       "grav_azim.toml -o motor_side.toml",
+                       ("grav_azim",)),
+    }
     table_columns = ("u1",)
     options = (
         Option("motor", str, "main", "main motor (u1, elevation) or side motor (u2, "

@@ -42,6 +42,12 @@ REACH = {"elev": math.pi / 2 * 1.1, "azim": 4 * math.pi * 1.05}
 class SensorCalibration(Experiment):
     name = "sensor-calibration"
     rig_kind = "ce150"
+    summary = "encoder gains and offsets (k_elev, y_elev0, k_azim, y_azim0)"
+    listing = 10                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "cal": ("heli-id fit sensor-calibration {C}calibration.csv -o cal.toml",
+                ()),
+    }
     categorical = ("axis",)
     table_columns = ("angle",)
     time_series = False

@@ -259,11 +259,18 @@ class Split(NamedTuple):
 class Arx(Experiment):
     name = "arx"
     rig_kind = None
+    summary = "ARX polynomials with order selection, validation and poles"
+    listing = 190                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "arx": ("heli-id fit arx {C}arx_prbs.csv --input u1 --output y_elev --validate "
+                "{C}arx_prbs_validation.csv -o arx.toml",
+                ()),
+    }
     table_columns = ("t",)
     options = (
         Option("input", str, "u1", "input signal(s), comma separated (repeat --input on the "
-               "command line)"),
-        Option("output", str, "y_elev", "output signal(s), comma separated"),
+               "command line)", repeatable=True),
+        Option("output", str, "y_elev", "output signal(s), comma separated", repeatable=True),
         Option("na", str, "2:4", "order of A: N or a range A:B"),
         Option("nb", str, "1:3", "order of each B: N or a range A:B"),
         Option("nk", str, "1", "input delay in samples: N or a range A:B"),

@@ -162,6 +162,22 @@ def joined(counts, arrays) -> list[np.ndarray]:
 class GreyBox(Experiment):
     name = "greybox"
     rig_kind = None
+    summary = "a grey-box ODE model file fitted by output error (as MATLAB nlgreyest)"
+    listing = 210                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "greybox_why": ("# the static experiments measure tau_g, tau_gext: held, as the closed "
+                        "loop cannot tell them from a1, b1, I, B (all torques scale together)",
+                        ()),
+        "greybox": ("heli-id fit greybox {C}closed_loop_pid.csv --model ce150 --params {RIG} "
+                    "--fix tau_g --fix tau_gext --fix K_r --fix T0r --fix Tpr -o grey.toml",
+                    ("demo",)),
+        "greybox_flight_why": ("# a closed loop in flight: fitted as 1 s predictions, the "
+                               "encoder offset from the rest log",
+                               ()),
+        "greybox_flight": ("heli-id fit greybox {Q}flight.csv --model quanser --params "
+                           "offset.toml --horizon 1 -o qgrey.toml",
+                           ("offset",)),
+    }
     table_columns = ("t",)
     options = (
         Option("model", str, None, "the model: a model file (Python) or a bundled name "
@@ -169,7 +185,7 @@ class GreyBox(Experiment):
         Option("x0", str, "estimate", "initial states: zero, estimate, or data (states "
                "measured as outputs held at their first values, the rest estimated)",
                choices=("zero", "estimate", "data")),
-        Option("fix", str, None, "a parameter held at its value"),
+        Option("fix", str, None, "a parameter held at its value", repeatable=True),
         Option("weights", str, "spread", "output weights: spread (1/standard deviation of "
                "each output), noise (1/noise level, estimated with the fit: maximum "
                "likelihood) or none (raw squared errors: outputs in one unit only)",

@@ -94,11 +94,18 @@ def nuisance_correlations(fit, coefficients: int, limit: float = 0.99) -> list[s
 class TransferFunction(Experiment):
     name = "tf"
     rig_kind = None
+    summary = "continuous-time transfer function by output error (as MATLAB tfest)"
+    listing = 200                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "tf": ("heli-id fit tf {C}motor_dynamics_side.csv --input u2 --output y_azim --poles 2 "
+               "--zeros 0 -o tf.toml",
+               ()),
+    }
     table_columns = ("t",)
     options = (
-        Option("input", str, "u1", "input signal (a column of the log)"),
+        Option("input", str, "u1", "input signal (a column of the log)", repeatable=True),
         Option("output", str, "y_elev", "output signal(s), comma separated (repeat --output): "
-               "one model per output"),
+               "one model per output", repeatable=True),
         Option("poles", int, 2, "number of poles N"),
         Option("zeros", int, 0, "number of zeros M (M < N)"),
         Option("delay", str, "0", "input delay [s], or 'estimate'"),

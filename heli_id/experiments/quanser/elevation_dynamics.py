@@ -37,6 +37,13 @@ from heli_id.models import quanser
 class ElevationDynamics(Experiment):
     name = "elevation-dynamics"
     rig_kind = "quanser"
+    summary = "elevation oscillation per voltage, Je/|L2|, J_e"
+    listing = 110                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "edyn": ("heli-id fit elevation-dynamics {Q}elev_27.csv {Q}elev_32.csv {Q}elev_37.csv "
+                 "{Q}elev_42.csv --params static.toml -o edyn.toml",
+                 ("static",)),
+    }
     table_columns = ("t", "elev")
     options = (Option("tail", float, 0.4, "fraction at the end of each log taken as settled"),)
 

@@ -101,6 +101,13 @@ def settled_points(records, upstream, tail, warns):
 class ElevationStatic(Experiment):
     name = "elevation-static"
     rig_kind = "quanser"
+    summary = "static elevation vs voltage, models by AIC"
+    listing = 100                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "static": ("heli-id fit elevation-static {Q}elev_27.csv {Q}elev_32.csv {Q}elev_37.csv "
+                   "{Q}elev_42.csv --params offset.toml -o static.toml",
+                   ("offset",)),
+    }
     table_columns = ("t", "elev")
     options = (Option("tail", float, 0.4, "fraction at the end of each log taken as settled"),)
 

@@ -35,6 +35,12 @@ from heli_id.report.figures import Figure, Series
 class EncoderOffset(Experiment):
     name = "encoder-offset"
     rig_kind = "quanser"
+    summary = "resting attitude (encoder zero) e_offset"
+    listing = 80                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "offset": ("heli-id fit encoder-offset {Q}rest.csv -o offset.toml",
+                   ()),
+    }
     table_columns = ("t", "elev")
     options = (Option("acc_bias", float, 0.1, "standard uncertainty of the accelerometer's bias "
                       "per axis [m/s²] (it cannot be told from the attitude at rest)"),)

@@ -133,6 +133,12 @@ def hover_voltage(f2, C2):
 class FlightDynamics(Experiment):
     name = "flight-dynamics"
     rig_kind = "quanser"
+    summary = "K1, K2, K3 fitted to logged flight"
+    listing = 120                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "flight": ("heli-id fit flight-dynamics {Q}flight.csv --params hover.toml -o flight.toml",
+                   ("hover",)),
+    }
     table_columns = ("t", "elev")
     options = (
         Option("regressors", str, "nonlinear", "the model's own nonlinear terms (Vs·cos p, cos e, "

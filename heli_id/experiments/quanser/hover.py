@@ -59,6 +59,12 @@ def hover_voltage(vs, p, e, k: int, quanta=None) -> tuple[float, float, np.ndarr
 class Hover(Experiment):
     name = "hover"
     rig_kind = "quanser"
+    summary = "hover voltage, K_f and the point-mass gains"
+    listing = 90                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "hover": ("heli-id fit hover {Q}hover.csv --params offset.toml -o hover.toml",
+                  ("offset",)),
+    }
     table_columns = ("t", "elev")
     options = (Option("tail", float, 0.5, "fraction at the end of the log taken as settled"),
                Option("encoder_zero", str, "table", "where the elevation encoder reads 0: on the "

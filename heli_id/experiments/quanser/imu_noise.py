@@ -40,6 +40,12 @@ def measurement_vector(rec, gyro_bias=(0.0, 0.0, 0.0)):
 class ImuNoise(Experiment):
     name = "imu-noise"
     rig_kind = "quanser"
+    summary = "IMU measurement covariance R_d, spectra, gyro biases"
+    listing = 130                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "imu": ("heli-id fit imu-noise {Q}imu_still.csv {Q}imu_running.csv -o imu.toml",
+                ()),
+    }
     table_columns = ("t",)
     options = (Option("false_alarm", float, 0.01, "probability that noise alone shows a line "
                       "somewhere in a spectrum"),)

@@ -86,6 +86,12 @@ def filter_function(Ad, Bd, R, N):
 class KalmanTune(Experiment):
     name = "kalman-tune"
     rig_kind = "quanser"
+    summary = "Kalman filter process noise Q_d tuned against the encoders"
+    listing = 140                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "kalman": ("heli-id fit kalman-tune {Q}flight.csv --params {QRIG} -o kalman.toml",
+                   ("demo",)),
+    }
     table_columns = ("t",)
     options = (
         Option("q_start", float, -4.0, "starting log10 of every Qd diagonal entry"),

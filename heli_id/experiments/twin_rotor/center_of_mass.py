@@ -23,6 +23,12 @@ from heli_id.io.params import Parameter
 class CenterOfMass(Experiment):
     name = "center-of-mass"
     rig_kind = "twin-rotor"
+    summary = "centre of mass and weight from two load cells"
+    listing = 150                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "com": ("heli-id fit center-of-mass {T}center_of_mass.csv -o com.toml",
+                ()),
+    }
     time_series = False
     table_columns = ("F1", "F2")
 

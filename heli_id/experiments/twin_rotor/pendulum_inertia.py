@@ -41,6 +41,13 @@ def mean_square_amplitude(fit, duration: float) -> float:
 class PendulumInertia(Experiment):
     name = "pendulum-inertia"
     rig_kind = "twin-rotor"
+    summary = "inertia from a pendulum swing"
+    listing = 160                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "pendulum": ("heli-id fit pendulum-inertia {T}pendulum_1.csv {T}pendulum_2.csv -o "
+                     "pendulum.toml",
+                     ()),
+    }
     table_columns = ("t", "theta")
 
     def gives(self, options):

@@ -29,6 +29,12 @@ from heli_id.io.params import Parameter
 class PrincipalInertia(Experiment):
     name = "principal-inertia"
     rig_kind = "twin-rotor"
+    summary = "product of inertia and principal axes (Mohr circle)"
+    listing = 170                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "mohr": ("heli-id fit principal-inertia {T}principal_inertia.csv -o mohr.toml",
+                 ()),
+    }
     time_series = False
     table_columns = ("theta", "I_L")
 

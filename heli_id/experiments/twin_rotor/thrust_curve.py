@@ -37,6 +37,12 @@ def design(x, model):
 class ThrustCurve(Experiment):
     name = "thrust-curve"
     rig_kind = "twin-rotor"
+    summary = "thrust against PWM duty (models compared by AICc)"
+    listing = 180                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "thrust": ("heli-id fit thrust-curve {T}thrust_pwm.csv --direction duty -o thrust.toml",
+                   ()),
+    }
     time_series = False
     table_columns = ("pwm", "thrust")
     options = (
