@@ -25,6 +25,8 @@ from heli_id.models import ce150
 from heli_id.report.figures import Figure, simulation_figures
 from heli_id.rigmodel import load_rig
 
+TYPICAL_HINT = "use --typical"      # how the commands ask for the typical values
+
 SETUPS = {(0, 1): "standard", (0,): "azimuth-fixed", (1,): "elevation-fixed"}
 
 
@@ -101,7 +103,7 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
     if not outs:
         raise InputError(f"{rec.label}: needs y_elev and/or y_azim to compare with the model")
     setup = SETUPS[tuple(outs)] if setup == "auto" else setup
-    m = load_rig(rig_path, setup, typical)
+    m = load_rig(rig_path, setup, typical, TYPICAL_HINT)
     vals = ce150.complete(m.values)
     u1 = rec.signal_or_level("u1", 0.0 if setup == "elevation-fixed" else None)
     u2 = rec.signal_or_level("u2", 0.0)
@@ -157,7 +159,7 @@ def model_and_values(rig_path: str, model_spec: str):
     from heli_id.io.params import read_params
     from heli_id.models.modelfile import parameter_values
 
-    from heli_id.experiments.generic.greybox import model_for
+    from heli_id.models.modelfile import model_for
 
     model = model_for(model_spec)
     values, missing = parameter_values(model, read_params(rig_path))
@@ -195,7 +197,7 @@ def validate_model(rig_path: str, data_path: str | None, model_spec: str, *,
     ``fit``: the fit's own (``[matrices.x0]``, held); by default as the file's fit treated
     them: fit % per output (all records together, and one validation record each), residual
     tests, plots."""
-    from heli_id.experiments.generic.greybox import simulate_model
+    from heli_id.fitting.greybox_model import simulate_model
     from heli_id.models.modelfile import prepare
     from heli_id.runner import json_safe
 
@@ -294,7 +296,7 @@ def loop_plants(rig_path, loops, t, sig, linear: bool, compare, typical, model_s
         plants, setup, filled = [(f"model {model_spec}", ModelFilePlant(model, values, dt))], \
             None, []
     else:
-        rig = load_rig(rig_path, setup_for_loops(loops), typical)
+        rig = load_rig(rig_path, setup_for_loops(loops), typical, TYPICAL_HINT)
         plants, setup, filled = [("nonlinear model", CE150Plant(rig, dt))], rig.setup, rig.filled
         if linear:
             u1 = float(np.mean(sig["u1"])) if "u1" in sig else 0.0

@@ -52,16 +52,13 @@ def shared_options(fn, long_output: bool = True):
     return fn
 
 
-REPEATABLE = {"input", "output", "fix", "delay"}   # --input u1 --input u2 (joined for the library)
-
-
 def _option_decorator(opt):
     flag = "--" + opt.name.replace("_", "-")
     if opt.multiple:                     # a list for the library (--validate A --validate B)
         return click.option(flag, opt.name, multiple=True, type=opt.type,
                             callback=lambda ctx, param, v: list(v) or None,
                             help=opt.help + " [repeatable]")
-    if opt.name in REPEATABLE:
+    if opt.repeatable:          # --input u1 --input u2 (joined for the library)
         return click.option(flag, opt.name, multiple=True, help=opt.help + " [repeatable; "
                             f"default {opt.default}]")
     kw = dict(default=opt.default, show_default=opt.default is not None, help=opt.help)
@@ -155,9 +152,10 @@ def make_command(name: str) -> click.Command:
     def body(data, params, sets, inits, out_file, report, no_report, as_json, runs, columns,
              var, rig, figures, fig_format, **exp_opts):
         output = out_file
-        from heli_id.runner import json_document, run_experiment
+        from heli_id.api import run_fit
+        from heli_id.runner import json_document
 
-        for k in REPEATABLE & set(exp_opts):
+        for k in {o.name for o in exp.all_options() if o.repeatable} & set(exp_opts):
             exp_opts[k] = ",".join(exp_opts[k]) if exp_opts[k] else None
         exp_opts = {k: v for k, v in exp_opts.items() if v is not None}
 
@@ -181,11 +179,10 @@ def make_command(name: str) -> click.Command:
         from heli_id.report.background import drawer
 
         with drawer(report_path or figures) as draw:     # matplotlib loads while the fit runs
-            outcome = run_experiment(name, data, params=params,
-                                     sets=parse_pairs(sets, "--set"), init=parse_init(inits),
-                                     options=exp_opts, run=list(runs), rig=rig,
-                                     command=command_line(), outputs=[output, report_path],
-                                     columns=columns, var=var)
+            outcome = run_fit(name, data, params=params, set=parse_pairs(sets, "--set"),
+                              init=parse_init(inits), options=exp_opts, run=list(runs),
+                              rig=rig, command=command_line(), outputs=[output, report_path],
+                              columns=columns, var=var).outcome
             written_figures = _draw(draw, outcome, report_path, figures, name, fig_format)
         if output:
             outcome.params.write(output)

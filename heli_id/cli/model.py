@@ -7,7 +7,8 @@ import json
 
 import click
 
-from heli_id.cli.common import SuggestingGroup, command_line, handle_errors, note_typical
+from heli_id.cli.common import (TYPICAL_HINT, SuggestingGroup, command_line, handle_errors,
+                               note_typical)
 
 
 def model_options(fn):
@@ -88,7 +89,7 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
     from heli_id.runner import refuse_overwriting
 
     refuse_overwriting([output, report], [rig] + ([frf_path] if frf_path else []))
-    m = rigmodel.load_rig(rig, setup, typical)
+    m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
     note_typical(m)
     res = rigmodel.linearize(m, elev=elev, u1=u1)
     notes = []
@@ -137,7 +138,7 @@ def sampling(rig, elev, u1, setup, typical, report, as_json):
     from heli_id.io.atomic import check_outputs
 
     check_outputs([("--report", report)], [rig], {"--report": (".pdf",)})
-    m = rigmodel.load_rig(rig, setup, typical)
+    m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
     note_typical(m)
     if elev is None and u1 is None:
         u1 = 0.5

@@ -16,7 +16,7 @@ returned as ``deferred`` callables, evaluated only when a report is drawn.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
@@ -24,7 +24,7 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.io.records import Record
-from heli_id.report.figures import Figure, Table
+from heli_id.io.outcome import ExperimentResult  # noqa: F401 (the result type, re-exported)
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,8 @@ class Option:
     file: bool = False           # a file the experiment reads itself (a model file), or a
     #                              bundled name (no '.' nor '/'): manifests resolve the former
     multiple: bool = False       # repeatable: a list of values (one value is a list of one)
+    repeatable: bool = False     # given several times on the command line (--input u1
+    #                              --input u2), joined by commas for the experiment
 
     def coerce(self, value: Any, experiment: str) -> Any:
         if self.multiple:
@@ -74,29 +76,6 @@ class Option:
         return v
 
 
-@dataclass
-class ExperimentResult:
-    experiment: str
-    parameters: dict[str, Parameter]
-    diagnostics: dict[str, Any] = field(default_factory=dict)
-    matrices: dict[str, dict[str, Any]] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-    notes: list[str] = field(default_factory=list)
-    figures: list[Figure] = field(default_factory=list)
-    tables: list[Table] = field(default_factory=list)
-    options: dict[str, Any] = field(default_factory=dict)
-    upstream_used: dict[str, Parameter] = field(default_factory=dict)
-    # figures that cost computation of their own (cost profiles): drawn only with a report
-    deferred: list[Callable[[], list[Figure]]] = field(default_factory=list)
-
-    def all_figures(self) -> list[Figure]:
-        return list(self.figures) + [f for make in self.deferred for f in make()]
-
-    def materialized(self) -> "ExperimentResult":
-        """The same result with the deferred figures computed (plain data throughout)."""
-        return replace(self, figures=self.all_figures(), deferred=[])
-
-
 COMMON_TIME_OPTIONS = (
     Option("t_start", float, None, "use only samples with t >= T_START [s]"),
     Option("t_end", float, None, "use only samples with t <= T_END [s]"),
@@ -113,11 +92,15 @@ class Experiment:
     table_columns: ClassVar[tuple[str, ...]] = ()
     time_series: ClassVar[bool] = True
 
-    @property
-    def summary(self) -> str:
-        from heli_id import experiments
-
-        return experiments.summary(self.name)
+    # the registry (heli_id.experiments) reads name, rig_kind, summary and listing from the
+    # class's source, without importing it: plain literals here
+    summary: ClassVar[str] = ""           # one line for `heli-id fit --help`
+    listing: ClassVar[int] = 1000         # its place among its rig's experiments there
+    # the examples of `fit NAME --help`, run in order by tests/test_help.py: step name ->
+    # (command, the steps whose files it reads); {C}, {Q}, {T} stand for the bundled CE150,
+    # Quanser and twin-rotor data folders, {RIG}, {QRIG} for the rig files `heli-id demo`
+    # writes; a command starting with "#" is a comment, shown and not run
+    examples: ClassVar[dict[str, tuple[str, tuple[str, ...]]]] = {}
 
     # ---------------------------------------------------------- declarations
     def needs(self, options: Mapping[str, Any]) -> tuple[str, ...]:

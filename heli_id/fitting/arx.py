@@ -16,7 +16,7 @@ Order selection: loss V = ‖e‖²/N, AIC = N·ln V + 2d, FPE = V·(1 + d/N)/(1
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
@@ -131,17 +131,26 @@ def fit_arx_ls(y, U, na: int, nb: Sequence[int], nk: Sequence[int], names=None) 
     ssr = float(r @ r)
     dof = n - p
     cov = Ginv * (ssr / dof)
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
     names = names or [f"theta{i}" for i in range(p)]
-    warns = []
-    nulls = []
+    return _arx_result(names, theta, cov, r, cond, sv, "ARX least squares", jacobian=Phi)
+
+
+def _arx_result(names, theta, cov, r, cond: float, sv, method: str,
+                jacobian=None) -> FitResult:
+    """The :class:`FitResult` of a linear ARX estimate with covariance ``cov`` and the
+    column-scaled problem's condition number and singular values."""
+    n, p = r.size, len(names)
+    warns, nulls = [], []
     if cond > 1e8:
         warns.append(f"the regressor is nearly collinear (condition {cond:.3g}): lower the order "
                      "or excite the system more")
         nulls.append({n_: 1.0 for n_ in names})
-    ident = Identifiability(cond, sv, nulls, warns)
-    return FitResult(list(names), theta, se, cov, ["1"] * p, r, n, dof, ssr, ident,
-                     method="ARX least squares", jacobian=Phi)
+    ident = Identifiability(cond, np.asarray(sv, float), nulls, warns)
+    ssr = float(r @ r)
+    return FitResult(names=list(names), values=theta,
+                     stderr=np.sqrt(np.clip(np.diag(cov), 0, None)), covariance=cov,
+                     units=["1"] * p, residuals=r, n_obs=n, dof=n - p, ssr=ssr,
+                     identifiability=ident, method=method, jacobian=jacobian)
 
 
 def coefficient_names(output: str, inputs: Sequence[str], na: int, nb: Sequence[int]) -> list[str]:
@@ -186,7 +195,7 @@ def order_table(y, U, na_r, nb_r, nk_r, inputs) -> list[dict[str, Any]]:
                 A = np.r_[1.0, f.values[:na]]
                 stable = bool(np.all(np.abs(np.roots(A)) < 1.0)) if na else True
                 rows.append({"na": na, "nb": nb, "nk": nk, "d": d, "loss": V, "stable": stable,
-                             "aic": float(N * np.log(V) + 2 * d),
+                             "aic": f.aic,
                              "fpe": float(V * (1 + d / N) / (1 - d / N))})
     return rows
 
@@ -225,13 +234,12 @@ def decimation_auto(u: np.ndarray, y: np.ndarray, T: float, level: float = 0.03,
     spectrum (the output's amplitude spectrum falls to 3 % of its peak at ω_N, q₀·T = π/ω_N);
     (2) ARX(2, 2, 1) on the block-mean copy at q₀, its continuous equivalent; (3) where that
     falls to 3 % of its peak is ω_N, Ts = π/ω_N, q = Ts/T, at most n/``min_samples``."""
+    from heli_id.fitting.decimation import block_means, decimation_factor
     from heli_id.fitting.tf import output_bandwidth
 
     qmax = max(1, y.size // min_samples)
-    q0 = int(np.clip(round(np.pi / (output_bandwidth(y, T, level) * T)), 1, qmax))
-    n = (y.size // q0) * q0
-    yb = y[:n].reshape(-1, q0).mean(axis=1)
-    ub = u[:n].reshape(-1, q0).mean(axis=1)
+    q0 = decimation_factor(output_bandwidth(y, T, level), T, qmax)
+    yb, ub = block_means(y, q0), block_means(u, q0)
     info: dict[str, Any] = {"rule": "Bode magnitude at 3 % of its peak (chapter 4) on a first "
                                     "ARX(2,2,1) estimate", "q_spectrum": q0, "max_q": qmax}
     try:
@@ -239,9 +247,9 @@ def decimation_auto(u: np.ndarray, y: np.ndarray, T: float, level: float = 0.03,
         wN = continuous_bandwidth(first, level)
     except (FitError, InputError, np.linalg.LinAlgError, ValueError):
         wN = np.pi / (q0 * T)
-    q = int(np.clip(round(np.pi / (wN * T)), 1, qmax))
+    q = decimation_factor(wN, T, qmax)
     info.update({"omega_N_rad_s": wN, "Ts_rule_s": float(np.pi / wN), "q": q,
-                 "Ts_s": q * T, "capped": bool(q == qmax and round(np.pi / (wN * T)) > qmax)})
+                 "Ts_s": q * T, "capped": bool(q == qmax and np.pi / (wN * T) >= qmax + 1)})
     return q, info
 
 
@@ -278,8 +286,13 @@ def fit_arx_iv(y, U, output: str, inputs: Sequence[str], na: int, nb: Sequence[i
     G = np.linalg.pinv(Z.T @ Phi)
     cov = s2 * G @ (Z.T @ Z) @ G.T
     names = coefficient_names(output, inputs, na, nb)
-    fit = replace(m.fit, values=theta, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)),
-                  covariance=cov, residuals=r, ssr=float(r @ r), method="ARX instrumental "
-                  "variables (refined, prefiltered by 1/A)", jacobian=None)
+    # the IV estimate solves (ZᵀΦ)·θ = ZᵀY: its conditioning is that of the column-scaled
+    # ZᵀΦ, said as the least-squares one is (square roots: ZᵀΦ plays ΦᵀΦ's part)
+    dz, dp = (np.where(v > 0, v, 1.0) for v in (np.linalg.norm(Z, axis=0),
+                                                np.linalg.norm(Phi, axis=0)))
+    sv = np.sqrt(np.linalg.svd((Z / dz).T @ (Phi / dp), compute_uv=False))
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    fit = _arx_result(m.fit.names, theta, cov, r, cond, sv,
+                      "ARX instrumental variables (refined, prefiltered by 1/A)")
     return ArxModel(output, list(inputs), na, list(nb), list(nk), Ts, theta, fit, names,
                     scores=(Z * r[:, None], lambda S: G @ S @ G.T))

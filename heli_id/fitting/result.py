@@ -8,7 +8,8 @@ computed from the singular value decomposition of J with its columns scaled to u
 that a rank-deficient problem is seen rather than inverted blindly, and rank is decided on the
 parameters' combinations rather than on their units. Information criteria use the Gaussian
 log-likelihood with the variance concentrated out: AIC = n·ln(SSR/n) + 2p,
-BIC = n·ln(SSR/n) + p·ln n.
+BIC = n·ln(SSR/n) + p·ln n, and AICc
+= AIC + 2k(k + 1)/(n − k − 1) with k = p + 1 (the noise variance counted).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 from heli_id.fitting.identifiability import Identifiability, analyse
 
 
-@dataclass
+@dataclass(kw_only=True)
 class FitResult:
     """Estimates with their uncertainty and the diagnostics of one least-squares fit."""
 
@@ -63,6 +64,13 @@ class FitResult:
     def aic(self) -> float:
         n, p = self.n_obs, len(self.names)
         return float(n * np.log(max(self.ssr, 1e-300) / n) + 2 * p)
+
+    @property
+    def aicc(self) -> float:
+        """AIC with the small-sample correction 2k(k + 1)/(n − k − 1), k = p + 1 (the
+        coefficients and the noise variance; Hurvich & Tsai 1989); infinite when n ≤ k + 1."""
+        n, k = self.n_obs, len(self.names) + 1
+        return self.aic + 2 * k * (k + 1) / (n - k - 1) if n - k - 1 > 0 else float("inf")
 
     @property
     def bic(self) -> float:
@@ -182,9 +190,12 @@ def build_result(names, units, values, residuals, J, *, method, success=True, me
     cov = covariance_from_jacobian(J, ssr, dof, sigma_known)
     se = np.sqrt(np.clip(np.diag(cov), 0, None))
     ident = analyse(J, names, np.asarray(values, float))
-    return FitResult(list(names), np.asarray(values, float), se, cov, list(units), residuals,
-                     n, dof, ssr, ident, success, message, method, nfev, J, list(at_bound),
-                     starts_tried)
+    return FitResult(names=list(names), values=np.asarray(values, float), stderr=se,
+                     covariance=cov, units=list(units), residuals=residuals,
+                     n_obs=n, dof=dof, ssr=ssr, identifiability=ident, success=success,
+                     message=message, method=method, nfev=nfev, jacobian=J,
+                     at_bound=list(at_bound),
+                     starts_tried=starts_tried)
 
 
 def solve_scaled(J: np.ndarray, B: np.ndarray) -> np.ndarray:

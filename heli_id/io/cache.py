@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from heli_id.io.atomic import inside, read_nofollow, write_bytes, write_text
+from heli_id.io.outcome import ExperimentResult, Outcome
 from heli_id.io.params import Parameter, ParameterSet
 
 FORMAT = "heli-id run cache"
@@ -136,9 +137,7 @@ def save(folder: str, key: str, outcome) -> None:
 def load(folder: str, key: str):
     """The stored outcome of an unchanged run; raises :class:`CacheMiss` saying why not."""
     from heli_id import __version__
-    from heli_id.experiments.base import ExperimentResult
     from heli_id.report.figures import Table
-    from heli_id.runner import Outcome
 
     path = os.path.join(folder, "entry.json")
     if not os.path.lexists(path):
@@ -164,11 +163,13 @@ def load(folder: str, key: str):
             arrays = {k: npz[k] for k in npz.files}
         r = doc["result"]
         result = ExperimentResult(
-            doc["experiment"], _params_in(r["parameters"]), dict(r["diagnostics"]),
-            dict(r["matrices"]), list(r["warnings"]), list(r["notes"]),
-            _figures_in(r["figures"], arrays),
-            [Table(t["title"], list(t["columns"]), [list(x) for x in t["rows"]])
-             for t in r["tables"]], dict(r["options"]), _params_in(r["upstream_used"]))
+            experiment=doc["experiment"], parameters=_params_in(r["parameters"]),
+            diagnostics=dict(r["diagnostics"]),
+            matrices=dict(r["matrices"]), warnings=list(r["warnings"]), notes=list(r["notes"]),
+            figures=_figures_in(r["figures"], arrays),
+            tables=[Table(t["title"], list(t["columns"]), [list(x) for x in t["rows"]])
+                    for t in r["tables"]], options=dict(r["options"]),
+            upstream_used=_params_in(r["upstream_used"]))
         params = ParameterSet(dict(result.parameters), dict(result.matrices), doc["rig_id"],
                               doc["rig_kind"], [doc["provenance"]])
         return Outcome(doc["experiment"], result, params, [], dict(doc["provenance"]))

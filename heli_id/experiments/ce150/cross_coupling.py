@@ -73,6 +73,12 @@ def check_fit(g) -> None:
 class CrossCoupling(Experiment):
     name = "cross-coupling"
     rig_kind = "ce150"
+    summary = "reaction torque lead-lag K_r, T0r, Tpr on the inclined azimuth"
+    listing = 60                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "cross": ("heli-id fit cross-coupling {C}cross_coupling.csv --params {RIG} -o cross.toml",
+                  ("demo",)),
+    }
     table_columns = ("t",)
     options = (
         Option("shooting", str, "auto", "single or multiple shooting (auto: single, lifted to "
@@ -125,7 +131,8 @@ class CrossCoupling(Experiment):
                                   yunit, "u1")
         diags = {**fit_diagnostics(res), **check.diagnostics(), "shooting": g.shooting,
                  "start": start}
-        return ExperimentResult(self.name, params, diags, warnings=check.warnings, figures=figs,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=check.warnings, figures=figs,
                                 upstream_used=self.upstream_used(upstream, options),
                                 deferred=[lambda: cost_figures(g.slices(),
                                                                dict(zip(res.names, res.units)))])

@@ -104,6 +104,16 @@ def estimate(tr: Trials, key: str, start: float | None = None):
 class GravityTorque(Experiment):
     name = "gravity-torque"
     rig_kind = "ce150"
+    summary = "gravity torque tau_g (or tau_gext, --axis azim) from extra masses"
+    listing = 20                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "grav": ("heli-id fit gravity-torque {C}gravity_torque.csv --params cal.toml -o "
+                 "grav.toml",
+                 ("cal",)),
+        "grav_azim": ("heli-id fit gravity-torque {C}gravity_torque_azim.csv --axis azim "
+                      "--params cal.toml -o grav_azim.toml",
+                      ("cal",)),
+    }
     table_columns = ("delta_m", "l0")
     time_series = False
     options = (
@@ -159,7 +169,9 @@ class GravityTorque(Experiment):
 
             return cost_figures(profile(lambda th: tr.angle - rest_angle(th[0], tr.M, tr.alpha0),
                                         fit), {key: "N*m"})
-        return ExperimentResult(self.name, params_from_fit(fit, self.name, extra), diags,
+        return ExperimentResult(experiment=self.name,
+                                parameters=params_from_fit(fit, self.name, extra),
+                                diagnostics=diags,
                                 warnings=warns, figures=figures(tr, fit.values[0], key, axis),
                                 tables=[trial_table(tr, pred, axis)], upstream_used=used,
                                 deferred=[profiles])

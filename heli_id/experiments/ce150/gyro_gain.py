@@ -55,6 +55,12 @@ def lagged(u: np.ndarray, dt: float, T: float, n: int) -> np.ndarray:
 class GyroGain(Experiment):
     name = "gyro-gain"
     rig_kind = "ce150"
+    summary = "gyroscopic gain K_gyro from hand-turned azimuth"
+    listing = 70                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "gyro": ("heli-id fit gyro-gain {C}gyro.csv --params {RIG} -o gyro.toml",
+                 ("demo",)),
+    }
     table_columns = ("t",)
     options = (
         Option("method", str, "dynamic", "dynamic elevation balance, or the manual's "
@@ -151,5 +157,6 @@ class GyroGain(Experiment):
                        caption="azimuth rate from the smoothing differentiator")]
         notes = [f"standard error from Newey-West with lag {lag} (the white-noise value "
                  f"{fit.stderr[0]:.3g} ignores the smoothing's correlation)"]
-        return ExperimentResult(self.name, params, diags, notes=notes, figures=figs,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                notes=notes, figures=figs,
                                 upstream_used=used)

@@ -116,6 +116,15 @@ def order_table(fits, Tkey: str) -> Table:
 class MotorDynamics(Experiment):
     name = "motor-dynamics"
     rig_kind = "ce150"
+    summary = "motor time constant T1 and lag order (--motor side: T2)"
+    listing = 50                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "lag": ("heli-id fit motor-dynamics {C}motor_dynamics.csv --params body.toml -o lag.toml",
+                ("body",)),
+        "lag_side": ("heli-id fit motor-dynamics {C}motor_dynamics_side.csv --motor side "
+                     "--params {RIG} -o lag_side.toml",
+                     ("demo",)),
+    }
     table_columns = ("t",)
     options = (
         Option("motor", str, "main", "main motor (u1, elevation) or side motor (u2, inclined "
@@ -178,7 +187,8 @@ class MotorDynamics(Experiment):
             other = [n for n in fits if n != best][0]
             notes.append(f"lag order {best} preferred by AIC ({fits[best][0].result.aic:.1f} "
                          f"against {fits[other][0].result.aic:.1f} for order {other})")
-        return ExperimentResult(self.name, params, diags, warnings=warns + check.warnings,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns + check.warnings,
                                 notes=notes, figures=figs, tables=[order_table(fits, setup.T)],
                                 upstream_used=self.upstream_used(upstream, options),
                                 deferred=[lambda: cost_figures(g.slices(),

@@ -42,6 +42,12 @@ REACH = {"elev": math.pi / 2 * 1.1, "azim": 4 * math.pi * 1.05}
 class SensorCalibration(Experiment):
     name = "sensor-calibration"
     rig_kind = "ce150"
+    summary = "encoder gains and offsets (k_elev, y_elev0, k_azim, y_azim0)"
+    listing = 10                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "cal": ("heli-id fit sensor-calibration {C}calibration.csv -o cal.toml",
+                ()),
+    }
     categorical = ("axis",)
     table_columns = ("angle",)
     time_series = False
@@ -150,5 +156,6 @@ class SensorCalibration(Experiment):
             params["y_azim0"] = Parameter(0.0, "MU", None, self.name)
         if not any(np.isfinite(p.stderr) for p in params.values() if p.stderr is not None):
             raise FitError("sensor-calibration: no standard error could be computed")
-        return ExperimentResult(self.name, params, diags, warnings=warns, figures=figs,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, figures=figs,
                                 tables=tables)

@@ -29,6 +29,11 @@ COLUMNS = ("freq [Hz]", "re", "im", "magnitude [dB]", "phase [deg]", "stderr", "
 class FrequencyResponse(Experiment):
     name = "frf"
     rig_kind = None
+    summary = "frequency response with standard errors: periodic averaging, spa, etfe"
+    listing = 207                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "frf": ("heli-id fit frf {C}arx_prbs.csv --input u1 --output y_elev -o frf.csv", ()),
+    }
     table_columns = ("t",)
     csv_output = True            # -o writes the FRF table (CSV), not a parameter file
     options = (
@@ -104,7 +109,7 @@ class FrequencyResponse(Experiment):
         diag["frf"] = {"freq_hz": est.freq_hz.tolist(), "re": np.real(est.G).tolist(),
                        "im": np.imag(est.G).tolist(), "stderr": est.stderr.tolist(),
                        "coherence": est.coherence.tolist()}
-        res = ExperimentResult(self.name, {}, diag)
+        res = ExperimentResult(experiment=self.name, parameters={}, diagnostics=diag)
         res.warnings.extend(leakage_warnings(est))
         low = float(np.mean(est.coherence < 0.5))
         if est.method != "periodic" and low > 0.5:

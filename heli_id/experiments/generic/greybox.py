@@ -65,50 +65,19 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics)
 from heli_id.experiments.generic.validating import (record_figure, validate_options,
                                                     validation_inputs, x0_mode)
+from heli_id.fitting.greybox_model import (build_problem, residual_weights,  # noqa: F401
+                                          simulate_model, spread_weights)
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
+from heli_id.models.modelfile import model_for  # noqa: F401 (re-exported)
 from heli_id.report.figures import cost_figures, simulation_figures
 
-_MODELS: dict = {}
 POOR_FIT_HINT = ("an open-loop simulation cannot follow a closed-loop log of an unstable or "
                  "integrating axis for long (fit its predictions over a short horizon: "
                  "--horizon SECONDS; compare in the loop: heli-id validate --controller), a "
                  "term may be missing from the model, or the start is poor (--init "
                  "NAME=VALUE, --x0, a shorter window with --t-start/--t-end)")
-
-
-def model_for(spec: str):
-    """The model a --model names, loaded once per file content."""
-    import hashlib
-
-    from heli_id.models.modelfile import load_model, resolve
-
-    path = resolve(spec)
-    with open(path, "rb") as fh:
-        key = (path, hashlib.sha256(fh.read()).hexdigest())
-    if key not in _MODELS:
-        _MODELS[key] = load_model(spec)
-    return _MODELS[key]
-
-
-def build_problem(model, preps, values, fit, weights, upstream_se=None, substeps=None):
-    """The engine's problem: the model's functions, the records, bounds and weights."""
-    from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord
-    from heli_id.models.modelfile import check_finite, substeps_for
-
-    p0 = np.array([values[k] for k in model.parameters])
-    for pr in preps:
-        check_finite(model, pr.x0, pr.U[0], p0, f"the start of {pr.label}")
-    return GreyBoxProblem(
-        model.f, model.h, model.param_names, dict(values), list(fit),
-        {k: d.unit for k, d in model.parameters.items()},
-        [GreyBoxRecord(p.t, p.U, p.Y, p.x0, p.free, p.label) for p in preps],
-        lower={k: d.lower for k, d in model.parameters.items() if np.isfinite(d.lower)},
-        upper={k: d.upper for k, d in model.parameters.items() if np.isfinite(d.upper)},
-        state_names=model.states, state_units=model.state_units,
-        output_weights=np.asarray(weights, float), upstream_se=dict(upstream_se or {}),
-        substeps=substeps or substeps_for(model, preps, p0))
 
 
 def horizon_pieces(model, preps, values, horizon: float):
@@ -222,35 +191,25 @@ def joined(counts, arrays) -> list[np.ndarray]:
     return out
 
 
-def spread_weights(preps) -> np.ndarray:
-    spread = np.std(np.vstack([p.Y for p in preps]), axis=0)
-    return 1.0 / np.maximum(spread, 1e-12)
-
-
-def residual_weights(preps, predictions) -> np.ndarray:
-    """1/σ per output from the simulation residuals (the noise levels' ML estimates)."""
-    res = np.vstack([p.Y - yp for p, yp in zip(preps, predictions)])
-    rms = np.sqrt(np.mean(res ** 2, axis=0))
-    return 1.0 / np.maximum(rms, 1e-12 * np.max(rms) + 1e-300)
-
-
-def simulate_model(model, values, preps, weights=None):
-    """The model with fixed parameter values on records (free initial states estimated):
-    a :class:`heli_id.fitting.greybox.GreyBoxFit` whose predictions are the simulations."""
-    from heli_id.fitting.greybox import fit_greybox
-
-    prob = build_problem(model, preps, values, [], spread_weights(preps) if weights is None
-                         else weights)
-    g = fit_greybox(prob, shooting="single", restarts=0)
-    if not all(np.all(np.isfinite(y)) for y in g.predictions):
-        raise FitError(f"the model {model.path} diverges on "
-                       f"{', '.join(p.label for p in preps)}")
-    return g
-
-
 class GreyBox(Experiment):
     name = "greybox"
     rig_kind = None
+    summary = "a grey-box ODE model file fitted by output error (as MATLAB nlgreyest)"
+    listing = 210                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "greybox_why": ("# the static experiments measure tau_g, tau_gext: held, as the closed "
+                        "loop cannot tell them from a1, b1, I, B (all torques scale together)",
+                        ()),
+        "greybox": ("heli-id fit greybox {C}closed_loop_pid.csv --model ce150 --params {RIG} "
+                    "--fix tau_g --fix tau_gext --fix K_r --fix T0r --fix Tpr -o grey.toml",
+                    ("demo",)),
+        "greybox_flight_why": ("# a closed loop in flight: fitted as 1 s predictions, the "
+                               "encoder offset from the rest log",
+                               ()),
+        "greybox_flight": ("heli-id fit greybox {Q}flight.csv --model quanser --params "
+                           "offset.toml --horizon 1 -o qgrey.toml",
+                           ("offset",)),
+    }
     table_columns = ("t",)
     options = (
         Option("model", str, None, "the model: a model file (Python) or a bundled name "
@@ -258,7 +217,7 @@ class GreyBox(Experiment):
         Option("x0", str, "estimate", "initial states: zero, estimate, or data (states "
                "measured as outputs held at their first values, the rest estimated)",
                choices=("zero", "estimate", "data")),
-        Option("fix", str, None, "a parameter held at its value"),
+        Option("fix", str, None, "a parameter held at its value", repeatable=True),
         Option("weights", str, "spread", "output weights: spread (1/standard deviation of "
                "each output), noise (1/noise level, estimated with the fit: maximum "
                "likelihood) or none (raw squared errors: outputs in one unit only)",
@@ -394,8 +353,8 @@ class GreyBox(Experiment):
         warns.extend(w for w in (r.time_hint() for r in records) if w and model.rig_kind is None)
         x0 = {"value": [float(v) for v in g.x0[0]], "unit": "", "states": list(model.states),
               "state_units": list(model.state_units), "record": preps[0].label}
-        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
-                                matrices={"x0": x0},
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, notes=notes, matrices={"x0": x0},
                                 figures=figs, upstream_used=self.upstream_used(upstream, options),
                                 deferred=[lambda: cost_figures(g.slices(),
                                                                dict(zip(res.names, res.units)))])

@@ -99,10 +99,19 @@ def record_signals(rec, inputs, outputs, need: int):
 class StateSpace(Experiment):
     name = "ss"
     rig_kind = None
+    summary = "MIMO state space: subspace start, output or prediction error (as ssest)"
+    listing = 205                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "ss": ("heli-id fit ss {C}arx_prbs.csv --input u1 --output y_elev --order 2:4 "
+               "--validate {C}arx_prbs_validation.csv -o ss.toml",
+               ()),
+    }
     table_columns = ("t",)
     options = (
-        Option("input", str, "u1", "input signal(s), comma separated (repeat --input)"),
-        Option("output", str, "y_elev", "output signal(s), comma separated (repeat --output)"),
+        Option("input", str, "u1", "input signal(s), comma separated (repeat --input)",
+               repeatable=True),
+        Option("output", str, "y_elev", "output signal(s), comma separated (repeat --output)",
+               repeatable=True),
         Option("order", str, "4", "number of states N, or a range A:B (the order by BIC)"),
         Option("criterion", str, "oe", "output error (simulation) or prediction error with an "
                "innovations gain K", choices=("oe", "pem")),
@@ -111,7 +120,7 @@ class StateSpace(Experiment):
         Option("x0", str, "estimate", "initial state per record: estimated, or zero",
                choices=("estimate", "zero")),
         Option("delay", str, None, "input delay INPUT=SECONDS or INPUT=estimate (repeatable), "
-               "or estimate (every input); whole samples"),
+               "or estimate (every input); whole samples", repeatable=True),
         Option("offset", str, "auto", "operating point: auto (none for a log starting at rest "
                "at 0), estimate (u0 = the inputs' mean, y0 fitted), none",
                choices=("auto", "estimate", "none")),
@@ -181,7 +190,8 @@ class StateSpace(Experiment):
             f = fit_ss(data, orders, names_in=inputs, names_out=outputs, units=units, **setup)
         except (ValueError, np.linalg.LinAlgError) as e:
             raise FitError(f"ss: {e}") from None
-        res = ExperimentResult(self.name, {}, {"x0": options["x0"]})
+        res = ExperimentResult(experiment=self.name, parameters={},
+                               diagnostics={"x0": options["x0"]})
         self._numbers(res, f, inputs, outputs, units, u0, delays, Ts)
         self._figures(res, f, records, sigs, data, inputs, outputs, units)
         if options.get("validate"):
@@ -414,13 +424,23 @@ def validate_model(model, vrecs, inputs, outputs, u0, delays, Ts_fit, *, t_start
     return out
 
 
-def validate_ss(params, records, *, t_start=None, t_end=None, x0="estimate", model=None,
+def validate_ss(params, records, *, t_start=None, t_end=None, x0=None, model=None,
                 figures=None):
-    """``heli-id validate`` on a parameter file of ``fit ss``: one ValidationRecord per
-    record (simulation from the initial state ``x0``: estimate, fit, zero); ``figures``: a
-    list to receive the measured-vs-model figures. ``model`` is not used (the file is the
-    model)."""
+    """``heli-id validate`` on a parameter file of ``fit ss`` (the VALIDATORS entry "ss"):
+    one ValidationRecord per record, simulated from the initial state ``x0`` (estimate, fit,
+    zero; None: the fit's own ``--x0``); ``figures``: a list to receive the measured-vs-model
+    figures. A ``--model`` is refused: the file is the model."""
     from heli_id.fitting.ssfile import from_matrices
+
+    if model:
+        raise InputError("validate: a fit ss parameter file holds its matrices: --model is "
+                         "for grey-box model files")
+    if x0 is None:
+        prov = next((p for p in reversed(params.provenance) if p.get("experiment") == "ss"), {})
+        x0 = str((prov.get("options") or {}).get("x0") or "estimate")
+    if x0 not in ("estimate", "fit", "zero"):
+        raise InputError(f"validate: --x0 {x0}: a state-space model starts from an estimated "
+                         "state, the fit's (fit) or rest (zero)")
 
     stored = from_matrices(params.matrices)
     Ts = stored.model.setup.Ts

@@ -49,6 +49,13 @@ REST_NOTE = ("two rest elevations per log: ē is the centre of the damped sinuso
 class ElevationDynamics(Experiment):
     name = "elevation-dynamics"
     rig_kind = "quanser"
+    summary = "elevation oscillation per voltage, Je/|L2|, J_e"
+    listing = 110                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "edyn": ("heli-id fit elevation-dynamics {Q}elev_27.csv {Q}elev_32.csv {Q}elev_37.csv "
+                 "{Q}elev_42.csv --params static.toml -o edyn.toml",
+                 ("static",)),
+    }
     table_columns = ("t", "elev")
     options = (Option("tail", float, 0.4, "fraction at the end of each log taken as settled"),)
 
@@ -109,7 +116,8 @@ class ElevationDynamics(Experiment):
             notes.append("J_e and B_e need the geometry (l_c, l_h, l_p, m_c, m_p as metadata, "
                          "--set, or the parameter file of hover or elevation-static run with "
                          "it): without it this run gives Je/|L2| and ζ per voltage only")
-        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, notes=notes,
                                 figures=across_voltages(res) + figs, tables=[table(res, L2)])
 
 

@@ -134,6 +134,12 @@ def hover_voltage(f2, C2):
 class FlightDynamics(Experiment):
     name = "flight-dynamics"
     rig_kind = "quanser"
+    summary = "K1, K2, K3 fitted to logged flight"
+    listing = 120                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "flight": ("heli-id fit flight-dynamics {Q}flight.csv --params hover.toml -o flight.toml",
+                   ("hover",)),
+    }
     table_columns = ("t", "elev")
     options = (
         Option("regressors", str, "nonlinear", "the model's own nonlinear terms (Vs·cos p, cos e, "
@@ -191,7 +197,8 @@ class FlightDynamics(Experiment):
         warns += sign_warnings(params, diags, options["damping"])
         notes, tables = self._point_mass(records[0], upstream, params, diags)
         diags.update({"n_samples": int(cat["p"][0].size), "newey_west_lag": int(lag)})
-        return ExperimentResult(self.name, params, diags, warnings=warns, notes=notes,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                warnings=warns, notes=notes,
                                 figures=figs, tables=tables)
 
     def _point_mass(self, rec, upstream, params, diags):

@@ -86,6 +86,12 @@ def filter_function(Ad, Bd, R, N):
 class KalmanTune(Experiment):
     name = "kalman-tune"
     rig_kind = "quanser"
+    summary = "Kalman filter process noise Q_d tuned against the encoders"
+    listing = 140                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "kalman": ("heli-id fit kalman-tune {Q}flight.csv --params {QRIG} -o kalman.toml",
+                   ("demo",)),
+    }
     table_columns = ("t",)
     options = (
         Option("q_start", float, -4.0, "starting log10 of every Qd diagonal entry"),
@@ -130,7 +136,7 @@ class KalmanTune(Experiment):
                                 np.array(est(q, log.s0, log.W)).T)
         table = Table("Qd diagonal", ["state", "log10 Qd", "Qd"],
                       [[s_, float(v), float(10 ** v)] for s_, v in zip(STATE, q)])
-        return ExperimentResult(self.name, {}, diags,
+        return ExperimentResult(experiment=self.name, parameters={}, diagnostics=diags,
                                 matrices={"Q_d": {"value": np.diag(10 ** q).tolist(),
                                                   "unit": "state units^2", "names": STATE}},
                                 warnings=[f"log10 Qd of {', '.join(at_bound)} at its bound"]

@@ -23,6 +23,12 @@ from heli_id.io.params import Parameter
 class CenterOfMass(Experiment):
     name = "center-of-mass"
     rig_kind = "twin-rotor"
+    summary = "centre of mass and weight from two load cells"
+    listing = 150                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "com": ("heli-id fit center-of-mass {T}center_of_mass.csv -o com.toml",
+                ()),
+    }
     time_series = False
     table_columns = ("F1", "F2")
 
@@ -56,6 +62,7 @@ class CenterOfMass(Experiment):
                        caption="centre of mass per placement")]
         table = Table("placements", ["F1 [N]", "F2 [N]", "d [m]", "W [N]", "a [m]"],
                       [[float(x) for x in row] for row in zip(F1, F2, d, W, a)])
-        return ExperimentResult(self.name, params, {"n_placements": int(n),
+        return ExperimentResult(experiment=self.name, parameters=params,
+                                diagnostics={"n_placements": int(n),
                                                     "mass_kg": float(W.mean() / g)},
                                 figures=figs, tables=[table])

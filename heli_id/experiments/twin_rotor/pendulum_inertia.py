@@ -41,6 +41,13 @@ def mean_square_amplitude(fit, duration: float) -> float:
 class PendulumInertia(Experiment):
     name = "pendulum-inertia"
     rig_kind = "twin-rotor"
+    summary = "inertia from a pendulum swing"
+    listing = 160                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "pendulum": ("heli-id fit pendulum-inertia {T}pendulum_1.csv {T}pendulum_2.csv -o "
+                     "pendulum.toml",
+                     ()),
+    }
     table_columns = ("t", "theta")
 
     def gives(self, options):
@@ -97,7 +104,8 @@ class PendulumInertia(Experiment):
         if v[2] <= 0:
             raise FitError(f"pendulum-inertia: I_C = {v[2]:.3g} kg·m² is not positive: check L "
                            "(pivot to centre of mass) and the mass")
-        return ExperimentResult(self.name, params, {"omega_n": W, "omega_n_stderr": W_se,
+        return ExperimentResult(experiment=self.name, parameters=params,
+                                diagnostics={"omega_n": W, "omega_n_stderr": W_se,
                                                     "n_swings": int(wn.size)},
                                 warnings=fits, notes=notes, figures=figs,
                                 tables=[Table("swings", ["record", "T [s]", "stderr [s]",

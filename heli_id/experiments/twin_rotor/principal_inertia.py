@@ -29,6 +29,12 @@ from heli_id.io.params import Parameter
 class PrincipalInertia(Experiment):
     name = "principal-inertia"
     rig_kind = "twin-rotor"
+    summary = "product of inertia and principal axes (Mohr circle)"
+    listing = 170                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "mohr": ("heli-id fit principal-inertia {T}principal_inertia.csv -o mohr.toml",
+                 ()),
+    }
     time_series = False
     table_columns = ("theta", "I_L")
 
@@ -87,4 +93,5 @@ class PrincipalInertia(Experiment):
                        [Series(th, IL, "measured", "points"), Series(tt, curve, "fitted")],
                        caption=f"moment about an axis at θ; principal axis at "
                                f"{math.degrees(v[2]):.2f}°")]
-        return ExperimentResult(self.name, params, diags, figures=figs)
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                figures=figs)

@@ -37,6 +37,12 @@ def design(x, model):
 class ThrustCurve(Experiment):
     name = "thrust-curve"
     rig_kind = "twin-rotor"
+    summary = "thrust against PWM duty (models compared by AICc)"
+    listing = 180                # its place in `heli-id fit --help`
+    examples = {               # base.Experiment.examples
+        "thrust": ("heli-id fit thrust-curve {T}thrust_pwm.csv --direction duty -o thrust.toml",
+                   ()),
+    }
     time_series = False
     table_columns = ("pwm", "thrust")
     options = (
@@ -68,8 +74,7 @@ class ThrustCurve(Experiment):
         for m, cs in MODELS.items():
             names = [f"thrust_{m}_{c}" for c in cs]
             f = linear_lsq(design(x, m), y, names, [units[k] for k in names])
-            k = len(cs) + 1                       # coefficients and the noise variance
-            aicc = f.aic + 2 * k * (k + 1) / (n - k - 1) if n - k - 1 > 0 else float("inf")
+            aicc = f.aicc
             fits[m] = (f, aicc)
             for nm, v, s in zip(names, f.values, f.stderr):
                 params[nm] = Parameter(float(v), units[nm], float(s), self.name)
@@ -93,5 +98,6 @@ class ThrustCurve(Experiment):
                  + ", ".join(f"{m} {v[1]:.2f}" for m, v in fits.items() if m != best) + ")"]
         tables = [Table("models", ["model", f"RMSE [{yu}]", "AIC", "AICc", "coefficients"],
                         [r[:4] + [", ".join(r[4:])] for r in rows])]
-        return ExperimentResult(self.name, params, diags, notes=notes, figures=figs,
+        return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
+                                notes=notes, figures=figs,
                                 tables=tables)
