@@ -37,6 +37,7 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import FitError, InputError
+from heli_id.experiments.generic.validating import validate_options, window_of, x0_mode
 from heli_id.experiments.base import Experiment, ExperimentResult, Option
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.fitting.residuals import Trace, check_simulation, cross_correlation_test
@@ -127,16 +128,7 @@ class StateSpace(Experiment):
         Option("feedthrough", bool, False, "estimate D (default D = 0)"),
         Option("stable", bool, True, "keep the poles in the closed left half plane (integrators "
                "allowed), as a simulation-focused ssest does"),
-        Option("validate", str, None, "validation record (a file): fit % of the model on it",
-               path=True),
-        Option("validate_t_start", float, None, "validation window start [s] (default: the "
-               "fit's --t-start)"),
-        Option("validate_t_end", float, None, "validation window end [s] (default: the fit's "
-               "--t-end)"),
-        Option("validate_x0", str, None, "validation initial state: estimate, fit (the "
-               "estimation record's), zero (default: the fit's --x0)",
-               choices=("estimate", "fit", "zero")),
-    )
+    ) + validate_options()
 
     def gives(self, options):
         return ()
@@ -327,15 +319,13 @@ class StateSpace(Experiment):
                                 "tell little about these couplings)" if weak else ""))
 
     def _validation(self, res, f, options, inputs, outputs, u0, delays, Ts):
-        vx0 = options.get("validate_x0") or options["x0"]
-        t0, t1 = (options.get(f"validate_{k}") if options.get(f"validate_{k}") is not None
-                  else options.get(k) for k in ("t_start", "t_end"))
+        vx0 = x0_mode(options)
+        t0, t1 = window_of(options)
         figs: list = []
         recs = validate_model(f.model, options["validate"], inputs, outputs, u0, delays, Ts,
                               t_start=t0, t_end=t1, x0=vx0, figures=figs)
         res.figures.extend(figs)
         res.diagnostics["validation"] = [r.to_json() for r in recs]
-        res.diagnostics["validation_fit_percent"] = recs[0].fit_percent
         res.warnings.extend(carry_over_warnings(res.diagnostics["fit_percent"], recs))
 
 
