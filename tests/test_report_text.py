@@ -41,7 +41,7 @@ def test_not_significant_is_labelled_and_warned():
     rows = parameter_rows({"ct": ct, "bt": ok})
     assert "not significant" in rows[1] and "not significant" not in rows[2]
     assert "0.0002 ± 0.0016" in rows[1] and "8e+02 %" in rows[1]
-    r = ExperimentResult("greybox", {"ct": ct, "bt": ok, "x": held})
+    r = ExperimentResult(experiment="greybox", parameters={"ct": ct, "bt": ok, "x": held})
     w = significance_warnings(r)
     assert w == ["ct = 0.0002 ± 0.0016 (not significant): its standard error exceeds its "
                  "value, so the data do not determine it, nor its sign"]
@@ -110,9 +110,9 @@ def test_wide_tables_are_split_not_wrapped():
 
 
 def test_empty_parameter_table_says_why():
-    r = ExperimentResult("kalman-tune", {}, matrices={"Q_d": {}, "R_d": {}})
+    r = ExperimentResult(experiment="kalman-tune", parameters={}, matrices={"Q_d": {}, "R_d": {}})
     assert no_parameters_text(r).startswith("none: kalman-tune gives matrices (Q_d, R_d)")
-    assert "identifies no parameters" in no_parameters_text(ExperimentResult("x", {}))
+    assert "identifies no parameters" in no_parameters_text(ExperimentResult(experiment="x", parameters={}))
 
 
 def test_pole_zero_map_marks_poles_and_zeros(tmp_path):

@@ -186,27 +186,12 @@ def make_command(name: str) -> click.Command:
             written_figures = _draw(draw, outcome, report_path, figures, name, fig_format)
         if output:
             outcome.params.write(output)
-        r = outcome.result
         if as_json:
             click.echo(json.dumps(json_document(outcome), allow_nan=False))
         else:
-            click.echo(f"{name}: " + (f"rig {outcome.params.rig_id}" if outcome.params.rig_id
-                                      else ", ".join(data)))
-            from heli_id.report.document import parameter_status, value_text
-
-            for k, p in r.parameters.items():     # rounded to the error; the files keep all
-                status = parameter_status(p)
-                unit = "" if p.unit in ("", "1") else f" {p.unit}"
-                click.echo(f"  {k:>10} = " + (f"{p.value:.6g}{unit} ({status})" if status
-                                              else value_text(p, minus="-")))
-            for line in fit_lines(r.diagnostics):
-                click.echo(line)
-            for n in r.notes:
-                click.echo(f"  note: {n}")
-            written = [p for p in (output, report_path) if p] + written_figures
-            if written:
-                click.echo(f"  wrote {', '.join(written)}")
-        for w in r.warnings:
+            _echo_outcome(name, outcome, data, [p for p in (output, report_path) if p]
+                          + written_figures)
+        for w in outcome.result.warnings:
             click.echo(f"heli-id: warning: {w}", err=True)
 
     long_output = "output" not in {o.name for o in exp.all_options()}
@@ -218,6 +203,27 @@ def make_command(name: str) -> click.Command:
     for opt in exp.all_options():
         cmd.params.extend(_option_decorator(opt)(lambda **kw: None).__click_params__)
     return cmd
+
+
+def _echo_outcome(name: str, outcome, data, written: list[str]) -> None:
+    """A fit's terminal summary: values rounded to their errors (the files keep them all),
+    the fit lines, the notes and what was written."""
+    from heli_id.report.document import parameter_status, value_text
+
+    r = outcome.result
+    click.echo(f"{name}: " + (f"rig {outcome.params.rig_id}" if outcome.params.rig_id
+                              else ", ".join(data)))
+    for k, p in r.parameters.items():
+        status = parameter_status(p)
+        unit = "" if p.unit in ("", "1") else f" {p.unit}"
+        click.echo(f"  {k:>10} = " + (f"{p.value:.6g}{unit} ({status})" if status
+                                      else value_text(p, minus="-")))
+    for line in fit_lines(r.diagnostics):
+        click.echo(line)
+    for n in r.notes:
+        click.echo(f"  note: {n}")
+    if written:
+        click.echo(f"  wrote {', '.join(written)}")
 
 
 class ExperimentGroup(SuggestingGroup):
