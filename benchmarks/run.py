@@ -94,7 +94,7 @@ def stair_record():
 def _files(data, folder):
     """The record as a CSV and the truth as a parameter file, for the whole processes."""
     from heli_id.io.params import Parameter, ParameterSet
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
     from heli_id.models import ce150
 
     tr, t, u1, y = data
@@ -246,7 +246,7 @@ def _tf_record(folder, n, poles=2, T=0.01, seed=5):
     """A held random-step input through 1.5·4/(s² + 1.2s + 4) (or 3/(s + 3)) plus white noise,
     as a CSV of n rows."""
     from heli_id.fitting.tf import regressors
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
 
     rng = np.random.default_rng(seed)
     u = np.repeat(rng.uniform(-1, 1, n // 50 + 1), 50)[:n]

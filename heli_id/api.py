@@ -125,14 +125,14 @@ class Fit:
 
     def to_json(self) -> dict[str, Any]:
         """The ``--json`` object (``interface.md``)."""
-        from heli_id.runner import json_document
+        from heli_id.workflows.runner import json_document
 
         return json_document(self.outcome)
 
     def to_params(self, path: PathLike) -> None:
         """Write the parameter file (``-o``): the identified parameters with the upstream ones
         used and the provenance. An input's path is refused."""
-        from heli_id.runner import refuse_overwriting
+        from heli_id.workflows.runner import refuse_overwriting
 
         refuse_overwriting([path], [r.path for r in self.outcome.records])
         self.outcome.params.write(os.fspath(path))
@@ -150,7 +150,7 @@ class Fit:
     def report(self, path: PathLike) -> None:
         """Write the PDF report (``--report``)."""
         from heli_id.report.pdf import write_report
-        from heli_id.runner import refuse_overwriting
+        from heli_id.workflows.runner import refuse_overwriting
 
         refuse_overwriting([path], [r.path for r in self.outcome.records])
         write_report(self.outcome.document(self.outcome.figures()), path)
@@ -165,7 +165,7 @@ def run_fit(experiment: str, data: Paths, *, params: Paths | None = None,
     (repeatable ones joined by commas), the command line that reproduces the run, and the
     paths the caller will write (refused when they name an input). The command line calls
     this."""
-    from heli_id.runner import run_experiment
+    from heli_id.workflows.runner import run_experiment
 
     runs = [run] if isinstance(run, str) else list(run or [])
     return Fit(run_experiment(experiment, _paths(data), params=_paths(params),
@@ -245,7 +245,7 @@ def fit_greybox(data: Paths, params: Paths | None = None, **options) -> Fit:
 class Validation:
     """The result of ``heli-id validate``: fit % per signal, residual tests, plots."""
 
-    validation: Any          # heli_id.validation.Validation
+    validation: Any          # heli_id.workflows.validate.Validation
 
     @property
     def diagnostics(self) -> dict[str, Any]:
@@ -306,7 +306,7 @@ def validate(rig: PathLike, data: PathLike, *, controller: PathLike | None = Non
     Validation
         ``.fit_percent``, ``.diagnostics``, ``.figures()``, ``.report(path)``.
     """
-    from heli_id import validation
+    from heli_id.workflows import validate as validation
 
     if x0 and (controller or not model):
         raise TypeError("x0 goes with model in open loop")
@@ -339,7 +339,7 @@ class Simulation:
 
     def to_csv(self, path: PathLike) -> None:
         """Write them as the command's ``-o`` CSV."""
-        from heli_id.io.records import write_csv
+        from heli_id.io.csv import write_csv
 
         write_csv(path, self.columns, self.meta)
 
@@ -368,19 +368,19 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
     """
     rig, inputs = os.fspath(rig), os.fspath(inputs)
     if controller:
-        from heli_id.simulation import closed_loop_file
+        from heli_id.workflows.simulate import closed_loop_file
 
         out = closed_loop_file(rig, inputs, os.fspath(controller), typical=typical,
                                resample=resample, columns=columns, var=var, model=model)
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
     elif model:
-        from heli_id.simulation import model_file_open_loop
+        from heli_id.workflows.simulate import model_file_open_loop
 
         out = model_file_open_loop(rig, inputs, model, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs} --model {model}"}
     else:
-        from heli_id import rigmodel
+        from heli_id.models import rig as rigmodel
 
         m = rigmodel.load_rig(rig, setup, typical, "pass typical=True")
         out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
@@ -402,7 +402,7 @@ class LinearModel:
 
     def to_mat(self, path: PathLike) -> None:
         """Write it as a MATLAB .mat file (``-o``)."""
-        from heli_id import rigmodel
+        from heli_id.models import rig as rigmodel
 
         d = self.data
         if "gains" in d and "v_f" in d.get("setpoint", {}):
@@ -434,7 +434,7 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
     LinearModel
         ``.data`` (the ``--json`` object), ``.poles``, ``.to_mat(path)``.
     """
-    from heli_id import rigmodel
+    from heli_id.models import rig as rigmodel
 
     rig = os.fspath(rig)
     if rigmodel.rig_kind(rig) == "quanser":

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from heli_id.io.params import read_params
-from heli_id.io.records import Record
+from heli_id.io.record import Record
 
 ROOT = Path(__file__).resolve().parent.parent
 REAL = ROOT.parent / "shared" / "real" / "quanser-lab"

@@ -13,10 +13,10 @@ from scipy.signal import lfilter
 from heli_id import experiments
 from heli_id.fitting.arx import fit_arx
 from heli_id.cli import cli
-from heli_id.excitation import mls, multisine, prbs
+from heli_id.simulation.excitation import mls, multisine, prbs
 from heli_id.models import ce150
 from heli_id.errors import InputError
-from heli_id.runner import run_experiment
+from heli_id.workflows.runner import run_experiment
 
 from conftest import make_record, within
 
@@ -118,7 +118,7 @@ def test_excite_command(runner, tmp_path):
                               "--duration", "30", "--clock", "0.2", "-o", str(out),
                               "--report", str(tmp_path / "u.pdf")])
     assert res.exit_code == 0, res.output
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
 
     (r,) = load_records(out)
     assert r.n == 3000 and np.allclose(np.unique(r.signal("u1")), [0.35, 0.45])
@@ -126,7 +126,7 @@ def test_excite_command(runner, tmp_path):
 
 
 def _arx_csv(path, t, u, y):
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
 
     write_csv(path, {"t": t, "u1": u, "y_elev": y})
     return str(path)

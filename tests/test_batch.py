@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from heli_id.batch import load_manifest, order_runs, run_batch
+from heli_id.workflows.batch import load_manifest, order_runs, run_batch
 from heli_id.cli import cli
 
 from conftest import within
@@ -99,7 +99,7 @@ def test_dask_local_cluster(rig, tmp_path):
 
 def test_drift_is_flagged_on_a_changed_rig(tmp_path):
     from heli_id.virtual import ce150 as v
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
     import numpy as np
 
     truth = v.draw_truth(5)
@@ -250,7 +250,7 @@ def test_baseline_must_be_an_earlier_batch_folder(rig, tmp_path):
 
 
 def test_bit_identical_values_without_errors_are_not_drift(tmp_path):
-    from heli_id.batch import compare_baseline
+    from heli_id.workflows.batch import compare_baseline
     from heli_id.io.params import Parameter, ParameterSet
 
     old = ParameterSet({"J_p": Parameter(0.0441, "kg*m^2", None, "hover"),
@@ -271,8 +271,8 @@ def test_a_reused_run_draws_the_figures_it_stored(rig, tmp_path):
     a model to its error trace, the clipped axis of a cost profile) and every array."""
     import numpy as np
 
-    from heli_id.io import cache
-    from heli_id.runner import run_experiment
+    from heli_id.workflows.batch import cache
+    from heli_id.workflows.runner import run_experiment
 
     o = run_experiment("body-dynamics", [rig["files"]["body_dynamics_06.csv"]],
                        params=[rig["files"]["truth.toml"]])
@@ -350,7 +350,7 @@ def test_a_value_identified_again_is_marked_superseded(rig, tmp_path):
 def test_contents_are_right_when_the_summary_runs_over_pages(tmp_path):
     from pypdf import PdfReader
 
-    from heli_id.batch import assemble_report
+    from heli_id.workflows.batch import assemble_report
     from heli_id.report import Document, write_report
 
     runs = []

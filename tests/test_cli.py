@@ -185,7 +185,7 @@ def test_demo_runs_on_bundled_datasets(demo):
 
 def test_manifests_are_the_demo_chains(tmp_path):
     """experiments/*.toml are written from the same chains as the demo (no drift)."""
-    from heli_id.demo import write_manifests
+    from heli_id.workflows.demo import write_manifests
 
     root = os.path.dirname(os.path.dirname(__file__))
     for p in write_manifests(str(tmp_path / "experiments"), str(tmp_path / "datasets")):

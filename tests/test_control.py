@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from heli_id.cli import cli
-from heli_id.control import Loop, PidState, closed_loop, load_controller, pid_step
+from heli_id.simulation.control import Loop, PidState, closed_loop, load_controller, pid_step
 from heli_id.errors import InputError
-from heli_id.plants import LinearPlant
+from heli_id.simulation.plants import LinearPlant
 
 TAU, GAIN, TS = 0.5, 2.0, 0.01
 
@@ -100,7 +100,7 @@ def test_the_virtual_rigs_two_loop_log_with_the_true_parameters(rig, runner, tmp
 def test_each_closed_loop_trace_has_its_error_plot_under_it(rig):
     """Trace, then logged minus simulated for the same models in the same colours, two to a
     page; the error's RMS is what the fit % says it is."""
-    from heli_id.validation import validate_closed_loop
+    from heli_id.workflows.validate import validate_closed_loop
 
     f = rig["files"]
     v = validate_closed_loop(f["truth.toml"], f["closed_loop_pid.csv"], f["pid.toml"],
@@ -121,7 +121,7 @@ def test_each_closed_loop_trace_has_its_error_plot_under_it(rig):
 
 
 def test_controller_file_refusals(rig, tmp_path):
-    from heli_id.validation import validate_closed_loop
+    from heli_id.workflows.validate import validate_closed_loop
 
     f = rig["files"]
     base = open(f["pid.toml"]).read()
@@ -151,7 +151,7 @@ def test_simulate_a_closed_loop_on_references(rig, runner, tmp_path):
     res = runner.invoke(cli, ["simulate", f["truth.toml"], str(ref), "--controller", f["pid.toml"],
                               "-o", str(out)])
     assert res.exit_code == 0, res.output
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
 
     (r,) = load_records(out)
     assert {"t", "w_elev", "u1", "u2", "y_elev", "y_azim"} <= set(r.columns)

@@ -6,7 +6,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from heli_id.errors import InputError
-from heli_id.io.records import load_csv
+from heli_id.io.csv import load_csv
 
 cell = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
                  st.text(alphabet="0123456789.-+eE abc,;#[]\t\"'", max_size=8),

@@ -12,7 +12,7 @@ import pytest
 from heli_id import experiments
 from heli_id.errors import InputError
 from heli_id.io.params import read_params
-from heli_id.runner import run_experiment
+from heli_id.workflows.runner import run_experiment
 from heli_id.cli import cli
 
 from conftest import make_record, within

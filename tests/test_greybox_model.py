@@ -14,8 +14,8 @@ import pytest
 
 from heli_id.cli import cli
 from heli_id.errors import InputError
-from heli_id.io.records import write_csv
-from heli_id.runner import run_experiment
+from heli_id.io.csv import write_csv
+from heli_id.workflows.runner import run_experiment
 
 from conftest import within, write
 
@@ -180,7 +180,7 @@ def test_cli_fit_simulate_validate(files, runner, tmp_path):
     res = runner.invoke(cli, ["simulate", str(out), files["val"], "--model", files["model"],
                               "-o", str(sim)])
     assert res.exit_code == 0, res.output
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
 
     (rec,) = load_records(sim)
     assert rec.unit("theta") == "rad" and rec.has("omega")
@@ -190,7 +190,7 @@ def test_cli_fit_simulate_validate(files, runner, tmp_path):
 
 
 def test_manifest_resolves_the_model_file(files, tmp_path):
-    from heli_id.batch import load_manifest, run_key
+    from heli_id.workflows.batch import load_manifest, run_key
 
     man = write(tmp_path / "m.toml", f'''
 [rig]
@@ -289,7 +289,7 @@ def test_ctu_meas3b_nlgreyest_criterion():
     minimise) heli-id reaches a lower cost than the published parameters do, simulated by the
     same integrator: nlgreyest stopped short."""
     from heli_id.experiments.generic.greybox import model_for, simulate_model
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
     from heli_id.models.modelfile import prepare
 
     data = str(REAL / "meas3b.csv")

@@ -73,7 +73,7 @@ RUNS = _first_runs()
 PROBE = r"""
 import json, sys
 sys.path.insert(0, {root!r})
-from heli_id.runner import run_experiment
+from heli_id.workflows.runner import run_experiment
 spec = json.loads({spec!r})
 run_experiment({name!r}, spec["data"], params=spec["params"], options=spec["options"])
 heavy = {heavy!r}

@@ -14,7 +14,7 @@ import scipy.io as sio
 
 from heli_id.cli import cli
 from heli_id.errors import InputError
-from heli_id.io.records import load_records
+from heli_id.io.load import load_records
 
 from matwriter import MatString, write_v73
 

@@ -118,7 +118,7 @@ def test_sampling_rules_on_a_textbook_second_order_system():
 
 
 def test_virtual_rig_reproduces_its_own_steady_states(rig):
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
     from heli_id.fitting import find_steady_levels
 
     t = rig["truth"]
@@ -156,7 +156,7 @@ def test_linearize_simulate_sampling_commands(rig, runner, tmp_path):
     res = runner.invoke(cli, ["simulate", truth, str(inputs), "-o", str(tmp_path / "out.csv"),
                               "--from-equilibrium", "--noise"])
     assert res.exit_code == 0, res.output
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
 
     (out,) = load_records(tmp_path / "out.csv")
     assert out.n == 300 and {"y_elev", "y_azim", "elev"} <= set(out.columns)

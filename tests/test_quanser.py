@@ -12,7 +12,7 @@ import pytest
 
 from heli_id.io.params import read_params
 from heli_id.models import quanser
-from heli_id.runner import run_experiment
+from heli_id.workflows.runner import run_experiment
 
 from conftest import within
 
@@ -243,7 +243,8 @@ def experiments_fit(name, records):
 
 def _shifted(path, tmp_path, name, edit):
     """A copy of a virtual log with its columns changed by ``edit(columns)``."""
-    from heli_id.io.records import load_records, write_csv
+    from heli_id.io.load import load_records
+    from heli_id.io.csv import write_csv
 
     rec = load_records(path)[0]
     cols = edit({k: np.array(v) for k, v in rec.columns.items()})
@@ -270,7 +271,7 @@ def test_flight_dynamics_says_a_gain_of_the_wrong_sign(qrig, tmp_path):
 def test_encoder_offset_of_a_still_encoder_carries_its_resolution(tmp_path):
     """An encoder that never moves (the arm on the table, a typed-in resting attitude): the
     standard error is the quantisation's q/√12 of a 4096-count encoder, not round-off."""
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
 
     f = tmp_path / "rest.csv"
     write_csv(f, {"t": np.arange(40) * 0.005, "elev [deg]": np.full(40, -27.5)},
@@ -312,7 +313,7 @@ def test_elevation_static_carries_the_encoder_offsets_uncertainty(tmp_path):
     standard error (the accelerometer's bias in it makes V_s0 and V_dz uncertain by more
     than the fit alone says), and the truth lies within them."""
     from heli_id.io.params import read_params
-    from heli_id.runner import run_experiment
+    from heli_id.workflows.runner import run_experiment
     from heli_id.virtual import quanser as v
 
     files = v.generate(tmp_path, seed=4)

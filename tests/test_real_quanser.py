@@ -10,7 +10,7 @@ import os
 import numpy as np
 import pytest
 
-from heli_id.runner import run_experiment
+from heli_id.workflows.runner import run_experiment
 
 from conftest import REAL
 

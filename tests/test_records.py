@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from heli_id.errors import InputError
-from heli_id.io.records import load_records, parse_assignment
+from heli_id.io.load import load_records
+from heli_id.io.csv import parse_assignment
 
 from conftest import write
 

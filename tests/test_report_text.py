@@ -51,7 +51,7 @@ def test_terminal_and_files_precision(runner, tmp_path):
     """The terminal rounds to the error; the parameter file keeps every digit."""
     from heli_id.cli import cli
     from heli_id.io.params import read_params
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
 
     from test_tf import zoh_record
 

@@ -11,7 +11,7 @@ import pytest
 
 from heli_id.cli import cli
 from heli_id.errors import InputError
-from heli_id.runner import run_experiment
+from heli_id.workflows.runner import run_experiment
 
 from conftest import write
 
@@ -111,7 +111,7 @@ def test_rig_mix_ups_are_refused(rig, tmp_path):
                                          "of rig 'quanser-x'"):
         run_experiment("encoder-offset", [f["motor_dynamics.csv"]], params=[q["truth.toml"]])
     with pytest.raises(InputError, match="not a CE150 one"):
-        from heli_id.validation import validate
+        from heli_id.workflows.validate import validate
 
         validate(q["truth.toml"], f["arx_prbs_validation.csv"])
 
@@ -139,7 +139,7 @@ def test_one_record_experiments_refuse_extra_files(tmp_path, name, files):
 def test_hdf5_runs_are_chosen_explicitly(rig, runner, tmp_path):
     import h5py
 
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
 
     src = load_records(rig["files"]["calibration.csv"], categorical=("axis",))[0]
     path = tmp_path / "two.h5"

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from heli_id.batch import run_batch
+from heli_id.workflows.batch import run_batch
 from heli_id.cli import cli
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -238,7 +238,7 @@ def test_stale_temporaries_are_removed_live_ones_kept(done_batch, tmp_path):
 # ------------------------------------------------------------------ compiled kernels
 @pytest.fixture()
 def kernel_cache(tmp_path, monkeypatch):
-    from heli_id.fitting import compiled
+    from heli_id.fitting.greybox import compiled
 
     if compiled.find_compiler() is None:
         pytest.skip("no C compiler on this machine")
@@ -251,7 +251,7 @@ def kernel_cache(tmp_path, monkeypatch):
 def _loop():
     import casadi as ca
 
-    from heli_id.fitting import compiled
+    from heli_id.fitting.greybox import compiled
 
     x, u, p = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("p", 1)
     step = ca.Function("stp", [x, u, p], [x + 0.01 * (p[0] * u[0] - x[0])])
@@ -284,7 +284,7 @@ def _kernel_process(tmp_path):
 
 
 def test_a_replaced_kernel_is_not_loaded(kernel_cache, tmp_path):
-    from heli_id.fitting import compiled
+    from heli_id.fitting.greybox import compiled
 
     first = _kernel_process(tmp_path)
     assert first.returncode == 0, first.stderr
@@ -312,7 +312,7 @@ def test_a_replaced_kernel_is_not_loaded(kernel_cache, tmp_path):
 
 
 def test_a_kernel_cache_others_can_write_is_not_used(kernel_cache, capsys):
-    from heli_id.fitting import compiled
+    from heli_id.fitting.greybox import compiled
 
     kernel_cache.mkdir(mode=0o700)
     folder = Path(compiled.cache_dir())
@@ -343,7 +343,7 @@ def test_a_bare_model_name_is_always_the_bundled_model(tmp_path, monkeypatch):
 
 
 def test_a_bare_model_name_in_a_manifest_is_bundled(tmp_path, monkeypatch):
-    from heli_id.batch import load_manifest
+    from heli_id.workflows.batch import load_manifest
     from heli_id.models.modelfile import bundled_path, resolve
 
     (tmp_path / "ce150").write_text("planted\n")
@@ -388,7 +388,7 @@ def test_a_binary_model_file_is_one_clean_line(runner, tmp_path):
 
 # ------------------------------------------------------------------ dask
 def test_plain_tcp_to_another_host_is_warned_of():
-    from heli_id.batch import plain_tcp_warning
+    from heli_id.workflows.batch import plain_tcp_warning
 
     assert plain_tcp_warning("tcp://10.0.0.5:8786")
     assert plain_tcp_warning("tcp://cluster.lab.example:8786")
@@ -409,7 +409,7 @@ def test_scheduler_errors_are_one_line(rig, runner, tmp_path, address):
 # ------------------------------------------------------------------ Ctrl-C of --jobs
 SLOW_BATCH = r"""
 import os, sys, time
-import heli_id.batch as b
+import heli_id.workflows.batch as b
 
 def slow(args):
     m = args[0]

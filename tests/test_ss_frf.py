@@ -10,9 +10,10 @@ import pytest
 from click.testing import CliRunner
 
 from heli_id.cli import cli
-from heli_id.fitting import frf, subspace as sub
+from heli_id.fitting import frf
+from heli_id.fitting.ss import subspace as sub
 from heli_id.fitting.ss import zoh
-from heli_id.io.records import write_csv
+from heli_id.io.csv import write_csv
 from heli_id.models import ce150
 from heli_id.virtual import ce150 as vce
 
@@ -60,7 +61,7 @@ def test_block_simulation_matches_the_recursion():
 def test_output_error_on_the_published_example_with_noise():
     """Noise on the outputs: the refined poles hold the truth within 3 standard errors and
     1 %; the static gains within 3 standard errors."""
-    from heli_id.fitting.ssfit import fit_ss
+    from heli_id.fitting.ss.fit import fit_ss
 
     rng = np.random.default_rng(11)
     u = rng.standard_normal((1500, 2))
@@ -132,7 +133,7 @@ def test_fit_ss_validates_on_a_second_record(tmp_path):
     validate`` calls it), and from its stored x0 reproduces the estimation fit."""
     from heli_id.experiments.generic.ss import validate_ss
     from heli_id.io.params import read_params
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
 
     _, _, files = _mimo_files(tmp_path, (0.01, 0.03))
     out = tmp_path / "ss.toml"
@@ -181,7 +182,7 @@ def test_fit_frf_periodic_contains_the_linearisation(tmp_path):
 def test_periodic_frf_noise_free_is_exact():
     """A linear discrete system driven by a multisine: the periodic estimate equals
     G(e^{jωTs}) to 1e-6 (relative), and its standard errors vanish."""
-    from heli_id.excitation import multisine
+    from heli_id.simulation.excitation import multisine
 
     Ts = 0.01
     A = np.array([[0.94, 0.05], [-0.05, 0.94]])        # settles within the dropped period
@@ -220,7 +221,7 @@ def test_fit_frf_on_the_arx_prbs_log_matches_model_linearize(rig, tmp_path):
     assert res.exit_code == 0, res.output
     doc = json.loads(res.stdout)
     assert doc["diagnostics"]["method"] == "spa"
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
 
     u1 = float(np.mean(load_records(log)[0].signal("u1")))
     lin = r.invoke(cli, ["model", "linearize", rig["files"]["truth.toml"], "--setup",
@@ -252,7 +253,7 @@ def test_prediction_error_with_an_innovations_gain():
     """Innovations form x(k+1) = A x + B u + K e, y = C x + D u + e (coloured output noise):
     prediction error recovers the poles within 3 standard errors and 2 %, and its one-step
     predictions leave the innovations (their spread within 10 % of the truth's)."""
-    from heli_id.fitting.ssfit import fit_ss
+    from heli_id.fitting.ss.fit import fit_ss
 
     rng = np.random.default_rng(5)
     N = 1500

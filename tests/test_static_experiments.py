@@ -11,7 +11,7 @@ import pytest
 from heli_id import experiments
 from heli_id.errors import InputError
 from heli_id.io.params import Parameter, ParameterSet
-from heli_id.runner import run_experiment
+from heli_id.workflows.runner import run_experiment
 
 from conftest import make_record, within
 

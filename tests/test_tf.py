@@ -13,7 +13,7 @@ import pytest
 
 from heli_id.cli import cli
 from heli_id.errors import FitError, InputError
-from heli_id.runner import run_experiment
+from heli_id.workflows.runner import run_experiment
 
 from conftest import make_record, within
 
@@ -156,7 +156,7 @@ def test_one_input_and_a_poor_validation_are_said(tmp_path):
 
 
 def _csv(path, t, u, y) -> str:
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
 
     write_csv(path, {"t": t, "u1": u, "y_elev": y})
     return str(path)

@@ -28,7 +28,7 @@ def test_fit_help_names_mat_logs(runner):
 
 
 def _csv(path, t, u, y):
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
 
     write_csv(path, {"t": t, "u1": u, "y_elev": y})
     return str(path)

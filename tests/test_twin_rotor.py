@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from heli_id import experiments
-from heli_id.runner import run_experiment
+from heli_id.workflows.runner import run_experiment
 
 from conftest import make_record, within
 

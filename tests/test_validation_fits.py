@@ -16,8 +16,8 @@ import pytest
 
 from heli_id.cli import cli
 from heli_id.errors import InputError
-from heli_id.io.records import write_csv
-from heli_id.runner import run_experiment
+from heli_id.io.csv import write_csv
+from heli_id.workflows.runner import run_experiment
 
 from conftest import within, write
 

@@ -51,7 +51,7 @@ TYPICAL_HINT = "use --typical"      # the rig model's hint for a missing paramet
 
 def note_typical(rig) -> None:
     """Say on stderr which parameters ``--typical`` took from the manual."""
-    from heli_id.rigmodel import typical_text
+    from heli_id.models.rig import typical_text
 
     text = typical_text(rig)
     if text:
@@ -83,7 +83,7 @@ def command_line() -> str:
 
 
 def parse_pairs(values, option: str) -> dict:
-    from heli_id.io.records import parse_assignment
+    from heli_id.io.csv import parse_assignment
 
     return dict(parse_assignment(v, option) for v in values)
 

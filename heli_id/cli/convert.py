@@ -20,12 +20,12 @@ from heli_id.cli.common import handle_errors, parse_pairs
 @handle_errors
 def convert(sources, output, var, resample, sets):
     """Join logs that share a time vector into one record (CSV or HDF5)."""
-    from heli_id.convert import join, parse_source, write
+    from heli_id.io.convert import join, parse_source, write
     from heli_id.io.atomic import check_outputs
 
     check_outputs([("-o", output)], [parse_source(s)[0] for s in sources],
                   {"-o": (".csv", ".h5", ".hdf5")})
-    from heli_id.convert import left_out
+    from heli_id.io.convert import left_out
 
     cols, meta, recs = join(sources, resample=resample, var=var, sets=parse_pairs(sets, "--set"))
     dropped = left_out(sources, recs, var)

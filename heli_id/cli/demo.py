@@ -19,7 +19,7 @@ from heli_id.cli.common import handle_errors
 def demo(out, manifests_dir):
     """Identify the bundled rigs (a CE150, a Quanser, the twin rotor's thrust table) end to end
     through the batch runner and write parameter files and reports."""
-    from heli_id.demo import run_demo, write_manifests
+    from heli_id.workflows.demo import run_demo, write_manifests
 
     if manifests_dir:
         for p in write_manifests(manifests_dir, "datasets"):

@@ -39,14 +39,14 @@ def _check(output, report) -> None:
 def _write(t, u, column, output, report, meta, kind):
     import numpy as np
 
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
 
     if np.any(np.abs(u) > 1 + 1e-12) and column in ("u1", "u2"):
         click.echo("heli-id: warning: the signal exceeds the ±1 MU saturation", err=True)
     write_csv(output, {"t": t, column: u}, meta)
     written = [output]
     if report:
-        from heli_id.excitation import signal_document
+        from heli_id.simulation.excitation import signal_document
         from heli_id.report import write_report
 
         write_report(signal_document(t, u, column, kind, meta, command_line()), report)
@@ -63,7 +63,7 @@ def _write(t, u, column, output, report, meta, kind):
 @handle_errors
 def prbs(amplitude, offset, duration, dt, column, output, report, clock, bits, seed):
     """Maximum-length pseudo-random binary sequence (flat spectrum up to ~0.44/clock Hz)."""
-    from heli_id.excitation import prbs as make
+    from heli_id.simulation.excitation import prbs as make
 
     _check(output, report)
     t, u = make(duration, dt, clock, amplitude, offset, bits=bits, seed=seed)
@@ -84,7 +84,7 @@ def multisine(amplitude, offset, duration, dt, column, output, report, f_min, f_
               odd):
     """Schroeder-phased multisine over a frequency band (low crest factor). The CSV's
     metadata carry its ``period`` [s]: ``fit frf`` averages over the periods."""
-    from heli_id.excitation import multisine as make
+    from heli_id.simulation.excitation import multisine as make
 
     _check(output, report)
     period = period or duration

@@ -153,7 +153,7 @@ def make_command(name: str) -> click.Command:
              var, rig, figures, fig_format, **exp_opts):
         output = out_file
         from heli_id.api import run_fit
-        from heli_id.runner import json_document
+        from heli_id.workflows.runner import json_document
 
         for k in {o.name for o in exp.all_options() if o.repeatable} & set(exp_opts):
             exp_opts[k] = ",".join(exp_opts[k]) if exp_opts[k] else None
@@ -165,7 +165,7 @@ def make_command(name: str) -> click.Command:
             raise click.UsageError("--report and --no-report exclude each other")
         if output and not output.lower().endswith(".toml"):
             from heli_id.errors import InputError
-            from heli_id.runner import refuse_overwriting
+            from heli_id.workflows.runner import refuse_overwriting
 
             refuse_overwriting([output], list(data) + list(params))   # the worse mistake first
             raise InputError(f"-o {output}: the parameter file is TOML: give a name ending in "

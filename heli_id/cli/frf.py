@@ -13,9 +13,9 @@ def run_table(name, data, *, sets, inits, out_file, report, no_report, as_json, 
               var, figures, fig_format, exp_opts, params, rig):
     from heli_id.errors import InputError
     from heli_id.experiments.generic.frf import json_document, table
-    from heli_id.io.records import write_csv
+    from heli_id.io.csv import write_csv
     from heli_id.report.background import drawer
-    from heli_id.runner import json_safe, refuse_overwriting, run_experiment
+    from heli_id.workflows.runner import json_safe, refuse_overwriting, run_experiment
 
     from heli_id.cli.common import command_line, parse_init, parse_pairs
 

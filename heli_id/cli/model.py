@@ -57,8 +57,8 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
     """Equilibrium, exact-Jacobian linearisation (A, B, C, D), the 2×2 transfer matrix, poles,
     zeros, static gains and the relative size of the couplings (CE150); for a Quanser parameter
     file, the linearisation at hover in the K1, K2, K3 form."""
-    from heli_id import rigmodel
-    from heli_id.runner import json_safe
+    from heli_id.models import rig as rigmodel
+    from heli_id.workflows.runner import json_safe
 
     if elev is not None and u1 is not None:
         raise click.UsageError("give --elev or --u1, not both")
@@ -86,7 +86,7 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
     if frf_path and not report:
         raise click.UsageError("--frf draws the measured response in the report: give "
                                "--report FILE.pdf too")
-    from heli_id.runner import refuse_overwriting
+    from heli_id.workflows.runner import refuse_overwriting
 
     refuse_overwriting([output, report], [rig] + ([frf_path] if frf_path else []))
     m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
@@ -95,8 +95,9 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
     notes = []
     if report:
         from heli_id.report import write_report
+        from heli_id.workflows.linearize import linear_document
 
-        doc, notes = rigmodel.linear_document(res, command_line(), frf_path)
+        doc, notes = linear_document(res, command_line(), frf_path)
         write_report(doc, report)
     if output:
         rigmodel.save_mat(res, output)
@@ -130,10 +131,10 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
 def sampling(rig, elev, u1, setup, typical, report, as_json):
     """Sampling period from the Bode magnitude (3 % of peak = Nyquist) and from step responses
     (rise time over 4-10 samples), for every input-output pair (manual chapter 4)."""
-    from heli_id import rigmodel
+    from heli_id.models import rig as rigmodel
     from heli_id.models import ce150
     from heli_id.report.background import drawer
-    from heli_id.runner import json_safe
+    from heli_id.workflows.runner import json_safe
 
     from heli_id.io.atomic import check_outputs
 

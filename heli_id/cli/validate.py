@@ -52,24 +52,24 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
              from_equilibrium, columns, var, typical):
     """Simulate the identified model on a file of inputs (t, u1[, u2]; with --model the model
     file's inputs, from rest), or with --controller the closed loop on a file of references."""
-    from heli_id.io.records import write_csv
-    from heli_id.runner import refuse_overwriting
+    from heli_id.io.csv import write_csv
+    from heli_id.workflows.runner import refuse_overwriting
 
     refuse_overwriting([output], [rig, inputs] + [p for p in (controller, model) if p])
     if controller:
-        from heli_id.simulation import closed_loop_file
+        from heli_id.workflows.simulate import closed_loop_file
 
         out = closed_loop_file(rig, inputs, controller, typical=typical, resample=resample,
                                columns=columns, var=var, model=model)
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
     elif model:
-        from heli_id.simulation import model_file_open_loop
+        from heli_id.workflows.simulate import model_file_open_loop
 
         out = model_file_open_loop(rig, inputs, model, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs} --model {model}"}
     else:
-        from heli_id import rigmodel
+        from heli_id.models import rig as rigmodel
 
         m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
         note_typical(m)
@@ -114,8 +114,8 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
     of any model kind (a rig's merged file, fit tf, arx, greybox, ss) simulated open loop on
     each LOG's inputs, or with --controller in the loop with the log's controller; fit % and
     RMSE per output and record, residual tests, plots."""
-    from heli_id.runner import refuse_overwriting
-    from heli_id import validation
+    from heli_id.workflows.runner import refuse_overwriting
+    from heli_id.workflows import validate as validation
 
     if report and no_report:
         raise click.UsageError("--report and --no-report exclude each other")
@@ -137,7 +137,7 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
                                                   columns=columns, var=var, model=model,
                                                   window=(t_start, t_end))
         else:
-            from heli_id.model_validation import validate_file
+            from heli_id.workflows.validate_models import validate_file
 
             out = validate_file(rig, list(data), t_start=t_start, t_end=t_end, x0=x0,
                                 model=model, columns=columns, var=var, command=command_line(),
@@ -156,7 +156,7 @@ def _print(out, as_json: bool, report) -> None:
             click.echo(f"  {model}: " + ", ".join(f"{k} fit {v:.2f} %" for k, v in fits.items())
                        + " (closed loop)")
     else:
-        from heli_id.model_validation import validation_lines
+        from heli_id.fitting.validation_records import validation_lines
 
         for line in validation_lines(d.get("validation") or []):
             click.echo(f"  {line}")

@@ -23,7 +23,7 @@ import numpy as np
 
 from heli_id.errors import InputError
 from heli_id.io.params import Parameter, ParameterSet
-from heli_id.io.records import Record
+from heli_id.io.record import Record
 from heli_id.io.outcome import ExperimentResult  # noqa: F401 (the result type, re-exported)
 
 
@@ -168,7 +168,7 @@ class Experiment:
             if o.path and opts.get(o.name) is not None:
                 recs = (attached or {}).get(o.name)
                 if recs is None:
-                    from heli_id.io.records import load_records
+                    from heli_id.io.load import load_records
 
                     paths = opts[o.name] if o.multiple else [opts[o.name]]
                     recs = [r for p in paths for r in load_records(p, categorical=self.categorical)]

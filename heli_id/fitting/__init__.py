@@ -13,7 +13,7 @@
 from heli_id.fitting.result import FitResult
 from heli_id.fitting.linear import linear_lsq
 from heli_id.fitting.nonlinear import nonlinear_lsq, deterministic_starts
-from heli_id.fitting.steady import SteadyLevel, find_steady_levels
+from heli_id.fitting.signals.steady import SteadyLevel, find_steady_levels
 
 __all__ = ["FitResult", "linear_lsq", "nonlinear_lsq", "deterministic_starts",
            "SteadyLevel", "find_steady_levels"]

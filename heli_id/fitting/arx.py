@@ -234,7 +234,7 @@ def decimation_auto(u: np.ndarray, y: np.ndarray, T: float, level: float = 0.03,
     spectrum (the output's amplitude spectrum falls to 3 % of its peak at ω_N, q₀·T = π/ω_N);
     (2) ARX(2, 2, 1) on the block-mean copy at q₀, its continuous equivalent; (3) where that
     falls to 3 % of its peak is ω_N, Ts = π/ω_N, q = Ts/T, at most n/``min_samples``."""
-    from heli_id.fitting.decimation import block_means, decimation_factor
+    from heli_id.fitting.signals.decimation import block_means, decimation_factor
     from heli_id.fitting.tf import output_bandwidth
 
     qmax = max(1, y.size // min_samples)

@@ -1,4 +1,4 @@
-"""Nonlinear least squares on the project's Levenberg-Marquardt (:mod:`heli_id.fitting.lm`).
+"""Nonlinear least squares on the project's Levenberg-Marquardt (:mod:`heli_id.fitting.greybox.lm`).
 
 Marquardt's diagonal scaling and Nielsen's damping; bounds that keep physical parameters
 positive held by an active set. Not scipy's ``least_squares``: ``import scipy.optimize`` alone
@@ -116,7 +116,7 @@ def _gauss_newton_polish(rj, rr, res, lo, hi, steps: int = 6):
     """Full Gauss-Newton steps (least squares on J itself, not JᵀJ) from LM's end while they
     do not raise the cost: LM stops on the cost's relative gain, which in a flat valley (NIST's
     ENSO) leaves x short by 1e-6 relative at a gain of 1e-14; MINPACK's step tolerance goes on."""
-    from heli_id.fitting.lm import LMResult
+    from heli_id.fitting.greybox.lm import LMResult
 
     x, r, J = res.x, res.residual, res.jacobian
     c = float(r @ r)
@@ -140,10 +140,10 @@ def _gauss_newton_polish(rj, rr, res, lo, hi, steps: int = 6):
 
 
 def _solve(fun, x0, jac, bounds, x_scale, tol, max_nfev) -> tuple[_Solution, str]:
-    """The project's Levenberg-Marquardt (:mod:`heli_id.fitting.lm`: Marquardt's diagonal
+    """The project's Levenberg-Marquardt (:mod:`heli_id.fitting.greybox.lm`: Marquardt's diagonal
     scaling, bounds by an active set) on x/x_scale; the Jacobian the caller's, complex-step or
     finite differences."""
-    from heli_id.fitting.lm import fd_jacobian, levenberg_marquardt
+    from heli_id.fitting.greybox.lm import fd_jacobian, levenberg_marquardt
 
     p = x0.size
     sc = np.ones(p) if isinstance(x_scale, str) else np.asarray(x_scale, float) * np.ones(p)

@@ -17,7 +17,7 @@ same terms as in the sequential loop, grouped differently: the rounding is that 
 
 Compiled loop
 -------------
-Where a C compiler is there (the one :mod:`heli_id.fitting.compiled` finds; none with
+Where a C compiler is there (the one :mod:`heli_id.fitting.greybox.compiled` finds; none with
 ``HELI_ID_NO_COMPILE=1``) the sequential loop itself runs as a 20-line C function, built once
 into the kernel cache (``$HELI_ID_CACHE``, a file named by the hash of its source, the compiler
 and the machine, moved into place atomically) and called through ctypes: several times faster
@@ -75,7 +75,7 @@ def _build() -> str | None:
     import subprocess
     import tempfile
 
-    from heli_id.fitting.compiled import FLAGS, find_compiler
+    from heli_id.fitting.greybox.compiled import FLAGS, find_compiler
 
     cc = find_compiler()
     if cc is None:

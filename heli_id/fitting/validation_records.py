@@ -119,3 +119,8 @@ def carry_over_warnings(estimation_fit: float | Mapping[str, float],
                              "estimation record" for k, e, v in low)
             out.append(f"the model does not carry over to {r.file}: {said}; {CARRY_OVER_HINT}")
     return out
+
+
+def validation_lines(records: list[dict]) -> list[str]:
+    """The terminal lines of ``diagnostics.validation`` entries."""
+    return [ValidationRecord.from_json(r).text() for r in records]

@@ -3,7 +3,7 @@
 end to end: the result, the parameter set written, the records, the provenance).
 
 Plain data, defined here, below the experiments (:mod:`heli_id.experiments.base`), the
-runner (:mod:`heli_id.runner`) and the batch cache (:mod:`heli_id.io.cache`), which all
+runner (:mod:`heli_id.workflows.runner`) and the batch cache (:mod:`heli_id.workflows.batch.cache`), which all
 import them from here."""
 
 from __future__ import annotations

@@ -175,15 +175,11 @@ def _unit_form(unit: str) -> str:
 
 def rules(kind: str | None) -> tuple[dict[str, str], tuple[str, ...]]:
     """A rig kind's model parameters: their units, and those positive by their physics
-    (declared beside the parameters' definitions: ``UNITS`` and ``POSITIVE`` of the rig's
-    model). Another kind's file (a generic model's) names its own parameters: none."""
-    if kind == "ce150":
-        from heli_id.models import ce150 as model
-    elif kind == "quanser":
-        from heli_id.models import quanser as model
-    else:
-        return {}, ()
-    return model.UNITS, model.POSITIVE
+    (declared once, in :mod:`heli_id.io.schema`, which the rig models take them from).
+    Another kind's file (a generic model's) names its own parameters: none."""
+    from heli_id.io.schema import RULES
+
+    return RULES.get(kind or "", ({}, ()))
 
 
 def check_parameter(path: str, name: str, p: Parameter, kind: str | None = None) -> None:

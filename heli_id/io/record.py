@@ -1,6 +1,6 @@
 """The :class:`Record` type (one logged run) and the small helpers every loader shares.
 
-Loaders (:mod:`heli_id.io.records` for CSV and the dispatch, :mod:`heli_id.io.hdf5`,
+Loaders (:mod:`heli_id.io.csv` for CSV and the dispatch, :mod:`heli_id.io.hdf5`,
 :mod:`heli_id.io.matlab`) import this module; it imports none of them.
 """
 

@@ -38,15 +38,7 @@ OUTPUTS = ("y_elev", "y_azim")
 PARAMS = ("k_elev", "y_elev0", "k_azim", "y_azim0", "tau_g", "tau_gext", "a1", "b1", "a2",
           "b2", "I_elev", "B_elev", "I_azim", "B_azim", "T1", "T2", "K_r", "T0r", "Tpr",
           "K_gyro")
-UNITS = {"k_elev": "MU/rad", "y_elev0": "MU", "k_azim": "MU/rad", "y_azim0": "MU",
-         "tau_g": "N*m", "tau_gext": "N*m", "a1": "N*m/MU^2", "b1": "N*m/MU",
-         "a2": "N*m/MU^2", "b2": "N*m/MU", "kappa1": "N*m/MU", "s1": "MU", "kappa2": "N*m/MU",
-         "s2": "MU", "I_elev": "kg*m^2", "B_elev": "N*m*s", "I_azim": "kg*m^2",
-         "B_azim": "N*m*s", "T1": "s", "n1": "1", "T2": "s", "n2": "1", "K_r": "N*m/MU",
-         "T0r": "s", "Tpr": "s", "K_gyro": "N*m*s/(rad*MU)"}
-# the parameters whose value is positive by their physics (every parameter file read is
-# checked against UNITS and this, heli_id.io.params); the rest, offsets included, take any sign
-POSITIVE = ("tau_g", "I_elev", "I_azim", "T1", "T2", "n1", "n2", "T0r", "Tpr")
+from heli_id.io.schema import CE150_POSITIVE as POSITIVE, CE150_UNITS as UNITS  # noqa: E402,F401
 # typical values of the manual (chapter 3); every real rig differs
 TYPICAL = {"k_elev": 1 / np.pi, "y_elev0": -0.5, "k_azim": 1 / np.pi, "y_azim0": 0.0,
            "tau_g": 3.83e-2, "tau_gext": 0.0, "a1": 0.105, "b1": 0.00936, "a2": 0.033,

@@ -28,12 +28,7 @@ STATES = ("pitch", "elev", "travel", "pitch_rate", "elev_rate", "travel_rate")
 INPUTS = ("v_f", "v_b")
 PARAMS = ("K_f", "l_c", "l_h", "l_p", "m_c", "m_p", "g", "J_p", "J_e", "J_lambda", "V_dz",
           "B_p", "B_e", "B_lambda")
-UNITS = {"K_f": "N/V", "l_c": "m", "l_h": "m", "l_p": "m", "m_c": "kg", "m_p": "kg",
-         "g": "m/s^2", "J_p": "kg*m^2", "J_e": "kg*m^2", "J_lambda": "kg*m^2", "V_dz": "V",
-         "B_p": "N*m*s", "B_e": "N*m*s", "B_lambda": "N*m*s", "V_s0": "V", "V_hover": "V", "e_offset": "rad",
-         "K1": "1/(V*s^2)", "K2": "1/(V*s^2)", "K3": "1/s^2"}
-# positive by their physics (parameter files read are checked against UNITS and this)
-POSITIVE = ("K_f", "l_c", "l_h", "l_p", "m_c", "m_p", "g", "J_p", "J_e", "J_lambda")
+from heli_id.io.schema import QUANSER_POSITIVE as POSITIVE, QUANSER_UNITS as UNITS  # noqa: E402,F401
 # the geometry the course uses in both lab reports (reproduces both reports' Kf)
 COURSE_GEOMETRY = {"l_c": 0.46, "l_h": 0.66, "l_p": 0.175, "m_c": 1.92, "m_p": 0.72}
 GEOMETRY_KEYS = ("l_c", "l_h", "l_p", "m_c", "m_p")

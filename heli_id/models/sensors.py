@@ -3,7 +3,7 @@
 4096 counts per revolution: with kψ = 1/π MU/rad a quantum of 2/4096 MU ≈ 0.088°; body
 vibration noise is added before quantisation. Used by the virtual rig
 (:mod:`heli_id.virtual.ce150`) and by the rig model's simulated measurements
-(:mod:`heli_id.rigmodel`).
+(:mod:`heli_id.models.rig`).
 """
 
 from __future__ import annotations

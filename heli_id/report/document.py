@@ -222,7 +222,7 @@ def titled(doc: Document) -> Document:
 
 def from_outcome(outcome, title: str | None = None,
                  figures: Callable[[], list[Figure]] | None = None) -> Document:
-    """The report of one experiment run (:class:`heli_id.runner.Outcome`)."""
+    """The report of one experiment run (:class:`heli_id.workflows.runner.Outcome`)."""
     r = outcome.result
     files = [os.path.basename(i["path"]) for i in outcome.provenance.get("inputs", [])]
     rig = outcome.params.rig_id or ", ".join(files[:2]) + (" …" if len(files) > 2 else "") \

@@ -27,7 +27,7 @@ class Folder:
 
     def put(self, name: str, columns: Mapping[str, Any], extra: Mapping[str, Any] | None = None,
             precision: int = 7) -> None:
-        from heli_id.io.records import write_csv
+        from heli_id.io.csv import write_csv
 
         write_csv(self.path(name), columns, {**self.meta, **(extra or {})}, precision)
 

@@ -179,7 +179,7 @@ def _gyro(truth, rng, elev: float, rate: float, duration: float):
 def _prbs_log(truth, rng, elev: float, amplitude: float, clock: float, duration: float,
               seed: int):
     """Azimuth fixed, u1 a PRBS about the equilibrium of ``elev``."""
-    from heli_id.excitation import prbs
+    from heli_id.simulation.excitation import prbs
 
     eq = ce150.equilibrium(truth, elev=elev, config=ce150.AZIMUTH_FIXED)
     t, u1 = prbs(duration, DT, clock, amplitude, eq["u1"], seed=seed)
@@ -222,12 +222,12 @@ def controller_doc(eq) -> dict:
 
 
 def _closed_loop(truth, rng, duration: float = 60.0):
-    """Standard position, both PID loops closed (:mod:`heli_id.control`) on encoder
+    """Standard position, both PID loops closed (:mod:`heli_id.simulation.control`) on encoder
     readings; elevation reference steps 0.4 ↔ 0.6 rad every 10 s, azimuth 0 ↔ 0.5 rad every
     15 s. Returns the log's columns and the controller file."""
-    from heli_id.control import closed_loop, parse_loop
-    from heli_id.plants import CE150Plant
-    from heli_id.rigmodel import RigModel
+    from heli_id.simulation.control import closed_loop, parse_loop
+    from heli_id.simulation.plants import CE150Plant
+    from heli_id.models.rig import RigModel
 
     eq = ce150.equilibrium(truth, elev=0.4)
     t = np.arange(int(round(duration / DT))) * DT
@@ -334,7 +334,7 @@ def mimo_prbs(truth, rng, *, elev: float = 0.5, amplitude=(0.001, 0.01), clock=(
     """Standard position, u1 and u2 independent PRBS about the equilibrium at ``elev`` (the
     side rotor balancing the reaction torque): a 2×2 record for ``fit ss``. ``config`` sets
     the motor lags (default the rig's: second order). Returns (columns, equilibrium)."""
-    from heli_id.excitation import prbs
+    from heli_id.simulation.excitation import prbs
 
     config = config or ce150.STANDARD
     eq = ce150.equilibrium(truth, elev=elev, config=config)
@@ -353,7 +353,7 @@ def multisine_log(truth, rng, *, elev: float = 0.5, amplitude: float = 0.015,
     about the equilibrium at ``elev``; the metadata carry ``period`` as that command writes
     it. ``noise``: encoder noise and quantisation (else the exact output); ``odd``: odd
     harmonics only (the rig's even-order distortions then miss the excited lines)."""
-    from heli_id.excitation import multisine
+    from heli_id.simulation.excitation import multisine
 
     eq = ce150.equilibrium(truth, elev=elev, config=ce150.AZIMUTH_FIXED)
     t, u1 = multisine(period * periods, DT, f_min, f_max, amplitude, eq["u1"], period, odd)

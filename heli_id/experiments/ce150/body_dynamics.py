@@ -17,7 +17,7 @@ Methods (``--method``):
   ωn² = σ² + ωd², B = 2σ·I; standard errors from that fit (delta method).
 - ``nonlinear`` (default, manual 3.4.2): I, B and the initial state (ψ0, ψ'0) of
   I·ψ'' + Bψ·ψ' + τg·sin ψ = a1·u1·|u1| + b1·u1 fitted to every sample by simulation
-  (CasADi grey-box, :mod:`heli_id.fitting.greybox`), started from the peaks estimate.
+  (CasADi grey-box, :mod:`heli_id.fitting.greybox.engine`), started from the peaks estimate.
 
 The linear methods assume sin ψ ≈ ψ̄ + cos ψ̄·δψ: for a release amplitude A the pendulum's
 period grows by about A²/16, biasing I by about A²/8. The report compares the three methods
@@ -43,11 +43,12 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
 from heli_id.experiments.ce150.common import (OTHER_AXIS, angle, commands, extra_mass_torque,
                                               measured_output, require_axis, simulate_cost)
 from heli_id.fitting import linear_lsq
-from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord, fit_greybox
-from heli_id.fitting.noise import noise_level
-from heli_id.fitting.oscillation import damped_sinusoid_fit, dominant_period, find_maxima
+from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
+from heli_id.fitting.greybox.engine import fit_greybox
+from heli_id.fitting.signals.noise import noise_level
+from heli_id.fitting.signals.oscillation import damped_sinusoid_fit, dominant_period, find_maxima
 from heli_id.fitting.residuals import Trace, check_simulation
-from heli_id.fitting.steady import settled_value
+from heli_id.fitting.signals.steady import settled_value
 from heli_id.fitting.uncertainty import delta_method
 from heli_id.io.params import Parameter
 from heli_id.models import ce150

@@ -12,7 +12,7 @@ import numpy as np
 
 from heli_id.constants import GRAVITY
 from heli_id.errors import InputError
-from heli_id.io.records import Record
+from heli_id.io.record import Record
 from heli_id.models import ce150
 
 

@@ -40,7 +40,7 @@ from heli_id.experiments.ce150.common import (OTHER_AXIS, angle_from_record, ext
                                               require_axis)
 from heli_id.fitting import nonlinear_lsq
 from heli_id.fitting.residuals import fit_percent
-from heli_id.fitting.steady import settle_segment
+from heli_id.fitting.signals.steady import settle_segment
 from heli_id.report.figures import Figure, Series, Table, cost_figures
 
 

@@ -502,7 +502,7 @@ def validate_arx_file(params, records, *, t_start=None, t_end=None, x0=None, mod
     polynomials simulated on every record, prepared (operating point, decimation) as the fit
     prepared its records. ARX has no state: its simulation starts from the record's first
     samples (``x0`` "data")."""
-    from heli_id.model_validation import last_fit, source_path, windowed
+    from heli_id.experiments.generic.validating import last_fit, source_path, windowed
 
     path = source_path(params)
     if model or x0 not in (None, "data"):

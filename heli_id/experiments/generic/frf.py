@@ -154,7 +154,7 @@ def json_document(result: ExperimentResult) -> dict:
 
 def read_frf(path: str):
     """An FRF CSV of ``fit frf`` → (freq_hz, G, stderr, metadata)."""
-    from heli_id.io.records import load_records
+    from heli_id.io.load import load_records
 
     rec = load_records(path)[0]
     need = ("freq", "re", "im", "stderr")

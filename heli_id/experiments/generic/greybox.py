@@ -1,6 +1,6 @@
 """A user's grey-box model fitted to logs (``heli-id fit greybox DATA... --model FILE|NAME``),
 the way MATLAB's nlgreyest fits an idnlgrey model, on the engine of the CE150 dynamic
-experiments (heli_id.fitting.greybox).
+experiments (heli_id.fitting.greybox.engine).
 
 The model is a model file (states, inputs and outputs named like the data's columns,
 parameters with start values, bounds and units, an ode and optionally an output function;
@@ -65,8 +65,8 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics)
 from heli_id.experiments.generic.validating import (record_figure, validate_options,
                                                     validation_inputs, x0_mode)
-from heli_id.fitting.greybox_model import (build_problem, residual_weights,  # noqa: F401
-                                          simulate_model, spread_weights)
+from heli_id.fitting.greybox.modelfile import (build_problem, residual_weights, simulate_model,
+                                               spread_weights)
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
@@ -85,8 +85,8 @@ def horizon_pieces(model, preps, values, horizon: float):
     one joins the one before), every piece with all its initial states estimated, started
     from the data: measured states from the outputs, their rates from a local derivative
     (zero where the data say nothing). Returns the pieces and, per record, their count."""
-    from heli_id.fitting.greybox import GreyBoxRecord
-    from heli_id.fitting.shooting import data_states
+    from heli_id.fitting.greybox.problem import GreyBoxRecord
+    from heli_id.fitting.greybox.shooting import data_states
 
     if not (horizon > 0 and np.isfinite(horizon)):
         raise InputError(f"greybox: --horizon {horizon:g} s: give a positive duration")
@@ -265,7 +265,7 @@ class GreyBox(Experiment):
     def _solve(self, model, preps, values, fit, upstream, options):
         """The fit; with --weights noise refitted (from the solution) with the outputs'
         estimated noise levels until they settle (at most three refits)."""
-        from heli_id.fitting.greybox import fit_greybox
+        from heli_id.fitting.greybox.engine import fit_greybox
 
         w = spread_weights(preps) if options["weights"] != "none" else \
             np.ones(len(model.outputs))

@@ -167,7 +167,7 @@ class StateSpace(Experiment):
         return inputs, outputs, orders, sigs, Ts, offset, u0
 
     def _fit(self, records, upstream, options, init):
-        from heli_id.fitting.ssfit import fit_ss
+        from heli_id.fitting.ss.fit import fit_ss
 
         inputs, outputs, orders, sigs, Ts, offset, u0 = self._prepare(records, options)
         setup = dict(Ts=Ts, continuous=options["time"] == "continuous",
@@ -193,7 +193,7 @@ class StateSpace(Experiment):
     def _delays(self, spec, sigs, u0, Ts, orders, setup) -> list[int]:
         """Whole-sample delays per input; 'estimate': the best subspace start, per input in
         turn, over 0 … MAX_DELAY_S."""
-        from heli_id.fitting import subspace as sub
+        from heli_id.fitting.ss import subspace as sub
 
         d = [0 if v == "estimate" else int(round(v / Ts)) for v in spec.values()]
         for j, v in enumerate(spec.values()):
@@ -211,7 +211,7 @@ class StateSpace(Experiment):
 
     def _numbers(self, res, f, inputs, outputs, units, u0, delays, Ts):
         from heli_id.fitting import ss as ssm
-        from heli_id.fitting.ssfile import to_matrices
+        from heli_id.fitting.ss.file import to_matrices
 
         S, fit = f.model.setup, f.fit
         for k, name in enumerate(fit.names):
@@ -336,7 +336,7 @@ def shift(U, delays):
 
 
 def unit_ratio(a, b):
-    from heli_id.fitting.ssfit import unit_ratio as r
+    from heli_id.fitting.ss.fit import unit_ratio as r
 
     return r(a, b)
 
@@ -385,7 +385,7 @@ def model_bode(model, data, inputs, outputs, units, prefix: str = "ss") -> list[
 def validate_model(model, vrecs, inputs, outputs, u0, delays, Ts_fit, *, t_start, t_end, x0,
                    x0_fit=None, figures=None):
     """Validation records of a model on records (the ones ``--validate`` loaded)."""
-    from heli_id.fitting.ssfile import StoredModel, at_sample_time, simulate_record
+    from heli_id.fitting.ss.file import StoredModel, at_sample_time, simulate_record
 
     stored = StoredModel(model=model, inputs=inputs, outputs=outputs, u0=np.asarray(u0),
                          delays_s=np.asarray(delays) * Ts_fit,
@@ -420,7 +420,7 @@ def validate_ss(params, records, *, t_start=None, t_end=None, x0=None, model=Non
     one ValidationRecord per record, simulated from the initial state ``x0`` (estimate, fit,
     zero; None: the fit's own ``--x0``); ``figures``: a list to receive the measured-vs-model
     figures. A ``--model`` is refused: the file is the model."""
-    from heli_id.fitting.ssfile import from_matrices
+    from heli_id.fitting.ss.file import from_matrices
 
     if model:
         raise InputError("validate: a fit ss parameter file holds its matrices: --model is "

@@ -360,7 +360,7 @@ def swap_signs(d: Data, m, fp: float, inp: str, out: str) -> str:
 def validate_tf_file(params, records, *, t_start=None, t_end=None, x0=None, model=None):
     """``heli-id validate`` of a ``fit tf`` parameter file (the VALIDATORS entry "tf"): each
     output's num/den (delay, offset, ``[matrices.x0]``) simulated on every record."""
-    from heli_id.model_validation import last_fit, source_path, windowed
+    from heli_id.experiments.generic.validating import last_fit, source_path, windowed
 
     path = source_path(params)
     if model:

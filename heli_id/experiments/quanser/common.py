@@ -7,7 +7,7 @@ import numpy as np
 
 from heli_id.constants import GRAVITY
 from heli_id.errors import InputError
-from heli_id.io.records import Record
+from heli_id.io.record import Record
 from heli_id.models import quanser
 
 
@@ -19,7 +19,7 @@ ENCODER_COUNTS = {"elev": 4096, "pitch": 4096, "travel": 8192}
 def encoder_quantum(rec: Record, name: str) -> float:
     """The resolution [rad] of encoder ``name``: the step the log shows when it moves, else
     2π over its counts per revolution (metadata ``NAME_counts``, default the Quanser's)."""
-    from heli_id.fitting.noise import quantum
+    from heli_id.fitting.signals.noise import quantum
 
     q = quantum(rec.signal(name))
     if q > 0:

@@ -33,7 +33,7 @@ from heli_id.experiments.base import Experiment, ExperimentResult, Option, Param
 from heli_id.report.figures import Figure, Series, Table
 from heli_id.experiments.quanser.elevation_static import settled_points
 from heli_id.experiments.quanser.common import geometry
-from heli_id.fitting.oscillation import damped_sinusoid_fit, natural_frequency
+from heli_id.fitting.signals.oscillation import damped_sinusoid_fit, natural_frequency
 from heli_id.io.params import Parameter
 from heli_id.models import quanser
 

@@ -37,7 +37,7 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
 from heli_id.report.document import rounded
 from heli_id.report.figures import Figure, Series, Table
 from heli_id.fitting.uncertainty import block_mean_se
-from heli_id.fitting.oscillation import damped_sinusoid_fit
+from heli_id.fitting.signals.oscillation import damped_sinusoid_fit
 from heli_id.experiments.quanser.common import (elevation, geometry,
                                                  geometry_parameters, voltages)
 from heli_id.fitting import nonlinear_lsq

@@ -15,7 +15,7 @@ each simulation by ``x0``: ``estimate``, ``fit`` (the estimation record's fitted
 state, ``[matrices.x0]``), ``zero``, ``data``, or None: the fit's own ``--x0``); ``model`` is
 ``--model`` as given (None unless the user named one). The parameter file's path is
 ``params.sources``' (any value). The rig and grey-box entries may return a whole
-:class:`heli_id.validation.Validation` (their residual tests and diagnostics kept).
+:class:`heli_id.workflows.validate.Validation` (their residual tests and diagnostics kept).
 
 A kind a later issue adds registers itself here: ``VALIDATORS["ss"] = validate_ss`` (its
 module, :mod:`heli_id.experiments.generic.ss`, is imported on first use through
@@ -27,34 +27,18 @@ from __future__ import annotations
 import hashlib
 import importlib
 import os
-from typing import Any, Callable
+from typing import Callable
 
 from heli_id.errors import InputError
-from heli_id.fitting.validation_records import ValidationRecord, carry_over_warnings
-
-
-def source_path(params) -> str:
-    """The parameter file's path (every parameter of a file read alone names it)."""
-    paths = sorted(set(params.sources.values()))
-    if not paths:
-        raise InputError("validate: the parameter file holds no parameters")
-    return paths[0]
-
-
-def last_fit(params, kinds) -> dict[str, Any] | None:
-    """The last provenance entry of a fit of one of ``kinds``."""
-    return next((p for p in reversed(params.provenance) if p.get("experiment") in kinds), None)
-
-
-def windowed(records, t_start, t_end) -> list:
-    return [r.window(t_start, t_end) if "t" in r.columns else r for r in records]
+from heli_id.experiments.generic.validating import last_fit, source_path, windowed  # noqa: F401
+from heli_id.fitting.validation_records import carry_over_warnings
 
 
 # ------------------------------------------------------------------ rig and grey-box
 def validate_rig(params, records, *, t_start=None, t_end=None, x0=None, model=None,
                  setup: str = "auto", typical: bool = False):
     """A rig's merged file: the CE150 model on each record (initial state estimated)."""
-    from heli_id.validation import Validation, validate
+    from heli_id.workflows.validate import Validation, validate
 
     if model:
         return validate_greybox(params, records, t_start=t_start, t_end=t_end, x0=x0,
@@ -99,7 +83,7 @@ def recorded_model(params, path: str) -> str:
 
 def validate_greybox(params, records, *, t_start=None, t_end=None, x0=None, model=None):
     """A grey-box file (or a rig file with --model): its model with the file's values."""
-    from heli_id.validation import validate_model
+    from heli_id.workflows.validate import validate_model
 
     path = source_path(params)
     spec = model or recorded_model(params, path)
@@ -153,12 +137,12 @@ def validator(kind: str) -> Callable:
 def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=None,
                   model=None, columns=None, var=None, command: str = "", setup: str = "auto",
                   typical: bool = False):
-    """``heli-id validate PARAMS.toml LOG...``: one :class:`heli_id.validation.Validation`
+    """``heli-id validate PARAMS.toml LOG...``: one :class:`heli_id.workflows.validate.Validation`
     whose ``diagnostics.validation`` lists one record per log (per run of a log)."""
     from heli_id.io.params import read_params
-    from heli_id.io.records import load_records
-    from heli_id.runner import json_safe
-    from heli_id.validation import Validation, file_hashes
+    from heli_id.io.load import load_records
+    from heli_id.workflows.runner import json_safe
+    from heli_id.workflows.validate import Validation, file_hashes
 
     params = read_params(path)
     if not params.sources:
@@ -185,6 +169,3 @@ def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=No
                       if recs else [])
 
 
-def validation_lines(records: list[dict]) -> list[str]:
-    """The terminal lines of ``diagnostics.validation`` entries."""
-    return [ValidationRecord.from_json(r).text() for r in records]

@@ -13,7 +13,7 @@ of earlier batches included, and said).
 A failing run stops only the runs that depend on it. A run whose inputs (the hashes of its data
 and of the files its options name, its options, ``set`` and ``run``, the upstream values and
 matrices it reads, and the package version) are unchanged is reused from ``RIG/runs/NAME/``, a
-data-only cache (:mod:`heli_id.io.cache`) holding its results and its own report pages, so an
+data-only cache (:mod:`heli_id.workflows.batch.cache`) holding its results and its own report pages, so an
 unchanged rerun draws nothing (the rig report and comparison.pdf are redrawn only when what
 they show changed); ``force`` redoes every run, and an
 interrupted batch resumes where it stopped. ``baseline`` marks the parameters that moved beyond
@@ -37,7 +37,7 @@ from typing import Any, Callable
 
 from heli_id import experiments
 from heli_id.errors import HeliIdError, InputError
-from heli_id.io import cache
+from heli_id.workflows.batch import cache
 from heli_id.io.atomic import atomic_path, inside, read_nofollow, remove_stale, write_text
 from heli_id.io.params import ParameterSet, load_toml, read_params
 from heli_id.models.modelfile import is_path
@@ -248,7 +248,7 @@ class RigResult:
 
 def _execute(run: Run, merged: ParameterSet, man: Manifest, say):
     """Run one experiment: (outcome, None) or (None, failure message)."""
-    from heli_id.runner import run_experiment
+    from heli_id.workflows.runner import run_experiment
 
     say(f"[{man.rig_id}] {run.name}: running")
     try:

@@ -9,8 +9,8 @@ simulation error from an estimated initial state per record. **Prediction error*
 minimises the one-step prediction error of the innovations form x(k+1) = A_d x + B_d u + K e
 with the discrete innovations gain K estimated beside A, B, C, D.
 
-The start is the PO-MOESP model of :mod:`heli_id.fitting.subspace`; it is refined in the full
-parameterisation (every entry free, Levenberg–Marquardt of :mod:`heli_id.fitting.lm`: the
+The start is the PO-MOESP model of :mod:`heli_id.fitting.ss.subspace`; it is refined in the full
+parameterisation (every entry free, Levenberg–Marquardt of :mod:`heli_id.fitting.greybox.lm`: the
 similarity transforms are directions the minimum-norm step does not move along), then brought
 to a **canonical, identifiable form** and the optimum polished there: the real modal form, A
 block diagonal with a real pole λ or a pair [[σ, ω], [−ω, σ]] per block, each mode's state
@@ -29,8 +29,8 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm, logm
 
-from heli_id.fitting import subspace as sub
-from heli_id.fitting.lm import levenberg_marquardt
+from heli_id.fitting.ss import subspace as sub
+from heli_id.fitting.greybox.lm import levenberg_marquardt
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.fitting import ss, subspace as sub
+from heli_id.fitting import ss
+from heli_id.fitting.ss import subspace as sub
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,5 +1,5 @@
 """Compiled record loops for the grey-box engine: the SX step and output functions of
-:mod:`heli_id.fitting.sensitivity` generated as C by CasADi, a plain C loop over the samples
+:mod:`heli_id.fitting.greybox.sensitivity` generated as C by CasADi, a plain C loop over the samples
 around them, compiled once with the system's C compiler and cached on disk; called through
 ctypes. Without a compiler (or with ``HELI_ID_NO_COMPILE=1``) the same functions run in
 CasADi's virtual machine: identical numbers, several times slower on long records.

@@ -19,7 +19,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.io.records import Record, load_records
+from heli_id.io.record import Record
+from heli_id.io.load import load_records
 
 
 def parse_source(text: str) -> tuple[str, str | None]:
@@ -145,7 +146,7 @@ def write(path: str, cols: dict[str, np.ndarray], meta: dict) -> None:
     """CSV (``.csv``) or HDF5 (``.h5``/``.hdf5``), atomically."""
     ext = os.path.splitext(path)[1].lower()
     if ext == ".csv":
-        from heli_id.io.records import write_csv
+        from heli_id.io.csv import write_csv
 
         write_csv(path, cols, meta, precision=12)
         return

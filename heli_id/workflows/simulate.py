@@ -1,5 +1,5 @@
 """``heli-id simulate`` on a file of inputs or references: the CE150 model open loop
-(:func:`heli_id.rigmodel.simulate_file`), a model file's open loop (``--model``), or either in
+(:func:`heli_id.models.rig.simulate_file`), a model file's open loop (``--model``), or either in
 the loop with a controller file on a reference alone (a student tunes a PID against the
 identified model before trying it on the rig)."""
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.io.records import load_records
+from heli_id.io.load import load_records
 
 
 def closed_loop_file(rig_path: str, ref_path: str, controller: str, *, typical: bool = False,
@@ -17,8 +17,8 @@ def closed_loop_file(rig_path: str, ref_path: str, controller: str, *, typical: 
     """The loops of ``controller`` around the model of ``rig_path`` (the CE150's, or the model
     file ``model`` with its values) on the references of ``ref_path``: t, the references, the
     simulated inputs and outputs."""
-    from heli_id.control import check_loops, closed_loop, load_controller
-    from heli_id.validation import log_on_grid, loop_plants
+    from heli_id.simulation.control import check_loops, closed_loop, load_controller
+    from heli_id.workflows.validate import log_on_grid, loop_plants
 
     loops = load_controller(controller)
     (rec,) = load_records(ref_path, columns=columns, var=var)[:1]
@@ -35,8 +35,8 @@ def model_file_open_loop(rig_path: str, inputs_path: str, model_spec: str, *, co
                          var=None) -> dict[str, np.ndarray]:
     """A model file with the values of ``rig_path`` driven by the inputs of ``inputs_path``
     (columns named as the model's INPUTS), from rest: t, inputs, outputs and states."""
-    from heli_id.plants import ModelFilePlant
-    from heli_id.validation import model_and_values
+    from heli_id.simulation.plants import ModelFilePlant
+    from heli_id.workflows.validate import model_and_values
 
     model, values = model_and_values(rig_path, model_spec)
     (rec,) = load_records(inputs_path, columns=columns, var=var)[:1]

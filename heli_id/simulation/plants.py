@@ -1,4 +1,4 @@
-"""The identified models as plants a closed loop (:mod:`heli_id.control`) can drive: the CE150's
+"""The identified models as plants a closed loop (:mod:`heli_id.simulation.control`) can drive: the CE150's
 nonlinear model of a merged parameter file, its linearisation at an operating point, and a
 transfer function or ARX model from a ``fit tf`` or ``fit arx`` parameter file. Each steps one
 sample with its inputs held (zero-order hold) and starts settled at the log's first sample."""
@@ -14,7 +14,7 @@ from heli_id.models import ce150
 
 
 class CE150Plant:
-    """The nonlinear CE150 model (``spec/ce150.md``) of a :class:`heli_id.rigmodel.RigModel`:
+    """The nonlinear CE150 model (``spec/ce150.md``) of a :class:`heli_id.models.rig.RigModel`:
     inputs u1, u2 [MU]; outputs y_elev, y_azim [MU]; RK4 with 4 substeps per sample."""
 
     inputs = ("u1", "u2")

@@ -17,13 +17,14 @@ from typing import Any
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord, fit_greybox
+from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
+from heli_id.fitting.greybox.engine import fit_greybox
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
 from heli_id.fitting.validation_records import validation_record
-from heli_id.io.records import load_records
+from heli_id.io.load import load_records
 from heli_id.models import ce150
 from heli_id.report.figures import Figure, simulation_figures
-from heli_id.rigmodel import load_rig
+from heli_id.models.rig import load_rig
 
 TYPICAL_HINT = "use --typical"      # how the commands ask for the typical values
 
@@ -50,7 +51,7 @@ class Validation:
             fits = [f"{m}: " + ", ".join(f"{k} {v:.2f} %" for k, v in f.items())
                     for m, f in d["fit_percent_by_model"].items()]
         else:
-            from heli_id.model_validation import validation_lines
+            from heli_id.fitting.validation_records import validation_lines
 
             fits = validation_lines(d.get("validation") or [])
         return Document(f"heli-id validate — {self.inputs[1]['path']}",
@@ -92,7 +93,7 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
     """The CE150 model of ``rig_path`` on the first record of ``data_path`` (or on
     ``record``, already read and cut)."""
     from heli_id.io.params import read_params
-    from heli_id.rigmodel import not_a_ce150_file
+    from heli_id.models.rig import not_a_ce150_file
 
     what = not_a_ce150_file(read_params(rig_path), rig_path)
     if what:
@@ -140,14 +141,14 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
         yhat={ce150.OUTPUTS[i]: g.predictions[0][:, j] for j, i in enumerate(outs)},
         x0="estimate", single=False).to_json()]
     if m.filled:
-        from heli_id.rigmodel import typical_text
+        from heli_id.models.rig import typical_text
 
         warns.append(typical_text(m))
     inputs = []
     for p in (rig_path, data_path):
         with open(p, "rb") as fh:
             inputs.append({"path": p, "sha256": hashlib.sha256(fh.read()).hexdigest()})
-    from heli_id.runner import json_safe
+    from heli_id.workflows.runner import json_safe
 
     return Validation(json_safe(diags), figs, warns, inputs, command or "")
 
@@ -197,9 +198,9 @@ def validate_model(rig_path: str, data_path: str | None, model_spec: str, *,
     ``fit``: the fit's own (``[matrices.x0]``, held); by default as the file's fit treated
     them: fit % per output (all records together, and one validation record each), residual
     tests, plots."""
-    from heli_id.fitting.greybox_model import simulate_model
+    from heli_id.fitting.greybox.modelfile import simulate_model
     from heli_id.models.modelfile import prepare
-    from heli_id.runner import json_safe
+    from heli_id.workflows.runner import json_safe
 
     model, values = model_and_values(rig_path, model_spec)
     notes = []
@@ -284,8 +285,8 @@ def setup_for_loops(loops) -> str:
 def loop_plants(rig_path, loops, t, sig, linear: bool, compare, typical, model_spec):
     """(label, plant) of every model to put in the loop: the main one first (the CE150's
     nonlinear model, or the model file's), then its linearisation and the compared files."""
-    from heli_id.plants import (CE150Plant, ModelFilePlant, linearised_ce150,
-                                transfer_function_plant)
+    from heli_id.simulation.plants import (CE150Plant, ModelFilePlant, linearised_ce150,
+                                           transfer_function_plant)
 
     dt = float(t[1] - t[0])
     if model_spec:
@@ -312,7 +313,7 @@ def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, line
                          model: str | None = None, window=(None, None)) -> Validation:
     """The identified models in the loop with the log's controller, on the log's references:
     fit % of every loop's output and input against the log (manual 3.11.2, 5.1.3)."""
-    from heli_id.control import check_loops, closed_loop, load_controller
+    from heli_id.simulation.control import check_loops, closed_loop, load_controller
     from heli_id.report.figures import Figure, Series
 
     loops = load_controller(controller)
@@ -354,7 +355,7 @@ def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, line
     if filled:
         warns.append("typical values used for " + ", ".join(filled))
     inputs = file_hashes(rig_path, data_path, controller, *compare)
-    from heli_id.runner import json_safe
+    from heli_id.workflows.runner import json_safe
 
     paired = all(lp.output in sig and lp.input in sig for lp in loops)
     return Validation(json_safe(diags), figs, warns, inputs, command or "", paired=paired)

@@ -1,7 +1,7 @@
-"""A model file's grey-box problem for the engine (:mod:`heli_id.fitting.greybox`), its
+"""A model file's grey-box problem for the engine (:mod:`heli_id.fitting.greybox.engine`), its
 output weights, and a model simulated with fixed parameters on records: shared by
 ``fit greybox`` (:mod:`heli_id.experiments.generic.greybox`) and by ``validate`` /
-``simulate`` (:mod:`heli_id.validation`)."""
+``simulate`` (:mod:`heli_id.workflows.validate`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from heli_id.errors import FitError
 
 def build_problem(model, preps, values, fit, weights, upstream_se=None, substeps=None):
     """The engine's problem: the model's functions, the records, bounds and weights."""
-    from heli_id.fitting.greybox import GreyBoxProblem, GreyBoxRecord
+    from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
     from heli_id.models.modelfile import check_finite, substeps_for
 
     p0 = np.array([values[k] for k in model.parameters])
@@ -43,8 +43,8 @@ def residual_weights(preps, predictions) -> np.ndarray:
 
 def simulate_model(model, values, preps, weights=None):
     """The model with fixed parameter values on records (free initial states estimated):
-    a :class:`heli_id.fitting.greybox.GreyBoxFit` whose predictions are the simulations."""
-    from heli_id.fitting.greybox import fit_greybox
+    a :class:`heli_id.fitting.greybox.engine.GreyBoxFit` whose predictions are the simulations."""
+    from heli_id.fitting.greybox.engine import fit_greybox
 
     prob = build_problem(model, preps, values, [], spread_weights(preps) if weights is None
                          else weights)

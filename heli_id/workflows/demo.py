@@ -108,9 +108,9 @@ def _prepare(out: str) -> tuple[list[str], list[str]]:
 def _closed_loop(result, manifests) -> Iterator[str]:
     """The identified CE150 in the loop with the virtual rig's PID, against its closed-loop
     log (manual 3.11.2), the nonlinear and the linearised model on one plot."""
-    from heli_id.batch import load_manifest
+    from heli_id.workflows.batch import load_manifest
     from heli_id.report import write_report
-    from heli_id.validation import validate_closed_loop
+    from heli_id.workflows.validate import validate_closed_loop
 
     man = next((load_manifest(m) for m in manifests if load_manifest(m).rig_id == result.rig_id),
                None)
@@ -131,7 +131,7 @@ def _closed_loop(result, manifests) -> Iterator[str]:
 
 
 def run_demo(out: str) -> Iterator[str]:
-    from heli_id.batch import run_batch
+    from heli_id.workflows.batch import run_batch
 
     os.makedirs(out, exist_ok=True)
     manifests, made = _prepare(out)

@@ -4,7 +4,7 @@ S = ∂x/∂[x_start, p_fit] is propagated with the state through the very RK4 s
 simulates, S⁺ = (∂F/∂x)·S + [0, ∂F/∂p_fit], so one pass gives the outputs and their exact
 Jacobian, without automatic differentiation through the long graph. The step and output
 functions are SX (one flat expression each); whole records and shooting intervals are loops
-over them (:mod:`heli_id.fitting.compiled`).
+over them (:mod:`heli_id.fitting.greybox.compiled`).
 """
 
 from __future__ import annotations

@@ -14,7 +14,8 @@ from heli_id import experiments
 from heli_id.errors import InputError
 from heli_id.io.outcome import ExperimentResult, Outcome  # noqa: F401 (re-exported)
 from heli_id.io.params import ParameterSet, clean, merge_params
-from heli_id.io.records import Record, load_records
+from heli_id.io.record import Record
+from heli_id.io.load import load_records
 
 
 Runs = Sequence[str] | str | None

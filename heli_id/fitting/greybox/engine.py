@@ -10,12 +10,12 @@ Cost: ½·Σ_records Σ_k ‖w ⊙ (h(x_k, u_k, p) − y_k)‖².
 
 - ``shooting="single"``: x_k comes from simulating the record from its initial state; the
   residuals' Jacobian comes from forward sensitivities propagated with the state through the
-  same RK4 step (one pass, no AD through the long graph, :mod:`heli_id.fitting.sensitivity`);
-  Levenberg–Marquardt with bounds (:mod:`heli_id.fitting.lm`) keeps physical parameters
+  same RK4 step (one pass, no AD through the long graph, :mod:`heli_id.fitting.greybox.sensitivity`);
+  Levenberg–Marquardt with bounds (:mod:`heli_id.fitting.greybox.lm`) keeps physical parameters
   positive, one Jacobian per accepted step and a plain simulation per trial.
 - ``shooting="multiple"``: each record is cut into intervals, every interval started from its
   own state, continuity a constraint; nodes from the data, a frozen-node start and a
-  generalised Gauss–Newton (:mod:`heli_id.fitting.shooting`), then single shooting polishes.
+  generalised Gauss–Newton (:mod:`heli_id.fitting.greybox.shooting`), then single shooting polishes.
   Long, lightly damped or unstable records are then no longer a wildly nonlinear function of
   the parameters far from the optimum (Bock & Plitt 1984; Ljung, System Identification §12).
 - ``shooting="auto"``: single, unless the start shows it would be lost (a non-finite or
@@ -30,59 +30,16 @@ the single-shooting residuals at the solution (s²·(JᵀJ)⁻¹) and the result
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
 from heli_id.errors import FitError
 from heli_id.fitting.nonlinear import deterministic_starts
-from heli_id.fitting.compiled import record_loop
-from heli_id.fitting.sensitivity import rk4_step, sens_functions
+from heli_id.fitting.greybox.compiled import record_loop
+from heli_id.fitting.greybox.sensitivity import rk4_step, sens_functions
 from heli_id.fitting.result import FitResult, build_result, solve_scaled
-
-
-@dataclass
-class GreyBoxRecord:
-    """One record: uniform times t (N), inputs u (N×nu), measured outputs y (N×ny)."""
-
-    t: np.ndarray
-    u: np.ndarray
-    y: np.ndarray
-    x0: np.ndarray                       # initial state guess (all states)
-    x0_free: Sequence[bool]              # which initial states are estimated
-    label: str = ""
-
-    @property
-    def dt(self) -> float:
-        return float(self.t[1] - self.t[0])
-
-
-@dataclass
-class GreyBoxProblem:
-    """What to fit. ``param_names`` name the model's p vector; ``fit`` the fitted subset with
-    starting values; ``local`` those of them that take one value per record."""
-
-    f: Any                               # casadi Function (x, u, p) -> xdot (first output)
-    h: Any                               # casadi Function (x, u, p) -> y
-    param_names: Sequence[str]
-    values: dict[str, float]             # fixed values and starting values
-    fit: Sequence[str]
-    units: dict[str, str]
-    records: list[GreyBoxRecord]
-    local: Sequence[str] = ()
-    lower: dict[str, float] = field(default_factory=dict)
-    upper: dict[str, float] = field(default_factory=dict)
-    state_names: Sequence[str] = ()
-    state_units: Sequence[str] = ()
-    output_weights: np.ndarray | None = None
-    substeps: int = 1
-    upstream_se: dict[str, float] = field(default_factory=dict)   # fixed params' stderrs
-
-    def weights(self) -> np.ndarray:
-        """The output weights w (ny), ones when none are given: residuals are w ⊙ (ŷ − y)."""
-        ny = self.records[0].y.shape[1]
-        return np.ones(ny) if self.output_weights is None else \
-            np.asarray(self.output_weights, float)
+from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
 
 
 @dataclass(kw_only=True)
@@ -298,7 +255,7 @@ class Engine:
     """One problem's solvers (single and multiple shooting) and the finishing of a solution
     into a :class:`GreyBoxFit`.
 
-    The public part, what :mod:`heli_id.fitting.shooting` builds its lifted problem from:
+    The public part, what :mod:`heli_id.fitting.greybox.shooting` builds its lifted problem from:
     ``problem``, ``dims``, ``fit_index`` (indices into p of the fitted parameters), the
     decision vector's ``names``, ``start``, ``scale``, ``lower`` and ``upper`` (unscaled),
     :meth:`scaled_bounds`, :meth:`numeric_pieces`, :meth:`step_function`,
@@ -356,9 +313,9 @@ class Engine:
                 for p, x in self._lay.pieces(ca.DM(w))]
 
     def solve(self, z0: np.ndarray, shooting: str) -> GreyBoxFit:
-        """Single shooting from z0; or the lifted problem (:mod:`heli_id.fitting.shooting`)
+        """Single shooting from z0; or the lifted problem (:mod:`heli_id.fitting.greybox.shooting`)
         polished by single shooting (whose Jacobian gives the covariance)."""
-        from heli_id.fitting.shooting import lifted_solve
+        from heli_id.fitting.greybox.shooting import lifted_solve
 
         iters = 0
         if shooting == "multiple":
@@ -371,7 +328,7 @@ class Engine:
 
     def single(self, z0: np.ndarray):
         """Single shooting by Levenberg–Marquardt on the exact sensitivities (scaled z)."""
-        from heli_id.fitting.lm import levenberg_marquardt
+        from heli_id.fitting.greybox.lm import levenberg_marquardt
 
         lay, sc = self._lay, self._lay.scale
 
@@ -391,7 +348,7 @@ class Engine:
 
     def lift_reasons(self, z0: np.ndarray) -> list[str]:
         """Why single shooting from z0 would be lost (:func:`shooting.lift_reasons`)."""
-        from heli_id.fitting.shooting import data_states, eigen_scales, lift_reasons
+        from heli_id.fitting.greybox.shooting import data_states, eigen_scales, lift_reasons
 
         w0 = z0 * self._lay.scale
         with np.errstate(all="ignore"):
@@ -500,7 +457,7 @@ def _default_poor(g: GreyBoxFit, prob: GreyBoxProblem) -> bool:
     """Not converged, not finite, or an output simulated no better than its mean."""
     if not g.result.success or not np.isfinite(g.result.ssr):
         return True
-    from heli_id.fitting.shooting import output_fits
+    from heli_id.fitting.greybox.shooting import output_fits
 
     return bool(np.any(output_fits(prob, g.result.residuals) <= 0))
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heli_id.fitting.noise import difference_sigma, quantum
+from heli_id.fitting.signals.noise import difference_sigma, quantum
 from heli_id.fitting.uncertainty import block_mean_se
 
 

@@ -47,7 +47,7 @@ grid minima (the full product grid for N ≤ 2; factor by factor beyond, which o
 and the lab logs' third-order fits reaches the same optimum as the full grid at a twentieth of
 its evaluations).
 
-The local searches are the project's Levenberg-Marquardt (:mod:`heli_id.fitting.lm`) on
+The local searches are the project's Levenberg-Marquardt (:mod:`heli_id.fitting.greybox.lm`) on
 forward differences (central ones in the delay search), the linear solves QR of the column-scaled
 Ψ; nothing here imports scipy (``scipy.signal`` and ``scipy.optimize`` alone take seconds to
 import, more than a small fit's numbers).
@@ -65,7 +65,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from heli_id.errors import FitError
-from heli_id.fitting.lm import Search, least_squares_fd
+from heli_id.fitting.greybox.lm import Search, least_squares_fd
 from heli_id.fitting.recursion import held_input_states
 from heli_id.fitting.result import FitResult, build_result
 
@@ -387,7 +387,7 @@ def output_bandwidth(y, T: float, level: float = 0.03) -> float:
 
 def choose_decimation(y, T: float, level: float = 0.03, qmax: int = 50) -> int:
     """q with q·T ≈ π/ω_N (Ts = π/ω_N, chapter 4), ω_N the record's 3 % bandwidth."""
-    from heli_id.fitting.decimation import decimation_factor
+    from heli_id.fitting.signals.decimation import decimation_factor
 
     return decimation_factor(output_bandwidth(y, T, level), T, qmax)
 
@@ -395,7 +395,7 @@ def choose_decimation(y, T: float, level: float = 0.03, qmax: int = 50) -> int:
 def arx_start(u, y, T: float, N: int, M: int, q: int) -> np.ndarray:
     """ARX(N, M + 1, 1) with an offset on block-mean copies at q; its continuous poles
     s = ln z/(qT) (negative real z → ln|z|, unstable ones mirrored) as a denominator."""
-    from heli_id.fitting.decimation import block_means
+    from heli_id.fitting.signals.decimation import block_means
 
     yd, ud = block_means(y, q), block_means(u, q)
     n0 = max(N, M + 1)

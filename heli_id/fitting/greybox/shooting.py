@@ -1,4 +1,4 @@
-"""Multiple shooting for the grey-box engine (:mod:`heli_id.fitting.greybox`).
+"""Multiple shooting for the grey-box engine (:mod:`heli_id.fitting.greybox.engine`).
 
 Far from the optimum, a lightly damped, unstable or nearly integrating model makes the
 simulated output a wild function of the parameters; cutting each record into intervals, each
@@ -145,8 +145,8 @@ class _Record:
     nodes and the interval functions (with sensitivities, and without)."""
 
     def __init__(self, eng, r: int, p: np.ndarray):
-        from heli_id.fitting.compiled import record_loop
-        from heli_id.fitting.sensitivity import sens_functions
+        from heli_id.fitting.greybox.compiled import record_loop
+        from heli_id.fitting.greybox.sensitivity import sens_functions
 
         prob, dims = eng.problem, eng.dims
         rec = prob.records[r]
@@ -443,7 +443,7 @@ def lifted_solve(eng, z0: np.ndarray, max_iter: int = 100) -> tuple[np.ndarray, 
                                                                       dict[str, Any]]:
     """Stage A (z with the nodes frozen at the data), then stage B (the lifted problem).
     Returns the scaled decision vector z, the status, the iterations and what was done."""
-    from heli_id.fitting.lm import levenberg_marquardt
+    from heli_id.fitting.greybox.lm import levenberg_marquardt
 
     lo, hi = eng.scaled_bounds()
     L = _Lifted(eng, z0)

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from heli_id.fitting import ss, subspace as sub
+from heli_id.fitting import ss
+from heli_id.fitting.ss import subspace as sub
 from heli_id.fitting.result import FitResult, build_result
 
 

@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from heli_id.fitting.oscillation import find_maxima
+from heli_id.fitting.signals.oscillation import find_maxima
 
 
 def welch_dof(n: int, nperseg: int, noverlap: int | None = None,

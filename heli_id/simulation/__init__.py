@@ -1,0 +1,1 @@
+"""Simulation of identified models: controllers, plants, excitation signals."""
