@@ -262,7 +262,7 @@ def _loop():
 KERNEL = r"""
 import numpy as np
 import casadi as ca
-from heli_id.fitting import compiled
+from heli_id.fitting.greybox import compiled
 
 x, u, p = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("p", 1)
 step = ca.Function("stp", [x, u, p], [x + 0.01 * (p[0] * u[0] - x[0])])
