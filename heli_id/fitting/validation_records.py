@@ -18,7 +18,7 @@ initial-state mode of the simulation (``estimate``, ``fit``, ``zero``, ``data``,
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -40,13 +40,15 @@ class ValidationRecord:
     x0: str
     fit_percent: float | dict[str, float]
     rmse: float | dict[str, float]
+    units: dict[str, str] = field(default_factory=dict)   # the RMSE's unit per output
 
     def to_json(self) -> dict[str, Any]:
         def plain(v):
             return {k: float(x) for k, x in v.items()} if isinstance(v, dict) else float(v)
 
         return {"file": self.file, "window": [float(self.window[0]), float(self.window[1])],
-                "x0": self.x0, "fit_percent": plain(self.fit_percent), "rmse": plain(self.rmse)}
+                "x0": self.x0, "fit_percent": plain(self.fit_percent), "rmse": plain(self.rmse),
+                **({"rmse_unit": dict(self.units)} if self.units else {})}
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "ValidationRecord":
@@ -56,7 +58,14 @@ class ValidationRecord:
             return {k: float(x) for k, x in v.items()} if isinstance(v, Mapping) else float(v)
 
         return cls(file=str(d["file"]), window=(float(d["window"][0]), float(d["window"][1])),
-                   x0=str(d["x0"]), fit_percent=num(d["fit_percent"]), rmse=num(d["rmse"]))
+                   x0=str(d["x0"]), fit_percent=num(d["fit_percent"]), rmse=num(d["rmse"]),
+                   units={str(k): str(v) for k, v in (d.get("rmse_unit") or {}).items()})
+
+    def _units_by_output(self) -> dict[str, str]:
+        """The RMSE's units keyed as :meth:`by_output` keys (a one-output record: '')."""
+        if isinstance(self.rmse, dict):
+            return dict(self.units)
+        return {"": next(iter(self.units.values()), "")}
 
     def by_output(self, what: str = "fit_percent") -> dict[str, float]:
         """``fit_percent`` (or ``rmse``) keyed by output; a one-output record's key is ''."""
@@ -66,6 +75,7 @@ class ValidationRecord:
     def text(self, units: Mapping[str, str] | None = None) -> str:
         """One line for the terminal: the file, window, x0, and fit % and RMSE per output."""
         fp, rm = self.by_output(), self.by_output("rmse")
+        units = units or self._units_by_output()
         parts = [f"{(k + ' ') if k else ''}fit {fp[k]:.2f} %, RMSE {rm[k]:.4g}"
                  + (f" {(units or {}).get(k, '')}" if (units or {}).get(k) else "") for k in fp]
         return (f"validation on {self.file} [{self.window[0]:.6g} s, {self.window[1]:.6g} s], "
@@ -78,9 +88,11 @@ def rmse(y: np.ndarray, yhat: np.ndarray) -> float:
 
 
 def validation_record(*, file: str, t: np.ndarray, y: Mapping[str, np.ndarray],
-                      yhat: Mapping[str, np.ndarray], x0: str, single: bool) -> ValidationRecord:
+                      yhat: Mapping[str, np.ndarray], x0: str, single: bool,
+                      units: Mapping[str, str] | None = None) -> ValidationRecord:
     """The record of one validation: fit % and RMSE per output of ``y`` (measured) against
-    ``yhat`` (simulated), over the times ``t``; ``single``: plain numbers (one output)."""
+    ``yhat`` (simulated), over the times ``t``; ``single``: plain numbers (one output);
+    ``units``: each output's unit (the RMSE's; '1' or '' for none)."""
     names = list(y)
     if not names:
         raise ValueError("validation_record: no outputs")
@@ -92,11 +104,12 @@ def validation_record(*, file: str, t: np.ndarray, y: Mapping[str, np.ndarray],
     t = np.asarray(t, float)
     fp = {k: _fit_percent(y[k], yhat[k]) for k in names}
     rm = {k: rmse(y[k], yhat[k]) for k in names}
+    un = {k: str(u) for k, u in (units or {}).items() if k in names and u not in ("", "1")}
     if single:
         return ValidationRecord(file=file, window=(float(t[0]), float(t[-1])), x0=x0,
-                                fit_percent=fp[names[0]], rmse=rm[names[0]])
+                                fit_percent=fp[names[0]], rmse=rm[names[0]], units=un)
     return ValidationRecord(file=file, window=(float(t[0]), float(t[-1])), x0=x0,
-                            fit_percent=fp, rmse=rm)
+                            fit_percent=fp, rmse=rm, units=un)
 
 
 def carry_over_warnings(estimation_fit: float | Mapping[str, float],

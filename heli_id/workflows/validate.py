@@ -139,7 +139,8 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
     diags["validation"] = [validation_record(
         file=rec.label, t=t, y={ce150.OUTPUTS[i]: Y[:, j] for j, i in enumerate(outs)},
         yhat={ce150.OUTPUTS[i]: g.predictions[0][:, j] for j, i in enumerate(outs)},
-        x0="estimate", single=False).to_json()]
+        x0="estimate", single=False,
+        units={ce150.OUTPUTS[i]: rec.unit(ce150.OUTPUTS[i]) for i in outs}).to_json()]
     if m.filled:
         from heli_id.models.rig import typical_text
 

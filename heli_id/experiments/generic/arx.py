@@ -383,7 +383,8 @@ class Arx(Experiment):
         ys = {o: v.Y[:, j] for j, o in enumerate(outputs)}
         yh = {o: models[o].simulate(v.Y[:, j], v.U) for j, o in enumerate(outputs)}
         rec = validation_record(file=vrec.label, t=tv, y=ys, yhat=yh, x0="data",
-                                single=len(outputs) == 1)
+                                single=len(outputs) == 1,
+                                units={o: vrec.unit(o) for o in outputs})
         for o in outputs:
             res.figures.append(record_figure(f"arx_{o}", rec, tv, ys[o], yh[o], o,
                                              vrec.unit(o)))
@@ -531,7 +532,7 @@ def validate_arx_file(params, records, *, t_start=None, t_end=None, x0=None, mod
                 raise InputError(f"{path}: no ARX polynomials of {o}") from None
             yh[o] = arx_simulate(A, Bs, v.Y[:, j], v.U)
         r = validation_record(file=rec.label, t=tv, y=ys, yhat=yh, x0="data",
-                              single=len(outputs) == 1)
+                              single=len(outputs) == 1, units={o: rec.unit(o) for o in outputs})
         recs.append(r)
         figs += [record_figure(f"arx_{o}", r, tv, ys[o], yh[o], o, rec.unit(o)) for o in outputs]
     return recs, figs

@@ -461,7 +461,8 @@ def validate_greybox_record(model, values, vrec, mode: str, x0_fit, weights=None
     rec = validation_record(file=vrec.label, t=prep.t,
                             y={o: prep.Y[:, j] for j, o in enumerate(model.outputs)},
                             yhat={o: yp[:, j] for j, o in enumerate(model.outputs)},
-                            x0=mode, single=False)
+                            x0=mode, single=False,
+                            units={o: vrec.unit(o) for o in model.outputs})
     return rec, (prep, yp)
 
 

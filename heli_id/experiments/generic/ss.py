@@ -400,7 +400,8 @@ def validate_model(model, vrecs, inputs, outputs, u0, delays, Ts_fit, *, t_start
         yh = simulate_record(m, shift(U - stored.u0, d), Y, x0, stored.x0_fit)
         out.append(validation_record(file=rec.label, t=t, y=dict(zip(outputs, Y.T)),
                                      yhat=dict(zip(outputs, yh.T)), x0=x0,
-                                     single=len(outputs) == 1))
+                                     single=len(outputs) == 1,
+                                     units={y: rec.unit(y) for y in outputs}))
         if figures is not None:
             for a, y in enumerate(outputs):
                 fp = out[-1].fit_percent

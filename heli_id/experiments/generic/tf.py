@@ -256,7 +256,7 @@ class TransferFunction(Experiment):
                                                 initial_coefficients(m), fitted_offset(m),
                                                 m.setup.offset)
         rec = validation_record(file=vrec.label, t=v.t, y=ys, yhat=yh, x0=mode,
-                                single=len(models) == 1)
+                                single=len(models) == 1, units={o: vrec.unit(o) for o in models})
         for out in models:
             res.figures.append(record_figure(f"tf_{out}", rec, v.t, ys[out], yh[out], out,
                                              vrec.unit(out)))
@@ -398,7 +398,8 @@ def validate_tf_file(params, records, *, t_start=None, t_end=None, x0=None, mode
                                 T, u, ys[o], mode, mats.get("x0"),
                                 float(d.get("output_offset", 0.0) or 0.0),
                                 d.get("offset") == "estimated")
-        r = validation_record(file=rec.label, t=t, y=ys, yhat=yh, x0=mode, single=len(outs) == 1)
+        r = validation_record(file=rec.label, t=t, y=ys, yhat=yh, x0=mode, single=len(outs) == 1,
+                              units={o: rec.unit(o) for o in outs})
         recs.append(r)
         figs += [record_figure(f"tf_{o}", r, t, ys[o], yh[o], o, rec.unit(o)) for o in outs]
     return recs, figs
