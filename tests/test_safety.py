@@ -338,3 +338,11 @@ def test_convert_names_every_column_left_out(runner, tmp_path):
                                   str(tmp_path / f"{src}.csv")])
         assert res.exit_code == 0, res.output
         assert "left out of" in res.stderr and why in res.stderr, res.stderr
+
+
+def test_simulate_writes_only_a_csv(rig, runner, tmp_path):
+    res = runner.invoke(cli, ["simulate", rig["files"]["truth.toml"],
+                              rig["files"]["arx_prbs_validation.csv"], "--typical", "-o",
+                              str(tmp_path / "out.toml")])
+    assert "give a name ending in .csv" in _one_error_line(res)
+    assert not (tmp_path / "out.toml").exists()

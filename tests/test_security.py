@@ -447,3 +447,25 @@ def test_ctrl_c_of_parallel_rigs_stops_at_once(rig, tmp_path):
     assert len(list(tmp_path.glob("started-*"))) == 2     # the queued rig never started
     assert not list(tmp_path.glob("finished-*"))
     assert p.returncode != 0
+
+
+def test_a_replaced_recursion_kernel_is_rebuilt_not_loaded(tmp_path, monkeypatch):
+    """fit tf's and arx's compiled recursion is kept as the grey-box kernels are: a private
+    (0700) cache folder, the library's SHA-256 beside it, checked before every load."""
+    import stat
+
+    from heli_id.fitting import recursion
+
+    monkeypatch.setenv("HELI_ID_CACHE", str(tmp_path / "cache"))
+    lib = recursion._build()
+    if lib is None:
+        pytest.skip("no C compiler")
+    assert stat.S_IMODE(os.stat(os.path.dirname(lib)).st_mode) == 0o700
+    from heli_id.fitting.greybox.compiled import verified_library
+
+    planted = b"\x7fELF planted by someone else"
+    with open(lib, "wb") as fh:
+        fh.write(planted)
+    assert not verified_library(lib)
+    assert recursion._build() == lib               # rebuilt: the planted bytes never loaded
+    assert open(lib, "rb").read() != planted and verified_library(lib)

@@ -13,6 +13,7 @@ def run_table(name, data, *, sets, inits, out_file, report, no_report, as_json, 
               var, figures, fig_format, exp_opts, params, rig):
     from heli_id.errors import InputError
     from heli_id.experiments.generic.frf import json_document, table
+    from heli_id.io.atomic import check_outputs
     from heli_id.io.csv import write_csv
     from heli_id.report.background import drawer
     from heli_id.workflows.runner import json_safe, refuse_overwriting, run_experiment
@@ -27,6 +28,8 @@ def run_table(name, data, *, sets, inits, out_file, report, no_report, as_json, 
                          "table: give a name ending in .csv (it writes no parameter file)")
     report_path = None if no_report else (report or (
         os.path.splitext(out_file)[0] + ".pdf" if out_file else None))
+    check_outputs([("-o", out_file), ("--report", report_path), ("--figures", figures)],
+                  list(data) + list(params), {"--report": (".pdf",)}, ("--figures",))
     with drawer(report_path or figures) as draw:
         outcome = run_experiment(name, data, params=params, sets=parse_pairs(sets, "--set"),
                                  init=parse_init(inits), options=exp_opts, run=list(runs),

@@ -86,9 +86,8 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
     if frf_path and not report:
         raise click.UsageError("--frf draws the measured response in the report: give "
                                "--report FILE.pdf too")
-    from heli_id.workflows.runner import refuse_overwriting
-
-    refuse_overwriting([output, report], [rig] + ([frf_path] if frf_path else []))
+    check_outputs([("-o", output), ("--report", report)], [rig] + ([frf_path] if frf_path else []),
+                  {"-o": (".mat",), "--report": (".pdf",)})
     m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
     note_typical(m)
     res = rigmodel.linearize(m, elev=elev, u1=u1)

@@ -53,9 +53,10 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
     """Simulate the identified model on a file of inputs (t, u1[, u2]; with --model the model
     file's inputs, from rest), or with --controller the closed loop on a file of references."""
     from heli_id.io.csv import write_csv
-    from heli_id.workflows.runner import refuse_overwriting
+    from heli_id.io.atomic import check_outputs
 
-    refuse_overwriting([output], [rig, inputs] + [p for p in (controller, model) if p])
+    check_outputs([("-o", output)], [rig, inputs] + [p for p in (controller, model) if p],
+                  {"-o": (".csv",)})
     if controller:
         from heli_id.workflows.simulate import closed_loop_file
 
@@ -114,12 +115,14 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
     of any model kind (a rig's merged file, fit tf, arx, greybox, ss) simulated open loop on
     each LOG's inputs, or with --controller in the loop with the log's controller; fit % and
     RMSE per output and record, residual tests, plots."""
-    from heli_id.workflows.runner import refuse_overwriting
+    from heli_id.io.atomic import check_outputs
     from heli_id.workflows import validate as validation
 
     if report and no_report:
         raise click.UsageError("--report and --no-report exclude each other")
-    refuse_overwriting([report], [rig, *data, *compare] + [p for p in (controller, model) if p])
+    check_outputs([("--report", report)],
+                  [rig, *data, *compare] + [p for p in (controller, model) if p],
+                  {"--report": (".pdf",)})
     if x0 and controller:
         raise click.UsageError("--x0 is for open loop (in the loop the model starts settled at "
                                "the log's first sample)")

@@ -70,28 +70,28 @@ def _cache_root() -> str:
 
 
 def _build() -> str | None:
-    """The shared library's path, compiled once; None without a compiler or on failure."""
+    """The shared library's path, compiled once into the kernel cache and, as the grey-box
+    kernels are, verified by its SHA-256 before every load in a folder that is this user's
+    alone (:mod:`heli_id.fitting.greybox.compiled`); None without a compiler or on failure."""
     import shutil
     import subprocess
     import tempfile
 
-    from heli_id.fitting.greybox.compiled import FLAGS, find_compiler
+    from heli_id.fitting.greybox.compiled import (FLAGS, compiler_id, find_compiler,
+                                                  install_library, private_folder,
+                                                  verified_library)
 
     cc = find_compiler()
     if cc is None:
         return None
-    key = hashlib.sha256("|".join([_C, cc, *FLAGS, platform.machine(), sys.platform])
-                         .encode()).hexdigest()[:32]
+    key = hashlib.sha256("|".join([_C, compiler_id(cc), *FLAGS, platform.machine(),
+                                   sys.platform]).encode()).hexdigest()[:32]
     folder = _cache_root()
+    trusted = private_folder(folder)
     target = os.path.join(folder, f"rec_{key}.so")
-    if os.path.exists(target):
+    if trusted and verified_library(target):
         return target
-    try:
-        os.makedirs(folder, exist_ok=True)
-        parent = folder if os.access(folder, os.W_OK) else None
-    except OSError:
-        parent = None
-    tmp = tempfile.mkdtemp(prefix="build_", dir=parent)
+    tmp = tempfile.mkdtemp(prefix="heli-id-build-")            # private (0700)
     src, so = os.path.join(tmp, "rec.c"), os.path.join(tmp, "rec.so")
     with open(src, "w") as fh:
         fh.write(_C)
@@ -99,9 +99,9 @@ def _build() -> str | None:
     if r.returncode != 0:
         shutil.rmtree(tmp, ignore_errors=True)
         return None
-    if parent is None:
-        return so                        # this process only (the cache is not writable)
-    os.replace(so, target)
+    if not trusted:
+        return so                        # this process only (the cache is not usable)
+    install_library(so, target)
     shutil.rmtree(tmp, ignore_errors=True)
     return target
 

@@ -27,6 +27,9 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
 
 
+FFT_LAGS = 64      # beyond this many lags, xcorr takes them all from one FFT
+
+
 def xcorr(a: np.ndarray, b: np.ndarray, lags: np.ndarray) -> np.ndarray:
     """Sample cross-correlation of a(k) with b(k − τ) at the lags τ (means removed)."""
     a = a - a.mean()
@@ -35,6 +38,11 @@ def xcorr(a: np.ndarray, b: np.ndarray, lags: np.ndarray) -> np.ndarray:
     den = np.sqrt((a @ a) * (b @ b))
     if den == 0:
         return np.zeros(lags.size)
+    lags = np.asarray(lags, int)
+    if lags.size > FFT_LAGS:      # many lags (a dead-time search): all of them by one FFT,
+        size = 1 << int(2 * n - 1).bit_length()          # O(n log n) instead of O(n·lags)
+        c = np.fft.irfft(np.fft.rfft(a, size) * np.conj(np.fft.rfft(b, size)), size)
+        return c[lags % size] / den                      # c[k] = Σ a(j + k)·b(j), k < 0 wraps
     out = np.empty(lags.size)
     for i, k in enumerate(lags):
         if k >= 0:

@@ -235,8 +235,8 @@ def validate_model(rig_path: str, data_path: str | None, model_spec: str, *,
     diags["initial_states"] = [dict(zip(model.states, map(float, x))) for x in g.x0]
     diags["validation"] = [validation_record(
         file=p.label, t=p.t, y={o: p.Y[:, j] for j, o in enumerate(model.outputs)},
-        yhat={o: yp[:, j] for j, o in enumerate(model.outputs)}, x0=x0, single=False).to_json()
-        for p, yp in zip(preps, g.predictions)]
+        yhat={o: yp[:, j] for j, o in enumerate(model.outputs)}, x0=x0, single=False,
+        units=diags.get("units")).to_json() for p, yp in zip(preps, g.predictions)]
     inputs = file_hashes(rig_path, *sorted({r.path for r in recs})) + (
         [] if model.path.startswith(_bundled_dir()) else file_hashes(model.path))
     return Validation(json_safe(diags), figs, warns, inputs, command or "", notes)

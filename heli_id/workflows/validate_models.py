@@ -151,12 +151,16 @@ def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=No
     records = [r for d in data for r in load_records(d, columns=columns, var=var)]
     fn = validator(kind)
     extra = {"setup": setup, "typical": typical} if kind == "rig" else {}
+    if kind == "ss":
+        extra = {"figures": (ss_figures := [])}
     out = fn(params, records, t_start=t_start, t_end=t_end, x0=x0, model=model, **extra)
     if isinstance(out, Validation):
         out.command = command
         out.diagnostics = json_safe(out.diagnostics)
         return out
     recs, figs = (out, []) if isinstance(out, list) else (list(out[0]), list(out[1]))
+    if kind == "ss":
+        figs = ss_figures
     prov = last_fit(params, MODEL_KINDS) or {}
     est = (prov.get("diagnostics") or {}).get("fit_percent")
     warns = carry_over_warnings(est, recs) if isinstance(est, (int, float, dict)) else []

@@ -77,7 +77,7 @@ class FrequencyResponse(Experiment):
         from heli_id.fitting import frf
 
         rec = self.one_record(records)
-        t = rec.uniform_time(64, "a frequency response")
+        t = rec.uniform_time(64, "a frequency response", any_rate=True)
         inp, out = options["input"], options["output"]
         u, y = rec.signal(inp), rec.signal(out)
         if np.ptp(u) == 0:
@@ -110,6 +110,7 @@ class FrequencyResponse(Experiment):
                        "im": np.imag(est.G).tolist(), "stderr": est.stderr.tolist(),
                        "coherence": est.coherence.tolist()}
         res = ExperimentResult(experiment=self.name, parameters={}, diagnostics=diag)
+        res.warnings.extend(w for w in [rec.time_hint()] if w)
         res.warnings.extend(leakage_warnings(est))
         low = float(np.mean(est.coherence < 0.5))
         if est.method != "periodic" and low > 0.5:

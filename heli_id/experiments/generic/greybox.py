@@ -348,6 +348,8 @@ class GreyBox(Experiment):
         if vrecs:
             checked = self._validate(model, prob, g, options, vrecs, figs)
             diags["validation"] = [r.to_json() for r in checked]
+            # the first record's fit % under the key models-and-linear.md names (kept for scripts)
+            diags["validation_fit_percent"] = checked[0].fit_percent
             warns.extend(carry_over_warnings(diags["fit_percent"], checked))
         notes = fit_notes(prob, preps, len(whole), g, horizon) + policy
         warns.extend(w for w in (r.time_hint() for r in records) if w and model.rig_kind is None)

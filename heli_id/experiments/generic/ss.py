@@ -91,7 +91,7 @@ def parse_delays(text, inputs: list[str]) -> dict[str, float | str]:
 
 
 def record_signals(rec, inputs, outputs, need: int):
-    t = rec.uniform_time(need, "a state-space model")
+    t = rec.uniform_time(need, "a state-space model", any_rate=True)
     U = np.column_stack([rec.signal(u) for u in inputs])
     Y = np.column_stack([rec.signal(y) for y in outputs])
     return t, U, Y, float(np.median(np.diff(t)))
@@ -184,6 +184,7 @@ class StateSpace(Experiment):
             raise FitError(f"ss: {e}") from None
         res = ExperimentResult(experiment=self.name, parameters={},
                                diagnostics={"x0": options["x0"]})
+        res.warnings.extend(w for w in (r.time_hint() for r in records) if w)
         self._numbers(res, f, inputs, outputs, units, u0, delays, Ts)
         self._figures(res, f, records, sigs, data, inputs, outputs, units)
         if options.get("validate"):
@@ -326,6 +327,8 @@ class StateSpace(Experiment):
                               t_start=t0, t_end=t1, x0=vx0, figures=figs)
         res.figures.extend(figs)
         res.diagnostics["validation"] = [r.to_json() for r in recs]
+        # the first record's fit % under the key models-and-linear.md names (kept for scripts)
+        res.diagnostics["validation_fit_percent"] = recs[0].fit_percent
         res.warnings.extend(carry_over_warnings(res.diagnostics["fit_percent"], recs))
 
 

@@ -178,6 +178,8 @@ class TransferFunction(Experiment):
             mode = x0_mode(options)
             records = [self._validate(res, models, v, inp, mode) for v in vrecs]
             res.diagnostics["validation"] = [r.to_json() for r in records]
+            # the first record's fit % under the key models-and-linear.md names (kept for scripts)
+            res.diagnostics["validation_fit_percent"] = records[0].fit_percent
             res.warnings.extend(carry_over_warnings(res.diagnostics["fit_percent"], records))
         return res
 

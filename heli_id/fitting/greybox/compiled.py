@@ -130,7 +130,7 @@ def private_folder(folder: str) -> bool:
     return os.access(folder, os.W_OK)
 
 
-def _verified(lib: str) -> bool:
+def verified_library(lib: str) -> bool:
     """The library exists, is a regular file, and its bytes have the SHA-256 stored beside it
     (``NAME.so.sha256``); a mismatch is said once, and the library rebuilt."""
     from heli_id.io.atomic import read_nofollow
@@ -166,8 +166,6 @@ def _generate(funcs, source: str, folder: str) -> str:
 def _build(funcs, source: str) -> str | None:
     """The path of a shared library holding ``funcs`` and ``source``, built once and verified
     by its SHA-256 before every load; None when no compiler is there or the build fails."""
-    from heli_id.io.atomic import write_text
-
     cc = find_compiler()
     if cc is None:
         return None
@@ -176,7 +174,7 @@ def _build(funcs, source: str) -> str | None:
     folder = cache_dir()
     trusted = private_folder(folder)
     target = os.path.join(folder, f"k_{key}.so")
-    if trusted and _verified(target):
+    if trusted and verified_library(target):
         shutil.rmtree(tmp, ignore_errors=True)
         return target
     so = os.path.join(tmp, f"k_{key}.so")
@@ -187,14 +185,23 @@ def _build(funcs, source: str) -> str | None:
         return None
     if not trusted:
         return so                       # this process only (the folder is not usable)
+    install_library(so, target)
+    shutil.rmtree(tmp, ignore_errors=True)
+    return target
+
+
+def install_library(so: str, target: str) -> None:
+    """``so`` (built in a private folder) installed as ``target`` in the cache: its SHA-256
+    written beside it first (``NAME.so.sha256``, what :func:`verified_library` checks before
+    every load), then the library, by rename."""
+    from heli_id.io.atomic import write_text
+
     with open(so, "rb") as fh:
         digest = hashlib.sha256(fh.read()).hexdigest()
     write_text(target + ".sha256", digest + "\n")      # the hash first, then the library
-    staged = os.path.join(folder, f".k_{key}.{os.getpid()}.so")
+    staged = os.path.join(os.path.dirname(target), f".{os.path.basename(target)}.{os.getpid()}")
     shutil.copyfile(so, staged)
     os.replace(staged, target)
-    shutil.rmtree(tmp, ignore_errors=True)
-    return target
 
 
 class _Loop:
