@@ -398,12 +398,20 @@ def test_plain_tcp_to_another_host_is_warned_of():
 
 
 @pytest.mark.parametrize("address", ["notaurl", "tls://127.0.0.1:1"])
-def test_scheduler_errors_are_one_line(rig, runner, tmp_path, address):
+def test_scheduler_errors_are_one_line(rig, tmp_path, address):
+    """In a process of its own, with a time limit: dask's client keeps an event-loop thread
+    per process, and a test run once hung inside it after other tests (a hang is a failure
+    here, not a stalled suite)."""
     pytest.importorskip("distributed")
     m = _manifest(tmp_path / "m.toml", "r1", rig["files"]["calibration.csv"])
-    res = runner.invoke(cli, ["batch", m, "--out", str(tmp_path / "o"), "--scheduler", address])
-    line = _one_error_line(res)
-    assert f"--scheduler {address}: cannot connect" in line
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    r = subprocess.run([sys.executable, "-m", "heli_id", "batch", m, "--out",
+                        str(tmp_path / "o"), "--scheduler", address], capture_output=True,
+                       text=True, timeout=180, env=env, cwd=tmp_path)
+    errors = [ln for ln in r.stderr.splitlines() if "heli-id: error" in ln]
+    assert r.returncode == 1 and len(errors) == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    assert f"--scheduler {address}: cannot connect" in errors[0]
 
 
 # ------------------------------------------------------------------ Ctrl-C of --jobs
