@@ -73,12 +73,10 @@ def _build() -> str | None:
     """The shared library's path, compiled once into the kernel cache and, as the grey-box
     kernels are, verified by its SHA-256 before every load in a folder that is this user's
     alone (:mod:`heli_id.fitting.greybox.compiled`); None without a compiler or on failure."""
-    import shutil
-    import subprocess
     import tempfile
 
-    from heli_id.fitting.greybox.compiled import (FLAGS, compiler_id, find_compiler,
-                                                  install_library, private_folder,
+    from heli_id.fitting.greybox.compiled import (FLAGS, compile_into_cache, compiler_id,
+                                                  find_compiler, private_folder,
                                                   verified_library)
 
     cc = find_compiler()
@@ -91,19 +89,10 @@ def _build() -> str | None:
     target = os.path.join(folder, f"rec_{key}.so")
     if trusted and verified_library(target):
         return target
-    tmp = tempfile.mkdtemp(prefix="heli-id-build-")            # private (0700)
-    src, so = os.path.join(tmp, "rec.c"), os.path.join(tmp, "rec.so")
+    src = os.path.join(tempfile.mkdtemp(prefix="heli-id-build-"), "rec.c")   # private (0700)
     with open(src, "w") as fh:
         fh.write(_C)
-    r = subprocess.run([cc, *FLAGS, src, "-o", so], capture_output=True, text=True)
-    if r.returncode != 0:
-        shutil.rmtree(tmp, ignore_errors=True)
-        return None
-    if not trusted:
-        return so                        # this process only (the cache is not usable)
-    install_library(so, target)
-    shutil.rmtree(tmp, ignore_errors=True)
-    return target
+    return compile_into_cache(cc, src, target, trusted)
 
 
 def _compiled():

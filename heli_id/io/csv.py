@@ -21,7 +21,7 @@ import numpy as np
 
 from heli_id.errors import InputError
 from heli_id.io.record import (HDF5_SIGNATURE, Record, check_time, column_hint,  # noqa: F401
-                               metadata_entry, parse_value, sha256_hex)
+                               metadata_entry, parse_value, read_bytes, sha256_hex)
 from heli_id.io.units import factor, split_name_unit
 
 _DELIMITERS = (",", ";", "\t")
@@ -198,18 +198,6 @@ def load_csv(path: str, data: bytes | None = None, categorical: Iterable[str] = 
                  stated=tuple((n, u) for n, _, u in cols if u))
     check_time(rec)
     return rec
-
-
-def read_bytes(path: str) -> bytes:
-    try:
-        with open(path, "rb") as fh:
-            return fh.read()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, not a data file") from None
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})") from None
 
 
 HUGE = 1e150          # beyond it x² > 1e300: a sum of squares of a record overflows a double

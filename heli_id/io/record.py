@@ -272,6 +272,20 @@ def metadata_entry(where: str, key_text: str, value_text: str) -> tuple[str, Any
     return key, value
 
 
+def read_bytes(path: str, limit: int | None = None) -> bytes:
+    """A data file's bytes (its first ``limit`` only, when given), or one line saying why
+    they cannot be read."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read() if limit is None else fh.read(limit)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, not a data file") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+
+
 def sha256_hex(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 

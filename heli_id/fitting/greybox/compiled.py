@@ -177,9 +177,17 @@ def _build(funcs, source: str) -> str | None:
     if trusted and verified_library(target):
         shutil.rmtree(tmp, ignore_errors=True)
         return target
-    so = os.path.join(tmp, f"k_{key}.so")
-    r = subprocess.run([cc, *FLAGS, os.path.join(tmp, "kernel.c"), "-o", so, "-lm"],
-                       capture_output=True, text=True)
+    return compile_into_cache(cc, os.path.join(tmp, "kernel.c"), target, trusted, ("-lm",))
+
+
+def compile_into_cache(cc: str, src: str, target: str, trusted: bool,
+                       libs: tuple[str, ...] = ()) -> str | None:
+    """``src`` (in a private build folder, removed after) compiled and installed as the
+    cache's ``target``: its path; the build folder's copy, for this process only, when the
+    cache is not ``trusted``; None when the build fails."""
+    tmp = os.path.dirname(src)
+    so = os.path.join(tmp, os.path.basename(target))
+    r = subprocess.run([cc, *FLAGS, src, "-o", so, *libs], capture_output=True, text=True)
     if r.returncode != 0:
         shutil.rmtree(tmp, ignore_errors=True)
         return None

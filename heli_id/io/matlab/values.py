@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.io.record import HDF5_SIGNATURE
+from heli_id.io.record import HDF5_SIGNATURE, read_bytes
 
 MAT5_VERSION = 0x0100
 MAT73_VERSION = 0x0200
@@ -291,15 +291,7 @@ def _read_h5(path: str) -> dict:
 
 def read_variables(path: str):
     """(format, header text, compressed, {name: neutral value}) of a .mat file."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(520)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, not a data file") from None
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+    head = read_bytes(path, 520)
     fmt = mat_format(head)
     if fmt is None:
         if head[:8] == HDF5_SIGNATURE:
