@@ -70,7 +70,7 @@ def test_output_error_on_the_published_example_with_noise():
         (1500, 2))
     f = fit_ss([(u, y)], [4], names_in=["u1", "u2"], names_out=["y1", "y2"],
                units=(["1", "1"], ["1", "1"]), Ts=1.0, continuous=False, pem=False, x0=True,
-               offset=False, direct=True)
+               offset=False, direct=True, structure="coupled")
     true = np.linalg.eigvals(A_VODM)
     for p in f.poles_discrete:
         z = complex(p["re"], p["im"])
@@ -142,6 +142,7 @@ def test_fit_ss_validates_on_a_second_record(tmp_path):
     assert val["file"].endswith("mimo_val.csv")
     assert val["fit_percent"]["y_elev"] >= 95 and val["fit_percent"]["y_azim"] >= 95
     assert 4 <= d["order"] <= 6
+    assert d["structure"] == "coupled" and d["shared_modes"]     # elevation sees azimuth modes
     params = read_params(out)
     again = validate_ss(params, load_records(files[1]), x0="estimate")[0]
     for y in ("y_elev", "y_azim"):
@@ -264,7 +265,7 @@ def test_prediction_error_with_an_innovations_gain():
     y = sub.simulate(pred, np.hstack([u, e]))
     f = fit_ss([(u, y)], [4], names_in=["u1", "u2"], names_out=["y1", "y2"],
                units=(["1", "1"], ["1", "1"]), Ts=1.0, continuous=False, pem=True, x0=True,
-               offset=False, direct=True)
+               offset=False, direct=True, structure="coupled")
     true = np.linalg.eigvals(A_VODM)
     for p in f.poles_discrete:
         z = complex(p["re"], p["im"])

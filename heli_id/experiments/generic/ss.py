@@ -118,6 +118,10 @@ class StateSpace(Experiment):
                "innovations gain K", choices=("oe", "pem")),
         Option("time", str, "continuous", "continuous-time A, B (ZOH at Ts) or discrete at Ts",
                choices=("continuous", "discrete")),
+        Option("structure", str, "auto", "coupled: modes shared by the outputs (ssest's full "
+               "form); per-output: each output its own modes, driven by every input; auto: "
+               "coupled when the record shows a mode in two outputs at >= 3 stderr",
+               choices=("auto", "coupled", "per-output")),
         Option("x0", str, "estimate", "initial state per record: estimated, or zero",
                choices=("estimate", "zero")),
         Option("delay", str, None, "input delay INPUT=SECONDS or INPUT=estimate (repeatable), "
@@ -179,13 +183,16 @@ class StateSpace(Experiment):
         data = [(shift(U - u0, delays), Y) for _, U, Y, _ in sigs]
         units = ([records[0].unit(u) for u in inputs], [records[0].unit(y) for y in outputs])
         try:
-            f = fit_ss(data, orders, names_in=inputs, names_out=outputs, units=units, **setup)
+            f = fit_ss(data, orders, names_in=inputs, names_out=outputs, units=units,
+                       structure=options["structure"], **setup)
         except (ValueError, np.linalg.LinAlgError) as e:
             raise FitError(f"ss: {e}") from None
         res = ExperimentResult(experiment=self.name, parameters={},
                                diagnostics={"x0": options["x0"]})
         res.warnings.extend(w for w in (r.time_hint() for r in records) if w)
         self._numbers(res, f, inputs, outputs, units, u0, delays, Ts)
+        if len(outputs) > 1:
+            res.notes.append(structure_note(f, options["structure"]))
         self._figures(res, f, records, sigs, data, inputs, outputs, units)
         if options.get("validate"):
             self._validation(res, f, options, inputs, outputs, u0, delays, Ts)
@@ -241,7 +248,8 @@ class StateSpace(Experiment):
             "static_gain": gain, "singular_values": [float(v) for v in f.singular_values],
             "delays_s": dict(zip(inputs, (np.asarray(delays) * Ts).tolist())),
             "offset": "estimated" if S.offset else "none", "refinement": f.status,
-            "decimation_for_start": f.decimation,
+            "decimation_for_start": f.decimation, "structure": f.structure,
+            "shared_modes": [{"entry": n, "value": v, "stderr": e} for n, v, e in f.shared],
             "orders": [{"n": t.n, "singular_value": t.singular_value, "start_fit": t.start_fit,
                         "fit": t.fit, "bic": t.bic} for t in f.trials]})
         res.tables.append(Table("orders (fit % per output: subspace start → refined)",
@@ -330,6 +338,22 @@ class StateSpace(Experiment):
         # the first record's fit % under the key models-and-linear.md names (kept for scripts)
         res.diagnostics["validation_fit_percent"] = recs[0].fit_percent
         res.warnings.extend(carry_over_warnings(res.diagnostics["fit_percent"], recs))
+
+
+def structure_note(f, asked: str) -> str:
+    """Which structure the model has, and why (auto: the shared modes the record shows)."""
+    if f.structure == "coupled":
+        why = ("asked for" if asked == "coupled" else
+               "a mode shows in a second output: " + ", ".join(
+                   f"{n} = {v:.3g} ± {e:.2g}" for n, v, e in f.shared[:4])
+               if f.shared else "every output needs a state of its own for per-output")
+        return f"structure: coupled (modes shared by the outputs; {why})"
+    why = ("asked for" if asked == "per-output" else
+           "the coupled fit showed no mode in a second output beyond 3 standard errors, and "
+           "a shared mode the record cannot determine carries one output's drift into "
+           "another on the next record")
+    return (f"structure: per-output (each output its own modes, driven by every input; "
+            f"{why}; --structure coupled shares them)")
 
 
 def shift(U, delays):

@@ -198,9 +198,12 @@ def refine_full(model: Model, records, max_iter: int = 200, weights=None):
 # ---------------------------------------------------------------- canonical form
 @dataclass(frozen=True)
 class Canonical:
-    """The real modal form's structure: per block its size (1 or 2) and reference output."""
+    """The real modal form's structure: per block its size (1 or 2) and reference output;
+    ``own``: every mode seen by its reference output only (the per-output structure: the
+    other outputs' entries of C held at 0)."""
 
     blocks: tuple[tuple[int, int], ...]
+    own: bool = False
 
 
 def to_modal(model: Model) -> tuple[Model, Canonical]:
@@ -242,7 +245,7 @@ def fixed_c(canon: Canonical, l: int, n: int) -> np.ndarray:
     fixed = np.zeros((l, n), bool)
     k = 0
     for size, r in canon.blocks:
-        fixed[r, k:k + size] = True
+        fixed[r if not canon.own else slice(None), k:k + size] = True
         k += size
     return fixed
 
@@ -341,9 +344,12 @@ def canonical_stderr(S: Setup, canon: Canonical, stderr: np.ndarray, nrec: int) 
     return Model(setup=S, A=A, B=B, C=C, D=rest.D, K=rest.K, x0=rest.x0, offset=rest.offset)
 
 
-def refine_canonical(model: Model, records, max_iter: int = 100, weights=None):
-    """The model in the modal form, polished there; (model, structure, LM result)."""
+def refine_canonical(model: Model, records, max_iter: int = 100, weights=None,
+                     own: bool = False):
+    """The model in the modal form, polished there; (model, structure, LM result, residual
+    function). ``own``: each mode kept to its reference output (:class:`Canonical`)."""
     modal, canon = to_modal(model)
+    canon = Canonical(canon.blocks, own)
     S, nrec = model.setup, len(records)
 
     def fun(th):

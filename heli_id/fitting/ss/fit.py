@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg import block_diag
 
 from heli_id.fitting import ss
 from heli_id.fitting.ss import subspace as sub
@@ -43,6 +44,8 @@ class SSFit:
     trials: list[OrderTrial] = field(default_factory=list)
     status: str = ""
     decimation: int = 1               # of the subspace start
+    structure: str = "coupled"        # or "per-output"
+    shared: list[tuple[str, float, float]] = field(default_factory=list)   # (C entry, value, se)
 
 
 def _bic(r: np.ndarray, p: int) -> float:
@@ -78,36 +81,162 @@ def _single_thread():
     return threadpool_limits(1)
 
 
+STRUCTURES = ("auto", "coupled", "per-output")
+SHARED_Z = 3.0      # a mode counts as shared when a second output sees it at ≥ 3 stderr
+
+
 def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
-           **setup) -> SSFit:
+           structure: str = "auto", **setup) -> SSFit:
     """``records``: [(u N×m, y N×l)] (delays applied); ``orders``: the orders to try;
     ``setup``: the :class:`heli_id.fitting.ss.Setup` fields but ``n``; ``units``:
-    ``(input units, output units)``. The order is the one of the lowest BIC among the
-    subspace starts; only that start is refined."""
+    ``(input units, output units)``; ``structure``: ``coupled`` (modes shared by the
+    outputs, as ``ssest``'s full form: :func:`fit_coupled`), ``per-output`` (each output its
+    own modes, driven by every input: :func:`fit_per_output`) or ``auto``: coupled when the
+    record determines a shared mode (:func:`shared_modes`), else per-output."""
+    if structure not in STRUCTURES:
+        raise ValueError(f"structure {structure!r}: one of {', '.join(STRUCTURES)}")
     with _single_thread():
         m, l = records[0][0].shape[1], records[0][1].shape[1]
         setup = dict(setup, m=m, l=l)
-        q, sv, starts = starts_for(records, orders, setup)
-        trials, best = [], None
-        for n, (model, fits) in starts.items():
-            S = model.setup
-            bic = _bic(ss.residuals(model, records), dimension(S, len(records)))
-            trials.append(OrderTrial(n=n, singular_value=float(sv[n - 1]) if n <= sv.size
-                                     else float("nan"), start_fit=fits, fit=fits, bic=bic,
-                                     status="start"))
-            if np.isfinite(bic) and (best is None or bic < best[0]):
-                best = (bic, model)
-        if best is None:
-            raise ValueError("no order gave a model that simulates the records")
-        w = output_weights(best[1], records)
-        model, status = refine(best[1], records, max_iter, w)
-        w = output_weights(model, records)            # once more, from the refined residuals
-        out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
-        out.decimation = q
-        for t in trials:
-            if t.n == model.setup.n:
-                t.fit, t.status = list(out.fit_percent), out.status
-        return out
+        args = (records, orders, names_in, names_out, units, max_iter, setup)
+        if structure == "per-output" and l > 1:
+            return fit_per_output(*args)
+        coupled = fit_coupled(*args)
+        coupled.shared = shared_modes(coupled.fit)
+        if structure == "coupled" or l == 1 or coupled.shared or min(orders) < l:
+            return coupled
+        return fit_per_output(*args)
+
+
+def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
+    """The entries of C by which an output sees a mode of another one (the canonical form's
+    free entries of C), where they stand ≥ SHARED_Z standard errors from 0."""
+    return [(n, float(v), float(s)) for n, v, s in zip(fit.names, fit.values, fit.stderr)
+            if n.startswith("C_") and np.isfinite(s) and abs(v) >= SHARED_Z * s]
+
+
+def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup) -> SSFit:
+    """The order is the one of the lowest BIC among the subspace starts; only that start is
+    refined."""
+    q, sv, starts = starts_for(records, orders, setup)
+    trials, best = [], None
+    for n, (model, fits) in starts.items():
+        S = model.setup
+        bic = _bic(ss.residuals(model, records), dimension(S, len(records)))
+        trials.append(OrderTrial(n=n, singular_value=float(sv[n - 1]) if n <= sv.size
+                                 else float("nan"), start_fit=fits, fit=fits, bic=bic,
+                                 status="start"))
+        if np.isfinite(bic) and (best is None or bic < best[0]):
+            best = (bic, model)
+    if best is None:
+        raise ValueError("no order gave a model that simulates the records")
+    w = output_weights(best[1], records)
+    model, status = refine(best[1], records, max_iter, w)
+    w = output_weights(model, records)            # once more, from the refined residuals
+    out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
+    out.decimation = q
+    for t in trials:
+        if t.n == model.setup.n:
+            t.fit, t.status = list(out.fit_percent), out.status
+    return out
+
+
+def split_order(n: int, gains: list[float]) -> list[int]:
+    """n states over the outputs as evenly as they go; the odd ones to the outputs whose
+    fit gains most from one more (``gains``: ln SSR drop per output)."""
+    l = len(gains)
+    base, extra = divmod(n, l)
+    ks = [base] * l
+    for i in np.argsort(gains)[::-1][:extra]:
+        ks[int(i)] += 1
+    return ks
+
+
+def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup) -> SSFit:
+    """Each output's model from every input (a MISO model per output, as a MATLAB user fits
+    them one by one), the n states split evenly over the outputs (:func:`split_order`), then
+    polished jointly as one block-diagonal model (its covariance the joint one). A mode is
+    seen by its own output only: a helicopter's pitch does not integrate its yaw angle, as a
+    coupled fit on a log where both drift lets it (`--structure coupled` shares modes)."""
+    l = setup["l"]
+    if min(orders) < l:
+        raise ValueError(f"order {min(orders)} is below the number of outputs ({l}): the "
+                         "per-output structure gives every output a state of its own "
+                         "(--structure coupled shares them)")
+    ks_needed = sorted({n // l + e for n in orders for e in (0, 1) if e == 0 or n % l})
+    single = dict(setup, l=1)
+    per: list[dict] = [{} for _ in range(l)]
+    for i in range(l):
+        recs = [(u, y[:, [i]]) for u, y in records]
+        for k in ks_needed:
+            try:
+                per[i][k] = fit_coupled(recs, [k], names_in, [names_out[i]],
+                                        (units[0], [units[1][i]]), max_iter, single)
+            except (ValueError, np.linalg.LinAlgError):
+                pass
+    sv = _singular_values(records, max(orders), setup)
+    trials, best = [], None
+    for n in orders:
+        base = n // l
+        if any(base not in p or (n % l and base + 1 not in p) for p in per):
+            continue
+        gains = [_ssr_log(p[base]) - _ssr_log(p[base + 1]) if n % l else 0.0 for p in per]
+        ks = split_order(n, gains)
+        parts = [per[i][k] for i, k in enumerate(ks)]
+        model = block_model([p.model for p in parts], ss.Setup(n=n, **setup))
+        fits = [p.fit_percent[0] for p in parts]
+        bic = _bic_per_output(records, model)
+        trials.append(OrderTrial(n=n, singular_value=float(sv[n - 1]) if n <= sv.size
+                                 else float("nan"), start_fit=fits, fit=fits, bic=bic,
+                                 status="/".join(p.status for p in parts)))
+        if np.isfinite(bic) and (best is None or bic < best[0]):
+            best = (bic, model, parts)
+    if best is None:
+        raise ValueError("no order gave a model that simulates the records")
+    _, model, parts = best
+    status = next((p.status for p in parts if p.status != "converged"), "converged")
+    w = output_weights(model, records)
+    out = polish(model, records, sv, trials, names_in, names_out, units, status, w, own=True)
+    out.structure = "per-output"
+    return out
+
+
+def _ssr_log(f: SSFit) -> float:
+    """ln SSR of a one-output fit up to a constant of its output: ln (1 − fit)²."""
+    return float(2 * np.log(max(1 - f.fit_percent[0] / 100, 1e-150)))
+
+
+def _bic_per_output(records, model: ss.Model) -> float:
+    """Σ over outputs of N·ln(SSR_i/N) (each its own noise level) + p·ln(N·l)."""
+    r = np.vstack([y - yh for (_, y), yh in zip(records, ss.predict(model, records))])
+    N, l = r.shape
+    S = model.setup
+    p = (S.n * (1 + S.m) + (S.l * S.m if S.direct else 0) + (S.n if S.pem else 0)
+         + (S.n * len(records) if S.x0 else 0) + (S.l if S.offset else 0))
+    ssr = np.maximum(np.sum(r ** 2, axis=0), 1e-300)
+    return float(np.sum(N * np.log(ssr / N)) + p * np.log(N * l))
+
+
+def block_model(models: list[ss.Model], S: ss.Setup) -> ss.Model:
+    """One model from per-output ones: A, B, C (and K) stacked block-diagonally, x0 joined,
+    the offsets side by side."""
+    K = block_diag(*[m.K for m in models]) if S.pem else None
+    x0 = [np.concatenate(xs) for xs in zip(*[m.x0 for m in models])]
+    return ss.Model(setup=S, A=block_diag(*[m.A for m in models]),
+                    B=np.vstack([m.B for m in models]),
+                    C=block_diag(*[m.C for m in models]),
+                    D=np.vstack([m.D for m in models]), K=K, x0=x0,
+                    offset=np.concatenate([m.offset for m in models]))
+
+
+def _singular_values(records, n_max: int, setup) -> np.ndarray:
+    """The joint record's subspace singular values (reported beside the order chosen)."""
+    shortest = min(u.shape[0] for u, _ in records)
+    try:
+        return np.asarray(sub.observability_basis(
+            records, sub.horizon(n_max, setup["l"], shortest))[1])
+    except (ValueError, np.linalg.LinAlgError):
+        return np.zeros(0)
 
 
 def output_weights(model: ss.Model, records) -> np.ndarray:
@@ -118,16 +247,45 @@ def output_weights(model: ss.Model, records) -> np.ndarray:
 
 
 def refine(model: ss.Model, records, max_iter: int, weights=None):
-    """The start refined by output or prediction error: in the canonical form directly (its
-    dimension is the model's), else (poles colliding on the way) in the full form."""
+    """The start refined by output or prediction error. In the full parameterisation first:
+    poles meet and part there freely, where the modal form cannot turn two real poles into
+    a pair; its optimum is kept when it is stable (a pole's growth over the record under
+    1 %, integrators allowed) or stability is not asked. Else the canonical form, its poles
+    bounded, from the start; the lower cost of the two."""
+    S = model.setup
+    full = None
     try:
-        cm, canon, lm, _ = ss.refine_canonical(model, records, max_iter, weights)
-        if lm.status != "stalled":
+        fm, lm = ss.refine_full(model, records, min(max_iter, FULL_ITER), weights)
+        if lm.status != "stalled" and (not S.stable or _stable(fm, records)):
+            if lm.status == "converged":
+                return fm, lm.status
+            full = (float(lm.residual @ lm.residual), fm, lm.status)
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    try:
+        cm, _, lm, _ = ss.refine_canonical(model, records, max_iter, weights)
+        if lm.status != "stalled" and (full is None or lm.residual @ lm.residual < full[0]):
             return cm, lm.status
     except (np.linalg.LinAlgError, StopIteration, ValueError):
         pass
-    full, lm = ss.refine_full(model, records, max_iter, weights)
-    return full, lm.status
+    if full is not None:
+        return full[1], full[2]
+    fm, lm = ss.refine_full(model, records, max_iter, weights)
+    return fm, lm.status
+
+
+FULL_ITER = 80      # the full form's iterations before the bounded canonical form is tried
+
+
+def _stable(model: ss.Model, records) -> bool:
+    S = model.setup
+    T = max(u.shape[0] for u, _ in records) * S.Ts
+    lam = model.poles()
+    if not np.all(np.isfinite(lam)):
+        return False
+    if S.continuous:
+        return bool(np.all(lam.real * T < 0.01))
+    return bool(np.all(np.log(np.maximum(np.abs(lam), 1e-300)) * T / S.Ts < 0.01))
 
 
 def _decimate(x: np.ndarray, q: int) -> np.ndarray:
@@ -191,12 +349,13 @@ def _start_at_rate(basis, n, q, records, setup) -> ss.Model | None:
 
 
 def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, status,
-           weights=None) -> SSFit:
+           weights=None, own: bool = False) -> SSFit:
     """The canonical form's optimum, its covariance, poles and gains with their errors
-    (``weights``: per output, 1/σ: the covariance is then that of the weighted fit)."""
+    (``weights``: per output, 1/σ: the covariance is then that of the weighted fit;
+    ``own``: the per-output structure)."""
     S = model.setup
     nrec = len(records)
-    cm, canon, lm, fun = ss.refine_canonical(model, records, 20, weights)
+    cm, canon, lm, fun = ss.refine_canonical(model, records, 20, weights, own=own)
     names = ss.canonical_names(S, canon, nrec, names_in, names_out)
     p_units = canonical_units(S, canon, nrec, *units)
     fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,

@@ -1,0 +1,93 @@
+"""fit ss's structure: per-output (each output its own modes) against coupled (modes shared),
+chosen by whether the record shows a mode in a second output (``--structure auto``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from heli_id.cli import cli
+from heli_id.fitting.ss import zoh
+from heli_id.fitting.ss import subspace as sub
+from heli_id.fitting.ss.fit import fit_ss, split_order
+
+REAL = Path(__file__).resolve().parent.parent.parent / "shared" / "real" / "heli2dof-lab"
+needs_real = pytest.mark.skipif(not (REAL / "pitch_may19_1.csv").exists(),
+                                reason="../shared/real/heli2dof-lab absent")
+
+
+def test_split_order_is_even_and_gives_the_odd_state_where_it_helps():
+    assert split_order(4, [0.0, 0.0]) == [2, 2]
+    assert split_order(5, [0.3, 1.2]) == [2, 3]
+    assert split_order(7, [2.0, 0.1, 0.5]) == [3, 2, 2]
+
+
+def _decoupled_record(seed: int, N: int = 3000, Ts: float = 0.05):
+    """Output 1 a damped pendulum (ωn 1.5 rad/s, ζ 0.3), output 2 an integrator behind a lag
+    (−0.8 1/s), both driven by both inputs (steps held 1–4 s), noise 2 % of each output."""
+    A = np.zeros((4, 4))
+    A[0, 1], A[1, 0], A[1, 1] = 1.0, -2.25, -0.9
+    A[2, 3], A[3, 3] = 1.0, -0.8
+    B = np.array([[0.0, 0.0], [1.2, -0.4], [0.0, 0.0], [0.3, 0.9]])
+    C = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+    rng = np.random.default_rng(seed)
+    u = np.zeros((N, 2))
+    for j in range(2):
+        k = 0
+        while k < N:
+            span = int(rng.uniform(1, 4) / Ts)
+            u[k:k + span, j] = rng.choice([-1.0, 1.0])
+            k += span
+    Ad, Bd = zoh(A, B, Ts)
+    y = sub.simulate(sub.Discrete(Ad, Bd, C, np.zeros((2, 2))), u)
+    y = y + 0.02 * y.std(axis=0) * rng.standard_normal(y.shape)
+    return A, u, y, Ts
+
+
+def test_auto_takes_per_output_on_outputs_with_modes_of_their_own():
+    """Two outputs with no mode in common (a pendulum, an integrating axis): the coupled fit
+    shows no mode in a second output beyond 3 stderr, so auto gives the per-output model; its
+    poles hold the truth within 3 standard errors and 1 % (the integrator within 3 se)."""
+    A, u, y, Ts = _decoupled_record(4)
+    f = fit_ss([(u, y)], [4], names_in=["u1", "u2"], names_out=["y1", "y2"],
+               units=(["V", "V"], ["rad", "rad"]), Ts=Ts, continuous=True, pem=False, x0=True,
+               offset=False, direct=False)
+    assert f.structure == "per-output" and f.shared == []
+    assert np.allclose(f.model.C[0] * f.model.C[1], 0)        # no mode in both outputs
+    true = np.linalg.eigvals(A)
+    for p in f.poles:
+        s = complex(p["re"], p["im"])
+        t = true[np.argmin(np.abs(true - s))]
+        assert abs(s.real - t.real) < 3 * p["re_se"] + 1e-9
+        assert abs(s.imag - t.imag) < 3 * p["im_se"] + 1e-9
+        if abs(t) > 0:
+            assert abs(s - t) < 0.01 * abs(t)
+    assert min(f.fit_percent) > 97
+
+
+def _cli_json(args):
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    return json.loads(res.stdout)["diagnostics"]
+
+
+@needs_real
+def test_ss_beats_the_siso_tf_on_pitch_on_the_2dof_lab_logs(tmp_path):
+    """The 2-DOF lab helicopter's pitch log (t ≥ 0.02 s, both voltages, both angles): fit ss
+    --order 4 follows pitch better than fit tf --poles 2 --zeros 1 on the record and on the
+    other record of that rig (the yaw log, initial state estimated), where the coupled form's
+    shared modes carry the yaw angle's drift into pitch."""
+    pitch, yaw = str(REAL / "pitch_may19_1.csv"), str(REAL / "yaw_may19_1.csv")
+    ss = _cli_json(["fit", "ss", pitch, "--input", "v_pitch", "--input", "v_yaw", "--output",
+                    "pitch", "--output", "yaw", "--order", "4", "--t-start", "0.02",
+                    "--validate", yaw, "--json", "--no-report"])
+    tf = _cli_json(["fit", "tf", pitch, "--input", "v_pitch", "--output", "pitch", "--poles",
+                    "2", "--zeros", "1", "--t-start", "0.02", "--validate", yaw, "--json",
+                    "--no-report"])
+    assert ss["structure"] == "per-output"
+    assert ss["fit_percent"]["pitch"] > tf["fit_percent"] + 5
+    assert ss["validation"][0]["fit_percent"]["pitch"] > tf["validation"][0]["fit_percent"] + 20
