@@ -238,7 +238,7 @@ class StateSpace(Experiment):
                              "unit": unit_ratio(units[1][a], units[0][j])}
                 for a, y in enumerate(outputs) for j, u in enumerate(inputs)}
         res.diagnostics.update({
-            **fit.diagnostics(), "order": S.n, "criterion": "pem" if S.pem else "oe",
+            **fit.diagnostics(), **f.stderr_kind, "order": S.n, "criterion": "pem" if S.pem else "oe",
             "time": "continuous" if S.continuous else "discrete", "Ts": Ts,
             "fit_percent": fp[outputs[0]] if single else fp, "fit_percent_kind":
                 "prediction (one step)" if S.pem else "simulation",

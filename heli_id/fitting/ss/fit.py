@@ -46,6 +46,7 @@ class SSFit:
     decimation: int = 1               # of the subspace start
     structure: str = "coupled"        # or "per-output"
     shared: list[tuple[str, float, float]] = field(default_factory=list)   # (C entry, value, se)
+    stderr_kind: dict = field(default_factory=dict)   # which errors (white or HAC), see polish
 
 
 def _bic(r: np.ndarray, p: int) -> float:
@@ -360,6 +361,7 @@ def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, sta
     p_units = canonical_units(S, canon, nrec, *units)
     fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,
                            "state space, " + ("prediction" if S.pem else "output") + " error")
+    fit, kind = robust_errors(fit, records, S.l)
     poles = ss.pole_errors(S, canon, cm, fit.stderr)
     gain = ss.static_gain(cm)
     gse = ss.gain_covariance(S, canon, lm.x, fit.covariance, nrec)
@@ -368,7 +370,21 @@ def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, sta
                  poles_discrete=poles if not S.continuous else discrete_map(S, poles),
                  gain=gain, gain_se=gse, yhat=yhat, fit_percent=fit_percent(records, yhat),
                  singular_values=np.asarray(sv), trials=trials,
-                 status=status if status != "converged" else lm.status)
+                 status=status if status != "converged" else lm.status, stderr_kind=kind)
+
+
+def robust_errors(fit: FitResult, records, l: int):
+    """The simulation fits' stderr policy (:func:`heli_id.fitting.uncertainty.
+    coloured_residual_errors`): residuals that fail the whiteness test (any output) get the
+    Newey-West sandwich over their correlation length, each record a segment, the outputs of
+    one sample one step."""
+    from heli_id.fitting.residuals import autocorrelation_test
+    from heli_id.fitting.uncertainty import coloured_residual_errors
+
+    r = np.asarray(fit.residuals).reshape(-1, l)
+    white = all(autocorrelation_test(r[:, a])["white"] for a in range(l))
+    return coloured_residual_errors(fit, white, segments=[u.shape[0] * l for u, _ in records],
+                                    rows_per_step=l)
 
 
 def discrete_map(S: ss.Setup, poles: list[dict]) -> list[dict]:
