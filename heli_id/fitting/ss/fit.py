@@ -104,7 +104,7 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
             return fit_per_output(*args)
         coupled = fit_coupled(*args)
         coupled.shared = shared_modes(coupled.fit)
-        if structure == "coupled" or l == 1 or coupled.shared or min(orders) < l:
+        if structure == "coupled" or l == 1 or coupled.shared or max(orders) < l:
             return coupled
         return fit_per_output(*args)
 
@@ -160,8 +160,9 @@ def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup)
     seen by its own output only: a helicopter's pitch does not integrate its yaw angle, as a
     coupled fit on a log where both drift lets it (`--structure coupled` shares modes)."""
     l = setup["l"]
+    orders = [n for n in orders if n >= l] or orders
     if min(orders) < l:
-        raise ValueError(f"order {min(orders)} is below the number of outputs ({l}): the "
+        raise ValueError(f"order {max(orders)} is below the number of outputs ({l}): the "
                          "per-output structure gives every output a state of its own "
                          "(--structure coupled shares them)")
     ks_needed = sorted({n // l + e for n in orders for e in (0, 1) if e == 0 or n % l})
