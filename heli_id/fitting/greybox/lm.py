@@ -67,11 +67,13 @@ def gauss_newton_decrease(F: ScaledSVD, r: np.ndarray) -> float:
     return 0.5 * float(c @ c)
 
 
-def _step(J, r, mu, free, x, lower, upper):
+def _step(J, r, mu, free, x, lower, upper, F: ScaledSVD | None = None):
     """The damped step on the free variables; a variable it would carry across a bound is
     moved halfway to the bound (onto it when already close) and held there, and the rest
     re-solved, until none crosses. Halfway: one wild early step must not pin a parameter to
-    its bound, where the gradient may then hold it."""
+    its bound, where the gradient may then hold it. ``F``: the SVD of J's free columns, when
+    the caller has it (the same for every trial step of one iteration: on a tall J it costs
+    far more than the step)."""
     s = np.zeros(J.shape[1])
     free = free.copy()
     for _ in range(J.shape[1] + 1):
@@ -79,7 +81,8 @@ def _step(J, r, mu, free, x, lower, upper):
         if not f.size:
             break
         held = np.flatnonzero(~free)
-        s[f] = damped_solve(scaled_svd(J, f), -(r + J[:, held] @ s[held]), mu)
+        Ff = F if F is not None and np.array_equal(F.cols, f) else scaled_svd(J, f)
+        s[f] = damped_solve(Ff, -(r + J[:, held] @ s[held]), mu)
         t = x + s
         cross = free & ((t < lower) | (t > upper))
         if not cross.any():
@@ -113,10 +116,11 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
         free = ~(((x <= lower + span) & (g > 0)) | ((x >= upper - span) & (g < 0)))
         if not free.any():
             return LMResult(x, it, "converged", r, J)
-        if gauss_newton_decrease(scaled_svd(J, np.flatnonzero(free)), r) <= ftol * c:
+        F = scaled_svd(J, np.flatnonzero(free))      # one factorisation per iteration
+        if gauss_newton_decrease(F, r) <= ftol * c:
             return LMResult(x, it, "converged", r, J)
         while True:
-            s = np.clip(x + _step(J, r, mu, free, x, lower, upper), lower, upper) - x
+            s = np.clip(x + _step(J, r, mu, free, x, lower, upper, F), lower, upper) - x
             with np.errstate(all="ignore"):
                 rt = rr(x + s)
                 ct = 0.5 * rt @ rt if np.all(np.isfinite(rt)) else np.inf
