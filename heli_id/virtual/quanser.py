@@ -48,6 +48,8 @@ def simulate(truth, t, controller=None, v_const=None, x0=None, table=True):
     F = quanser.step(float(t[1] - t[0]))
     p = quanser.param_vector(truth)
     x = np.zeros(6) if x0 is None else np.array(x0, float)
+    if controller is None:
+        return _open_loop(F, p, truth["e_rest"] if table else None, x, t.size, v_const)
     X = np.empty((t.size, 6))
     V = np.empty((t.size, 2))
     for k in range(t.size):
@@ -61,6 +63,28 @@ def simulate(truth, t, controller=None, v_const=None, x0=None, table=True):
         x = np.array(F(x, u, p)).ravel()
         if table and x[1] < truth["e_rest"]:
             x[1], x[4] = truth["e_rest"], max(x[4], 0.0)
+    return X, V
+
+
+def _open_loop(F, p, e_rest, x0, n: int, v_const):
+    """The voltages known beforehand: the same steps as the loop in :func:`simulate` (the
+    arm stopped by the table: e held at e_rest, its rate no longer downwards), all n of them
+    in one CasADi call (``mapaccum``) rather than n calls from Python."""
+    import casadi as ca
+
+    V = np.clip(np.array([v_const(k) for k in range(n)], float).reshape(n, 2), -24, 24)
+    if n < 2:
+        return np.atleast_2d(x0)[:n], V
+    xs, us = ca.SX.sym("x", 6), ca.SX.sym("u", 2)
+    xn = F(xs, us, ca.DM(p))
+    if e_rest is not None:
+        below = xn[1] < e_rest
+        xn = ca.vertcat(xn[0], ca.if_else(below, e_rest, xn[1]), xn[2], xn[3],
+                        ca.if_else(below, ca.fmax(xn[4], 0.0), xn[4]), xn[5])
+    run = ca.Function("table_step", [xs, us], [xn]).mapaccum("table_run", n - 1)
+    X = np.empty((n, 6))
+    X[0] = x0
+    X[1:] = np.array(run(ca.DM(x0), ca.DM(V[:-1].T))).T
     return X, V
 
 
