@@ -28,6 +28,18 @@ def rig(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def quanser_rig(tmp_path_factory):
+    """A virtual Quanser (seed 4), generated once for every module that fits it: its logs'
+    folder, the files, the truth and the truth file. Tests write into their own tmp_path."""
+    from heli_id.virtual import quanser
+
+    out = tmp_path_factory.mktemp("virtual-quanser")
+    files = quanser.generate(out, seed=4, rig_id="quanser-test")
+    truth = {k: p.value for k, p in read_params(files["truth.toml"]).parameters.items()}
+    return {"files": files, "dir": str(out), "truth": truth, "truth_file": files["truth.toml"]}
+
+
+@pytest.fixture(scope="session")
 def demo(tmp_path_factory):
     """``heli-id demo`` run once from the top folder, into a temporary reports folder:
     (click result, reports folder)."""

@@ -126,14 +126,25 @@ def test_drift_is_flagged_on_a_changed_rig(tmp_path):
     assert rows["tau_g"]["drifted"] == "true" and rows["k_elev"]["drifted"] == "false"
 
 
-def test_bundled_lab_batch_from_the_manifests(tmp_path, runner):
+def test_bundled_lab_batch_from_the_manifests(demo, tmp_path, runner):
+    """Every bundled manifest with --jobs 2, into a copy of the demo's folder: the demo has
+    identified its rigs from the same manifests (the same batch runner), so their runs are
+    reused from the copied cache and the others are identified here."""
+    assert demo[0].exit_code == 0, demo[0].output
     manifests = sorted(str(p) for p in (ROOT / "experiments").glob("*.toml"))
     assert len(manifests) >= 2
-    res = runner.invoke(cli, ["batch", *manifests, "--out", str(tmp_path), "--jobs", "2"])
+    out = tmp_path / "out"
+    shutil.copytree(demo[1], out)
+    identified = {p.name for p in out.iterdir() if (p / "params.toml").exists()}
+    res = runner.invoke(cli, ["batch", *manifests, "--out", str(out), "--jobs", "2"])
     assert res.exit_code == 0, res.output
+    assert identified and len(identified) < len(manifests)     # some rigs done here afresh
     for m in manifests:
         rid = load_manifest(m).rig_id
-        assert (tmp_path / rid / "params.toml").exists() and (tmp_path / rid / "report.pdf").exists()
+        assert (out / rid / "params.toml").exists() and (out / rid / "report.pdf").exists()
+        n = len(load_manifest(m).runs)
+        reused = n if rid in identified else 0
+        assert f"{rid}: {n}/{n} runs ok ({reused} reused)" in res.stdout, res.stdout
 
 
 @pytest.mark.parametrize("setup, message", [

@@ -395,17 +395,13 @@ def test_horizon_validation_and_refusals(tmp_path):
     assert any("10 pieces of 3 s for 7 parameters: too few" in w for w in few.warnings)
 
 
-def test_horizon_fit_of_a_virtual_quanser_flight(tmp_path):
+def test_horizon_fit_of_a_virtual_quanser_flight(quanser_rig, tmp_path):
     """A virtual Quanser's closed-loop flight, its elevation as the encoder logs it: no free
     run follows it, its 1 s predictions do. Held at what the static experiments measured
     (the encoder offset from the rest log; the thrust dead band and balance angle from
     elevation-static), the gains and dampings come back at the truth, their standard errors
     carrying what the held values' do (the offset's accelerometer bias moves V_dz)."""
-    from heli_id.io.params import read_params
-    from heli_id.virtual import quanser as v
-
-    files = v.generate(tmp_path, seed=4)
-    t = {k: p.value for k, p in read_params(files["truth.toml"]).parameters.items()}
+    files, t = quanser_rig["files"], quanser_rig["truth"]
     run_experiment("encoder-offset", [files["rest.csv"]]).params.write(tmp_path / "off.toml")
     steps = [files[f"elev_{k}.csv"] for k in (27, 32, 37, 42) if f"elev_{k}.csv" in files]
     static = run_experiment("elevation-static", steps, params=[str(tmp_path / "off.toml")])

@@ -10,6 +10,7 @@ import math
 import os
 import re
 import shlex
+import shutil
 
 import click
 import pytest
@@ -99,11 +100,14 @@ def test_the_examples_shown_are_the_ones_run(runner):
 
 def test_the_examples_run(demo, tmp_path, monkeypatch, runner):
     """Every command's examples, in order, in a folder laid out as a clone (datasets,
-    experiments, and the demo's reports)."""
+    experiments, and the demo's reports). The batch examples' output folder starts as a copy
+    of the demo's: the demo identified the same rigs from the same manifests, so the batch
+    reuses their runs (tests/test_batch.py identifies a rig afresh with --jobs 2)."""
     assert demo[0].exit_code == 0, demo[0].output
     for name in ("datasets", "experiments"):
         os.symlink(ROOT / name, tmp_path / name)
     os.symlink(demo[1], tmp_path / "reports")
+    shutil.copytree(demo[1], tmp_path / "batch")
     monkeypatch.chdir(tmp_path)
     ran = 0
     for line in examples.runnable():

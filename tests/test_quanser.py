@@ -10,7 +10,6 @@ import os
 import numpy as np
 import pytest
 
-from heli_id.io.params import read_params
 from heli_id.models import quanser
 from heli_id.workflows.runner import run_experiment
 
@@ -18,13 +17,16 @@ from conftest import within
 
 
 @pytest.fixture(scope="module")
-def qrig(tmp_path_factory):
-    from heli_id.virtual import quanser as v
+def qrig(quanser_rig):
+    return quanser_rig
 
-    out = tmp_path_factory.mktemp("virtual-quanser")
-    files = v.generate(out, seed=4, rig_id="quanser-test")
-    truth = {k: p.value for k, p in read_params(files["truth.toml"]).parameters.items()}
-    return {"files": files, "dir": str(out), "truth": truth, "truth_file": files["truth.toml"]}
+
+@pytest.fixture(scope="module")
+def qdynamics(qrig):
+    """elevation-dynamics of the rig's step logs with the true parameters, fitted once for the
+    tests that read it."""
+    logs = sorted(glob.glob(os.path.join(qrig["dir"], "elev_*.csv")))
+    return run_experiment("elevation-dynamics", logs, params=[qrig["truth_file"]])
 
 
 @pytest.mark.parametrize("vs0, kf", [(7.5, 0.133), (6.5, 0.1537)])
@@ -96,7 +98,7 @@ def test_hover_without_dead_band_warns_and_without_offset_says_so(qrig, tmp_path
     assert f"{-t['e_offset']:+.2f} rad, as if zeroed on the table" in str(e.value)
 
 
-def test_elevation_static_and_dynamics(qrig):
+def test_elevation_static_and_dynamics(qrig, qdynamics):
     t = qrig["truth"]
     logs = sorted(glob.glob(os.path.join(qrig["dir"], "elev_*.csv")))
     s = run_experiment("elevation-static", logs, params=[qrig["truth_file"]])
@@ -106,7 +108,7 @@ def test_elevation_static_and_dynamics(qrig):
     for k, rel in (("V_s0", 0.02), ("V_dz", 0.1)):
         p = s.result.parameters[k]
         assert within(p.value, t[k], p.stderr, k=4, rel=rel), (k, p, t[k])
-    dyn = run_experiment("elevation-dynamics", logs, params=[qrig["truth_file"]])
+    dyn = qdynamics
     p = dyn.result.parameters["J_e"]
     assert within(p.value, t["J_e"], p.stderr, k=4, rel=0.03), (p, t["J_e"])
     assert len(dyn.result.diagnostics["per_voltage"]) >= 3
@@ -282,7 +284,7 @@ def test_encoder_offset_of_a_still_encoder_carries_its_resolution(tmp_path):
     assert abs(p.value - (-0.479966 + math.radians(27.5))) < 1e-9
 
 
-def test_elevation_dynamics_with_a_creeping_rest_elevation(qrig, tmp_path):
+def test_elevation_dynamics_with_a_creeping_rest_elevation(qrig, qdynamics, tmp_path):
     """The logged elevation creeping up by 0.05°/s after lift-off, as a real rig's does: the
     oscillation is still followed closely, its frequency and damping are those of the log
     without the creep, and the creep is measured; every voltage's numbers are notes."""
@@ -291,7 +293,7 @@ def test_elevation_dynamics_with_a_creeping_rest_elevation(qrig, tmp_path):
     def creep(c):
         return {**c, "elev": c["elev"] + math.radians(0.05) * np.clip(c["t"] - 1.4, 0, None)}
     crept = [_shifted(f, tmp_path, os.path.basename(f), creep) for f in logs]
-    plain = run_experiment("elevation-dynamics", logs, params=[qrig["truth_file"]])
+    plain = qdynamics
     dyn = run_experiment("elevation-dynamics", crept, params=[qrig["truth_file"]])
     rows = dyn.result.diagnostics["per_voltage"]
     ref = {r["vs"]: r for r in plain.result.diagnostics["per_voltage"]}
@@ -308,16 +310,11 @@ def test_elevation_dynamics_with_a_creeping_rest_elevation(qrig, tmp_path):
     assert sum(n.startswith("Vs = ") for n in dyn.result.notes) == len(rows)
 
 
-def test_elevation_static_carries_the_encoder_offsets_uncertainty(tmp_path):
+def test_elevation_static_carries_the_encoder_offsets_uncertainty(qrig, tmp_path):
     """Every settled elevation moves with e_offset: the balance's parameters carry its
     standard error (the accelerometer's bias in it makes V_s0 and V_dz uncertain by more
     than the fit alone says), and the truth lies within them."""
-    from heli_id.io.params import read_params
-    from heli_id.workflows.runner import run_experiment
-    from heli_id.virtual import quanser as v
-
-    files = v.generate(tmp_path, seed=4)
-    t = {k: p.value for k, p in read_params(files["truth.toml"]).parameters.items()}
+    files, t = qrig["files"], qrig["truth"]
     off = run_experiment("encoder-offset", [files["rest.csv"]])
     off.params.write(tmp_path / "off.toml")
     steps = [files[f"elev_{k}.csv"] for k in (27, 32, 37, 42)]

@@ -27,6 +27,14 @@ def static():
     return {rep: run_experiment("elevation-static", logs(rep), sets=GEOM) for rep in "123"}
 
 
+@pytest.fixture(scope="module")
+def dynamics(static):
+    """elevation-dynamics of each repetition, from its own static fit: fitted once, read by
+    the tests below."""
+    return {rep: run_experiment("elevation-dynamics", logs(rep), sets=GEOM,
+                                upstream=static[rep].params) for rep in "123"}
+
+
 def test_elevation_static_on_each_repetition(static):
     vs0 = []
     for rep, o in static.items():
@@ -39,11 +47,10 @@ def test_elevation_static_on_each_repetition(static):
     assert np.std(vs0) / np.mean(vs0) < 0.1           # the repetitions agree
 
 
-def test_elevation_dynamics_on_each_repetition(static):
+def test_elevation_dynamics_on_each_repetition(dynamics):
     wn = []
     for rep in "123":
-        o = run_experiment("elevation-dynamics", logs(rep), sets=GEOM,
-                           upstream=static[rep].params)
+        o = dynamics[rep]
         rows = o.result.diagnostics["per_voltage"]
         assert len(rows) >= 4
         wn.append([r["omega_n"] for r in rows[:4]])
@@ -63,14 +70,13 @@ def test_flight_dynamics_on_the_closed_loop_runs():
     assert np.std(k2) / np.mean(k2) < 0.1
 
 
-def test_repetitions_agree_within_their_errors_and_poor_fits_are_left_out(static):
+def test_repetitions_agree_within_their_errors_and_poor_fits_are_left_out(dynamics):
     """Issue 24: the sinusoid's errors carry its misfit (Newey-West): the three repetitions'
     ωn at each voltage agree within 3 combined standard errors (the white-noise ones put them
     5-60 apart); fits below 60 % (2_Elev_9: 7.9 %) are flagged and left out of J_e."""
     rows = {}
     for rep in "123":
-        o = run_experiment("elevation-dynamics", logs(rep), sets=GEOM,
-                           upstream=static[rep].params)
+        o = dynamics[rep]
         per = o.result.diagnostics["per_voltage"]
         for r in per:
             assert r["excluded"] == (r["fit_percent"] < 60)

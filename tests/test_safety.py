@@ -99,10 +99,16 @@ def test_a_set_key_nothing_reads_is_an_error(rig, runner, tmp_path):
     assert "have a column 'delta_m', which is used instead" in _one_error_line(res)
 
 
-def test_rig_mix_ups_are_refused(rig, tmp_path):
+@pytest.fixture(scope="module")
+def quanser_x(tmp_path_factory):
+    """A virtual Quanser of another rig id (seed 2), generated once for the tests below."""
     from heli_id.virtual import quanser
 
-    q = quanser.generate(tmp_path / "q", seed=2, rig_id="quanser-x")
+    return quanser.generate(tmp_path_factory.mktemp("quanser-x"), seed=2, rig_id="quanser-x")
+
+
+def test_rig_mix_ups_are_refused(rig, quanser_x):
+    q = quanser_x
     f = rig["files"]
     with pytest.raises(InputError, match="parameters of a quanser rig, but gravity-torque is a "
                                          "ce150 experiment"):
@@ -116,10 +122,8 @@ def test_rig_mix_ups_are_refused(rig, tmp_path):
         validate(q["truth.toml"], f["arx_prbs_validation.csv"])
 
 
-def test_arx_is_of_no_rig_and_takes_any_rigs_parameters(tmp_path):
-    from heli_id.virtual import quanser
-
-    q = quanser.generate(tmp_path / "q", seed=2, rig_id="quanser-x")
+def test_arx_is_of_no_rig_and_takes_any_rigs_parameters(quanser_x):
+    q = quanser_x
     o = run_experiment("arx", [q["flight.csv"]], params=[q["truth.toml"]],
                        options={"input": "v_f", "output": "elev", "decimate": 5})
     assert o.params.rig_kind == "quanser" and o.params.rig_id == "quanser-x"
@@ -128,10 +132,8 @@ def test_arx_is_of_no_rig_and_takes_any_rigs_parameters(tmp_path):
 @pytest.mark.parametrize("name, files", [("encoder-offset", ["rest.csv", "rest.csv"]),
                                          ("hover", ["hover.csv", "hover.csv"]),
                                          ("kalman-tune", ["flight.csv", "flight.csv"])])
-def test_one_record_experiments_refuse_extra_files(tmp_path, name, files):
-    from heli_id.virtual import quanser
-
-    q = quanser.generate(tmp_path / "q", seed=2, rig_id="quanser-x")
+def test_one_record_experiments_refuse_extra_files(quanser_x, name, files):
+    q = quanser_x
     with pytest.raises(InputError, match=f"{name}: give one .* \\(got 2"):
         run_experiment(name, [q[f] for f in files], params=[q["truth.toml"]])
 
