@@ -59,8 +59,41 @@ int heli_held_recursion(const double* Phi, const double* G0, const double* G1,
   }
   return 0;
 }
+
+int heli_state_recursion(const double* Phi, const double* W, const double* z0, long long n,
+                         int N, double* Z) {
+  /* Z_k = Phi Z_(k-1) + W_k, Z_(-1) = z0; W and Z row-major n x N */
+  double z[%(m)d], zn[%(m)d];
+  long long k;
+  int r, c;
+  if (N > %(m)d) return 1;
+  for (r = 0; r < N; ++r) z[r] = z0[r];
+  for (k = 0; k < n; ++k) {
+    for (r = 0; r < N; ++r) {
+      double acc = W[k * N + r];
+      const double* row = Phi + r * N;
+      for (c = 0; c < N; ++c) acc += row[c] * z[c];
+      zn[r] = acc;
+    }
+    for (r = 0; r < N; ++r) { z[r] = zn[r]; Z[k * N + r] = zn[r]; }
+  }
+  return 0;
+}
+
+int heli_held_recursion_many(const double* Phi, const double* G0, const double* G1,
+                             const double* z0, const double* v, long long n, int N,
+                             long long K, double* Z) {
+  /* K systems driven by one input v: Phi K x N x N, G0, G1, z0 K x N, Z K x n x N */
+  long long j;
+  for (j = 0; j < K; ++j) {
+    int e = heli_held_recursion(Phi + j * N * N, G0 + j * N, G1 + j * N, z0 + j * N, v, n, N,
+                                Z + j * n * N);
+    if (e) return e;
+  }
+  return 0;
+}
 """ % {"m": MAX_STATES}
-_kernel: list = []          # [callable or None], resolved once per process
+_kernel: list = []          # [{kind: function} or None], resolved once per process
 
 
 def _cache_root() -> str:
@@ -95,20 +128,27 @@ def _build() -> str | None:
     return compile_into_cache(cc, src, target, trusted)
 
 
-def _compiled():
+def _compiled(kind: str = "held"):
+    """The compiled loop of ``kind`` (held: one system, many: K systems of one input, state:
+    a vector input), or None."""
     if not _kernel:
-        fn = None
+        fns = None
         try:
             lib = _build()
             if lib is not None:
-                fn = ctypes.CDLL(lib).heli_held_recursion
-                dp = ctypes.POINTER(ctypes.c_double)
-                fn.argtypes = [dp, dp, dp, dp, dp, ctypes.c_longlong, ctypes.c_int, dp]
-                fn.restype = ctypes.c_int
-        except OSError:
-            fn = None
-        _kernel.append(fn)
-    return _kernel[0]
+                dll = ctypes.CDLL(lib)
+                dp, ll, i = ctypes.POINTER(ctypes.c_double), ctypes.c_longlong, ctypes.c_int
+                fns = {"held": dll.heli_held_recursion, "many": dll.heli_held_recursion_many,
+                       "state": dll.heli_state_recursion}
+                fns["held"].argtypes = [dp, dp, dp, dp, dp, ll, i, dp]
+                fns["many"].argtypes = [dp, dp, dp, dp, dp, ll, i, ll, dp]
+                fns["state"].argtypes = [dp, dp, dp, ll, i, dp]
+                for fn in fns.values():
+                    fn.restype = ctypes.c_int
+        except (OSError, AttributeError):
+            fns = None
+        _kernel.append(fns)
+    return None if _kernel[0] is None else _kernel[0][kind]
 
 
 def _run_compiled(fn, Phi, G0, G1, z0, v) -> np.ndarray:
@@ -141,12 +181,21 @@ def _sequential(Phi: np.ndarray, W: np.ndarray, z0: np.ndarray) -> np.ndarray:
 
 
 def state_recursion(Phi, W, z0=None, block: int = BLOCK) -> np.ndarray:
-    """Z (n × N) with ``Z_k = Φ Z_(k−1) + W_k``, ``Z_(−1) = z0`` (zero by default)."""
+    """Z (n × N) with ``Z_k = Φ Z_(k−1) + W_k``, ``Z_(−1) = z0`` (zero by default): the
+    compiled loop when there is one, else the blocked products."""
     Phi = np.asarray(Phi, float)
     W = np.asarray(W, float)
     n, N = W.shape
     z0 = np.zeros(N) if z0 is None else np.asarray(z0, float).reshape(N)
-    return _blocked(Phi, W, z0, block)
+    fn = _compiled("state") if n > 2 * block and 0 < N <= MAX_STATES else None
+    if fn is None:
+        return _blocked(Phi, W, z0, block)
+    dp = ctypes.POINTER(ctypes.c_double)
+    Phi, W, z0 = (np.ascontiguousarray(a, float) for a in (Phi, W, z0))
+    Z = np.empty((n, N))
+    if fn(*(a.ctypes.data_as(dp) for a in (Phi, W, z0)), n, N, Z.ctypes.data_as(dp)):
+        raise RuntimeError("the compiled recursion failed")
+    return Z
 
 
 def _blocked(Phi, W, z0, block: int) -> np.ndarray:
@@ -187,6 +236,28 @@ def held_input_states(Phi, G0, G1, v, z0=None) -> np.ndarray:
     if np.any(G1) and v.size:
         W[1:] += np.outer(v[:-1], G1)
     return state_recursion(Phi, W, z0)
+
+
+def held_input_states_many(Phi, G0, G1, v, z0=None) -> np.ndarray:
+    """:func:`held_input_states` of K systems driven by one input v (n): Φ (K × N × N), G_0,
+    G_1 and z0 (K × N; G_1 and z0 zero when None); returns K × n × N. One compiled call for
+    all K when there is a compiler, else one system after the other."""
+    Phi = np.ascontiguousarray(Phi, float)
+    K, N = Phi.shape[0], Phi.shape[1]
+    v = np.ascontiguousarray(v, float)
+    G0 = np.ascontiguousarray(np.reshape(G0, (K, N)), float)
+    G1 = np.zeros((K, N)) if G1 is None else np.ascontiguousarray(np.reshape(G1, (K, N)), float)
+    z0 = np.zeros((K, N)) if z0 is None else np.ascontiguousarray(np.reshape(z0, (K, N)), float)
+    fn = _compiled("many") if v.size > 2 * BLOCK and 0 < N <= MAX_STATES else None
+    if fn is None:
+        return np.stack([held_input_states(Phi[j], G0[j], G1[j], v, z0[j]) for j in range(K)]) \
+            if K else np.zeros((0, v.size, N))
+    dp = ctypes.POINTER(ctypes.c_double)
+    Z = np.empty((K, v.size, N))
+    if fn(*(a.ctypes.data_as(dp) for a in (Phi, G0, G1, z0, v)), v.size, N, K,
+          Z.ctypes.data_as(dp)):
+        raise RuntimeError("the compiled recursion failed")
+    return Z
 
 
 def lfilter(b, a, x, zi=None):

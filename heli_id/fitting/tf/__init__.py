@@ -45,7 +45,11 @@ the peaks of the empirical transfer function; ζ from 0.02 to 10, real pairs inc
 evaluated at each grid point and local Levenberg-Marquardt searches started from the lowest
 grid minima (the full product grid for N ≤ 2; factor by factor beyond, which on the CE150's
 and the lab logs' third-order fits reaches the same optimum as the full grid at a twentieth of
-its evaluations).
+its evaluations). A grid's costs are computed as one batch (:mod:`heli_id.fitting.tf.grid`).
+On a record of more than :data:`START_ROWS` samples the starts, the grid and their local
+searches use the cost on every e-th sample only (:func:`on_rows`: the exact simulation at those
+samples, not a decimated record), and the best distinct optima found there are searched again
+on every sample.
 
 The local searches are the project's Levenberg-Marquardt (:mod:`heli_id.fitting.greybox.lm`) on
 forward differences (central ones in the delay search), the linear solves QR of the column-scaled
@@ -60,13 +64,14 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from heli_id.errors import FitError
 from heli_id.fitting.greybox.lm import Search, least_squares_fd
 from heli_id.fitting.result import FitResult, build_result
+from heli_id.fitting.tf.grid import costs as grid_costs
 
 from heli_id.fitting.tf.zoh import (ZETAS, companion, den_from_theta, expm_small,  # noqa: F401
                                    foh_filter_states, free_basis, quad_theta, regressors,
@@ -87,10 +92,11 @@ class Setup:
     x0: str = "estimate"         # estimate | zero
     offset: bool = False
     delay: float = 0.0
+    every: int = 1               # the cost on samples 0, e, 2e, … only (y holds those)
 
     def psi(self, A, delay: float | None = None) -> np.ndarray:
         return regressors(A, self.u, self.T, self.M, self.x0,
-                          self.delay if delay is None else delay, self.offset)
+                          self.delay if delay is None else delay, self.offset, self.every)
 
 
 def solve_linear(Psi, y):
@@ -261,6 +267,7 @@ class Optimum:
     den: np.ndarray
     start: str
     nfev: int
+    every: int = 1               # found on every e-th sample (:func:`on_rows`)
 
 
 def _slots(N: int) -> list[str]:
@@ -276,7 +283,8 @@ def _run(s: Setup, theta0, label: str, optima: list) -> None:
         res = local_search(s, theta0)
     except (np.linalg.LinAlgError, ValueError):
         return
-    optima.append(Optimum(float(2 * res.cost), den_from_theta(res.x), label, int(res.nfev)))
+    optima.append(Optimum(float(2 * res.cost), den_from_theta(res.x), label, int(res.nfev),
+                          s.every))
 
 
 def _full_grid(s: Setup, wgrid, optima, n_local) -> int:
@@ -288,9 +296,7 @@ def _full_grid(s: Setup, wgrid, optima, n_local) -> int:
     def theta(idx):
         return np.concatenate([_factor(k, wgrid[idx[2 * j]], ZETAS[idx[2 * j + 1]])
                                for j, k in enumerate(slots)])
-    C = np.full(shape, np.inf)
-    for idx in np.ndindex(*shape):
-        C[idx] = cost(s, theta(idx))
+    C = grid_costs(s, [theta(idx) for idx in np.ndindex(*shape)]).reshape(shape)
     for idx in grid_minima(C, n_local):
         _run(s, theta(idx), f"grid {tuple(int(i) for i in idx)}", optima)
     return C.size
@@ -310,10 +316,10 @@ def _factor_sweeps(s: Setup, wgrid, optima, n_local, rounds: int = 2) -> int:
             th = theta_from_den(min(optima, key=lambda o: o.cost).den)
             parts = np.split(th, np.cumsum([2 if k == "quad" else 1 for k in slots])[:-1])
             zs = ZETAS if kind == "quad" else (1.0,)
-            C = np.full((len(wgrid), len(zs)), np.inf)
-            for a, b in np.ndindex(*C.shape):
-                C[a, b] = cost(s, np.concatenate([*parts[:si], _factor(kind, wgrid[a], zs[b]),
-                                                  *parts[si + 1:]]))
+            shape = (len(wgrid), len(zs))
+            C = grid_costs(s, [np.concatenate([*parts[:si], _factor(kind, wgrid[a], zs[b]),
+                                               *parts[si + 1:]])
+                               for a, b in np.ndindex(*shape)]).reshape(shape)
             n += C.size
             for a, b in grid_minima(C, n_local):
                 _run(s, np.concatenate([*parts[:si], _factor(kind, wgrid[a], zs[b]),
@@ -323,17 +329,43 @@ def _factor_sweeps(s: Setup, wgrid, optima, n_local, rounds: int = 2) -> int:
     return n
 
 
+#: on a longer record the multi-start looks at about this many samples (:func:`on_rows`)
+START_ROWS = 20_000
+#: the distinct optima found on those that are searched again on every sample: at most
+#: REFINED, each within NEAR of the best cost there (1 % of a sum of ≥ 10 000 squared
+#: residuals is 100 residual variances or more: a difference between two models of the
+#: record, not the noise of taking every e-th sample)
+REFINED, NEAR = 3, 0.01
+
+
+def on_rows(s: Setup) -> Setup:
+    """``s``, or on a record of more than :data:`START_ROWS` samples the same fit's cost on
+    every e-th sample (e = ⌈n/START_ROWS⌉): the exact simulation at those samples, computed
+    without the others (:func:`heli_id.fitting.tf.zoh.rows_of_states`). A basin of the cost
+    over N numbers is as plain in 20 000 residuals as in 200 000; the local searches that
+    follow on every sample start next to its optimum."""
+    e = -(-s.u.size // START_ROWS)
+    return s if e <= 1 else replace(s, y=s.y[::e], every=e)
+
+
 def global_search(s: Setup, data_starts, n_local: int = 6):
-    """The data-driven starts refined, then the deterministic multi-start (module doc):
-    (best optimum, every local optimum, grid evaluations)."""
+    """The data-driven starts refined, then the deterministic multi-start (module doc), on
+    :func:`on_rows`'s samples; on a long record its best :data:`REFINED` distinct optima are
+    searched again on every sample. (best optimum, every local optimum, grid evaluations)."""
+    c = on_rows(s)
     optima: list[Optimum] = []
     for label, A0 in data_starts:
-        _run(s, theta_from_den(A0), label, optima)
+        _run(c, theta_from_den(A0), label, optima)
     wgrid = frequency_grid(s.T, s.u.size, etfe_peaks(s.u, s.y, s.T))
-    n_grid = (_full_grid if s.N <= 2 else _factor_sweeps)(s, wgrid, optima, n_local)
-    if not optima:
+    n_grid = (_full_grid if s.N <= 2 else _factor_sweeps)(c, wgrid, optima, n_local)
+    if c is not s and optima:
+        near = [o for o in distinct(optima) if o.cost <= (1 + NEAR) * min(o.cost for o in optima)]
+        for o in near[:REFINED]:
+            _run(s, theta_from_den(o.den), o.start, optima)
+    full = [o for o in optima if o.every == 1]
+    if not full:
         raise FitError("tf: no local search converged; try fewer poles or a longer record")
-    return min(optima, key=lambda o: o.cost), optima, n_grid
+    return min(full, key=lambda o: o.cost), optima, n_grid
 
 
 # ------------------------------------------------------------------------- the estimator
@@ -443,7 +475,10 @@ def fit_tf(u, y, T: float, N: int, M: int, *, x0: str = "estimate", offset: bool
                        nfev=sum(o.nfev for o in optima) + n_grid + n_polish,
                        starts_tried=len(optima))
     its = {"local_searches": len(optima), "grid_evaluations": n_grid,
-           "best_start": best.start, "distinct_optima": len(distinct(optima))}
+           "best_start": best.start,
+           "distinct_optima": len(distinct([o for o in optima if o.every == 1]))}
+    if best.every == 1 and any(o.every > 1 for o in optima):
+        its["start_rows_every"] = max(o.every for o in optima)
     return TFModel(beta[:M + 1], A, s.delay, s, beta, fit, y - r, info, its)
 
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from heli_id.fitting.recursion import held_input_states
+from heli_id.fitting.recursion import held_input_states, state_recursion
 
 
 ZETAS = (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0, 1.5, 3.0, 10.0)
@@ -143,26 +143,79 @@ def free_basis(A, T: float, n: int) -> np.ndarray:
 
 
 def regressors(A, u, T: float, M: int, x0: str = "estimate", delay: float = 0.0,
-               offset: bool = False) -> np.ndarray:
+               offset: bool = False, every: int = 1) -> np.ndarray:
     """Ψ(a): columns for b_0 … b_M (descending powers of s), the N free-response columns
-    (``x0 = "estimate"``) and a constant (``offset``): ŷ = Ψβ exactly."""
+    (``x0 = "estimate"``) and a constant (``offset``): ŷ = Ψβ exactly. ``every``: only the
+    rows of samples 0, e, 2e, … (the same numbers, computed without the others)."""
     A = np.asarray(A, float)
     N, n = len(A) - 1, u.size
     d = int(math.floor(delay / T + 1e-12))
     f = 0.0 if delay / T - d < 1e-12 else delay / T - d
-    X = sampled_states(A, u, T, delay)
+    X = sampled_states(A, u, T, delay) if every == 1 else rows_of_states(A, u, T, delay, every)
+    rows = X.shape[0]
     p = M + 1 + (N if x0 == "estimate" else 0) + (1 if offset else 0)
-    out = np.empty((n, p), order="F")      # column-major: the solver reads it by columns
+    out = np.empty((rows, p), order="F")   # column-major: the solver reads it by columns
     for i in range(M + 1):                 # b_i multiplies s^(M−i) ξ
         m = M - i
         if m < N:
             out[:, i] = X[:, m]
         else:                              # s^N ξ = u(t − τ) − Σ a_j ξ^(N−j)
-            out[:, i] = np.r_[np.zeros(d + (1 if f > 0 else 0)), u][:n] - X @ A[1:][::-1]
+            out[:, i] = (np.r_[np.zeros(d + (1 if f > 0 else 0)), u][:n][::every]
+                         - X @ A[1:][::-1])
     if x0 == "estimate":
-        out[:, M + 1:M + 1 + N] = free_basis(A, T, n)
+        out[:, M + 1:M + 1 + N] = free_basis(A, T, n) if every == 1 else \
+            rows_of_free_basis(A, T, n, every)
     if offset:
         out[:, -1] = 1.0
+    return out
+
+
+def rows_of_states(A, u, T: float, delay: float, every: int) -> np.ndarray:
+    """:func:`sampled_states` at samples 0, e, 2e, … only (e = ``every``): with w_i = Γ_0 q_i +
+    Γ_1 q_(i−1) the recursion's input, x_(be) = Φ^e x_((b−1)e) + Σ_(j<e) Φ^j w_(be−j); the
+    windowed sums are one matrix product over the record, the recursion runs over the rows
+    alone. The same terms as the sample-by-sample loop, grouped by windows."""
+    Phi, G0, G1, d = state_blocks(A, T, delay)
+    n, N, e = u.size, Phi.shape[0], int(every)
+    q = np.r_[np.zeros(d + 1), u][:n]
+    nb = -(-n // e)
+    H0, H1, P = np.empty((e, N)), np.empty((e, N)), np.eye(N)
+    for j in range(e):                     # H_j = Φ^j Γ; P ends at Φ^e
+        H0[j], H1[j] = P @ G0, P @ G1
+        P = P @ Phi
+    W = np.r_[np.zeros(e - 1), q][:nb * e].reshape(nb, e) @ H0[::-1]
+    if np.any(G1):
+        W += np.r_[np.zeros(e), q][:nb * e].reshape(nb, e) @ H1[::-1]
+    return state_recursion(P, W)
+
+
+def rows_of_free_basis(A, T: float, n: int, every: int) -> np.ndarray:
+    """:func:`free_basis` at samples 0, e, 2e, … only: column j is the first state of
+    Φ^(N−1−j+be)·z*, run over the rows with Φ^e, zero where :func:`free_basis` stops."""
+    A = np.asarray(A, float)
+    N, e = len(A) - 1, int(every)
+    Phi = zoh_blocks(A, T)[0]
+    O, row = np.empty((N, N)), np.eye(N)[0]
+    for k in range(N):
+        O[k] = row
+        row = row @ Phi
+    z = np.linalg.solve(O, np.eye(N)[-1])
+    rho = float(np.max(np.abs(np.exp(np.roots(A) * T))))
+    m = n + N - 1
+    if rho < 1:
+        m = min(m, 2 * N + 64 + int(math.ceil(-46.0 * N / math.log(max(rho, 1e-300)))))
+    nb = -(-n // e)
+    Pe = np.linalg.matrix_power(Phi, e)
+    out = np.zeros((nb, N))
+    v = {N - 1: z}
+    for k in range(N - 2, -1, -1):        # v_j = Φ^(N−1−j) z*
+        v[k] = Phi @ v[k + 1]
+    for j in range(N):
+        idx = N - 1 - j + e * np.arange(nb)
+        live = int(np.count_nonzero(idx < m))
+        if live:
+            g = np.r_[v[j][None, :], state_recursion(Pe, np.zeros((live - 1, N)), v[j])]
+            out[:live, j] = g[:live, 0]
     return out
 
 
