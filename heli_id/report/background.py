@@ -228,6 +228,7 @@ def _serve(inp, out) -> None:
 
     matplotlib(report=True)
     import matplotlib.backends.backend_pdf  # noqa: F401
+    import matplotlib.figure  # noqa: F401
 
     _send(out, ("ready", None))
     while True:

@@ -219,9 +219,11 @@ def page_number_overlay(sizes: Sequence[tuple[float, float]], path: str | os.Pat
 
 
 def draw_figures(figures) -> list:
-    """Each figure drawn on its own matplotlib figure, LaTeX-column sized (the caller shows
-    or closes them)."""
-    _, plt = matplotlib()
+    """Each figure drawn on its own matplotlib figure, LaTeX-column sized, made by pyplot (the
+    caller shows or closes them)."""
+    matplotlib()
+    import matplotlib.pyplot as plt
+
     out = []
     for spec in figures:
         fig, ax = plt.subplots(figsize=COLUMN)

@@ -28,15 +28,35 @@ RC = {
 REPORT_RC = {"pdf.fonttype": 3}
 
 
+class Figures:
+    """What the drawing code used of pyplot, without pyplot: figures on a canvas of their own
+    (the PDF backend draws them through ``savefig``), not registered anywhere, so closing one
+    is letting it go. pyplot's import, its backend selection and its figure manager are a
+    tenth of a small report's cost, and a report never shows a window."""
+
+    @staticmethod
+    def figure(figsize):
+        from matplotlib.figure import Figure
+
+        return Figure(figsize=figsize)
+
+    @staticmethod
+    def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, squeeze: bool = True):
+        fig = Figures.figure(figsize)
+        return fig, fig.subplots(nrows, ncols, squeeze=squeeze)
+
+    @staticmethod
+    def close(fig) -> None:
+        """Nothing holds the figure: dropping the caller's reference frees it."""
+
+
 def matplotlib(report: bool = False):
-    """(matplotlib, pyplot) on the Agg backend in the house style (``report``: the reports'
-    font embedding)."""
+    """(matplotlib, :class:`Figures`) in the house style, on the Agg backend should pyplot be
+    imported later (``report``: the reports' font embedding)."""
     import matplotlib as mpl
 
     mpl.use("Agg", force=True)
     mpl.rcParams.update(RC)
     if report:
         mpl.rcParams.update(REPORT_RC)
-    import matplotlib.pyplot as plt
-
-    return mpl, plt
+    return mpl, Figures
