@@ -29,6 +29,18 @@ def _imports(tree) -> set[str]:
     return out
 
 
+def test_the_registry_read_from_class_heads_is_the_whole_modules():
+    """The registry parses only the classes' heads (:func:`experiments.class_heads`): the same
+    entries and examples as parsing every module whole, and not one module left to the
+    whole-module fallback."""
+    full = experiments.discover(full=True)
+    full_examples = dict(experiments.EXAMPLES)
+    assert experiments.discover() == full == experiments.REGISTRY
+    assert experiments.EXAMPLES == full_examples
+    for p in sorted(PACKAGE.joinpath("experiments").rglob("*.py")):
+        ast.parse(experiments.class_heads(p.read_text(encoding="utf-8")), filename=str(p))
+
+
 @pytest.mark.parametrize("name", experiments.names())
 def test_every_registry_entry_loads_and_agrees(name):
     entry = experiments.REGISTRY[name]

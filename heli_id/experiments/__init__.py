@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import re
 from functools import lru_cache
 from pathlib import Path
 from typing import NamedTuple
@@ -47,17 +48,43 @@ def _declared(cls: ast.ClassDef) -> dict:
     return out
 
 
-def discover() -> dict[str, Entry]:
+_CLASS = re.compile(r"^class\s", re.M)
+_BODY_ENDS = re.compile(r"^(?:\S|    (?:async\s+)?def\s|    @)", re.M)   # dedent or a method
+
+
+def class_heads(text: str) -> str:
+    """A module's top-level class statements, each with its body up to its first method
+    (where the literal attributes are declared): the source without the function bodies,
+    which parses in a few per cent of the module's time (the registry is read at every
+    start of the command)."""
+    out = []
+    for m in _CLASS.finditer(text):
+        end = _BODY_ENDS.search(text, m.end())
+        out.append(text[m.start():end.start() if end else len(text)].rstrip() + "\n    pass\n")
+    return "\n".join(out)
+
+
+def _classes(path: Path, full: bool) -> list:
+    text = path.read_text(encoding="utf-8")
+    if not full:
+        try:
+            return ast.parse(class_heads(text), filename=str(path)).body
+        except SyntaxError:           # a head cut where it cannot be: the whole module
+            pass
+    return ast.parse(text, filename=str(path)).body
+
+
+def discover(full: bool = False) -> dict[str, Entry]:
     """Every experiment class of the rig folders: a class with a literal ``name``, in the
-    order of the rigs, then of ``listing``, then of the name."""
+    order of the rigs, then of ``listing``, then of the name (``full``: parse the whole
+    modules, not :func:`class_heads`; tests check that both agree)."""
     root = Path(__file__).resolve().parent
     found = []
     for folder in FOLDERS:
         for path in sorted((root / folder).glob("*.py")):
             if path.name in ("__init__.py", "common.py"):
                 continue
-            tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-            for cls in tree.body:
+            for cls in _classes(path, full):
                 d = _declared(cls) if isinstance(cls, ast.ClassDef) else {}
                 if isinstance(d.get("name"), str):
                     target = f"{__name__}.{folder}.{path.stem}:{cls.name}"
