@@ -34,6 +34,17 @@ class Identifiability:
         return not self.null_directions
 
 
+def singular(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(σ, Vᵀ) of A; for a tall A (twice as many rows as columns and more) from the R factor
+    of its Householder QR, as LAPACK's SVD itself starts on such a matrix, without forming
+    the m × n factor U that neither the covariance nor the rank needs."""
+    m, n = A.shape
+    if n and m >= 2 * n:
+        A = np.linalg.qr(A, mode="r")
+    _, s, Vt = np.linalg.svd(A, full_matrices=False)
+    return s, Vt
+
+
 def analyse(J: np.ndarray, names: list[str], values: np.ndarray | None = None) -> Identifiability:
     J = np.asarray(J, float)
     if J.size == 0 or J.shape[1] == 0:
@@ -49,14 +60,14 @@ def analyse(J: np.ndarray, names: list[str], values: np.ndarray | None = None) -
     for name in dead:
         warnings.append(f"the data do not depend on {name}: it is not identifiable from this record")
     Js = np.where(np.isfinite(J), J, 0.0)
-    _, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    sv, Vt = singular(Js)
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     nulls: list[dict[str, float]] = []
     if dead:
         nulls.append({n: 1.0 for n in dead})
     # near-null directions among the parameters the data do depend on
     live = [j for j in range(J.shape[1]) if names[j] not in dead]
-    _, sl, Vl = np.linalg.svd(Js[:, live], full_matrices=False) if live else (None, [], None)
+    sl, Vl = singular(Js[:, live]) if live else ([], None)
     for k in range(len(sl)):
         if sl[k] == 0 or sl[0] / sl[k] > CONDITION_LIMIT:
             v = Vl[k]

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from heli_id.fitting.identifiability import Identifiability, analyse
+from heli_id.fitting.identifiability import Identifiability, analyse, singular
 
 
 @dataclass(kw_only=True)
@@ -145,12 +145,16 @@ def equilibrate(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.where(np.isfinite(J), J, 0.0) / d, d, dead
 
 
-def scaled_svd(J: np.ndarray):
+def scaled_svd(J: np.ndarray, u: bool = True):
     """SVD of the column-equilibrated J: (U, sv, Vt, d, keep, touched), ``keep`` the singular
     values above machine precision relative to the largest, ``touched`` the parameters in a
-    direction J does not see (a dead column, or a dropped singular vector)."""
+    direction J does not see (a dead column, or a dropped singular vector); U is None unless
+    ``u`` (then a tall J's SVD is that of its R factor: :func:`identifiability.singular`)."""
     Js, d, dead = equilibrate(J)
-    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    if u:
+        U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    else:
+        U, (sv, Vt) = None, singular(Js)
     tol = sv[0] * max(Js.shape) * np.finfo(float).eps if sv.size else 0.0
     keep = sv > tol
     touched = dead.copy()
@@ -172,7 +176,7 @@ def covariance_from_jacobian(J: np.ndarray, ssr: float, dof: int,
     p = J.shape[1]
     if J.size == 0:
         return np.zeros((p, p))
-    _, sv, Vt, d, keep, touched = scaled_svd(J)
+    _, sv, Vt, d, keep, touched = scaled_svd(J, u=False)
     s2 = 1.0 if sigma_known else (ssr / dof if dof > 0 else np.nan)
     with np.errstate(over="ignore", invalid="ignore"):     # a column of norm ~1e-200
         cov = (Vt[keep].T / sv[keep] ** 2) @ Vt[keep] / np.outer(d, d)

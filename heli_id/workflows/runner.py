@@ -153,11 +153,14 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
 def json_safe(obj: Any) -> Any:
     """Diagnostics ready for TOML and JSON: numpy to Python, non-finite floats to strings
     ("nan", "inf") so that both formats carry them."""
-    obj = clean(obj)
+    return _finite(clean(obj))          # cleaned once: the walk below meets only Python types
+
+
+def _finite(obj: Any) -> Any:
     if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
+        return {k: _finite(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [json_safe(v) for v in obj]
+        return [_finite(v) for v in obj]
     if isinstance(obj, float) and not math.isfinite(obj):
         return str(obj)
     return obj

@@ -12,7 +12,9 @@ J̃ = J·D⁻¹ (D the columns' norms, Marquardt's scaling): the damped step is
 s̃ = −V·diag(σ/(σ² + μ))·Uᵀr, the Gauss–Newton step the same with μ = 0 and the singular
 values below 1e-6·σ_max dropped (rank decided on the scaled matrix). JᵀJ is never formed, so
 the conditioning is that of J, not its square (as in scipy's ``trf``; Moré 1978, Nocedal &
-Wright §10.3)."""
+Wright §10.3). On a tall J the SVD is that of the R factor of [J̃ | r] (Householder QR), Uᵀr
+read off its last column: the m × n factor U is never formed. One factorisation serves every
+trial step of an iteration."""
 
 from __future__ import annotations
 
@@ -34,36 +36,47 @@ class LMResult(NamedTuple):
 
 
 class ScaledSVD(NamedTuple):
-    """The SVD of the free columns of J scaled by their norms: J[:, f]·diag(1/d) = U·S·Vᵀ."""
+    """The SVD of the free columns of J scaled by their norms, J[:, f]·diag(1/d) = U·S·Vᵀ,
+    kept as what the steps use: S, Vᵀ and Uᵀb of the right-hand side b it was made for."""
 
     cols: np.ndarray     # the free columns' indices
     d: np.ndarray        # their norms (the scaling)
-    U: np.ndarray
     s: np.ndarray
     Vt: np.ndarray
+    ub: np.ndarray       # Uᵀb
 
 
-def scaled_svd(J: np.ndarray, cols: np.ndarray) -> ScaledSVD:
-    """:class:`ScaledSVD` of ``J[:, cols]``; a zero column keeps a tiny positive norm."""
+def scaled_svd(J: np.ndarray, cols: np.ndarray, b: np.ndarray) -> ScaledSVD:
+    """:class:`ScaledSVD` of ``J[:, cols]`` for the right-hand side ``b``; a zero column keeps
+    a tiny positive norm. A tall J (twice as many rows as columns and more) goes through
+    the R factor of [J·D⁻¹ | b] (Householder QR, as LAPACK's SVD itself starts on such a
+    matrix): J·D⁻¹ = Q·R, R = U_R·S·Vᵀ, so Uᵀb = U_Rᵀ·(Qᵀb), the last column of that R,
+    and the m × n matrix U is never formed (half the cost of the SVD on a long record)."""
     A = J[:, cols]
     d = np.linalg.norm(A, axis=0)
     d = np.where(d > 0, d, max(d.max(initial=0.0), 1.0) * 1e-6)
+    m, n = A.shape
+    if n and m >= 2 * (n + 1):
+        R = np.linalg.qr(np.column_stack([A / d, b]), mode="r")
+        Ur, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
+        return ScaledSVD(cols, d, s, Vt, Ur.T @ R[:n, n])
     U, s, Vt = np.linalg.svd(A / d, full_matrices=False)
-    return ScaledSVD(cols, d, U, s, Vt)
+    return ScaledSVD(cols, d, s, Vt, U.T @ b)
 
 
-def damped_solve(F: ScaledSVD, b: np.ndarray, mu: float) -> np.ndarray:
-    """argmin_s ‖J[:, f]·s − b‖² + μ·‖D·s‖² (Marquardt's scaled damping), from the SVD."""
+def damped_solve(F: ScaledSVD, mu: float, sign: float = 1.0) -> np.ndarray:
+    """argmin_s ‖J[:, f]·s − sign·b‖² + μ·‖D·s‖² (Marquardt's scaled damping), b the
+    right-hand side F was made for, from the SVD."""
     with np.errstate(divide="ignore", invalid="ignore"):
         w = np.where(F.s > 0, F.s / (F.s ** 2 + mu), 0.0)
-    return (F.Vt.T @ (w * (F.U.T @ b))) / F.d
+    return (F.Vt.T @ (w * (sign * F.ub))) / F.d
 
 
-def gauss_newton_decrease(F: ScaledSVD, r: np.ndarray) -> float:
+def gauss_newton_decrease(F: ScaledSVD) -> float:
     """The cost decrease ½‖P·r‖² the minimum-norm Gauss–Newton step predicts (P the
-    projection onto the numerically independent columns' span)."""
+    projection onto the numerically independent columns' span; F made for r)."""
     keep = F.s > RCOND * F.s.max(initial=0.0)
-    c = F.U[:, keep].T @ r
+    c = F.ub[keep]
     return 0.5 * float(c @ c)
 
 
@@ -71,9 +84,9 @@ def _step(J, r, mu, free, x, lower, upper, F: ScaledSVD | None = None):
     """The damped step on the free variables; a variable it would carry across a bound is
     moved halfway to the bound (onto it when already close) and held there, and the rest
     re-solved, until none crosses. Halfway: one wild early step must not pin a parameter to
-    its bound, where the gradient may then hold it. ``F``: the SVD of J's free columns, when
-    the caller has it (the same for every trial step of one iteration: on a tall J it costs
-    far more than the step)."""
+    its bound, where the gradient may then hold it. ``F``: the SVD of J's free columns made
+    for r, when the caller has it (the same for every trial step of one iteration: on a
+    tall J it costs far more than the step)."""
     s = np.zeros(J.shape[1])
     free = free.copy()
     for _ in range(J.shape[1] + 1):
@@ -81,8 +94,10 @@ def _step(J, r, mu, free, x, lower, upper, F: ScaledSVD | None = None):
         if not f.size:
             break
         held = np.flatnonzero(~free)
-        Ff = F if F is not None and np.array_equal(F.cols, f) else scaled_svd(J, f)
-        s[f] = damped_solve(Ff, -(r + J[:, held] @ s[held]), mu)
+        if F is not None and np.array_equal(F.cols, f) and not np.any(s[held]):
+            s[f] = damped_solve(F, mu, -1.0)          # the right-hand side is −r
+        else:
+            s[f] = damped_solve(scaled_svd(J, f, r + J[:, held] @ s[held]), mu, -1.0)
         t = x + s
         cross = free & ((t < lower) | (t > upper))
         if not cross.any():
@@ -116,8 +131,8 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
         free = ~(((x <= lower + span) & (g > 0)) | ((x >= upper - span) & (g < 0)))
         if not free.any():
             return LMResult(x, it, "converged", r, J)
-        F = scaled_svd(J, np.flatnonzero(free))      # one factorisation per iteration
-        if gauss_newton_decrease(F, r) <= ftol * c:
+        F = scaled_svd(J, np.flatnonzero(free), r)   # one factorisation per iteration
+        if gauss_newton_decrease(F) <= ftol * c:
             return LMResult(x, it, "converged", r, J)
         while True:
             s = np.clip(x + _step(J, r, mu, free, x, lower, upper, F), lower, upper) - x
