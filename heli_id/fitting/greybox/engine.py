@@ -203,7 +203,9 @@ class _SensEval:
         import casadi as ca
 
         prob, lay = self.prob, self.lay
-        rs, Js = [], []
+        total = sum(rec.t.size for rec in prob.records) * self.ny
+        rv, Jv = np.empty(total), np.zeros((total, len(lay.names)))   # filled piece by piece
+        at = 0
         pieces = lay.pieces(ca.DM(w))
         for r, (rec, (p, x0)) in enumerate(zip(prob.records, pieces)):
             p = np.array(ca.evalf(p)).ravel()
@@ -216,16 +218,15 @@ class _SensEval:
             xa0 = np.concatenate([x0, S0.ravel(order="F")])
             Y, dY = fn(xa0, rec.u.T, p)
             W = prob.weights()
-            rs.append(((Y - rec.y.T) * W[:, None]).ravel(order="F"))
+            rows = slice(at, at + N * self.ny)
+            at += N * self.ny
+            rv[rows] = ((Y - rec.y.T) * W[:, None]).ravel(order="F")
             # dY[:, k] is vec (column-major) of the ny×nc output sensitivity at sample k
             D = dY.reshape(nc, self.ny, N, order="C")       # [c, i, k]
             D = np.transpose(D, (2, 1, 0)) * W[None, :, None]  # [k, i, c]
-            Jr = np.zeros((N * self.ny, len(lay.names)))
             Dm = D.reshape(N * self.ny, nc)
             for c, wi in enumerate(self.cols[r]):
-                Jr[:, wi] += Dm[:, c]
-            Js.append(Jr)
-        rv, Jv = np.concatenate(rs), np.vstack(Js)
+                Jv[rows, wi] += Dm[:, c]
         self.cache = (w.copy(), rv, Jv)
         return rv, Jv
 
@@ -407,7 +408,7 @@ class Engine:
         return GreyBoxFit(result=res, predictions=preds, states=states, values=vals, x0=x0s,
                           shooting=shooting, iterations=iters, solver_status=status,
                           param_index=idx,
-                          residual=lambda w: self._ev(w)[0], n_params=lay.n_par)
+                          residual=self._ev.residual, n_params=lay.n_par)
 
     def restarts(self, best: GreyBoxFit, z0, shooting: str, n: int, poor) -> GreyBoxFit:
         """Deterministic starts of the model parameters around z0; the best acceptable."""
