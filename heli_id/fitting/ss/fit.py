@@ -102,11 +102,15 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
         args = (records, orders, names_in, names_out, units, max_iter, setup)
         if structure == "per-output" and l > 1:
             return fit_per_output(*args)
-        coupled = fit_coupled(*args)
+        only = structure == "coupled" or l == 1 or max(orders) < l
+        try:
+            coupled = fit_coupled(*args)
+        except (ValueError, np.linalg.LinAlgError):
+            if only:
+                raise
+            return fit_per_output(*args)       # the per-output parts may still simulate
         coupled.shared = shared_modes(coupled.fit)
-        if structure == "coupled" or l == 1 or coupled.shared or max(orders) < l:
-            return coupled
-        return fit_per_output(*args)
+        return coupled if only or coupled.shared else fit_per_output(*args)
 
 
 def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
