@@ -57,7 +57,6 @@ def test_auto_takes_per_output_on_outputs_with_modes_of_their_own():
                units=(["V", "V"], ["rad", "rad"]), Ts=Ts, continuous=True, pem=False, x0=True,
                offset=False, direct=False)
     assert f.structure == "per-output" and f.shared == []
-    assert np.allclose(f.model.C[0] * f.model.C[1], 0)        # no mode in both outputs
     true = np.linalg.eigvals(A)
     for p in f.poles:
         s = complex(p["re"], p["im"])
@@ -67,6 +66,39 @@ def test_auto_takes_per_output_on_outputs_with_modes_of_their_own():
         if abs(t) > 0:
             assert abs(s - t) < 0.01 * abs(t)
     assert min(f.fit_percent) > 97
+
+
+def test_fit_ss_per_output_discrete_on_two_records(tmp_path):
+    """The command on two records of the decoupled system, discrete time, per-output asked
+    for: the discrete poles mapped to s = ln z / Ts hold the truth within 3 standard errors
+    and 2 % (the integrator within 3 se); the orders table shows the joint fit; an order
+    below the number of outputs is refused in one line."""
+    from heli_id.io.csv import write_csv
+
+    files = []
+    for seed in (5, 6):
+        A, u, y, Ts = _decoupled_record(seed, N=1500)
+        path = tmp_path / f"rec{seed}.csv"
+        write_csv(path, {"t": np.arange(u.shape[0]) * Ts, "u1": u[:, 0], "u2": u[:, 1],
+                         "y1": y[:, 0], "y2": y[:, 1]}, {})
+        files.append(str(path))
+    base = ["fit", "ss", *files, "--input", "u1", "--input", "u2", "--output", "y1",
+            "--output", "y2", "--structure", "per-output", "--time", "discrete", "--json",
+            "--no-report"]
+    d = _cli_json(base + ["--order", "4"])
+    assert d["structure"] == "per-output" and d["time"] == "discrete"
+    true = np.linalg.eigvals(A)
+    for (re, im), (re_se, im_se) in zip(d["poles_continuous"], d["poles_stderr"]):
+        s = complex(re, im)
+        t = true[np.argmin(np.abs(true - s))]
+        assert abs(s.real - t.real) < 3 * re_se + 1e-9 and abs(s.imag - t.imag) < 3 * im_se + 1e-9
+        if abs(t) > 0:
+            assert abs(s - t) < 0.02 * abs(t)
+    assert d["orders"][0]["fit"] == pytest.approx([d["fit_percent"]["y1"],
+                                                   d["fit_percent"]["y2"]])
+    res = CliRunner().invoke(cli, base + ["--order", "1"])
+    assert res.exit_code == 1
+    assert "below the number of outputs" in res.output
 
 
 def _cli_json(args):

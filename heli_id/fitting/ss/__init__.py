@@ -17,8 +17,10 @@ block diagonal with a real pole λ or a pair [[σ, ω], [−ω, σ]] per block, 
 scaled so that its entries in one reference output row of C are 1 (a pair: [1, 0]). What is
 left — the poles, B, the other entries of C, D, K, x₀, y₀ — is identifiable for a minimal model
 with distinct poles, and its covariance is s²(JᵀJ)⁻¹ of that polished fit
-(:func:`heli_id.fitting.result.build_result`; the one place where a robust covariance would
-replace it is :func:`covariance_of`). Static gains carry their errors by the delta method.
+(:func:`heli_id.fitting.result.build_result`), replaced by the Newey–West sandwich when the
+residuals are not white (:func:`heli_id.fitting.ss.fit.robust_errors`). With
+``structure="per-output"`` every mode is seen by its reference output only (the other entries
+of its column of C held at 0). Static gains carry their errors by the delta method.
 """
 
 from __future__ import annotations
@@ -380,8 +382,9 @@ def stability_bounds(S: Setup, canon: Canonical, size: int) -> np.ndarray | None
 
 
 def covariance_of(result_builder, names, units, values, residual, J, method):
-    """The fit's covariance: s²(JᵀJ)⁻¹ of the canonical parameters (the one place to put a
-    robust, autocorrelation-consistent estimate instead)."""
+    """The fit's white-noise covariance s²(JᵀJ)⁻¹ of the canonical parameters (the
+    autocorrelation-consistent one replaces it in :func:`heli_id.fitting.ss.fit.robust_errors`
+    when the residuals are not white)."""
     return result_builder(names, units, values, residual, J, method=method)
 
 

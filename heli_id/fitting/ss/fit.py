@@ -110,7 +110,12 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
                 raise
             return fit_per_output(*args)       # the per-output parts may still simulate
         coupled.shared = shared_modes(coupled.fit)
-        return coupled if only or coupled.shared else fit_per_output(*args)
+        if only or coupled.shared:
+            return coupled
+        try:
+            return fit_per_output(*args)
+        except (ValueError, np.linalg.LinAlgError):
+            return coupled                     # no output's own model simulates: keep it
 
 
 def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
@@ -204,6 +209,9 @@ def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup)
     w = output_weights(model, records)
     out = polish(model, records, sv, trials, names_in, names_out, units, status, w, own=True)
     out.structure = "per-output"
+    for t in trials:
+        if t.n == model.setup.n:
+            t.fit, t.status = list(out.fit_percent), out.status
     return out
 
 
@@ -217,7 +225,7 @@ def _bic_per_output(records, model: ss.Model) -> float:
     r = np.vstack([y - yh for (_, y), yh in zip(records, ss.predict(model, records))])
     N, l = r.shape
     S = model.setup
-    p = (S.n * (1 + S.m) + (S.l * S.m if S.direct else 0) + (S.n if S.pem else 0)
+    p = (S.n * (1 + S.m) + (S.l * S.m if S.direct else 0) + (S.n * S.l if S.pem else 0)
          + (S.n * len(records) if S.x0 else 0) + (S.l if S.offset else 0))
     ssr = np.maximum(np.sum(r ** 2, axis=0), 1e-300)
     return float(np.sum(N * np.log(ssr / N)) + p * np.log(N * l))
@@ -274,8 +282,9 @@ def refine(model: ss.Model, records, max_iter: int, weights=None):
             return cm, lm.status
     except (np.linalg.LinAlgError, StopIteration, ValueError):
         pass
-    if full is not None:
-        return full[1], full[2]
+    if full is not None:                      # the stable full-form point, carried on
+        fm, lm = ss.refine_full(full[1], records, max(max_iter - FULL_ITER, 1), weights)
+        return (fm, lm.status) if _stable(fm, records) else (full[1], full[2])
     fm, lm = ss.refine_full(model, records, max_iter, weights)
     return fm, lm.status
 
@@ -379,8 +388,9 @@ def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, sta
 
 
 def robust_errors(fit: FitResult, records, l: int):
-    """The simulation fits' stderr policy (:func:`heli_id.fitting.uncertainty.
-    coloured_residual_errors`): residuals that fail the whiteness test (any output) get the
+    """The stderr policy of the simulation fits (:func:`heli_id.fitting.uncertainty.
+    coloured_residual_errors`), for output and prediction error alike: residuals (simulation
+    or one-step prediction errors) that fail the whiteness test in any output get the
     Newey-West sandwich over their correlation length, each record a segment, the outputs of
     one sample one step."""
     from heli_id.fitting.residuals import autocorrelation_test

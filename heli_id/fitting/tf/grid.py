@@ -6,7 +6,10 @@ the free responses, the projection of y on Ψ(a)), computed for a batch of K den
 few array operations: the K matrix exponentials as one stacked scaling-and-squaring Taylor
 series, the K forced and K free responses in one compiled call each
 (:func:`heli_id.fitting.recursion.held_input_states_many`), and ‖y − Ψβ‖ as the last diagonal
-entry of the R factor of [Ψ | y] (Householder QR, stacked; column scaling does not change it).
+entry of the R factor of [Ψ | y] (Householder QR, stacked; column scaling does not change it)
+where Ψ has full rank; a point whose Ψ is rank-deficient (|R_kk| ≤ RANK_TOL·max), a record
+shorter than twice Ψ's columns, and a point the batch does not give a finite cost go through
+:func:`heli_id.fitting.tf.cost` itself, whose least squares decides there.
 A grid of a few hundred points then costs a few dozen Python calls instead of a few thousand;
 the batch is cut into chunks of a bounded size on long records. A chunk the batch cannot
 handle (a singular observability matrix of some point) is evaluated point by point.
@@ -22,6 +25,7 @@ from heli_id.fitting.recursion import held_input_states_many
 
 CHUNK_VALUES = 4_000_000       # doubles per chunk of Ψ's (about 32 MB)
 ROWS = 2048                    # rows per block of the tall QR
+RANK_TOL = 1e-10               # |R_kk| below this times the largest: Ψ taken as rank-deficient
 
 
 def expm_many(M: np.ndarray) -> np.ndarray:
@@ -98,7 +102,11 @@ def _chunk_costs(s, dens: np.ndarray, poles: np.ndarray) -> np.ndarray:
     if s.offset:
         P[:, p - 1] = 1.0
     P[:, p] = y
-    return tall_r(P)[:, p, p] ** 2
+    R = tall_r(P)
+    dg = np.abs(np.diagonal(R[:, :p, :p], axis1=1, axis2=2))
+    c = R[:, p, p] ** 2
+    c[dg.min(axis=1) <= RANK_TOL * dg.max(axis=1)] = np.nan   # Ψ rank-deficient: see costs
+    return c
 
 
 def tall_r(P: np.ndarray, rows: int = ROWS) -> np.ndarray:
@@ -123,8 +131,9 @@ def costs(s, thetas) -> np.ndarray:
     from heli_id.fitting.tf.zoh import den_from_theta
 
     thetas = np.atleast_2d(np.asarray(thetas, float))
-    if s.every > 1:                        # rows of a long record: a few per point already
-        return np.array([cost(s, th) for th in thetas])
+    p = s.M + 2 + (s.N if s.x0 == "estimate" else 0) + (1 if s.offset else 0)
+    if s.every > 1 or s.u.size < 2 * p:    # rows of a long record: a few per point already;
+        return np.array([cost(s, th) for th in thetas])     # a record too short for the QR
     K = thetas.shape[0]
     out = np.full(K, float(np.einsum("i,i->", s.y, s.y)))
     ok = ~np.any(np.abs(thetas) > 60, axis=1)
@@ -138,7 +147,6 @@ def costs(s, thetas) -> np.ndarray:
     poles = np.linalg.eigvals(Ac)
     fast = np.max(np.abs(poles), axis=1) > 1e4 * np.pi / s.T
     idx, dens, poles = idx[~fast], dens[~fast], poles[~fast]
-    p = s.M + 2 + (s.N if s.x0 == "estimate" else 0) + (1 if s.offset else 0)
     step = max(1, CHUNK_VALUES // (s.u.size * (p + 2 * s.N)))
     for a in range(0, idx.size, step):
         sl = slice(a, a + step)
@@ -147,5 +155,7 @@ def costs(s, thetas) -> np.ndarray:
                 c = _chunk_costs(s, dens[sl], poles[sl])
         except (np.linalg.LinAlgError, ValueError, FloatingPointError):
             c = np.array([cost(s, th) for th in thetas[idx[sl]]])
+        for k in np.flatnonzero(~np.isfinite(c)):    # not finite, or Ψ rank-deficient:
+            c[k] = cost(s, thetas[idx[sl]][k])        # the point-by-point least squares
         out[idx[sl]] = np.where(np.isfinite(c), c, out[idx[sl]])
     return out
