@@ -127,7 +127,18 @@ def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
 
 def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup) -> SSFit:
     """The order is the one of the lowest BIC among the subspace starts; only that start is
-    refined."""
+    refined (:func:`refined`), then polished with its errors."""
+    model, status, sv, trials, q = refined(records, orders, setup, max_iter)
+    w = output_weights(model, records)            # once more, from the refined residuals
+    out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
+    out.decimation = q
+    _mark_chosen(trials, out)
+    return out
+
+
+def refined(records, orders, setup, max_iter):
+    """The subspace starts of every order, the one of the lowest BIC refined: (model,
+    refinement status, singular values, trials, decimation of the start)."""
     q, sv, starts = starts_for(records, orders, setup)
     trials, best = [], None
     for n, (model, fits) in starts.items():
@@ -142,13 +153,14 @@ def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup) ->
         raise ValueError("no order gave a model that simulates the records")
     w = output_weights(best[1], records)
     model, status = refine(best[1], records, max_iter, w)
-    w = output_weights(model, records)            # once more, from the refined residuals
-    out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
-    out.decimation = q
+    return model, status, sv, trials, q
+
+
+def _mark_chosen(trials, out: SSFit) -> None:
+    """The chosen order's row of the orders table carries the polished fit."""
     for t in trials:
-        if t.n == model.setup.n:
+        if t.n == out.model.setup.n:
             t.fit, t.status = list(out.fit_percent), out.status
-    return out
 
 
 def split_order(n: int, gains: list[float]) -> list[int]:
@@ -176,15 +188,15 @@ def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup)
                          "(--structure coupled shares them)")
     ks_needed = sorted({n // l + e for n in orders for e in (0, 1) if e == 0 or n % l})
     single = dict(setup, l=1)
-    per: list[dict] = [{} for _ in range(l)]
+    per: list[dict] = [{} for _ in range(l)]       # per[i][k]: (model, status, fit %)
     for i in range(l):
         recs = [(u, y[:, [i]]) for u, y in records]
         for k in ks_needed:
             try:
-                per[i][k] = fit_coupled(recs, [k], names_in, [names_out[i]],
-                                        (units[0], [units[1][i]]), max_iter, single)
+                m, status, *_ = refined(recs, [k], single, max_iter)
             except (ValueError, np.linalg.LinAlgError):
-                pass
+                continue
+            per[i][k] = (m, status, fit_percent(recs, ss.predict(m, recs))[0])
     sv = _singular_values(records, max(orders), setup)
     trials, best = [], None
     for n in orders:
@@ -194,30 +206,29 @@ def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup)
         gains = [_ssr_log(p[base]) - _ssr_log(p[base + 1]) if n % l else 0.0 for p in per]
         ks = split_order(n, gains)
         parts = [per[i][k] for i, k in enumerate(ks)]
-        model = block_model([p.model for p in parts], ss.Setup(n=n, **setup))
-        fits = [p.fit_percent[0] for p in parts]
+        model = block_model([p[0] for p in parts], ss.Setup(n=n, **setup))
+        fits = [p[2] for p in parts]
         bic = _bic_per_output(records, model)
         trials.append(OrderTrial(n=n, singular_value=float(sv[n - 1]) if n <= sv.size
                                  else float("nan"), start_fit=fits, fit=fits, bic=bic,
-                                 status="/".join(p.status for p in parts)))
+                                 status="/".join(p[1] for p in parts)))
         if np.isfinite(bic) and (best is None or bic < best[0]):
             best = (bic, model, parts)
     if best is None:
         raise ValueError("no order gave a model that simulates the records")
     _, model, parts = best
-    status = next((p.status for p in parts if p.status != "converged"), "converged")
+    status = next((p[1] for p in parts if p[1] != "converged"), "converged")
     w = output_weights(model, records)
     out = polish(model, records, sv, trials, names_in, names_out, units, status, w, own=True)
     out.structure = "per-output"
-    for t in trials:
-        if t.n == model.setup.n:
-            t.fit, t.status = list(out.fit_percent), out.status
+    _mark_chosen(trials, out)
     return out
 
 
-def _ssr_log(f: SSFit) -> float:
-    """ln SSR of a one-output fit up to a constant of its output: ln (1 − fit)²."""
-    return float(2 * np.log(max(1 - f.fit_percent[0] / 100, 1e-150)))
+def _ssr_log(part) -> float:
+    """ln SSR of a one-output part (model, status, fit %) up to a constant of its output:
+    ln (1 − fit)²."""
+    return float(2 * np.log(max(1 - part[2] / 100, 1e-150)))
 
 
 def _bic_per_output(records, model: ss.Model) -> float:
