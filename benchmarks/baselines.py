@@ -104,12 +104,10 @@ def scipy_body(tr, t, u1, y):
     return float(sol.fun @ sol.fun), sol.x[:2] * 1e-3
 
 
-def expert_body(tr, t, u1, y):
-    import casadi as ca
-
-    dt, N = float(t[1] - t[0]), t.size
-    a1, b1, tg, T1, k, y0 = (tr[n] for n in ("a1", "b1", "tau_g", "T1", "k_elev", "y_elev0"))
-    x, u, th = ca.SX.sym("x", 4), ca.SX.sym("u"), ca.SX.sym("th", 2)     # th = [I, B]·1e3
+def _rk4_step(ca, dt, a1, b1, tg, T1):
+    """One RK4 step of the CE150 elevation (ψ, ψ', the motor's two lags) at the sample time,
+    as both expert scripts write it: F(x, u, th), th = [I, B]·1e3."""
+    x, u, th = ca.SX.sym("x", 4), ca.SX.sym("u"), ca.SX.sym("th", 2)
     m = x[3]
     acc = (a1 * m * ca.fabs(m) + b1 * m - th[1] * 1e-3 * x[1] - tg * ca.sin(x[0])) / \
         (th[0] * 1e-3)
@@ -118,7 +116,15 @@ def expert_body(tr, t, u1, y):
     k2 = f(x + dt / 2 * k1, u, th)
     k3 = f(x + dt / 2 * k2, u, th)
     k4 = f(x + dt * k3, u, th)
-    F = ca.Function("F", [x, u, th], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return ca.Function("F", [x, u, th], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
+def expert_body(tr, t, u1, y):
+    import casadi as ca
+
+    dt, N = float(t[1] - t[0]), t.size
+    a1, b1, tg, T1, k, y0 = (tr[n] for n in ("a1", "b1", "tau_g", "T1", "k_elev", "y_elev0"))
+    F = _rk4_step(ca, dt, a1, b1, tg, T1)
     TH, X = ca.MX.sym("TH", 2), ca.MX.sym("X", 4, N)
     g = ca.vec(X[:, 1:] - F.map(N - 1)(X[:, :-1], ca.DM(u1[:-1]).T, TH))
     r = k * X[0, :].T + y0 - ca.DM(y)
@@ -149,16 +155,7 @@ def expert_lm_body(tr, t, u1, y):
 
     dt, N = float(t[1] - t[0]), t.size
     a1, b1, tg, T1, k, y0 = (tr[n] for n in ("a1", "b1", "tau_g", "T1", "k_elev", "y_elev0"))
-    x, u, th = ca.SX.sym("x", 4), ca.SX.sym("u"), ca.SX.sym("th", 2)
-    m = x[3]
-    acc = (a1 * m * ca.fabs(m) + b1 * m - th[1] * 1e-3 * x[1] - tg * ca.sin(x[0])) / \
-        (th[0] * 1e-3)
-    f = ca.Function("f", [x, u, th], [ca.vertcat(x[1], acc, (u - x[2]) / T1, (x[2] - x[3]) / T1)])
-    k1 = f(x, u, th)
-    k2 = f(x + dt / 2 * k1, u, th)
-    k3 = f(x + dt / 2 * k2, u, th)
-    k4 = f(x + dt * k3, u, th)
-    F = ca.Function("F", [x, u, th], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    F = _rk4_step(ca, dt, a1, b1, tg, T1)
     p = ca.MX.sym("p", 4)                                    # I·1e3, B·1e3, ψ0, ψ'0
     X0 = ca.vertcat(p[2], p[3], u1[0], u1[0])
     X = F.mapaccum("sim", N - 1)(X0, ca.DM(u1[:-1]).T, ca.repmat(p[:2], 1, N - 1))

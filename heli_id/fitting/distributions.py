@@ -36,6 +36,16 @@ def _gamma_series(a: float, x: float) -> float:
     return total * math.exp(-x + a * math.log(x) - math.lgamma(a))
 
 
+def _lentz(an: float, bn: float, c: float, d: float) -> tuple[float, float, float]:
+    """One step of the modified Lentz method for b0 + a1/(b1 + a2/(b2 + …)): the new C, D
+    and the factor Δ = C·D the convergent is multiplied by (C, D kept off zero)."""
+    d = bn + an * d
+    d = 1.0 / (_TINY if abs(d) < _TINY else d)
+    c = bn + an / c
+    c = _TINY if abs(c) < _TINY else c
+    return c, d, c * d
+
+
 def _gamma_cf(a: float, x: float) -> float:
     """Q(a, x) by its continued fraction (x ≥ a + 1)."""
     b = x + 1.0 - a
@@ -43,14 +53,8 @@ def _gamma_cf(a: float, x: float) -> float:
     d = 1.0 / b
     h = d
     for i in range(1, 10000):
-        an = -i * (i - a)
         b += 2.0
-        d = an * d + b
-        d = _TINY if abs(d) < _TINY else d
-        c = b + an / c
-        c = _TINY if abs(c) < _TINY else c
-        d = 1.0 / d
-        delta = d * c
+        c, d, delta = _lentz(-i * (i - a), b, c, d)
         h *= delta
         if abs(delta - 1.0) < _EPS:
             break
@@ -76,20 +80,9 @@ def _beta_cf(a: float, b: float, x: float) -> float:
     h = d
     for m in range(1, 10000):
         m2 = 2 * m
-        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        d = 1.0 + aa * d
-        d = _TINY if abs(d) < _TINY else d
-        c = 1.0 + aa / c
-        c = _TINY if abs(c) < _TINY else c
-        d = 1.0 / d
-        h *= d * c
-        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
-        d = 1.0 + aa * d
-        d = _TINY if abs(d) < _TINY else d
-        c = 1.0 + aa / c
-        c = _TINY if abs(c) < _TINY else c
-        d = 1.0 / d
-        delta = d * c
+        c, d, delta = _lentz(m * (b - m) * x / ((qam + m2) * (a + m2)), 1.0, c, d)
+        h *= delta
+        c, d, delta = _lentz(-(a + m) * (qab + m) * x / ((a + m2) * (qap + m2)), 1.0, c, d)
         h *= delta
         if abs(delta - 1.0) < _EPS:
             break
