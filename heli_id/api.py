@@ -240,25 +240,48 @@ def fit_greybox(data: Paths, params: Paths | None = None, **options) -> Fit:
     return fit("greybox", data, params, **options)
 
 
-# ------------------------------------------------------------------ validate, simulate
+# ------------------------------------------------------------------ models, validate, simulate
+def load(path: PathLike, *, model: str | None = None):
+    """The typed stored model of a parameter file of any kind (``heli_id.kinds``): a
+    :class:`heli_id.kinds.tf.model.TFModel`, ``ArxModel``, ``SSModel``, ``GreyBoxModel``,
+    ``RigFile``, … with ``.simulate(record)``, ``.validate(records)``, and ``.poles``,
+    ``.zeros``, ``.freqresp(w)`` where linear. ``model``: a model file or bundled name (a
+    grey-box file that records none, or a rig file's values put into that model)."""
+    from heli_id import kinds
+
+    return kinds.load(os.fspath(path), model=model)
+
+
 @dataclass(frozen=True)
 class Validation:
-    """The result of ``heli-id validate``: fit % per signal, residual tests, plots."""
+    """The result of ``heli-id validate``: one validation record per record (``.records``,
+    each with ``.fit_percent``), residual tests, plots."""
 
-    validation: Any          # heli_id.workflows.validate.Validation
+    validation: Any          # heli_id.kinds.base.Validation
 
     @property
     def diagnostics(self) -> dict[str, Any]:
         return self.validation.diagnostics
 
     @property
+    def records(self) -> list:
+        """The validation records (:class:`heli_id.fitting.validation_records.ValidationRecord`),
+        as ``heli-id validate --json`` lists them in ``diagnostics.validation``."""
+        return self.validation.records
+
+    @property
     def fit_percent(self) -> dict:
+        """Fit % per output: of each model in a closed loop, else of the first record."""
         d = self.diagnostics
         return d.get("fit_percent_by_model") or d["fit_percent"]
 
     @property
     def warnings(self) -> list[str]:
         return list(self.validation.warnings)
+
+    @property
+    def notes(self) -> list[str]:
+        return list(self.validation.notes)
 
     def figures(self, draw: bool = True) -> list:
         """The comparison figures: matplotlib figures when ``draw``, else plain data."""
@@ -270,63 +293,73 @@ class Validation:
         return draw_figures(figs)
 
     def report(self, path: PathLike) -> None:
-        """Write the PDF (``--report``)."""
+        """Write the PDF (``--report``): never over an input."""
+        from heli_id.io.atomic import check_outputs
         from heli_id.report.pdf import write_report
 
+        check_outputs([("report", os.fspath(path))],
+                      [i["path"] for i in self.validation.inputs], {"report": (".pdf",)})
         write_report(self.validation.document(), path)
 
 
-def validate(rig: PathLike, data: PathLike, *, controller: PathLike | None = None,
-             linear: bool = False, model: str | None = None, x0: str | None = None,
-             t_start: float | None = None, t_end: float | None = None,
-             compare: Sequence[PathLike] = (), resample: bool = False, setup: str = "auto",
-             columns: str | None = None, var: str | None = None,
-             typical: bool = False, command: str | None = None) -> Validation:
-    """Compare an identified model with a record it was not fitted to (``heli-id validate``).
+def validate(params: PathLike, data: Paths, *more: PathLike,
+             controller: PathLike | None = None, linear: bool = False,
+             model: str | None = None, x0: str | None = None, t_start: float | None = None,
+             t_end: float | None = None, compare: Sequence[PathLike] = (),
+             resample: bool = False, setup: str = "auto", columns: str | None = None,
+             var: str | None = None, typical: bool = False, command: str | None = None,
+             typical_hint: str = "pass typical=True") -> Validation:
+    """Compare a model with records it was not fitted to (``heli-id validate``), the same
+    numbers as the command.
 
     Parameters
     ----------
-    rig : path
-        The identified parameters (a merged CE150 file, or a ``fit greybox`` file with
-        ``model``).
-    data : path
-        The record.
+    params : path
+        The parameter file of any model kind: a rig's merged file, ``fit tf``, ``arx``,
+        ``ss``, ``greybox`` (its model recorded, or given as ``model``), ...
+    data : path or sequence of paths
+        The records (further ones may follow as positional arguments).
     controller : path, optional
-        The log's controller file: compare in closed loop on the logged references.
+        The log's controller file: compare in closed loop on the logged references (one log).
     linear, compare, resample
-        Closed loop: also the linearised model, fit tf/arx parameter files, the log put on
-        the controller's sample time.
+        Closed loop: also the linearised model, parameter files of linear kinds, the log put
+        on the controller's sample time.
     model : str, optional
-        A model file or bundled model name; ``x0`` its initial states (open loop).
+        A model file or bundled model name.
+    x0 : str, optional
+        Open loop: the initial-state rule (estimate, fit, zero, data; default: the fit's own).
     t_start, t_end : float, optional
         The window [s]. ``setup``, ``typical``, ``columns``, ``var``: as on the command line.
 
     Returns
     -------
     Validation
-        ``.fit_percent``, ``.diagnostics``, ``.figures()``, ``.report(path)``.
+        ``.records`` (one per record, each with ``.fit_percent``), ``.fit_percent``,
+        ``.diagnostics``, ``.figures()``, ``.report(path)``.
     """
     from heli_id.workflows import validate as validation
+    from heli_id.workflows.validate_models import validate_file
 
-    if x0 and (controller or not model):
-        raise TypeError("x0 goes with model in open loop")
+    logs = _paths(data) + [os.fspath(p) for p in more]
+    if not logs:
+        raise TypeError("validate() needs at least one record (data)")
+    if x0 and controller:
+        raise TypeError("x0 is for open loop (in the loop the model starts settled)")
     if (linear or compare) and not controller:
         raise TypeError("linear and compare compare closed loops: give controller")
-    window = (t_start, t_end)
-    rig, data = os.fspath(rig), os.fspath(data)
+    if controller and len(logs) > 1:
+        raise TypeError("controller compares one log in the loop: give one record")
+    params = os.fspath(params)
     if controller:
-        out = validation.validate_closed_loop(rig, data, os.fspath(controller), linear=linear,
-                                              compare=_paths(compare), resample=resample,
-                                              typical=typical, command=command or "",
-                                              columns=columns, var=var, model=model,
-                                              window=window)
-    elif model:
-        out = validation.validate_model(rig, data, model, x0=x0, command=command or "",
-                                        columns=columns, var=var, window=window)
+        out = validation.validate_closed_loop(params, logs[0], os.fspath(controller),
+                                              linear=linear, compare=_paths(compare),
+                                              resample=resample, typical=typical,
+                                              command=command or "", columns=columns, var=var,
+                                              model=model, window=(t_start, t_end))
     else:
-        out = validation.validate(rig, data, setup=setup, typical=typical,
-                                  command=command or "", columns=columns, var=var,
-                                  window=window)
+        out = validate_file(params, logs, t_start=t_start, t_end=t_end, x0=x0, model=model,
+                            columns=columns, var=var, command=command or "", setup=setup,
+                            typical=typical, typical_hint=typical_hint)
     return Validation(out)
 
 
@@ -336,11 +369,14 @@ class Simulation:
 
     columns: dict[str, np.ndarray]
     meta: dict[str, Any]
+    inputs: tuple[str, ...] = ()         # the files it was made from (never written over)
 
     def to_csv(self, path: PathLike) -> None:
-        """Write them as the command's ``-o`` CSV."""
+        """Write them as the command's ``-o`` CSV (a .csv path that names no input)."""
+        from heli_id.io.atomic import check_outputs
         from heli_id.io.csv import write_csv
 
+        check_outputs([("path", os.fspath(path))], list(self.inputs), {"path": (".csv",)})
         write_csv(path, self.columns, self.meta)
 
 
@@ -348,16 +384,17 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
              model: str | None = None, resample: bool = False, setup: str = "standard",
              noise: bool = False, seed: int = 0, from_equilibrium: bool = False,
              columns: str | None = None, var: str | None = None,
-             typical: bool = False) -> Simulation:
+             typical: bool = False, typical_hint: str = "pass typical=True") -> Simulation:
     """Simulate an identified model (``heli-id simulate``).
 
     Parameters
     ----------
     rig : path
-        The identified parameters.
+        The identified parameters: a rig's merged file, or any model kind's file (``fit tf``,
+        ``arx``, ``ss``, ``greybox`` with its model), simulated from rest.
     inputs : path
-        Inputs (t, u1[, u2]; with ``model`` the model's inputs), or with ``controller`` the
-        references of the closed loop.
+        Inputs (t, u1[, u2]; a model's own inputs), or with ``controller`` the references of
+        the closed loop.
     controller, model, resample, setup, noise, seed, from_equilibrium, columns, var, typical
         As the command line's options.
 
@@ -366,7 +403,14 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
     Simulation
         ``.columns`` (name -> samples), ``.to_csv(path)``.
     """
+    from heli_id import kinds
+    from heli_id.io.load import load_records
+    from heli_id.io.params import read_params
+
     rig, inputs = os.fspath(rig), os.fspath(inputs)
+    sources = (rig, inputs) + tuple(os.fspath(p) for p in (controller,) if p) + \
+        ((model,) if model and os.path.isfile(model) else ())
+    kind = kinds.kind_of(read_params(rig), model)
     if controller:
         from heli_id.workflows.simulate import closed_loop_file
 
@@ -374,19 +418,22 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
                                resample=resample, columns=columns, var=var, model=model)
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
-    elif model:
-        from heli_id.workflows.simulate import model_file_open_loop
-
-        out = model_file_open_loop(rig, inputs, model, columns=columns, var=var)
-        meta = {"source": f"heli-id simulate {rig} {inputs} --model {model}"}
-    else:
+    elif kind == "rig":
         from heli_id.models import rig as rigmodel
 
-        m = rigmodel.load_rig(rig, setup, typical, "pass typical=True")
+        m = rigmodel.load_rig(rig, setup, typical, typical_hint)
         out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
                                      from_equilibrium=from_equilibrium, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
-    return Simulation(out, meta)
+    else:
+        from heli_id.workflows.simulate import with_units
+
+        stored = kinds.load(rig, model=model)
+        (rec,) = load_records(inputs, columns=columns, var=var)[:1]
+        out = with_units(stored.simulate(rec, x0="zero"), rec, stored)
+        meta = {"source": f"heli-id simulate {rig} {inputs}"
+                + (f" --model {model}" if model else "")}
+    return Simulation(out, meta, sources)
 
 
 @dataclass(frozen=True)
@@ -448,4 +495,4 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
 
 
 __all__ = ["Covariance", "Fit", "LinearModel", "Simulation", "Validation", "fit", "fit_greybox",
-           "fit_tf", "linearize", "option_names", "run_fit", "simulate", "validate"]
+           "fit_tf", "linearize", "load", "option_names", "run_fit", "simulate", "validate"]

@@ -8,7 +8,8 @@ import pytest
 
 from heli_id.fitting import (deterministic_starts, find_steady_levels, linear_lsq,
                              nonlinear_lsq)
-from heli_id.fitting.residuals import autocorrelation_test, cross_correlation_test, fit_percent
+from heli_id.fitting.residuals import autocorrelation_test, cross_correlation_test
+from heli_id.fitting.metrics import fit_percent
 
 
 def test_linear_lsq_matches_closed_form_and_covers_truth():

@@ -20,13 +20,16 @@ LAYERS = {
     "report": {"io"},
     "models": {"io", "report"},
     "fitting": {"io", "models", "report"},
-    "simulation": {"io", "models", "fitting", "report"},
+    "kinds": {"io", "models", "fitting", "report", "experiments"},
+    "simulation": {"io", "models", "fitting", "kinds", "report"},
     "virtual": {"io", "models", "simulation"},
     "experiments": {"io", "models", "fitting", "simulation", "report"},
-    "workflows": {"io", "models", "fitting", "simulation", "report", "experiments", "virtual"},
-    "cli": {"io", "models", "fitting", "simulation", "report", "experiments", "virtual",
+    "workflows": {"io", "models", "fitting", "kinds", "simulation", "report", "experiments",
+                  "virtual"},
+    "cli": {"io", "models", "fitting", "kinds", "simulation", "report", "experiments", "virtual",
             "workflows", "api"},
-    "api": {"io", "models", "fitting", "simulation", "report", "experiments", "workflows"},
+    "api": {"io", "models", "fitting", "kinds", "simulation", "report", "experiments",
+            "workflows"},
 }
 BASE = {"errors", "constants", "__init__", "__main__", ""}
 TOP_LEVEL = {"__init__.py", "__main__.py", "errors.py", "constants.py", "api.py"}

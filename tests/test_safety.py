@@ -117,9 +117,9 @@ def test_rig_mix_ups_are_refused(rig, quanser_x):
                                          "of rig 'quanser-x'"):
         run_experiment("encoder-offset", [f["motor_dynamics.csv"]], params=[q["truth.toml"]])
     with pytest.raises(InputError, match="not a CE150 one"):
-        from heli_id.workflows.validate import validate
+        from heli_id import api
 
-        validate(q["truth.toml"], f["arx_prbs_validation.csv"])
+        api.validate(q["truth.toml"], f["arx_prbs_validation.csv"])
 
 
 def test_arx_is_of_no_rig_and_takes_any_rigs_parameters(quanser_x):

@@ -129,9 +129,9 @@ def test_fit_ss_recovers_the_mechanical_poles_small_signal(tmp_path):
 def test_fit_ss_validates_on_a_second_record(tmp_path):
     """A PRBS of the size a lab drives (u1 ± 0.01, u2 ± 0.03 MU): the 4:6 model simulates
     a second record of the rig at ≥ 95 % on both outputs (initial state estimated). The
-    parameter file it writes validates the same through ``validate_ss`` (as ``heli-id
+    parameter file it writes validates the same through its stored model (as ``heli-id
     validate`` calls it), and from its stored x0 reproduces the estimation fit."""
-    from heli_id.experiments.generic.ss import validate_ss
+    from heli_id import api
     from heli_id.io.params import read_params
     from heli_id.io.load import load_records
 
@@ -144,10 +144,12 @@ def test_fit_ss_validates_on_a_second_record(tmp_path):
     assert 4 <= d["order"] <= 6
     assert d["structure"] == "coupled" and d["shared_modes"]     # elevation sees azimuth modes
     params = read_params(out)
-    again = validate_ss(params, load_records(files[1]), x0="estimate")[0]
+    stored = api.load(out)
+    assert stored.kind == "ss"
+    again = stored.validate(load_records(files[1]), x0="estimate").records[0]
     for y in ("y_elev", "y_azim"):
         assert again.fit_percent[y] == pytest.approx(val["fit_percent"][y], abs=1e-6)
-    own = validate_ss(params, load_records(files[0]), x0="fit")[0]
+    own = stored.validate(load_records(files[0]), x0="fit").records[0]
     for y in ("y_elev", "y_azim"):
         assert own.fit_percent[y] == pytest.approx(d["fit_percent"][y], abs=1e-4)
     A = np.array(params.matrices["A"]["value"])

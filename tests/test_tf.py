@@ -281,7 +281,7 @@ def test_real_logs_beat_matlab_tfest(name, opts, margin):
 
     rec = o.records[0].window(opts["t_start"], opts.get("t_end"))
     u, y = rec.signal(opts["input"]), rec.signal(opts["output"])
-    from heli_id.fitting.residuals import fit_percent
+    from heli_id.fitting.metrics import fit_percent
     from heli_id.fitting.tf import Setup
 
     s = Setup(u, y, 0.02, 2, len(num) - 1)

@@ -52,33 +52,20 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
              from_equilibrium, columns, var, typical):
     """Simulate the identified model on a file of inputs (t, u1[, u2]; with --model the model
     file's inputs, from rest), or with --controller the closed loop on a file of references."""
-    from heli_id.io.csv import write_csv
+    from heli_id import api
     from heli_id.io.atomic import check_outputs
 
     check_outputs([("-o", output)], [rig, inputs] + [p for p in (controller, model) if p],
                   {"-o": (".csv",)})
-    if controller:
-        from heli_id.workflows.simulate import closed_loop_file
+    out = api.simulate(rig, inputs, controller=controller, model=model, resample=resample,
+                       setup=setup, noise=noise, seed=seed, from_equilibrium=from_equilibrium,
+                       columns=columns, var=var, typical=typical, typical_hint=TYPICAL_HINT)
+    if typical and not controller and not model:
+        from heli_id.models.rig import load_rig
 
-        out = closed_loop_file(rig, inputs, controller, typical=typical, resample=resample,
-                               columns=columns, var=var, model=model)
-        meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
-                + (f" --model {model}" if model else "")}
-    elif model:
-        from heli_id.workflows.simulate import model_file_open_loop
-
-        out = model_file_open_loop(rig, inputs, model, columns=columns, var=var)
-        meta = {"source": f"heli-id simulate {rig} {inputs} --model {model}"}
-    else:
-        from heli_id.models import rig as rigmodel
-
-        m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
-        note_typical(m)
-        out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
-                                     from_equilibrium=from_equilibrium, columns=columns, var=var)
-        meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
-    write_csv(output, out, meta)
-    click.echo(f"wrote {output} ({len(next(iter(out.values())))} samples)")
+        note_typical(load_rig(rig, setup, typical, TYPICAL_HINT))
+    out.to_csv(output)
+    click.echo(f"wrote {output} ({len(next(iter(out.columns.values())))} samples)")
 
 
 @click.command()
@@ -116,7 +103,6 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
     each LOG's inputs, or with --controller in the loop with the log's controller; fit % and
     RMSE per output and record, residual tests, plots."""
     from heli_id.io.atomic import check_outputs
-    from heli_id.workflows import validate as validation
 
     if report and no_report:
         raise click.UsageError("--report and --no-report exclude each other")
@@ -130,21 +116,15 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
         raise click.UsageError("--linear and --compare compare closed loops: give --controller")
     if controller and len(data) > 1:
         raise click.UsageError("--controller compares one log in the loop: give one LOG")
+    from heli_id import api
     from heli_id.report.background import drawer
 
     with drawer(report) as draw:     # matplotlib loads while the model runs
-        if controller:
-            out = validation.validate_closed_loop(rig, data[0], controller, linear=linear,
-                                                  compare=compare, resample=resample,
-                                                  typical=typical, command=command_line(),
-                                                  columns=columns, var=var, model=model,
-                                                  window=(t_start, t_end))
-        else:
-            from heli_id.workflows.validate_models import validate_file
-
-            out = validate_file(rig, list(data), t_start=t_start, t_end=t_end, x0=x0,
-                                model=model, columns=columns, var=var, command=command_line(),
-                                setup=setup, typical=typical)
+        out = api.validate(rig, list(data), controller=controller, linear=linear, model=model,
+                           x0=x0, t_start=t_start, t_end=t_end, compare=compare,
+                           resample=resample, setup=setup, columns=columns, var=var,
+                           typical=typical, command=command_line(),
+                           typical_hint=TYPICAL_HINT).validation
         if report:
             draw.write_report(out.document(), report)
     _print(out, as_json, report)

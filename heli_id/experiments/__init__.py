@@ -8,9 +8,10 @@ experiment is adding its module (and, for a rig experiment, the virtual rig's ge
 the bundled data).
 
 Layout: ``ce150/``, ``quanser/``, ``twin_rotor/`` hold each rig's experiments and their own
-shared helpers (``common.py``); ``generic/`` holds the experiments that fit any rig (rig
-``None``). An experiment module imports no other rig's experiments: what rigs share lives in
-:mod:`heli_id.fitting` (numbers) and :mod:`heli_id.report` (figures).
+shared helpers (``common.py``); the experiments that fit any rig (rig ``None``) are the model
+kinds' own, each ``heli_id/kinds/KIND/experiment.py`` (:mod:`heli_id.kinds`). An experiment
+module imports no other rig's experiments: what rigs share lives in :mod:`heli_id.solvers`
+(numbers) and :mod:`heli_id.report` (figures).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ class Entry(NamedTuple):
 RIGS = {"ce150": "Humusoft CE150 (2-DOF)", "quanser": "Quanser 3-DOF helicopter",
         "twin-rotor": "twin rotor (3-DOF)", None: "any rig"}
 FOLDERS = ("ce150", "quanser", "twin_rotor", "generic")
+KINDS_FOLDER = Path(__file__).resolve().parent.parent / "kinds"
 
 
 def _declared(cls: ast.ClassDef) -> dict:
@@ -75,22 +77,22 @@ def _classes(path: Path, full: bool) -> list:
 
 
 def discover(full: bool = False) -> dict[str, Entry]:
-    """Every experiment class of the rig folders: a class with a literal ``name``, in the
+    """Every experiment class of the rig folders and the kinds: a class with a literal ``name``, in the
     order of the rigs, then of ``listing``, then of the name (``full``: parse the whole
     modules, not :func:`class_heads`; tests check that both agree)."""
     root = Path(__file__).resolve().parent
+    modules = [(f"{__name__}.{folder}.{path.stem}", path) for folder in FOLDERS
+               for path in sorted((root / folder).glob("*.py"))
+               if path.name not in ("__init__.py", "common.py")]
+    modules += [(f"heli_id.kinds.{path.parent.name}.experiment", path)
+                for path in sorted(KINDS_FOLDER.glob("*/experiment.py"))]
     found = []
-    for folder in FOLDERS:
-        for path in sorted((root / folder).glob("*.py")):
-            if path.name in ("__init__.py", "common.py"):
-                continue
-            for cls in _classes(path, full):
-                d = _declared(cls) if isinstance(cls, ast.ClassDef) else {}
-                if isinstance(d.get("name"), str):
-                    target = f"{__name__}.{folder}.{path.stem}:{cls.name}"
-                    entry = Entry(target, d.get("rig_kind"), d.get("summary", ""))
-                    found.append((d["name"], entry, d.get("listing", 1000),
-                                  d.get("examples", {})))
+    for module, path in modules:
+        for cls in _classes(path, full):
+            d = _declared(cls) if isinstance(cls, ast.ClassDef) else {}
+            if isinstance(d.get("name"), str):
+                entry = Entry(f"{module}:{cls.name}", d.get("rig_kind"), d.get("summary", ""))
+                found.append((d["name"], entry, d.get("listing", 1000), d.get("examples", {})))
     rank = {r: i for i, r in enumerate(RIGS)}
     found.sort(key=lambda f: (rank.get(f[1].rig, len(rank)), f[2], f[0]))
     EXAMPLES.clear()

@@ -143,7 +143,8 @@ def _solve(fun, x0, jac, bounds, x_scale, tol, max_nfev) -> tuple[_Solution, str
     """The project's Levenberg-Marquardt (:mod:`heli_id.fitting.greybox.lm`: Marquardt's diagonal
     scaling, bounds by an active set) on x/x_scale; the Jacobian the caller's, complex-step or
     finite differences."""
-    from heli_id.fitting.greybox.lm import fd_jacobian, levenberg_marquardt
+    from heli_id.fitting.greybox.lm import levenberg_marquardt
+    from heli_id.fitting.jacobian import fd_jacobian
 
     p = x0.size
     sc = np.ones(p) if isinstance(x_scale, str) else np.asarray(x_scale, float) * np.ones(p)
@@ -161,8 +162,8 @@ def _solve(fun, x0, jac, bounds, x_scale, tol, max_nfev) -> tuple[_Solution, str
         if callable(jac):
             with np.errstate(all="ignore"):
                 return r, np.asarray(jac(z * sc), float).reshape(r.size, p) * sc
-        return r, fd_jacobian(rr, z, r, 1e-8 if jac == "2-point" else 6e-6, jac == "3-point",
-                              lo / sc, hi / sc)
+        return r, fd_jacobian(rr, z, r, rel=1e-8 if jac == "2-point" else 6e-6,
+                              central=jac == "3-point", lower=lo / sc, upper=hi / sc)
 
     per_iter = 2 + (0 if callable(jac) else p * (2 if jac == "3-point" else 1))
     budget = max(1, max_nfev // per_iter)

@@ -15,16 +15,9 @@ from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
+from heli_id.fitting.metrics import fit_percent
+
 Z99 = 2.5758293035489
-
-
-def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
-    y = np.asarray(y, float)
-    yhat = np.asarray(yhat, float)
-    den = np.linalg.norm(y - y.mean())
-    if den == 0:
-        return float("nan")
-    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den))
 
 
 FFT_LAGS = 64      # beyond this many lags, xcorr takes them all from one FFT

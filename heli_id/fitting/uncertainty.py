@@ -23,22 +23,13 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from heli_id.fitting.jacobian import fd_jacobian
+
 
 def jacobian(f: Callable[[np.ndarray], np.ndarray], x: Sequence[float],
              steps: Sequence[float] | None = None, rel: float = 1e-6) -> np.ndarray:
     """∂f/∂x by central differences; ``steps`` per coordinate (default rel·max(|x|, 1e-6))."""
-    x = np.asarray(x, float)
-    h = (np.asarray(steps, float) if steps is not None
-         else rel * np.maximum(np.abs(x), 1e-6))
-    cols = []
-    for j in range(x.size):
-        if h[j] == 0:
-            cols.append(np.zeros(np.size(f(x))))
-            continue
-        e = np.zeros(x.size)
-        e[j] = h[j]
-        cols.append((np.asarray(f(x + e), float) - np.asarray(f(x - e), float)) / (2 * h[j]))
-    return np.column_stack(cols) if cols else np.zeros((np.size(f(x)), 0))
+    return fd_jacobian(f, x, central=True, steps=steps, rel=rel, floor=1e-6, zero_scale=1e-6)
 
 
 def delta_method(f: Callable[[np.ndarray], np.ndarray], x: Sequence[float],

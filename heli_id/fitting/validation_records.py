@@ -23,7 +23,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from heli_id.fitting.residuals import fit_percent as _fit_percent
+from heli_id.fitting.metrics import fit_percent as _fit_percent, rmse
 
 CARRY_OVER_POINTS = 10.0
 CARRY_OVER_HINT = ("check the window (--validate-t-start/--validate-t-end), the operating point "
@@ -80,11 +80,6 @@ class ValidationRecord:
                  + (f" {(units or {}).get(k, '')}" if (units or {}).get(k) else "") for k in fp]
         return (f"validation on {self.file} [{self.window[0]:.6g} s, {self.window[1]:.6g} s], "
                 f"x0 {self.x0}: " + "; ".join(parts))
-
-
-def rmse(y: np.ndarray, yhat: np.ndarray) -> float:
-    y, yhat = np.asarray(y, float), np.asarray(yhat, float)
-    return float(np.sqrt(np.mean((y - yhat) ** 2)))
 
 
 def validation_record(*, file: str, t: np.ndarray, y: Mapping[str, np.ndarray],

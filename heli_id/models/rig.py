@@ -158,11 +158,17 @@ def save_mat(result: dict[str, Any], path: str) -> None:
 def simulate_file(rig: RigModel, inputs_path: str, *, noise: bool = False, seed: int = 0,
                   from_equilibrium: bool = False, columns=None,
                   var: str | None = None) -> dict[str, np.ndarray]:
-    """Simulate the rig on a CSV/HDF5 of inputs (t, u1[, u2]); outputs y_elev, y_azim and the
-    states. Inputs are saturated to ±1 MU as the rig does; --noise adds the encoder model."""
+    """:func:`simulate_record` on the first record of a CSV/HDF5/.mat of inputs."""
     from heli_id.io.load import load_records
 
     (rec,) = load_records(inputs_path, columns=columns, var=var)[:1]
+    return simulate_record(rig, rec, noise=noise, seed=seed, from_equilibrium=from_equilibrium)
+
+
+def simulate_record(rig: RigModel, rec, *, noise: bool = False, seed: int = 0,
+                    from_equilibrium: bool = False) -> dict[str, np.ndarray]:
+    """Simulate the rig on a record of inputs (t, u1[, u2]); outputs y_elev, y_azim and the
+    states. Inputs are saturated to ±1 MU as the rig does; ``noise`` adds the encoder model."""
     t = rec.signal("t")
     if t.size < 2:
         raise InputError(f"{rec.label}: needs at least two samples")

@@ -1,6 +1,7 @@
 """The identified models as plants a closed loop (:mod:`heli_id.simulation.control`) can drive: the CE150's
-nonlinear model of a merged parameter file, its linearisation at an operating point, and a
-transfer function or ARX model from a ``fit tf`` or ``fit arx`` parameter file. Each steps one
+nonlinear model of a merged parameter file, its linearisation at an operating point, a model
+file's ODE, and the stored model of a linear kind (``fit tf``, ``arx``, ``ss``:
+:func:`plant_of`). Each steps one
 sample with its inputs held (zero-order hold) and starts settled at the log's first sample."""
 
 from __future__ import annotations
@@ -85,56 +86,14 @@ def linearised_ce150(rig, u1: float, dt: float) -> LinearPlant:
     return LinearPlant(A, B, C, D, eq["x"], eq["u"], ybar, dt, ce150.INPUTS, ce150.OUTPUTS)
 
 
-def _ss(num, den):
-    from scipy.signal import tf2ss
-
-    return tf2ss(np.asarray(num, float), np.asarray(den, float))
-
-
-def transfer_function_plant(path: str, dt: float) -> LinearPlant:
-    """A ``fit tf`` (continuous num/den) or ``fit arx`` (discrete A, B at its own Ts) parameter
-    file as a SISO plant about its operating point."""
-    from heli_id.io.params import read_params
-
-    ps = read_params(path)
-    prov = next((p for p in reversed(ps.provenance)
-                 if p.get("experiment") in ("tf", "arx")), None)
-    if prov is None:
-        raise InputError(f"{path}: neither a fit tf nor a fit arx parameter file")
-    opts, diag = prov.get("options", {}), prov.get("diagnostics", {})
-    u_name, y_name = str(opts.get("input", "u1")).split(",")[0], \
-        str(opts.get("output", "y_elev")).split(",")[0]
-    if prov["experiment"] == "tf":
-        num, den = ps.matrices["num"]["value"], ps.matrices["den"]["value"]
-        A, B, C, D = _ss(num, den)
-        y_off = float(diag.get("output_offset", 0.0) or 0.0)
-        return LinearPlant(A, B, C, D, np.zeros(A.shape[0]), [0.0], [y_off], dt, [u_name],
-                           [y_name])
-    return _arx_plant(path, ps, diag, u_name, y_name, dt)
-
-
-def _arx_plant(path, ps, diag, u_name, y_name, dt) -> LinearPlant:
-    """ARX A(z), B(z) at its sample time Ts: to continuous time through the matrix logarithm of
-    its state-space form, then back to the loop's sample time."""
-    from scipy.linalg import logm
-
-    Aq = ps.matrices.get(f"arx_A_{y_name}", {}).get("value")
-    Bq = ps.matrices.get(f"arx_B_{y_name}_{u_name}", {}).get("value")
-    if Aq is None or Bq is None:
-        raise InputError(f"{path}: no ARX polynomials for {y_name} from {u_name}")
-    Ts = float(diag.get("Ts", dt))
-    op = diag.get("operating_point", {})
-    n = len(Aq) - 1
-    b = np.r_[np.asarray(Bq, float), np.zeros(max(0, n + 1 - len(Bq)))][:n + 1]
-    Ad, Bd, Cd, Dd = _ss(b, Aq)
-    if np.any(np.abs(np.linalg.eigvals(Ad)) >= 1) or np.any(np.isclose(
-            np.linalg.eigvals(Ad).real, 0) & np.isclose(np.linalg.eigvals(Ad).imag, 0)):
-        raise InputError(f"{path}: the ARX model is unstable or has a pole at z = 0: it has "
-                         "no continuous-time equivalent to put in a loop")
-    Ac = np.real(logm(Ad)) / Ts
-    Bc = np.linalg.solve(Ad - np.eye(n), Ac @ Bd)
-    return LinearPlant(Ac, Bc, Cd, Dd, np.zeros(n), [float(op.get(u_name, 0.0))],
-                       [float(op.get(y_name, 0.0))], dt, [u_name], [y_name])
+def plant_of(model, dt: float) -> LinearPlant:
+    """A stored model of a linear kind (:mod:`heli_id.kinds`: tf, arx, ss) as a plant about
+    its operating point; another kind is refused in one line."""
+    if not hasattr(model, "state_space"):
+        raise InputError(f"{model.path}: a {model.kind} model: the loop compares models of a "
+                         "linear kind (fit tf, arx, ss)")
+    A, B, C, D, xbar, ubar, ybar = model.state_space()
+    return LinearPlant(A, B, C, D, xbar, ubar, ybar, dt, model.inputs, model.outputs)
 
 
 class ModelFilePlant:

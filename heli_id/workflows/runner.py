@@ -5,7 +5,6 @@ provenance entry). The CLI and the batch runner both call :func:`run_experiment`
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import replace
 from typing import Any, Mapping, Sequence
@@ -14,6 +13,7 @@ from heli_id import experiments
 from heli_id.errors import InputError
 from heli_id.io.outcome import ExperimentResult, Outcome  # noqa: F401 (re-exported)
 from heli_id.io.params import ParameterSet, clean, merge_params
+from heli_id.io.plain import json_safe  # noqa: F401 (re-exported)
 from heli_id.io.record import Record
 from heli_id.io.load import load_records
 
@@ -148,22 +148,6 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
                           base.provenance).update(own)
     merged.rig_id = rig_id or base.rig_id
     return Outcome(name, result, merged, records, prov)
-
-
-def json_safe(obj: Any) -> Any:
-    """Diagnostics ready for TOML and JSON: numpy to Python, non-finite floats to strings
-    ("nan", "inf") so that both formats carry them."""
-    return _finite(clean(obj))          # cleaned once: the walk below meets only Python types
-
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    return obj
 
 
 def json_document(outcome: Outcome) -> dict[str, Any]:

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from heli_id.errors import InputError
 from heli_id.io.load import load_records
 
 
@@ -35,33 +34,20 @@ def model_file_open_loop(rig_path: str, inputs_path: str, model_spec: str, *, co
                          var=None) -> dict[str, np.ndarray]:
     """A model file with the values of ``rig_path`` driven by the inputs of ``inputs_path``
     (columns named as the model's INPUTS), from rest: t, inputs, outputs and states."""
-    from heli_id.simulation.plants import ModelFilePlant
-    from heli_id.workflows.validate import model_and_values
+    from heli_id.kinds.greybox.model import GreyBoxModel
 
-    model, values = model_and_values(rig_path, model_spec)
+    stored = GreyBoxModel.from_params(rig_path, model=model_spec)
     (rec,) = load_records(inputs_path, columns=columns, var=var)[:1]
-    t = rec.uniform_time(2, "a simulation")
-    missing = [c for c in model.inputs if not rec.has(c)]
-    if missing:
-        raise InputError(f"{rec.label}: model {model.path} takes the input '{missing[0]}', "
-                         f"which the file lacks (columns: {', '.join(rec.columns)})")
-    U = np.column_stack([rec.signal(c) for c in model.inputs]) if model.inputs else \
-        np.zeros((t.size, 0))
-    plant = ModelFilePlant(model, values, float(t[1] - t[0]))
-    x = plant.start(U[0], {})
-    X, Y = np.zeros((t.size, x.size)), np.zeros((t.size, len(model.outputs)))
-    for k in range(t.size):
-        X[k], Y[k] = x, plant.output(x, U[k])
-        if k + 1 < t.size:
-            x = plant.step(x, U[k])
-    if not np.all(np.isfinite(Y)):
-        raise InputError(f"{model.path}: the model diverges on {rec.label} with the values of "
-                         f"{rig_path}")
-    units = {c: rec.unit(c) for c in model.inputs}
-    units.update({s: u for s, u in zip(model.states, model.state_units) if u})
-    out = {"t": t, **{c: U[:, i] for i, c in enumerate(model.inputs)},
-           **{c: Y[:, j] for j, c in enumerate(model.outputs)}}
-    out.update({s: X[:, i] for i, s in enumerate(model.states) if s not in out})
+    return with_units(stored.simulate(rec, x0="zero"), rec, stored)
+
+
+def with_units(out: dict[str, np.ndarray], rec, stored) -> dict[str, np.ndarray]:
+    """A simulation's columns named with their units where known (the inputs' from the
+    record, a model file's states' from the file): ``name [unit]``."""
+    units = {c: rec.unit(c) for c in stored.inputs if rec.has(c)}
+    mf = getattr(stored, "model", None)
+    if mf is not None and hasattr(mf, "state_units"):
+        units.update({s: u for s, u in zip(mf.states, mf.state_units) if u})
     units["t"] = "s"
     return {(f"{k} [{units[k]}]" if units.get(k, "1") not in ("1", "") else k): v
             for k, v in out.items()}

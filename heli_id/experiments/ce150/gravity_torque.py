@@ -39,7 +39,7 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
 from heli_id.experiments.ce150.common import (OTHER_AXIS, angle_from_record, extra_mass_torque,
                                               require_axis)
 from heli_id.fitting import nonlinear_lsq
-from heli_id.fitting.residuals import fit_percent
+from heli_id.fitting.metrics import fit_percent
 from heli_id.fitting.signals.steady import settle_segment
 from heli_id.report.figures import Figure, Series, Table, cost_figures
 

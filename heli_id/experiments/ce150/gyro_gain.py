@@ -31,7 +31,7 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics, propagate_upstream)
 from heli_id.experiments.ce150.common import angle, measured_output
 from heli_id.fitting import linear_lsq
-from heli_id.fitting.residuals import fit_percent
+from heli_id.fitting.metrics import fit_percent
 from heli_id.fitting.uncertainty import hac_covariance
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series

@@ -43,7 +43,7 @@ from heli_id.experiments.ce150.common import (OTHER_MOTOR, angle_from_record, ex
                                               require_axis)
 from heli_id.fitting import find_steady_levels, linear_lsq, nonlinear_lsq
 from heli_id.fitting.identifiability import analyse
-from heli_id.fitting.residuals import fit_percent
+from heli_id.fitting.metrics import fit_percent
 from heli_id.report.figures import Figure, Series, Table, cost_figures
 
 

@@ -29,7 +29,7 @@ from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics, params_from_fit)
 from heli_id.fitting import find_steady_levels, linear_lsq
-from heli_id.fitting.residuals import fit_percent
+from heli_id.fitting.metrics import fit_percent
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, Table
 

@@ -53,7 +53,8 @@ from heli_id.fitting.arx import (decimation_auto, downsample, fit_arx, fit_arx_i
                                  parse_range)
 from heli_id.experiments.generic.validating import (check_columns, record_figure,
                                                     validate_options, validation_inputs)
-from heli_id.fitting.residuals import fit_percent, residual_input_lag, residual_report
+from heli_id.fitting.residuals import residual_input_lag, residual_report
+from heli_id.fitting.metrics import fit_percent
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, Table, pole_zero_figure
@@ -496,43 +497,3 @@ def arx_simulate(A, Bs, y, U) -> np.ndarray:
     out = np.array(y, float)
     out[n0:], _ = lfilter([1.0], A, x[n0:], zi=zi)
     return out
-
-
-def validate_arx_file(params, records, *, t_start=None, t_end=None, x0=None, model=None):
-    """``heli-id validate`` of a ``fit arx`` parameter file (the VALIDATORS entry "arx"): the
-    polynomials simulated on every record, prepared (operating point, decimation) as the fit
-    prepared its records. ARX has no state: its simulation starts from the record's first
-    samples (``x0`` "data")."""
-    from heli_id.experiments.generic.validating import last_fit, source_path, windowed
-
-    path = source_path(params)
-    if model or x0 not in (None, "data"):
-        raise InputError(f"{path}: a fit arx parameter file: no --model, and no initial state "
-                         "to choose (the simulation starts from each record's first samples)")
-    prov = last_fit(params, ("arx",))
-    opts, diag = dict(Arx().resolve_options(prov.get("options") or {})), \
-        prov.get("diagnostics") or {}
-    inputs = [s.strip() for s in opts["input"].split(",") if s.strip()]
-    outputs = [s.strip() for s in opts["output"].split(",") if s.strip()]
-    q = int(round((diag.get("decimation") or {}).get("q", 1)))
-    recs, figs = [], []
-    for rec in windowed(records, t_start, t_end):
-        v = prepare(rec, inputs, outputs, opts, q_fixed=q)
-        if diag.get("Ts") and abs(v.Ts - float(diag["Ts"])) > 1e-6 * v.Ts:
-            raise InputError(f"{rec.label}: sample time {v.Ts:g} s (decimated by {q}) differs "
-                             f"from the model's {float(diag['Ts']):g} s")
-        tv = rec.signal("t")[0] + np.arange(v.Y.shape[0]) * v.Ts
-        ys = {o: v.Y[:, j] for j, o in enumerate(outputs)}
-        yh = {}
-        for j, o in enumerate(outputs):
-            try:
-                A = params.matrices[f"arx_A_{o}"]["value"]
-                Bs = [params.matrices[f"arx_B_{o}_{u}"]["value"] for u in inputs]
-            except KeyError:
-                raise InputError(f"{path}: no ARX polynomials of {o}") from None
-            yh[o] = arx_simulate(A, Bs, v.Y[:, j], v.U)
-        r = validation_record(file=rec.label, t=tv, y=ys, yhat=yh, x0="data",
-                              single=len(outputs) == 1, units={o: rec.unit(o) for o in outputs})
-        recs.append(r)
-        figs += [record_figure(f"arx_{o}", r, tv, ys[o], yh[o], o, rec.unit(o)) for o in outputs]
-    return recs, figs

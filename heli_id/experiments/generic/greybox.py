@@ -67,7 +67,8 @@ from heli_id.experiments.generic.validating import (record_figure, validate_opti
                                                     validation_inputs, x0_mode)
 from heli_id.fitting.greybox.modelfile import (build_problem, residual_weights, simulate_model,
                                                spread_weights)
-from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
+from heli_id.fitting.residuals import Trace, check_simulation
+from heli_id.fitting.metrics import fit_percent
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
 from heli_id.models.modelfile import model_for  # noqa: F401 (re-exported)

@@ -440,29 +440,3 @@ def validate_model(model, vrecs, inputs, outputs, u0, delays, Ts_fit, *, t_start
                                       caption=f"{rec.label}: validation (simulation, initial "
                                               f"state {x0})"))
     return out
-
-
-def validate_ss(params, records, *, t_start=None, t_end=None, x0=None, model=None,
-                figures=None):
-    """``heli-id validate`` on a parameter file of ``fit ss`` (the VALIDATORS entry "ss"):
-    one ValidationRecord per record, simulated from the initial state ``x0`` (estimate, fit,
-    zero; None: the fit's own ``--x0``); ``figures``: a list to receive the measured-vs-model
-    figures. A ``--model`` is refused: the file is the model."""
-    from heli_id.fitting.ss.file import from_matrices
-
-    if model:
-        raise InputError("validate: a fit ss parameter file holds its matrices: --model is "
-                         "for grey-box model files")
-    if x0 is None:
-        prov = next((p for p in reversed(params.provenance) if p.get("experiment") == "ss"), {})
-        x0 = str((prov.get("options") or {}).get("x0") or "estimate")
-    if x0 not in ("estimate", "fit", "zero"):
-        raise InputError(f"validate: --x0 {x0}: a state-space model starts from an estimated "
-                         "state, the fit's (fit) or rest (zero)")
-
-    stored = from_matrices(params.matrices)
-    Ts = stored.model.setup.Ts
-    delays = [int(round(s / Ts)) for s in stored.delays_s] if Ts else [0] * stored.model.setup.m
-    return validate_model(stored.model, records, stored.inputs, stored.outputs, stored.u0,
-                          delays, Ts, t_start=t_start, t_end=t_end, x0=x0,
-                          x0_fit=stored.x0_fit, figures=figures)

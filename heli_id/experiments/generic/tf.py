@@ -32,7 +32,8 @@ from heli_id.errors import FitError, InputError, plural
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics
 from heli_id.experiments.generic.validating import (check_columns, record_figure, same_sample_time,
                                                     validate_options, validation_inputs, x0_mode)
-from heli_id.fitting.residuals import Trace, check_simulation, fit_percent, residual_input_lag
+from heli_id.fitting.residuals import Trace, check_simulation, residual_input_lag
+from heli_id.fitting.metrics import fit_percent
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
 from heli_id.report.figures import pole_zero_figure, simulation_figures
@@ -357,51 +358,3 @@ def swap_signs(d: Data, m, fp: float, inp: str, out: str) -> str:
            f"{np.pi / d.T:.4g} rad/s, reproduces '{out}' at {fp:.2f} %")
     return (f"input and output swapped? {why}: a model's output follows its input; check "
             f"--input {inp} --output {out}")
-
-
-def validate_tf_file(params, records, *, t_start=None, t_end=None, x0=None, model=None):
-    """``heli-id validate`` of a ``fit tf`` parameter file (the VALIDATORS entry "tf"): each
-    output's num/den (delay, offset, ``[matrices.x0]``) simulated on every record."""
-    from heli_id.experiments.generic.validating import last_fit, source_path, windowed
-
-    path = source_path(params)
-    if model:
-        raise InputError(f"{path}: a fit tf parameter file holds its transfer function: "
-                         "--model is for grey-box model files")
-    prov = last_fit(params, ("tf",))
-    opts, diag = prov.get("options") or {}, prov.get("diagnostics") or {}
-    mode = x0 or str(opts.get("x0", "estimate"))
-    if mode not in ("estimate", "fit", "zero"):
-        raise InputError(f"validate: --x0 {mode}: a transfer function starts from an estimated "
-                         "state, the fit's (fit) or rest (zero)")
-    inp, outs = str(opts.get("input", "u1")), _names(opts, "output") or ["y_elev"]
-    pre = {o: f"{o}_" if len(outs) > 1 else "" for o in outs}
-    per = diag.get("outputs") or {}
-    recs, figs = [], []
-    for rec in windowed(records, t_start, t_end):
-        t = rec.uniform_time(20, "a validation record", any_rate=True)
-        T = float(np.median(np.diff(t)))
-        u, ys, yh = rec.signal(inp), {}, {}
-        for o in outs:
-            d = per.get(o, diag)
-            mats = {k: np.asarray(params.matrices[pre[o] + k]["value"], float)
-                    for k in ("num", "den", "x0") if pre[o] + k in params.matrices}
-            if "num" not in mats or "den" not in mats:
-                raise InputError(f"{path}: no transfer function of {o} ([matrices.{pre[o]}num], "
-                                 f"[matrices.{pre[o]}den])")
-            if mode == "fit":
-                if "x0" not in mats:
-                    raise InputError(f"{path}: --x0 fit needs the fitted initial state "
-                                     f"[matrices.{pre[o]}x0] (fit it again with this version)")
-                if d.get("sample_time_s") and abs(T - d["sample_time_s"]) > 1e-6 * T:
-                    same_sample_time(rec, float(d["sample_time_s"]), T)
-            ys[o] = rec.signal(o)
-            yh[o] = simulate_tf(mats["num"], mats["den"], float(d.get("delay_s", 0.0) or 0.0),
-                                T, u, ys[o], mode, mats.get("x0"),
-                                float(d.get("output_offset", 0.0) or 0.0),
-                                d.get("offset") == "estimated")
-        r = validation_record(file=rec.label, t=t, y=ys, yhat=yh, x0=mode, single=len(outs) == 1,
-                              units={o: rec.unit(o) for o in outs})
-        recs.append(r)
-        figs += [record_figure(f"tf_{o}", r, t, ys[o], yh[o], o, rec.unit(o)) for o in outs]
-    return recs, figs

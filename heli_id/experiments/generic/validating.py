@@ -94,10 +94,6 @@ def _safe(label: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in os.path.basename(label))
 
 
-def record_lines(records: Sequence[ValidationRecord]) -> list[str]:
-    return [r.text() for r in records]
-
-
 CE150_DEFAULTS = {"input": "u1", "output": "y_elev"}
 
 
@@ -115,20 +111,3 @@ def check_columns(rec, experiment: str, options: Mapping[str, Any]) -> None:
                                  f"--{key}): name the {key} signal with --{key} (the log's "
                                  f"columns: {cols})")
             raise rec.missing([name])
-
-
-def source_path(params) -> str:
-    """The parameter file's path (every parameter of a file read alone names it)."""
-    paths = sorted(set(params.sources.values()))
-    if not paths:
-        raise InputError("validate: the parameter file holds no parameters")
-    return paths[0]
-
-
-def last_fit(params, kinds) -> dict[str, Any] | None:
-    """The last provenance entry of a fit of one of ``kinds``."""
-    return next((p for p in reversed(params.provenance) if p.get("experiment") in kinds), None)
-
-
-def windowed(records, t_start, t_end) -> list:
-    return [r.window(t_start, t_end) if "t" in r.columns else r for r in records]

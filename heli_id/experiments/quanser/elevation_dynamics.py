@@ -151,7 +151,7 @@ def oscillation(p, ec: float, L2: float | None, warns):
         return None
     ratio = abs(math.sin(eb - ec)) / wn ** 2
     ratio_se = 2 * ratio * wn_se / wn
-    from heli_id.fitting.residuals import fit_percent
+    from heli_id.fitting.metrics import fit_percent
 
     fp = fit_percent(ee, model(fit.values))
     row = {"vs": p["vs"], "e_bar": eb, "e_settled": p["e"], "omega_n": wn, "omega_n_se": wn_se,

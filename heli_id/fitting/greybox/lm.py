@@ -22,6 +22,8 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from heli_id.fitting.jacobian import fd_jacobian
+
 #: singular values of the column-scaled Jacobian below this fraction of the largest are a
 #: rank deficiency for the Gauss–Newton step (σ² against 1e-12 on the normal equations)
 RCOND = 1e-6
@@ -163,24 +165,6 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
     return LMResult(x, max_iter, "max_iter", r, J)
 
 
-def fd_jacobian(rr, x, r, rel: float, central: bool, lower, upper) -> np.ndarray:
-    """∂r/∂x by forward (or central) differences, steps rel·|x_j| (rel where x_j = 0, as
-    MINPACK takes them), kept within [lower, upper]."""
-    J = np.empty((r.size, x.size))
-    for j in range(x.size):
-        h = rel * (abs(x[j]) if x[j] != 0 else 1.0)
-        e = np.zeros(x.size)
-        up = min(x[j] + h, upper[j]) - x[j]
-        if central:
-            dn = x[j] - max(x[j] - h, lower[j])
-            e[j] = 1.0
-            J[:, j] = (rr(x + up * e) - rr(x - dn * e)) / (up + dn)
-        else:
-            e[j] = up if up > 0 else -h
-            J[:, j] = (rr(x + e) - r) / e[j]
-    return J
-
-
 class Search(NamedTuple):
     x: np.ndarray
     cost: float          # ½‖r‖²
@@ -203,7 +187,7 @@ def least_squares_fd(fun, x0, *, rel: float, ftol: float, max_nfev: int, central
 
     def rj(x):
         r = rr(x)
-        return r, fd_jacobian(rr, x, r, rel, central, lo, hi)
+        return r, fd_jacobian(rr, x, r, rel=rel, central=central, lower=lo, upper=hi)
 
     per_iter = 2 + x0.size * (2 if central else 1)
     out = levenberg_marquardt(rj, rr, x0, lo, hi, max_iter=max(1, max_nfev // per_iter),

@@ -28,6 +28,7 @@ from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
+from heli_id.fitting.metrics import fit_percent_columns
 from heli_id.models.structure import measured_states, rate_states
 
 
@@ -135,8 +136,7 @@ def output_fits(prob, r: np.ndarray) -> np.ndarray:
         Y.append(rec.y)
         k += n
     E, Y = np.vstack(E), np.vstack(Y)
-    den = np.linalg.norm(Y - Y.mean(axis=0), axis=0)
-    return 100 * (1 - np.linalg.norm(E, axis=0) / np.where(den > 0, den, np.inf))
+    return fit_percent_columns(E, Y - Y.mean(axis=0))
 
 
 # ------------------------------------------------------------------ the lifted problem

@@ -31,6 +31,7 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm, logm
 
+from heli_id.fitting.jacobian import fd_jacobian
 from heli_id.fitting.ss import subspace as sub
 from heli_id.fitting.greybox.lm import levenberg_marquardt
 
@@ -119,15 +120,9 @@ def residuals(model: Model, records, weights: np.ndarray | None = None) -> np.nd
                            for (_, y), yh in zip(records, predict(model, records))])
 
 
-def fd_jacobian(fun, theta: np.ndarray, r0: np.ndarray) -> np.ndarray:
-    """Forward differences, steps √eps relative to each parameter (or to 1e-3 near 0)."""
-    J = np.empty((r0.size, theta.size))
-    h = 1.5e-8 * np.maximum(np.abs(theta), 1e-3)
-    for k in range(theta.size):
-        t = theta.copy()
-        t[k] += h[k]
-        J[:, k] = (fun(t) - r0) / h[k]
-    return J
+#: forward-difference steps (:func:`heli_id.fitting.jacobian.fd_jacobian`): √eps relative to
+#: each parameter, or to 1e-3 near 0
+FD_STEPS = {"rel": 1.5e-8, "floor": 1e-3, "zero_scale": 1e-3}
 
 
 def _minimise(fun, theta0, max_iter: int, upper: np.ndarray | None = None):
@@ -138,7 +133,7 @@ def _minimise(fun, theta0, max_iter: int, upper: np.ndarray | None = None):
 
     def rj(th):
         r = rr(th)
-        return r, fd_jacobian(rr, th, r) if np.all(np.isfinite(r)) else np.full((r.size, th.size), np.nan)
+        return r, fd_jacobian(rr, th, r, **FD_STEPS) if np.all(np.isfinite(r)) else np.full((r.size, th.size), np.nan)
     inf = np.full(theta0.size, np.inf)
     hi = inf if upper is None else upper
     return levenberg_marquardt(rj, rr, np.minimum(theta0, hi), -inf, hi, max_iter=max_iter,
@@ -404,7 +399,7 @@ def gain_covariance(S: Setup, canon: Canonical, theta, cov, nrec: int) -> np.nda
     g0 = g(theta)
     if not np.all(np.isfinite(g0)):
         return np.full((S.l, S.m), np.inf)
-    Jg = fd_jacobian(g, theta, g0)
+    Jg = fd_jacobian(g, theta, g0, **FD_STEPS)
     with np.errstate(invalid="ignore"):
         v = np.einsum("ij,jk,ik->i", Jg, np.where(np.isfinite(cov), cov, 0.0), Jg)
     bad = ~np.all(np.isfinite(cov), axis=0)

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import block_diag
 
+from heli_id.fitting.metrics import fit_percent_columns
 from heli_id.fitting import ss
 from heli_id.fitting.ss import subspace as sub
 from heli_id.fitting.result import FitResult, build_result
@@ -59,11 +60,12 @@ def dimension(S: ss.Setup, nrec: int) -> int:
             + (S.n * nrec if S.x0 else 0) + (S.l if S.offset else 0))
 
 
-def fit_percent(records, yhat) -> list[float]:
+def records_fit(records, yhat) -> list[float]:
+    """Fit % per output over the records together, each record's deviation from its own
+    mean."""
     r = np.vstack([y - yh for (_, y), yh in zip(records, yhat)])
     d = np.vstack([y - y.mean(axis=0) for _, y in records])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return (100 * (1 - np.linalg.norm(r, axis=0) / np.linalg.norm(d, axis=0))).tolist()
+    return fit_percent_columns(r, d).tolist()
 
 
 def _setup(base: dict, n: int) -> ss.Setup:
@@ -196,7 +198,7 @@ def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup)
                 m, status, *_ = refined(recs, [k], single, max_iter)
             except (ValueError, np.linalg.LinAlgError):
                 continue
-            per[i][k] = (m, status, fit_percent(recs, ss.predict(m, recs))[0])
+            per[i][k] = (m, status, records_fit(recs, ss.predict(m, recs))[0])
     sv = _singular_values(records, max(orders), setup)
     trials, best = [], None
     for n in orders:
@@ -345,7 +347,7 @@ def starts_for(records, orders, setup):
         for n in orders:
             model = _start_at_rate(basis, n, q, records, setup)
             if model is not None:
-                got[n] = (model, fit_percent(records, ss.predict(model, records)))
+                got[n] = (model, records_fit(records, ss.predict(model, records)))
         if max(orders) in got:
             score = float(np.nanmean(got[max(orders)][1]))
             if best is None or score > best[0]:
@@ -393,7 +395,7 @@ def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, sta
     yhat = ss.predict(cm, records)
     return SSFit(model=cm, canon=canon, fit=fit, poles=ss.continuous_poles(S, poles),
                  poles_discrete=poles if not S.continuous else discrete_map(S, poles),
-                 gain=gain, gain_se=gse, yhat=yhat, fit_percent=fit_percent(records, yhat),
+                 gain=gain, gain_se=gse, yhat=yhat, fit_percent=records_fit(records, yhat),
                  singular_values=np.asarray(sv), trials=trials,
                  status=status if status != "converged" else lm.status, stderr_kind=kind)
 

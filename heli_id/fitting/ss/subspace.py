@@ -27,6 +27,8 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from heli_id.fitting.metrics import fit_percent_columns
+
 BLOCK = 32
 
 
@@ -216,6 +218,4 @@ def simulation_fit(sys: Discrete, records, x0s, offset) -> np.ndarray:
         yh = simulate(sys, u, x) + offset
         res.append(y - yh)
         dev.append(y - y.mean(axis=0))
-    r, d = np.vstack(res), np.vstack(dev)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return 100 * (1 - np.linalg.norm(r, axis=0) / np.linalg.norm(d, axis=0))
+    return fit_percent_columns(np.vstack(res), np.vstack(dev))

@@ -1,0 +1,61 @@
+"""Model kinds, one package each: ``tf``, ``arx``, ``ss``, ``greybox``, ``hw`` (model fits of
+any rig's log), ``rig`` (a rig's merged parameter file), ``frf`` (a measured frequency
+response, which is no time-domain model).
+
+A kind is a package ``heli_id/kinds/KIND/``: its estimator, its experiment
+(``experiment.py``: ``heli-id fit KIND``, found by :mod:`heli_id.experiments`' registry), and
+its stored model, ``model.py``, whose ``MODEL`` is a :class:`heli_id.kinds.base.StoredModel`
+subclass. Adding a kind is adding its package: :func:`names` lists the packages that hold a
+``model.py`` (nothing imported), :func:`model_class` imports one on first use.
+
+What a parameter file is a model of (:func:`kind_of`) is what it records: the kind of its
+last model fit (the fit's provenance entry names it, ``experiment = "tf"``), else a rig's
+merged file (``rig``), or a grey-box model when a model file is named (``--model``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from pathlib import Path
+
+from heli_id.errors import InputError
+
+ROOT = Path(__file__).resolve().parent
+
+
+def names() -> list[str]:
+    """The kinds with a stored model (their package holds ``model.py``)."""
+    return sorted(p.parent.name for p in ROOT.glob("*/model.py"))
+
+
+def model_class(kind: str):
+    """The stored-model class of ``kind``."""
+    if kind not in names():
+        raise InputError(f"no model kind '{kind}' (kinds: {', '.join(names())})")
+    return importlib.import_module(f"{__name__}.{kind}.model").MODEL
+
+
+def fitted_kinds() -> tuple[str, ...]:
+    """The kinds a fit writes a parameter file of (every kind but the rig's)."""
+    return tuple(k for k in names() if k != "rig")
+
+
+def kind_of(params, model: str | None = None) -> str:
+    """What a parameter file is a model of (see the module's docstring)."""
+    kinds = fitted_kinds()
+    prov = next((p for p in reversed(params.provenance) if p.get("experiment") in kinds),
+                None)
+    if prov is not None:
+        return str(prov["experiment"])
+    return "greybox" if model else "rig"
+
+
+def load(source, *, model: str | None = None):
+    """The typed stored model of a parameter file of any kind (a path or a read
+    :class:`heli_id.io.params.ParameterSet`); ``model``: a model file or bundled name (a
+    grey-box file, or a rig file's values put into that model)."""
+    from heli_id.kinds.base import as_params
+
+    params, _ = as_params(source if not isinstance(source, os.PathLike) else os.fspath(source))
+    return model_class(kind_of(params, model)).from_params(params, model=model)

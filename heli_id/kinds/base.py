@@ -1,0 +1,202 @@
+"""What every stored model kind is: :class:`StoredModel`, the typed model a parameter file
+holds, and :class:`Validation`, what a model does on records it was not fitted to.
+
+A kind's stored model is the only reader of the keys its fit wrote. It is built from a
+parameter file by :meth:`StoredModel.from_params` (the file format unchanged: the kind reads
+its own ``[parameters]``, ``[matrices]`` and the provenance entry of its fit) and offers:
+
+- ``simulate(record, x0=None)``: ``{"t": …, OUTPUT: …}`` — the model driven by the record's
+  inputs (``x0``: the initial-state rule; None: the fit's own where the record holds the
+  outputs, else rest);
+- ``validate(records, window=(t0, t1), x0=None)``: a :class:`Validation` whose
+  :attr:`Validation.records` are the validation records (:mod:`heli_id.fitting.validation_records`),
+  one per record, as ``heli-id validate --json`` lists them;
+- where linear, ``poles``, ``zeros`` and ``freqresp(w)``, and ``state_space()``: the
+  continuous-time (A, B, C, D) about its operating point (the closed loop's plant,
+  :mod:`heli_id.simulation.plants`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Sequence
+
+import numpy as np
+
+from heli_id.errors import InputError
+from heli_id.fitting.validation_records import ValidationRecord
+from heli_id.io.params import ParameterSet, read_params
+from heli_id.report.figures import Figure
+
+
+def file_hashes(*paths) -> list[dict[str, str]]:
+    """``{"path", "sha256"}`` of each file (the report's inputs)."""
+    out = []
+    for p in paths:
+        with open(p, "rb") as fh:
+            out.append({"path": str(p), "sha256": hashlib.sha256(fh.read()).hexdigest()})
+    return out
+
+
+@dataclass
+class Validation:
+    """A model on records it was not fitted to: the diagnostics ``--json`` prints (with
+    ``validation``: one entry per record), figures, warnings, the inputs with their hashes,
+    the command that reproduces it, notes; ``paired``: the figures come in pairs (each trace,
+    then its error)."""
+
+    diagnostics: dict[str, Any]
+    figures: list[Figure]
+    warnings: list[str]
+    inputs: list[dict[str, str]]
+    command: str
+    notes: list[str] = field(default_factory=list)
+    paired: bool = False
+
+    @property
+    def records(self) -> list[ValidationRecord]:
+        """The validation records, one per record (per run of a log), in order."""
+        return [ValidationRecord.from_json(r) for r in self.diagnostics.get("validation") or []]
+
+    def document(self):
+        from heli_id.report.document import Document, diagnostic_rows
+        from heli_id.fitting.validation_records import validation_lines
+
+        d = self.diagnostics
+        if "fit_percent_by_model" in d:
+            fits = [f"{m}: " + ", ".join(f"{k} {v:.2f} %" for k, v in f.items())
+                    for m, f in d["fit_percent_by_model"].items()]
+        else:
+            fits = validation_lines(d.get("validation") or [])
+        title = self.inputs[1]["path"] if len(self.inputs) > 1 else ""
+        return Document(f"heli-id validate — {title}",
+                        [("Fit of the model", fits), ("Diagnostics", diagnostic_rows(d)),
+                         ("Warnings", self.warnings), ("Notes", self.notes),
+                         ("Inputs", [f"{i['path']}  sha256 {i['sha256']}" for i in self.inputs]),
+                         ("Reproduce with", [self.command] if self.command else [])],
+                        self.figures, per_page=2 if self.paired else 3)
+
+
+def windowed(records, t_start: float | None, t_end: float | None) -> list:
+    """Each record cut to [t_start, t_end] (records without time as they are)."""
+    return [r.window(t_start, t_end) if "t" in r.columns else r for r in records]
+
+
+def last_fit(params: ParameterSet, kinds: Sequence[str]) -> dict[str, Any] | None:
+    """The last provenance entry of a fit of one of ``kinds``."""
+    return next((p for p in reversed(params.provenance) if p.get("experiment") in kinds), None)
+
+
+def source_path(params: ParameterSet) -> str:
+    """The parameter file's path (every parameter of a file read alone names it)."""
+    paths = sorted(set(params.sources.values()))
+    if not paths:
+        raise InputError("validate: the parameter file holds no parameters")
+    return paths[0]
+
+
+def as_params(source: str | os.PathLike | ParameterSet) -> tuple[ParameterSet, str]:
+    """A parameter set and its file's path, from a path or an already read set."""
+    if isinstance(source, ParameterSet):
+        return source, source_path(source) if source.sources else "the parameter file"
+    path = os.fspath(source)
+    ps = read_params(path)
+    if not ps.sources:
+        ps.sources = {"": path}
+    return ps, path
+
+
+@dataclass(frozen=True, kw_only=True)
+class StoredModel:
+    """The typed model of one kind's parameter file (see the module's docstring)."""
+
+    kind: ClassVar[str] = ""
+    #: what the model is, in a sentence ("a transfer function")
+    what: ClassVar[str] = "the model"
+    #: the initial-state rules ``simulate`` and ``validate`` take
+    x0_modes: ClassVar[tuple[str, ...]] = ("estimate", "fit", "zero")
+
+    path: str
+    params: ParameterSet
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    x0: str = "estimate"              # the fit's own initial-state rule
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        if not cls.kind:
+            raise TypeError(f"{cls.__name__}: a stored model names its kind")
+
+    # ------------------------------------------------------------------ the file
+    @classmethod
+    def from_params(cls, source, *, model: str | None = None) -> "StoredModel":
+        """The model of a parameter file (a path or a read :class:`ParameterSet`);
+        ``model``: a model file or bundled name where the kind takes one (grey-box, rig)."""
+        raise NotImplementedError
+
+    def to_params(self, path: str | os.PathLike | None = None) -> ParameterSet:
+        """The parameter file's content (written to ``path`` when given, as ``-o`` writes
+        it: atomically, never over an input)."""
+        if path is not None:
+            from heli_id.io.atomic import check_outputs
+
+            check_outputs([("path", os.fspath(path))], [self.path], {"path": (".toml",)})
+            self.params.write(os.fspath(path))
+        return self.params
+
+    # ------------------------------------------------------------------ behaviour
+    def x0_mode(self, x0: str | None) -> str:
+        """``x0`` checked against the kind's rules (None: the fit's own)."""
+        mode = x0 or self.x0
+        if mode not in self.x0_modes:
+            modes = list(self.x0_modes)
+            raise InputError(f"validate: --x0 {mode}: {self.what} starts from "
+                             + (", ".join(modes[:-1]) + " or " if len(modes) > 1 else "")
+                             + modes[-1])
+        return mode
+
+    def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def validate(self, records, *, window=(None, None), x0: str | None = None,
+                 command: str = "") -> Validation:
+        raise NotImplementedError
+
+    def simulate_x0(self, record, x0: str | None) -> str:
+        """The rule ``simulate`` uses: ``x0``, else the fit's own when the record holds every
+        output (an estimated state needs them), else rest."""
+        if x0:
+            return self.x0_mode(x0)
+        if all(record.has(o) for o in self.outputs):
+            return self.x0_mode(None)
+        return "zero"
+
+
+def estimation_fit(params: ParameterSet, kinds: Sequence[str]):
+    """The fit % the parameter file's fit reached on its estimation record (a number, or
+    keyed by output), None where it records none."""
+    prov = last_fit(params, kinds) or {}
+    est = (prov.get("diagnostics") or {}).get("fit_percent")
+    return est if isinstance(est, (int, float, dict)) else None
+
+
+def records_validation(model: StoredModel, records, recs: list[ValidationRecord],
+                       figures: list, command: str = "") -> Validation:
+    """The :class:`Validation` of a linear or block model's validation records: the
+    diagnostics ``heli-id validate --json`` prints, and a warning per record that the model
+    does not carry over to (against its estimation fit)."""
+    from heli_id.fitting.validation_records import carry_over_warnings
+    from heli_id.io.plain import json_safe
+
+    est = estimation_fit(model.params, (model.kind,))
+    warns = carry_over_warnings(est, recs) if est is not None else []
+    diags: dict[str, Any] = {"kind": model.kind, "validation": [r.to_json() for r in recs]}
+    if recs:
+        diags["fit_percent"], diags["rmse"] = recs[0].by_output(), recs[0].by_output("rmse")
+        diags["x0"] = recs[0].x0
+    data = list(dict.fromkeys(r.path for r in records))
+    return Validation(json_safe(diags), list(figures), warns, file_hashes(model.path, *data),
+                      command, [f"a fit {model.kind} parameter file; initial state: "
+                                f"{recs[0].x0}"] if recs else [])

@@ -1,0 +1,185 @@
+"""Model kinds (issue 32): every kind's parameter file is a typed stored model
+(``api.load``), validated by ``api.validate`` with the same numbers as ``heli-id validate``;
+a linear kind in the loop (``--compare``), several outputs included; a grey-box file that
+records its bundled model validates without ``--model``; one numerical Jacobian and one
+fit % in the tree."""
+
+from __future__ import annotations
+
+import ast
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import heli_id
+from heli_id import api
+from heli_id.cli import cli
+from heli_id.io.load import load_records
+
+from conftest import ROOT
+
+DATA = ROOT / "datasets" / "ce150-a"
+REAL = ROOT.parent / "shared" / "real"
+
+
+def two_by_two(path, seed: int, n: int = 1500, T: float = 0.02) -> str:
+    """u1, u2 held random binary; y_elev from u1 (a damped pair), y_azim from u1 (a
+    slower pair; u2 drives nothing): the CE150's signal names, a linear truth, small noise."""
+    from scipy.signal import cont2discrete, dlsim, tf2ss
+
+    from heli_id.io.csv import write_csv
+
+    rng = np.random.default_rng(seed)
+    u = [np.repeat(rng.choice([-0.1, 0.1], n // 25 + 1), 25)[:n] for _ in range(2)]
+
+    def sim(num, den, x):
+        Ad, Bd, Cd, Dd, _ = cont2discrete(tf2ss(num, den), T, method="zoh")
+        return dlsim((Ad, Bd, Cd, Dd, T), x)[1].ravel()
+    y1 = sim([4.0], [1, 0.8, 4.0], u[0])
+    y2 = sim([1.0], [1, 0.5, 1.0], u[0])
+    write_csv(path, {"t [s]": np.arange(n) * T, "u1": u[0], "u2": u[1],
+                     "y_elev": y1 + 0.002 * rng.standard_normal(n),
+                     "y_azim": y2 + 0.002 * rng.standard_normal(n)})
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """One parameter file of each linear kind, fitted on a simulated 2×2 record (the tf and
+    arx files on the bundled CE150 PRBS log)."""
+    from click.testing import CliRunner
+
+    tmp = tmp_path_factory.mktemp("kinds")
+    runner = CliRunner()
+    prbs = str(DATA / "arx_prbs.csv")
+    est = two_by_two(tmp / "est.csv", 1)
+    out = {"est": est, "val": two_by_two(tmp / "val.csv", 2)}
+    for kind, data, args in (
+            ("tf", prbs, ["--input", "u1", "--output", "y_elev", "--poles", "2",
+                          "--t-start", "5"]),
+            ("tf2", est, ["--input", "u1", "--output", "y_elev", "--output", "y_azim",
+                          "--poles", "2"]),
+            ("arx", prbs, ["--input", "u1", "--output", "y_elev"]),
+            ("ss", est, ["--input", "u1", "--input", "u2", "--output", "y_elev",
+                         "--output", "y_azim", "--order", "4"])):
+        path = tmp / f"{kind}.toml"
+        res = runner.invoke(cli, ["fit", kind.rstrip("2"), data, *args, "-o", str(path),
+                                  "--no-report"])
+        assert res.exit_code == 0, res.output
+        out[kind] = str(path)
+    return out
+
+
+def _cli_records(runner, path, *logs, extra=()):
+    res = runner.invoke(cli, ["validate", path, *logs, "--json", *extra])
+    assert res.exit_code == 0, res.output
+    return json.loads(res.stdout)["diagnostics"]["validation"]
+
+
+@pytest.mark.parametrize("kind", ["tf", "tf2", "arx", "ss"])
+def test_api_validate_gives_the_commands_numbers(kind, files, runner):
+    log = str(DATA / "arx_prbs_validation.csv") if kind in ("tf", "arx") else files["val"]
+    want = _cli_records(runner, files[kind], log)
+    got = api.validate(files[kind], log).records
+    assert len(got) == len(want) == 1
+    assert got[0].to_json()["fit_percent"] == pytest.approx(want[0]["fit_percent"], rel=1e-12)
+    model = api.load(files[kind])
+    assert model.kind == kind.rstrip("2")
+    sim = model.simulate(load_records(log)[0])
+    assert set(model.outputs) <= set(sim) and sim["t"].size == sim[model.outputs[0]].size
+    assert np.all(np.isfinite(sim[model.outputs[0]]))
+
+
+def test_rig_file_validates_the_same_both_ways(runner):
+    rig, log = str(DATA / "truth.toml"), str(DATA / "arx_prbs_validation.csv")
+    want = _cli_records(runner, rig, log, extra=["--t-end", "20"])
+    got = api.validate(rig, log, t_end=20).records
+    for a, b in zip(got, want):
+        assert a.to_json()["fit_percent"] == pytest.approx(b["fit_percent"], rel=1e-9)
+    model = api.load(rig)
+    assert model.kind == "rig"
+    sim = model.simulate(load_records(log)[0].window(None, 5.0))
+    assert {"y_elev", "y_azim"} <= set(sim)
+
+
+def test_the_simulated_linear_model_is_the_validated_one(files):
+    """simulate from rest equals validate's simulation from rest (the same stored model)."""
+    log = load_records(str(DATA / "arx_prbs_validation.csv"))[0]
+    model = api.load(files["tf"])
+    sim = model.simulate(log, x0="zero")
+    rec = model.validate([log], x0="zero").records[0]
+    y = log.signal("y_elev")
+    fp = 100 * (1 - np.linalg.norm(y - sim["y_elev"]) / np.linalg.norm(y - y.mean()))
+    assert rec.fit_percent == pytest.approx(fp, rel=1e-12)
+
+
+def test_two_output_tf_in_the_loop(files, runner, tmp_path):
+    """A two-output tf file beside the rig in the loop: its outputs simulated in the loop
+    (no KeyError), fit % of each loop's signals."""
+    res = runner.invoke(cli, ["validate", str(DATA / "truth.toml"),
+                              str(DATA / "closed_loop_pid.csv"), "--controller",
+                              str(DATA / "pid.toml"), "--compare", files["tf2"], "--json"])
+    assert res.exit_code in (0, 1), res.output
+    assert "Traceback" not in res.output and "KeyError" not in res.output
+    if res.exit_code == 1:
+        assert len(res.stderr.strip().splitlines()) == 1
+    else:
+        fits = json.loads(res.stdout)["diagnostics"]["fit_percent_by_model"]
+        assert f"model {files['tf2']}" in fits
+
+
+def test_a_nonlinear_kind_is_refused_in_the_loop_in_one_line(runner, tmp_path):
+    res = runner.invoke(cli, ["validate", str(DATA / "truth.toml"),
+                              str(DATA / "closed_loop_pid.csv"), "--controller",
+                              str(DATA / "pid.toml"), "--compare", str(DATA / "truth.toml")])
+    assert res.exit_code == 1 and len(res.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(not (REAL / "quanser-3dof-ctu").is_dir(), reason="../shared/real absent")
+def test_a_bundled_model_file_validates_without_model(runner, tmp_path):
+    data = str(REAL / "quanser-3dof-ctu" / "meas3b.csv")
+    out = tmp_path / "laas.toml"
+    res = runner.invoke(cli, ["fit", "greybox", data, "--model", "quanser-laas", "--x0",
+                              "zero", "--t-end", "15", "-o", str(out), "--no-report"])
+    assert res.exit_code == 0, res.output
+    want = _cli_records(runner, str(out), data, extra=["--t-start", "15", "--t-end", "25"])
+    got = api.validate(out, data, t_start=15, t_end=25).records
+    assert got[0].to_json()["fit_percent"]["elev"] == pytest.approx(
+        want[0]["fit_percent"]["elev"], rel=1e-12)
+    model = api.load(out)
+    assert model.kind == "greybox" and model.spec == "quanser-laas"
+    sim = model.simulate(load_records(data)[0].window(0, 2))
+    assert {"travel", "elev", "pitch"} <= set(sim)
+
+
+# ------------------------------------------------------------------ one of each
+def _functions():
+    pkg = Path(heli_id.__file__).resolve().parent
+    for p in sorted(pkg.rglob("*.py")):
+        for n in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(n, ast.FunctionDef):
+                yield p.relative_to(pkg).as_posix(), n
+
+
+def test_one_numerical_jacobian():
+    """Finite differences are taken in one place: ``fd_jacobian`` of the solver core's
+    jacobian module; no other function differences a residual along a unit vector."""
+    hits = []
+    for path, fn in _functions():
+        src = ast.unparse(fn)
+        if fn.name == "fd_jacobian" or ("np.zeros(x.size)" in src and "e[j]" in src):
+            hits.append(f"{path}:{fn.name}")
+    assert len(hits) == 1 and hits[0].endswith("jacobian.py:fd_jacobian"), hits
+
+
+def test_one_fit_percent():
+    """fit % = 100·(1 − ‖y − ŷ‖/‖y − ȳ‖) is written in the solver core's metrics module only."""
+    hits = []
+    for path, fn in _functions():
+        src = ast.unparse(fn)
+        if "np.linalg.norm" in src and "100" in src and "1 -" in src.replace("1.0 -", "1 -"):
+            hits.append(f"{path}:{fn.name}")
+    assert hits and all(h.startswith(("fitting/metrics.py", "solvers/metrics.py"))
+                        for h in hits), hits
