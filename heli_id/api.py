@@ -34,12 +34,52 @@ Paths = PathLike | Sequence[PathLike]
 FIT_KEYWORDS = ("params", "set", "init", "run", "columns", "var", "rig")
 
 
-def _paths(p: Paths | None) -> list[str]:
+def _paths(p: Paths | None, keyword: str = "data") -> list[str]:
     if p is None:
         return []
     if isinstance(p, (str, os.PathLike)):
         return [os.fspath(p)]
+    if not isinstance(p, (list, tuple)) or not all(isinstance(x, (str, os.PathLike)) for x in p):
+        raise TypeError(f"{keyword} must be a path (str or os.PathLike) or a list of paths, not "
+                        f"{type(p).__name__}")
     return [os.fspath(x) for x in p]
+
+
+_SHARED_TYPES = {"set": (Mapping,), "init": (Mapping,), "run": (str, list, tuple),
+                 "columns": (str,), "var": (str,), "rig": (str,)}
+
+
+def _type_ok(value: Any, kind: type) -> bool:
+    if kind is bool:
+        return isinstance(value, (bool, np.bool_))
+    if kind in (int, float):
+        ok = (int, np.integer) if kind is int else (int, float, np.integer, np.floating)
+        return isinstance(value, ok) and not isinstance(value, (bool, np.bool_))
+    if kind is str:                  # '--delay 0.05' or delay=0.05: a text option's number
+        return isinstance(value, (str, int, float)) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
+def _check_types(where: str, given: Mapping[str, Any], experiment: str) -> None:
+    """Each keyword of the type its option takes (a list of them where it repeats): else a
+    :class:`TypeError` naming the keyword, before any file is read."""
+    spec = {o.name: o for o in experiments.get(experiment).all_options()}
+    for k, v in given.items():
+        if v is None:
+            continue
+        if k in _SHARED_TYPES:
+            ok = isinstance(v, _SHARED_TYPES[k])
+            want = " or ".join(t.__name__ for t in _SHARED_TYPES[k])
+        else:
+            o = spec[k]
+            many = o.multiple or o.repeatable
+            vals = list(v) if many and isinstance(v, (list, tuple)) else [v]
+            kind = str if o.choices is not None else o.type
+            ok = all(_type_ok(x, kind) for x in vals)
+            want = kind.__name__ + (f" or a list of {kind.__name__}" if many else "")
+        if not ok:
+            raise TypeError(f"{where}: keyword {k!r} must be a {want}, not "
+                            f"{type(v).__name__} ({v!r:.40})")
 
 
 def _refuse_unknown(where: str, given: Mapping[str, Any], known) -> None:
@@ -48,6 +88,29 @@ def _refuse_unknown(where: str, given: Mapping[str, Any], known) -> None:
         raise TypeError(f"{where}() got unexpected keyword argument"
                         f"{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))} "
                         f"(it takes {', '.join(sorted(known))})")
+
+
+#: the endings each writer's format takes, as the command line's options check them
+WRITERS = {"to_params": (".toml",), "report": (".pdf",), "to_csv": (".csv",),
+           "to_mat": (".mat",)}
+
+
+def _output(writer: str, path: PathLike, inputs: Sequence[PathLike | None]) -> str:
+    """The one output check of every writer here, the command line's
+    (:func:`heli_id.io.atomic.check_outputs`): not an input, the writer's ending, a writable
+    folder, not a folder or a read-only file."""
+    from heli_id.io.atomic import check_outputs
+
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"{writer}(): path must be a str or os.PathLike, not "
+                        f"{type(path).__name__}")
+    label = f"{writer}()"
+    check_outputs([(label, path)], [os.fspath(i) for i in inputs if i], {label: WRITERS[writer]})
+    return os.fspath(path)
+
+
+def _fit_inputs(outcome: Outcome) -> list[str]:
+    return [r.path for r in outcome.records] + sorted(set(outcome.params.sources.values()))
 
 
 class Covariance(NamedTuple):
@@ -131,11 +194,8 @@ class Fit:
 
     def to_params(self, path: PathLike) -> None:
         """Write the parameter file (``-o``): the identified parameters with the upstream ones
-        used and the provenance. An input's path is refused."""
-        from heli_id.workflows.runner import refuse_overwriting
-
-        refuse_overwriting([path], [r.path for r in self.outcome.records])
-        self.outcome.params.write(os.fspath(path))
+        used and the provenance. An input's path is refused, as any name not ending in .toml."""
+        self.outcome.params.write(_output("to_params", path, _fit_inputs(self.outcome)))
 
     def figures(self, draw: bool = True) -> list:
         """The fit's figures, computed now (cost profiles included): matplotlib figures when
@@ -150,9 +210,8 @@ class Fit:
     def report(self, path: PathLike) -> None:
         """Write the PDF report (``--report``)."""
         from heli_id.report.pdf import write_report
-        from heli_id.workflows.runner import refuse_overwriting
 
-        refuse_overwriting([path], [r.path for r in self.outcome.records])
+        path = _output("report", path, _fit_inputs(self.outcome))
         write_report(self.outcome.document(self.outcome.figures()), path)
 
 
@@ -217,6 +276,8 @@ def fit(experiment: str, data: Paths, params: Paths | None = None, **options) ->
         raise InputError(f"unknown experiment '{experiment}'" +
                          (f"; did you mean '{near[0]}'?" if near else ""))
     _refuse_unknown(f"fit({experiment!r})", options, option_names(experiment))
+    _check_types(f"fit({experiment!r})", options, experiment)
+    _paths(data), _paths(params, "params")
     shared = {k: options.pop(k) for k in FIT_KEYWORDS if k in options}
     repeatable = {o.name for o in experiments.get(experiment).all_options() if o.repeatable}
     for k in repeatable & set(options):
@@ -246,6 +307,7 @@ class Validation:
     """The result of ``heli-id validate``: fit % per signal, residual tests, plots."""
 
     validation: Any          # heli_id.workflows.validate.Validation
+    inputs: tuple[str, ...] = ()      # the files it read (never written over)
 
     @property
     def diagnostics(self) -> dict[str, Any]:
@@ -273,7 +335,7 @@ class Validation:
         """Write the PDF (``--report``)."""
         from heli_id.report.pdf import write_report
 
-        write_report(self.validation.document(), path)
+        write_report(self.validation.document(), _output("report", path, self.inputs))
 
 
 def validate(rig: PathLike, data: PathLike, *, controller: PathLike | None = None,
@@ -327,7 +389,8 @@ def validate(rig: PathLike, data: PathLike, *, controller: PathLike | None = Non
         out = validation.validate(rig, data, setup=setup, typical=typical,
                                   command=command or "", columns=columns, var=var,
                                   window=window)
-    return Validation(out)
+    return Validation(out, tuple(p for p in (rig, data, controller, model, *compare)
+                                 if isinstance(p, (str, os.PathLike))))
 
 
 @dataclass(frozen=True)
@@ -336,12 +399,13 @@ class Simulation:
 
     columns: dict[str, np.ndarray]
     meta: dict[str, Any]
+    inputs: tuple[str, ...] = ()      # the files it read (never written over)
 
     def to_csv(self, path: PathLike) -> None:
         """Write them as the command's ``-o`` CSV."""
         from heli_id.io.csv import write_csv
 
-        write_csv(path, self.columns, self.meta)
+        write_csv(_output("to_csv", path, self.inputs), self.columns, self.meta)
 
 
 def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = None,
@@ -386,7 +450,8 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
         out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
                                      from_equilibrium=from_equilibrium, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
-    return Simulation(out, meta)
+    return Simulation(out, meta, tuple(p for p in (rig, inputs, controller, model)
+                                       if isinstance(p, (str, os.PathLike))))
 
 
 @dataclass(frozen=True)
@@ -395,6 +460,7 @@ class LinearModel:
     object as :attr:`data` (A, B, C, D, poles, transfer functions, couplings)."""
 
     data: dict[str, Any]
+    inputs: tuple[str, ...] = ()      # the files it read (never written over)
 
     @property
     def poles(self) -> np.ndarray:
@@ -408,7 +474,7 @@ class LinearModel:
         if "gains" in d and "v_f" in d.get("setpoint", {}):
             d = {**d, "setpoint": {"elev": 0.0, "u1": d["setpoint"]["v_f"],
                                    "u2": d["setpoint"]["v_b"]}}
-        rigmodel.save_mat(d, os.fspath(path))
+        rigmodel.save_mat(d, _output("to_mat", path, self.inputs))
 
 
 def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = None,
@@ -440,11 +506,11 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
     if rigmodel.rig_kind(rig) == "quanser":
         if elev is not None or u1 is not None:
             raise TypeError("the Quanser helicopter is linearised at hover (no elev or u1)")
-        return LinearModel(rigmodel.linearize_quanser(rig))
+        return LinearModel(rigmodel.linearize_quanser(rig), (rig,))
     if elev is not None and u1 is not None:
         raise TypeError("give elev or u1, not both")
     m = rigmodel.load_rig(rig, setup, typical, "pass typical=True")
-    return LinearModel(rigmodel.linearize(m, elev=elev, u1=u1))
+    return LinearModel(rigmodel.linearize(m, elev=elev, u1=u1), (rig,))
 
 
 __all__ = ["Covariance", "Fit", "LinearModel", "Simulation", "Validation", "fit", "fit_greybox",

@@ -217,13 +217,30 @@ def inside(root: str | os.PathLike, *parts: str) -> str:
     return path
 
 
-def read_nofollow(path: str | os.PathLike) -> bytes:
-    """A regular file's bytes, opened with ``O_NOFOLLOW`` (a symbolic link: ``OSError``)."""
-    fd = os.open(os.fspath(path), os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+def read_regular(path: str | os.PathLike, limit: int | None = None, *,
+                 follow: bool = True) -> bytes:
+    """A regular file's bytes, or ``OSError``: opened without blocking (a FIFO or a device is
+    refused, never waited on), with ``O_NOFOLLOW`` unless ``follow`` (a symbolic link: refused),
+    and no more than ``limit`` bytes (a larger file, sparse or not, is refused unread)."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0)
+    if not follow:
+        flags |= getattr(os, "O_NOFOLLOW", 0)
+    fd = os.open(os.fspath(path), flags)
     with os.fdopen(fd, "rb") as fh:
-        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+        st = os.fstat(fh.fileno())
+        if not stat.S_ISREG(st.st_mode):
             raise OSError(f"{os.fspath(path)}: not a regular file")
-        return fh.read()
+        if limit is not None and st.st_size > limit:
+            raise OSError(f"{os.fspath(path)}: {st.st_size} bytes, over the limit of {limit}")
+        data = fh.read() if limit is None else fh.read(limit + 1)
+        if limit is not None and len(data) > limit:
+            raise OSError(f"{os.fspath(path)}: over the limit of {limit} bytes")
+        return data
+
+
+def read_nofollow(path: str | os.PathLike, limit: int | None = None) -> bytes:
+    """:func:`read_regular` of a file in an output folder: a symbolic link is refused."""
+    return read_regular(path, limit, follow=False)
 
 
 def remove_stale(folder: str | os.PathLike) -> list[str]:

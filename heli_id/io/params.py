@@ -187,7 +187,7 @@ def check_parameter(path: str, name: str, p: Parameter, kind: str | None = None)
     error that is absent, zero or positive, or infinite (not identifiable: carried as such),
     the unit of the rig model's parameter of that name, and the sign its physics fixes."""
     where = f"{path}: [parameters.{name}]"
-    if not math.isfinite(p.value) or abs(p.value) > 1e150:
+    if not math.isfinite(p.value) or abs(p.value) > MAX_MAGNITUDE:
         raise InputError(f"{where} value {p.value!r} is not a finite number")
     if p.stderr is not None and (math.isnan(p.stderr) or p.stderr < 0):
         raise InputError(f"{where} stderr {p.stderr!r}: a standard error is zero or positive "
@@ -199,21 +199,118 @@ def check_parameter(path: str, name: str, p: Parameter, kind: str | None = None)
         raise InputError(f"{where} value {p.value!r}: {name} is positive")
 
 
-def load_toml(path: str, what: str) -> dict[str, Any]:
-    """A TOML document, or one line naming the file and what is wrong with it."""
+MAX_TOML_BYTES = 32 * 2**20       # a parameter file, manifest or controller file
+MAX_DEPTH = 24                    # tables and arrays nested (the deepest written: about 8)
+MAX_MATRIX_ENTRIES = 100_000      # one matrix's entries (an order-300 state space)
+MAX_MAGNITUDE = 1e150             # past this a number overflows the simulations it enters
+
+
+def load_toml(path: str, what: str, limit: int = MAX_TOML_BYTES) -> dict[str, Any]:
+    """A TOML document, or one line naming the file and what is wrong with it: the one
+    guarded read of every TOML file (a regular file of at most ``limit`` bytes, never a FIFO;
+    tables and arrays nested at most :data:`MAX_DEPTH` deep, checked without recursion)."""
+    from heli_id.io.atomic import read_regular
+
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
+        text = read_regular(path, limit).decode("utf-8")
     except FileNotFoundError:
         raise InputError(f"{path}: no such {what}") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: cannot read {what} (not UTF-8 text: byte {e.start})") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read {what} ({e.strerror or e})") from None
+    try:
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{path}: not a valid TOML {what} ({e})") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read {what} ({e})") from None
+    except RecursionError:
+        raise InputError(f"{path}: not a {what}: tables or arrays nested deeper than "
+                         f"{MAX_DEPTH} levels") from None
+    _check_depth(path, doc, what)
+    return doc
+
+
+def _check_depth(path: str, doc: Any, what: str) -> None:
+    stack = [(doc, 1, "")]
+    while stack:
+        node, depth, key = stack.pop()
+        if depth > MAX_DEPTH:
+            raise InputError(f"{path}: not a {what}: '{key}' nests tables or arrays deeper than "
+                             f"{MAX_DEPTH} levels")
+        items = node.items() if isinstance(node, dict) else \
+            enumerate(node) if isinstance(node, list) else ()
+        stack.extend((v, depth + 1, f"{key}.{k}" if key else str(k)) for k, v in items
+                     if isinstance(v, (dict, list)))
+
+
+def _number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def check_array(where: str, value: Any, *, finite: bool = True,
+                limit: int = MAX_MATRIX_ENTRIES) -> tuple[int, ...]:
+    """A number, a list of numbers or a rectangular list of such lists (no deeper), of at most
+    ``limit`` entries, each finite and at most :data:`MAX_MAGNITUDE` (``finite``; else any
+    number, NaN and inf included); its shape, or one line naming ``where``."""
+    if _number(value):
+        rows = [[value]]
+        shape: tuple[int, ...] = ()
+    elif isinstance(value, list) and all(_number(v) for v in value):
+        rows, shape = [value], (len(value),)
+    elif isinstance(value, list) and all(isinstance(r, list) for r in value):
+        n = len(value[0])
+        bad = next((i for i, r in enumerate(value) if len(r) != n), None)
+        if bad is not None:
+            raise InputError(f"{where}: row {bad + 1} has {len(value[bad])} entries, row 1 has "
+                             f"{n}: a matrix is rectangular")
+        rows, shape = value, (len(value), n)
+    else:
+        raise InputError(f"{where}: not a number, a list of numbers or a list of rows of numbers")
+    size = 1 if not shape else shape[0] * (shape[1] if len(shape) > 1 else 1)
+    if size > limit:
+        raise InputError(f"{where}: {size} entries, more than the {limit} a matrix may hold")
+    for i, r in enumerate(rows):
+        for j, x in enumerate(r):
+            if not _number(x):
+                raise InputError(f"{where}: entry ({i + 1}, {j + 1}) {x!r} is not a number")
+            if finite and not (math.isfinite(x) and abs(x) <= MAX_MAGNITUDE):
+                raise InputError(f"{where}: entry ({i + 1}, {j + 1}) {x!r} is not a finite "
+                                 "number")
+    return shape
+
+
+def check_matrices(path: str, doc: Any) -> dict[str, dict[str, Any]]:
+    """``[matrices.NAME]`` tables: a finite rectangular ``value`` with a ``unit`` (and a
+    ``stderr`` of numbers of the same shape, where given)."""
+    if not isinstance(doc, Mapping):
+        raise InputError(f"{path}: [matrices] must be a table of [matrices.NAME] tables")
+    out = {}
+    for name, m in doc.items():
+        where = f"{path}: [matrices.{name}]"
+        if not isinstance(m, Mapping) or "value" not in m:
+            raise InputError(f"{where} has no 'value'")
+        if not isinstance(m.get("unit"), str):
+            raise InputError(f"{where} has no unit")
+        shape = check_array(f"{where} value", m["value"])
+        if "stderr" in m and check_array(f"{where} stderr", m["stderr"], finite=False) != shape:
+            raise InputError(f"{where}: stderr is not of the shape of value {list(shape)}")
+        out[str(name)] = dict(m)
+    return out
+
+
+def _table_of_tables(path: str, doc: Mapping, key: str) -> Mapping:
+    part = doc.get(key, {})
+    if not isinstance(part, Mapping):
+        raise InputError(f"{path}: [{key}] must be a table of [{key}.NAME] tables, not "
+                         f"{type(part).__name__ if not isinstance(part, list) else 'an array'}")
+    return part
 
 
 def read_params(path: str | os.PathLike) -> ParameterSet:
-    """Read one parameter file; refuse with one line naming the file and what is wrong."""
+    """Read one parameter file through its schema (the header, the rig, ``[parameters]`` a
+    table of finite values with units, ``[matrices]`` finite rectangular arrays with units,
+    ``[[provenance]]`` a list of tables); refuse with one line naming the file, the key and
+    what is wrong."""
     path = os.fspath(path)
     doc = load_toml(path, "parameter file")
     head = doc.get("heli_id")
@@ -224,13 +321,17 @@ def read_params(path: str | os.PathLike) -> ParameterSet:
                          f"(this version reads schema {SCHEMA})")
     rig = doc.get("rig", {}) if isinstance(doc.get("rig", {}), Mapping) else {}
     params = {k: _parameter(path, k, d, rig.get("kind"))
-              for k, d in doc.get("parameters", {}).items()}
-    mats = dict(doc.get("matrices", {}))
-    prov = list(doc.get("provenance", []))
+              for k, d in _table_of_tables(path, doc, "parameters").items()}
+    mats = check_matrices(path, doc.get("matrices", {}))
+    if not params and not mats:
+        raise InputError(f"{path}: holds no parameters and no matrices: nothing to use")
+    prov = doc.get("provenance", [])
+    if not isinstance(prov, list) or not all(isinstance(p, Mapping) for p in prov):
+        raise InputError(f"{path}: [[provenance]] must be a list of tables")
     rid = rig.get("id")
     kind = rig.get("kind")
     return ParameterSet(params, mats, None if rid in (None, "unknown") else rid,
-                        None if kind in (None, "unknown") else kind, prov,
+                        None if kind in (None, "unknown") else kind, list(prov),
                         {k: path for k in params})
 
 

@@ -131,8 +131,8 @@ def _import(path: str, source: bytes):
     except UnicodeDecodeError as e:
         raise InputError(f"{path}: the model file is not UTF-8 Python text (byte "
                          f"{e.start})") from None
-    try:
-        spec.loader.exec_module(module)
+    try:       # the bytes hashed are the bytes run: compiled from ``source``, not read again
+        exec(compile(source, path, "exec"), module.__dict__)
     except SyntaxError as e:
         where = f"line {e.lineno}: " if e.lineno else ""
         raise InputError(f"{path}: {where}the model file does not parse ({e.msg})") from None
@@ -227,11 +227,15 @@ def _functions(path: str, module, states, inputs, outputs, params):
             ca.Function("model_output", [x, u, pv], [ca.densify(y)]))
 
 
-def load_model(spec: str, base: str | None = None) -> ModelFile:
-    """The model a name or path stands for (module docstring), checked."""
+def load_model(spec: str, base: str | None = None, sha256: str | None = None) -> ModelFile:
+    """The model a name or path stands for (module docstring), checked; with ``sha256`` (a
+    path a parameter file recorded) run only if its bytes have that SHA-256."""
     path = resolve(spec, base)
     with open(path, "rb") as fh:
         source = fh.read()
+    if sha256 is not None and hashlib.sha256(source).hexdigest() != sha256:
+        raise InputError(f"{path}: the model file changed since the fit (its SHA-256 is not "
+                         f"the recorded {str(sha256)[:12]}…): give it with --model to run it")
     module = _import(path, source)
     states = _names(path, module, "STATES")
     inputs = _names(path, module, "INPUTS", allow_empty=True)
@@ -349,13 +353,14 @@ def parameter_values(model: ModelFile, params) -> tuple[dict[str, float], list[s
 _MODELS: dict = {}
 
 
-def model_for(spec: str):
-    """The model a --model names, loaded once per file content."""
-    import hashlib
-
+def model_for(spec: str, sha256: str | None = None):
+    """The model a --model names, loaded once per file content (with ``sha256``: only that
+    content, :func:`load_model`)."""
     path = resolve(spec)
     with open(path, "rb") as fh:
         key = (path, hashlib.sha256(fh.read()).hexdigest())
-    if key not in _MODELS:
-        _MODELS[key] = load_model(spec)
+    if key not in _MODELS or (sha256 is not None and key[1] != sha256):
+        model = load_model(spec, sha256=sha256)
+        _MODELS[(path, model.sha256)] = model
+        return model
     return _MODELS[key]

@@ -155,15 +155,16 @@ def validate(rig_path: str, data_path: str, *, setup: str = "auto", typical: boo
 
 
 # ------------------------------------------------------------------ model files
-def model_and_values(rig_path: str, model_spec: str):
-    """A model file and its parameter values from a parameter file (``fit greybox -o``); a
-    parameter the file lacks is refused (fixed ones take the model file's value)."""
+def model_and_values(rig_path: str, model_spec: str, sha256: str | None = None):
+    """A model file (with ``sha256``: only if its bytes have it) and its parameter values from
+    a parameter file (``fit greybox -o``); a parameter the file lacks is refused (fixed ones
+    take the model file's value)."""
     from heli_id.io.params import read_params
     from heli_id.models.modelfile import parameter_values
 
     from heli_id.models.modelfile import model_for
 
-    model = model_for(model_spec)
+    model = model_for(model_spec, sha256)
     values, missing = parameter_values(model, read_params(rig_path))
     if missing:
         raise InputError(f"{rig_path}: lacks the parameters {', '.join(missing)} of the model "
@@ -193,7 +194,8 @@ def fitted_x0(rig_path: str) -> str | None:
 
 def validate_model(rig_path: str, data_path: str | None, model_spec: str, *,
                    x0: str | None = None, command: str | None = None, columns=None, var=None,
-                   window=(None, None), records=None) -> Validation:
+                   window=(None, None), records=None,
+                   model_sha256: str | None = None) -> Validation:
     """A model file with the values of ``rig_path`` simulated on a record's inputs (or on
     ``records``, already read and cut); initial states per ``x0`` as in ``fit greybox``, or
     ``fit``: the fit's own (``[matrices.x0]``, held); by default as the file's fit treated
@@ -203,7 +205,7 @@ def validate_model(rig_path: str, data_path: str | None, model_spec: str, *,
     from heli_id.models.modelfile import prepare
     from heli_id.workflows.runner import json_safe
 
-    model, values = model_and_values(rig_path, model_spec)
+    model, values = model_and_values(rig_path, model_spec, model_sha256)
     notes = []
     if x0 is None:
         fitted = fitted_x0(rig_path)

@@ -57,28 +57,41 @@ def validate_rig(params, records, *, t_start=None, t_end=None, x0=None, model=No
                       [w for o in outs for w in o.warnings], first.inputs, "", first.notes)
 
 
-def recorded_model(params, path: str) -> str:
+def recorded_model(params, path: str) -> tuple[str, str | None]:
     """The model a grey-box parameter file records: a bundled name, or its model file (path
-    relative to the parameter file), refused when missing or changed since the fit."""
+    relative to the parameter file) with the SHA-256 it must still have. A parameter file is
+    data: a recorded path is a hint, run only when its recorded hash matches (refused when
+    missing, changed or recorded without its hash); (spec, sha256 or None for a bundled name)."""
     prov = last_fit(params, ("greybox",)) or {}
     m = (prov.get("diagnostics") or {}).get("model") or {}
+    m = m if isinstance(m, dict) else {}
     if m.get("name"):
-        return str(m["name"])
-    if not m.get("path"):
+        from heli_id.models.modelfile import BUNDLED
+
+        if m["name"] not in BUNDLED:
+            raise InputError(f"{path}: records the model name {str(m['name'])!r}, not a bundled "
+                             "model's: give the model with --model FILE")
+        return str(m["name"]), None
+    if not isinstance(m.get("path"), str) or not m["path"]:
         raise InputError(f"{path}: a fit greybox parameter file that does not record its "
                          "model: give it, --model NAME|FILE (the one it was fitted with)")
     full = m["path"] if os.path.isabs(m["path"]) else \
         os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), m["path"]))
+    sha = m.get("sha256")
+    if not isinstance(sha, str) or len(sha) != 64:
+        raise InputError(f"{path}: records the model file {m['path']} without its SHA-256: a "
+                         "path in a parameter file is never run on its own word; give the "
+                         f"model with --model FILE")
     if not os.path.isfile(full):
         raise InputError(f"{path}: its model file {m['path']} ({full}) is missing: give the "
                          "model with --model FILE")
     with open(full, "rb") as fh:
-        sha = hashlib.sha256(fh.read()).hexdigest()
-    if m.get("sha256") and sha != m["sha256"]:
+        now = hashlib.sha256(fh.read()).hexdigest()
+    if now != sha:
         raise InputError(f"{path}: the model file {full} changed since the fit (SHA-256 "
-                         f"{sha[:12]}…, fitted with {str(m['sha256'])[:12]}…): give --model "
+                         f"{now[:12]}…, fitted with {sha[:12]}…): give --model "
                          f"{m['path']} to validate the file's values with it as it is now")
-    return full
+    return full, sha
 
 
 def validate_greybox(params, records, *, t_start=None, t_end=None, x0=None, model=None):
@@ -86,8 +99,9 @@ def validate_greybox(params, records, *, t_start=None, t_end=None, x0=None, mode
     from heli_id.workflows.validate import validate_model
 
     path = source_path(params)
-    spec = model or recorded_model(params, path)
-    return validate_model(path, None, spec, x0=x0, records=windowed(records, t_start, t_end))
+    spec, sha = (model, None) if model else recorded_model(params, path)
+    return validate_model(path, None, spec, x0=x0, records=windowed(records, t_start, t_end),
+                          model_sha256=sha)
 
 
 def _tf(params, records, **kw):

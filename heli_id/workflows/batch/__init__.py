@@ -250,6 +250,21 @@ def _one_run(run: Run, merged: ParameterSet, man: Manifest, runs_dir: str, force
     return outcome, "done", ""
 
 
+def _stale(runs_dir: str, run: Run, error: str):
+    """A failed run's last good result (its cache entry, whatever changed since), marked stale
+    in its provenance, with the failure said; (None, error) where there is none. A failed
+    rerun thus keeps what the rig file held instead of dropping it."""
+    try:
+        old = cache.load(os.path.join(runs_dir, run.name), None)
+    except cache.CacheMiss:
+        return None, error
+    note = (f"stale: the last good result of run {run.name}, kept because its rerun failed "
+            f"({error})")
+    prov = {**old.provenance, "stale": note}
+    return replace(old, provenance=prov, params=replace(old.params, provenance=[prov])), \
+        f"{error}; its last good result is kept, stale"
+
+
 def _draw_run(outcome, folder: str) -> None:
     """The run's own pages, titled with the rig and the run (several runs of one experiment
     stand apart in the rig's report)."""
@@ -286,11 +301,15 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
         t0 = time.perf_counter()
         outcome, state, error = _one_run(run, merged, man, runs_dir, force, reports, say)
         dt = time.perf_counter() - t0
-        statuses.append(RunStatus(run.name, run.experiment, state, dt, error))
         if outcome is None:
             failed.add(run.name)
+            outcome, error = _stale(runs_dir, run, error)
+            statuses.append(RunStatus(run.name, run.experiment, state, dt, error))
             say(f"[{man.rig_id}] {run.name}: FAILED: {error}")
-            continue
+            if outcome is None:
+                continue
+        else:
+            statuses.append(RunStatus(run.name, run.experiment, state, dt, error))
         for k, p in outcome.result.parameters.items():
             if p.experiment.endswith("(fixed)"):
                 continue                          # held at the value it was given: passed on
@@ -437,12 +456,26 @@ def plain_tcp_warning(scheduler: str) -> str | None:
             "tls:// with --tls-* certificates)")
 
 
-def _quiet_worker() -> None:
+def _quiet_worker(parent: int | None = None) -> None:
     """A worker leaves Ctrl-C to the batch (which stops it); it would otherwise take the
-    interrupt as one rig's failure and start the next queued rig."""
+    interrupt as one rig's failure and start the next queued rig. It dies with the batch: a
+    batch killed outright (SIGKILL, no handler runs) leaves no worker writing on (a thread
+    watches the parent; its atomic writes leave no half file)."""
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = parent or os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="heli-id-parent-watch", daemon=True).start()
+
+
+PARENT_POLL_S = 0.2
 
 
 def _in_processes(args: list, jobs: int) -> list[RigResult]:
@@ -451,7 +484,8 @@ def _in_processes(args: list, jobs: int) -> list[RigResult]:
     kept in the cache, and the next batch resumes from them)."""
     from concurrent.futures import ProcessPoolExecutor
 
-    ex = ProcessPoolExecutor(max_workers=jobs, initializer=_quiet_worker)
+    ex = ProcessPoolExecutor(max_workers=jobs, initializer=_quiet_worker,
+                             initargs=(os.getpid(),))
     futures: list = []
     try:
         futures = [ex.submit(_rig_job, a) for a in args]

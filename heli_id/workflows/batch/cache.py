@@ -23,12 +23,15 @@ from typing import Any
 
 import numpy as np
 
+from heli_id.errors import InputError
 from heli_id.io.atomic import inside, read_nofollow, write_bytes, write_text
 from heli_id.io.outcome import ExperimentResult, Outcome
 from heli_id.io.params import Parameter, ParameterSet
 
 FORMAT = "heli-id run cache"
 SCHEMA = 2            # 2: the whole entry hashed with its key (entry_sha256)
+MAX_ENTRY_BYTES = 64 * 2**20      # entry.json: results and labels, the arrays apart
+MAX_ARRAYS_BYTES = 2**30          # arrays.npz: the figures' data
 
 
 class CacheMiss(Exception):
@@ -92,10 +95,41 @@ def _params_out(params: dict[str, Parameter]) -> dict:
             for k, p in params.items()}
 
 
-def _params_in(doc: dict) -> dict[str, Parameter]:
-    return {k: Parameter(float(v["value"]), str(v["unit"]),
-                         None if v["stderr"] is None else float(v["stderr"]), str(v["experiment"]))
-            for k, v in doc.items()}
+def _params_in(doc: dict, where: str, kind: str | None) -> dict[str, Parameter]:
+    """The stored parameters, checked as every parameter file read is (a hash proves only that
+    whoever wrote the entry computed it: a reused entry is data from a shared folder)."""
+    from heli_id.io.params import check_parameter
+
+    out = {}
+    for k, v in doc.items():
+        if not isinstance(v.get("value"), (int, float)) or isinstance(v.get("value"), bool):
+            raise CacheMiss(f"parameter {k}: value {v.get('value')!r} is not a number")
+        p = Parameter(float(v["value"]), str(v["unit"]),
+                      None if v["stderr"] is None else float(v["stderr"]), str(v["experiment"]))
+        try:
+            check_parameter(where, k, p, kind)
+        except InputError as e:
+            raise CacheMiss(str(e).removeprefix(where + ": ")) from None
+        out[k] = p
+    return out
+
+
+def _unplain(obj: Any) -> Any:
+    """The non-finite floats :func:`_plain` wrote as strings, floats again."""
+    if isinstance(obj, dict):
+        return {k: _unplain(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_unplain(v) for v in obj]
+    return float(obj) if obj in ("nan", "inf", "-inf") else obj
+
+
+def _matrices_in(doc: dict) -> dict:
+    from heli_id.io.params import check_matrices
+
+    try:
+        return check_matrices("entry", _unplain(doc))
+    except InputError as e:
+        raise CacheMiss(str(e).removeprefix("entry: ")) from None
 
 
 def entry_digest(key: str, doc: dict, blob: bytes) -> str:
@@ -134,8 +168,10 @@ def save(folder: str, key: str, outcome) -> None:
     write_text(os.path.join(folder, "entry.json"), json.dumps(doc, allow_nan=False))
 
 
-def load(folder: str, key: str):
-    """The stored outcome of an unchanged run; raises :class:`CacheMiss` saying why not."""
+def load(folder: str, key: str | None):
+    """The stored outcome of an unchanged run (``key`` None: of the run as it last succeeded,
+    whatever changed since: the stale result a failed rerun keeps); raises :class:`CacheMiss`
+    saying why not."""
     from heli_id import __version__
     from heli_id.report.figures import Table
 
@@ -145,31 +181,33 @@ def load(folder: str, key: str):
     try:
         if os.path.islink(folder) or os.path.islink(path):
             raise CacheMiss("it is a symbolic link (never followed)")
-        doc = json.loads(read_nofollow(path).decode("utf-8"))
+        doc = json.loads(read_nofollow(path, MAX_ENTRY_BYTES).decode("utf-8"))
         if not isinstance(doc, dict):
             raise CacheMiss("not a heli-id cache entry")
         if doc.get("format") != FORMAT or doc.get("schema") != SCHEMA:
             raise CacheMiss("not a heli-id cache entry of this schema")
         if doc.get("version") != __version__:
             raise CacheMiss(f"written by heli-id {doc.get('version')}, this is {__version__}")
+        if key is None:
+            key = str(doc.get("key"))
         if doc.get("key") != key:
             raise CacheMiss("inputs, options or upstream values changed")
-        blob = read_nofollow(os.path.join(folder, "arrays.npz"))
+        blob = read_nofollow(os.path.join(folder, "arrays.npz"), MAX_ARRAYS_BYTES)
         if hashlib.sha256(blob).hexdigest() != doc["arrays_sha256"]:
             raise CacheMiss("its arrays do not match their recorded SHA-256")
         if doc.get("entry_sha256") != entry_digest(key, doc, blob):
             raise CacheMiss("edited: it does not match its recorded SHA-256")
         with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
-        r = doc["result"]
+        r, kind = doc["result"], doc["rig_kind"]
         result = ExperimentResult(
-            experiment=doc["experiment"], parameters=_params_in(r["parameters"]),
+            experiment=doc["experiment"], parameters=_params_in(r["parameters"], "entry", kind),
             diagnostics=dict(r["diagnostics"]),
-            matrices=dict(r["matrices"]), warnings=list(r["warnings"]), notes=list(r["notes"]),
+            matrices=_matrices_in(r["matrices"]), warnings=list(r["warnings"]), notes=list(r["notes"]),
             figures=_figures_in(r["figures"], arrays),
             tables=[Table(t["title"], list(t["columns"]), [list(x) for x in t["rows"]])
                     for t in r["tables"]], options=dict(r["options"]),
-            upstream_used=_params_in(r["upstream_used"]))
+            upstream_used=_params_in(r["upstream_used"], "entry", kind))
         params = ParameterSet(dict(result.parameters), dict(result.matrices), doc["rig_id"],
                               doc["rig_kind"], [doc["provenance"]])
         return Outcome(doc["experiment"], result, params, [], dict(doc["provenance"]))
