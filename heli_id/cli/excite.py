@@ -29,9 +29,11 @@ def excite():
     """Input signals to drive a rig for identification."""
 
 
-def _check(output, report) -> None:
+def _check(output, report, command: str, **options) -> None:
     from heli_id.io.atomic import check_outputs
+    from heli_id.simulation.excitation import check_signal
 
+    check_signal(command, **options)
     check_outputs([("-o", output), ("--report", report)],
                   suffixes={"-o": (".csv",), "--report": (".pdf",)})
 
@@ -65,7 +67,8 @@ def prbs(amplitude, offset, duration, dt, column, output, report, clock, bits, s
     """Maximum-length pseudo-random binary sequence (flat spectrum up to ~0.44/clock Hz)."""
     from heli_id.simulation.excitation import prbs as make
 
-    _check(output, report)
+    _check(output, report, "excite prbs", duration=duration, dt=dt, amplitude=amplitude,
+           offset=offset, column=column, clock=clock)
     t, u = make(duration, dt, clock, amplitude, offset, bits=bits, seed=seed)
     _write(t, u, column, output, report, {"signal": "prbs", "clock": clock, "amplitude": amplitude,
                                           "offset": offset, "seed": seed}, "prbs")
@@ -86,8 +89,9 @@ def multisine(amplitude, offset, duration, dt, column, output, report, f_min, f_
     metadata carry its ``period`` [s]: ``fit frf`` averages over the periods."""
     from heli_id.simulation.excitation import multisine as make
 
-    _check(output, report)
-    period = period or duration
+    _check(output, report, "excite multisine", duration=duration, dt=dt, amplitude=amplitude,
+           offset=offset, column=column, f_min=f_min, f_max=f_max, period=period)
+    period = duration if period is None else period
     t, u = make(duration, dt, f_min, f_max, amplitude, offset, period, odd)
     periods = duration / period
     if abs(periods - round(periods)) > 1e-9 * max(periods, 1):

@@ -49,6 +49,7 @@ class Option:
     multiple: bool = False       # repeatable: a list of values (one value is a list of one)
     repeatable: bool = False     # given several times on the command line (--input u1
     #                              --input u2), joined by commas for the experiment
+    bounds: tuple[float, float] | None = None    # a number's range (sizes a run can afford)
 
     def coerce(self, value: Any, experiment: str) -> Any:
         if self.multiple:
@@ -73,6 +74,9 @@ class Option:
             raise InputError(f"{where} = {value!r} is not a {self.type.__name__}") from None
         if isinstance(v, float) and not math.isfinite(v):
             raise InputError(f"{where} must be finite")
+        if self.bounds is not None and not self.bounds[0] <= v <= self.bounds[1]:
+            raise InputError(f"{where} = {v!r}: must be from {self.bounds[0]:g} to "
+                             f"{self.bounds[1]:g}")
         return v
 
 

@@ -3,6 +3,8 @@ merged parameter file in, the CE150 model of :mod:`heli_id.models.ce150` out."""
 
 from __future__ import annotations
 
+import math
+
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -131,6 +133,13 @@ def rig_kind(path: str) -> str | None:
 
 
 def linearize(rig: RigModel, elev: float | None = None, u1: float | None = None) -> dict[str, Any]:
+    """The CE150 linearised at a setpoint: ``elev`` [rad] within ±π/2 (past it the beam is
+    over the top, no equilibrium of the rig) or ``u1`` [MU] within the ±1 MU saturation."""
+    for key, v, high, unit in (("elev", elev, math.pi / 2, "rad"), ("u1", u1, 1.0, "MU")):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                              or not abs(v) < high + (key == "u1") * 1e-12):
+            raise InputError(f"--{key} {v!r}: a setpoint {key} is a number within ±{high:.4g} "
+                             f"{unit}")
     if elev is None and u1 is None:
         u1 = 0.5
     res = dict(ce150.analyse(rig.values, elev=elev, u1=u1, config=rig.config).summary)

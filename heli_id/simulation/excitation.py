@@ -11,6 +11,9 @@ band, with Schroeder phases φ_k = −π·k(k − 1)/K (low crest factor), scale
 
 from __future__ import annotations
 
+import math
+import re
+
 import numpy as np
 
 from heli_id.errors import InputError
@@ -38,6 +41,36 @@ def mls(bits: int, seed: int = 1) -> np.ndarray:
     return out
 
 
+MAX_SAMPLES = 10_000_000      # a signal file of a few hundred MB: past it, a typo (--dt 1e-9)
+MAX_LEVEL = 1e6               # |amplitude|, |offset| in the signal's unit
+_COLUMN = re.compile(r"[A-Za-z_][A-Za-z0-9_.]*( \[[^\[\],\n\r#]+\])?")
+
+
+def check_signal(command: str, *, duration: float, dt: float, amplitude: float, offset: float,
+                 column: str, **others: float | None) -> None:
+    """The options of every signal, before any work, one line for the first that is wrong:
+    finite numbers, a positive sample time and duration of at most MAX_SAMPLES samples, an
+    amplitude and offset within ±MAX_LEVEL, positive ``others`` (clock, band, period), and a
+    column name a CSV header holds (not t, no comma or line break; a unit in brackets)."""
+    named = {"duration": duration, "dt": dt, "amplitude": amplitude, "offset": offset, **others}
+    for key, v in named.items():
+        if v is not None and not math.isfinite(v):
+            raise InputError(f"{command}: --{key.replace('_', '-')} {v}: not a finite number")
+    for key in ["duration", "dt", "amplitude"] + list(others):
+        v = named[key]
+        if v is not None and not v > 0:
+            raise InputError(f"{command}: --{key.replace('_', '-')} {v:g}: must be positive")
+    if duration / dt > MAX_SAMPLES:
+        raise InputError(f"{command}: --duration {duration:g} s at --dt {dt:g} s is "
+                         f"{duration / dt:.3g} samples, more than {MAX_SAMPLES:.0e}")
+    for key in ("amplitude", "offset"):
+        if abs(named[key]) > MAX_LEVEL:
+            raise InputError(f"{command}: --{key} {named[key]:g}: beyond ±{MAX_LEVEL:g}")
+    if column.split(" [")[0] == "t" or not _COLUMN.fullmatch(column):
+        raise InputError(f"{command}: --column {column!r}: not a signal's name (letters, "
+                         "digits, '_' and '.', a unit as 'u1 [V]'; t is the time)")
+
+
 def prbs(duration: float, dt: float, clock: float, amplitude: float, offset: float = 0.0,
          bits: int | None = None, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(t, u): a PRBS of ``duration`` s sampled at ``dt``, one bit per ``clock`` s."""
@@ -62,7 +95,7 @@ def multisine(duration: float, dt: float, f_min: float, f_max: float, amplitude:
     distortions of a nonlinear rig fall on the unexcited lines (Pintelon & Schoukens §3.4)
     and leave the frequency response at the excited ones. The period must be a whole number
     of samples (the signal then repeats exactly: ``fit frf`` averages over its periods)."""
-    period = period or duration
+    period = duration if period is None else period
     if not (0 < f_min < f_max < 0.5 / dt):
         raise InputError(f"multisine: need 0 < f_min < f_max < Nyquist ({0.5 / dt:g} Hz)")
     if period <= 0 or abs(period / dt - round(period / dt)) > 1e-6 * (period / dt):
@@ -76,7 +109,11 @@ def multisine(duration: float, dt: float, f_min: float, f_max: float, amplitude:
         raise InputError("multisine: no harmonic of the period lies in the band")
     K = k.size
     phases = -np.pi * np.arange(1, K + 1) * np.arange(K) / K
-    x = np.cos(2 * np.pi * np.outer(t, k / period) + phases).sum(axis=1)
+    x = np.empty(t.size)
+    rows = max(1, 2_000_000 // K)              # in blocks: memory of one block, any length
+    for a in range(0, t.size, rows):
+        x[a:a + rows] = np.cos(2 * np.pi * np.outer(t[a:a + rows], k / period)
+                               + phases).sum(axis=1)
     x *= amplitude / np.max(np.abs(x))
     return t, offset + x
 

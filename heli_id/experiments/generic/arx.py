@@ -498,6 +498,26 @@ def arx_simulate(A, Bs, y, U) -> np.ndarray:
     return out
 
 
+def stored_arx(path: str, params, out: str, inputs: list[str]):
+    """One output's A and B_j of a fit arx file, through the kind's schema: A monic, each a
+    list of at most MAX_ORDER + 1 coefficients; one line else."""
+    from heli_id.fitting.arx import MAX_ORDER
+
+    try:
+        A = np.asarray(params.matrices[f"arx_A_{out}"]["value"], float)
+        Bs = [np.asarray(params.matrices[f"arx_B_{out}_{u}"]["value"], float) for u in inputs]
+    except KeyError:
+        raise InputError(f"{path}: no ARX polynomials of {out}") from None
+    for name, v in [(f"arx_A_{out}", A)] + [(f"arx_B_{out}_{u}", b) for u, b in zip(inputs, Bs)]:
+        if v.ndim != 1 or not 1 <= v.size <= 2 * MAX_ORDER + 1:
+            raise InputError(f"{path}: [matrices.{name}] must list 1 to {2 * MAX_ORDER + 1} "
+                             f"coefficients, not {list(v.shape)}")
+    if A[0] != 1.0:
+        raise InputError(f"{path}: [matrices.arx_A_{out}] starts with {A[0]!r}: A(z) is monic "
+                         "(1 first)")
+    return A, Bs
+
+
 def validate_arx_file(params, records, *, t_start=None, t_end=None, x0=None, model=None):
     """``heli-id validate`` of a ``fit arx`` parameter file (the VALIDATORS entry "arx"): the
     polynomials simulated on every record, prepared (operating point, decimation) as the fit
@@ -525,11 +545,7 @@ def validate_arx_file(params, records, *, t_start=None, t_end=None, x0=None, mod
         ys = {o: v.Y[:, j] for j, o in enumerate(outputs)}
         yh = {}
         for j, o in enumerate(outputs):
-            try:
-                A = params.matrices[f"arx_A_{o}"]["value"]
-                Bs = [params.matrices[f"arx_B_{o}_{u}"]["value"] for u in inputs]
-            except KeyError:
-                raise InputError(f"{path}: no ARX polynomials of {o}") from None
+            A, Bs = stored_arx(path, params, o, inputs)
             yh[o] = arx_simulate(A, Bs, v.Y[:, j], v.U)
         r = validation_record(file=rec.label, t=tv, y=ys, yhat=yh, x0="data",
                               single=len(outputs) == 1, units={o: rec.unit(o) for o in outputs})

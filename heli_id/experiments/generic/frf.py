@@ -21,6 +21,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option
+from heli_id.experiments.generic.validating import check_signals
 from heli_id.report.figures import bode_figures
 
 COLUMNS = ("freq [Hz]", "re", "im", "magnitude [dB]", "phase [deg]", "stderr", "coherence")
@@ -52,6 +53,7 @@ class FrequencyResponse(Experiment):
         return ()
 
     def check_record(self, record, options):
+        check_signals(self.name, options)
         for key in ("input", "output"):
             if "," in str(options[key]):
                 raise InputError(f"frf: --{key} {options[key]}: one {key} per estimate")
@@ -88,6 +90,7 @@ class FrequencyResponse(Experiment):
         if method == "periodic" and P is None:
             raise InputError(f"{rec.label}: no period in the metadata ('period') nor in the "
                              f"input '{inp}': give --period S, or --method spa")
+        size_options(rec.label, u.size, options)
         try:
             if P is not None:
                 est = frf.periodic(u, y, Ts, P)
@@ -165,3 +168,13 @@ def read_frf(path: str):
                          f"'{missing[0]}')")
     G = rec.signal("re") + 1j * rec.signal("im")
     return rec.signal("freq"), G, rec.signal("stderr"), dict(rec.meta)
+
+
+def size_options(label: str, n: int, options) -> None:
+    """--segment and --lags against the record's N samples: a segment of 8 to N samples, a
+    lag window of 2 to N - 1 (beyond: not an estimate of this record's spectrum)."""
+    for key, low, high in (("segment", 8, n), ("lags", 2, n - 1)):
+        v = options.get(key)
+        if v is not None and not low <= v <= high:
+            raise InputError(f"{label}: --{key} {v}: give {low} to {high} samples (the record "
+                             f"has {n})")

@@ -37,7 +37,8 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.generic.validating import validate_options, window_of, x0_mode
+from heli_id.experiments.generic.validating import (check_columns, source_path,
+                                                    validate_options, window_of, x0_mode)
 from heli_id.experiments.base import Experiment, ExperimentResult, Option
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.fitting.residuals import Trace, check_simulation, cross_correlation_test
@@ -138,10 +139,7 @@ class StateSpace(Experiment):
         return ()
 
     def check_record(self, record, options):
-        names = _names(options["input"]) + _names(options["output"])
-        missing = [n for n in names if not record.has(n)]
-        if missing:
-            raise record.missing(missing)
+        check_columns(record, self.name, options)
 
     def _prepare(self, records, options):
         inputs, outputs = _names(options["input"]), _names(options["output"])
@@ -460,7 +458,7 @@ def validate_ss(params, records, *, t_start=None, t_end=None, x0=None, model=Non
         raise InputError(f"validate: --x0 {x0}: a state-space model starts from an estimated "
                          "state, the fit's (fit) or rest (zero)")
 
-    stored = from_matrices(params.matrices)
+    stored = from_matrices(params.matrices, source_path(params))
     Ts = stored.model.setup.Ts
     delays = [int(round(s / Ts)) for s in stored.delays_s] if Ts else [0] * stored.model.setup.m
     return validate_model(stored.model, records, stored.inputs, stored.outputs, stored.u0,

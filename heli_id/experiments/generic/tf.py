@@ -60,6 +60,10 @@ def coefficient_units(yu: str, uu: str, N: int, M: int) -> tuple[list[str], list
     return num, den
 
 
+MAX_POLES = 20          # a continuous-time tf beyond it: its grid search and conditioning fail
+MAX_DELAY_S = 3600.0    # an input delay past an hour: no lab record holds its response
+
+
 class Data(NamedTuple):
     t: np.ndarray
     u: np.ndarray
@@ -114,8 +118,8 @@ class TransferFunction(Experiment):
         Option("input", str, "u1", "input signal (a column of the log)", repeatable=True),
         Option("output", str, "y_elev", "output signal(s), comma separated (repeat --output): "
                "one model per output", repeatable=True),
-        Option("poles", int, 2, "number of poles N"),
-        Option("zeros", int, 0, "number of zeros M (M < N)"),
+        Option("poles", int, 2, f"number of poles N (1 to {MAX_POLES})", bounds=(1, MAX_POLES)),
+        Option("zeros", int, 0, "number of zeros M (M < N)", bounds=(0, MAX_POLES - 1)),
         Option("delay", str, "0", "input delay [s], or 'estimate'"),
         Option("x0", str, "estimate", "initial state: estimated, or zero (at rest)",
                choices=("estimate", "zero")),
@@ -140,11 +144,11 @@ class TransferFunction(Experiment):
         d = options["delay"]
         if d != "estimate":
             try:
-                if float(d) < 0:
+                if not 0 <= float(d) <= MAX_DELAY_S:
                     raise ValueError
             except ValueError:
-                raise InputError(f"tf: --delay {d!r}: give a delay in seconds (≥ 0) or "
-                                 "'estimate'") from None
+                raise InputError(f"tf: --delay {d!r}: give a delay in seconds (0 to "
+                                 f"{MAX_DELAY_S:g}) or 'estimate'") from None
         return N, M, d if d == "estimate" else float(d)
 
     def _fit(self, records, upstream, options, init):
@@ -154,6 +158,10 @@ class TransferFunction(Experiment):
             raise InputError(f"tf: --input {inp}: a transfer function has one input (for several "
                              "inputs, fit arx takes --input a,b)")
         rec = self.one_record(records, "estimation record")
+        span = float(np.ptp(rec.signal("t"))) if "t" in rec.columns else 0.0
+        if delay != "estimate" and span and delay >= span:
+            raise InputError(f"tf: --delay {delay:g} s: not shorter than the record "
+                             f"{rec.label} ({span:g} s): its response is never seen")
         res = ExperimentResult(experiment=self.name, parameters={},
                                diagnostics={"x0": options["x0"]})
         res.warnings.extend(w for w in [rec.time_hint()] if w)
@@ -359,6 +367,42 @@ def swap_signs(d: Data, m, fp: float, inp: str, out: str) -> str:
             f"--input {inp} --output {out}")
 
 
+def stored_tf(path: str, params, pre: str, out: str, diag) -> dict[str, np.ndarray]:
+    """One output's num, den (and x0) of a fit tf file, read through the kind's schema: den
+    monic of at most MAX_POLES poles, fewer zeros than poles, x0 one entry per pole, a
+    delay of 0 to MAX_DELAY_S, the coefficients' units in powers of 1/s; one line else."""
+    mats = {k: np.asarray(params.matrices[pre + k]["value"], float)
+            for k in ("num", "den", "x0") if pre + k in params.matrices}
+    if "num" not in mats or "den" not in mats:
+        raise InputError(f"{path}: no transfer function of {out} ([matrices.{pre}num], "
+                         f"[matrices.{pre}den])")
+    num, den = mats["num"], mats["den"]
+    where = f"{path}: [matrices.{pre}"
+    if den.ndim != 1 or not 2 <= den.size <= MAX_POLES + 1 or den[0] != 1.0:
+        raise InputError(f"{where}den] must list 1 and then 1 to {MAX_POLES} coefficients "
+                         f"(monic), not {den.size if den.ndim == 1 else den.shape} entries")
+    if num.ndim != 1 or not 1 <= num.size < den.size:
+        raise InputError(f"{where}num] must list 1 to {den.size - 1} coefficients (fewer zeros "
+                         "than poles)")
+    if "x0" in mats and mats["x0"].shape != (den.size - 1,):
+        raise InputError(f"{where}x0] must list {den.size - 1} entries, one per pole")
+    delay = diag.get("delay_s", 0.0) or 0.0
+    if not isinstance(delay, (int, float)) or not 0 <= delay <= MAX_DELAY_S:
+        raise InputError(f"{path}: delay_s {delay!r} of {out}: a delay is 0 to {MAX_DELAY_S:g} s")
+    for name, p in params.parameters.items():
+        k = name[len(pre):]
+        power = int(k[4:]) if k[:4] in ("den_", "num_") and k[4:].isdigit() else None
+        if power is None:
+            continue
+        power += (den.size - num.size) if k.startswith("num_") else 0
+        s_pow = "s" if power == 1 else f"s^{power}"
+        if not p.unit.replace(")", "").endswith(s_pow):
+            raise InputError(f"{path}: [parameters.{name}] unit '{p.unit}': a coefficient of "
+                             f"s^-{power} is in " + ("1" if k.startswith("den_") else "[y]/[u]")
+                             + f"/{s_pow}")
+    return mats
+
+
 def validate_tf_file(params, records, *, t_start=None, t_end=None, x0=None, model=None):
     """``heli-id validate`` of a ``fit tf`` parameter file (the VALIDATORS entry "tf"): each
     output's num/den (delay, offset, ``[matrices.x0]``) simulated on every record."""
@@ -384,11 +428,7 @@ def validate_tf_file(params, records, *, t_start=None, t_end=None, x0=None, mode
         u, ys, yh = rec.signal(inp), {}, {}
         for o in outs:
             d = per.get(o, diag)
-            mats = {k: np.asarray(params.matrices[pre[o] + k]["value"], float)
-                    for k in ("num", "den", "x0") if pre[o] + k in params.matrices}
-            if "num" not in mats or "den" not in mats:
-                raise InputError(f"{path}: no transfer function of {o} ([matrices.{pre[o]}num], "
-                                 f"[matrices.{pre[o]}den])")
+            mats = stored_tf(path, params, pre[o], o, d)
             if mode == "fit":
                 if "x0" not in mats:
                     raise InputError(f"{path}: --x0 fit needs the fitted initial state "

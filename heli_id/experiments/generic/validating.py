@@ -101,9 +101,27 @@ def record_lines(records: Sequence[ValidationRecord]) -> list[str]:
 CE150_DEFAULTS = {"input": "u1", "output": "y_elev"}
 
 
+def check_signals(experiment: str, options: Mapping[str, Any]) -> None:
+    """The --input/--output signals of a generic fit: each named once, none both an input and
+    an output, none the time column (a model of ``t``, or of u1 from u1, is no model)."""
+    seen: dict[str, str] = {}
+    for key in ("input", "output"):
+        for name in (s.strip() for s in str(options.get(key) or "").split(",")):
+            if not name:
+                continue
+            if name == "t":
+                raise InputError(f"{experiment}: --{key} t: the time column is not a signal")
+            if name in seen:
+                raise InputError(f"{experiment}: --{key} {name}: already given as --{seen[name]} "
+                                 "(each signal once, as an input or as an output)")
+            seen[name] = key
+
+
 def check_columns(rec, experiment: str, options: Mapping[str, Any]) -> None:
-    """The --input/--output signals a generic fit reads: the CE150's defaults (u1, y_elev)
-    hold only where the log has those columns; otherwise the refusal lists the columns."""
+    """The --input/--output signals a generic fit reads (:func:`check_signals`): the CE150's
+    defaults (u1, y_elev) hold only where the log has those columns; otherwise the refusal
+    lists the columns."""
+    check_signals(experiment, options)
     for key in ("input", "output"):
         names = [s.strip() for s in str(options.get(key) or "").split(",") if s.strip()]
         for name in names:
@@ -115,6 +133,11 @@ def check_columns(rec, experiment: str, options: Mapping[str, Any]) -> None:
                                  f"--{key}): name the {key} signal with --{key} (the log's "
                                  f"columns: {cols})")
             raise rec.missing([name])
+    for name in (s.strip() for s in str(options.get("output") or "").split(",")):
+        y = rec.columns.get(name)
+        if y is not None and y.size and np.all(y == y[0]):
+            raise InputError(f"{rec.label}: column '{name}' is constant ({y[0]:g}): an output "
+                             "that never moves has no dynamics to fit")
 
 
 def source_path(params) -> str:

@@ -68,11 +68,41 @@ def _get(mats, key, path):
     return np.asarray(mats[key]["value"], float)
 
 
+MAX_STATES = 200        # a stored model's order (fit ss reaches a few dozen at most)
+
+
+def _shapes(mats: dict, path: str) -> tuple[np.ndarray, ...]:
+    """A, B, C, D of a stored model in their shapes: A n×n (1 ≤ n ≤ MAX_STATES), B n×m,
+    C l×n, D l×m, and K n×l, x0 n, u0 and delay m (≥ 0), y0 l; one line naming the first
+    matrix that is not (the values are finite: :func:`heli_id.io.params.read_params`)."""
+    A, B, C, D = (np.atleast_2d(_get(mats, k, path)) for k in "ABCD")
+    n = A.shape[0]
+    if A.ndim != 2 or A.shape != (n, n) or not 1 <= n <= MAX_STATES:
+        raise InputError(f"{path}: [matrices.A] is {list(A.shape)}: the state matrix is square, "
+                         f"n×n with 1 to {MAX_STATES} states")
+    m, l = B.shape[-1], C.shape[0]
+    want = {"B": (n, m), "C": (l, n), "D": (l, m), "K": (n, l), "x0": (n,), "u0": (m,),
+            "y0": (l,), "delay": (m,)}
+    for key, shape in want.items():
+        if key not in mats:
+            continue
+        v = np.asarray(mats[key]["value"], float)
+        v = np.atleast_2d(v) if len(shape) == 2 else v
+        if v.shape != shape:
+            raise InputError(f"{path}: [matrices.{key}] is {list(v.shape)}, not {list(shape)}: "
+                             f"{n} states, {m} inputs, {l} outputs (A, B, C)")
+    if "delay" in mats and np.any(np.asarray(mats["delay"]["value"], float) < 0):
+        raise InputError(f"{path}: [matrices.delay]: a delay is zero or positive")
+    Ts = mats["A"].get("Ts", 0.0)
+    if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not 0 <= Ts < 1e6 or (
+            mats["A"].get("time") == "discrete" and not Ts > 0):
+        raise InputError(f"{path}: [matrices.A] Ts = {Ts!r}: the sample time is a positive "
+                         "number of seconds")
+    return A, B, C, D
+
+
 def from_matrices(mats: dict, path: str = "the parameter file") -> StoredModel:
-    A, B, C, D = (_get(mats, k, path) for k in "ABCD")
-    A, B = A.reshape(A.shape[0], -1), B.reshape(A.shape[0], -1)
-    C = C.reshape(-1, A.shape[0])
-    D = D.reshape(C.shape[0], B.shape[1])
+    A, B, C, D = _shapes(mats, path)
     info = mats["A"]
     cont = info.get("time", "continuous") == "continuous"
     K = np.asarray(mats["K"]["value"], float) if "K" in mats else None

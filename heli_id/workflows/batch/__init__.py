@@ -68,14 +68,18 @@ class Manifest:
 
 
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+RESERVED = ("summary.csv", "comparison.pdf")          # the batch's own files in --out
 
 
 def check_name(value: Any, what: str, where: str) -> str:
     """A rig id or a run name is a folder's name inside ``--out``, never a path: letters,
-    digits, '-', '_' and '.' (not '..', not first)."""
+    digits, '-', '_' and '.' (not '..', not first), and none of the batch's own files."""
     if not isinstance(value, str) or not _NAME.fullmatch(value) or ".." in value:
         raise InputError(f"{where}: {what} {value!r} is not a name: use letters, digits, '-', "
                          "'_' and '.' (not '..', not first)")
+    if value.lower() in RESERVED:
+        raise InputError(f"{where}: {what} {value!r} is the name of a file the batch writes "
+                         f"({', '.join(RESERVED)}): choose another")
     return value
 
 
@@ -114,6 +118,11 @@ def load_manifest(path: str) -> Manifest:
                 opts[o.name] = os.path.normpath(os.path.join(base, v))
             elif isinstance(v, list) and o.path and all(isinstance(x, str) for x in v):
                 opts[o.name] = [os.path.normpath(os.path.join(base, x)) for x in v]
+        if "name" in r and (not isinstance(r["name"], str) or not r["name"].strip()):
+            raise InputError(f"{where}: name = {r['name']!r}: give the run a name, or leave "
+                             "name out")
+        if r.get("name") in names:
+            raise InputError(f"{where}: run name {r['name']!r} is given twice in the manifest")
         name = r.get("name") or exp + "".join(
             f"-{os.path.splitext(os.path.basename(str(v)))[0]}" for k, v in sorted(opts.items())
             if k in ("axis", "motor", "model"))
@@ -135,6 +144,22 @@ def load_manifest(path: str) -> Manifest:
         runs.append(Run(name, exp, [os.path.normpath(os.path.join(base, d)) for d in data],
                         dict(opts), dict(sets), i, list(sel)))
     return Manifest(os.path.abspath(path), rig["id"], rig.get("kind", "ce150"), runs)
+
+
+def check_model_files(man: Manifest, out: str) -> None:
+    """A file a run executes (a model file: ``Option.file``) is never one inside the batch's
+    own output folder (links resolved): whoever can write there could run code as the person
+    running the batch. One line naming the run."""
+    root = os.path.realpath(out)
+    for r in man.runs:
+        for o in experiments.get(r.experiment).all_options():
+            v = r.options.get(o.name)
+            if o.file and isinstance(v, str) and is_path(v):
+                real = os.path.realpath(v)
+                if os.path.commonpath([root, real]) == root:
+                    raise InputError(f"{man.path}: run {r.name}: {o.name} = {v!r} is inside the "
+                                     f"output folder {out} ({real}): a model file is never run "
+                                     "from an output folder")
 
 
 def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
@@ -516,6 +541,9 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
     """Every rig of the manifests; then summary.csv and comparison.pdf over every rig in
     ``out`` (those of earlier batches too: ``merged_rigs`` on the first result says which)."""
     say = progress or (lambda s: None)
+    if isinstance(scheduler, str) and not scheduler.strip():
+        raise InputError("--scheduler '': give the dask scheduler's address (tls://HOST:PORT), "
+                         "or leave --scheduler out to run here")
     if baseline:
         check_baseline(baseline)
     os.makedirs(out, exist_ok=True)
@@ -526,6 +554,7 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
         if man.rig_id in ids:
             raise InputError(f"{m}: rig '{man.rig_id}' is also in {ids[man.rig_id]}")
         ids[man.rig_id] = m
+        check_model_files(man, out)
     args = [(m, out, force, baseline, drift_sigma) for m in manifests]
     if scheduler:
         client, own = _client(scheduler, tls)

@@ -73,7 +73,7 @@ def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
     side = os.path.join(os.path.dirname(pdf), f".{os.path.basename(pdf)}.key")
     name = os.path.basename(pdf)
     try:
-        stored = read_nofollow(side).decode("ascii").strip()
+        stored = read_nofollow(side, 4096).decode("ascii").strip()
     except FileNotFoundError:
         stored = None
     except (OSError, UnicodeDecodeError):
