@@ -37,7 +37,8 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.generic.validating import validate_options, window_of, x0_mode
+from heli_id.experiments.generic.validating import (check_columns, source_path,
+                                                    validate_options, window_of, x0_mode)
 from heli_id.experiments.base import Experiment, ExperimentResult, Option
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.fitting.residuals import Trace, check_simulation, cross_correlation_test
@@ -138,10 +139,7 @@ class StateSpace(Experiment):
         return ()
 
     def check_record(self, record, options):
-        names = _names(options["input"]) + _names(options["output"])
-        missing = [n for n in names if not record.has(n)]
-        if missing:
-            raise record.missing(missing)
+        check_columns(record, self.name, options)
 
     def _prepare(self, records, options):
         inputs, outputs = _names(options["input"]), _names(options["output"])
@@ -440,3 +438,4 @@ def validate_model(model, vrecs, inputs, outputs, u0, delays, Ts_fit, *, t_start
                                       caption=f"{rec.label}: validation (simulation, initial "
                                               f"state {x0})"))
     return out
+

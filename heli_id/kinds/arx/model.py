@@ -17,22 +17,6 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.kinds.base import StoredModel, as_params, last_fit, records_validation, windowed
 
-MAX_ORDER = 200
-
-
-def _poly(path: str, mats: dict, key: str) -> np.ndarray:
-    if key not in mats:
-        raise InputError(f"{path}: no [matrices.{key}] (ARX polynomials)")
-    try:
-        v = np.asarray(mats[key]["value"], float)
-    except (TypeError, ValueError, KeyError):
-        raise InputError(f"{path}: [matrices.{key}] is not a list of numbers") from None
-    if v.ndim != 1 or not 0 < v.size <= MAX_ORDER + 1 or not np.all(np.isfinite(v)):
-        raise InputError(f"{path}: [matrices.{key}] must be a list of 1 to {MAX_ORDER + 1} "
-                         "finite numbers")
-    return v
-
-
 @dataclass(frozen=True, kw_only=True)
 class ArxModel(StoredModel):
     """A(q)·y = Σ B_u(q)·u + e at the sample time ``Ts`` (see the module's docstring)."""
@@ -50,7 +34,7 @@ class ArxModel(StoredModel):
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "ArxModel":
-        from heli_id.experiments.generic.arx import Arx
+        from heli_id.experiments.generic.arx import Arx, stored_arx
 
         params, path = as_params(source)
         if model:
@@ -62,11 +46,12 @@ class ArxModel(StoredModel):
         diag = prov.get("diagnostics") or {}
         inputs = [s.strip() for s in str(opts["input"]).split(",") if s.strip()]
         outputs = [s.strip() for s in str(opts["output"]).split(",") if s.strip()]
-        A = {o: _poly(path, params.matrices, f"arx_A_{o}") for o in outputs}
-        B = {o: {u: _poly(path, params.matrices, f"arx_B_{o}_{u}") for u in inputs}
-             for o in outputs}
-        if any(a[0] != 1.0 for a in A.values()):
-            raise InputError(f"{path}: an ARX A(q) must start with 1")
+        A, B = {}, {}
+        for o in outputs:
+            A[o], Bs = stored_arx(path, params, o, inputs)
+            B[o] = dict(zip(inputs, Bs))
+            if not all(np.all(np.isfinite(v)) for v in [A[o], *Bs]):
+                raise InputError(f"{path}: the ARX polynomials of {o} hold a non-finite entry")
         q = (diag.get("decimation") or {}).get("q", 1) if isinstance(
             diag.get("decimation"), dict) else 1
         op = diag.get("operating_point") if isinstance(diag.get("operating_point"), dict) else {}

@@ -25,9 +25,10 @@ from heli_id.kinds.base import (StoredModel, Validation, as_params, file_hashes,
 from heli_id.report.figures import simulation_figures
 
 
-def recorded_model(params, path: str) -> str:
+def recorded_model(params, path: str) -> tuple[str, str | None]:
     """The model a grey-box parameter file records: a bundled name, or its model file (path
-    relative to the parameter file) when the file there still has the recorded SHA-256."""
+    relative to the parameter file) when the file there still has the recorded SHA-256:
+    (spec, the SHA-256 its bytes must have when loaded; None for a bundled name)."""
     prov = last_fit(params, ("greybox",)) or {}
     m = (prov.get("diagnostics") or {}).get("model") or {}
     if not isinstance(m, dict):
@@ -38,14 +39,14 @@ def recorded_model(params, path: str) -> str:
         if str(m["name"]) not in BUNDLED:
             raise InputError(f"{path}: records the model '{m['name']}', not a bundled one: "
                              "give the model with --model FILE")
-        return str(m["name"])
-    if not m.get("path"):
+        return str(m["name"]), None
+    if not isinstance(m.get("path"), str) or not m["path"]:
         raise InputError(f"{path}: a fit greybox parameter file that does not record its "
                          "model: give it, --model NAME|FILE (the one it was fitted with)")
     rel = str(m["path"])
     full = rel if os.path.isabs(rel) else \
         os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), rel))
-    if not m.get("sha256"):
+    if not isinstance(m.get("sha256"), str) or len(m["sha256"]) != 64:
         raise InputError(f"{path}: records the model file {rel} without its SHA-256: a "
                          f"recorded path is not run; give the model with --model {rel}")
     if not os.path.isfile(full):
@@ -57,7 +58,7 @@ def recorded_model(params, path: str) -> str:
         raise InputError(f"{path}: the model file {full} changed since the fit (SHA-256 "
                          f"{sha[:12]}…, fitted with {str(m['sha256'])[:12]}…): give --model "
                          f"{rel} to validate the file's values with it as it is now")
-    return full
+    return full, sha
 
 
 def fitted_x0(params) -> str | None:
@@ -93,8 +94,8 @@ class GreyBoxModel(StoredModel):
         from heli_id.models.modelfile import model_for, parameter_values
 
         params, path = as_params(source)
-        spec = model or recorded_model(params, path)
-        mf = model_for(spec)
+        spec, sha = (model, None) if model else recorded_model(params, path)
+        mf = model_for(spec, sha)
         values, missing = parameter_values(mf, params)
         if missing:
             raise InputError(f"{path}: lacks the parameters {', '.join(missing)} of the model "

@@ -30,18 +30,6 @@ class Channel:
     sample_time_s: float | None    # the estimation record's
 
 
-def _vector(path: str, mats: dict, key: str) -> np.ndarray | None:
-    if key not in mats:
-        return None
-    try:
-        v = np.asarray(mats[key]["value"], float)
-    except (TypeError, ValueError, KeyError):
-        raise InputError(f"{path}: [matrices.{key}] is not a list of numbers") from None
-    if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
-        raise InputError(f"{path}: [matrices.{key}] must be a non-empty list of finite numbers")
-    return v
-
-
 def _names(text) -> list[str]:
     if isinstance(text, (list, tuple)):
         return [str(s).strip() for s in text if str(s).strip()]
@@ -59,6 +47,8 @@ class TFModel(StoredModel):
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "TFModel":
+        from heli_id.experiments.generic.tf import stored_tf
+
         params, path = as_params(source)
         if model:
             raise InputError(f"{path}: a fit tf parameter file holds its transfer function: "
@@ -74,21 +64,11 @@ class TFModel(StoredModel):
         for o in outs:
             pre = f"{o}_" if len(outs) > 1 else ""
             d = per.get(o, diag) if isinstance(per.get(o, diag), dict) else {}
-            num, den = (_vector(path, params.matrices, pre + k) for k in ("num", "den"))
-            if num is None or den is None:
-                raise InputError(f"{path}: no transfer function of {o} ([matrices.{pre}num], "
-                                 f"[matrices.{pre}den])")
-            if den[0] != 1.0 or num.size > den.size:
-                raise InputError(f"{path}: [matrices.{pre}den] must start with 1 and be at "
-                                 f"least as long as [matrices.{pre}num] (a proper transfer "
-                                 "function)")
-            if den.size > 41:
-                raise InputError(f"{path}: [matrices.{pre}den] has {den.size - 1} poles: at "
-                                 "most 40")
-            x0 = _vector(path, params.matrices, pre + "x0")
-            if x0 is not None and x0.size != den.size - 1:
-                raise InputError(f"{path}: [matrices.{pre}x0] has {x0.size} values for "
-                                 f"{den.size - 1} poles")
+            mats = stored_tf(path, params, pre, o, d)
+            num, den, x0 = mats["num"], mats["den"], mats.get("x0")
+            if not all(np.all(np.isfinite(v)) for v in mats.values()):
+                raise InputError(f"{path}: the transfer function of {o} holds a non-finite "
+                                 "coefficient")
             channels[o] = Channel(num=num, den=den, x0=x0,
                                   delay_s=_number(path, d, "delay_s", 0.0),
                                   offset=_number(path, d, "output_offset", 0.0),
