@@ -12,9 +12,13 @@ import pytest
 
 from heli_id.experiments.base import ExperimentResult, significance_warnings
 from heli_id.io.params import Parameter
-from heli_id.report.document import (Document, diagnostic_rows, no_parameters_text,
+from heli_id.report.appendix import diagnostics_sections
+from heli_id.report.document import (Document, no_parameters_text,
                                      parameter_rows, rounded, short_paths, titled, value_text)
 from heli_id.report.figures import Figure, Series, Table
+
+# a Python list or dict as printed: ['a', …], [0.1, …], {'k': …}
+REPR = re.compile(r"\[\s*['\"]|\{\s*['\"]|\[\s*[-+]?\d[\d.e+-]*\s*,")
 
 
 @pytest.mark.parametrize("v, s, text", [
@@ -71,13 +75,20 @@ def test_terminal_and_files_precision(runner, tmp_path):
     assert p.value != float(m.group(1))                                 # the file: all digits
 
 
-def test_diagnostic_blocks_are_headed_once():
-    d = {"fit_percent": 85.0, "outputs": {"pitch": {"a": 1.0, "b": 2.0, "sub": {"c": 3.0}},
-                                          "yaw": {"a": 4.0}}}
-    rows = diagnostic_rows(d)
-    assert rows == ["fit_percent = 85", "outputs:", "  yaw: a = 4", "  pitch:",
-                    "    a = 1, b = 2", "    sub: c = 3"]
-    assert not any("outputs: pitch:" in r for r in rows)
+def test_diagnostic_blocks_are_headed_once_as_tables():
+    d = {"fit_percent": 85.0, "outputs": {"pitch": {"a": 1.0, "b": [2.0, 3.0], "sub": {"c": 3.0}},
+                                          "yaw": {"a": 4.0}},
+         "orders": [{"n": 2, "fit": [60.0]}, {"n": 3, "fit": [70.5]}]}
+    secs = diagnostics_sections(d)
+    heads = [h for h, _ in secs]
+    assert heads == ["Diagnostics", "Diagnostics: orders", "Diagnostics — outputs — pitch",
+                     "Diagnostics — outputs — yaw"]
+    lines = dict(secs)
+    assert [ln.split() for ln in lines["Diagnostics: orders"]] == [["#", "n", "fit"],
+                                                                   ["1", "2", "60"],
+                                                                   ["2", "3", "70.5"]]
+    assert lines["Diagnostics — outputs — pitch"][1].split() == ["b", "2,", "3"]
+    assert not any(REPR.search(ln) for _, body in secs for ln in body)
 
 
 def test_no_absolute_paths_in_titles():

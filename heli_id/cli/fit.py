@@ -207,10 +207,13 @@ def make_command(name: str) -> click.Command:
 
 def _echo_outcome(name: str, outcome, data, written: list[str]) -> None:
     """A fit's terminal summary: values rounded to their errors (the files keep them all),
-    the fit lines, the notes and what was written."""
+    the model as written (a transfer function, poles, static gains), the fit lines, the
+    residual tests in words, the notes and what was written."""
     from heli_id.report.document import parameter_status, value_text
+    from heli_id.report.summary import terminal_lines
 
     r = outcome.result
+    model, verdicts = terminal_lines(outcome.summary())
     click.echo(f"{name}: " + (f"rig {outcome.params.rig_id}" if outcome.params.rig_id
                               else ", ".join(data)))
     for k, p in r.parameters.items():
@@ -218,7 +221,7 @@ def _echo_outcome(name: str, outcome, data, written: list[str]) -> None:
         unit = "" if p.unit in ("", "1") else f" {p.unit}"
         click.echo(f"  {k:>10} = " + (f"{p.value:.6g}{unit} ({status})" if status
                                       else value_text(p, minus="-")))
-    for line in fit_lines(r.diagnostics):
+    for line in model + fit_lines(r.diagnostics) + verdicts:
         click.echo(line)
     for n in r.notes:
         click.echo(f"  note: {n}")

@@ -29,6 +29,10 @@ CARRY_OVER_POINTS = 10.0
 CARRY_OVER_HINT = ("check the window (--validate-t-start/--validate-t-end), the operating point "
                    "(another level or amplitude than the estimation record's), the initial state "
                    "(--validate-x0), the delay, or a structure that misses something")
+# the same advice in the options of `heli-id validate`, which has no --validate-* options
+VALIDATE_HINT = ("check the window (--t-start/--t-end), the operating point (another level or "
+                 "amplitude than the estimation record's), the initial state (--x0), the delay, "
+                 "or a structure that misses something")
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -114,10 +118,12 @@ def validation_record(*, file: str, t: np.ndarray, y: Mapping[str, np.ndarray],
 
 def carry_over_warnings(estimation_fit: float | Mapping[str, float],
                         records: Sequence[ValidationRecord],
-                        points: float = CARRY_OVER_POINTS) -> list[str]:
+                        points: float = CARRY_OVER_POINTS,
+                        hint: str = CARRY_OVER_HINT) -> list[str]:
     """One warning per validation record and output whose fit % lies more than ``points``
     below the estimation fit of that output (``estimation_fit``: a number for a one-output
-    model, else keyed by output), naming what to check."""
+    model, else keyed by output), naming what to check (``hint``: in the options of the
+    command that prints it)."""
     est = dict(estimation_fit) if isinstance(estimation_fit, Mapping) else \
         {"": float(estimation_fit)}
     out = []
@@ -130,7 +136,7 @@ def carry_over_warnings(estimation_fit: float | Mapping[str, float],
         if low:
             said = ", ".join(f"{(k + ' ') if k else ''}{v:.1f} % against {e:.1f} % on the "
                              "estimation record" for k, e, v in low)
-            out.append(f"the model does not carry over to {r.file}: {said}; {CARRY_OVER_HINT}")
+            out.append(f"the model does not carry over to {r.file}: {said}; {hint}")
     return out
 
 

@@ -51,6 +51,13 @@ class Outcome:
         """Every figure, the deferred ones (cost profiles) computed now."""
         return self.result.all_figures()
 
+    def summary(self):
+        """Page 1 of the report as plain values (:class:`heli_id.report.summary.Summary`)."""
+        from heli_id.report.document import outcome_facts
+        from heli_id.report.adapters import facts_summary
+
+        return facts_summary(outcome_facts(self))
+
     def document(self, figures=None, title: str | None = None):
         """The report of this run (``figures``: already computed ones, to draw them once)."""
         from heli_id.report.document import from_outcome

@@ -17,7 +17,8 @@ import numpy as np
 
 from heli_id.errors import InputError
 from heli_id.io.atomic import atomic_path
-from heli_id.report.document import Document, fmt, titled
+from heli_id.report.document import Document, titled
+from heli_id.report.text import table_groups
 from heli_id.report.style import A4, COLUMN, matplotlib
 
 FORMATS = ("pdf", "png", "svg", "pgf")
@@ -150,32 +151,9 @@ def table_blocks(tables, width: int = 100) -> list[tuple[str, list[str]]]:
     column groups, each repeating the first (name) column, rather than wrapped mid-row."""
     out = []
     for t in tables:
-        widths = [max(len(str(c)), *(len(fmt(r[i])) for r in t.rows)) if t.rows else len(str(c))
-                  for i, c in enumerate(t.columns)]
-        widths = [min(w, 48) for w in widths]
-
-        def line(cells, cols):     # the first column (a name) left-aligned, numbers right
-            return "  ".join(f"{cells[i][:48]:<{widths[i]}}" if i == 0 else
-                             f"{cells[i][:48]:>{widths[i]}}" for i in cols)
-        for k, cols in enumerate(column_groups(widths, width)):
-            head = line([str(c) for c in t.columns], cols)
-            body = [line([fmt(v) for v in row], cols) for row in t.rows]
-            out.append((t.title if k == 0 else f"{t.title} (continued)", [head] + body))
+        for k, lines in enumerate(table_groups(t, width)):
+            out.append((t.title if k == 0 else f"{t.title} (continued)", lines))
     return out
-
-
-def column_groups(widths: Sequence[int], width: int) -> list[list[int]]:
-    """Column indices per group: the first column in every group, then as many of the others,
-    in order, as fit in ``width`` characters (two spaces between columns)."""
-    groups, cur = [], [0]
-    used = widths[0] if widths else 0
-    for i in range(1, len(widths)):
-        if len(cur) > 1 and used + 2 + widths[i] > width:
-            groups.append(cur)
-            cur, used = [0], widths[0]
-        cur.append(i)
-        used += 2 + widths[i]
-    return groups + [cur]
 
 
 def render(pdf, plt, doc: Document) -> None:
@@ -185,6 +163,8 @@ def render(pdf, plt, doc: Document) -> None:
     text_pages(pdf, plt, doc.title, list(doc.sections) + table_blocks(doc.tables))
     if doc.figures:
         _figure_pages(pdf, plt, doc.figures, doc.title, doc.per_page)
+    if doc.appendix:
+        text_pages(pdf, plt, f"{doc.title}: appendix", doc.appendix)
 
 
 def write_report(documents: Document | Sequence[Document], path: str | os.PathLike, *,

@@ -44,22 +44,10 @@ class Validation:
     paired: bool = False         # figures come in pairs: each trace, then its error
 
     def document(self):
-        from heli_id.report.document import Document, diagnostic_rows
+        from heli_id.report.document import validation_document
 
-        d = self.diagnostics
-        if "fit_percent_by_model" in d:
-            fits = [f"{m}: " + ", ".join(f"{k} {v:.2f} %" for k, v in f.items())
-                    for m, f in d["fit_percent_by_model"].items()]
-        else:
-            from heli_id.fitting.validation_records import validation_lines
-
-            fits = validation_lines(d.get("validation") or [])
-        return Document(f"heli-id validate — {self.inputs[1]['path']}",
-                        [("Fit of the model", fits), ("Diagnostics", diagnostic_rows(d)),
-                         ("Warnings", self.warnings), ("Notes", self.notes),
-                         ("Inputs", [f"{i['path']}  sha256 {i['sha256']}" for i in self.inputs]),
-                         ("Reproduce with", [self.command] if self.command else [])],
-                        self.figures, per_page=2 if self.paired else 3)
+        return validation_document(self.diagnostics, self.figures, self.warnings, self.notes,
+                                   self.inputs, self.command, 2 if self.paired else 3)
 
 
 def _initial_state(Y, outs, vals, u1, u2, config):

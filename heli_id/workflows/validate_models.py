@@ -31,7 +31,7 @@ from typing import Callable
 
 from heli_id.errors import InputError
 from heli_id.experiments.generic.validating import last_fit, source_path, windowed  # noqa: F401
-from heli_id.fitting.validation_records import carry_over_warnings
+from heli_id.fitting.validation_records import VALIDATE_HINT, carry_over_warnings
 
 
 # ------------------------------------------------------------------ rig and grey-box
@@ -163,7 +163,8 @@ def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=No
         figs = ss_figures
     prov = last_fit(params, MODEL_KINDS) or {}
     est = (prov.get("diagnostics") or {}).get("fit_percent")
-    warns = carry_over_warnings(est, recs) if isinstance(est, (int, float, dict)) else []
+    warns = carry_over_warnings(est, recs, hint=VALIDATE_HINT) \
+        if isinstance(est, (int, float, dict)) else []
     diags = {"kind": kind, "validation": [r.to_json() for r in recs]}
     if recs:
         diags["fit_percent"], diags["rmse"] = recs[0].by_output(), recs[0].by_output("rmse")

@@ -226,7 +226,7 @@ class TransferFunction(Experiment):
                 **m.iterations}
         if offset:
             diag["output_offset_stderr"] = f.se("offset")
-        lag = dead_time_hint(d, m, out, inp)
+        lag = dead_time_hint(d, m, out, inp, delay == "estimate")
         if lag is not None:
             diag["residual_input_lag_s"] = lag[0]
             res.warnings.append(lag[1])
@@ -298,9 +298,10 @@ def simulate_tf(num, den, delay, T, u, y, mode, c, offset, with_offset):
     raise InputError(f"tf: initial state {mode!r}: choose estimate, fit or zero")
 
 
-def dead_time_hint(d, m, out, inp):
+def dead_time_hint(d, m, out, inp, estimated: bool = False):
     """(lag [s], warning) when the simulation residuals correlate with the input most, and
-    beyond the 99 % band, at a lag past the model's delay (a dead time it lacks)."""
+    beyond the 99 % band, at a lag past the model's delay (a dead time it lacks); the advice
+    to estimate the delay only where it was not (``estimated``)."""
     beyond = int(round(m.delay / d.T))
     peak = residual_input_lag(d.y - m.yhat, d.u, beyond)
     if peak is None:
@@ -308,7 +309,11 @@ def dead_time_hint(d, m, out, inp):
     k, r, band = peak
     return k * d.T, (f"{out}: the residuals correlate most with {inp} {k * d.T:.4g} s earlier "
                      f"(r = {r:+.2f}, 99 % band of the largest lag ±{band:.2f}), beyond the model's delay of "
-                     f"{m.delay:.4g} s: a dead time the model lacks? fit with --delay estimate")
+                     f"{m.delay:.4g} s: " + (
+                         "the estimated delay does not take it up: more poles or zeros "
+                         "(--poles, --zeros), or a window without what the model lacks "
+                         "(--t-start, --t-end)?" if estimated else
+                         "a dead time the model lacks? fit with --delay estimate"))
 
 
 def bode_of_tf(d, m, out, inp, units):
@@ -333,7 +338,7 @@ def fit_note(out, inp, N, M, fp, x0, m, f, yu, kind) -> list[str]:
              f"from {m.iterations['best_start']}"]
     if "stderr_white" in kind:
         notes.append(f"{out}: standard errors are {kind['stderr_kind']}; the white-noise ones "
-                     "are in the diagnostics (stderr_white)")
+                     "are in the appendix and the parameter file (stderr_white)")
     return notes
 
 
