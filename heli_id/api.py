@@ -139,7 +139,7 @@ class Fit:
 
     def figures(self, draw: bool = True) -> list:
         """The fit's figures, computed now (cost profiles included): matplotlib figures when
-        ``draw`` (the caller closes them), else the figures as plain data."""
+        ``draw`` (closed in pyplot already: nothing stays open), else the figures as plain data."""
         figs = self.outcome.figures()
         if not draw:
             return figs

@@ -37,6 +37,8 @@ COMMANDS = {
                  "open or closed loop."),
     "excite": ("heli_id.cli.excite", "excite", "Design PRBS or multisine input signals."),
     "batch": ("heli_id.cli.batch", "batch", "Re-identify a lab's rigs from manifests."),
+    "report": ("heli_id.cli.report", "report", "Compose parameter files into one PDF with a "
+               "contents page (a lab report)."),
     "convert": ("heli_id.cli.convert", "convert", "Join MATLAB .mat (or CSV, HDF5) logs into one "
                 "record."),
 }

@@ -43,6 +43,7 @@ STEPS: dict[str, tuple[str, tuple[str, ...]]] = {
                       "--linear --report loop.pdf", ("demo",)),
     "validate_model": (f"heli-id validate grey.toml {C}closed_loop_pid.csv --model ce150 "
                        "--report grey_check.pdf", ("greybox",)),
+    "report": (f"heli-id report {RIG} grav.toml -o lab.pdf", ("demo", "grav")),
     "convert": (f"heli-id convert {C}arx_prbs.csv -o arx_prbs.h5", ()),
     "convert_quarc": ("# QUARC writes one .mat per scope; two scopes' logs joined:", ()),
     "convert_quarc2": ("#   heli-id convert volts.mat:t,v_pitch theta.mat:t,-,-,pitch "
@@ -71,6 +72,7 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "simulate": ("simulate", "simulate_loop", "simulate_model"),
     "validate": ("validate", "validate_loop", "validate_model"),
     "convert": ("convert", "convert_quarc", "convert_quarc2"),
+    "report": ("report",),
     "batch": ("batch", "batch_again"),
     "datasets": ("generate",),
     "datasets generate": ("generate",),

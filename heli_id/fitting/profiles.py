@@ -24,6 +24,10 @@ class CostCurves:
 
     kind: str
     curves: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
+    # slices: the half-width where the slice reaches Δ = 1 (its own curvature), and the
+    # published standard error it is drawn beside
+    widths: dict[str, float] = field(default_factory=dict)
+    stderr: dict[str, float] = field(default_factory=dict)
 
 
 def grid(value: float, se: float, span: float = 3.0, n: int = 9) -> np.ndarray:
@@ -78,19 +82,40 @@ def profile(fun: Callable[[np.ndarray], np.ndarray], fit, *, names: Sequence[str
     return CostCurves("profile (others re-fitted)", curves)
 
 
+def slice_width(cost: Callable[[float], float], value: float, h: float,
+                rounds: int = 3) -> float:
+    """The half-width w at which a slice Δ(θ) reaches 1 (Δ ≈ (δ/w)² near the minimum),
+    from its own curvature probed at ±h and then at ±w: the grid a slice is drawn over, so
+    that its parabola shows whatever the published error (a parameter correlated with others
+    has a slice far narrower than its standard error)."""
+    w = h
+    for _ in range(rounds):
+        c = 0.5 * (cost(value + w) + cost(value - w)) / w ** 2
+        if not np.isfinite(c) or c <= 0:
+            return w
+        new = 1.0 / np.sqrt(c)
+        if abs(new - w) < 0.05 * w:
+            return float(new)
+        w = float(new)
+    return w
+
+
 def slices(residual: Callable[[np.ndarray], np.ndarray], values: np.ndarray, se: np.ndarray,
            names: Sequence[str], which: Sequence[int], ssr: float, s2: float,
            span: float = 3.0, n: int = 9) -> CostCurves:
-    """Cost slices (others held at the estimate)."""
+    """Cost slices (others held at the estimate), each over ±``span`` of its own width
+    (:func:`slice_width`), with the published standard errors beside."""
     s2 = s2 if np.isfinite(s2) and s2 > 0 else 1.0
-    curves = {}
+    curves, widths, errs = {}, {}, {}
     for j in which:
-        g = grid(values[j], se[j], span, n)
-        out = []
-        for v in g:
+        def cost(v, j=j):
             th = np.array(values, float)
             th[j] = v
             r = residual(th)
-            out.append(float((r @ r - ssr) / s2))
-        curves[names[j]] = (g.tolist(), out)
-    return CostCurves("slice (others held at the estimate)", curves)
+            return float((r @ r - ssr) / s2)
+        h = grid(values[j], se[j], 1.0, 3)[-1] - values[j]
+        w = slice_width(cost, float(values[j]), float(h))
+        g = values[j] + np.linspace(-span, span, n) * w
+        curves[names[j]] = (g.tolist(), [cost(v) for v in g])
+        widths[names[j]], errs[names[j]] = float(w), float(se[j])
+    return CostCurves("slice (others held at the estimate)", curves, widths, errs)

@@ -65,8 +65,27 @@ def autocorrelation_test(e: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
     q = float(n * np.sum(rho ** 2))
     p = chi2_sf(m, q)
     outside = int(np.sum(np.abs(rho) > band))
-    return {"lags": lags.tolist(), "rho": rho.tolist(), "band99": float(band),
-            "outside": outside, "q": q, "p_value": p, "white": bool(p > 0.01)}
+    out = {"lags": lags.tolist(), "rho": rho.tolist(), "band99": float(band),
+           "outside": outside, "q": q, "p_value": p, "white": bool(p > 0.01)}
+    return {**out, **figure_lags(e)}
+
+
+FIGURE_POINTS = 400    # lags drawn at most (a long correlation: every k-th lag)
+
+
+def figure_lags(e: np.ndarray) -> dict[str, Any]:
+    """The autocorrelation a report draws: from lag 1 to twice the residuals' correlation
+    length (at least 25 lags, at most a quarter of the record), so that the figure shows where
+    it falls inside the band, whatever the sample rate; ``correlation_length`` [samples]."""
+    from heli_id.fitting.uncertainty import correlation_length
+
+    n = e.size
+    ell = correlation_length(e)
+    top = int(max(1, min(max(25, 2 * ell), n // 4)))
+    step = max(1, int(np.ceil(top / FIGURE_POINTS)))
+    lags = np.arange(1, top + 1, step)
+    return {"correlation_length": int(ell), "figure_lags": lags.tolist(),
+            "figure_rho": xcorr(e, e, lags).tolist()}
 
 
 def cross_correlation_test(u: np.ndarray, e: np.ndarray, max_lag: int = 25) -> dict[str, Any]:

@@ -38,6 +38,8 @@ class Figure:
     xscale: str = "linear"       # linear | log
     yscale: str = "linear"
     ylim: tuple[float, float] | None = None
+    x2: tuple[str, float] | None = None   # a second x axis on top: (label, its units per x unit)
+    vlines: Sequence[tuple[float, str]] = ()   # vertical marks: (x, label)
 
 
 @dataclass
@@ -57,33 +59,62 @@ def cost_figures(curves, units: dict[str, str] | None = None,
     for name, (g, d) in curves.curves.items():
         unit = units.get(name) or units.get(name.split("[")[0], "")
         where = f" ({records[name]})" if name in records else ""
+        w, se = curves.widths.get(name), curves.stderr.get(name)
+        said = curves.kind
+        if w is not None:               # a slice: over its own curvature, beside the error
+            said = (f"slice, the others held at the estimate, over ±3 of its own half-width "
+                    f"{w:.2g} (Δ = 1 there); the published standard error {se:.2g} is the "
+                    "profile's (the others re-fitted)" + (": wider, as the parameter is "
+                                                          "correlated with others"
+                                                          if se and se > 1.5 * w else ""))
         figs.append(Figure(f"profile_{name}", f"{name} [{unit}]" if unit else name,
                            "Δ cost / s² [1]",
-                           [Series(g, d, curves.kind or "cost"),
+                           [Series(g, d, "slice" if w is not None else curves.kind or "cost"),
                             Series([g[0], g[-1]], [1.0, 1.0], "1 σ", "dashed"),
                             Series([g[0], g[-1]], [3.84, 3.84], "95 %", "dashed")],
-                           caption=f"cost along {name}{where}: {curves.kind}",
+                           caption=f"cost along {name}{where}: {said}",
                            # the region that tells the uncertainty: the 1-σ and 95 % levels
                            ylim=(0.0, 12.0) if np.nanmax(np.asarray(d, float)) > 12 else None))
     return figs
 
 
-def correlation_figures(name: str, tests: dict[str, Any], input_name: str) -> list[Figure]:
-    """Residual autocorrelation and input-residual cross-correlation stems, 99 % bands."""
-    ac = tests["autocorrelation"]
+def _verdict(t) -> str:
+    return f"p = {t['p_value']:.2g}: {'passed' if t['p_value'] > 0.01 else 'failed'}"
 
-    def verdict(t):                      # the joint test the warnings come from
-        return f"joint test p = {t['p_value']:.2g}: {'passed' if t['p_value'] > 0.01 else 'failed'}"
-    figs = [Figure(f"{name}_autocorrelation", "lag [samples]", "residual autocorrelation [1]",
-                   [Series(ac["lags"], ac["rho"], "ρ(k)")], band=ac["band99"], kind="stem",
-                   caption=f"residual autocorrelation, 99 % band ({verdict(ac)})")]
+
+def correlation_figures(name: str, tests: dict[str, Any], input_name: str,
+                        dt: float | None = None) -> list[Figure]:
+    """Residual autocorrelation (to twice the residuals' correlation length, whatever the
+    sample rate) and input-residual cross-correlation, each with its 99 % band and a caption
+    saying what the band and the joint test each show; lags in seconds (``dt``: the sample
+    time) with samples on a second axis."""
+    ac = tests["autocorrelation"]
+    lags, rho = ac.get("figure_lags", ac["lags"]), ac.get("figure_rho", ac["rho"])
+    ell = ac.get("correlation_length")
+    sec = dt is not None and dt > 0
+
+    def axis(k):
+        return [x * dt for x in k] if sec else list(k)
+    xl, x2 = ("lag [s]", ("lag [samples]", 1.0 / dt)) if sec else ("lag [samples]", None)
+    many = len(lags) > 60
+    said = "" if ell is None else (f"its correlation length {ell} samples"
+                                   + (f" = {ell * dt:.3g} s" if sec else "") + "; ")
+    figs = [Figure(f"{name}_autocorrelation", xl, "residual autocorrelation [1]",
+                   [Series(axis(lags), rho, "ρ(k)")],
+                   band=ac["band99"], kind="xy" if many else "stem", x2=x2,
+                   caption=f"residual autocorrelation to twice {said or 'the first lags; '}"
+                           f"dotted: 99 % band of white noise; whiteness test on the first "
+                           f"{len(ac['lags'])} lags {_verdict(ac)}")]
     if "cross_correlation" in tests:
         cc = tests["cross_correlation"]
-        figs.append(Figure(f"{name}_crosscorrelation", "lag [samples]",
-                           "input-residual correlation [1]", [Series(cc["lags"], cc["r"], "r(k)")],
-                           band=cc["band99"], kind="stem",
-                           caption=f"cross-correlation of residuals with {input_name}, 99 % band "
-                                   f"({verdict(cc)})"))
+        out = int(cc.get("outside", 0))
+        figs.append(Figure(f"{name}_crosscorrelation", xl, "input-residual correlation [1]",
+                           [Series(axis(cc["lags"]), cc["r"], "r(k)")], band=cc["band99"],
+                           kind="stem", x2=x2,
+                           caption=f"residuals against {input_name}: dotted, one lag's 99 % band "
+                                   f"if they were white and independent ({out} of "
+                                   f"{len(cc['lags'])} lags outside); joint test, weighing the "
+                                   f"lags by {input_name}'s own correlation, {_verdict(cc)}"))
     return figs
 
 
@@ -105,7 +136,8 @@ def simulation_figures(name: str, traces, check, ylabel: str, yunit: str,
         figs.append(Figure(f"{name}_residuals{k + 1}", "t [s]", f"residual{unit}",
                            [Series(tr.t, np.asarray(tr.y) - np.asarray(tr.yhat), "residual")],
                            caption=f"residuals: {lab}"))
-    return figs + correlation_figures(name, check.tests, input_name)
+    dt = float(np.median(np.diff(traces[0].t))) if len(traces[0].t) > 1 else None
+    return figs + correlation_figures(name, check.tests, input_name, dt)
 
 
 def pole_zero_figure(name: str, poles, zeros=(), caption: str = "", pole_label: str = "poles",
@@ -115,7 +147,8 @@ def pole_zero_figure(name: str, poles, zeros=(), caption: str = "", pole_label: 
     series = [Series(p.real, p.imag, pole_label, "poles")]
     if z.size:
         series.append(Series(z.real, z.imag, zero_label, "zeros"))
-    return Figure(name, "Re s [1/s]", "Im s [rad/s]", series + list(extra), caption=caption)
+    return Figure(name, "Re s [1/s]", "Im s [rad/s]", series + list(extra), caption=caption,
+                  vlines=[(0.0, "imaginary axis: stable to its left")])
 
 
 def _db(x):

@@ -80,6 +80,16 @@ def draw(ax, fig_spec) -> None:
             axis.get_major_formatter().set_useOffset(False)
             if axis is ax.xaxis:
                 axis.get_major_locator().set_params(nbins=8)   # enough to read; ticks cost
+    for x, label in fig_spec.vlines:
+        ax.axvline(x, color="0.4", ls="--", lw=0.8)
+        if label:
+            ax.annotate(label, (x, 1.0), xycoords=("data", "axes fraction"), fontsize=6,
+                        rotation=90, va="top", ha="right", color="0.3")
+    if fig_spec.x2 is not None:
+        label, f = fig_spec.x2
+        top = ax.secondary_xaxis("top", functions=(lambda x: x * f, lambda x: x / f))
+        top.set_xlabel(label, fontsize=7)
+        top.tick_params(labelsize=6)
     ax.set_xlabel(fig_spec.xlabel)
     ax.set_ylabel(fig_spec.ylabel)
     if any(s.label for s in fig_spec.series) or fig_spec.band is not None:
@@ -135,7 +145,8 @@ def _figure_pages(pdf, plt, figures, header: str = "", per_page: int = 3) -> Non
             draw(ax, spec)
             if spec.caption:
                 # y given: matplotlib does not measure the tick labels to place the title
-                ax.set_title(spec.caption, loc="right", fontsize=8, style="italic", y=1.0)
+                ax.set_title("\n".join(textwrap.wrap(spec.caption, 125)), loc="right",
+                             fontsize=8, style="italic", y=1.0, pad=30 if spec.x2 else 6)
         # fixed margins (in inches, whatever the page height): tight_layout would draw the
         # page twice to measure it
         fig.subplots_adjust(left=0.9 / A4[0], right=1 - 0.3 / A4[0], top=1 - 0.6 / h,
@@ -199,8 +210,10 @@ def page_number_overlay(sizes: Sequence[tuple[float, float]], path: str | os.Pat
 
 
 def draw_figures(figures) -> list:
-    """Each figure drawn on its own matplotlib figure, LaTeX-column sized, made by pyplot (the
-    caller shows or closes them)."""
+    """Each figure drawn on its own matplotlib figure, LaTeX-column sized. Made by pyplot (a
+    notebook shows them, ``fig.savefig`` writes them) and closed in pyplot at once: nothing
+    stays open, so a loop over many fits' figures raises no "more than 20 figures" warning
+    and frees them when the caller drops them."""
     matplotlib()
     import matplotlib.pyplot as plt
 
@@ -209,6 +222,7 @@ def draw_figures(figures) -> list:
         fig, ax = plt.subplots(figsize=COLUMN)
         draw(ax, spec)
         ax.set_title(spec.caption or spec.name, fontsize="small")
+        plt.close(fig)
         out.append(fig)
     return out
 

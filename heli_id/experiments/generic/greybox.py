@@ -159,7 +159,7 @@ def coloured_errors(g, prob, diags: dict, notes: list):
     if "stderr_white" in kind:
         kind["stderr_white"] = {k: kind["stderr_white"][k] for k in prob.fit}
         notes.append(f"standard errors are {kind['stderr_kind']}; the white-noise ones are in "
-                     "the diagnostics (stderr_white)")
+                     "the appendix and the parameter file (stderr_white)")
     diags.update(kind)
     if own is white:
         return g
@@ -383,7 +383,8 @@ class GreyBox(Experiment):
         the residuals are tested against the input that drives that output most (the one
         it correlates with most)."""
         diags, figs, warns = {"fit_percent": {}, "fit_percent_records": {},
-                              "residuals_white": {}}, [], []
+                              "residuals_white": {}, "rmse_outputs": {}, "rmse_unit": {},
+                              "residual_tests": {}}, [], []
         U = np.vstack([p.U for p in preps]) if preps[0].U.shape[1] else None
         Y = np.vstack([p.Y for p in preps])
         for j, out in enumerate(model.outputs):
@@ -401,6 +402,10 @@ class GreyBox(Experiment):
             diags["fit_percent"][out] = fit_percent(ys, yh)
             diags["fit_percent_records"][out] = check.fit_percent
             diags["residuals_white"][out] = check.tests["autocorrelation"]["white"]
+            diags["rmse_outputs"][out] = float(np.sqrt(np.mean((ys - yh) ** 2)))
+            diags["rmse_unit"][out] = (units or {}).get(out, "")
+            diags["residual_tests"][out] = residual_tests(
+                check, model.inputs[k] if model.inputs else "input")
             warns.extend(f"{out}: {w}" for w in check.warnings)
             figs += simulation_figures(f"greybox_{out}", traces, check, out,
                                        (units or {}).get(out, ""),
@@ -426,6 +431,18 @@ class GreyBox(Experiment):
             figs.extend(record_figure(f"greybox_{name}", rec, p.t, p.Y[:, j], yp[:, j], name,
                                       units[name]) for j, name in enumerate(model.outputs))
         return out
+
+
+def residual_tests(check, input_name: str) -> dict:
+    """One output's residual tests for the report's verdicts: the whiteness p-value, the
+    input-residual p-value by input, the correlation length [samples]."""
+    ac = check.tests["autocorrelation"]
+    out = {"whiteness_p": ac["p_value"]}
+    if "correlation_length" in ac:
+        out["correlation_length_samples"] = ac["correlation_length"]
+    if "cross_correlation" in check.tests:
+        out["input_residual_p"] = {input_name: check.tests["cross_correlation"]["p_value"]}
+    return out
 
 
 def model_record(model) -> dict:

@@ -24,7 +24,6 @@ interrupted batch resumes where it stopped. ``baseline`` marks the parameters th
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
 import re
@@ -36,7 +35,7 @@ from typing import Any, Callable
 from heli_id import experiments
 from heli_id.errors import HeliIdError, InputError
 from heli_id.workflows.batch import cache
-from heli_id.io.atomic import atomic_path, inside, read_nofollow, remove_stale
+from heli_id.io.atomic import inside, read_nofollow, remove_stale
 from heli_id.io.params import ParameterSet, load_toml
 from heli_id.models.modelfile import is_path
 from heli_id.report.document import value_text
@@ -345,45 +344,9 @@ def assemble_report(path: str, title: str, summary, runs: list[tuple[str, str, s
     """The rig's report: a fresh summary page with the contents (each run's first page), then
     each run's stored pages (not redrawn), a bookmark per run, every page numbered.
     ``runs``: (run name, experiment, its report.pdf)."""
-    from pypdf import PdfReader, PdfWriter
+    from heli_id.workflows.lab_report import assemble
 
-    from heli_id.report import Document, write_report
-    from heli_id.report.pdf import page_number_overlay
-
-    readers = [PdfReader(io.BytesIO(read_nofollow(p))) for _, _, p in runs]   # opened once
-    counts = [len(r.pages) for r in readers]
-    with atomic_path(path) as tmp:
-        first = 1                      # pages of the summary itself: known once it is drawn
-        while True:
-            start = first + 1
-            contents = [f"{'run':<28} {'experiment':<20} page"]
-            for (name, exp, _), n in zip(runs, counts):
-                contents.append(f"{name:<28} {exp:<20} {start}")
-                start += n
-            write_report(Document(title, list(summary) + [("Contents", contents)]), tmp,
-                         title=title)
-            drawn = len(PdfReader(tmp).pages)
-            if drawn == first:
-                break
-            first = drawn
-        writer = PdfWriter()
-        writer.append(tmp, outline_item="Summary")
-        for (name, exp, _), reader in zip(runs, readers):
-            writer.append(reader, outline_item=f"{name} ({exp})")
-        sizes = [(float(pg.mediabox.width) / 72, float(pg.mediabox.height) / 72)
-                 for pg in writer.pages]
-        try:
-            page_number_overlay(sizes, tmp + ".numbers")
-            for page, number in zip(writer.pages, PdfReader(tmp + ".numbers").pages):
-                page.merge_page(number)
-            writer.add_metadata({"/Title": title, "/Creator": "heli-id"})
-            with open(tmp + ".part", "wb") as fh:
-                writer.write(fh)
-            os.replace(tmp + ".part", tmp)
-        finally:
-            for extra in (tmp + ".numbers", tmp + ".part"):
-                if os.path.exists(extra):
-                    os.remove(extra)
+    assemble(path, title, summary, runs, what="run", first_mark="Summary")
 
 
 # ------------------------------------------------------------------ across rigs
