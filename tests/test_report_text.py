@@ -5,6 +5,8 @@ comparison panels on an honest shared axis."""
 
 from __future__ import annotations
 
+import json
+import os
 import re
 
 import numpy as np
@@ -135,9 +137,12 @@ def test_pole_zero_map_marks_poles_and_zeros(tmp_path):
     _, plt = matplotlib()
     f, ax = plt.subplots()
     draw(ax, fig)
-    markers = {ln.get_label(): ln.get_marker() for ln in ax.get_lines()}
+    markers = {ln.get_label(): ln.get_marker() for ln in ax.get_lines()
+               if not ln.get_label().startswith("_")}
+    axis = [ln.get_xdata()[0] for ln in ax.get_lines() if ln.get_label().startswith("_")]
     plt.close(f)
     assert markers == {"poles": "x", "zeros": "o"}
+    assert axis == [0.0]                             # the imaginary axis drawn
 
 
 def test_two_rig_panels_share_an_honest_axis():
@@ -153,3 +158,144 @@ def test_two_rig_panels_share_an_honest_axis():
     assert lo <= 0.0 and hi >= 4.0
     assert panel_limits([("a", 1.0, float("inf")), ("b", float("nan"), 0.1)]) is not None
     assert np.isfinite(panel_limits([("a", 0.0, 0.0)])[0])
+
+
+# ------------------------------------------------------------------ page 1 (issue 34)
+def _pages(path) -> list[str]:
+    from pypdf import PdfReader
+
+    return [p.extract_text() for p in PdfReader(str(path)).pages]
+
+
+def _no_repr(pages: list[str]) -> None:
+    bad = [ln for t in pages for ln in t.splitlines() if REPR.search(ln)]
+    assert not bad, bad[:5]
+
+
+def _fit_cells(page: str, name: str) -> list[str]:
+    """The fit % cells of the fit table's rows of one record (by file name)."""
+    lines = page.split("as MATLAB compare defines it)", 1)[1].splitlines()
+    head = next(re.split(r"\s{2,}", ln.strip()) for ln in lines if ln.startswith("record"))
+    k = head.index("fit [%]")
+    rows = [re.split(r"\s{2,}", ln.strip()) for ln in lines if ln.split() and
+            ln.split()[0] == name]
+    return [r[k] for r in rows]
+
+
+def test_page_one_of_a_tf_fit_holds_the_model_and_every_validation_record(runner, tmp_path):
+    """A tf fit validated on another record and on another window of its own: page 1 writes
+    the transfer function, lists every record with its fit % as --json has it (to the
+    printed digits) and no page holds a Python list or dict."""
+    from heli_id.cli import cli
+    from heli_id.io.csv import write_csv
+    from test_tf import zoh_record
+
+    files = []
+    for seed in (1, 2):
+        t, u, y = zoh_record(seed=seed)
+        files.append(tmp_path / f"rec{seed}.csv")
+        write_csv(files[-1], {"t": t, "u1": u, "y_elev": y})
+    args = ["fit", "tf", str(files[0]), "--poles", "2", "--zeros", "1", "--t-end", "20",
+            "--validate", str(files[1]), "--validate", str(files[0]),
+            "--validate-t-start", "20"]
+    res = runner.invoke(cli, args + ["--report", str(tmp_path / "tf.pdf")])
+    assert res.exit_code == 0, res.output
+    assert "y_elev(s)/u1(s) = ──" in res.output           # the terminal writes it too
+    doc = json.loads(runner.invoke(cli, args + ["--no-report", "--json"]).stdout)
+    pages = _pages(tmp_path / "tf.pdf")
+    one = pages[0]
+    assert "Transfer function" in one and "y_elev(s)/u1(s) = ──" in one
+    assert "s² + (" in one and "poles of y_elev/u1" in one
+    val = doc["diagnostics"]["validation"]
+    assert len(val) == 2 and doc["diagnostics"]["validation_fit_percent"] == val[0]["fit_percent"]
+    got = _fit_cells(one, "rec2.csv") + _fit_cells(one, "rec1.csv")
+    want = [f"{val[0]['fit_percent']:.2f}", f"{doc['diagnostics']['fit_percent']:.2f}",
+            f"{val[1]['fit_percent']:.2f}"]
+    assert got == want
+    assert "Residual tests" in one and any("appendix" in t for t in pages[-2:])
+    assert "Diagnostics" not in one
+    _no_repr(pages)
+
+
+def test_validate_of_an_ss_file_names_only_its_own_options(runner, tmp_path):
+    """`validate` of an ss parameter file: page 1 lists the record with its fit % as --json
+    has it; its carry-over advice names validate's options (--t-start, --x0), never fit's
+    --validate-*."""
+    from heli_id.cli import cli
+    from heli_id.io.csv import write_csv
+    from test_tf import zoh_record
+
+    t, u, y = zoh_record(seed=3)
+    write_csv(tmp_path / "est.csv", {"t": t, "u1": u, "y_elev": y})
+    t, u, y = zoh_record(seed=4, den=[1.0, 0.3, 9.0])        # another plant: no carry-over
+    write_csv(tmp_path / "other.csv", {"t": t, "u1": u, "y_elev": y})
+    res = runner.invoke(cli, ["fit", "ss", str(tmp_path / "est.csv"), "--input", "u1",
+                              "--output", "y_elev", "--order", "2", "--no-report",
+                              "-o", str(tmp_path / "ss.toml")])
+    assert res.exit_code == 0, res.output
+    args = ["validate", str(tmp_path / "ss.toml"), str(tmp_path / "other.csv")]
+    res = runner.invoke(cli, args + ["--report", str(tmp_path / "v.pdf")])
+    assert res.exit_code == 0, res.output
+    assert "does not carry over" in res.stderr
+    assert "--validate" not in res.stderr and "--t-start" in res.stderr
+    doc = json.loads(runner.invoke(cli, args + ["--json"]).stdout)
+    pages = _pages(tmp_path / "v.pdf")
+    assert _fit_cells(pages[0], "other.csv") == \
+        [f"{doc['diagnostics']['validation'][0]['fit_percent']:.2f}"]
+    row = next(ln for ln in pages[0].splitlines() if ln.startswith("other.csv"))
+    assert row.split()[-1] == "yes"                                  # carry-over fired
+    assert "--validate" not in "".join(pages)
+    _no_repr(pages)
+
+
+def test_lab_report_composes_parameter_files_with_contents(runner, tmp_path):
+    """`heli-id report A.toml B.toml -o LAB.pdf`: a contents page naming each part and its
+    first page, where that part's page 1 (its model) is."""
+    from heli_id.cli import cli
+
+    a = tmp_path / "cal.toml"
+    res = runner.invoke(cli, ["fit", "sensor-calibration", "datasets/ce150-a/calibration.csv",
+                              "--no-report", "-o", str(a)])
+    assert res.exit_code == 0, res.output
+    b = tmp_path / "grav.toml"
+    res = runner.invoke(cli, ["fit", "gravity-torque", "datasets/ce150-a/gravity_torque.csv",
+                              "--params", str(a), "--no-report", "-o", str(b)])
+    assert res.exit_code == 0, res.output
+    out = tmp_path / "lab.pdf"
+    res = runner.invoke(cli, ["report", str(a), str(b), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    pages = _pages(out)
+    listed = {ln.split()[1]: int(ln.split()[2]) for ln in pages[0].split("Contents", 1)[1]
+              .splitlines() if len(ln.split()) == 3 and ln.split()[2].isdigit()}
+    assert list(listed) == ["sensor-calibration", "gravity-torque"]
+    assert "k_elev" in pages[listed["sensor-calibration"] - 1]
+    assert "tau_g" in pages[listed["gravity-torque"] - 1]
+    assert all(f"page {k} of {len(pages)}" in t for k, t in enumerate(pages, 1))
+    _no_repr(pages)
+    res = runner.invoke(cli, ["report", str(a), "-o", str(a)])       # never over an input
+    assert res.exit_code == 1 and not (tmp_path / "lab2.pdf").exists()
+
+
+REAL = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "real")
+
+
+@pytest.mark.skipif(not os.path.isdir(os.path.join(REAL, "heli2dof-lab")),
+                    reason="../shared/real is absent")
+def test_real_pitch_log_page_one(runner, tmp_path):
+    """The 2-DOF lab's pitch log, validated on the yaw log and on the rest of its own record."""
+    from heli_id.cli import cli
+
+    d = os.path.join(REAL, "heli2dof-lab")
+    args = ["fit", "tf", os.path.join(d, "pitch_may19_1.csv"), "--input", "v_pitch",
+            "--output", "pitch", "--poles", "2", "--zeros", "1", "--t-end", "12.06",
+            "--validate", os.path.join(d, "yaw_may19_1.csv"), "--validate",
+            os.path.join(d, "pitch_may19_1.csv"), "--validate-t-start", "12.06"]
+    res = runner.invoke(cli, args + ["--report", str(tmp_path / "p.pdf"), "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    pages = _pages(tmp_path / "p.pdf")
+    assert "pitch(s)/v_pitch(s) = ──" in pages[0]
+    val = doc["diagnostics"]["validation"]
+    assert _fit_cells(pages[0], "yaw_may19_1.csv") == [f"{val[0]['fit_percent']:.2f}"]
+    assert _fit_cells(pages[0], "pitch_may19_1.csv")[1:] == [f"{val[1]['fit_percent']:.2f}"]
+    _no_repr(pages)

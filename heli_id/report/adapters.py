@@ -51,7 +51,8 @@ def outputs_of(f: Facts) -> list[str]:
     fp = f.diagnostics.get("fit_percent")
     if isinstance(fp, Mapping):
         return [str(k) for k in fp]
-    return names(f.options.get("output"))
+    per = f.diagnostics.get("outputs")
+    return names(f.options.get("output")) or (list(per) if isinstance(per, Mapping) else [])
 
 
 # ------------------------------------------------------------------ the models
@@ -105,7 +106,7 @@ def _per_output(v, out: str, many: bool):
 def tf_model(f: Facts) -> ModelText:
     """``y(s)/u(s) = (b₀ s^M + … + b_M) / (s^N + a₁ s^(N−1) + … + a_N) · e^(−τ s)``, each
     coefficient ± its standard error, then the poles and zeros."""
-    outs, inp = names(f.options.get("output")) or ["y"], str(f.options.get("input", "u"))
+    outs, inp = outputs_of(f) or ["y"], str(f.options.get("input", "u1"))
     many, d = len(outs) > 1, f.diagnostics
     lines, tables = [], []
     for out in outs:
