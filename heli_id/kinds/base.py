@@ -61,22 +61,10 @@ class Validation:
         return [ValidationRecord.from_json(r) for r in self.diagnostics.get("validation") or []]
 
     def document(self):
-        from heli_id.report.document import Document, diagnostic_rows
-        from heli_id.fitting.validation_records import validation_lines
+        from heli_id.report.document import validation_document
 
-        d = self.diagnostics
-        if "fit_percent_by_model" in d:
-            fits = [f"{m}: " + ", ".join(f"{k} {v:.2f} %" for k, v in f.items())
-                    for m, f in d["fit_percent_by_model"].items()]
-        else:
-            fits = validation_lines(d.get("validation") or [])
-        title = self.inputs[1]["path"] if len(self.inputs) > 1 else ""
-        return Document(f"heli-id validate — {title}",
-                        [("Fit of the model", fits), ("Diagnostics", diagnostic_rows(d)),
-                         ("Warnings", self.warnings), ("Notes", self.notes),
-                         ("Inputs", [f"{i['path']}  sha256 {i['sha256']}" for i in self.inputs]),
-                         ("Reproduce with", [self.command] if self.command else [])],
-                        self.figures, per_page=2 if self.paired else 3)
+        return validation_document(self.diagnostics, self.figures, self.warnings, self.notes,
+                                   self.inputs, self.command, 2 if self.paired else 3)
 
 
 def windowed(records, t_start: float | None, t_end: float | None) -> list:
@@ -187,11 +175,11 @@ def records_validation(model: StoredModel, records, recs: list[ValidationRecord]
     """The :class:`Validation` of a linear or block model's validation records: the
     diagnostics ``heli-id validate --json`` prints, and a warning per record that the model
     does not carry over to (against its estimation fit)."""
-    from heli_id.fitting.validation_records import carry_over_warnings
+    from heli_id.fitting.validation_records import VALIDATE_HINT, carry_over_warnings
     from heli_id.io.plain import json_safe
 
     est = estimation_fit(model.params, (model.kind,))
-    warns = carry_over_warnings(est, recs) if est is not None else []
+    warns = carry_over_warnings(est, recs, hint=VALIDATE_HINT) if est is not None else []
     diags: dict[str, Any] = {"kind": model.kind, "validation": [r.to_json() for r in recs]}
     if recs:
         diags["fit_percent"], diags["rmse"] = recs[0].by_output(), recs[0].by_output("rmse")

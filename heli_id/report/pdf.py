@@ -17,7 +17,8 @@ import numpy as np
 
 from heli_id.errors import InputError
 from heli_id.io.atomic import atomic_path
-from heli_id.report.document import Document, fmt, titled
+from heli_id.report.document import Document, titled
+from heli_id.report.text import table_groups
 from heli_id.report.style import A4, COLUMN, matplotlib
 
 FORMATS = ("pdf", "png", "svg", "pgf")
@@ -79,6 +80,16 @@ def draw(ax, fig_spec) -> None:
             axis.get_major_formatter().set_useOffset(False)
             if axis is ax.xaxis:
                 axis.get_major_locator().set_params(nbins=8)   # enough to read; ticks cost
+    for x, label in fig_spec.vlines:
+        ax.axvline(x, color="0.4", ls="--", lw=0.8)
+        if label:
+            ax.annotate(label, (x, 1.0), xycoords=("data", "axes fraction"), fontsize=6,
+                        rotation=90, va="top", ha="right", color="0.3")
+    if fig_spec.x2 is not None:
+        label, f = fig_spec.x2
+        top = ax.secondary_xaxis("top", functions=(lambda x: x * f, lambda x: x / f))
+        top.set_xlabel(label, fontsize=7)
+        top.tick_params(labelsize=6)
     ax.set_xlabel(fig_spec.xlabel)
     ax.set_ylabel(fig_spec.ylabel)
     if any(s.label for s in fig_spec.series) or fig_spec.band is not None:
@@ -134,7 +145,8 @@ def _figure_pages(pdf, plt, figures, header: str = "", per_page: int = 3) -> Non
             draw(ax, spec)
             if spec.caption:
                 # y given: matplotlib does not measure the tick labels to place the title
-                ax.set_title(spec.caption, loc="right", fontsize=8, style="italic", y=1.0)
+                ax.set_title("\n".join(textwrap.wrap(spec.caption, 125)), loc="right",
+                             fontsize=8, style="italic", y=1.0, pad=30 if spec.x2 else 6)
         # fixed margins (in inches, whatever the page height): tight_layout would draw the
         # page twice to measure it
         fig.subplots_adjust(left=0.9 / A4[0], right=1 - 0.3 / A4[0], top=1 - 0.6 / h,
@@ -150,32 +162,9 @@ def table_blocks(tables, width: int = 100) -> list[tuple[str, list[str]]]:
     column groups, each repeating the first (name) column, rather than wrapped mid-row."""
     out = []
     for t in tables:
-        widths = [max(len(str(c)), *(len(fmt(r[i])) for r in t.rows)) if t.rows else len(str(c))
-                  for i, c in enumerate(t.columns)]
-        widths = [min(w, 48) for w in widths]
-
-        def line(cells, cols):     # the first column (a name) left-aligned, numbers right
-            return "  ".join(f"{cells[i][:48]:<{widths[i]}}" if i == 0 else
-                             f"{cells[i][:48]:>{widths[i]}}" for i in cols)
-        for k, cols in enumerate(column_groups(widths, width)):
-            head = line([str(c) for c in t.columns], cols)
-            body = [line([fmt(v) for v in row], cols) for row in t.rows]
-            out.append((t.title if k == 0 else f"{t.title} (continued)", [head] + body))
+        for k, lines in enumerate(table_groups(t, width)):
+            out.append((t.title if k == 0 else f"{t.title} (continued)", lines))
     return out
-
-
-def column_groups(widths: Sequence[int], width: int) -> list[list[int]]:
-    """Column indices per group: the first column in every group, then as many of the others,
-    in order, as fit in ``width`` characters (two spaces between columns)."""
-    groups, cur = [], [0]
-    used = widths[0] if widths else 0
-    for i in range(1, len(widths)):
-        if len(cur) > 1 and used + 2 + widths[i] > width:
-            groups.append(cur)
-            cur, used = [0], widths[0]
-        cur.append(i)
-        used += 2 + widths[i]
-    return groups + [cur]
 
 
 def render(pdf, plt, doc: Document) -> None:
@@ -185,6 +174,8 @@ def render(pdf, plt, doc: Document) -> None:
     text_pages(pdf, plt, doc.title, list(doc.sections) + table_blocks(doc.tables))
     if doc.figures:
         _figure_pages(pdf, plt, doc.figures, doc.title, doc.per_page)
+    if doc.appendix:
+        text_pages(pdf, plt, f"{doc.title}: appendix", doc.appendix)
 
 
 def write_report(documents: Document | Sequence[Document], path: str | os.PathLike, *,
@@ -219,8 +210,10 @@ def page_number_overlay(sizes: Sequence[tuple[float, float]], path: str | os.Pat
 
 
 def draw_figures(figures) -> list:
-    """Each figure drawn on its own matplotlib figure, LaTeX-column sized, made by pyplot (the
-    caller shows or closes them)."""
+    """Each figure drawn on its own matplotlib figure, LaTeX-column sized. Made by pyplot (a
+    notebook shows them, ``fig.savefig`` writes them) and closed in pyplot at once: nothing
+    stays open, so a loop over many fits' figures raises no "more than 20 figures" warning
+    and frees them when the caller drops them."""
     matplotlib()
     import matplotlib.pyplot as plt
 
@@ -229,6 +222,7 @@ def draw_figures(figures) -> list:
         fig, ax = plt.subplots(figsize=COLUMN)
         draw(ax, spec)
         ax.set_title(spec.caption or spec.name, fontsize="small")
+        plt.close(fig)
         out.append(fig)
     return out
 
