@@ -156,10 +156,13 @@ class Experiment:
             raise InputError(missing_text(self.name, missing) + self.missing_hint(records, opts))
         gives = {p.key for p in self.gives(opts)}
         init = dict(init or {})
-        bad = sorted(set(init) - gives)
+        bad = sorted(set(init) - gives - set(self.init_names(opts)))
         if bad:
             raise InputError(f"{self.name}: --init {bad[0]}: not a parameter this experiment "
-                             f"fits (it fits {', '.join(sorted(gives)) or 'nothing'})")
+                             f"fits (it fits {', '.join(sorted(gives)) or 'nothing'}"
+                             + (f"; it starts {', '.join(extra)}" if (extra := [
+                                 n for n in self.init_names(opts) if "." not in n]) else "")
+                             + ")")
         if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):
             records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
                        for r in records]
@@ -176,6 +179,11 @@ class Experiment:
         result = self._fit(list(records), upstream, run_opts, init)
         return replace(result, options={k: v for k, v in opts.items() if v is not None},
                        warnings=list(result.warnings) + significance_warnings(result))
+
+    def init_names(self, options: Mapping[str, Any]) -> Sequence[str]:
+        """Names besides the parameters it gives that ``--init`` may start (a grey-box
+        model's initial states)."""
+        return ()
 
     def check_record(self, record: Record, options: Mapping[str, Any]) -> None:
         """Refuse a record that cannot be this experiment's with these options (before the

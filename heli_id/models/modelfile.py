@@ -55,6 +55,11 @@ class ModelFile:
     h: Any = field(repr=False)            # casadi Function (x, u, p) -> y
     rig_kind: str | None = None
     state_units: list[str] = field(default_factory=list)
+    state_bounds: list[tuple[float, float]] = field(default_factory=list)   # per state
+
+    def __post_init__(self):
+        if not self.state_bounds:
+            self.state_bounds = [(-math.inf, math.inf)] * len(self.states)
 
     @property
     def param_names(self) -> list[str]:
@@ -189,6 +194,37 @@ def _param(path: str, name: str, d) -> ParamDecl:
     return p
 
 
+def _state_bounds(path: str, module, states) -> list[tuple[float, float]]:
+    """STATE_BOUNDS = {STATE: (lower, upper) or {"lower": …, "upper": …}}: bounds on the
+    initial states a fit estimates (unbounded where not given)."""
+    raw = getattr(module, "STATE_BOUNDS", None) or {}
+    if not isinstance(raw, dict):
+        raise InputError(f"{path}: STATE_BOUNDS must be a table STATE -> (lower, upper)")
+    out = [(-math.inf, math.inf)] * len(states)
+    for name, b in raw.items():
+        if name not in states:
+            raise InputError(f"{path}: STATE_BOUNDS names '{name}', which is not a state "
+                             f"(states: {', '.join(states)})")
+        if isinstance(b, dict):
+            bad = sorted(set(b) - {"lower", "upper"})
+            if bad:
+                raise InputError(f"{path}: STATE_BOUNDS '{name}': unknown key '{bad[0]}' "
+                                 "(lower, upper)")
+            b = (b.get("lower", -math.inf), b.get("upper", math.inf))
+        try:
+            lo, hi = b
+            lo = -math.inf if lo is None else float(lo)
+            hi = math.inf if hi is None else float(hi)
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: STATE_BOUNDS '{name}': give (lower, upper) as numbers "
+                             "(None for no bound)") from None
+        if not lo < hi:
+            raise InputError(f"{path}: STATE_BOUNDS '{name}': lower {lo:g} is not below "
+                             f"upper {hi:g}")
+        out[states.index(name)] = (lo, hi)
+    return out
+
+
 def _functions(path: str, module, states, inputs, outputs, params):
     """(f, h) as CasADi Functions of (x, u, p vector), their sizes checked."""
     import casadi as ca
@@ -245,7 +281,8 @@ def load_model(spec: str, base: str | None = None) -> ModelFile:
     units = getattr(module, "STATE_UNITS", None)
     return ModelFile(path, spec, hashlib.sha256(source).hexdigest(), states, inputs, outputs,
                      params, f, h, getattr(module, "RIG_KIND", None),
-                     list(units) if isinstance(units, (list, tuple)) else [""] * len(states))
+                     list(units) if isinstance(units, (list, tuple)) else [""] * len(states),
+                     _state_bounds(path, module, states))
 
 
 def check_finite(model: ModelFile, x: np.ndarray, u: np.ndarray, p: np.ndarray,
@@ -326,7 +363,10 @@ def substeps_at(model: ModelFile, points, p: np.ndarray, dt: float, limit: int =
     jac = ca.Function("model_jacobian", [x, u, pv], [ca.jacobian(model.f(x, u, pv), x)])
     fastest = 0.0
     for xi, ui in points:
-        lam = np.linalg.eigvals(np.array(jac(xi, ui, p)))
+        A = np.array(jac(xi, ui, p))
+        if not np.all(np.isfinite(A)):
+            continue             # the engine says where the model stops being finite
+        lam = np.linalg.eigvals(A)
         if np.all(np.isfinite(lam)):
             fastest = max(fastest, float(np.max(np.abs(lam))) * dt)
     return int(min(limit, max(1, math.ceil(fastest / 0.5))))

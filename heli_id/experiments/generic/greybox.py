@@ -65,8 +65,8 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics)
 from heli_id.experiments.generic.validating import (record_figure, validate_options,
                                                     validation_inputs, x0_mode)
-from heli_id.fitting.greybox.modelfile import (build_problem, residual_weights, simulate_model,
-                                               spread_weights)
+from heli_id.fitting.greybox.modelfile import (build_problem, fit_model, residual_weights,
+                                               simulate_model, spread_weights)
 from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
@@ -243,13 +243,20 @@ class GreyBox(Experiment):
                              "quanser, quanser-laas)")
         return model_for(options["model"])
 
+    def init_names(self, options):
+        if not options.get("model"):
+            return ()
+        states = self._model(options).states
+        return tuple(states) + tuple(f"x0.{s}" for s in states)
+
     def _start(self, model, upstream, options, init):
         """Start values (model file, then --params, then --init) and the fitted names."""
         fix = {s.strip() for s in str(options["fix"] or "").split(",") if s.strip()}
-        unknown = sorted(fix - set(model.parameters))
+        unknown = sorted(fix - set(model.parameters) - set(self.init_names(options)))
         if unknown:
             raise InputError(f"greybox: --fix {unknown[0]}: the model has no such parameter "
-                             f"(parameters: {', '.join(model.parameters)})")
+                             f"or state (parameters: {', '.join(model.parameters)}; states: "
+                             f"{', '.join(model.states)})")
         values = {k: (upstream.value(k) if k in upstream else d.value)
                   for k, d in model.parameters.items()}
         values.update({k: v for k, v in init.items() if k in values})
@@ -265,13 +272,11 @@ class GreyBox(Experiment):
     def _solve(self, model, preps, values, fit, upstream, options):
         """The fit; with --weights noise refitted (from the solution) with the outputs'
         estimated noise levels until they settle (at most three refits)."""
-        from heli_id.fitting.greybox.engine import fit_greybox
-
         w = spread_weights(preps) if options["weights"] != "none" else \
             np.ones(len(model.outputs))
         se = upstream.stderrs(model.parameters)
         prob = build_problem(model, preps, values, fit, w, se)
-        g = fit_greybox(prob, shooting=options["shooting"])
+        g = fit_model(model, prob, shooting=options["shooting"])
         passes = 0
         while options["weights"] == "noise" and np.isfinite(g.result.ssr) and passes < 3:
             w_new = residual_weights(preps, g.predictions)
@@ -281,7 +286,7 @@ class GreyBox(Experiment):
             start = dict(values, **{k: g.values[k] for k in fit})
             prob = build_problem(model, _with_x0(preps, g.x0), start, fit, w, se,
                                  prob.substeps)
-            g = fit_greybox(prob, shooting=options["shooting"])
+            g = fit_model(model, prob, shooting=options["shooting"])
         return prob, g, w
 
     def _fit(self, records, upstream, options, init):
@@ -289,8 +294,9 @@ class GreyBox(Experiment):
 
         model = self._model(options)
         values, fit = self._start(model, upstream, options, init)
-        whole = preps = prepare(model, records, options["x0"],
-                                p=[values[k] for k in model.parameters])
+        whole = preps = with_state_starts(
+            model, prepare(model, records, options["x0"],
+                           p=[values[k] for k in model.parameters]), options, init)
         horizon = options["horizon"]
         if horizon is not None:
             if options["x0"] != "estimate":
@@ -466,6 +472,44 @@ def validate_greybox_record(model, values, vrec, mode: str, x0_fit, weights=None
                             x0=mode, single=False,
                             units={o: vrec.unit(o) for o in model.outputs})
     return rec, (prep, yp)
+
+
+def state_starts(model, options, init) -> tuple[dict[int, float], set[int]]:
+    """The initial states --init starts (STATE=VALUE or x0.STATE=VALUE, a parameter of the
+    same name winning over the bare name) and those --fix holds, by state index."""
+    def index(name):
+        if name.startswith("x0.") and name[3:] in model.states:
+            return model.states.index(name[3:])
+        if name in model.states and name not in model.parameters:
+            return model.states.index(name)
+        return None
+
+    values = {index(k): float(v) for k, v in init.items() if index(k) is not None}
+    fix = {s.strip() for s in str(options["fix"] or "").split(",") if s.strip()}
+    held = {index(k) for k in fix} - {None}
+    for i, v in values.items():
+        lo, hi = model.state_bounds[i]
+        if not lo <= v <= hi:
+            raise InputError(f"greybox: --init {model.states[i]}={v:g} lies outside its "
+                             f"bounds [{lo:g}, {hi:g}] (STATE_BOUNDS in {model.path})")
+    return values, held
+
+
+def with_state_starts(model, preps, options, init):
+    """The records' initial states with --init's values and --fix's holds applied (every
+    record alike): an --init state is estimated from there (held with --x0 zero or --fix)."""
+    values, held = state_starts(model, options, init)
+    if not values and not held:
+        return preps
+    out = []
+    for p in preps:
+        x0, free = np.array(p.x0, float), list(p.free)
+        for i, v in values.items():
+            x0[i] = v
+        for i in held:
+            free[i] = False
+        out.append(p._replace(x0=x0, free=free))
+    return out
 
 
 def _with_x0(preps, x0s):

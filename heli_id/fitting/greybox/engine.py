@@ -91,11 +91,15 @@ class _Layout:
         self.n_par = len(names)
         sn = list(prob.state_names) or [f"x{i}" for i in range(len(prob.records[0].x0))]
         su = list(prob.state_units) or [""] * len(sn)
+        nx = len(sn)
+        xlo = np.full(nx, -np.inf) if prob.x0_lower is None else np.asarray(prob.x0_lower, float)
+        xhi = np.full(nx, np.inf) if prob.x0_upper is None else np.asarray(prob.x0_upper, float)
         for r, rec in enumerate(prob.records):
             for i, free in enumerate(rec.x0_free):
                 if free:
                     names.append(f"x0.{sn[i]}" + (f"[{r}]" if R > 1 else ""))
-                    units.append(su[i]); x0v.append(rec.x0[i]); lo.append(-np.inf); hi.append(np.inf)
+                    units.append(su[i]); x0v.append(float(np.clip(rec.x0[i], xlo[i], xhi[i])))
+                    lo.append(xlo[i]); hi.append(xhi[i])
         self.names, self.units = names, units
         self.start = np.array(x0v, float)
         self.lo, self.hi = np.array(lo, float), np.array(hi, float)
@@ -313,7 +317,53 @@ class Engine:
         return [(np.array(ca.evalf(p)).ravel(), np.array(ca.evalf(x)).ravel())
                 for p, x in self._lay.pieces(ca.DM(w))]
 
+    def not_finite(self, z: np.ndarray, data: bool = False):
+        """Where the model stops being finite along the simulation at z (and with ``data``
+        along the states the data give): a :class:`finite.NotFinite`, or None."""
+        from heli_id.fitting.greybox.finite import Names, find_not_finite
+        from heli_id.fitting.greybox.shooting import data_states
+
+        prob, w = self.prob, z * self._lay.scale
+        nx, ny = self.dims.nx, self.dims.ny
+        names = Names(list(prob.state_names) or [f"x{i}" for i in range(nx)],
+                      list(prob.output_names) or [f"y{i}" for i in range(ny)],
+                      list(prob.param_names))
+        with np.errstate(all="ignore"):
+            states = self.simulate(w)[1]
+            pieces = self.numeric_pieces(w)
+            Xd = [data_states(prob.f, prob.h, rec, p, 51) for rec, (p, _) in
+                  zip(prob.records, pieces)] if data else None
+            return find_not_finite(prob.f, prob.h, prob.records, pieces, names, states, Xd)
+
+    def check_start(self, z0: np.ndarray) -> None:
+        """Refuse a model whose value or sensitivity is not finite along the simulation
+        from the start (:class:`finite.ModelNotFinite`); overflow alone is left to the
+        lift to multiple shooting."""
+        from heli_id.fitting.greybox.finite import ModelNotFinite
+
+        with np.errstate(all="ignore"):
+            r, J = self._ev(z0 * self._lay.scale)
+        if np.all(np.isfinite(r)) and np.all(np.isfinite(J)):
+            return
+        where = self.not_finite(z0)
+        if where is not None:
+            raise ModelNotFinite(where)
+
     def solve(self, z0: np.ndarray, shooting: str) -> GreyBoxFit:
+        """:meth:`solve_from`; a solver's failure on a non-finite model is said where the
+        model stops being finite (:class:`finite.ModelNotFinite`)."""
+        from heli_id.fitting.greybox.finite import ModelNotFinite
+
+        try:
+            return self.solve_from(z0, shooting)
+        except (RuntimeError, np.linalg.LinAlgError) as e:
+            where = self.not_finite(z0, data=True)
+            if where is not None:
+                raise ModelNotFinite(where) from None
+            raise FitError(f"grey-box fit: {shooting} shooting failed ({e}): try another "
+                           "start (--init NAME=VALUE) or --shooting single") from None
+
+    def solve_from(self, z0: np.ndarray, shooting: str) -> GreyBoxFit:
         """Single shooting from z0; or the lifted problem (:mod:`heli_id.fitting.greybox.shooting`)
         polished by single shooting (whose Jacobian gives the covariance)."""
         from heli_id.fitting.greybox.shooting import lifted_solve
@@ -422,7 +472,7 @@ class Engine:
             zz[:k] = s
             try:
                 cands.append(self.solve(zz, shooting))
-            except RuntimeError:
+            except (RuntimeError, FitError):
                 continue
         good = [c for c in cands if not poor(c)]
         best = min(good or cands, key=lambda c: c.result.ssr)
@@ -473,6 +523,7 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int =
     poor = poor or (lambda g: _default_poor(g, prob))
     eng = Engine(prob, max_iter)
     z0 = eng.start / eng.scale
+    eng.check_start(z0)
     mode, reasons = shooting, []
     if shooting == "auto":
         reasons = eng.lift_reasons(z0)
@@ -481,8 +532,11 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int =
     if shooting == "auto" and mode == "single" and poor(best):
         mode = "multiple"
         reasons = ["single shooting from the start ended poorly"]
-        ms = eng.solve(z0, mode)
-        if not poor(ms) or ms.result.ssr < best.result.ssr:
+        try:
+            ms = eng.solve(z0, mode)
+        except FitError:        # the single-shooting result stands, said as poor
+            ms = None
+        if ms is not None and (not poor(ms) or ms.result.ssr < best.result.ssr):
             best = ms
     if poor(best) and restarts > 0 and mode == "single":
         # other starts are cheap in single shooting; a lifted fit that ends poorly is

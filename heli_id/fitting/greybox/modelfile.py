@@ -24,9 +24,25 @@ def build_problem(model, preps, values, fit, weights, upstream_se=None, substeps
         [GreyBoxRecord(p.t, p.U, p.Y, p.x0, p.free, p.label) for p in preps],
         lower={k: d.lower for k, d in model.parameters.items() if np.isfinite(d.lower)},
         upper={k: d.upper for k, d in model.parameters.items() if np.isfinite(d.upper)},
-        state_names=model.states, state_units=model.state_units,
+        state_names=model.states, state_units=model.state_units, output_names=model.outputs,
+        x0_lower=np.array([b[0] for b in model.state_bounds], float),
+        x0_upper=np.array([b[1] for b in model.state_bounds], float),
         output_weights=np.asarray(weights, float), upstream_se=dict(upstream_se or {}),
         substeps=substeps or substeps_for(model, preps, p0))
+
+
+def fit_model(model, prob, **options):
+    """:func:`heli_id.fitting.greybox.engine.fit_greybox` of a model file's problem; a model
+    that stops being finite is refused in one line naming the file (and the function, the
+    state or output, the variable and the time)."""
+    from heli_id.errors import InputError
+    from heli_id.fitting.greybox.engine import fit_greybox
+    from heli_id.fitting.greybox.finite import ModelNotFinite
+
+    try:
+        return fit_greybox(prob, **options)
+    except ModelNotFinite as e:
+        raise InputError(f"{model.path}: {e}") from None
 
 
 def spread_weights(preps) -> np.ndarray:
@@ -44,11 +60,9 @@ def residual_weights(preps, predictions) -> np.ndarray:
 def simulate_model(model, values, preps, weights=None):
     """The model with fixed parameter values on records (free initial states estimated):
     a :class:`heli_id.fitting.greybox.engine.GreyBoxFit` whose predictions are the simulations."""
-    from heli_id.fitting.greybox.engine import fit_greybox
-
     prob = build_problem(model, preps, values, [], spread_weights(preps) if weights is None
                          else weights)
-    g = fit_greybox(prob, shooting="single", restarts=0)
+    g = fit_model(model, prob, shooting="single", restarts=0)
     if not all(np.all(np.isfinite(y)) for y in g.predictions):
         raise FitError(f"the model {model.path} diverges on "
                        f"{', '.join(p.label for p in preps)}")

@@ -42,6 +42,9 @@ class GreyBoxProblem:
     upper: dict[str, float] = field(default_factory=dict)
     state_names: Sequence[str] = ()
     state_units: Sequence[str] = ()
+    output_names: Sequence[str] = ()
+    x0_lower: np.ndarray | None = None    # bounds on the initial states (nx), or None
+    x0_upper: np.ndarray | None = None
     output_weights: np.ndarray | None = None
     substeps: int = 1
     upstream_se: dict[str, float] = field(default_factory=dict)   # fixed params' stderrs
