@@ -47,7 +47,8 @@ class NotFinite(NamedTuple):
         at = ", ".join(f"{k} = {v:.4g}" for k, v in self.states.items())
         src = "the simulation from the start" if self.source == "simulation" else \
             "the states the data give"
-        return (f"{what} {"from" if self.in_step else "at"} t = {self.t:.6g} s of {self.record} ({src}: {at}); the fit "
+        when = "from" if self.in_step else "at"
+        return (f"{what} {when} t = {self.t:.6g} s of {self.record} ({src}: {at}); the fit "
                 "needs finite values and derivatives along the record: keep square roots, "
                 "logarithms and divisions inside their domain there (e.g. "
                 "ca.sqrt(ca.fmax(x, 0) + 1e-6))")
