@@ -224,6 +224,10 @@ class GreyBox(Experiment):
                choices=("spread", "noise", "none")),
         Option("shooting", str, "auto", "single, multiple, or auto (single, lifted to "
                "multiple when that fails)", choices=("auto", "single", "multiple")),
+        Option("starts", int, 6, "the global search: this many space-filling starts of the "
+               "model parameters (a Halton design about the start, log-scaled for positive "
+               "ones, within the bounds), each refined, the best kept and the distinct optima "
+               "listed; 0: the start alone"),
         Option("horizon", float, None, "prediction horizon [s]: each record cut into pieces "
                "this long, every piece started from its own estimated state (measured states "
                "and their rates from the data at the start), for closed-loop logs of unstable "
@@ -276,7 +280,10 @@ class GreyBox(Experiment):
             np.ones(len(model.outputs))
         se = upstream.stderrs(model.parameters)
         prob = build_problem(model, preps, values, fit, w, se)
-        g = fit_model(model, prob, shooting=options["shooting"])
+        starts = options["starts"] if options["starts"] is not None else 6
+        if starts < 0:
+            raise InputError(f"greybox: --starts {starts}: give 0 or more")
+        g = fit_model(model, prob, shooting=options["shooting"], starts=starts)
         passes = 0
         while options["weights"] == "noise" and np.isfinite(g.result.ssr) and passes < 3:
             w_new = residual_weights(preps, g.predictions)
@@ -331,6 +338,7 @@ class GreyBox(Experiment):
                       "x0": options["x0"], "rk4_substeps": prob.substeps,
                       **({"lifted_because": g.lift_reasons, "multiple_shooting": g.lift_info}
                          if g.lift_reasons else {}),
+                      "optima": optima_record(prob, g, model.outputs),
                       "output_weights": dict(zip(model.outputs, map(float, w))),
                       "weights": options["weights"],
                       "model": model_record(model),
@@ -357,7 +365,8 @@ class GreyBox(Experiment):
             # the first record's fit % under the key models-and-linear.md names (kept for scripts)
             diags["validation_fit_percent"] = checked[0].fit_percent
             warns.extend(carry_over_warnings(diags["fit_percent"], checked))
-        notes = fit_notes(prob, preps, len(whole), g, horizon) + policy
+        notes = fit_notes(prob, preps, len(whole), g, horizon) + policy + \
+            optima_note(diags["optima"])
         warns.extend(w for w in (r.time_hint() for r in records) if w and model.rig_kind is None)
         x0 = {"value": [float(v) for v in g.x0[0]], "unit": "", "states": list(model.states),
               "state_units": list(model.state_units), "record": preps[0].label}
@@ -510,6 +519,34 @@ def with_state_starts(model, preps, options, init):
             free[i] = False
         out.append(p._replace(x0=x0, free=free))
     return out
+
+
+def optima_record(prob, g, outputs) -> list[dict]:
+    """The global search's distinct optima (lowest cost first): where each came from, its
+    cost ½‖w⊙(ŷ − y)‖² (the weighted criterion), fit % per output and parameter values."""
+    from heli_id.fitting.greybox.shooting import output_fits
+
+    out = []
+    for o in g.optima:
+        res = o.fit.result
+        out.append({"origin": o.origin, "cost": float(o.cost),
+                    "fit_percent": dict(zip(outputs, map(float, output_fits(
+                        prob, res.residuals)))),
+                    "values": {k: float(res.values[res.names.index(k)]) for k in prob.fit}})
+    return out
+
+
+def optima_note(optima: list[dict]) -> list[str]:
+    """The report's line on the global search."""
+    if not optima:
+        return []
+    if len(optima) == 1:
+        return [f"global search: every start that converged reached the same optimum "
+                f"(cost {optima[0]['cost']:.6g})"]
+    return ["global search: distinct optima (cost; fit %): " + "; ".join(
+        f"{o['origin']} {o['cost']:.6g} (" + ", ".join(f"{k} {v:.2f} %" for k, v in
+                                                     o["fit_percent"].items()) + ")"
+        for o in optima) + " - the lowest kept"]
 
 
 def _with_x0(preps, x0s):

@@ -60,6 +60,7 @@ class GreyBoxFit:
     n_params: int = 0                    # model parameters among result.names (then x0s)
     lift_reasons: list[str] = field(default_factory=list)   # why multiple shooting was used
     lift_info: dict[str, Any] = field(default_factory=dict)  # its intervals and stages
+    optima: list = field(default_factory=list)   # the global search's distinct optima
 
     def slices(self):
         """The cost along each fitted model parameter, the others held at the estimate."""
@@ -282,6 +283,7 @@ class Engine:
         self.names, self.scale = list(self._lay.names), self._lay.scale
         self.lower, self.upper = self._lay.lo, self._lay.hi
         self.start = self._lay.start
+        self.n_params = self._lay.n_par       # model parameters lead the decision vector
 
     @property
     def prob(self) -> GreyBoxProblem:
@@ -377,22 +379,26 @@ class Engine:
         zs, status, it = self.single(z0)
         return self.finish(zs, status, iters + it, shooting)
 
-    def single(self, z0: np.ndarray):
-        """Single shooting by Levenberg–Marquardt on the exact sensitivities (scaled z)."""
+    def single(self, z0: np.ndarray, max_iter: int | None = None,
+               rows: np.ndarray | None = None):
+        """Single shooting by Levenberg–Marquardt on the exact sensitivities (scaled z), at
+        most ``max_iter`` iterations (the engine's own limit when None); ``rows``: only these
+        residuals (the whole record simulated, a subset fitted: a cheap first refinement)."""
         from heli_id.fitting.greybox.lm import levenberg_marquardt
 
         lay, sc = self._lay, self._lay.scale
+        take = slice(None) if rows is None else rows
 
         def rj(z):
             r, J = self._ev(z * sc)
-            return r, J * sc
+            return r[take], J[take] * sc
 
         lo = np.where(np.isfinite(lay.lo), lay.lo / sc, -np.inf)
         hi = np.where(np.isfinite(lay.hi), lay.hi / sc, np.inf)
         with np.errstate(all="ignore"):
             try:
-                out = levenberg_marquardt(rj, lambda z: self._ev.residual(z * sc), z0, lo, hi,
-                                          max_iter=self.max_iter)
+                out = levenberg_marquardt(rj, lambda z: self._ev.residual(z * sc)[take], z0,
+                                          lo, hi, max_iter=max_iter or self.max_iter)
             except (RuntimeError, np.linalg.LinAlgError):
                 return z0, "failed", 0
         return out.x, out.status, out.iterations
@@ -514,11 +520,14 @@ def _default_poor(g: GreyBoxFit, prob: GreyBoxProblem) -> bool:
 
 
 def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int = 200,
-                restarts: int = 6, poor: Callable[[GreyBoxFit], bool] | None = None) -> GreyBoxFit:
+                restarts: int = 6, poor: Callable[[GreyBoxFit], bool] | None = None,
+                starts: int = 0) -> GreyBoxFit:
     """Fit ``prob``; see the module docstring. ``shooting="auto"`` lifts to multiple shooting
     when the start says single shooting would be lost (:func:`shooting.lift_reasons`), and
     when single shooting ends poorly (not converged, or an output fitting no better than its
-    mean); ``restarts`` deterministic starts are tried when the fit is still poor."""
+    mean); ``restarts`` deterministic starts are tried when the fit is still poor.
+    ``starts`` > 0: the global search of :mod:`heli_id.fitting.greybox.search` besides (the
+    best kept, the distinct optima in ``GreyBoxFit.optima``)."""
     _check_records(prob)
     poor = poor or (lambda g: _default_poor(g, prob))
     eng = Engine(prob, max_iter)
@@ -542,5 +551,15 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int =
         # other starts are cheap in single shooting; a lifted fit that ends poorly is
         # reported as it is (the data or the model say so, not the start)
         best = eng.restarts(best, z0, mode, restarts, poor)
-    best = replace(best, lift_reasons=reasons, lift_info=dict(eng.lift_info))
+    optima = []
+    if starts > 0:
+        from heli_id.fitting.greybox.search import global_search
+
+        info = dict(eng.lift_info)
+        best, optima = global_search(eng, best, z0, starts, poor)
+        eng.lift_info = info
+        if best.shooting == "single" and mode == "multiple":
+            reasons = []          # a design start's single-shooting fit won
+    best = replace(best, lift_reasons=reasons, lift_info=dict(eng.lift_info) if reasons else {},
+                   optima=optima)
     return _with_upstream(best, prob)
