@@ -537,7 +537,15 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int =
     if shooting == "auto":
         reasons = eng.lift_reasons(z0)
         mode = "multiple" if reasons else "single"
-    best = eng.solve(z0, mode)
+    try:
+        best = eng.solve(z0, mode)
+    except FitError as e:
+        from heli_id.fitting.greybox.finite import ModelNotFinite
+
+        if isinstance(e, ModelNotFinite) or shooting != "auto" or mode == "single":
+            raise
+        mode, reasons = "single", []      # the lifted problem failed: single shooting alone
+        best = eng.solve(z0, mode)
     if shooting == "auto" and mode == "single" and poor(best):
         mode = "multiple"
         reasons = ["single shooting from the start ended poorly"]
