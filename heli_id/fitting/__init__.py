@@ -1,11 +1,16 @@
-"""Fitting core, shared by every rig's experiments.
+"""The solver core, shared by every rig's experiments and every model kind; it belongs to no
+kind.
 
-- ``result``, ``linear``, ``nonlinear``, ``greybox``: least squares (linear, scipy's
-  Levenberg-Marquardt / trust-region reflective, the CasADi grey-box engine), every backend
-  returning the same :class:`FitResult`; ``arx`` the ARX regressions;
+- ``result``, ``linear``, ``nonlinear``, ``lm``, ``greybox``: least squares (linear, the
+  project's Levenberg-Marquardt with an active set for bounds — not scipy's, whose import
+  alone costs more than the fits —, the CasADi grey-box engine with exact sensitivities),
+  every backend returning the same :class:`FitResult`;
+- ``jacobian``: the one numerical Jacobian (finite differences); ``metrics``: fit % and RMSE;
+- ``recursion``, ``compiled``: the compiled linear recursions and kernels the fits share;
 - ``identifiability``, ``profiles``: what the data determine, and the cost along each parameter;
 - ``uncertainty``: the delta method, block-mean and Newey-West standard errors;
-- ``residuals``: fit %, whiteness and input cross-correlation tests;
+- ``residuals``: whiteness and input cross-correlation tests; ``validation_records``: how a
+  model does on a record it was not fitted to;
 - ``steady``, ``oscillation``, ``noise``: settled levels of staircases, free oscillations
   (dominant period, maxima, damped sinusoid), and robust noise levels.
 """
