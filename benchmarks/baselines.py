@@ -57,8 +57,8 @@ def load_truth(path):
 # ------------------------------------------------------------------ body dynamics
 def heli_body(tr, t, u1, y):
     """The engine as body-dynamics uses it: I, B and (ψ0, ψ'0) free, the rest known."""
-    from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
-    from heli_id.fitting.greybox.engine import fit_greybox
+    from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
+    from heli_id.solvers.greybox.engine import fit_greybox
     from heli_id.models import ce150
 
     cfg = ce150.AZIMUTH_FIXED

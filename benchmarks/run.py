@@ -163,7 +163,7 @@ def case_greybox():
 
 
 def case_arx():
-    from heli_id.fitting.arx import arx_regressor, fit_arx_ls
+    from heli_id.kinds.arx.estimator import arx_regressor, fit_arx_ls
 
     rng = np.random.default_rng(0)
     n = 1_000_000
@@ -245,7 +245,7 @@ def case_floor():
 def _tf_record(folder, n, poles=2, T=0.01, seed=5):
     """A held random-step input through 1.5·4/(s² + 1.2s + 4) (or 3/(s + 3)) plus white noise,
     as a CSV of n rows."""
-    from heli_id.fitting.tf import regressors
+    from heli_id.kinds.tf import regressors
     from heli_id.io.csv import write_csv
 
     rng = np.random.default_rng(seed)
@@ -259,7 +259,7 @@ def _tf_record(folder, n, poles=2, T=0.01, seed=5):
 
 def _arx_csv(folder, n):
     """y(k) = 1.5 y(k-1) - 0.7 y(k-2) + 0.5 u(k-1) + e as an n-row CSV (numpy's writer)."""
-    from heli_id.fitting.recursion import lfilter
+    from heli_id.solvers.recursion import lfilter
 
     rng = np.random.default_rng(0)
     u = rng.standard_normal(n)

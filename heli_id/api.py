@@ -25,7 +25,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from heli_id import experiments
-from heli_id.io.outcome import Outcome
+from heli_id.experiments.outcome import Outcome
 
 PathLike = str | os.PathLike
 Paths = PathLike | Sequence[PathLike]
@@ -126,7 +126,7 @@ class Fit:
 
     Attributes
     ----------
-    outcome : heli_id.io.outcome.Outcome
+    outcome : heli_id.experiments.outcome.Outcome
         The run end to end (result, parameter set, records, provenance).
     """
 
@@ -327,7 +327,7 @@ class Validation:
 
     @property
     def records(self) -> list:
-        """The validation records (:class:`heli_id.fitting.validation_records.ValidationRecord`),
+        """The validation records (:class:`heli_id.solvers.validation_records.ValidationRecord`),
         as ``heli-id validate --json`` lists them in ``diagnostics.validation``."""
         return self.validation.records
 

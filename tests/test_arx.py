@@ -11,7 +11,7 @@ import pytest
 from scipy.signal import lfilter
 
 from heli_id import experiments
-from heli_id.fitting.arx import fit_arx
+from heli_id.kinds.arx.estimator import fit_arx
 from heli_id.cli import cli
 from heli_id.simulation.excitation import mls, multisine, prbs
 from heli_id.models import ce150

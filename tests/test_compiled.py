@@ -1,4 +1,4 @@
-"""The compiled record loops (heli_id.fitting.greybox.compiled): the same numbers as CasADi's virtual
+"""The compiled record loops (heli_id.solvers.compiled): the same numbers as CasADi's virtual
 machine, built once per model and reused from the disk cache by later processes, and the
 virtual machine whenever no compiler is there or the cache cannot be written."""
 
@@ -10,13 +10,13 @@ import subprocess
 import numpy as np
 import pytest
 
-from heli_id.fitting.greybox import compiled
+from heli_id.solvers import compiled
 
 
 def _model():
     import casadi as ca
 
-    from heli_id.fitting.greybox.sensitivity import rk4_step, sens_functions
+    from heli_id.solvers.greybox.sensitivity import rk4_step, sens_functions
 
     x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("p", 3)
     f = ca.Function("f", [x, u, p], [ca.vertcat(x[1], -p[0] * ca.sin(x[0]) - p[1] * x[1]

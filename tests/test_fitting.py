@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from heli_id.fitting import (deterministic_starts, find_steady_levels, linear_lsq,
+from heli_id.solvers import (deterministic_starts, find_steady_levels, linear_lsq,
                              nonlinear_lsq)
-from heli_id.fitting.residuals import autocorrelation_test, cross_correlation_test
-from heli_id.fitting.metrics import fit_percent
+from heli_id.solvers.residuals import autocorrelation_test, cross_correlation_test
+from heli_id.solvers.metrics import fit_percent
 
 
 def test_linear_lsq_matches_closed_form_and_covers_truth():
@@ -96,7 +96,7 @@ def test_residual_tests():
 
 
 def test_profiles_show_what_is_determined():
-    from heli_id.fitting.profiles import profile
+    from heli_id.solvers.profiles import profile
 
     rng = np.random.default_rng(4)
     x = np.linspace(0.1, 5, 40)
@@ -116,8 +116,8 @@ def test_cluster_covariance():
     scaled 1e11 apart); residuals correlated within clusters: it is larger, by about the
     cluster's effective size; a column the data do not see: infinite; sizes that do not add
     up: refused."""
-    from heli_id.fitting.result import covariance_from_jacobian
-    from heli_id.fitting.uncertainty import cluster_covariance
+    from heli_id.solvers.result import covariance_from_jacobian
+    from heli_id.solvers.uncertainty import cluster_covariance
 
     rng = np.random.default_rng(3)
     n, m = 20000, 50

@@ -16,20 +16,20 @@ PACKAGE = Path(heli_id.__file__).resolve().parent
 # a layer may import only those below it (and itself); heli_id.errors, heli_id.constants
 # and the package root are below everything
 LAYERS = {
-    "io": {"report"},                  # report.figures: figures and tables as plain data
-    "report": {"io"},
+    "io": set(),
+    "report": {"io"},                  # report.figures: figures and tables as plain data
     "models": {"io", "report"},
-    "fitting": {"io", "models", "report"},
-    "kinds": {"io", "models", "fitting", "report", "experiments"},
-    "simulation": {"io", "models", "fitting", "kinds", "report"},
+    "solvers": {"io", "models", "report"},
+    "experiments": {"io", "models", "solvers", "report"},
+    "kinds": {"io", "models", "solvers", "report", "experiments"},
+    "simulation": {"io", "models", "solvers", "kinds", "report"},
     "virtual": {"io", "models", "simulation"},
-    "experiments": {"io", "models", "fitting", "simulation", "report"},
-    "workflows": {"io", "models", "fitting", "kinds", "simulation", "report", "experiments",
+    "workflows": {"io", "models", "solvers", "kinds", "simulation", "report", "experiments",
                   "virtual"},
-    "cli": {"io", "models", "fitting", "kinds", "simulation", "report", "experiments", "virtual",
-            "workflows", "api"},
-    "api": {"io", "models", "fitting", "kinds", "simulation", "report", "experiments",
+    "api": {"io", "models", "solvers", "kinds", "simulation", "report", "experiments",
             "workflows"},
+    "cli": {"io", "models", "solvers", "kinds", "simulation", "report", "experiments",
+            "virtual", "workflows", "api"},
 }
 BASE = {"errors", "constants", "__init__", "__main__", ""}
 TOP_LEVEL = {"__init__.py", "__main__.py", "errors.py", "constants.py", "api.py"}

@@ -11,7 +11,7 @@ import pytest
 from heli_id import experiments
 
 PACKAGE = Path(experiments.__file__).resolve().parent.parent
-RIG_FOLDERS = {"ce150": "ce150", "quanser": "quanser", "twin-rotor": "twin_rotor", None: "generic"}
+RIG_FOLDERS = {"ce150": "ce150", "quanser": "quanser", "twin-rotor": "twin_rotor"}
 
 
 def _modules(folder: Path):
@@ -37,7 +37,8 @@ def test_the_registry_read_from_class_heads_is_the_whole_modules():
     full_examples = dict(experiments.EXAMPLES)
     assert experiments.discover() == full == experiments.REGISTRY
     assert experiments.EXAMPLES == full_examples
-    for p in sorted(PACKAGE.joinpath("experiments").rglob("*.py")):
+    for p in sorted(PACKAGE.joinpath("experiments").rglob("*.py")) + \
+            sorted(PACKAGE.joinpath("kinds").glob("*/experiment.py")):
         ast.parse(experiments.class_heads(p.read_text(encoding="utf-8")), filename=str(p))
 
 
@@ -48,8 +49,13 @@ def test_every_registry_entry_loads_and_agrees(name):
     assert exp.name == name
     assert exp.rig_kind == entry.rig
     assert exp.summary == entry.summary and entry.summary
-    # the module sits in its rig's folder
-    assert type(exp).__module__.split(".")[2] == RIG_FOLDERS[entry.rig]
+    # the module sits in its rig's folder, or (a fit of any rig) is its model kind's
+    # experiment: heli_id/kinds/KIND/experiment.py
+    mod = type(exp).__module__.split(".")
+    if entry.rig is None:
+        assert mod[1] == "kinds" and mod[3] == "experiment", mod
+    else:
+        assert mod[1] == "experiments" and mod[2] == RIG_FOLDERS[entry.rig], mod
     # name, rig, summary and examples are declared once, on the class: the registry reads
     # them from its source (without importing it), and they agree with the imported class
     assert type(exp).__dict__["summary"] == entry.summary

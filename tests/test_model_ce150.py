@@ -119,7 +119,7 @@ def test_sampling_rules_on_a_textbook_second_order_system():
 
 def test_virtual_rig_reproduces_its_own_steady_states(rig):
     from heli_id.io.load import load_records
-    from heli_id.fitting import find_steady_levels
+    from heli_id.solvers import find_steady_levels
 
     t = rig["truth"]
     (rec,) = load_records(rig["files"]["motor_static.csv"])

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heli_id.fitting import nonlinear_lsq
+from heli_id.solvers import nonlinear_lsq
 
 DATA = Path(__file__).parent / "data" / "nist"
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from heli_id.fitting import recursion
-from heli_id.fitting.distributions import chi2_sf, t_ppf
+from heli_id.solvers import recursion
+from heli_id.solvers.distributions import chi2_sf, t_ppf
 
 
 @pytest.fixture(params=["compiled", "numpy"])
@@ -41,7 +41,7 @@ def test_lfilter_and_lfiltic_are_scipys(kernel, b, a, n):
 def test_zoh_states_keep_extended_precision_at_1_khz(kernel):
     """A 4th-order CE150-like model sampled at 1 kHz: the sampled states ξ … ξ''' against the
     same recursion in long double (the second-order sections the code had lost 7e-9 on ξ''')."""
-    from heli_id.fitting.tf import companion, sampled_states
+    from heli_id.kinds.tf import companion, sampled_states
 
     A = np.real(np.poly([-2 + 5j, -2 - 5j, -30, -0.5]))
     T, n, N = 1e-3, 6000, 4
@@ -68,7 +68,7 @@ def test_zoh_states_keep_extended_precision_at_1_khz(kernel):
 def test_the_free_basis_spans_the_free_responses():
     """Every free response e₁ᵀΦᵏz lies in the span of the basis to rounding, and f_j is the
     impulse response of z^(−j)/D (f_j[k] = 0 for k < j, f_j[j] = 1)."""
-    from heli_id.fitting.tf import free_basis, zoh_blocks
+    from heli_id.kinds.tf import free_basis, zoh_blocks
 
     A = np.array([1.0, 1.2, 4.0, 2.0])
     F = free_basis(A, 0.02, 500)
@@ -88,7 +88,7 @@ def test_the_free_basis_spans_the_free_responses():
 def test_downsample_is_resample_poly(q):
     from scipy.signal import firwin, resample_poly
 
-    from heli_id.fitting.arx import downsample
+    from heli_id.kinds.arx.estimator import downsample
 
     x = np.cumsum(np.random.default_rng(q).standard_normal(1234))
     ref = resample_poly(x, 1, q, window=firwin(20 * q + 1, 1.0 / q, window="hamming"),

@@ -238,7 +238,7 @@ def test_stale_temporaries_are_removed_live_ones_kept(done_batch, tmp_path):
 # ------------------------------------------------------------------ compiled kernels
 @pytest.fixture()
 def kernel_cache(tmp_path, monkeypatch):
-    from heli_id.fitting.greybox import compiled
+    from heli_id.solvers import compiled
 
     if compiled.find_compiler() is None:
         pytest.skip("no C compiler on this machine")
@@ -251,7 +251,7 @@ def kernel_cache(tmp_path, monkeypatch):
 def _loop():
     import casadi as ca
 
-    from heli_id.fitting.greybox import compiled
+    from heli_id.solvers import compiled
 
     x, u, p = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("p", 1)
     step = ca.Function("stp", [x, u, p], [x + 0.01 * (p[0] * u[0] - x[0])])
@@ -262,7 +262,7 @@ def _loop():
 KERNEL = r"""
 import numpy as np
 import casadi as ca
-from heli_id.fitting.greybox import compiled
+from heli_id.solvers import compiled
 
 x, u, p = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("p", 1)
 step = ca.Function("stp", [x, u, p], [x + 0.01 * (p[0] * u[0] - x[0])])
@@ -284,7 +284,7 @@ def _kernel_process(tmp_path):
 
 
 def test_a_replaced_kernel_is_not_loaded(kernel_cache, tmp_path):
-    from heli_id.fitting.greybox import compiled
+    from heli_id.solvers import compiled
 
     first = _kernel_process(tmp_path)
     assert first.returncode == 0, first.stderr
@@ -312,7 +312,7 @@ def test_a_replaced_kernel_is_not_loaded(kernel_cache, tmp_path):
 
 
 def test_a_kernel_cache_others_can_write_is_not_used(kernel_cache, capsys):
-    from heli_id.fitting.greybox import compiled
+    from heli_id.solvers import compiled
 
     kernel_cache.mkdir(mode=0o700)
     folder = Path(compiled.cache_dir())
@@ -462,14 +462,14 @@ def test_a_replaced_recursion_kernel_is_rebuilt_not_loaded(tmp_path, monkeypatch
     (0700) cache folder, the library's SHA-256 beside it, checked before every load."""
     import stat
 
-    from heli_id.fitting import recursion
+    from heli_id.solvers import recursion
 
     monkeypatch.setenv("HELI_ID_CACHE", str(tmp_path / "cache"))
     lib = recursion._build()
     if lib is None:
         pytest.skip("no C compiler")
     assert stat.S_IMODE(os.stat(os.path.dirname(lib)).st_mode) == 0o700
-    from heli_id.fitting.greybox.compiled import verified_library
+    from heli_id.solvers.compiled import verified_library
 
     planted = b"\x7fELF planted by someone else"
     with open(lib, "wb") as fh:

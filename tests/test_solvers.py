@@ -1,7 +1,7 @@
 """The grey-box engine's own solvers tested directly, not through a fit command:
 
-- :func:`heli_id.fitting.greybox.lm.levenberg_marquardt` (single shooting's LM) and
-  :func:`heli_id.fitting.greybox.shooting.constrained_gauss_newton` (multiple shooting's
+- :func:`heli_id.solvers.lm.levenberg_marquardt` (single shooting's LM) and
+  :func:`heli_id.solvers.greybox.shooting.constrained_gauss_newton` (multiple shooting's
   Gauss–Newton/KKT iteration) on NIST's certified nonlinear regression problems (StRD), from
   both certified starts, against the certified estimates, standard deviations and residual
   sum of squares; the constrained solver on a *lifted* form of each problem (the data split
@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from heli_id.fitting.greybox.lm import levenberg_marquardt
-from heli_id.fitting.result import build_result
-from heli_id.fitting.greybox.shooting import Linearization, constrained_gauss_newton
+from heli_id.solvers.lm import levenberg_marquardt
+from heli_id.solvers.result import build_result
+from heli_id.solvers.greybox.shooting import Linearization, constrained_gauss_newton
 
 from test_nist_strd import HIGHER_REACHED, MODELS, STDERR_DIGITS, TRANSFORM, digits, load, rel
 
@@ -130,7 +130,7 @@ def oscillator_problem(seed=3, sigma=0.01):
     """ẍ = −a·x − b·ẋ + c·u, the position measured with white noise σ; a PRBS-like input."""
     import casadi as ca
 
-    from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
+    from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
     from heli_id.models.integrate import rk4
 
     x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("p", 3)
@@ -157,7 +157,7 @@ def test_engine_against_scipy_least_squares(shooting):
     and 5 %."""
     from scipy.optimize import least_squares
 
-    from heli_id.fitting.greybox.engine import Engine, fit_greybox
+    from heli_id.solvers.greybox.engine import Engine, fit_greybox
 
     prob = oscillator_problem()
     g = fit_greybox(prob, shooting=shooting, restarts=0)

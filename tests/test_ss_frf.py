@@ -10,9 +10,9 @@ import pytest
 from click.testing import CliRunner
 
 from heli_id.cli import cli
-from heli_id.fitting import frf
-from heli_id.fitting.ss import subspace as sub
-from heli_id.fitting.ss import zoh
+from heli_id.kinds.frf import estimator as frf
+from heli_id.kinds.ss import subspace as sub
+from heli_id.kinds.ss import zoh
 from heli_id.io.csv import write_csv
 from heli_id.models import ce150
 from heli_id.virtual import ce150 as vce
@@ -61,7 +61,7 @@ def test_block_simulation_matches_the_recursion():
 def test_output_error_on_the_published_example_with_noise():
     """Noise on the outputs: the refined poles hold the truth within 3 standard errors and
     1 %; the static gains within 3 standard errors."""
-    from heli_id.fitting.ss.fit import fit_ss
+    from heli_id.kinds.ss.fit import fit_ss
 
     rng = np.random.default_rng(11)
     u = rng.standard_normal((1500, 2))
@@ -256,7 +256,7 @@ def test_prediction_error_with_an_innovations_gain():
     """Innovations form x(k+1) = A x + B u + K e, y = C x + D u + e (coloured output noise):
     prediction error recovers the poles within 3 standard errors and 2 %, and its one-step
     predictions leave the innovations (their spread within 10 % of the truth's)."""
-    from heli_id.fitting.ss.fit import fit_ss
+    from heli_id.kinds.ss.fit import fit_ss
 
     rng = np.random.default_rng(5)
     N = 1500

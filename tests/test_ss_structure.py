@@ -11,9 +11,9 @@ import pytest
 from click.testing import CliRunner
 
 from heli_id.cli import cli
-from heli_id.fitting.ss import zoh
-from heli_id.fitting.ss import subspace as sub
-from heli_id.fitting.ss.fit import fit_ss, split_order
+from heli_id.kinds.ss import zoh
+from heli_id.kinds.ss import subspace as sub
+from heli_id.kinds.ss.fit import fit_ss, split_order
 
 REAL = Path(__file__).resolve().parent.parent.parent / "shared" / "real" / "heli2dof-lab"
 needs_real = pytest.mark.skipif(not (REAL / "pitch_may19_1.csv").exists(),

@@ -131,7 +131,7 @@ def test_coefficients_that_trade_off_with_the_initial_state_are_said():
     assert any("x0_" in w and "num_" in w for w in r2.warnings), r2.warnings
     from types import SimpleNamespace
 
-    from heli_id.experiments.generic.tf import nuisance_correlations
+    from heli_id.kinds.tf.experiment import nuisance_correlations
 
     C = np.eye(4)
     C[0, 2] = C[2, 0] = -0.9998                   # AERO's num_0 ~ x0_1
@@ -277,12 +277,12 @@ def test_real_logs_beat_matlab_tfest(name, opts, margin):
     published, num, den = TFEST[name]
     assert d["fit_percent"] >= published + margin, d["fit_percent"]
     # the same cost: tfest's published model, its initial state re-estimated, scores its fit
-    from heli_id.fitting.tf import TFModel, simulate_on
+    from heli_id.kinds.tf import TFModel, simulate_on
 
     rec = o.records[0].window(opts["t_start"], opts.get("t_end"))
     u, y = rec.signal(opts["input"]), rec.signal(opts["output"])
-    from heli_id.fitting.metrics import fit_percent
-    from heli_id.fitting.tf import Setup
+    from heli_id.solvers.metrics import fit_percent
+    from heli_id.kinds.tf import Setup
 
     s = Setup(u, y, 0.02, 2, len(num) - 1)
     m = TFModel(np.array(num), np.array(den), 0.0, s, np.zeros(0), None, y)

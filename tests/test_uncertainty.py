@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from heli_id.fitting.result import build_result, covariance_from_jacobian, solve_scaled
-from heli_id.fitting.uncertainty import (correlation_length, hac_covariance, hac_lag,
+from heli_id.solvers.result import build_result, covariance_from_jacobian, solve_scaled
+from heli_id.solvers.uncertainty import (correlation_length, hac_covariance, hac_lag,
                                          robust_covariance)
 
 SCALES = np.array([1.0, 1e8, 1e-4])
@@ -69,7 +69,7 @@ def test_least_squares_solve_without_normal_equations():
     B = J0 @ truth
     np.testing.assert_allclose(solve_scaled(J0 * SCALES, B) * SCALES[:, None], truth,
                                rtol=1e-8)
-    from heli_id.fitting.arx import fit_arx_ls
+    from heli_id.kinds.arx.estimator import fit_arx_ls
 
     u = J0[:, :2] * SCALES[1:]
     f = fit_arx_ls(J0[:, :2] @ [1.0, 0.5], u, 0, [1, 1], [0, 0])
@@ -138,7 +138,7 @@ def test_published_robust_errors_are_never_below_the_white_noise_ones():
     because it fits them: a sandwich alone gives it an error 1e7 times too small (tf on the
     2-DOF pitch log: 1.8e-09 against 0.053). The published errors keep the robust ones where
     larger and the white-noise ones as a floor; the covariance stays a covariance."""
-    from heli_id.fitting.uncertainty import coloured_residual_errors, no_smaller_than
+    from heli_id.solvers.uncertainty import coloured_residual_errors, no_smaller_than
 
     rng = np.random.default_rng(12)
     n = 2000

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from heli_id.fitting.validation_records import (ValidationRecord, carry_over_warnings,
+from heli_id.solvers.validation_records import (ValidationRecord, carry_over_warnings,
                                                 validation_record)
 
 

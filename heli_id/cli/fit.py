@@ -85,7 +85,7 @@ def fit_lines(diags) -> list[str]:
             continue
         out.append(f"  {what}: {v}")
     if isinstance(diags.get("validation"), list):
-        from heli_id.fitting.validation_records import ValidationRecord
+        from heli_id.solvers.validation_records import ValidationRecord
 
         out += ["  " + ValidationRecord.from_json(v).text() for v in diags["validation"]]
     return out

@@ -12,7 +12,7 @@ import click
 def run_table(name, data, *, sets, inits, out_file, report, no_report, as_json, runs, columns,
               var, figures, fig_format, exp_opts, params, rig):
     from heli_id.errors import InputError
-    from heli_id.experiments.generic.frf import json_document, table
+    from heli_id.kinds.frf.experiment import json_document, table
     from heli_id.io.atomic import check_outputs
     from heli_id.io.csv import write_csv
     from heli_id.report.background import drawer

@@ -8,7 +8,7 @@ import json
 import click
 
 from heli_id.cli.common import (TYPICAL_HINT, SuggestingGroup, command_line, handle_errors,
-                               note_typical)
+                                note_typical)
 
 
 def model_options(fn):

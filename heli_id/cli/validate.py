@@ -139,7 +139,7 @@ def _print(out, as_json: bool, report) -> None:
             click.echo(f"  {model}: " + ", ".join(f"{k} fit {v:.2f} %" for k, v in fits.items())
                        + " (closed loop)")
     else:
-        from heli_id.fitting.validation_records import validation_lines
+        from heli_id.solvers.validation_records import validation_lines
 
         for line in validation_lines(d.get("validation") or []):
             click.echo(f"  {line}")

@@ -32,7 +32,7 @@ class Entry(NamedTuple):
 
 RIGS = {"ce150": "Humusoft CE150 (2-DOF)", "quanser": "Quanser 3-DOF helicopter",
         "twin-rotor": "twin rotor (3-DOF)", None: "any rig"}
-FOLDERS = ("ce150", "quanser", "twin_rotor", "generic")
+FOLDERS = ("ce150", "quanser", "twin_rotor")
 KINDS_FOLDER = Path(__file__).resolve().parent.parent / "kinds"
 
 

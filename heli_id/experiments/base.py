@@ -24,7 +24,7 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.io.record import Record
-from heli_id.io.outcome import ExperimentResult  # noqa: F401 (the result type, re-exported)
+from heli_id.experiments.outcome import ExperimentResult  # noqa: F401 (the result type, re-exported)
 
 
 @dataclass(frozen=True)
@@ -274,7 +274,7 @@ def propagate_upstream(core: Callable[[dict[str, float]], np.ndarray],
     ``core(values)`` recomputes the estimate from the same data with the given upstream
     values; the upstream parameters are independent (their files carry standard errors,
     not cross-covariances)."""
-    from heli_id.fitting.uncertainty import propagate_independent
+    from heli_id.solvers.uncertainty import propagate_independent
 
     return propagate_independent(core, {k: p.value for k, p in upstream.items()},
                                  {k: p.stderr for k, p in upstream.items()})

@@ -9,7 +9,7 @@ its own ``[parameters]``, ``[matrices]`` and the provenance entry of its fit) an
   inputs (``x0``: the initial-state rule; None: the fit's own where the record holds the
   outputs, else rest);
 - ``validate(records, window=(t0, t1), x0=None)``: a :class:`Validation` whose
-  :attr:`Validation.records` are the validation records (:mod:`heli_id.fitting.validation_records`),
+  :attr:`Validation.records` are the validation records (:mod:`heli_id.solvers.validation_records`),
   one per record, as ``heli-id validate --json`` lists them;
 - where linear, ``poles``, ``zeros`` and ``freqresp(w)``, and ``state_space()``: the
   continuous-time (A, B, C, D) about its operating point (the closed loop's plant,
@@ -26,7 +26,7 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.fitting.validation_records import ValidationRecord
+from heli_id.solvers.validation_records import ValidationRecord
 from heli_id.io.params import ParameterSet, read_params
 from heli_id.report.figures import Figure
 
@@ -175,7 +175,7 @@ def records_validation(model: StoredModel, records, recs: list[ValidationRecord]
     """The :class:`Validation` of a linear or block model's validation records: the
     diagnostics ``heli-id validate --json`` prints, and a warning per record that the model
     does not carry over to (against its estimation fit)."""
-    from heli_id.fitting.validation_records import VALIDATE_HINT, carry_over_warnings
+    from heli_id.solvers.validation_records import VALIDATE_HINT, carry_over_warnings
     from heli_id.io.plain import json_safe
 
     est = estimation_fit(model.params, (model.kind,))

@@ -4,7 +4,7 @@ One function per model kind writes the model as a textbook does (:func:`tf_model
 :func:`ss_model`, :func:`arx_model`, :func:`greybox_model`, :func:`frf_model`; every other
 experiment: :func:`rig_model`, its parameter table); :func:`fit_rows` and :func:`verdicts`
 read the records and residual tests every kind shares. They read the same dicts whether
-they come from a fit just run (:class:`heli_id.io.outcome.ExperimentResult`) or from a
+they come from a fit just run (:class:`heli_id.experiments.outcome.ExperimentResult`) or from a
 parameter file's provenance (``heli-id report``), gathered in :class:`Facts`. When the
 results become typed records, these functions are the one place to point at their fields.
 """

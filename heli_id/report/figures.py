@@ -52,7 +52,7 @@ class Table:
 def cost_figures(curves, units: dict[str, str] | None = None,
                  records: dict[str, str] | None = None) -> list[Figure]:
     """The cost along each parameter (quality.md), with the 1-σ and 95 % levels;
-    ``curves`` is a :class:`heli_id.fitting.profiles.CostCurves`, ``units`` the parameters'
+    ``curves`` is a :class:`heli_id.solvers.profiles.CostCurves`, ``units`` the parameters'
     units, ``records`` the record a per-record parameter (``B_elev[1]``) belongs to."""
     figs = []
     units, records = units or {}, records or {}
@@ -121,8 +121,8 @@ def correlation_figures(name: str, tests: dict[str, Any], input_name: str,
 def simulation_figures(name: str, traces, check, ylabel: str, yunit: str,
                        input_name: str, kind: str = "simulation") -> list[Figure]:
     """Data with the simulated fit and the residuals of every trace, then the residual tests
-    (``traces``: :class:`heli_id.fitting.residuals.Trace`; ``check``: their
-    :class:`heli_id.fitting.residuals.SimulationCheck`; ``kind``: what the model's trace is,
+    (``traces``: :class:`heli_id.solvers.residuals.Trace`; ``check``: their
+    :class:`heli_id.solvers.residuals.SimulationCheck`; ``kind``: what the model's trace is,
     when not a simulation of the whole record)."""
     figs = []
     unit = f" [{yunit}]" if yunit else ""

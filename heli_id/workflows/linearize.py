@@ -15,9 +15,9 @@ def linear_document(res: dict[str, Any], command: str, frf_path: str | None = No
     linear model; with ``--frf`` (a table of ``fit frf``), the channel it measured drawn
     over the measured response and its band (the model held at the FRF's Ts when the table
     says it, as the sampled rig sees it)."""
-    from heli_id.experiments.generic.frf import read_frf
-    from heli_id.fitting import frf as F
-    from heli_id.fitting.ss import zoh
+    from heli_id.kinds.frf.experiment import read_frf
+    from heli_id.kinds.frf import estimator as F
+    from heli_id.kinds.ss import zoh
     from heli_id.report.document import Document
     from heli_id.report.figures import bode_figures
 

@@ -11,7 +11,7 @@ from typing import Any, Mapping, Sequence
 
 from heli_id import experiments
 from heli_id.errors import InputError
-from heli_id.io.outcome import ExperimentResult, Outcome  # noqa: F401 (re-exported)
+from heli_id.experiments.outcome import ExperimentResult, Outcome  # noqa: F401 (re-exported)
 from heli_id.io.params import ParameterSet, clean, merge_params
 from heli_id.io.plain import json_safe  # noqa: F401 (re-exported)
 from heli_id.io.record import Record

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.fitting.metrics import fit_percent
+from heli_id.solvers.metrics import fit_percent
 from heli_id.io.load import load_records
 from heli_id.kinds.base import Validation, file_hashes
 from heli_id.models.rig import load_rig

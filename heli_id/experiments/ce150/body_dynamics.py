@@ -17,7 +17,7 @@ Methods (``--method``):
   ωn² = σ² + ωd², B = 2σ·I; standard errors from that fit (delta method).
 - ``nonlinear`` (default, manual 3.4.2): I, B and the initial state (ψ0, ψ'0) of
   I·ψ'' + Bψ·ψ' + τg·sin ψ = a1·u1·|u1| + b1·u1 fitted to every sample by simulation
-  (CasADi grey-box, :mod:`heli_id.fitting.greybox.engine`), started from the peaks estimate.
+  (CasADi grey-box, :mod:`heli_id.solvers.greybox.engine`), started from the peaks estimate.
 
 The linear methods assume sin ψ ≈ ψ̄ + cos ψ̄·δψ: for a release amplitude A the pendulum's
 period grows by about A²/16, biasing I by about A²/8. The report compares the three methods
@@ -42,14 +42,14 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics)
 from heli_id.experiments.ce150.common import (OTHER_AXIS, angle, commands, extra_mass_torque,
                                               measured_output, require_axis, simulate_cost)
-from heli_id.fitting import linear_lsq
-from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
-from heli_id.fitting.greybox.engine import fit_greybox
-from heli_id.fitting.signals.noise import noise_level
-from heli_id.fitting.signals.oscillation import damped_sinusoid_fit, dominant_period, find_maxima
-from heli_id.fitting.residuals import Trace, check_simulation
-from heli_id.fitting.signals.steady import settled_value
-from heli_id.fitting.uncertainty import delta_method
+from heli_id.solvers import linear_lsq
+from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
+from heli_id.solvers.greybox.engine import fit_greybox
+from heli_id.solvers.signals.noise import noise_level
+from heli_id.solvers.signals.oscillation import damped_sinusoid_fit, dominant_period, find_maxima
+from heli_id.solvers.residuals import Trace, check_simulation
+from heli_id.solvers.signals.steady import settled_value
+from heli_id.solvers.uncertainty import delta_method
 from heli_id.io.params import Parameter
 from heli_id.models import ce150
 from heli_id.report.figures import Figure, Series, Table, cost_figures, simulation_figures

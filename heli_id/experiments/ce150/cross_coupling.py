@@ -24,10 +24,10 @@ from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics)
 from heli_id.experiments.ce150.common import angle, measured_output, simulate_cost
-from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
-from heli_id.fitting.greybox.engine import fit_greybox
-from heli_id.fitting.residuals import Trace, check_simulation
-from heli_id.fitting.signals.steady import settled_value
+from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
+from heli_id.solvers.greybox.engine import fit_greybox
+from heli_id.solvers.residuals import Trace, check_simulation
+from heli_id.solvers.signals.steady import settled_value
 from heli_id.io.params import Parameter
 from heli_id.models import ce150
 from heli_id.report.figures import cost_figures, simulation_figures

@@ -38,9 +38,9 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics, params_from_fit, propagate_upstream)
 from heli_id.experiments.ce150.common import (OTHER_AXIS, angle_from_record, extra_mass_torque,
                                               require_axis)
-from heli_id.fitting import nonlinear_lsq
-from heli_id.fitting.metrics import fit_percent
-from heli_id.fitting.signals.steady import settle_segment
+from heli_id.solvers import nonlinear_lsq
+from heli_id.solvers.metrics import fit_percent
+from heli_id.solvers.signals.steady import settle_segment
 from heli_id.report.figures import Figure, Series, Table, cost_figures
 
 
@@ -165,7 +165,7 @@ class GravityTorque(Experiment):
                  "fit_percent": fit_percent(tr.angle, pred), "n_trials": int(tr.M.size)}
 
         def profiles():
-            from heli_id.fitting.profiles import profile
+            from heli_id.solvers.profiles import profile
 
             return cost_figures(profile(lambda th: tr.angle - rest_angle(th[0], tr.M, tr.alpha0),
                                         fit), {key: "N*m"})

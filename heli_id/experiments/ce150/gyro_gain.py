@@ -30,9 +30,9 @@ from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics, propagate_upstream)
 from heli_id.experiments.ce150.common import angle, measured_output
-from heli_id.fitting import linear_lsq
-from heli_id.fitting.metrics import fit_percent
-from heli_id.fitting.uncertainty import hac_covariance
+from heli_id.solvers import linear_lsq
+from heli_id.solvers.metrics import fit_percent
+from heli_id.solvers.uncertainty import hac_covariance
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series
 

@@ -24,9 +24,9 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
 from heli_id.report.figures import Table
 from heli_id.experiments.ce150.common import (AXES, OTHER_MOTOR, angle, commands,
                                               measured_output, require_axis, simulate_cost)
-from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
-from heli_id.fitting.greybox.engine import fit_greybox
-from heli_id.fitting.residuals import Trace, check_simulation
+from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
+from heli_id.solvers.greybox.engine import fit_greybox
+from heli_id.solvers.residuals import Trace, check_simulation
 from heli_id.io.params import Parameter
 from heli_id.models import ce150
 from heli_id.report.figures import cost_figures, simulation_figures

@@ -41,9 +41,9 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics, params_from_fit, propagate_upstream)
 from heli_id.experiments.ce150.common import (OTHER_MOTOR, angle_from_record, extra_mass_torque,
                                               require_axis)
-from heli_id.fitting import find_steady_levels, linear_lsq, nonlinear_lsq
-from heli_id.fitting.identifiability import analyse
-from heli_id.fitting.metrics import fit_percent
+from heli_id.solvers import find_steady_levels, linear_lsq, nonlinear_lsq
+from heli_id.solvers.identifiability import analyse
+from heli_id.solvers.metrics import fit_percent
 from heli_id.report.figures import Figure, Series, Table, cost_figures
 
 
@@ -290,7 +290,7 @@ class MotorStatic(Experiment):
 
 
 def _profile(resid, fit):
-    from heli_id.fitting.profiles import profile
+    from heli_id.solvers.profiles import profile
 
     return profile(resid, fit, bounds=POSITIVE)
 

@@ -28,8 +28,8 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics, params_from_fit)
-from heli_id.fitting import find_steady_levels, linear_lsq
-from heli_id.fitting.metrics import fit_percent
+from heli_id.solvers import find_steady_levels, linear_lsq
+from heli_id.solvers.metrics import fit_percent
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, Table
 

@@ -19,7 +19,7 @@ ENCODER_COUNTS = {"elev": 4096, "pitch": 4096, "travel": 8192}
 def encoder_quantum(rec: Record, name: str) -> float:
     """The resolution [rad] of encoder ``name``: the step the log shows when it moves, else
     2π over its counts per revolution (metadata ``NAME_counts``, default the Quanser's)."""
-    from heli_id.fitting.signals.noise import quantum
+    from heli_id.solvers.signals.noise import quantum
 
     q = quantum(rec.signal(name))
     if q > 0:

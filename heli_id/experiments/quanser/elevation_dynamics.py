@@ -33,7 +33,7 @@ from heli_id.experiments.base import Experiment, ExperimentResult, Option, Param
 from heli_id.report.figures import Figure, Series, Table
 from heli_id.experiments.quanser.elevation_static import settled_points
 from heli_id.experiments.quanser.common import geometry
-from heli_id.fitting.signals.oscillation import damped_sinusoid_fit, natural_frequency
+from heli_id.solvers.signals.oscillation import damped_sinusoid_fit, natural_frequency
 from heli_id.io.params import Parameter
 from heli_id.models import quanser
 
@@ -151,7 +151,7 @@ def oscillation(p, ec: float, L2: float | None, warns):
         return None
     ratio = abs(math.sin(eb - ec)) / wn ** 2
     ratio_se = 2 * ratio * wn_se / wn
-    from heli_id.fitting.metrics import fit_percent
+    from heli_id.solvers.metrics import fit_percent
 
     fp = fit_percent(ee, model(fit.values))
     row = {"vs": p["vs"], "e_bar": eb, "e_settled": p["e"], "omega_n": wn, "omega_n_se": wn_se,
@@ -173,8 +173,8 @@ def misfit_errors(fit):
     """The sinusoid's errors with its misfit in them: Newey-West over the residuals'
     correlation length when they are not white (a model that misses the data leaves slow,
     correlated residuals, and s²·(JᵀJ)⁻¹ would be far too confident)."""
-    from heli_id.fitting.residuals import autocorrelation_test
-    from heli_id.fitting.uncertainty import coloured_residual_errors
+    from heli_id.solvers.residuals import autocorrelation_test
+    from heli_id.solvers.uncertainty import coloured_residual_errors
 
     out, kind = coloured_residual_errors(fit, autocorrelation_test(fit.residuals)["white"])
     return out, "white residuals" if "stderr_white" not in kind else "Newey-West"

@@ -36,11 +36,11 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics, params_from_fit, propagate_upstream)
 from heli_id.report.document import rounded
 from heli_id.report.figures import Figure, Series, Table
-from heli_id.fitting.uncertainty import block_mean_se
-from heli_id.fitting.signals.oscillation import damped_sinusoid_fit
+from heli_id.solvers.uncertainty import block_mean_se
+from heli_id.solvers.signals.oscillation import damped_sinusoid_fit
 from heli_id.experiments.quanser.common import (elevation, geometry,
-                                                 geometry_parameters, voltages)
-from heli_id.fitting import nonlinear_lsq
+                                                geometry_parameters, voltages)
+from heli_id.solvers import nonlinear_lsq
 from heli_id.io.params import Parameter
 from heli_id.models import quanser
 

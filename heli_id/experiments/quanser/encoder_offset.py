@@ -27,7 +27,7 @@ from heli_id.constants import GRAVITY
 from heli_id.errors import InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec
 from heli_id.experiments.quanser.common import encoder_quantum, imu_angles
-from heli_id.fitting.uncertainty import block_mean_se
+from heli_id.solvers.uncertainty import block_mean_se
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series
 

@@ -30,8 +30,8 @@ from heli_id.errors import InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec
 from heli_id.report.figures import Figure, Series, Table
 from heli_id.experiments.quanser.common import elevation, geometry, voltages
-from heli_id.fitting import linear_lsq
-from heli_id.fitting.uncertainty import hac_covariance
+from heli_id.solvers import linear_lsq
+from heli_id.solvers.uncertainty import hac_covariance
 from heli_id.io.params import Parameter
 from heli_id.models import quanser
 

@@ -31,8 +31,8 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       propagate_upstream)
 from heli_id.experiments.quanser.common import (elevation, encoder_quantum, geometry,
                                                 geometry_parameters, voltages)
-from heli_id.fitting.signals.noise import resolution
-from heli_id.fitting.uncertainty import block_mean_se, delta_method, jacobian
+from heli_id.solvers.signals.noise import resolution
+from heli_id.solvers.uncertainty import block_mean_se, delta_method, jacobian
 from heli_id.io.params import Parameter
 from heli_id.models import quanser
 from heli_id.report.figures import Figure, Series

@@ -10,7 +10,7 @@ rates. Each channel's power spectral density (Welch) is plotted and its lines ar
 (``diagnostics.psd_peaks_hz``: rotor vibration lines; report 003 found ≈ 80 Hz and 190 Hz):
 a line stands out of the noise floor by the χ² spread of the Welch estimate for its number of
 averaged segments, at a false-alarm probability ``--false-alarm`` over the whole spectrum
-(:mod:`heli_id.fitting.signals.spectra`). Whiteness of each channel (Box-Pierce).
+(:mod:`heli_id.solvers.signals.spectra`). Whiteness of each channel (Box-Pierce).
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec
 from heli_id.report.figures import Figure, Series, Table
-from heli_id.fitting.uncertainty import block_mean_se
+from heli_id.solvers.uncertainty import block_mean_se
 from heli_id.experiments.quanser.common import euler_rates, imu_angles
-from heli_id.fitting.residuals import autocorrelation_test
-from heli_id.fitting.signals.spectra import spectral_lines, welch_dof
+from heli_id.solvers.residuals import autocorrelation_test
+from heli_id.solvers.signals.spectra import spectral_lines, welch_dof
 from heli_id.io.params import Parameter
 
 CHANNELS = ("gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z")

@@ -27,7 +27,7 @@ from heli_id.experiments.base import Experiment, ExperimentResult, Option
 from heli_id.report.figures import Figure, Series, Table
 from heli_id.experiments.quanser.imu_noise import measurement_vector
 from heli_id.experiments.quanser.common import elevation, voltages
-from heli_id.fitting.signals.noise import difference_sigma
+from heli_id.solvers.signals.noise import difference_sigma
 
 STATE = ["p", "e", "lambda", "p_rate", "e_rate", "lambda_rate"]
 

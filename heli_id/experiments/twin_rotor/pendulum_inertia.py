@@ -24,8 +24,8 @@ from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, ParamSpec
 from heli_id.report.figures import Figure, Series, Table
 from heli_id.constants import GRAVITY
-from heli_id.fitting.signals.oscillation import damped_sinusoid_fit, natural_frequency
-from heli_id.fitting.uncertainty import delta_method
+from heli_id.solvers.signals.oscillation import damped_sinusoid_fit, natural_frequency
+from heli_id.solvers.uncertainty import delta_method
 from heli_id.io.params import Parameter
 
 

@@ -21,8 +21,8 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, ParamSpec, fit_diagnostics
 from heli_id.report.figures import Figure, Series
-from heli_id.fitting import linear_lsq
-from heli_id.fitting.uncertainty import delta_method
+from heli_id.solvers import linear_lsq
+from heli_id.solvers.uncertainty import delta_method
 from heli_id.io.params import Parameter
 
 

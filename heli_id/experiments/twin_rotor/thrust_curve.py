@@ -20,7 +20,7 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec
 from heli_id.report.figures import Figure, Series, Table
-from heli_id.fitting import linear_lsq
+from heli_id.solvers import linear_lsq
 from heli_id.io.params import Parameter
 
 MODELS = {"proportional": ["k"], "affine": ["c0", "c1"], "quadratic": ["q0", "q1", "q2"]}

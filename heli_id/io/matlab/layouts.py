@@ -11,7 +11,7 @@ import numpy as np
 
 from heli_id.errors import InputError
 from heli_id.io.matlab.values import (SIGNAL_NAME, Cell, Char, Num, Struct, StructArray,
-                                     describe, not_numbers, read_variables, shape_text)
+                                      describe, not_numbers, read_variables, shape_text)
 from heli_id.io.units import split_name_unit
 
 

@@ -34,7 +34,7 @@ class ArxModel(StoredModel):
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "ArxModel":
-        from heli_id.experiments.generic.arx import Arx, stored_arx
+        from heli_id.kinds.arx.experiment import Arx, stored_arx
 
         params, path = as_params(source)
         if model:
@@ -110,7 +110,7 @@ class ArxModel(StoredModel):
 
     # ------------------------------------------------------------------ records
     def _simulate(self, rec):
-        from heli_id.experiments.generic.arx import arx_simulate, prepare
+        from heli_id.kinds.arx.experiment import arx_simulate, prepare
 
         v = prepare(rec, list(self.inputs), list(self.outputs), self.options,
                     q_fixed=self.decimation)
@@ -130,8 +130,8 @@ class ArxModel(StoredModel):
 
     def validate(self, records, *, window=(None, None), x0: str | None = None,
                  command: str = ""):
-        from heli_id.experiments.generic.validating import record_figure
-        from heli_id.fitting.validation_records import validation_record
+        from heli_id.kinds.validating import record_figure
+        from heli_id.solvers.validation_records import validation_record
 
         if x0 not in (None, "data"):
             raise InputError(f"{self.path}: a fit arx parameter file has no initial state to "

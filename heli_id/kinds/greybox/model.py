@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.fitting.residuals import Trace, check_simulation
-from heli_id.fitting.metrics import fit_percent
-from heli_id.fitting.validation_records import validation_record
+from heli_id.solvers.residuals import Trace, check_simulation
+from heli_id.solvers.metrics import fit_percent
+from heli_id.solvers.validation_records import validation_record
 from heli_id.kinds.base import (StoredModel, Validation, as_params, file_hashes, last_fit,
                                 windowed)
 from heli_id.report.figures import simulation_figures
@@ -162,7 +162,7 @@ class GreyBoxModel(StoredModel):
         """Initial states per ``x0`` as in ``fit greybox``, or ``fit``: the fit's own, held; by
         default as the file's fit treated them: fit % per output (all records together, and
         one validation record each), residual tests, plots."""
-        from heli_id.fitting.greybox.modelfile import simulate_model
+        from heli_id.solvers.greybox.modelfile import simulate_model
         from heli_id.io.plain import json_safe
         from heli_id.models.modelfile import prepare
 

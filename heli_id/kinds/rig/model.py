@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.fitting.greybox.engine import fit_greybox
-from heli_id.fitting.greybox.problem import GreyBoxProblem, GreyBoxRecord
-from heli_id.fitting.residuals import Trace, check_simulation
-from heli_id.fitting.validation_records import validation_record
+from heli_id.solvers.greybox.engine import fit_greybox
+from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
+from heli_id.solvers.residuals import Trace, check_simulation
+from heli_id.solvers.validation_records import validation_record
 from heli_id.io.plain import json_safe
 from heli_id.kinds.base import StoredModel, Validation, as_params, file_hashes, windowed
 from heli_id.models import ce150

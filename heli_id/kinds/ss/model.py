@@ -1,6 +1,6 @@
 """The stored state-space model of a ``fit ss`` parameter file: :class:`SSModel`.
 
-The matrices' layout is :mod:`heli_id.fitting.ss.file`'s (A, B, C, D, K, x0, u0, y0, delay,
+The matrices' layout is :mod:`heli_id.kinds.ss.file`'s (A, B, C, D, K, x0, u0, y0, delay,
 with the states', inputs' and outputs' names); only the state-space kind reads them.
 """
 
@@ -53,11 +53,11 @@ class SSModel(StoredModel):
 
     kind = "ss"
     what = "a state-space model"
-    stored: object                     # heli_id.fitting.ss.file.StoredModel
+    stored: object                     # heli_id.kinds.ss.file.StoredModel
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "SSModel":
-        from heli_id.fitting.ss.file import from_matrices
+        from heli_id.kinds.ss.file import from_matrices
 
         params, path = as_params(source)
         if model:
@@ -115,8 +115,8 @@ class SSModel(StoredModel):
 
     # ------------------------------------------------------------------ records
     def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:
-        from heli_id.experiments.generic.ss import shift
-        from heli_id.fitting.ss.file import at_sample_time, simulate_record
+        from heli_id.kinds.ss.experiment import shift
+        from heli_id.kinds.ss.file import at_sample_time, simulate_record
 
         mode = self.simulate_x0(record, x0)
         t = record.uniform_time(2, "a state-space simulation", any_rate=True)
@@ -131,7 +131,7 @@ class SSModel(StoredModel):
 
     def validate(self, records, *, window=(None, None), x0: str | None = None,
                  command: str = ""):
-        from heli_id.experiments.generic.ss import validate_model
+        from heli_id.kinds.ss.experiment import validate_model
 
         mode = self.x0_mode(x0)
         st = self.stored

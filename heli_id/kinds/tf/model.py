@@ -47,7 +47,7 @@ class TFModel(StoredModel):
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "TFModel":
-        from heli_id.experiments.generic.tf import stored_tf
+        from heli_id.kinds.tf.experiment import stored_tf
 
         params, path = as_params(source)
         if model:
@@ -117,8 +117,8 @@ class TFModel(StoredModel):
 
     # ------------------------------------------------------------------ records
     def _simulate(self, rec, mode: str, measured: bool = True):
-        from heli_id.experiments.generic.tf import simulate_tf
-        from heli_id.experiments.generic.validating import same_sample_time
+        from heli_id.kinds.tf.experiment import simulate_tf
+        from heli_id.kinds.validating import same_sample_time
 
         t = rec.uniform_time(20, "a validation record", any_rate=True)
         T = float(np.median(np.diff(t)))
@@ -141,8 +141,8 @@ class TFModel(StoredModel):
 
     def validate(self, records, *, window=(None, None), x0: str | None = None,
                  command: str = ""):
-        from heli_id.experiments.generic.validating import record_figure
-        from heli_id.fitting.validation_records import validation_record
+        from heli_id.kinds.validating import record_figure
+        from heli_id.solvers.validation_records import validation_record
 
         mode = self.x0_mode(x0)
         recs, figs = [], []

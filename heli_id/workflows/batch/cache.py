@@ -25,7 +25,7 @@ import numpy as np
 
 from heli_id.errors import InputError
 from heli_id.io.atomic import inside, read_nofollow, write_bytes, write_text
-from heli_id.io.outcome import ExperimentResult, Outcome
+from heli_id.experiments.outcome import ExperimentResult, Outcome
 from heli_id.io.params import Parameter, ParameterSet
 
 FORMAT = "heli-id run cache"

@@ -1,0 +1,1 @@
+"""The arx model kind."""

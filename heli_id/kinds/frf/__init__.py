@@ -1,0 +1,1 @@
+"""The frf model kind."""

@@ -1,0 +1,1 @@
+"""The rig kind: a rig's merged parameter file as a model."""

@@ -1,0 +1,455 @@
+"""``fit ss`` end to end on arrays: subspace starts for every order of a range, each refined
+(:mod:`heli_id.kinds.ss`), the order chosen by BIC of the refined fits (the singular values
+and the start's simulation fit are reported beside it), the chosen model polished in its
+canonical form with standard errors.
+
+BIC = N·ln(SSR/N) + p·ln N over all N output samples, p the canonical form's dimension
+n(m + l) + [lm] + [nl] + x₀'s and offsets: the free parameters a minimal model really has.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from heli_id.solvers.metrics import fit_percent_columns
+from heli_id.kinds import ss
+from heli_id.kinds.ss import subspace as sub
+from heli_id.solvers.result import FitResult, build_result
+
+
+@dataclass(kw_only=True)
+class OrderTrial:
+    n: int
+    singular_value: float
+    start_fit: list[float]
+    fit: list[float]
+    bic: float
+    status: str
+
+
+@dataclass(kw_only=True)
+class SSFit:
+    model: ss.Model
+    canon: ss.Canonical
+    fit: FitResult
+    poles: list[dict]                 # continuous time, with re_se/im_se
+    poles_discrete: list[dict]        # as estimated when --time discrete, else the ZOH map
+    gain: np.ndarray
+    gain_se: np.ndarray
+    yhat: list[np.ndarray]
+    fit_percent: list[float]          # per output, over the records
+    singular_values: np.ndarray
+    trials: list[OrderTrial] = field(default_factory=list)
+    status: str = ""
+    decimation: int = 1               # of the subspace start
+    structure: str = "coupled"        # or "per-output"
+    shared: list[tuple[str, float, float]] = field(default_factory=list)   # (C entry, value, se)
+    stderr_kind: dict = field(default_factory=dict)   # which errors (white or HAC), see polish
+
+
+def _bic(r: np.ndarray, p: int) -> float:
+    n = r.size
+    return float(n * np.log(max(float(r @ r), 1e-300) / n) + p * np.log(n))
+
+
+def dimension(S: ss.Setup, nrec: int) -> int:
+    return (S.n * (S.m + S.l) + (S.l * S.m if S.direct else 0) + (S.n * S.l if S.pem else 0)
+            + (S.n * nrec if S.x0 else 0) + (S.l if S.offset else 0))
+
+
+def records_fit(records, yhat) -> list[float]:
+    """Fit % per output over the records together, each record's deviation from its own
+    mean."""
+    r = np.vstack([y - yh for (_, y), yh in zip(records, yhat)])
+    d = np.vstack([y - y.mean(axis=0) for _, y in records])
+    return fit_percent_columns(r, d).tolist()
+
+
+def _setup(base: dict, n: int) -> ss.Setup:
+    return ss.Setup(n=n, **base)
+
+
+def _single_thread():
+    """Small matrices run fastest on one BLAS thread (and a shared machine's many threads
+    slow them ten-fold): limited for the fit when threadpoolctl is there."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:                       # pragma: no cover - optional
+        from contextlib import nullcontext
+
+        return nullcontext()
+    return threadpool_limits(1)
+
+
+STRUCTURES = ("auto", "coupled", "per-output")
+SHARED_Z = 3.0      # a mode counts as shared when a second output sees it at ≥ 3 stderr
+
+
+def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
+           structure: str = "auto", **setup) -> SSFit:
+    """``records``: [(u N×m, y N×l)] (delays applied); ``orders``: the orders to try;
+    ``setup``: the :class:`heli_id.kinds.ss.Setup` fields but ``n``; ``units``:
+    ``(input units, output units)``; ``structure``: ``coupled`` (modes shared by the
+    outputs, as ``ssest``'s full form: :func:`fit_coupled`), ``per-output`` (each output its
+    own modes, driven by every input: :func:`fit_per_output`) or ``auto``: coupled when the
+    record determines a shared mode (:func:`shared_modes`), else per-output."""
+    if structure not in STRUCTURES:
+        raise ValueError(f"structure {structure!r}: one of {', '.join(STRUCTURES)}")
+    with _single_thread():
+        m, l = records[0][0].shape[1], records[0][1].shape[1]
+        setup = dict(setup, m=m, l=l)
+        args = (records, orders, names_in, names_out, units, max_iter, setup)
+        if structure == "per-output" and l > 1:
+            return fit_per_output(*args)
+        only = structure == "coupled" or l == 1 or max(orders) < l
+        try:
+            coupled = fit_coupled(*args)
+        except (ValueError, np.linalg.LinAlgError):
+            if only:
+                raise
+            return fit_per_output(*args)       # the per-output parts may still simulate
+        coupled.shared = shared_modes(coupled.fit)
+        if only or coupled.shared:
+            return coupled
+        try:
+            return fit_per_output(*args)
+        except (ValueError, np.linalg.LinAlgError):
+            return coupled                     # no output's own model simulates: keep it
+
+
+def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
+    """The entries of C by which an output sees a mode of another one (the canonical form's
+    free entries of C), where they stand ≥ SHARED_Z standard errors from 0."""
+    return [(n, float(v), float(s)) for n, v, s in zip(fit.names, fit.values, fit.stderr)
+            if n.startswith("C_") and np.isfinite(s) and abs(v) >= SHARED_Z * s]
+
+
+def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup) -> SSFit:
+    """The order is the one of the lowest BIC among the subspace starts; only that start is
+    refined (:func:`refined`), then polished with its errors."""
+    model, status, sv, trials, q = refined(records, orders, setup, max_iter)
+    w = output_weights(model, records)            # once more, from the refined residuals
+    out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
+    out.decimation = q
+    _mark_chosen(trials, out)
+    return out
+
+
+def refined(records, orders, setup, max_iter):
+    """The subspace starts of every order, the one of the lowest BIC refined: (model,
+    refinement status, singular values, trials, decimation of the start)."""
+    q, sv, starts = starts_for(records, orders, setup)
+    trials, best = [], None
+    for n, (model, fits) in starts.items():
+        S = model.setup
+        bic = _bic(ss.residuals(model, records), dimension(S, len(records)))
+        trials.append(OrderTrial(n=n, singular_value=float(sv[n - 1]) if n <= sv.size
+                                 else float("nan"), start_fit=fits, fit=fits, bic=bic,
+                                 status="start"))
+        if np.isfinite(bic) and (best is None or bic < best[0]):
+            best = (bic, model)
+    if best is None:
+        raise ValueError("no order gave a model that simulates the records")
+    w = output_weights(best[1], records)
+    model, status = refine(best[1], records, max_iter, w)
+    return model, status, sv, trials, q
+
+
+def _mark_chosen(trials, out: SSFit) -> None:
+    """The chosen order's row of the orders table carries the polished fit."""
+    for t in trials:
+        if t.n == out.model.setup.n:
+            t.fit, t.status = list(out.fit_percent), out.status
+
+
+def split_order(n: int, gains: list[float]) -> list[int]:
+    """n states over the outputs as evenly as they go; the odd ones to the outputs whose
+    fit gains most from one more (``gains``: ln SSR drop per output)."""
+    l = len(gains)
+    base, extra = divmod(n, l)
+    ks = [base] * l
+    for i in np.argsort(gains)[::-1][:extra]:
+        ks[int(i)] += 1
+    return ks
+
+
+def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup) -> SSFit:
+    """Each output's model from every input (a MISO model per output, as a MATLAB user fits
+    them one by one), the n states split evenly over the outputs (:func:`split_order`), then
+    polished jointly as one block-diagonal model (its covariance the joint one). A mode is
+    seen by its own output only: a helicopter's pitch does not integrate its yaw angle, as a
+    coupled fit on a log where both drift lets it (`--structure coupled` shares modes)."""
+    l = setup["l"]
+    orders = [n for n in orders if n >= l] or orders
+    if min(orders) < l:
+        raise ValueError(f"order {max(orders)} is below the number of outputs ({l}): the "
+                         "per-output structure gives every output a state of its own "
+                         "(--structure coupled shares them)")
+    ks_needed = sorted({n // l + e for n in orders for e in (0, 1) if e == 0 or n % l})
+    single = dict(setup, l=1)
+    per: list[dict] = [{} for _ in range(l)]       # per[i][k]: (model, status, fit %)
+    for i in range(l):
+        recs = [(u, y[:, [i]]) for u, y in records]
+        for k in ks_needed:
+            try:
+                m, status, *_ = refined(recs, [k], single, max_iter)
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+            per[i][k] = (m, status, records_fit(recs, ss.predict(m, recs))[0])
+    sv = _singular_values(records, max(orders), setup)
+    trials, best = [], None
+    for n in orders:
+        base = n // l
+        if any(base not in p or (n % l and base + 1 not in p) for p in per):
+            continue
+        gains = [_ssr_log(p[base]) - _ssr_log(p[base + 1]) if n % l else 0.0 for p in per]
+        ks = split_order(n, gains)
+        parts = [per[i][k] for i, k in enumerate(ks)]
+        model = block_model([p[0] for p in parts], ss.Setup(n=n, **setup))
+        fits = [p[2] for p in parts]
+        bic = _bic_per_output(records, model)
+        trials.append(OrderTrial(n=n, singular_value=float(sv[n - 1]) if n <= sv.size
+                                 else float("nan"), start_fit=fits, fit=fits, bic=bic,
+                                 status="/".join(p[1] for p in parts)))
+        if np.isfinite(bic) and (best is None or bic < best[0]):
+            best = (bic, model, parts)
+    if best is None:
+        raise ValueError("no order gave a model that simulates the records")
+    _, model, parts = best
+    status = next((p[1] for p in parts if p[1] != "converged"), "converged")
+    w = output_weights(model, records)
+    out = polish(model, records, sv, trials, names_in, names_out, units, status, w, own=True)
+    out.structure = "per-output"
+    _mark_chosen(trials, out)
+    return out
+
+
+def _ssr_log(part) -> float:
+    """ln SSR of a one-output part (model, status, fit %) up to a constant of its output:
+    ln (1 − fit)²."""
+    return float(2 * np.log(max(1 - part[2] / 100, 1e-150)))
+
+
+def _bic_per_output(records, model: ss.Model) -> float:
+    """Σ over outputs of N·ln(SSR_i/N) (each its own noise level) + p·ln(N·l)."""
+    r = np.vstack([y - yh for (_, y), yh in zip(records, ss.predict(model, records))])
+    N, l = r.shape
+    S = model.setup
+    p = (S.n * (1 + S.m) + (S.l * S.m if S.direct else 0) + (S.n * S.l if S.pem else 0)
+         + (S.n * len(records) if S.x0 else 0) + (S.l if S.offset else 0))
+    ssr = np.maximum(np.sum(r ** 2, axis=0), 1e-300)
+    return float(np.sum(N * np.log(ssr / N)) + p * np.log(N * l))
+
+
+def block_model(models: list[ss.Model], S: ss.Setup) -> ss.Model:
+    """One model from per-output ones: A, B, C (and K) stacked block-diagonally, x0 joined,
+    the offsets side by side."""
+    K = block_diag(*[m.K for m in models]) if S.pem else None
+    x0 = [np.concatenate(xs) for xs in zip(*[m.x0 for m in models])]
+    return ss.Model(setup=S, A=block_diag(*[m.A for m in models]),
+                    B=np.vstack([m.B for m in models]),
+                    C=block_diag(*[m.C for m in models]),
+                    D=np.vstack([m.D for m in models]), K=K, x0=x0,
+                    offset=np.concatenate([m.offset for m in models]))
+
+
+def _singular_values(records, n_max: int, setup) -> np.ndarray:
+    """The joint record's subspace singular values (reported beside the order chosen)."""
+    shortest = min(u.shape[0] for u, _ in records)
+    try:
+        return np.asarray(sub.observability_basis(
+            records, sub.horizon(n_max, setup["l"], shortest))[1])
+    except (ValueError, np.linalg.LinAlgError):
+        return np.zeros(0)
+
+
+def output_weights(model: ss.Model, records) -> np.ndarray:
+    """1/RMS of each output's residual (the noise level the weighted fit assumes)."""
+    r = np.vstack([y - yh for (_, y), yh in zip(records, ss.predict(model, records))])
+    rms = np.sqrt(np.mean(r ** 2, axis=0))
+    return 1.0 / np.where(rms > 0, rms, 1.0)
+
+
+def refine(model: ss.Model, records, max_iter: int, weights=None):
+    """The start refined by output or prediction error. In the full parameterisation first:
+    poles meet and part there freely, where the modal form cannot turn two real poles into
+    a pair; its optimum is kept when it is stable (a pole's growth over the record under
+    1 %, integrators allowed) or stability is not asked. Else the canonical form, its poles
+    bounded, from the start; the lower cost of the two."""
+    S = model.setup
+    full = None
+    try:
+        fm, lm = ss.refine_full(model, records, min(max_iter, FULL_ITER), weights)
+        if lm.status != "stalled" and (not S.stable or _stable(fm, records)):
+            if lm.status == "converged":
+                return fm, lm.status
+            full = (float(lm.residual @ lm.residual), fm, lm.status)
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    try:
+        cm, _, lm, _ = ss.refine_canonical(model, records, max_iter, weights)
+        if lm.status != "stalled" and (full is None or lm.residual @ lm.residual < full[0]):
+            return cm, lm.status
+    except (np.linalg.LinAlgError, StopIteration, ValueError):
+        pass
+    if full is not None:                      # the stable full-form point, carried on
+        fm, lm = ss.refine_full(full[1], records, max(max_iter - FULL_ITER, 1), weights)
+        return (fm, lm.status) if _stable(fm, records) else (full[1], full[2])
+    fm, lm = ss.refine_full(model, records, max_iter, weights)
+    return fm, lm.status
+
+
+FULL_ITER = 80      # the full form's iterations before the bounded canonical form is tried
+
+
+def _stable(model: ss.Model, records) -> bool:
+    S = model.setup
+    T = max(u.shape[0] for u, _ in records) * S.Ts
+    lam = model.poles()
+    if not np.all(np.isfinite(lam)):
+        return False
+    if S.continuous:
+        return bool(np.all(lam.real * T < 0.01))
+    return bool(np.all(np.log(np.maximum(np.abs(lam), 1e-300)) * T / S.Ts < 0.01))
+
+
+def _decimate(x: np.ndarray, q: int) -> np.ndarray:
+    """Zero-phase Hann-window low pass (2q+1 taps, ends padded with the end values), then
+    every q-th sample."""
+    if q == 1:
+        return x
+    w = np.hanning(2 * q + 3)[1:-1]
+    w /= w.sum()
+    pad = np.vstack([np.repeat(x[:1], q, 0), x, np.repeat(x[-1:], q, 0)])
+    out = np.column_stack([np.convolve(pad[:, j], w, mode="same") for j in range(x.shape[1])])
+    return out[q:-q][::q]
+
+
+def starts_for(records, orders, setup):
+    """Subspace starts of every order, from the decimation (1, 2, 5, 10, 20: at least 300
+    samples left) whose start of the largest order simulates the full-rate records best:
+    a 100 Hz log shows a rig's slow modes to a subspace horizon of a few samples hardly at
+    all. Returns (decimation, singular values, {n: (start model, start fit per output)})."""
+    shortest = min(u.shape[0] for u, _ in records)
+    qs = [q for q in (1, 2, 5, 10, 20) if shortest // q >= 300] or [1]
+    best = None
+    for q in qs:
+        dec = [(_decimate(u, q), _decimate(y, q)) for u, y in records]
+        i = sub.horizon(max(orders), setup["l"], shortest // q)
+        try:
+            basis = sub.observability_basis(dec, i)
+        except ValueError:
+            continue
+        got = {}
+        for n in orders:
+            model = _start_at_rate(basis, n, q, records, setup)
+            if model is not None:
+                got[n] = (model, records_fit(records, ss.predict(model, records)))
+        if max(orders) in got:
+            score = float(np.nanmean(got[max(orders)][1]))
+            if best is None or score > best[0]:
+                best = (score, q, basis[1], got)
+    if best is None:
+        raise ValueError("the subspace start failed at every decimation")
+    return best[1], best[2], best[3]
+
+
+def _start_at_rate(basis, n, q, records, setup) -> ss.Model | None:
+    """A, C of order n from the decimated basis, brought to the full rate (through the
+    continuous model), B, D, x0, offset by least squares at the full rate."""
+    S = ss.Setup(n=n, **{k: v for k, v in setup.items()})
+    U, s = basis
+    if n > U.shape[1]:
+        return None
+    A, C = sub.ac_from_basis(U, s, n, S.l)
+    if q > 1:
+        Ac, _ = ss.d2c(A, np.zeros((n, 1)), q * S.Ts)
+        A = ss.expm(Ac * S.Ts)
+    if not np.all(np.isfinite(A)):
+        return None
+    B, D, x0s, off = sub.fit_bdx0(A, C, records, m=S.m, x0=S.x0, offset=S.offset,
+                                  direct=S.direct)
+    start = sub.SubspaceModel(sub.Discrete(A, B, C, D), x0s, off, s, np.zeros(S.l))
+    return ss.start_model(S, records, start)
+
+
+def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, status,
+           weights=None, own: bool = False) -> SSFit:
+    """The canonical form's optimum, its covariance, poles and gains with their errors
+    (``weights``: per output, 1/σ: the covariance is then that of the weighted fit;
+    ``own``: the per-output structure)."""
+    S = model.setup
+    nrec = len(records)
+    cm, canon, lm, fun = ss.refine_canonical(model, records, 20, weights, own=own)
+    names = ss.canonical_names(S, canon, nrec, names_in, names_out)
+    p_units = canonical_units(S, canon, nrec, *units)
+    fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,
+                           "state space, " + ("prediction" if S.pem else "output") + " error")
+    fit, kind = robust_errors(fit, records, S.l)
+    poles = ss.pole_errors(S, canon, cm, fit.stderr)
+    gain = ss.static_gain(cm)
+    gse = ss.gain_covariance(S, canon, lm.x, fit.covariance, nrec)
+    yhat = ss.predict(cm, records)
+    return SSFit(model=cm, canon=canon, fit=fit, poles=ss.continuous_poles(S, poles),
+                 poles_discrete=poles if not S.continuous else discrete_map(S, poles),
+                 gain=gain, gain_se=gse, yhat=yhat, fit_percent=records_fit(records, yhat),
+                 singular_values=np.asarray(sv), trials=trials,
+                 status=status if status != "converged" else lm.status, stderr_kind=kind)
+
+
+def robust_errors(fit: FitResult, records, l: int):
+    """The stderr policy of the simulation fits (:func:`heli_id.solvers.uncertainty.
+    coloured_residual_errors`), for output and prediction error alike: residuals (simulation
+    or one-step prediction errors) that fail the whiteness test in any output get the
+    Newey-West sandwich over their correlation length, each record a segment, the outputs of
+    one sample one step."""
+    from heli_id.solvers.residuals import autocorrelation_test
+    from heli_id.solvers.uncertainty import coloured_residual_errors
+
+    r = np.asarray(fit.residuals).reshape(-1, l)
+    white = all(autocorrelation_test(r[:, a])["white"] for a in range(l))
+    return coloured_residual_errors(fit, white, segments=[u.shape[0] * l for u, _ in records],
+                                    rows_per_step=l)
+
+
+def discrete_map(S: ss.Setup, poles: list[dict]) -> list[dict]:
+    out = []
+    for p in poles:
+        z = np.exp(complex(p["re"], p["im"]) * S.Ts)
+        out.append({"re": float(z.real), "im": float(z.imag)})
+    return out
+
+
+def unit_ratio(a: str, b: str) -> str:
+    a = a or "1"
+    if not b or b == "1" or b == a:
+        return "1" if b == a else a
+    return f"{a}/{b}" if "/" not in b else f"{a}/({b})"
+
+
+def canonical_units(S: ss.Setup, canon: ss.Canonical, nrec: int, u_units, y_units) -> list[str]:
+    """Units of the canonical parameters: state k carries the unit of its reference output."""
+    per_state = []
+    for size, r in canon.blocks:
+        per_state += [y_units[r]] * size
+    rate = "1/s" if S.continuous else "1"
+    out = []
+    for size, _ in canon.blocks:
+        out += [rate] * (1 if size == 1 else 2)
+    tail = "/s" if S.continuous else ""
+    out += [unit_ratio(per_state[i], u_units[j]) + tail for i in range(S.n) for j in range(S.m)]
+    fixed = ss.fixed_c(canon, S.l, S.n)
+    out += [unit_ratio(y_units[a], per_state[j]) for a in range(S.l) for j in range(S.n)
+            if not fixed[a, j]]
+    if S.direct:
+        out += [unit_ratio(y_units[a], u_units[j]) for a in range(S.l) for j in range(S.m)]
+    if S.pem:
+        out += [unit_ratio(per_state[i], y_units[a]) for i in range(S.n) for a in range(S.l)]
+    if S.x0:
+        out += [per_state[i] or "1" for _ in range(nrec) for i in range(S.n)]
+    if S.offset:
+        out += [y or "1" for y in y_units]
+    return out
