@@ -19,13 +19,15 @@ Examples
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from typing import Any, Mapping, NamedTuple, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from heli_id import experiments
-from heli_id.experiments.outcome import Outcome
+from heli_id.experiments.outcome import Outcome  # noqa: F401 (Fit.outcome's type)
+from heli_id.workflows.results import (Covariance, Fit, Joined, LinearModel,  # noqa: F401
+                                      Parameters, Sampling, Signal, Simulation, Validation,
+                                      checked_output)
 
 PathLike = str | os.PathLike
 Paths = PathLike | Sequence[PathLike]
@@ -90,138 +92,13 @@ def _refuse_unknown(where: str, given: Mapping[str, Any], known) -> None:
                         f"(it takes {', '.join(sorted(known))})")
 
 
-#: the endings each writer's format takes, as the command line's options check them
-WRITERS = {"to_params": (".toml",), "report": (".pdf",), "to_csv": (".csv",),
-           "to_mat": (".mat",)}
-
-
-def _output(writer: str, path: PathLike, inputs: Sequence[PathLike | None]) -> str:
-    """The one output check of every writer here, the command line's
-    (:func:`heli_id.io.atomic.check_outputs`): not an input, the writer's ending, a writable
-    folder, not a folder or a read-only file."""
-    from heli_id.io.atomic import check_outputs
-
-    if not isinstance(path, (str, os.PathLike)):
-        raise TypeError(f"{writer}(): path must be a str or os.PathLike, not "
-                        f"{type(path).__name__}")
-    label = f"{writer}()"
-    check_outputs([(label, path)], [os.fspath(i) for i in inputs if i], {label: WRITERS[writer]})
-    return os.fspath(path)
-
-
-def _fit_inputs(outcome: Outcome) -> list[str]:
-    return [r.path for r in outcome.records] + sorted(set(outcome.params.sources.values()))
-
-
-class Covariance(NamedTuple):
-    """A covariance matrix with the names of its rows and columns."""
-
-    names: list[str]
-    matrix: np.ndarray
-
-
-@dataclass(frozen=True)
-class Fit:
-    """The result of one ``fit`` run: what ``-o``, ``--json`` and ``--report`` write.
-
-    Attributes
-    ----------
-    outcome : heli_id.experiments.outcome.Outcome
-        The run end to end (result, parameter set, records, provenance).
-    """
-
-    outcome: Outcome
-
-    @property
-    def experiment(self) -> str:
-        return self.outcome.experiment
-
-    @property
-    def parameters(self) -> dict:
-        """Identified parameters: name -> :class:`heli_id.io.params.Parameter` (value, unit,
-        stderr)."""
-        return dict(self.outcome.result.parameters)
-
-    @property
-    def values(self) -> dict[str, float]:
-        """name -> value, in the unit of :attr:`units`."""
-        return {k: p.value for k, p in self.outcome.result.parameters.items()}
-
-    @property
-    def stderr(self) -> dict[str, float | None]:
-        """name -> standard error (None where the experiment gives none)."""
-        return {k: p.stderr for k, p in self.outcome.result.parameters.items()}
-
-    @property
-    def units(self) -> dict[str, str]:
-        return {k: p.unit for k, p in self.outcome.result.parameters.items()}
-
-    @property
-    def covariance(self) -> Covariance:
-        """The covariance of the identified parameters that the fit correlates: ρ_ij·se_i·se_j
-        from the diagnostics' correlation matrix and the published standard errors (only
-        the variances where the experiment reports no correlation)."""
-        params = self.outcome.result.parameters
-        corr = self.diagnostics.get("correlation") or {}
-        names = [n for n in corr.get("names", []) if n in params]
-        if names:
-            idx = [corr["names"].index(n) for n in names]
-            C = np.asarray(corr["matrix"], float)[np.ix_(idx, idx)]
-        else:
-            names = [k for k, p in params.items() if p.stderr is not None]
-            C = np.eye(len(names))
-        se = np.array([params[n].stderr if params[n].stderr is not None else np.nan
-                       for n in names], float)
-        return Covariance(names, C * np.outer(se, se))
-
-    @property
-    def diagnostics(self) -> dict[str, Any]:
-        return self.outcome.result.diagnostics
-
-    @property
-    def warnings(self) -> list[str]:
-        return list(self.outcome.result.warnings)
-
-    @property
-    def notes(self) -> list[str]:
-        return list(self.outcome.result.notes)
-
-    def to_json(self) -> dict[str, Any]:
-        """The ``--json`` object (``interface.md``)."""
-        from heli_id.workflows.runner import json_document
-
-        return json_document(self.outcome)
-
-    def to_params(self, path: PathLike) -> None:
-        """Write the parameter file (``-o``): the identified parameters with the upstream ones
-        used and the provenance. An input's path is refused, as any name not ending in .toml."""
-        self.outcome.params.write(_output("to_params", path, _fit_inputs(self.outcome)))
-
-    def figures(self, draw: bool = True) -> list:
-        """The fit's figures, computed now (cost profiles included): matplotlib figures when
-        ``draw`` (closed in pyplot already: nothing stays open), else the figures as plain data."""
-        figs = self.outcome.figures()
-        if not draw:
-            return figs
-        from heli_id.report.pdf import draw_figures
-
-        return draw_figures(figs)
-
-    def report(self, path: PathLike) -> None:
-        """Write the PDF report (``--report``)."""
-        from heli_id.report.pdf import write_report
-
-        path = _output("report", path, _fit_inputs(self.outcome))
-        write_report(self.outcome.document(self.outcome.figures()), path)
-
-
 def run_fit(experiment: str, data: Paths, *, params: Paths | None = None,
             set: Mapping[str, Any] | None = None, init: Mapping[str, float] | None = None,
             options: Mapping[str, Any] | None = None, run: str | Sequence[str] | None = None,
             columns: str | None = None, var: str | None = None, rig: str | None = None,
             command: str | None = None, outputs: Sequence[PathLike | None] = ()) -> Fit:
-    """:func:`fit` with the experiment's options as one mapping, in the library's form
-    (repeatable ones joined by commas), the command line that reproduces the run, and the
+    """:func:`fit` with the experiment's options as one mapping (repeatable ones as lists of
+    names), the command line that reproduces the run, and the
     paths the caller will write (refused when they name an input). The command line calls
     this."""
     from heli_id.workflows.runner import run_experiment
@@ -279,10 +156,6 @@ def fit(experiment: str, data: Paths, params: Paths | None = None, **options) ->
     _check_types(f"fit({experiment!r})", options, experiment)
     _paths(data), _paths(params, "params")
     shared = {k: options.pop(k) for k in FIT_KEYWORDS if k in options}
-    repeatable = {o.name for o in experiments.get(experiment).all_options() if o.repeatable}
-    for k in repeatable & set(options):
-        v = options[k]
-        options[k] = v if isinstance(v, str) or v is None else ",".join(v)
     options = {k: v for k, v in options.items() if v is not None}
     return run_fit(experiment, data, params=params, options=options, **shared)
 
@@ -311,55 +184,6 @@ def load(path: PathLike, *, model: str | None = None):
     from heli_id import kinds
 
     return kinds.load(os.fspath(path), model=model)
-
-
-@dataclass(frozen=True)
-class Validation:
-    """The result of ``heli-id validate``: one validation record per record (``.records``,
-    each with ``.fit_percent``), residual tests, plots."""
-
-    validation: Any          # heli_id.kinds.base.Validation
-    inputs: tuple[str, ...] = ()      # the files it read (never written over)
-
-    @property
-    def diagnostics(self) -> dict[str, Any]:
-        return self.validation.diagnostics
-
-    @property
-    def records(self) -> list:
-        """The validation records (:class:`heli_id.solvers.validation_records.ValidationRecord`),
-        as ``heli-id validate --json`` lists them in ``diagnostics.validation``."""
-        return self.validation.records
-
-    @property
-    def fit_percent(self) -> dict:
-        """Fit % per output: of each model in a closed loop, else of the first record."""
-        d = self.diagnostics
-        return d.get("fit_percent_by_model") or d["fit_percent"]
-
-    @property
-    def warnings(self) -> list[str]:
-        return list(self.validation.warnings)
-
-    @property
-    def notes(self) -> list[str]:
-        return list(self.validation.notes)
-
-    def figures(self, draw: bool = True) -> list:
-        """The comparison figures: matplotlib figures when ``draw``, else plain data."""
-        figs = list(self.validation.figures)
-        if not draw:
-            return figs
-        from heli_id.report.pdf import draw_figures
-
-        return draw_figures(figs)
-
-    def report(self, path: PathLike) -> None:
-        """Write the PDF (``--report``): never over an input."""
-        from heli_id.io.atomic import check_outputs
-        from heli_id.report.pdf import write_report
-
-        write_report(self.validation.document(), _output("report", path, self.inputs))
 
 
 def validate(params: PathLike, data: Paths, *more: PathLike,
@@ -424,22 +248,6 @@ def validate(params: PathLike, data: Paths, *more: PathLike,
                                  if isinstance(p, (str, os.PathLike))))
 
 
-@dataclass(frozen=True)
-class Simulation:
-    """Simulated signals (``heli-id simulate``): name -> samples, ``t`` first."""
-
-    columns: dict[str, np.ndarray]
-    meta: dict[str, Any]
-    inputs: tuple[str, ...] = ()      # the files it read (never written over)
-
-    def to_csv(self, path: PathLike) -> None:
-        """Write them as the command's ``-o`` CSV (a .csv path that names no input)."""
-        from heli_id.io.atomic import check_outputs
-        from heli_id.io.csv import write_csv
-
-        write_csv(_output("to_csv", path, self.inputs), self.columns, self.meta)
-
-
 def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = None,
              model: str | None = None, resample: bool = False, setup: str = "standard",
              noise: bool = False, seed: int = 0, from_equilibrium: bool = False,
@@ -496,31 +304,9 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
     return Simulation(out, meta, sources)
 
 
-@dataclass(frozen=True)
-class LinearModel:
-    """A rig's model linearised at a setpoint (``heli-id model linearize``): the ``--json``
-    object as :attr:`data` (A, B, C, D, poles, transfer functions, couplings)."""
-
-    data: dict[str, Any]
-    inputs: tuple[str, ...] = ()      # the files it read (never written over)
-
-    @property
-    def poles(self) -> np.ndarray:
-        return np.array([complex(re, im) for re, im in self.data["poles"]])
-
-    def to_mat(self, path: PathLike) -> None:
-        """Write it as a MATLAB .mat file (``-o``)."""
-        from heli_id.models import rig as rigmodel
-
-        d = self.data
-        if "gains" in d and "v_f" in d.get("setpoint", {}):
-            d = {**d, "setpoint": {"elev": 0.0, "u1": d["setpoint"]["v_f"],
-                                   "u2": d["setpoint"]["v_b"]}}
-        rigmodel.save_mat(d, _output("to_mat", path, self.inputs))
-
-
 def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = None,
-              setup: str = "standard", typical: bool = False) -> LinearModel:
+              setup: str = "standard", typical: bool = False,
+              typical_hint: str = "pass typical=True") -> LinearModel:
     """Linearise a rig's model (``heli-id model linearize``): the CE150 at a setpoint, a
     Quanser parameter file at hover.
 
@@ -551,9 +337,108 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
         return LinearModel(rigmodel.linearize_quanser(rig), (rig,))
     if elev is not None and u1 is not None:
         raise TypeError("give elev or u1, not both")
-    m = rigmodel.load_rig(rig, setup, typical, "pass typical=True")
-    return LinearModel(rigmodel.linearize(m, elev=elev, u1=u1), (rig,))
+    m = rigmodel.load_rig(rig, setup, typical, typical_hint)
+    return LinearModel(rigmodel.linearize(m, elev=elev, u1=u1), (rig,),
+                       rigmodel.typical_text(m))
 
 
-__all__ = ["Covariance", "Fit", "LinearModel", "Simulation", "Validation", "fit", "fit_greybox",
-           "fit_tf", "linearize", "load", "option_names", "run_fit", "simulate", "validate"]
+# ------------------------------------------------------------------ the other commands
+def merge_params(files: Paths) -> Parameters:
+    """Parameter files merged in order, later values winning, provenance kept (``heli-id
+    params merge``): ``.params``, ``.to_params(path)``."""
+    from heli_id.io.params import merge_params as merge
+
+    paths = _paths(files, "files")
+    return Parameters(merge(paths), tuple(paths))
+
+
+def convert(sources: Sequence[str], *, resample: float | None = None, var: str | None = None,
+            set: Mapping[str, Any] | None = None) -> Joined:
+    """Logs that share a time vector (or put on one with ``resample`` [s]) joined into one
+    record (``heli-id convert FILE[:COLUMNS]...``): ``.columns``, ``.meta``, ``.left_out``,
+    ``.write(path)``."""
+    from heli_id.io.convert import join, left_out, parse_source
+
+    sources = [os.fspath(x) for x in sources]
+    cols, meta, recs = join(sources, resample=resample, var=var, sets=dict(set or {}))
+    return Joined(cols, meta, recs, left_out(sources, recs, var),
+                  tuple(parse_source(x)[0] for x in sources))
+
+
+def excite(signal: str, *, duration: float, amplitude: float, dt: float = 0.01,
+           offset: float = 0.0, column: str = "u1", **options) -> Signal:
+    """An identification input (``heli-id excite prbs|multisine``): ``signal`` "prbs" (keywords
+    ``clock``, ``bits``, ``seed``) or "multisine" (``f_min``, ``f_max``, ``period``, ``odd``);
+    every option checked as the command checks it. ``.to_csv(path)``, ``.report(path)``."""
+    from heli_id.simulation import excitation as ex
+
+    known = {"prbs": ("clock", "bits", "seed"), "multisine": ("f_min", "f_max", "period", "odd")}
+    if signal not in known:
+        raise TypeError(f"excite(): signal must be 'prbs' or 'multisine', not {signal!r}")
+    _refuse_unknown(f"excite({signal!r})", options, known[signal])
+    checked = {k: options.get(k) for k in known[signal] if k not in ("bits", "seed", "odd")}
+    ex.check_signal(f"excite {signal}", duration=duration, dt=dt, amplitude=amplitude,
+                    offset=offset, column=column, **checked)
+    if signal == "prbs":
+        seed = options.get("seed", 1)
+        t, u = ex.prbs(duration, dt, options["clock"], amplitude, offset,
+                       bits=options.get("bits"), seed=seed)
+        meta = {"signal": "prbs", "clock": options["clock"], "amplitude": amplitude,
+                "offset": offset, "seed": seed}
+    else:
+        period = options.get("period") or duration
+        t, u = ex.multisine(duration, dt, options["f_min"], options["f_max"], amplitude, offset,
+                            period, bool(options.get("odd")))
+        meta = {"signal": "multisine", "f_min": options["f_min"], "f_max": options["f_max"],
+                "amplitude": amplitude, "offset": offset, "period": period,
+                "odd": bool(options.get("odd"))}
+    return Signal(t, u, column, signal, meta)
+
+
+def sampling(rig: PathLike, *, elev: float | None = None, u1: float | None = None,
+             setup: str = "standard", typical: bool = False,
+             typical_hint: str = "pass typical=True") -> Sampling:
+    """The manual's two sampling-period rules per channel of a CE150 parameter file and one
+    recommended Ts (``heli-id sampling``): ``.summary``, ``.report(path)``."""
+    from heli_id.models import ce150
+    from heli_id.models import rig as rigmodel
+
+    m = rigmodel.load_rig(os.fspath(rig), setup, typical, typical_hint)
+    if elev is None and u1 is None:
+        u1 = 0.5
+    return Sampling(m, ce150.analyse(m.values, elev=elev, u1=u1, config=m.config))
+
+
+def batch(manifests: Paths, *, out: PathLike = "batch", jobs: int = 1,
+          scheduler: str | None = None, force: bool = False, baseline: PathLike | None = None,
+          drift_sigma: float = 3.0, tls: Mapping[str, str] | None = None, progress=None) -> list:
+    """A lab's rigs at once (``heli-id batch``): one result per rig (``.rig_id``,
+    ``.statuses``, ``.params_path``, ``.drift``)."""
+    from heli_id.workflows.batch import run_batch
+
+    return run_batch(_paths(manifests, "manifests"), os.fspath(out), jobs=jobs,
+                     scheduler=scheduler, force=force,
+                     baseline=os.fspath(baseline) if baseline else None,
+                     drift_sigma=drift_sigma, progress=progress, tls=dict(tls) if tls else None)
+
+
+def demo(out: PathLike = "reports"):
+    """The bundled rigs end to end into ``out`` (``heli-id demo``): the lines it prints, one
+    at a time as each part is done (an iterator)."""
+    from heli_id.workflows.demo import run_demo
+
+    return run_demo(os.fspath(out))
+
+
+def report(files: Paths, output: PathLike, *, title: str | None = None) -> int:
+    """Parameter files composed into one PDF with a contents page (``heli-id report``): the
+    number of parts written."""
+    from heli_id.workflows.lab_report import lab_report
+
+    return lab_report(_paths(files, "files"), os.fspath(output), title)
+
+
+__all__ = ["Covariance", "Fit", "Joined", "LinearModel", "Parameters", "Sampling", "Signal",
+           "Simulation", "Validation", "batch", "convert", "demo", "excite", "fit",
+           "fit_greybox", "fit_tf", "linearize", "load", "merge_params", "option_names",
+           "report", "run_fit", "sampling", "simulate", "validate"]

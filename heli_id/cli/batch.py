@@ -57,7 +57,8 @@ def batch(manifests, jobs, scheduler, tls_ca_file, tls_cert, tls_key, out, force
           drift_sigma):
     """Identify every rig of the manifests: runs ordered by their parameter dependencies, each
     fed what was identified before it; failures isolated (exit 1 if any)."""
-    from heli_id.workflows.batch import plain_tcp_warning, run_batch, sigma_text
+    from heli_id import api
+    from heli_id.workflows.batch import plain_tcp_warning, sigma_text
 
     tls = {k: v for k, v in (("ca_file", tls_ca_file), ("cert", tls_cert), ("key", tls_key)) if v}
     if tls and not scheduler:
@@ -66,7 +67,7 @@ def batch(manifests, jobs, scheduler, tls_ca_file, tls_cert, tls_key, out, force
     if warning:
         click.echo(f"heli-id: warning: {warning}", err=True)
     prog = Progress()
-    results = run_batch(list(manifests), out, jobs=jobs, scheduler=scheduler, force=force,
+    results = api.batch(list(manifests), out=out, jobs=jobs, scheduler=scheduler, force=force,
                         baseline=baseline, drift_sigma=drift_sigma, progress=prog, tls=tls or None)
     prog.close()
     bad = 0

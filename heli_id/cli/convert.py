@@ -20,18 +20,18 @@ from heli_id.cli.common import handle_errors, parse_pairs
 @handle_errors
 def convert(sources, output, var, resample, sets):
     """Join logs that share a time vector into one record (CSV or HDF5)."""
-    from heli_id.io.convert import join, parse_source, write
+    from heli_id import api
     from heli_id.io.atomic import check_outputs
+    from heli_id.io.convert import parse_source
 
     check_outputs([("-o", output)], [parse_source(s)[0] for s in sources],
                   {"-o": (".csv", ".h5", ".hdf5")})
-    from heli_id.io.convert import left_out
-
-    cols, meta, recs = join(sources, resample=resample, var=var, sets=parse_pairs(sets, "--set"))
-    dropped = left_out(sources, recs, var)
-    write(output, cols, meta)
+    joined = api.convert(list(sources), resample=resample, var=var,
+                         set=parse_pairs(sets, "--set"))
+    joined.write(output)
+    cols, dropped = joined.columns, joined.left_out
     n = len(next(iter(cols.values())))
     click.echo(f"wrote {output}: {n} samples, columns {', '.join(cols)} (from "
-               f"{', '.join(r.meta.get('mat_layout', r.path) for r in recs)})")
+               f"{', '.join(r.meta.get('mat_layout', r.path) for r in joined.records)})")
     if dropped:
         click.echo(f"heli-id: warning: left out of {output}: {'; '.join(dropped)}", err=True)

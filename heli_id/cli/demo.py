@@ -19,11 +19,13 @@ from heli_id.cli.common import handle_errors
 def demo(out, manifests_dir):
     """Identify the bundled rigs (a CE150, a Quanser, the twin rotor's thrust table) end to end
     through the batch runner and write parameter files and reports."""
-    from heli_id.workflows.demo import run_demo, write_manifests
+    from heli_id import api
 
     if manifests_dir:
+        from heli_id.workflows.demo import write_manifests
+
         for p in write_manifests(manifests_dir, "datasets"):
             click.echo(f"  {p}")
         return
-    for line in run_demo(out):
+    for line in api.demo(out):
         click.echo(line)

@@ -29,31 +29,19 @@ def excite():
     """Input signals to drive a rig for identification."""
 
 
-def _check(output, report, command: str, **options) -> None:
-    from heli_id.io.atomic import check_outputs
-    from heli_id.simulation.excitation import check_signal
-
-    check_signal(command, **options)
-    check_outputs([("-o", output), ("--report", report)],
-                  suffixes={"-o": (".csv",), "--report": (".pdf",)})
-
-
-def _write(t, u, column, output, report, meta, kind):
+def _write(signal, output, report) -> None:
     import numpy as np
 
-    from heli_id.io.csv import write_csv
+    from heli_id.io.atomic import check_outputs
 
-    if np.any(np.abs(u) > 1 + 1e-12) and column in ("u1", "u2"):
+    check_outputs([("-o", output), ("--report", report)],
+                  suffixes={"-o": (".csv",), "--report": (".pdf",)})
+    if np.any(np.abs(signal.u) > 1 + 1e-12) and signal.column in ("u1", "u2"):
         click.echo("heli-id: warning: the signal exceeds the ±1 MU saturation", err=True)
-    write_csv(output, {"t": t, column: u}, meta)
-    written = [output]
+    signal.to_csv(output)
     if report:
-        from heli_id.simulation.excitation import signal_document
-        from heli_id.report import write_report
-
-        write_report(signal_document(t, u, column, kind, meta, command_line()), report)
-        written.append(report)
-    click.echo(f"wrote {', '.join(written)} ({t.size} samples)")
+        signal.report(report, command_line())
+    click.echo(f"wrote {', '.join(p for p in (output, report) if p)} ({signal.t.size} samples)")
 
 
 @excite.command()
@@ -65,13 +53,10 @@ def _write(t, u, column, output, report, meta, kind):
 @handle_errors
 def prbs(amplitude, offset, duration, dt, column, output, report, clock, bits, seed):
     """Maximum-length pseudo-random binary sequence (flat spectrum up to ~0.44/clock Hz)."""
-    from heli_id.simulation.excitation import prbs as make
+    from heli_id import api
 
-    _check(output, report, "excite prbs", duration=duration, dt=dt, amplitude=amplitude,
-           offset=offset, column=column, clock=clock)
-    t, u = make(duration, dt, clock, amplitude, offset, bits=bits, seed=seed)
-    _write(t, u, column, output, report, {"signal": "prbs", "clock": clock, "amplitude": amplitude,
-                                          "offset": offset, "seed": seed}, "prbs")
+    _write(api.excite("prbs", duration=duration, dt=dt, amplitude=amplitude, offset=offset,
+                      column=column, clock=clock, bits=bits, seed=seed), output, report)
 
 
 @excite.command()
@@ -87,16 +72,12 @@ def multisine(amplitude, offset, duration, dt, column, output, report, f_min, f_
               odd):
     """Schroeder-phased multisine over a frequency band (low crest factor). The CSV's
     metadata carry its ``period`` [s]: ``fit frf`` averages over the periods."""
-    from heli_id.simulation.excitation import multisine as make
+    from heli_id import api
 
-    _check(output, report, "excite multisine", duration=duration, dt=dt, amplitude=amplitude,
-           offset=offset, column=column, f_min=f_min, f_max=f_max, period=period)
-    period = duration if period is None else period
-    t, u = make(duration, dt, f_min, f_max, amplitude, offset, period, odd)
-    periods = duration / period
+    sig = api.excite("multisine", duration=duration, dt=dt, amplitude=amplitude, offset=offset,
+                     column=column, f_min=f_min, f_max=f_max, period=period, odd=odd)
+    periods = duration / sig.meta["period"]
     if abs(periods - round(periods)) > 1e-9 * max(periods, 1):
         click.echo(f"heli-id: warning: the duration holds {periods:.3g} periods: fit frf "
                    "averages over whole periods only", err=True)
-    _write(t, u, column, output, report, {"signal": "multisine", "f_min": f_min, "f_max": f_max,
-                                          "amplitude": amplitude, "offset": offset,
-                                          "period": period, "odd": odd}, "multisine")
+    _write(sig, output, report)

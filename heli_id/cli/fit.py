@@ -128,15 +128,6 @@ def _draw(draw, outcome, report_path, figures, name: str, fig_format: str) -> li
     return draw.write_figures(figs, figures, name, fig_format) if figures else []
 
 
-def _table(name: str, kw: dict):
-    """The body of an experiment whose -o is a CSV table (fit frf)."""
-    from heli_id.cli.frf import run_table
-
-    keys = ("sets", "inits", "out_file", "report", "no_report", "as_json", "runs", "columns",
-            "var", "figures", "fig_format", "exp_opts", "params", "rig")
-    return run_table(name, kw["data"], **{k: kw[k] for k in keys})
-
-
 def make_command(name: str) -> click.Command:
     exp = experiments.get(name)
 
@@ -156,11 +147,16 @@ def make_command(name: str) -> click.Command:
         from heli_id.workflows.runner import json_document
 
         for k in {o.name for o in exp.all_options() if o.repeatable} & set(exp_opts):
-            exp_opts[k] = ",".join(exp_opts[k]) if exp_opts[k] else None
+            exp_opts[k] = list(exp_opts[k]) or None       # repeated: a list, end to end
         exp_opts = {k: v for k, v in exp_opts.items() if v is not None}
 
         if getattr(exp, "csv_output", False):          # fit frf: a table, no parameter file
-            return _table(name, dict(locals(), out_file=output))
+            from heli_id.cli.frf import run_table
+
+            return run_table(name, data, sets=sets, inits=inits, out_file=output,
+                             report=report, no_report=no_report, as_json=as_json, runs=runs,
+                             columns=columns, var=var, figures=figures, fig_format=fig_format,
+                             exp_opts=exp_opts, params=params, rig=rig)
         if report and no_report:
             raise click.UsageError("--report and --no-report exclude each other")
         if output and not output.lower().endswith(".toml"):

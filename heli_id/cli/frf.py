@@ -11,12 +11,13 @@ import click
 
 def run_table(name, data, *, sets, inits, out_file, report, no_report, as_json, runs, columns,
               var, figures, fig_format, exp_opts, params, rig):
+    from heli_id import api
     from heli_id.errors import InputError
-    from heli_id.kinds.frf.experiment import json_document, table
     from heli_id.io.atomic import check_outputs
-    from heli_id.io.csv import write_csv
+    from heli_id.io.plain import json_safe
+    from heli_id.kinds.frf.experiment import json_document
     from heli_id.report.background import drawer
-    from heli_id.workflows.runner import json_safe, refuse_overwriting, run_experiment
+    from heli_id.workflows.runner import refuse_overwriting
 
     from heli_id.cli.common import command_line, parse_init, parse_pairs
 
@@ -31,18 +32,18 @@ def run_table(name, data, *, sets, inits, out_file, report, no_report, as_json, 
     check_outputs([("-o", out_file), ("--report", report_path), ("--figures", figures)],
                   list(data) + list(params), {"--report": (".pdf",)}, ("--figures",))
     with drawer(report_path or figures) as draw:
-        outcome = run_experiment(name, data, params=params, sets=parse_pairs(sets, "--set"),
-                                 init=parse_init(inits), options=exp_opts, run=list(runs),
-                                 rig=rig, command=command_line(),
-                                 outputs=[out_file, report_path], columns=columns, var=var)
+        fit = api.run_fit(name, data, params=params, set=parse_pairs(sets, "--set"),
+                          init=parse_init(inits), options=exp_opts, run=list(runs), rig=rig,
+                          command=command_line(), outputs=[out_file, report_path],
+                          columns=columns, var=var)
+        outcome = fit.outcome
         figs = outcome.figures() if (report_path or figures) else []
         if report_path:
             draw.write_report(outcome.document(figs), report_path)
         written_figs = draw.write_figures(figs, figures, name, fig_format) if figures else []
     r = outcome.result
     if out_file:
-        cols, meta = table(r)
-        write_csv(out_file, cols, meta)
+        fit.to_table(out_file)
     if as_json:
         click.echo(json.dumps(json_safe(json_document(r)), allow_nan=False))
     else:

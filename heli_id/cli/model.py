@@ -57,25 +57,25 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
     """Equilibrium, exact-Jacobian linearisation (A, B, C, D), the 2×2 transfer matrix, poles,
     zeros, static gains and the relative size of the couplings (CE150); for a Quanser parameter
     file, the linearisation at hover in the K1, K2, K3 form."""
-    from heli_id.models import rig as rigmodel
+    from heli_id import api
+    from heli_id.io.atomic import check_outputs
+    from heli_id.models.rig import rig_kind
     from heli_id.workflows.runner import json_safe
 
     if elev is not None and u1 is not None:
         raise click.UsageError("give --elev or --u1, not both")
-    from heli_id.io.atomic import check_outputs
-
     check_outputs([("-o", output)], [rig], {"-o": (".mat",)})
-    if rigmodel.rig_kind(rig) == "quanser":
+    if rig_kind(rig) == "quanser":
         if elev is not None or u1 is not None:
             raise click.UsageError("the Quanser helicopter is linearised at hover "
                                    "(no --elev or --u1)")
         if report or frf_path:
             raise click.UsageError("--report and --frf draw the CE150's channels; the Quanser "
                                    "linearisation has no report yet")
-        res = rigmodel.linearize_quanser(rig)
+        lin = api.linearize(rig)
+        res = lin.data
         if output:
-            rigmodel.save_mat({**res, "setpoint": {"elev": 0.0, "u1": res["setpoint"]["v_f"],
-                                                   "u2": res["setpoint"]["v_b"]}}, output)
+            lin.to_mat(output)
         if as_json:
             click.echo(json.dumps(json_safe(res), allow_nan=False))
         else:
@@ -88,18 +88,14 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
                                "--report FILE.pdf too")
     check_outputs([("-o", output), ("--report", report)], [rig] + ([frf_path] if frf_path else []),
                   {"-o": (".mat",), "--report": (".pdf",)})
-    m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
-    note_typical(m)
-    res = rigmodel.linearize(m, elev=elev, u1=u1)
-    notes = []
-    if report:
-        from heli_id.report import write_report
-        from heli_id.workflows.linearize import linear_document
-
-        doc, notes = linear_document(res, command_line(), frf_path)
-        write_report(doc, report)
+    lin = api.linearize(rig, elev=elev, u1=u1, setup=setup, typical=typical,
+                        typical_hint=TYPICAL_HINT)
+    if lin.typical:
+        click.echo(f"heli-id: note: {lin.typical}", err=True)
+    res = lin.data
+    notes = lin.report(report, frf=frf_path, command=command_line()) if report else []
     if output:
-        rigmodel.save_mat(res, output)
+        lin.to_mat(output)
     if as_json:
         click.echo(json.dumps(json_safe(res), allow_nan=False))
         return
@@ -130,22 +126,20 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
 def sampling(rig, elev, u1, setup, typical, report, as_json):
     """Sampling period from the Bode magnitude (3 % of peak = Nyquist) and from step responses
     (rise time over 4-10 samples), for every input-output pair (manual chapter 4)."""
-    from heli_id.models import rig as rigmodel
-    from heli_id.models import ce150
+    from heli_id import api
+    from heli_id.io.atomic import check_outputs
     from heli_id.report.background import drawer
     from heli_id.workflows.runner import json_safe
 
-    from heli_id.io.atomic import check_outputs
-
     check_outputs([("--report", report)], [rig], {"--report": (".pdf",)})
-    m = rigmodel.load_rig(rig, setup, typical, TYPICAL_HINT)
-    note_typical(m)
-    if elev is None and u1 is None:
-        u1 = 0.5
     with drawer(report) as draw:                # matplotlib loads while the model is analysed
-        an = ce150.analyse(m.values, elev=elev, u1=u1, config=m.config)
+        an = api.sampling(rig, elev=elev, u1=u1, setup=setup, typical=typical,
+                          typical_hint=TYPICAL_HINT)
+        note_typical(an.rig)
         if report:
-            draw.write_report(rigmodel.sampling_document(m, an, command_line()), report)
+            from heli_id.models.rig import sampling_document
+
+            draw.write_report(sampling_document(an.rig, an.analysis, command_line()), report)
     res = an.summary
     rules = res["sampling"]
     rec = res["recommended_sampling"]

@@ -19,10 +19,11 @@ def params():
 @handle_errors
 def merge(files, output):
     """Merge parameter files in order (later values win; provenance kept)."""
+    from heli_id import api
     from heli_id.io.atomic import check_outputs
-    from heli_id.io.params import merge_params
 
     check_outputs([("-o", output)], list(files), {"-o": (".toml",)})
-    merged = merge_params(files)
-    merged.write(output)
-    click.echo(f"merged {len(files)} file(s), {len(merged.parameters)} parameters -> {output}")
+    merged = api.merge_params(list(files))
+    merged.to_params(output)
+    click.echo(f"merged {len(files)} file(s), {len(merged.params.parameters)} parameters -> "
+               f"{output}")

@@ -20,8 +20,8 @@ def report(files, output, title):
     tests in words, the warnings) and its appendix, rebuilt from the file's provenance; a
     bookmark per part, every page numbered. The figures need the records: they are in each
     fit's own report (--report)."""
-    from heli_id.workflows.lab_report import lab_report
+    from heli_id import api
 
-    n = lab_report(list(files), output, title)
+    n = api.report(list(files), output, title=title)
     click.echo(f"wrote {output} ({n} part{'s' if n != 1 else ''} from {len(files)} file"
                f"{'s' if len(files) != 1 else ''})")

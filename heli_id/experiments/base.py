@@ -34,6 +34,15 @@ class ParamSpec:
     description: str
 
 
+def names(value: Any) -> list[str]:
+    """The names of a repeatable option: a list (or tuple) of str, or one str whose names
+    are comma separated (the interface's ``--output a,b`` and a manifest's ``"a,b"``)."""
+    if value is None:
+        return []
+    parts = [value] if isinstance(value, str) else list(value)
+    return [n.strip() for p in parts for n in str(p).split(",") if n.strip()]
+
+
 @dataclass(frozen=True)
 class Option:
     """One experiment option (``--name`` on the command line, ``options`` in manifests)."""
@@ -48,10 +57,17 @@ class Option:
     #                              bundled name (no '.' nor '/'): manifests resolve the former
     multiple: bool = False       # repeatable: a list of values (one value is a list of one)
     repeatable: bool = False     # given several times on the command line (--input u1
-    #                              --input u2), joined by commas for the experiment
+    #                              --input u2; a str "u1,u2" from a manifest too): a list
+    #                              of names (:func:`names`) end to end
     bounds: tuple[float, float] | None = None    # a number's range (sizes a run can afford)
 
     def coerce(self, value: Any, experiment: str) -> Any:
+        if self.repeatable:
+            if not isinstance(value, (str, list, tuple)) or not all(
+                    isinstance(v, str) for v in ([value] if isinstance(value, str) else value)):
+                raise InputError(f"{experiment}: option '{self.name}' = {value!r}: give names "
+                                 "(a str, or a list of str)")
+            return names(value)
         if self.multiple:
             values = list(value) if isinstance(value, (list, tuple)) else [value]
             return [replace(self, multiple=False).coerce(v, experiment) for v in values]

@@ -21,7 +21,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.experiments.base import Option
+from heli_id.experiments.base import Option, names
 from heli_id.solvers.validation_records import ValidationRecord
 from heli_id.report.figures import Figure, Series
 
@@ -102,7 +102,7 @@ def check_signals(experiment: str, options: Mapping[str, Any]) -> None:
     an output, none the time column (a model of ``t``, or of u1 from u1, is no model)."""
     seen: dict[str, str] = {}
     for key in ("input", "output"):
-        for name in (s.strip() for s in str(options.get(key) or "").split(",")):
+        for name in names(options.get(key)):
             if not name:
                 continue
             if name == "t":
@@ -119,8 +119,7 @@ def check_columns(rec, experiment: str, options: Mapping[str, Any]) -> None:
     lists the columns."""
     check_signals(experiment, options)
     for key in ("input", "output"):
-        names = [s.strip() for s in str(options.get(key) or "").split(",") if s.strip()]
-        for name in names:
+        for name in names(options.get(key)):
             if rec.has(name):
                 continue
             cols = ", ".join(c for c in list(rec.columns) + list(rec.text) if c != "t")
@@ -129,7 +128,7 @@ def check_columns(rec, experiment: str, options: Mapping[str, Any]) -> None:
                                  f"--{key}): name the {key} signal with --{key} (the log's "
                                  f"columns: {cols})")
             raise rec.missing([name])
-    for name in (s.strip() for s in str(options.get("output") or "").split(",")):
+    for name in names(options.get("output")):
         y = rec.columns.get(name)
         if y is not None and y.size and np.all(y == y[0]):
             raise InputError(f"{rec.label}: column '{name}' is constant ({y[0]:g}): an output "

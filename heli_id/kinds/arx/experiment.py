@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.base import Experiment, ExperimentResult, Option
+from heli_id.experiments.base import Experiment, ExperimentResult, Option, names
 from heli_id.kinds.arx.estimator import (decimation_auto, downsample, fit_arx, fit_arx_iv, order_table,
                                          parse_range)
 from heli_id.kinds.validating import (check_columns, record_figure,
@@ -329,8 +329,7 @@ class Arx(Experiment):
                      f"held-out last {100 * h:.0f} % of the record (simulated from its start)")
 
     def _fit(self, records, upstream, options, init):
-        inputs = [s.strip() for s in options["input"].split(",") if s.strip()]
-        outputs = [s.strip() for s in options["output"].split(",") if s.strip()]
+        inputs, outputs = names(options["input"]), names(options["output"])
         if not inputs or not outputs:
             raise InputError("arx: give at least one --input and one --output")
         if len(records) != 1:

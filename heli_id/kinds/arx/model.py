@@ -34,6 +34,7 @@ class ArxModel(StoredModel):
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "ArxModel":
+        from heli_id.experiments.base import names
         from heli_id.kinds.arx.experiment import Arx, stored_arx
 
         params, path = as_params(source)
@@ -44,8 +45,7 @@ class ArxModel(StoredModel):
             raise InputError(f"{path}: not a fit arx parameter file (no arx provenance entry)")
         opts = dict(Arx().resolve_options(prov.get("options") or {}))
         diag = prov.get("diagnostics") or {}
-        inputs = [s.strip() for s in str(opts["input"]).split(",") if s.strip()]
-        outputs = [s.strip() for s in str(opts["output"]).split(",") if s.strip()]
+        inputs, outputs = names(opts["input"]), names(opts["output"])
         A, B = {}, {}
         for o in outputs:
             A[o], Bs = stored_arx(path, params, o, inputs)

@@ -62,7 +62,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
-                                      fit_diagnostics)
+                                      fit_diagnostics, names)
 from heli_id.kinds.validating import (record_figure, validate_options,
                                       validation_inputs, x0_mode)
 from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, residual_weights,
@@ -256,7 +256,7 @@ class GreyBox(Experiment):
 
     def _start(self, model, upstream, options, init):
         """Start values (model file, then --params, then --init) and the fitted names."""
-        fix = {s.strip() for s in str(options["fix"] or "").split(",") if s.strip()}
+        fix = set(names(options["fix"]))
         unknown = sorted(fix - set(model.parameters) - set(self.init_names(options)))
         if unknown:
             raise InputError(f"greybox: --fix {unknown[0]}: the model has no such parameter "
@@ -512,7 +512,7 @@ def state_starts(model, options, init) -> tuple[dict[int, float], set[int]]:
         return None
 
     values = {index(k): float(v) for k, v in init.items() if index(k) is not None}
-    fix = {s.strip() for s in str(options["fix"] or "").split(",") if s.strip()}
+    fix = set(names(options["fix"]))
     held = {index(k) for k in fix} - {None}
     for i, v in values.items():
         lo, hi = model.state_bounds[i]

@@ -39,7 +39,7 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.kinds.validating import (check_columns,
                                       validate_options, window_of, x0_mode)
-from heli_id.experiments.base import Experiment, ExperimentResult, Option
+from heli_id.experiments.base import Experiment, ExperimentResult, Option, names
 from heli_id.solvers.validation_records import carry_over_warnings, validation_record
 from heli_id.solvers.residuals import Trace, check_simulation, cross_correlation_test
 from heli_id.io.params import Parameter
@@ -49,7 +49,7 @@ MAX_DELAY_S = 0.5
 
 
 def _names(value) -> list[str]:
-    return [s.strip() for s in str(value or "").split(",") if s.strip()]
+    return names(value)
 
 
 def parse_order(text: str) -> list[int]:

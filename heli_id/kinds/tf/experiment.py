@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from heli_id.errors import FitError, InputError, plural
-from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics
+from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics, names
 from heli_id.kinds.validating import (check_columns, record_figure, same_sample_time,
                                       validate_options, validation_inputs, x0_mode)
 from heli_id.solvers.residuals import Trace, check_simulation, residual_input_lag
@@ -40,7 +40,7 @@ from heli_id.report.figures import pole_zero_figure, simulation_figures
 
 
 def _names(options, key) -> list[str]:
-    return [s.strip() for s in str(options[key] or "").split(",") if s.strip()]
+    return names(options[key])
 
 
 def coefficient_units(yu: str, uu: str, N: int, M: int) -> tuple[list[str], list[str]]:

@@ -31,9 +31,9 @@ class Channel:
 
 
 def _names(text) -> list[str]:
-    if isinstance(text, (list, tuple)):
-        return [str(s).strip() for s in text if str(s).strip()]
-    return [s.strip() for s in str(text or "").split(",") if s.strip()]
+    from heli_id.experiments.base import names
+
+    return names(text)
 
 
 @dataclass(frozen=True, kw_only=True)
