@@ -134,8 +134,8 @@ def _print(out, as_json: bool, report) -> None:
     d = out.diagnostics
     if as_json:
         click.echo(json.dumps({"experiment": "validate", "diagnostics": d}, allow_nan=False))
-    elif "fit_percent_by_model" in d:
-        for model, fits in d["fit_percent_by_model"].items():
+    elif out.closed_loop:
+        for model, fits in out.closed_loop.items():
             click.echo(f"  {model}: " + ", ".join(f"{k} fit {v:.2f} %" for k, v in fits.items())
                        + " (closed loop)")
     else:

@@ -56,6 +56,18 @@ class Validation:
     paired: bool = False
 
     @property
+    def closed_loop(self) -> dict[str, dict[str, float]] | None:
+        """In a closed loop (``--controller``): each model's fit % of every loop signal,
+        the main model first; None open loop."""
+        return self.diagnostics.get("fit_percent_by_model")
+
+    @property
+    def fit_percent(self) -> dict[str, float]:
+        """Fit % per output: the main model's in a closed loop, else the first record's."""
+        return self.closed_loop[next(iter(self.closed_loop))] if self.closed_loop else \
+            self.diagnostics["fit_percent"]
+
+    @property
     def records(self) -> list[ValidationRecord]:
         """The validation records, one per record (per run of a log), in order."""
         return [ValidationRecord.from_json(r) for r in self.diagnostics.get("validation") or []]

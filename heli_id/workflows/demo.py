@@ -125,7 +125,7 @@ def _closed_loop(result, manifests) -> Iterator[str]:
                                      f"--controller {pid} --linear")
     path = os.path.join(os.path.dirname(result.params_path), "closed_loop.pdf")
     write_report(v.document(), path)
-    for model, fits in v.diagnostics["fit_percent_by_model"].items():
+    for model, fits in v.closed_loop.items():
         yield (f"  closed loop, {model}: " + ", ".join(f"{k} {f:.1f} %" for k, f in fits.items())
                + f" ({path})")
 

@@ -174,8 +174,7 @@ class Validation:
     @property
     def fit_percent(self) -> dict:
         """Fit % per output: of each model in a closed loop, else of the first record."""
-        d = self.diagnostics
-        return d.get("fit_percent_by_model") or d["fit_percent"]
+        return self.validation.closed_loop or self.validation.fit_percent
 
     @property
     def warnings(self) -> list[str]:
