@@ -106,7 +106,7 @@ def _per_output(v, out: str, many: bool):
 def tf_model(f: Facts) -> ModelText:
     """``y(s)/u(s) = (b₀ s^M + … + b_M) / (s^N + a₁ s^(N−1) + … + a_N) · e^(−τ s)``, each
     coefficient ± its standard error, then the poles and zeros."""
-    outs, inp = outputs_of(f) or ["y"], str(f.options.get("input", "u1"))
+    outs, inp = outputs_of(f) or ["y"], (names(f.options.get("input")) or ["u1"])[0]
     many, d = len(outs) > 1, f.diagnostics
     lines, tables = [], []
     for out in outs:

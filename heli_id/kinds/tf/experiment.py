@@ -154,10 +154,11 @@ class TransferFunction(Experiment):
 
     def _fit(self, records, upstream, options, init):
         N, M, delay = self._check(options)
-        inp, outs = options["input"], _names(options, "output")
-        if "," in str(inp):
-            raise InputError(f"tf: --input {inp}: a transfer function has one input (for several "
-                             "inputs, fit arx takes --input a,b)")
+        ins, outs = _names(options, "input"), _names(options, "output")
+        if len(ins) != 1:
+            raise InputError(f"tf: --input {','.join(ins)}: a transfer function has one input "
+                             "(for several inputs, fit arx takes --input a,b)")
+        inp = ins[0]
         rec = self.one_record(records, "estimation record")
         span = float(np.ptp(rec.signal("t"))) if "t" in rec.columns else 0.0
         if delay != "estimate" and span and delay >= span:
