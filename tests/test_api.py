@@ -89,14 +89,17 @@ def functions_with_kwargs():
 
 
 def test_every_kwargs_function_is_checked():
-    assert {n for n, _ in functions_with_kwargs()} == {"fit", "fit_tf", "fit_greybox"}
+    assert {n for n, _ in functions_with_kwargs()} == {"fit", "fit_tf", "fit_greybox", "excite"}
 
 
 @pytest.mark.parametrize("name, fn", functions_with_kwargs())
 def test_unknown_keywords_refused(name, fn, tmp_path):
     args = ("tf", tmp_path / "none.csv") if name == "fit" else (tmp_path / "none.csv",)
+    kw = {}
+    if name == "excite":
+        args, kw = ("prbs",), {"duration": 1.0, "amplitude": 0.1, "clock": 0.1}
     with pytest.raises(TypeError, match="unexpected keyword argument 'no_such_option'"):
-        fn(*args, no_such_option=1)
+        fn(*args, no_such_option=1, **kw)
 
 
 def test_public_functions_have_numpydoc_docstrings():
