@@ -25,6 +25,7 @@ import numpy as np
 
 from heli_id import experiments
 from heli_id.experiments.outcome import Outcome  # noqa: F401 (Fit.outcome's type)
+from heli_id.kinds.rig.model import rig_file
 from heli_id.workflows.results import (Covariance, Fit, Joined, LinearModel,  # noqa: F401
                                       Parameters, Sampling, Signal, Simulation, Validation,
                                       checked_output)
@@ -337,7 +338,7 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
         return LinearModel(rigmodel.linearize_quanser(rig), (rig,))
     if elev is not None and u1 is not None:
         raise TypeError("give elev or u1, not both")
-    m = rigmodel.load_rig(rig, setup, typical, typical_hint)
+    m = rigmodel.load_rig(rig_file(rig), setup, typical, typical_hint)
     return LinearModel(rigmodel.linearize(m, elev=elev, u1=u1), (rig,),
                        rigmodel.typical_text(m))
 
@@ -403,7 +404,7 @@ def sampling(rig: PathLike, *, elev: float | None = None, u1: float | None = Non
     from heli_id.models import ce150
     from heli_id.models import rig as rigmodel
 
-    m = rigmodel.load_rig(os.fspath(rig), setup, typical, typical_hint)
+    m = rigmodel.load_rig(rig_file(os.fspath(rig)), setup, typical, typical_hint)
     if elev is None and u1 is None:
         u1 = 0.5
     return Sampling(m, ce150.analyse(m.values, elev=elev, u1=u1, config=m.config))

@@ -260,7 +260,10 @@ def test_typical_values_and_the_recommended_sampling_period(runner, demo, tmp_pa
         _err(res)
 
 
-def test_validate_says_what_a_tf_or_arx_file_is(runner, tmp_path):
+def test_a_tf_file_simulates_validates_and_is_no_rig_model(runner, tmp_path):
+    """A fit tf file is its kind's model: simulate and validate take it (its transfer
+    function from rest, the record's own initial state); model linearize, which linearises a
+    rig's model, says what the file is and what to do with it."""
     c = ROOT / "datasets" / "ce150-a"
     tf = tmp_path / "tf.toml"
     res = runner.invoke(cli, ["fit", "tf", str(c / "motor_dynamics_side.csv"), "--input", "u2",
@@ -268,6 +271,13 @@ def test_validate_says_what_a_tf_or_arx_file_is(runner, tmp_path):
     assert res.exit_code == 0, _err(res)
     res = runner.invoke(cli, ["simulate", str(tf), str(c / "motor_dynamics_side.csv"), "-o",
                               str(tmp_path / "s.csv")])
+    assert res.exit_code == 0, _err(res)
+    from heli_id.io.load import load_records
+
+    sim, log = (load_records(str(p))[0] for p in (tmp_path / "s.csv",
+                                                   c / "motor_dynamics_side.csv"))
+    assert set(sim.columns) == {"t", "y_azim"} and sim.n == log.n
+    res = runner.invoke(cli, ["model", "linearize", str(tf)])
     assert res.exit_code == 1 and "a fit tf parameter file (one channel's transfer " \
         "function, not a rig model): check it on another record with heli-id validate" \
         in _err(res), _err(res)

@@ -142,10 +142,10 @@ def test_a_bundled_model_file_validates_without_model(runner, tmp_path):
     data = str(REAL / "quanser-3dof-ctu" / "meas3b.csv")
     out = tmp_path / "laas.toml"
     res = runner.invoke(cli, ["fit", "greybox", data, "--model", "quanser-laas", "--x0",
-                              "zero", "--t-end", "15", "-o", str(out), "--no-report"])
+                              "zero", "--t-end", "9", "-o", str(out), "--no-report"])
     assert res.exit_code == 0, res.output
-    want = _cli_records(runner, str(out), data, extra=["--t-start", "15", "--t-end", "25"])
-    got = api.validate(out, data, t_start=15, t_end=25).records
+    want = _cli_records(runner, str(out), data, extra=["--t-start", "9"])
+    got = api.validate(out, data, t_start=9).records
     assert got[0].to_json()["fit_percent"]["elev"] == pytest.approx(
         want[0]["fit_percent"]["elev"], rel=1e-12)
     model = api.load(out)

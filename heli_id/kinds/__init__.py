@@ -9,8 +9,10 @@ subclass. Adding a kind is adding its package: :func:`names` lists the packages 
 ``model.py`` (nothing imported), :func:`model_class` imports one on first use.
 
 What a parameter file is a model of (:func:`kind_of`) is what it records: the kind of its
-last model fit (the fit's provenance entry names it, ``experiment = "tf"``), else a rig's
-merged file (``rig``), or a grey-box model when a model file is named (``--model``).
+last model fit (the fit's provenance entry names it, ``experiment = "tf"``), else — or when
+the file also holds parameters a rig experiment identified: a rig's merged file that kept a
+channel's fit — a rig's file (``rig``), or a grey-box model when a model file is named
+(``--model``).
 """
 
 from __future__ import annotations
@@ -46,9 +48,16 @@ def kind_of(params, model: str | None = None) -> str:
     kinds = fitted_kinds()
     prov = next((p for p in reversed(params.provenance) if p.get("experiment") in kinds),
                 None)
-    if prov is not None:
-        return str(prov["experiment"])
-    return "greybox" if model else "rig"
+    if prov is None:
+        return "greybox" if model else "rig"
+    kind = str(prov["experiment"])
+    # a rig's merged file may hold a model fit of one of its channels (a batch's arx run):
+    # it is the rig's, unless the fit is a grey-box model's (whose file keeps the upstream
+    # parameters it used)
+    if kind != "greybox" and any(p.experiment and p.experiment not in kinds
+                                 for p in params.parameters.values()):
+        return "rig"
+    return kind
 
 
 def load(source, *, model: str | None = None):

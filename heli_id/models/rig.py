@@ -67,19 +67,10 @@ def load_rig(path: str | os.PathLike, setup: str = "standard", typical: bool = F
 
 
 def not_a_ce150_file(ps, path: str) -> str:
-    """Why a parameter file cannot give the CE150 model, and what to do instead ("" when it
-    can): a fit tf, arx or greybox file, or another rig's."""
-    made_by = {p.get("experiment") for p in ps.provenance} - {None}
-    if made_by and made_by <= {"tf", "arx"}:
-        exp = sorted(made_by)[0]
-        return (f"{path}: a fit {exp} parameter file (one channel's "
-                f"{'transfer function' if exp == 'tf' else 'ARX model'}, not a rig model): check "
-                f"it on another record with heli-id validate {path} LOG, or in the loop with "
-                f"heli-id validate RIG.toml LOG --controller PID.toml --compare {path}")
-    if "greybox" in made_by and not any(k in ps.parameters for k in ("k_elev", "I_elev")):
-        return (f"{path}: a fit greybox parameter file: give its model too, --model NAME|FILE "
-                "(the one it was fitted with)")
-    if ps.rig_kind not in (None, "ce150"):
+    """Why a parameter file of another rig cannot give the CE150 model, and what to do
+    instead ("" when its rig is the CE150, or unsaid). A model kind's file is told apart by
+    its kind (:func:`heli_id.kinds.rig.model.not_a_rig_file`)."""
+    if ps.rig_kind not in (None, "ce150", "unknown"):
         hint = (" (validate and simulate take it with --model quanser or quanser-laas after fit "
                 "greybox; model linearize takes it as it is)" if ps.rig_kind == "quanser" else "")
         return f"{path}: a '{ps.rig_kind}' parameter file, not a CE150 one{hint}"

@@ -58,7 +58,9 @@ def loop_plants(rig_path, loops, t, sig, linear: bool, compare, typical, model_s
         plants, setup, filled = [(f"model {model_spec}", ModelFilePlant(gb.model, gb.values,
                                                                         dt))], None, []
     else:
-        rig = load_rig(rig_path, setup_for_loops(loops), typical, TYPICAL_HINT)
+        from heli_id.kinds.rig.model import rig_file
+
+        rig = load_rig(rig_file(rig_path), setup_for_loops(loops), typical, TYPICAL_HINT)
         plants, setup, filled = [("nonlinear model", CE150Plant(rig, dt))], rig.setup, rig.filled
         if linear:
             u1 = float(np.mean(sig["u1"])) if "u1" in sig else 0.0

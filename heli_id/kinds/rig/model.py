@@ -27,6 +27,36 @@ from heli_id.models.rig import load_rig, not_a_ce150_file
 from heli_id.report.figures import simulation_figures
 
 SETUPS = {(0, 1): "standard", (0,): "azimuth-fixed", (1,): "elevation-fixed"}
+#: what a channel's model is, in the refusal of a model kind's file where a rig's is needed
+CHANNEL = {"tf": "one channel's transfer function", "arx": "one channel's ARX model"}
+
+
+def not_a_rig_file(params, path: str) -> str:
+    """Why a parameter file cannot give the CE150 model, and what to do instead ("" when it
+    can): a model kind's file (its kind as it records it), or another rig's."""
+    from heli_id.kinds import kind_of, model_class
+
+    kind = kind_of(params)
+    if kind == "greybox":
+        return (f"{path}: a fit greybox parameter file: validate and simulate take it with "
+                "the model it records (or --model NAME|FILE, the one it was fitted with)")
+    if kind != "rig":
+        what = CHANNEL.get(kind) or model_class(kind).what
+        loop = (f", or in the loop with heli-id validate RIG.toml LOG --controller PID.toml "
+                f"--compare {path}") if kind in ("tf", "arx", "ss") else ""
+        return (f"{path}: a fit {kind} parameter file ({what}, not a rig model): check it on "
+                f"another record with heli-id validate {path} LOG{loop}")
+    return not_a_ce150_file(params, path)
+
+
+def rig_file(path: str) -> str:
+    """``path``, refused in one line when it is not a rig's parameter file."""
+    from heli_id.io.params import read_params
+
+    what = not_a_rig_file(read_params(path), path)
+    if what:
+        raise InputError(what)
+    return path
 
 
 def _initial_state(Y, outs, vals, u1, u2, config):
@@ -64,7 +94,7 @@ class RigFile(StoredModel):
         if model:
             raise InputError(f"{path}: with --model the file's values go to that model (a "
                              "grey-box model, not the CE150's)")
-        what = not_a_ce150_file(params, path)
+        what = not_a_rig_file(params, path)
         if what:
             raise InputError(what)
         return cls(path=path, params=params, inputs=ce150.INPUTS, outputs=ce150.OUTPUTS,
