@@ -136,10 +136,28 @@ def atomic_path(target: str | os.PathLike) -> Iterator[str]:
     try:
         yield tmp
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if full_disk(e):
+            raise InputError(f"{target}: cannot write it ({full_disk(e)}): nothing was "
+                             "written") from None
         raise
+
+
+def full_disk(e: BaseException) -> str | None:
+    """What a write that failed for want of room says (no space, quota, file too large, an
+    I/O error; zlib's "error while flushing" when a compressed PDF stream cannot be written),
+    or None for any other error."""
+    import errno
+    import zlib
+
+    if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG,
+                                              errno.EIO):
+        return e.strerror or str(e)
+    if isinstance(e, zlib.error):
+        return f"the disk is full or failing: {e}"
+    return None
 
 
 def _pid_alive(pid: int) -> bool:

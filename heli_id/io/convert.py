@@ -148,7 +148,7 @@ def write(path: str, cols: dict[str, np.ndarray], meta: dict) -> None:
     if ext == ".csv":
         from heli_id.io.csv import write_csv
 
-        write_csv(path, cols, meta, precision=12)
+        write_csv(path, cols, meta, precision=None)    # every double read back exactly
         return
     if ext not in (".h5", ".hdf5"):
         raise InputError(f"{path}: write .csv or .h5")

@@ -218,9 +218,10 @@ def check_magnitude(rec: Record) -> None:
 
 
 def csv_text(columns: Mapping[str, Any], meta: Mapping[str, Any] | None = None,
-             precision: int = 9) -> str:
+             precision: int | None = 9) -> str:
     """A CSV document in the interface's convention: ``# key: value`` metadata, a header
-    (names may carry ``[unit]``), numeric or text rows."""
+    (names may carry ``[unit]``), numeric or text rows; numbers to ``precision`` significant
+    digits, or (None) in the shortest form that reads back exactly (``repr`` of the double)."""
     out = io.StringIO()
     for k, v in (meta or {}).items():
         if isinstance(v, bool):
@@ -234,14 +235,14 @@ def csv_text(columns: Mapping[str, Any], meta: Mapping[str, Any] | None = None,
     def cell(v):
         if isinstance(v, str):
             return v
-        return f"{float(v):.{precision}g}"
+        return repr(float(v)) if precision is None else f"{float(v):.{precision}g}"
     for i in range(n):
         out.write(",".join(cell(c[i]) for c in cols) + "\n")
     return out.getvalue()
 
 
 def write_csv(path: str | os.PathLike, columns: Mapping[str, Any],
-              meta: Mapping[str, Any] | None = None, precision: int = 9) -> None:
+              meta: Mapping[str, Any] | None = None, precision: int | None = 9) -> None:
     from heli_id.io.atomic import write_text
 
     write_text(path, csv_text(columns, meta, precision))

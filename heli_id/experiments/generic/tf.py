@@ -199,6 +199,11 @@ class TransferFunction(Experiment):
         d = signals(rec, inp, out, 10 * (2 * N + M + 2), options["x0"] == "zero")
         offset = (options["offset"] == "estimate" or options["offset"] == "auto"
                   and not (d.u[0] == 0 and d.y[0] == 0))
+        if offset and options["x0"] == "zero" and options["offset"] == "auto":
+            res.warnings.append(
+                f"{out}: --x0 zero with an output offset estimated (--offset auto: the record "
+                f"does not start at rest at 0): the model starts at rest at that offset; "
+                "--offset none starts it at 0")
         units = coefficient_units(rec.unit(out), rec.unit(inp), N, M)
         try:
             m = fit_tf(d.u, d.y, d.T, N, M, x0=options["x0"], offset=offset, delay=delay,

@@ -191,8 +191,11 @@ def compile_into_cache(cc: str, src: str, target: str, trusted: bool,
     if r.returncode != 0:
         shutil.rmtree(tmp, ignore_errors=True)
         return None
-    if not trusted:
-        return so                       # this process only (the folder is not usable)
+    if not trusted:                     # this process only (the cache is not usable): the
+        import atexit                   # build folder removed when the process ends
+
+        atexit.register(shutil.rmtree, tmp, True)
+        return so
     install_library(so, target)
     shutil.rmtree(tmp, ignore_errors=True)
     return target
