@@ -132,15 +132,24 @@ def test_fit_reads_mat_as_its_csv_twin(tmp_path, runner):
     csv = tmp_path / "step.csv"
     res = runner.invoke(cli, ["convert", f"{p}:u1,y_elev", "-o", str(csv)])
     assert res.exit_code == 0, res.output
-    out = {}
+    mat_rec = load_records(p, columns="u1,y_elev")[0]
+    csv_rec = load_records(str(csv))[0]
+    for name in ("t", "u1", "y_elev"):           # every double read back exactly
+        assert np.array_equal(mat_rec.columns[name], csv_rec.columns[name]), name
+    out, cond = {}, {}
     for src, extra in ((p, ["--columns", "u1,y_elev"]), (str(csv), [])):
         res = runner.invoke(cli, ["fit", "tf", src, *extra, "--poles", "2", "--json",
                                   "--no-report"])
         assert res.exit_code == 0, res.output
-        out[src] = json.loads(res.stdout)["parameters"]
+        doc = json.loads(res.stdout)
+        out[src] = doc["parameters"]
+        cond[src] = doc["diagnostics"]["outputs"]["y_elev"]["condition"]
+    # the same data: the fits differ only by rounding (BLAS summation order), amplified by
+    # the scaled Jacobian's condition number; a margin of 1e4 over eps for the search's steps
+    rel = max(cond.values()) * 1e4 * np.finfo(float).eps
     for k, v in out[p].items():
-        assert v["value"] == pytest.approx(out[str(csv)][k]["value"], rel=1e-9)
-        assert v["stderr"] == pytest.approx(out[str(csv)][k]["stderr"], rel=1e-6)
+        assert v["value"] == pytest.approx(out[str(csv)][k]["value"], rel=rel, abs=1e-300)
+        assert v["stderr"] == pytest.approx(out[str(csv)][k]["stderr"], rel=max(rel, 1e-6))
 
 
 @real
