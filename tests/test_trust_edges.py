@@ -449,7 +449,8 @@ def test_a_constant_output_is_refused_not_fitted_to_nan(runner, tmp_path):
     f = tmp_path / "flat.csv"
     t = np.arange(400) * 0.01
     u = np.sign(np.sin(2 * np.pi * 0.7 * t))
-    f.write_text("t,u1,y_elev\n" + "".join(f"{a!r},{b!r},0.25\n" for a, b in zip(t, u)))
+    f.write_text("t,u1,y_elev\n" + "".join(f"{float(a)!r},{float(b)!r},0.25\n"
+                                           for a, b in zip(t, u)))
     for kind, extra in (("tf", []), ("ss", ["--order", "2"])):
         out = tmp_path / f"{kind}.toml"
         line = one_line(runner.invoke(cli, ["fit", kind, str(f), *extra, "-o", str(out),
@@ -520,3 +521,44 @@ def test_a_refused_kernel_cache_leaves_no_build_folder(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "not used" in r.stderr
     assert not list(tmp.glob("heli-id-build-*"))
+
+
+NAN_MODEL = '''import casadi as ca
+STATES = ["y_elev"]
+INPUTS = ["u1"]
+OUTPUTS = ["y_elev"]
+PARAMETERS = {"a": 1.0, "b": 1.0}
+
+
+def ode(x, u, p):                 # NaN once u1 passes 0.4167 MU: not at the record's start
+    return p["b"] * u[0] - p["a"] * x[0] + ca.log(12.5 - 30 * u[0])
+
+
+def output(x, u, p):
+    return x[0]
+'''
+
+
+def test_a_model_giving_nan_along_the_record_is_one_line(runner, tmp_path):
+    model = tmp_path / "nan_model.py"
+    model.write_text(NAN_MODEL)
+    out = tmp_path / "g.toml"
+    one_line(runner.invoke(cli, ["fit", "greybox", str(LAB / "arx_prbs.csv"), "--model",
+                                 str(model), "--no-report", "-o", str(out)]), out)
+
+
+def test_x0_zero_with_an_estimated_offset_is_said(runner, tmp_path):
+    """A record not at rest at 0, --x0 zero: the auto offset is estimated, and said."""
+    from test_tf import zoh_record
+
+    t, u, y = zoh_record(seed=5, noise=0.01)
+    f = tmp_path / "r.csv"
+    f.write_text("t,u1,y_elev\n" + "".join(f"{float(a)!r},{float(b)!r},{float(c) + 0.5!r}\n"
+                                           for a, b, c in zip(t, u, y)))
+    res = runner.invoke(cli, ["fit", "tf", str(f), "--poles", "2", "--zeros", "1", "--x0",
+                              "zero", "--no-report"])
+    assert res.exit_code == 0, res.output
+    assert "--x0 zero with an output offset estimated" in res.stderr
+    none = runner.invoke(cli, ["fit", "tf", str(f), "--poles", "2", "--zeros", "1", "--x0",
+                               "zero", "--offset", "none", "--no-report"])
+    assert "output offset estimated" not in none.stderr

@@ -390,7 +390,10 @@ def kkt_step(lin: Linearization, mu: float) -> tuple[np.ndarray, np.ndarray]:
     try:
         sol = solve(0.0)
     except RuntimeError:                      # singular: regularise the constraints' block
-        sol = solve(1e-12)
+        try:
+            sol = solve(1e-12)
+        except RuntimeError:                  # still singular (a model giving NaN): no step,
+            sol = np.full(m + n + C.shape[0], np.nan)                       # the caller stops
     return sol[m:m + n], sol[m + n:]
 
 
