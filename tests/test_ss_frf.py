@@ -10,9 +10,9 @@ import pytest
 from click.testing import CliRunner
 
 from heli_id.cli import cli
-from heli_id.fitting import frf
-from heli_id.fitting.ss import subspace as sub
-from heli_id.fitting.ss import zoh
+from heli_id.kinds.frf import estimator as frf
+from heli_id.kinds.ss import subspace as sub
+from heli_id.kinds.ss import zoh
 from heli_id.io.csv import write_csv
 from heli_id.models import ce150
 from heli_id.virtual import ce150 as vce
@@ -61,7 +61,7 @@ def test_block_simulation_matches_the_recursion():
 def test_output_error_on_the_published_example_with_noise():
     """Noise on the outputs: the refined poles hold the truth within 3 standard errors and
     1 %; the static gains within 3 standard errors."""
-    from heli_id.fitting.ss.fit import fit_ss
+    from heli_id.kinds.ss.fit import fit_ss
 
     rng = np.random.default_rng(11)
     u = rng.standard_normal((1500, 2))
@@ -129,9 +129,9 @@ def test_fit_ss_recovers_the_mechanical_poles_small_signal(tmp_path):
 def test_fit_ss_validates_on_a_second_record(tmp_path):
     """A PRBS of the size a lab drives (u1 ± 0.01, u2 ± 0.03 MU): the 4:6 model simulates
     a second record of the rig at ≥ 95 % on both outputs (initial state estimated). The
-    parameter file it writes validates the same through ``validate_ss`` (as ``heli-id
+    parameter file it writes validates the same through its stored model (as ``heli-id
     validate`` calls it), and from its stored x0 reproduces the estimation fit."""
-    from heli_id.experiments.generic.ss import validate_ss
+    from heli_id import api
     from heli_id.io.params import read_params
     from heli_id.io.load import load_records
 
@@ -144,10 +144,12 @@ def test_fit_ss_validates_on_a_second_record(tmp_path):
     assert 4 <= d["order"] <= 6
     assert d["structure"] == "coupled" and d["shared_modes"]     # elevation sees azimuth modes
     params = read_params(out)
-    again = validate_ss(params, load_records(files[1]), x0="estimate")[0]
+    stored = api.load(out)
+    assert stored.kind == "ss"
+    again = stored.validate(load_records(files[1]), x0="estimate").records[0]
     for y in ("y_elev", "y_azim"):
         assert again.fit_percent[y] == pytest.approx(val["fit_percent"][y], abs=1e-6)
-    own = validate_ss(params, load_records(files[0]), x0="fit")[0]
+    own = stored.validate(load_records(files[0]), x0="fit").records[0]
     for y in ("y_elev", "y_azim"):
         assert own.fit_percent[y] == pytest.approx(d["fit_percent"][y], abs=1e-4)
     A = np.array(params.matrices["A"]["value"])
@@ -254,7 +256,7 @@ def test_prediction_error_with_an_innovations_gain():
     """Innovations form x(k+1) = A x + B u + K e, y = C x + D u + e (coloured output noise):
     prediction error recovers the poles within 3 standard errors and 2 %, and its one-step
     predictions leave the innovations (their spread within 10 % of the truth's)."""
-    from heli_id.fitting.ss.fit import fit_ss
+    from heli_id.kinds.ss.fit import fit_ss
 
     rng = np.random.default_rng(5)
     N = 1500
