@@ -504,7 +504,7 @@ def test_a_full_disk_while_writing_a_report_is_one_line_and_no_file(tmp_path, mo
 
 
 def test_a_refused_kernel_cache_leaves_no_build_folder(tmp_path):
-    from heli_id.fitting.greybox.compiled import find_compiler
+    from heli_id.solvers.compiled import find_compiler
 
     if find_compiler() is None:
         pytest.skip("no C compiler")
@@ -514,7 +514,7 @@ def test_a_refused_kernel_cache_leaves_no_build_folder(tmp_path):
     shared.chmod(0o777)                            # writable by others: refused as a cache
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HELI_ID_CACHE": str(shared),
            "TMPDIR": str(tmp)}
-    code = ("from heli_id.fitting import recursion; "
+    code = ("from heli_id.solvers import recursion; "
             "assert recursion._compiled() is not None")
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                        timeout=300)
