@@ -239,3 +239,90 @@ def test_dense_scatter_is_drawn_as_an_image(tmp_path):
         assert (b"/Subtype /Image" in path.read_bytes()) is image, n
     # 20 000 markers as vectors are about 320 kB (and 3x the drawing time); as an image 36 kB
     assert (tmp_path / f"s{20 * DENSE}.pdf").stat().st_size < 100_000
+
+
+# ------------------------------------------------------------------ figures that inform
+def test_autocorrelation_of_a_500_hz_record_spans_its_correlation_length():
+    """AR(1) residuals at 500 Hz with a correlation length of hundreds of samples: the figure
+    reaches past that length (25 lags would be ≈ 1 throughout), labelled in seconds with
+    samples on a second axis, and its last lags lie inside the band."""
+    import numpy as np
+
+    from heli_id.fitting.residuals import Trace, check_simulation
+    from heli_id.fitting.uncertainty import correlation_length
+    from heli_id.report.figures import simulation_figures
+
+    rng = np.random.default_rng(5)
+    n, a = 20000, 0.98                        # ρ(k) = 0.98^k: inside ±2.6/√n after ~ 190 lags
+    e = np.zeros(n)
+    w = rng.standard_normal(n)
+    for k in range(1, n):
+        e[k] = a * e[k - 1] + w[k]
+    t = np.arange(n) / 500.0
+    u = rng.standard_normal(n)
+    check = check_simulation([Trace(t, e + np.sin(t), np.sin(t), u, "r")])
+    ell = correlation_length(e)
+    assert 100 < ell < 1500
+    (ac,) = [f for f in simulation_figures("x", [Trace(t, e + np.sin(t), np.sin(t), u, "r")],
+                                           check, "y", "rad", "u")
+             if f.name.endswith("autocorrelation")]
+    lags_s = np.asarray(ac.series[0].x)
+    assert ac.xlabel == "lag [s]" and ac.x2 == ("lag [samples]", pytest.approx(500.0))
+    assert lags_s[-1] * 500 >= ell and lags_s[-1] * 500 >= 2 * ell - 5
+    rho = np.asarray(ac.series[0].y)
+    assert rho[0] > 0.95 and abs(rho[-1]) < 0.2          # from ≈ 1 down to the band's size
+    assert f"correlation length {ell} samples" in ac.caption
+
+
+def test_a_cost_slice_shows_both_sides_of_its_parabola():
+    """Two nearly collinear regressors: the published (marginal) error of θ₁ is ~20 times the
+    slice's own width. The slice is drawn over ±3 of its width, which equals s/√((AᵀA)₁₁)
+    (the cost is exactly quadratic), and rises to about 9 on both sides."""
+    import numpy as np
+
+    from heli_id.fitting.profiles import slices
+    from heli_id.report.figures import cost_figures
+
+    rng = np.random.default_rng(2)
+    x = rng.standard_normal(400)
+    A = np.column_stack([x, x + 0.05 * rng.standard_normal(400)])
+    y = A @ [1.0, 2.0] + 0.1 * rng.standard_normal(400)
+    th, *_ = np.linalg.lstsq(A, y, rcond=None)
+    r = y - A @ th
+    s2 = r @ r / (400 - 2)
+    se = np.sqrt(np.diag(s2 * np.linalg.inv(A.T @ A)))
+    curves = slices(lambda p: y - A @ p, th, se, ["a", "b"], [0, 1], float(r @ r), s2)
+    w = np.sqrt(s2 / (A.T @ A)[0, 0])
+    assert se[0] > 10 * w
+    assert curves.widths["a"] == pytest.approx(w, rel=1e-6)
+    g, d = map(np.asarray, curves.curves["a"])
+    assert g[0] == pytest.approx(th[0] - 3 * w) and g[-1] == pytest.approx(th[0] + 3 * w)
+    assert d[0] == pytest.approx(9.0, rel=1e-6) and d[-1] == pytest.approx(9.0, rel=1e-6)
+    assert np.argmin(d) == len(d) // 2 and d.min() == pytest.approx(0.0, abs=1e-9)
+    (fig,) = cost_figures(slices(lambda p: y - A @ p, th, se, ["a", "b"], [0], float(r @ r),
+                                 s2), {"a": "1"})
+    assert "slice" in fig.caption and "profile" in fig.caption and "wider" in fig.caption
+
+
+def test_fifty_fits_figures_leave_no_figure_open():
+    """A notebook loop: 50 fits' .figures() raise no matplotlib warning and leave nothing open
+    in pyplot; the figures still draw."""
+    import io
+    import warnings
+
+    import matplotlib.pyplot as plt
+
+    from heli_id import api
+
+    fits = [api.fit("sensor-calibration", os.path.join(ROOT, "datasets", "ce150-a",
+                                                       "calibration.csv")) for _ in range(50)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        figs = []
+        for f in fits:
+            figs = f.figures()
+            assert figs
+    assert plt.get_fignums() == []
+    buf = io.BytesIO()
+    figs[0].savefig(buf, format="png")
+    assert buf.getvalue()[:4] == b"\x89PNG"

@@ -299,3 +299,69 @@ def test_real_pitch_log_page_one(runner, tmp_path):
     assert _fit_cells(pages[0], "yaw_may19_1.csv") == [f"{val[0]['fit_percent']:.2f}"]
     assert _fit_cells(pages[0], "pitch_may19_1.csv")[1:] == [f"{val[1]['fit_percent']:.2f}"]
     _no_repr(pages)
+
+
+def test_tanks_model_file_page_one_and_its_cost_slices(runner, tmp_path):
+    """The cascaded tanks of a user's model file (k1 nearly collinear with the others): page 1
+    lists the grey-box parameters with units and the validation record with --json's fit %;
+    every parameter's cost slice shows both sides of its parabola."""
+    import numpy as np
+
+    from heli_id import api
+    from heli_id.cli import cli
+    from heli_id.io.csv import write_csv
+    from test_validation_fits import TANK, tank_record
+
+    model = tmp_path / "tanks.py"
+    model.write_text(TANK)
+    for name, seed in (("est", 1), ("val", 2)):
+        write_csv(tmp_path / f"{name}.csv", tank_record(seed))
+    args = ["fit", "greybox", str(tmp_path / "est.csv"), "--model", str(model),
+            "--validate", str(tmp_path / "val.csv"), "--validate-x0", "fit"]
+    res = runner.invoke(cli, args + ["--report", str(tmp_path / "t.pdf"), "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    pages = _pages(tmp_path / "t.pdf")
+    assert "Grey-box model" in pages[0] and "tanks.py" in pages[0]
+    assert re.search(r"\nk1 .* V\^0\.5/s", pages[0])
+    assert _fit_cells(pages[0], "val.csv") == \
+        [f"{doc['diagnostics']['validation'][0]['fit_percent']['y']:.2f}"]
+    _no_repr(pages)
+    fit = api.fit("greybox", str(tmp_path / "est.csv"), model=str(model))
+    slices = [f for f in fit.figures(draw=False) if f.name.startswith("profile_")]
+    assert {f.name for f in slices} == {"profile_k1", "profile_k2", "profile_k3"}
+    for f in slices:
+        d = np.asarray(f.series[0].y)
+        assert d[0] > 4 and d[-1] > 4 and d.min() < 0.5, (f.name, d)     # both sides shown
+        assert "slice" in f.caption
+
+
+@pytest.mark.skipif(not os.path.isdir(os.path.join(REAL, "quanser-3dof-ctu")),
+                    reason="../shared/real is absent")
+def test_real_500_hz_greybox_page_one_and_autocorrelation(tmp_path):
+    """The CTU lab's 500 Hz Quanser log (LAAS structure, from rest): page 1 holds the nine
+    parameters with units and the three fit %; each output's residual autocorrelation is drawn
+    past its correlation length."""
+    import numpy as np
+
+    from heli_id import api
+
+    fit = api.fit_greybox(os.path.join(REAL, "quanser-3dof-ctu", "meas3b.csv"),
+                          model="quanser-laas", x0="zero")
+    from heli_id.report.pdf import write_report
+
+    figs = fit.figures(draw=False)                  # the cost slices computed once
+    write_report(fit.outcome.document(figs), tmp_path / "g.pdf")
+    pages = _pages(tmp_path / "g.pdf")
+    for k in ("cl", "bl", "ae1", "ae2", "ce", "be", "at", "ct", "bt"):
+        assert re.search(rf"\n{k} .* 1/s", pages[0]), k
+    fp = fit.diagnostics["fit_percent"]
+    for out in ("travel", "elev", "pitch"):
+        row = next(ln for ln in pages[0].splitlines() if f" {out} " in ln and "estimation" in ln)
+        assert f"{fp[out]:.2f}" in row
+    acs = [f for f in figs if f.name.endswith("_autocorrelation")]
+    assert len(acs) == 3
+    for f in acs:
+        ell = int(re.search(r"correlation length (\d+) samples", f.caption).group(1))
+        assert np.asarray(f.series[0].x)[-1] * 500 >= ell > 25
+    _no_repr(pages)
