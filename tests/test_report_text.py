@@ -328,12 +328,21 @@ def test_tanks_model_file_page_one_and_its_cost_slices(runner, tmp_path):
         [f"{doc['diagnostics']['validation'][0]['fit_percent']['y']:.2f}"]
     _no_repr(pages)
     fit = api.fit("greybox", str(tmp_path / "est.csv"), model=str(model))
-    slices = [f for f in fit.figures(draw=False) if f.name.startswith("profile_")]
-    assert {f.name for f in slices} == {"profile_k1", "profile_k2", "profile_k3"}
+    figs = fit.figures(draw=False)
+    slices = [f for f in figs if f.name.startswith("slice_")]
+    assert {f.name for f in slices} == {"slice_k1", "slice_k2", "slice_k3"}
     for f in slices:
         d = np.asarray(f.series[0].y)
         assert d[0] > 4 and d[-1] > 4 and d.min() < 0.5, (f.name, d)     # both sides shown
         assert "slice" in f.caption
+    names = [f.name for f in figs if f.name.split("_")[0] in ("slice", "profile")]
+    assert names[:2] == ["slice_k1", "profile_k1"]                       # side by side
+    prof = next(f for f in figs if f.name == "profile_k1")
+    g = np.asarray(prof.series[0].x)
+    se = doc["parameters"]["k1"]["stderr"]
+    # the profile spans ±3 published errors, far wider than the slice
+    assert g[-1] - g[0] == pytest.approx(6 * se, rel=1e-6)
+    assert g[-1] - g[0] > 3 * (slices[0].series[0].x[-1] - slices[0].series[0].x[0])
 
 
 @pytest.mark.skipif(not os.path.isdir(os.path.join(REAL, "quanser-3dof-ctu")),

@@ -87,7 +87,7 @@ def pole_table(title: str, roots, stderr=None) -> Table:
     rows = []
     for i, (re, im) in enumerate(roots):
         wn = math.hypot(re, im)
-        se = "" if not stderr else f"± {stderr[i][0]:.2g} ± {stderr[i][1]:.2g}j"
+        se = "" if not stderr else f"re ± {stderr[i][0]:.2g}, im ± {stderr[i][1]:.2g}"
         zeta = -re / wn if wn > 0 else float("nan")
         tau = f"{-1 / re:.4g}" if im == 0 and re < 0 else ""
         rows.append([complex_text(re, im), se, f"{wn:.4g}", f"{zeta:.3g}" if wn else "", tau])
@@ -251,6 +251,8 @@ def fit_rows(f: Facts) -> list[FitRow]:
     rows = []
     fp = by_output(d.get("fit_percent"))
     recs = d.get("fit_percent_records")
+    if isinstance(recs, list):                      # one output: a list per record
+        recs = {next(iter(fp), ""): recs}
     per_record = isinstance(recs, Mapping) and all(
         isinstance(v, list) and len(v) == len(files) for v in recs.values()) and len(files) > 1
     if fp:
@@ -291,8 +293,9 @@ def _tests(f: Facts) -> dict[str, dict[str, Any]]:
         if isinstance(cross, (int, float)):
             cross = {inp[0] if len(inp) == 1 else "the input": cross}
         out[o] = {"white": white, "cross": cross or {},
-                  "ell": src.get("residual_correlation_length_samples",
-                                 d.get("residual_correlation_length_samples")),
+                  "ell": t.get("correlation_length_samples",
+                               src.get("residual_correlation_length_samples",
+                                       d.get("residual_correlation_length_samples"))),
                   "T": src.get("sample_time_s", d.get("sample_time_s", d.get("Ts"))),
                   "hac": "Newey-West" in str(src.get("stderr_kind", d.get("stderr_kind", ""))),
                   "white_flag": (d.get("residuals_white") or {}).get(o)
@@ -305,7 +308,21 @@ def _p(p: float) -> str:
 
 
 def verdicts(f: Facts) -> list[Verdict]:
-    """The residual tests in words, with what they mean for the published errors."""
+    """The residual tests in words, with what they mean for the published errors (said
+    once: an output whose verdict repeats another's says "as above")."""
+    out = [_once(v, said) for said in [set()] for v in _verdicts(f)]
+    return out
+
+
+def _once(v: Verdict, said: set) -> Verdict:
+    head, _, why = v.text.partition(": ")
+    if why in said:
+        return Verdict(subject=v.subject, test=v.test, passed=v.passed, text=head + " (as above)")
+    said.add(why)
+    return v
+
+
+def _verdicts(f: Facts) -> list[Verdict]:
     out = []
     for o, t in _tests(f).items():
         white = t["white"]

@@ -67,7 +67,8 @@ def cost_figures(curves, units: dict[str, str] | None = None,
                     "profile's (the others re-fitted)" + (": wider, as the parameter is "
                                                           "correlated with others"
                                                           if se and se > 1.5 * w else ""))
-        figs.append(Figure(f"profile_{name}", f"{name} [{unit}]" if unit else name,
+        figs.append(Figure(f"{'slice' if w is not None else 'profile'}_{name}",
+                           f"{name} [{unit}]" if unit else name,
                            "Δ cost / s² [1]",
                            [Series(g, d, "slice" if w is not None else curves.kind or "cost"),
                             Series([g[0], g[-1]], [1.0, 1.0], "1 σ", "dashed"),

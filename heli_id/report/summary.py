@@ -107,7 +107,8 @@ def fit_table(rows: Sequence[FitRow]) -> Table:
             body.append([os.path.basename(r.record), r.role] + ([o] if named else [])
                         + [window_text(r.window), r.x0_rule, _number(fp, ".2f"),
                            f"{rm} {unit}".rstrip() if rm != "—" else rm, warn])
-    return Table("Fit", cols, body)
+    keep = [i for i, c in enumerate(cols) if i < 2 or any(r[i] not in ("", "—") for r in body)]
+    return Table("Fit", [cols[i] for i in keep], [[r[i] for i in keep] for r in body])
 
 
 def verdict_lines(verdicts: Sequence[Verdict]) -> list[str]:

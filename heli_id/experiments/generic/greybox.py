@@ -358,8 +358,7 @@ class GreyBox(Experiment):
         return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
                                 warnings=warns, notes=notes, matrices={"x0": x0},
                                 figures=figs, upstream_used=self.upstream_used(upstream, options),
-                                deferred=[lambda: cost_figures(g.slices(),
-                                                               dict(zip(res.names, res.units)))])
+                                deferred=[lambda: cost_pictures(g, res)])
 
     def _parameters(self, model, prob, res, upstream) -> dict[str, Parameter]:
         params = {n: Parameter(float(res.values[res.names.index(n)]), prob.units[n],
@@ -431,6 +430,27 @@ class GreyBox(Experiment):
             figs.extend(record_figure(f"greybox_{name}", rec, p.t, p.Y[:, j], yp[:, j], name,
                                       units[name]) for j, name in enumerate(model.outputs))
         return out
+
+
+PROFILE_BUDGET = 5e4     # residuals × decision variables × parameters: a profile up to this
+#                          (the 800-sample tanks, 5 × 3: 1.2e4, about 3 s)
+
+
+def cost_pictures(g, res) -> list:
+    """Each parameter's cost slice over its own curvature and, where the fit is small
+    enough to re-fit the others a few hundred times (``PROFILE_BUDGET``), its profile over
+    ±3 standard errors beside it: the slice says how sharply the data fix the parameter with
+    the others held, the profile what its published error means."""
+    from heli_id.fitting.profiles import profile
+
+    units = dict(zip(res.names, res.units))
+    slices = cost_figures(g.slices(), units)
+    n_res = g.residual(res.values).size
+    if n_res * len(res.names) * g.n_params > PROFILE_BUDGET:
+        return slices
+    names = list(res.names[:g.n_params])
+    profiles = cost_figures(profile(g.residual, res, names=names), units)
+    return [f for pair in zip(slices, profiles) for f in pair]
 
 
 def residual_tests(check, input_name: str) -> dict:
