@@ -279,7 +279,8 @@ def test_bit_identical_values_without_errors_are_not_drift(tmp_path):
 
 def test_a_reused_run_draws_the_figures_it_stored(rig, tmp_path):
     """What the cache gives back is what was stored: every figure field (the colours that tie
-    a model to its error trace, the clipped axis of a cost profile) and every array."""
+    a model to its error trace, the second axis of the autocorrelation in samples) and every
+    array."""
     import numpy as np
 
     from heli_id.workflows.batch import cache
@@ -292,11 +293,12 @@ def test_a_reused_run_draws_the_figures_it_stored(rig, tmp_path):
     cache.save(str(tmp_path / "entry"), "k", o)
     back = cache.load(str(tmp_path / "entry"), "k")
     assert len(back.result.figures) == len(o.result.figures)
-    assert any(f.ylim is not None for f in o.result.figures)       # a profile's clipped axis
+    assert any(f.x2 is not None for f in o.result.figures)     # lags in samples on top
     for a, b in zip(o.result.figures, back.result.figures):
         assert (a.name, a.xlabel, a.ylabel, a.caption, a.band, a.kind, a.xscale, a.yscale,
-                a.ylim) == (b.name, b.xlabel, b.ylabel, b.caption, b.band, b.kind, b.xscale,
-                            b.yscale, b.ylim)
+                a.ylim, a.x2, list(a.vlines)) == (b.name, b.xlabel, b.ylabel, b.caption, b.band,
+                                                  b.kind, b.xscale, b.yscale, b.ylim, b.x2,
+                                                  list(b.vlines))
         for s, t in zip(a.series, b.series, strict=True):
             assert (s.label, s.style, s.color) == (t.label, t.style, t.color)
             np.testing.assert_array_equal(np.asarray(s.x, float), t.x)

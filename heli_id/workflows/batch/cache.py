@@ -68,6 +68,8 @@ def _figures_out(figures, arrays: dict[str, np.ndarray]) -> list[dict]:
         out.append({"name": f.name, "xlabel": f.xlabel, "ylabel": f.ylabel, "caption": f.caption,
                     "band": f.band, "kind": f.kind, "xscale": f.xscale, "yscale": f.yscale,
                     "ylim": None if f.ylim is None else [float(v) for v in f.ylim],
+                    "x2": None if f.x2 is None else [f.x2[0], float(f.x2[1])],
+                    "vlines": [[float(x), str(lab)] for x, lab in f.vlines],
                     "series": series})
     return out
 
@@ -83,7 +85,9 @@ def _figures_in(doc: list[dict], arrays) -> list:
         ylim = f.get("ylim")
         figs.append(Figure(f["name"], f["xlabel"], f["ylabel"], series, f["caption"], f["band"],
                            f["kind"], f["xscale"], f["yscale"],
-                           None if ylim is None else tuple(ylim)))
+                           None if ylim is None else tuple(ylim),
+                           None if f.get("x2") is None else (f["x2"][0], float(f["x2"][1])),
+                           [(float(x), lab) for x, lab in f.get("vlines") or []]))
     return figs
 
 
