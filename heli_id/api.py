@@ -25,7 +25,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from heli_id import experiments
-from heli_id.io.outcome import Outcome
+from heli_id.experiments.outcome import Outcome
 
 PathLike = str | os.PathLike
 Paths = PathLike | Sequence[PathLike]
@@ -34,12 +34,52 @@ Paths = PathLike | Sequence[PathLike]
 FIT_KEYWORDS = ("params", "set", "init", "run", "columns", "var", "rig")
 
 
-def _paths(p: Paths | None) -> list[str]:
+def _paths(p: Paths | None, keyword: str = "data") -> list[str]:
     if p is None:
         return []
     if isinstance(p, (str, os.PathLike)):
         return [os.fspath(p)]
+    if not isinstance(p, (list, tuple)) or not all(isinstance(x, (str, os.PathLike)) for x in p):
+        raise TypeError(f"{keyword} must be a path (str or os.PathLike) or a list of paths, not "
+                        f"{type(p).__name__}")
     return [os.fspath(x) for x in p]
+
+
+_SHARED_TYPES = {"set": (Mapping,), "init": (Mapping,), "run": (str, list, tuple),
+                 "columns": (str,), "var": (str,), "rig": (str,)}
+
+
+def _type_ok(value: Any, kind: type) -> bool:
+    if kind is bool:
+        return isinstance(value, (bool, np.bool_))
+    if kind in (int, float):
+        ok = (int, np.integer) if kind is int else (int, float, np.integer, np.floating)
+        return isinstance(value, ok) and not isinstance(value, (bool, np.bool_))
+    if kind is str:                  # '--delay 0.05' or delay=0.05: a text option's number
+        return isinstance(value, (str, int, float)) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
+def _check_types(where: str, given: Mapping[str, Any], experiment: str) -> None:
+    """Each keyword of the type its option takes (a list of them where it repeats): else a
+    :class:`TypeError` naming the keyword, before any file is read."""
+    spec = {o.name: o for o in experiments.get(experiment).all_options()}
+    for k, v in given.items():
+        if v is None:
+            continue
+        if k in _SHARED_TYPES:
+            ok = isinstance(v, _SHARED_TYPES[k])
+            want = " or ".join(t.__name__ for t in _SHARED_TYPES[k])
+        else:
+            o = spec[k]
+            many = o.multiple or o.repeatable
+            vals = list(v) if many and isinstance(v, (list, tuple)) else [v]
+            kind = str if o.choices is not None else o.type
+            ok = all(_type_ok(x, kind) for x in vals)
+            want = kind.__name__ + (f" or a list of {kind.__name__}" if many else "")
+        if not ok:
+            raise TypeError(f"{where}: keyword {k!r} must be a {want}, not "
+                            f"{type(v).__name__} ({v!r:.40})")
 
 
 def _refuse_unknown(where: str, given: Mapping[str, Any], known) -> None:
@@ -48,6 +88,29 @@ def _refuse_unknown(where: str, given: Mapping[str, Any], known) -> None:
         raise TypeError(f"{where}() got unexpected keyword argument"
                         f"{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))} "
                         f"(it takes {', '.join(sorted(known))})")
+
+
+#: the endings each writer's format takes, as the command line's options check them
+WRITERS = {"to_params": (".toml",), "report": (".pdf",), "to_csv": (".csv",),
+           "to_mat": (".mat",)}
+
+
+def _output(writer: str, path: PathLike, inputs: Sequence[PathLike | None]) -> str:
+    """The one output check of every writer here, the command line's
+    (:func:`heli_id.io.atomic.check_outputs`): not an input, the writer's ending, a writable
+    folder, not a folder or a read-only file."""
+    from heli_id.io.atomic import check_outputs
+
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"{writer}(): path must be a str or os.PathLike, not "
+                        f"{type(path).__name__}")
+    label = f"{writer}()"
+    check_outputs([(label, path)], [os.fspath(i) for i in inputs if i], {label: WRITERS[writer]})
+    return os.fspath(path)
+
+
+def _fit_inputs(outcome: Outcome) -> list[str]:
+    return [r.path for r in outcome.records] + sorted(set(outcome.params.sources.values()))
 
 
 class Covariance(NamedTuple):
@@ -63,7 +126,7 @@ class Fit:
 
     Attributes
     ----------
-    outcome : heli_id.io.outcome.Outcome
+    outcome : heli_id.experiments.outcome.Outcome
         The run end to end (result, parameter set, records, provenance).
     """
 
@@ -131,11 +194,8 @@ class Fit:
 
     def to_params(self, path: PathLike) -> None:
         """Write the parameter file (``-o``): the identified parameters with the upstream ones
-        used and the provenance. An input's path is refused."""
-        from heli_id.workflows.runner import refuse_overwriting
-
-        refuse_overwriting([path], [r.path for r in self.outcome.records])
-        self.outcome.params.write(os.fspath(path))
+        used and the provenance. An input's path is refused, as any name not ending in .toml."""
+        self.outcome.params.write(_output("to_params", path, _fit_inputs(self.outcome)))
 
     def figures(self, draw: bool = True) -> list:
         """The fit's figures, computed now (cost profiles included): matplotlib figures when
@@ -150,9 +210,8 @@ class Fit:
     def report(self, path: PathLike) -> None:
         """Write the PDF report (``--report``)."""
         from heli_id.report.pdf import write_report
-        from heli_id.workflows.runner import refuse_overwriting
 
-        refuse_overwriting([path], [r.path for r in self.outcome.records])
+        path = _output("report", path, _fit_inputs(self.outcome))
         write_report(self.outcome.document(self.outcome.figures()), path)
 
 
@@ -217,6 +276,8 @@ def fit(experiment: str, data: Paths, params: Paths | None = None, **options) ->
         raise InputError(f"unknown experiment '{experiment}'" +
                          (f"; did you mean '{near[0]}'?" if near else ""))
     _refuse_unknown(f"fit({experiment!r})", options, option_names(experiment))
+    _check_types(f"fit({experiment!r})", options, experiment)
+    _paths(data), _paths(params, "params")
     shared = {k: options.pop(k) for k in FIT_KEYWORDS if k in options}
     repeatable = {o.name for o in experiments.get(experiment).all_options() if o.repeatable}
     for k in repeatable & set(options):
@@ -240,25 +301,49 @@ def fit_greybox(data: Paths, params: Paths | None = None, **options) -> Fit:
     return fit("greybox", data, params, **options)
 
 
-# ------------------------------------------------------------------ validate, simulate
+# ------------------------------------------------------------------ models, validate, simulate
+def load(path: PathLike, *, model: str | None = None):
+    """The typed stored model of a parameter file of any kind (``heli_id.kinds``): a
+    :class:`heli_id.kinds.tf.model.TFModel`, ``ArxModel``, ``SSModel``, ``GreyBoxModel``,
+    ``RigFile``, … with ``.simulate(record)``, ``.validate(records)``, and ``.poles``,
+    ``.zeros``, ``.freqresp(w)`` where linear. ``model``: a model file or bundled name (a
+    grey-box file that records none, or a rig file's values put into that model)."""
+    from heli_id import kinds
+
+    return kinds.load(os.fspath(path), model=model)
+
+
 @dataclass(frozen=True)
 class Validation:
-    """The result of ``heli-id validate``: fit % per signal, residual tests, plots."""
+    """The result of ``heli-id validate``: one validation record per record (``.records``,
+    each with ``.fit_percent``), residual tests, plots."""
 
-    validation: Any          # heli_id.workflows.validate.Validation
+    validation: Any          # heli_id.kinds.base.Validation
+    inputs: tuple[str, ...] = ()      # the files it read (never written over)
 
     @property
     def diagnostics(self) -> dict[str, Any]:
         return self.validation.diagnostics
 
     @property
+    def records(self) -> list:
+        """The validation records (:class:`heli_id.solvers.validation_records.ValidationRecord`),
+        as ``heli-id validate --json`` lists them in ``diagnostics.validation``."""
+        return self.validation.records
+
+    @property
     def fit_percent(self) -> dict:
+        """Fit % per output: of each model in a closed loop, else of the first record."""
         d = self.diagnostics
         return d.get("fit_percent_by_model") or d["fit_percent"]
 
     @property
     def warnings(self) -> list[str]:
         return list(self.validation.warnings)
+
+    @property
+    def notes(self) -> list[str]:
+        return list(self.validation.notes)
 
     def figures(self, draw: bool = True) -> list:
         """The comparison figures: matplotlib figures when ``draw``, else plain data."""
@@ -270,64 +355,73 @@ class Validation:
         return draw_figures(figs)
 
     def report(self, path: PathLike) -> None:
-        """Write the PDF (``--report``)."""
+        """Write the PDF (``--report``): never over an input."""
+        from heli_id.io.atomic import check_outputs
         from heli_id.report.pdf import write_report
 
-        write_report(self.validation.document(), path)
+        write_report(self.validation.document(), _output("report", path, self.inputs))
 
 
-def validate(rig: PathLike, data: PathLike, *, controller: PathLike | None = None,
-             linear: bool = False, model: str | None = None, x0: str | None = None,
-             t_start: float | None = None, t_end: float | None = None,
-             compare: Sequence[PathLike] = (), resample: bool = False, setup: str = "auto",
-             columns: str | None = None, var: str | None = None,
-             typical: bool = False, command: str | None = None) -> Validation:
-    """Compare an identified model with a record it was not fitted to (``heli-id validate``).
+def validate(params: PathLike, data: Paths, *more: PathLike,
+             controller: PathLike | None = None, linear: bool = False,
+             model: str | None = None, x0: str | None = None, t_start: float | None = None,
+             t_end: float | None = None, compare: Sequence[PathLike] = (),
+             resample: bool = False, setup: str = "auto", columns: str | None = None,
+             var: str | None = None, typical: bool = False, command: str | None = None,
+             typical_hint: str = "pass typical=True") -> Validation:
+    """Compare a model with records it was not fitted to (``heli-id validate``), the same
+    numbers as the command.
 
     Parameters
     ----------
-    rig : path
-        The identified parameters (a merged CE150 file, or a ``fit greybox`` file with
-        ``model``).
-    data : path
-        The record.
+    params : path
+        The parameter file of any model kind: a rig's merged file, ``fit tf``, ``arx``,
+        ``ss``, ``greybox`` (its model recorded, or given as ``model``), ...
+    data : path or sequence of paths
+        The records (further ones may follow as positional arguments).
     controller : path, optional
-        The log's controller file: compare in closed loop on the logged references.
+        The log's controller file: compare in closed loop on the logged references (one log).
     linear, compare, resample
-        Closed loop: also the linearised model, fit tf/arx parameter files, the log put on
-        the controller's sample time.
+        Closed loop: also the linearised model, parameter files of linear kinds, the log put
+        on the controller's sample time.
     model : str, optional
-        A model file or bundled model name; ``x0`` its initial states (open loop).
+        A model file or bundled model name.
+    x0 : str, optional
+        Open loop: the initial-state rule (estimate, fit, zero, data; default: the fit's own).
     t_start, t_end : float, optional
         The window [s]. ``setup``, ``typical``, ``columns``, ``var``: as on the command line.
 
     Returns
     -------
     Validation
-        ``.fit_percent``, ``.diagnostics``, ``.figures()``, ``.report(path)``.
+        ``.records`` (one per record, each with ``.fit_percent``), ``.fit_percent``,
+        ``.diagnostics``, ``.figures()``, ``.report(path)``.
     """
     from heli_id.workflows import validate as validation
+    from heli_id.workflows.validate_models import validate_file
 
-    if x0 and (controller or not model):
-        raise TypeError("x0 goes with model in open loop")
+    logs = _paths(data) + [os.fspath(p) for p in more]
+    if not logs:
+        raise TypeError("validate() needs at least one record (data)")
+    if x0 and controller:
+        raise TypeError("x0 is for open loop (in the loop the model starts settled)")
     if (linear or compare) and not controller:
         raise TypeError("linear and compare compare closed loops: give controller")
-    window = (t_start, t_end)
-    rig, data = os.fspath(rig), os.fspath(data)
+    if controller and len(logs) > 1:
+        raise TypeError("controller compares one log in the loop: give one record")
+    params = os.fspath(params)
     if controller:
-        out = validation.validate_closed_loop(rig, data, os.fspath(controller), linear=linear,
-                                              compare=_paths(compare), resample=resample,
-                                              typical=typical, command=command or "",
-                                              columns=columns, var=var, model=model,
-                                              window=window)
-    elif model:
-        out = validation.validate_model(rig, data, model, x0=x0, command=command or "",
-                                        columns=columns, var=var, window=window)
+        out = validation.validate_closed_loop(params, logs[0], os.fspath(controller),
+                                              linear=linear, compare=_paths(compare),
+                                              resample=resample, typical=typical,
+                                              command=command or "", columns=columns, var=var,
+                                              model=model, window=(t_start, t_end))
     else:
-        out = validation.validate(rig, data, setup=setup, typical=typical,
-                                  command=command or "", columns=columns, var=var,
-                                  window=window)
-    return Validation(out)
+        out = validate_file(params, logs, t_start=t_start, t_end=t_end, x0=x0, model=model,
+                            columns=columns, var=var, command=command or "", setup=setup,
+                            typical=typical, typical_hint=typical_hint)
+    return Validation(out, tuple(p for p in (params, *logs, controller, model, *compare)
+                                 if isinstance(p, (str, os.PathLike))))
 
 
 @dataclass(frozen=True)
@@ -336,28 +430,31 @@ class Simulation:
 
     columns: dict[str, np.ndarray]
     meta: dict[str, Any]
+    inputs: tuple[str, ...] = ()      # the files it read (never written over)
 
     def to_csv(self, path: PathLike) -> None:
-        """Write them as the command's ``-o`` CSV."""
+        """Write them as the command's ``-o`` CSV (a .csv path that names no input)."""
+        from heli_id.io.atomic import check_outputs
         from heli_id.io.csv import write_csv
 
-        write_csv(path, self.columns, self.meta)
+        write_csv(_output("to_csv", path, self.inputs), self.columns, self.meta)
 
 
 def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = None,
              model: str | None = None, resample: bool = False, setup: str = "standard",
              noise: bool = False, seed: int = 0, from_equilibrium: bool = False,
              columns: str | None = None, var: str | None = None,
-             typical: bool = False) -> Simulation:
+             typical: bool = False, typical_hint: str = "pass typical=True") -> Simulation:
     """Simulate an identified model (``heli-id simulate``).
 
     Parameters
     ----------
     rig : path
-        The identified parameters.
+        The identified parameters: a rig's merged file, or any model kind's file (``fit tf``,
+        ``arx``, ``ss``, ``greybox`` with its model), simulated from rest.
     inputs : path
-        Inputs (t, u1[, u2]; with ``model`` the model's inputs), or with ``controller`` the
-        references of the closed loop.
+        Inputs (t, u1[, u2]; a model's own inputs), or with ``controller`` the references of
+        the closed loop.
     controller, model, resample, setup, noise, seed, from_equilibrium, columns, var, typical
         As the command line's options.
 
@@ -366,7 +463,14 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
     Simulation
         ``.columns`` (name -> samples), ``.to_csv(path)``.
     """
+    from heli_id import kinds
+    from heli_id.io.load import load_records
+    from heli_id.io.params import read_params
+
     rig, inputs = os.fspath(rig), os.fspath(inputs)
+    sources = (rig, inputs) + tuple(os.fspath(p) for p in (controller,) if p) + \
+        ((model,) if model and os.path.isfile(model) else ())
+    kind = kinds.kind_of(read_params(rig), model)
     if controller:
         from heli_id.workflows.simulate import closed_loop_file
 
@@ -374,19 +478,22 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
                                resample=resample, columns=columns, var=var, model=model)
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
-    elif model:
-        from heli_id.workflows.simulate import model_file_open_loop
-
-        out = model_file_open_loop(rig, inputs, model, columns=columns, var=var)
-        meta = {"source": f"heli-id simulate {rig} {inputs} --model {model}"}
-    else:
+    elif kind == "rig":
         from heli_id.models import rig as rigmodel
 
-        m = rigmodel.load_rig(rig, setup, typical, "pass typical=True")
+        m = rigmodel.load_rig(rig, setup, typical, typical_hint)
         out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
                                      from_equilibrium=from_equilibrium, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
-    return Simulation(out, meta)
+    else:
+        from heli_id.workflows.simulate import with_units
+
+        stored = kinds.load(rig, model=model)
+        (rec,) = load_records(inputs, columns=columns, var=var)[:1]
+        out = with_units(stored.simulate(rec, x0="zero"), rec, stored)
+        meta = {"source": f"heli-id simulate {rig} {inputs}"
+                + (f" --model {model}" if model else "")}
+    return Simulation(out, meta, sources)
 
 
 @dataclass(frozen=True)
@@ -395,6 +502,7 @@ class LinearModel:
     object as :attr:`data` (A, B, C, D, poles, transfer functions, couplings)."""
 
     data: dict[str, Any]
+    inputs: tuple[str, ...] = ()      # the files it read (never written over)
 
     @property
     def poles(self) -> np.ndarray:
@@ -408,7 +516,7 @@ class LinearModel:
         if "gains" in d and "v_f" in d.get("setpoint", {}):
             d = {**d, "setpoint": {"elev": 0.0, "u1": d["setpoint"]["v_f"],
                                    "u2": d["setpoint"]["v_b"]}}
-        rigmodel.save_mat(d, os.fspath(path))
+        rigmodel.save_mat(d, _output("to_mat", path, self.inputs))
 
 
 def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = None,
@@ -440,12 +548,12 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
     if rigmodel.rig_kind(rig) == "quanser":
         if elev is not None or u1 is not None:
             raise TypeError("the Quanser helicopter is linearised at hover (no elev or u1)")
-        return LinearModel(rigmodel.linearize_quanser(rig))
+        return LinearModel(rigmodel.linearize_quanser(rig), (rig,))
     if elev is not None and u1 is not None:
         raise TypeError("give elev or u1, not both")
     m = rigmodel.load_rig(rig, setup, typical, "pass typical=True")
-    return LinearModel(rigmodel.linearize(m, elev=elev, u1=u1))
+    return LinearModel(rigmodel.linearize(m, elev=elev, u1=u1), (rig,))
 
 
 __all__ = ["Covariance", "Fit", "LinearModel", "Simulation", "Validation", "fit", "fit_greybox",
-           "fit_tf", "linearize", "option_names", "run_fit", "simulate", "validate"]
+           "fit_tf", "linearize", "load", "option_names", "run_fit", "simulate", "validate"]

@@ -24,7 +24,7 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.io.record import Record
-from heli_id.io.outcome import ExperimentResult  # noqa: F401 (the result type, re-exported)
+from heli_id.experiments.outcome import ExperimentResult  # noqa: F401 (the result type, re-exported)
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,7 @@ class Option:
     multiple: bool = False       # repeatable: a list of values (one value is a list of one)
     repeatable: bool = False     # given several times on the command line (--input u1
     #                              --input u2), joined by commas for the experiment
+    bounds: tuple[float, float] | None = None    # a number's range (sizes a run can afford)
 
     def coerce(self, value: Any, experiment: str) -> Any:
         if self.multiple:
@@ -73,6 +74,9 @@ class Option:
             raise InputError(f"{where} = {value!r} is not a {self.type.__name__}") from None
         if isinstance(v, float) and not math.isfinite(v):
             raise InputError(f"{where} must be finite")
+        if self.bounds is not None and not self.bounds[0] <= v <= self.bounds[1]:
+            raise InputError(f"{where} = {v!r}: must be from {self.bounds[0]:g} to "
+                             f"{self.bounds[1]:g}")
         return v
 
 
@@ -156,10 +160,13 @@ class Experiment:
             raise InputError(missing_text(self.name, missing) + self.missing_hint(records, opts))
         gives = {p.key for p in self.gives(opts)}
         init = dict(init or {})
-        bad = sorted(set(init) - gives)
+        bad = sorted(set(init) - gives - set(self.init_names(opts)))
         if bad:
             raise InputError(f"{self.name}: --init {bad[0]}: not a parameter this experiment "
-                             f"fits (it fits {', '.join(sorted(gives)) or 'nothing'})")
+                             f"fits (it fits {', '.join(sorted(gives)) or 'nothing'}"
+                             + (f"; it starts {', '.join(extra)}" if (extra := [
+                                 n for n in self.init_names(opts) if "." not in n]) else "")
+                             + ")")
         if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):
             records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
                        for r in records]
@@ -176,6 +183,11 @@ class Experiment:
         result = self._fit(list(records), upstream, run_opts, init)
         return replace(result, options={k: v for k, v in opts.items() if v is not None},
                        warnings=list(result.warnings) + significance_warnings(result))
+
+    def init_names(self, options: Mapping[str, Any]) -> Sequence[str]:
+        """Names besides the parameters it gives that ``--init`` may start (a grey-box
+        model's initial states)."""
+        return ()
 
     def check_record(self, record: Record, options: Mapping[str, Any]) -> None:
         """Refuse a record that cannot be this experiment's with these options (before the
@@ -262,7 +274,7 @@ def propagate_upstream(core: Callable[[dict[str, float]], np.ndarray],
     ``core(values)`` recomputes the estimate from the same data with the given upstream
     values; the upstream parameters are independent (their files carry standard errors,
     not cross-covariances)."""
-    from heli_id.fitting.uncertainty import propagate_independent
+    from heli_id.solvers.uncertainty import propagate_independent
 
     return propagate_independent(core, {k: p.value for k, p in upstream.items()},
                                  {k: p.stderr for k, p in upstream.items()})

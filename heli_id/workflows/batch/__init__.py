@@ -67,14 +67,18 @@ class Manifest:
 
 
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+RESERVED = ("summary.csv", "comparison.pdf")          # the batch's own files in --out
 
 
 def check_name(value: Any, what: str, where: str) -> str:
     """A rig id or a run name is a folder's name inside ``--out``, never a path: letters,
-    digits, '-', '_' and '.' (not '..', not first)."""
+    digits, '-', '_' and '.' (not '..', not first), and none of the batch's own files."""
     if not isinstance(value, str) or not _NAME.fullmatch(value) or ".." in value:
         raise InputError(f"{where}: {what} {value!r} is not a name: use letters, digits, '-', "
                          "'_' and '.' (not '..', not first)")
+    if value.lower() in RESERVED:
+        raise InputError(f"{where}: {what} {value!r} is the name of a file the batch writes "
+                         f"({', '.join(RESERVED)}): choose another")
     return value
 
 
@@ -113,6 +117,11 @@ def load_manifest(path: str) -> Manifest:
                 opts[o.name] = os.path.normpath(os.path.join(base, v))
             elif isinstance(v, list) and o.path and all(isinstance(x, str) for x in v):
                 opts[o.name] = [os.path.normpath(os.path.join(base, x)) for x in v]
+        if "name" in r and (not isinstance(r["name"], str) or not r["name"].strip()):
+            raise InputError(f"{where}: name = {r['name']!r}: give the run a name, or leave "
+                             "name out")
+        if r.get("name") in names:
+            raise InputError(f"{where}: run name {r['name']!r} is given twice in the manifest")
         name = r.get("name") or exp + "".join(
             f"-{os.path.splitext(os.path.basename(str(v)))[0]}" for k, v in sorted(opts.items())
             if k in ("axis", "motor", "model"))
@@ -134,6 +143,22 @@ def load_manifest(path: str) -> Manifest:
         runs.append(Run(name, exp, [os.path.normpath(os.path.join(base, d)) for d in data],
                         dict(opts), dict(sets), i, list(sel)))
     return Manifest(os.path.abspath(path), rig["id"], rig.get("kind", "ce150"), runs)
+
+
+def check_model_files(man: Manifest, out: str) -> None:
+    """A file a run executes (a model file: ``Option.file``) is never one inside the batch's
+    own output folder (links resolved): whoever can write there could run code as the person
+    running the batch. One line naming the run."""
+    root = os.path.realpath(out)
+    for r in man.runs:
+        for o in experiments.get(r.experiment).all_options():
+            v = r.options.get(o.name)
+            if o.file and isinstance(v, str) and is_path(v):
+                real = os.path.realpath(v)
+                if os.path.commonpath([root, real]) == root:
+                    raise InputError(f"{man.path}: run {r.name}: {o.name} = {v!r} is inside the "
+                                     f"output folder {out} ({real}): a model file is never run "
+                                     "from an output folder")
 
 
 def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
@@ -249,6 +274,21 @@ def _one_run(run: Run, merged: ParameterSet, man: Manifest, runs_dir: str, force
     return outcome, "done", ""
 
 
+def _stale(runs_dir: str, run: Run, error: str):
+    """A failed run's last good result (its cache entry, whatever changed since), marked stale
+    in its provenance, with the failure said; (None, error) where there is none. A failed
+    rerun thus keeps what the rig file held instead of dropping it."""
+    try:
+        old = cache.load(os.path.join(runs_dir, run.name), None)
+    except cache.CacheMiss:
+        return None, error
+    note = (f"stale: the last good result of run {run.name}, kept because its rerun failed "
+            f"({error})")
+    prov = {**old.provenance, "stale": note}
+    return replace(old, provenance=prov, params=replace(old.params, provenance=[prov])), \
+        f"{error}; its last good result is kept, stale"
+
+
 def _draw_run(outcome, folder: str) -> None:
     """The run's own pages, titled with the rig and the run (several runs of one experiment
     stand apart in the rig's report)."""
@@ -285,11 +325,15 @@ def run_rig(manifest_path: str, out: str, *, force: bool = False, baseline: str 
         t0 = time.perf_counter()
         outcome, state, error = _one_run(run, merged, man, runs_dir, force, reports, say)
         dt = time.perf_counter() - t0
-        statuses.append(RunStatus(run.name, run.experiment, state, dt, error))
         if outcome is None:
             failed.add(run.name)
+            outcome, error = _stale(runs_dir, run, error)
+            statuses.append(RunStatus(run.name, run.experiment, state, dt, error))
             say(f"[{man.rig_id}] {run.name}: FAILED: {error}")
-            continue
+            if outcome is None:
+                continue
+        else:
+            statuses.append(RunStatus(run.name, run.experiment, state, dt, error))
         for k, p in outcome.result.parameters.items():
             if p.experiment.endswith("(fixed)"):
                 continue                          # held at the value it was given: passed on
@@ -400,12 +444,26 @@ def plain_tcp_warning(scheduler: str) -> str | None:
             "tls:// with --tls-* certificates)")
 
 
-def _quiet_worker() -> None:
+def _quiet_worker(parent: int | None = None) -> None:
     """A worker leaves Ctrl-C to the batch (which stops it); it would otherwise take the
-    interrupt as one rig's failure and start the next queued rig."""
+    interrupt as one rig's failure and start the next queued rig. It dies with the batch: a
+    batch killed outright (SIGKILL, no handler runs) leaves no worker writing on (a thread
+    watches the parent; its atomic writes leave no half file)."""
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = parent or os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="heli-id-parent-watch", daemon=True).start()
+
+
+PARENT_POLL_S = 0.2
 
 
 def _in_processes(args: list, jobs: int) -> list[RigResult]:
@@ -414,7 +472,8 @@ def _in_processes(args: list, jobs: int) -> list[RigResult]:
     kept in the cache, and the next batch resumes from them)."""
     from concurrent.futures import ProcessPoolExecutor
 
-    ex = ProcessPoolExecutor(max_workers=jobs, initializer=_quiet_worker)
+    ex = ProcessPoolExecutor(max_workers=jobs, initializer=_quiet_worker,
+                             initargs=(os.getpid(),))
     futures: list = []
     try:
         futures = [ex.submit(_rig_job, a) for a in args]
@@ -445,6 +504,9 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
     """Every rig of the manifests; then summary.csv and comparison.pdf over every rig in
     ``out`` (those of earlier batches too: ``merged_rigs`` on the first result says which)."""
     say = progress or (lambda s: None)
+    if isinstance(scheduler, str) and not scheduler.strip():
+        raise InputError("--scheduler '': give the dask scheduler's address (tls://HOST:PORT), "
+                         "or leave --scheduler out to run here")
     if baseline:
         check_baseline(baseline)
     os.makedirs(out, exist_ok=True)
@@ -455,6 +517,7 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
         if man.rig_id in ids:
             raise InputError(f"{m}: rig '{man.rig_id}' is also in {ids[man.rig_id]}")
         ids[man.rig_id] = m
+        check_model_files(man, out)
     args = [(m, out, force, baseline, drift_sigma) for m in manifests]
     if scheduler:
         client, own = _client(scheduler, tls)
