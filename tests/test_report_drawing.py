@@ -248,8 +248,8 @@ def test_autocorrelation_of_a_500_hz_record_spans_its_correlation_length():
     samples on a second axis, and its last lags lie inside the band."""
     import numpy as np
 
-    from heli_id.fitting.residuals import Trace, check_simulation
-    from heli_id.fitting.uncertainty import correlation_length
+    from heli_id.solvers.residuals import Trace, check_simulation
+    from heli_id.solvers.uncertainty import correlation_length
     from heli_id.report.figures import simulation_figures
 
     rng = np.random.default_rng(5)
@@ -280,7 +280,7 @@ def test_a_cost_slice_shows_both_sides_of_its_parabola():
     (the cost is exactly quadratic), and rises to about 9 on both sides."""
     import numpy as np
 
-    from heli_id.fitting.profiles import slices
+    from heli_id.solvers.profiles import slices
     from heli_id.report.figures import cost_figures
 
     rng = np.random.default_rng(2)

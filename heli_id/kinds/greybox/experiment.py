@@ -457,7 +457,7 @@ def cost_pictures(g, res) -> list:
     enough to re-fit the others a few hundred times (``PROFILE_BUDGET``), its profile over
     ±3 standard errors beside it: the slice says how sharply the data fix the parameter with
     the others held, the profile what its published error means."""
-    from heli_id.fitting.profiles import profile
+    from heli_id.solvers.profiles import profile
 
     units = dict(zip(res.names, res.units))
     slices = cost_figures(g.slices(), units)
