@@ -374,3 +374,24 @@ def test_real_500_hz_greybox_page_one_and_autocorrelation(tmp_path):
         ell = int(re.search(r"correlation length (\d+) samples", f.caption).group(1))
         assert np.asarray(f.series[0].x)[-1] * 500 >= ell > 25
     _no_repr(pages)
+
+
+def test_dead_time_advice_only_where_the_delay_was_not_estimated():
+    """Residuals that follow the input 0.5 s late, past the model's delay: a fit with a fixed
+    delay is told to try --delay estimate; one whose delay was estimated is not told again."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from heli_id.kinds.tf.experiment import dead_time_hint
+
+    rng = np.random.default_rng(4)
+    n, T = 2000, 0.02
+    u = rng.standard_normal(n)
+    e = np.r_[np.zeros(25), u[:-25]] * 0.5 + 0.1 * rng.standard_normal(n)
+    d = SimpleNamespace(y=e, u=u, T=T)
+    m = SimpleNamespace(yhat=np.zeros(n), delay=0.1)
+    lag, fixed = dead_time_hint(d, m, "y", "u")
+    assert lag == pytest.approx(0.5) and "fit with --delay estimate" in fixed
+    _, again = dead_time_hint(d, m, "y", "u", estimated=True)
+    assert "--delay estimate" not in again and "--poles" in again

@@ -80,8 +80,10 @@ def file_documents(path: str) -> list[tuple[str, object]]:
     out = []
     for prov in provs:
         exp = str(prov["experiment"])
+        keys = given_keys(exp, prov.get("options") or {})
         own = {k: p for k, p in ps.parameters.items()
-               if p.experiment == exp or p.experiment == f"{exp} (fixed)"}
+               if (p.experiment == exp or p.experiment == f"{exp} (fixed)")
+               and (keys is None or k in keys or exp in ("tf", "arx", "ss", "greybox"))}
         facts = Facts(experiment=exp, parameters=own,
                       matrices=ps.matrices if len(provs) == 1 else {},
                       diagnostics=prov.get("diagnostics") or {},
@@ -92,6 +94,18 @@ def file_documents(path: str) -> list[tuple[str, object]]:
         out.append((exp, facts_document(facts, f"heli-id {exp} — {rig}",
                                         command=str(prov.get("command") or ""))))
     return out
+
+
+def given_keys(experiment: str, options) -> set[str] | None:
+    """The parameters one run of ``experiment`` with ``options`` gives (a rig file holds the
+    elevation's and the azimuth's body-dynamics side by side); None when not known."""
+    from heli_id import experiments
+
+    try:
+        exp = experiments.get(experiment)
+        return {p.key for p in exp.gives(exp.resolve_options(options))}
+    except Exception:        # noqa: BLE001 - an unknown or older experiment: match by name
+        return None
 
 
 def lab_report(files: Sequence[str], output: str, title: str | None = None) -> int:
