@@ -57,7 +57,8 @@ from heli_id.solvers.residuals import residual_input_lag, residual_report
 from heli_id.solvers.metrics import fit_percent
 from heli_id.solvers.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
-from heli_id.report.figures import Figure, Series, Table, pole_zero_figure
+from heli_id.report.figures import (Figure, Series, Table, correlation_figures,
+                                    pole_zero_figure)
 
 
 class Prepared(NamedTuple):
@@ -243,13 +244,10 @@ def output_figures(out, inputs, rows, tv, yv, ysim, ypred, fsim, fpred, rr, sp, 
         figs.append(Figure(f"order_{out}", "na [1]", "AIC (best over nb, nk) [1]",
                            [Series(sorted(by_na), [min(by_na[k]) for k in sorted(by_na)],
                                    "AIC", "line")], caption=f"order selection for {out}"))
-    ac, cc = rr["autocorrelation"], rr["cross_correlation"]
-    figs.append(Figure(f"whiteness_{out}", "lag [samples]", "residual autocorrelation [1]",
-                       [Series(ac["lags"], ac["rho"], "ρ(k)")], band=ac["band99"],
-                       kind="stem", caption=f"{out}: one-step residuals, 99 % band"))
-    figs.append(Figure(f"crosscorr_{out}", "lag [samples]", f"correlation with {inputs[0]} [1]",
-                       [Series(cc["lags"], cc["r"], "r(k)")], band=cc["band99"],
-                       kind="stem", caption=f"{out}: input-residual cross-correlation"))
+    dt = float(np.median(np.diff(tv))) if len(tv) > 1 else None
+    for f in correlation_figures(out, rr, inputs[0], dt):     # one-step residuals
+        f.caption = f"{out}, one-step residuals: {f.caption}"
+        figs.append(f)
     extra = [] if phys is None else [Series(phys.real, phys.imag,
                                             "body-dynamics pendulum poles", "poles", color="C3")]
     figs.append(pole_zero_figure(f"poles_{out}", sp, pole_label="ARX poles (s = ln z / Ts)",
