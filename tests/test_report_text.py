@@ -299,3 +299,99 @@ def test_real_pitch_log_page_one(runner, tmp_path):
     assert _fit_cells(pages[0], "yaw_may19_1.csv") == [f"{val[0]['fit_percent']:.2f}"]
     assert _fit_cells(pages[0], "pitch_may19_1.csv")[1:] == [f"{val[1]['fit_percent']:.2f}"]
     _no_repr(pages)
+
+
+def test_tanks_model_file_page_one_and_its_cost_slices(runner, tmp_path):
+    """The cascaded tanks of a user's model file (k1 nearly collinear with the others): page 1
+    lists the grey-box parameters with units and the validation record with --json's fit %;
+    every parameter's cost slice shows both sides of its parabola."""
+    import numpy as np
+
+    from heli_id import api
+    from heli_id.cli import cli
+    from heli_id.io.csv import write_csv
+    from test_validation_fits import TANK, tank_record
+
+    model = tmp_path / "tanks.py"
+    model.write_text(TANK)
+    for name, seed in (("est", 1), ("val", 2)):
+        write_csv(tmp_path / f"{name}.csv", tank_record(seed))
+    args = ["fit", "greybox", str(tmp_path / "est.csv"), "--model", str(model),
+            "--validate", str(tmp_path / "val.csv"), "--validate-x0", "fit"]
+    res = runner.invoke(cli, args + ["--report", str(tmp_path / "t.pdf"), "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    pages = _pages(tmp_path / "t.pdf")
+    assert "Grey-box model" in pages[0] and "tanks.py" in pages[0]
+    assert re.search(r"\nk1 .* V\^0\.5/s", pages[0])
+    assert _fit_cells(pages[0], "val.csv") == \
+        [f"{doc['diagnostics']['validation'][0]['fit_percent']['y']:.2f}"]
+    _no_repr(pages)
+    fit = api.fit("greybox", str(tmp_path / "est.csv"), model=str(model))
+    figs = fit.figures(draw=False)
+    slices = [f for f in figs if f.name.startswith("slice_")]
+    assert {f.name for f in slices} == {"slice_k1", "slice_k2", "slice_k3"}
+    for f in slices:
+        d = np.asarray(f.series[0].y)
+        assert d[0] > 4 and d[-1] > 4 and d.min() < 0.5, (f.name, d)     # both sides shown
+        assert "slice" in f.caption
+    names = [f.name for f in figs if f.name.split("_")[0] in ("slice", "profile")]
+    assert names[:2] == ["slice_k1", "profile_k1"]                       # side by side
+    prof = next(f for f in figs if f.name == "profile_k1")
+    g = np.asarray(prof.series[0].x)
+    se = doc["parameters"]["k1"]["stderr"]
+    # the profile spans ±3 published errors, far wider than the slice
+    assert g[-1] - g[0] == pytest.approx(6 * se, rel=1e-6)
+    assert g[-1] - g[0] > 3 * (slices[0].series[0].x[-1] - slices[0].series[0].x[0])
+
+
+@pytest.mark.skipif(not os.path.isdir(os.path.join(REAL, "quanser-3dof-ctu")),
+                    reason="../shared/real is absent")
+def test_real_500_hz_greybox_page_one_and_autocorrelation(tmp_path):
+    """The CTU lab's 500 Hz Quanser log (LAAS structure, from rest): page 1 holds the nine
+    parameters with units and the three fit %; each output's residual autocorrelation is drawn
+    past its correlation length."""
+    import numpy as np
+
+    from heli_id import api
+
+    fit = api.fit_greybox(os.path.join(REAL, "quanser-3dof-ctu", "meas3b.csv"),
+                          model="quanser-laas", x0="zero")
+    from heli_id.report.pdf import write_report
+
+    figs = fit.figures(draw=False)                  # the cost slices computed once
+    write_report(fit.outcome.document(figs), tmp_path / "g.pdf")
+    pages = _pages(tmp_path / "g.pdf")
+    for k in ("cl", "bl", "ae1", "ae2", "ce", "be", "at", "ct", "bt"):
+        assert re.search(rf"\n{k} .* 1/s", pages[0]), k
+    fp = fit.diagnostics["fit_percent"]
+    for out in ("travel", "elev", "pitch"):
+        row = next(ln for ln in pages[0].splitlines() if f" {out} " in ln and "estimation" in ln)
+        assert f"{fp[out]:.2f}" in row
+    acs = [f for f in figs if f.name.endswith("_autocorrelation")]
+    assert len(acs) == 3
+    for f in acs:
+        ell = int(re.search(r"correlation length (\d+) samples", f.caption).group(1))
+        assert np.asarray(f.series[0].x)[-1] * 500 >= ell > 25
+    _no_repr(pages)
+
+
+def test_dead_time_advice_only_where_the_delay_was_not_estimated():
+    """Residuals that follow the input 0.5 s late, past the model's delay: a fit with a fixed
+    delay is told to try --delay estimate; one whose delay was estimated is not told again."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from heli_id.kinds.tf.experiment import dead_time_hint
+
+    rng = np.random.default_rng(4)
+    n, T = 2000, 0.02
+    u = rng.standard_normal(n)
+    e = np.r_[np.zeros(25), u[:-25]] * 0.5 + 0.1 * rng.standard_normal(n)
+    d = SimpleNamespace(y=e, u=u, T=T)
+    m = SimpleNamespace(yhat=np.zeros(n), delay=0.1)
+    lag, fixed = dead_time_hint(d, m, "y", "u")
+    assert lag == pytest.approx(0.5) and "fit with --delay estimate" in fixed
+    _, again = dead_time_hint(d, m, "y", "u", estimated=True)
+    assert "--delay estimate" not in again and "--poles" in again
