@@ -216,7 +216,11 @@ def validate_model(rig_path: str, data_path: str | None, model_spec: str, *,
     if x0 == "fit":
         start = fitted_state(rig_path, model)
         preps = [p._replace(x0=start, free=[False] * len(start)) for p in preps]
-    g = simulate_model(model, values, preps)
+    try:                          # an estimate starts from the fit's own state too
+        stored = [fitted_state(rig_path, model)]
+    except InputError:
+        stored = []
+    g = simulate_model(model, values, preps, candidates=stored)
     figs, warns = [], []
     diags = {"fit_percent": {}, "rmse": {}, "fit_percent_kind": "simulation", "x0": x0,
              "model": {"path": model.path, "sha256": model.sha256}}

@@ -224,7 +224,7 @@ class GreyBox(Experiment):
                choices=("spread", "noise", "none")),
         Option("shooting", str, "auto", "single, multiple, or auto (single, lifted to "
                "multiple when that fails)", choices=("auto", "single", "multiple")),
-        Option("starts", int, 6, "the global search: this many space-filling starts of the "
+        Option("starts", int, 8, "the global search: this many space-filling starts of the "
                "model parameters (a Halton design about the start, log-scaled for positive "
                "ones, within the bounds), each refined, the best kept and the distinct optima "
                "listed; 0: the start alone"),
@@ -280,7 +280,7 @@ class GreyBox(Experiment):
             np.ones(len(model.outputs))
         se = upstream.stderrs(model.parameters)
         prob = build_problem(model, preps, values, fit, w, se)
-        starts = options["starts"] if options["starts"] is not None else 6
+        starts = options["starts"] if options["starts"] is not None else 8
         if starts < 0:
             raise InputError(f"greybox: --starts {starts}: give 0 or more")
         g = fit_model(model, prob, shooting=options["shooting"], starts=starts)
@@ -471,7 +471,7 @@ def validate_greybox_record(model, values, vrec, mode: str, x0_fit, weights=None
                              f"model {model.path} {len(model.states)} states")
         prep = prep._replace(x0=np.asarray(x0_fit, float), free=[False] * len(model.states))
     if horizon is None:
-        yp = simulate_model(model, values, [prep], weights).predictions[0]
+        yp = simulate_model(model, values, [prep], weights, [x0_fit]).predictions[0]
     else:                      # the same predictions as the fit's: piece by piece
         pieces, counts = horizon_pieces(model, [prep], values, horizon)
         yp = joined(counts, simulate_model(model, values, pieces, weights).predictions)[0]

@@ -526,8 +526,8 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int =
     when the start says single shooting would be lost (:func:`shooting.lift_reasons`), and
     when single shooting ends poorly (not converged, or an output fitting no better than its
     mean); ``restarts`` deterministic starts are tried when the fit is still poor.
-    ``starts`` > 0: the global search of :mod:`heli_id.fitting.greybox.search` besides (the
-    best kept, the distinct optima in ``GreyBoxFit.optima``)."""
+    ``starts`` > 0: the global search of :mod:`heli_id.fitting.greybox.search` instead of
+    those restarts (the best kept, the distinct optima in ``GreyBoxFit.optima``)."""
     _check_records(prob)
     poor = poor or (lambda g: _default_poor(g, prob))
     eng = Engine(prob, max_iter)
@@ -555,7 +555,7 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int =
             ms = None
         if ms is not None and (not poor(ms) or ms.result.ssr < best.result.ssr):
             best = ms
-    if poor(best) and restarts > 0 and mode == "single":
+    if poor(best) and restarts > 0 and mode == "single" and starts <= 0:
         # other starts are cheap in single shooting; a lifted fit that ends poorly is
         # reported as it is (the data or the model say so, not the start)
         best = eng.restarts(best, z0, mode, restarts, poor)

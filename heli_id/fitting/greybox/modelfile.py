@@ -57,11 +57,45 @@ def residual_weights(preps, predictions) -> np.ndarray:
     return 1.0 / np.maximum(rms, 1e-12 * np.max(rms) + 1e-300)
 
 
-def simulate_model(model, values, preps, weights=None):
-    """The model with fixed parameter values on records (free initial states estimated):
-    a :class:`heli_id.fitting.greybox.engine.GreyBoxFit` whose predictions are the simulations."""
-    prob = build_problem(model, preps, values, [], spread_weights(preps) if weights is None
-                         else weights)
+def best_start(prob, candidates) -> "GreyBoxProblem":
+    """``prob`` with each record's free initial states started from the best of its own,
+    zero, and ``candidates`` (full initial states, e.g. a fit's own): the lowest cost of the
+    simulation from there. An estimate started there can only improve on every candidate
+    (Levenberg–Marquardt never accepts a step that raises the cost), so an estimated initial
+    state never loses to a fixed one on the same record."""
+    from dataclasses import replace as _replace
+
+    from heli_id.fitting.greybox.engine import Engine
+
+    free = [np.asarray(r.x0_free, bool) for r in prob.records]
+    if not any(f.any() for f in free):
+        return prob
+    eng = Engine(prob, 1)
+    k = eng.n_params
+    cands = [[np.asarray(r.x0, float) for r in prob.records],
+             [np.zeros(len(r.x0)) for r in prob.records]]
+    cands += [[np.where(f, np.asarray(c, float), r.x0) for r, f in zip(prob.records, free)]
+              for c in candidates if c is not None and len(c) == len(prob.records[0].x0)]
+    best, cost = cands[0], np.inf
+    for c in cands:
+        w = eng.start.copy()
+        w[k:] = np.concatenate([x[f] for x, f in zip(c, free)])
+        w[k:] = np.clip(w[k:], eng.lower[k:], eng.upper[k:])
+        with np.errstate(all="ignore"):
+            r = eng.residual(w)
+            v = float(r @ r) if np.all(np.isfinite(r)) else np.inf
+        if v < cost:
+            best, cost = c, v
+    return _replace(prob, records=[_replace(r, x0=x) for r, x in zip(prob.records, best)])
+
+
+def simulate_model(model, values, preps, weights=None, candidates=()):
+    """The model with fixed parameter values on records (free initial states estimated,
+    started from the best of the record's own start, zero and ``candidates``:
+    :func:`best_start`): a :class:`heli_id.fitting.greybox.engine.GreyBoxFit` whose
+    predictions are the simulations."""
+    prob = best_start(build_problem(model, preps, values, [], spread_weights(preps)
+                                    if weights is None else weights), candidates)
     g = fit_model(model, prob, shooting="single", restarts=0)
     if not all(np.all(np.isfinite(y)) for y in g.predictions):
         raise FitError(f"the model {model.path} diverges on "

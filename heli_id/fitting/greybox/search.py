@@ -14,9 +14,10 @@ engine, the distinct optima kept with their costs.
 - **Cheaply first.** Every start gets a few Levenberg–Marquardt iterations of single shooting:
   the whole record simulated (the compiled loops are the fit's own: nothing is rebuilt), the
   residuals of every q-th sample fitted (about 3 000 rows: the linear algebra, not the
-  simulation, is what a long record costs). The two best are then refined fully on every
-  sample, unless they ended above three times the cost of the fit from the user's start, and
-  compared with that fit by their cost. Starts whose simulation is not finite are dropped.
+  simulation, is what a long record costs). The two best are then refined on every sample
+  (at most three times the iterations the fit from the user's start took, or 30, carried on
+  only when already below that fit's cost), unless they ended above three times the cost of
+  the fit from the user's start, and compared with that fit by their cost. Starts whose simulation is not finite are dropped.
 - **Distinct optima.** Solutions whose parameters agree within 1 % of their scale are one
   optimum; the list (cost, fit % per output, parameter values) is sorted by cost.
 """
@@ -38,6 +39,8 @@ SAME = 0.01
 #: a start is refined fully when its cheap refinement ends below this multiple of the cost
 #: of the fit from the user's start
 PROMISING = 3.0
+#: the fraction of the design points (the lowest costs at their start) refined cheaply
+REFINED = 0.5
 #: residual rows the cheap refinement fits (whole samples, evenly spread)
 CHEAP_ROWS = 3000
 
@@ -120,13 +123,15 @@ def global_search(eng, first, z0: np.ndarray, n: int, poor) -> tuple[Any, list[O
     """The best of ``first`` (the fit from the user's start, a GreyBoxFit) and the refined
     design starts; and the distinct optima found. ``poor(fit)`` marks fits not to prefer
     (not converged, an output no better than its mean)."""
-    cheap = []
+    cheap, ranked = [], []
     rows = cheap_rows(eng)
     for i, z in enumerate(design(eng, z0, n)):
         with np.errstate(all="ignore"):
             r = eng.residual(z * eng.scale)
-        if not np.all(np.isfinite(r)):
-            continue
+        if np.all(np.isfinite(r)):
+            ranked.append((float(r @ r), i, z))
+    ranked.sort(key=lambda c: c[0])
+    for _, i, z in ranked[:max(FULL, int(np.ceil(n * REFINED)))]:
         zc, status, _ = eng.single(z, max_iter=CHEAP_ITERATIONS, rows=rows)
         with np.errstate(all="ignore"):
             rc = eng.residual(zc * eng.scale)
@@ -138,8 +143,13 @@ def global_search(eng, first, z0: np.ndarray, n: int, poor) -> tuple[Any, list[O
     # refined fully: the best few, unless a few iterations left them far above the start's
     # optimum (a basin that deep is not what they are heading for)
     promising = [c for c in cheap if not np.isfinite(c_first) or c[0] < PROMISING * c_first]
+    cap = max(30, 3 * first.iterations)
     for _, i, zc in promising[:FULL]:
-        zs, status, it = eng.single(zc)
+        zs, status, it = eng.single(zc, max_iter=cap)
+        if status == "max_iter" and 0.5 * float(np.sum(eng.residual(zs * eng.scale) ** 2)) \
+                < c_first:                # heading below the start's optimum: carry on
+            zs, status, more = eng.single(zs)
+            it += more
         g = eng.finish(zs, status, it + CHEAP_ITERATIONS, "single")
         if np.isfinite(g.result.ssr):
             found.append(Optimum(0.5 * g.result.ssr, zs, f"design point {i + 1}", g))
