@@ -293,7 +293,8 @@ class GreyBox(Experiment):
             start = dict(values, **{k: g.values[k] for k in fit})
             prob = build_problem(model, _with_x0(preps, g.x0), start, fit, w, se,
                                  prob.substeps)
-            g = fit_model(model, prob, shooting=options["shooting"])
+            g = replace(fit_model(model, prob, shooting=options["shooting"]),
+                        optima=g.optima)      # the search ran on the first pass
         return prob, g, w
 
     def _fit(self, records, upstream, options, init):
