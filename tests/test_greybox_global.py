@@ -190,3 +190,22 @@ def test_cli_starts_option(tanks, runner):
     res = runner.invoke(cli, ["fit", "greybox", tanks["est"], "--model", tanks["model"],
                               "--starts", "-1", "--no-report"])
     assert res.exit_code == 1 and "--starts -1" in res.stderr
+
+
+def test_an_estimated_initial_state_never_loses_to_a_fixed_one(tanks, monkeypatch):
+    """Validation records that start far from the estimation record's state, or saturated:
+    --validate-x0 estimate is at least as good as zero and as the fit's own state on each."""
+    import test_validation_fits as tv
+
+    vals = []
+    for i, x0 in enumerate(((9.0, 12.0), (0.5, 1.0), (TANK_X0[0], TANK_X0[1]))):
+        monkeypatch.setattr(tv, "TANK_X0", x0)
+        write_csv(tanks["dir"] / f"v{i}.csv", tv.tank_record(5 + i))
+        vals.append(os.fspath(tanks["dir"] / f"v{i}.csv"))
+    rmse = {}
+    for mode in ("estimate", "fit", "zero"):
+        r = _fit(tanks, starts=0, validate=vals, validate_x0=mode)
+        rmse[mode] = [v["rmse"]["y"] for v in r.diagnostics["validation"]]
+    for e, f, z in zip(rmse["estimate"], rmse["fit"], rmse["zero"]):
+        assert e <= f * (1 + 1e-9) and e <= z * (1 + 1e-9), rmse
+        assert e == pytest.approx(0.03, rel=0.2)          # the sensor noise: it converged
