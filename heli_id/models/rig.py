@@ -3,6 +3,8 @@ merged parameter file in, the CE150 model of :mod:`heli_id.models.ce150` out."""
 
 from __future__ import annotations
 
+import math
+
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -131,6 +133,13 @@ def rig_kind(path: str) -> str | None:
 
 
 def linearize(rig: RigModel, elev: float | None = None, u1: float | None = None) -> dict[str, Any]:
+    """The CE150 linearised at a setpoint: ``elev`` [rad] within ±π/2 (past it the beam is
+    over the top, no equilibrium of the rig) or ``u1`` [MU] within the ±1 MU saturation."""
+    for key, v, high, unit in (("elev", elev, math.pi / 2, "rad"), ("u1", u1, 1.0, "MU")):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                              or not abs(v) < high + (key == "u1") * 1e-12):
+            raise InputError(f"--{key} {v!r}: a setpoint {key} is a number within ±{high:.4g} "
+                             f"{unit}")
     if elev is None and u1 is None:
         u1 = 0.5
     res = dict(ce150.analyse(rig.values, elev=elev, u1=u1, config=rig.config).summary)
@@ -158,11 +167,17 @@ def save_mat(result: dict[str, Any], path: str) -> None:
 def simulate_file(rig: RigModel, inputs_path: str, *, noise: bool = False, seed: int = 0,
                   from_equilibrium: bool = False, columns=None,
                   var: str | None = None) -> dict[str, np.ndarray]:
-    """Simulate the rig on a CSV/HDF5 of inputs (t, u1[, u2]); outputs y_elev, y_azim and the
-    states. Inputs are saturated to ±1 MU as the rig does; --noise adds the encoder model."""
+    """:func:`simulate_record` on the first record of a CSV/HDF5/.mat of inputs."""
     from heli_id.io.load import load_records
 
     (rec,) = load_records(inputs_path, columns=columns, var=var)[:1]
+    return simulate_record(rig, rec, noise=noise, seed=seed, from_equilibrium=from_equilibrium)
+
+
+def simulate_record(rig: RigModel, rec, *, noise: bool = False, seed: int = 0,
+                    from_equilibrium: bool = False) -> dict[str, np.ndarray]:
+    """Simulate the rig on a record of inputs (t, u1[, u2]); outputs y_elev, y_azim and the
+    states. Inputs are saturated to ±1 MU as the rig does; ``noise`` adds the encoder model."""
     t = rec.signal("t")
     if t.size < 2:
         raise InputError(f"{rec.label}: needs at least two samples")

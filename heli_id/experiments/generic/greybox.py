@@ -67,7 +67,8 @@ from heli_id.experiments.generic.validating import (record_figure, validate_opti
                                                     validation_inputs, x0_mode)
 from heli_id.fitting.greybox.modelfile import (build_problem, fit_model, residual_weights,
                                                simulate_model, spread_weights)
-from heli_id.fitting.residuals import Trace, check_simulation, fit_percent
+from heli_id.fitting.metrics import fit_percent
+from heli_id.fitting.residuals import Trace, check_simulation
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
 from heli_id.models.modelfile import model_for  # noqa: F401 (re-exported)
@@ -159,7 +160,7 @@ def coloured_errors(g, prob, diags: dict, notes: list):
     if "stderr_white" in kind:
         kind["stderr_white"] = {k: kind["stderr_white"][k] for k in prob.fit}
         notes.append(f"standard errors are {kind['stderr_kind']}; the white-noise ones are in "
-                     "the diagnostics (stderr_white)")
+                     "the appendix and the parameter file (stderr_white)")
     diags.update(kind)
     if own is white:
         return g
@@ -399,7 +400,8 @@ class GreyBox(Experiment):
         the residuals are tested against the input that drives that output most (the one
         it correlates with most)."""
         diags, figs, warns = {"fit_percent": {}, "fit_percent_records": {},
-                              "residuals_white": {}}, [], []
+                              "residuals_white": {}, "rmse_outputs": {}, "rmse_unit": {},
+                              "residual_tests": {}}, [], []
         U = np.vstack([p.U for p in preps]) if preps[0].U.shape[1] else None
         Y = np.vstack([p.Y for p in preps])
         for j, out in enumerate(model.outputs):
@@ -417,6 +419,10 @@ class GreyBox(Experiment):
             diags["fit_percent"][out] = fit_percent(ys, yh)
             diags["fit_percent_records"][out] = check.fit_percent
             diags["residuals_white"][out] = check.tests["autocorrelation"]["white"]
+            diags["rmse_outputs"][out] = float(np.sqrt(np.mean((ys - yh) ** 2)))
+            diags["rmse_unit"][out] = (units or {}).get(out, "")
+            diags["residual_tests"][out] = residual_tests(
+                check, model.inputs[k] if model.inputs else "input")
             warns.extend(f"{out}: {w}" for w in check.warnings)
             figs += simulation_figures(f"greybox_{out}", traces, check, out,
                                        (units or {}).get(out, ""),
@@ -442,6 +448,18 @@ class GreyBox(Experiment):
             figs.extend(record_figure(f"greybox_{name}", rec, p.t, p.Y[:, j], yp[:, j], name,
                                       units[name]) for j, name in enumerate(model.outputs))
         return out
+
+
+def residual_tests(check, input_name: str) -> dict:
+    """One output's residual tests for the report's verdicts: the whiteness p-value, the
+    input-residual p-value by input, the correlation length [samples]."""
+    ac = check.tests["autocorrelation"]
+    out = {"whiteness_p": ac["p_value"]}
+    if "correlation_length" in ac:
+        out["correlation_length_samples"] = ac["correlation_length"]
+    if "cross_correlation" in check.tests:
+        out["input_residual_p"] = {input_name: check.tests["cross_correlation"]["p_value"]}
+    return out
 
 
 def model_record(model) -> dict:

@@ -32,7 +32,8 @@ from heli_id.errors import FitError, InputError, plural
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics
 from heli_id.experiments.generic.validating import (check_columns, record_figure, same_sample_time,
                                                     validate_options, validation_inputs, x0_mode)
-from heli_id.fitting.residuals import Trace, check_simulation, fit_percent, residual_input_lag
+from heli_id.fitting.residuals import Trace, check_simulation, residual_input_lag
+from heli_id.fitting.metrics import fit_percent
 from heli_id.fitting.validation_records import carry_over_warnings, validation_record
 from heli_id.io.params import Parameter
 from heli_id.report.figures import pole_zero_figure, simulation_figures
@@ -58,6 +59,10 @@ def coefficient_units(yu: str, uu: str, N: int, M: int) -> tuple[list[str], list
     num = [unit(N - M + i) for i in range(M + 1)]
     den = [f"1/{s_pow(i)}" for i in range(1, N + 1)]
     return num, den
+
+
+MAX_POLES = 20          # a continuous-time tf beyond it: its grid search and conditioning fail
+MAX_DELAY_S = 3600.0    # an input delay past an hour: no lab record holds its response
 
 
 class Data(NamedTuple):
@@ -114,8 +119,8 @@ class TransferFunction(Experiment):
         Option("input", str, "u1", "input signal (a column of the log)", repeatable=True),
         Option("output", str, "y_elev", "output signal(s), comma separated (repeat --output): "
                "one model per output", repeatable=True),
-        Option("poles", int, 2, "number of poles N"),
-        Option("zeros", int, 0, "number of zeros M (M < N)"),
+        Option("poles", int, 2, f"number of poles N (1 to {MAX_POLES})", bounds=(1, MAX_POLES)),
+        Option("zeros", int, 0, "number of zeros M (M < N)", bounds=(0, MAX_POLES - 1)),
         Option("delay", str, "0", "input delay [s], or 'estimate'"),
         Option("x0", str, "estimate", "initial state: estimated, or zero (at rest)",
                choices=("estimate", "zero")),
@@ -140,11 +145,11 @@ class TransferFunction(Experiment):
         d = options["delay"]
         if d != "estimate":
             try:
-                if float(d) < 0:
+                if not 0 <= float(d) <= MAX_DELAY_S:
                     raise ValueError
             except ValueError:
-                raise InputError(f"tf: --delay {d!r}: give a delay in seconds (≥ 0) or "
-                                 "'estimate'") from None
+                raise InputError(f"tf: --delay {d!r}: give a delay in seconds (0 to "
+                                 f"{MAX_DELAY_S:g}) or 'estimate'") from None
         return N, M, d if d == "estimate" else float(d)
 
     def _fit(self, records, upstream, options, init):
@@ -154,6 +159,10 @@ class TransferFunction(Experiment):
             raise InputError(f"tf: --input {inp}: a transfer function has one input (for several "
                              "inputs, fit arx takes --input a,b)")
         rec = self.one_record(records, "estimation record")
+        span = float(np.ptp(rec.signal("t"))) if "t" in rec.columns else 0.0
+        if delay != "estimate" and span and delay >= span:
+            raise InputError(f"tf: --delay {delay:g} s: not shorter than the record "
+                             f"{rec.label} ({span:g} s): its response is never seen")
         res = ExperimentResult(experiment=self.name, parameters={},
                                diagnostics={"x0": options["x0"]})
         res.warnings.extend(w for w in [rec.time_hint()] if w)
@@ -226,7 +235,7 @@ class TransferFunction(Experiment):
                 **m.iterations}
         if offset:
             diag["output_offset_stderr"] = f.se("offset")
-        lag = dead_time_hint(d, m, out, inp)
+        lag = dead_time_hint(d, m, out, inp, delay == "estimate")
         if lag is not None:
             diag["residual_input_lag_s"] = lag[0]
             res.warnings.append(lag[1])
@@ -298,9 +307,10 @@ def simulate_tf(num, den, delay, T, u, y, mode, c, offset, with_offset):
     raise InputError(f"tf: initial state {mode!r}: choose estimate, fit or zero")
 
 
-def dead_time_hint(d, m, out, inp):
+def dead_time_hint(d, m, out, inp, estimated: bool = False):
     """(lag [s], warning) when the simulation residuals correlate with the input most, and
-    beyond the 99 % band, at a lag past the model's delay (a dead time it lacks)."""
+    beyond the 99 % band, at a lag past the model's delay (a dead time it lacks); the advice
+    to estimate the delay only where it was not (``estimated``)."""
     beyond = int(round(m.delay / d.T))
     peak = residual_input_lag(d.y - m.yhat, d.u, beyond)
     if peak is None:
@@ -308,7 +318,11 @@ def dead_time_hint(d, m, out, inp):
     k, r, band = peak
     return k * d.T, (f"{out}: the residuals correlate most with {inp} {k * d.T:.4g} s earlier "
                      f"(r = {r:+.2f}, 99 % band of the largest lag ±{band:.2f}), beyond the model's delay of "
-                     f"{m.delay:.4g} s: a dead time the model lacks? fit with --delay estimate")
+                     f"{m.delay:.4g} s: " + (
+                         "the estimated delay does not take it up: more poles or zeros "
+                         "(--poles, --zeros), or a window without what the model lacks "
+                         "(--t-start, --t-end)?" if estimated else
+                         "a dead time the model lacks? fit with --delay estimate"))
 
 
 def bode_of_tf(d, m, out, inp, units):
@@ -333,7 +347,7 @@ def fit_note(out, inp, N, M, fp, x0, m, f, yu, kind) -> list[str]:
              f"from {m.iterations['best_start']}"]
     if "stderr_white" in kind:
         notes.append(f"{out}: standard errors are {kind['stderr_kind']}; the white-noise ones "
-                     "are in the diagnostics (stderr_white)")
+                     "are in the appendix and the parameter file (stderr_white)")
     return notes
 
 
@@ -359,49 +373,37 @@ def swap_signs(d: Data, m, fp: float, inp: str, out: str) -> str:
             f"--input {inp} --output {out}")
 
 
-def validate_tf_file(params, records, *, t_start=None, t_end=None, x0=None, model=None):
-    """``heli-id validate`` of a ``fit tf`` parameter file (the VALIDATORS entry "tf"): each
-    output's num/den (delay, offset, ``[matrices.x0]``) simulated on every record."""
-    from heli_id.experiments.generic.validating import last_fit, source_path, windowed
-
-    path = source_path(params)
-    if model:
-        raise InputError(f"{path}: a fit tf parameter file holds its transfer function: "
-                         "--model is for grey-box model files")
-    prov = last_fit(params, ("tf",))
-    opts, diag = prov.get("options") or {}, prov.get("diagnostics") or {}
-    mode = x0 or str(opts.get("x0", "estimate"))
-    if mode not in ("estimate", "fit", "zero"):
-        raise InputError(f"validate: --x0 {mode}: a transfer function starts from an estimated "
-                         "state, the fit's (fit) or rest (zero)")
-    inp, outs = str(opts.get("input", "u1")), _names(opts, "output") or ["y_elev"]
-    pre = {o: f"{o}_" if len(outs) > 1 else "" for o in outs}
-    per = diag.get("outputs") or {}
-    recs, figs = [], []
-    for rec in windowed(records, t_start, t_end):
-        t = rec.uniform_time(20, "a validation record", any_rate=True)
-        T = float(np.median(np.diff(t)))
-        u, ys, yh = rec.signal(inp), {}, {}
-        for o in outs:
-            d = per.get(o, diag)
-            mats = {k: np.asarray(params.matrices[pre[o] + k]["value"], float)
-                    for k in ("num", "den", "x0") if pre[o] + k in params.matrices}
-            if "num" not in mats or "den" not in mats:
-                raise InputError(f"{path}: no transfer function of {o} ([matrices.{pre[o]}num], "
-                                 f"[matrices.{pre[o]}den])")
-            if mode == "fit":
-                if "x0" not in mats:
-                    raise InputError(f"{path}: --x0 fit needs the fitted initial state "
-                                     f"[matrices.{pre[o]}x0] (fit it again with this version)")
-                if d.get("sample_time_s") and abs(T - d["sample_time_s"]) > 1e-6 * T:
-                    same_sample_time(rec, float(d["sample_time_s"]), T)
-            ys[o] = rec.signal(o)
-            yh[o] = simulate_tf(mats["num"], mats["den"], float(d.get("delay_s", 0.0) or 0.0),
-                                T, u, ys[o], mode, mats.get("x0"),
-                                float(d.get("output_offset", 0.0) or 0.0),
-                                d.get("offset") == "estimated")
-        r = validation_record(file=rec.label, t=t, y=ys, yhat=yh, x0=mode, single=len(outs) == 1,
-                              units={o: rec.unit(o) for o in outs})
-        recs.append(r)
-        figs += [record_figure(f"tf_{o}", r, t, ys[o], yh[o], o, rec.unit(o)) for o in outs]
-    return recs, figs
+def stored_tf(path: str, params, pre: str, out: str, diag) -> dict[str, np.ndarray]:
+    """One output's num, den (and x0) of a fit tf file, read through the kind's schema: den
+    monic of at most MAX_POLES poles, fewer zeros than poles, x0 one entry per pole, a
+    delay of 0 to MAX_DELAY_S, the coefficients' units in powers of 1/s; one line else."""
+    mats = {k: np.asarray(params.matrices[pre + k]["value"], float)
+            for k in ("num", "den", "x0") if pre + k in params.matrices}
+    if "num" not in mats or "den" not in mats:
+        raise InputError(f"{path}: no transfer function of {out} ([matrices.{pre}num], "
+                         f"[matrices.{pre}den])")
+    num, den = mats["num"], mats["den"]
+    where = f"{path}: [matrices.{pre}"
+    if den.ndim != 1 or not 2 <= den.size <= MAX_POLES + 1 or den[0] != 1.0:
+        raise InputError(f"{where}den] must list 1 and then 1 to {MAX_POLES} coefficients "
+                         f"(monic), not {den.size if den.ndim == 1 else den.shape} entries")
+    if num.ndim != 1 or not 1 <= num.size < den.size:
+        raise InputError(f"{where}num] must list 1 to {den.size - 1} coefficients (fewer zeros "
+                         "than poles)")
+    if "x0" in mats and mats["x0"].shape != (den.size - 1,):
+        raise InputError(f"{where}x0] must list {den.size - 1} entries, one per pole")
+    delay = diag.get("delay_s", 0.0) or 0.0
+    if not isinstance(delay, (int, float)) or not 0 <= delay <= MAX_DELAY_S:
+        raise InputError(f"{path}: delay_s {delay!r} of {out}: a delay is 0 to {MAX_DELAY_S:g} s")
+    for name, p in params.parameters.items():
+        k = name[len(pre):]
+        power = int(k[4:]) if k[:4] in ("den_", "num_") and k[4:].isdigit() else None
+        if power is None:
+            continue
+        power += (den.size - num.size) if k.startswith("num_") else 0
+        s_pow = "s" if power == 1 else f"s^{power}"
+        if not p.unit.replace(")", "").endswith(s_pow):
+            raise InputError(f"{path}: [parameters.{name}] unit '{p.unit}': a coefficient of "
+                             f"s^-{power} is in " + ("1" if k.startswith("den_") else "[y]/[u]")
+                             + f"/{s_pow}")
+    return mats
