@@ -74,6 +74,8 @@ from heli_id.io.params import Parameter
 from heli_id.models.modelfile import model_for  # noqa: F401 (re-exported)
 from heli_id.report.figures import cost_figures, simulation_figures
 
+#: the global search's starts by default (:mod:`heli_id.fitting.greybox.search`)
+DEFAULT_STARTS = 8
 POOR_FIT_HINT = ("an open-loop simulation cannot follow a closed-loop log of an unstable or "
                  "integrating axis for long (fit its predictions over a short horizon: "
                  "--horizon SECONDS; compare in the loop: heli-id validate --controller), a "
@@ -225,10 +227,11 @@ class GreyBox(Experiment):
                choices=("spread", "noise", "none")),
         Option("shooting", str, "auto", "single, multiple, or auto (single, lifted to "
                "multiple when that fails)", choices=("auto", "single", "multiple")),
-        Option("starts", int, 8, "the global search: this many space-filling starts of the "
-               "model parameters (a Halton design about the start, log-scaled for positive "
-               "ones, within the bounds), each refined, the best kept and the distinct optima "
-               "listed; 0: the start alone"),
+        Option("starts", int, None, "the global search: this many space-filling starts of "
+               "the model parameters (a Halton design about the start, log-scaled for "
+               "positive ones, within the bounds), each refined, the best kept and the "
+               "distinct optima listed; 0: the start alone (default 8; 0 with --horizon, "
+               "whose pieces start from the data)"),
         Option("horizon", float, None, "prediction horizon [s]: each record cut into pieces "
                "this long, every piece started from its own estimated state (measured states "
                "and their rates from the data at the start), for closed-loop logs of unstable "
@@ -281,7 +284,8 @@ class GreyBox(Experiment):
             np.ones(len(model.outputs))
         se = upstream.stderrs(model.parameters)
         prob = build_problem(model, preps, values, fit, w, se)
-        starts = options["starts"] if options["starts"] is not None else 8
+        starts = options["starts"] if options["starts"] is not None else \
+            (DEFAULT_STARTS if options["horizon"] is None else 0)
         if starts < 0:
             raise InputError(f"greybox: --starts {starts}: give 0 or more")
         g = fit_model(model, prob, shooting=options["shooting"], starts=starts)
