@@ -159,7 +159,12 @@ def case_greybox():
     th = min(process(cmd) for _ in range(2))
     tb = process([py, os.path.join(ROOT, "benchmarks", "baselines.py"), "scipy-greybox", REAL])
     row("fit greybox meas3b (nlgreyest's start) vs scipy (whole process)", "7 328 samples, 9 "
-        "parameters", th, tb, note="heli-id lifts to multiple shooting by itself")
+        "parameters", th, tb, note="heli-id lifts to multiple shooting by itself; global "
+        "search, 8 starts")
+    t0 = min(process(cmd + ["--starts", "0"]) for _ in range(2))
+    row("fit greybox meas3b: the global search (8 starts) vs the start alone (--starts 0)",
+        "7 328 samples, 9 parameters", th, t0, note="ratio < 1: the search's cost (goal "
+        "within 2x)")
 
 
 def case_arx():
