@@ -178,7 +178,11 @@ class GreyBoxModel(StoredModel):
         if x0 == "fit":
             start = self.fitted_state()
             preps = [p._replace(x0=start, free=[False] * len(start)) for p in preps]
-        g = simulate_model(mf, values, preps)
+        try:                          # an estimate starts from the fit's own state too
+            stored = [self.fitted_state()]
+        except InputError:
+            stored = []
+        g = simulate_model(mf, values, preps, candidates=stored)
         figs, warns = [], []
         diags = {"kind": "greybox", "fit_percent": {}, "rmse": {},
                  "fit_percent_kind": "simulation", "x0": x0,
