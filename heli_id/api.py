@@ -233,6 +233,14 @@ def fit_tf(data: Paths, params: Paths | None = None, **options) -> Fit:
     return fit("tf", data, params, **options)
 
 
+def fit_hw(data: Paths, params: Paths | None = None, **options) -> Fit:
+    """A Hammerstein–Wiener model by output error (``heli-id fit hw``): keywords ``input``,
+    ``output``, ``poles``, ``zeros``, ``input_nonlinearity``, ``output_nonlinearity``,
+    ``delay``, ``x0``, ``time``, ``validate``, ... as :func:`fit` takes them. Returns a
+    :class:`Fit`; the typed model of its file: ``heli_id.kinds.hw.model.HWModel.from_params``."""
+    return fit("hw", data, params, **options)
+
+
 def fit_greybox(data: Paths, params: Paths | None = None, **options) -> Fit:
     """A grey-box model file (or a bundled model) fitted by output error (``heli-id fit
     greybox``): keywords ``model``, ``x0``, ``fix``, ``weights``, ``shooting``, ``horizon``,
@@ -308,7 +316,7 @@ def validate(rig: PathLike, data: PathLike, *, controller: PathLike | None = Non
     """
     from heli_id.workflows import validate as validation
 
-    if x0 and (controller or not model):
+    if x0 and (controller or not model and _kind_of(os.fspath(rig)) != "hw"):
         raise TypeError("x0 goes with model in open loop")
     if (linear or compare) and not controller:
         raise TypeError("linear and compare compare closed loops: give controller")
@@ -323,6 +331,11 @@ def validate(rig: PathLike, data: PathLike, *, controller: PathLike | None = Non
     elif model:
         out = validation.validate_model(rig, data, model, x0=x0, command=command or "",
                                         columns=columns, var=var, window=window)
+    elif _kind_of(rig) == "hw":
+        from heli_id.workflows.validate_models import validate_file
+
+        out = validate_file(rig, [data], t_start=t_start, t_end=t_end, x0=x0, columns=columns,
+                            var=var, command=command or "")
     else:
         out = validation.validate(rig, data, setup=setup, typical=typical,
                                   command=command or "", columns=columns, var=var,
@@ -379,6 +392,8 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
 
         out = model_file_open_loop(rig, inputs, model, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs} --model {model}"}
+    elif (kind_out := _stored_model(rig, inputs, columns, var)) is not None:
+        out, meta = kind_out, {"source": f"heli-id simulate {rig} {inputs}"}
     else:
         from heli_id.models import rig as rigmodel
 
@@ -387,6 +402,19 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
                                      from_equilibrium=from_equilibrium, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
     return Simulation(out, meta)
+
+
+def _kind_of(path: str) -> str:
+    from heli_id.io.params import read_params
+    from heli_id.workflows.validate_models import file_kind
+
+    return file_kind(read_params(path))
+
+
+def _stored_model(rig, inputs, columns, var):
+    from heli_id.workflows.simulate import stored_model_open_loop
+
+    return stored_model_open_loop(rig, inputs, columns=columns, var=var)
 
 
 @dataclass(frozen=True)
@@ -448,4 +476,4 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
 
 
 __all__ = ["Covariance", "Fit", "LinearModel", "Simulation", "Validation", "fit", "fit_greybox",
-           "fit_tf", "linearize", "option_names", "run_fit", "simulate", "validate"]
+           "fit_hw", "fit_tf", "linearize", "option_names", "run_fit", "simulate", "validate"]

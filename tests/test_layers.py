@@ -23,10 +23,13 @@ LAYERS = {
     "simulation": {"io", "models", "fitting", "report"},
     "virtual": {"io", "models", "simulation"},
     "experiments": {"io", "models", "fitting", "simulation", "report"},
-    "workflows": {"io", "models", "fitting", "simulation", "report", "experiments", "virtual"},
+    "kinds": {"io", "models", "fitting", "simulation", "report", "experiments"},
+    "workflows": {"io", "models", "fitting", "simulation", "report", "experiments", "virtual",
+                  "kinds"},
     "cli": {"io", "models", "fitting", "simulation", "report", "experiments", "virtual",
-            "workflows", "api"},
-    "api": {"io", "models", "fitting", "simulation", "report", "experiments", "workflows"},
+            "workflows", "api", "kinds"},
+    "api": {"io", "models", "fitting", "simulation", "report", "experiments", "workflows",
+            "kinds"},
 }
 BASE = {"errors", "constants", "__init__", "__main__", ""}
 TOP_LEVEL = {"__init__.py", "__main__.py", "errors.py", "constants.py", "api.py"}

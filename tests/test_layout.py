@@ -49,7 +49,8 @@ def test_every_registry_entry_loads_and_agrees(name):
     assert exp.rig_kind == entry.rig
     assert exp.summary == entry.summary and entry.summary
     # the module sits in its rig's folder
-    assert type(exp).__module__.split(".")[2] == RIG_FOLDERS[entry.rig]
+    assert type(exp).__module__.split(".")[2] == RIG_FOLDERS[entry.rig] or \
+        type(exp).__module__.startswith("heli_id.kinds.")      # a model kind's package
     # name, rig, summary and examples are declared once, on the class: the registry reads
     # them from its source (without importing it), and they agree with the imported class
     assert type(exp).__dict__["summary"] == entry.summary

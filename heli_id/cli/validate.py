@@ -57,6 +57,7 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
 
     check_outputs([("-o", output)], [rig, inputs] + [p for p in (controller, model) if p],
                   {"-o": (".csv",)})
+    from heli_id.workflows.simulate import stored_model_open_loop
     if controller:
         from heli_id.workflows.simulate import closed_loop_file
 
@@ -69,6 +70,8 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
 
         out = model_file_open_loop(rig, inputs, model, columns=columns, var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs} --model {model}"}
+    elif (kind_out := stored_model_open_loop(rig, inputs, columns=columns, var=var)) is not None:
+        out, meta = kind_out, {"source": f"heli-id simulate {rig} {inputs}"}
     else:
         from heli_id.models import rig as rigmodel
 

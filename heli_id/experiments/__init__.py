@@ -80,14 +80,19 @@ def discover(full: bool = False) -> dict[str, Entry]:
     modules, not :func:`class_heads`; tests check that both agree)."""
     root = Path(__file__).resolve().parent
     found = []
-    for folder in FOLDERS:
-        for path in sorted((root / folder).glob("*.py")):
+    # the model kinds' fits (heli_id/kinds/KIND/experiment.py, issue 32's layout) beside them
+    places = [(f"{__name__}.{folder}", root / folder, sorted((root / folder).glob("*.py")))
+              for folder in FOLDERS]
+    places += [(f"heli_id.kinds.{p.parent.name}", p.parent, [p])
+               for p in sorted(root.parent.glob("kinds/*/experiment.py"))]
+    for package, _, paths in places:
+        for path in paths:
             if path.name in ("__init__.py", "common.py"):
                 continue
             for cls in _classes(path, full):
                 d = _declared(cls) if isinstance(cls, ast.ClassDef) else {}
                 if isinstance(d.get("name"), str):
-                    target = f"{__name__}.{folder}.{path.stem}:{cls.name}"
+                    target = f"{package}.{path.stem}:{cls.name}"
                     entry = Entry(target, d.get("rig_kind"), d.get("summary", ""))
                     found.append((d["name"], entry, d.get("listing", 1000),
                                   d.get("examples", {})))

@@ -215,7 +215,12 @@ def load_toml(path: str, what: str) -> dict[str, Any]:
 def read_params(path: str | os.PathLike) -> ParameterSet:
     """Read one parameter file; refuse with one line naming the file and what is wrong."""
     path = os.fspath(path)
-    doc = load_toml(path, "parameter file")
+    return params_from_doc(load_toml(path, "parameter file"), path)
+
+
+def params_from_doc(doc: Mapping[str, Any], path: str) -> ParameterSet:
+    """A parameter file's TOML content (as :func:`read_params` reads it), checked the same
+    way; ``path`` names it in refusals."""
     head = doc.get("heli_id")
     if not isinstance(head, Mapping) or "schema" not in head:
         raise InputError(f"{path}: not a heli-id parameter file (no [heli_id] schema)")

@@ -141,6 +141,8 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
     rig_ids = record_rigs(records)
     rig_id = rig or (sorted(rig_ids)[0] if rig_ids else None) or base.rig_id
     prov = _provenance(name, records, attached, result, sets, init, command)
+    if getattr(exp, "model_kind", None):           # the kind recorded, never guessed
+        prov = {"experiment": name, "kind": exp.model_kind, **prov}
     own = ParameterSet(parameters=dict(result.parameters), matrices=dict(result.matrices),
                        rig_id=rig_id, rig_kind=exp.rig_kind or base.rig_kind,
                        provenance=[clean(prov)])

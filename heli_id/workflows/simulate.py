@@ -65,3 +65,28 @@ def model_file_open_loop(rig_path: str, inputs_path: str, model_spec: str, *, co
     units["t"] = "s"
     return {(f"{k} [{units[k]}]" if units.get(k, "1") not in ("1", "") else k): v
             for k, v in out.items()}
+
+
+def stored_model_open_loop(path: str, inputs_path: str, *, columns=None,
+                           var=None) -> dict[str, np.ndarray] | None:
+    """A typed model kind's parameter file (today ``fit hw``'s, :mod:`heli_id.kinds.hw`)
+    driven by the inputs of ``inputs_path`` from rest: t, inputs, output; None when the file
+    is not of such a kind (the caller's other routes take it)."""
+    from heli_id.io.params import read_params
+    from heli_id.kinds.hw.model import KIND, HWModel
+
+    ps = read_params(path)
+    if not any(p.get("kind") == KIND or p.get("experiment") == KIND for p in ps.provenance):
+        return None
+    model = HWModel.from_params(ps if ps.sources else path)
+    (rec,) = load_records(inputs_path, columns=columns, var=var)[:1]
+    missing = [c for c in model.structure.inputs if not rec.has(c)]
+    if missing:
+        raise InputError(f"{rec.label}: the hw model of {path} takes the input '{missing[0]}', "
+                         f"which the file lacks (columns: {', '.join(rec.columns)})")
+    t = rec.uniform_time(3, "a simulation", any_rate=True)
+    y = model.simulate(rec, "zero")
+    units = {**model.units, "t": "s"}
+    out = {"t": t, **{c: rec.signal(c) for c in model.structure.inputs}, **y}
+    return {(f"{k} [{units[k]}]" if units.get(k, "1") not in ("1", "") else k): v
+            for k, v in out.items()}

@@ -110,8 +110,9 @@ VALIDATORS: dict[str, Callable] = {
     # "ss": registered by the state-space fit (issue 27), see LAZY
 }
 # kinds whose validator lives in a module imported on first use: kind -> "module:function"
-LAZY: dict[str, str] = {"ss": "heli_id.experiments.generic.ss:validate_ss"}
-MODEL_KINDS = ("tf", "arx", "greybox", "ss")
+LAZY: dict[str, str] = {"ss": "heli_id.experiments.generic.ss:validate_ss",
+                        "hw": "heli_id.kinds.hw.model:validate_hw_file"}
+MODEL_KINDS = ("tf", "arx", "greybox", "ss", "hw")
 
 
 def file_kind(params, model: str | None = None) -> str:
