@@ -6,6 +6,7 @@ timings of each.
     python benchmarks/baselines.py expert-lm-body RECORD.csv TRUTH.toml
     python benchmarks/baselines.py heli-body RECORD.csv TRUTH.toml
     python benchmarks/baselines.py scipy-greybox meas3b.csv
+    python benchmarks/baselines.py scipy-hw pitch_may19_1.csv
 
 - scipy-body: the obvious scipy approach to the body-dynamics fit, ``least_squares`` (TRF,
   finite differences) over ``solve_ivp`` single shooting of the elevation model with the
@@ -18,6 +19,11 @@ timings of each.
 - heli-body: heli-id's engine as body-dynamics calls it, on the same record and start.
 - scipy-greybox: ``least_squares`` (TRF, finite differences) over a numpy RK4 of the LAAS 3-DOF
   structure on the CTU log, from nlgreyest's start, x0 = 0, outputs weighted by 1/spread.
+- scipy-hw: the issue-35 study's approach to ``fit hw`` on the 2-DOF lab's pitch log:
+  ``least_squares`` (TRF, finite differences) over a dead zone, ``cont2discrete`` ZOH of a
+  2-pole 1-zero block, ``lfilter``, and a lower/upper saturation, from rest, from one start
+  (the thresholds at the voltage's median, the stops at the pitch's extremes, poles at
+  ω = 1 rad/s, ζ = 0.5).
 
 Every fit starts from I, B of the truth × 1.3 and × 0.7 (the body cases) and minimises the
 same cost on the same RK4 discretisation (scipy-body: the exact ODE), so the costs at the
@@ -220,10 +226,36 @@ def scipy_greybox(t, U, Y):
     return float(sol.fun @ sol.fun), sol.x
 
 
+HW_START = [10.17, 10.17, 1.0, 1.0, 1.0, 0.0, 0.1, 0.0, 1.084]
+
+
+def scipy_hw(t, v, y):
+    """The 8(+1)-parameter dead zone → tf(2, 1) → saturation model by least_squares."""
+    from scipy.optimize import least_squares
+    from scipy.signal import cont2discrete, lfilter
+
+    dt = t[1] - t[0]
+
+    def res(p):
+        lo, up, sl, a1, a2, b0, b1, ylo, yhi = p
+        w = np.where(v > up, v - up, 0.0) + sl * np.where(v < lo, v - lo, 0.0)
+        num, den, _ = cont2discrete(([b0, b1], [1.0, a1, a2]), dt, method="zoh")
+        with np.errstate(all="ignore"):
+            z = lfilter(num.ravel(), den, w)
+        r = np.minimum(np.maximum(z, ylo), yhi) - y
+        return np.where(np.isfinite(r), r, 1e10)
+
+    sol = least_squares(res, HW_START, method="trf")
+    return float(sol.fun @ sol.fun), sol.x
+
+
 def main(argv):
     case, path = argv[0], argv[1]
     t0 = time.perf_counter()
-    if case == "scipy-greybox":
+    if case == "scipy-hw":
+        d = load_csv(path)
+        cost, est = scipy_hw(d["t"], d["v_pitch"], d["pitch"])
+    elif case == "scipy-greybox":
         d = load_csv(path)
         cost, est = scipy_greybox(d["t"], np.column_stack([d["Fs"], d["Fd"]]),
                                   np.column_stack([d["travel"], d["elev"], d["pitch"]]))

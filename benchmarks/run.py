@@ -21,6 +21,9 @@ Cases (default: all):
   greybox     fit greybox on the CTU lab's real 3-DOF log from nlgreyest's poor start,
               whole process, against least_squares over a numpy RK4 (needs ../shared/real)
   arx         ARX on 1 000 000 samples against a bare numpy.linalg.lstsq of the regressor
+  hw          fit hw (dead zone, tf(2, 1), saturation, x0 zero) on the 2-DOF lab's whole pitch
+              log, whole process, against least_squares over scipy's ZOH from one start
+              (needs ../shared/real)
   batch       the bundled lab's batch, first run and an unchanged rerun (--jobs 2)
   report      a fit with its PDF report and without
   help        heli-id --help
@@ -160,6 +163,33 @@ def case_greybox():
     tb = process([py, os.path.join(ROOT, "benchmarks", "baselines.py"), "scipy-greybox", REAL])
     row("fit greybox meas3b (nlgreyest's start) vs scipy (whole process)", "7 328 samples, 9 "
         "parameters", th, tb, note="heli-id lifts to multiple shooting by itself")
+
+
+PITCH = os.path.join(os.path.dirname(ROOT), "shared", "real", "heli2dof-lab", "pitch_may19_1.csv")
+
+
+def _last_line(cmd) -> str:
+    out = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, check=True)
+    return out.stdout.strip().splitlines()[-1]
+
+
+def case_hw():
+    import json
+
+    if not os.path.exists(PITCH):
+        return
+    py = sys.executable
+    cmd = [py, "-m", "heli_id", "fit", "hw", PITCH, "--input", "v_pitch", "--output", "pitch",
+           "--input-nonlinearity", "deadzone", "--output-nonlinearity", "saturation",
+           "--poles", "2", "--zeros", "1", "--x0", "zero", "--no-report", "--json"]
+    th = min(process(cmd) for _ in range(2))
+    base = [py, os.path.join(ROOT, "benchmarks", "baselines.py"), "scipy-hw", PITCH]
+    tb = process(base)
+    ch = json.loads(_last_line(cmd))["diagnostics"]["ssr"]
+    cb = float(_last_line(base).split("cost ")[1].split(",")[0])
+    row("fit hw pitch_may19_1 vs scipy least_squares (whole process)", "3 278 samples, "
+        "9 parameters", th, tb, (cb - ch) / ch, note="heli-id: linear start + threshold "
+        "multi-start; scipy: one start")
 
 
 def case_arx():
@@ -337,13 +367,13 @@ def case_help():
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("cases", nargs="*", default=["floor", "process", "small", "large", "report",
-                                                  "greybox", "body", "arx", "batch", "help"])
+                                                  "greybox", "body", "arx", "batch", "hw", "help"])
     ap.add_argument("--quick", action="store_true", help="skip the 60 000-sample scipy fits")
     args = ap.parse_args()
     for c in args.cases:
         {"floor": case_floor, "small": case_small, "large": case_large,
          "body": lambda: case_body(args.quick), "process": lambda: case_process(args.quick),
-         "greybox": case_greybox, "arx": case_arx, "batch": case_batch,
+         "greybox": case_greybox, "arx": case_arx, "hw": case_hw, "batch": case_batch,
          "report": case_report, "help": case_help}[c]()
     print("| case | data | heli-id [s] | baseline [s] | ratio | cost rel. diff | note |")
     print("|---|---|---|---|---|---|---|")
