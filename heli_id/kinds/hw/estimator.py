@@ -317,7 +317,10 @@ def multistart(prob: Problem, theta0, init: dict | None = None) -> list[Start]:
         best = min(tried, key=lambda c: c.cost)
     for i, spec in enumerate(s.in_maps):
         u = np.concatenate([d.U[:, i] for d in prob.data])
-        for p in maps.threshold_starts(spec, u):
+        starts = maps.threshold_starts(spec, u)
+        if spec.kind in ("poly", "pwlinear"):
+            starts.append(basis_start(prob, best.theta, i))
+        for p in starts:
             th = np.array(best.theta, float)
             th[sl[("in", i)]] = p
             th = _apply_init(prob, th, init)
@@ -326,6 +329,55 @@ def multistart(prob: Problem, theta0, init: dict | None = None) -> list[Start]:
                                        f"{s.output} {np.round(q, 4).tolist()}"))
         best = min(tried, key=lambda c: c.cost)
     return sorted([t for t in tried if np.isfinite(t.cost)], key=lambda c: c.cost)
+
+
+def basis(spec: maps.MapSpec, u) -> np.ndarray:
+    """The functions a polynomial or piecewise-linear map is a combination of: u and
+    s·(u/s)^j, or the break points' hat functions."""
+    if spec.kind == "poly":
+        return np.column_stack([u] + [spec.scale * (u / spec.scale) ** j
+                                      for j in range(2, spec.order + 1)])
+    b = np.asarray(spec.breaks, float)
+    i, w = maps._hats(b, u)
+    H = np.zeros((u.size, b.size))
+    H[np.arange(u.size), i] = 1 - w
+    H[np.arange(u.size), i + 1] += w
+    return H
+
+
+def basis_start(prob: Problem, theta, i: int) -> np.ndarray:
+    """A polynomial or piecewise-linear input map's start by the over-parameterised
+    Hammerstein regression (Bai 1998): z is linear in the products b_m·c_j of the numerator
+    and the map's coefficients, solved by least squares on the samples the output map passes
+    (the other blocks at θ), then the best rank-one factor, normalised as :mod:`.maps`
+    states."""
+    s, sl = prob.s, prob.s.slices(prob.records)
+    spec, A = s.in_maps[i], den_of(s, theta, sl)
+    tau, m1 = delay_of(s, theta, sl, prob.delay), s.M + 1
+    rows = passed_rows(prob, theta[sl["out"]])
+    X, Y = [], []
+    for r, d in enumerate(prob.data):
+        B = basis(spec, d.U[:, i])
+        cols = [s.linear.columns(A, tau, B[:, j]) for j in range(B.shape[1])]
+        cols += [s.linear.columns(A, tau, maps.evaluate(sp, d.U[:, k], theta[sl[("in", k)]],
+                                                        False))
+                 for k, sp in enumerate(s.in_maps) if k != i]
+        if s.x0 == "estimate":
+            cols.append(np.column_stack([s.linear.free_sens(A, np.zeros(s.N), d.y.size)[2]]
+                                        + [np.zeros((d.y.size, s.N))] * r))
+        cols.append(np.ones((d.y.size, 1)))
+        X.append(np.column_stack(cols)[rows[r]])
+        Y.append(d.y[rows[r]])
+    width = max(x.shape[1] for x in X)
+    X = np.vstack([np.pad(x, ((0, 0), (0, width - x.shape[1]))) for x in X])
+    beta = np.linalg.lstsq(X, np.concatenate(Y), rcond=None)[0]
+    U, sv, Vt = np.linalg.svd(beta[:spec.order * m1].reshape(spec.order, m1))
+    c = U[:, 0] * sv[0]
+    if spec.kind == "poly":
+        return c[1:] / c[0] if c[0] else np.zeros(spec.order - 1)
+    b = np.asarray(spec.breaks, float)
+    k = (c[-1] - c[0]) / (b[-1] - b[0])
+    return (c / k)[:-1] if k else maps.identity_params(spec, b)
 
 
 def delay_grid(prob: Problem) -> np.ndarray:
@@ -431,7 +483,8 @@ def fit_hw(s: Structure, data: list[Data], *, delay: float | str = 0.0,
                        "Levenberg-Marquardt)", success=best.status != "stalled",
                        nfev=sum(o.iterations for o in search.optima),
                        starts_tried=search.candidates)
-    yhat = [d.y - r_k for d, r_k in zip(data, np.split(r, np.cumsum([d.y.size for d in data])[:-1]))]
+    parts = np.split(r, np.cumsum([d.y.size for d in data])[:-1])
+    yhat = [d.y - r_k for d, r_k in zip(data, parts)]
     info.update({"candidates": search.candidates, "local_searches": len(search.optima),
                  "best_start": best.start, "lm_status": best.status,
                  "local_costs": [float(o.cost) for o in search.optima]})

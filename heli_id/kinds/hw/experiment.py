@@ -69,9 +69,11 @@ class HammersteinWiener(Experiment):
     summary = "Hammerstein-Wiener model by output error: dead band, stops (as MATLAB nlhw)"
     listing = 260
     examples = {
-        "hw": ("heli-id fit hw {C}motor_dynamics_side.csv --input u2 --output y_azim --poles 2 "
-               "--zeros 1 --input-nonlinearity deadzone --output-nonlinearity none -o hw.toml",
-               ()),
+        "hw": ("heli-id fit hw {C}motor_static.csv --input u1 --output y_elev --poles 2 "
+               "--zeros 0 --input-nonlinearity poly:3 --output-nonlinearity none --t-end 300 "
+               "-o hw.toml", ()),
+        "hw validate": ("heli-id validate hw.toml {C}motor_static.csv --t-start 300 "
+                        "--x0 estimate", ("hw",)),
     }
     model_kind = "hw"
     options = (
@@ -319,7 +321,7 @@ def map_figures(s, model, fit, data, units) -> list:
         f = maps.evaluate(m, g, p, False)
         b = maps.band(m, g, p, fit.covariance[cols, cols])
         key = label.split(" ")[0]
-        figs.append(Figure(f"map_{key}", f"{key} [{xu}]", f"map output [{xu if key != s.output else yu}]",
+        figs.append(Figure(f"map_{key}", f"{key} [{xu}]", f"map output [{xu}]",
                            [Series(g, f, f"{m.label}", color="C0"),
                             Series(g, f + b, "95 % band", "dashed", color="C7"),
                             Series(g, f - b, "", "dashed", color="C7"),

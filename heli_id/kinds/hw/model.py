@@ -262,7 +262,8 @@ def hw_entry(ps: ParameterSet, path: str) -> dict[str, Any]:
 def _need(d: Mapping, key: str, typ, path: str, where: str):
     v = d.get(key)
     if not isinstance(v, typ) or isinstance(v, bool) and typ is not bool:
-        raise InputError(f"{path}: {where}.{key} is {v!r}: not a {typ.__name__ if isinstance(typ, type) else 'value'} of the hw structure")
+        raise InputError(f"{path}: {where}.{key} is {v!r}: not what the hw structure holds "
+                         "there")
     return v
 
 
