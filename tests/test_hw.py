@@ -238,3 +238,23 @@ def test_from_params_refuses_another_kinds_file(fitted, tmp_path):
                    .replace('experiment = "hw"', 'experiment = "tf"'))
     with pytest.raises(InputError, match=f"{bad}: not a fit hw parameter file"):
         HWModel.from_params(str(bad))
+
+
+def test_records_fitted_jointly_each_with_its_own_initial_state():
+    """Two records, each starting from its own (unknown) state of the linear block: the joint
+    fit finds the truth and both initial states (--x0 estimate)."""
+    s = E.Structure(**{**virtual.structure().__dict__, "x0": "estimate", "delay_free": False})
+    truth = virtual.TRUTH
+    x0s = ([0.05, -0.02], [-0.03, 0.04])
+    data = []
+    for k, x0 in enumerate(x0s):
+        _, v = virtual.voltage(hold=1.5)
+        v = v[::-1] if k else v
+        th = np.r_[[truth[n] for n in s.names(1) if not n.startswith("x0_")], x0]
+        y = E.simulate(s, th, E.Data(v[:, None], np.zeros(v.size)), 0, 1, delay=0.1)
+        data.append(E.Data(v[:, None], y + np.random.default_rng(k).normal(0, 0.002, v.size)))
+    f = E.fit_hw(s, data, delay=0.1)
+    vals = dict(zip(f.fit.names, f.fit.values))
+    ses = dict(zip(f.fit.names, f.fit.stderr))
+    _within(vals, ses, {k: v for k, v in truth.items() if k != "delay"})
+    _within(vals, ses, {f"x0_{r}_{j}": x0s[r][j] for r in range(2) for j in range(2)}, rel=0.2)

@@ -47,6 +47,8 @@ from heli_id.kinds.hw import maps
 from heli_id.kinds.hw.linear import block
 
 N_LOCAL = 3
+#: discrete time, --delay estimate: at most this many whole-sample delays fitted
+DELAY_WALK = 8
 
 
 @dataclass(frozen=True)
@@ -201,12 +203,17 @@ class Problem:
         r = self.residual(theta)
         return float(r @ r) if np.all(np.isfinite(r)) else np.inf
 
+    @property
+    def max_delay(self) -> float:
+        """The delay search's bound [s]: a tenth of the longest record, at most 100 samples."""
+        return min(0.1 * max(d.y.size for d in self.data), 100) * self.s.T
+
     def bounds(self):
         sl = self.s.slices(self.records)
         lo, hi = np.full(sl["size"], -np.inf), np.full(sl["size"], np.inf)
         if self.s.delay_free:
             lo[sl["delay"]] = 0.0
-            hi[sl["delay"]] = min(0.1 * max(d.y.size for d in self.data), 100) * self.s.T
+            hi[sl["delay"]] = self.max_delay
         return lo, hi
 
 
@@ -382,8 +389,7 @@ def basis_start(prob: Problem, theta, i: int) -> np.ndarray:
 
 def delay_grid(prob: Problem) -> np.ndarray:
     """τ candidates [s]: 0, then log-spaced sample multiples up to the search's bound."""
-    hi = prob.bounds()[1][prob.s.slices(prob.records)["delay"]][0]
-    k = np.unique(np.round(np.geomspace(1, max(hi / prob.s.T, 2.0), 12)))
+    k = np.unique(np.round(np.geomspace(1, max(prob.max_delay / prob.s.T, 2.0), 12)))
     return np.r_[0.0, k * prob.s.T]
 
 
@@ -422,7 +428,8 @@ def global_search(prob: Problem, theta0, init: dict | None = None) -> Search:
 # ------------------------------------------------------------------ the linear start
 def linear_start(s: Structure, data: list[Data], delay) -> tuple[np.ndarray, float, dict]:
     """(den, delay [s], info) of ``fit tf`` on the longest record's most excited input (the
-    fit's own x0 rule and delay); in discrete time its poles mapped by z = e^(pT)."""
+    fit's own x0 rule and fixed delay; an estimated delay is started by the multi-start's
+    delay grid); in discrete time its poles mapped by z = e^(pT)."""
     from heli_id.fitting.tf import fit_tf
 
     d = max(data, key=lambda d: d.y.size)
@@ -460,14 +467,15 @@ class HWFit:
 
 
 def fit_hw(s: Structure, data: list[Data], *, delay: float | str = 0.0,
-           init: dict | None = None, units: list[str] | None = None) -> HWFit:
+           init: dict | None = None, units: list[str] | None = None, start=None) -> HWFit:
     """The output-error fit of the module docstring; ``delay``: seconds (fixed) or
-    ``"estimate"``; ``units``: the units of θ's entries (for the FitResult)."""
+    ``"estimate"``; ``units``: the units of θ's entries (for the FitResult); ``start``: the
+    linear start (den, delay, info) when the caller has it."""
     from heli_id.fitting.result import build_result
 
-    den, tau, info = linear_start(s, data, delay)
+    den, tau, info = start or linear_start(s, data, delay)
     if delay == "estimate" and s.time == "discrete":
-        return _discrete_delay_profile(s, data, den, tau, init, units)
+        return _discrete_delay_profile(s, data, (den, tau, info), init, units)
     prob = Problem(s, data, 0.0 if s.delay_free else float(delay))
     sl = s.slices(len(data))
     theta0 = np.zeros(sl["size"])
@@ -491,14 +499,42 @@ def fit_hw(s: Structure, data: list[Data], *, delay: float | str = 0.0,
     return HWFit(s, best.theta, prob.delay, fit, yhat, info)
 
 
-def _discrete_delay_profile(s, data, den, tau, init, units) -> HWFit:
-    """Discrete time with the delay estimated: nk around the linear start's delay (the fit
-    at each, the best kept); the profile in the search's diagnostics."""
-    k0 = int(round(tau / s.T))
-    fits = []
-    for k in sorted({max(0, k0 - 1), k0, k0 + 1}):
-        f = fit_hw(s, data, delay=k * s.T, init=init, units=units)
-        fits.append((f.fit.ssr, k, f))
-    _, k, best = min(fits, key=lambda x: x[0])
-    best.search["delay_profile"] = [(kk * s.T, float(c)) for c, kk, _ in fits]
+def _discrete_delay_profile(s, data, start, init, units) -> HWFit:
+    """Discrete time with the delay estimated: from the whole-sample delay of the lowest cost
+    on the multi-start's delay grid (:func:`_discrete_delay_guess`), a walk to the
+    neighbouring delay while the fitted cost falls (a fit at each, at most
+    :data:`DELAY_WALK` of them); the profile in the search's diagnostics."""
+    fits: dict[int, HWFit] = {}
+
+    def at(k):
+        if k not in fits:
+            fits[k] = fit_hw(s, data, delay=k * s.T, init=init, units=units,
+                             start=(start[0], k * s.T, dict(start[2])))
+        return fits[k].fit.ssr
+    k = _discrete_delay_guess(s, data, start[0])
+    while len(fits) < DELAY_WALK:
+        here, nxt = at(k), min((kk for kk in (k - 1, k + 1) if kk >= 0), key=at)
+        if at(nxt) >= here:
+            break
+        k = nxt
+    best = fits[min(fits, key=lambda kk: fits[kk].fit.ssr)]
+    best.search["delay_profile"] = [(kk * s.T, float(f.fit.ssr)) for kk, f in sorted(fits.items())]
     return best
+
+
+def _discrete_delay_guess(s: Structure, data: list[Data], den) -> int:
+    """The delay [samples] of :func:`delay_grid` whose first multi-start stage (the input maps
+    at the identity, the output map's candidates, the numerators by least squares) costs
+    least."""
+    sl = s.slices(len(data))
+    theta = np.zeros(sl["size"])
+    theta[sl["den"]] = den[1:]
+    for i, spec in enumerate(s.in_maps):
+        theta[sl[("in", i)]] = maps.identity_params(spec, np.concatenate([d.U[:, i]
+                                                                          for d in data]))
+    outs = maps.threshold_starts(s.out_map, np.concatenate([d.y for d in data]))
+    costs = []
+    for tau in delay_grid(Problem(s, data, 0.0)):
+        prob = Problem(s, data, float(tau))
+        costs.append((min(candidate(prob, theta, q, "").cost for q in outs), tau))
+    return int(round(min(costs)[1] / s.T))

@@ -262,7 +262,8 @@ def identifiability_warnings(s, fit) -> list[str]:
     for u, m in zip(s.inputs, s.in_maps):
         if m.kind in ("deadzone", "saturation"):
             lo, up = fit[f"{u}_lower"], fit[f"{u}_upper"]
-            if lo > up:
+            seen = np.isfinite(fit.se(f"{u}_lower")) and np.isfinite(fit.se(f"{u}_upper"))
+            if lo > up and seen:
                 out.append(f"{u}: the {m.kind}'s lower threshold {lo:.4g} lies above its upper "
                            f"{up:.4g}: the map has no band; try --input-nonlinearity none or "
                            "poly:3")
