@@ -89,7 +89,7 @@ def functions_with_kwargs():
 
 
 def test_every_kwargs_function_is_checked():
-    assert {n for n, _ in functions_with_kwargs()} == {"fit", "fit_tf", "fit_greybox"}
+    assert {n for n, _ in functions_with_kwargs()} == {"fit", "fit_tf", "fit_greybox", "fit_hw"}
 
 
 @pytest.mark.parametrize("name, fn", functions_with_kwargs())

@@ -345,7 +345,7 @@ def basis(spec: maps.MapSpec, u) -> np.ndarray:
         return np.column_stack([u] + [spec.scale * (u / spec.scale) ** j
                                       for j in range(2, spec.order + 1)])
     b = np.asarray(spec.breaks, float)
-    i, w = maps._hats(b, u)
+    i, w = maps.hats(b, u)
     H = np.zeros((u.size, b.size))
     H[np.arange(u.size), i] = 1 - w
     H[np.arange(u.size), i + 1] += w

@@ -150,7 +150,7 @@ def _saturation(spec, x, p, d):
     return f, fx, np.column_stack([bottom.astype(float), top.astype(float)])
 
 
-def _hats(breaks: np.ndarray, x: np.ndarray):
+def hats(breaks: np.ndarray, x: np.ndarray):
     """(segment index, weight of the right break) of x among the breaks, extrapolated."""
     i = np.clip(np.searchsorted(breaks, x, side="right") - 1, 0, breaks.size - 2)
     w = (x - breaks[i]) / (breaks[i + 1] - breaks[i])
@@ -160,7 +160,7 @@ def _hats(breaks: np.ndarray, x: np.ndarray):
 def _pwlinear(spec, x, p, d):
     b = np.asarray(spec.breaks, float)
     v = np.r_[p, p[0] + (b[-1] - b[0])]
-    i, w = _hats(b, x)
+    i, w = hats(b, x)
     f = (1 - w) * v[i] + w * v[i + 1]
     if not d:
         return f
