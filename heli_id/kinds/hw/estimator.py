@@ -209,11 +209,25 @@ class Problem:
         return min(0.1 * max(d.y.size for d in self.data), 100) * self.s.T
 
     def bounds(self):
+        """τ within [0, :attr:`max_delay`]; the thresholds and stops within their signal's
+        range widened by its span on either side (beyond, a threshold only shifts a constant
+        through the linear block: not a dead zone or a stop of the record any more); a dead
+        zone's lower slope ≥ 0 (the map monotone, as a motor's is)."""
         sl = self.s.slices(self.records)
         lo, hi = np.full(sl["size"], -np.inf), np.full(sl["size"], np.inf)
         if self.s.delay_free:
             lo[sl["delay"]] = 0.0
             hi[sl["delay"]] = self.max_delay
+        sigs = [(m, sl[("in", i)], np.concatenate([d.U[:, i] for d in self.data]))
+                for i, m in enumerate(self.s.in_maps)]
+        sigs.append((self.s.out_map, sl["out"], np.concatenate([d.y for d in self.data])))
+        for m, cols, x in sigs:
+            if m.kind in ("deadzone", "saturation"):
+                span = float(np.ptp(x)) or 1.0
+                idx = np.arange(cols.start, cols.start + 2)
+                lo[idx], hi[idx] = x.min() - span, x.max() + span
+            if m.kind == "deadzone":                  # a dead zone's map is monotone
+                lo[cols.start + 2] = 0.0
         return lo, hi
 
 
@@ -486,9 +500,12 @@ def fit_hw(s: Structure, data: list[Data], *, delay: float | str = 0.0,
     best = search.best
     r, J = prob.residual_jacobian(best.theta)
     names = s.names(len(data))
+    lo, hi = prob.bounds()
+    at = [n for n, v, a, b in zip(names, best.theta, lo, hi)
+          if np.isfinite(a) and (v <= a + 1e-9 * (b - a) or v >= b - 1e-9 * (b - a))]
     fit = build_result(names, units or ["1"] * len(names), best.theta, r, J,
                        method="Hammerstein-Wiener output error (exact sensitivities, "
-                       "Levenberg-Marquardt)", success=best.status != "stalled",
+                       "Levenberg-Marquardt)", success=best.status != "stalled", at_bound=at,
                        nfev=sum(o.iterations for o in search.optima),
                        starts_tried=search.candidates)
     parts = np.split(r, np.cumsum([d.y.size for d in data])[:-1])

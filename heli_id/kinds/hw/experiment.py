@@ -259,6 +259,10 @@ def beyond_thresholds(s, f, data) -> dict[str, int]:
 def identifiability_warnings(s, fit) -> list[str]:
     """The identifiability analysis' warnings, and a dead zone whose thresholds crossed."""
     out = list(fit.identifiability.warnings)
+    out += [f"{n} ended at its bound (a threshold or stop within its signal's range "
+            "widened by its span, a dead zone's slope ≥ 0): the data do not place it; try "
+            "another map or --init" for n in fit.at_bound if n != "delay"] + (["the delay ended at 0: the record shows none; fit with "
+                                 "--delay 0"] if "delay" in fit.at_bound else [])
     for u, m in zip(s.inputs, s.in_maps):
         if m.kind in ("deadzone", "saturation"):
             lo, up = fit[f"{u}_lower"], fit[f"{u}_upper"]
