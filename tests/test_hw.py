@@ -258,3 +258,17 @@ def test_records_fitted_jointly_each_with_its_own_initial_state():
     ses = dict(zip(f.fit.names, f.fit.stderr))
     _within(vals, ses, {k: v for k, v in truth.items() if k != "delay"})
     _within(vals, ses, {f"x0_{r}_{j}": x0s[r][j] for r in range(2) for j in range(2)}, rel=0.2)
+
+
+def test_datasets_generate_writes_the_virtual_rig_with_its_truth(tmp_path):
+    r = _run(["datasets", "generate", "--rig", "hw", "--seed", "4", "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    from heli_id.io.params import read_params
+
+    truth = read_params(str(tmp_path / "truth.toml"))
+    assert {k: p.value for k, p in truth.parameters.items()} == virtual.TRUTH
+    assert truth.parameters["v_upper"].unit == "V" and truth.parameters["delay"].unit == "s"
+    import pandas as pd
+
+    est = pd.read_csv(tmp_path / "hw_estimation.csv", comment="#")
+    assert np.allclose(est["y [rad]"], virtual.record(4)["y"], atol=1e-6)

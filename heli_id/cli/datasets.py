@@ -14,8 +14,9 @@ def datasets():
 
 @datasets.command()
 @click.option("--rig", "kind", default="ce150", show_default=True,
-              type=click.Choice(["ce150", "quanser", "twin-rotor"]),
-              help="Kind of rig to simulate.")
+              type=click.Choice(["ce150", "quanser", "twin-rotor", "hw"]),
+              help="Kind of rig to simulate (hw: a propeller axis with a dead band and stops, "
+                   "for fit hw).")
 @click.option("--seed", default=1, show_default=True, type=int, help="Draw of the rig and noise.")
 @click.option("--id", "rig_id", default=None, help="Rig id (default: KIND-seedN).")
 @click.option("--out", default="datasets/generated", show_default=True,
@@ -27,7 +28,8 @@ def generate(kind, seed, rig_id, out):
     real thrust table)."""
     import importlib
 
-    rig = importlib.import_module(f"heli_id.virtual.{kind.replace('-', '_')}")
+    rig = importlib.import_module("heli_id.kinds.hw.virtual" if kind == "hw" else
+                                  f"heli_id.virtual.{kind.replace('-', '_')}")
 
     files = rig.generate(out, seed=seed, rig_id=rig_id)
     for name in files:

@@ -502,7 +502,8 @@ def fit_hw(s: Structure, data: list[Data], *, delay: float | str = 0.0,
     names = s.names(len(data))
     lo, hi = prob.bounds()
     at = [n for n, v, a, b in zip(names, best.theta, lo, hi)
-          if np.isfinite(a) and (v <= a + 1e-9 * (b - a) or v >= b - 1e-9 * (b - a))]
+          if np.isfinite(a) and v <= a + 1e-9 * max(1.0, abs(a))
+          or np.isfinite(b) and v >= b - 1e-9 * max(1.0, abs(b))]
     fit = build_result(names, units or ["1"] * len(names), best.theta, r, J,
                        method="Hammerstein-Wiener output error (exact sensitivities, "
                        "Levenberg-Marquardt)", success=best.status != "stalled", at_bound=at,

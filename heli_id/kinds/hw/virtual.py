@@ -57,3 +57,38 @@ def write_csv(path: str, seed: int = 0, sigma: float = 0.002) -> None:
     meta = {"source": "heli_id.kinds.hw.virtual (dead band and stops)", "seed": seed,
             "sigma_rad": sigma, **{f"truth_{k}": v for k, v in TRUTH.items()}}
     write(path, {"t [s]": rec["t"], "v [V]": rec["v"], "y [rad]": rec["y"]}, meta)
+
+
+def generate(out, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
+    """``heli-id datasets generate --rig hw``: an estimation and a validation record (seeds
+    ``seed`` and ``seed + 1``, the validation's staircase reversed) and the truth as
+    ``truth.toml`` (the parameters' names and units as ``fit hw --input v --output y``
+    writes them)."""
+    from heli_id.io.params import Parameter, ParameterSet
+    from heli_id.kinds.hw.model import parameter_units
+    from heli_id.virtual import Folder
+
+    rig_id = rig_id or f"hw-seed{seed}"
+    folder = Folder(out, {"rig": rig_id, "source": f"heli-id virtual dead band and stops, seed "
+                          f"{seed}"})
+    for name, k in (("hw_estimation.csv", seed), ("hw_validation.csv", seed + 1)):
+        rec = record(k)
+        cols = {"t [s]": rec["t"], "v [V]": rec["v"], "y [rad]": rec["y"]}
+        if name == "hw_validation.csv":
+            rv = _reversed_record(k)
+            cols = {"t [s]": rec["t"], "v [V]": rv["v"], "y [rad]": rv["y"]}
+        folder.put(name, cols, {"experiment": "hw: a dead band [-1, 1.5] V, stops at -0.05 "
+                                "and 0.45 rad", "noise_rad": 0.002})
+    units = parameter_units(structure(), {"v": "V", "y": "rad"})
+    folder.truth(ParameterSet({k: Parameter(v, units[k], None, "truth") for k, v in
+                               TRUTH.items()}, rig_id=rig_id))
+    return folder.files
+
+
+def _reversed_record(seed: int, sigma: float = 0.002, T: float = 0.02) -> dict:
+    s = structure(T)
+    _, v = voltage(T)
+    v = v[::-1].copy()
+    theta = np.array([TRUTH[n] for n in s.names(1)], float)
+    y0 = E.simulate(s, theta, E.Data(v[:, None], np.zeros(v.size)), 0, 1)
+    return {"v": v, "y": y0 + np.random.default_rng(seed).normal(0.0, sigma, v.size)}
