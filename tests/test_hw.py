@@ -103,10 +103,15 @@ def _within(values, stderr, truth, k=3.0, rel=0.05):
 
 def test_fit_recovers_the_dead_band_and_stops_of_a_known_truth():
     rec = virtual.record(seed=3)
-    f = E.fit_hw(virtual.structure(), [E.Data(rec["v"][:, None], rec["y"])], delay="estimate")
+    s = virtual.structure()
+    f = E.fit_hw(s, [E.Data(rec["v"][:, None], rec["y"])], delay="estimate")
     vals = dict(zip(f.fit.names, f.fit.values))
     ses = dict(zip(f.fit.names, f.fit.stderr))
     _within(vals, ses, virtual.TRUTH)
+    # the global optimum: no worse than the truth itself, and every local search agrees
+    truth_cost = float(np.sum((rec["y"] - rec["y_true"]) ** 2))
+    assert f.fit.ssr <= truth_cost
+    assert max(f.search["local_costs"]) <= 1.001 * f.fit.ssr
 
 
 def test_a_dead_zone_never_entered_is_named_not_identifiable():
