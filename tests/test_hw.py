@@ -27,7 +27,7 @@ def _fd(f, x, h):
 
 @pytest.mark.parametrize("kind,order,p", [
     ("deadzone", 0, [-1.0, 1.5, 0.6]), ("saturation", 0, [-2.0, 3.0]),
-    ("pwlinear", 4, [-4.0, -1.0, 0.5]), ("poly", 3, [0.2, -0.1]), ("none", 0, [])])
+    ("pwlinear", 4, [-4.0, -1.0, 0.5]), ("poly", 3, [0.3, 0.2, -0.1]), ("none", 0, [])])
 def test_map_values_and_exact_derivatives(kind, order, p):
     x = np.linspace(-6, 6, 97) + 0.0123                # no sample on a kink
     spec = maps.spec_for(kind, order, np.linspace(-5, 5, 11))

@@ -356,8 +356,8 @@ def basis(spec: maps.MapSpec, u) -> np.ndarray:
     """The functions a polynomial or piecewise-linear map is a combination of: u and
     s·(u/s)^j, or the break points' hat functions."""
     if spec.kind == "poly":
-        return np.column_stack([u] + [spec.scale * (u / spec.scale) ** j
-                                      for j in range(2, spec.order + 1)])
+        return np.column_stack([np.ones_like(u), u] + [spec.scale * (u / spec.scale) ** j
+                                                       for j in range(2, spec.order + 1)])
     b = np.asarray(spec.breaks, float)
     i, w = maps.hats(b, u)
     H = np.zeros((u.size, b.size))
@@ -392,10 +392,12 @@ def basis_start(prob: Problem, theta, i: int) -> np.ndarray:
     width = max(x.shape[1] for x in X)
     X = np.vstack([np.pad(x, ((0, 0), (0, width - x.shape[1]))) for x in X])
     beta = np.linalg.lstsq(X, np.concatenate(Y), rcond=None)[0]
-    U, sv, Vt = np.linalg.svd(beta[:spec.order * m1].reshape(spec.order, m1))
+    k = spec.order + (spec.kind == "poly")
+    U, sv, Vt = np.linalg.svd(beta[:k * m1].reshape(k, m1))
     c = U[:, 0] * sv[0]
-    if spec.kind == "poly":
-        return c[1:] / c[0] if c[0] else np.zeros(spec.order - 1)
+    if spec.kind == "poly":     # f(s) − f(0) = s·Σ_(j≥1) c_j: normalised to s
+        g = c[1:].sum()
+        return np.r_[c[0], c[2:]] / g if g else np.zeros(spec.order)
     b = np.asarray(spec.breaks, float)
     k = (c[-1] - c[0]) / (b[-1] - b[0])
     return (c / k)[:-1] if k else maps.identity_params(spec, b)

@@ -38,9 +38,9 @@ from heli_id.kinds.hw import maps
 from heli_id.kinds.hw.model import HWModel, parameter_units
 
 NORMALISATION = ("normalisation: every static map passes its signal with unit slope (the dead "
-                 "zone's upper slope, the saturation's middle, the polynomial's linear "
-                 "coefficient, the piecewise-linear map's mean slope over its outer breaks are "
-                 "1); the linear block carries the static gain")
+                 "zone's upper slope, the saturation's middle, the piecewise-linear map's mean "
+                 "slope over its outer breaks are 1; the polynomial's mean slope from 0 to "
+                 "the data's extreme is 1); the linear block carries the static gain")
 
 
 def names_of(options, key) -> list[str]:
@@ -70,7 +70,7 @@ class HammersteinWiener(Experiment):
     listing = 260
     examples = {
         "hw": ("heli-id fit hw {C}motor_static.csv --input u1 --output y_elev --poles 2 "
-               "--zeros 0 --input-nonlinearity poly:3 --output-nonlinearity none --t-end 300 "
+               "--zeros 0 --input-nonlinearity deadzone --output-nonlinearity none --t-end 300 "
                "-o hw.toml", ()),
         "hw validate": ("heli-id validate hw.toml {C}motor_static.csv --t-start 300 "
                         "--x0 estimate", ("hw",)),

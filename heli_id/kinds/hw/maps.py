@@ -10,8 +10,10 @@ the output map; every parameter in x's unit unless said):
 - ``pwlinear:K``: the piecewise-linear interpolation of the values v_1 … v_K at K fixed break
   points x_1 < … < x_K (from the data's quantiles; linear extrapolation with the end segments'
   slopes); v_K = v_1 + (x_K − x_1), so the parameters are v_1 … v_(K−1);
-- ``poly:D``: f(x) = x + Σ_(j=2..D) c_j·s·(x/s)^j, s a fixed scale (the largest |x| of the
-  data): the dimensionless coefficients c_2 … c_D;
+- ``poly:D``: f(x) = c_0 + x + Σ_(j=2..D) c_j·s·((x/s)^j − x/s), s a fixed scale (the data's
+  value of largest magnitude, with its sign): c_0 in x's unit (the map's value at 0: a motor
+  whose dead band is not centred on 0), the dimensionless c_2 … c_D (the linear coefficient
+  is 1 − Σ c_j);
 - ``none``: f(x) = x.
 
 Normalisation (the static gain ambiguity between the blocks)
@@ -19,8 +21,9 @@ Normalisation (the static gain ambiguity between the blocks)
 A gain k moved from a map into the linear block (f → f/k, G → k·G) leaves the model's output
 unchanged, so one gain per map is fixed: **every map has unit slope where it passes the
 signal** — the dead zone's upper slope is 1, the saturation's middle slope is 1, the
-piecewise-linear map's mean slope between its outer break points is 1, the polynomial's linear
-coefficient is 1. The linear block carries the whole static gain (its numerator is free), in
+piecewise-linear map's mean slope between its outer break points is 1, the polynomial passes
+its scale s by s (f(s) − f(0) = s: its mean slope from 0 to the data's extreme is 1, which
+holds where a dead band makes the slope at 0 vanish). The linear block carries the whole static gain (its numerator is free), in
 the output's unit per input unit; the dead zone's thresholds and the stops keep the units of
 the signals they act on (the input's, and the output's for the output map).
 
@@ -60,14 +63,14 @@ class MapSpec:
         if self.kind == "pwlinear":
             return [f"v_{j}" for j in range(1, self.order)]
         if self.kind == "poly":
-            return [f"c_{j}" for j in range(2, self.order + 1)]
+            return ["c_0"] + [f"c_{j}" for j in range(2, self.order + 1)]
         return []
 
     def units(self, xunit: str) -> list[str]:
         if self.kind == "deadzone":
             return [xunit, xunit, "1"]
         if self.kind == "poly":
-            return ["1"] * (self.order - 1)
+            return [xunit] + ["1"] * (self.order - 1)
         return [xunit] * len(self.names)
 
     @property
@@ -99,7 +102,8 @@ def parse(text: str, what: str = "nonlinearity") -> tuple[str, int]:
 
 def spec_for(kind: str, order: int, x: np.ndarray) -> MapSpec:
     """The map's structure on data x: pwlinear's break points at the quantiles of x's distinct
-    values (the outer ones at its 2nd and 98th percentiles), poly's scale max |x|."""
+    values (the outer ones at its 2nd and 98th percentiles), poly's scale the value of
+    largest |x|, signed."""
     x = np.asarray(x, float)
     if kind == "pwlinear":
         v = np.unique(x)
@@ -108,7 +112,8 @@ def spec_for(kind: str, order: int, x: np.ndarray) -> MapSpec:
             q = np.linspace(v.min(), v.max(), order)
         return MapSpec(kind, order, tuple(float(b) for b in q))
     if kind == "poly":
-        return MapSpec(kind, order, scale=float(max(np.max(np.abs(x)), 1e-12)))
+        big = float(x[np.argmax(np.abs(x))]) if x.size else 1.0
+        return MapSpec(kind, order, scale=big if abs(big) > 1e-12 else 1.0)
     return MapSpec(kind, order)
 
 
@@ -177,14 +182,12 @@ def _pwlinear(spec, x, p, d):
 def _poly(spec, x, p, d):
     s = spec.scale
     xs = x / s
-    pw = np.column_stack([xs ** j for j in range(2, spec.order + 1)]) if p.size else \
-        np.zeros((x.size, 0))
-    f = x + s * (pw @ p)
+    pw = np.column_stack([xs ** j - xs for j in range(2, spec.order + 1)])
+    f = p[0] + x + s * (pw @ p[1:])
     if not d:
         return f
-    dpw = np.column_stack([j * xs ** (j - 1) for j in range(2, spec.order + 1)]) if p.size \
-        else np.zeros((x.size, 0))
-    return f, 1.0 + dpw @ p, s * pw
+    dpw = np.column_stack([j * xs ** (j - 1) - 1.0 for j in range(2, spec.order + 1)])
+    return f, 1.0 + dpw @ p[1:], np.column_stack([np.ones_like(x), s * pw])
 
 
 _EVAL = {"none": _none, "deadzone": _deadzone, "saturation": _saturation,
@@ -204,7 +207,7 @@ def identity_params(spec: MapSpec, x) -> np.ndarray:
     if spec.kind == "pwlinear":
         return np.asarray(spec.breaks[:-1], float)
     if spec.kind == "poly":
-        return np.zeros(spec.order - 1)
+        return np.zeros(spec.order)
     return np.zeros(0)
 
 

@@ -279,7 +279,7 @@ def _map_spec(d: Any, path: str, where: str) -> maps.MapSpec:
     scale = float(d.get("scale", 1.0))
     if kind == "pwlinear" and (len(breaks) != order or order < 2 or np.any(np.diff(breaks) <= 0)):
         raise InputError(f"{path}: {where}.breaks: {order} increasing break points expected")
-    if not (math.isfinite(scale) and scale > 0) or not all(map(math.isfinite, breaks)):
+    if not (math.isfinite(scale) and scale != 0) or not all(map(math.isfinite, breaks)):
         raise InputError(f"{path}: {where}: its constants are not finite")
     return maps.MapSpec(kind, order, breaks, scale)
 
