@@ -90,11 +90,9 @@ class HWModel:
     def zeros(self) -> list[np.ndarray]:
         """The linear block's zeros, per input."""
         out = []
-        for b in self.num:
-            bb = np.trim_zeros(np.asarray(b, float), "f" if self.structure.time == "continuous"
-                               else "b")
-            out.append(np.roots(bb[::-1] if self.structure.time == "discrete" else bb)
-                       if bb.size > 1 else np.zeros(0, complex))
+        for b in self.num:              # b_0 s^M + … (or b_0 + b_1 z⁻¹ + …: the same roots in z)
+            bb = np.trim_zeros(np.asarray(b, float), "f")
+            out.append(np.roots(bb) if bb.size > 1 else np.zeros(0, complex))
         return out
 
     def freqresp(self, w) -> np.ndarray:
