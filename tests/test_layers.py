@@ -23,7 +23,7 @@ LAYERS = {
     "simulation": {"io", "models", "fitting", "report"},
     "virtual": {"io", "models", "simulation"},
     "experiments": {"io", "models", "fitting", "simulation", "report"},
-    "kinds": {"io", "models", "fitting", "simulation", "report", "experiments"},
+    "kinds": {"io", "models", "fitting", "simulation", "report", "experiments", "virtual"},
     "workflows": {"io", "models", "fitting", "simulation", "report", "experiments", "virtual",
                   "kinds"},
     "cli": {"io", "models", "fitting", "simulation", "report", "experiments", "virtual",
