@@ -91,7 +91,8 @@ def test_simulation_is_the_exact_zoh_of_scipy():
     _, v = virtual.voltage()
     y = E.simulate(s, th, E.Data(v[:, None], np.zeros(v.size)), 0, 1, delay=0.1)
     num, den, _ = cont2discrete(([0.04, 0.12], [1, 0.8, 1.6]), 0.02, method="zoh")
-    ref = dlsim((num.ravel(), den, 0.02), np.r_[np.zeros(5), v][:v.size])[1].ravel()
+    num = num.ravel()[1:]                   # its leading coefficient is 0 (strictly proper)
+    ref = dlsim((num, den, 0.02), np.r_[np.zeros(5), v][:v.size])[1].ravel()
     assert np.allclose(y, ref, atol=1e-10 * np.abs(ref).max())
 
 
