@@ -168,6 +168,14 @@ def fit_tf(data: Paths, params: Paths | None = None, **options) -> Fit:
     return fit("tf", data, params, **options)
 
 
+def fit_hw(data: Paths, params: Paths | None = None, **options) -> Fit:
+    """A Hammerstein–Wiener model by output error (``heli-id fit hw``): keywords ``input``,
+    ``output``, ``poles``, ``zeros``, ``input_nonlinearity``, ``output_nonlinearity``,
+    ``delay``, ``x0``, ``time``, ``validate``, ... as :func:`fit` takes them. Returns a
+    :class:`Fit`; the typed model of its file: :func:`load`."""
+    return fit("hw", data, params, **options)
+
+
 def fit_greybox(data: Paths, params: Paths | None = None, **options) -> Fit:
     """A grey-box model file (or a bundled model) fitted by output error (``heli-id fit
     greybox``): keywords ``model``, ``x0``, ``fix``, ``weights``, ``shooting``, ``horizon``,
@@ -441,5 +449,5 @@ def report(files: Paths, output: PathLike, *, title: str | None = None) -> int:
 
 __all__ = ["Covariance", "Fit", "Joined", "LinearModel", "Parameters", "Sampling", "Signal",
            "Simulation", "Validation", "batch", "convert", "demo", "excite", "fit",
-           "fit_greybox", "fit_tf", "linearize", "load", "merge_params", "option_names",
+           "fit_greybox", "fit_hw", "fit_tf", "linearize", "load", "merge_params", "option_names",
            "report", "run_fit", "sampling", "simulate", "validate"]

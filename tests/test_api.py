@@ -89,7 +89,8 @@ def functions_with_kwargs():
 
 
 def test_every_kwargs_function_is_checked():
-    assert {n for n, _ in functions_with_kwargs()} == {"fit", "fit_tf", "fit_greybox", "excite"}
+    assert {n for n, _ in functions_with_kwargs()} == {"fit", "fit_tf", "fit_greybox", "fit_hw",
+                                                       "excite"}
 
 
 @pytest.mark.parametrize("name, fn", functions_with_kwargs())

@@ -312,7 +312,12 @@ def read_params(path: str | os.PathLike) -> ParameterSet:
     ``[[provenance]]`` a list of tables); refuse with one line naming the file, the key and
     what is wrong."""
     path = os.fspath(path)
-    doc = load_toml(path, "parameter file")
+    return params_from_doc(load_toml(path, "parameter file"), path)
+
+
+def params_from_doc(doc: Mapping[str, Any], path: str) -> ParameterSet:
+    """A parameter file's TOML content (as :func:`read_params` reads it), checked the same
+    way; ``path`` names it in refusals."""
     head = doc.get("heli_id")
     if not isinstance(head, Mapping) or "schema" not in head:
         raise InputError(f"{path}: not a heli-id parameter file (no [heli_id] schema)")
