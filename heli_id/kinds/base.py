@@ -157,6 +157,10 @@ class StoredModel:
                              + modes[-1])
         return mode
 
+    def units(self) -> dict[str, str]:
+        """The units the file records of its signals and states (name -> unit)."""
+        return {}
+
     def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:
         raise NotImplementedError
 

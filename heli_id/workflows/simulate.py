@@ -44,10 +44,10 @@ def model_file_open_loop(rig_path: str, inputs_path: str, model_spec: str, *, co
 def with_units(out: dict[str, np.ndarray], rec, stored) -> dict[str, np.ndarray]:
     """A simulation's columns named with their units where known (the inputs' from the
     record, a model file's states' from the file): ``name [unit]``."""
-    units = {c: rec.unit(c) for c in stored.inputs if rec.has(c)}
-    mf = getattr(stored, "model", None)
-    if mf is not None and hasattr(mf, "state_units"):
-        units.update({s: u for s, u in zip(mf.states, mf.state_units) if u})
+    units = {c: rec.unit(c) for c in (*stored.inputs, *stored.outputs) if rec.has(c)}
+    units.update(stored.units())
     units["t"] = "s"
+    out = {"t": out["t"], **{c: rec.signal(c) for c in stored.inputs if c not in out},
+           **{k: v for k, v in out.items() if k != "t"}}
     return {(f"{k} [{units[k]}]" if units.get(k, "1") not in ("1", "") else k): v
             for k, v in out.items()}

@@ -106,6 +106,10 @@ class GreyBoxModel(StoredModel):
                    x0=fx or "estimate", x0_said=fx is not None, spec=spec, model=mf,
                    values=values)
 
+    def units(self) -> dict[str, str]:
+        mf = self.model
+        return {s: u for s, u in zip(mf.states, mf.state_units) if u}
+
     def fitted_state(self) -> np.ndarray:
         """The initial state the file's fit estimated (``[matrices.x0]``), for ``--x0 fit``."""
         x0 = self.params.matrices.get("x0") or {}

@@ -381,6 +381,9 @@ class HWFile(StoredModel):
         return cls(path=path, params=params, inputs=tuple(s.inputs), outputs=(s.output,),
                    x0=s.x0, hw=hw)
 
+    def units(self) -> dict[str, str]:
+        return dict(self.hw.units)
+
     @property
     def poles(self) -> np.ndarray:
         return self.hw.poles
