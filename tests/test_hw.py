@@ -190,6 +190,11 @@ def test_cli_fit_validate_simulate_round_trip(fitted):
     assert np.allclose(np.sort_complex(m.poles), np.sort_complex(np.roots([1, 0.8, 1.6])),
                        rtol=0.02)
     assert np.isclose(abs(m.freqresp([0.0])[0, 0]), 0.12 / 1.6, rtol=0.02)
+    again = HWModel.from_params(m.to_params())          # the typed model's own TOML content
+    assert again.to_params()["provenance"][0]["kind"] == "hw"
+    rec = {"t": sim["t [s]"].to_numpy(), "v": sim["v [V]"].to_numpy()}
+    assert np.array_equal(again.simulate(rec)["y"], m.simulate(rec)["y"])
+    assert np.allclose(m.simulate(rec)["y"], sim["y [rad]"].to_numpy(), atol=1e-8)
 
 
 @pytest.mark.parametrize("edit,key", [
