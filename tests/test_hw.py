@@ -190,6 +190,12 @@ def test_cli_fit_validate_simulate_round_trip(fitted):
     assert np.allclose(np.sort_complex(m.poles), np.sort_complex(np.roots([1, 0.8, 1.6])),
                        rtol=0.02)
     assert np.isclose(abs(m.freqresp([0.0])[0, 0]), 0.12 / 1.6, rtol=0.02)
+    from heli_id import api
+
+    v = api.validate(d / "hw.toml", d / "val.csv")
+    assert v.diagnostics["validation"][0]["fit_percent"] == pytest.approx(val["fit_percent"])
+    assert np.allclose(api.simulate(d / "hw.toml", d / "val.csv").columns["y [rad]"],
+                       sim["y [rad]"].to_numpy(), atol=1e-8)
     again = HWModel.from_params(m.to_params())          # the typed model's own TOML content
     assert again.to_params()["provenance"][0]["kind"] == "hw"
     rec = {"t": sim["t [s]"].to_numpy(), "v": sim["v [V]"].to_numpy()}
