@@ -54,8 +54,13 @@ def files(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("kinds")
     runner = CliRunner()
     prbs = str(DATA / "arx_prbs.csv")
+    from heli_id.kinds.hw import virtual
+
     est = two_by_two(tmp / "est.csv", 1)
     out = {"est": est, "val": two_by_two(tmp / "val.csv", 2)}
+    virtual.write_csv(str(tmp / "hw_est.csv"), seed=11)
+    virtual.write_csv(str(tmp / "hw_val.csv"), seed=12)
+    out["hw_val"] = str(tmp / "hw_val.csv")
     for kind, data, args in (
             ("tf", prbs, ["--input", "u1", "--output", "y_elev", "--poles", "2",
                           "--t-start", "5"]),
@@ -63,7 +68,11 @@ def files(tmp_path_factory):
                           "--poles", "2"]),
             ("arx", prbs, ["--input", "u1", "--output", "y_elev"]),
             ("ss", est, ["--input", "u1", "--input", "u2", "--output", "y_elev",
-                         "--output", "y_azim", "--order", "4"])):
+                         "--output", "y_azim", "--order", "4"]),
+            ("hw", str(tmp / "hw_est.csv"), ["--input", "v", "--output", "y", "--poles", "2",
+                                             "--zeros", "1", "--input-nonlinearity",
+                                             "deadzone", "--output-nonlinearity",
+                                             "saturation", "--x0", "zero"])):
         path = tmp / f"{kind}.toml"
         res = runner.invoke(cli, ["fit", kind.rstrip("2"), data, *args, "-o", str(path),
                                   "--no-report"])
@@ -78,9 +87,10 @@ def _cli_records(runner, path, *logs, extra=()):
     return json.loads(res.stdout)["diagnostics"]["validation"]
 
 
-@pytest.mark.parametrize("kind", ["tf", "tf2", "arx", "ss"])
+@pytest.mark.parametrize("kind", ["tf", "tf2", "arx", "ss", "hw"])
 def test_api_validate_gives_the_commands_numbers(kind, files, runner):
-    log = str(DATA / "arx_prbs_validation.csv") if kind in ("tf", "arx") else files["val"]
+    log = {"tf": str(DATA / "arx_prbs_validation.csv"), "arx": str(DATA / "arx_prbs_validation.csv"),
+           "hw": files["hw_val"]}.get(kind, files["val"])
     want = _cli_records(runner, files[kind], log)
     got = api.validate(files[kind], log).records
     assert len(got) == len(want) == 1
