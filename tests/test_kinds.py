@@ -89,8 +89,8 @@ def _cli_records(runner, path, *logs, extra=()):
 
 @pytest.mark.parametrize("kind", ["tf", "tf2", "arx", "ss", "hw"])
 def test_api_validate_gives_the_commands_numbers(kind, files, runner):
-    log = {"tf": str(DATA / "arx_prbs_validation.csv"), "arx": str(DATA / "arx_prbs_validation.csv"),
-           "hw": files["hw_val"]}.get(kind, files["val"])
+    prbs = str(DATA / "arx_prbs_validation.csv")
+    log = {"tf": prbs, "arx": prbs, "hw": files["hw_val"]}.get(kind, files["val"])
     want = _cli_records(runner, files[kind], log)
     got = api.validate(files[kind], log).records
     assert len(got) == len(want) == 1
