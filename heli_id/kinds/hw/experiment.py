@@ -30,7 +30,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec, \
-    fit_diagnostics
+    fit_diagnostics, names
 from heli_id.kinds.validating import (check_columns, record_figure,
                                                     validate_options, validation_inputs, x0_mode)
 from heli_id.kinds.hw import estimator as E
@@ -44,7 +44,7 @@ NORMALISATION = ("normalisation: every static map passes its signal with unit sl
 
 
 def names_of(options, key) -> list[str]:
-    return [s.strip() for s in str(options.get(key) or "").split(",") if s.strip()]
+    return names(options.get(key))
 
 
 def map_kinds(options, inputs) -> tuple[list[tuple[str, int]], tuple[str, int]]:
