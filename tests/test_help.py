@@ -276,7 +276,7 @@ def test_a_tf_file_simulates_validates_and_is_no_rig_model(runner, tmp_path):
 
     sim, log = (load_records(str(p))[0] for p in (tmp_path / "s.csv",
                                                    c / "motor_dynamics_side.csv"))
-    assert set(sim.columns) == {"t", "y_azim"} and sim.n == log.n
+    assert set(sim.columns) == {"t", "u2", "y_azim"} and sim.n == log.n
     res = runner.invoke(cli, ["model", "linearize", str(tf)])
     assert res.exit_code == 1 and "a fit tf parameter file (one channel's transfer " \
         "function, not a rig model): check it on another record with heli-id validate" \
