@@ -568,6 +568,7 @@ def fit_greybox(prob: GreyBoxProblem, *, shooting: str = "auto", max_iter: int =
         eng.lift_info = info
         if best.shooting == "single" and mode == "multiple":
             reasons = []          # a design start's single-shooting fit won
-    best = replace(best, lift_reasons=reasons, lift_info=dict(eng.lift_info) if reasons else {},
+    best = replace(best, lift_reasons=reasons,
+                   lift_info=dict(eng.lift_info) if best.shooting == "multiple" else {},
                    optima=optima)
     return _with_upstream(best, prob)
