@@ -426,23 +426,25 @@ def test_api_data_that_is_not_a_path_is_a_type_error():
 # ------------------------------------------------------------------ commands and options
 PRBS = str(LAB / "arx_prbs.csv")
 OPTIONS = [
-    ["fit", "tf", PRBS, "--poles", "50"],
-    ["fit", "tf", PRBS, "--poles", "2", "--zeros", "1", "--delay", "1e9"],
-    ["fit", "tf", PRBS, "--input", "u1", "--output", "u1"],
-    ["fit", "tf", PRBS, "--input", "t"],
-    ["fit", "ss", PRBS, "--input", "u1", "--input", "u1", "--output", "y_elev"],
-    ["fit", "arx", PRBS, "--na", "1:1000"],
-    ["fit", "frf", PRBS, "--method", "etfe", "--segment", "1"],
-    ["fit", "frf", PRBS, "--method", "etfe", "--segment", "100000000"],
-    ["fit", "frf", PRBS, "--method", "spa", "--lags", "0"],
-    ["fit", "frf", PRBS, "--method", "spa", "--lags", "100000000"],
+    (["fit", "tf", PRBS, "--poles", "50"], "poles"),
+    (["fit", "tf", PRBS, "--poles", "2", "--zeros", "1", "--delay", "1e9"], "--delay"),
+    (["fit", "tf", PRBS, "--input", "u1", "--output", "u1"], "already given"),
+    (["fit", "tf", PRBS, "--input", "t"], "time column"),
+    (["fit", "ss", PRBS, "--input", "u1", "--input", "u1", "--output", "y_elev"],
+     "already given"),
+    (["fit", "arx", PRBS, "--na", "1:1000"], "--na"),
+    (["fit", "frf", PRBS, "--method", "etfe", "--segment", "1"], "--segment"),
+    (["fit", "frf", PRBS, "--method", "etfe", "--segment", "100000000"], "--segment"),
+    (["fit", "frf", PRBS, "--method", "spa", "--lags", "0"], "--lags"),
+    (["fit", "frf", PRBS, "--method", "spa", "--lags", "100000000"], "--lags"),
 ]
 
 
-@pytest.mark.parametrize("args", OPTIONS, ids=[" ".join(a[1:2] + a[3:]) for a in OPTIONS])
-def test_absurd_options_are_refused_in_one_line(runner, tmp_path, args):
-    out = tmp_path / "o.toml"
-    one_line(runner.invoke(cli, args + ["-o", str(out), "--no-report"]), out)
+@pytest.mark.parametrize("args, says", OPTIONS,
+                         ids=[" ".join(a[1:2] + a[3:]) for a, _ in OPTIONS])
+def test_absurd_options_are_refused_in_one_line(runner, tmp_path, args, says):
+    out = tmp_path / ("o.csv" if args[1] == "frf" else "o.toml")   # each -o as its writer's
+    assert says in one_line(runner.invoke(cli, args + ["-o", str(out), "--no-report"]), out)
 
 
 def test_a_constant_output_is_refused_not_fitted_to_nan(runner, tmp_path):
