@@ -165,6 +165,8 @@ EDITS = [
     ("tf", "coefficient in kg", _set("parameters.num_1.unit", "kg"), "unit 'kg'"),
     ("tf", "a million den entries", _set("matrices.den.value", [1.0] + [0.5] * 10**6),
      "entries"),
+    ("tf", "den's list in kg", _set("matrices.den.unit", "kg"), "dimensionless"),
+    ("arx", "a1 in kg", _set("parameters.arx_y_elev_a1.unit", "kg"), "dimensionless"),
     ("tf", "den of 25 poles", _set("matrices.den.value", [1.0] + [0.5] * 25), "den"),
     ("tf", "NaN in num", _set("matrices.num.value", [float("nan"), 1.0]), "finite"),
     ("tf", "a string in den", _set("matrices.den.value", [1.0, "a", 2.0]), "not a number"),

@@ -516,4 +516,11 @@ def stored_arx(path: str, params, out: str, inputs: list[str]):
     if A[0] != 1.0:
         raise InputError(f"{path}: [matrices.arx_A_{out}] starts with {A[0]!r}: A(z) is monic "
                          "(1 first)")
+    units = [(f"matrices.arx_A_{out}", params.matrices[f"arx_A_{out}"].get("unit"))] + [
+        (f"parameters.{k}", p.unit) for k, p in params.parameters.items()
+        if k.startswith(f"arx_{out}_a") and k[len(f"arx_{out}_a"):].isdigit()]
+    for where, unit in units:
+        if unit not in ("1", "", "-"):
+            raise InputError(f"{path}: [{where}] unit {unit!r}: A(z)'s coefficients are "
+                             "dimensionless (1)")
     return A, Bs

@@ -395,6 +395,9 @@ def stored_tf(path: str, params, pre: str, out: str, diag) -> dict[str, np.ndarr
     if num.ndim != 1 or not 1 <= num.size < den.size:
         raise InputError(f"{where}num] must list 1 to {den.size - 1} coefficients (fewer zeros "
                          "than poles)")
+    if params.matrices[pre + "den"].get("unit") not in ("1", "", "-"):
+        raise InputError(f"{where}den] unit {params.matrices[pre + 'den'].get('unit')!r}: the "
+                         "monic denominator's list is dimensionless (1; each den_k in 1/s^k)")
     if "x0" in mats and mats["x0"].shape != (den.size - 1,):
         raise InputError(f"{where}x0] must list {den.size - 1} entries, one per pole")
     delay = diag.get("delay_s", 0.0) or 0.0
