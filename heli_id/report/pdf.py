@@ -149,8 +149,11 @@ def _figure_pages(pdf, plt, figures, header: str = "", per_page: int = 3) -> Non
                              fontsize=8, style="italic", y=1.0, pad=30 if spec.x2 else 6)
         # fixed margins (in inches, whatever the page height): tight_layout would draw the
         # page twice to measure it
-        fig.subplots_adjust(left=0.9 / A4[0], right=1 - 0.3 / A4[0], top=1 - 0.6 / h,
-                            bottom=0.5 / h, hspace=0.55 * 3.3 / max(len(chunk), 1))
+        # a second x axis on top (lags in samples) lifts the caption above it: room for both
+        top = 0.6 + (0.45 if chunk[0].x2 else 0.0)
+        gap = 0.55 + (0.3 if any(c.x2 for c in chunk[1:]) else 0.0)
+        fig.subplots_adjust(left=0.9 / A4[0], right=1 - 0.3 / A4[0], top=1 - top / h,
+                            bottom=0.5 / h, hspace=gap * 3.3 / max(len(chunk), 1))
         if header:                        # which report a loose page belongs to
             fig.text(0.9 / A4[0], 1 - 0.25 / h, header, fontsize=7, color="0.35")
         pdf.savefig(fig)
