@@ -35,12 +35,17 @@ def test_readme_example_runs(tmp_path, monkeypatch):
     ns: dict = {}
     exec(compile(code, "README.md", "exec"), ns)
     # it wrote what it said, and nothing else
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["cal.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cal.toml", "tf.toml"]
     truth = dict(__import__("tomllib").loads((C / "truth.toml").read_text())["parameters"])
     k = ns["cal"].values["k_elev"], ns["cal"].stderr["k_elev"]
     assert abs(k[0] - truth["k_elev"]["value"]) < 4 * k[1] + 0.01 * truth["k_elev"]["value"]
     assert ns["grav"].parameters["tau_g"].experiment == "gravity-torque"
     assert ns["lin"].poles.size == len(ns["lin"].data["poles"]) > 0
+    assert ns["model"].kind == "tf" and np.allclose(
+        np.sort_complex(ns["model"].poles),
+        np.sort_complex([complex(*p) for p in ns["tf"].diagnostics["poles_continuous"]]))
+    (rec,) = ns["check"].records
+    assert rec.file.endswith("arx_prbs_validation.csv") and rec.x0 == "estimate"
 
 
 def cli_json(args, report_flag=True):
