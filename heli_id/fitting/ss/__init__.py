@@ -29,8 +29,10 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy.linalg import expm, logm
+from scipy.linalg import logm
 
+from heli_id.fitting.ss import sens
+from heli_id.fitting.ss.sens import expm
 from heli_id.fitting.ss import subspace as sub
 from heli_id.fitting.greybox.lm import levenberg_marquardt
 
@@ -95,20 +97,8 @@ def d2c(Ad: np.ndarray, Bd: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarra
 # ------------------------------------------------------------------ predictions
 def predict(model: Model, records) -> list[np.ndarray]:
     """Simulated (OE) or one-step predicted (PEM) outputs of every record."""
-    S = model.setup
-    sysd = model.discrete()
-    off = np.zeros(S.l) if model.offset is None else model.offset
-    out = []
-    for (u, y), x0 in zip(records, model.x0 or [None] * len(records)):
-        if S.pem:
-            K = model.K
-            A, B, C, D = sysd
-            pred = sub.Discrete(A - K @ C, np.hstack([B - K @ D, K]), C,
-                                np.hstack([D, np.zeros((S.l, S.l))]))
-            out.append(sub.simulate(pred, np.hstack([u, y - off]), x0) + off)
-        else:
-            out.append(sub.simulate(sysd, u, x0) + off)
-    return out
+    x0s = model.x0 or [None] * len(records)
+    return [sens.simulate(model, u, y, x0) for (u, y), x0 in zip(records, x0s)]
 
 
 def residuals(model: Model, records, weights: np.ndarray | None = None) -> np.ndarray:
@@ -120,7 +110,8 @@ def residuals(model: Model, records, weights: np.ndarray | None = None) -> np.nd
 
 
 def fd_jacobian(fun, theta: np.ndarray, r0: np.ndarray) -> np.ndarray:
-    """Forward differences, steps √eps relative to each parameter (or to 1e-3 near 0)."""
+    """Forward differences, steps √eps relative to each parameter (or to 1e-3 near 0): for
+    the static gains' delta method only (the fits' Jacobians are exact, :mod:`.sens`)."""
     J = np.empty((r0.size, theta.size))
     h = 1.5e-8 * np.maximum(np.abs(theta), 1e-3)
     for k in range(theta.size):
@@ -130,18 +121,27 @@ def fd_jacobian(fun, theta: np.ndarray, r0: np.ndarray) -> np.ndarray:
     return J
 
 
-def _minimise(fun, theta0, max_iter: int, upper: np.ndarray | None = None):
+def minimise(unpack, theta0, records, weights, max_iter: int, lower=None, upper=None):
+    """Levenberg-Marquardt of the weighted residuals of ``unpack(θ)`` (an affine
+    parameterisation) with the exact Jacobian of :func:`heli_id.fitting.ss.sens.residual_jacobian`,
+    within [lower, upper]."""
+    b = sens.basis(unpack, theta0.size)
+
     def rr(th):
         with np.errstate(all="ignore"):
-            r = fun(th)
+            r = residuals(unpack(th), records, weights)
         return r if np.all(np.isfinite(r)) else np.full_like(r, np.inf)
 
     def rj(th):
-        r = rr(th)
-        return r, fd_jacobian(rr, th, r) if np.all(np.isfinite(r)) else np.full((r.size, th.size), np.nan)
+        with np.errstate(all="ignore"):
+            r, J = sens.residual_jacobian(unpack(th), b, records, weights)
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+            return np.full_like(r, np.inf), np.full_like(J, np.nan)
+        return r, J
     inf = np.full(theta0.size, np.inf)
+    lo = -inf if lower is None else lower
     hi = inf if upper is None else upper
-    return levenberg_marquardt(rj, rr, np.minimum(theta0, hi), -inf, hi, max_iter=max_iter,
+    return levenberg_marquardt(rj, rr, np.clip(theta0, lo, hi), lo, hi, max_iter=max_iter,
                                ftol=1e-10)
 
 
@@ -191,194 +191,10 @@ def refine_full(model: Model, records, max_iter: int = 200, weights=None):
     """Output- or prediction-error refinement in the full parameterisation."""
     S, nrec = model.setup, len(records)
 
-    def fun(th):
-        return residuals(_unpack_full(S, th, nrec), records, weights)
-    res = _minimise(fun, _pack_full(model), max_iter)
-    return _unpack_full(S, res.x, nrec), res
-
-
-# ---------------------------------------------------------------- canonical form
-@dataclass(frozen=True)
-class Canonical:
-    """The real modal form's structure: per block its size (1 or 2) and reference output;
-    ``own``: every mode seen by its reference output only (the per-output structure: the
-    other outputs' entries of C held at 0)."""
-
-    blocks: tuple[tuple[int, int], ...]
-    own: bool = False
-
-
-def to_modal(model: Model) -> tuple[Model, Canonical]:
-    """The similar model in the real modal form, modes ordered by |pole| (slowest first),
-    each scaled to its reference output (the row of C where the mode shows most)."""
-    lam, V = np.linalg.eig(model.A)
-    order = np.lexsort((lam.imag, np.abs(lam)))
-    cols, blocks, used = [], [], set()
-    for i in order:
-        if i in used or lam[i].imag < -1e-12 * max(1.0, abs(lam[i])):
-            continue                  # a pair's lower member comes with its upper one
-        used.add(i)
-        v = V[:, i]
-        if abs(lam[i].imag) <= 1e-12 * max(1.0, abs(lam[i])):
-            v = np.real(v)
-            cv = model.C @ v
-            r = int(np.argmax(np.abs(cv)))
-            cols.append(v / cv[r])
-            blocks.append((1, r))
-        else:
-            j = next(k for k in order if k not in used and abs(lam[k] - lam[i].conj()) <
-                     1e-8 * max(1.0, abs(lam[i])))
-            used.add(j)
-            cv = model.C @ v
-            r = int(np.argmax(np.abs(cv)))
-            v = v / cv[r]
-            cols += [np.real(v), np.imag(v)]
-            blocks.append((2, r))
-    T = np.column_stack(cols)
-    Ti = np.linalg.inv(T)
-    new = Model(setup=model.setup, A=Ti @ model.A @ T, B=Ti @ model.B, C=model.C @ T,
-                D=model.D, K=None if model.K is None else Ti @ model.K,
-                x0=[Ti @ x for x in model.x0], offset=model.offset)
-    return new, Canonical(tuple(blocks))
-
-
-def fixed_c(canon: Canonical, l: int, n: int) -> np.ndarray:
-    """Mask of the entries of C the normalisation fixes (1, or 0 for a pair's second)."""
-    fixed = np.zeros((l, n), bool)
-    k = 0
-    for size, r in canon.blocks:
-        fixed[r if not canon.own else slice(None), k:k + size] = True
-        k += size
-    return fixed
-
-
-def pack_canonical(model: Model, canon: Canonical) -> np.ndarray:
-    S = model.setup
-    poles, k = [], 0
-    for size, _ in canon.blocks:
-        if size == 1:
-            poles.append(model.A[k, k])
-        else:
-            poles += [model.A[k, k], model.A[k, k + 1]]
-        k += size
-    free = ~fixed_c(canon, S.l, S.n)
-    parts = [np.array(poles), model.B.ravel(), model.C[free]]
-    if S.direct:
-        parts.append(model.D.ravel())
-    if S.pem:
-        parts.append(model.K.ravel())
-    if S.x0:
-        parts += list(model.x0)
-    if S.offset:
-        parts.append(model.offset)
-    return np.concatenate(parts)
-
-
-def unpack_canonical(S: Setup, canon: Canonical, th: np.ndarray, nrec: int) -> Model:
-    n, m, l = S.n, S.m, S.l
-    A, k, q = np.zeros((n, n)), 0, 0
-    for size, _ in canon.blocks:
-        if size == 1:
-            A[q, q] = th[k]
-            k += 1
-        else:
-            s, w = th[k], th[k + 1]
-            A[q:q + 2, q:q + 2] = [[s, w], [-w, s]]
-            k += 2
-        q += size
-    B = th[k:k + n * m].reshape(n, m)
-    k += n * m
-    fixed = fixed_c(canon, l, n)
-    C = np.zeros((l, n))
-    q = 0
-    for size, r in canon.blocks:
-        C[r, q] = 1.0
-        q += size
-    nfree = int((~fixed).sum())
-    C[~fixed] = th[k:k + nfree]
-    k += nfree
-    rest = _unpack_full(S, np.concatenate([np.zeros(n * n + n * m + l * n), th[k:]]), nrec)
-    return Model(setup=S, A=A, B=B, C=C, D=rest.D, K=rest.K, x0=rest.x0, offset=rest.offset)
-
-
-def canonical_names(S: Setup, canon: Canonical, nrec: int, inputs, outputs) -> list[str]:
-    """``pole_x1`` (a real mode), ``sigma_x2``/``omega_x2`` (a pair), ``B_x1_u1``,
-    ``C_y_x2``, ``D_y_u``, ``K_x1_y``, ``x0_x1`` (``x0_x1_r2``: record 2), ``offset_y``."""
-    names, q = [], 0
-    for size, _ in canon.blocks:
-        names += [f"pole_x{q + 1}"] if size == 1 else [f"sigma_x{q + 1}", f"omega_x{q + 1}"]
-        q += size
-    names += [f"B_x{i + 1}_{u}" for i in range(S.n) for u in inputs]
-    fixed = fixed_c(canon, S.l, S.n)
-    names += [f"C_{y}_x{j + 1}" for a, y in enumerate(outputs) for j in range(S.n)
-              if not fixed[a, j]]
-    if S.direct:
-        names += [f"D_{y}_{u}" for y in outputs for u in inputs]
-    if S.pem:
-        names += [f"K_x{i + 1}_{y}" for i in range(S.n) for y in outputs]
-    if S.x0:
-        names += [f"x0_x{i + 1}" + (f"_r{r + 1}" if nrec > 1 else "") for r in range(nrec)
-                  for i in range(S.n)]
-    if S.offset:
-        names += [f"offset_{y}" for y in outputs]
-    return names
-
-
-def canonical_stderr(S: Setup, canon: Canonical, stderr: np.ndarray, nrec: int) -> Model:
-    """The standard errors laid out as the matrices (0 where the form fixes an entry)."""
-    A, k, q = np.zeros((S.n, S.n)), 0, 0
-    for size, _ in canon.blocks:
-        if size == 1:
-            A[q, q] = stderr[k]
-        else:
-            A[q, q] = A[q + 1, q + 1] = stderr[k]
-            A[q, q + 1] = A[q + 1, q] = stderr[k + 1]
-        k += 1 if size == 1 else 2
-        q += size
-    B = stderr[k:k + S.n * S.m].reshape(S.n, S.m)
-    k += S.n * S.m
-    fixed = fixed_c(canon, S.l, S.n)
-    C = np.zeros((S.l, S.n))
-    C[~fixed] = stderr[k:k + int((~fixed).sum())]
-    k += int((~fixed).sum())
-    rest = _unpack_full(S, np.concatenate([np.zeros(S.n * S.n + S.n * S.m + S.l * S.n),
-                                           stderr[k:]]), nrec)
-    return Model(setup=S, A=A, B=B, C=C, D=rest.D, K=rest.K, x0=rest.x0, offset=rest.offset)
-
-
-def refine_canonical(model: Model, records, max_iter: int = 100, weights=None,
-                     own: bool = False):
-    """The model in the modal form, polished there; (model, structure, LM result, residual
-    function). ``own``: each mode kept to its reference output (:class:`Canonical`)."""
-    modal, canon = to_modal(model)
-    canon = Canonical(canon.blocks, own)
-    S, nrec = model.setup, len(records)
-
-    def fun(th):
-        return residuals(unpack_canonical(S, canon, th, nrec), records, weights)
-    theta = pack_canonical(modal, canon)
-    hi = stability_bounds(S, canon, theta.size)
-    if hi is not None:                 # an unstable start's poles reflected, not clipped
-        k = np.flatnonzero(np.isfinite(hi))
-        theta[k] = np.where(theta[k] > hi[k], (-theta[k] if S.continuous else 1 / theta[k]),
-                            theta[k])
-    res = _minimise(fun, theta, max_iter, hi)
-    return unpack_canonical(S, canon, res.x, nrec), canon, res, fun
-
-
-def stability_bounds(S: Setup, canon: Canonical, size: int) -> np.ndarray | None:
-    """Upper bounds that keep a continuous model stable (every real pole and every pair's σ
-    ≤ 0: integrators allowed), as a simulation-focused ``ssest`` does; a discrete model's
-    real poles ≤ 1. None when ``S.stable`` is off."""
-    if not S.stable:
-        return None
-    hi = np.full(size, np.inf)
-    k = 0
-    for n_, _ in canon.blocks:
-        if S.continuous or n_ == 1:
-            hi[k] = 0.0 if S.continuous else 1.0
-        k += 1 if n_ == 1 else 2
-    return hi
+    def unpack(th):
+        return _unpack_full(S, th, nrec)
+    res = minimise(unpack, _pack_full(model), records, weights, max_iter)
+    return unpack(res.x), res
 
 
 def covariance_of(result_builder, names, units, values, residual, J, method):
@@ -413,23 +229,6 @@ def gain_covariance(S: Setup, canon: Canonical, theta, cov, nrec: int) -> np.nda
     return np.sqrt(np.clip(v, 0, None)).reshape(S.l, S.m)
 
 
-def pole_errors(S: Setup, canon: Canonical, model: Model, stderr) -> list[dict]:
-    """Every pole with its standard errors (real and imaginary part), from the blocks."""
-    out, k, q = [], 0, 0
-    for size, _ in canon.blocks:
-        if size == 1:
-            out.append({"re": float(model.A[q, q]), "im": 0.0, "re_se": float(stderr[k]),
-                        "im_se": 0.0})
-        else:
-            s, w = model.A[q, q], model.A[q, q + 1]
-            for sign in (1, -1):
-                out.append({"re": float(s), "im": float(sign * abs(w)),
-                            "re_se": float(stderr[k]), "im_se": float(stderr[k + 1])})
-        k += size
-        q += size
-    return out
-
-
 def continuous_poles(S: Setup, poles: list[dict]) -> list[dict]:
     """Discrete poles z as s = ln z / Ts with first-order errors (|dz/ds| = |z|·Ts)."""
     if S.continuous:
@@ -454,3 +253,10 @@ def shift_inputs(u: np.ndarray, delays: Sequence[int]) -> np.ndarray:
             out[d:, j] = u[:-d, j]
             out[:d, j] = u[0, j]
     return out
+
+
+from heli_id.fitting.ss.canonical import (Canonical, canonical_names,  # noqa: E402
+                                          canonical_stderr, fixed_c, pack_canonical,
+                                          pole_errors, refine_canonical, stability_bounds,
+                                          to_modal, unpack_canonical)
+

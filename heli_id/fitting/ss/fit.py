@@ -71,15 +71,49 @@ def _setup(base: dict, n: int) -> ss.Setup:
 
 
 def _single_thread():
-    """Small matrices run fastest on one BLAS thread (and a shared machine's many threads
-    slow them ten-fold): limited for the fit when threadpoolctl is there."""
+    """Small matrices run fastest on one BLAS thread (on a shared machine, OpenBLAS's
+    threads slow a QR of the Jacobian ten-fold): limited for the fit, by threadpoolctl when it
+    is there, else through the loaded OpenBLAS libraries' own setters."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:                       # pragma: no cover - optional
-        from contextlib import nullcontext
-
-        return nullcontext()
+        return _OpenBLASOneThread()
     return threadpool_limits(1)
+
+
+class _OpenBLASOneThread:
+    """One OpenBLAS thread inside the ``with``, the previous count restored after (Linux:
+    the libraries found in /proc/self/maps; elsewhere nothing changes)."""
+
+    NAMES = ("scipy_openblas_{}_num_threads64_", "scipy_openblas_{}_num_threads",
+             "openblas_{}_num_threads64_", "openblas_{}_num_threads")
+
+    def __enter__(self):
+        import ctypes
+
+        self.saved = []
+        try:
+            with open("/proc/self/maps") as fh:
+                paths = {ln.split()[-1] for ln in fh if "openblas" in ln.lower()}
+        except OSError:
+            paths = set()
+        for path in sorted(paths):
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for name in self.NAMES:
+                get, put = (getattr(lib, name.format(k), None) for k in ("get", "set"))
+                if get is not None and put is not None:
+                    self.saved.append((put, int(get())))
+                    put(1)
+                    break
+        return self
+
+    def __exit__(self, *exc):
+        for put, n in self.saved:
+            put(n)
+        return False
 
 
 STRUCTURES = ("auto", "coupled", "per-output")
@@ -103,19 +137,22 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
         if structure == "per-output" and l > 1:
             return fit_per_output(*args)
         only = structure == "coupled" or l == 1 or max(orders) < l
+        per = None
+        if l > 1 and max(orders) >= l:
+            try:
+                per = fit_per_output(*args)
+            except (ValueError, np.linalg.LinAlgError):
+                per = None
         try:
-            coupled = fit_coupled(*args)
+            coupled = fit_coupled(*args, extra=[per.model] if per is not None else [])
         except (ValueError, np.linalg.LinAlgError):
-            if only:
+            if only or per is None:
                 raise
-            return fit_per_output(*args)       # the per-output parts may still simulate
+            return per                         # the per-output parts still simulate
         coupled.shared = shared_modes(coupled.fit)
-        if only or coupled.shared:
+        if only or coupled.shared or per is None:
             return coupled
-        try:
-            return fit_per_output(*args)
-        except (ValueError, np.linalg.LinAlgError):
-            return coupled                     # no output's own model simulates: keep it
+        return per
 
 
 def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
@@ -125,10 +162,12 @@ def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
             if n.startswith("C_") and np.isfinite(s) and abs(v) >= SHARED_Z * s]
 
 
-def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup) -> SSFit:
-    """The order is the one of the lowest BIC among the subspace starts; only that start is
-    refined (:func:`refined`), then polished with its errors."""
-    model, status, sv, trials, q = refined(records, orders, setup, max_iter)
+def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
+                extra=()) -> SSFit:
+    """The order is the one of the lowest BIC among the subspace starts (and ``extra``: the
+    per-output fit, a block-diagonal start of its order); that start is refined
+    (:func:`refined`), then polished with its errors."""
+    model, status, sv, trials, q = refined(records, orders, setup, max_iter, extra)
     w = output_weights(model, records)            # once more, from the refined residuals
     out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
     out.decimation = q
@@ -136,9 +175,11 @@ def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup) ->
     return out
 
 
-def refined(records, orders, setup, max_iter):
-    """The subspace starts of every order, the one of the lowest BIC refined: (model,
-    refinement status, singular values, trials, decimation of the start)."""
+def refined(records, orders, setup, max_iter, extra=()):
+    """The subspace starts of every order, the one of the lowest BIC refined, and beside it
+    every ``extra`` start of that order (the per-output model, whose blocks already hold
+    each output's own oscillation): the lower cost is kept. Returns (model, refinement
+    status, singular values, trials, decimation of the start)."""
     q, sv, starts = starts_for(records, orders, setup)
     trials, best = [], None
     for n, (model, fits) in starts.items():
@@ -152,8 +193,22 @@ def refined(records, orders, setup, max_iter):
     if best is None:
         raise ValueError("no order gave a model that simulates the records")
     w = output_weights(best[1], records)
-    model, status = refine(best[1], records, max_iter, w)
-    return model, status, sv, trials, q
+    cands = [best[1]] + [ss.Model(setup=best[1].setup, A=e.A, B=e.B, C=e.C, D=e.D, K=e.K,
+                                  x0=e.x0, offset=e.offset)
+                         for e in extra if e.setup.n == best[1].setup.n]
+    out = None
+    for start in cands:
+        try:
+            model, status = refine(start, records, max_iter, w)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        r = ss.residuals(model, records, w)
+        cost = float(r @ r) if np.all(np.isfinite(r)) else np.inf
+        if out is None or cost < out[0]:
+            out = (cost, model, status)
+    if out is None:
+        raise ValueError("no start of the chosen order refines to a model that simulates")
+    return out[1], out[2], sv, trials, q
 
 
 def _mark_chosen(trials, out: SSFit) -> None:
@@ -272,35 +327,45 @@ def output_weights(model: ss.Model, records) -> np.ndarray:
 
 
 def refine(model: ss.Model, records, max_iter: int, weights=None):
-    """The start refined by output or prediction error. In the full parameterisation first:
-    poles meet and part there freely, where the modal form cannot turn two real poles into
-    a pair; its optimum is kept when it is stable (a pole's growth over the record under
-    1 %, integrators allowed) or stability is not asked. Else the canonical form, its poles
-    bounded, from the start; the lower cost of the two."""
+    """The start refined by output or prediction error. In the full parameterisation first
+    (every entry free: the minimum-norm step does not move along the similarity transforms,
+    the data-driven local parameterisation of ``ssest``); its optimum is kept when it
+    converged and is stable (a pole's growth over the record under 1 %, integrators
+    allowed) or stability is not asked. Else the canonical form (bounded, well conditioned:
+    :mod:`heli_id.fitting.ss.canonical`) carries on from the full form's stable point, and
+    from the start; the lowest cost of them."""
     S = model.setup
-    full = None
+    cands, starts = [], [model]
+
+    def keep(m, lm):
+        if lm.status != "stalled" and np.all(np.isfinite(lm.residual)):
+            cands.append((float(lm.residual @ lm.residual), m, lm.status))
     try:
         fm, lm = ss.refine_full(model, records, min(max_iter, FULL_ITER), weights)
-        if lm.status != "stalled" and (not S.stable or _stable(fm, records)):
+        if not S.stable or _stable(fm, records):
             if lm.status == "converged":
                 return fm, lm.status
-            full = (float(lm.residual @ lm.residual), fm, lm.status)
+            keep(fm, lm)
+            starts.insert(0, fm)
     except (np.linalg.LinAlgError, ValueError):
         pass
-    try:
-        cm, _, lm, _ = ss.refine_canonical(model, records, max_iter, weights)
-        if lm.status != "stalled" and (full is None or lm.residual @ lm.residual < full[0]):
-            return cm, lm.status
-    except (np.linalg.LinAlgError, StopIteration, ValueError):
-        pass
-    if full is not None:                      # the stable full-form point, carried on
-        fm, lm = ss.refine_full(full[1], records, max(max_iter - FULL_ITER, 1), weights)
-        return (fm, lm.status) if _stable(fm, records) else (full[1], full[2])
-    fm, lm = ss.refine_full(model, records, max_iter, weights)
-    return fm, lm.status
+    for start in starts:
+        try:
+            cm, _, lm = ss.refine_canonical(start, records, max_iter, weights)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        keep(cm, lm)
+        if lm.status == "converged":
+            break
+    if not cands:
+        fm, lm = ss.refine_full(model, records, max_iter, weights)
+        return fm, lm.status
+    best = min(cands, key=lambda c: c[0])
+    return best[1], best[2]
 
 
 FULL_ITER = 80      # the full form's iterations before the bounded canonical form is tried
+POLISH_ITER = 60    # the canonical form's polish of a refined model (a few when it converged)
 
 
 def _stable(model: ss.Model, records) -> bool:
@@ -381,13 +446,13 @@ def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, sta
     ``own``: the per-output structure)."""
     S = model.setup
     nrec = len(records)
-    cm, canon, lm, fun = ss.refine_canonical(model, records, 20, weights, own=own)
+    cm, canon, lm = ss.refine_canonical(model, records, POLISH_ITER, weights, own=own)
     names = ss.canonical_names(S, canon, nrec, names_in, names_out)
     p_units = canonical_units(S, canon, nrec, *units)
     fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,
                            "state space, " + ("prediction" if S.pem else "output") + " error")
     fit, kind = robust_errors(fit, records, S.l)
-    poles = ss.pole_errors(S, canon, cm, fit.stderr)
+    poles = ss.pole_errors(S, canon, cm, fit.covariance)
     gain = ss.static_gain(cm)
     gse = ss.gain_covariance(S, canon, lm.x, fit.covariance, nrec)
     yhat = ss.predict(cm, records)

@@ -1,0 +1,216 @@
+"""Exact Jacobians of the state-space fits: forward sensitivities of the discrete recursion.
+
+Every parameterisation of :mod:`heli_id.fitting.ss` (the full one, every entry free; the
+block-diagonal canonical one) is **affine** in its parameters θ: each of A, B, C, D, K, x₀
+and y₀ is a constant plus a linear combination of the θ_k. The derivatives ∂M/∂θ_k are then
+``unpack(e_k) − unpack(0)`` exactly, computed once per parameterisation (:func:`basis`).
+
+A continuous model is discretised by the exact zero-order hold, expm([[A, B], [0, 0]]·Ts);
+its derivative along [[∂A, ∂B], [0, 0]] is the Fréchet derivative of the exponential
+(Van Loan 1978: one exponential of a block-triangular matrix, :func:`zoh_derivatives`). Along the record
+
+    x₀ = x0,        x_(k+1) = A_d x_k + B_d u_k,              ŷ_k = C x_k + D u_k + y₀
+    s₀ = ∂x0/∂θ,    s_(k+1) = A_d s_k + ∂A_d x_k + ∂B_d u_k,    ∂ŷ_k = ∂C x_k + C s_k + ∂D u_k + ∂y₀
+
+one sensitivity recursion per parameter that moves the state (the others enter ŷ directly),
+each run by the compiled state loop of :mod:`heli_id.fitting.recursion` (the blocked matrix
+products without a compiler). The prediction-error fit differentiates its predictor the same
+way: x_(k+1) = (A_d − K C) x_k + [B_d − K D, K]·[u_k; y_k − y₀], ŷ_k = C x_k + D u_k + y₀.
+The Jacobian is that of the residuals to rounding, where finite differences lose half the
+digits and cost a simulation per parameter.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from heli_id.fitting.recursion import state_recursion
+
+
+class Basis(NamedTuple):
+    """∂M/∂θ of every matrix, stacked over the p parameters (x0: per record, p × n)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    K: np.ndarray | None
+    x0: list[np.ndarray]
+    offset: np.ndarray
+
+
+def basis(unpack: Callable, p: int) -> Basis:
+    """The derivatives of an affine parameterisation ``unpack(θ) -> Model``."""
+    m0 = unpack(np.zeros(p))
+    ms = [unpack(e) for e in np.eye(p)]
+
+    def d(get):
+        base = get(m0)
+        return np.stack([get(m) - base for m in ms]) if p else np.zeros((0, *base.shape))
+    nrec = len(m0.x0)
+    return Basis(A=d(lambda m: m.A), B=d(lambda m: m.B), C=d(lambda m: m.C),
+                 D=d(lambda m: m.D), K=None if m0.K is None else d(lambda m: m.K),
+                 x0=[d(lambda m, r=r: m.x0[r]) for r in range(nrec)],
+                 offset=d(lambda m: np.zeros(m.C.shape[0]) if m.offset is None else m.offset))
+
+
+def expm(M: np.ndarray) -> np.ndarray:
+    """The matrix exponential by scaling and squaring with the (6, 6) Padé approximant
+    (Golub & Van Loan, *Matrix Computations*, Alg. 9.3.1: relative error under 4e-16 once
+    ‖M/2^j‖∞ ≤ ½), in numpy: on the few-state matrices of a fit ten times faster than
+    :func:`scipy.linalg.expm`'s general machinery."""
+    M = np.asarray(M, float)
+    norm = float(np.max(np.sum(np.abs(M), axis=1), initial=0.0))
+    if not np.isfinite(norm):
+        return np.full_like(M, np.nan)
+    j = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0 else 0
+    X = M / 2.0 ** j
+    I = np.eye(M.shape[0])
+    Num, Den, P, c, q = I.copy(), I.copy(), I.copy(), 1.0, 6
+    for k in range(1, q + 1):
+        c *= (q - k + 1) / ((2 * q - k + 1) * k)
+        P = X @ P
+        Num += c * P
+        Den += (-c if k % 2 else c) * P
+    F = np.linalg.solve(Den, Num)
+    for _ in range(j):
+        F = F @ F
+    return F
+
+
+def zoh_derivatives(A, B, dA, dB, T: float):
+    """(A_d, B_d, ∂A_d, ∂B_d) of the exact ZOH at T along every (∂A_k, ∂B_k). A direction
+    in B alone gives ∂B_d = Γ·∂B (Γ = ∫₀ᵀ e^(Aτ) dτ); the others are the Fréchet derivatives
+    of expm(M·T), M = [[A, B], [0, 0]], all from one exponential of the block-triangular
+    [[M, E_1 … E_q], [0, diag(M … M)]]·T (its first block row: e^(MT), L(M, E_1), …)."""
+    n, m = B.shape
+    p = dA.shape[0]
+    touch_a = np.flatnonzero(np.any(dA.reshape(p, -1), axis=1))
+    k_b = np.setdiff1d(np.flatnonzero(np.any(dB.reshape(p, -1), axis=1)), touch_a)
+    d = n + m
+    q = touch_a.size
+    X = np.zeros((d * (q + 1) + n, d * (q + 1) + n))
+    X[:n, :n], X[:n, n:d] = A, B
+    X[:n, d * (q + 1):] = np.eye(n)                # Γ beside e^(AT): [[A, I], [0, 0]]
+    for j, k in enumerate(touch_a):
+        c = d * (j + 1)
+        X[:n, c:c + n], X[:n, c + n:c + d] = dA[k], dB[k]
+        X[c:c + n, c:c + n], X[c:c + n, c + n:c + d] = A, B
+    E = expm(X * T)
+    Ad, Bd, Gam = E[:n, :n], E[:n, n:d], E[:n, d * (q + 1):]
+    dAd, dBd = np.zeros((p, n, n)), np.zeros((p, n, m))
+    for j, k in enumerate(touch_a):
+        c = d * (j + 1)
+        dAd[k], dBd[k] = E[:n, c:c + n], E[:n, c + n:c + d]
+    if k_b.size:
+        dBd[k_b] = Gam @ dB[k_b]
+    return Ad, Bd, dAd, dBd
+
+
+def states(Ad: np.ndarray, W: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """x_k (N × n) of x_(k+1) = A_d x_k + W_k from x₀ = x0."""
+    if W.shape[0] == 0:
+        return np.zeros((0, Ad.shape[0]))
+    Z = state_recursion(Ad, W, x0)
+    return np.vstack([np.asarray(x0, float)[None, :], Z[:-1]])
+
+
+class Discretised(NamedTuple):
+    """The recursion's matrices (the predictor's, PEM) and their derivatives; ``v``-rows:
+    the columns of the drive that are the outputs (PEM), else none."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dA: np.ndarray
+    dB: np.ndarray
+    dC: np.ndarray
+    dD: np.ndarray
+    dforce: np.ndarray     # p × n: a constant drive per parameter (PEM: −K ∂y₀)
+
+
+def discretised(model, b: Basis) -> Discretised:
+    S = model.setup
+    if S.continuous:
+        Ad, Bd, dAd, dBd = zoh_derivatives(model.A, model.B, b.A, b.B, S.Ts)
+    else:
+        Ad, Bd, dAd, dBd = model.A, model.B, b.A, b.B
+    C, D = model.C, model.D
+    p = b.A.shape[0]
+    if not S.pem:
+        return Discretised(Ad, Bd, C, D, dAd, dBd, b.C, b.D, np.zeros((p, S.n)))
+    K = model.K
+    Ap = Ad - K @ C
+    Bp = np.hstack([Bd - K @ D, K])
+    dAp = dAd - b.K @ C - K @ b.C
+    dBp = np.concatenate([dBd - b.K @ D - K @ b.D, b.K], axis=2)
+    Dp = np.hstack([D, np.zeros((S.l, S.l))])
+    dDp = np.concatenate([b.D, np.zeros((p, S.l, S.l))], axis=2)
+    return Discretised(Ap, Bp, C, Dp, dAp, dBp, b.C, dDp, -(b.offset @ K.T))
+
+
+def drive(model, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The recursion's input: u, or [u, y − y₀] for the predictor (PEM)."""
+    if not model.setup.pem:
+        return u
+    off = np.zeros(model.setup.l) if model.offset is None else model.offset
+    return np.hstack([u, y - off])
+
+
+def simulate(model, u, y, x0) -> np.ndarray:
+    """ŷ (N × l) of one record: the simulation (OE) or the one-step prediction (PEM)."""
+    sysd = model.discrete()
+    A, B, C, D = sysd
+    if model.setup.pem:
+        K = model.K
+        A, B = A - K @ C, np.hstack([B - K @ D, K])
+        D = np.hstack([D, np.zeros((model.setup.l, model.setup.l))])
+    v = drive(model, u, y)
+    x0 = np.zeros(A.shape[0]) if x0 is None else np.asarray(x0, float)
+    X = states(A, v @ B.T, x0)
+    off = np.zeros(C.shape[0]) if model.offset is None else model.offset
+    return X @ C.T + v @ D.T + off
+
+
+def record_sensitivity(dz: Discretised, v, x0, dx0, doff):
+    """ŷ without y₀ (N × l) and ∂ŷ/∂θ (N × l × p) of one record."""
+    X = states(dz.A, v @ dz.B.T, x0)
+    yhat = X @ dz.C.T + v @ dz.D.T
+    N, n = X.shape
+    l, p = dz.C.shape[0], dz.dA.shape[0]
+    q = v.shape[1]
+    # the direct part, every parameter at once: ∂C x + ∂D v + ∂y₀
+    dY = (X @ dz.dC.transpose(2, 0, 1).reshape(n, p * l)
+          + v @ dz.dD.transpose(2, 0, 1).reshape(q, p * l)).reshape(N, p, l) + doff[None]
+    moves = np.flatnonzero(np.any(dz.dA.reshape(p, -1), axis=1)
+                           | np.any(dz.dB.reshape(p, -1), axis=1)
+                           | np.any(dz.dforce, axis=1) | np.any(dx0, axis=1))
+    if moves.size:
+        k = moves
+        W = (X @ dz.dA[k].transpose(2, 0, 1).reshape(n, k.size * n)
+             + v @ dz.dB[k].transpose(2, 0, 1).reshape(q, k.size * n)).reshape(N, k.size, n)
+        W += dz.dforce[k][None]
+        Ssens = np.empty((N, k.size, n))
+        for j, kk in enumerate(k):
+            Ssens[:, j] = states(dz.A, np.ascontiguousarray(W[:, j]), dx0[kk])
+        dY[:, k] += (Ssens.reshape(N * k.size, n) @ dz.C.T).reshape(N, k.size, l)
+    return yhat, dY.transpose(0, 2, 1)
+
+
+def residual_jacobian(model, b: Basis, records, weights=None):
+    """(r, J): the weighted residuals y − ŷ of every record (rows sample by sample, the
+    outputs of one sample together, as :func:`heli_id.fitting.ss.residuals`) and ∂r/∂θ."""
+    S = model.setup
+    w = np.ones(S.l) if weights is None else np.asarray(weights, float)
+    dz = discretised(model, b)
+    off = np.zeros(S.l) if model.offset is None else model.offset
+    rs, Js = [], []
+    for r, (u, y) in enumerate(records):
+        x0 = model.x0[r] if model.x0 else np.zeros(S.n)
+        yhat, dY = record_sensitivity(dz, drive(model, u, y), x0, b.x0[r], b.offset)
+        rs.append(((y - yhat - off) * w).ravel())
+        Js.append(-(dY * w[None, :, None]).reshape(-1, dY.shape[2]))
+    return np.concatenate(rs), np.vstack(Js)
