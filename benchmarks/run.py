@@ -24,6 +24,9 @@ Cases (default: all):
   batch       the bundled lab's batch, first run and an unchanged rerun (--jobs 2)
   report      a fit with its PDF report and without
   help        heli-id --help
+  ss          fit ss --order 4 on the 2-DOF lab's pitch log (2 in, 2 out; needs ../shared/real)
+              against nfoursid's and SIPPY's N4SID whole processes, best of 3 alternated; the
+              same on a 100 000-sample synthetic 2x2 4-state record with the pole errors
 Prints one table: case, heli-id time, baseline time, ratio (baseline / heli-id), and the
 relative cost difference where both minimise the same cost; then the machine's core count.
 """
@@ -329,6 +332,83 @@ def case_report():
                 "imports matplotlib while the fit runs")
 
 
+HELI2DOF = os.path.join(os.path.dirname(ROOT), "shared", "real", "heli2dof-lab",
+                        "pitch_may19_1.csv")
+
+
+def alternated(cmds: dict, k: int = 3) -> dict:
+    """The fastest wall time of each command over k rounds, the commands in turn within a
+    round (one load for all), after one warm-up each."""
+    for cmd in cmds.values():
+        run_process(cmd)
+    best = {name: float("inf") for name in cmds}
+    for _ in range(k):
+        for name, cmd in cmds.items():
+            best[name] = min(best[name], run_process(cmd)[0])
+    return best
+
+
+def _stdout(cmd) -> str:
+    return subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True,
+                          check=True).stdout
+
+
+def _pole_error(found, true) -> float:
+    found = np.asarray(found, complex)
+    return float(max(np.min(np.abs(found - t)) for t in true))
+
+
+def _ss_cmds(rec, inputs, outputs, extra=()):
+    import json
+
+    py, here = sys.executable, os.path.join(ROOT, "benchmarks", "ss_baselines.py")
+    heli = [py, "-m", "heli_id", "fit", "ss", rec, "--order", "4", "--json", "--no-report",
+            *extra]
+    for u in inputs:
+        heli += ["--input", u]
+    for y in outputs:
+        heli += ["--output", y]
+    t0 = ["--t-start", "0.02"] if "--t-start" in extra else []
+    base = [rec, ",".join(inputs), ",".join(outputs), "4"] + (["0.02"] if t0 else [])
+    cmds = {"heli-id": heli, "nfoursid": [py, here, "nfoursid", *base],
+            "sippy": [py, here, "sippy", *base]}
+
+    def poles(name):
+        out = _stdout(cmds[name])
+        if name == "heli-id":
+            return [complex(*p) for p in json.loads(out)["diagnostics"]["poles_continuous"]]
+        return [complex(*map(float, p.split(","))) for p in out.split()[1].split(";")]
+    return cmds, poles
+
+
+def case_ss():
+    """fit ss against nfoursid and SIPPY's N4SID, whole processes (issue 36)."""
+    import importlib.util
+
+    if not all(importlib.util.find_spec(m) for m in ("nfoursid", "sippy_unipi")):
+        print("case ss: needs nfoursid and sippy_unipi (pip install nfoursid sippy-unipi)")
+        return
+    if os.path.exists(HELI2DOF):
+        cmds, _ = _ss_cmds(HELI2DOF, ["v_pitch", "v_yaw"], ["pitch", "yaw"], ["--t-start", "0.02"])
+        t = alternated(cmds)
+        for name in ("nfoursid", "sippy"):
+            row(f"fit ss --order 4 vs {name} N4SID (whole process)", "2-DOF pitch log, 2x2, "
+                "3 280 samples", t["heli-id"], t[name], note="goal: ratio >= 1 (nfoursid), "
+                ">= 0.5 (SIPPY); best of 3 alternated")
+    with tempfile.TemporaryDirectory() as d:
+        import ss_baselines
+
+        rec = os.path.join(d, "ss_100k.csv")
+        ss_baselines.synthetic(rec)
+        cmds, poles = _ss_cmds(rec, ["u1", "u2"], ["y1", "y2"])
+        del cmds["nfoursid"]                  # its full SVD of the Hankel matrix: 74.5 GiB
+        t = alternated(cmds, 2)
+        err = {name: _pole_error(poles(name), ss_baselines.SYNTHETIC_POLES) for name in cmds}
+        row("fit ss --order 4 vs SIPPY N4SID (whole process)", "synthetic 2x2, 4 states, "
+            "100 000 samples", t["heli-id"], t["sippy"], note=f"goal: heli-id <= 5 s; pole "
+            f"error {err['heli-id']:.2g} vs {err['sippy']:.2g} 1/s; best of 2 alternated")
+
+
 def case_help():
     best = min(process([sys.executable, "-m", "heli_id", "--help"]) for _ in range(5))
     row("heli-id --help", "whole process", best, float("nan"), note="goal < 0.5 s")
@@ -344,7 +424,7 @@ def main():
         {"floor": case_floor, "small": case_small, "large": case_large,
          "body": lambda: case_body(args.quick), "process": lambda: case_process(args.quick),
          "greybox": case_greybox, "arx": case_arx, "batch": case_batch,
-         "report": case_report, "help": case_help}[c]()
+         "report": case_report, "help": case_help, "ss": case_ss}[c]()
     print("| case | data | heli-id [s] | baseline [s] | ratio | cost rel. diff | note |")
     print("|---|---|---|---|---|---|---|")
     for name, data, th, tb, ratio, dc, note in ROWS:

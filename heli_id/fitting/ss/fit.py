@@ -137,22 +137,39 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
         if structure == "per-output" and l > 1:
             return fit_per_output(*args)
         only = structure == "coupled" or l == 1 or max(orders) < l
-        per = None
-        if l > 1 and max(orders) >= l:
-            try:
-                per = fit_per_output(*args)
-            except (ValueError, np.linalg.LinAlgError):
-                per = None
-        try:
-            coupled = fit_coupled(*args, extra=[per.model] if per is not None else [])
-        except (ValueError, np.linalg.LinAlgError):
-            if only or per is None:
-                raise
-            return per                         # the per-output parts still simulate
-        coupled.shared = shared_modes(coupled.fit)
-        if only or coupled.shared or per is None:
+        coupled = _try(fit_coupled, *args)
+        if coupled is not None and (l == 1 or max(orders) < l or (
+                coupled.status == "converged" and (only or coupled.shared))):
+            return coupled
+        per = _try(fit_per_output, *args)
+        if per is None:
+            if coupled is None:
+                fit_coupled(*args)             # raises the coupled fit's own error
+            return coupled
+        if coupled is None or coupled.status != "converged":
+            again = _try(fit_coupled, *args, extra=[per.model])
+            if again is not None and (coupled is None or _cost(again) < _cost(coupled)):
+                coupled = again
+        if coupled is not None and (only or coupled.shared):
             return coupled
         return per
+
+
+def _try(fit, *args, **kw):
+    """The fit, its shared modes found; None where no model simulates."""
+    try:
+        out = fit(*args, **kw)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    if out.structure == "coupled":
+        out.shared = shared_modes(out.fit)
+    return out
+
+
+def _cost(f: SSFit) -> float:
+    """Σ over outputs of ln SSR_i up to constants, ln (1 − fit_i)²: the outputs compared
+    whatever their weights."""
+    return float(sum(2 * np.log(max(1 - v / 100, 1e-150)) for v in f.fit_percent))
 
 
 def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
@@ -176,9 +193,9 @@ def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
 
 
 def refined(records, orders, setup, max_iter, extra=()):
-    """The subspace starts of every order, the one of the lowest BIC refined, and beside it
-    every ``extra`` start of that order (the per-output model, whose blocks already hold
-    each output's own oscillation): the lower cost is kept. Returns (model, refinement
+    """The subspace starts of every order, the one of the lowest BIC refined; or, given, the
+    ``extra`` starts of that order instead (the per-output model, whose blocks already hold
+    each output's own oscillation), the lowest cost kept. Returns (model, refinement
     status, singular values, trials, decimation of the start)."""
     q, sv, starts = starts_for(records, orders, setup)
     trials, best = [], None
@@ -193,9 +210,9 @@ def refined(records, orders, setup, max_iter, extra=()):
     if best is None:
         raise ValueError("no order gave a model that simulates the records")
     w = output_weights(best[1], records)
-    cands = [best[1]] + [ss.Model(setup=best[1].setup, A=e.A, B=e.B, C=e.C, D=e.D, K=e.K,
-                                  x0=e.x0, offset=e.offset)
-                         for e in extra if e.setup.n == best[1].setup.n]
+    cands = [ss.Model(setup=best[1].setup, A=e.A, B=e.B, C=e.C, D=e.D, K=e.K, x0=e.x0,
+                      offset=e.offset) for e in extra if e.setup.n == best[1].setup.n]
+    cands = cands or [best[1]]
     out = None
     for start in cands:
         try:
