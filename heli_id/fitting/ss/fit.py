@@ -47,6 +47,8 @@ class SSFit:
     structure: str = "coupled"        # or "per-output"
     shared: list[tuple[str, float, float]] = field(default_factory=list)   # (C entry, value, se)
     stderr_kind: dict = field(default_factory=dict)   # which errors (white or HAC), see polish
+    chosen_by: str = ""               # auto: "bic" when coupled for its lower BIC alone
+                                      # (no shared mode, no output's fit worse)
 
 
 def _bic(r: np.ndarray, p: int) -> float:
@@ -152,7 +154,28 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
                 coupled = again
         if coupled is not None and (only or coupled.shared):
             return coupled
+        if coupled is not None and _better_everywhere(records, coupled, per):
+            coupled.chosen_by = "bic"
+            return coupled
         return per
+
+
+def _better_everywhere(records, coupled: SSFit, per: SSFit) -> bool:
+    """The coupled fit of a lower BIC than the per-output one, and no output's fit worse
+    (by 0.1 % points): the per-output structure is a coupled one with C block-diagonal, so
+    a coupled optimum that loses one output trades it for another (a mode shared on a record
+    that cannot determine it), which the next record shows."""
+    return (all(c >= p - 0.1 for c, p in zip(coupled.fit_percent, per.fit_percent))
+            and _joint_bic(records, coupled) < _joint_bic(records, per))
+
+
+def _joint_bic(records, f: SSFit) -> float:
+    """Σ over outputs of N·ln(SSR_i/N) (each its own noise level) + p·ln(N·l), p the fit's
+    free parameters (per-output: no entry of C beyond the reference ones)."""
+    r = np.vstack([y - yh for (_, y), yh in zip(records, f.yhat)])
+    N, l = r.shape
+    ssr = np.maximum(np.sum(r ** 2, axis=0), 1e-300)
+    return float(np.sum(N * np.log(ssr / N)) + len(f.fit.names) * np.log(N * l))
 
 
 def _try(fit, *args, **kw):
