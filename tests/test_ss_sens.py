@@ -104,3 +104,21 @@ def test_a_near_double_pole_keeps_b_and_x0_of_the_signals_size():
     assert abs(got["B_x1_u"][0]) < 3 * got["B_x1_u"][1]       # the truth's 0
     poles = sorted(p["re"] for p in f.poles)
     assert poles == pytest.approx([-0.06, -0.04], rel=0.02)
+
+
+@pytest.mark.parametrize("weighting", ["moesp", "cva", "n4sid"])
+def test_every_subspace_weighting_recovers_a_noise_free_system(weighting):
+    """PO-MOESP, CVA and N4SID weightings give the poles of a noise-free 2-input, 2-output,
+    4-state record (a pair and two lags) to 1e-6 relative."""
+    A = np.array([[0.0, 1.0, 0, 0], [-2.25, -0.9, 0, 0], [0, 0, -0.8, 0], [0, 0, 0, -3.0]])
+    B = np.array([[0.0, 0.0], [1.2, -0.4], [0.5, 0.9], [1.5, -1.0]])
+    C = np.array([[1.0, 0, 0.6, 0], [0.3, 0, 0, 1.0]])
+    Ts = 0.05
+    u = np.random.default_rng(2).standard_normal((2000, 2))
+    Ad, Bd = ss.zoh(A, B, Ts)
+    y = sub.simulate(sub.Discrete(Ad, Bd, C, np.zeros((2, 2))), u)
+    U, s = sub.observability_basis([(u, y)], 8, weighting)
+    assert s[4] < 1e-8 * s[0]                       # four states, no more
+    Af, _ = sub.ac_from_basis(U, s, 4, 2)
+    got = np.sort_complex(np.linalg.eigvals(Af))
+    assert np.allclose(got, np.sort_complex(np.linalg.eigvals(Ad)), rtol=1e-6, atol=1e-8)

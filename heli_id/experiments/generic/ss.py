@@ -344,8 +344,6 @@ def structure_note(f, asked: str) -> str:
     """Which structure the model has, and why (auto: the shared modes the record shows)."""
     if f.structure == "coupled":
         why = ("asked for" if asked == "coupled" else
-               "a lower BIC than the per-output fit's, no output's fit worse" if
-               f.chosen_by == "bic" else
                "a mode shows in a second output: " + ", ".join(
                    f"{n} = {v:.3g} ± {e:.2g}" for n, v, e in f.shared[:4])
                if f.shared else "every output needs a state of its own for per-output")

@@ -47,8 +47,6 @@ class SSFit:
     structure: str = "coupled"        # or "per-output"
     shared: list[tuple[str, float, float]] = field(default_factory=list)   # (C entry, value, se)
     stderr_kind: dict = field(default_factory=dict)   # which errors (white or HAC), see polish
-    chosen_by: str = ""               # auto: "bic" when coupled for its lower BIC alone
-                                      # (no shared mode, no output's fit worse)
 
 
 def _bic(r: np.ndarray, p: int) -> float:
@@ -154,28 +152,7 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
                 coupled = again
         if coupled is not None and (only or coupled.shared):
             return coupled
-        if coupled is not None and _better_everywhere(records, coupled, per):
-            coupled.chosen_by = "bic"
-            return coupled
         return per
-
-
-def _better_everywhere(records, coupled: SSFit, per: SSFit) -> bool:
-    """The coupled fit of a lower BIC than the per-output one, and no output's fit worse
-    (by 0.1 % points): the per-output structure is a coupled one with C block-diagonal, so
-    a coupled optimum that loses one output trades it for another (a mode shared on a record
-    that cannot determine it), which the next record shows."""
-    return (all(c >= p - 0.1 for c, p in zip(coupled.fit_percent, per.fit_percent))
-            and _joint_bic(records, coupled) < _joint_bic(records, per))
-
-
-def _joint_bic(records, f: SSFit) -> float:
-    """Σ over outputs of N·ln(SSR_i/N) (each its own noise level) + p·ln(N·l), p the fit's
-    free parameters (per-output: no entry of C beyond the reference ones)."""
-    r = np.vstack([y - yh for (_, y), yh in zip(records, f.yhat)])
-    N, l = r.shape
-    ssr = np.maximum(np.sum(r ** 2, axis=0), 1e-300)
-    return float(np.sum(N * np.log(ssr / N)) + len(f.fit.names) * np.log(N * l))
 
 
 def _try(fit, *args, **kw):
@@ -185,7 +162,7 @@ def _try(fit, *args, **kw):
     except (ValueError, np.linalg.LinAlgError):
         return None
     if out.structure == "coupled":
-        out.shared = shared_modes(out.fit)
+        out.shared = shared_modes(out.fit, out.canon)
     return out
 
 
@@ -195,11 +172,38 @@ def _cost(f: SSFit) -> float:
     return float(sum(2 * np.log(max(1 - v / 100, 1e-150)) for v in f.fit_percent))
 
 
-def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
-    """The entries of C by which an output sees a mode of another one (the canonical form's
-    free entries of C), where they stand ≥ SHARED_Z standard errors from 0."""
-    return [(n, float(v), float(s)) for n, v, s in zip(fit.names, fit.values, fit.stderr)
-            if n.startswith("C_") and np.isfinite(s) and abs(v) >= SHARED_Z * s]
+#: χ² quantiles of probability 0.9973 (3 standard errors of one normal) for 1 and 2 entries
+WALD = {1: 9.0, 2: 11.83}
+
+
+def shared_modes(fit: FitResult, canon: ss.Canonical) -> list[tuple[str, float, float]]:
+    """The entries of C by which an output sees a block (a real pole, or a pair) of another
+    one (the canonical form's free entries of C), where they stand from 0 as far as
+    SHARED_Z standard errors are for one: by the Wald statistic cᵀΣ⁻¹c of the block's
+    entries in that output (a pair's two entries are strongly correlated: each alone may
+    stay under 3 standard errors where both together are certain)."""
+    index = {n: k for k, n in enumerate(fit.names)}
+    start, q = {}, 0
+    for b, (size, _) in enumerate(canon.blocks):
+        for j in range(size):
+            start[q + j + 1] = (b, size)
+        q += size
+    groups: dict = {}
+    for name, k in index.items():
+        if name.startswith("C_") and "_x" in name:
+            y, j = name[2:].rsplit("_x", 1)
+            groups.setdefault((y, start[int(j)][0]), []).append(k)
+    out = []
+    for ks in groups.values():
+        c = np.asarray(fit.values)[ks]
+        V = np.asarray(fit.covariance)[np.ix_(ks, ks)]
+        if not np.all(np.isfinite(V)):
+            continue
+        with np.errstate(all="ignore"):
+            w = float(c @ np.linalg.lstsq(V, c, rcond=1e-12)[0])
+        if np.isfinite(w) and w >= WALD.get(len(ks), 9.0 + 2.83 * (len(ks) - 1)):
+            out += [(fit.names[k], float(fit.values[k]), float(fit.stderr[k])) for k in ks]
+    return out
 
 
 def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
@@ -435,29 +439,43 @@ def starts_for(records, orders, setup):
     """Subspace starts of every order, from the decimation (1, 2, 5, 10, 20: at least 300
     samples left) whose start of the largest order simulates the full-rate records best:
     a 100 Hz log shows a rig's slow modes to a subspace horizon of a few samples hardly at
-    all. Returns (decimation, singular values, {n: (start model, start fit per output)})."""
+    all; at that decimation the CVA and N4SID weightings (:func:`heli_id.fitting.ss.
+    subspace.observability_basis`) compete with PO-MOESP's the same way. Returns
+    (decimation, singular values, {n: (start model, start fit per output)})."""
     shortest = min(u.shape[0] for u, _ in records)
     qs = [q for q in (1, 2, 5, 10, 20) if shortest // q >= 300] or [1]
     best = None
     for q in qs:
-        dec = [(_decimate(u, q), _decimate(y, q)) for u, y in records]
-        i = sub.horizon(max(orders), setup["l"], shortest // q)
-        try:
-            basis = sub.observability_basis(dec, i)
-        except ValueError:
-            continue
-        got = {}
-        for n in orders:
-            model = _start_at_rate(basis, n, q, records, setup)
-            if model is not None:
-                got[n] = (model, fit_percent(records, ss.predict(model, records)))
-        if max(orders) in got:
-            score = float(np.nanmean(got[max(orders)][1]))
-            if best is None or score > best[0]:
-                best = (score, q, basis[1], got)
+        got = _starts_at(records, orders, setup, q, "moesp")
+        if got is not None and (best is None or got[0] > best[0]):
+            best = got
     if best is None:
         raise ValueError("the subspace start failed at every decimation")
+    for weighting in sub.WEIGHTINGS[1:]:
+        got = _starts_at(records, orders, setup, best[1], weighting)
+        if got is not None and got[0] > best[0]:
+            best = got
     return best[1], best[2], best[3]
+
+
+def _starts_at(records, orders, setup, q: int, weighting: str):
+    """(score, q, singular values, starts) of one decimation and weighting, or None."""
+    shortest = min(u.shape[0] for u, _ in records)
+    dec = [(_decimate(u, q), _decimate(y, q)) for u, y in records]
+    i = sub.horizon(max(orders), setup["l"], shortest // q)
+    try:
+        basis = sub.observability_basis(dec, i, weighting)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    got = {}
+    for n in orders:
+        model = _start_at_rate(basis, n, q, records, setup)
+        if model is not None:
+            got[n] = (model, fit_percent(records, ss.predict(model, records)))
+    if max(orders) not in got:
+        return None
+    score = float(np.nanmean(got[max(orders)][1]))
+    return (score if np.isfinite(score) else -np.inf), q, basis[1], got
 
 
 def _start_at_rate(basis, n, q, records, setup) -> ss.Model | None:

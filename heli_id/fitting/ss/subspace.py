@@ -46,9 +46,20 @@ def _hankel(x: np.ndarray, start: int, rows: int, cols: int) -> np.ndarray:
     return H
 
 
-def observability_basis(records: Sequence[tuple[np.ndarray, np.ndarray]], i: int):
-    """Left singular vectors and singular values of the PO-MOESP matrix L_42 over records
-    [(u, y), …]; ``i`` block rows for the past and for the future."""
+WEIGHTINGS = ("moesp", "cva", "n4sid")
+
+
+def observability_basis(records: Sequence[tuple[np.ndarray, np.ndarray]], i: int,
+                        weighting: str = "moesp"):
+    """A basis of the extended observability matrix and the singular values it comes with,
+    over records [(u, y), …]; ``i`` block rows for the past and for the future. From the
+    LQ factor's rows of the future outputs [L_41 L_42 L_43] (future inputs | past | the rest):
+
+    - ``moesp``: the SVD of L_42 (PO-MOESP);
+    - ``cva``: of W·L_42, W = (L_42 L_42ᵀ + L_43 L_43ᵀ)^(−½) the future outputs' covariance
+      with the future inputs projected out (canonical variates; the basis W⁻¹U);
+    - ``n4sid``: of the oblique projection along the future inputs onto the past,
+      [L_42 L_22⁻¹ L_21, L_42] (unweighted N4SID; Van Overschee & De Moor 1996, §4.3)."""
     blocks = []
     for u, y in records:
         cols = u.shape[0] - 2 * i + 1
@@ -62,6 +73,17 @@ def observability_basis(records: Sequence[tuple[np.ndarray, np.ndarray]], i: int
     R = np.linalg.qr(H.T, mode="r").T             # H = R·Q, R lower triangular
     a, b = m * i, m * i + (m + l) * i             # U_f rows | past rows | Y_f rows
     L42 = R[b:b + l * i, a:b]
+    if weighting == "cva":
+        L43 = R[b:b + l * i, b:b + l * i]
+        w, V = np.linalg.eigh(L42 @ L42.T + L43 @ L43.T)
+        w = np.maximum(w, w.max(initial=0.0) * 1e-14)
+        U, s, _ = np.linalg.svd((V / np.sqrt(w)) @ V.T @ L42, full_matrices=False)
+        return (V * np.sqrt(w)) @ V.T @ U, s
+    if weighting == "n4sid":
+        L21, L22 = R[a:b, :a], R[a:b, a:b]
+        P = np.linalg.lstsq(L22.T, L42.T, rcond=None)[0].T @ L21
+        U, s, _ = np.linalg.svd(np.hstack([P, L42]), full_matrices=False)
+        return U, s
     U, s, _ = np.linalg.svd(L42, full_matrices=False)
     return U, s
 
