@@ -222,7 +222,8 @@ def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
 def refined(records, orders, setup, max_iter, extra=()):
     """The subspace starts of every order, the one of the lowest BIC refined; or, given, the
     ``extra`` starts of that order instead (the per-output model, whose blocks already hold
-    each output's own oscillation), the lowest cost kept. Returns (model, refinement
+    each output's own oscillation); where that refinement does not converge, the CVA and
+    N4SID starts of the order too, the lowest cost kept. Returns (model, refinement
     status, singular values, trials, decimation of the start)."""
     q, sv, starts = starts_for(records, orders, setup)
     trials, best = [], None
@@ -237,11 +238,28 @@ def refined(records, orders, setup, max_iter, extra=()):
     if best is None:
         raise ValueError("no order gave a model that simulates the records")
     w = output_weights(best[1], records)
+    n = best[1].setup.n
     cands = [ss.Model(setup=best[1].setup, A=e.A, B=e.B, C=e.C, D=e.D, K=e.K, x0=e.x0,
-                      offset=e.offset) for e in extra if e.setup.n == best[1].setup.n]
+                      offset=e.offset) for e in extra if e.setup.n == n]
     cands = cands or [best[1]]
+    out = _refine_best(cands, records, max_iter, w)
+    if not extra and (out is None or out[2] != "converged"):   # CVA and N4SID starts
+        more = [got[3][n][0] for got in (_starts_at(records, [n], setup, q, k)
+                                         for k in sub.WEIGHTINGS[1:])
+                if got is not None and n in got[3]]
+        again = _refine_best(more, records, max_iter, w)
+        if again is not None and (out is None or again[0] < out[0]):
+            out = again
+    if out is None:
+        raise ValueError("no start of the chosen order refines to a model that simulates")
+    return out[1], out[2], sv, trials, q
+
+
+def _refine_best(starts, records, max_iter, w):
+    """(weighted cost, model, status) of the best refined start, or None; a converged one
+    ends the search."""
     out = None
-    for start in cands:
+    for start in starts:
         try:
             model, status = refine(start, records, max_iter, w)
         except (np.linalg.LinAlgError, ValueError):
@@ -250,9 +268,9 @@ def refined(records, orders, setup, max_iter, extra=()):
         cost = float(r @ r) if np.all(np.isfinite(r)) else np.inf
         if out is None or cost < out[0]:
             out = (cost, model, status)
-    if out is None:
-        raise ValueError("no start of the chosen order refines to a model that simulates")
-    return out[1], out[2], sv, trials, q
+        if status == "converged":
+            break
+    return out
 
 
 def _mark_chosen(trials, out: SSFit) -> None:
@@ -439,8 +457,7 @@ def starts_for(records, orders, setup):
     """Subspace starts of every order, from the decimation (1, 2, 5, 10, 20: at least 300
     samples left) whose start of the largest order simulates the full-rate records best:
     a 100 Hz log shows a rig's slow modes to a subspace horizon of a few samples hardly at
-    all; at that decimation the CVA and N4SID weightings (:func:`heli_id.fitting.ss.
-    subspace.observability_basis`) compete with PO-MOESP's the same way. Returns
+    all (PO-MOESP; the other weightings are further starts, :func:`refined`). Returns
     (decimation, singular values, {n: (start model, start fit per output)})."""
     shortest = min(u.shape[0] for u, _ in records)
     qs = [q for q in (1, 2, 5, 10, 20) if shortest // q >= 300] or [1]
@@ -451,10 +468,6 @@ def starts_for(records, orders, setup):
             best = got
     if best is None:
         raise ValueError("the subspace start failed at every decimation")
-    for weighting in sub.WEIGHTINGS[1:]:
-        got = _starts_at(records, orders, setup, best[1], weighting)
-        if got is not None and got[0] > best[0]:
-            best = got
     return best[1], best[2], best[3]
 
 
