@@ -39,7 +39,7 @@ def test_sensitivities_are_the_jacobian(continuous, pem):
     S = m.setup
     recs = [(rng.standard_normal((200, 2)), rng.standard_normal((200, 2))) for _ in range(2)]
     modal, canon = cn.to_modal(m)
-    forms = [(ss._pack_full(m), lambda th: ss._unpack_full(S, th, 2)),
+    forms = [(ss.pack_full(m), lambda th: ss.unpack_full(S, th, 2)),
              (cn.pack_canonical(modal, canon),
               lambda th: cn.unpack_canonical(S, canon, th, 2))]
     for theta, unpack in forms:

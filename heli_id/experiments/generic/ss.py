@@ -11,8 +11,9 @@ records are fitted jointly, each with its own initial state. Steps:
 2. each start refined by output error (``--criterion oe``: the simulation error) or by
    prediction error with an innovations gain K (``pem``); with a range, the order of the
    lowest BIC is kept (the table lists every order's start and refined fit);
-3. the chosen model brought to the real modal form, where its parameters are identifiable:
-   poles (σ ± jω of each pair), B, the free entries of C, K, x0 with standard errors
+3. the chosen model brought to the block-diagonal canonical form, where its parameters are
+   identifiable: a real pole, or a pair's s² + a1·s + a0 (poles with errors by the delta
+   method), B, the free entries of C, K, x0 with standard errors
    s²(JᵀJ)⁻¹; static gains by the delta method.
 
 Operating point (``--offset auto``): a log that starts at rest at 0 (every input and output

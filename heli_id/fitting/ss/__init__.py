@@ -9,18 +9,20 @@ simulation error from an estimated initial state per record. **Prediction error*
 minimises the one-step prediction error of the innovations form x(k+1) = A_d x + B_d u + K e
 with the discrete innovations gain K estimated beside A, B, C, D.
 
-The start is the PO-MOESP model of :mod:`heli_id.fitting.ss.subspace`; it is refined in the full
-parameterisation (every entry free, Levenberg–Marquardt of :mod:`heli_id.fitting.greybox.lm`: the
-similarity transforms are directions the minimum-norm step does not move along), then brought
-to a **canonical, identifiable form** and the optimum polished there: the real modal form, A
-block diagonal with a real pole λ or a pair [[σ, ω], [−ω, σ]] per block, each mode's state
-scaled so that its entries in one reference output row of C are 1 (a pair: [1, 0]). What is
-left — the poles, B, the other entries of C, D, K, x₀, y₀ — is identifiable for a minimal model
-with distinct poles, and its covariance is s²(JᵀJ)⁻¹ of that polished fit
+The start is the PO-MOESP model of :mod:`heli_id.fitting.ss.subspace` (CVA and N4SID
+weightings as further starts); it is refined in the full parameterisation (every entry free,
+Levenberg–Marquardt of :mod:`heli_id.fitting.greybox.lm`: the similarity transforms are
+directions the minimum-norm step does not move along), then brought to the **canonical,
+identifiable form** of :mod:`heli_id.fitting.ss.canonical` (A block diagonal, a real pole or an
+observer-companion block [[0, 1], [−a0, −a1]] per pair of poles, each block seen through one
+reference output) and the optimum polished there. Every Jacobian is exact: the forward
+sensitivities of the discrete recursion (:mod:`heli_id.fitting.ss.sens`). What is left — the
+poles' a0, a1 or λ, B, the other entries of C, D, K, x₀, y₀ — is identifiable for a minimal
+model whose blocks share no pole, and its covariance is s²(JᵀJ)⁻¹ of that polished fit
 (:func:`heli_id.fitting.result.build_result`), replaced by the Newey–West sandwich when the
 residuals are not white (:func:`heli_id.fitting.ss.fit.robust_errors`). With
 ``structure="per-output"`` every mode is seen by its reference output only (the other entries
-of its column of C held at 0). Static gains carry their errors by the delta method.
+of its column of C held at 0). Poles and static gains carry their errors by the delta method.
 """
 
 from __future__ import annotations
@@ -146,7 +148,7 @@ def minimise(unpack, theta0, records, weights, max_iter: int, lower=None, upper=
 
 
 # ------------------------------------------------------------ full parameterisation
-def _pack_full(m: Model) -> np.ndarray:
+def pack_full(m: Model) -> np.ndarray:
     S = m.setup
     parts = [m.A.ravel(), m.B.ravel(), m.C.ravel()]
     if S.direct:
@@ -160,7 +162,7 @@ def _pack_full(m: Model) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def _unpack_full(S: Setup, th: np.ndarray, nrec: int) -> Model:
+def unpack_full(S: Setup, th: np.ndarray, nrec: int) -> Model:
     n, m, l = S.n, S.m, S.l
     k = 0
 
@@ -192,8 +194,8 @@ def refine_full(model: Model, records, max_iter: int = 200, weights=None):
     S, nrec = model.setup, len(records)
 
     def unpack(th):
-        return _unpack_full(S, th, nrec)
-    res = minimise(unpack, _pack_full(model), records, weights, max_iter)
+        return unpack_full(S, th, nrec)
+    res = minimise(unpack, pack_full(model), records, weights, max_iter)
     return unpack(res.x), res
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heli_id.fitting.ss import Model, Setup, _unpack_full, minimise
+from heli_id.fitting.ss import Model, Setup, unpack_full, minimise
 
 
 @dataclass(frozen=True)
@@ -181,7 +181,7 @@ def unpack_canonical(S: Setup, canon: Canonical, th: np.ndarray, nrec: int) -> M
     nfree = int((~fixed).sum())
     C[~fixed] = th[k:k + nfree]
     k += nfree
-    rest = _unpack_full(S, np.concatenate([np.zeros(n * n + n * m + l * n), th[k:]]), nrec)
+    rest = unpack_full(S, np.concatenate([np.zeros(n * n + n * m + l * n), th[k:]]), nrec)
     return Model(setup=S, A=A, B=B, C=C, D=rest.D, K=rest.K, x0=rest.x0, offset=rest.offset)
 
 

@@ -565,14 +565,17 @@ def unit_ratio(a: str, b: str) -> str:
 
 
 def canonical_units(S: ss.Setup, canon: ss.Canonical, nrec: int, u_units, y_units) -> list[str]:
-    """Units of the canonical parameters: state k carries the unit of its reference output."""
-    per_state = []
+    """Units of the canonical parameters: a block's first state carries the unit of its
+    reference output, a pair's second that unit per second (continuous: its rate)."""
+    per_state, out = [], []
     for size, r in canon.blocks:
-        per_state += [y_units[r]] * size
-    rate = "1/s" if S.continuous else "1"
-    out = []
-    for size, _ in canon.blocks:
-        out += [rate] * (1 if size == 1 else 2)
+        y = y_units[r] or "1"
+        rate = (f"{y}/s" if y != "1" else "1/s") if S.continuous else y
+        per_state += [y_units[r]] if size == 1 else [y_units[r], rate]
+        if not S.continuous:
+            out += ["1"] * size
+        else:
+            out += ["1/s"] if size == 1 else ["1/s^2", "1/s"]
     tail = "/s" if S.continuous else ""
     out += [unit_ratio(per_state[i], u_units[j]) + tail for i in range(S.n) for j in range(S.m)]
     fixed = ss.fixed_c(canon, S.l, S.n)
