@@ -137,7 +137,9 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
         if structure == "per-output" and l > 1:
             return fit_per_output(*args)
         only = structure == "coupled" or l == 1 or max(orders) < l
-        coupled = _try(fit_coupled, *args)
+        # auto: the per-output model is the further start, where a coupled one does not
+        # converge; otherwise the CVA and N4SID starts are (:func:`refined`)
+        coupled = _try(fit_coupled, *args, more=only)
         if coupled is not None and (l == 1 or max(orders) < l or (
                 coupled.status == "converged" and (only or coupled.shared))):
             return coupled
@@ -207,11 +209,12 @@ def shared_modes(fit: FitResult, canon: ss.Canonical) -> list[tuple[str, float, 
 
 
 def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
-                extra=()) -> SSFit:
+                extra=(), more: bool = True) -> SSFit:
     """The order is the one of the lowest BIC among the subspace starts (and ``extra``: the
     per-output fit, a block-diagonal start of its order); that start is refined
-    (:func:`refined`), then polished with its errors."""
-    model, status, sv, trials, q = refined(records, orders, setup, max_iter, extra)
+    (:func:`refined`; ``more``: the other weightings' starts where it does not converge),
+    then polished with its errors."""
+    model, status, sv, trials, q = refined(records, orders, setup, max_iter, extra, more)
     w = output_weights(model, records)            # once more, from the refined residuals
     out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
     out.decimation = q
@@ -219,7 +222,7 @@ def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
     return out
 
 
-def refined(records, orders, setup, max_iter, extra=()):
+def refined(records, orders, setup, max_iter, extra=(), more: bool = True):
     """The subspace starts of every order, the one of the lowest BIC refined; or, given, the
     ``extra`` starts of that order instead (the per-output model, whose blocks already hold
     each output's own oscillation); where that refinement does not converge, the CVA and
@@ -243,11 +246,11 @@ def refined(records, orders, setup, max_iter, extra=()):
                       offset=e.offset) for e in extra if e.setup.n == n]
     cands = cands or [best[1]]
     out = _refine_best(cands, records, max_iter, w)
-    if not extra and (out is None or out[2] != "converged"):   # CVA and N4SID starts
-        more = [got[3][n][0] for got in (_starts_at(records, [n], setup, q, k)
+    if more and not extra and (out is None or out[2] != "converged"):   # CVA, N4SID
+        others = [got[3][n][0] for got in (_starts_at(records, [n], setup, q, k)
                                          for k in sub.WEIGHTINGS[1:])
                 if got is not None and n in got[3]]
-        again = _refine_best(more, records, max_iter, w)
+        again = _refine_best(others, records, max_iter, w)
         if again is not None and (out is None or again[0] < out[0]):
             out = again
     if out is None:
