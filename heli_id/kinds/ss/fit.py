@@ -73,15 +73,49 @@ def _setup(base: dict, n: int) -> ss.Setup:
 
 
 def _single_thread():
-    """Small matrices run fastest on one BLAS thread (and a shared machine's many threads
-    slow them ten-fold): limited for the fit when threadpoolctl is there."""
+    """Small matrices run fastest on one BLAS thread (on a shared machine, OpenBLAS's
+    threads slow a QR of the Jacobian ten-fold): limited for the fit, by threadpoolctl when it
+    is there, else through the loaded OpenBLAS libraries' own setters."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:                       # pragma: no cover - optional
-        from contextlib import nullcontext
-
-        return nullcontext()
+        return _OpenBLASOneThread()
     return threadpool_limits(1)
+
+
+class _OpenBLASOneThread:
+    """One OpenBLAS thread inside the ``with``, the previous count restored after (Linux:
+    the libraries found in /proc/self/maps; elsewhere nothing changes)."""
+
+    NAMES = ("scipy_openblas_{}_num_threads64_", "scipy_openblas_{}_num_threads",
+             "openblas_{}_num_threads64_", "openblas_{}_num_threads")
+
+    def __enter__(self):
+        import ctypes
+
+        self.saved = []
+        try:
+            with open("/proc/self/maps") as fh:
+                paths = {ln.split()[-1] for ln in fh if "openblas" in ln.lower()}
+        except OSError:
+            paths = set()
+        for path in sorted(paths):
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for name in self.NAMES:
+                get, put = (getattr(lib, name.format(k), None) for k in ("get", "set"))
+                if get is not None and put is not None:
+                    self.saved.append((put, int(get())))
+                    put(1)
+                    break
+        return self
+
+    def __exit__(self, *exc):
+        for put, n in self.saved:
+            put(n)
+        return False
 
 
 STRUCTURES = ("auto", "coupled", "per-output")
@@ -105,32 +139,84 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
         if structure == "per-output" and l > 1:
             return fit_per_output(*args)
         only = structure == "coupled" or l == 1 or max(orders) < l
-        try:
-            coupled = fit_coupled(*args)
-        except (ValueError, np.linalg.LinAlgError):
-            if only:
-                raise
-            return fit_per_output(*args)       # the per-output parts may still simulate
-        coupled.shared = shared_modes(coupled.fit)
-        if only or coupled.shared:
+        # auto: the per-output model is the further start, where a coupled one does not
+        # converge; otherwise the CVA and N4SID starts are (:func:`refined`)
+        coupled = _try(fit_coupled, *args, more=only)
+        if coupled is not None and (l == 1 or max(orders) < l or (
+                coupled.status == "converged" and (only or coupled.shared))):
             return coupled
-        try:
-            return fit_per_output(*args)
-        except (ValueError, np.linalg.LinAlgError):
-            return coupled                     # no output's own model simulates: keep it
+        per = _try(fit_per_output, *args)
+        if per is None:
+            if coupled is None:
+                fit_coupled(*args)             # raises the coupled fit's own error
+            return coupled
+        if coupled is None or coupled.status != "converged":
+            again = _try(fit_coupled, *args, extra=[per.model])
+            if again is not None and (coupled is None or _cost(again) < _cost(coupled)):
+                coupled = again
+        if coupled is not None and (only or coupled.shared):
+            return coupled
+        return per
 
 
-def shared_modes(fit: FitResult) -> list[tuple[str, float, float]]:
-    """The entries of C by which an output sees a mode of another one (the canonical form's
-    free entries of C), where they stand ≥ SHARED_Z standard errors from 0."""
-    return [(n, float(v), float(s)) for n, v, s in zip(fit.names, fit.values, fit.stderr)
-            if n.startswith("C_") and np.isfinite(s) and abs(v) >= SHARED_Z * s]
+def _try(fit, *args, **kw):
+    """The fit, its shared modes found; None where no model simulates."""
+    try:
+        out = fit(*args, **kw)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    if out.structure == "coupled":
+        out.shared = shared_modes(out.fit, out.canon)
+    return out
 
 
-def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup) -> SSFit:
-    """The order is the one of the lowest BIC among the subspace starts; only that start is
-    refined (:func:`refined`), then polished with its errors."""
-    model, status, sv, trials, q = refined(records, orders, setup, max_iter)
+def _cost(f: SSFit) -> float:
+    """Σ over outputs of ln SSR_i up to constants, ln (1 − fit_i)²: the outputs compared
+    whatever their weights."""
+    return float(sum(2 * np.log(max(1 - v / 100, 1e-150)) for v in f.fit_percent))
+
+
+#: χ² quantiles of probability 0.9973 (3 standard errors of one normal) for 1 and 2 entries
+WALD = {1: 9.0, 2: 11.83}
+
+
+def shared_modes(fit: FitResult, canon: ss.Canonical) -> list[tuple[str, float, float]]:
+    """The entries of C by which an output sees a block (a real pole, or a pair) of another
+    one (the canonical form's free entries of C), where they stand from 0 as far as
+    SHARED_Z standard errors are for one: by the Wald statistic cᵀΣ⁻¹c of the block's
+    entries in that output (a pair's two entries are strongly correlated: each alone may
+    stay under 3 standard errors where both together are certain)."""
+    index = {n: k for k, n in enumerate(fit.names)}
+    start, q = {}, 0
+    for b, (size, _) in enumerate(canon.blocks):
+        for j in range(size):
+            start[q + j + 1] = (b, size)
+        q += size
+    groups: dict = {}
+    for name, k in index.items():
+        if name.startswith("C_") and "_x" in name:
+            y, j = name[2:].rsplit("_x", 1)
+            groups.setdefault((y, start[int(j)][0]), []).append(k)
+    out = []
+    for ks in groups.values():
+        c = np.asarray(fit.values)[ks]
+        V = np.asarray(fit.covariance)[np.ix_(ks, ks)]
+        if not np.all(np.isfinite(V)):
+            continue
+        with np.errstate(all="ignore"):
+            w = float(c @ np.linalg.lstsq(V, c, rcond=1e-12)[0])
+        if np.isfinite(w) and w >= WALD.get(len(ks), 9.0 + 2.83 * (len(ks) - 1)):
+            out += [(fit.names[k], float(fit.values[k]), float(fit.stderr[k])) for k in ks]
+    return out
+
+
+def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
+                extra=(), more: bool = True) -> SSFit:
+    """The order is the one of the lowest BIC among the subspace starts (and ``extra``: the
+    per-output fit, a block-diagonal start of its order); that start is refined
+    (:func:`refined`; ``more``: the other weightings' starts where it does not converge),
+    then polished with its errors."""
+    model, status, sv, trials, q = refined(records, orders, setup, max_iter, extra, more)
     w = output_weights(model, records)            # once more, from the refined residuals
     out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
     out.decimation = q
@@ -138,9 +224,12 @@ def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup) ->
     return out
 
 
-def refined(records, orders, setup, max_iter):
-    """The subspace starts of every order, the one of the lowest BIC refined: (model,
-    refinement status, singular values, trials, decimation of the start)."""
+def refined(records, orders, setup, max_iter, extra=(), more: bool = True):
+    """The subspace starts of every order, the one of the lowest BIC refined; or, given, the
+    ``extra`` starts of that order instead (the per-output model, whose blocks already hold
+    each output's own oscillation); where that refinement does not converge, the CVA and
+    N4SID starts of the order too, the lowest cost kept. Returns (model, refinement
+    status, singular values, trials, decimation of the start)."""
     q, sv, starts = starts_for(records, orders, setup)
     trials, best = [], None
     for n, (model, fits) in starts.items():
@@ -154,8 +243,39 @@ def refined(records, orders, setup, max_iter):
     if best is None:
         raise ValueError("no order gave a model that simulates the records")
     w = output_weights(best[1], records)
-    model, status = refine(best[1], records, max_iter, w)
-    return model, status, sv, trials, q
+    n = best[1].setup.n
+    cands = [ss.Model(setup=best[1].setup, A=e.A, B=e.B, C=e.C, D=e.D, K=e.K, x0=e.x0,
+                      offset=e.offset) for e in extra if e.setup.n == n]
+    cands = cands or [best[1]]
+    out = _refine_best(cands, records, max_iter, w)
+    if more and not extra and (out is None or out[2] != "converged"):   # CVA, N4SID
+        others = [got[3][n][0] for got in (_starts_at(records, [n], setup, q, k)
+                                         for k in sub.WEIGHTINGS[1:])
+                if got is not None and n in got[3]]
+        again = _refine_best(others, records, max_iter, w)
+        if again is not None and (out is None or again[0] < out[0]):
+            out = again
+    if out is None:
+        raise ValueError("no start of the chosen order refines to a model that simulates")
+    return out[1], out[2], sv, trials, q
+
+
+def _refine_best(starts, records, max_iter, w):
+    """(weighted cost, model, status) of the best refined start, or None; a converged one
+    ends the search."""
+    out = None
+    for start in starts:
+        try:
+            model, status = refine(start, records, max_iter, w)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        r = ss.residuals(model, records, w)
+        cost = float(r @ r) if np.all(np.isfinite(r)) else np.inf
+        if out is None or cost < out[0]:
+            out = (cost, model, status)
+        if status == "converged":
+            break
+    return out
 
 
 def _mark_chosen(trials, out: SSFit) -> None:
@@ -274,35 +394,45 @@ def output_weights(model: ss.Model, records) -> np.ndarray:
 
 
 def refine(model: ss.Model, records, max_iter: int, weights=None):
-    """The start refined by output or prediction error. In the full parameterisation first:
-    poles meet and part there freely, where the modal form cannot turn two real poles into
-    a pair; its optimum is kept when it is stable (a pole's growth over the record under
-    1 %, integrators allowed) or stability is not asked. Else the canonical form, its poles
-    bounded, from the start; the lower cost of the two."""
+    """The start refined by output or prediction error. In the full parameterisation first
+    (every entry free: the minimum-norm step does not move along the similarity transforms,
+    the data-driven local parameterisation of ``ssest``); its optimum is kept when it
+    converged and is stable (a pole's growth over the record under 1 %, integrators
+    allowed) or stability is not asked. Else the canonical form (bounded, well conditioned:
+    :mod:`heli_id.kinds.ss.canonical`) carries on from the full form's stable point, and
+    from the start; the lowest cost of them."""
     S = model.setup
-    full = None
+    cands, starts = [], [model]
+
+    def keep(m, lm):
+        if lm.status != "stalled" and np.all(np.isfinite(lm.residual)):
+            cands.append((float(lm.residual @ lm.residual), m, lm.status))
     try:
         fm, lm = ss.refine_full(model, records, min(max_iter, FULL_ITER), weights)
-        if lm.status != "stalled" and (not S.stable or _stable(fm, records)):
+        if not S.stable or _stable(fm, records):
             if lm.status == "converged":
                 return fm, lm.status
-            full = (float(lm.residual @ lm.residual), fm, lm.status)
+            keep(fm, lm)
+            starts.insert(0, fm)
     except (np.linalg.LinAlgError, ValueError):
         pass
-    try:
-        cm, _, lm, _ = ss.refine_canonical(model, records, max_iter, weights)
-        if lm.status != "stalled" and (full is None or lm.residual @ lm.residual < full[0]):
-            return cm, lm.status
-    except (np.linalg.LinAlgError, StopIteration, ValueError):
-        pass
-    if full is not None:                      # the stable full-form point, carried on
-        fm, lm = ss.refine_full(full[1], records, max(max_iter - FULL_ITER, 1), weights)
-        return (fm, lm.status) if _stable(fm, records) else (full[1], full[2])
-    fm, lm = ss.refine_full(model, records, max_iter, weights)
-    return fm, lm.status
+    for start in starts:
+        try:
+            cm, _, lm = ss.refine_canonical(start, records, max_iter, weights)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        keep(cm, lm)
+        if lm.status == "converged":
+            break
+    if not cands:
+        fm, lm = ss.refine_full(model, records, max_iter, weights)
+        return fm, lm.status
+    best = min(cands, key=lambda c: c[0])
+    return best[1], best[2]
 
 
 FULL_ITER = 80      # the full form's iterations before the bounded canonical form is tried
+POLISH_ITER = 60    # the canonical form's polish of a refined model (a few when it converged)
 
 
 def _stable(model: ss.Model, records) -> bool:
@@ -332,29 +462,38 @@ def starts_for(records, orders, setup):
     """Subspace starts of every order, from the decimation (1, 2, 5, 10, 20: at least 300
     samples left) whose start of the largest order simulates the full-rate records best:
     a 100 Hz log shows a rig's slow modes to a subspace horizon of a few samples hardly at
-    all. Returns (decimation, singular values, {n: (start model, start fit per output)})."""
+    all (PO-MOESP; the other weightings are further starts, :func:`refined`). Returns
+    (decimation, singular values, {n: (start model, start fit per output)})."""
     shortest = min(u.shape[0] for u, _ in records)
     qs = [q for q in (1, 2, 5, 10, 20) if shortest // q >= 300] or [1]
     best = None
     for q in qs:
-        dec = [(_decimate(u, q), _decimate(y, q)) for u, y in records]
-        i = sub.horizon(max(orders), setup["l"], shortest // q)
-        try:
-            basis = sub.observability_basis(dec, i)
-        except ValueError:
-            continue
-        got = {}
-        for n in orders:
-            model = _start_at_rate(basis, n, q, records, setup)
-            if model is not None:
-                got[n] = (model, records_fit(records, ss.predict(model, records)))
-        if max(orders) in got:
-            score = float(np.nanmean(got[max(orders)][1]))
-            if best is None or score > best[0]:
-                best = (score, q, basis[1], got)
+        got = _starts_at(records, orders, setup, q, "moesp")
+        if got is not None and (best is None or got[0] > best[0]):
+            best = got
     if best is None:
         raise ValueError("the subspace start failed at every decimation")
     return best[1], best[2], best[3]
+
+
+def _starts_at(records, orders, setup, q: int, weighting: str):
+    """(score, q, singular values, starts) of one decimation and weighting, or None."""
+    shortest = min(u.shape[0] for u, _ in records)
+    dec = [(_decimate(u, q), _decimate(y, q)) for u, y in records]
+    i = sub.horizon(max(orders), setup["l"], shortest // q)
+    try:
+        basis = sub.observability_basis(dec, i, weighting)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    got = {}
+    for n in orders:
+        model = _start_at_rate(basis, n, q, records, setup)
+        if model is not None:
+            got[n] = (model, records_fit(records, ss.predict(model, records)))
+    if max(orders) not in got:
+        return None
+    score = float(np.nanmean(got[max(orders)][1]))
+    return (score if np.isfinite(score) else -np.inf), q, basis[1], got
 
 
 def _start_at_rate(basis, n, q, records, setup) -> ss.Model | None:
@@ -383,13 +522,13 @@ def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, sta
     ``own``: the per-output structure)."""
     S = model.setup
     nrec = len(records)
-    cm, canon, lm, fun = ss.refine_canonical(model, records, 20, weights, own=own)
+    cm, canon, lm = ss.refine_canonical(model, records, POLISH_ITER, weights, own=own)
     names = ss.canonical_names(S, canon, nrec, names_in, names_out)
     p_units = canonical_units(S, canon, nrec, *units)
     fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,
                            "state space, " + ("prediction" if S.pem else "output") + " error")
     fit, kind = robust_errors(fit, records, S.l)
-    poles = ss.pole_errors(S, canon, cm, fit.stderr)
+    poles = ss.pole_errors(S, canon, cm, fit.covariance)
     gain = ss.static_gain(cm)
     gse = ss.gain_covariance(S, canon, lm.x, fit.covariance, nrec)
     yhat = ss.predict(cm, records)
@@ -431,14 +570,17 @@ def unit_ratio(a: str, b: str) -> str:
 
 
 def canonical_units(S: ss.Setup, canon: ss.Canonical, nrec: int, u_units, y_units) -> list[str]:
-    """Units of the canonical parameters: state k carries the unit of its reference output."""
-    per_state = []
+    """Units of the canonical parameters: a block's first state carries the unit of its
+    reference output, a pair's second that unit per second (continuous: its rate)."""
+    per_state, out = [], []
     for size, r in canon.blocks:
-        per_state += [y_units[r]] * size
-    rate = "1/s" if S.continuous else "1"
-    out = []
-    for size, _ in canon.blocks:
-        out += [rate] * (1 if size == 1 else 2)
+        y = y_units[r] or "1"
+        rate = (f"{y}/s" if y != "1" else "1/s") if S.continuous else y
+        per_state += [y_units[r]] if size == 1 else [y_units[r], rate]
+        if not S.continuous:
+            out += ["1"] * size
+        else:
+            out += ["1/s"] if size == 1 else ["1/s^2", "1/s"]
     tail = "/s" if S.continuous else ""
     out += [unit_ratio(per_state[i], u_units[j]) + tail for i in range(S.n) for j in range(S.m)]
     fixed = ss.fixed_c(canon, S.l, S.n)
