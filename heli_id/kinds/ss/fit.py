@@ -68,10 +68,6 @@ def records_fit(records, yhat) -> list[float]:
     return fit_percent_columns(r, d).tolist()
 
 
-def _setup(base: dict, n: int) -> ss.Setup:
-    return ss.Setup(n=n, **base)
-
-
 def _single_thread():
     """Small matrices run fastest on one BLAS thread (on a shared machine, OpenBLAS's
     threads slow a QR of the Jacobian ten-fold): limited for the fit, by threadpoolctl when it
