@@ -255,14 +255,19 @@ def fit_rows(f: Facts) -> list[FitRow]:
         recs = {next(iter(fp), ""): recs}
     per_record = isinstance(recs, Mapping) and all(
         isinstance(v, list) and len(v) == len(files) for v in recs.values()) and len(files) > 1
+    used = d.get("estimation_windows_s")          # the times each record's fit used
+    used = [tuple(w) for w in used] if isinstance(used, list) and len(used) == max(
+        1, len(files)) else None
     if fp:
         if per_record:
             for i, path in enumerate(files):
-                rows.append(FitRow(record=path, role="estimation", window=window, x0_rule=x0,
+                rows.append(FitRow(record=path, role="estimation",
+                                   window=used[i] if used else window, x0_rule=x0,
                                    fit_percent={k: float(v[i]) for k, v in recs.items()}))
         else:
+            one = used[0] if used and len(used) == 1 else window
             rows.append(FitRow(record=", ".join(os.path.basename(p) for p in files) or "—",
-                               role="estimation", window=window, x0_rule=x0, fit_percent=fp,
+                               role="estimation", window=one, x0_rule=x0, fit_percent=fp,
                                rmse=rm, rmse_unit=un))
     for v in d.get("validation") or []:
         fp, rmse = by_output(v.get("fit_percent")), by_output(v.get("rmse"))

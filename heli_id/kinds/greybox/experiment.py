@@ -426,6 +426,7 @@ class GreyBox(Experiment):
                                        (units or {}).get(out, ""),
                                        model.inputs[k] if model.inputs else "input", kind)
         diags["fit_percent_kind"] = "simulation"
+        diags["estimation_windows_s"] = [[float(p.t[0]), float(p.t[-1])] for p in preps]
         return diags, figs, warns
 
     def _validate(self, model, prob, g, options, vrecs, figs) -> list:

@@ -181,6 +181,9 @@ class TransferFunction(Experiment):
         if lags:
             res.diagnostics["residual_input_lag_s"] = lags[outs[0]] if len(outs) == 1 else lags
         res.diagnostics["fit_percent_kind"] = "simulation"
+        if rec.has("t"):                # the times the fit used (the report's fit table)
+            t = rec.signal("t")
+            res.diagnostics["estimation_windows_s"] = [[float(t[0]), float(t[-1])]]
         res.diagnostics["outputs"] = per
         vrecs = validation_inputs(options)
         if vrecs:
