@@ -54,8 +54,13 @@ def files(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("kinds")
     runner = CliRunner()
     prbs = str(DATA / "arx_prbs.csv")
+    from heli_id.kinds.hw import virtual
+
     est = two_by_two(tmp / "est.csv", 1)
     out = {"est": est, "val": two_by_two(tmp / "val.csv", 2)}
+    virtual.write_csv(str(tmp / "hw_est.csv"), seed=11)
+    virtual.write_csv(str(tmp / "hw_val.csv"), seed=12)
+    out["hw_val"] = str(tmp / "hw_val.csv")
     for kind, data, args in (
             ("tf", prbs, ["--input", "u1", "--output", "y_elev", "--poles", "2",
                           "--t-start", "5"]),
@@ -63,7 +68,11 @@ def files(tmp_path_factory):
                           "--poles", "2"]),
             ("arx", prbs, ["--input", "u1", "--output", "y_elev"]),
             ("ss", est, ["--input", "u1", "--input", "u2", "--output", "y_elev",
-                         "--output", "y_azim", "--order", "4"])):
+                         "--output", "y_azim", "--order", "4"]),
+            ("hw", str(tmp / "hw_est.csv"), ["--input", "v", "--output", "y", "--poles", "2",
+                                             "--zeros", "1", "--input-nonlinearity",
+                                             "deadzone", "--output-nonlinearity",
+                                             "saturation", "--x0", "zero"])):
         path = tmp / f"{kind}.toml"
         res = runner.invoke(cli, ["fit", kind.rstrip("2"), data, *args, "-o", str(path),
                                   "--no-report"])
@@ -78,9 +87,10 @@ def _cli_records(runner, path, *logs, extra=()):
     return json.loads(res.stdout)["diagnostics"]["validation"]
 
 
-@pytest.mark.parametrize("kind", ["tf", "tf2", "arx", "ss"])
+@pytest.mark.parametrize("kind", ["tf", "tf2", "arx", "ss", "hw"])
 def test_api_validate_gives_the_commands_numbers(kind, files, runner):
-    log = str(DATA / "arx_prbs_validation.csv") if kind in ("tf", "arx") else files["val"]
+    prbs = str(DATA / "arx_prbs_validation.csv")
+    log = {"tf": prbs, "arx": prbs, "hw": files["hw_val"]}.get(kind, files["val"])
     want = _cli_records(runner, files[kind], log)
     got = api.validate(files[kind], log).records
     assert len(got) == len(want) == 1
@@ -142,10 +152,10 @@ def test_a_bundled_model_file_validates_without_model(runner, tmp_path):
     data = str(REAL / "quanser-3dof-ctu" / "meas3b.csv")
     out = tmp_path / "laas.toml"
     res = runner.invoke(cli, ["fit", "greybox", data, "--model", "quanser-laas", "--x0",
-                              "zero", "--t-end", "15", "-o", str(out), "--no-report"])
+                              "zero", "--t-end", "9", "-o", str(out), "--no-report"])
     assert res.exit_code == 0, res.output
-    want = _cli_records(runner, str(out), data, extra=["--t-start", "15", "--t-end", "25"])
-    got = api.validate(out, data, t_start=15, t_end=25).records
+    want = _cli_records(runner, str(out), data, extra=["--t-start", "9"])
+    got = api.validate(out, data, t_start=9).records
     assert got[0].to_json()["fit_percent"]["elev"] == pytest.approx(
         want[0]["fit_percent"]["elev"], rel=1e-12)
     model = api.load(out)

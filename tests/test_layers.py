@@ -20,10 +20,10 @@ LAYERS = {
     "report": {"io"},                  # report.figures: figures and tables as plain data
     "models": {"io", "report"},
     "solvers": {"io", "models", "report"},
-    "experiments": {"io", "models", "solvers", "report"},
-    "kinds": {"io", "models", "solvers", "report", "experiments"},
-    "simulation": {"io", "models", "solvers", "kinds", "report"},
+    "simulation": {"io", "models", "solvers", "report"},
     "virtual": {"io", "models", "simulation"},
+    "experiments": {"io", "models", "solvers", "simulation", "report"},
+    "kinds": {"io", "models", "solvers", "simulation", "virtual", "report", "experiments"},
     "workflows": {"io", "models", "solvers", "kinds", "simulation", "report", "experiments",
                   "virtual"},
     "api": {"io", "models", "solvers", "kinds", "simulation", "report", "experiments",

@@ -62,7 +62,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
-                                      fit_diagnostics)
+                                      fit_diagnostics, names)
 from heli_id.kinds.validating import (record_figure, validate_options,
                                       validation_inputs, x0_mode)
 from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, residual_weights,
@@ -74,6 +74,8 @@ from heli_id.io.params import Parameter
 from heli_id.models.modelfile import model_for  # noqa: F401 (re-exported)
 from heli_id.report.figures import cost_figures, simulation_figures
 
+#: the global search's starts by default (:mod:`heli_id.solvers.greybox.search`)
+DEFAULT_STARTS = 8
 POOR_FIT_HINT = ("an open-loop simulation cannot follow a closed-loop log of an unstable or "
                  "integrating axis for long (fit its predictions over a short horizon: "
                  "--horizon SECONDS; compare in the loop: heli-id validate --controller), a "
@@ -225,10 +227,11 @@ class GreyBox(Experiment):
                choices=("spread", "noise", "none")),
         Option("shooting", str, "auto", "single, multiple, or auto (single, lifted to "
                "multiple when that fails)", choices=("auto", "single", "multiple")),
-        Option("starts", int, 6, "the global search: this many space-filling starts of the "
-               "model parameters (a Halton design about the start, log-scaled for positive "
-               "ones, within the bounds), each refined, the best kept and the distinct optima "
-               "listed; 0: the start alone"),
+        Option("starts", int, None, "the global search: this many space-filling starts of "
+               "the model parameters (a Halton design about the start, log-scaled for "
+               "positive ones, within the bounds), each refined, the best kept and the "
+               "distinct optima listed; 0: the start alone (default 8; 0 with --horizon, "
+               "whose pieces start from the data)"),
         Option("horizon", float, None, "prediction horizon [s]: each record cut into pieces "
                "this long, every piece started from its own estimated state (measured states "
                "and their rates from the data at the start), for closed-loop logs of unstable "
@@ -256,7 +259,7 @@ class GreyBox(Experiment):
 
     def _start(self, model, upstream, options, init):
         """Start values (model file, then --params, then --init) and the fitted names."""
-        fix = {s.strip() for s in str(options["fix"] or "").split(",") if s.strip()}
+        fix = set(names(options["fix"]))
         unknown = sorted(fix - set(model.parameters) - set(self.init_names(options)))
         if unknown:
             raise InputError(f"greybox: --fix {unknown[0]}: the model has no such parameter "
@@ -281,7 +284,8 @@ class GreyBox(Experiment):
             np.ones(len(model.outputs))
         se = upstream.stderrs(model.parameters)
         prob = build_problem(model, preps, values, fit, w, se)
-        starts = options["starts"] if options["starts"] is not None else 6
+        starts = options["starts"] if options["starts"] is not None else \
+            (DEFAULT_STARTS if options["horizon"] is None else 0)
         if starts < 0:
             raise InputError(f"greybox: --starts {starts}: give 0 or more")
         g = fit_model(model, prob, shooting=options["shooting"], starts=starts)
@@ -294,7 +298,8 @@ class GreyBox(Experiment):
             start = dict(values, **{k: g.values[k] for k in fit})
             prob = build_problem(model, _with_x0(preps, g.x0), start, fit, w, se,
                                  prob.substeps)
-            g = fit_model(model, prob, shooting=options["shooting"])
+            g = replace(fit_model(model, prob, shooting=options["shooting"]),
+                        optima=g.optima)      # the search ran on the first pass
         return prob, g, w
 
     def _fit(self, records, upstream, options, init):
@@ -510,7 +515,7 @@ def validate_greybox_record(model, values, vrec, mode: str, x0_fit, weights=None
                              f"model {model.path} {len(model.states)} states")
         prep = prep._replace(x0=np.asarray(x0_fit, float), free=[False] * len(model.states))
     if horizon is None:
-        yp = simulate_model(model, values, [prep], weights).predictions[0]
+        yp = simulate_model(model, values, [prep], weights, [x0_fit]).predictions[0]
     else:                      # the same predictions as the fit's: piece by piece
         pieces, counts = horizon_pieces(model, [prep], values, horizon)
         yp = joined(counts, simulate_model(model, values, pieces, weights).predictions)[0]
@@ -533,7 +538,7 @@ def state_starts(model, options, init) -> tuple[dict[int, float], set[int]]:
         return None
 
     values = {index(k): float(v) for k, v in init.items() if index(k) is not None}
-    fix = {s.strip() for s in str(options["fix"] or "").split(",") if s.strip()}
+    fix = set(names(options["fix"]))
     held = {index(k) for k in fix} - {None}
     for i, v in values.items():
         lo, hi = model.state_bounds[i]

@@ -106,6 +106,10 @@ class GreyBoxModel(StoredModel):
                    x0=fx or "estimate", x0_said=fx is not None, spec=spec, model=mf,
                    values=values)
 
+    def units(self) -> dict[str, str]:
+        mf = self.model
+        return {s: u for s, u in zip(mf.states, mf.state_units) if u}
+
     def fitted_state(self) -> np.ndarray:
         """The initial state the file's fit estimated (``[matrices.x0]``), for ``--x0 fit``."""
         x0 = self.params.matrices.get("x0") or {}
@@ -178,7 +182,11 @@ class GreyBoxModel(StoredModel):
         if x0 == "fit":
             start = self.fitted_state()
             preps = [p._replace(x0=start, free=[False] * len(start)) for p in preps]
-        g = simulate_model(mf, values, preps)
+        try:                          # an estimate starts from the fit's own state too
+            stored = [self.fitted_state()]
+        except InputError:
+            stored = []
+        g = simulate_model(mf, values, preps, candidates=stored)
         figs, warns = [], []
         diags = {"kind": "greybox", "fit_percent": {}, "rmse": {},
                  "fit_percent_kind": "simulation", "x0": x0,

@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from heli_id.errors import FitError, InputError, plural
-from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics
+from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics, names
 from heli_id.kinds.validating import (check_columns, record_figure, same_sample_time,
                                       validate_options, validation_inputs, x0_mode)
 from heli_id.solvers.residuals import Trace, check_simulation, residual_input_lag
@@ -40,7 +40,7 @@ from heli_id.report.figures import pole_zero_figure, simulation_figures
 
 
 def _names(options, key) -> list[str]:
-    return [s.strip() for s in str(options[key] or "").split(",") if s.strip()]
+    return names(options[key])
 
 
 def coefficient_units(yu: str, uu: str, N: int, M: int) -> tuple[list[str], list[str]]:
@@ -154,10 +154,11 @@ class TransferFunction(Experiment):
 
     def _fit(self, records, upstream, options, init):
         N, M, delay = self._check(options)
-        inp, outs = options["input"], _names(options, "output")
-        if "," in str(inp):
-            raise InputError(f"tf: --input {inp}: a transfer function has one input (for several "
-                             "inputs, fit arx takes --input a,b)")
+        ins, outs = _names(options, "input"), _names(options, "output")
+        if len(ins) != 1:
+            raise InputError(f"tf: --input {','.join(ins)}: a transfer function has one input "
+                             "(for several inputs, fit arx takes --input a,b)")
+        inp = ins[0]
         rec = self.one_record(records, "estimation record")
         span = float(np.ptp(rec.signal("t"))) if "t" in rec.columns else 0.0
         if delay != "estimate" and span and delay >= span:
@@ -203,6 +204,11 @@ class TransferFunction(Experiment):
         d = signals(rec, inp, out, 10 * (2 * N + M + 2), options["x0"] == "zero")
         offset = (options["offset"] == "estimate" or options["offset"] == "auto"
                   and not (d.u[0] == 0 and d.y[0] == 0))
+        if offset and options["x0"] == "zero" and options["offset"] == "auto":
+            res.warnings.append(
+                f"{out}: --x0 zero with an output offset estimated (--offset auto: the record "
+                f"does not start at rest at 0): the model starts at rest at that offset; "
+                "--offset none starts it at 0")
         units = coefficient_units(rec.unit(out), rec.unit(inp), N, M)
         try:
             m = fit_tf(d.u, d.y, d.T, N, M, x0=options["x0"], offset=offset, delay=delay,
