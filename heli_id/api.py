@@ -25,7 +25,6 @@ import numpy as np
 
 from heli_id import experiments
 from heli_id.experiments.outcome import Outcome  # noqa: F401 (Fit.outcome's type)
-from heli_id.kinds.rig.model import rig_file
 from heli_id.workflows.results import (Covariance, Fit, Joined, LinearModel,  # noqa: F401
                                       Parameters, Sampling, Signal, Simulation, Validation,
                                       checked_output)
@@ -346,6 +345,8 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
         return LinearModel(rigmodel.linearize_quanser(rig), (rig,))
     if elev is not None and u1 is not None:
         raise TypeError("give elev or u1, not both")
+    from heli_id.kinds.rig.model import rig_file
+
     m = rigmodel.load_rig(rig_file(rig), setup, typical, typical_hint)
     return LinearModel(rigmodel.linearize(m, elev=elev, u1=u1), (rig,),
                        rigmodel.typical_text(m))
@@ -411,6 +412,8 @@ def sampling(rig: PathLike, *, elev: float | None = None, u1: float | None = Non
     recommended Ts (``heli-id sampling``): ``.summary``, ``.report(path)``."""
     from heli_id.models import ce150
     from heli_id.models import rig as rigmodel
+
+    from heli_id.kinds.rig.model import rig_file
 
     m = rigmodel.load_rig(rig_file(os.fspath(rig)), setup, typical, typical_hint)
     if elev is None and u1 is None:
