@@ -1,7 +1,9 @@
 """The stored state-space model of a ``fit ss`` parameter file: :class:`SSModel`.
 
 The matrices' layout is :mod:`heli_id.kinds.ss.file`'s (A, B, C, D, K, x0, u0, y0, delay,
-with the states', inputs' and outputs' names); only the state-space kind reads them.
+with the states', inputs' and outputs' names), read and checked there (shapes, sample time;
+finiteness and magnitude by :func:`heli_id.io.params.read_params`); only the state-space
+kind reads them.
 """
 
 from __future__ import annotations
@@ -12,38 +14,6 @@ import numpy as np
 
 from heli_id.errors import InputError
 from heli_id.kinds.base import StoredModel, as_params, last_fit, records_validation, windowed
-
-
-def _checked(path: str, mats: dict) -> None:
-    """Every matrix a list (of lists) of finite numbers of the shapes the model needs."""
-    for key, d in mats.items():
-        if not isinstance(d, dict) or "value" not in d:
-            raise InputError(f"{path}: [matrices.{key}] has no value")
-        try:
-            v = np.asarray(d["value"], float)
-        except (TypeError, ValueError):
-            raise InputError(f"{path}: [matrices.{key}] is not a rectangular array of "
-                             "numbers") from None
-        if v.size > 10_000:
-            raise InputError(f"{path}: [matrices.{key}] has {v.size} entries: at most 10000")
-        if not np.all(np.isfinite(v)) or np.any(np.abs(v) > 1e100):
-            raise InputError(f"{path}: [matrices.{key}] holds a non-finite or absurd entry")
-    A = np.asarray(mats.get("A", {}).get("value", []), float)
-    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] == 0:
-        raise InputError(f"{path}: [matrices.A] must be a square matrix")
-    n = A.shape[0]
-    B, C, D = (np.asarray(mats.get(k, {}).get("value", []), float) for k in "BCD")
-    if B.ndim != 2 or B.shape[0] != n:
-        raise InputError(f"{path}: [matrices.B] must have {n} rows (A is {n}×{n})")
-    if C.ndim != 2 or C.shape[1] != n:
-        raise InputError(f"{path}: [matrices.C] must have {n} columns (A is {n}×{n})")
-    if D.ndim != 2 or D.shape != (C.shape[0], B.shape[1]):
-        raise InputError(f"{path}: [matrices.D] must be {C.shape[0]}×{B.shape[1]} (outputs × "
-                         "inputs)")
-    for key, size in (("x0", n), ("u0", B.shape[1]), ("y0", C.shape[0]),
-                      ("delay", B.shape[1])):
-        if key in mats and np.asarray(mats[key]["value"], float).size != size:
-            raise InputError(f"{path}: [matrices.{key}] must hold {size} values")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,7 +34,6 @@ class SSModel(StoredModel):
             raise InputError(f"{path}: a fit ss parameter file holds its matrices: --model is "
                              "for grey-box model files")
         prov = last_fit(params, ("ss",)) or {}
-        _checked(path, params.matrices)
         stored = from_matrices(params.matrices, path)
         return cls(path=path, params=params, inputs=tuple(stored.inputs),
                    outputs=tuple(stored.outputs),
