@@ -306,7 +306,9 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
 
         stored = kinds.load(rig, model=model)
         (rec,) = load_records(inputs, columns=columns, var=var)[:1]
-        out = with_units(stored.simulate(rec, x0="zero"), rec, stored)
+        # from rest where the kind has a rest (an ARX model starts from the record's samples)
+        rest = "zero" if "zero" in stored.x0_modes else None
+        out = with_units(stored.simulate(rec, x0=rest), rec, stored)
         meta = {"source": f"heli-id simulate {rig} {inputs}"
                 + (f" --model {model}" if model else "")}
     return Simulation(out, meta, sources)

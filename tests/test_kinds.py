@@ -88,7 +88,7 @@ def _cli_records(runner, path, *logs, extra=()):
 
 
 @pytest.mark.parametrize("kind", ["tf", "tf2", "arx", "ss", "hw"])
-def test_api_validate_gives_the_commands_numbers(kind, files, runner):
+def test_api_validate_gives_the_commands_numbers(kind, files, runner, tmp_path):
     prbs = str(DATA / "arx_prbs_validation.csv")
     log = {"tf": prbs, "arx": prbs, "hw": files["hw_val"]}.get(kind, files["val"])
     want = _cli_records(runner, files[kind], log)
@@ -97,6 +97,8 @@ def test_api_validate_gives_the_commands_numbers(kind, files, runner):
     assert got[0].to_json()["fit_percent"] == pytest.approx(want[0]["fit_percent"], rel=1e-12)
     model = api.load(files[kind])
     assert model.kind == kind.rstrip("2")
+    res = runner.invoke(cli, ["simulate", files[kind], log, "-o", str(tmp_path / "s.csv")])
+    assert res.exit_code == 0, res.output
     sim = model.simulate(load_records(log)[0])
     assert set(model.outputs) <= set(sim) and sim["t"].size == sim[model.outputs[0]].size
     assert np.all(np.isfinite(sim[model.outputs[0]]))
