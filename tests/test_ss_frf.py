@@ -115,6 +115,7 @@ def test_fit_ss_recovers_the_mechanical_poles_small_signal(tmp_path):
     A, *_ = vce.linear_truth(truth, eq, CFG)
     true = np.linalg.eigvals(A)
     d = _fit_ss(files)
+    assert d["refinement"] == "converged"
     poles = [complex(*p) for p in d["poles_continuous"]]
     se = [complex(*s) for s in d["poles_stderr"]]
     pair = max(true, key=lambda p: p.imag)
@@ -141,7 +142,7 @@ def test_fit_ss_validates_on_a_second_record(tmp_path):
     val = d["validation"][0]
     assert val["file"].endswith("mimo_val.csv")
     assert val["fit_percent"]["y_elev"] >= 95 and val["fit_percent"]["y_azim"] >= 95
-    assert 4 <= d["order"] <= 6
+    assert 4 <= d["order"] <= 6 and d["refinement"] == "converged"
     assert d["structure"] == "coupled" and d["shared_modes"]     # elevation sees azimuth modes
     params = read_params(out)
     stored = api.load(out)

@@ -120,6 +120,29 @@ def test_ss_beats_the_siso_tf_on_pitch_on_the_2dof_lab_logs(tmp_path):
     tf = _cli_json(["fit", "tf", pitch, "--input", "v_pitch", "--output", "pitch", "--poles",
                     "2", "--zeros", "1", "--t-start", "0.02", "--validate", yaw, "--json",
                     "--no-report"])
-    assert ss["structure"] == "per-output"
+    assert ss["structure"] == "per-output" and ss["refinement"] == "converged"
     assert ss["fit_percent"]["pitch"] > tf["fit_percent"] + 5
     assert ss["validation"][0]["fit_percent"]["pitch"] > tf["validation"][0]["fit_percent"] + 20
+
+
+@needs_real
+def test_ss_pitch_pair_is_fit_tfs_on_the_step_window():
+    """On the window MATLAB's session used (t = 0.02 … 12.06 s of the pitch log: the step
+    response, a damped oscillation), fit ss --order 4 gives pitch the oscillatory pair fit tf
+    --poles 2 --zeros 1 finds there, within 10 % (and within 3 of its standard errors); the
+    refinement converges."""
+    pitch = str(REAL / "pitch_may19_1.csv")
+    window = ["--t-start", "0.02", "--t-end", "12.06", "--json", "--no-report"]
+    ss = _cli_json(["fit", "ss", pitch, "--input", "v_pitch", "--input", "v_yaw", "--output",
+                    "pitch", "--output", "yaw", "--order", "4", *window])
+    tf = _cli_json(["fit", "tf", pitch, "--input", "v_pitch", "--output", "pitch", "--poles",
+                    "2", "--zeros", "1", *window])
+    assert ss["refinement"] == "converged"
+    pair = complex(*max(tf["poles_continuous"], key=lambda p: p[1]))
+    assert abs(pair.imag) > 0.5
+    poles = [complex(*p) for p in ss["poles_continuous"]]
+    k = int(np.argmin([abs(p - pair) for p in poles]))
+    se = complex(*ss["poles_stderr"][k])
+    assert abs(poles[k] - pair) < 0.1 * abs(pair)
+    assert abs(poles[k].real - pair.real) < 3 * se.real + 1e-9
+    assert abs(poles[k].imag - pair.imag) < 3 * se.imag + 1e-9

@@ -82,15 +82,21 @@ def gauss_newton_decrease(F: ScaledSVD) -> float:
     return 0.5 * float(c @ c)
 
 
-def _step(J, r, mu, free, x, lower, upper, F: ScaledSVD | None = None):
+def _step(J, r, mu, free, x, lower, upper, F: ScaledSVD | None = None, pressed=None):
     """The damped step on the free variables; a variable it would carry across a bound is
-    moved halfway to the bound (onto it when already close) and held there, and the rest
-    re-solved, until none crosses. Halfway: one wild early step must not pin a parameter to
-    its bound, where the gradient may then hold it. ``F``: the SVD of J's free columns made
-    for r, when the caller has it (the same for every trial step of one iteration: on a
-    tall J it costs far more than the step)."""
+    moved halfway to the bound (onto it when already close, or when the previous step
+    pressed it against that bound too: ``pressed``, with ``levenberg_marquardt(land=True)``)
+    and held there, and the rest re-solved,
+    until none crosses. Halfway: one wild early step must not pin a parameter to its bound,
+    where the gradient may then hold it; onto it the second time: an optimum on the bound (an
+    integrator, a stability limit) is reached in two steps, not approached by halves (forty
+    iterations to 1e-12 of a bound at 0). ``F``: the SVD of J's free columns made for r, when
+    the caller has it (the same for every trial step of one iteration: on a tall J it costs
+    far more than the step). Returns the step and the variables it pressed against a
+    bound."""
     s = np.zeros(J.shape[1])
     free = free.copy()
+    hit = np.zeros(J.shape[1], bool)
     for _ in range(J.shape[1] + 1):
         f = np.flatnonzero(free)
         if not f.size:
@@ -106,16 +112,27 @@ def _step(J, r, mu, free, x, lower, upper, F: ScaledSVD | None = None):
             break
         to = np.clip(t[cross], lower[cross], upper[cross]) - x[cross]
         close = np.abs(to) <= 1e-3 * np.maximum(np.abs(x[cross]), 1e-12)
+        if pressed is not None:
+            close |= pressed[cross]
         s[cross] = np.where(close, to, 0.5 * to)
+        hit |= cross
         free &= ~cross
-    return s
+    return s, hit
 
 
 def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
                         rr: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
                         lower: np.ndarray, upper: np.ndarray, *, max_iter: int = 200,
-                        ftol: float = 1e-10, mu0: float = 1e-3) -> LMResult:
-    """Minimise ½‖r(x)‖² with ``rj(x) -> (r, J)`` and ``rr(x) -> r`` within [lower, upper]."""
+                        ftol: float = 1e-10, mu0: float = 1e-3,
+                        crawl: tuple[int, float] | None = None,
+                        land: bool = False) -> LMResult:
+    """Minimise ½‖r(x)‖² with ``rj(x) -> (r, J)`` and ``rr(x) -> r`` within [lower, upper].
+    ``crawl = (w, f)``: stop with status "crawling" when the last w accepted steps together
+    lowered the cost by less than w·f of it (a valley the data do not close: the optimum
+    lies far along it, or at infinity). ``land``: a variable pressed against a bound by two
+    steps in a row is put on it (:func:`_step`), for problems whose bounds are limits an
+    optimum may sit on (a state-space fit's integrator); off, every crossing goes halfway
+    (a multiple-shooting start's wild steps must not pin a parameter)."""
     x = np.clip(np.asarray(x0, float), lower, upper)
     r, J = rj(x)
     if x.size == 0:
@@ -124,6 +141,8 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
         return LMResult(x, 0, "stalled", r, J)
     c = 0.5 * r @ r
     mu, nu, slow = mu0, 2.0, 0
+    pressed = np.zeros(x.size, bool)
+    history = [c]
     for it in range(1, max_iter + 1):
         with np.errstate(over="ignore", invalid="ignore"):
             g = J.T @ r
@@ -137,7 +156,8 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
         if gauss_newton_decrease(F) <= ftol * c:
             return LMResult(x, it, "converged", r, J)
         while True:
-            s = np.clip(x + _step(J, r, mu, free, x, lower, upper, F), lower, upper) - x
+            s, hit = _step(J, r, mu, free, x, lower, upper, F, pressed)
+            s = np.clip(x + s, lower, upper) - x
             with np.errstate(all="ignore"):
                 rt = rr(x + s)
                 ct = 0.5 * rt @ rt if np.all(np.isfinite(rt)) else np.inf
@@ -153,6 +173,7 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
             if mu > 1e16:
                 return LMResult(x, it, "stalled", r, J)
         x = x + s
+        pressed = hit if land else pressed
         r, J = rj(x)
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
             return LMResult(x, it, "stalled", r, J)
@@ -162,6 +183,10 @@ def levenberg_marquardt(rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]
         c = c_new
         if slow and (mu < 1.0 or slow >= 3):
             return LMResult(x, it, "converged", r, J)
+        history.append(c)
+        if crawl is not None and len(history) > crawl[0] and (
+                history[-crawl[0] - 1] - c < crawl[0] * crawl[1] * c):
+            return LMResult(x, it, "crawling", r, J)
     return LMResult(x, max_iter, "max_iter", r, J)
 
 

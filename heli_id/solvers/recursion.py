@@ -80,6 +80,30 @@ int heli_state_recursion(const double* Phi, const double* W, const double* z0, l
   return 0;
 }
 
+int heli_state_recursion_cols(const double* Phi, const double* W, const double* z0,
+                              long long n, int N, long long K, double* Z) {
+  /* K columns of one system: Z_k = Phi Z_(k-1) + W_k, Z_(-1) = z0; W, Z row-major
+     n x N x K, z0 N x K (the sensitivities of every parameter of a state-space fit) */
+  long long k, j;
+  int r, c;
+  for (k = 0; k < n; ++k) {
+    const double* prev = k ? Z + (k - 1) * N * K : z0;
+    double* out = Z + k * N * K;
+    const double* w = W + k * N * K;
+    for (r = 0; r < N; ++r) {
+      double* o = out + r * K;
+      const double* row = Phi + r * N;
+      for (j = 0; j < K; ++j) o[j] = w[r * K + j];
+      for (c = 0; c < N; ++c) {
+        const double a = row[c];
+        const double* pc = prev + c * K;
+        if (a != 0.0) for (j = 0; j < K; ++j) o[j] += a * pc[j];
+      }
+    }
+  }
+  return 0;
+}
+
 int heli_held_recursion_many(const double* Phi, const double* G0, const double* G1,
                              const double* z0, const double* v, long long n, int N,
                              long long K, double* Z) {
@@ -130,7 +154,7 @@ def _build() -> str | None:
 
 def _compiled(kind: str = "held"):
     """The compiled loop of ``kind`` (held: one system, many: K systems of one input, state:
-    a vector input), or None."""
+    a vector input, cols: K vector inputs of one system), or None."""
     if not _kernel:
         fns = None
         try:
@@ -139,10 +163,12 @@ def _compiled(kind: str = "held"):
                 dll = ctypes.CDLL(lib)
                 dp, ll, i = ctypes.POINTER(ctypes.c_double), ctypes.c_longlong, ctypes.c_int
                 fns = {"held": dll.heli_held_recursion, "many": dll.heli_held_recursion_many,
-                       "state": dll.heli_state_recursion}
+                       "state": dll.heli_state_recursion,
+                       "cols": dll.heli_state_recursion_cols}
                 fns["held"].argtypes = [dp, dp, dp, dp, dp, ll, i, dp]
                 fns["many"].argtypes = [dp, dp, dp, dp, dp, ll, i, ll, dp]
                 fns["state"].argtypes = [dp, dp, dp, ll, i, dp]
+                fns["cols"].argtypes = [dp, dp, dp, ll, i, ll, dp]
                 for fn in fns.values():
                     fn.restype = ctypes.c_int
         except (OSError, AttributeError):
@@ -194,6 +220,28 @@ def state_recursion(Phi, W, z0=None, block: int = BLOCK) -> np.ndarray:
     Phi, W, z0 = (np.ascontiguousarray(a, float) for a in (Phi, W, z0))
     Z = np.empty((n, N))
     if fn(*(a.ctypes.data_as(dp) for a in (Phi, W, z0)), n, N, Z.ctypes.data_as(dp)):
+        raise RuntimeError("the compiled recursion failed")
+    return Z
+
+
+def state_recursion_cols(Phi, W, z0) -> np.ndarray:
+    """Z (n × N × K) with ``Z_k = Φ Z_(k−1) + W_k``, ``Z_(−1) = z0`` (N × K): K recursions of
+    one Φ at once (the compiled loop, Φ's zeros skipped; else one :func:`state_recursion`
+    per column)."""
+    Phi = np.asarray(Phi, float)
+    W = np.asarray(W, float)
+    n, N, K = W.shape
+    z0 = np.asarray(z0, float).reshape(N, K)
+    fn = _compiled("cols") if n and K and N <= MAX_STATES else None
+    if fn is None:
+        out = np.empty((n, N, K))
+        for j in range(K):
+            out[:, :, j] = state_recursion(Phi, W[:, :, j], z0[:, j])
+        return out
+    dp = ctypes.POINTER(ctypes.c_double)
+    Phi, W, z0 = (np.ascontiguousarray(a, float) for a in (Phi, W, z0))
+    Z = np.empty((n, N, K))
+    if fn(*(a.ctypes.data_as(dp) for a in (Phi, W, z0)), n, N, K, Z.ctypes.data_as(dp)):
         raise RuntimeError("the compiled recursion failed")
     return Z
 

@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy.linalg import logm
 
 from heli_id.solvers.jacobian import fd_jacobian
 from heli_id.kinds.ss import sens
@@ -97,6 +96,41 @@ def d2c(Ad: np.ndarray, Bd: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarra
     return L[:n, :n], L[:n, n:]
 
 
+def logm(M: np.ndarray) -> np.ndarray:
+    """The principal matrix logarithm by inverse scaling and squaring, in numpy: square roots
+    (Denman–Beavers) until ‖X − I‖₁ ≤ ¼, then the series of log(I + E) to rounding, times 2^s
+    (Higham, *Functions of Matrices*, §11.5: the few-state matrices of a subspace start, an
+    integrator's Jordan block included, without scipy.linalg's import). A matrix with an
+    eigenvalue on the closed negative real axis (no real logarithm) goes to scipy's."""
+    M = np.asarray(M, float)
+    n = M.shape[0]
+    lam = np.linalg.eigvals(M)
+    if np.any((np.abs(lam.imag) <= 1e-12 * np.maximum(np.abs(lam), 1e-300)) & (lam.real <= 0)):
+        from scipy.linalg import logm as scipy_logm
+
+        return scipy_logm(M)
+    I = np.eye(n)
+    X, s = M.copy(), 0
+    while np.max(np.sum(np.abs(X - I), axis=0)) > 0.25 and s < 60:
+        Y, Z = X, I
+        for _ in range(100):
+            Yn, Zn = 0.5 * (Y + np.linalg.inv(Z)), 0.5 * (Z + np.linalg.inv(Y))
+            done = np.max(np.abs(Yn - Y)) <= 1e-15 * max(1.0, np.max(np.abs(Yn)))
+            Y, Z = Yn, Zn
+            if done:
+                break
+        X, s = Y, s + 1
+    E = X - I
+    L, P = np.zeros_like(E), I
+    for k in range(1, 60):
+        P = P @ E
+        term = ((-1) ** (k + 1) / k) * P
+        L += term
+        if np.max(np.abs(term)) <= 1e-17 * max(1.0, np.max(np.abs(L))):
+            break
+    return L * 2.0 ** s
+
+
 # ------------------------------------------------------------------ predictions
 def predict(model: Model, records) -> list[np.ndarray]:
     """Simulated (OE) or one-step predicted (PEM) outputs of every record."""
@@ -117,10 +151,23 @@ def residuals(model: Model, records, weights: np.ndarray | None = None) -> np.nd
 FD_STEPS = {"rel": 1.5e-8, "floor": 1e-3, "zero_scale": 1e-3}
 
 
-def minimise(unpack, theta0, records, weights, max_iter: int, lower=None, upper=None):
+#: the refinement has settled when the Gauss-Newton step predicts a point this many standard
+#: errors away at most: its predicted decrease ½‖JΔ‖² over the cost ½‖r‖² ≈ ½·rows·σ² is
+#: z²/rows (Mahalanobis distance z of the step in the fit's own errors)
+SETTLED_SE = 0.01
+#: a refinement crawls when CRAWL_STEPS steps together lower SSR by less than that many σ²
+#: (½SSR falls by under ½σ² a step, σ² ≈ SSR/rows): the record does not close the valley it
+#: follows (a coupling whose C grows as its B shrinks, an offset that a slow mode's x0
+#: cancels); the fit stops there as "crawling" rather than on its iteration limit
+CRAWL_STEPS = 10
+
+
+def minimise(unpack, theta0, records, weights, max_iter: int, lower=None, upper=None,
+             crawl: bool = False):
     """Levenberg-Marquardt of the weighted residuals of ``unpack(θ)`` (an affine
     parameterisation) with the exact Jacobian of :func:`heli_id.kinds.ss.sens.residual_jacobian`,
-    within [lower, upper]."""
+    within [lower, upper]; ``crawl``: stop where it crawls (:data:`CRAWL_STEPS`), for the
+    searches from subspace starts (a polish from a refined model runs to its optimum)."""
     b = sens.basis(unpack, theta0.size)
 
     def rr(th):
@@ -137,8 +184,11 @@ def minimise(unpack, theta0, records, weights, max_iter: int, lower=None, upper=
     inf = np.full(theta0.size, np.inf)
     lo = -inf if lower is None else lower
     hi = inf if upper is None else upper
+    rows = max(sum(y.size for _, y in records), 1)
     return levenberg_marquardt(rj, rr, np.clip(theta0, lo, hi), lo, hi, max_iter=max_iter,
-                               ftol=1e-10)
+                               ftol=min(1e-8, SETTLED_SE ** 2 / rows),
+                               crawl=(CRAWL_STEPS, 1.0 / rows) if crawl else None,
+                               land=True)
 
 
 # ------------------------------------------------------------ full parameterisation
@@ -183,13 +233,14 @@ def start_model(S: Setup, records, start: sub.SubspaceModel) -> Model:
                  x0=[np.asarray(x) for x in start.x0], offset=np.asarray(start.offset))
 
 
-def refine_full(model: Model, records, max_iter: int = 200, weights=None):
+def refine_full(model: Model, records, max_iter: int = 200, weights=None,
+                crawl: bool = False):
     """Output- or prediction-error refinement in the full parameterisation."""
     S, nrec = model.setup, len(records)
 
     def unpack(th):
         return unpack_full(S, th, nrec)
-    res = minimise(unpack, pack_full(model), records, weights, max_iter)
+    res = minimise(unpack, pack_full(model), records, weights, max_iter, crawl=crawl)
     return unpack(res.x), res
 
 

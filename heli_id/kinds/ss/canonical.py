@@ -261,9 +261,10 @@ def stability_bounds(S: Setup, canon: Canonical, size: int):
 
 
 def refine_canonical(model: Model, records, max_iter: int = 100, weights=None,
-                     own: bool = False):
+                     own: bool = False, crawl: bool = False):
     """The model in the canonical form, polished there; (model, structure, LM result).
-    ``own``: each mode kept to its reference output (:class:`Canonical`)."""
+    ``own``: each mode kept to its reference output (:class:`Canonical`); ``crawl``: see
+    :func:`heli_id.kinds.ss.minimise`."""
     modal, canon = to_modal(model)
     canon = Canonical(canon.blocks, own)
     S, nrec = model.setup, len(records)
@@ -274,8 +275,55 @@ def refine_canonical(model: Model, records, max_iter: int = 100, weights=None,
     lo, hi = stability_bounds(S, canon, theta.size)
     if hi is not None:
         theta = _reflect(S, canon, theta)
-    res = minimise(unpack, theta, records, weights, max_iter, lo, hi)
+    snap = S.continuous and S.stable
+    if snap:
+        theta = _snap(S, canon, theta, records)[0]
+    res = minimise(unpack, theta, records, weights, max_iter, lo, hi, crawl)
+    if res.status != "converged" and snap:
+        res = _integrators_snapped(res, unpack, S, canon, records, weights, max_iter, lo, hi,
+                                   crawl)
     return unpack(res.x), canon, res
+
+
+#: a mode slower than this fraction of one per record length is an integrator to the record
+SNAP = 0.05
+
+
+def _snap(S: Setup, canon: Canonical, theta: np.ndarray, records):
+    """θ with every mode slower than SNAP per record length on the bound at 0 (a start or a
+    creeping point: the refinement leaves the bound where the gradient asks it to), and
+    whether one moved; a pair whose roots are both that slow becomes two integrators."""
+    T = max(u.shape[0] for u, _ in records) * S.Ts
+    th, k, moved = np.array(theta, float), 0, False
+    for size, _ in canon.blocks:
+        if size == 1 and 0 < -th[k] * T < SNAP:
+            th[k], moved = 0.0, True
+        elif size == 2 and th[k] > 0:
+            slow = np.sort(np.abs(np.roots([1.0, th[k + 1], th[k]]))) * T < SNAP
+            if slow[0]:                   # one root (a pair's both) at 0: a0, then a1
+                th[k], moved = 0.0, True
+            if slow[1] and th[k + 1] > 0:
+                th[k + 1] = 0.0
+        k += size
+    return th, moved
+
+
+def _integrators_snapped(res, unpack, S: Setup, canon: Canonical, records, weights,
+                         max_iter: int, lo, hi, crawl: bool):
+    """A refinement that ends short of converging while a mode creeps towards the origin
+    (a real pole, or a pair's slow root −a0/a1, slower than SNAP per record length): over
+    the record that mode is an integrator whose x0 and the output offset (or a slow x0 and
+    its decay) trade along a valley the data close only at infinity. The mode is put on the
+    bound at 0 (an integrator, in the stable form's closed half plane) and the refinement run
+    from there; kept when it costs no more than one σ² beyond the creeping point (the
+    record cannot tell them apart), else the creeping point stays."""
+    th, moved = _snap(S, canon, res.x, records)
+    if not moved:
+        return res
+    again = minimise(unpack, th, records, weights, max_iter, lo, hi, crawl)
+    c0, c1 = (float(r.residual @ r.residual) for r in (res, again))
+    rows = max(res.residual.size, 1)
+    return again if np.isfinite(c1) and c1 <= c0 * (1 + 1.0 / rows) else res
 
 
 def pole_errors(S: Setup, canon: Canonical, model: Model, cov: np.ndarray) -> list[dict]:

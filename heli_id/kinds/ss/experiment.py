@@ -16,6 +16,12 @@ records are fitted jointly, each with its own initial state. Steps:
    method), B, the free entries of C, K, x0 with standard errors
    s²(JᵀJ)⁻¹; static gains by the delta method.
 
+Several outputs (``--structure auto``, :mod:`heli_id.kinds.ss.structure`): each output's own
+modes first, then the coupled form from that model (or from the subspace start where that
+costs less), kept where a mode shows in a second output on the whole record and on each of
+its halves. A record of more than 30 000 samples chooses order and structure on its first
+10 000 and polishes the model on all of it.
+
 Operating point (``--offset auto``): a log that starts at rest at 0 (every input and output
 exactly 0 at the first sample) is used as is; otherwise the inputs' mean over the records is
 the operating point u0 and a constant output offset y0 is estimated. ``--x0 estimate``
@@ -122,7 +128,8 @@ class StateSpace(Experiment):
                choices=("continuous", "discrete")),
         Option("structure", str, "auto", "coupled: modes shared by the outputs (ssest's full "
                "form); per-output: each output its own modes, driven by every input; auto: "
-               "coupled when the record shows a mode in two outputs at >= 3 stderr",
+               "coupled when the record shows a mode in two outputs at >= 3 stderr, on "
+               "each half of the record too",
                choices=("auto", "coupled", "per-output")),
         Option("x0", str, "estimate", "initial state per record: estimated, or zero",
                choices=("estimate", "zero")),
@@ -340,17 +347,18 @@ class StateSpace(Experiment):
 
 
 def structure_note(f, asked: str) -> str:
-    """Which structure the model has, and why (auto: the shared modes the record shows)."""
+    """Which structure the model has, and why (auto: the shared modes the record shows, or
+    the test that kept each output to its own, :mod:`heli_id.kinds.ss.structure`)."""
     if f.structure == "coupled":
-        why = ("asked for" if asked == "coupled" else
-               "a mode shows in a second output: " + ", ".join(
-                   f"{n} = {v:.3g} ± {e:.2g}" for n, v, e in f.shared[:4])
-               if f.shared else "every output needs a state of its own for per-output")
+        why = ("asked for" if asked == "coupled" else f.why or (
+            "a mode shows in a second output: " + ", ".join(
+                f"{n} = {v:.3g} ± {e:.2g}" for n, v, e in f.shared[:4])
+            if f.shared else "every output needs a state of its own for per-output"))
         return f"structure: coupled (modes shared by the outputs; {why})"
     why = ("asked for" if asked == "per-output" else
-           "the coupled fit showed no mode in a second output beyond 3 standard errors, and "
-           "a shared mode the record cannot determine carries one output's drift into "
-           "another on the next record")
+           (f.why or "the coupled fit showed no mode in a second output beyond 3 standard "
+            "errors") + "; a shared mode the record cannot determine carries one output's "
+           "drift into another on the next record")
     return (f"structure: per-output (each output its own modes, driven by every input; "
             f"{why}; --structure coupled shares them)")
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import block_diag
 
 from heli_id.solvers.metrics import fit_percent_columns
 from heli_id.kinds import ss
@@ -48,6 +47,7 @@ class SSFit:
     structure: str = "coupled"        # or "per-output"
     shared: list[tuple[str, float, float]] = field(default_factory=list)   # (C entry, value, se)
     stderr_kind: dict = field(default_factory=dict)   # which errors (white or HAC), see polish
+    why: str = ""                     # auto: why this structure (structure.py)
 
 
 def _bic(r: np.ndarray, p: int) -> float:
@@ -115,7 +115,6 @@ class _OpenBLASOneThread:
 
 
 STRUCTURES = ("auto", "coupled", "per-output")
-SHARED_Z = 3.0      # a mode counts as shared when a second output sees it at ≥ 3 stderr
 
 
 def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
@@ -124,95 +123,28 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
     ``setup``: the :class:`heli_id.kinds.ss.Setup` fields but ``n``; ``units``:
     ``(input units, output units)``; ``structure``: ``coupled`` (modes shared by the
     outputs, as ``ssest``'s full form: :func:`fit_coupled`), ``per-output`` (each output its
-    own modes, driven by every input: :func:`fit_per_output`) or ``auto``: coupled when the
-    record determines a shared mode (:func:`shared_modes`), else per-output."""
+    own modes, driven by every input: :func:`fit_per_output`) or ``auto``: the coupled model
+    refined from the per-output one where the record determines a shared mode on each of its
+    halves (:mod:`heli_id.kinds.ss.structure`), else per-output."""
     if structure not in STRUCTURES:
         raise ValueError(f"structure {structure!r}: one of {', '.join(STRUCTURES)}")
     with _single_thread():
         m, l = records[0][0].shape[1], records[0][1].shape[1]
         setup = dict(setup, m=m, l=l)
         args = (records, orders, names_in, names_out, units, max_iter, setup)
-        if structure == "per-output" and l > 1:
-            return fit_per_output(*args)
-        only = structure == "coupled" or l == 1 or max(orders) < l
-        # auto: the per-output model is the further start, where a coupled one does not
-        # converge; otherwise the CVA and N4SID starts are (:func:`refined`)
-        coupled = _try(fit_coupled, *args, more=only)
-        if coupled is not None and (l == 1 or max(orders) < l or (
-                coupled.status == "converged" and (only or coupled.shared))):
-            return coupled
-        per = _try(fit_per_output, *args)
-        if per is None:
-            if coupled is None:
-                fit_coupled(*args)             # raises the coupled fit's own error
-            return coupled
-        if coupled is None or coupled.status != "converged":
-            again = _try(fit_coupled, *args, extra=[per.model])
-            if again is not None and (coupled is None or _cost(again) < _cost(coupled)):
-                coupled = again
-        if coupled is not None and (only or coupled.shared):
-            return coupled
-        return per
+        from heli_id.kinds.ss import structure as st
 
-
-def _try(fit, *args, **kw):
-    """The fit, its shared modes found; None where no model simulates."""
-    try:
-        out = fit(*args, **kw)
-    except (ValueError, np.linalg.LinAlgError):
-        return None
-    if out.structure == "coupled":
-        out.shared = shared_modes(out.fit, out.canon)
-    return out
-
-
-def _cost(f: SSFit) -> float:
-    """Σ over outputs of ln SSR_i up to constants, ln (1 − fit_i)²: the outputs compared
-    whatever their weights."""
-    return float(sum(2 * np.log(max(1 - v / 100, 1e-150)) for v in f.fit_percent))
-
-
-#: χ² quantiles of probability 0.9973 (3 standard errors of one normal) for 1 and 2 entries
-WALD = {1: 9.0, 2: 11.83}
-
-
-def shared_modes(fit: FitResult, canon: ss.Canonical) -> list[tuple[str, float, float]]:
-    """The entries of C by which an output sees a block (a real pole, or a pair) of another
-    one (the canonical form's free entries of C), where they stand from 0 as far as
-    SHARED_Z standard errors are for one: by the Wald statistic cᵀΣ⁻¹c of the block's
-    entries in that output (a pair's two entries are strongly correlated: each alone may
-    stay under 3 standard errors where both together are certain)."""
-    index = {n: k for k, n in enumerate(fit.names)}
-    start, q = {}, 0
-    for b, (size, _) in enumerate(canon.blocks):
-        for j in range(size):
-            start[q + j + 1] = (b, size)
-        q += size
-    groups: dict = {}
-    for name, k in index.items():
-        if name.startswith("C_") and "_x" in name:
-            y, j = name[2:].rsplit("_x", 1)
-            groups.setdefault((y, start[int(j)][0]), []).append(k)
-    out = []
-    for ks in groups.values():
-        c = np.asarray(fit.values)[ks]
-        V = np.asarray(fit.covariance)[np.ix_(ks, ks)]
-        if not np.all(np.isfinite(V)):
-            continue
-        with np.errstate(all="ignore"):
-            w = float(c @ np.linalg.lstsq(V, c, rcond=1e-12)[0])
-        if np.isfinite(w) and w >= WALD.get(len(ks), 9.0 + 2.83 * (len(ks) - 1)):
-            out += [(fit.names[k], float(fit.values[k]), float(fit.stderr[k])) for k in ks]
-    return out
+        return st.on_a_prefix(st.choose, args, structure)
 
 
 def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
-                extra=(), more: bool = True) -> SSFit:
+                extra=(), more: bool = True, starts=None) -> SSFit:
     """The order is the one of the lowest BIC among the subspace starts (and ``extra``: the
     per-output fit, a block-diagonal start of its order); that start is refined
     (:func:`refined`; ``more``: the other weightings' starts where it does not converge),
-    then polished with its errors."""
-    model, status, sv, trials, q = refined(records, orders, setup, max_iter, extra, more)
+    then polished with its errors. ``starts``: :func:`starts_for`'s, when made already."""
+    model, status, sv, trials, q = refined(records, orders, setup, max_iter, extra, more,
+                                           starts)
     w = output_weights(model, records)            # once more, from the refined residuals
     out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
     out.decimation = q
@@ -220,13 +152,13 @@ def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
     return out
 
 
-def refined(records, orders, setup, max_iter, extra=(), more: bool = True):
+def refined(records, orders, setup, max_iter, extra=(), more: bool = True, starts=None):
     """The subspace starts of every order, the one of the lowest BIC refined; or, given, the
     ``extra`` starts of that order instead (the per-output model, whose blocks already hold
     each output's own oscillation); where that refinement does not converge, the CVA and
     N4SID starts of the order too, the lowest cost kept. Returns (model, refinement
     status, singular values, trials, decimation of the start)."""
-    q, sv, starts = starts_for(records, orders, setup)
+    q, sv, starts = starts or starts_for(records, orders, setup)
     trials, best = [], None
     for n, (model, fits) in starts.items():
         S = model.setup
@@ -360,6 +292,16 @@ def _bic_per_output(records, model: ss.Model) -> float:
     return float(np.sum(N * np.log(ssr / N)) + p * np.log(N * l))
 
 
+def block_diag(*blocks: np.ndarray) -> np.ndarray:
+    """The matrices on the diagonal of one (scipy.linalg.block_diag without its import)."""
+    rows, cols = sum(b.shape[0] for b in blocks), sum(b.shape[1] for b in blocks)
+    out, r, c = np.zeros((rows, cols)), 0, 0
+    for b in blocks:
+        out[r:r + b.shape[0], c:c + b.shape[1]] = b
+        r, c = r + b.shape[0], c + b.shape[1]
+    return out
+
+
 def block_model(models: list[ss.Model], S: ss.Setup) -> ss.Model:
     """One model from per-output ones: A, B, C (and K) stacked block-diagonally, x0 joined,
     the offsets side by side."""
@@ -404,7 +346,7 @@ def refine(model: ss.Model, records, max_iter: int, weights=None):
         if lm.status != "stalled" and np.all(np.isfinite(lm.residual)):
             cands.append((float(lm.residual @ lm.residual), m, lm.status))
     try:
-        fm, lm = ss.refine_full(model, records, min(max_iter, FULL_ITER), weights)
+        fm, lm = ss.refine_full(model, records, min(max_iter, FULL_ITER), weights, crawl=True)
         if not S.stable or _stable(fm, records):
             if lm.status == "converged":
                 return fm, lm.status
@@ -414,7 +356,7 @@ def refine(model: ss.Model, records, max_iter: int, weights=None):
         pass
     for start in starts:
         try:
-            cm, _, lm = ss.refine_canonical(start, records, max_iter, weights)
+            cm, _, lm = ss.refine_canonical(start, records, max_iter, weights, crawl=True)
         except (np.linalg.LinAlgError, ValueError):
             continue
         keep(cm, lm)
@@ -427,7 +369,7 @@ def refine(model: ss.Model, records, max_iter: int, weights=None):
     return best[1], best[2]
 
 
-FULL_ITER = 80      # the full form's iterations before the bounded canonical form is tried
+FULL_ITER = 30      # the full form's iterations before the bounded canonical form is tried
 POLISH_ITER = 60    # the canonical form's polish of a refined model (a few when it converged)
 
 
@@ -512,13 +454,13 @@ def _start_at_rate(basis, n, q, records, setup) -> ss.Model | None:
 
 
 def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, status,
-           weights=None, own: bool = False) -> SSFit:
+           weights=None, own: bool = False, iters: int | None = None) -> SSFit:
     """The canonical form's optimum, its covariance, poles and gains with their errors
     (``weights``: per output, 1/σ: the covariance is then that of the weighted fit;
     ``own``: the per-output structure)."""
     S = model.setup
     nrec = len(records)
-    cm, canon, lm = ss.refine_canonical(model, records, POLISH_ITER, weights, own=own)
+    cm, canon, lm = ss.refine_canonical(model, records, iters or POLISH_ITER, weights, own=own)
     names = ss.canonical_names(S, canon, nrec, names_in, names_out)
     p_units = canonical_units(S, canon, nrec, *units)
     fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,

@@ -13,9 +13,9 @@ its derivative along [[∂A, ∂B], [0, 0]] is the Fréchet derivative of the ex
     s₀ = ∂x0/∂θ,    s_(k+1) = A_d s_k + ∂A_d x_k + ∂B_d u_k,    ∂ŷ_k = ∂C x_k + C s_k + ∂D u_k + ∂y₀
 
 one sensitivity recursion per parameter that moves the state (the others enter ŷ directly),
-each run by the compiled state loop of :mod:`heli_id.solvers.recursion` (the blocked matrix
-products without a compiler). The prediction-error fit differentiates its predictor the same
-way: x_(k+1) = (A_d − K C) x_k + [B_d − K D, K]·[u_k; y_k − y₀], ŷ_k = C x_k + D u_k + y₀.
+all of them one recursion of A_d with a column per parameter, run by the compiled loop of
+:mod:`heli_id.solvers.recursion` (a column at a time by the blocked matrix products without a
+compiler). The prediction-error fit differentiates its predictor the same way: x_(k+1) = (A_d − K C) x_k + [B_d − K D, K]·[u_k; y_k − y₀], ŷ_k = C x_k + D u_k + y₀.
 The Jacobian is that of the residuals to rounding, where finite differences lose half the
 digits and cost a simulation per parameter.
 """
@@ -26,7 +26,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from heli_id.solvers.recursion import state_recursion
+from heli_id.solvers.recursion import state_recursion, state_recursion_cols
 
 
 class Basis(NamedTuple):
@@ -160,19 +160,30 @@ def drive(model, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.hstack([u, y - off])
 
 
-def simulate(model, u, y, x0) -> np.ndarray:
-    """ŷ (N × l) of one record: the simulation (OE) or the one-step prediction (PEM)."""
-    sysd = model.discrete()
-    A, B, C, D = sysd
+def _recursion(model):
+    """(A, B, C, D) of the recursion over the drive: the discrete model's, or its one-step
+    predictor's (PEM)."""
+    A, B, C, D = model.discrete()
     if model.setup.pem:
         K = model.K
         A, B = A - K @ C, np.hstack([B - K @ D, K])
         D = np.hstack([D, np.zeros((model.setup.l, model.setup.l))])
-    v = drive(model, u, y)
+    return A, B, C, D
+
+
+def trajectory(model, u, y, x0, recursion=None) -> np.ndarray:
+    """x_k (N × n) of one record: the simulation's states (OE) or the predictor's (PEM)."""
+    A, B, _, _ = recursion or _recursion(model)
     x0 = np.zeros(A.shape[0]) if x0 is None else np.asarray(x0, float)
-    X = states(A, v @ B.T, x0)
+    return states(A, drive(model, u, y) @ B.T, x0)
+
+
+def simulate(model, u, y, x0) -> np.ndarray:
+    """ŷ (N × l) of one record: the simulation (OE) or the one-step prediction (PEM)."""
+    rec = _recursion(model)
+    C, D = rec[2], rec[3]
     off = np.zeros(C.shape[0]) if model.offset is None else model.offset
-    return X @ C.T + v @ D.T + off
+    return trajectory(model, u, y, x0, rec) @ C.T + drive(model, u, y) @ D.T + off
 
 
 def record_sensitivity(dz: Discretised, v, x0, dx0, doff):
@@ -182,22 +193,29 @@ def record_sensitivity(dz: Discretised, v, x0, dx0, doff):
     N, n = X.shape
     l, p = dz.C.shape[0], dz.dA.shape[0]
     q = v.shape[1]
+
+    def per_sample(Z, dM):        # Z (N × c) times every ∂M_j (p × r × c): N × r × p
+        return (Z @ dM.transpose(2, 1, 0).reshape(Z.shape[1], -1)).reshape(
+            Z.shape[0], dM.shape[1], p)
     # the direct part, every parameter at once: ∂C x + ∂D v + ∂y₀
-    dY = (X @ dz.dC.transpose(2, 0, 1).reshape(n, p * l)
-          + v @ dz.dD.transpose(2, 0, 1).reshape(q, p * l)).reshape(N, p, l) + doff[None]
-    moves = np.flatnonzero(np.any(dz.dA.reshape(p, -1), axis=1)
-                           | np.any(dz.dB.reshape(p, -1), axis=1)
-                           | np.any(dz.dforce, axis=1) | np.any(dx0, axis=1))
-    if moves.size:
-        k = moves
-        W = (X @ dz.dA[k].transpose(2, 0, 1).reshape(n, k.size * n)
-             + v @ dz.dB[k].transpose(2, 0, 1).reshape(q, k.size * n)).reshape(N, k.size, n)
-        W += dz.dforce[k][None]
-        Ssens = np.empty((N, k.size, n))
-        for j, kk in enumerate(k):
-            Ssens[:, j] = states(dz.A, np.ascontiguousarray(W[:, j]), dx0[kk])
-        dY[:, k] += (Ssens.reshape(N * k.size, n) @ dz.C.T).reshape(N, k.size, l)
-    return yhat, dY.transpose(0, 2, 1)
+    dY = per_sample(X, dz.dC)
+    if np.any(dz.dD):
+        dY += per_sample(v, dz.dD)
+    if np.any(doff):
+        dY += doff.T[None]
+    if N > 1 and (np.any(dz.dA) or np.any(dz.dB) or np.any(dz.dforce) or np.any(dx0)):
+        # W[t, r, j] = (∂A_j x_t + ∂B_j v_t + force_j)[r]: the sensitivities of every
+        # parameter are one recursion of A_d with p columns (those of C, D, y₀ stay 0)
+        W = per_sample(X[:-1], dz.dA)
+        if np.any(dz.dB):
+            W += per_sample(v[:-1], dz.dB)
+        if np.any(dz.dforce):
+            W += dz.dforce.T[None]
+        s0 = np.ascontiguousarray(dx0.T)
+        Ssens = np.concatenate([s0[None], state_recursion_cols(dz.A, W, s0)])
+        for c in range(n):                  # C·s_t, a state at a time (n is small)
+            dY += dz.C[None, :, c, None] * Ssens[:, None, c, :]
+    return yhat, dY
 
 
 def residual_jacobian(model, b: Basis, records, weights=None):
