@@ -13,6 +13,7 @@ from heli_id.kinds.ss import subspace as sub
 from heli_id.kinds.ss.fit import fit_ss
 from heli_id.solvers import recursion
 from heli_id.solvers.lm import levenberg_marquardt
+from test_ss_structure import assert_poles_hold
 
 
 def test_an_optimum_on_a_bound_is_reached_in_a_few_steps():
@@ -110,10 +111,4 @@ def test_a_long_record_is_searched_on_its_head_and_polished_on_all_of_it():
                offset=False, direct=False)
     assert f.structure == "coupled" and f.status == "converged"
     assert f.fit.residuals.size == 2 * N
-    true = np.linalg.eigvals(A)
-    for p in f.poles:
-        s = complex(p["re"], p["im"])
-        t = true[np.argmin(np.abs(true - s))]
-        assert abs(s.real - t.real) < 3 * p["re_se"] + 1e-9
-        assert abs(s.imag - t.imag) < 3 * p["im_se"] + 1e-9
-        assert abs(s - t) < 0.01 * abs(t)
+    assert_poles_hold(f.poles, np.linalg.eigvals(A), rel=0.01)

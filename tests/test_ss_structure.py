@@ -20,6 +20,18 @@ needs_real = pytest.mark.skipif(not (REAL / "pitch_may19_1.csv").exists(),
                                 reason="../shared/real/heli2dof-lab absent")
 
 
+def assert_poles_hold(poles, true, rel: float) -> None:
+    """Every fitted pole (dicts of re, im, re_se, im_se) within 3 standard errors of the
+    nearest true pole and within ``rel`` of it (an integrator: within 3 standard errors)."""
+    for p in poles:
+        s = complex(p["re"], p["im"])
+        t = true[np.argmin(np.abs(true - s))]
+        assert abs(s.real - t.real) < 3 * p["re_se"] + 1e-9
+        assert abs(s.imag - t.imag) < 3 * p["im_se"] + 1e-9
+        if abs(t) > 0:
+            assert abs(s - t) < rel * abs(t)
+
+
 def test_split_order_is_even_and_gives_the_odd_state_where_it_helps():
     assert split_order(4, [0.0, 0.0]) == [2, 2]
     assert split_order(5, [0.3, 1.2]) == [2, 3]
@@ -57,14 +69,7 @@ def test_auto_takes_per_output_on_outputs_with_modes_of_their_own():
                units=(["V", "V"], ["rad", "rad"]), Ts=Ts, continuous=True, pem=False, x0=True,
                offset=False, direct=False)
     assert f.structure == "per-output" and f.shared == []
-    true = np.linalg.eigvals(A)
-    for p in f.poles:
-        s = complex(p["re"], p["im"])
-        t = true[np.argmin(np.abs(true - s))]
-        assert abs(s.real - t.real) < 3 * p["re_se"] + 1e-9
-        assert abs(s.imag - t.imag) < 3 * p["im_se"] + 1e-9
-        if abs(t) > 0:
-            assert abs(s - t) < 0.01 * abs(t)
+    assert_poles_hold(f.poles, np.linalg.eigvals(A), rel=0.01)
     assert min(f.fit_percent) > 97
 
 

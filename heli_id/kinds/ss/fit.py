@@ -15,6 +15,7 @@ import numpy as np
 
 from heli_id.solvers.metrics import fit_percent_columns
 from heli_id.kinds import ss
+from heli_id.kinds.ss import structure as st
 from heli_id.kinds.ss import subspace as sub
 from heli_id.solvers.result import FitResult, build_result
 
@@ -132,9 +133,7 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
         m, l = records[0][0].shape[1], records[0][1].shape[1]
         setup = dict(setup, m=m, l=l)
         args = (records, orders, names_in, names_out, units, max_iter, setup)
-        from heli_id.kinds.ss import structure as st
-
-        return st.on_a_prefix(st.choose, args, structure)
+        return st.on_a_prefix(st.choose, args, structure, FITS)
 
 
 def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
@@ -148,7 +147,7 @@ def fit_coupled(records, orders, names_in, names_out, units, max_iter, setup,
     w = output_weights(model, records)            # once more, from the refined residuals
     out = polish(model, records, sv, trials, names_in, names_out, units, status, w)
     out.decimation = q
-    _mark_chosen(trials, out)
+    mark_chosen(trials, out)
     return out
 
 
@@ -206,7 +205,7 @@ def _refine_best(starts, records, max_iter, w):
     return out
 
 
-def _mark_chosen(trials, out: SSFit) -> None:
+def mark_chosen(trials, out: SSFit) -> None:
     """The chosen order's row of the orders table carries the polished fit."""
     for t in trials:
         if t.n == out.model.setup.n:
@@ -271,7 +270,7 @@ def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup)
     w = output_weights(model, records)
     out = polish(model, records, sv, trials, names_in, names_out, units, status, w, own=True)
     out.structure = "per-output"
-    _mark_chosen(trials, out)
+    mark_chosen(trials, out)
     return out
 
 
@@ -533,3 +532,8 @@ def canonical_units(S: ss.Setup, canon: ss.Canonical, nrec: int, u_units, y_unit
     if S.offset:
         out += [y or "1" for y in y_units]
     return out
+
+
+#: the fits :mod:`heli_id.kinds.ss.structure` chooses among
+FITS = st.Fits(fit_per_output=fit_per_output, fit_coupled=fit_coupled, polish=polish,
+               output_weights=output_weights, starts_for=starts_for, mark_chosen=mark_chosen)

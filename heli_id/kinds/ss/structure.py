@@ -25,6 +25,7 @@ which test decided.
 from __future__ import annotations
 
 import dataclasses
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -137,6 +138,18 @@ def holds_in_halves(joint, records, refit) -> tuple[list[list[str]], str]:
 
 
 # ------------------------------------------------------------------------- the choice
+class Fits(NamedTuple):
+    """The fits the choice runs, :mod:`heli_id.kinds.ss.fit`'s (passed in: that module calls
+    this one)."""
+
+    fit_per_output: Callable
+    fit_coupled: Callable
+    polish: Callable
+    output_weights: Callable
+    starts_for: Callable
+    mark_chosen: Callable
+
+
 def try_fit(fit, *args, **kw):
     """The fit, its shared modes found; None where no model simulates."""
     try:
@@ -148,25 +161,21 @@ def try_fit(fit, *args, **kw):
     return out
 
 
-def choose(args, structure: str):
+def choose(args, structure: str, F: Fits):
     """The model of ``structure`` (``args``: those of :func:`heli_id.kinds.ss.fit.fit_ss`
-    as a tuple); auto: :func:`auto`."""
-    from heli_id.kinds.ss import fit as F
-
+    as a tuple, ``F`` its fits); auto: :func:`auto`."""
     records, orders, *_, setup = args
     l = setup["l"]
     if structure == "per-output" and l > 1:
         return F.fit_per_output(*args)
     if structure == "coupled" or l == 1 or max(orders) < l:
-        return coupled_search(args)
-    return auto(args)
+        return coupled_search(args, F)
+    return auto(args, F)
 
 
-def coupled_search(args):
+def coupled_search(args, F: Fits):
     """The coupled form from the subspace starts (every weighting where PO-MOESP's does not
     converge), and from the per-output model where none converges: the lowest cost."""
-    from heli_id.kinds.ss import fit as F
-
     records, orders, *_, setup = args
     l = setup["l"]
     coupled = try_fit(F.fit_coupled, *args)
@@ -182,18 +191,16 @@ def coupled_search(args):
     return coupled
 
 
-def auto(args):
+def auto(args, F: Fits):
     """Per-output, or coupled where the record determines a shared mode on both its halves
     (the module's rule). The coupled model is the one refined from the per-output model or,
     where that refinement does not converge (the per-output model far from a coupled
     optimum: a truly coupled plant), the subspace start's coupled fit when it costs less.
     ``why`` of the fit returned says which test decided."""
-    from heli_id.kinds.ss import fit as F
-
     records, orders, names_in, names_out, units, max_iter, setup = args
     per = try_fit(F.fit_per_output, *args)
     if per is None:
-        return coupled_search(args)
+        return coupled_search(args, F)
     w = F.output_weights(per.model, records)
 
     def refit(model, recs):
@@ -229,7 +236,7 @@ def auto(args):
     entries = {n: (v, e) for n, v, e in joint.shared}
     joint.why = "a mode shows in a second output, on each half of the record too: " + ", ".join(
         f"{n} = {entries[n][0]:.3g} ± {entries[n][1]:.2g}" for g in holding for n in g)
-    F._mark_chosen(per.trials, joint)
+    F.mark_chosen(per.trials, joint)
     return joint
 
 
@@ -253,28 +260,26 @@ SEARCH_SAMPLES = 10_000
 PREFIX_FROM = 3 * SEARCH_SAMPLES
 
 
-def on_a_prefix(choice, args, structure: str):
+def on_a_prefix(choice, args, structure: str, F: Fits):
     """``choice(args, structure)`` on the records' first SEARCH_SAMPLES samples (each record
     its share) when they hold more than PREFIX_FROM, then the model polished on the whole
     records: the
     search's many refinements cost what a 10 000-sample record costs, and the polish starts
     within a few of the whole record's standard errors of its optimum (√(N/10 000) of the
     prefix's), a few iterations."""
-    from heli_id.kinds.ss import fit as F
-
     records, orders, names_in, names_out, units, max_iter, setup = args
     total = sum(u.shape[0] for u, _ in records)
     need = 10 * max(orders) * (setup["m"] + setup["l"])
     if total <= PREFIX_FROM:
-        return choice(args, structure)
+        return choice(args, structure, F)
     share = max(need, SEARCH_SAMPLES // len(records))
     head = [(u[:share], y[:share]) for u, y in records]
-    found = choice((head, *args[1:]), structure)
+    found = choice((head, *args[1:]), structure, F)
     w = F.output_weights(found.model, records)
     out = F.polish(found.model, records, found.singular_values, found.trials, names_in,
                    names_out, units, found.status, w, own=found.structure == "per-output")
     out.structure, out.why, out.decimation = found.structure, found.why, found.decimation
     if out.structure == "coupled":
         out.shared = shared_modes(out.fit, out.canon)
-    F._mark_chosen(found.trials, out)
+    F.mark_chosen(found.trials, out)
     return out
