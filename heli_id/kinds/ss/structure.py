@@ -112,6 +112,8 @@ def holds_in_halves(joint, records, refit) -> tuple[list[list[str]], str]:
     parts, starts = halves(joint.model, records)
     holding, why = list(groups), ""
     for label, part, start in zip(("first", "second"), parts, starts):
+        if not holding:
+            break
         try:
             half = refit(start, part)
         except (ValueError, np.linalg.LinAlgError):
