@@ -3,6 +3,9 @@
 - The delta method: for θ = f(x) with Cov(x) = Σ, Cov(θ) ≈ G·Σ·Gᵀ with G = ∂f/∂x by central
   differences (``jacobian``, ``delta_method``); several independent inputs with one standard
   error each (the upstream parameters of a fit) through ``propagate_independent``.
+- Several outputs of one fit, each with its own noise level: the sandwich with one residual
+  variance per output (``per_output_covariance``), the white-noise errors of a multi-output
+  fit whose weights do not equalise the outputs' noise.
 - Block means: a mean of correlated samples (slow drift, quantisation, vibration) has the
   standard error of the scatter of its block means, not σ/√n (``block_mean_se``).
 - Newey-West: least-squares coefficients whose residuals are correlated (smoothed derivatives)
@@ -89,6 +92,29 @@ def _influence(J: np.ndarray, r: np.ndarray):
         cov[np.ix_(touched, touched)] = np.inf
         return cov
     return a, back, touched
+
+
+def per_output_covariance(J: np.ndarray, r: np.ndarray, rows_per_step: int) -> np.ndarray:
+    """Covariance of least-squares estimates over several outputs whose residuals have one
+    variance each (rows interleaved, ``rows_per_step`` outputs per time step: output i in rows
+    i, i + ny, …): the sandwich (JᵀJ)⁻¹·(Σ_i σ̂_i²·J_iᵀJ_i)·(JᵀJ)⁻¹ of the estimator actually
+    computed, σ̂_i² = ‖r_i‖²/(n_i − h_i) with h_i the leverage the fit spends on output i
+    (the trace of the hat matrix over its rows; Σ_i h_i = rank J). One pooled s²·(JᵀJ)⁻¹ is
+    right only when every output's weighted noise is alike: with weights that do not make it
+    so (each output's spread), the outputs weighted least would take the pooled variance of
+    the others (their errors too large) and the others theirs (too small). Equal to
+    s²·(JᵀJ)⁻¹ when the variances are equal; from the SVD of the column-scaled J."""
+    J, r = np.asarray(J, float), np.asarray(r, float)
+    if J.shape[0] != r.size or r.size % rows_per_step:
+        raise ValueError("the Jacobian's rows, the residuals and the outputs do not match")
+    Uk, back, _ = _influence(J, np.ones(r.size))
+    lev = np.einsum("ij,ij->i", Uk, Uk)
+    S = np.zeros((Uk.shape[1], Uk.shape[1]))
+    for i in range(rows_per_step):
+        Ui, ri = Uk[i::rows_per_step], r[i::rows_per_step]
+        room = ri.size - lev[i::rows_per_step].sum()
+        S += (ri @ ri / room if room > 0 else np.nan) * (Ui.T @ Ui)
+    return back(S)
 
 
 def cluster_covariance(J: np.ndarray, r: np.ndarray, sizes) -> np.ndarray:

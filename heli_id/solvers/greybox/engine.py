@@ -23,8 +23,12 @@ Cost: ½·Σ_records Σ_k ‖w ⊙ (h(x_k, u_k, p) − y_k)‖².
   or it ends poorly.
 
 Variables are scaled by their starting values. The covariance comes from the final Jacobian of
-the single-shooting residuals at the solution (s²·(JᵀJ)⁻¹) and the result is the same
-:class:`FitResult` as every other fit, with the residual tests attached.
+the single-shooting residuals at the solution: s²·(JᵀJ)⁻¹ for one output; for several, the
+sandwich with one residual variance per output (``per_output_covariance`` of
+:mod:`heli_id.solvers.uncertainty`), since no output weighting makes every output's weighted noise
+alike in advance (spread weights give a quiet output a large weight, whatever its noise).
+The result is the same :class:`FitResult` as every other fit, with the residual tests
+attached.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from heli_id.solvers.nonlinear import deterministic_starts
 from heli_id.solvers.compiled import record_loop
 from heli_id.solvers.greybox.sensitivity import rk4_step, sens_functions
 from heli_id.solvers.result import FitResult, build_result, solve_scaled
+from heli_id.solvers.uncertainty import per_output_covariance
 from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
 
 
@@ -454,6 +459,9 @@ class Engine:
                                   "shooting",
                            success=status == "converged",
                            message=status, nfev=iters, at_bound=self._at_bounds(wv))
+        ny = prob.records[0].y.shape[1]
+        if ny > 1 and status != "diverged":      # one residual variance per output
+            res = res.with_covariance(per_output_covariance(res.jacobian, res.residuals, ny))
         preds, states, x0s = self.simulate(wv)
         idx: dict[str, list[int]] = {}
         for i, n in enumerate(lay.names[:lay.n_par]):
