@@ -83,7 +83,8 @@ def test_errors_match_the_monte_carlo_spread(tmp_path, weights):
     for seed in range(1, 11):
         data = flight(tmp_path / f"laas{seed}.csv", seed=seed, noise=NOISE)
         p = run_experiment("greybox", [data], options={
-            "model": "quanser-laas", "x0": "zero", "weights": weights, "starts": 0}).result.parameters
+            "model": "quanser-laas", "x0": "zero", "weights": weights,
+            "starts": 0}).result.parameters
         est.append([p[k].value for k in TRUTH])
         se.append([p[k].stderr for k in TRUTH])
     ratio = np.std(est, axis=0, ddof=1) / np.sqrt(np.mean(np.square(se), axis=0))

@@ -166,6 +166,32 @@ def test_a_bundled_model_file_validates_without_model(runner, tmp_path):
     assert {"travel", "elev", "pitch"} <= set(sim)
 
 
+@pytest.mark.parametrize("weights", ["spread", "none"])
+def test_greybox_fit_validate_scores_as_validate(runner, tmp_path, weights):
+    """``fit greybox --validate`` and ``heli-id validate`` of its file give one held-out
+    record's fit % to 1e-9, each record's initial state estimated with the outputs weighted
+    by that record's own spread (not the fit's weights): a synthetic LAAS flight fitted on
+    its first two thirds, validated on the last third and on another record's."""
+    from test_greybox_carryover import flight
+
+    logs = [flight(tmp_path / f"laas{s}.csv", seed=s, noise=[0.0015, 0.004, 0.001])
+            for s in (1, 2)]
+    out = tmp_path / "laas.toml"
+    res = runner.invoke(cli, ["fit", "greybox", logs[0], "--model", "quanser-laas", "--x0",
+                              "zero", "--weights", weights, "--starts", "0", "--t-end", "9.76",
+                              "--validate", logs[0], "--validate", logs[1],
+                              "--validate-t-start", "9.76", "--validate-x0", "estimate",
+                              "-o", str(out), "--json", "--no-report"])
+    assert res.exit_code == 0, res.output
+    fitted = json.loads(res.stdout)["diagnostics"]["validation"]
+    checked = _cli_records(runner, str(out), *logs, extra=["--t-start", "9.76", "--x0",
+                                                           "estimate"])
+    assert len(fitted) == len(checked) == 2
+    for a, b in zip(fitted, checked):
+        assert a["fit_percent"] == pytest.approx(b["fit_percent"], rel=0, abs=1e-9)
+        assert min(a["fit_percent"].values()) > 80        # the truth's structure carries over
+
+
 # ------------------------------------------------------------------ one of each
 def _functions():
     pkg = Path(heli_id.__file__).resolve().parent

@@ -34,7 +34,8 @@ estimates them all (started from the measured outputs); data holds the states me
 outputs at their first values and estimates the rest. --fix NAME holds a parameter at its
 value; --params files give values (and standard errors, propagated into the fitted ones when
 held fixed). --validate FILE simulates the fitted model on another record (its initial states
-treated as in the fit) and reports the fit % per output there.
+treated as in the fit, an estimate weighting the outputs by that record's own spread, as
+``heli-id validate`` does) and reports the fit % per output there.
 
 A closed-loop log of an unstable or integrating axis (a Quanser in flight) drifts away from
 any free-run simulation: the controller holds the rig against disturbances the model does
@@ -65,8 +66,9 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics, names)
 from heli_id.kinds.validating import (record_figure, validate_options,
                                       validation_inputs, x0_mode)
-from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, residual_weights,
-                                               simulate_model, spread_weights)
+from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, held_out_weights,
+                                               residual_weights, simulate_model,
+                                               spread_weights)
 from heli_id.solvers.metrics import fit_percent
 from heli_id.solvers.residuals import Trace, check_simulation
 from heli_id.solvers.validation_records import carry_over_warnings, validation_record
@@ -447,7 +449,7 @@ class GreyBox(Experiment):
         out = []
         for vrec in vrecs:
             rec, (p, yp) = validate_greybox_record(model, vals, vrec, mode, g.x0[0],
-                                                   prob.output_weights, options["horizon"])
+                                                   horizon=options["horizon"])
             out.append(rec)
             figs.extend(record_figure(f"greybox_{name}", rec, p.t, p.Y[:, j], yp[:, j], name,
                                       units[name]) for j, name in enumerate(model.outputs))
@@ -500,11 +502,13 @@ def model_record(model) -> dict:
     return {"path": os.path.abspath(model.path), "sha256": model.sha256}
 
 
-def validate_greybox_record(model, values, vrec, mode: str, x0_fit, weights=None,
+def validate_greybox_record(model, values, vrec, mode: str, x0_fit,
                             horizon: float | None = None):
     """The model with ``values`` simulated on one validation record, its initial states by
-    ``mode`` (zero, estimate, data as in the fit; fit: ``x0_fit``, held): the record's
-    ValidationRecord and (prepared record, predictions)."""
+    ``mode`` (zero, estimate, data as in the fit; fit: ``x0_fit``, held), an estimate with
+    the outputs weighted by the record's own spread (:func:`held_out_weights`, the rule of
+    ``heli-id validate`` too): the record's ValidationRecord and (prepared record,
+    predictions)."""
     from heli_id.models.modelfile import prepare
 
     p = [values[k] for k in model.parameters]
@@ -514,6 +518,7 @@ def validate_greybox_record(model, values, vrec, mode: str, x0_fit, weights=None
             raise InputError(f"greybox: the fitted initial state has {len(x0_fit)} values, the "
                              f"model {model.path} {len(model.states)} states")
         prep = prep._replace(x0=np.asarray(x0_fit, float), free=[False] * len(model.states))
+    weights = held_out_weights(prep)
     if horizon is None:
         yp = simulate_model(model, values, [prep], weights, [x0_fit]).predictions[0]
     else:                      # the same predictions as the fit's: piece by piece

@@ -164,9 +164,11 @@ class GreyBoxModel(StoredModel):
     def validate(self, records, *, window=(None, None), x0: str | None = None,
                  command: str = "") -> Validation:
         """Initial states per ``x0`` as in ``fit greybox``, or ``fit``: the fit's own, held; by
-        default as the file's fit treated them: fit % per output (all records together, and
-        one validation record each), residual tests, plots."""
-        from heli_id.solvers.greybox.modelfile import simulate_model
+        default as the file's fit treated them, an estimate record by record with the
+        outputs weighted by that record's own spread (``held_out_weights``, the rule of ``fit
+        greybox --validate``): fit % per output (all records together, and one validation
+        record each), residual tests, plots."""
+        from heli_id.solvers.greybox.modelfile import held_out_weights, simulate_model
         from heli_id.io.plain import json_safe
         from heli_id.models.modelfile import prepare
 
@@ -186,14 +188,16 @@ class GreyBoxModel(StoredModel):
             stored = [self.fitted_state()]
         except InputError:
             stored = []
-        g = simulate_model(mf, values, preps, candidates=stored)
+        # each record's initial states estimated apart, by the rule of fit --validate
+        sims = [simulate_model(mf, values, [p], held_out_weights(p), stored) for p in preps]
+        predictions = [g.predictions[0] for g in sims]
         figs, warns = [], []
         diags = {"kind": "greybox", "fit_percent": {}, "rmse": {},
                  "fit_percent_kind": "simulation", "x0": x0,
                  "model": {"path": mf.path, "sha256": mf.sha256}}
         for j, name in enumerate(mf.outputs):
             traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, 0] if p.U.shape[1] else None,
-                            p.label) for p, yp in zip(preps, g.predictions)]
+                            p.label) for p, yp in zip(preps, predictions)]
             check = check_simulation(traces)
             unit = recs[0].unit(name)
             figs += simulation_figures(name, traces, check, name, unit,
@@ -203,11 +207,11 @@ class GreyBoxModel(StoredModel):
             diags["fit_percent"][name] = fit_percent(ys, yh)
             diags["rmse"][name] = float(np.sqrt(np.mean((ys - yh) ** 2)))
             diags.setdefault("units", {})[name] = unit
-        diags["initial_states"] = [dict(zip(mf.states, map(float, x))) for x in g.x0]
+        diags["initial_states"] = [dict(zip(mf.states, map(float, g.x0[0]))) for g in sims]
         diags["validation"] = [validation_record(
             file=p.label, t=p.t, y={o: p.Y[:, j] for j, o in enumerate(mf.outputs)},
             yhat={o: yp[:, j] for j, o in enumerate(mf.outputs)}, x0=x0, single=False,
-            units=diags.get("units")).to_json() for p, yp in zip(preps, g.predictions)]
+            units=diags.get("units")).to_json() for p, yp in zip(preps, predictions)]
         inputs = file_hashes(self.path, *sorted({r.path for r in recs})) + (
             [] if mf.path.startswith(_bundled_dir()) else file_hashes(mf.path))
         return Validation(json_safe(diags), figs, warns, inputs, command, notes)

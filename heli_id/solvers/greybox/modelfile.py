@@ -50,6 +50,17 @@ def spread_weights(preps) -> np.ndarray:
     return 1.0 / np.maximum(spread, 1e-12)
 
 
+def held_out_weights(prep) -> np.ndarray:
+    """The output weights of a held-out record's initial-state estimate (``fit greybox
+    --validate`` and ``heli-id validate`` alike): 1/standard deviation of each output over
+    that record alone. Weighted so, the criterion Σ_i ‖ŷ_i − y_i‖²/(n·var y_i) is Σ_i (1 −
+    fit_i/100)², the very fit % the record is scored by: the estimate serves the score. And
+    it depends on the file and the parameters only, not on the record or the weights they
+    were fitted with (the fit's spread, unit or noise weights; ``validate`` has only the
+    file), so two parameter sets, or the two commands, score one record by one rule."""
+    return spread_weights([prep])
+
+
 def residual_weights(preps, predictions) -> np.ndarray:
     """1/σ per output from the simulation residuals (the noise levels' ML estimates)."""
     res = np.vstack([p.Y - yp for p, yp in zip(preps, predictions)])
