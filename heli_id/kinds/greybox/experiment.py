@@ -34,8 +34,7 @@ estimates them all (started from the measured outputs); data holds the states me
 outputs at their first values and estimates the rest. --fix NAME holds a parameter at its
 value; --params files give values (and standard errors, propagated into the fitted ones when
 held fixed). --validate FILE simulates the fitted model on another record (its initial states
-treated as in the fit, an estimate weighting the outputs by that record's own spread, as
-``heli-id validate`` does) and reports the fit % per output there.
+treated as in the fit, by ``validate``'s rule) and reports the fit % per output there.
 
 A closed-loop log of an unstable or integrating axis (a Quanser in flight) drifts away from
 any free-run simulation: the controller holds the rig against disturbances the model does
@@ -49,10 +48,11 @@ are in the diagnostics as stderr_white); strong disturbances still leave a bias 
 cent (a prediction-error fit with a noise model would remove it). Fit % is then of the predictions,
 and --validate predicts the validation record piece by piece too.
 
-Standard errors of a simulation fit (no --horizon): s²·(JᵀJ)⁻¹ when every output's residuals
-pass the whiteness test; otherwise the Newey-West sandwich over the residuals' correlation
-length (each record apart, the outputs of one sample one score; the held parameters' part
-added), the white-noise ones kept as ``diagnostics.stderr_white``.
+Standard errors of a simulation fit (no --horizon): one residual variance per output (a pooled
+s² would give the outputs weighted least the others' noise), the white-noise covariance when
+every output's residuals pass the whiteness test; otherwise the Newey-West sandwich over the
+residuals' correlation length (each record apart, the outputs of one sample one score; the
+held parameters' part added), the white-noise ones kept as ``diagnostics.stderr_white``.
 """
 
 from __future__ import annotations
@@ -67,8 +67,7 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
 from heli_id.kinds.validating import (record_figure, validate_options,
                                       validation_inputs, x0_mode)
 from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, held_out_weights,
-                                               residual_weights, simulate_model,
-                                               spread_weights)
+                                               residual_weights, simulate_model, spread_weights)
 from heli_id.solvers.metrics import fit_percent
 from heli_id.solvers.residuals import Trace, check_simulation
 from heli_id.solvers.validation_records import carry_over_warnings, validation_record
@@ -505,10 +504,8 @@ def model_record(model) -> dict:
 def validate_greybox_record(model, values, vrec, mode: str, x0_fit,
                             horizon: float | None = None):
     """The model with ``values`` simulated on one validation record, its initial states by
-    ``mode`` (zero, estimate, data as in the fit; fit: ``x0_fit``, held), an estimate with
-    the outputs weighted by the record's own spread (:func:`held_out_weights`, the rule of
-    ``heli-id validate`` too): the record's ValidationRecord and (prepared record,
-    predictions)."""
+    ``mode`` (zero, estimate, data as in the fit; fit: ``x0_fit``, held; an estimate by
+    ``validate``'s rule, :func:`held_out_weights`): its ValidationRecord and (prep, ŷ)."""
     from heli_id.models.modelfile import prepare
 
     p = [values[k] for k in model.parameters]
