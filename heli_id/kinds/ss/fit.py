@@ -9,6 +9,7 @@ n(m + l) + [lm] + [nl] + x₀'s and offsets: the free parameters a minimal model
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,6 +68,36 @@ def records_fit(records, yhat) -> list[float]:
     r = np.vstack([y - yh for (_, y), yh in zip(records, yhat)])
     d = np.vstack([y - y.mean(axis=0) for _, y in records])
     return fit_percent_columns(r, d).tolist()
+
+
+#: glibc's malloc: blocks above this size are mapped from the system one by one, and freed
+#: heap beyond the trim size is given back; both raised for a fit (:func:`keep_heap`)
+HEAP_MMAP_BYTES = 64 << 20
+HEAP_TRIM_BYTES = 256 << 20
+_heap_kept: list = []
+
+
+def keep_heap() -> None:
+    """Once per process (Linux): every iteration of a refinement allocates the same
+    megabyte-sized temporaries (the Jacobian, the sensitivities); by default glibc maps each
+    from the system afresh and gives it back when freed, and the page faults of touching it
+    again cost as much as the arithmetic (the 2-DOF pitch log: 100 000 faults, 0.3 s of
+    system time, against 10 000). Raised thresholds keep up to HEAP_TRIM_BYTES of freed heap
+    for reuse. Elsewhere, or without glibc's mallopt, nothing changes."""
+    if _heap_kept:
+        return
+    _heap_kept.append(True)
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    mallopt(-3, HEAP_MMAP_BYTES)          # M_MMAP_THRESHOLD (malloc.h)
+    mallopt(-1, HEAP_TRIM_BYTES)          # M_TRIM_THRESHOLD
 
 
 def _single_thread():
@@ -129,6 +160,7 @@ def fit_ss(records, orders, *, names_in, names_out, units, max_iter: int = 200,
     halves (:mod:`heli_id.kinds.ss.structure`), else per-output."""
     if structure not in STRUCTURES:
         raise ValueError(f"structure {structure!r}: one of {', '.join(STRUCTURES)}")
+    keep_heap()
     with _single_thread():
         m, l = records[0][0].shape[1], records[0][1].shape[1]
         setup = dict(setup, m=m, l=l)
