@@ -86,14 +86,13 @@ def _step(J, r, mu, free, x, lower, upper, F: ScaledSVD | None = None, pressed=N
     """The damped step on the free variables; a variable it would carry across a bound is
     moved halfway to the bound (onto it when already close, or when the previous step
     pressed it against that bound too: ``pressed``, with ``levenberg_marquardt(land=True)``)
-    and held there, and the rest re-solved,
-    until none crosses. Halfway: one wild early step must not pin a parameter to its bound,
-    where the gradient may then hold it; onto it the second time: an optimum on the bound (an
-    integrator, a stability limit) is reached in two steps, not approached by halves (forty
-    iterations to 1e-12 of a bound at 0). ``F``: the SVD of J's free columns made for r, when
-    the caller has it (the same for every trial step of one iteration: on a tall J it costs
-    far more than the step). Returns the step and the variables it pressed against a
-    bound."""
+    and held there, and the rest re-solved, until none crosses. Halfway: one wild early step
+    must not pin a parameter to its bound, where the gradient may then hold it; onto it the
+    second time: an optimum on the bound (an integrator, a stability limit) is reached in two
+    steps, not approached by halves (forty iterations to 1e-12 of a bound at 0). ``F``: the
+    SVD of J's free columns made for r, when the caller has it (the same for every trial step
+    of one iteration: on a tall J it costs far more than the step). Returns the step and the
+    variables it pressed against a bound."""
     s = np.zeros(J.shape[1])
     free = free.copy()
     hit = np.zeros(J.shape[1], bool)

@@ -311,7 +311,7 @@ def _snap(S: Setup, canon: Canonical, theta: np.ndarray, records):
 def _integrators_snapped(res, unpack, S: Setup, canon: Canonical, records, weights,
                          max_iter: int, lo, hi, crawl: bool):
     """A refinement that ends short of converging while a mode creeps towards the origin
-    (a real pole, or a pair's slow root −a0/a1, slower than SNAP per record length): over
+    (a real pole, or a pair's slower root, slower than SNAP per record length): over
     the record that mode is an integrator whose x0 and the output offset (or a slow x0 and
     its decay) trade along a valley the data close only at infinity. The mode is put on the
     bound at 0 (an integrator, in the stable form's closed half plane) and the refinement run

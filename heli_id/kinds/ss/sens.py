@@ -15,7 +15,8 @@ its derivative along [[∂A, ∂B], [0, 0]] is the Fréchet derivative of the ex
 one sensitivity recursion per parameter that moves the state (the others enter ŷ directly),
 all of them one recursion of A_d with a column per parameter, run by the compiled loop of
 :mod:`heli_id.solvers.recursion` (a column at a time by the blocked matrix products without a
-compiler). The prediction-error fit differentiates its predictor the same way: x_(k+1) = (A_d − K C) x_k + [B_d − K D, K]·[u_k; y_k − y₀], ŷ_k = C x_k + D u_k + y₀.
+compiler). The prediction-error fit differentiates its predictor the same way:
+x_(k+1) = (A_d − K C) x_k + [B_d − K D, K]·[u_k; y_k − y₀], ŷ_k = C x_k + D u_k + y₀.
 The Jacobian is that of the residuals to rounding, where finite differences lose half the
 digits and cost a simulation per parameter.
 """
