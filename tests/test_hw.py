@@ -209,6 +209,10 @@ def test_cli_fit_validate_simulate_round_trip(fitted):
     (lambda t: t.replace("[parameters.den_2]", "[parameters.den_9]"), "den_2"),
     (lambda t: t.replace('unit = "V"', 'unit = "mV"', 1), "unit"),
     (lambda t: t.replace("poles = 2", "poles = 0"), "poles"),
+    # the structure's own entries: typed, bounded, their choices checked (no traceback, no
+    # build of a 10⁸-term map)
+    (lambda t: re.sub(r"order = 0\b", "order = 100000000", t, count=1), "order"),
+    (lambda t: re.sub(r"\noffset = (true|false)\n", '\noffset = "no"\n', t), "offset"),
 ])
 def test_a_bad_hw_parameter_file_is_refused_in_one_line(fitted, tmp_path, edit, key):
     d, _ = fitted
@@ -289,3 +293,22 @@ def test_datasets_generate_writes_the_virtual_rig_with_its_truth(tmp_path):
 
     est = pd.read_csv(tmp_path / "hw_estimation.csv", comment="#")
     assert np.allclose(est["y [rad]"], virtual.record(4)["y"], atol=1e-6)
+
+
+def test_the_lab_report_lists_every_parameter_of_an_hw_file(fitted, monkeypatch):
+    """heli-id report's page of an hw file holds all the fit's parameters (the offset too,
+    which a structure guessed from no data would drop)."""
+    import heli_id.report.document as document
+    from heli_id.io.params import read_params
+    from heli_id.workflows.lab_report import file_documents
+
+    d, _ = fitted
+    seen = {}
+    real = document.facts_document
+
+    def recorded(facts, *a, **k):
+        seen.update(facts.parameters)
+        return real(facts, *a, **k)
+    monkeypatch.setattr(document, "facts_document", recorded)
+    file_documents(str(d / "hw.toml"))
+    assert set(seen) == set(read_params(d / "hw.toml").parameters)

@@ -116,6 +116,24 @@ def test_rig_file_validates_the_same_both_ways(runner):
     assert {"y_elev", "y_azim"} <= set(sim)
 
 
+def test_a_fit_with_a_truth_file_as_params_is_the_fits_model(runner, tmp_path):
+    """fit tf --params truth.toml carries the virtual rig's values into its file: the file is
+    still the tf model (validate checks the fitted tf, not the CE150 model); a rig's merged
+    file from a rig experiment's run stays the rig's."""
+    out = tmp_path / "tf_up.toml"
+    res = runner.invoke(cli, ["fit", "tf", str(DATA / "arx_prbs.csv"), "--params",
+                              str(DATA / "truth.toml"), "--poles", "2", "--zeros", "0",
+                              "-o", str(out), "--no-report"])
+    assert res.exit_code == 0, res.output
+    assert api.load(out).kind == "tf"
+    rig = tmp_path / "motor.toml"
+    res = runner.invoke(cli, ["fit", "motor-static", str(DATA / "motor_static.csv"),
+                              "--params", str(DATA / "truth.toml"), "-o", str(rig),
+                              "--no-report"])
+    assert res.exit_code == 0, res.output
+    assert api.load(rig).kind == "rig"
+
+
 def test_the_simulated_linear_model_is_the_validated_one(files):
     """simulate from rest equals validate's simulation from rest (the same stored model)."""
     log = load_records(str(DATA / "arx_prbs_validation.csv"))[0]

@@ -8,12 +8,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from heli_id.kinds.ss import logm, zoh
-from heli_id.kinds.ss import subspace as sub
+from heli_id.kinds.ss import zoh
+from heli_id.solvers.matfun import logm
 from heli_id.kinds.ss.fit import fit_ss
 from heli_id.solvers import recursion
 from heli_id.solvers.lm import levenberg_marquardt
-from test_ss_structure import assert_poles_hold
+from test_ss_structure import assert_poles_hold, steps_record
 
 
 def test_an_optimum_on_a_bound_is_reached_in_a_few_steps():
@@ -95,17 +95,7 @@ def test_a_long_record_is_searched_on_its_head_and_polished_on_all_of_it():
     B = np.array([[0.0, 0.0], [1.2, -0.4], [0.5, 0.9], [1.5, -1.0]])
     C = np.array([[1.0, 0, 0.6, 0], [0.3, 0, 0, 1.0]])
     Ts, N = 0.01, 40_000
-    rng = np.random.default_rng(8)
-    u = np.zeros((N, 2))
-    for j in range(2):
-        k = 0
-        while k < N:
-            span = int(rng.uniform(0.5, 3) / Ts)
-            u[k:k + span, j] = rng.uniform(-1, 1)
-            k += span
-    Ad, Bd = zoh(A, B, Ts)
-    y = sub.simulate(sub.Discrete(Ad, Bd, C, np.zeros((2, 2))), u)
-    y = y + 0.02 * y.std(axis=0) * rng.standard_normal(y.shape)
+    u, y = steps_record(A, B, C, Ts, N, np.random.default_rng(8), span=(0.5, 3.0))
     f = fit_ss([(u, y)], [4], names_in=["u1", "u2"], names_out=["y1", "y2"],
                units=(["V", "V"], ["rad", "rad"]), Ts=Ts, continuous=True, pem=False, x0=True,
                offset=False, direct=False)

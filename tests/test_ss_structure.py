@@ -38,6 +38,22 @@ def test_split_order_is_even_and_gives_the_odd_state_where_it_helps():
     assert split_order(7, [2.0, 0.1, 0.5]) == [3, 2, 2]
 
 
+def steps_record(A, B, C, Ts: float, N: int, rng, span=(1.0, 4.0), levels=None):
+    """A record of ẋ = Ax + Bu, y = Cx (exact ZOH) driven by held random steps (each held
+    ``span`` seconds, its level drawn from ``levels``, else uniform in ±1), from rest, noise
+    2 % of each output's spread: (u, y)."""
+    u = np.zeros((N, B.shape[1]))
+    for j in range(B.shape[1]):
+        k = 0
+        while k < N:
+            held = int(rng.uniform(*span) / Ts)
+            u[k:k + held, j] = rng.choice(levels) if levels is not None else rng.uniform(-1, 1)
+            k += held
+    Ad, Bd = zoh(A, B, Ts)
+    y = sub.simulate(sub.Discrete(Ad, Bd, C, np.zeros((C.shape[0], B.shape[1]))), u)
+    return u, y + 0.02 * y.std(axis=0) * rng.standard_normal(y.shape)
+
+
 def _decoupled_record(seed: int, N: int = 3000, Ts: float = 0.05):
     """Output 1 a damped pendulum (ωn 1.5 rad/s, ζ 0.3), output 2 an integrator behind a lag
     (−0.8 1/s), both driven by both inputs (steps held 1–4 s), noise 2 % of each output."""
@@ -46,17 +62,7 @@ def _decoupled_record(seed: int, N: int = 3000, Ts: float = 0.05):
     A[2, 3], A[3, 3] = 1.0, -0.8
     B = np.array([[0.0, 0.0], [1.2, -0.4], [0.0, 0.0], [0.3, 0.9]])
     C = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
-    rng = np.random.default_rng(seed)
-    u = np.zeros((N, 2))
-    for j in range(2):
-        k = 0
-        while k < N:
-            span = int(rng.uniform(1, 4) / Ts)
-            u[k:k + span, j] = rng.choice([-1.0, 1.0])
-            k += span
-    Ad, Bd = zoh(A, B, Ts)
-    y = sub.simulate(sub.Discrete(Ad, Bd, C, np.zeros((2, 2))), u)
-    y = y + 0.02 * y.std(axis=0) * rng.standard_normal(y.shape)
+    u, y = steps_record(A, B, C, Ts, N, np.random.default_rng(seed), levels=[-1.0, 1.0])
     return A, u, y, Ts
 
 

@@ -10,7 +10,8 @@ subclass. Adding a kind is adding its package: :func:`names` lists the packages 
 
 What a parameter file is a model of (:func:`kind_of`) is what it records: the kind of its
 last model fit (the fit's provenance entry names it, ``experiment = "tf"``), else — or when
-the file also holds parameters a rig experiment identified: a rig's merged file that kept a
+the file also holds parameters a rig experiment identified (not values a fit carried over
+from its ``--params``, such as a virtual rig's truth): a rig's merged file that kept a
 channel's fit — a rig's file (``rig``), or a grey-box model when a model file is named
 (``--model``).
 """
@@ -53,8 +54,11 @@ def kind_of(params, model: str | None = None) -> str:
     kind = str(prov["experiment"])
     # a rig's merged file may hold a model fit of one of its channels (a batch's arx run):
     # it is the rig's, unless the fit is a grey-box model's (whose file keeps the upstream
-    # parameters it used)
-    if kind != "greybox" and any(p.experiment and p.experiment not in kinds
+    # parameters it used). Parameters a rig experiment identified mark it; those a fit
+    # carried over from a --params file of values (a virtual rig's truth) do not
+    from heli_id.experiments import REGISTRY
+
+    if kind != "greybox" and any(p.experiment in REGISTRY and REGISTRY[p.experiment].rig
                                  for p in params.parameters.values()):
         return "rig"
     return kind

@@ -77,13 +77,16 @@ def file_documents(path: str) -> list[tuple[str, object]]:
     if not provs:
         raise InputError(f"{path}: records no experiment ([[provenance]]): not a parameter "
                          "file a fit wrote")
+    from heli_id.kinds import fitted_kinds
+
+    models = fitted_kinds()         # a model fit's parameters are all its own
     out = []
     for prov in provs:
         exp = str(prov["experiment"])
         keys = given_keys(exp, prov.get("options") or {})
         own = {k: p for k, p in ps.parameters.items()
                if (p.experiment == exp or p.experiment == f"{exp} (fixed)")
-               and (keys is None or k in keys or exp in ("tf", "arx", "ss", "greybox"))}
+               and (keys is None or k in keys or exp in models)}
         facts = Facts(experiment=exp, parameters=own,
                       matrices=ps.matrices if len(provs) == 1 else {},
                       diagnostics=prov.get("diagnostics") or {},

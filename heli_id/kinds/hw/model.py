@@ -205,8 +205,9 @@ class HWModel:
 
     def matrices(self) -> dict[str, dict[str, Any]]:
         yu = self.units.get(self.structure.output, "1")
-        return {"den": {"value": self.den.tolist(), "unit": "1"},
-                "num": {"value": [b.tolist() for b in self.num], "unit": "1"},
+        return {"den": {"value": self.den.tolist(), "unit": "see the den_* parameters"},
+                "num": {"value": [b.tolist() for b in self.num],
+                        "unit": "see the num_* parameters"},
                 "x0": {"value": np.atleast_2d(self.x0).tolist() if self.x0.size else
                        [[0.0] * self.structure.N], "unit": yu}}
 
@@ -216,12 +217,6 @@ class HWModel:
                 "diagnostics": {**self.diagnostics, "hw": self.structure_doc()}}
         return ParameterSet(dict(self.parameters), self.matrices(),
                             provenance=[prov]).to_dict()
-
-    def write(self, path: str | os.PathLike) -> None:
-        from heli_id.io.atomic import write_text
-        import tomli_w
-
-        write_text(path, tomli_w.dumps(self.to_params()))
 
     @classmethod
     def from_params(cls, src) -> "HWModel":
@@ -266,6 +261,15 @@ def _need(d: Mapping, key: str, typ, path: str, where: str):
     return v
 
 
+def _opt(d: Mapping, key: str, typ, default, path: str, where: str):
+    """``d[key]`` checked as :func:`_need` does, or ``default`` where the file has none."""
+    return default if d.get(key) is None else _need(d, key, typ, path, where)
+
+
+#: the largest linear block and map order a file may record (as ``fit tf --poles``)
+MAX_ORDER = 20
+
+
 def _map_spec(d: Any, path: str, where: str) -> maps.MapSpec:
     if not isinstance(d, Mapping):
         raise InputError(f"{path}: {where} is not a table of the map's kind and constants")
@@ -273,9 +277,14 @@ def _map_spec(d: Any, path: str, where: str) -> maps.MapSpec:
     if kind not in maps.KINDS:
         raise InputError(f"{path}: {where}.kind '{kind}': not a map (choose "
                          f"{', '.join(maps.KINDS)})")
-    order = int(d.get("order", 0) or 0)
-    breaks = tuple(float(b) for b in d.get("breaks", ()) or ())
-    scale = float(d.get("scale", 1.0))
+    order = _opt(d, "order", int, 0, path, where)
+    if not 0 <= order <= MAX_ORDER:
+        raise InputError(f"{path}: {where}.order {order}: a map's order is 0 … {MAX_ORDER}")
+    breaks = _opt(d, "breaks", list, [], path, where)
+    if not all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in breaks):
+        raise InputError(f"{path}: {where}.breaks {breaks!r}: numbers expected")
+    breaks = tuple(float(b) for b in breaks)
+    scale = float(_opt(d, "scale", (int, float), 1.0, path, where))
     if kind == "pwlinear" and (len(breaks) != order or order < 2 or np.any(np.diff(breaks) <= 0)):
         raise InputError(f"{path}: {where}.breaks: {order} increasing break points expected")
     if not (math.isfinite(scale) and scale != 0) or not all(map(math.isfinite, breaks)):
@@ -297,19 +306,23 @@ def read_structure(doc: Mapping, path: str) -> tuple[E.Structure, float, dict[st
         raise InputError(f"{path}: {where}.time '{time}': continuous or discrete")
     N, M = _need(doc, "poles", int, path, where), _need(doc, "zeros", int, path, where)
     T = float(_need(doc, "sample_time_s", (int, float), path, where))
-    if N < 1 or not 0 <= M < N + (time == "discrete") or not (math.isfinite(T) and T > 0):
+    if not 1 <= N <= MAX_ORDER or not 0 <= M < N + (time == "discrete") or not (
+            math.isfinite(T) and T > 0):
         raise InputError(f"{path}: {where}: poles {N}, zeros {M}, sample time {T} s are not "
                          "a valid linear block")
-    delay = float(doc.get("delay_s", 0.0) or 0.0)
+    delay = float(_opt(doc, "delay_s", (int, float), 0.0, path, where))
     if not (math.isfinite(delay) and delay >= 0):
         raise InputError(f"{path}: {where}.delay_s {delay!r}: a delay is finite and ≥ 0")
     s = E.Structure(tuple(str(u) for u in inputs), str(_need(doc, "output", str, path, where)),
                     tuple(_map_spec(m, path, f"{where}.input_maps[{k}]") for k, m in
                           enumerate(ims)),
                     _map_spec(doc.get("output_map"), path, f"{where}.output_map"), time, N, M,
-                    T, x0=str(doc.get("x0", "zero")), offset=bool(doc.get("offset", False)),
-                    delay_free=bool(doc.get("delay_estimated", False)))
-    units = {str(k): str(v) for k, v in (doc.get("units") or {}).items()}
+                    T, x0=_opt(doc, "x0", str, "zero", path, where),
+                    offset=_opt(doc, "offset", bool, False, path, where),
+                    delay_free=_opt(doc, "delay_estimated", bool, False, path, where))
+    if s.x0 not in ("zero", "estimate"):
+        raise InputError(f"{path}: {where}.x0 '{s.x0}': zero or estimate")
+    units = {str(k): str(v) for k, v in _opt(doc, "units", dict, {}, path, where).items()}
     return s, delay, units
 
 

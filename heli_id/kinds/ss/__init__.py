@@ -34,7 +34,7 @@ import numpy as np
 
 from heli_id.solvers.jacobian import fd_jacobian
 from heli_id.kinds.ss import sens
-from heli_id.kinds.ss.sens import expm
+from heli_id.solvers.matfun import expm_small as expm, logm
 from heli_id.kinds.ss import subspace as sub
 from heli_id.solvers.lm import levenberg_marquardt
 
@@ -94,41 +94,6 @@ def d2c(Ad: np.ndarray, Bd: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarra
     M[:n, :n], M[:n, n:] = Ad, Bd
     L = np.real(logm(M)) / T
     return L[:n, :n], L[:n, n:]
-
-
-def logm(M: np.ndarray) -> np.ndarray:
-    """The principal matrix logarithm by inverse scaling and squaring, in numpy: square roots
-    (Denman–Beavers) until ‖X − I‖₁ ≤ ¼, then the series of log(I + E) to rounding, times 2^s
-    (Higham, *Functions of Matrices*, §11.5: the few-state matrices of a subspace start, an
-    integrator's Jordan block included, without scipy.linalg's import). A matrix with an
-    eigenvalue on the closed negative real axis (no real logarithm) goes to scipy's."""
-    M = np.asarray(M, float)
-    n = M.shape[0]
-    lam = np.linalg.eigvals(M)
-    if np.any((np.abs(lam.imag) <= 1e-12 * np.maximum(np.abs(lam), 1e-300)) & (lam.real <= 0)):
-        from scipy.linalg import logm as scipy_logm
-
-        return scipy_logm(M)
-    I = np.eye(n)
-    X, s = M.copy(), 0
-    while np.max(np.sum(np.abs(X - I), axis=0)) > 0.25 and s < 60:
-        Y, Z = X, I
-        for _ in range(100):
-            Yn, Zn = 0.5 * (Y + np.linalg.inv(Z)), 0.5 * (Z + np.linalg.inv(Y))
-            done = np.max(np.abs(Yn - Y)) <= 1e-15 * max(1.0, np.max(np.abs(Yn)))
-            Y, Z = Yn, Zn
-            if done:
-                break
-        X, s = Y, s + 1
-    E = X - I
-    L, P = np.zeros_like(E), I
-    for k in range(1, 60):
-        P = P @ E
-        term = ((-1) ** (k + 1) / k) * P
-        L += term
-        if np.max(np.abs(term)) <= 1e-17 * max(1.0, np.max(np.abs(L))):
-            break
-    return L * 2.0 ** s
 
 
 # ------------------------------------------------------------------ predictions

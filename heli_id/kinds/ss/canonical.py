@@ -261,11 +261,16 @@ def stability_bounds(S: Setup, canon: Canonical, size: int):
 
 
 def refine_canonical(model: Model, records, max_iter: int = 100, weights=None,
-                     own: bool = False, crawl: bool = False):
+                     own: bool = False, crawl: bool = False, canon: Canonical | None = None):
     """The model in the canonical form, polished there; (model, structure, LM result).
     ``own``: each mode kept to its reference output (:class:`Canonical`); ``crawl``: see
-    :func:`heli_id.kinds.ss.minimise`."""
-    modal, canon = to_modal(model)
+    :func:`heli_id.kinds.ss.minimise`; ``canon``: the form ``model`` is in already (a
+    refined model, or one made from it): its blocks kept as they are, where a second
+    :func:`to_modal` could pair its poles otherwise, or fail on a pole two blocks share."""
+    if canon is None:
+        modal, canon = to_modal(model)
+    else:
+        modal = model
     canon = Canonical(canon.blocks, own)
     S, nrec = model.setup, len(records)
 

@@ -18,6 +18,7 @@ from heli_id.solvers.metrics import fit_percent_columns
 from heli_id.kinds import ss
 from heli_id.kinds.ss import structure as st
 from heli_id.kinds.ss import subspace as sub
+from heli_id.solvers.matfun import block_diag
 from heli_id.solvers.result import FitResult, build_result
 
 
@@ -284,7 +285,9 @@ def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup)
         base = n // l
         if any(base not in p or (n % l and base + 1 not in p) for p in per):
             continue
-        gains = [_ssr_log(p[base]) - _ssr_log(p[base + 1]) if n % l else 0.0 for p in per]
+        # ln SSR drop per output of one more state (ln (1 − fit)² up to a constant)
+        gains = [st.cost_of([p[base][2]]) - st.cost_of([p[base + 1][2]]) if n % l else 0.0
+                 for p in per]
         ks = split_order(n, gains)
         parts = [per[i][k] for i, k in enumerate(ks)]
         model = block_model([p[0] for p in parts], ss.Setup(n=n, **setup))
@@ -300,16 +303,12 @@ def fit_per_output(records, orders, names_in, names_out, units, max_iter, setup)
     _, model, parts = best
     status = next((p[1] for p in parts if p[1] != "converged"), "converged")
     w = output_weights(model, records)
-    out = polish(model, records, sv, trials, names_in, names_out, units, status, w, own=True)
+    model, canon = own_form(model, [p[0] for p in parts])
+    out = polish(model, records, sv, trials, names_in, names_out, units, status, w, own=True,
+                 canon=canon)
     out.structure = "per-output"
     mark_chosen(trials, out)
     return out
-
-
-def _ssr_log(part) -> float:
-    """ln SSR of a one-output part (model, status, fit %) up to a constant of its output:
-    ln (1 − fit)²."""
-    return float(2 * np.log(max(1 - part[2] / 100, 1e-150)))
 
 
 def _bic_per_output(records, model: ss.Model) -> float:
@@ -323,14 +322,28 @@ def _bic_per_output(records, model: ss.Model) -> float:
     return float(np.sum(N * np.log(ssr / N)) + p * np.log(N * l))
 
 
-def block_diag(*blocks: np.ndarray) -> np.ndarray:
-    """The matrices on the diagonal of one (scipy.linalg.block_diag without its import)."""
-    rows, cols = sum(b.shape[0] for b in blocks), sum(b.shape[1] for b in blocks)
-    out, r, c = np.zeros((rows, cols)), 0, 0
-    for b in blocks:
-        out[r:r + b.shape[0], c:c + b.shape[1]] = b
-        r, c = r + b.shape[0], c + b.shape[1]
-    return out
+def own_form(model: ss.Model, parts: list[ss.Model]):
+    """The per-output model in the canonical form, each output's part brought there on its
+    own (its blocks seen by that output): (model, form). Brought there jointly, two outputs'
+    equal poles (an integrator in each) would leave the form's subspaces undetermined; where
+    a part does not go, the joint model and no form (polish finds it)."""
+    try:
+        done = [ss.to_modal(m) for m in parts]
+    except np.linalg.LinAlgError:
+        return model, None
+    blocks = [(size, i) for i, (_, c) in enumerate(done) for size, _ in c.blocks]
+    joined = block_model([m for m, _ in done], model.setup)
+    # the blocks slowest first, as to_modal orders them (the states' names follow)
+    starts = np.cumsum([0] + [size for size, _ in blocks])
+    slowest = [np.min(np.abs(np.linalg.eigvals(joined.A[a:a + size, a:a + size])))
+               for a, (size, _) in zip(starts, blocks)]
+    order = sorted(range(len(blocks)), key=lambda b: slowest[b])
+    idx = np.concatenate([np.arange(starts[b], starts[b] + blocks[b][0]) for b in order])
+    m = joined
+    joined = ss.Model(setup=m.setup, A=m.A[np.ix_(idx, idx)], B=m.B[idx], C=m.C[:, idx],
+                      D=m.D, K=None if m.K is None else m.K[idx], x0=[x[idx] for x in m.x0],
+                      offset=m.offset)
+    return joined, ss.Canonical(tuple(blocks[b] for b in order), own=True)
 
 
 def block_model(models: list[ss.Model], S: ss.Setup) -> ss.Model:
@@ -485,13 +498,15 @@ def _start_at_rate(basis, n, q, records, setup) -> ss.Model | None:
 
 
 def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, status,
-           weights=None, own: bool = False, iters: int | None = None) -> SSFit:
+           weights=None, own: bool = False, iters: int | None = None,
+           canon: ss.Canonical | None = None) -> SSFit:
     """The canonical form's optimum, its covariance, poles and gains with their errors
     (``weights``: per output, 1/σ: the covariance is then that of the weighted fit;
-    ``own``: the per-output structure)."""
+    ``own``: the per-output structure; ``canon``: the form ``model`` is in already)."""
     S = model.setup
     nrec = len(records)
-    cm, canon, lm = ss.refine_canonical(model, records, iters or POLISH_ITER, weights, own=own)
+    cm, canon, lm = ss.refine_canonical(model, records, iters or POLISH_ITER, weights, own=own,
+                                        canon=canon)
     names = ss.canonical_names(S, canon, nrec, names_in, names_out)
     p_units = canonical_units(S, canon, nrec, *units)
     fit = ss.covariance_of(build_result, names, p_units, lm.x, lm.residual, lm.jacobian,

@@ -7,7 +7,8 @@ and y₀ is a constant plus a linear combination of the θ_k. The derivatives �
 
 A continuous model is discretised by the exact zero-order hold, expm([[A, B], [0, 0]]·Ts);
 its derivative along [[∂A, ∂B], [0, 0]] is the Fréchet derivative of the exponential
-(Van Loan 1978: one exponential of a block-triangular matrix, :func:`zoh_derivatives`). Along the record
+(Van Loan 1978: the exponential of a block-triangular matrix, :func:`zoh_derivatives`).
+Along the record
 
     x₀ = x0,        x_(k+1) = A_d x_k + B_d u_k,              ŷ_k = C x_k + D u_k + y₀
     s₀ = ∂x0/∂θ,    s_(k+1) = A_d s_k + ∂A_d x_k + ∂B_d u_k,    ∂ŷ_k = ∂C x_k + C s_k + ∂D u_k + ∂y₀
@@ -27,6 +28,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from heli_id.solvers.matfun import expm_small as expm
 from heli_id.solvers.recursion import state_recursion, state_recursion_cols
 
 
@@ -57,55 +59,33 @@ def basis(unpack: Callable, p: int) -> Basis:
                  offset=d(lambda m: np.zeros(m.C.shape[0]) if m.offset is None else m.offset))
 
 
-def expm(M: np.ndarray) -> np.ndarray:
-    """The matrix exponential by scaling and squaring with the (6, 6) Padé approximant
-    (Golub & Van Loan, *Matrix Computations*, Alg. 9.3.1: relative error under 4e-16 once
-    ‖M/2^j‖∞ ≤ ½), in numpy: on the few-state matrices of a fit ten times faster than
-    :func:`scipy.linalg.expm`'s general machinery."""
-    M = np.asarray(M, float)
-    norm = float(np.max(np.sum(np.abs(M), axis=1), initial=0.0))
-    if not np.isfinite(norm):
-        return np.full_like(M, np.nan)
-    j = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0 else 0
-    X = M / 2.0 ** j
-    I = np.eye(M.shape[0])
-    Num, Den, P, c, q = I.copy(), I.copy(), I.copy(), 1.0, 6
-    for k in range(1, q + 1):
-        c *= (q - k + 1) / ((2 * q - k + 1) * k)
-        P = X @ P
-        Num += c * P
-        Den += (-c if k % 2 else c) * P
-    F = np.linalg.solve(Den, Num)
-    for _ in range(j):
-        F = F @ F
-    return F
-
-
 def zoh_derivatives(A, B, dA, dB, T: float):
     """(A_d, B_d, ∂A_d, ∂B_d) of the exact ZOH at T along every (∂A_k, ∂B_k). A direction
-    in B alone gives ∂B_d = Γ·∂B (Γ = ∫₀ᵀ e^(Aτ) dτ); the others are the Fréchet derivatives
-    of expm(M·T), M = [[A, B], [0, 0]], all from one exponential of the block-triangular
-    [[M, E_1 … E_q], [0, diag(M … M)]]·T (its first block row: e^(MT), L(M, E_1), …)."""
+    in B alone gives ∂B_d = Γ·∂B (Γ = ∫₀ᵀ e^(Aτ) dτ, from the exponential of [[A, I], [0, 0]]·T);
+    the others are the Fréchet derivatives of expm(M·T), M = [[A, B], [0, 0]], each the
+    top-right block of the exponential of [[M, E_k], [0, M]]·T (Van Loan 1978): one small
+    exponential per direction, not one of all of them stacked (whose size, and cost, grows
+    with the square of the directions)."""
     n, m = B.shape
     p = dA.shape[0]
     touch_a = np.flatnonzero(np.any(dA.reshape(p, -1), axis=1))
     k_b = np.setdiff1d(np.flatnonzero(np.any(dB.reshape(p, -1), axis=1)), touch_a)
     d = n + m
-    q = touch_a.size
-    X = np.zeros((d * (q + 1) + n, d * (q + 1) + n))
-    X[:n, :n], X[:n, n:d] = A, B
-    X[:n, d * (q + 1):] = np.eye(n)                # Γ beside e^(AT): [[A, I], [0, 0]]
-    for j, k in enumerate(touch_a):
-        c = d * (j + 1)
-        X[:n, c:c + n], X[:n, c + n:c + d] = dA[k], dB[k]
-        X[c:c + n, c:c + n], X[c:c + n, c + n:c + d] = A, B
-    E = expm(X * T)
-    Ad, Bd, Gam = E[:n, :n], E[:n, n:d], E[:n, d * (q + 1):]
+    M = np.zeros((d, d))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * T)
+    Ad, Bd = E[:n, :n], E[:n, n:]
     dAd, dBd = np.zeros((p, n, n)), np.zeros((p, n, m))
-    for j, k in enumerate(touch_a):
-        c = d * (j + 1)
-        dAd[k], dBd[k] = E[:n, c:c + n], E[:n, c + n:c + d]
+    X = np.zeros((2 * d, 2 * d))
+    X[:d, :d] = X[d:, d:] = M
+    for k in touch_a:
+        X[:n, d:d + n], X[:n, d + n:] = dA[k], dB[k]
+        F = expm(X * T)
+        dAd[k], dBd[k] = F[:n, d:d + n], F[:n, d + n:]
     if k_b.size:
+        G = np.zeros((2 * n, 2 * n))
+        G[:n, :n], G[:n, n:] = A, np.eye(n)
+        Gam = expm(G * T)[:n, n:]
         dBd[k_b] = Gam @ dB[k_b]
     return Ad, Bd, dAd, dBd
 

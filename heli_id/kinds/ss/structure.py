@@ -103,7 +103,8 @@ def halves(model: ss.Model, records):
 def holds_in_halves(joint, records, refit) -> tuple[list[list[str]], str]:
     """The shared groups of ``joint`` (an SSFit of the coupled form) that stand at ≥ 3
     standard errors in a refit on each half of the records, within 3 standard errors (the
-    half's) of the whole record's entries; ``refit(model, records)`` gives a half's SSFit.
+    half's) of the whole record's entries; ``refit(model, records, canon)`` gives a half's
+    SSFit, the half's start kept in the whole record's form ``canon`` (its names the same).
     Returns (the groups that hold, why the first that does not failed)."""
     groups = shared_groups(joint.fit, joint.canon)
     if min(u.shape[0] for u, _ in records) < 2 * MIN_HALF:
@@ -115,7 +116,7 @@ def holds_in_halves(joint, records, refit) -> tuple[list[list[str]], str]:
         if not holding:
             break
         try:
-            half = refit(start, part)
+            half = refit(start, part, joint.canon)
         except (ValueError, np.linalg.LinAlgError):
             return [], f"the coupled model does not refine on the record's {label} half"
         index = {n: k for k, n in enumerate(half.fit.names)}
@@ -152,11 +153,14 @@ class Fits(NamedTuple):
     mark_chosen: Callable
 
 
-def try_fit(fit, *args, **kw):
-    """The fit, its shared modes found; None where no model simulates."""
+def try_fit(fit, *args, raising: bool = False, **kw):
+    """The fit, its shared modes found; None where no model simulates (``raising``: its
+    error raised instead)."""
     try:
         out = fit(*args, **kw)
     except (ValueError, np.linalg.LinAlgError):
+        if raising:
+            raise
         return None
     if out.structure == "coupled":
         out.shared = shared_modes(out.fit, out.canon)
@@ -180,16 +184,21 @@ def coupled_search(args, F: Fits):
     converge), and from the per-output model where none converges: the lowest cost."""
     records, orders, *_, setup = args
     l = setup["l"]
-    coupled = try_fit(F.fit_coupled, *args)
+    try:
+        starts = F.starts_for(records, orders, setup)      # made once, for both attempts
+        coupled, error = try_fit(F.fit_coupled, *args, starts=starts, raising=True), None
+    except (ValueError, np.linalg.LinAlgError) as e:
+        starts, coupled, error = None, None, e
     if coupled is not None and (coupled.status == "converged" or l == 1 or max(orders) < l):
         return coupled
-    per = try_fit(F.fit_per_output, *args) if l > 1 else None
-    if per is not None:
-        again = try_fit(F.fit_coupled, *args, extra=[per.model])
+    per = try_fit(F.fit_per_output, *args) if l > 1 and starts is not None else None
+    if per is not None and (coupled is None or per.model.setup.n == coupled.model.setup.n):
+        again = try_fit(F.fit_coupled, *args, extra=[per.model], starts=starts)
         if again is not None and (coupled is None or cost(again) < cost(coupled)):
             coupled = again
     if coupled is None:
-        F.fit_coupled(*args)                   # raises the coupled fit's own error
+        raise error if error is not None else ValueError(
+            "no start of the chosen order refines to a model that simulates")
     return coupled
 
 
@@ -205,9 +214,9 @@ def auto(args, F: Fits):
         return coupled_search(args, F)
     w = F.output_weights(per.model, records)
 
-    def refit(model, recs):
+    def refit(model, recs, canon):
         return F.polish(model, recs, per.singular_values, [], names_in, names_out, units,
-                        "converged", w, iters=HALF_ITER)
+                        "converged", w, iters=HALF_ITER, canon=canon)
     try:
         starts = F.starts_for(records, orders, setup)
     except (ValueError, np.linalg.LinAlgError):
@@ -216,7 +225,7 @@ def auto(args, F: Fits):
     if starts is None or not _start_beats(starts, per):
         try:
             joint = F.polish(per.model, records, per.singular_values, per.trials, names_in,
-                             names_out, units, "converged", w)
+                             names_out, units, "converged", w, canon=per.canon)
             joint.shared = shared_modes(joint.fit, joint.canon)
             joint.decimation = per.decimation
         except (ValueError, np.linalg.LinAlgError):
@@ -279,7 +288,8 @@ def on_a_prefix(choice, args, structure: str, F: Fits):
     found = choice((head, *args[1:]), structure, F)
     w = F.output_weights(found.model, records)
     out = F.polish(found.model, records, found.singular_values, found.trials, names_in,
-                   names_out, units, found.status, w, own=found.structure == "per-output")
+                   names_out, units, found.status, w, own=found.structure == "per-output",
+                   canon=found.canon)
     out.structure, out.why, out.decimation = found.structure, found.why, found.decimation
     if out.structure == "coupled":
         out.shared = shared_modes(out.fit, out.canon)

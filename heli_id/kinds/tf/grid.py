@@ -30,7 +30,7 @@ RANK_TOL = 1e-10               # |R_kk| below this times the largest: Ψ taken a
 
 def expm_many(M: np.ndarray) -> np.ndarray:
     """e^M of each of a stack of small matrices (K × n × n): the scaling and squaring of
-    :func:`heli_id.kinds.tf.zoh.expm_small`, each matrix with its own number of squarings."""
+    :func:`heli_id.solvers.matfun.expm_small`, each matrix with its own number of squarings."""
     norm = np.max(np.sum(np.abs(M), axis=2), axis=1)
     with np.errstate(divide="ignore"):
         sq = np.where(norm > 0.5, np.ceil(np.log2(norm / 0.5)), 0.0).astype(int)

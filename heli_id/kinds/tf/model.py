@@ -106,7 +106,7 @@ class TFModel(StoredModel):
                                  "delayed transfer function has no finite state to put in a "
                                  "loop")
             blocks.append(tf2ss(c.num, c.den))
-        from scipy.linalg import block_diag
+        from heli_id.solvers.matfun import block_diag
 
         A = block_diag(*[b[0] for b in blocks])
         B = np.vstack([b[1] for b in blocks])

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from heli_id.solvers.matfun import expm_small
 from heli_id.solvers.recursion import held_input_states, state_recursion
 
 
@@ -54,24 +55,6 @@ def quad_theta(wn: float, zeta: float) -> list[float]:
 
 
 # ------------------------------------------------------------------------- exact ZOH
-def expm_small(M: np.ndarray) -> np.ndarray:
-    """e^M of a small matrix: scaling and squaring of an 18-term Taylor series (relative error
-    ~1e-15 once ‖M/2^s‖ ≤ 1/2). Here rather than scipy's, whose compiled Padé routine spends
-    milliseconds on a 3×3 matrix when the BLAS runs threads, and the fits call it hundreds of
-    times."""
-    norm = float(np.max(np.sum(np.abs(M), axis=1)))
-    sq = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
-    A = M / (2.0 ** sq)
-    E = np.eye(M.shape[0])
-    term = np.eye(M.shape[0])
-    for k in range(1, 19):
-        term = term @ A / k
-        E = E + term
-    for _ in range(sq):
-        E = E @ E
-    return E
-
-
 def companion(A) -> np.ndarray:
     """Controllable canonical A_c of 1/A(s), state (ξ, ξ', …, ξ^(N−1))."""
     N = len(A) - 1
