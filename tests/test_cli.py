@@ -104,6 +104,14 @@ def test_init_and_window_options(rig, runner, tmp_path):
     res = runner.invoke(cli, ["fit", "gravity-torque", f["gravity_torque.csv"], "--init",
                               "a1=0.1"])
     assert res.exit_code == 1 and "not a parameter this experiment fits" in res.stderr
+    # a start the fit has no use for is said, not dropped in silence: a closed-form fit warns
+    # (the parameter is its own), a fit of no parameters by name refuses, saying why
+    res = runner.invoke(cli, ["fit", "sensor-calibration", f["calibration.csv"], "--init",
+                              "k_elev=0.1", "--no-report"])
+    assert res.exit_code == 0 and "--init k_elev: not used" in res.stderr, res.output
+    res = runner.invoke(cli, ["fit", "arx", f["arx_prbs.csv"], "--init", "a1=0.1"])
+    assert res.exit_code == 1 and "takes no starting values (an ARX model is linear" in \
+        res.stderr, res.output
 
 
 def _cal(runner, rig, tmp_path):

@@ -306,3 +306,26 @@ def test_default_arx_on_raw_logs(name, opts):
     near = poles[np.argmin(np.abs(poles - ref))]
     assert abs(near - ref) / abs(ref) < 0.3, (near, ref)
     assert d["decimation"]["q"] > 1
+
+
+def test_a_denominator_start_from_init_is_searched_too(runner, tmp_path):
+    from heli_id.kinds.tf import fit_tf
+
+    t, u, y = zoh_record(seed=4)
+    T = float(t[1] - t[0])
+    plain = fit_tf(u, y, T, 2, 1)
+    started = fit_tf(u, y, T, 2, 1, start={1: 0.7, 2: 3.5})
+    assert started.iterations["local_searches"] == plain.iterations["local_searches"] + 1
+    for k, v in {"den_1": DEN[1], "den_2": DEN[2]}.items():
+        got = started.fit[k]
+        assert within(got, v, started.fit.se(k), k=4, rel=0.05), k
+    with pytest.raises(ValueError, match="finite den_1"):
+        fit_tf(u, y, T, 2, 1, start={1: float("nan")})
+    p = _csv(tmp_path / "step.csv", t, u, y)
+    base = ["fit", "tf", p, "--poles", "2", "--zeros", "1", "--no-report", "--json"]
+    res = runner.invoke(cli, base + ["--init", "den_1=0.7", "--init", "den_2=3.5"])
+    assert res.exit_code == 0, res.output
+    got = json.loads(res.stdout)["parameters"]["den_2"]
+    assert within(got["value"], DEN[2], got["stderr"], k=4, rel=0.05)
+    res = runner.invoke(cli, base + ["--init", "num_0=1"])
+    assert res.exit_code == 1 and "it starts den_1, den_2; the numerator" in res.stderr

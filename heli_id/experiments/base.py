@@ -116,6 +116,8 @@ class Experiment:
     # class's source, without importing it: plain literals here
     summary: ClassVar[str] = ""           # one line for `heli-id fit --help`
     listing: ClassVar[int] = 1000         # its place among its rig's experiments there
+    uses_init: ClassVar[bool] = False     # _fit starts from --init values
+    no_start: ClassVar[str] = ""          # why --init has nothing to start, where it has not
     # the examples of `fit NAME --help`, run in order by tests/test_help.py: step name ->
     # (command, the steps whose files it reads); {C}, {Q}, {T} stand for the bundled CE150,
     # Quanser and twin-rotor data folders, {RIG}, {QRIG} for the rig files `heli-id demo`
@@ -178,11 +180,7 @@ class Experiment:
         init = dict(init or {})
         bad = sorted(set(init) - gives - set(self.init_names(opts)))
         if bad:
-            raise InputError(f"{self.name}: --init {bad[0]}: not a parameter this experiment "
-                             f"fits (it fits {', '.join(sorted(gives)) or 'nothing'}"
-                             + (f"; it starts {', '.join(extra)}" if (extra := [
-                                 n for n in self.init_names(opts) if "." not in n]) else "")
-                             + ")")
+            raise InputError(self._init_refused(bad[0], gives, opts))
         if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):
             records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
                        for r in records]
@@ -197,8 +195,25 @@ class Experiment:
                     recs = [r for p in paths for r in load_records(p, categorical=self.categorical)]
                 run_opts[o.name] = list(recs)
         result = self._fit(list(records), upstream, run_opts, init)
+        unused = [] if self.uses_init else [
+            f"--init {k}: not used: {self.no_start or 'this fit needs no starting value'}"
+            for k in sorted(init)]
         return replace(result, options={k: v for k, v in opts.items() if v is not None},
-                       warnings=list(result.warnings) + significance_warnings(result))
+                       warnings=list(result.warnings) + unused + significance_warnings(result))
+
+    def _init_refused(self, key: str, gives, opts) -> str:
+        """The line for an --init the fit has no use for: what it does start, or why it
+        starts nothing (``no_start``)."""
+        starts = [n for n in self.init_names(opts) if "." not in n]
+        said = [f"it fits {', '.join(sorted(gives))}"] if gives else []
+        said += [f"it starts {', '.join(starts)}"] if starts else []
+        if said and self.no_start:
+            said.append(self.no_start)
+        if said:
+            return (f"{self.name}: --init {key}: not a parameter this experiment "
+                    f"{'fits' if gives else 'starts'} (" + "; ".join(said) + ")")
+        return (f"{self.name}: --init {key}: this fit takes no starting values"
+                + (f" ({self.no_start})" if self.no_start else ""))
 
     def init_names(self, options: Mapping[str, Any]) -> Sequence[str]:
         """Names besides the parameters it gives that ``--init`` may start (a grey-box

@@ -370,6 +370,7 @@ class BodyDynamics(Experiment):
     name = "body-dynamics"
     rig_kind = "ce150"
     summary = "inertia and damping I_elev, B_elev (--axis azim) from a release"
+    uses_init = True
     listing = 40                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "body": ("heli-id fit body-dynamics {C}body_dynamics_03.csv {C}body_dynamics_06.csv "

@@ -75,6 +75,7 @@ class CrossCoupling(Experiment):
     name = "cross-coupling"
     rig_kind = "ce150"
     summary = "reaction torque lead-lag K_r, T0r, Tpr on the inclined azimuth"
+    uses_init = True
     listing = 60                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "cross": ("heli-id fit cross-coupling {C}cross_coupling.csv --params {RIG} -o cross.toml",

@@ -105,6 +105,7 @@ class GravityTorque(Experiment):
     name = "gravity-torque"
     rig_kind = "ce150"
     summary = "gravity torque tau_g (or tau_gext, --axis azim) from extra masses"
+    uses_init = True
     listing = 20                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "grav": ("heli-id fit gravity-torque {C}gravity_torque.csv --params cal.toml -o "

@@ -118,6 +118,7 @@ class MotorDynamics(Experiment):
     name = "motor-dynamics"
     rig_kind = "ce150"
     summary = "motor time constant T1 and lag order (--motor side: T2)"
+    uses_init = True
     listing = 50                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "lag": ("heli-id fit motor-dynamics {C}motor_dynamics.csv --params body.toml -o lag.toml",

@@ -200,6 +200,7 @@ class MotorStatic(Experiment):
     name = "motor-static"
     rig_kind = "ce150"
     summary = "propeller static curve a1, b1 (or kappa1, s1; --motor side)"
+    uses_init = True
     listing = 30                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "motor": ("heli-id fit motor-static {C}motor_static.csv --params grav.toml -o motor.toml "

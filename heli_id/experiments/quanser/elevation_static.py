@@ -106,6 +106,7 @@ class ElevationStatic(Experiment):
     name = "elevation-static"
     rig_kind = "quanser"
     summary = "static elevation vs voltage, models by AIC"
+    no_start = "its start is the exact least squares of the rearranged balance"
     listing = 100                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "static": ("heli-id fit elevation-static {Q}elev_27.csv {Q}elev_32.csv {Q}elev_37.csv "

@@ -87,6 +87,7 @@ class KalmanTune(Experiment):
     name = "kalman-tune"
     rig_kind = "quanser"
     summary = "Kalman filter process noise Q_d tuned against the encoders"
+    no_start = "its start is --q-start"
     listing = 140                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "kalman": ("heli-id fit kalman-tune {Q}flight.csv --params {QRIG} -o kalman.toml",

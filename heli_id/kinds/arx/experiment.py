@@ -276,6 +276,7 @@ class Arx(Experiment):
     name = "arx"
     rig_kind = None
     summary = "ARX polynomials with order selection, validation and poles"
+    no_start = "an ARX model is linear in its coefficients: least squares needs no start"
     listing = 190                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "arx": ("heli-id fit arx {C}arx_prbs.csv --input u1 --output y_elev --validate "

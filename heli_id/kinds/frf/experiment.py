@@ -31,6 +31,7 @@ class FrequencyResponse(Experiment):
     name = "frf"
     rig_kind = None
     summary = "frequency response with standard errors: periodic averaging, spa, etfe"
+    no_start = "a frequency response is estimated, not iterated"
     listing = 207                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "frf": ("heli-id fit frf {C}arx_prbs.csv --input u1 --output y_elev -o frf.csv", ()),

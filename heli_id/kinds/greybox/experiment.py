@@ -199,6 +199,7 @@ class GreyBox(Experiment):
     name = "greybox"
     rig_kind = None
     summary = "a grey-box ODE model file fitted by output error (as MATLAB nlgreyest)"
+    uses_init = True
     listing = 210                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "greybox_why": ("# the static experiments measure tau_g, tau_gext: held, as the closed "

@@ -67,6 +67,7 @@ class HammersteinWiener(Experiment):
     name = "hw"
     rig_kind = None
     summary = "Hammerstein-Wiener model by output error: dead band, stops (as MATLAB nlhw)"
+    uses_init = True
     listing = 260
     examples = {
         "hw": ("heli-id fit hw {C}motor_static.csv --input u1 --output y_elev --poles 2 "

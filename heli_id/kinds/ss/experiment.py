@@ -109,6 +109,8 @@ class StateSpace(Experiment):
     name = "ss"
     rig_kind = None
     summary = "MIMO state space: subspace start, output or prediction error (as ssest)"
+    no_start = ("its start is the data's subspace model, refined; the canonical form it "
+                "reports is found from the fit")
     listing = 205                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "ss": ("heli-id fit ss {C}arx_prbs.csv --input u1 --output y_elev --order 2:4 "

@@ -444,9 +444,12 @@ def output_jacobian(s: Setup, A, beta, with_delay: bool, rel: float = 1e-5) -> n
 
 
 def fit_tf(u, y, T: float, N: int, M: int, *, x0: str = "estimate", offset: bool = False,
-           delay: float | str = 0.0, tau_max: float | None = None, units=None) -> TFModel:
+           delay: float | str = 0.0, tau_max: float | None = None, units=None,
+           start: dict[int, float] | None = None) -> TFModel:
     """Output-error CT transfer function (see the module docstring). ``delay``: a number [s]
-    (fixed) or ``"estimate"``; ``units``: (num units, den units) for the FitResult."""
+    (fixed) or ``"estimate"``; ``units``: (num units, den units) for the FitResult;
+    ``start``: {k: a_k}, a user's denominator start (the others the data's first start's),
+    refined first among the starts; the lowest cost is kept, whichever start reached it."""
     if x0 not in ("estimate", "zero"):
         raise ValueError("x0 must be 'estimate' or 'zero'")
     if not 0 <= M < N:
@@ -454,6 +457,13 @@ def fit_tf(u, y, T: float, N: int, M: int, *, x0: str = "estimate", offset: bool
     u, y = np.asarray(u, float), np.asarray(y, float)
     s = Setup(u, y, float(T), N, M, x0, offset, 0.0 if delay == "estimate" else float(delay))
     starts, info = starts_from_data(s)
+    if start:
+        if any(not 1 <= k <= N for k in start) or not all(np.isfinite(list(start.values()))):
+            raise ValueError(f"a denominator start needs finite den_1 … den_{N}")
+        A0 = np.array(starts[0][1], float)
+        for k, v in start.items():
+            A0[k] = float(v)
+        starts.insert(0, ("--init", A0))
     best, optima, n_grid = global_search(s, starts)
     A = best.den
     if delay == "estimate":

@@ -108,6 +108,8 @@ class TransferFunction(Experiment):
     name = "tf"
     rig_kind = None
     summary = "continuous-time transfer function by output error (as MATLAB tfest)"
+    uses_init = True
+    no_start = "the numerator, initial state and offset are solved exactly for each denominator"
     listing = 200                # its place in `heli-id fit --help`
     examples = {               # base.Experiment.examples
         "tf": ("heli-id fit tf {C}motor_dynamics_side.csv --input u2 --output y_azim --poles 2 "
@@ -130,6 +132,13 @@ class TransferFunction(Experiment):
 
     def gives(self, options):
         return ()
+
+    def init_names(self, options):
+        """den_1 … den_N (OUTPUT_den_k with several outputs): a start for the denominator,
+        searched beside the data's starts (the numerator is solved exactly for each)."""
+        outs = _names(options, "output")
+        pre = [f"{o}_" for o in outs] if len(outs) > 1 else [""]
+        return tuple(f"{p}den_{i}" for p in pre for i in range(1, options["poles"] + 1))
 
     def check_record(self, record, options):
         check_columns(record, self.name, options)
@@ -169,8 +178,10 @@ class TransferFunction(Experiment):
         res.warnings.extend(w for w in [rec.time_hint()] if w)
         per, models = {}, {}
         for out in outs:
+            pre = f"{out}_" if len(outs) > 1 else ""
+            start = {i: init[f"{pre}den_{i}"] for i in range(1, N + 1) if f"{pre}den_{i}" in init}
             per[out], models[out] = self._one(res, rec, inp, out, N, M, delay, options,
-                                              len(outs) > 1)
+                                              len(outs) > 1, start)
         first = per[outs[0]]
         for key in ("fit_percent", "poles_continuous", "zeros_continuous", "offset", "delay_s",
                     "stderr_kind"):
@@ -196,8 +207,9 @@ class TransferFunction(Experiment):
             res.warnings.extend(carry_over_warnings(res.diagnostics["fit_percent"], records))
         return res
 
-    def _one(self, res, rec, inp, out, N, M, delay, options, prefixed):
-        """One output's model: numbers into ``res``, then its figures and validation."""
+    def _one(self, res, rec, inp, out, N, M, delay, options, prefixed, start=None):
+        """One output's model: numbers into ``res``, then its figures and validation;
+        ``start``: {k: den_k} from --init."""
         from heli_id.kinds.tf import fit_tf
         from heli_id.solvers.uncertainty import coloured_residual_errors
 
@@ -212,7 +224,7 @@ class TransferFunction(Experiment):
         units = coefficient_units(rec.unit(out), rec.unit(inp), N, M)
         try:
             m = fit_tf(d.u, d.y, d.T, N, M, x0=options["x0"], offset=offset, delay=delay,
-                       units=units)
+                       units=units, start=start)
         except ValueError as e:
             raise FitError(f"tf: {e}") from None
         fp = fit_percent(d.y, m.yhat)
