@@ -186,7 +186,7 @@ def fit_greybox(data: Paths, params: Paths | None = None, **options) -> Fit:
 def load(path: PathLike, *, model: str | None = None):
     """The typed stored model of a parameter file of any kind (``heli_id.kinds``): a
     :class:`heli_id.kinds.tf.model.TFModel`, ``ArxModel``, ``SSModel``, ``GreyBoxModel``,
-    ``RigFile``, … with ``.simulate(record)``, ``.validate(records)``, and ``.poles``,
+    ``RigFile``, … with ``.simulate(record)``, ``.validate(record, …)``, and ``.poles``,
     ``.zeros``, ``.freqresp(w)`` where linear. ``model``: a model file or bundled name (a
     grey-box file that records none, or a rig file's values put into that model)."""
     from heli_id import kinds

@@ -143,6 +143,13 @@ def test_the_simulated_linear_model_is_the_validated_one(files):
     y = log.signal("y_elev")
     fp = 100 * (1 - np.linalg.norm(y - sim["y_elev"]) / np.linalg.norm(y - y.mean()))
     assert rec.fit_percent == pytest.approx(fp, rel=1e-12)
+    # one record, several, or a list of them: the same records (interface: .validate(records…))
+    one = model.validate(log, x0="zero")
+    assert one.records[0].fit_percent == rec.fit_percent
+    assert [r.fit_percent for r in model.validate(log, log, x0="zero").records] == \
+        [rec.fit_percent] * 2
+    # one output's fit % keyed by its name, as the file names it (never '')
+    assert one.diagnostics["fit_percent"] == {"y_elev": rec.fit_percent}
 
 
 def test_two_output_tf_in_the_loop(files, runner, tmp_path):

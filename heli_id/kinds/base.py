@@ -79,6 +79,17 @@ class Validation:
                                    self.inputs, self.command, 2 if self.paired else 3)
 
 
+def as_records(given) -> list:
+    """The records of ``validate(*records)``: each argument a record or a sequence of them
+    (``validate(r)``, ``validate(r1, r2)`` and ``validate([r1, r2])`` alike)."""
+    out = []
+    for g in given:
+        out.extend(g if isinstance(g, (list, tuple)) else [g])
+    if not out:
+        raise InputError("validate: no record given")
+    return out
+
+
 def windowed(records, t_start: float | None, t_end: float | None) -> list:
     """Each record cut to [t_start, t_end] (records without time as they are)."""
     return [r.window(t_start, t_end) if "t" in r.columns else r for r in records]
@@ -164,7 +175,7 @@ class StoredModel:
     def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
-    def validate(self, records, *, window=(None, None), x0: str | None = None,
+    def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = "") -> Validation:
         raise NotImplementedError
 
@@ -198,7 +209,10 @@ def records_validation(model: StoredModel, records, recs: list[ValidationRecord]
     warns = carry_over_warnings(est, recs, hint=VALIDATE_HINT) if est is not None else []
     diags: dict[str, Any] = {"kind": model.kind, "validation": [r.to_json() for r in recs]}
     if recs:
-        diags["fit_percent"], diags["rmse"] = recs[0].by_output(), recs[0].by_output("rmse")
+        one = model.outputs[0] if len(model.outputs) == 1 else ""
+        diags["fit_percent"], diags["rmse"] = (
+            {(k or one): v for k, v in recs[0].by_output(what).items()}
+            for what in ("fit_percent", "rmse"))
         diags["x0"] = recs[0].x0
     data = list(dict.fromkeys(r.path for r in records))
     return Validation(json_safe(diags), list(figures), warns, file_hashes(model.path, *data),

@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.kinds.base import StoredModel, as_params, last_fit, records_validation, windowed
+from heli_id.kinds.base import (StoredModel, as_params, as_records, last_fit, records_validation,
+                                windowed)
 
 @dataclass(frozen=True, kw_only=True)
 class ArxModel(StoredModel):
@@ -128,11 +129,12 @@ class ArxModel(StoredModel):
         t, _, yh = self._simulate(record)
         return {"t": t, **yh}
 
-    def validate(self, records, *, window=(None, None), x0: str | None = None,
+    def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = ""):
         from heli_id.kinds.validating import record_figure
         from heli_id.solvers.validation_records import validation_record
 
+        records = as_records(records)
         if x0 not in (None, "data"):
             raise InputError(f"{self.path}: a fit arx parameter file has no initial state to "
                              "choose (the simulation starts from each record's first samples)")

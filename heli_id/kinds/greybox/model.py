@@ -20,8 +20,8 @@ from heli_id.errors import InputError
 from heli_id.solvers.residuals import Trace, check_simulation
 from heli_id.solvers.metrics import fit_percent
 from heli_id.solvers.validation_records import validation_record
-from heli_id.kinds.base import (StoredModel, Validation, as_params, file_hashes, last_fit,
-                                windowed)
+from heli_id.kinds.base import (StoredModel, Validation, as_params, as_records, file_hashes,
+                                last_fit, windowed)
 from heli_id.report.figures import simulation_figures
 
 
@@ -161,7 +161,7 @@ class GreyBoxModel(StoredModel):
         out.update({s: X[:, i] for i, s in enumerate(mf.states) if s not in out})
         return out
 
-    def validate(self, records, *, window=(None, None), x0: str | None = None,
+    def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = "") -> Validation:
         """Initial states per ``x0`` as in ``fit greybox``, or ``fit``: the fit's own, held; by
         default as the file's fit treated them, an estimate record by record with the
@@ -172,6 +172,7 @@ class GreyBoxModel(StoredModel):
         from heli_id.io.plain import json_safe
         from heli_id.models.modelfile import prepare
 
+        records = as_records(records)
         mf, values = self.model, self.values
         notes = []
         if x0 is None:

@@ -30,7 +30,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.kinds.base import StoredModel, as_params, records_validation
+from heli_id.kinds.base import StoredModel, as_params, as_records, records_validation
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.kinds.hw import estimator as E
 from heli_id.kinds.hw import maps
@@ -413,10 +413,11 @@ class HWFile(StoredModel):
             record, "uniform_time") else np.asarray(record["t"], float)
         return {"t": t, **self.hw.simulate(record, self.x0_mode(x0) if x0 else "zero")}
 
-    def validate(self, records, *, window=(None, None), x0: str | None = None,
+    def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = ""):
         from heli_id.kinds.validating import record_figure
 
+        records = as_records(records)
         mode = self.x0_mode(x0)
         win = None if window == (None, None) else tuple(window)
         pairs = self.hw.validation_traces(records, win, mode)

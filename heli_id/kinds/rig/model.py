@@ -21,7 +21,8 @@ from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
 from heli_id.solvers.residuals import Trace, check_simulation
 from heli_id.solvers.validation_records import validation_record
 from heli_id.io.plain import json_safe
-from heli_id.kinds.base import StoredModel, Validation, as_params, file_hashes, windowed
+from heli_id.kinds.base import (StoredModel, Validation, as_params, as_records, file_hashes,
+                                windowed)
 from heli_id.models import ce150
 from heli_id.models.rig import load_rig, not_a_ce150_file
 from heli_id.report.figures import simulation_figures
@@ -110,11 +111,12 @@ class RigFile(StoredModel):
             raise InputError(f"simulate: --x0 {x0}: the CE150 model is simulated from rest")
         return simulate_record(load_rig(self.path, setup, typical), record)
 
-    def validate(self, records, *, window=(None, None), x0: str | None = None,
+    def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = "", setup: str = "auto", typical: bool = False,
                  typical_hint: str = "pass typical=True") -> Validation:
         """The CE150 model on each record, its initial state estimated: one
         :class:`Validation` listing every record's (the first record's diagnostics)."""
+        records = as_records(records)
         if x0 not in (None, "estimate"):
             raise InputError(f"validate: --x0 {x0}: the CE150 model's initial state is always "
                              "estimated on the record (--x0 goes with fit tf, arx, greybox, "

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.kinds.base import StoredModel, as_params, last_fit, records_validation, windowed
+from heli_id.kinds.base import (StoredModel, as_params, as_records, last_fit, records_validation,
+                                windowed)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -98,10 +99,11 @@ class SSModel(StoredModel):
         yh = simulate_record(m, shift(U - self.stored.u0, d), Y, mode, self.stored.x0_fit)
         return {"t": t, **{o: yh[:, j] for j, o in enumerate(self.outputs)}}
 
-    def validate(self, records, *, window=(None, None), x0: str | None = None,
+    def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = ""):
         from heli_id.kinds.ss.experiment import validate_model
 
+        records = as_records(records)
         mode = self.x0_mode(x0)
         st = self.stored
         Ts = st.model.setup.Ts

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.kinds.base import StoredModel, as_params, last_fit, records_validation, windowed
+from heli_id.kinds.base import (StoredModel, as_params, as_records, last_fit, records_validation,
+                                windowed)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -139,11 +140,12 @@ class TFModel(StoredModel):
         t, _, yh = self._simulate(record, self.simulate_x0(record, x0), measured=False)
         return {"t": t, **yh}
 
-    def validate(self, records, *, window=(None, None), x0: str | None = None,
+    def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = ""):
         from heli_id.kinds.validating import record_figure
         from heli_id.solvers.validation_records import validation_record
 
+        records = as_records(records)
         mode = self.x0_mode(x0)
         recs, figs = [], []
         for rec in windowed(records, *window):
