@@ -109,6 +109,14 @@ def test_init_and_window_options(rig, runner, tmp_path):
     res = runner.invoke(cli, ["fit", "sensor-calibration", f["calibration.csv"], "--init",
                               "k_elev=0.1", "--no-report"])
     assert res.exit_code == 0 and "--init k_elev: not used" in res.stderr, res.output
+    # a start so far off that the fit ends where the data determine nothing: refused (it
+    # wrote tau_g = 1e140 ± inf, exit 0, a file every reader refuses)
+    out = tmp_path / "far.toml"
+    res = runner.invoke(cli, ["fit", "gravity-torque", f["gravity_torque.csv"], "--set",
+                              "rig=ce150-test", "--init", "tau_g=1e140", "--params",
+                              str(_cal(runner, rig, tmp_path)), "-o", str(out), "--no-report"])
+    assert res.exit_code == 1 and "determine none of its parameters" in res.stderr, res.output
+    assert not out.exists()
     res = runner.invoke(cli, ["fit", "arx", f["arx_prbs.csv"], "--init", "a1=0.1"])
     assert res.exit_code == 1 and "takes no starting values (an ARX model is linear" in \
         res.stderr, res.output

@@ -439,6 +439,17 @@ OPTIONS = [
     (["fit", "frf", PRBS, "--method", "etfe", "--segment", "100000000"], "--segment"),
     (["fit", "frf", PRBS, "--method", "spa", "--lags", "0"], "--lags"),
     (["fit", "frf", PRBS, "--method", "spa", "--lags", "100000000"], "--lags"),
+    # a delay past the record: its response is never seen (ss, hw ran on into LAPACK / a
+    # fit of nothing)
+    (["fit", "ss", PRBS, "--input", "u1", "--output", "y_elev", "--delay", "u1=1e4"],
+     "--delay u1=10000 s: not shorter than the record"),
+    (["fit", "hw", PRBS, "--input", "u1", "--output", "y_elev", "--delay", "1e4"],
+     "--delay 10000 s: not shorter than the record"),
+    # a start that is not a number a file can hold (hw ran LAPACK on it, or wrote a file
+    # nothing reads back)
+    (["fit", "hw", PRBS, "--input", "u1", "--output", "y_elev", "--init", "den_1=nan"],
+     "--init den_1=nan: a starting value is a finite number"),
+    (["fit", "tf", PRBS, "--init", "den_1=1e300"], "magnitude at most 1e+150"),
 ]
 
 
@@ -447,6 +458,16 @@ OPTIONS = [
 def test_absurd_options_are_refused_in_one_line(runner, tmp_path, args, says):
     out = tmp_path / ("o.csv" if args[1] == "frf" else "o.toml")   # each -o as its writer's
     assert says in one_line(runner.invoke(cli, args + ["-o", str(out), "--no-report"]), out)
+
+
+def test_the_same_record_given_twice_is_said(runner, tmp_path):
+    """Its information would count twice (standard errors √2 too small) without a word."""
+    copy = tmp_path / "copy.csv"
+    shutil.copy(PRBS, copy)
+    res = runner.invoke(cli, ["fit", "ss", PRBS, str(copy), "--input", "u1", "--output",
+                              "y_elev", "--order", "2", "--no-report"])
+    assert res.exit_code == 0, res.output
+    assert f"{copy} holds the same samples as {PRBS}" in res.stderr.replace("\n", " ")
 
 
 def test_a_constant_output_is_refused_not_fitted_to_nan(runner, tmp_path):

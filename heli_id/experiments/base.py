@@ -21,8 +21,8 @@ from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
 
-from heli_id.errors import InputError
-from heli_id.io.params import Parameter, ParameterSet
+from heli_id.errors import FitError, InputError
+from heli_id.io.params import MAX_MAGNITUDE, Parameter, ParameterSet
 from heli_id.io.record import Record
 from heli_id.experiments.outcome import ExperimentResult  # noqa: F401 (the result type, re-exported)
 
@@ -181,6 +181,10 @@ class Experiment:
         bad = sorted(set(init) - gives - set(self.init_names(opts)))
         if bad:
             raise InputError(self._init_refused(bad[0], gives, opts))
+        for k, v in init.items():
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_MAGNITUDE):
+                raise InputError(f"{self.name}: --init {k}={v!r}: a starting value is a finite "
+                                 f"number of magnitude at most {MAX_MAGNITUDE:g}")
         if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):
             records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
                        for r in records]
@@ -195,9 +199,10 @@ class Experiment:
                     recs = [r for p in paths for r in load_records(p, categorical=self.categorical)]
                 run_opts[o.name] = list(recs)
         result = self._fit(list(records), upstream, run_opts, init)
-        unused = [] if self.uses_init else [
+        runaway(self.name, result)
+        unused = same_records(records) + ([] if self.uses_init else [
             f"--init {k}: not used: {self.no_start or 'this fit needs no starting value'}"
-            for k in sorted(init)]
+            for k in sorted(init)])
         return replace(result, options={k: v for k, v in opts.items() if v is not None},
                        warnings=list(result.warnings) + unused + significance_warnings(result))
 
@@ -267,6 +272,56 @@ class Experiment:
 
 
 # ------------------------------------------------------------------ helpers
+def same_records(records: Sequence[Record]) -> list[str]:
+    """A warning per record whose samples repeat an earlier one's (the same log given twice,
+    or a copy): fitted together, its information counts twice and the standard errors come
+    out √2 too small."""
+    import hashlib
+
+    seen: dict[str, str] = {}
+    out = []
+    for rec in records:
+        h = hashlib.sha256()
+        for name in sorted(rec.columns):
+            h.update(name.encode() + b"\0" + np.ascontiguousarray(rec.columns[name]).tobytes())
+        key = h.hexdigest()
+        if key in seen:
+            out.append(f"{rec.label} holds the same samples as {seen[key]}: fitted together, "
+                       "they count the same data twice (standard errors √2 too small); give "
+                       "each record once")
+        else:
+            seen[key] = rec.label
+    return out
+
+
+def runaway(name: str, result) -> None:
+    """Refuse a result no parameter file can hold: a value or matrix entry that is not
+    finite or exceeds what every reader takes (:data:`MAX_MAGNITUDE`): the fit ran off along
+    a direction the data do not close (or from a start far off), and its file would be
+    refused by every command that reads it."""
+    for k, p in result.parameters.items():
+        if not (math.isfinite(p.value) and abs(p.value) <= MAX_MAGNITUDE):
+            raise FitError(f"{name}: {k} = {p.value:g} {p.unit}: the fit ran away (a start far "
+                           "off, or a direction the data do not determine); nothing written")
+    fitted = [p for p in result.parameters.values() if p.experiment == name]
+    if fitted and all(p.stderr is not None and math.isinf(p.stderr) for p in fitted):
+        raise FitError(f"{name}: the data determine none of its parameters where the fit "
+                       "ended (every standard error infinite): a start far off, or a record "
+                       "that does not excite them; nothing written")
+
+    def numbers(v):
+        if isinstance(v, (list, tuple, np.ndarray)):
+            for x in v:
+                yield from numbers(x)
+        elif isinstance(v, (int, float, np.number)) and not isinstance(v, bool):
+            yield float(v)
+    for k, m in result.matrices.items():
+        v = m.get("value", []) if isinstance(m, Mapping) else m
+        if not all(math.isfinite(x) and abs(x) <= MAX_MAGNITUDE for x in numbers(v)):
+            raise FitError(f"{name}: the matrix {k} holds a number that is not finite or past "
+                           f"{MAX_MAGNITUDE:g}: the fit ran away; nothing written")
+
+
 def significance_warnings(result) -> list[str]:
     """One warning per fitted parameter whose standard error exceeds its value."""
     from heli_id.report.document import not_significant, value_text

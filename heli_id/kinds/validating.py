@@ -133,3 +133,14 @@ def check_columns(rec, experiment: str, options: Mapping[str, Any]) -> None:
         if y is not None and y.size and np.all(y == y[0]):
             raise InputError(f"{rec.label}: column '{name}' is constant ({y[0]:g}): an output "
                              "that never moves has no dynamics to fit")
+
+
+def check_delay(kind: str, delay: float, records, option: str = "--delay") -> None:
+    """An input delay [s] shorter than every record it is fitted on (else its response is
+    never seen), or one line naming the shortest."""
+    for rec in records:
+        span = float(np.ptp(rec.signal("t"))) if rec.has("t") else 0.0
+        if span and delay >= span:
+            given = f"{option}{delay:g}" if option.endswith("=") else f"{option} {delay:g}"
+            raise InputError(f"{kind}: {given} s: not shorter than the record "
+                             f"{rec.label} ({span:g} s): its response is never seen")

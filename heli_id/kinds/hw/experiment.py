@@ -31,11 +31,12 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, ParamSpec, \
     fit_diagnostics, names
-from heli_id.kinds.validating import (check_columns, record_figure,
+from heli_id.kinds.validating import (check_columns, check_delay, record_figure,
                                                     validate_options, validation_inputs, x0_mode)
 from heli_id.kinds.hw import estimator as E
 from heli_id.kinds.hw import maps
 from heli_id.kinds.hw.model import HWModel, parameter_units
+from heli_id.kinds.tf.experiment import MAX_POLES
 
 NORMALISATION = ("normalisation: every static map passes its signal with unit slope (the dead "
                  "zone's upper slope, the saturation's middle, the piecewise-linear map's mean "
@@ -81,9 +82,10 @@ class HammersteinWiener(Experiment):
         Option("input", str, "u1", "input signal(s) (columns of the log; repeat --input): "
                "each with its own input map", repeatable=True),
         Option("output", str, "y_elev", "output signal (a column of the log)", repeatable=True),
-        Option("poles", int, 2, "number of poles N of the linear block"),
+        Option("poles", int, 2, f"number of poles N of the linear block (1 to {MAX_POLES})",
+               bounds=(1, MAX_POLES)),
         Option("zeros", int, 1, "number of zeros M of the linear block (M < N in continuous "
-               "time)"),
+               "time)", bounds=(0, MAX_POLES - 1)),
         Option("input_nonlinearity", str, "deadzone", "input map(s): deadzone, saturation, "
                "pwlinear:K, poly:D or none (once for all inputs, or once per input)",
                repeatable=True),
@@ -160,6 +162,8 @@ class HammersteinWiener(Experiment):
     def _fit(self, records, upstream, options, init):
         ins, outs = names_of(options, "input"), names_of(options, "output")
         delay = self._delay(options)
+        if delay != "estimate":
+            check_delay("hw", delay, records)
         data, ts, T = self._data(records, ins, outs[0])
         s = self._structure(options, ins, outs, T, [d.U for d in data], [d.y for d in data])
         units = {u: records[0].unit(u) for u in ins + outs}

@@ -44,7 +44,7 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.kinds.validating import (check_columns,
+from heli_id.kinds.validating import (check_columns, check_delay,
                                       validate_options, window_of, x0_mode)
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, names
 from heli_id.solvers.validation_records import carry_over_warnings, validation_record
@@ -186,8 +186,11 @@ class StateSpace(Experiment):
                      pem=options["criterion"] == "pem", x0=options["x0"] == "estimate",
                      offset=offset, direct=bool(options["feedthrough"]),
                      stable=bool(options["stable"]))
-        delays = self._delays(parse_delays(options["delay"], inputs), sigs, u0, Ts, orders,
-                              setup)
+        spec = parse_delays(options["delay"], inputs)
+        for u, v in spec.items():
+            if v != "estimate":
+                check_delay("ss", v, records, f"--delay {u}=")
+        delays = self._delays(spec, sigs, u0, Ts, orders, setup)
         data = [(shift(U - u0, delays), Y) for _, U, Y, _ in sigs]
         units = ([records[0].unit(u) for u in inputs], [records[0].unit(y) for y in outputs])
         try:

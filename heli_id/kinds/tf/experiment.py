@@ -30,8 +30,9 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError, plural
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics, names
-from heli_id.kinds.validating import (check_columns, record_figure, same_sample_time,
-                                      validate_options, validation_inputs, x0_mode)
+from heli_id.kinds.validating import (check_columns, check_delay, record_figure,
+                                      same_sample_time, validate_options, validation_inputs,
+                                      x0_mode)
 from heli_id.solvers.residuals import Trace, check_simulation, residual_input_lag
 from heli_id.solvers.metrics import fit_percent
 from heli_id.solvers.validation_records import carry_over_warnings, validation_record
@@ -169,10 +170,8 @@ class TransferFunction(Experiment):
                              "(for several inputs, fit arx takes --input a,b)")
         inp = ins[0]
         rec = self.one_record(records, "estimation record")
-        span = float(np.ptp(rec.signal("t"))) if "t" in rec.columns else 0.0
-        if delay != "estimate" and span and delay >= span:
-            raise InputError(f"tf: --delay {delay:g} s: not shorter than the record "
-                             f"{rec.label} ({span:g} s): its response is never seen")
+        if delay != "estimate":
+            check_delay("tf", delay, [rec])
         res = ExperimentResult(experiment=self.name, parameters={},
                                diagnostics={"x0": options["x0"]})
         res.warnings.extend(w for w in [rec.time_hint()] if w)
