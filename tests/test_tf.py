@@ -290,6 +290,10 @@ def test_real_logs_beat_matlab_tfest(name, opts, margin):
     # and the poles are those of a lightly damped pair, stable
     poles = [complex(*p) for p in d["poles_continuous"]]
     assert all(p.real < 0 for p in poles) and abs(poles[0].imag) > 0
+    # output error leaves residuals correlated over 9 % (yaw) to 25 % (pitch's step window)
+    # of the record: the standard errors carry that caveat, said once
+    said = [w for w in o.result.warnings if "residuals stay correlated over" in w]
+    assert len(said) == 1 and said[0].startswith(f"{opts['output']}: "), o.result.warnings
 
 
 @needs_real

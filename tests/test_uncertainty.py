@@ -159,3 +159,29 @@ def test_published_robust_errors_are_never_below_the_white_noise_ones():
     for v in (0.0, -1e-20):                 # none left, or a rounding error below zero
         c = no_smaller_than(np.array([[4.0, 1e-12], [1e-12, v]]), np.eye(2))
         np.testing.assert_allclose(c, [[4.0, 0.0], [0.0, 1.0]])
+
+
+def test_residuals_correlated_over_much_of_the_record_are_a_caveat():
+    """Where three correlation lengths exceed a quarter of the record the Newey-West lag is
+    cut short and the published errors may still be too small: said, not hidden. Here an
+    AR(1) disturbance of φ = 0.98 over 300 samples: the 95 % intervals cover well below 95 %
+    (the caveat is earned), while φ = 0.8 over 800 samples carries none."""
+    from heli_id.solvers.uncertainty import coloured_residual_errors
+
+    rng = np.random.default_rng(5)
+
+    def fitted(n, phi):
+        x, e = _ar1(rng, n, phi), _ar1(rng, n, phi)
+        X = np.column_stack([x, np.ones(n)])
+        theta = np.linalg.lstsq(X, X @ [2.0, 1.0] + e, rcond=None)[0]
+        r = X @ [2.0, 1.0] + e - X @ theta
+        f, kind = coloured_residual_errors(build_result(["a", "b"], ["1", "1"], theta, r, X,
+                                                        method="t"), white=False)
+        return abs(theta[0] - 2.0) < 1.96 * f.stderr[0], kind
+
+    short = [fitted(300, 0.98) for _ in range(150)]
+    said = [k["stderr_caveat"] for _, k in short if "stderr_caveat" in k]
+    assert len(said) > 0.6 * len(short)         # the sample correlation length is short-biased
+    assert "% of the record" in said[0]
+    assert np.mean([hit for hit, _ in short]) < 0.9
+    assert not any("stderr_caveat" in fitted(800, 0.8)[1] for _ in range(20))

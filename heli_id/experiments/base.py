@@ -200,7 +200,7 @@ class Experiment:
                 run_opts[o.name] = list(recs)
         result = self._fit(list(records), upstream, run_opts, init)
         runaway(self.name, result)
-        unused = same_records(records) + ([] if self.uses_init else [
+        unused = same_records(records) + stderr_caveats(result) + ([] if self.uses_init else [
             f"--init {k}: not used: {self.no_start or 'this fit needs no starting value'}"
             for k in sorted(init)])
         return replace(result, options={k: v for k, v in opts.items() if v is not None},
@@ -291,6 +291,19 @@ def same_records(records: Sequence[Record]) -> list[str]:
                        "each record once")
         else:
             seen[key] = rec.label
+    return out
+
+
+def stderr_caveats(result) -> list[str]:
+    """The fit's caveat on its own standard errors (``stderr_caveat`` of the diagnostics, or
+    of an output's under ``outputs``: :func:`heli_id.solvers.uncertainty.
+    coloured_residual_errors`), as warnings."""
+    d = result.diagnostics
+    out = [str(d["stderr_caveat"])] if d.get("stderr_caveat") else []
+    per = d.get("outputs")
+    if isinstance(per, Mapping):
+        out += [f"{o}: {v['stderr_caveat']}" for o, v in per.items()
+                if isinstance(v, Mapping) and v.get("stderr_caveat")]
     return out
 
 

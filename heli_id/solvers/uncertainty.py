@@ -185,13 +185,18 @@ def hac_lag(residuals: np.ndarray, segments=None, rows_per_step: int = 1) -> int
     kernel's bias, about ℓ/L of the variance for an AR(1) of correlation length ℓ, is then a
     few per cent of the standard error), at least Newey & West's 4·(n/100)^(2/9), at most a
     quarter of the shortest segment."""
+    return _lag_and_cap(residuals, segments, rows_per_step)[0]
+
+
+def _lag_and_cap(residuals, segments=None, rows_per_step: int = 1) -> tuple[int, bool]:
+    """(:func:`hac_lag`, whether the quarter of the shortest segment cut it short)."""
     r = np.asarray(residuals, float)
     parts = _segments(r.size, segments, rows_per_step)
     n = sum(j - i for i, j in parts)
     shortest = min(j - i for i, j in parts)
     ell = correlation_length(r, segments, rows_per_step)
     lag = max(3 * ell, int(4 * (n / 100) ** (2 / 9)))
-    return int(max(1, min(lag, shortest // 4)))
+    return int(max(1, min(lag, shortest // 4))), lag > shortest // 4
 
 
 def fixed_b_factor(lag: int, steps: int) -> float:
@@ -289,7 +294,7 @@ def coloured_residual_errors(fit, white: bool, *, segments: Sequence[int] | None
         return fit, {"stderr_kind": kind}
     r = np.asarray(fit.residuals, float)
     ell = correlation_length(r, segments, rows_per_step)
-    lag = hac_lag(r, segments, rows_per_step)
+    lag, capped = _lag_and_cap(r, segments, rows_per_step)
     k = fixed_b_factor(lag, r.size // rows_per_step)
     if scores is None:
         cov = robust_covariance(fit.jacobian, r, lag, segments=segments,
@@ -306,4 +311,12 @@ def coloured_residual_errors(fit, white: bool, *, segments: Sequence[int] | None
             "hac_lag_samples": int(lag), "residual_correlation_length_samples": int(ell),
             "hac_fixed_b_factor": float(k),
             "stderr_floor": "never below the white-noise errors"}
+    if capped:
+        steps = min(j - i for i, j in _segments(r.size, segments, rows_per_step))
+        diag["stderr_caveat"] = (
+            f"the residuals stay correlated over {ell} samples, {100 * ell / steps:.0f} % of "
+            f"the record{'s' if segments is not None and len(segments) > 1 else ''}: too few "
+            "independent stretches to estimate the standard errors well (they may still be "
+            "too small); a longer record, or a model that leaves whiter residuals, settles "
+            "them")
     return out, diag
