@@ -9,7 +9,7 @@ from heli_id.cli.common import handle_errors, parse_pairs
 
 @click.command()
 @click.argument("sources", nargs=-1, required=True, metavar="FILE[:COLUMNS]...")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", required=True, type=click.Path(),
               help="The joined record: .csv or .h5.")
 @click.option("--var", metavar="NAME", help="The variable holding the log in every .mat file.")
 @click.option("--resample", type=float, metavar="TS",

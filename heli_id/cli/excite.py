@@ -15,9 +15,9 @@ def common(fn):
         click.option("--duration", type=float, required=True, help="Length [s]."),
         click.option("--dt", type=float, default=0.01, show_default=True, help="Sample time [s]."),
         click.option("--column", default="u1", show_default=True, help="Name of the signal column."),
-        click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+        click.option("-o", "--output", required=True, type=click.Path(),
                      help="CSV to write (t and the signal)."),
-        click.option("--report", type=click.Path(dir_okay=False),
+        click.option("--report", type=click.Path(),
                      help="PDF with the signal and its spectrum."),
     ]):
         fn = o(fn)

@@ -45,9 +45,9 @@ def model():
 @setpoint_options
 @model_options
 @click.option("--json", "as_json", is_flag=True, help="Print the linear model as one JSON object.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False),
+@click.option("-o", "--output", type=click.Path(),
               help="Also write the linear model as a MATLAB .mat file.")
-@click.option("--report", type=click.Path(dir_okay=False),
+@click.option("--report", type=click.Path(),
               help="PDF with the Bode plot of every channel (CE150).")
 @click.option("--frf", "frf_path", type=click.Path(dir_okay=False),
               help="A measured frequency response (the CSV of fit frf): its channel drawn "
@@ -119,7 +119,7 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
 @click.argument("rig", type=click.Path(dir_okay=False))
 @setpoint_options
 @model_options
-@click.option("--report", type=click.Path(dir_okay=False),
+@click.option("--report", type=click.Path(),
               help="PDF with the Bode and step plots of every channel.")
 @click.option("--json", "as_json", is_flag=True, help="Print the rules as one JSON object.")
 @handle_errors

@@ -14,7 +14,7 @@ def params():
 
 @params.command()
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", required=True, type=click.Path(),
               help="The merged parameter file.")
 @handle_errors
 def merge(files, output):

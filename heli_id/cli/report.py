@@ -9,7 +9,7 @@ from heli_id.cli.common import handle_errors
 
 @click.command()
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", required=True, type=click.Path(),
               help="The PDF to write (ends in .pdf).")
 @click.option("--title", help="The document's title (default: heli-id lab report).")
 @handle_errors

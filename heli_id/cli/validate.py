@@ -31,7 +31,7 @@ MODEL_HELP = ("A model file (Python, see fit greybox) or a bundled model (ce150,
 @click.command()
 @click.argument("rig", type=click.Path(dir_okay=False))
 @click.argument("inputs", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", required=True, type=click.Path(),
               help="CSV of the simulated outputs (and inputs, states).")
 @click.option("--controller", type=click.Path(dir_okay=False),
               help="A controller file (TOML, [[loop]] tables): simulate the closed loop on the "
@@ -91,7 +91,7 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
 @click.option("--setup", default="auto", show_default=True,
               type=click.Choice(["auto", "standard", "azimuth-fixed", "elevation-fixed"]),
               help="CE150 configuration (auto: from the outputs the record holds).")
-@click.option("--report", type=click.Path(dir_okay=False), help="PDF with the comparison plots.")
+@click.option("--report", type=click.Path(), help="PDF with the comparison plots.")
 @click.option("--no-report", is_flag=True, help="Write no report.")
 @click.option("--json", "as_json", is_flag=True, help="Print the diagnostics as one JSON object.")
 @data_options

@@ -46,6 +46,7 @@ class Outcome:
     params: ParameterSet          # upstream + identified, with provenance: the -o file
     records: list[Record]
     provenance: dict[str, Any]
+    inputs: list[str] = field(default_factory=list)   # every file the run read: never written
 
     def figures(self):
         """Every figure, the deferred ones (cost profiles) computed now."""

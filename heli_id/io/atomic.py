@@ -118,7 +118,8 @@ def atomic_path(target: str | os.PathLike) -> Iterator[str]:
     """Yield a temporary path to write; on success it replaces ``target``. Its folder must
     exist (nothing here creates folders); a read-only ``target`` is refused, not replaced.
     The temporary's name carries this process's id and host (``.heli-id-PID-HOST-…``), so a
-    later run can tell a dead writer's leftover from a live one's (:func:`stale_temporaries`)."""
+    later run can tell a dead writer's leftover from a live one's (:func:`stale_temporaries`).
+    A replaced file keeps its permission bits (:func:`_mode_for`)."""
     target = os.fspath(target)
     folder = os.path.dirname(os.path.abspath(target))
     if os.path.lexists(target) and not os.path.islink(target) and not _writable(target):
@@ -130,9 +131,7 @@ def atomic_path(target: str | os.PathLike) -> Iterator[str]:
     except OSError as e:
         raise InputError(f"{target}: cannot write here ({e.strerror or e})") from None
     os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
+    os.chmod(tmp, _mode_for(target))
     try:
         yield tmp
         os.replace(tmp, target)
@@ -143,6 +142,18 @@ def atomic_path(target: str | os.PathLike) -> Iterator[str]:
             raise InputError(f"{target}: cannot write it ({full_disk(e)}): nothing was "
                              "written") from None
         raise
+
+
+def _mode_for(target: str) -> int:
+    """The permission bits of the file ``target`` replaces (a private file stays private), or
+    for a new file (or a symbolic link, replaced by a file of its own) the umask's default."""
+    with contextlib.suppress(OSError):
+        st = os.lstat(target)
+        if stat.S_ISREG(st.st_mode):
+            return stat.S_IMODE(st.st_mode) & 0o777
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 def full_disk(e: BaseException) -> str | None:

@@ -50,6 +50,10 @@ class ParameterSet:
     rig_kind: str | None = None
     provenance: list[dict[str, Any]] = field(default_factory=list)
     sources: dict[str, str] = field(default_factory=dict)  # parameter -> file it came from
+    # the model kind this is the file of (the -o of a model fit: tf, arx, ss, hw, greybox),
+    # written as [heli_id] model_kind; None for a rig's file. A merge (update) is no one
+    # fit's file: it carries none
+    model_kind: str | None = None
 
     def __contains__(self, name: str) -> bool:
         return name in self.parameters
@@ -99,6 +103,7 @@ class ParameterSet:
                 "schema": SCHEMA,
                 "version": version or __version__,
                 "created": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+                **({"model_kind": self.model_kind} if self.model_kind else {}),
             },
             "rig": {"id": self.rig_id or "unknown", "kind": self.rig_kind or "unknown"},
             "parameters": {k: p.to_dict() for k, p in self.parameters.items()},
@@ -116,7 +121,8 @@ class ParameterSet:
 
     def write(self, path: str | os.PathLike) -> None:
         write_text(path, ParameterSet(self.parameters, self.matrices, self.rig_id, self.rig_kind,
-                                      relocated(self.provenance, path), self.sources).to_toml())
+                                      relocated(self.provenance, path), self.sources,
+                                      self.model_kind).to_toml())
 
 
 def relocated(provenance: list[dict[str, Any]], path: str | os.PathLike) -> list[dict[str, Any]]:
@@ -335,9 +341,13 @@ def params_from_doc(doc: Mapping[str, Any], path: str) -> ParameterSet:
         raise InputError(f"{path}: [[provenance]] must be a list of tables")
     rid = rig.get("id")
     kind = rig.get("kind")
+    model_kind = head.get("model_kind")
+    if model_kind is not None and not isinstance(model_kind, str):
+        raise InputError(f"{path}: [heli_id] model_kind {model_kind!r} is not a model kind's "
+                         "name")
     return ParameterSet(params, mats, None if rid in (None, "unknown") else rid,
                         None if kind in (None, "unknown") else kind, list(prov),
-                        {k: path for k in params})
+                        {k: path for k in params}, model_kind)
 
 
 def merge_params(paths: Iterable[str | os.PathLike]) -> ParameterSet:

@@ -8,11 +8,13 @@ its stored model, ``model.py``, whose ``MODEL`` is a :class:`heli_id.kinds.base.
 subclass. Adding a kind is adding its package: :func:`names` lists the packages that hold a
 ``model.py`` (nothing imported), :func:`model_class` imports one on first use.
 
-What a parameter file is a model of (:func:`kind_of`) is what it records: the kind of its
-last model fit (the fit's provenance entry names it, ``experiment = "tf"``), else — or when
-the file also holds parameters a rig experiment identified (not values a fit carried over
-from its ``--params``, such as a virtual rig's truth): a rig's merged file that kept a
-channel's fit — a rig's file (``rig``), or a grey-box model when a model file is named
+What a parameter file is a model of (:func:`kind_of`) is what it records: the file a model
+fit's ``-o`` wrote names its kind (``[heli_id] model_kind``: that fit's file, whatever
+upstream rig parameters it carries); a file that names none (a merge, a batch's rig file, a
+file of an older version) is the kind of its last model fit (the fit's provenance entry
+names it, ``experiment = "tf"``), else — or when the file also holds parameters a rig
+experiment identified (not values a fit carried over from its ``--params``, such as a
+virtual rig's truth): a rig's merged file that kept a channel's fit — a rig's file (``rig``), or a grey-box model when a model file is named
 (``--model``).
 """
 
@@ -47,6 +49,12 @@ def fitted_kinds() -> tuple[str, ...]:
 def kind_of(params, model: str | None = None) -> str:
     """What a parameter file is a model of (see the module's docstring)."""
     kinds = fitted_kinds()
+    if params.model_kind is not None:             # a model fit's -o file: the fit's kind
+        if params.model_kind not in kinds:
+            where = next(iter(params.sources.values()), "the parameter file")
+            raise InputError(f"{where}: [heli_id] model_kind '{params.model_kind}' is no model "
+                             f"kind (kinds: {', '.join(kinds)})")
+        return params.model_kind
     prov = next((p for p in reversed(params.provenance) if p.get("experiment") in kinds),
                 None)
     if prov is None:

@@ -36,7 +36,9 @@ def checked_output(writer: str, path: PathLike, inputs: Sequence[PathLike | None
 
 
 def _fit_inputs(outcome: Outcome) -> list[str]:
-    return [r.path for r in outcome.records] + sorted(set(outcome.params.sources.values()))
+    """Every file the fit read (data, --params, attached records, model files), as the
+    command line refuses them for -o and --report."""
+    return list(outcome.inputs) + [r.path for r in outcome.records]
 
 
 class Covariance(NamedTuple):
@@ -120,8 +122,17 @@ class Fit:
 
     def to_params(self, path: PathLike) -> None:
         """Write the parameter file (``-o``): the identified parameters with the upstream ones
-        used and the provenance. An input's path is refused, as any name not ending in .toml."""
-        self.outcome.params.write(checked_output("to_params", path, _fit_inputs(self.outcome)))
+        used and the provenance. An input's path is refused, as any name not ending in .toml,
+        and a table experiment's (``fit frf``: :meth:`to_table`), as the command refuses it."""
+        from heli_id import experiments
+        from heli_id.errors import InputError
+
+        path = checked_output("to_params", path, _fit_inputs(self.outcome))
+        if getattr(experiments.get(self.experiment), "csv_output", False):
+            raise InputError(f"to_params() {path}: fit {self.experiment} writes its frequency "
+                             "response as a CSV table: use to_table() with a name ending in "
+                             ".csv (it writes no parameter file; nothing was written)")
+        self.outcome.params.write(path)
 
     def figures(self, draw: bool = True) -> list:
         """The fit's figures, computed now (cost profiles included): matplotlib figures when

@@ -128,9 +128,9 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
         raise InputError(f"{name}: no data file given")
     sets = dict(sets or {})
     paths = {k: v if isinstance(v, list) else [v] for k, v in exp.path_options(options).items()}
-    refuse_overwriting(outputs, data + [os.fspath(p) for p in params]
-                       + [p for ps in paths.values() for p in ps]
-                       + [p for p in exp.file_options(options).values() if os.path.isfile(p)])
+    inputs = (data + [os.fspath(p) for p in params] + [p for ps in paths.values() for p in ps]
+              + [p for p in exp.file_options(options).values() if os.path.isfile(p)])
+    refuse_overwriting(outputs, inputs)
     records = load_all(exp, data, run, sets, columns, var)
     attached = {k: load_all(exp, ps, run, sets, columns, var) for k, ps in paths.items()}
     warns = check_rigs(name, exp, base, params, records, rig)
@@ -149,7 +149,17 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
     merged = ParameterSet(base.parameters, base.matrices, None, base.rig_kind,
                           base.provenance).update(own)
     merged.rig_id = rig_id or base.rig_id
-    return Outcome(name, result, merged, records, prov)
+    merged.model_kind = model_kind(name, exp)
+    return Outcome(name, result, merged, records, prov, inputs)
+
+
+def model_kind(name: str, exp) -> str | None:
+    """The model kind a fit's -o file is the file of (tf, arx, ss, hw, greybox: whatever
+    upstream rig parameters it carries), None for a rig experiment's."""
+    from heli_id import kinds
+
+    kind = getattr(exp, "model_kind", None) or name
+    return kind if kind in kinds.fitted_kinds() else None
 
 
 def json_document(outcome: Outcome) -> dict[str, Any]:

@@ -1,0 +1,149 @@
+"""What the files written through the API and the command line are: never an input (the
+--params of a fit included), never a file no reader takes (fit frf's parameter file), of the
+kind of the fit that wrote them, merged only within one model kind, as private as the file
+they replace, and a folder named as a file refused in one line."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from heli_id import api
+from heli_id.cli import cli
+from heli_id.errors import InputError
+from heli_id.io.params import read_params
+
+ROOT = Path(__file__).resolve().parent.parent
+LAB = ROOT / "datasets" / "ce150-a"
+PRBS = str(LAB / "arx_prbs.csv")
+
+
+@pytest.fixture(scope="module")
+def cal(tmp_path_factory) -> Path:
+    """A rig experiment's parameter file (sensor calibration): the upstream --params."""
+    out = tmp_path_factory.mktemp("files") / "cal.toml"
+    api.fit("sensor-calibration", LAB / "calibration.csv").to_params(out)
+    return out
+
+
+def test_fit_writers_never_overwrite_the_params_file(cal, tmp_path):
+    up = tmp_path / "cal_copy.toml"
+    up.write_bytes(cal.read_bytes())
+    before = up.read_bytes()
+    f = api.fit("gravity-torque", LAB / "gravity_torque.csv", params=up)
+    for writer in (f.to_params, f.report):
+        with pytest.raises(InputError, match="would overwrite the input"):
+            writer(up)
+    assert up.read_bytes() == before
+    frf = api.fit("frf", PRBS, input="u1", output="y_elev", params=up)
+    with pytest.raises(InputError, match="would overwrite the input"):
+        frf.to_table(up)
+    assert up.read_bytes() == before
+
+
+def test_frf_writes_no_parameter_file_through_the_api(tmp_path):
+    f = api.fit("frf", PRBS, input="u1", output="y_elev")
+    with pytest.raises(InputError, match="writes no parameter file"):
+        f.to_params(tmp_path / "frf.toml")
+    assert not (tmp_path / "frf.toml").exists()
+
+
+@pytest.mark.parametrize("kind, args", [
+    ("tf", ["--poles", "2", "--zeros", "0"]),
+    ("arx", ["--na", "2:3"]),
+    ("ss", ["--input", "u1", "--output", "y_elev", "--order", "2"]),
+    ("hw", ["--input", "u1", "--output", "y_elev", "--poles", "2", "--zeros", "0"]),
+])
+def test_a_model_fits_file_is_its_kind_whatever_rig_parameters_it_carries(cal, tmp_path,
+                                                                          kind, args):
+    """fit KIND --params RIG.toml -o: the file is the fit's model (its kind, its validation),
+    not the rig's the upstream parameters came from; merged with rig files it is the rig's."""
+    out, val = tmp_path / f"{kind}.toml", str(LAB / "arx_prbs_validation.csv")
+    res = CliRunner().invoke(cli, ["fit", kind, PRBS, "--params", str(cal), *args, "-o",
+                                   str(out), "--validate", val, "--no-report", "--json"])
+    assert res.exit_code == 0, res.output
+    (own,) = json.loads(res.stdout)["diagnostics"]["validation"]
+    assert "k_elev" in read_params(out).parameters          # the upstream values carried
+    assert api.load(out).kind == kind
+    (rec,) = api.validate(out, val).records
+    assert rec.fit_percent == pytest.approx(own["fit_percent"], rel=1e-6)
+    merged = tmp_path / "merged.toml"
+    api.merge_params([cal, out]).to_params(merged)
+    assert api.load(merged).kind == "rig"
+
+
+def test_a_rig_experiments_file_with_a_model_file_as_params_is_the_rigs(tmp_path):
+    tf = tmp_path / "tf.toml"
+    api.fit_tf(PRBS, poles=2, zeros=0).to_params(tf)
+    out = tmp_path / "cal.toml"
+    api.fit("sensor-calibration", LAB / "calibration.csv", params=tf).to_params(out)
+    assert api.load(out).kind == "rig"
+
+
+def test_merging_two_model_kinds_is_refused_in_one_line(tmp_path, runner):
+    tf, arx = tmp_path / "tf.toml", tmp_path / "arx.toml"
+    api.fit_tf(PRBS, poles=2, zeros=0).to_params(tf)
+    api.fit("arx", PRBS, na="2:3").to_params(arx)
+    for files in ([tf, arx], [arx, tf]):
+        res = runner.invoke(cli, ["params", "merge", *map(str, files), "-o",
+                                  str(tmp_path / "m.toml")])
+        assert res.exit_code == 1 and not (tmp_path / "m.toml").exists()
+        (line,) = res.stderr.strip().splitlines()
+        assert str(files[0]) in line and str(files[1]) in line
+        assert "kind tf" in line and "kind arx" in line
+    with pytest.raises(InputError, match="two model kinds"):
+        api.merge_params([tf, arx])
+    api.merge_params([tf, tf])                       # one kind: merged, later values winning
+
+
+def test_a_replaced_file_keeps_its_permission_bits(cal, tmp_path):
+    private = tmp_path / "private.toml"
+    private.write_text("old")
+    private.chmod(0o600)
+    api.fit("sensor-calibration", LAB / "calibration.csv").to_params(private)
+    assert stat.S_IMODE(private.stat().st_mode) == 0o600 and "k_elev" in private.read_text()
+    new = tmp_path / "new.toml"
+    api.fit("sensor-calibration", LAB / "calibration.csv").to_params(new)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(new.stat().st_mode) == 0o666 & ~umask
+
+
+TRUTH = str(LAB / "truth.toml")
+FOLDER_OUTPUTS = [
+    (["fit", "sensor-calibration", str(LAB / "calibration.csv"), "-o", "{d}.toml"], "-o"),
+    (["fit", "sensor-calibration", str(LAB / "calibration.csv"), "--report", "{d}.pdf"],
+     "--report"),
+    (["fit", "frf", PRBS, "--input", "u1", "--output", "y_elev", "-o", "{d}.csv"], "-o"),
+    (["simulate", TRUTH, PRBS, "-o", "{d}.csv"], "-o"),
+    (["excite", "prbs", "--duration", "10", "--amplitude", "0.1", "--clock", "0.1", "-o",
+      "{d}.csv"], "-o"),
+    (["model", "linearize", TRUTH, "-o", "{d}.mat"], "-o"),
+    (["model", "linearize", TRUTH, "--report", "{d}.pdf"], "--report"),
+    (["report", TRUTH, "-o", "{d}.pdf"], "-o"),
+    (["params", "merge", TRUTH, "-o", "{d}.toml"], "-o"),
+    (["convert", PRBS, "-o", "{d}.csv"], "-o"),
+    (["validate", TRUTH, str(LAB / "arx_prbs_validation.csv"), "--report", "{d}.pdf"],
+     "--report"),
+    (["sampling", TRUTH, "--report", "{d}.pdf"], "--report"),
+]
+
+
+@pytest.mark.parametrize("args, option", FOLDER_OUTPUTS)
+def test_a_folder_named_as_an_output_file_is_one_line(args, option, tmp_path, runner):
+    """The project's own output check speaks (exit 1, one line), not click's usage error."""
+    d = tmp_path / "out"
+    args = [a.format(d=d) for a in args]
+    folder = next(a for a in args if a.startswith(str(d)))
+    os.mkdir(folder)
+    res = runner.invoke(cli, args)
+    assert res.exit_code == 1, res.output + res.stderr
+    (line,) = res.stderr.strip().splitlines()
+    assert line == f"heli-id: error: {option} {folder}: is a folder: give a file name " \
+                   "(nothing was written)"
+    assert os.listdir(folder) == [] and os.listdir(tmp_path) == ["out" + folder[len(str(d)):]]
