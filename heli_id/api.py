@@ -62,9 +62,35 @@ def _type_ok(value: Any, kind: type) -> bool:
     return isinstance(value, kind)
 
 
+def _wrong_type(where: str, key: str, want: str, value: Any):
+    from heli_id.errors import ArgumentError
+
+    article = "an" if want[:1] in "aeiou" else "a"
+    return ArgumentError(f"{where}: keyword {key!r} must be {article} {want}, not "
+                         f"{type(value).__name__} ({value!r:.40})")
+
+
+def _check_arguments(where: str, given: Mapping[str, Any], types: Mapping[str, type],
+                     required: Sequence[str] = ()) -> None:
+    """Keywords of a function without an experiment's declarations: each given one of its
+    type (a text one a str), the ``required`` ones given; else
+    :class:`heli_id.errors.ArgumentError` naming the keyword, before any work."""
+    from heli_id.errors import ArgumentError
+
+    for k in required:
+        if given.get(k) is None:
+            raise ArgumentError(f"{where}: keyword {k!r} is missing (give {k}=, a "
+                                f"{types[k].__name__})")
+    for k, kind in types.items():
+        v = given.get(k)
+        if v is not None and not (isinstance(v, str) if kind is str else _type_ok(v, kind)):
+            raise _wrong_type(where, k, kind.__name__, v)
+
+
 def _check_types(where: str, given: Mapping[str, Any], experiment: str) -> None:
     """Each keyword of the type its option takes (a list of them where it repeats): else a
-    :class:`TypeError` naming the keyword, before any file is read."""
+    :class:`heli_id.errors.ArgumentError` (a ``TypeError``) naming the keyword, before any
+    file is read."""
     spec = {o.name: o for o in experiments.get(experiment).all_options()}
     for k, v in given.items():
         if v is None:
@@ -80,8 +106,7 @@ def _check_types(where: str, given: Mapping[str, Any], experiment: str) -> None:
             ok = all(_type_ok(x, kind) for x in vals)
             want = kind.__name__ + (f" or a list of {kind.__name__}" if many else "")
         if not ok:
-            raise TypeError(f"{where}: keyword {k!r} must be a {want}, not "
-                            f"{type(v).__name__} ({v!r:.40})")
+            raise _wrong_type(where, k, want, v)
 
 
 def _refuse_unknown(where: str, given: Mapping[str, Any], known) -> None:
@@ -232,6 +257,9 @@ def validate(params: PathLike, data: Paths, *more: PathLike,
     from heli_id.workflows import validate as validation
     from heli_id.workflows.validate_models import validate_file
 
+    _check_arguments("validate()", {"x0": x0, "t_start": t_start, "t_end": t_end,
+                                    "model": model, "setup": setup, "columns": columns,
+                                    "var": var}, VALIDATE_TYPES)
     logs = _paths(data) + [os.fspath(p) for p in more]
     if not logs:
         raise TypeError("validate() needs at least one record (data)")
@@ -283,6 +311,12 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
     from heli_id.io.load import load_records
     from heli_id.io.params import read_params
 
+    from heli_id.errors import InputError
+
+    _check_arguments("simulate()", {"seed": seed, "model": model, "setup": setup,
+                                    "columns": columns, "var": var}, SIMULATE_TYPES)
+    if seed is not None and seed < 0:
+        raise InputError(f"simulate: seed {seed}: the noise's seed is a whole number >= 0")
     rig, inputs = os.fspath(rig), os.fspath(inputs)
     sources = (rig, inputs) + tuple(os.fspath(p) for p in (controller,) if p) + \
         ((model,) if model and os.path.isfile(model) else ())
@@ -384,12 +418,24 @@ def convert(sources: Sequence[str], *, resample: float | None = None, var: str |
     """Logs that share a time vector (or put on one with ``resample`` [s]) joined into one
     record (``heli-id convert FILE[:COLUMNS]...``): ``.columns``, ``.meta``, ``.left_out``,
     ``.write(path)``."""
+    from heli_id.errors import InputError
     from heli_id.io.convert import join, left_out, parse_source
 
-    sources = [os.fspath(x) for x in sources]
+    sources = _paths(sources, "sources")
+    if not sources:
+        raise InputError("convert: no log given: name at least one FILE[:COLUMNS]")
     cols, meta, recs = join(sources, resample=resample, var=var, sets=dict(set or {}))
     return Joined(cols, meta, recs, left_out(sources, recs, var),
                   tuple(parse_source(x)[0] for x in sources))
+
+
+#: the keywords of the functions without an experiment's declarations, and their types
+VALIDATE_TYPES = {"x0": str, "t_start": float, "t_end": float, "model": str, "setup": str,
+                  "columns": str, "var": str}
+SIMULATE_TYPES = {"seed": int, "model": str, "setup": str, "columns": str, "var": str}
+EXCITE_TYPES = {"duration": float, "amplitude": float, "dt": float, "offset": float,
+                "column": str, "clock": float, "bits": int, "seed": int, "f_min": float,
+                "f_max": float, "period": float, "odd": bool}
 
 
 def excite(signal: str, *, duration: float, amplitude: float, dt: float = 0.01,
@@ -403,6 +449,10 @@ def excite(signal: str, *, duration: float, amplitude: float, dt: float = 0.01,
     if signal not in known:
         raise TypeError(f"excite(): signal must be 'prbs' or 'multisine', not {signal!r}")
     _refuse_unknown(f"excite({signal!r})", options, known[signal])
+    _check_arguments(f"excite({signal!r})", {"duration": duration, "amplitude": amplitude,
+                                             "dt": dt, "offset": offset, "column": column,
+                                             **options}, EXCITE_TYPES,
+                     ("clock",) if signal == "prbs" else ("f_min", "f_max"))
     checked = {k: options.get(k) for k in known[signal] if k not in ("bits", "seed", "odd")}
     ex.check_signal(f"excite {signal}", duration=duration, dt=dt, amplitude=amplitude,
                     offset=offset, column=column, **checked)

@@ -18,6 +18,12 @@ class InputError(HeliIdError):
     """Input refused: file, column or row, and what is wrong."""
 
 
+class ArgumentError(InputError, TypeError):
+    """A keyword of the Python API missing or of the wrong type: an :class:`InputError` (one
+    line, as the command line's refusal of the option) that is also the ``TypeError``
+    Python raises for a bad argument."""
+
+
 class FitError(HeliIdError):
     """The fit failed, or its result cannot be trusted; says what to try."""
 

@@ -1,0 +1,49 @@
+"""The Python API's keywords checked before any work: a missing or mistyped keyword, an empty
+list of logs, a negative seed are each one line (an InputError; a mistyped or missing keyword
+also the TypeError Python raises), never a KeyError, AttributeError or numpy's error."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from heli_id import api
+from heli_id.errors import ArgumentError, InputError
+
+LAB = Path(__file__).resolve().parent.parent / "datasets" / "ce150-a"
+TRUTH, PRBS = LAB / "truth.toml", LAB / "arx_prbs.csv"
+
+
+@pytest.mark.parametrize("call, says", [
+    (lambda: api.excite("prbs", duration=10, amplitude=0.1), "keyword 'clock' is missing"),
+    (lambda: api.excite("multisine", duration=10, amplitude=0.1, f_max=2.0),
+     "keyword 'f_min' is missing"),
+    (lambda: api.excite("prbs", duration=10, amplitude=0.1, clock=0.1, column=5),
+     "keyword 'column' must be a str, not int"),
+    (lambda: api.excite("prbs", duration="10", amplitude=0.1, clock=0.1),
+     "keyword 'duration' must be a float, not str"),
+    (lambda: api.validate(TRUTH, LAB / "arx_prbs_validation.csv", t_start="5"),
+     "keyword 't_start' must be a float, not str"),
+    (lambda: api.simulate(TRUTH, PRBS, noise=True, seed=1.5), "keyword 'seed' must be an int"),
+])
+def test_a_mistyped_or_missing_keyword_is_one_line(call, says):
+    with pytest.raises(ArgumentError, match=says) as e:
+        call()
+    assert isinstance(e.value, InputError) and isinstance(e.value, TypeError)
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("call, says", [
+    (lambda: api.convert([]), "no log given"),
+    (lambda: api.simulate(TRUTH, PRBS, noise=True, seed=-1), "seed -1"),
+])
+def test_an_unusable_value_is_one_line(call, says):
+    with pytest.raises(InputError, match=says) as e:
+        call()
+    assert "\n" not in str(e.value)
+
+
+def test_a_mistyped_fit_keyword_is_an_input_error_too():
+    with pytest.raises(InputError, match="'t_start'"):
+        api.fit("tf", PRBS, t_start="a")
