@@ -182,7 +182,44 @@ def fit(experiment: str, data: Paths, params: Paths | None = None, **options) ->
     _paths(data), _paths(params, "params")
     shared = {k: options.pop(k) for k in FIT_KEYWORDS if k in options}
     options = {k: v for k, v in options.items() if v is not None}
-    return run_fit(experiment, data, params=params, options=options, **shared)
+    command = _fit_command(experiment, data, params, shared, options)
+    outcome = run_fit(experiment, data, params=params, options=options, command=command,
+                      **shared).outcome
+    return Fit(outcome, reproduce=command)
+
+
+def _word(value: Any) -> str:
+    return ("true" if value else "false") if isinstance(value, (bool, np.bool_)) else str(value)
+
+
+def _fit_command(experiment: str, data: Paths, params: Paths | None,
+                shared: Mapping[str, Any], options: Mapping[str, Any]) -> str:
+    """The ``heli-id fit`` command line a :func:`fit` call is (its keywords are the command's
+    options, ``-`` → ``_``), without the outputs: what the files it writes record as the
+    command that reproduces them (each writer adds its ``-o`` or ``--report``)."""
+    import shlex
+
+    words = ["heli-id", "fit", experiment, *_paths(data)]
+    words += [w for p in _paths(params, "params") for w in ("--params", p)]
+    for key, flag in (("set", "--set"), ("init", "--init")):
+        words += [w for k, v in (shared.get(key) or {}).items() for w in (flag, f"{k}={_word(v)}")]
+    run = shared.get("run")
+    words += [w for r in ([run] if isinstance(run, str) else run or []) for w in ("--run", r)]
+    words += [w for k in ("columns", "var", "rig") if shared.get(k) is not None
+              for w in (f"--{k}", str(shared[k]))]
+    spec = {o.name: o for o in experiments.get(experiment).all_options()}
+    for k, v in options.items():
+        o, flag = spec[k], "--" + k.replace("_", "-")
+        if o.type is bool and o.choices is None and not o.multiple:
+            words.append(flag if v else "--no-" + k.replace("_", "-"))
+        elif o.repeatable:
+            from heli_id.experiments.base import names
+
+            words += [w for n in names(v) for w in (flag, n)]
+        else:
+            words += [w for x in (v if isinstance(v, (list, tuple)) else [v])
+                      for w in (flag, _word(x))]
+    return " ".join(shlex.quote(w) for w in words)
 
 
 def fit_tf(data: Paths, params: Paths | None = None, **options) -> Fit:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import stat
 from pathlib import Path
 
@@ -147,3 +148,32 @@ def test_a_folder_named_as_an_output_file_is_one_line(args, option, tmp_path, ru
     assert line == f"heli-id: error: {option} {folder}: is a folder: give a file name " \
                    "(nothing was written)"
     assert os.listdir(folder) == [] and os.listdir(tmp_path) == ["out" + folder[len(str(d)):]]
+
+
+def _pdf_text(path) -> str:
+    from pypdf import PdfReader
+
+    return " ".join(" ".join((p.extract_text() or "").split()) for p in PdfReader(path).pages)
+
+
+def test_a_file_written_through_the_api_records_the_command_that_reproduces_it(tmp_path,
+                                                                             runner):
+    """The command recorded is the heli-id fit command line the call is, with the writer's
+    own output: run, it writes the same parameters; the reports say it under 'Reproduce with'."""
+    val = str(LAB / "arx_prbs_validation.csv")
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    f = api.fit("arx", PRBS, input=["u1"], output="y_elev", na="2:3", method="iv",
+                validate=[val], t_start=5.0, set={"rig": "ce150-a"})
+    f.to_params(a)
+    command = read_params(a).provenance[-1]["command"]
+    words = shlex.split(command)
+    assert words[:2] == ["heli-id", "fit"] and words[-2:] == ["-o", str(a)]
+    res = runner.invoke(cli, words[1:-1] + [str(b), "--no-report"])
+    assert res.exit_code == 0, res.output + res.stderr
+    pa, pb = read_params(a).parameters, read_params(b).parameters
+    assert pa.keys() == pb.keys() and all(pa[k].value == pb[k].value for k in pa)
+    f.report(tmp_path / "fit.pdf")
+    text = _pdf_text(tmp_path / "fit.pdf")
+    assert "Reproduce with" in text and "--report" in text.split("Reproduce with")[1]
+    api.report([a], tmp_path / "lab.pdf")
+    assert "Reproduce with" in _pdf_text(tmp_path / "lab.pdf")

@@ -6,7 +6,7 @@ ending, a writable folder, never through a symlink in an output folder."""
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
@@ -56,9 +56,26 @@ class Fit:
     ----------
     outcome : heli_id.experiments.outcome.Outcome
         The run end to end (result, parameter set, records, provenance).
+    reproduce : str
+        The ``heli-id fit`` command line the API call is, without outputs: each writer
+        records it with its own ``-o`` or ``--report`` as the command that reproduces its file
+        ("": the command recorded is the command line's own).
     """
 
     outcome: Outcome
+    reproduce: str = ""
+
+    def _writing(self, flag: str, path: str) -> Outcome:
+        """The outcome whose recorded command (the API's) writes ``path`` as ``flag``."""
+        if not self.reproduce:
+            return self.outcome
+        import shlex
+
+        command = f"{self.reproduce} {flag} {shlex.quote(path)}"
+        prov = [{**p, "command": command} if p.get("command") == self.reproduce else p
+                for p in self.outcome.params.provenance]
+        return replace(self.outcome, provenance={**self.outcome.provenance, "command": command},
+                       params=replace(self.outcome.params, provenance=prov))
 
     @property
     def experiment(self) -> str:
@@ -132,7 +149,7 @@ class Fit:
             raise InputError(f"to_params() {path}: fit {self.experiment} writes its frequency "
                              "response as a CSV table: use to_table() with a name ending in "
                              ".csv (it writes no parameter file; nothing was written)")
-        self.outcome.params.write(path)
+        self._writing("-o", path).params.write(path)
 
     def figures(self, draw: bool = True) -> list:
         """The fit's figures, computed now (cost profiles included): matplotlib figures when
@@ -161,7 +178,8 @@ class Fit:
         from heli_id.report.pdf import write_report
 
         path = checked_output("report", path, _fit_inputs(self.outcome))
-        write_report(self.outcome.document(self.outcome.figures()), path)
+        outcome = self._writing("--report", path)
+        write_report(outcome.document(outcome.figures()), path)
 
 
 @dataclass(frozen=True)
