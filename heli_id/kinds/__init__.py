@@ -14,8 +14,8 @@ upstream rig parameters it carries); a file that names none (a merge, a batch's 
 file of an older version) is the kind of its last model fit (the fit's provenance entry
 names it, ``experiment = "tf"``), else — or when the file also holds parameters a rig
 experiment identified (not values a fit carried over from its ``--params``, such as a
-virtual rig's truth): a rig's merged file that kept a channel's fit — a rig's file (``rig``), or a grey-box model when a model file is named
-(``--model``).
+virtual rig's truth): a rig's merged file that kept a channel's fit — a rig's file
+(``rig``), or a grey-box model when a model file is named (``--model``).
 """
 
 from __future__ import annotations
