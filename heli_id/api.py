@@ -294,7 +294,7 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
                                resample=resample, columns=columns, var=var, model=model)
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
-    elif kind == "rig":
+    elif kind == "rig" and read_params(rig).rig_kind != "quanser":   # the CE150's options
         from heli_id.models import rig as rigmodel
 
         m = rigmodel.load_rig(rig, setup, typical, typical_hint)

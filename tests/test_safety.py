@@ -116,7 +116,8 @@ def test_rig_mix_ups_are_refused(rig, quanser_x):
     with pytest.raises(InputError, match="data of rig 'ce150-test', but the parameter files are "
                                          "of rig 'quanser-x'"):
         run_experiment("encoder-offset", [f["motor_dynamics.csv"]], params=[q["truth.toml"]])
-    with pytest.raises(InputError, match="not a CE150 one"):
+    with pytest.raises(InputError, match="holds none of elev, pitch, travel .*: a record of "
+                                         "rig 'ce150-test'"):
         from heli_id import api
 
         api.validate(q["truth.toml"], f["arx_prbs_validation.csv"])

@@ -5,14 +5,18 @@ Vd = Vf − Vb. Thrust per motor F = Kf·(V − Vdz) beyond a dead band Vdz (0 i
 model). Geometry lp, lh, lc [m], masses mp (one motor), mc [kg].
 
     Jp·p'' = L1·Vd − Bp·p'                       L1 = lp·Kf
-    Je·e'' = L2·cos e + L3·Vs·cos p − Be·e'      L2 = g·(mc·lc − 2·mp·lh),  L3 = lh·Kf
+    Je·e'' = L2·cos(e − ec) + L3·Vs·cos p − Be·e'  L2 = g·(mc·lc − 2·mp·lh),  L3 = lh·Kf
     Jλ·λ'' = L4·Vs·cos e·sin p − Bλ·λ'           L4 = −lh·Kf
 
-(Vs, Vd here are the effective voltages beyond the dead band.) The damping terms B are zero in
+(Vs, Vd here are the effective voltages beyond the dead band; ec the centre-of-gravity offset
+angle elevation-static identifies, 0 in the spec's model.) The damping terms B are zero in
 the spec's model; the virtual rig gives them small values so that its oscillations decay as a
 real rig's do. Point-mass inertias Jp = 2·mp·lp², Je = mc·lc² + 2·mp·lh²,
-Jλ = mc·lc² + 2·mp·(lh² + lp²). Equilibrium at p = e = 0: Vd* = 0, Vs0 = −L2/L3; linearised,
+Jλ = mc·lc² + 2·mp·(lh² + lp²). Equilibrium at p = e = 0: Vd* = 0, Vs0 = −L2·cos(ec)/L3; linearised,
 p'' = K1·Ṽd, e'' = K2·Ṽs, λ'' = K3·p with K1 = L1/Jp, K2 = L3/Je, K3 = L4·Vs0/Jλ.
+
+The encoders (:func:`encoder_model`) read pitch and travel as they are and the elevation from
+the arm resting on the table: elev = e − e_offset (e_offset: fit encoder-offset).
 """
 
 from __future__ import annotations
@@ -27,7 +31,9 @@ from heli_id.constants import GRAVITY
 STATES = ("pitch", "elev", "travel", "pitch_rate", "elev_rate", "travel_rate")
 INPUTS = ("v_f", "v_b")
 PARAMS = ("K_f", "l_c", "l_h", "l_p", "m_c", "m_p", "g", "J_p", "J_e", "J_lambda", "V_dz",
-          "B_p", "B_e", "B_lambda")
+          "B_p", "B_e", "B_lambda", "e_c")
+#: the encoders' outputs (:func:`encoder_model`)
+OUTPUTS = ("pitch", "elev", "travel")
 from heli_id.io.schema import QUANSER_POSITIVE as POSITIVE, QUANSER_UNITS as UNITS  # noqa: E402,F401
 # the geometry the course uses in both lab reports (reproduces both reports' Kf)
 COURSE_GEOMETRY = {"l_c": 0.46, "l_h": 0.66, "l_p": 0.175, "m_c": 1.92, "m_p": 0.72}
@@ -57,13 +63,13 @@ def kf_from_hover(vs0: float, geom: Mapping[str, float], g: float = GRAVITY) -> 
 def gains(v: Mapping[str, float]) -> dict[str, float]:
     """K1, K2, K3 and Vs0 of the linearised model at p = e = 0."""
     c = constants(v)
-    vs0 = -c["L2"] / c["L3"]
+    vs0 = -c["L2"] * np.cos(v.get("e_c", 0.0)) / c["L3"]
     return {"K1": c["L1"] / v["J_p"], "K2": c["L3"] / v["J_e"],
             "K3": c["L4"] * vs0 / v["J_lambda"], "V_s0": vs0}
 
 
 def complete(v: Mapping[str, float]) -> dict[str, float]:
-    out = {"g": GRAVITY, "V_dz": 0.0, "B_p": 0.0, "B_e": 0.0, "B_lambda": 0.0}
+    out = {"g": GRAVITY, "V_dz": 0.0, "B_p": 0.0, "B_e": 0.0, "B_lambda": 0.0, "e_c": 0.0}
     out.update(v)
     missing = [k for k in PARAMS if k not in out and k not in ("J_p", "J_e", "J_lambda")]
     if missing:
@@ -100,9 +106,24 @@ def dynamics():
     L3 = P["l_h"] * P["K_f"]
     L4 = -P["l_h"] * P["K_f"]
     ddp = (L1 * vd - P["B_p"] * dp) / P["J_p"]
-    dde = (L2 * ca.cos(el) + L3 * vs * ca.cos(pit) - P["B_e"] * de) / P["J_e"]
+    dde = (L2 * ca.cos(el - P["e_c"]) + L3 * vs * ca.cos(pit) - P["B_e"] * de) / P["J_e"]
     ddl = (L4 * vs * ca.cos(el) * ca.sin(pit) - P["B_lambda"] * dl) / P["J_lambda"]
     return ca.Function("quanser", [x, u, p], [ca.vertcat(dp, de, dl, ddp, dde, ddl)])
+
+
+@lru_cache(maxsize=8)
+def encoder_model(which: tuple[str, ...] = OUTPUTS):
+    """The model as the encoders see it, for a fit of its initial state: CasADi Functions
+    f(x, u, q) -> x' and h(x, u, q) -> the encoders ``which`` of (pitch, elev, travel), of
+    the parameters q = PARAMS + (e_offset,) — :func:`dynamics` with the elevation read from
+    the table."""
+    import casadi as ca
+
+    x, u, q = ca.SX.sym("x", 6), ca.SX.sym("u", 2), ca.SX.sym("q", len(PARAMS) + 1)
+    f = ca.Function("quanser_ode", [x, u, q], [dynamics()(x, u, q[:len(PARAMS)])])
+    y = {"pitch": x[0], "elev": x[1] - q[len(PARAMS)], "travel": x[2]}
+    h = ca.Function("quanser_encoders", [x, u, q], [ca.vertcat(*[y[n] for n in which])])
+    return f, h
 
 
 @lru_cache(maxsize=8)

@@ -71,10 +71,24 @@ def not_a_ce150_file(ps, path: str) -> str:
     instead ("" when its rig is the CE150, or unsaid). A model kind's file is told apart by
     its kind (:func:`heli_id.kinds.rig.model.not_a_rig_file`)."""
     if ps.rig_kind not in (None, "ce150", "unknown"):
-        hint = (" (validate and simulate take it with --model quanser or quanser-laas after fit "
-                "greybox; model linearize takes it as it is)" if ps.rig_kind == "quanser" else "")
+        hint = (" (validate, simulate and model linearize take it as it is, the Quanser "
+                "model)" if ps.rig_kind == "quanser" else "")
         return f"{path}: a '{ps.rig_kind}' parameter file, not a CE150 one{hint}"
     return ""
+
+
+def quanser_values(ps, path: str) -> dict[str, float]:
+    """The values of a Quanser parameter file the model takes (:func:`heli_id.models.quanser.
+    complete` fills the rest: point-mass inertias, no damping, dead band or offsets), refused
+    in one line when it lacks K_f or the geometry (the reader checks their signs)."""
+    from heli_id.models import quanser
+
+    vals = {k: p.value for k, p in ps.parameters.items()}
+    missing = [k for k in quanser.GEOMETRY_KEYS + ("K_f",) if k not in vals]
+    if missing:
+        raise InputError(f"{path}: the Quanser model needs {', '.join(missing)} (hover or "
+                         "elevation-static with the geometry writes them)")
+    return vals
 
 
 def linearize_quanser(path: str) -> dict[str, Any]:
@@ -83,13 +97,7 @@ def linearize_quanser(path: str) -> dict[str, Any]:
     from heli_id.models import linear as lin
     from heli_id.models import quanser
 
-    ps = read_params(path)
-    vals = {k: p.value for k, p in ps.parameters.items()}
-    missing = [k for k in quanser.GEOMETRY_KEYS + ("K_f",) if k not in vals]
-    if missing:
-        raise InputError(f"{path}: the Quanser model needs {', '.join(missing)} (hover or "
-                         "elevation-static with the geometry writes them)")
-    res = quanser.linearize(vals)
+    res = quanser.linearize(quanser_values(read_params(path), path))
     A, B = res["A"], res["B"]
     C = np.zeros((3, 6))
     C[0, 0] = C[1, 1] = C[2, 2] = 1.0
