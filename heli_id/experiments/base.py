@@ -311,13 +311,16 @@ def runaway(name: str, result) -> None:
     """Refuse a result no parameter file can hold: a value or matrix entry that is not
     finite or exceeds what every reader takes (:data:`MAX_MAGNITUDE`): the fit ran off along
     a direction the data do not close (or from a start far off), and its file would be
-    refused by every command that reads it."""
+    refused by every command that reads it. Refuse too a fit whose record determines none
+    of its parameters (every error of its own infinite; an upstream parameter's infinite
+    error carried into them is not the record's failure)."""
     for k, p in result.parameters.items():
         if not (math.isfinite(p.value) and abs(p.value) <= MAX_MAGNITUDE):
             raise FitError(f"{name}: {k} = {p.value:g} {p.unit}: the fit ran away (a start far "
                            "off, or a direction the data do not determine); nothing written")
-    fitted = [p for p in result.parameters.values() if p.experiment == name]
-    if fitted and all(p.stderr is not None and math.isinf(p.stderr) for p in fitted):
+    own = result.diagnostics.get("stderr_fit_only") or {}     # without the upstream's part
+    fitted = [own.get(k, p.stderr) for k, p in result.parameters.items() if p.experiment == name]
+    if fitted and all(se is not None and math.isinf(se) for se in fitted):
         raise FitError(f"{name}: the data determine none of its parameters where the fit "
                        "ended (every standard error infinite): a start far off, or a record "
                        "that does not excite them; nothing written")
