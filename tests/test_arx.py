@@ -160,3 +160,57 @@ def test_an_input_the_output_does_not_follow_is_said(tmp_path):
     assert not any("every b coefficient" in w for w in ok.result.warnings)
     g = ok.result.diagnostics["outputs"]["y_elev"]["static_gain"]["u1"]
     assert g == pytest.approx(sum(B_TRUE) / sum(A_TRUE), rel=0.05)
+
+
+def _from_deflection(path, seed: int, y_past, n: int = 600, noise: float = 0.02):
+    """The ARX truth (A_TRUE, B_TRUE) on a held random binary input, its past outputs
+    ``y_past`` (y(−1), y(−2): a deflection, not rest) and past inputs 0; white output noise.
+    Returns the file and the noise-free output."""
+    from scipy.signal import lfiltic
+
+    rng = np.random.default_rng(seed)
+    u = np.repeat(rng.choice([-1.0, 1.0], n // 8 + 1), 8)[:n]
+    clean, _ = lfilter(B_TRUE, A_TRUE, u, zi=lfiltic(B_TRUE, A_TRUE, y_past, [0.0, 0.0]))
+    y = clean + noise * rng.standard_normal(n)
+    return _arx_csv(path, np.arange(n) * 0.1, u, y), clean, y
+
+
+def test_validation_initial_state_estimate_zero_data(runner, tmp_path):
+    """--validate-x0 and validate --x0 on an ARX file, by one rule: a validation record that
+    starts from a deflection (not rest) is followed as well as the noise-free truth follows
+    it when the initial conditions are estimated (MATLAB compare's 'e'); from rest ('z') the
+    deflection's decay is missed; data (the fit's own, the default) starts from the first
+    samples; fit is refused in one line (an ARX fit estimates no initial state)."""
+    from heli_id.solvers.metrics import fit_percent
+
+    est, _, _ = _from_deflection(tmp_path / "est.csv", 1, [0.0, 0.0], n=3000)
+    val, clean, y = _from_deflection(tmp_path / "val.csv", 2, [12.0, 9.0])
+    best = fit_percent(y, clean)                  # the truth itself, from its true start
+    out = tmp_path / "arx.toml"
+    opts = ["--input", "u1", "--output", "y_elev", "--na", "2", "--nb", "2", "--nk", "1",
+            "--detrend", "none", "--decimate", "1"]
+    got = {}
+    for mode in ("estimate", "zero", "data"):
+        res = runner.invoke(cli, ["fit", "arx", est, *opts, "--validate", val,
+                                  "--validate-x0", mode, "-o", str(out), "--json",
+                                  "--no-report"])
+        assert res.exit_code == 0, res.output
+        (fitted,) = json.loads(res.stdout)["diagnostics"]["validation"]
+        res = runner.invoke(cli, ["validate", str(out), val, "--x0", mode, "--json"])
+        assert res.exit_code == 0, res.output
+        (checked,) = json.loads(res.stdout)["diagnostics"]["validation"]
+        assert fitted["x0"] == checked["x0"] == mode
+        assert fitted["fit_percent"] == pytest.approx(checked["fit_percent"], rel=0, abs=1e-9)
+        got[mode] = fitted["fit_percent"]
+    assert abs(got["estimate"] - best) < 0.5, (got, best)
+    assert got["zero"] < best - 5, (got, best)
+    res = runner.invoke(cli, ["validate", str(out), val, "--json"])      # default: data
+    assert json.loads(res.stdout)["diagnostics"]["validation"][0]["fit_percent"] == \
+        pytest.approx(got["data"], rel=0, abs=1e-9)
+    for cmd in (["validate", str(out), val, "--x0", "fit"],
+                ["fit", "arx", est, *opts, "--validate", val, "--validate-x0", "fit",
+                 "-o", str(tmp_path / "no.toml")]):
+        res = runner.invoke(cli, cmd)
+        assert res.exit_code == 1 and len(res.stderr.strip().splitlines()) == 1, res.output
+        assert "fit: an ARX fit estimates no initial state to reuse" in res.stderr
+    assert not (tmp_path / "no.toml").exists()

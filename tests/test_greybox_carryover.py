@@ -12,7 +12,7 @@ import numpy as np
 from heli_id.io.csv import write_csv
 from heli_id.io.load import load_records
 from heli_id.models.modelfile import model_for
-from heli_id.kinds.greybox.experiment import validate_greybox_record
+from heli_id.kinds.greybox.validation import validate_greybox_record
 from heli_id.workflows.runner import run_experiment
 
 from conftest import within

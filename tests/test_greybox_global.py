@@ -69,6 +69,25 @@ def test_the_search_is_deterministic(tanks):
     assert a.diagnostics["optima"] == b.diagnostics["optima"]
 
 
+def test_starts_are_bounded(tanks, runner, tmp_path):
+    """--starts takes what a lab run can afford (at most MAX_STARTS): above, one line on the
+    command line (exit 1, nothing written), and the same refusal from the API, before any
+    simulation."""
+    from heli_id.kinds.greybox.experiment import MAX_STARTS
+
+    out = tmp_path / "p.toml"
+    res = runner.invoke(cli, ["fit", "greybox", tanks["est"], "--model", tanks["model"],
+                              "--starts", "100000", "-o", str(out), "--no-report"])
+    assert res.exit_code == 1, res.output
+    err = res.stderr.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"'starts' = 100000: must be from 0 to {MAX_STARTS}" in err, err
+    assert not out.exists()
+    with pytest.raises(InputError, match="'starts' = -1: must be from 0 to"):
+        _fit(tanks, starts=-1)
+    assert 8 < MAX_STARTS <= 1000
+
+
 def test_initial_states_start_and_hold(tanks, runner):
     """--init h1=… starts the estimate (it comes back near the truth), --fix h1 holds it there
     exactly; an unknown state, a start beyond STATE_BOUNDS refused in one line."""

@@ -288,7 +288,8 @@ def test_ctu_meas3b_nlgreyest_criterion():
     """On nlgreyest's own criterion (raw squared errors, which its parameters evidently
     minimise) heli-id reaches a lower cost than the published parameters do, simulated by the
     same integrator: nlgreyest stopped short."""
-    from heli_id.kinds.greybox.experiment import model_for, simulate_model
+    from heli_id.kinds.greybox.experiment import model_for
+    from heli_id.solvers.greybox.modelfile import simulate_model
     from heli_id.io.load import load_records
     from heli_id.models.modelfile import prepare
 

@@ -217,6 +217,76 @@ def test_greybox_fit_validate_scores_as_validate(runner, tmp_path, weights):
         assert min(a["fit_percent"].values()) > 80        # the truth's structure carries over
 
 
+def test_greybox_horizon_fit_validate_scores_as_validate(runner, tmp_path):
+    """A ``--horizon`` fit is scored on a held-out record by its horizon's predictions, each
+    piece from its own estimated state, by ``fit greybox --validate`` and by ``heli-id
+    validate`` of its file alike (which reads the horizon the file records): the same
+    records to 1e-9, each saying what its fit % is of; another --x0 is refused in one line."""
+    from test_greybox_carryover import flight
+
+    logs = [flight(tmp_path / f"laas{s}.csv", seed=s, noise=[0.0015, 0.004, 0.001])
+            for s in (1, 2)]
+    out = tmp_path / "laas_h.toml"
+    res = runner.invoke(cli, ["fit", "greybox", logs[0], "--model", "quanser-laas",
+                              "--horizon", "2", "--t-start", "2", "--validate", logs[1],
+                              "-o", str(out), "--json", "--no-report"])
+    assert res.exit_code == 0, res.output
+    diags = json.loads(res.stdout)["diagnostics"]
+    fitted = diags["validation"]
+    kind = "2 s predictions, each piece from its own estimated state"
+    assert diags["validation_fit_percent_kind"] == kind
+    res = runner.invoke(cli, ["validate", str(out), logs[1], "--t-start", "2", "--json"])
+    assert res.exit_code == 0, res.output
+    checked = json.loads(res.stdout)["diagnostics"]
+    assert checked["fit_percent_kind"] == kind
+    assert len(fitted) == len(checked["validation"]) == 1
+    a, b = fitted[0], checked["validation"][0]
+    assert a["fit_percent_kind"] == b["fit_percent_kind"] == kind
+    assert a["window"] == b["window"] and a["x0"] == b["x0"] == "estimate"
+    assert a["fit_percent"] == pytest.approx(b["fit_percent"], rel=0, abs=1e-9)
+    assert min(a["fit_percent"].values()) > 80        # the truth's structure carries over
+    res = runner.invoke(cli, ["validate", str(out), logs[1], "--x0", "zero"])
+    assert res.exit_code == 1 and len(res.stderr.strip().splitlines()) == 1
+    assert "--x0 zero and a 2 s horizon" in res.stderr
+
+
+def test_x0_data_holds_the_rigs_measured_angles(runner):
+    """validate RIG.toml LOG --x0 data: the CE150 model's elevation held at the record's
+    first measured value (through the calibration), its rate and lags estimated: a record
+    labelled data, followed about as well as with the angle estimated too."""
+    from heli_id.io.params import read_params
+
+    rig, log = str(DATA / "truth.toml"), str(DATA / "body_dynamics_03.csv")
+    runs = {}
+    for mode in ("data", "estimate"):
+        res = runner.invoke(cli, ["validate", rig, log, "--t-end", "20", "--x0", mode,
+                                  "--json"])
+        assert res.exit_code == 0, res.output
+        runs[mode] = json.loads(res.stdout)["diagnostics"]
+    (rec,) = runs["data"]["validation"]
+    assert rec["x0"] == "data"
+    p = read_params(rig).parameters
+    y0 = load_records(log)[0].signal("y_elev")[0]
+    assert runs["data"]["x0"]["elev"] == pytest.approx(
+        (y0 - p["y_elev0"].value) / p["k_elev"].value, rel=1e-12)
+    assert runs["estimate"]["x0"]["elev"] != runs["data"]["x0"]["elev"]
+    fe = runs["estimate"]["validation"][0]["fit_percent"]["y_elev"]
+    assert fe - 2 < rec["fit_percent"]["y_elev"] <= fe + 1e-9
+
+
+@pytest.mark.parametrize("kind", ["tf", "ss", "hw"])
+def test_x0_data_refused_saying_what_it_is_for(kind, files, runner):
+    """A linear or block model's states are not measured signals: --x0 data is refused in
+    one line that says what data is for, and which starts the kind takes."""
+    log = {"tf": str(DATA / "arx_prbs_validation.csv"), "hw": files["hw_val"]}.get(
+        kind, files["val"])
+    res = runner.invoke(cli, ["validate", files[kind], log, "--x0", "data"])
+    assert res.exit_code == 1 and len(res.stderr.strip().splitlines()) == 1, res.output
+    assert "are not signals a record measures (data holds the measured states at their " \
+           "first values and estimates the rest" in res.stderr
+    assert "give --x0 " in res.stderr
+
+
 # ------------------------------------------------------------------ one of each
 def _functions():
     pkg = Path(heli_id.__file__).resolve().parent

@@ -80,8 +80,9 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
 @click.option("--x0", default=None, type=click.Choice(["estimate", "fit", "zero", "data"]),
               help="Open loop: the initial state of each simulation: estimated on the record, "
                    "the fit's own ([matrices.x0] of the file), zero (rest), or data (measured "
-                   "states at their first values, the rest estimated; grey-box). Default: as "
-                   "the file's fit took it (the CE150 model's is always estimated).")
+                   "states at their first values, the rest estimated: grey-box, the CE150 "
+                   "model's angles; ARX: the record's first samples). Default: as the file's "
+                   "fit took it (the CE150 model's: estimated).")
 @click.option("--t-start", type=float, help="Use only samples with t >= T_START [s].")
 @click.option("--t-end", type=float, help="Use only samples with t <= T_END [s].")
 @click.option("--compare", "compare", multiple=True, type=click.Path(dir_okay=False),

@@ -119,6 +119,12 @@ def as_params(source: str | os.PathLike | ParameterSet) -> tuple[ParameterSet, s
     return ps, path
 
 
+#: what ``--x0 data`` is for (the spec's grey-box rule), where a kind refuses it
+DATA_X0 = ("data holds the measured states at their first values and estimates the rest: a "
+           "grey-box model's states named as outputs, the CE150 model's angles; an ARX "
+           "model starts from the record's first samples")
+
+
 @dataclass(frozen=True, kw_only=True)
 class StoredModel:
     """The typed model of one kind's parameter file (see the module's docstring)."""
@@ -163,9 +169,11 @@ class StoredModel:
         mode = x0 or self.x0
         if mode not in self.x0_modes:
             modes = list(self.x0_modes)
-            raise InputError(f"validate: --x0 {mode}: {self.what} starts from "
-                             + (", ".join(modes[:-1]) + " or " if len(modes) > 1 else "")
-                             + modes[-1])
+            said = (", ".join(modes[:-1]) + " or " if len(modes) > 1 else "") + modes[-1]
+            if mode == "data":
+                raise InputError(f"validate: --x0 data: the states of {self.what} are not "
+                                 f"signals a record measures ({DATA_X0}): give --x0 {said}")
+            raise InputError(f"validate: --x0 {mode}: {self.what} starts from {said}")
         return mode
 
     def units(self) -> dict[str, str]:

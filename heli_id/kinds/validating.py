@@ -7,7 +7,8 @@ every fit of a model shares, the window and initial-state rule, the figure of ea
 - ``--validate-x0 estimate|fit|zero``: the initial state of each validation simulation
   (default: the fit's own ``--x0``): estimated on the validation record (MATLAB ``compare``'s
   default), the estimation record's fitted one (a benchmark's rule: the test record starts
-  from the same unknown state; the parameter file stores it as ``[matrices.x0]``), or rest.
+  from the same unknown state; the parameter file stores it as ``[matrices.x0]``), or rest;
+  ARX adds ``data`` (its own: the record's first samples), :mod:`heli_id.kinds.arx.validation`.
 
 Each record gives one :class:`heli_id.solvers.validation_records.ValidationRecord`; the list
 goes to ``diagnostics.validation``, one figure per record and output (measured, simulated,
@@ -28,8 +29,10 @@ from heli_id.report.figures import Figure, Series
 X0_MODES = ("estimate", "fit", "zero")
 
 
-def validate_options(what: str = "fit % of the model on it") -> tuple[Option, ...]:
-    """The options of every fit of a model that takes validation records."""
+def validate_options(what: str = "fit % of the model on it", modes=X0_MODES,
+                     x0_help: str | None = None) -> tuple[Option, ...]:
+    """The options of every fit of a model that takes validation records (``modes``,
+    ``x0_help``: a kind's own initial-state rules, where they are not a state's)."""
     return (
         Option("validate", str, None, f"validation record (a file; repeatable): {what}",
                path=True, multiple=True),
@@ -37,9 +40,9 @@ def validate_options(what: str = "fit % of the model on it") -> tuple[Option, ..
                "with t >= this [s] (default: --t-start, unless --validate-t-end is given)"),
         Option("validate_t_end", float, None, "use only samples of the validation records with "
                "t <= this [s] (default: --t-end, unless --validate-t-start is given)"),
-        Option("validate_x0", str, None, "initial state on the validation records: estimate "
-               "(on each record), fit (the estimation record's fitted one), zero (at rest); "
-               "default: as --x0", choices=X0_MODES),
+        Option("validate_x0", str, None, x0_help or "initial state on the validation "
+               "records: estimate (on each record), fit (the estimation record's fitted one), "
+               "zero (at rest); default: as --x0", choices=tuple(modes)),
     )
 
 

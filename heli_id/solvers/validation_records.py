@@ -9,8 +9,9 @@ as ``diagnostics.validation = [{"file", "window": [t0, t1], "x0", "fit_percent",
 
 ``fit_percent`` and ``rmse`` are plain numbers for a one-output model, objects keyed by output
 otherwise. ``window`` holds the times actually used (the first and last sample), ``x0`` the
-initial-state mode of the simulation (``estimate``, ``fit``, ``zero``, ``data``, or ARX's
-``predictor``: no state, the predictor starts from the record's first samples).
+initial-state mode of the simulation (``estimate``, ``fit``, ``zero``, ``data``: for ARX the
+record's first samples start it); ``fit_percent_kind``, where a kind says it, what the fit % is
+of (``simulation``, or a grey-box horizon fit's predictions).
 
 :func:`carry_over_warnings` says when a model does not carry over: a validation fit more than
 :data:`CARRY_OVER_POINTS` below the estimation fit of the same output.
@@ -45,6 +46,8 @@ class ValidationRecord:
     fit_percent: float | dict[str, float]
     rmse: float | dict[str, float]
     units: dict[str, str] = field(default_factory=dict)   # the RMSE's unit per output
+    #: what the fit % is of ("simulation", a grey-box horizon's predictions); '' unsaid
+    kind: str = ""
 
     def to_json(self) -> dict[str, Any]:
         def plain(v):
@@ -52,7 +55,8 @@ class ValidationRecord:
 
         return {"file": self.file, "window": [float(self.window[0]), float(self.window[1])],
                 "x0": self.x0, "fit_percent": plain(self.fit_percent), "rmse": plain(self.rmse),
-                **({"rmse_unit": dict(self.units)} if self.units else {})}
+                **({"rmse_unit": dict(self.units)} if self.units else {}),
+                **({"fit_percent_kind": self.kind} if self.kind else {})}
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "ValidationRecord":
@@ -63,7 +67,8 @@ class ValidationRecord:
 
         return cls(file=str(d["file"]), window=(float(d["window"][0]), float(d["window"][1])),
                    x0=str(d["x0"]), fit_percent=num(d["fit_percent"]), rmse=num(d["rmse"]),
-                   units={str(k): str(v) for k, v in (d.get("rmse_unit") or {}).items()})
+                   units={str(k): str(v) for k, v in (d.get("rmse_unit") or {}).items()},
+                   kind=str(d.get("fit_percent_kind") or ""))
 
     def _units_by_output(self) -> dict[str, str]:
         """The RMSE's units keyed as :meth:`by_output` keys (a one-output record: '')."""
@@ -82,16 +87,19 @@ class ValidationRecord:
         units = units or self._units_by_output()
         parts = [f"{(k + ' ') if k else ''}fit {fp[k]:.2f} %, RMSE {rm[k]:.4g}"
                  + (f" {(units or {}).get(k, '')}" if (units or {}).get(k) else "") for k in fp]
+        kind = f" ({self.kind})" if self.kind and self.kind != "simulation" else ""
         return (f"validation on {self.file} [{self.window[0]:.6g} s, {self.window[1]:.6g} s], "
-                f"x0 {self.x0}: " + "; ".join(parts))
+                f"x0 {self.x0}{kind}: " + "; ".join(parts))
 
 
 def validation_record(*, file: str, t: np.ndarray, y: Mapping[str, np.ndarray],
                       yhat: Mapping[str, np.ndarray], x0: str, single: bool,
-                      units: Mapping[str, str] | None = None) -> ValidationRecord:
+                      units: Mapping[str, str] | None = None,
+                      kind: str = "") -> ValidationRecord:
     """The record of one validation: fit % and RMSE per output of ``y`` (measured) against
     ``yhat`` (simulated), over the times ``t``; ``single``: plain numbers (one output);
-    ``units``: each output's unit (the RMSE's; '1' or '' for none)."""
+    ``units``: each output's unit (the RMSE's; '1' or '' for none); ``kind``: what the fit %
+    is of, when said."""
     names = list(y)
     if not names:
         raise ValueError("validation_record: no outputs")
@@ -106,9 +114,10 @@ def validation_record(*, file: str, t: np.ndarray, y: Mapping[str, np.ndarray],
     un = {k: str(u) for k, u in (units or {}).items() if k in names and u not in ("", "1")}
     if single:
         return ValidationRecord(file=file, window=(float(t[0]), float(t[-1])), x0=x0,
-                                fit_percent=fp[names[0]], rmse=rm[names[0]], units=un)
+                                fit_percent=fp[names[0]], rmse=rm[names[0]], units=un,
+                                kind=kind)
     return ValidationRecord(file=file, window=(float(t[0]), float(t[-1])), x0=x0,
-                            fit_percent=fp, rmse=rm, units=un)
+                            fit_percent=fp, rmse=rm, units=un, kind=kind)
 
 
 def carry_over_warnings(estimation_fit: float | Mapping[str, float],

@@ -27,7 +27,8 @@ inputs (``--input``). Defaults that work on raw logs:
   when they fail the whiteness test, the Newey-West sandwich over their correlation length
   (said in the notes; the white-noise ones kept as ``diagnostics.outputs.Y.stderr_white``).
 - Validation: simulation (the model driven by the inputs from the record's start, its own
-  past outputs fed back) and one-step prediction fit %, each labelled, on ``--validate FILE``,
+  past outputs fed back) and one-step prediction fit %, each labelled, on ``--validate FILE``
+  (started by ``--validate-x0 data|estimate|zero``: :mod:`heli_id.kinds.arx.validation`),
   or on the last ``--holdout`` fraction of the record (simulated from the record's start, and
   scored there only when that part moves: at least 10 % of the record's spread), or else on
   the estimation record itself (and said). A simulation fit below 0 % is warned about with
@@ -51,11 +52,12 @@ from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, names
 from heli_id.kinds.arx.estimator import (decimation_auto, downsample, fit_arx, fit_arx_iv, order_table,
                                          parse_range)
-from heli_id.kinds.validating import (check_columns, record_figure,
-                                      validate_options, validation_inputs)
+from heli_id.kinds.arx.validation import X0_HELP as ARX_X0_HELP, X0_MODES as ARX_X0_MODES
+from heli_id.kinds.validating import (check_columns, validate_options, validation_inputs,
+                                      x0_mode)
 from heli_id.solvers.residuals import residual_input_lag, residual_report
 from heli_id.solvers.metrics import fit_percent
-from heli_id.solvers.validation_records import carry_over_warnings, validation_record
+from heli_id.solvers.validation_records import carry_over_warnings
 from heli_id.io.params import Parameter
 from heli_id.report.figures import (Figure, Series, Table, correlation_figures,
                                     pole_zero_figure)
@@ -303,7 +305,8 @@ class Arx(Experiment):
                "of the best simulation fit, or the lowest AIC", choices=("simulation", "aic")),
         Option("holdout", float, 0.0, "fraction at the end held out for validation when no "
                "--validate file is given (0: validate on the estimation record, and say so)"),
-    ) + validate_options("simulation fit % of the model on it")[:3]   # no state: no x0
+    ) + validate_options("simulation fit % of the model on it", modes=ARX_X0_MODES,
+                         x0_help=ARX_X0_HELP)
 
     def uses(self, options):
         return ("I_elev", "B_elev", "tau_g", "k_elev", "y_elev0")
@@ -371,22 +374,19 @@ class Arx(Experiment):
 
     def _validate(self, res, models, vrec, inputs, outputs, prep, options):
         """The models simulated on a validation record (its operating point removed as on
-        the estimation record, decimated alike; no state: the record's first samples start
-        each simulation): the record's ValidationRecord, its figures into ``res``."""
-        v = prepare(vrec, inputs, outputs, options, q_fixed=int(round(prep.decimation["q"])))
-        if abs(v.Ts - prep.Ts) > 1e-9 * prep.Ts:
-            raise InputError(f"{vrec.label}: sample time {v.Ts:g} s differs from the "
-                             f"estimation record's {prep.Ts:g} s")
-        t = vrec.signal("t")
-        tv = t[0] + np.arange(v.Y.shape[0]) * v.Ts
-        ys = {o: v.Y[:, j] for j, o in enumerate(outputs)}
-        yh = {o: models[o].simulate(v.Y[:, j], v.U) for j, o in enumerate(outputs)}
-        rec = validation_record(file=vrec.label, t=tv, y=ys, yhat=yh, x0="data",
-                                single=len(outputs) == 1,
-                                units={o: vrec.unit(o) for o in outputs})
-        for o in outputs:
-            res.figures.append(record_figure(f"arx_{o}", rec, tv, ys[o], yh[o], o,
-                                             vrec.unit(o)))
+        the estimation record, decimated alike), started by --validate-x0
+        (:mod:`heli_id.kinds.arx.validation`): the record's ValidationRecord, its figures
+        into ``res``."""
+        from heli_id.kinds.arx.validation import arx_validation, check_x0
+
+        mode = check_x0(x0_mode(options, own="data"), "--validate-x0", "arx")
+        q = int(round(prep.decimation["q"]))
+        rec, figs = arx_validation(
+            vrec, prepare(vrec, inputs, outputs, options, q_fixed=q),
+            {o: models[o].A for o in outputs},
+            {o: [models[o].B(k) for k in range(len(inputs))] for o in outputs}, outputs, q,
+            prep.Ts, mode)
+        res.figures.extend(figs)
         return rec
 
     def _estimate(self, out, inputs, sp: Split, j, ranges, prep, options):
@@ -481,20 +481,6 @@ def bode_of_arx(out, inputs, sp, j, m, Ts):
     return [f for k, u in enumerate(inputs)
             for f in arx_bode(f"arx_{out}_{u}", sp.Ue[:, k], sp.Ye[:, j], m.A, m.B(k), Ts,
                               title=f"{out}/{u}")]
-
-
-def arx_simulate(A, Bs, y, U) -> np.ndarray:
-    """A(z)·y = Σ_j B_j(z)·u_j simulated from the inputs, the first samples of y starting it
-    (as :meth:`heli_id.kinds.arx.estimator.ArxModel.simulate`)."""
-    from heli_id.solvers.recursion import lfilter, lfiltic
-
-    A = np.asarray(A, float)
-    n0 = max([A.size - 1] + [len(b) - 1 for b in Bs] + [1])
-    x = sum(lfilter(np.asarray(b, float), [1.0], U[:, j]) for j, b in enumerate(Bs))
-    zi = lfiltic([1.0], A, y[:n0][::-1], x[:n0][::-1])
-    out = np.array(y, float)
-    out[n0:], _ = lfilter([1.0], A, x[n0:], zi=zi)
-    return out
 
 
 def stored_arx(path: str, params, out: str, inputs: list[str]):

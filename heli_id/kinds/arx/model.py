@@ -3,8 +3,9 @@
 The file holds, per output y and input u, ``[matrices.arx_A_y]`` (A(q), a_0 = 1) and
 ``[matrices.arx_B_y_u]`` (B(q)) at the model's sample time Ts (the record's, decimated by q),
 and in its fit's provenance Ts, the decimation and the operating point the fit took off.
-Only this module reads those keys. ARX has no state to choose: its simulation starts from
-each record's first samples (``x0`` "data").
+Only this module reads those keys. Its simulation starts from each record's first samples
+(``x0`` "data", the fit's own), from rest (``zero``) or from the past's free response fitted
+to the record (``estimate``), as ``fit arx --validate-x0`` (:mod:`heli_id.kinds.arx.validation`).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ class ArxModel(StoredModel):
 
     kind = "arx"
     what = "an ARX model"
-    x0_modes = ("data",)
+    x0_modes = ("data", "estimate", "zero", "fit")       # fit: refused, saying why
 
     A: dict[str, np.ndarray]                       # output -> A(q)
     B: dict[str, dict[str, np.ndarray]]            # output -> input -> B(q)
@@ -110,43 +111,34 @@ class ArxModel(StoredModel):
             np.array([self.operating_point.get(o, 0.0)])
 
     # ------------------------------------------------------------------ records
-    def _simulate(self, rec):
-        from heli_id.kinds.arx.experiment import arx_simulate, prepare
+    def _simulate(self, rec, x0: str | None = None, figures: bool = False):
+        """The model on one record by ``x0`` (the module's docstring): (t, measured,
+        simulated), or with ``figures`` its ValidationRecord and figures."""
+        from heli_id.kinds.arx.experiment import prepare
+        from heli_id.kinds.arx.validation import arx_on_record, arx_validation, check_x0
 
+        mode = check_x0(self.x0_mode(x0), "--x0", self.path)
         v = prepare(rec, list(self.inputs), list(self.outputs), self.options,
                     q_fixed=self.decimation)
-        if self.Ts and abs(v.Ts - self.Ts) > 1e-6 * v.Ts:
-            raise InputError(f"{rec.label}: sample time {v.Ts:g} s (decimated by "
-                             f"{self.decimation}) differs from the model's {self.Ts:g} s")
-        tv = rec.signal("t")[0] + np.arange(v.Y.shape[0]) * v.Ts
-        ys = {o: v.Y[:, j] for j, o in enumerate(self.outputs)}
-        yh = {o: arx_simulate(self.A[o], [self.B[o][u] for u in self.inputs], v.Y[:, j], v.U)
-              for j, o in enumerate(self.outputs)}
-        return tv, ys, yh
+        return (arx_validation if figures else arx_on_record)(
+            rec, v, self.A, self._b_lists(), self.outputs, self.decimation, self.Ts, mode)
+
+    def _b_lists(self) -> dict[str, list[np.ndarray]]:
+        """Each output's B_j(q) in the order of the inputs."""
+        return {o: [self.B[o][u] for u in self.inputs] for o in self.outputs}
 
     def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:
-        self.x0_mode(x0)
-        t, _, yh = self._simulate(record)
+        t, _, yh = self._simulate(record, x0)
         return {"t": t, **yh}
 
     def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = ""):
-        from heli_id.kinds.validating import record_figure
-        from heli_id.solvers.validation_records import validation_record
-
         records = as_records(records)
-        if x0 not in (None, "data"):
-            raise InputError(f"{self.path}: a fit arx parameter file has no initial state to "
-                             "choose (the simulation starts from each record's first samples)")
         recs, figs = [], []
         for rec in windowed(records, *window):
-            tv, ys, yh = self._simulate(rec)
-            r = validation_record(file=rec.label, t=tv, y=ys, yhat=yh, x0="data",
-                                  single=len(self.outputs) == 1,
-                                  units={o: rec.unit(o) for o in self.outputs})
+            r, f = self._simulate(rec, x0, figures=True)
             recs.append(r)
-            figs += [record_figure(f"arx_{o}", r, tv, ys[o], yh[o], o, rec.unit(o))
-                     for o in self.outputs]
+            figs += f
         return records_validation(self, records, recs, figs, command)
 
 

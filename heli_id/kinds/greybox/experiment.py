@@ -46,7 +46,9 @@ parameters come back (on a virtual flight with white disturbance torques, within
 cluster-robust, one cluster per piece (the white-noise ones, two to three times smaller there,
 are in the diagnostics as stderr_white); strong disturbances still leave a bias of a few per
 cent (a prediction-error fit with a noise model would remove it). Fit % is then of the predictions,
-and --validate predicts the validation record piece by piece too.
+and --validate predicts the validation record piece by piece too, as ``heli-id validate`` of
+the parameter file does (it reads the horizon the file records;
+:mod:`heli_id.kinds.greybox.validation`).
 
 Standard errors of a simulation fit (no --horizon): one residual variance per output (a pooled
 s² would give the outputs weighted least the others' noise), the white-noise covariance when
@@ -66,17 +68,23 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics, names)
 from heli_id.kinds.validating import (record_figure, validate_options,
                                       validation_inputs, x0_mode)
-from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, held_out_weights,
-                                               residual_weights, simulate_model, spread_weights)
+from heli_id.kinds.greybox.validation import (check_horizon_x0, horizon_pieces, joined,
+                                              percent_kind, validate_greybox_record)
+from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, residual_weights,
+                                               spread_weights)
 from heli_id.solvers.metrics import fit_percent
 from heli_id.solvers.residuals import Trace, check_simulation
-from heli_id.solvers.validation_records import carry_over_warnings, validation_record
+from heli_id.solvers.validation_records import carry_over_warnings
 from heli_id.io.params import Parameter
 from heli_id.models.modelfile import model_for  # noqa: F401 (re-exported)
 from heli_id.report.figures import cost_figures, simulation_figures
 
 #: the global search's starts by default (:mod:`heli_id.solvers.greybox.search`)
 DEFAULT_STARTS = 8
+#: the most --starts takes: each start is a simulation of the record and half of them a few
+#: iterations more (about 0.1 s each on a 7 000-sample lab record, ten times that on a
+#: 60 000-sample one): 200 is minutes at most; the Halton design fills the box long before
+MAX_STARTS = 200
 POOR_FIT_HINT = ("an open-loop simulation cannot follow a closed-loop log of an unstable or "
                  "integrating axis for long (fit its predictions over a short horizon: "
                  "--horizon SECONDS; compare in the loop: heli-id validate --controller), a "
@@ -84,48 +92,10 @@ POOR_FIT_HINT = ("an open-loop simulation cannot follow a closed-loop log of an 
                  "NAME=VALUE, --x0, a shorter window with --t-start/--t-end)")
 
 
-def horizon_pieces(model, preps, values, horizon: float):
-    """Each record cut into pieces of ``horizon`` seconds (a last piece shorter than half of
-    one joins the one before), every piece with all its initial states estimated, started
-    from the data: measured states from the outputs, their rates from a local derivative
-    (zero where the data say nothing). Returns the pieces and, per record, their count."""
-    from heli_id.solvers.greybox.problem import GreyBoxRecord
-    from heli_id.solvers.greybox.shooting import data_states
-
-    if not (horizon > 0 and np.isfinite(horizon)):
-        raise InputError(f"greybox: --horizon {horizon:g} s: give a positive duration")
-    p = np.array([values[k] for k in model.parameters])
-    pieces, counts = [], []
-    for pr in preps:
-        dt = float(pr.t[1] - pr.t[0])
-        m = int(round(horizon / dt))
-        if m < 10:
-            raise InputError(f"greybox: --horizon {horizon:g} s is {m} samples of {pr.label} "
-                             f"(sampled every {dt:g} s): give at least {10 * dt:g} s")
-        n = pr.t.size
-        if m > n:
-            raise InputError(f"greybox: --horizon {horizon:g} s is longer than {pr.label} "
-                             f"({n * dt:g} s)")
-        starts = list(range(0, n, m))
-        if len(starts) > 1 and n - starts[-1] < m // 2:
-            starts.pop()                         # a short last piece joins the one before
-        Xd = data_states(model.f, model.h, GreyBoxRecord(pr.t, pr.U, pr.Y, pr.x0, pr.free),
-                         p, int(np.clip(m // 5, 5, 51)) | 1)
-        for k, a in enumerate(starts):
-            b = starts[k + 1] if k + 1 < len(starts) else n
-            x0 = np.where(np.isfinite(Xd[a]), Xd[a], 0.0)
-            pieces.append(pr._replace(t=pr.t[a:b], U=pr.U[a:b], Y=pr.Y[a:b], x0=x0,
-                                      free=[True] * len(x0),
-                                      label=f"{pr.label} [{pr.t[a]:.4g} s, {pr.t[b - 1]:.4g} s]"))
-        counts.append(len(starts))
-    return pieces, counts
-
-
 def horizon_errors(g, pieces, prob, horizon: float, diags: dict, warns: list):
     """A horizon fit's diagnostics and its cluster-robust standard errors (with too few
     pieces to estimate them the white-noise ones stay, and that is said)."""
-    diags.update({"fit_percent_kind": f"{horizon:g} s predictions, each piece from its own "
-                                      "estimated state", "horizon_s": horizon,
+    diags.update({"fit_percent_kind": percent_kind(horizon), "horizon_s": horizon,
                   "pieces": len(pieces)})
     if len(pieces) < 3 * len(prob.fit):
         warns.append(f"{len(pieces)} pieces of {horizon:g} s for {len(prob.fit)} parameters: too "
@@ -186,15 +156,6 @@ def fit_notes(prob, preps, n_records: int, g, horizon) -> list[str]:
     return notes
 
 
-def joined(counts, arrays) -> list[np.ndarray]:
-    """The pieces' predictions put back together, one array per record."""
-    out, k = [], 0
-    for c in counts:
-        out.append(np.vstack(arrays[k:k + c]))
-        k += c
-    return out
-
-
 class GreyBox(Experiment):
     name = "greybox"
     rig_kind = None
@@ -233,7 +194,8 @@ class GreyBox(Experiment):
                "the model parameters (a Halton design about the start, log-scaled for "
                "positive ones, within the bounds), each refined, the best kept and the "
                "distinct optima listed; 0: the start alone (default 8; 0 with --horizon, "
-               "whose pieces start from the data)"),
+               f"whose pieces start from the data; at most {MAX_STARTS})",
+               bounds=(0, MAX_STARTS)),
         Option("horizon", float, None, "prediction horizon [s]: each record cut into pieces "
                "this long, every piece started from its own estimated state (measured states "
                "and their rates from the data at the start), for closed-loop logs of unstable "
@@ -288,8 +250,6 @@ class GreyBox(Experiment):
         prob = build_problem(model, preps, values, fit, w, se)
         starts = options["starts"] if options["starts"] is not None else \
             (DEFAULT_STARTS if options["horizon"] is None else 0)
-        if starts < 0:
-            raise InputError(f"greybox: --starts {starts}: give 0 or more")
         g = fit_model(model, prob, shooting=options["shooting"], starts=starts)
         passes = 0
         while options["weights"] == "noise" and np.isfinite(g.result.ssr) and passes < 3:
@@ -372,6 +332,7 @@ class GreyBox(Experiment):
             diags["validation"] = [r.to_json() for r in checked]
             # the first record's fit % under the key models-and-linear.md names (kept for scripts)
             diags["validation_fit_percent"] = checked[0].fit_percent
+            diags["validation_fit_percent_kind"] = percent_kind(horizon)
             warns.extend(carry_over_warnings(diags["fit_percent"], checked))
         notes = fit_notes(prob, preps, len(whole), g, horizon) + policy + \
             optima_note(diags["optima"])
@@ -441,14 +402,11 @@ class GreyBox(Experiment):
         (fit: the first estimation record's fitted ones): the ValidationRecords; figures."""
         vals = dict(prob.values, **{k: g.values[k] for k in prob.fit})
         mode = x0_mode(options)
-        if options["horizon"] is not None and mode != "estimate":
-            raise InputError(f"greybox: --validate-x0 {mode} and --horizon: with a horizon "
-                             "every piece of the validation record starts from its own "
-                             "estimated state")
+        check_horizon_x0(mode, options["horizon"], "--validate-x0", "greybox")
         units = {o: vrecs[0].unit(o) if vrecs[0].has(o) else "" for o in model.outputs}
         out = []
         for vrec in vrecs:
-            rec, (p, yp) = validate_greybox_record(model, vals, vrec, mode, g.x0[0],
+            rec, (p, yp, _) = validate_greybox_record(model, vals, vrec, mode, g.x0[0],
                                                    horizon=options["horizon"])
             out.append(rec)
             figs.extend(record_figure(f"greybox_{name}", rec, p.t, p.Y[:, j], yp[:, j], name,
@@ -500,34 +458,6 @@ def model_record(model) -> dict:
             bundled_path(model.name)):
         return {"name": model.name, "sha256": model.sha256}
     return {"path": os.path.abspath(model.path), "sha256": model.sha256}
-
-
-def validate_greybox_record(model, values, vrec, mode: str, x0_fit,
-                            horizon: float | None = None):
-    """The model with ``values`` simulated on one validation record, its initial states by
-    ``mode`` (zero, estimate, data as in the fit; fit: ``x0_fit``, held; an estimate by
-    ``validate``'s rule, :func:`held_out_weights`): its ValidationRecord and (prep, ŷ)."""
-    from heli_id.models.modelfile import prepare
-
-    p = [values[k] for k in model.parameters]
-    (prep,) = prepare(model, [vrec], "zero" if mode == "fit" else mode, "a validation", p=p)
-    if mode == "fit":
-        if len(x0_fit) != len(model.states):
-            raise InputError(f"greybox: the fitted initial state has {len(x0_fit)} values, the "
-                             f"model {model.path} {len(model.states)} states")
-        prep = prep._replace(x0=np.asarray(x0_fit, float), free=[False] * len(model.states))
-    weights = held_out_weights(prep)
-    if horizon is None:
-        yp = simulate_model(model, values, [prep], weights, [x0_fit]).predictions[0]
-    else:                      # the same predictions as the fit's: piece by piece
-        pieces, counts = horizon_pieces(model, [prep], values, horizon)
-        yp = joined(counts, simulate_model(model, values, pieces, weights).predictions)[0]
-    rec = validation_record(file=vrec.label, t=prep.t,
-                            y={o: prep.Y[:, j] for j, o in enumerate(model.outputs)},
-                            yhat={o: yp[:, j] for j, o in enumerate(model.outputs)},
-                            x0=mode, single=False,
-                            units={o: vrec.unit(o) for o in model.outputs})
-    return rec, (prep, yp)
 
 
 def state_starts(model, options, init) -> tuple[dict[int, float], set[int]]:

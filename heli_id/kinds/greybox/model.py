@@ -19,7 +19,6 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.solvers.residuals import Trace, check_simulation
 from heli_id.solvers.metrics import fit_percent
-from heli_id.solvers.validation_records import validation_record
 from heli_id.kinds.base import (StoredModel, Validation, as_params, as_records, file_hashes,
                                 last_fit, windowed)
 from heli_id.report.figures import simulation_figures
@@ -70,6 +69,22 @@ def fitted_x0(params) -> str | None:
     return None
 
 
+def fitted_horizon(params, path: str) -> float | None:
+    """The prediction horizon [s] the parameter file's grey-box fit used (--horizon; its
+    provenance), None for a simulation fit."""
+    for p in reversed(params.provenance):
+        if p.get("experiment") != "greybox":
+            continue
+        h = (p.get("options") or {}).get("horizon")
+        if h is None:
+            return None
+        if isinstance(h, bool) or not isinstance(h, (int, float)) or not 0 < h < float("inf"):
+            raise InputError(f"{path}: the grey-box fit records the horizon {h!r}: not a "
+                             "positive duration [s] (fit it again)")
+        return float(h)
+    return None
+
+
 def _bundled_dir() -> str:
     from heli_id.models.modelfile import bundled_path
 
@@ -88,6 +103,7 @@ class GreyBoxModel(StoredModel):
     model: object                      # heli_id.models.modelfile.ModelFile
     values: dict[str, float]
     x0_said: bool = True               # the fit recorded its --x0
+    horizon: float | None = None       # the fit's --horizon [s]: scored by its predictions
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "GreyBoxModel":
@@ -104,7 +120,7 @@ class GreyBoxModel(StoredModel):
         fx = fitted_x0(params)
         return cls(path=path, params=params, inputs=tuple(mf.inputs), outputs=tuple(mf.outputs),
                    x0=fx or "estimate", x0_said=fx is not None, spec=spec, model=mf,
-                   values=values)
+                   values=values, horizon=fitted_horizon(params, path))
 
     def units(self) -> dict[str, str]:
         mf = self.model
@@ -163,14 +179,15 @@ class GreyBoxModel(StoredModel):
 
     def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = "") -> Validation:
-        """Initial states per ``x0`` as in ``fit greybox``, or ``fit``: the fit's own, held; by
-        default as the file's fit treated them, an estimate record by record with the
-        outputs weighted by that record's own spread (``held_out_weights``, the rule of ``fit
-        greybox --validate``): fit % per output (all records together, and one validation
-        record each), residual tests, plots."""
-        from heli_id.solvers.greybox.modelfile import held_out_weights, simulate_model
+        """Each record scored as ``fit greybox --validate`` scores it
+        (:mod:`heli_id.kinds.greybox.validation`): simulated, its initial states per ``x0``
+        (as in ``fit greybox``, or ``fit``: the fit's own, held; by default as the file's
+        fit treated them), or for a horizon fit by the horizon's predictions: fit % per
+        output (all records together, and one validation record each), residual tests,
+        plots."""
+        from heli_id.kinds.greybox.validation import (check_horizon_x0, percent_kind,
+                                                      validate_greybox_record)
         from heli_id.io.plain import json_safe
-        from heli_id.models.modelfile import prepare
 
         records = as_records(records)
         mf, values = self.model, self.values
@@ -179,26 +196,28 @@ class GreyBoxModel(StoredModel):
             notes.append(f"initial states: --x0 {self.x0}, as " + (
                 f"the fit of {self.path} took them" if self.x0_said else "by default"))
         x0 = self.x0_mode(x0)
+        check_horizon_x0(x0, self.horizon, "--x0", f"validate {self.path}")
+        if self.horizon is not None:
+            notes.append(f"scored by {percent_kind(self.horizon)}, the rule of the fit of "
+                         f"{self.path} (--horizon {self.horizon:g})")
         recs = windowed(records, *window)
-        preps = prepare(mf, recs, "zero" if x0 == "fit" else x0, "a validation",
-                        p=[values[k] for k in mf.parameters])
-        if x0 == "fit":
-            start = self.fitted_state()
-            preps = [p._replace(x0=start, free=[False] * len(start)) for p in preps]
         try:                          # an estimate starts from the fit's own state too
-            stored = [self.fitted_state()]
+            stored = self.fitted_state()
         except InputError:
-            stored = []
-        # each record's initial states estimated apart, by the rule of fit --validate
-        sims = [simulate_model(mf, values, [p], held_out_weights(p), stored) for p in preps]
-        predictions = [g.predictions[0] for g in sims]
+            if x0 == "fit":
+                raise
+            stored = None
+        done = [validate_greybox_record(mf, values, r, x0, stored, horizon=self.horizon)
+                for r in recs]
         figs, warns = [], []
         diags = {"kind": "greybox", "fit_percent": {}, "rmse": {},
-                 "fit_percent_kind": "simulation", "x0": x0,
+                 "fit_percent_kind": percent_kind(self.horizon), "x0": x0,
                  "model": {"path": mf.path, "sha256": mf.sha256}}
+        if self.horizon is not None:
+            diags["horizon_s"] = self.horizon
         for j, name in enumerate(mf.outputs):
             traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, 0] if p.U.shape[1] else None,
-                            p.label) for p, yp in zip(preps, predictions)]
+                            p.label) for _, (p, yp, _) in done]
             check = check_simulation(traces)
             unit = recs[0].unit(name)
             figs += simulation_figures(name, traces, check, name, unit,
@@ -208,11 +227,8 @@ class GreyBoxModel(StoredModel):
             diags["fit_percent"][name] = fit_percent(ys, yh)
             diags["rmse"][name] = float(np.sqrt(np.mean((ys - yh) ** 2)))
             diags.setdefault("units", {})[name] = unit
-        diags["initial_states"] = [dict(zip(mf.states, map(float, g.x0[0]))) for g in sims]
-        diags["validation"] = [validation_record(
-            file=p.label, t=p.t, y={o: p.Y[:, j] for j, o in enumerate(mf.outputs)},
-            yhat={o: yp[:, j] for j, o in enumerate(mf.outputs)}, x0=x0, single=False,
-            units=diags.get("units")).to_json() for p, yp in zip(preps, predictions)]
+        diags["initial_states"] = [dict(zip(mf.states, map(float, x))) for _, (_, _, x) in done]
+        diags["validation"] = [rec.to_json() for rec, _ in done]
         inputs = file_hashes(self.path, *sorted({r.path for r in recs})) + (
             [] if mf.path.startswith(_bundled_dir()) else file_hashes(mf.path))
         return Validation(json_safe(diags), figs, warns, inputs, command, notes)

@@ -60,10 +60,11 @@ def rig_file(path: str) -> str:
     return path
 
 
-def _initial_state(Y, outs, vals, u1, u2, config):
+def _initial_state(Y, outs, vals, u1, u2, config, mode: str = "estimate"):
     """The state at the first sample (angles from the outputs, lags settled at the first
-    commands) and which initial states are estimated: the angles and rates of the measured
-    axes, and the motor-lag states (not measured: a record rarely starts settled)."""
+    commands) and which initial states are estimated: the angles (``mode`` estimate; data:
+    held at the measured first values) and rates of the measured axes, and the motor-lag
+    states (not measured: a record rarely starts settled)."""
     angles = {}
     names = []
     if 0 in outs:
@@ -73,6 +74,8 @@ def _initial_state(Y, outs, vals, u1, u2, config):
         angles["azim"] = (Y[0, outs.index(1)] - vals["y_azim0"]) / vals["k_azim"]
         names += ["azim", "azim_rate"]
     x0 = ce150.state(**angles, u1=float(u1[0]), u2=float(u2[0]))
+    if mode == "data":
+        names = [n for n in names if n not in angles]
     if 0 in outs or not config.fix_azim and not config.fix_elev:
         names += list(ce150.LAG_STATES["u1"][: config.n1])
     if 1 in outs:
@@ -87,7 +90,7 @@ class RigFile(StoredModel):
 
     kind = "rig"
     what = "the CE150 model"
-    x0_modes = ("estimate",)
+    x0_modes = ("estimate", "data")
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "RigFile":
@@ -117,12 +120,12 @@ class RigFile(StoredModel):
         """The CE150 model on each record, its initial state estimated: one
         :class:`Validation` listing every record's (the first record's diagnostics)."""
         records = as_records(records)
-        if x0 not in (None, "estimate"):
-            raise InputError(f"validate: --x0 {x0}: the CE150 model's initial state is always "
-                             "estimated on the record (--x0 goes with fit tf, arx, greybox, "
-                             "ss files or --model)")
+        if x0 not in (None, "estimate", "data"):
+            raise InputError(f"validate: --x0 {x0}: the CE150 model's initial state is "
+                             "estimated on the record (estimate), or its angles held at the "
+                             "measured first values and the rest estimated (data)")
         outs = [self.validate_record(r, setup=setup, typical=typical, command=command,
-                                     typical_hint=typical_hint)
+                                     typical_hint=typical_hint, x0=x0 or "estimate")
                 for r in windowed(records, *window)]
         first = outs[0]
         diags = dict(first.diagnostics)
@@ -132,9 +135,9 @@ class RigFile(StoredModel):
                           first.notes)
 
     def validate_record(self, rec, *, setup: str = "auto", typical: bool = False,
-                        command: str = "", typical_hint: str = "pass typical=True"
-                        ) -> Validation:
-        """The CE150 model on one record (cut already)."""
+                        command: str = "", typical_hint: str = "pass typical=True",
+                        x0: str = "estimate") -> Validation:
+        """The CE150 model on one record (cut already), its initial state by ``x0``."""
         t = rec.uniform_time()
         outs = [i for i, n in enumerate(ce150.OUTPUTS) if rec.has(n)]
         if not outs:
@@ -146,12 +149,12 @@ class RigFile(StoredModel):
         u1 = rec.signal_or_level("u1", 0.0 if setup == "elevation-fixed" else None)
         u2 = rec.signal_or_level("u2", 0.0)
         Y = np.column_stack([rec.signal(ce150.OUTPUTS[i]) for i in outs])
-        x0, free = _initial_state(Y, outs, vals, u1, u2, m.config)
+        start, free = _initial_state(Y, outs, vals, u1, u2, m.config, x0)
         # outputs weighted by their spread so that both count
         w = 1.0 / np.maximum(Y.std(axis=0), 1e-9)
         prob = GreyBoxProblem(ce150.ode(m.config), ce150.output(m.config, tuple(outs)),
                               ce150.PARAMS, vals, [], ce150.UNITS,
-                              [GreyBoxRecord(t, np.column_stack([u1, u2]), Y, x0, free,
+                              [GreyBoxRecord(t, np.column_stack([u1, u2]), Y, start, free,
                                              rec.label)],
                               state_names=ce150.STATES, state_units=ce150.STATE_UNITS,
                               output_weights=w)
@@ -179,7 +182,7 @@ class RigFile(StoredModel):
         diags["validation"] = [validation_record(
             file=rec.label, t=t, y={ce150.OUTPUTS[i]: Y[:, j] for j, i in enumerate(outs)},
             yhat={ce150.OUTPUTS[i]: g.predictions[0][:, j] for j, i in enumerate(outs)},
-            x0="estimate", single=False,
+            x0=x0, single=False,
             units={ce150.OUTPUTS[i]: rec.unit(ce150.OUTPUTS[i]) for i in outs}).to_json()]
         if m.filled:
             from heli_id.models.rig import typical_text
