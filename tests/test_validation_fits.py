@@ -173,7 +173,8 @@ def test_validate_command_takes_tf_and_arx_files(runner, tmp_path):
     res = runner.invoke(cli, ["validate", str(out), v1, "--t-start", "5", "--t-end", "30"])
     assert res.exit_code == 0 and "validation on " in res.output and "[5 s, 30 s]" in res.output
     res = runner.invoke(cli, ["validate", str(out), v1, "--x0", "data"])
-    assert res.exit_code == 1 and "a transfer function starts from" in res.stderr
+    assert res.exit_code == 1
+    assert "the states of a transfer function are not signals" in res.stderr
     arx = tmp_path / "arx.toml"
     res = runner.invoke(cli, ["fit", "arx", est, "--input", "u", "--output", "y", "--validate",
                               v1, "-o", str(arx), "--no-report", "--json"])
