@@ -208,7 +208,7 @@ def test_cli_starts_option(tanks, runner):
         0.5 * doc["diagnostics"]["ssr"], rel=1e-6)
     res = runner.invoke(cli, ["fit", "greybox", tanks["est"], "--model", tanks["model"],
                               "--starts", "-1", "--no-report"])
-    assert res.exit_code == 1 and "--starts -1" in res.stderr
+    assert res.exit_code == 1 and "option 'starts' = -1: must be from 0 to" in res.stderr
 
 
 def test_an_estimated_initial_state_never_loses_to_a_fixed_one(tanks, monkeypatch):
