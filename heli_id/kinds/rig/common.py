@@ -77,12 +77,13 @@ def output_checks(diags, rec, t, names, Y, pred, unit: str, inputs) -> tuple[lis
     return figs, warns
 
 
-def validation_json(rec, t, names, Y, pred) -> dict:
+def validation_json(rec, t, names, Y, pred, x0: str = "estimate") -> dict:
     """The validation record (``diagnostics.validation``) of one record's simulation, its
-    initial state estimated."""
+    initial state by ``x0`` (estimated; data: the measured angles held, the rest
+    estimated)."""
     return validation_record(
         file=rec.label, t=t, y={n: Y[:, j] for j, n in enumerate(names)},
-        yhat={n: pred[:, j] for j, n in enumerate(names)}, x0="estimate", single=False,
+        yhat={n: pred[:, j] for j, n in enumerate(names)}, x0=x0, single=False,
         units={n: rec.unit(n) for n in names}).to_json()
 
 
@@ -95,15 +96,16 @@ class RigRecords(StoredModel):
     def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = "", setup: str = "auto", typical: bool = False,
                  typical_hint: str = "pass typical=True") -> Validation:
-        """The model on each record, its initial state estimated: one
+        """The model on each record, its initial state estimated (or, ``x0`` data, its
+        angles held at the measured first values and the rest estimated): one
         :class:`Validation` listing every record's (the first record's diagnostics)."""
         records = as_records(records)
-        if x0 not in (None, "estimate"):
-            raise InputError(f"validate: --x0 {x0}: {self.what}'s initial state is always "
-                             "estimated on the record (--x0 goes with fit tf, arx, greybox, "
-                             "ss files or --model)")
+        if x0 not in (None, "estimate", "data"):
+            raise InputError(f"validate: --x0 {x0}: {self.what}'s initial state is estimated "
+                             "on the record (estimate), or its angles held at the measured "
+                             "first values and the rest estimated (data)")
         outs = [self.validate_record(r, setup=setup, typical=typical, command=command,
-                                     typical_hint=typical_hint)
+                                     typical_hint=typical_hint, x0=x0 or "estimate")
                 for r in windowed(records, *window)]
         first = outs[0]
         diags = dict(first.diagnostics)

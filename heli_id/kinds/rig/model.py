@@ -36,10 +36,11 @@ def rig_file(path: str) -> str:
     return path
 
 
-def _initial_state(Y, outs, vals, u1, u2, config):
+def _initial_state(Y, outs, vals, u1, u2, config, mode: str = "estimate"):
     """The state at the first sample (angles from the outputs, lags settled at the first
-    commands) and which initial states are estimated: the angles and rates of the measured
-    axes, and the motor-lag states (not measured: a record rarely starts settled)."""
+    commands) and which initial states are estimated: the angles (``mode`` estimate; data:
+    held at the measured first values) and rates of the measured axes, and the motor-lag
+    states (not measured: a record rarely starts settled)."""
     angles = {}
     names = []
     if 0 in outs:
@@ -49,6 +50,8 @@ def _initial_state(Y, outs, vals, u1, u2, config):
         angles["azim"] = (Y[0, outs.index(1)] - vals["y_azim0"]) / vals["k_azim"]
         names += ["azim", "azim_rate"]
     x0 = ce150.state(**angles, u1=float(u1[0]), u2=float(u2[0]))
+    if mode == "data":
+        names = [n for n in names if n not in angles]
     if 0 in outs or not config.fix_azim and not config.fix_elev:
         names += list(ce150.LAG_STATES["u1"][: config.n1])
     if 1 in outs:
@@ -61,7 +64,7 @@ class RigFile(RigRecords):
     """A merged CE150 parameter file as a model (see the module's docstring)."""
 
     what = "the CE150 model"
-    x0_modes = ("estimate",)
+    x0_modes = ("estimate", "data")
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "RigFile":
@@ -90,9 +93,9 @@ class RigFile(RigRecords):
         return simulate_record(load_rig(self.path, setup, typical), record)
 
     def validate_record(self, rec, *, setup: str = "auto", typical: bool = False,
-                        command: str = "", typical_hint: str = "pass typical=True"
-                        ) -> Validation:
-        """The CE150 model on one record (cut already)."""
+                        command: str = "", typical_hint: str = "pass typical=True",
+                        x0: str = "estimate") -> Validation:
+        """The CE150 model on one record (cut already), its initial state by ``x0``."""
         t = rec.uniform_time()
         outs = [i for i, n in enumerate(ce150.OUTPUTS) if rec.has(n)]
         if not outs:
@@ -104,18 +107,19 @@ class RigFile(RigRecords):
         u1 = rec.signal_or_level("u1", 0.0 if setup == "elevation-fixed" else None)
         u2 = rec.signal_or_level("u2", 0.0)
         Y = np.column_stack([rec.signal(ce150.OUTPUTS[i]) for i in outs])
-        x0, free = _initial_state(Y, outs, vals, u1, u2, m.config)
-        pred, x0 = estimated_run(ce150.ode(m.config), ce150.output(m.config, tuple(outs)),
-                                 ce150.PARAMS, vals, ce150.UNITS, t, np.column_stack([u1, u2]),
-                                 Y, x0, free, rec.label, ce150.STATES, ce150.STATE_UNITS)
+        start, free = _initial_state(Y, outs, vals, u1, u2, m.config, x0)
+        pred, x_start = estimated_run(
+            ce150.ode(m.config), ce150.output(m.config, tuple(outs)), ce150.PARAMS, vals,
+            ce150.UNITS, t, np.column_stack([u1, u2]), Y, start, free, rec.label, ce150.STATES,
+            ce150.STATE_UNITS)
         names = [ce150.OUTPUTS[i] for i in outs]
         diags = {"fit_percent": {}, "rmse": {}, "setup": setup, "fit_percent_kind": "simulation"}
         figs, warns = output_checks(
             diags, rec, t, names, Y, pred, "MU",
             {n: (u1, "u1") if i == 0 else ((u2 if np.ptp(u2) else u1), "u2")
              for n, i in zip(names, outs)})
-        diags["x0"] = dict(zip(ce150.STATES, x0.tolist()))
-        diags["validation"] = [validation_json(rec, t, names, Y, pred)]
+        diags["x0"] = dict(zip(ce150.STATES, x_start.tolist()))
+        diags["validation"] = [validation_json(rec, t, names, Y, pred, x0)]
         if m.filled:
             from heli_id.models.rig import typical_text
 

@@ -102,12 +102,14 @@ class QuanserFile(RigRecords):
         x[1] += self.values["e_offset"]
         return x
 
-    def _estimate(self, rec, t, U):
+    def _estimate(self, rec, t, U, x0: str = "estimate"):
         """The outputs the record holds, the simulation from the initial state estimated on it
-        (the angles and rates of its measured axes) and that state."""
+        (the angles and rates of its measured axes; ``x0`` data: the rates alone, the angles
+        held at their first measured values) and that state."""
         names = measured(rec)
         Y = np.column_stack([rec.signal(n) for n in names])
-        free = [s in names for s in quanser.OUTPUTS] * 2
+        seen = [s in names for s in quanser.OUTPUTS]
+        free = ([False] * 3 if x0 == "data" else seen) + seen
         f, h = quanser.encoder_model(tuple(names))
         pnames = quanser.PARAMS + ("e_offset",)
         pred, x0 = estimated_run(f, h, pnames, dict(zip(pnames, self._q())),
@@ -151,8 +153,9 @@ class QuanserFile(RigRecords):
         return np.column_stack([rec.signal_or_level(k) for k in quanser.INPUTS])
 
     def validate_record(self, rec, *, setup: str = "auto", typical: bool = False,
-                        command: str = "", typical_hint: str = "") -> Validation:
-        """The Quanser model on one record (cut already), its initial state estimated."""
+                        command: str = "", typical_hint: str = "",
+                        x0: str = "estimate") -> Validation:
+        """The Quanser model on one record (cut already), its initial state by ``x0``."""
         if setup != "auto" or typical:
             raise InputError(f"{self.path}: --setup and --typical are the CE150's; the Quanser "
                              "model has one set-up and takes what the file lacks from the "
@@ -160,7 +163,7 @@ class QuanserFile(RigRecords):
         measured(rec)
         t = rec.uniform_time()
         U = self._voltages(rec)
-        names, Y, pred, x0 = self._estimate(rec, t, U)
+        names, Y, pred, x_start = self._estimate(rec, t, U, x0)
         vs, vd = U[:, 0] + U[:, 1], U[:, 0] - U[:, 1]
         diags = {"fit_percent": {}, "rmse": {}, "fit_percent_kind": "simulation"}
         figs, warns = output_checks(diags, rec, t, names, Y, pred, "rad",
@@ -170,8 +173,8 @@ class QuanserFile(RigRecords):
         if drift:
             warns.append(f"{rec.label}: {', '.join(drift)} "
                          f"{'drift' if len(drift) > 1 else 'drifts'} from the log, {DRIFT_HINT}")
-        diags["x0"] = dict(zip(quanser.STATES, x0.tolist()))
-        diags["validation"] = [validation_json(rec, t, names, Y, pred)]
+        diags["x0"] = dict(zip(quanser.STATES, x_start.tolist()))
+        diags["validation"] = [validation_json(rec, t, names, Y, pred, x0)]
         return Validation(json_safe(diags), figs, warns, file_hashes(self.path, rec.path),
                           command, [self.gains_note()])
 
