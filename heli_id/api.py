@@ -272,15 +272,16 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
         Inputs (t, u1[, u2]; a model's own inputs), or with ``controller`` the references of
         the closed loop.
     controller, model, resample, setup, noise, seed, from_equilibrium, columns, var, typical
-        As the command line's options.
+        As the command line's options (setup, noise, seed, from_equilibrium and typical are
+        the CE150 model's: refused for another kind's file).
 
     Returns
     -------
     Simulation
-        ``.columns`` (name -> samples), ``.to_csv(path)``.
+        ``.columns`` (name -> samples, keyed by the signal's name for every kind), ``.units``
+        (name -> unit), ``.to_csv(path)`` (every header ``name [unit]``).
     """
     from heli_id import kinds
-    from heli_id.io.load import load_records
     from heli_id.io.params import read_params
 
     rig, inputs = os.fspath(rig), os.fspath(inputs)
@@ -290,8 +291,8 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
     if controller:
         from heli_id.workflows.simulate import closed_loop_file
 
-        out = closed_loop_file(rig, inputs, os.fspath(controller), typical=typical,
-                               resample=resample, columns=columns, var=var, model=model)
+        out, units = closed_loop_file(rig, inputs, os.fspath(controller), typical=typical,
+                                      resample=resample, columns=columns, var=var, model=model)
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
     elif kind == "rig":
@@ -300,18 +301,18 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
         m = rigmodel.load_rig(rig, setup, typical, typical_hint)
         out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
                                      from_equilibrium=from_equilibrium, columns=columns, var=var)
+        units = rigmodel.simulated_units()
         meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
     else:
-        from heli_id.workflows.simulate import with_units
+        from heli_id.workflows.simulate import stored_open_loop
 
-        stored = kinds.load(rig, model=model)
-        (rec,) = load_records(inputs, columns=columns, var=var)[:1]
-        # from rest where the kind has a rest (an ARX model starts from the record's samples)
-        rest = "zero" if "zero" in stored.x0_modes else None
-        out = with_units(stored.simulate(rec, x0=rest), rec, stored)
+        given = {"--setup": setup != "standard", "--noise": noise, "--seed": seed != 0,
+                 "--from-equilibrium": from_equilibrium, "--typical": typical}
+        out, units = stored_open_loop(rig, inputs, model=model, columns=columns, var=var,
+                                      rig_options=given)
         meta = {"source": f"heli-id simulate {rig} {inputs}"
                 + (f" --model {model}" if model else "")}
-    return Simulation(out, meta, sources)
+    return Simulation(out, meta, sources, units)
 
 
 def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = None,

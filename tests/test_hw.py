@@ -194,7 +194,7 @@ def test_cli_fit_validate_simulate_round_trip(fitted):
 
     v = api.validate(d / "hw.toml", d / "val.csv")
     assert v.diagnostics["validation"][0]["fit_percent"] == pytest.approx(val["fit_percent"])
-    assert np.allclose(api.simulate(d / "hw.toml", d / "val.csv").columns["y [rad]"],
+    assert np.allclose(api.simulate(d / "hw.toml", d / "val.csv").columns["y"],
                        sim["y [rad]"].to_numpy(), atol=1e-8)
     again = HWModel.from_params(m.to_params())          # the typed model's own TOML content
     assert again.to_params()["provenance"][0]["kind"] == "hw"

@@ -41,17 +41,20 @@ MODEL_HELP = ("A model file (Python, see fit greybox) or a bundled model (ce150,
               help="Put the file on the controller's sample time (linear interpolation).")
 @click.option("--setup", default="standard", show_default=True,
               type=click.Choice(["standard", "azimuth-fixed", "elevation-fixed"]),
-              help="CE150 configuration of an open-loop simulation.")
-@click.option("--noise", is_flag=True, help="Add the sensor model (noise, encoder quantisation).")
+              help="CE150 configuration of an open-loop simulation (rig files).")
+@click.option("--noise", is_flag=True,
+              help="Add the sensor model (noise, encoder quantisation; rig files).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of --noise.")
 @click.option("--from-equilibrium", is_flag=True,
-              help="Start at the equilibrium of the first input sample (default: at rest).")
+              help="Start at the equilibrium of the first input sample (default: at rest; "
+                   "rig files).")
 @data_options
 @handle_errors
 def simulate(rig, inputs, output, controller, model, resample, setup, noise, seed,
              from_equilibrium, columns, var, typical):
-    """Simulate the identified model on a file of inputs (t, u1[, u2]; with --model the model
-    file's inputs, from rest), or with --controller the closed loop on a file of references."""
+    """Simulate the identified model on a file of inputs (t, u1[, u2]; a model kind's file or
+    --model: the model's inputs, from rest), or with --controller the closed loop on a file of
+    references. Every column of the CSV is headed NAME [UNIT]."""
     from heli_id import api
     from heli_id.io.atomic import check_outputs
 

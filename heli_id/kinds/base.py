@@ -95,6 +95,61 @@ def windowed(records, t_start: float | None, t_end: float | None) -> list:
     return [r.window(t_start, t_end) if "t" in r.columns else r for r in records]
 
 
+def parameters_unit(prefix: str) -> str:
+    """The ``unit`` of a matrix whose entries are parameters of different units (a
+    polynomial's coefficients ``den_1`` 1/s, ``den_2`` 1/s^2, …): it points to them."""
+    return f"see the {prefix}* parameters"
+
+
+def _written_step(x: float) -> float:
+    """The place of the last digit ``x`` is written with (its shortest repr: 0.587 -> 0.001)."""
+    from decimal import Decimal
+
+    return 10.0 ** Decimal(repr(float(x))).as_tuple().exponent
+
+
+def check_repeated(path: str, pairs) -> None:
+    """The matrices a file repeats its parameters in agree with them, within the rounding of
+    the digits either is written with; ``pairs``: (parameter, its value, matrix, the entry's
+    index, the entry's value with the parameter's sign). One line naming both where they do
+    not (a hand edit of one of them)."""
+    for name, p, matrix, index, v in pairs:
+        p, v = float(p), float(v)
+        if abs(p - v) > 0.5 * max(_written_step(p), _written_step(v)) + 1e-12 * abs(p):
+            at = [int(i) for i in np.atleast_1d(index)]
+            raise InputError(f"{path}: [parameters.{name}] = {p!r} and [matrices.{matrix}] "
+                             f"entry {at} = {v!r} disagree: the matrix repeats the parameter "
+                             "(correct one of them, or fit again)")
+
+
+def finite_simulation(path: str, label: str, t, yhat) -> None:
+    """Refuse a simulation that left the floating-point range (NaN or infinite: an unstable
+    or absurd model, e.g. a coefficient of 1e140) in one line naming the file, the record,
+    the output and the time it overflowed at; ``yhat``: output name -> samples."""
+    t = np.asarray(t, float)
+    for name, y in yhat.items():
+        bad = ~np.isfinite(np.asarray(y, float))
+        if bad.any():
+            k = int(np.argmax(bad))
+            at = f"t = {t[k]:.6g} s" if k < t.size else f"sample {k}"
+            raise InputError(f"{path}: the model's simulation of {name} overflows on {label} at "
+                             f"{at}: an unstable or absurd model")
+
+
+def unstable_warning(path: str, poles, continuous: bool = True) -> list[str]:
+    """The warning a validation gives of a model with a pole in the open right half-plane
+    (outside the unit circle, discrete; an integrator is not one): it may be simulated
+    while it stays finite, but says so."""
+    p = np.asarray(poles, complex)
+    bad = p[p.real > 0] if continuous else p[np.abs(p) > 1]
+    if not bad.size:
+        return []
+    z = bad[np.argmax(bad.real if continuous else np.abs(bad))]
+    where = (f"a pole at {z.real:.4g}{z.imag:+.4g}j 1/s" if continuous else
+             f"a pole at z = {z.real:.4g}{z.imag:+.4g}j, |z| = {abs(z):.4g}")
+    return [f"{path}: the model is unstable ({where}): its simulation grows without bound"]
+
+
 def last_fit(params: ParameterSet, kinds: Sequence[str]) -> dict[str, Any] | None:
     """The last provenance entry of a fit of one of ``kinds``."""
     return next((p for p in reversed(params.provenance) if p.get("experiment") in kinds), None)
@@ -207,6 +262,7 @@ def records_validation(model: StoredModel, records, recs: list[ValidationRecord]
 
     est = estimation_fit(model.params, (model.kind,))
     warns = carry_over_warnings(est, recs, hint=VALIDATE_HINT) if est is not None else []
+    warns = unstable_warning(model.path, model.poles, getattr(model, "continuous", True)) + warns
     diags: dict[str, Any] = {"kind": model.kind, "validation": [r.to_json() for r in recs]}
     if recs:
         one = model.outputs[0] if len(model.outputs) == 1 else ""

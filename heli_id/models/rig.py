@@ -189,10 +189,14 @@ def simulate_record(rig: RigModel, rec, *, noise: bool = False, seed: int = 0,
         Y = np.column_stack([Sensor(rng, rig.values["k_elev"])(Y[:, 0]),
                              Sensor(rng, rig.values.get("k_azim", 1 / np.pi))(Y[:, 1])])
     out = {"t": t, "u1": u1, "u2": u2, "y_elev": Y[:, 0], "y_azim": Y[:, 1]}
-    units = dict(zip(ce150.STATES, ce150.STATE_UNITS))
-    for i, name in enumerate(ce150.STATES):
-        out[f"{name} [{units[name]}]" if units[name] not in ("rad", "rad/s") else name] = X[:, i]
+    out.update({name: X[:, i] for i, name in enumerate(ce150.STATES)})
     return out
+
+
+def simulated_units() -> dict[str, str]:
+    """The unit of each column :func:`simulate_record` gives (name -> unit)."""
+    return {"t": "s", "u1": "MU", "u2": "MU", "y_elev": "MU", "y_azim": "MU",
+            **dict(zip(ce150.STATES, ce150.STATE_UNITS))}
 
 
 def sampling_document(rig: RigModel, analysis, command: str):

@@ -77,9 +77,11 @@ def file_documents(path: str) -> list[tuple[str, object]]:
     if not provs:
         raise InputError(f"{path}: records no experiment ([[provenance]]): not a parameter "
                          "file a fit wrote")
-    from heli_id.kinds import fitted_kinds
+    from heli_id.kinds import fitted_kinds, kind_of, load
 
     models = fitted_kinds()         # a model fit's parameters are all its own
+    if kind_of(ps) in set(models) - {"greybox"}:    # read as its kind reads it (matrices
+        load(path)                                  # against parameters; no model file)
     out = []
     for prov in provs:
         exp = str(prov["experiment"])

@@ -6,7 +6,7 @@ ending, a writable folder, never through a symlink in an output folder."""
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
@@ -202,17 +202,22 @@ class Validation:
 
 @dataclass(frozen=True)
 class Simulation:
-    """Simulated signals (``heli-id simulate``): name -> samples, ``t`` first."""
+    """Simulated signals (``heli-id simulate``): name -> samples, ``t`` first, for every
+    kind keyed by the signal's name alone (``t``, ``u1``, ``y_elev``, a state); ``units``:
+    name -> unit."""
 
     columns: dict[str, np.ndarray]
     meta: dict[str, Any]
     inputs: tuple[str, ...] = ()      # the files it read (never written over)
+    units: dict[str, str] = field(default_factory=dict)
 
     def to_csv(self, path: PathLike) -> None:
-        """Write them as the command's ``-o`` CSV (a .csv path that names no input)."""
+        """Write them as the command's ``-o`` CSV (a .csv path that names no input), every
+        column's header ``name [unit]``."""
         from heli_id.io.csv import write_csv
 
-        write_csv(checked_output("to_csv", path, self.inputs), self.columns, self.meta)
+        cols = {f"{k} [{self.units.get(k) or '1'}]": v for k, v in self.columns.items()}
+        write_csv(checked_output("to_csv", path, self.inputs), cols, self.meta)
 
 
 @dataclass(frozen=True)

@@ -100,7 +100,7 @@ def _provenance(name, records, attached, result, sets, init, command) -> dict[st
         "options": dict(result.options),
         "upstream": {k: {"value": p.value, **({"stderr": p.stderr} if p.stderr else {}),
                          "unit": p.unit} for k, p in result.upstream_used.items()},
-        "diagnostics": json_safe(result.diagnostics),
+        "diagnostics": clean(result.diagnostics),     # TOML floats: inf, nan kept as such
     }
     for key, value in (("init", dict(init or {})), ("set", dict(sets or {})),
                        ("warnings", list(result.warnings)), ("notes", list(result.notes)),

@@ -1,21 +1,25 @@
 """``heli-id simulate`` on a file of inputs or references: the CE150 model open loop
-(:func:`heli_id.models.rig.simulate_file`), a model file's open loop (``--model``), or either in
-the loop with a controller file on a reference alone (a student tunes a PID against the
-identified model before trying it on the rig)."""
+(:func:`heli_id.models.rig.simulate_file`), any model kind's file open loop (tf, arx, ss, hw,
+greybox with ``--model``), or either in the loop with a controller file on a reference alone
+(a student tunes a PID against the identified model before trying it on the rig). Every kind's
+columns are keyed by name, their units beside them (:func:`units_of`)."""
 
 from __future__ import annotations
 
+from typing import Mapping
+
 import numpy as np
 
+from heli_id.errors import InputError
 from heli_id.io.load import load_records
 
 
 def closed_loop_file(rig_path: str, ref_path: str, controller: str, *, typical: bool = False,
                      resample: bool = False, columns=None, var=None,
-                     model: str | None = None) -> dict[str, np.ndarray]:
+                     model: str | None = None) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     """The loops of ``controller`` around the model of ``rig_path`` (the CE150's, or the model
-    file ``model`` with its values) on the references of ``ref_path``: t, the references, the
-    simulated inputs and outputs."""
+    file ``model`` with its values) on the references of ``ref_path``: (columns, units) of t,
+    the references, the simulated inputs and outputs."""
     from heli_id.simulation.control import check_loops, closed_loop, load_controller
     from heli_id.workflows.validate import log_on_grid, loop_plants
 
@@ -26,28 +30,47 @@ def closed_loop_file(rig_path: str, ref_path: str, controller: str, *, typical: 
     check_loops(loops, plant, list(sig), float(t[1] - t[0]), rec.label, require_outputs=False)
     out = closed_loop(plant, loops, t, sig)
     refs = {lp.reference: sig[lp.reference] for lp in loops}
-    return {"t": t, **refs, **{k: out[k] for k in plant.inputs}, **{k: out[k] for k in
-                                                                   plant.outputs}}
+    cols = {"t": t, **refs, **{k: out[k] for k in plant.inputs},
+            **{k: out[k] for k in plant.outputs}}
+    return cols, units_of(cols, rec)
 
 
-def model_file_open_loop(rig_path: str, inputs_path: str, model_spec: str, *, columns=None,
-                         var=None) -> dict[str, np.ndarray]:
-    """A model file with the values of ``rig_path`` driven by the inputs of ``inputs_path``
-    (columns named as the model's INPUTS), from rest: t, inputs, outputs and states."""
-    from heli_id.kinds.greybox.model import GreyBoxModel
+def stored_open_loop(path: str, inputs_path: str, *, model: str | None = None, columns=None,
+                     var=None, rig_options: Mapping[str, bool] | None = None
+                     ) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """A model kind's file (tf, arx, ss, hw, greybox) driven by the inputs of ``inputs_path``,
+    from rest where the kind has one (an ARX model starts from the record's samples):
+    (columns, units) of t, the inputs, outputs (and states). ``rig_options``: the CE150
+    model's options (option -> given), refused for this file (:func:`refuse_rig_options`)."""
+    from heli_id import kinds
 
-    stored = GreyBoxModel.from_params(rig_path, model=model_spec)
+    stored = kinds.load(path, model=model)
+    refuse_rig_options(path, stored, rig_options or {})
     (rec,) = load_records(inputs_path, columns=columns, var=var)[:1]
-    return with_units(stored.simulate(rec, x0="zero"), rec, stored)
+    rest = "zero" if "zero" in stored.x0_modes else None
+    out = stored.simulate(rec, x0=rest)
+    t = out["t"]
+
+    def at_t(c):                    # the inputs at the simulation's times (ARX: decimated)
+        u = rec.signal(c)
+        return u if u.size == t.size else np.interp(t, rec.signal("t"), u)
+    cols = {"t": t, **{c: at_t(c) for c in stored.inputs if c not in out},
+            **{k: v for k, v in out.items() if k != "t"}}
+    return cols, units_of(cols, rec, stored.units())
 
 
-def with_units(out: dict[str, np.ndarray], rec, stored) -> dict[str, np.ndarray]:
-    """A simulation's columns named with their units where known (the inputs' from the
-    record, a model file's states' from the file): ``name [unit]``."""
-    units = {c: rec.unit(c) for c in (*stored.inputs, *stored.outputs) if rec.has(c)}
-    units.update(stored.units())
-    units["t"] = "s"
-    out = {"t": out["t"], **{c: rec.signal(c) for c in stored.inputs if c not in out},
-           **{k: v for k, v in out.items() if k != "t"}}
-    return {(f"{k} [{units[k]}]" if units.get(k, "1") not in ("1", "") else k): v
-            for k, v in out.items()}
+def refuse_rig_options(path: str, stored, given: Mapping[str, bool]) -> None:
+    """The CE150 model's options (``--setup``, ``--typical``, ``--noise``, …) given for
+    another kind's file, which would ignore them: refused in one line naming them."""
+    named = [k for k, on in given.items() if on]
+    if named and stored.kind != "rig":
+        raise InputError(f"{path}: {', '.join(named)} {'is' if len(named) == 1 else 'are'} for "
+                         f"rig files (the CE150's model), not {stored.what} (a fit "
+                         f"{stored.kind} parameter file)")
+
+
+def units_of(columns, rec, known: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Each simulated column's unit: ``known`` (a model file's states), else the record's or
+    the interface's for its name ('1' when neither says); ``t`` in s."""
+    known = dict(known or {})
+    return {c: "s" if c == "t" else known.get(c) or rec.unit(c) for c in columns}

@@ -18,7 +18,10 @@ def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=No
                   typical: bool = False, typical_hint: str = "pass typical=True") -> Validation:
     """``heli-id validate PARAMS.toml LOG...``: one :class:`heli_id.kinds.base.Validation`
     whose ``diagnostics.validation`` lists one record per log (per run of a log)."""
+    from heli_id.workflows.simulate import refuse_rig_options
+
     stored = load(path, model=model)
+    refuse_rig_options(path, stored, {"--setup": setup != "auto", "--typical": typical})
     records = [r for d in data for r in load_records(d, columns=columns, var=var)]
     extra = {"setup": setup, "typical": typical, "typical_hint": typical_hint} \
         if stored.kind == "rig" else {}

@@ -501,6 +501,7 @@ def stored_arx(path: str, params, out: str, inputs: list[str]):
     """One output's A and B_j of a fit arx file, through the kind's schema: A monic, each a
     list of at most MAX_ORDER + 1 coefficients; one line else."""
     from heli_id.kinds.arx.estimator import MAX_ORDER
+    from heli_id.kinds.base import check_repeated
 
     try:
         A = np.asarray(params.matrices[f"arx_A_{out}"]["value"], float)
@@ -514,6 +515,13 @@ def stored_arx(path: str, params, out: str, inputs: list[str]):
     if A[0] != 1.0:
         raise InputError(f"{path}: [matrices.arx_A_{out}] starts with {A[0]!r}: A(z) is monic "
                          "(1 first)")
+    P = params.parameters
+    pairs = [(f"arx_{out}_a{i}", A[i], f"arx_A_{out}", i) for i in range(1, A.size)]
+    for u, b in zip(inputs, Bs):        # b1 … b_nb: B's last nb entries (nk zeros lead)
+        nb = sum(f"arx_{out}_b{i}_{u}" in P for i in range(1, b.size + 1))
+        pairs += [(f"arx_{out}_b{i}_{u}", b[b.size - nb + i - 1], f"arx_B_{out}_{u}",
+                   b.size - nb + i - 1) for i in range(1, nb + 1)]
+    check_repeated(path, [(n, P[n].value, m, k, v) for n, v, m, k in pairs if n in P])
     units = [(f"matrices.arx_A_{out}", params.matrices[f"arx_A_{out}"].get("unit"))] + [
         (f"parameters.{k}", p.unit) for k, p in params.parameters.items()
         if k.startswith(f"arx_{out}_a") and k[len(f"arx_{out}_a"):].isdigit()]

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.kinds.base import (StoredModel, as_params, as_records, last_fit, records_validation,
-                                windowed)
+from heli_id.kinds.base import (StoredModel, as_params, as_records, finite_simulation, last_fit,
+                                records_validation, windowed)
 
 @dataclass(frozen=True, kw_only=True)
 class ArxModel(StoredModel):
@@ -25,6 +25,7 @@ class ArxModel(StoredModel):
     kind = "arx"
     what = "an ARX model"
     x0_modes = ("data",)
+    continuous = False                             # the poles are z's
 
     A: dict[str, np.ndarray]                       # output -> A(q)
     B: dict[str, dict[str, np.ndarray]]            # output -> input -> B(q)
@@ -120,8 +121,10 @@ class ArxModel(StoredModel):
                              f"{self.decimation}) differs from the model's {self.Ts:g} s")
         tv = rec.signal("t")[0] + np.arange(v.Y.shape[0]) * v.Ts
         ys = {o: v.Y[:, j] for j, o in enumerate(self.outputs)}
-        yh = {o: arx_simulate(self.A[o], [self.B[o][u] for u in self.inputs], v.Y[:, j], v.U)
-              for j, o in enumerate(self.outputs)}
+        with np.errstate(over="ignore", invalid="ignore"):      # an overflow is refused below
+            yh = {o: arx_simulate(self.A[o], [self.B[o][u] for u in self.inputs], v.Y[:, j],
+                                  v.U) for j, o in enumerate(self.outputs)}
+        finite_simulation(self.path, rec.label, tv, yh)
         return tv, ys, yh
 
     def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:

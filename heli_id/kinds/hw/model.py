@@ -30,7 +30,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.kinds.base import StoredModel, as_params, as_records, records_validation
+from heli_id.kinds.base import (StoredModel, as_params, as_records, finite_simulation,
+                                parameters_unit, records_validation)
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.kinds.hw import estimator as E
 from heli_id.kinds.hw import maps
@@ -205,9 +206,9 @@ class HWModel:
 
     def matrices(self) -> dict[str, dict[str, Any]]:
         yu = self.units.get(self.structure.output, "1")
-        return {"den": {"value": self.den.tolist(), "unit": "see the den_* parameters"},
+        return {"den": {"value": self.den.tolist(), "unit": parameters_unit("den_")},
                 "num": {"value": [b.tolist() for b in self.num],
-                        "unit": "see the num_* parameters"},
+                        "unit": parameters_unit("num_")},
                 "x0": {"value": np.atleast_2d(self.x0).tolist() if self.x0.size else
                        [[0.0] * self.structure.N], "unit": yu}}
 
@@ -357,6 +358,7 @@ def read_model(ps: ParameterSet, path: str) -> HWModel:
             raise InputError(f"{path}: [parameters.{n}] unit '{p.unit}': the structure says "
                              f"'{want[n]}'")
         theta[k] = p.value
+    _repeated(ps, path, dict(zip(names, theta)), s)
     x0 = np.asarray((ps.matrices.get("x0") or {}).get("value", [[0.0] * s.N]), dtype=object)
     try:
         x0 = np.atleast_2d(np.asarray(x0.tolist(), float))
@@ -369,6 +371,30 @@ def read_model(ps: ParameterSet, path: str) -> HWModel:
                    units=units, parameters={n: ps.parameters[n] for n in names},
                    diagnostics={k: v for k, v in (prov.get("diagnostics") or {}).items()
                                 if k != "hw"}, options=dict(prov.get("options") or {}))
+
+
+def _repeated(ps: ParameterSet, path: str, values: dict[str, float], s: E.Structure) -> None:
+    """[matrices.den] (1, den_1 … den_N) and [matrices.num] (a row num_u_0 … num_u_M per
+    input) agree with the parameters (:func:`heli_id.kinds.base.check_repeated`)."""
+    from heli_id.kinds.base import check_repeated
+
+    rows = {"den": [[f"den_{j}" for j in range(1, s.N + 1)]],
+            "num": [[f"num_{u}_{i}" for i in range(s.M + 1)] for u in s.inputs]}
+    pairs = []
+    for key, names in rows.items():
+        if key not in ps.matrices:
+            continue
+        try:
+            v = np.atleast_2d(np.asarray(ps.matrices[key]["value"], float))
+        except (TypeError, ValueError):
+            v = np.zeros((0, 0))
+        lead = int(key == "den")            # den's leading 1
+        if v.shape != (len(names), len(names[0]) + lead):
+            raise InputError(f"{path}: [matrices.{key}] has shape {list(v.shape)}: the hw "
+                             f"structure's is {[len(names), len(names[0]) + lead]}")
+        pairs += [(n, values[n], key, (r, i + lead) if key == "num" else i + lead, v[r, i + lead])
+                  for r, row in enumerate(names) for i, n in enumerate(row)]
+    check_repeated(path, pairs)
 
 
 # ------------------------------------------------------------------ the kind's stored model
@@ -402,6 +428,10 @@ class HWFile(StoredModel):
         return self.hw.poles
 
     @property
+    def continuous(self) -> bool:
+        return self.hw.structure.time == "continuous"
+
+    @property
     def zeros(self) -> np.ndarray:
         return self.hw.zeros
 
@@ -411,7 +441,10 @@ class HWFile(StoredModel):
     def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:
         t = record.uniform_time(2, "a simulation", any_rate=True) if hasattr(
             record, "uniform_time") else np.asarray(record["t"], float)
-        return {"t": t, **self.hw.simulate(record, self.x0_mode(x0) if x0 else "zero")}
+        with np.errstate(over="ignore", invalid="ignore"):      # an overflow is refused below
+            out = self.hw.simulate(record, self.x0_mode(x0) if x0 else "zero")
+        finite_simulation(self.path, getattr(record, "label", "the record"), t, out)
+        return {"t": t, **out}
 
     def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = ""):
@@ -420,8 +453,11 @@ class HWFile(StoredModel):
         records = as_records(records)
         mode = self.x0_mode(x0)
         win = None if window == (None, None) else tuple(window)
-        pairs = self.hw.validation_traces(records, win, mode)
+        with np.errstate(over="ignore", invalid="ignore"):      # an overflow is refused below
+            pairs = self.hw.validation_traces(records, win, mode)
         o = self.hw.structure.output
+        for r, (t, _, yh) in pairs:
+            finite_simulation(self.path, r.file, t, {o: yh})
         figs = [record_figure(f"hw_{o}", r, t, y, yh, o, self.hw.units.get(o, "1"))
                 for r, (t, y, yh) in pairs]
         return records_validation(self, records, [r for r, _ in pairs], figs, command)

@@ -24,7 +24,7 @@ from heli_id.io.plain import json_safe
 from heli_id.kinds.base import (StoredModel, Validation, as_params, as_records, file_hashes,
                                 windowed)
 from heli_id.models import ce150
-from heli_id.models.rig import load_rig, not_a_ce150_file
+from heli_id.models.rig import load_rig, not_a_ce150_file, simulated_units
 from heli_id.report.figures import simulation_figures
 
 SETUPS = {(0, 1): "standard", (0,): "azimuth-fixed", (1,): "elevation-fixed"}
@@ -100,6 +100,9 @@ class RigFile(StoredModel):
             raise InputError(what)
         return cls(path=path, params=params, inputs=ce150.INPUTS, outputs=ce150.OUTPUTS,
                    x0="estimate")
+
+    def units(self) -> dict[str, str]:
+        return simulated_units()
 
     def simulate(self, record, x0: str | None = None, *, setup: str = "standard",
                  typical: bool = False) -> dict[str, np.ndarray]:

@@ -419,8 +419,10 @@ def model_bode(model, data, inputs, outputs, units, prefix: str = "ss") -> list[
 
 
 def validate_model(model, vrecs, inputs, outputs, u0, delays, Ts_fit, *, t_start, t_end, x0,
-                   x0_fit=None, figures=None):
-    """Validation records of a model on records (the ones ``--validate`` loaded)."""
+                   x0_fit=None, figures=None, source="the model"):
+    """Validation records of a model on records (the ones ``--validate`` loaded); a
+    simulation that overflows refused, naming ``source`` (the parameter file)."""
+    from heli_id.kinds.base import finite_simulation
     from heli_id.kinds.ss.file import StoredModel, at_sample_time, simulate_record
 
     stored = StoredModel(model=model, inputs=inputs, outputs=outputs, u0=np.asarray(u0),
@@ -434,6 +436,7 @@ def validate_model(model, vrecs, inputs, outputs, u0, delays, Ts_fit, *, t_start
         m = at_sample_time(stored, Ts, rec.label)
         d = [int(round(s / Ts)) for s in stored.delays_s]
         yh = simulate_record(m, shift(U - stored.u0, d), Y, x0, stored.x0_fit)
+        finite_simulation(source, rec.label, t, dict(zip(outputs, yh.T)))
         out.append(validation_record(file=rec.label, t=t, y=dict(zip(outputs, Y.T)),
                                      yhat=dict(zip(outputs, yh.T)), x0=x0,
                                      single=len(outputs) == 1,

@@ -5,7 +5,9 @@ initial state; ``x0_r2`` … for the others), ``u0`` (the inputs' operating poin
 sees u − u0), ``y0`` (the output offset), ``delay`` [s] per input: each with ``value``,
 ``unit``, ``stderr`` (canonical form: 0 where the form fixes an entry), ``rows`` and
 ``columns`` (state, input and output names). ``A`` also carries ``time`` (continuous or
-discrete) and ``Ts`` [s], the sample time the model was fitted at (and, discrete, lives at).
+discrete; anything else is refused) and ``Ts`` [s], the sample time the model was fitted at
+(and, discrete, lives at). The canonical form's ``[parameters]`` (``a0_x1``, ``B_x1_u1``, …)
+must agree with the matrices' entries they are (:func:`repeated_parameters`).
 """
 
 from __future__ import annotations
@@ -93,6 +95,10 @@ def _shapes(mats: dict, path: str) -> tuple[np.ndarray, ...]:
                              f"{n} states, {m} inputs, {l} outputs (A, B, C)")
     if "delay" in mats and np.any(np.asarray(mats["delay"]["value"], float) < 0):
         raise InputError(f"{path}: [matrices.delay]: a delay is zero or positive")
+    time = mats["A"].get("time", "continuous")
+    if time not in ("continuous", "discrete"):
+        raise InputError(f"{path}: [matrices.A] time = {time!r}: the model's time is "
+                         "continuous or discrete")
     Ts = mats["A"].get("Ts", 0.0)
     if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not 0 <= Ts < 1e6 or (
             mats["A"].get("time") == "discrete" and not Ts > 0):
@@ -119,6 +125,32 @@ def from_matrices(mats: dict, path: str = "the parameter file") -> StoredModel:
                        x0_fit=x0)
 
 
+def repeated_parameters(stored: StoredModel, parameters: dict, path: str) -> None:
+    """The canonical form's parameters (:func:`heli_id.kinds.ss.canonical.canonical_names`:
+    ``pole_x1`` = A11, a pair's ``a0_x1`` = −A21, ``a1_x1`` = −A22, ``B_x1_u``, ``C_y_x1``,
+    ``D_y_u``, ``K_x1_y``) agree with the matrices' entries (:func:`check_repeated`)."""
+    from heli_id.kinds.base import check_repeated
+
+    m = stored.model
+    ins, outs, n = stored.inputs, stored.outputs, m.A.shape[0]
+    where = {f"pole_x{q + 1}": ("A", (q, q), 1) for q in range(n)}
+    where.update({f"a0_x{q + 1}": ("A", (q + 1, q), -1) for q in range(n - 1)})
+    where.update({f"a1_x{q + 1}": ("A", (q + 1, q + 1), -1) for q in range(n - 1)})
+    where.update({f"B_x{i + 1}_{u}": ("B", (i, j), 1) for i in range(n)
+                  for j, u in enumerate(ins)})
+    where.update({f"C_{y}_x{i + 1}": ("C", (a, i), 1) for i in range(n)
+                  for a, y in enumerate(outs)})
+    where.update({f"D_{y}_{u}": ("D", (a, j), 1) for a, y in enumerate(outs)
+                  for j, u in enumerate(ins)})
+    if m.K is not None:
+        where.update({f"K_x{i + 1}_{y}": ("K", (i, a), 1) for i in range(n)
+                      for a, y in enumerate(outs)})
+    mats = {"A": m.A, "B": m.B, "C": m.C, "D": m.D, "K": m.K}
+    check_repeated(path, [(name, p.value, key, ij, sign * np.atleast_2d(mats[key])[ij])
+                          for name, p in parameters.items() if name in where
+                          for key, ij, sign in [where[name]]])
+
+
 def at_sample_time(stored: StoredModel, Ts: float, label: str) -> ss.Model:
     """The model at a record's sample time (a continuous model is discretised there; a
     discrete one only at its own)."""
@@ -136,14 +168,19 @@ def simulate_record(model: ss.Model, u: np.ndarray, y: np.ndarray, x0: str,
                     x0_fit: np.ndarray | None) -> np.ndarray:
     """Simulated outputs on (u − u0, delays applied) from the initial state: ``estimate``
     (least squares on this record: it enters linearly), ``fit`` (the stored one), ``zero``."""
-    sysd = model.discrete()
-    free = sub.simulate(sysd, u) + model.offset
-    if x0 == "zero":
-        return free
-    if x0 == "fit":
-        if x0_fit is None:
-            raise InputError("--x0 fit: the parameter file stores no fitted initial state")
-        return sub.simulate(sysd, u, x0_fit) + model.offset
-    O = sub.power_stack(sysd.A, sysd.C, u.shape[0])
-    x = np.linalg.lstsq(O, (y - free).ravel(), rcond=None)[0]
-    return free + (O @ x).reshape(y.shape)
+    with np.errstate(over="ignore", invalid="ignore"):   # an overflow is refused by the caller
+        sysd = model.discrete()
+        free = sub.simulate(sysd, u) + model.offset
+        if x0 == "zero" or not np.all(np.isfinite(free)):
+            return free
+        if x0 == "fit":
+            if x0_fit is None:
+                raise InputError("--x0 fit: the parameter file stores no fitted initial state")
+            return sub.simulate(sysd, u, x0_fit) + model.offset
+        O = sub.power_stack(sysd.A, sysd.C, u.shape[0])
+        bad = ~np.all(np.isfinite(O), axis=1).reshape(y.shape).any(axis=1)
+        if bad.any():                   # the free response overflows from that sample on
+            free[int(np.argmax(bad)):] = np.nan
+            return free
+        x = np.linalg.lstsq(O, (y - free).ravel(), rcond=None)[0]
+        return free + (O @ x).reshape(y.shape)

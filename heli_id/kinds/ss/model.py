@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.kinds.base import (StoredModel, as_params, as_records, last_fit, records_validation,
-                                windowed)
+from heli_id.kinds.base import (StoredModel, as_params, as_records, finite_simulation, last_fit,
+                                records_validation, windowed)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -28,7 +28,7 @@ class SSModel(StoredModel):
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "SSModel":
-        from heli_id.kinds.ss.file import from_matrices
+        from heli_id.kinds.ss.file import from_matrices, repeated_parameters
 
         params, path = as_params(source)
         if model:
@@ -36,6 +36,7 @@ class SSModel(StoredModel):
                              "for grey-box model files")
         prov = last_fit(params, ("ss",)) or {}
         stored = from_matrices(params.matrices, path)
+        repeated_parameters(stored, params.parameters, path)
         return cls(path=path, params=params, inputs=tuple(stored.inputs),
                    outputs=tuple(stored.outputs),
                    x0=str((prov.get("options") or {}).get("x0") or "estimate"), stored=stored)
@@ -97,7 +98,9 @@ class SSModel(StoredModel):
         m = at_sample_time(self.stored, Ts, record.label)
         d = [int(round(s / Ts)) for s in self.stored.delays_s]
         yh = simulate_record(m, shift(U - self.stored.u0, d), Y, mode, self.stored.x0_fit)
-        return {"t": t, **{o: yh[:, j] for j, o in enumerate(self.outputs)}}
+        out = {o: yh[:, j] for j, o in enumerate(self.outputs)}
+        finite_simulation(self.path, record.label, t, out)
+        return {"t": t, **out}
 
     def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = ""):
@@ -111,7 +114,7 @@ class SSModel(StoredModel):
         figs: list = []
         recs = validate_model(st.model, windowed(records, *window), list(self.inputs),
                               list(self.outputs), st.u0, delays, Ts, t_start=None, t_end=None,
-                              x0=mode, x0_fit=st.x0_fit, figures=figs)
+                              x0=mode, x0_fit=st.x0_fit, figures=figs, source=self.path)
         return records_validation(self, records, recs, figs, command)
 
 

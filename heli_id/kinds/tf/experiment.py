@@ -30,6 +30,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError, plural
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics, names
+from heli_id.kinds.base import check_repeated, parameters_unit
 from heli_id.kinds.validating import (check_columns, record_figure, same_sample_time,
                                       validate_options, validation_inputs, x0_mode)
 from heli_id.solvers.residuals import Trace, check_simulation, residual_input_lag
@@ -243,8 +244,9 @@ class TransferFunction(Experiment):
             if k < N + M + 1 or name == "delay":
                 res.parameters[pre + name] = Parameter(float(f.values[k]), f.units[k],
                                                        float(f.stderr[k]), self.name)
-        res.matrices[pre + "num"] = {"value": m.num.tolist(), "unit": units[0][0]}
-        res.matrices[pre + "den"] = {"value": m.den.tolist(), "unit": "1"}
+        for key, v in (("num", m.num), ("den", m.den)):     # coefficients of several units
+            res.matrices[pre + key] = {"value": v.tolist(),
+                                       "unit": parameters_unit(f"{pre}{key}_")}
         res.matrices[pre + "x0"] = {"value": initial_coefficients(m).tolist(),
                                     "unit": rec.unit(out)}
         diag = {**fit_diagnostics(f), **kind, **check.diagnostics(), "fit_percent": fp,
@@ -316,16 +318,19 @@ def simulate_tf(num, den, delay, T, u, y, mode, c, offset, with_offset):
 
     num, den = np.asarray(num, float), np.asarray(den, float)
     u, y = np.asarray(u, float), np.asarray(y, float)
-    forced = regressors(den, u, T, num.size - 1, "zero", delay) @ num
-    F = free_basis(den, T, u.size)
-    if mode == "estimate":
+    if mode not in ("estimate", "fit", "zero"):
+        raise InputError(f"tf: initial state {mode!r}: choose estimate, fit or zero")
+    with np.errstate(over="ignore", invalid="ignore"):   # an overflow: the caller refuses it
+        forced = regressors(den, u, T, num.size - 1, "zero", delay) @ num
+        if mode == "zero":
+            return forced + offset
+        F = free_basis(den, T, u.size)
+        if not (np.all(np.isfinite(forced)) and np.all(np.isfinite(F))):
+            return forced + F.sum(axis=1)       # non-finite where the simulation overflows
+        if mode == "fit":
+            return forced + F @ np.asarray(c, float) + offset
         G = np.column_stack([F, np.ones(u.size)]) if with_offset else F
         return forced + G @ solve_linear(G, y - forced)[0]
-    if mode == "fit":
-        return forced + F @ np.asarray(c, float) + offset
-    if mode == "zero":
-        return forced + offset
-    raise InputError(f"tf: initial state {mode!r}: choose estimate, fit or zero")
 
 
 def dead_time_hint(d, m, out, inp, estimated: bool = False):
@@ -397,7 +402,8 @@ def swap_signs(d: Data, m, fp: float, inp: str, out: str) -> str:
 def stored_tf(path: str, params, pre: str, out: str, diag) -> dict[str, np.ndarray]:
     """One output's num, den (and x0) of a fit tf file, read through the kind's schema: den
     monic of at most MAX_POLES poles, fewer zeros than poles, x0 one entry per pole, a
-    delay of 0 to MAX_DELAY_S, the coefficients' units in powers of 1/s; one line else."""
+    delay of 0 to MAX_DELAY_S, the coefficients' units in powers of 1/s, the matrices'
+    entries equal to the num_i, den_k parameters they repeat; one line else."""
     mats = {k: np.asarray(params.matrices[pre + k]["value"], float)
             for k in ("num", "den", "x0") if pre + k in params.matrices}
     if "num" not in mats or "den" not in mats:
@@ -411,18 +417,23 @@ def stored_tf(path: str, params, pre: str, out: str, diag) -> dict[str, np.ndarr
     if num.ndim != 1 or not 1 <= num.size < den.size:
         raise InputError(f"{where}num] must list 1 to {den.size - 1} coefficients (fewer zeros "
                          "than poles)")
-    if params.matrices[pre + "den"].get("unit") not in ("1", "", "-"):
-        raise InputError(f"{where}den] unit {params.matrices[pre + 'den'].get('unit')!r}: the "
-                         "monic denominator's list is dimensionless (1; each den_k in 1/s^k)")
+    unit = params.matrices[pre + "den"].get("unit")
+    if unit not in ("1", "", "-", parameters_unit(pre + "den_")):   # "1": older files
+        raise InputError(f"{where}den] unit {unit!r}: the monic denominator's list is in no "
+                         "one unit (its leading 1 dimensionless, each den_k in 1/s^k): "
+                         f"'{parameters_unit(pre + 'den_')}'")
     if "x0" in mats and mats["x0"].shape != (den.size - 1,):
         raise InputError(f"{where}x0] must list {den.size - 1} entries, one per pole")
     delay = diag.get("delay_s", 0.0) or 0.0
     if not isinstance(delay, (int, float)) or not 0 <= delay <= MAX_DELAY_S:
         raise InputError(f"{path}: delay_s {delay!r} of {out}: a delay is 0 to {MAX_DELAY_S:g} s")
+    check_repeated(path, [(pre + f"{key}_{i}", params.parameters[pre + f"{key}_{i}"].value,
+                           pre + key, i, v[i]) for key, v in (("den", den), ("num", num))
+                          for i in range(v.size) if pre + f"{key}_{i}" in params.parameters])
     for name, p in params.parameters.items():
         k = name[len(pre):]
         power = int(k[4:]) if k[:4] in ("den_", "num_") and k[4:].isdigit() else None
-        if power is None:
+        if power is None or not name.startswith(pre):
             continue
         power += (den.size - num.size) if k.startswith("num_") else 0
         s_pow = "s" if power == 1 else f"s^{power}"

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.kinds.base import (StoredModel, as_params, as_records, last_fit, records_validation,
-                                windowed)
+from heli_id.kinds.base import (StoredModel, as_params, as_records, finite_simulation, last_fit,
+                                records_validation, windowed)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -134,6 +134,7 @@ class TFModel(StoredModel):
             ys[o] = rec.signal(o) if measured or mode == "estimate" else np.zeros_like(u)
             yh[o] = simulate_tf(c.num, c.den, c.delay_s, T, u, ys[o], mode, c.x0, c.offset,
                                 c.offset_estimated)
+        finite_simulation(self.path, rec.label, t, yh)
         return t, ys, yh
 
     def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:

@@ -212,9 +212,10 @@ def load(folder: str, key: str | None):
             tables=[Table(t["title"], list(t["columns"]), [list(x) for x in t["rows"]])
                     for t in r["tables"]], options=dict(r["options"]),
             upstream_used=_params_in(r["upstream_used"], "entry", kind))
+        prov = _unplain(dict(doc["provenance"]))     # its inf, nan TOML floats as a fresh run's
         params = ParameterSet(dict(result.parameters), dict(result.matrices), doc["rig_id"],
-                              doc["rig_kind"], [doc["provenance"]])
-        return Outcome(doc["experiment"], result, params, [], dict(doc["provenance"]))
+                              doc["rig_kind"], [prov])
+        return Outcome(doc["experiment"], result, params, [], dict(prov))
     except CacheMiss:
         raise
     except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError,
