@@ -26,6 +26,7 @@ class ArxModel(StoredModel):
     kind = "arx"
     what = "an ARX model"
     x0_modes = ("data", "estimate", "zero", "fit")       # fit: refused, saying why
+    continuous = False                             # the poles are z's
 
     A: dict[str, np.ndarray]                       # output -> A(q)
     B: dict[str, dict[str, np.ndarray]]            # output -> input -> B(q)
@@ -121,7 +122,8 @@ class ArxModel(StoredModel):
         v = prepare(rec, list(self.inputs), list(self.outputs), self.options,
                     q_fixed=self.decimation)
         return (arx_validation if figures else arx_on_record)(
-            rec, v, self.A, self._b_lists(), self.outputs, self.decimation, self.Ts, mode)
+            rec, v, self.A, self._b_lists(), self.outputs, self.decimation, self.Ts, mode,
+            source=self.path)
 
     def _b_lists(self) -> dict[str, list[np.ndarray]]:
         """Each output's B_j(q) in the order of the inputs."""

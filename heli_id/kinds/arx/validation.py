@@ -77,26 +77,32 @@ def arx_response(A, Bs, y, U, mode: str) -> np.ndarray:
     return rest + (H / scale) @ c
 
 
-def arx_on_record(vrec, v, A, B, outputs, q: int, Ts: float | None, mode: str):
+def arx_on_record(vrec, v, A, B, outputs, q: int, Ts: float | None, mode: str,
+                  source: str = ""):
     """The model (``A``: output -> A(q); ``B``: output -> its B_j(q), in the order of the
     inputs) on one record ``vrec``, ``v`` its signals prepared as the estimation record's were
     (:func:`heli_id.kinds.arx.experiment.prepare`, decimated by ``q`` to the model's ``Ts``
-    [s]): (t, measured, simulated), the last two by output."""
+    [s]): (t, measured, simulated), the last two by output; a simulation that overflows is
+    refused naming ``source`` (the parameter file, or the fit)."""
+    from heli_id.kinds.base import finite_simulation
+
     if Ts and abs(v.Ts - Ts) > 1e-6 * v.Ts:
         raise InputError(f"{vrec.label}: sample time {v.Ts:g} s (decimated by {q}) differs "
                          f"from the model's {Ts:g} s")
     tv = vrec.signal("t")[0] + np.arange(v.Y.shape[0]) * v.Ts
     ys = {o: v.Y[:, j] for j, o in enumerate(outputs)}
-    yh = {o: arx_response(A[o], B[o], v.Y[:, j], v.U, mode) for j, o in enumerate(outputs)}
+    with np.errstate(over="ignore", invalid="ignore"):      # an overflow is refused below
+        yh = {o: arx_response(A[o], B[o], v.Y[:, j], v.U, mode) for j, o in enumerate(outputs)}
+    finite_simulation(source or "arx", vrec.label, tv, yh)
     return tv, ys, yh
 
 
-def arx_validation(vrec, v, A, B, outputs, q: int, Ts, mode: str):
+def arx_validation(vrec, v, A, B, outputs, q: int, Ts, mode: str, source: str = ""):
     """One record's ValidationRecord (:func:`arx_on_record`) and its figures."""
     from heli_id.kinds.validating import record_figure
     from heli_id.solvers.validation_records import validation_record
 
-    tv, ys, yh = arx_on_record(vrec, v, A, B, outputs, q, Ts, mode)
+    tv, ys, yh = arx_on_record(vrec, v, A, B, outputs, q, Ts, mode, source)
     rec = validation_record(file=vrec.label, t=tv, y=ys, yhat=yh, x0=mode,
                             single=len(outputs) == 1,
                             units={o: vrec.unit(o) for o in outputs}, kind="simulation")

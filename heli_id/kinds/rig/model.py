@@ -21,7 +21,7 @@ from heli_id.kinds.base import Validation, as_params, file_hashes
 from heli_id.kinds.rig.common import (CHANNEL, RigRecords, estimated_run,  # noqa: F401
                                       not_a_rig_file, output_checks, validation_json)
 from heli_id.models import ce150
-from heli_id.models.rig import load_rig
+from heli_id.models.rig import load_rig, simulated_units
 
 SETUPS = {(0, 1): "standard", (0,): "azimuth-fixed", (1,): "elevation-fixed"}
 
@@ -81,6 +81,9 @@ class RigFile(RigRecords):
             raise InputError(what)
         return cls(path=path, params=params, inputs=ce150.INPUTS, outputs=ce150.OUTPUTS,
                    x0="estimate")
+
+    def units(self) -> dict[str, str]:
+        return simulated_units()
 
     def simulate(self, record, x0: str | None = None, *, setup: str = "standard",
                  typical: bool = False) -> dict[str, np.ndarray]:
