@@ -417,6 +417,7 @@ def sampling(rig: PathLike, *, elev: float | None = None, u1: float | None = Non
 
     from heli_id.kinds.rig.model import rig_file
 
+    rigmodel.check_setpoint(elev, u1)
     m = rigmodel.load_rig(rig_file(os.fspath(rig)), setup, typical, typical_hint)
     if elev is None and u1 is None:
         u1 = 0.5

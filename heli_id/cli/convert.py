@@ -14,7 +14,8 @@ from heli_id.cli.common import handle_errors, parse_pairs
 @click.option("--var", metavar="NAME", help="The variable holding the log in every .mat file.")
 @click.option("--resample", type=float, metavar="TS",
               help="Put logs on different time grids onto one of sample time TS [s] (linear "
-                   "interpolation); without it they must share their time vector.")
+                   "interpolation; at most 10× the samples of the longest log); without it they "
+                   "must share their time vector.")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
               help="Metadata to add (repeatable), e.g. --set rig=aero-1.")
 @handle_errors

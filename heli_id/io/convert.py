@@ -4,7 +4,8 @@
 Each source is ``FILE`` or ``FILE:COLUMNS`` (the ``--columns`` of that file: ``t,-,pitch``).
 Their time vectors must agree (same length, values equal to rounding: 1e-9 of the span); logs
 on different grids are refused rather than interpolated silently, and ``--resample TS`` is
-the explicit way to put them on one grid (linear interpolation over the span they share).
+the explicit way to put them on one grid (linear interpolation over the span they share; at
+most :data:`MAX_UPSAMPLING` times the samples of the longest log).
 Column names must be unique across the sources. ``--set`` adds metadata. Nothing is left
 out silently: every variable or dataset of a source that is not written (another length than
 the time vector, not one-dimensional, not numeric) is named with the reason
@@ -62,6 +63,12 @@ def _same_time(recs: list[Record]) -> np.ndarray:
     return t0
 
 
+#: --resample makes at most this many times the samples of the longest log it joins (a log
+#: on a grid ten times finer than it was logged on already holds nine interpolated samples in
+#: ten; past it, a typo in TS: --resample 1e-9 for 1e-3 asks for hundreds of GiB)
+MAX_UPSAMPLING = 10
+
+
 def _resampled(recs: list[Record], ts: float) -> tuple[np.ndarray, list[dict]]:
     if not ts > 0:
         raise InputError(f"--resample {ts}: give a sample time in seconds (> 0)")
@@ -69,7 +76,14 @@ def _resampled(recs: list[Record], ts: float) -> tuple[np.ndarray, list[dict]]:
     hi = min(float(r.signal("t")[-1]) for r in recs)
     if hi - lo < ts:
         raise InputError("the logs share no stretch of time to resample onto")
-    t = lo + ts * np.arange(int(np.floor((hi - lo) / ts + 1e-9)) + 1)
+    n = np.floor((hi - lo) / ts + 1e-9) + 1
+    most = max(r.signal("t").size for r in recs)
+    if n > MAX_UPSAMPLING * most:
+        raise InputError(f"--resample {ts:g} s puts the logs' shared {hi - lo:g} s on {n:.3g} "
+                         f"samples, more than {MAX_UPSAMPLING}× the {most} of the longest log: "
+                         "interpolation adds no information; give a sample time of at least "
+                         f"{(hi - lo) / (MAX_UPSAMPLING * most - 1):.3g} s")
+    t = lo + ts * np.arange(int(n))
     return t, [{k: np.interp(t, r.signal("t"), r.signal(k)) for k in r.columns if k != "t"}
                for r in recs]
 

@@ -17,6 +17,7 @@ from typing import Any, Iterable, Mapping
 
 from heli_id.errors import InputError
 from heli_id.io.atomic import write_text
+from heli_id.io.schema import COVARIANCES, LEVELS
 
 SCHEMA = 1
 
@@ -185,7 +186,8 @@ def rules(kind: str | None) -> tuple[dict[str, str], tuple[str, ...]]:
 def check_parameter(path: str, name: str, p: Parameter, kind: str | None = None) -> None:
     """The one check of every parameter read, for every command: a finite value, a standard
     error that is absent, zero or positive, or infinite (not identifiable: carried as such),
-    the unit of the rig model's parameter of that name, and the sign its physics fixes."""
+    the unit of the rig model's parameter of that name, the sign its physics fixes, and for
+    an order (:data:`heli_id.io.schema.LEVELS`) one of its whole numbers."""
     where = f"{path}: [parameters.{name}]"
     if not math.isfinite(p.value) or abs(p.value) > MAX_MAGNITUDE:
         raise InputError(f"{where} value {p.value!r} is not a finite number")
@@ -197,6 +199,10 @@ def check_parameter(path: str, name: str, p: Parameter, kind: str | None = None)
         raise InputError(f"{where} unit '{p.unit}': {name} is in {units[name]}")
     if name in positive and not p.value > 0:
         raise InputError(f"{where} value {p.value!r}: {name} is positive")
+    levels = LEVELS.get(kind or "", {}).get(name)
+    if levels and p.value not in levels:
+        raise InputError(f"{where} value {p.value!r}: {name} is a whole number, one of "
+                         f"{', '.join(map(str, levels))}")
 
 
 MAX_TOML_BYTES = 32 * 2**20       # a parameter file, manifest or controller file
@@ -294,8 +300,32 @@ def check_matrices(path: str, doc: Any) -> dict[str, dict[str, Any]]:
         shape = check_array(f"{where} value", m["value"])
         if "stderr" in m and check_array(f"{where} stderr", m["stderr"], finite=False) != shape:
             raise InputError(f"{where}: stderr is not of the shape of value {list(shape)}")
+        if name in COVARIANCES:
+            check_covariance(where, m["value"], shape)
         out[str(name)] = dict(m)
     return out
+
+
+def check_covariance(where: str, value: Any, shape: tuple[int, ...]) -> None:
+    """A covariance matrix (:data:`heli_id.io.schema.COVARIANCES`): square, symmetric (to
+    1e-9 of its largest entry) and positive semi-definite (no eigenvalue below -1e-9 of the
+    largest); one line naming ``where`` otherwise."""
+    import numpy as np
+
+    if len(shape) != 2 or shape[0] != shape[1]:
+        raise InputError(f"{where}: a covariance is a square matrix, this one is "
+                         f"{' × '.join(map(str, shape)) or 'a number'}")
+    M = np.asarray(value, float)
+    scale = float(np.max(np.abs(M))) or 1.0
+    i, j = np.unravel_index(np.argmax(np.abs(M - M.T)), M.shape)
+    if abs(M[i, j] - M[j, i]) > 1e-9 * scale:
+        raise InputError(f"{where}: not symmetric (entry ({i + 1}, {j + 1}) {M[i, j]:g}, entry "
+                         f"({j + 1}, {i + 1}) {M[j, i]:g}): a covariance is symmetric positive "
+                         "semi-definite")
+    low = float(np.linalg.eigvalsh(M)[0])
+    if low < -1e-9 * scale:
+        raise InputError(f"{where}: not positive semi-definite (an eigenvalue {low:g}): a "
+                         "covariance is symmetric positive semi-definite")
 
 
 def _table_of_tables(path: str, doc: Mapping, key: str) -> Mapping:

@@ -192,8 +192,10 @@ class Record:
         lines = self.lines[mask] if self.lines is not None else None
         return replace(self, columns=cols, text=text, lines=lines)
 
-    def window(self, t_start: float | None = None, t_end: float | None = None) -> "Record":
-        """Only the part with t_start <= t <= t_end (``--t-start``, ``--t-end``)."""
+    def window(self, t_start: float | None = None, t_end: float | None = None,
+               options: tuple[str, str] = ("--t-start", "--t-end")) -> "Record":
+        """Only the part with t_start <= t <= t_end (``options``: the names a refusal gives
+        them, ``--t-start``, ``--t-end`` unless a validation window's)."""
         if t_start is None and t_end is None:
             return self
         t = self.signal("t")
@@ -202,12 +204,13 @@ class Record:
             mask &= t >= t_start
         if t_end is not None:
             mask &= t <= t_end
+        start, end = options
         if t_start is not None and t_end is not None and t_start >= t_end:
-            raise InputError(f"--t-start {t_start:g} s is not before --t-end {t_end:g} s")
+            raise InputError(f"{start} {t_start:g} s is not before {end} {t_end:g} s")
         if mask.sum() < 2:
             window = " and ".join(w for w in (
-                f"--t-start {t_start:g} s" if t_start is not None else "",
-                f"--t-end {t_end:g} s" if t_end is not None else "") if w)
+                f"{start} {t_start:g} s" if t_start is not None else "",
+                f"{end} {t_end:g} s" if t_end is not None else "") if w)
             span = (f"the record spans {t[0]:g} to {t[-1]:g} s" if t.size else
                     "the record has no rows")
             raise InputError(f"{self.label}: no samples {'between' if ' and ' in window else 'with'} "

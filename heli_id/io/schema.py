@@ -14,6 +14,9 @@ CE150_UNITS = {"k_elev": "MU/rad", "y_elev0": "MU", "k_azim": "MU/rad", "y_azim0
                "I_azim": "kg*m^2", "B_azim": "N*m*s", "T1": "s", "n1": "1", "T2": "s", "n2": "1", "K_r": "N*m/MU",
                "T0r": "s", "Tpr": "s", "K_gyro": "N*m*s/(rad*MU)"}
 CE150_POSITIVE = ("tau_g", "I_elev", "I_azim", "T1", "T2", "n1", "n2", "T0r", "Tpr")
+# parameters that take one of a few whole numbers: the motor lag orders (the model's chain of
+# first-order lags, motor-dynamics' --order)
+CE150_LEVELS = {"n1": (1, 2), "n2": (1, 2)}
 
 QUANSER_UNITS = {"K_f": "N/V", "l_c": "m", "l_h": "m", "l_p": "m", "m_c": "kg", "m_p": "kg",
                  "g": "m/s^2", "J_p": "kg*m^2", "J_e": "kg*m^2", "J_lambda": "kg*m^2",
@@ -28,3 +31,8 @@ RULES: dict[str, tuple[dict[str, str], tuple[str, ...]]] = {
     "ce150": (CE150_UNITS, CE150_POSITIVE),
     "quanser": (QUANSER_UNITS, QUANSER_POSITIVE),
 }
+#: matrices that are covariances (the Quanser's IMU noise R_d, kalman-tune's Q_d): square,
+#: symmetric, positive semi-definite
+COVARIANCES = ("R_d", "Q_d")
+#: rig kind -> {parameter: the whole numbers it may take}
+LEVELS: dict[str, dict[str, tuple[int, ...]]] = {"ce150": CE150_LEVELS}

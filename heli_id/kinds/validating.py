@@ -53,11 +53,36 @@ def window_of(options: Mapping[str, Any]) -> tuple[float | None, float | None]:
     return a, b
 
 
+def window_names(options: Mapping[str, Any]) -> tuple[str, str]:
+    """The options that set the validation window (:func:`window_of`): the names its
+    refusals give."""
+    if options.get("validate_t_start") is None and options.get("validate_t_end") is None:
+        return "--t-start", "--t-end"
+    return "--validate-t-start", "--validate-t-end"
+
+
+def check_validation(experiment: str, options: Mapping[str, Any]) -> None:
+    """The validation options of a fit, at the edge: ``--validate-t-start/-t-end`` or
+    ``--validate-x0`` only with ``--validate`` (they set the validation records' window and
+    initial state: without a record they would be dropped in silence), and a window whose
+    start is before its end."""
+    given = [k for k in ("validate_t_start", "validate_t_end", "validate_x0")
+             if options.get(k) is not None]
+    if given and not options.get("validate"):
+        raise InputError(f"{experiment}: --{given[0].replace('_', '-')} without --validate: it "
+                         "sets the validation records' window or initial state, and none is "
+                         "given (give --validate FILE)")
+    a, b = options.get("validate_t_start"), options.get("validate_t_end")
+    if a is not None and b is not None and not a < b:
+        raise InputError(f"{experiment}: --validate-t-start {a:g} s is not before "
+                         f"--validate-t-end {b:g} s")
+
+
 def validation_inputs(options: Mapping[str, Any]) -> list:
     """The validation records (``--validate``), each cut to the validation window."""
     recs = options.get("validate") or []
     t0, t1 = window_of(options)
-    return [r.window(t0, t1) if "t" in r.columns else r for r in recs]
+    return [r.window(t0, t1, window_names(options)) if "t" in r.columns else r for r in recs]
 
 
 def x0_mode(options: Mapping[str, Any], own: str | None = None) -> str:
@@ -116,8 +141,10 @@ def check_signals(experiment: str, options: Mapping[str, Any]) -> None:
 def check_columns(rec, experiment: str, options: Mapping[str, Any]) -> None:
     """The --input/--output signals a generic fit reads (:func:`check_signals`): the CE150's
     defaults (u1, y_elev) hold only where the log has those columns; otherwise the refusal
-    lists the columns."""
+    lists the columns. The validation options are checked with them
+    (:func:`check_validation`)."""
     check_signals(experiment, options)
+    check_validation(experiment, options)
     for key in ("input", "output"):
         for name in names(options.get(key)):
             if rec.has(name):

@@ -188,6 +188,10 @@ def _param(path: str, name: str, d) -> ParamDecl:
         raise InputError(f"{where}: needs a numeric 'value' (and numeric bounds)") from None
     if not math.isfinite(p.value):
         raise InputError(f"{where}: the start value is not finite")
+    if not p.lower <= p.upper:
+        raise InputError(f"{where}: lower {p.lower:g} is above upper {p.upper:g}: the bounds "
+                         "are [lower, upper]" if p.lower > p.upper else
+                         f"{where}: its bounds [{p.lower:g}, {p.upper:g}] are not numbers")
     if not p.lower <= p.value <= p.upper:
         raise InputError(f"{where}: the start {p.value:g} lies outside its bounds "
                          f"[{p.lower:g}, {p.upper:g}]")

@@ -123,14 +123,20 @@ def rig_kind(path: str) -> str | None:
     return read_params(path).rig_kind
 
 
-def linearize(rig: RigModel, elev: float | None = None, u1: float | None = None) -> dict[str, Any]:
-    """The CE150 linearised at a setpoint: ``elev`` [rad] within ±π/2 (past it the beam is
-    over the top, no equilibrium of the rig) or ``u1`` [MU] within the ±1 MU saturation."""
+def check_setpoint(elev: float | None = None, u1: float | None = None) -> None:
+    """The setpoint of ``model linearize`` and ``sampling``: ``elev`` [rad] within ±π/2 (past
+    it the beam is over the top, no equilibrium of the rig) or ``u1`` [MU] within the ±1 MU
+    saturation, finite numbers; one line naming the option otherwise."""
     for key, v, high, unit in (("elev", elev, math.pi / 2, "rad"), ("u1", u1, 1.0, "MU")):
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
                               or not abs(v) < high + (key == "u1") * 1e-12):
             raise InputError(f"--{key} {v!r}: a setpoint {key} is a number within ±{high:.4g} "
                              f"{unit}")
+
+
+def linearize(rig: RigModel, elev: float | None = None, u1: float | None = None) -> dict[str, Any]:
+    """The CE150 linearised at a setpoint (:func:`check_setpoint`)."""
+    check_setpoint(elev, u1)
     if elev is None and u1 is None:
         u1 = 0.5
     res = dict(ce150.analyse(rig.values, elev=elev, u1=u1, config=rig.config).summary)

@@ -71,13 +71,24 @@ def check_signal(command: str, *, duration: float, dt: float, amplitude: float, 
                          "digits, '_' and '.', a unit as 'u1 [V]'; t is the time)")
 
 
+def whole_samples(command: str, key: str, value: float, dt: float) -> int:
+    """A time ``value`` [s] (``--key``) as its whole number of samples of ``dt`` (to 1e-6),
+    or one line: a PRBS bit or a multisine period of a fraction of a sample is not the
+    signal its header states."""
+    n = value / dt
+    if value <= 0 or abs(n - round(n)) > 1e-6 * n:
+        raise InputError(f"{command}: --{key} {value:g} s is not a whole number of samples "
+                         f"of {dt:g} s")
+    return int(round(n))
+
+
 def prbs(duration: float, dt: float, clock: float, amplitude: float, offset: float = 0.0,
          bits: int | None = None, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(t, u): a PRBS of ``duration`` s sampled at ``dt``, one bit per ``clock`` s."""
     if not (dt > 0 and clock >= dt and duration > clock):
         raise InputError("prbs: need 0 < dt <= clock < duration")
+    per_bit = whole_samples("prbs", "clock", clock, dt)
     n = int(round(duration / dt))
-    per_bit = max(1, int(round(clock / dt)))
     nbits_needed = int(np.ceil(n / per_bit))
     if bits is None:
         bits = int(min(20, max(2, np.ceil(np.log2(nbits_needed + 1)))))
@@ -98,9 +109,7 @@ def multisine(duration: float, dt: float, f_min: float, f_max: float, amplitude:
     period = duration if period is None else period
     if not (0 < f_min < f_max < 0.5 / dt):
         raise InputError(f"multisine: need 0 < f_min < f_max < Nyquist ({0.5 / dt:g} Hz)")
-    if period <= 0 or abs(period / dt - round(period / dt)) > 1e-6 * (period / dt):
-        raise InputError(f"multisine: --period {period:g} s is not a whole number of samples "
-                         f"of {dt:g} s")
+    whole_samples("multisine", "period", period, dt)
     t = np.arange(int(round(duration / dt))) * dt
     k = np.arange(int(np.ceil(f_min * period)), int(np.floor(f_max * period)) + 1)
     if odd:

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 
 import numpy as np
 
 from heli_id.constants import GRAVITY
+from heli_id.io.atomic import write_text
 from heli_id.io.params import Parameter, ParameterSet
 from heli_id.virtual import Folder
 
@@ -82,6 +82,16 @@ def _principal(tr, rng):
                                                              "I_min": Imin, "alpha": alpha}
 
 
+def thrust_table(rig_id: str) -> str:
+    """The paper's real thrust table (``heli_id/data/thrust_pwm.csv``) with its ``# rig:``
+    line naming ``rig_id``: every file of one generated rig carries the same id (a fit that
+    takes the thrust table with the rig's other results refuses a rig mismatch)."""
+    with open(os.path.join(os.path.dirname(os.path.dirname(__file__)), "data",
+                           "thrust_pwm.csv"), encoding="utf-8") as fh:
+        lines = fh.read().splitlines(keepends=True)
+    return "".join(f"# rig: {rig_id}\n" if ln.startswith("# rig:") else ln for ln in lines)
+
+
 def generate(out, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
     """Write the twin rotor's characterisation logs, its thrust table and ``truth.toml``."""
     rig_id = rig_id or f"twin-rotor-seed{seed}"
@@ -101,8 +111,7 @@ def generate(out, seed: int = 1, rig_id: str | None = None) -> dict[str, str]:
     cols, pmeta, mohr = _principal(tr, rng)
     folder.put("principal_inertia.csv", cols,
                {"experiment": "principal-inertia: moments about eight oblique axes", **pmeta}, 9)
-    shutil.copy(os.path.join(os.path.dirname(os.path.dirname(__file__)), "data", "thrust_pwm.csv"),
-                folder.path("thrust_pwm.csv"))
+    write_text(folder.path("thrust_pwm.csv"), thrust_table(rig_id))
     IO = tr["I_C"] + tr["mass"] * tr["L"] ** 2
     truth = {"com_a": tr["com_a"], "com_b": tr["d"] - tr["com_a"],
              "weight": tr["mass"] * GRAVITY, "I_O": IO, "I_C": tr["I_C"],

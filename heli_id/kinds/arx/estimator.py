@@ -170,20 +170,21 @@ def fit_arx(y, U, output: str, inputs: Sequence[str], na: int, nb: Sequence[int]
 MAX_ORDER = 100         # na, nb, nk: past it an ARX model is a filter, not a rig's dynamics
 
 
-def parse_range(text: str | int, what: str) -> list[int]:
-    """``3`` or ``1:6`` (inclusive), within 0 to :data:`MAX_ORDER`."""
+def parse_range(text: str | int, what: str, low: int = 0, why: str = "") -> list[int]:
+    """``3`` or ``1:6`` (inclusive), within ``low`` to :data:`MAX_ORDER` (``why``: the reason
+    for ``low``, said in the refusal)."""
     s = str(text).strip()
     try:
         if ":" in s:
             a, b = (int(x) for x in s.split(":", 1))
         else:
             a = b = int(s)
-        if not 0 <= a <= b <= MAX_ORDER:
+        if not low <= a <= b <= MAX_ORDER:
             raise ValueError
         return list(range(a, b + 1))
     except ValueError:
-        raise InputError(f"--{what} {text!r}: give an order N or a range A:B, from 0 to "
-                         f"{MAX_ORDER}") from None
+        raise InputError(f"--{what} {text!r}: give an order N or a range A:B, from {low} to "
+                         f"{MAX_ORDER}{why}") from None
 
 
 def order_table(y, U, na_r, nb_r, nk_r, inputs) -> list[dict[str, Any]]:

@@ -110,6 +110,34 @@ def operating_point(rec, t, U, Y, inputs, outputs, options):
     return np.zeros(U.shape[1]), np.zeros(Y.shape[1]), "nothing"
 
 
+def decimation(options) -> int | None:
+    """``--decimate``: a whole factor q ≥ 1, or None for auto."""
+    text = str(options["decimate"]).strip()
+    if text == "auto":
+        return None
+    if not text.isdigit() or int(text) < 1:
+        raise InputError(f"arx: --decimate {options['decimate']!r}: the decimation is a whole "
+                         "number ≥ 1 (keep every q-th sample), or auto")
+    return int(text)
+
+
+def orders(options) -> list[list[int]]:
+    """The order ranges of na, nb, nk (``--na``, ``--nb``, ``--nk``): nb from 1, an ARX
+    model's input term (nb = 0 is a model of the output alone)."""
+    return [parse_range(options["na"], "na"),
+            parse_range(options["nb"], "nb", 1, ": an ARX model needs an input term"),
+            parse_range(options["nk"], "nk")]
+
+
+def check_options(options) -> None:
+    """The options of an ARX fit, before any work: the orders, the decimation, the prefix."""
+    orders(options)
+    decimation(options)
+    if not options["prefix"] > 0:
+        raise InputError(f"arx: --prefix {options['prefix']:g} s: the settled prefix of "
+                         "--detrend prefix is a positive length")
+
+
 def prepare(rec, inputs, outputs, options, q_fixed: int | None = None) -> Prepared:
     t = rec.uniform_time(20, "an ARX fit", any_rate=True)
     U = np.column_stack([rec.signal(u) for u in inputs])
@@ -125,16 +153,12 @@ def prepare(rec, inputs, outputs, options, q_fixed: int | None = None) -> Prepar
     dt = float(t[1] - t[0])
     if q_fixed is not None:
         q, info = q_fixed, {"q": q_fixed, "rule": "that of the estimation record"}
-    elif options["decimate"] == "auto":
+    elif decimation(options) is None:
         q, info = decimation_auto(Ud[:, 0], Yd[:, 0], dt)
     else:
-        try:
-            q = int(options["decimate"])
-        except ValueError:
-            raise InputError(f"arx: --decimate {options['decimate']!r}: give a factor or "
-                             "'auto'") from None
+        q = decimation(options)
         info = {"q": q, "rule": "given (--decimate)"}
-    if q < 1 or t.size // q < 20:
+    if t.size // q < 20:
         raise InputError(f"{rec.label}: --decimate {q} leaves too few samples")
     Ud = np.column_stack([downsample(c, q) for c in Ud.T])
     Yd = np.column_stack([downsample(c, q) for c in Yd.T])
@@ -310,6 +334,7 @@ class Arx(Experiment):
 
     def check_record(self, record, options):
         check_columns(record, self.name, options)
+        check_options(options)
 
     def gives(self, options):
         return ()
@@ -336,7 +361,7 @@ class Arx(Experiment):
                              "--validate for a second one")
         prep = prepare(records[0], inputs, outputs, options)
         sp = self._split(prep, inputs, outputs, options)
-        ranges = [parse_range(options[k], k) for k in ("na", "nb", "nk")]
+        ranges = orders(options)
         res = ExperimentResult(experiment=self.name, parameters={}, diagnostics={
             "Ts": prep.Ts, "decimation": prep.decimation,
             "detrend": prep.detrend, "method": options["method"],

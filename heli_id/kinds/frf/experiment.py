@@ -20,11 +20,21 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.experiments.base import Experiment, ExperimentResult, Option
+from heli_id.experiments.base import Experiment, ExperimentResult, Option, names
 from heli_id.kinds.validating import check_signals
 from heli_id.report.figures import bode_figures
 
 COLUMNS = ("freq [Hz]", "re", "im", "magnitude [dB]", "phase [deg]", "stderr", "coherence")
+
+
+def signal(options, key: str) -> str:
+    """The one ``--input`` (``--output``) of a frequency response: a SISO estimate, so
+    ``--input a --input b`` (or ``a,b``) is refused, not cut to its last name."""
+    given = names(options[key])
+    if len(given) != 1:
+        raise InputError(f"frf: --{key} {','.join(given)}: one {key} per estimate (a frequency "
+                         "response is of one output to one input; fit ss takes several)")
+    return given[0]
 
 
 class FrequencyResponse(Experiment):
@@ -39,8 +49,9 @@ class FrequencyResponse(Experiment):
     table_columns = ("t",)
     csv_output = True            # -o writes the FRF table (CSV), not a parameter file
     options = (
-        Option("input", str, "u1", "input signal (a column of the log)"),
-        Option("output", str, "y_elev", "output signal (a column of the log)"),
+        Option("input", str, "u1", "input signal (a column of the log; one)", repeatable=True),
+        Option("output", str, "y_elev", "output signal (a column of the log; one)",
+               repeatable=True),
         Option("method", str, "auto", "periodic averaging, Welch (etfe), Blackman-Tukey (spa), "
                "or auto (periodic when the record is, else spa)",
                choices=("auto", "periodic", "etfe", "spa")),
@@ -55,10 +66,8 @@ class FrequencyResponse(Experiment):
 
     def check_record(self, record, options):
         check_signals(self.name, options)
-        for key in ("input", "output"):
-            if "," in str(options[key]):
-                raise InputError(f"frf: --{key} {options[key]}: one {key} per estimate")
-        missing = [n for n in (options["input"], options["output"]) if not record.has(n)]
+        missing = [n for n in (signal(options, "input"), signal(options, "output"))
+                   if not record.has(n)]
         if missing:
             raise record.missing(missing)
 
@@ -81,7 +90,7 @@ class FrequencyResponse(Experiment):
 
         rec = self.one_record(records)
         t = rec.uniform_time(64, "a frequency response", any_rate=True)
-        inp, out = options["input"], options["output"]
+        inp, out = signal(options, "input"), signal(options, "output")
         u, y = rec.signal(inp), rec.signal(out)
         if np.ptp(u) == 0:
             raise InputError(f"{rec.label}: column '{inp}' is constant: it excites nothing")

@@ -64,7 +64,7 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics, names)
-from heli_id.kinds.validating import (record_figure, validate_options,
+from heli_id.kinds.validating import (check_validation, record_figure, validate_options,
                                       validation_inputs, x0_mode)
 from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, held_out_weights,
                                                residual_weights, simulate_model, spread_weights)
@@ -246,6 +246,9 @@ class GreyBox(Experiment):
             return ()
         return tuple(ParamSpec(k, d.unit, f"model parameter {k}")
                      for k, d in self._model(options).parameters.items())
+
+    def check_record(self, record, options):
+        check_validation(self.name, options)
 
     def _model(self, options):
         if not options["model"]:
