@@ -44,8 +44,8 @@ from __future__ import annotations
 import numpy as np
 
 from heli_id.errors import FitError, InputError
-from heli_id.kinds.validating import (check_columns, check_delay,
-                                      validate_options, window_of, x0_mode)
+from heli_id.kinds.validating import (check_columns, check_delay, validate_options,
+                                      window_names, window_of, x0_mode)
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, names
 from heli_id.solvers.validation_records import carry_over_warnings, validation_record
 from heli_id.solvers.residuals import Trace, check_simulation, cross_correlation_test
@@ -343,7 +343,8 @@ class StateSpace(Experiment):
         t0, t1 = window_of(options)
         figs: list = []
         recs = validate_model(f.model, options["validate"], inputs, outputs, u0, delays, Ts,
-                              t_start=t0, t_end=t1, x0=vx0, figures=figs)
+                              t_start=t0, t_end=t1, x0=vx0, figures=figs,
+                              window_options=window_names(options))
         res.figures.extend(figs)
         res.diagnostics["validation"] = [r.to_json() for r in recs]
         # the first record's fit % under the key models-and-linear.md names (kept for scripts)
@@ -422,9 +423,11 @@ def model_bode(model, data, inputs, outputs, units, prefix: str = "ss") -> list[
 
 
 def validate_model(model, vrecs, inputs, outputs, u0, delays, Ts_fit, *, t_start, t_end, x0,
-                   x0_fit=None, figures=None, source="the model"):
+                   x0_fit=None, figures=None, source="the model",
+                   window_options=("--t-start", "--t-end")):
     """Validation records of a model on records (the ones ``--validate`` loaded); a
-    simulation that overflows refused, naming ``source`` (the parameter file)."""
+    simulation that overflows refused, naming ``source`` (the parameter file);
+    ``window_options``: the names a window past a record is refused under."""
     from heli_id.kinds.base import finite_simulation
     from heli_id.kinds.ss.file import StoredModel, at_sample_time, simulate_record
 
@@ -434,7 +437,8 @@ def validate_model(model, vrecs, inputs, outputs, u0, delays, Ts_fit, *, t_start
                          (model.x0[0] if model.x0 else None))
     out = []
     for rec in vrecs:
-        rec = rec.window(t_start, t_end) if (t_start is not None or t_end is not None) else rec
+        if t_start is not None or t_end is not None:
+            rec = rec.window(t_start, t_end, window_options)
         t, U, Y, Ts = record_signals(rec, inputs, outputs, 20)
         m = at_sample_time(stored, Ts, rec.label)
         d = [int(round(s / Ts)) for s in stored.delays_s]
