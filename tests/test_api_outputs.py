@@ -76,6 +76,12 @@ def test_a_model_fits_file_is_its_kind_whatever_rig_parameters_it_carries(cal, t
     merged = tmp_path / "merged.toml"
     api.merge_params([cal, out]).to_params(merged)
     assert api.load(merged).kind == "rig"
+    # with a model named, the merged rig file's values go into that model, as a rig file
+    # without the channel's fit does (it was refused as the CE150's)
+    from heli_id.kinds import kind_of
+
+    assert kind_of(read_params(merged), model="ce150") == "greybox"
+    assert kind_of(read_params(cal), model="ce150") == "greybox"
 
 
 def test_a_rig_experiments_file_with_a_model_file_as_params_is_the_rigs(tmp_path):

@@ -196,7 +196,8 @@ def check_parameter(path: str, name: str, p: Parameter, kind: str | None = None)
     an order (:data:`heli_id.io.schema.LEVELS`) one of its whole numbers."""
     where = f"{path}: [parameters.{name}]"
     if not math.isfinite(p.value) or abs(p.value) > MAX_MAGNITUDE:
-        raise InputError(f"{where} value {p.value!r} is not a finite number")
+        raise InputError(f"{where} value {p.value!r} is not a finite number of magnitude at "
+                         f"most {MAX_MAGNITUDE:g}")
     if p.stderr is not None and (math.isnan(p.stderr) or p.stderr < 0):
         raise InputError(f"{where} stderr {p.stderr!r}: a standard error is zero or positive "
                          "(inf: not identifiable)")

@@ -68,7 +68,7 @@ def kind_of(params, model: str | None = None) -> str:
 
     if kind != "greybox" and any(p.experiment in REGISTRY and REGISTRY[p.experiment].rig
                                  for p in params.parameters.values()):
-        return "rig"
+        return "greybox" if model else "rig"      # with --model: its values into that model
     return kind
 
 

@@ -524,8 +524,8 @@ def stored_arx(path: str, params, out: str, inputs: list[str]):
             raise InputError(f"{path}: [matrices.{name}] must list 1 to {2 * MAX_ORDER + 1} "
                              f"coefficients, not {list(v.shape)}")
     if A[0] != 1.0:
-        raise InputError(f"{path}: [matrices.arx_A_{out}] starts with {A[0]!r}: A(z) is monic "
-                         "(1 first)")
+        raise InputError(f"{path}: [matrices.arx_A_{out}] starts with {float(A[0]):g}: A(z) is "
+                         "monic (1 first)")
     P = params.parameters
     pairs = [(f"arx_{out}_a{i}", A[i], f"arx_A_{out}", i) for i in range(1, A.size)]
     for u, b in zip(inputs, Bs):        # b1 … b_nb: B's last nb entries (nk zeros lead)
