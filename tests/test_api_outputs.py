@@ -183,3 +183,21 @@ def test_a_file_written_through_the_api_records_the_command_that_reproduces_it(t
     assert "Reproduce with" in text and "--report" in text.split("Reproduce with")[1]
     api.report([a], tmp_path / "lab.pdf")
     assert "Reproduce with" in _pdf_text(tmp_path / "lab.pdf")
+
+
+def test_a_model_fit_carries_the_rigs_values_not_another_models(cal, tmp_path):
+    """fit tf --params arx.toml: the ARX polynomials are another model, not upstream values
+    the tf used; its file held them beside its own num/den (a file of neither model)."""
+    arx, tf = tmp_path / "arx.toml", tmp_path / "tf.toml"
+    run = CliRunner()
+    res = run.invoke(cli, ["fit", "arx", PRBS, "--params", str(cal), "-o", str(arx),
+                           "--no-report"])
+    assert res.exit_code == 0, res.output
+    res = run.invoke(cli, ["fit", "tf", PRBS, "--poles", "2", "--params", str(arx), "-o",
+                           str(tf), "--no-report"])
+    assert res.exit_code == 0, res.output
+    got = read_params(tf)
+    assert not [k for k in got.parameters if k.startswith("arx_")]
+    assert not [k for k in got.matrices if k.startswith("arx_")]
+    assert "k_elev" in got.parameters                   # the rig's values still carried
+    assert api.load(tf).kind == "tf"

@@ -146,11 +146,30 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
     own = ParameterSet(parameters=dict(result.parameters), matrices=dict(result.matrices),
                        rig_id=rig_id, rig_kind=exp.rig_kind or base.rig_kind,
                        provenance=[clean(prov)])
+    kind = model_kind(name, exp)
+    if kind is not None:
+        base = rig_part(base, result)
     merged = ParameterSet(base.parameters, base.matrices, None, base.rig_kind,
                           base.provenance).update(own)
     merged.rig_id = rig_id or base.rig_id
-    merged.model_kind = model_kind(name, exp)
+    merged.model_kind = kind
     return Outcome(name, result, merged, records, prov, inputs)
+
+
+def rig_part(base: ParameterSet, result) -> ParameterSet:
+    """What a model fit's -o file carries of its --params: the rig's values (a rig
+    experiment's, a truth file's) and whatever the fit used, never another model fit's
+    parameters or matrices (fit tf --params hw.toml kept the hw's maps beside the tf's own
+    num/den, which had overwritten the hw's: a file of neither model)."""
+    from heli_id import kinds
+
+    models = set(kinds.fitted_kinds())
+    used = set(result.upstream_used)
+    params = {k: p for k, p in base.parameters.items()
+              if k in used or p.experiment not in models}
+    fitted = any(str(p.get("experiment")) in models for p in base.provenance)
+    return ParameterSet(params, {} if fitted else dict(base.matrices), base.rig_id,
+                        base.rig_kind, base.provenance, base.sources)
 
 
 def model_kind(name: str, exp) -> str | None:
