@@ -430,7 +430,8 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
 def merge_params(files: Paths) -> Parameters:
     """Parameter files merged in order, later values winning, provenance kept (``heli-id
     params merge``): ``.params``, ``.to_params(path)``. Rig files, with at most one model
-    kind's files among them (two models' files merged would make neither model)."""
+    fit's file among them (two models' files merged would make neither model: the later
+    one's coefficients over the earlier one's, the earlier one's extra ones left)."""
     from heli_id import kinds
     from heli_id.errors import InputError
     from heli_id.io.params import merge_params as merge, read_params
@@ -438,16 +439,17 @@ def merge_params(files: Paths) -> Parameters:
     paths = _paths(files, "files")
     if not paths:
         raise InputError("params merge: no parameter file given")
-    seen: dict[str, str] = {}                 # model kind -> its first file
+    seen: dict[bytes, tuple[str, str]] = {}   # content -> (file, model kind): one model
     for p in paths:
         kind = kinds.kind_of(read_params(p))
         if kind != "rig":
-            seen.setdefault(kind, p)
+            with open(p, "rb") as fh:
+                seen.setdefault(fh.read(), (p, kind))
         if len(seen) > 1:
-            (k1, f1), (k2, f2) = seen.items()
-            raise InputError(f"params merge: {f1} is a model of kind {k1} and {f2} one of "
-                             f"kind {k2}: files of two model kinds merged make neither model "
-                             "(merge one model's file with rig files); nothing was written")
+            (f1, k1), (f2, k2) = seen.values()
+            raise InputError(f"params merge: {f1} (kind {k1}) and {f2} (kind {k2}) are two "
+                             "models' files: merged they make neither model (merge one "
+                             "model's file with rig files); nothing was written")
     return Parameters(merge(paths), tuple(paths))
 
 

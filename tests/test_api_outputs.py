@@ -1,6 +1,6 @@
 """What the files written through the API and the command line are: never an input (the
 --params of a fit included), never a file no reader takes (fit frf's parameter file), of the
-kind of the fit that wrote them, merged only within one model kind, as private as the file
+kind of the fit that wrote them, never merged with another model's, as private as the file
 they replace, and a folder named as a file refused in one line."""
 
 from __future__ import annotations
@@ -103,9 +103,15 @@ def test_merging_two_model_kinds_is_refused_in_one_line(tmp_path, runner):
         (line,) = res.stderr.strip().splitlines()
         assert str(files[0]) in line and str(files[1]) in line
         assert "kind tf" in line and "kind arx" in line
-    with pytest.raises(InputError, match="two model kinds"):
+    with pytest.raises(InputError, match="two models' files"):
         api.merge_params([tf, arx])
-    api.merge_params([tf, tf])                       # one kind: merged, later values winning
+    api.merge_params([tf, tf])                       # one model's file twice: that model
+    # two models of one kind: the later one's coefficients over the earlier one's, its extra
+    # ones (den_3) left: neither model
+    tf3 = tmp_path / "tf3.toml"
+    api.fit_tf(PRBS, poles=3, zeros=0).to_params(tf3)
+    with pytest.raises(InputError, match=r"tf3.toml \(kind tf\) and .*tf.toml \(kind tf\)"):
+        api.merge_params([tf3, tf])
 
 
 def test_a_replaced_file_keeps_its_permission_bits(cal, tmp_path):

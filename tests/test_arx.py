@@ -214,3 +214,22 @@ def test_validation_initial_state_estimate_zero_data(runner, tmp_path):
         assert res.exit_code == 1 and len(res.stderr.strip().splitlines()) == 1, res.output
         assert "fit: an ARX fit estimates no initial state to reuse" in res.stderr
     assert not (tmp_path / "no.toml").exists()
+
+
+def test_simulate_starts_an_arx_file_as_its_stored_model_does(tmp_path):
+    """heli-id simulate (api.simulate) and api.load(...).simulate start an ARX file alike,
+    from the record's first samples (the file's own rule); simulate had started it from
+    rest once 'zero' became one of its validation rules."""
+    from pathlib import Path
+
+    from heli_id import api
+    from heli_id.io.load import load_records
+
+    lab = Path(__file__).resolve().parent.parent / "datasets" / "ce150-a"
+    arx = tmp_path / "arx.toml"
+    api.fit("arx", lab / "arx_prbs.csv", input=["u1"], output=["y_elev"]).to_params(arx)
+    val = lab / "arx_prbs_validation.csv"
+    via_cli = api.simulate(arx, val).columns["y_elev"]
+    own = api.load(arx).simulate(load_records(str(val))[0])["y_elev"]
+    np.testing.assert_allclose(via_cli, own, rtol=1e-12, atol=0)
+    assert abs(via_cli[0]) > 0                    # the record's first sample, not rest

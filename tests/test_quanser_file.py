@@ -142,3 +142,20 @@ def test_a_closed_loop_log_says_it_drifts(quanser_rig, merged):
     v = api.validate(merged, quanser_rig["files"]["flight.csv"])
     assert set(v.records[0].fit_percent) == {"pitch", "elev", "travel"}
     assert sum("the open-loop simulation of a closed-loop log" in w for w in v.warnings) == 1
+
+
+def test_the_ce150s_options_are_refused_for_a_quanser_file(runner, tmp_path):
+    """--noise, --seed, --setup, --from-equilibrium were taken and ignored (exit 0, no noise)
+    for a Quanser file; --typical was refused as 'not a CE150 one'."""
+    from pathlib import Path
+
+    from heli_id.cli import cli
+
+    data = Path(__file__).resolve().parent.parent / "datasets" / "quanser-a"
+    truth, flight = data / "truth.toml", data / "flight.csv"
+    for extra in (["--noise"], ["--seed", "3"], ["--setup", "azimuth-fixed"],
+                  ["--from-equilibrium"], ["--typical"]):
+        out = tmp_path / "q.csv"
+        res = runner.invoke(cli, ["simulate", str(truth), str(flight), "-o", str(out), *extra])
+        assert res.exit_code == 1 and not out.exists(), (extra, res.output)
+        assert f"{extra[0]} is for rig files (the CE150's model), not the Quanser" in res.stderr

@@ -182,7 +182,8 @@ class Experiment:
         if bad:
             raise InputError(self._init_refused(bad[0], gives, opts))
         for k, v in init.items():
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_MAGNITUDE):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)
+                                           and abs(v) <= MAX_MAGNITUDE):
                 raise InputError(f"{self.name}: --init {k}={v!r}: a starting value is a finite "
                                  f"number of magnitude at most {MAX_MAGNITUDE:g}")
         if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):

@@ -8,7 +8,7 @@ its own ``[parameters]``, ``[matrices]`` and the provenance entry of its fit) an
 - ``simulate(record, x0=None)``: ``{"t": …, OUTPUT: …}`` — the model driven by the record's
   inputs (``x0``: the initial-state rule; None: the fit's own where the record holds the
   outputs, else rest);
-- ``validate(records, window=(t0, t1), x0=None)``: a :class:`Validation` whose
+- ``validate(*records, window=(t0, t1), x0=None)``: a :class:`Validation` whose
   :attr:`Validation.records` are the validation records (:mod:`heli_id.solvers.validation_records`),
   one per record, as ``heli-id validate --json`` lists them;
 - where linear, ``poles``, ``zeros`` and ``freqresp(w)``, and ``state_space()``: the
@@ -189,6 +189,11 @@ class StoredModel:
     what: ClassVar[str] = "the model"
     #: the initial-state rules ``simulate`` and ``validate`` take
     x0_modes: ClassVar[tuple[str, ...]] = ("estimate", "fit", "zero")
+    #: the rule an open-loop ``heli-id simulate`` starts from (where the kind has it; else
+    #: the file's own)
+    open_loop_x0: ClassVar[str] = "zero"
+    #: whether the CE150 model's options (--setup, --noise, --typical, …) apply
+    ce150_options: ClassVar[bool] = False
 
     path: str
     params: ParameterSet

@@ -86,6 +86,28 @@ def param_vector(v: Mapping[str, float]) -> np.ndarray:
     return np.array([float(c[k]) for k in PARAMS])
 
 
+def open_loop(F, p, x0, U, e_rest: float | None = None) -> np.ndarray:
+    """The states (n×6) from ``x0`` driven by the voltages ``U`` (n×2), ``F(x, u, p)`` one
+    sample's step (:func:`step`), all n in one CasADi call (``mapaccum``); ``e_rest``: the
+    table that stops the arm (e held there, its rate no longer downwards), None: free."""
+    import casadi as ca
+
+    n = U.shape[0]
+    if n < 2:
+        return np.atleast_2d(x0)[:n]
+    xs, us = ca.SX.sym("x", 6), ca.SX.sym("u", 2)
+    xn = F(xs, us, ca.DM(p))
+    if e_rest is not None:
+        below = xn[1] < e_rest
+        xn = ca.vertcat(xn[0], ca.if_else(below, e_rest, xn[1]), xn[2], xn[3],
+                        ca.if_else(below, ca.fmax(xn[4], 0.0), xn[4]), xn[5])
+    run = ca.Function("quanser_run_step", [xs, us], [xn]).mapaccum("quanser_run", n - 1)
+    X = np.empty((n, 6))
+    X[0] = x0
+    X[1:] = np.array(run(ca.DM(x0), ca.DM(U[:-1].T))).T
+    return X
+
+
 @lru_cache(maxsize=4)
 def dynamics():
     """CasADi Function f(x[6], u[2], p) -> x'."""

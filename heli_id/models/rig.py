@@ -69,7 +69,7 @@ def load_rig(path: str | os.PathLike, setup: str = "standard", typical: bool = F
 def not_a_ce150_file(ps, path: str) -> str:
     """Why a parameter file of another rig cannot give the CE150 model, and what to do
     instead ("" when its rig is the CE150, or unsaid). A model kind's file is told apart by
-    its kind (:func:`heli_id.kinds.rig.model.not_a_rig_file`)."""
+    its kind (:func:`heli_id.kinds.rig.common.not_a_rig_file`)."""
     if ps.rig_kind not in (None, "ce150", "unknown"):
         hint = (" (validate, simulate and model linearize take it as it is, the Quanser "
                 "model)" if ps.rig_kind == "quanser" else "")

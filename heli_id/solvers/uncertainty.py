@@ -189,14 +189,15 @@ def hac_lag(residuals: np.ndarray, segments=None, rows_per_step: int = 1) -> int
 
 
 def _lag_and_cap(residuals, segments=None, rows_per_step: int = 1) -> tuple[int, bool]:
-    """(:func:`hac_lag`, whether the quarter of the shortest segment cut it short)."""
+    """(:func:`hac_lag`, whether the quarter of the shortest segment cut its three
+    correlation lengths short)."""
     r = np.asarray(residuals, float)
     parts = _segments(r.size, segments, rows_per_step)
     n = sum(j - i for i, j in parts)
     shortest = min(j - i for i, j in parts)
     ell = correlation_length(r, segments, rows_per_step)
     lag = max(3 * ell, int(4 * (n / 100) ** (2 / 9)))
-    return int(max(1, min(lag, shortest // 4))), lag > shortest // 4
+    return int(max(1, min(lag, shortest // 4))), 3 * ell > shortest // 4
 
 
 def fixed_b_factor(lag: int, steps: int) -> float:

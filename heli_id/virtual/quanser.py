@@ -70,22 +70,8 @@ def _open_loop(F, p, e_rest, x0, n: int, v_const):
     """The voltages known beforehand: the same steps as the loop in :func:`simulate` (the
     arm stopped by the table: e held at e_rest, its rate no longer downwards), all n of them
     in one CasADi call (``mapaccum``) rather than n calls from Python."""
-    import casadi as ca
-
     V = np.clip(np.array([v_const(k) for k in range(n)], float).reshape(n, 2), -24, 24)
-    if n < 2:
-        return np.atleast_2d(x0)[:n], V
-    xs, us = ca.SX.sym("x", 6), ca.SX.sym("u", 2)
-    xn = F(xs, us, ca.DM(p))
-    if e_rest is not None:
-        below = xn[1] < e_rest
-        xn = ca.vertcat(xn[0], ca.if_else(below, e_rest, xn[1]), xn[2], xn[3],
-                        ca.if_else(below, ca.fmax(xn[4], 0.0), xn[4]), xn[5])
-    run = ca.Function("table_step", [xs, us], [xn]).mapaccum("table_run", n - 1)
-    X = np.empty((n, 6))
-    X[0] = x0
-    X[1:] = np.array(run(ca.DM(x0), ca.DM(V[:-1].T))).T
-    return X, V
+    return quanser.open_loop(F, p, x0, V, e_rest), V
 
 
 def pd_controller(truth, e_ref, lam_ref=lambda k: 0.0):

@@ -103,6 +103,7 @@ def _provenance(name, records, attached, result, sets, init, command) -> dict[st
         "diagnostics": clean(result.diagnostics),     # TOML floats: inf, nan kept as such
     }
     for key, value in (("init", dict(init or {})), ("set", dict(sets or {})),
+                       ("matrices", sorted(result.matrices)),     # the ones this fit wrote
                        ("warnings", list(result.warnings)), ("notes", list(result.notes)),
                        ("command", command)):
         if value:
@@ -158,18 +159,22 @@ def run_experiment(name: str, data: Sequence[str | os.PathLike], *,
 
 def rig_part(base: ParameterSet, result) -> ParameterSet:
     """What a model fit's -o file carries of its --params: the rig's values (a rig
-    experiment's, a truth file's) and whatever the fit used, never another model fit's
-    parameters or matrices (fit tf --params hw.toml kept the hw's maps beside the tf's own
-    num/den, which had overwritten the hw's: a file of neither model)."""
+    experiment's, a truth file's, its matrices) and whatever the fit used, never another
+    model fit's parameters or the matrices its provenance names (fit tf --params hw.toml
+    kept the hw's maps beside the tf's own num/den, which had overwritten the hw's: a file of
+    neither model)."""
     from heli_id import kinds
 
     models = set(kinds.fitted_kinds())
     used = set(result.upstream_used)
     params = {k: p for k, p in base.parameters.items()
               if k in used or p.experiment not in models}
-    fitted = any(str(p.get("experiment")) in models for p in base.provenance)
-    return ParameterSet(params, {} if fitted else dict(base.matrices), base.rig_id,
-                        base.rig_kind, base.provenance, base.sources)
+    fits = [p for p in base.provenance if str(p.get("experiment")) in models]
+    theirs = {str(m) for p in fits for m in p.get("matrices") or ()}
+    if any("matrices" not in p for p in fits):     # a file written before fits named them:
+        theirs = set()                             # every matrix kept, as then
+    return ParameterSet(params, {k: m for k, m in base.matrices.items() if k not in theirs},
+                        base.rig_id, base.rig_kind, base.provenance, base.sources)
 
 
 def model_kind(name: str, exp) -> str | None:

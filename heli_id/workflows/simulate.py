@@ -47,8 +47,8 @@ def stored_open_loop(path: str, inputs_path: str, *, model: str | None = None, c
     stored = kinds.load(path, model=model)
     refuse_rig_options(path, stored, rig_options or {})
     (rec,) = load_records(inputs_path, columns=columns, var=var)[:1]
-    rest = "zero" if "zero" in stored.x0_modes else None
-    out = stored.simulate(rec, x0=rest)
+    start = stored.open_loop_x0 if stored.open_loop_x0 in stored.x0_modes else None
+    out = stored.simulate(rec, x0=start)
     t = out["t"]
 
     def at_t(c):                    # the inputs at the simulation's times (ARX: decimated)
@@ -63,10 +63,10 @@ def refuse_rig_options(path: str, stored, given: Mapping[str, bool]) -> None:
     """The CE150 model's options (``--setup``, ``--typical``, ``--noise``, …) given for
     another kind's file, which would ignore them: refused in one line naming them."""
     named = [k for k, on in given.items() if on]
-    if named and stored.kind != "rig":
+    if named and not stored.ce150_options:
+        what = f" (a fit {stored.kind} parameter file)" if stored.kind != "rig" else ""
         raise InputError(f"{path}: {', '.join(named)} {'is' if len(named) == 1 else 'are'} for "
-                         f"rig files (the CE150's model), not {stored.what} (a fit "
-                         f"{stored.kind} parameter file)")
+                         f"rig files (the CE150's model), not {stored.what}{what}")
 
 
 def units_of(columns, rec, known: Mapping[str, str] | None = None) -> dict[str, str]:

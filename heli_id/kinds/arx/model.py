@@ -26,6 +26,7 @@ class ArxModel(StoredModel):
     kind = "arx"
     what = "an ARX model"
     x0_modes = ("data", "estimate", "zero", "fit")       # fit: refused, saying why
+    open_loop_x0 = "data"                          # the record's first samples start it
     continuous = False                             # the poles are z's
 
     A: dict[str, np.ndarray]                       # output -> A(q)

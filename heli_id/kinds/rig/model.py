@@ -18,8 +18,8 @@ import numpy as np
 from heli_id.errors import InputError
 from heli_id.io.plain import json_safe
 from heli_id.kinds.base import Validation, as_params, file_hashes
-from heli_id.kinds.rig.common import (CHANNEL, RigRecords, estimated_run,  # noqa: F401
-                                      not_a_rig_file, output_checks, validation_json)
+from heli_id.kinds.rig.common import (RigRecords, estimated_run, not_a_rig_file,
+                                      output_checks, validation_json)
 from heli_id.models import ce150
 from heli_id.models.rig import load_rig, simulated_units
 
@@ -64,6 +64,7 @@ class RigFile(RigRecords):
     """A merged CE150 parameter file as a model (see the module's docstring)."""
 
     what = "the CE150 model"
+    ce150_options = True
     x0_modes = ("estimate", "data")
 
     @classmethod

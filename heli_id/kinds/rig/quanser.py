@@ -137,16 +137,8 @@ class QuanserFile(RigRecords):
 
     def _run(self, t, U, x0) -> np.ndarray:
         """The states (N×6) from ``x0`` on the voltages ``U`` (N×2): the model's RK4 step."""
-        import casadi as ca
-
-        xs, us = ca.SX.sym("x", 6), ca.SX.sym("u", 2)
-        F = quanser.step(float(t[1] - t[0]))
-        run = ca.Function("quanser_step", [xs, us], [F(xs, us, ca.DM(self._q()[:-1]))]) \
-            .mapaccum("quanser_run", t.size - 1)
-        X = np.empty((t.size, 6))
-        X[0] = x0
-        X[1:] = np.array(run(ca.DM(x0), ca.DM(U[:-1].T))).T
-        return X
+        return quanser.open_loop(quanser.step(float(t[1] - t[0])),
+                                 quanser.param_vector(self.values), x0, U)
 
     @staticmethod
     def _voltages(rec) -> np.ndarray:
