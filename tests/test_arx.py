@@ -233,3 +233,26 @@ def test_simulate_starts_an_arx_file_as_its_stored_model_does(tmp_path):
     own = api.load(arx).simulate(load_records(str(val))[0])["y_elev"]
     np.testing.assert_allclose(via_cli, own, rtol=1e-12, atol=0)
     assert abs(via_cli[0]) > 0                    # the record's first sample, not rest
+
+
+def test_a_validation_record_whose_input_rests_is_scored(tmp_path):
+    """Excitation is needed to estimate, not to score: the 2-DOF yaw log (v_pitch = 0) was
+    refused as 'v_pitch is constant' by fit arx --validate and heli-id validate alike."""
+    from pathlib import Path
+
+    from heli_id import api
+
+    lab = Path(__file__).resolve().parent.parent / "datasets" / "ce150-a"
+    est = lab / "arx_prbs.csv"
+    rest = tmp_path / "rest.csv"
+    text = open(est).read().splitlines()
+    head = [ln for ln in text if ln.startswith("#")] + ["t,u1,y_elev"]
+    rows = [ln.split(",") for ln in text if ln and not ln.startswith("#") and ln[0].isdigit()]
+    rest.write_text("\n".join(head + [f"{r[0]},0.3,{r[2]}" for r in rows[:3000]]) + "\n")
+    arx = tmp_path / "arx.toml"
+    fit = api.fit("arx", est, input=["u1"], output=["y_elev"], validate=[str(rest)])
+    fit.to_params(arx)
+    (own,) = fit.diagnostics["validation"]
+    (rec,) = api.validate(arx, rest).records
+    assert np.isfinite(rec.fit_percent) and rec.fit_percent == pytest.approx(
+        own["fit_percent"], rel=1e-9)

@@ -115,6 +115,18 @@ def test_fit_recovers_the_dead_band_and_stops_of_a_known_truth():
     assert max(f.search["local_costs"]) <= 1.001 * f.fit.ssr
 
 
+def test_a_start_off_the_datas_range_is_searched_beside_the_datas_starts():
+    """--init v_upper = 20 V (the truth's 1.5 V; the record's input within ±3 V) was forced on
+    every start of the multi-start: the fit ended at 68.8 % with a dead band to 20 V. Now the
+    data's starts run beside it and the truth comes back."""
+    rec = virtual.record(seed=3)
+    s = virtual.structure()
+    f = E.fit_hw(s, [E.Data(rec["v"][:, None], rec["y"])], init={"v_upper": 20.0})
+    vals = dict(zip(f.fit.names, f.fit.values))
+    ses = dict(zip(f.fit.names, f.fit.stderr))
+    _within(vals, ses, {k: v for k, v in virtual.TRUTH.items() if k != "delay"})
+
+
 def test_a_dead_zone_never_entered_is_named_not_identifiable():
     """Voltages never below the dead zone's lower threshold: its lower threshold and slope
     are not identifiable, and the identifiability analysis says so (infinite errors)."""

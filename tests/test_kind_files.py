@@ -259,3 +259,26 @@ def test_infinite_standard_errors_are_toml_floats_in_parameters_and_diagnostics(
     assert white["u1_upper"] == math.inf
     assert json.loads(res.stdout)["parameters"]["u1_upper"]["stderr"] == "inf"
     assert api.load(out).kind == "hw"
+
+
+def test_a_tf_files_delay_and_extra_coefficients_must_be_its_models(files, runner, tmp_path):
+    """The model simulates with the fit's delay_s and its matrices: a [parameters.delay] that
+    says otherwise (a hand edit), or a den_3 beside a two-pole den (a merge of two tf files),
+    described another model than the one validated."""
+    est = files["est"]
+    timed = tmp_path / "tfd.toml"
+    res = runner.invoke(cli, ["fit", "tf", est, "--input", "u1", "--output", "y_elev",
+                              "--poles", "2", "--delay", "0.1", "-o", str(timed), "--no-report"])
+    assert res.exit_code == 0, res.output
+    text = open(timed).read().replace("[parameters.den_1]", "[parameters.delay]\nvalue = 3.0\n"
+                                      "unit = \"s\"\n\n[parameters.den_1]", 1)
+    bad = tmp_path / "tf_delay.toml"
+    bad.write_text(text)
+    line = _one_error_line(runner.invoke(cli, ["validate", str(bad), files["val"]]))
+    assert "[parameters.delay] = 3.0 s and the fit's delay_s = 0.1 s disagree" in line, line
+    extra = tmp_path / "tf_den3.toml"
+    extra.write_text(open(files["tf"]).read().replace(
+        "[parameters.den_1]", "[parameters.den_3]\nvalue = 2.0\nunit = \"1/s^3\"\n\n"
+        "[parameters.den_1]", 1))
+    line = _one_error_line(runner.invoke(cli, ["validate", str(extra), files["val"]]))
+    assert "[parameters.den_3] is not in [matrices.den]" in line, line

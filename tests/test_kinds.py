@@ -316,3 +316,22 @@ def test_one_fit_percent():
             hits.append(f"{path}:{fn.name}")
     assert hits and all(h.startswith(("fitting/metrics.py", "solvers/metrics.py"))
                         for h in hits), hits
+
+
+def test_validate_scores_over_the_fits_window_by_default(runner, tmp_path):
+    """fit --validate scores a record over the fit's window (interface: default the fit's
+    window); heli-id validate of the file did over the whole record, so the two lists
+    differed unless the window was given again."""
+    est, val = str(DATA / "arx_prbs.csv"), str(DATA / "arx_prbs_validation.csv")
+    out = tmp_path / "tf.toml"
+    res = runner.invoke(cli, ["fit", "tf", est, "--poles", "2", "--t-start", "20", "--t-end",
+                              "60", "--validate", val, "-o", str(out), "--no-report", "--json"])
+    assert res.exit_code == 0, res.output
+    own = json.loads(res.stdout)["diagnostics"]["validation"]
+    got = api.validate(out, val)
+    assert [r.window for r in got.records] == [tuple(r["window"]) for r in own]
+    assert [r.fit_percent for r in got.records] == pytest.approx(
+        [r["fit_percent"] for r in own], rel=1e-9)
+    assert any("window: the fit's own, t = 20 s … 60 s" in n for n in got.notes)
+    whole = api.validate(out, val, t_start=-1e9)                # another window when asked
+    assert whole.records[0].window != got.records[0].window

@@ -445,6 +445,10 @@ OPTIONS = [
      "--delay u1=10000 s: not shorter than the record"),
     (["fit", "hw", PRBS, "--input", "u1", "--output", "y_elev", "--delay", "1e4"],
      "--delay 10000 s: not shorter than the record"),
+    # shorter than the record, but the input delayed so never moves within it
+    (["fit", "tf", PRBS, "--delay", "149.8"], "u1 delayed so does not move within"),
+    (["fit", "ss", PRBS, "--input", "u1", "--output", "y_elev", "--delay", "u1=149.8"],
+     "u1 delayed so does not move within"),
     # a start that is not a number a file can hold (hw ran LAPACK on it, or wrote a file
     # nothing reads back)
     (["fit", "hw", PRBS, "--input", "u1", "--output", "y_elev", "--init", "den_1=nan"],

@@ -86,7 +86,9 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
                    "states at their first values, the rest estimated: grey-box, the CE150 "
                    "model's angles; ARX: the record's first samples). Default: as the file's "
                    "fit took it (the CE150 model's: estimated).")
-@click.option("--t-start", type=float, help="Use only samples with t >= T_START [s].")
+@click.option("--t-start", type=float, help="Use only samples with t >= T_START [s]. "
+              "Default (with --t-end): a model fit's file, the window it was fitted on, as "
+              "fit --validate scores a record; a rig's file, the whole record.")
 @click.option("--t-end", type=float, help="Use only samples with t <= T_END [s].")
 @click.option("--compare", "compare", multiple=True, type=click.Path(dir_okay=False),
               help="Closed loop: also this fit tf or fit arx parameter file (repeatable).")

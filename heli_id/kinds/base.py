@@ -108,6 +108,12 @@ def _written_step(x: float) -> float:
     return 10.0 ** Decimal(repr(float(x))).as_tuple().exponent
 
 
+def as_written(p: float, v: float) -> bool:
+    """Whether two numbers agree within the rounding of the digits either is written with."""
+    p, v = float(p), float(v)
+    return abs(p - v) <= 0.5 * max(_written_step(p), _written_step(v)) + 1e-12 * abs(p)
+
+
 def check_repeated(path: str, pairs) -> None:
     """The matrices a file repeats its parameters in agree with them, within the rounding of
     the digits either is written with; ``pairs``: (parameter, its value, matrix, the entry's
@@ -115,7 +121,7 @@ def check_repeated(path: str, pairs) -> None:
     not (a hand edit of one of them)."""
     for name, p, matrix, index, v in pairs:
         p, v = float(p), float(v)
-        if abs(p - v) > 0.5 * max(_written_step(p), _written_step(v)) + 1e-12 * abs(p):
+        if not as_written(p, v):
             at = [int(i) for i in np.atleast_1d(index)]
             raise InputError(f"{path}: [parameters.{name}] = {p!r} and [matrices.{matrix}] "
                              f"entry {at} = {v!r} disagree: the matrix repeats the parameter "

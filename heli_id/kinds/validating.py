@@ -165,12 +165,26 @@ def check_columns(rec, experiment: str, options: Mapping[str, Any]) -> None:
                              "that never moves has no dynamics to fit")
 
 
-def check_delay(kind: str, delay: float, records, option: str = "--delay") -> None:
-    """An input delay [s] shorter than every record it is fitted on (else its response is
-    never seen), or one line naming the shortest."""
+def check_delay(kind: str, delay: float, records, option: str = "--delay",
+                inputs=()) -> None:
+    """An input delay [s] shorter than every record it is fitted on, and short enough that
+    each of ``inputs``, delayed so, still moves within some record (else its response is
+    never seen), or one line naming the record."""
+    given = f"{option}{delay:g}" if option.endswith("=") else f"{option} {delay:g}"
+    seen = {u: False for u in inputs}
     for rec in records:
-        span = float(np.ptp(rec.signal("t"))) if rec.has("t") else 0.0
+        if not rec.has("t"):
+            continue
+        t = rec.signal("t")
+        span = float(np.ptp(t))
         if span and delay >= span:
-            given = f"{option}{delay:g}" if option.endswith("=") else f"{option} {delay:g}"
             raise InputError(f"{kind}: {given} s: not shorter than the record "
                              f"{rec.label} ({span:g} s): its response is never seen")
+        early = t <= t[-1] - delay                # what the record sees of the input
+        for u in inputs:
+            seen[u] = seen[u] or (rec.has(u) and np.ptp(rec.signal(u)[early]) > 0)
+    still = [u for u, moved in seen.items() if not moved]
+    if still and records:
+        raise InputError(f"{kind}: {given} s: {still[0]} delayed so does not move within "
+                         f"{'any record' if len(records) > 1 else records[0].label}: its "
+                         "response is never seen")

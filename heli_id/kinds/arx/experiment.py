@@ -143,7 +143,7 @@ def check_options(options) -> None:
 def prepare(rec, inputs, outputs, options, q_fixed: int | None = None) -> Prepared:
     t = rec.uniform_time(20, "an ARX fit", any_rate=True)
     U = np.column_stack([rec.signal(u) for u in inputs])
-    for k, u in enumerate(inputs):
+    for k, u in enumerate(inputs if q_fixed is None else ()):   # a record to score may rest
         if np.ptp(U[:, k]) <= 1e-12 * max(1.0, float(np.max(np.abs(U[:, k])))):
             hint = (" (a step at the record's first sample: fit tf --x0 zero fits it from rest)"
                     if U[0, k] != 0 else "")

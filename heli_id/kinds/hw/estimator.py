@@ -318,7 +318,16 @@ def candidate(prob: Problem, theta, q, label) -> Start:
 def multistart(prob: Problem, theta0, init: dict | None = None) -> list[Start]:
     """The candidates of the deterministic multi-start (module doc), the best first: the
     output map's, then the delay's (a grid from 0 to a quarter of the record's slowest
-    time constant's worth of samples, when it is estimated), then each input map's."""
+    time constant's worth of samples, when it is estimated), then each input map's; with
+    ``init`` (--init), those from the given values beside those from the data's (a start
+    off the data's range is then outdone, not followed)."""
+    found = _multistart(prob, theta0, init)
+    if init:
+        found = sorted(found + _multistart(prob, theta0, None), key=lambda c: c.cost)
+    return found
+
+
+def _multistart(prob: Problem, theta0, init: dict | None) -> list[Start]:
     s, sl = prob.s, prob.s.slices(prob.records)
     y_all = np.concatenate([d.y for d in prob.data])
     outs = maps.threshold_starts(s.out_map, y_all)

@@ -163,7 +163,7 @@ class HammersteinWiener(Experiment):
         ins, outs = names_of(options, "input"), names_of(options, "output")
         delay = self._delay(options)
         if delay != "estimate":
-            check_delay("hw", delay, records)
+            check_delay("hw", delay, records, inputs=ins)
         data, ts, T = self._data(records, ins, outs[0])
         s = self._structure(options, ins, outs, T, [d.U for d in data], [d.y for d in data])
         units = {u: records[0].unit(u) for u in ins + outs}

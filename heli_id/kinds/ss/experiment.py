@@ -189,7 +189,7 @@ class StateSpace(Experiment):
         spec = parse_delays(options["delay"], inputs)
         for u, v in spec.items():
             if v != "estimate":
-                check_delay("ss", v, records, f"--delay {u}=")
+                check_delay("ss", v, records, f"--delay {u}=", inputs=[u])
         delays = self._delays(spec, sigs, u0, Ts, orders, setup)
         data = [(shift(U - u0, delays), Y) for _, U, Y, _ in sigs]
         units = ([records[0].unit(u) for u in inputs], [records[0].unit(y) for y in outputs])

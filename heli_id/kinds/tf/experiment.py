@@ -30,7 +30,7 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError, plural
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, fit_diagnostics, names
-from heli_id.kinds.base import check_repeated, parameters_unit
+from heli_id.kinds.base import as_written, check_repeated, parameters_unit
 from heli_id.kinds.validating import (check_columns, check_delay, record_figure,
                                       same_sample_time, validate_options, validation_inputs,
                                       x0_mode)
@@ -172,7 +172,7 @@ class TransferFunction(Experiment):
         inp = ins[0]
         rec = self.one_record(records, "estimation record")
         if delay != "estimate":
-            check_delay("tf", delay, [rec])
+            check_delay("tf", delay, [rec], inputs=[inp])
         res = ExperimentResult(experiment=self.name, parameters={},
                                diagnostics={"x0": options["x0"]})
         res.warnings.extend(w for w in [rec.time_hint()] if w)
@@ -429,6 +429,17 @@ def stored_tf(path: str, params, pre: str, out: str, diag) -> dict[str, np.ndarr
     check_repeated(path, [(pre + f"{key}_{i}", params.parameters[pre + f"{key}_{i}"].value,
                            pre + key, i, v[i]) for key, v in (("den", den), ("num", num))
                           for i in range(v.size) if pre + f"{key}_{i}" in params.parameters])
+    for key, v in (("den", den), ("num", num)):
+        extra = pre + f"{key}_{v.size}"
+        if extra in params.parameters:
+            raise InputError(f"{path}: [parameters.{extra}] is not in [matrices.{pre}{key}]: "
+                             "the file's parameters are another model than its matrices (a "
+                             "merge or a hand edit)")
+    d = params.parameters.get(pre + "delay")
+    if d is not None and not as_written(d.value, delay):
+        raise InputError(f"{path}: [parameters.{pre}delay] = {d.value!r} s and the fit's "
+                         f"delay_s = {delay!r} s disagree: the model simulates with delay_s "
+                         "(correct one of them, or fit again)")
     for name, p in params.parameters.items():
         k = name[len(pre):]
         power = int(k[4:]) if k[:4] in ("den_", "num_") and k[4:].isdigit() else None
