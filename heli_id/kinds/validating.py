@@ -172,6 +172,7 @@ def check_delay(kind: str, delay: float, records, option: str = "--delay",
     never seen), or one line naming the record."""
     given = f"{option}{delay:g}" if option.endswith("=") else f"{option} {delay:g}"
     seen = {u: False for u in inputs}
+    moves = {u: False for u in inputs}            # undelayed (a constant input: its own check)
     for rec in records:
         if not rec.has("t"):
             continue
@@ -181,9 +182,10 @@ def check_delay(kind: str, delay: float, records, option: str = "--delay",
             raise InputError(f"{kind}: {given} s: not shorter than the record "
                              f"{rec.label} ({span:g} s): its response is never seen")
         early = t <= t[-1] - delay                # what the record sees of the input
-        for u in inputs:
-            seen[u] = seen[u] or (rec.has(u) and np.ptp(rec.signal(u)[early]) > 0)
-    still = [u for u, moved in seen.items() if not moved]
+        for u in (u for u in inputs if rec.has(u)):
+            moves[u] = moves[u] or np.ptp(rec.signal(u)) > 0
+            seen[u] = seen[u] or np.ptp(rec.signal(u)[early]) > 0
+    still = [u for u, moved in seen.items() if moves[u] and not moved]
     if still and records:
         raise InputError(f"{kind}: {given} s: {still[0]} delayed so does not move within "
                          f"{'any record' if len(records) > 1 else records[0].label}: its "
