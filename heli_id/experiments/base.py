@@ -201,11 +201,11 @@ class Experiment:
                 run_opts[o.name] = list(recs)
         result = self._fit(list(records), upstream, run_opts, init)
         runaway(self.name, result)
-        unused = same_records(records) + stderr_caveats(result) + ([] if self.uses_init else [
+        said = same_records(records) + stderr_caveats(result) + ([] if self.uses_init else [
             f"--init {k}: not used: {self.no_start or 'this fit needs no starting value'}"
             for k in sorted(init)])
         return replace(result, options={k: v for k, v in opts.items() if v is not None},
-                       warnings=list(result.warnings) + unused + significance_warnings(result))
+                       warnings=list(result.warnings) + said + significance_warnings(result))
 
     def _init_refused(self, key: str, gives, opts) -> str:
         """The line for an --init the fit has no use for: what it does start, or why it
