@@ -365,7 +365,14 @@ def test_batch_workers_die_with_a_killed_batch(tmp_path):
     p = subprocess.Popen([sys.executable, "-c", WORKER, str(tmp_path / "late-")], env=env,
                          stdout=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        pids = [int(p.stdout.readline()) for _ in range(2)]
+        pids = []                       # the workers' pids; anything else said is skipped
+        while len(pids) < 2:
+            line = p.stdout.readline()
+            if not line:
+                break
+            if line.strip().isdigit():
+                pids.append(int(line))
+        assert len(pids) == 2, pids
         os.kill(p.pid, signal.SIGKILL)                    # no handler of the batch runs
         p.wait()
         deadline = time.monotonic() + 30                  # a hang guard, not a timing test
