@@ -159,6 +159,13 @@ def _drop_all(doc):
     doc.pop("matrices", None)
 
 
+def _provenance(key: str, value):
+    """The last provenance entry's ``key`` set to ``value`` (a hand edit)."""
+    def fn(doc):
+        doc["provenance"][-1][key] = value
+    return fn
+
+
 EDITS = [
     ("tf", "parameters an array", _set("parameters", [1.0, 2.0]), "table of"),
     ("tf", "no parameters", _drop_all, "no parameters"),
@@ -187,6 +194,12 @@ EDITS = [
     ("ss", "inf in A", _set("matrices.A.value", [[float("inf"), 0.0], [0.0, -1.0]]), "finite"),
     ("ss", "negative Ts", _set("matrices.A.Ts", -0.01), "sample time"),
     ("ss", "stderr of another shape", _set("matrices.A.stderr", [1.0]), "shape"),
+    # provenance read back as the fit wrote it (these were tracebacks where it is read)
+    ("tf", "options a string", _provenance("options", "x"), "options must be a table"),
+    ("ss", "diagnostics an array", _provenance("diagnostics", [1]),
+     "diagnostics must be a table"),
+    ("arx", "matrices a number", _provenance("matrices", 5), "matrices must be an array"),
+    ("tf", "matrices not names", _provenance("matrices", [1, 2]), "matrices' names"),
 ]
 
 

@@ -343,6 +343,27 @@ def _table_of_tables(path: str, doc: Mapping, key: str) -> Mapping:
     return part
 
 
+#: the keys of a provenance entry the commands read, and the TOML type each must have
+PROVENANCE_KEYS = {"experiment": str, "kind": str, "command": str, "options": Mapping,
+                   "diagnostics": Mapping, "upstream": Mapping, "init": Mapping,
+                   "set": Mapping, "inputs": list, "matrices": list, "warnings": list,
+                   "notes": list}
+_TYPE_NAMES = {str: "a string", Mapping: "a table", list: "an array"}
+
+
+def check_provenance(path: str, index: int, entry: Mapping[str, Any]) -> None:
+    """One [[provenance]] entry: each key a command reads of the type it is written with
+    (a hand edit that makes ``options`` a string is one line, not a traceback where it is
+    read); ``matrices`` (the matrices the fit wrote) a list of names."""
+    for key, kind in PROVENANCE_KEYS.items():
+        if key in entry and not isinstance(entry[key], kind):
+            raise InputError(f"{path}: [[provenance]] entry {index + 1}: {key} must be "
+                             f"{_TYPE_NAMES[kind]}, not {entry[key]!r:.40}")
+    if not all(isinstance(m, str) for m in entry.get("matrices", [])):
+        raise InputError(f"{path}: [[provenance]] entry {index + 1}: matrices must list the "
+                         "matrices' names")
+
+
 def read_params(path: str | os.PathLike) -> ParameterSet:
     """Read one parameter file through its schema (the header, the rig, ``[parameters]`` a
     table of finite values with units, ``[matrices]`` finite rectangular arrays with units,
@@ -370,6 +391,8 @@ def params_from_doc(doc: Mapping[str, Any], path: str) -> ParameterSet:
     prov = doc.get("provenance", [])
     if not isinstance(prov, list) or not all(isinstance(p, Mapping) for p in prov):
         raise InputError(f"{path}: [[provenance]] must be a list of tables")
+    for i, entry in enumerate(prov):
+        check_provenance(path, i, entry)
     rid = rig.get("id")
     kind = rig.get("kind")
     model_kind = head.get("model_kind")
