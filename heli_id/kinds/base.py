@@ -280,7 +280,7 @@ def records_validation(model: StoredModel, records, recs: list[ValidationRecord]
     from heli_id.io.plain import json_safe
 
     est = estimation_fit(model.params, (model.kind,))
-    warns = carry_over_warnings(est, recs, hint=VALIDATE_HINT) if est is not None else []
+    warns = carry_over_warnings(est, recs, hint=VALIDATE_HINT, windows="--t-start/--t-end")
     warns = unstable_warning(model.path, model.poles, getattr(model, "continuous", True)) + warns
     diags: dict[str, Any] = {"kind": model.kind, "validation": [r.to_json() for r in recs]}
     if recs:

@@ -152,8 +152,12 @@ class SimulationCheck:
         return d
 
 
-def check_simulation(traces: Sequence[Trace], max_lag: int = 25) -> SimulationCheck:
-    """Fit % of every trace and the residual tests of all residuals together."""
+def check_simulation(traces: Sequence[Trace], max_lag: int = 25, unit: str = "") -> SimulationCheck:
+    """Fit % of every trace and the residual tests of all residuals together; a warning per
+    trace whose measured output rests where the model moves it (:mod:`heli_id.solvers.rests`;
+    ``unit``: the output's)."""
+    from heli_id.solvers.rests import held_warning
+
     fps = [fit_percent(tr.y, tr.yhat) for tr in traces]
     e = np.concatenate([tr.y - tr.yhat for tr in traces])
     u = (np.concatenate([tr.u for tr in traces]) if all(tr.u is not None for tr in traces)
@@ -161,7 +165,9 @@ def check_simulation(traces: Sequence[Trace], max_lag: int = 25) -> SimulationCh
     if u is not None and np.ptp(u) == 0:
         u = None
     rr = residual_report(e, u, max_lag)
-    return SimulationCheck(fps, rr, list(rr["warnings"]))
+    held = [(tr.label, held_warning(tr.t, tr.y, tr.yhat, unit)) for tr in traces]
+    held = [f"{label}: {w}" if label and len(traces) > 1 else w for label, w in held if w]
+    return SimulationCheck(fps, rr, list(rr["warnings"]) + held)
 
 
 def prewhitened(u: np.ndarray, e: np.ndarray, order: int = 10) -> tuple[np.ndarray, np.ndarray]:

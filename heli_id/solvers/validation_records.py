@@ -25,6 +25,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from heli_id.solvers.metrics import fit_percent as _fit_percent, rmse
+from heli_id.solvers.rests import held_stretches, held_text
 
 CARRY_OVER_POINTS = 10.0
 CARRY_OVER_HINT = ("check the window (--validate-t-start/--validate-t-end), the operating point "
@@ -48,6 +49,9 @@ class ValidationRecord:
     units: dict[str, str] = field(default_factory=dict)   # the RMSE's unit per output
     #: what the fit % is of ("simulation", a grey-box horizon's predictions); '' unsaid
     kind: str = ""
+    #: per output, where the measured output rests while the model moves it
+    #: (:mod:`heli_id.solvers.rests`); said as a warning, not stored in the file
+    held: dict[str, list] = field(default_factory=dict, compare=False)
 
     def to_json(self) -> dict[str, Any]:
         def plain(v):
@@ -112,22 +116,40 @@ def validation_record(*, file: str, t: np.ndarray, y: Mapping[str, np.ndarray],
     fp = {k: _fit_percent(y[k], yhat[k]) for k in names}
     rm = {k: rmse(y[k], yhat[k]) for k in names}
     un = {k: str(u) for k, u in (units or {}).items() if k in names and u not in ("", "1")}
+    held = {k: h for k in names if (h := held_stretches(t, y[k], yhat[k]))}
     if single:
         return ValidationRecord(file=file, window=(float(t[0]), float(t[-1])), x0=x0,
                                 fit_percent=fp[names[0]], rmse=rm[names[0]], units=un,
-                                kind=kind)
+                                kind=kind, held=held)
     return ValidationRecord(file=file, window=(float(t[0]), float(t[-1])), x0=x0,
-                            fit_percent=fp, rmse=rm, units=un, kind=kind)
+                            fit_percent=fp, rmse=rm, units=un, kind=kind, held=held)
 
 
-def carry_over_warnings(estimation_fit: float | Mapping[str, float],
+def held_warnings(records: Sequence[ValidationRecord],
+                  windows: str = "--validate-t-start/--validate-t-end") -> list[str]:
+    """One warning per validation record and output that rests where the model moves it
+    (``windows``: the options that choose the window, in the command that prints it)."""
+    out = []
+    for r in records:
+        for k, held in r.held.items():
+            unit = r.units.get(k, "")
+            out.append(f"{r.file}: {(k + ': ') if k else ''}"
+                       + held_text(held, unit, r.window[1] - r.window[0], windows))
+    return out
+
+
+def carry_over_warnings(estimation_fit: float | Mapping[str, float] | None,
                         records: Sequence[ValidationRecord],
                         points: float = CARRY_OVER_POINTS,
-                        hint: str = CARRY_OVER_HINT) -> list[str]:
+                        hint: str = CARRY_OVER_HINT,
+                        windows: str = "--validate-t-start/--validate-t-end") -> list[str]:
     """One warning per validation record and output whose fit % lies more than ``points``
     below the estimation fit of that output (``estimation_fit``: a number for a one-output
-    model, else keyed by output), naming what to check (``hint``: in the options of the
-    command that prints it)."""
+    model, else keyed by output; None: unknown), naming what to check (``hint``: in the
+    options of the command that prints it); then the records' held stretches
+    (:func:`held_warnings`; ``windows``: that command's window options)."""
+    if estimation_fit is None:
+        return held_warnings(records, windows)
     est = dict(estimation_fit) if isinstance(estimation_fit, Mapping) else \
         {"": float(estimation_fit)}
     out = []
@@ -141,7 +163,7 @@ def carry_over_warnings(estimation_fit: float | Mapping[str, float],
             said = ", ".join(f"{(k + ' ') if k else ''}{v:.1f} % against {e:.1f} % on the "
                              "estimation record" for k, e, v in low)
             out.append(f"the model does not carry over to {r.file}: {said}; {hint}")
-    return out
+    return out + held_warnings(records, windows)
 
 
 def validation_lines(records: list[dict]) -> list[str]:

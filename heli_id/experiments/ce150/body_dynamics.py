@@ -419,7 +419,7 @@ class BodyDynamics(Experiment):
             I_val, I_se, levels = self._nonlinear_levels(g, rels, setup)
             traces = [Trace(r.t, r.y, yp[:, 0], None, f"{r.label} ({setup.command} = "
                             f"{r.level:.3g} MU)") for r, yp in zip(rels, g.predictions)]
-            check = check_simulation(traces)
+            check = check_simulation(traces, unit=rels[0].yunit)
             ylabel = f"y_{axis}" if rels[0].yunit == "MU" else axis
             figs += simulation_figures("oscillation", traces, check, ylabel, rels[0].yunit,
                                        setup.command)

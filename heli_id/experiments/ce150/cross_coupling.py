@@ -128,7 +128,7 @@ class CrossCoupling(Experiment):
         params = {n: Parameter(float(res.values[res.names.index(n)]), ce150.UNITS[n],
                                float(res.stderr[res.names.index(n)]), self.name) for n in FITTED}
         traces = [Trace(t, y, g.predictions[0][:, 0], u1, rec.label)]
-        check = check_simulation(traces)
+        check = check_simulation(traces, unit=yunit)
         figs = simulation_figures("azimuth", traces, check, "y_azim" if yunit == "MU" else "azim",
                                   yunit, "u1")
         diags = {**fit_diagnostics(res), **check.diagnostics(), "shooting": g.shooting,

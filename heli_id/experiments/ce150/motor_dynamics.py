@@ -176,7 +176,7 @@ class MotorDynamics(Experiment):
         params = {setup.T: Parameter(float(res.values[i]), "s", float(res.stderr[i]), self.name),
                   setup.n: Parameter(float(best), "1", None, self.name)}
         traces = [Trace(step.t, step.y, g.predictions[0][:, 0], step.u, step.label)]
-        check = check_simulation(traces)
+        check = check_simulation(traces, unit=step.yunit)
         figs = simulation_figures("step", traces, check, f"y_{setup.axis}" if step.yunit == "MU"
                                   else setup.axis, step.yunit, setup.command)
         diags = {**fit_diagnostics(res), **check.diagnostics(), "shooting": g.shooting,

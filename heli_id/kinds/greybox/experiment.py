@@ -382,7 +382,7 @@ class GreyBox(Experiment):
                 k = int(np.argmax(c))
             traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, k] if p.U.shape[1] else None,
                             f"{p.label}: {out}") for p, yp in zip(preps, g.predictions)]
-            check = check_simulation(traces)
+            check = check_simulation(traces, unit=(units or {}).get(out, ""))
             ys = np.concatenate([tr.y for tr in traces])
             yh = np.concatenate([tr.yhat for tr in traces])
             diags["fit_percent"][out] = fit_percent(ys, yh)

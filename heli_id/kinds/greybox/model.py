@@ -218,8 +218,8 @@ class GreyBoxModel(StoredModel):
         for j, name in enumerate(mf.outputs):
             traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, 0] if p.U.shape[1] else None,
                             p.label) for _, (p, yp, _) in done]
-            check = check_simulation(traces)
             unit = recs[0].unit(name)
+            check = check_simulation(traces, unit=unit)
             figs += simulation_figures(name, traces, check, name, unit,
                                        mf.inputs[0] if mf.inputs else "input")
             warns += [f"{name}: {w}" for w in check.warnings]

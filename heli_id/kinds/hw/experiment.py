@@ -181,7 +181,7 @@ class HammersteinWiener(Experiment):
         from heli_id.solvers.uncertainty import coloured_residual_errors
 
         traces = [Trace(t, d.y, yh, d.U[:, 0], d.label) for t, d, yh in zip(ts, data, f.yhat)]
-        check = check_simulation(traces)
+        check = check_simulation(traces, unit=units[s.output])
         fit, kind = coloured_residual_errors(f.fit, check.tests["autocorrelation"]["white"],
                                              segments=[d.y.size for d in data])
         model = build_model(s, f, fit, units, options)

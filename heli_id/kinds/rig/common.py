@@ -65,7 +65,7 @@ def output_checks(diags, rec, t, names, Y, pred, unit: str, inputs) -> tuple[lis
     for j, name in enumerate(names):
         u, uname = inputs[name]
         traces = [Trace(t, Y[:, j], pred[:, j], u, rec.label)]
-        check = check_simulation(traces)
+        check = check_simulation(traces, unit=unit)
         figs += simulation_figures(name, traces, check, name, unit, uname)
         warns += [f"{name}: {x}" for x in check.warnings]
         cd = check.diagnostics()

@@ -284,7 +284,7 @@ class StateSpace(Experiment):
         for a, y in enumerate(outputs):
             traces = [Trace(t, Yd[:, a], yh[:, a], Ud[:, 0], rec.label)
                       for rec, (t, _, _, _), (Ud, Yd), yh in zip(records, sigs, data, f.yhat)]
-            check = check_simulation(traces)
+            check = check_simulation(traces, unit=units[1][a])
             d = check.diagnostics()
             extra = {}
             for j in range(1, len(inputs)):

@@ -236,7 +236,7 @@ class TransferFunction(Experiment):
                            "--x0 zero, or a window without drift" + (f"; {swapped}" if swapped
                                                                       else ""))
         traces = [Trace(d.t, d.y, m.yhat, d.u, f"{d.label}: {out}/{inp}")]
-        check = check_simulation(traces)
+        check = check_simulation(traces, unit=rec.unit(out))
         f, kind = coloured_residual_errors(m.fit, check.tests["autocorrelation"]["white"])
         pre = f"{out}_" if prefixed else ""
         for k, name in enumerate(f.names):
