@@ -207,3 +207,31 @@ def test_a_model_fit_carries_the_rigs_values_not_another_models(cal, tmp_path):
     assert not [k for k in got.matrices if k.startswith("arx_")]
     assert "k_elev" in got.parameters                   # the rig's values still carried
     assert api.load(tf).kind == "tf"
+
+
+def test_a_loaded_model_takes_a_logs_path_as_it_takes_a_record(tmp_path):
+    """api.load(F).simulate and .validate take a log's path as the record it holds (the
+    same numbers), and a missing path is one InputError; validate's note on the fit's own
+    window names its open end in words."""
+    import numpy as np
+
+    from heli_id.errors import InputError
+    from heli_id.io.csv import write_csv
+    from heli_id.io.load import load_records
+    from test_tf import zoh_record
+
+    t, u, y = zoh_record(seed=21)
+    write_csv(tmp_path / "rec.csv", {"t": t, "u1": u, "y_elev": y})
+    api.fit("tf", tmp_path / "rec.csv", poles=2, zeros=1, t_end=20.0).to_params(
+        tmp_path / "tf.toml")
+    m = api.load(tmp_path / "tf.toml")
+    (rec,) = load_records(str(tmp_path / "rec.csv"))
+    np.testing.assert_array_equal(m.simulate(str(tmp_path / "rec.csv"))["y_elev"],
+                                  m.simulate(rec)["y_elev"])
+    assert m.validate(tmp_path / "rec.csv").records[0].fit_percent == \
+        m.validate(rec).records[0].fit_percent
+    with pytest.raises(InputError, match="no such file"):
+        m.simulate(str(tmp_path / "none.csv"))
+    note = next(n for n in api.validate(tmp_path / "tf.toml", tmp_path / "rec.csv").notes
+                if n.startswith("window"))
+    assert "t = start … 20 s" in note, note

@@ -395,3 +395,35 @@ def test_dead_time_advice_only_where_the_delay_was_not_estimated():
     assert lag == pytest.approx(0.5) and "fit with --delay estimate" in fixed
     _, again = dead_time_hint(d, m, "y", "u", estimated=True)
     assert "--delay estimate" not in again and "--poles" in again
+
+
+def test_fit_table_marks_the_carry_over_per_output_and_says_what_a_fit_is_of():
+    """The carry-over column says "yes" only for the outputs the warning names; a table
+    whose estimation fit % is of predictions says so per row, and its heading does not call
+    it a simulation."""
+    from heli_id.report.adapters import _carry_over_said
+    from heli_id.report.summary import FitRow, Summary, ModelText, fit_table, page_one
+    from heli_id.solvers.validation_records import ValidationRecord, carry_over_warnings
+
+    rec = ValidationRecord(file="val.csv", window=(0.0, 10.0), x0="estimate",
+                           fit_percent={"pitch": 52.4, "yaw": 80.1}, rmse={"pitch": 0.07,
+                                                                           "yaw": 7.8})
+    warns = carry_over_warnings({"pitch": 74.7, "yaw": 89.7}, [rec])
+    assert _carry_over_said("val.csv", rec.fit_percent, warns) == {"pitch": True, "yaw": False}
+    one = ValidationRecord(file="v1.csv", window=(0.0, 10.0), x0="estimate",
+                           fit_percent=-21.0, rmse=0.1)
+    said = carry_over_warnings(71.9, [one])
+    assert _carry_over_said("v1.csv", {"": -21.0}, said) == {"": True}
+    assert _carry_over_said("v1.csv", {"": -21.0}, []) == {"": False}
+    rows = [FitRow(record="est.csv", role="estimation", window=None, x0_rule="estimate",
+                   fit_percent={"pitch": 99.2}, kind="prediction (one step)"),
+            FitRow(record="val.csv", role="validation", window=(0.0, 10.0), x0_rule="estimate",
+                   fit_percent={"pitch": 52.4, "yaw": 80.1},
+                   carry_over_warning={"pitch": True, "yaw": False})]
+    t = fit_table(rows)
+    col = t.columns.index("carry-over warning")
+    assert [r[col] for r in t.rows] == ["", "yes", "no"]
+    assert [r[t.columns.index("fit of")] for r in t.rows] == [
+        "prediction (one step)", "simulation", "simulation"]
+    heading = page_one(Summary(model=ModelText(heading="m"), fits=rows))[1][0]
+    assert "simulation" not in heading and "MATLAB compare" in heading

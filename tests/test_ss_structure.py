@@ -66,6 +66,32 @@ def _decoupled_record(seed: int, N: int = 3000, Ts: float = 0.05):
     return A, u, y, Ts
 
 
+def test_a_stable_output_keeps_its_gain_beside_an_integrating_one():
+    """static_gain over the modes each input drives and each output reads: the pendulum's
+    b/ωn² beside an axis with a pole at the origin (whose gains are infinite), continuous
+    and discrete; an output that reads the integrator too has an infinite gain."""
+    from heli_id.kinds import ss
+
+    A = np.zeros((4, 4))
+    A[0, 1], A[1, 0], A[1, 1] = 1.0, -2.25, -0.9      # the pendulum
+    A[2, 3], A[3, 3] = 1.0, -0.8                       # an integrator behind a lag
+    B = np.array([[0.0, 0.0], [1.2, -0.4], [0.0, 0.0], [0.3, 0.9]])
+    C = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+    D = np.zeros((2, 2))
+    S = ss.Setup(n=4, m=2, l=2, Ts=0.05)
+    G = ss.static_gain(ss.Model(setup=S, A=A, B=B, C=C, D=D))
+    np.testing.assert_allclose(G[0], np.array([1.2, -0.4]) / 2.25, rtol=1e-12)
+    assert np.all(np.isinf(G[1]))
+    Ad, Bd = zoh(A, B, 0.05)
+    Sd = ss.Setup(n=4, m=2, l=2, Ts=0.05, continuous=False)
+    Gd = ss.static_gain(ss.Model(setup=Sd, A=Ad, B=Bd, C=C, D=D))
+    np.testing.assert_allclose(Gd[0], G[0], rtol=1e-9)
+    assert np.all(np.isinf(Gd[1]))
+    C2 = C.copy()
+    C2[0, 2] = 1e-3                                    # the pendulum's output reads the axis
+    assert np.all(np.isinf(ss.static_gain(ss.Model(setup=S, A=A, B=B, C=C2, D=D))[0]))
+
+
 def test_auto_takes_per_output_on_outputs_with_modes_of_their_own():
     """Two outputs with no mode in common (a pendulum, an integrating axis): the coupled fit
     shows no mode in a second output beyond 3 stderr, so auto gives the per-output model; its
@@ -77,6 +103,13 @@ def test_auto_takes_per_output_on_outputs_with_modes_of_their_own():
     assert f.structure == "per-output" and f.shared == []
     assert_poles_hold(f.poles, np.linalg.eigvals(A), rel=0.01)
     assert min(f.fit_percent) > 97
+    # the pendulum's static gains are finite beside the integrating axis (b/ωn²), and hold
+    # the truth; the integrating axis's (its pole at 0 within its error) are undetermined
+    true = np.array([1.2, -0.4]) / 2.25
+    assert np.all(np.isfinite(f.gain_se[0]))
+    assert np.all(~np.isfinite(f.gain[1]) | (f.gain_se[1] > np.abs(f.gain[1])))
+    assert np.all(np.abs(f.gain[0] - true) < 3 * f.gain_se[0])
+    np.testing.assert_allclose(f.gain[0], true, rtol=0.03)
 
 
 def test_fit_ss_per_output_discrete_on_two_records(tmp_path):
@@ -86,9 +119,10 @@ def test_fit_ss_per_output_discrete_on_two_records(tmp_path):
     below the number of outputs is refused in one line."""
     from heli_id.io.csv import write_csv
 
-    files = []
+    files, noise = [], []
     for seed in (5, 6):
         A, u, y, Ts = _decoupled_record(seed, N=1500)
+        noise.append(0.02 * y.std(axis=0))          # steps_record's noise: 2 % of the spread
         path = tmp_path / f"rec{seed}.csv"
         write_csv(path, {"t": np.arange(u.shape[0]) * Ts, "u1": u[:, 0], "u2": u[:, 1],
                          "y1": y[:, 0], "y2": y[:, 1]}, {})
@@ -98,6 +132,9 @@ def test_fit_ss_per_output_discrete_on_two_records(tmp_path):
             "--no-report"]
     d = _cli_json(base + ["--order", "4"])
     assert d["structure"] == "per-output" and d["time"] == "discrete"
+    # each output's RMSE in its own unit is the noise's (the weighted fit's rmse is ~1)
+    np.testing.assert_allclose([d["rmse_outputs"]["y1"], d["rmse_outputs"]["y2"]],
+                               np.mean(noise, axis=0), rtol=0.15)
     true = np.linalg.eigvals(A)
     for (re, im), (re_se, im_se) in zip(d["poles_continuous"], d["poles_stderr"]):
         s = complex(re, im)
@@ -157,3 +194,37 @@ def test_ss_pitch_pair_is_fit_tfs_on_the_step_window():
     assert abs(poles[k] - pair) < 0.1 * abs(pair)
     assert abs(poles[k].real - pair.real) < 3 * se.real + 1e-9
     assert abs(poles[k].imag - pair.imag) < 3 * se.imag + 1e-9
+
+
+def test_pem_carry_over_compares_simulation_with_simulation(tmp_path):
+    """fit ss --criterion pem on a record with a slow coloured disturbance: its own fit % is
+    of one-step predictions (far above a simulation's); a second record of the same plant
+    validates the simulation near the estimation record's simulation fit
+    (``fit_percent_simulation``, which `validate` of the file on its own record repeats), and
+    so does not warn that the model does not carry over."""
+    from heli_id import api
+    from heli_id.io.csv import write_csv
+    from test_tf import zoh_record
+
+    files = []
+    for seed in (11, 12):
+        t, u, y = zoh_record(seed=seed, n=1500, noise=0.0)
+        e = np.random.default_rng(seed + 100).standard_normal(t.size)
+        d = np.zeros(t.size)
+        for k in range(1, t.size):                    # AR(1), φ = 0.97
+            d[k] = 0.97 * d[k - 1] + e[k]
+        y = y + 0.25 * np.std(y) * d / np.std(d)
+        files.append(tmp_path / f"rec{seed}.csv")
+        write_csv(files[-1], {"t": t, "u1": u, "y_elev": y})
+    fit = api.fit("ss", files[0], input="u1", output="y_elev", order=2, criterion="pem",
+                  validate=[str(files[1])])
+    d = fit.diagnostics
+    assert d["fit_percent_kind"] == "prediction (one step)"
+    assert d["fit_percent"] > d["fit_percent_simulation"] + 10
+    v = d["validation"][0]["fit_percent"]
+    assert abs(v - d["fit_percent_simulation"]) < 10
+    assert not [w for w in fit.warnings if "does not carry over" in w], fit.warnings
+    fit.to_params(tmp_path / "pem.toml")
+    again = api.validate(tmp_path / "pem.toml", files[0])
+    assert again.diagnostics["fit_percent"]["y_elev"] == pytest.approx(
+        d["fit_percent_simulation"], abs=0.01)

@@ -75,7 +75,8 @@ def fit_lines(diags) -> list[str]:
     """The fit % lines of a result (simulation or prediction, estimation and validation)."""
     out = []
     kind = diags.get("fit_percent_kind")
-    for key, what in (("fit_percent", f"fit ({kind})" if kind else "fit"),):
+    for key, what in (("fit_percent", f"fit ({kind})" if kind else "fit"),
+                      ("fit_percent_simulation", "fit (simulation, initial state estimated)")):
         v = diags.get(key)
         if isinstance(v, dict):
             v = ", ".join(f"{k} {x:.2f} %" for k, x in v.items() if isinstance(x, (int, float)))

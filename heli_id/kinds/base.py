@@ -18,6 +18,7 @@ its own ``[parameters]``, ``[matrices]`` and the provenance entry of its fit) an
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 from dataclasses import dataclass, field
@@ -79,15 +80,36 @@ class Validation:
                                    self.inputs, self.command, 2 if self.paired else 3)
 
 
+def _records_of(g) -> list:
+    """A log's path as its records; a record (or signals by name) as it is."""
+    if isinstance(g, (str, os.PathLike)):
+        from heli_id.io.load import load_records
+
+        return list(load_records(os.fspath(g)))
+    return [g]
+
+
 def as_records(given) -> list:
-    """The records of ``validate(*records)``: each argument a record or a sequence of them
-    (``validate(r)``, ``validate(r1, r2)`` and ``validate([r1, r2])`` alike)."""
+    """The records of ``validate(*records)``: each argument a record, a log's path or a
+    sequence of them (``validate(r)``, ``validate(r1, r2)``, ``validate([r1, r2])`` and
+    ``validate("log.csv")`` alike)."""
     out = []
     for g in given:
-        out.extend(g if isinstance(g, (list, tuple)) else [g])
+        for x in (g if isinstance(g, (list, tuple)) else [g]):
+            out.extend(_records_of(x))
     if not out:
         raise InputError("validate: no record given")
     return out
+
+
+def one_record(given, where: str):
+    """The one record of ``simulate(record)``: a record, or a log's path holding one run."""
+    recs = _records_of(given)
+    if len(recs) != 1:
+        runs = ", ".join(str(r.run or r.label) for r in recs)
+        raise InputError(f"{where}: {os.fspath(given)} holds {len(recs)} runs ({runs}): "
+                         "give one record")
+    return recs[0]
 
 
 def windowed(records, t_start: float | None, t_end: float | None) -> list:
@@ -211,6 +233,12 @@ class StoredModel:
         super().__init_subclass__(**kw)
         if not cls.kind:
             raise TypeError(f"{cls.__name__}: a stored model names its kind")
+        own = cls.__dict__.get("simulate")
+        if own is not None:              # every kind's simulate takes a record or its path
+            @functools.wraps(own)
+            def simulate(self, record, *args, **kwargs):
+                return own(self, one_record(record, "simulate"), *args, **kwargs)
+            cls.simulate = simulate
 
     # ------------------------------------------------------------------ the file
     @classmethod
@@ -265,9 +293,12 @@ class StoredModel:
 
 def estimation_fit(params: ParameterSet, kinds: Sequence[str]):
     """The fit % the parameter file's fit reached on its estimation record (a number, or
-    keyed by output), None where it records none."""
+    keyed by output), None where it records none: its simulation's, where the fit's own is
+    of predictions (``fit ss --criterion pem``: ``fit_percent_simulation``), so that a
+    validation's simulation is compared with a simulation."""
     prov = last_fit(params, kinds) or {}
-    est = (prov.get("diagnostics") or {}).get("fit_percent")
+    d = prov.get("diagnostics") or {}
+    est = d.get("fit_percent_simulation", d.get("fit_percent"))
     return est if isinstance(est, (int, float, dict)) else None
 
 

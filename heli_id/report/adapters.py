@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
@@ -248,6 +249,7 @@ def fit_rows(f: Facts) -> list[FitRow]:
     if f.options.get("t_start") is not None or f.options.get("t_end") is not None:
         window = (f.options.get("t_start"), f.options.get("t_end"))
     x0 = str(d.get("x0") or f.options.get("x0") or "—")
+    kind = str(d.get("fit_percent_kind") or "simulation")
     rows = []
     fp = by_output(d.get("fit_percent"))
     recs = d.get("fit_percent_records")
@@ -263,23 +265,34 @@ def fit_rows(f: Facts) -> list[FitRow]:
             for i, path in enumerate(files):
                 rows.append(FitRow(record=path, role="estimation",
                                    window=used[i] if used else window, x0_rule=x0,
-                                   fit_percent={k: float(v[i]) for k, v in recs.items()}))
+                                   fit_percent={k: float(v[i]) for k, v in recs.items()},
+                                   kind=kind))
         else:
             one = used[0] if used and len(used) == 1 else window
             rows.append(FitRow(record=", ".join(os.path.basename(p) for p in files) or "—",
                                role="estimation", window=one, x0_rule=x0, fit_percent=fp,
-                               rmse=rm, rmse_unit=un))
+                               rmse=rm, rmse_unit=un, kind=kind))
     for v in d.get("validation") or []:
         fp, rmse = by_output(v.get("fit_percent")), by_output(v.get("rmse"))
         units = dict(v.get("rmse_unit") or {})
         if "" in rmse:
             units[""] = next(iter(units.values()), "")
-        warned = any(f"does not carry over to {v['file']}:" in w for w in f.warnings)
         rows.append(FitRow(record=str(v["file"]), role="validation",
                            window=tuple(v["window"]), x0_rule=str(v.get("x0", "")),
                            fit_percent=fp, rmse=rmse, rmse_unit=units,
-                           carry_over_warning=warned))
+                           carry_over_warning=_carry_over_said(str(v["file"]), fp, f.warnings),
+                           kind=str(v.get("fit_percent_kind") or "simulation")))
     return rows
+
+
+def _carry_over_said(file: str, fp: Mapping[str, float], warnings) -> dict[str, bool]:
+    """Per output of a validation record, whether the carry-over warning names it
+    (:func:`heli_id.solvers.validation_records.carry_over_warnings` lists the outputs as
+    "NAME F % against E %"; a one-output model's as "F % against")."""
+    head = f"the model does not carry over to {file}: "
+    said = [w[len(head):] for w in warnings if w.startswith(head)]
+    return {o: any(re.search(rf"(^|, ){re.escape(o + ' ') if o else ''}-?[\d.]+ % against", w)
+                   for w in said) for o in fp}
 
 
 def _tests(f: Facts) -> dict[str, dict[str, Any]]:

@@ -34,7 +34,8 @@ Section = tuple[str, list[str]]
 class FitRow:
     """One record of the fit table. ``fit_percent``, ``rmse`` and ``rmse_unit`` are keyed by
     output ('' for a one-output model); ``rmse`` may lack an output (not recorded);
-    ``carry_over_warning`` is None for an estimation record."""
+    ``carry_over_warning`` is None for an estimation record, else a bool or keyed by output
+    (the outputs the warning names); ``kind``: what the fit % is of."""
 
     record: str
     role: str                                    # estimation | validation
@@ -43,7 +44,8 @@ class FitRow:
     fit_percent: Mapping[str, float]
     rmse: Mapping[str, float] = field(default_factory=dict)
     rmse_unit: Mapping[str, str] = field(default_factory=dict)
-    carry_over_warning: bool | None = None
+    carry_over_warning: bool | Mapping[str, bool] | None = None
+    kind: str = "simulation"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -96,17 +98,23 @@ def fit_table(rows: Sequence[FitRow]) -> Table:
     """The fit table: one row per record and output (estimation records first)."""
     outs = [o for r in rows for o in r.fit_percent]
     named = any(outs)
+    kinds = len({r.kind for r in rows}) > 1
     cols = (["record", "role"] + (["output"] if named else [])
-            + ["window", "x0", "fit [%]", "RMSE", "carry-over warning"])
+            + ["window", "x0"] + (["fit of"] if kinds else [])
+            + ["fit [%]", "RMSE", "carry-over warning"])
     body = []
     for r in rows:
         for o, fp in r.fit_percent.items():
             unit = r.rmse_unit.get(o) or r.rmse_unit.get("", "")
             rm = _number(r.rmse.get(o), ".4g")
-            warn = "" if r.carry_over_warning is None else ("yes" if r.carry_over_warning else "no")
+            said = r.carry_over_warning
+            if isinstance(said, Mapping):
+                said = said.get(o)
+            warn = "" if said is None else ("yes" if said else "no")
             body.append([os.path.basename(r.record), r.role] + ([o] if named else [])
-                        + [window_text(r.window), r.x0_rule, _number(fp, ".2f"),
-                           f"{rm} {unit}".rstrip() if rm != "—" else rm, warn])
+                        + [window_text(r.window), r.x0_rule] + ([r.kind] if kinds else [])
+                        + [_number(fp, ".2f"), f"{rm} {unit}".rstrip() if rm != "—" else rm,
+                           warn])
     keep = [i for i, c in enumerate(cols) if i < 2 or any(r[i] not in ("", "—") for r in body)]
     return Table("Fit", [cols[i] for i in keep], [[r[i] for i in keep] for r in body])
 
@@ -124,8 +132,9 @@ def page_one(s: Summary) -> list[Section]:
         model += ([""] if model else []) + ([t.title] if t.title else []) + table_lines(t)
     out: list[Section] = [(s.model.heading, model)]
     if s.fits:
-        out.append(("Fit (simulation; fit % as MATLAB compare defines it)",
-                    table_lines(fit_table(s.fits))))
+        kinds = {r.kind for r in s.fits}
+        out.append((f"Fit ({kinds.pop() + '; ' if len(kinds) == 1 else ''}fit % as MATLAB "
+                    "compare defines it)", table_lines(fit_table(s.fits))))
     out += [("Residual tests", verdict_lines(s.verdicts)), ("Warnings", list(s.warnings)),
             ("Notes", list(s.notes))]
     return out

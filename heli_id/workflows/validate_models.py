@@ -31,7 +31,8 @@ def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=No
     out = stored.validate(records, window=(t_start, t_end), x0=x0, command=command, **extra)
     if own:
         out.notes.append("window: the fit's own, t = " + " … ".join(
-            "—" if v is None else f"{v:g} s" for v in own) + " (as fit --validate scores a "
+            word if v is None else f"{v:g} s" for v, word in zip(own, ("start", "end")))
+            + " (as fit --validate scores a "
             "record by default; --t-start/--t-end to choose another)")
     return out
 

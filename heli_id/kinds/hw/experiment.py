@@ -190,6 +190,9 @@ class HammersteinWiener(Experiment):
                                matrices=model.matrices())
         res.diagnostics.update({**fit_diagnostics(fit), **kind, **check.diagnostics(),
                                 "fit_percent": float(fit_percent(y_all, yh_all)),
+                                "rmse_outputs": {s.output: float(np.sqrt(np.mean(
+                                    (y_all - yh_all) ** 2)))},
+                                "rmse_unit": {s.output: units[s.output]},
                                 "fit_percent_per_record": [float(v) for v in check.fit_percent],
                                 "fit_percent_kind": "simulation", "x0": s.x0,
                                 "poles": [[float(p.real), float(p.imag)] for p in model.poles],

@@ -216,29 +216,59 @@ def covariance_of(result_builder, names, units, values, residual, J, method):
     return result_builder(names, units, values, residual, J, method=method)
 
 
+def _closure(A: np.ndarray, seed: np.ndarray, forward: bool) -> np.ndarray:
+    """The states reached from ``seed`` along A's nonzero entries: forward, those an input
+    at the seed drives (x_k → x_r where A[r, k] ≠ 0); backward, those the seed's states
+    depend on (the states an output reading the seed sees)."""
+    edge = (A != 0).T if forward else (A != 0)
+    reach = seed.copy()
+    while True:
+        more = reach | edge[reach].any(axis=0)
+        if (more == reach).all():
+            return reach
+        reach = more
+
+
 def static_gain(model: Model) -> np.ndarray:
-    """G(0) (continuous) or G(1) (discrete); inf where a pole is at the origin (or z = 1)."""
+    """G(0) (continuous) or G(1) (discrete), per output and input over the modes that input
+    drives and that output reads (so a stable output beside an integrating one keeps its
+    finite gain); inf where those modes hold a pole at the origin (or z = 1)."""
     S = model.setup
     M = -model.A if S.continuous else np.eye(S.n) - model.A
-    if np.linalg.cond(M) > 1e12:
-        return np.full((S.l, S.m), np.inf)
-    return model.D + model.C @ np.linalg.solve(M, model.B)
+    G = np.array(model.D, float, copy=True)
+    for j in range(S.m):
+        driven = _closure(model.A, model.B[:, j] != 0, forward=True)
+        for i in range(S.l):
+            k = driven & _closure(model.A, model.C[i] != 0, forward=False)
+            if not k.any():
+                continue
+            Mk = M[np.ix_(k, k)]
+            if np.linalg.cond(Mk) > 1e12:
+                G[i, j] = np.inf
+            else:
+                G[i, j] += model.C[i, k] @ np.linalg.solve(Mk, model.B[k, j])
+    return G
 
 
 def gain_covariance(S: Setup, canon: Canonical, theta, cov, nrec: int) -> np.ndarray:
     """Standard errors of the static gains (delta method over the canonical parameters)."""
+    full = static_gain(unpack_canonical(S, canon, theta, nrec)).ravel()
+    ok = np.isfinite(full)               # an infinite gain has an infinite error
+    out = np.full(full.size, np.inf)
+    if not ok.any():
+        return out.reshape(S.l, S.m)
+
     def g(th):
-        return static_gain(unpack_canonical(S, canon, th, nrec)).ravel()
-    g0 = g(theta)
-    if not np.all(np.isfinite(g0)):
-        return np.full((S.l, S.m), np.inf)
+        return static_gain(unpack_canonical(S, canon, th, nrec)).ravel()[ok]
+    g0 = full[ok]
     Jg = fd_jacobian(g, theta, g0, **FD_STEPS)
     with np.errstate(invalid="ignore"):
         v = np.einsum("ij,jk,ik->i", Jg, np.where(np.isfinite(cov), cov, 0.0), Jg)
     bad = ~np.all(np.isfinite(cov), axis=0)
     touched = (np.abs(Jg[:, bad]) > 0).any(axis=1) if bad.any() else np.zeros(g0.size, bool)
     v[touched] = np.inf
-    return np.sqrt(np.clip(v, 0, None)).reshape(S.l, S.m)
+    out[ok] = np.sqrt(np.clip(v, 0, None))
+    return out.reshape(S.l, S.m)
 
 
 def continuous_poles(S: Setup, poles: list[dict]) -> list[dict]:

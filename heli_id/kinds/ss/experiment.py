@@ -202,9 +202,17 @@ class StateSpace(Experiment):
                                diagnostics={"x0": options["x0"]})
         res.warnings.extend(w for w in (r.time_hint() for r in records) if w)
         self._numbers(res, f, inputs, outputs, units, u0, delays, Ts)
+        self._rmse(res, f, data, outputs, units)
         if len(outputs) > 1:
             res.notes.append(structure_note(f, options["structure"]))
         self._figures(res, f, records, sigs, data, inputs, outputs, units)
+        if setup["pem"]:               # what a validation's simulation is compared with
+            sim = validate_model(f.model, records, inputs, outputs, u0, delays, Ts,
+                                 t_start=None, t_end=None, x0="estimate")
+            fp = [r.by_output() for r in sim]
+            res.diagnostics["fit_percent_simulation"] = (
+                float(np.mean([v[""] for v in fp])) if len(outputs) == 1 else
+                {y: float(np.mean([v[y] for v in fp])) for y in outputs})
         if options.get("validate"):
             self._validation(res, f, options, inputs, outputs, u0, delays, Ts)
         return res
@@ -280,6 +288,19 @@ class StateSpace(Experiment):
                          + ", ".join(f"{y} {v:.2f} %" for y, v in fp.items())
                          + "; poles " + ", ".join(pole_text(p) for p in f.poles))
 
+    @staticmethod
+    def _rmse(res, f, data, outputs, units):
+        """Each output's RMSE in its unit (``rmse``, ``ssr`` and ``aic`` of the diagnostics
+        are the weighted fit's: each output's residual times ``residual_weights``)."""
+        e = np.vstack([Y - yh for (_, Y), yh in zip(data, f.yhat)])
+        res.diagnostics["rmse_outputs"] = {y: float(np.sqrt(np.mean(e[:, a] ** 2)))
+                                           for a, y in enumerate(outputs)}
+        res.diagnostics["rmse_unit"] = dict(zip(outputs, units[1]))
+        if f.weights is not None:
+            res.diagnostics["residual_weights"] = {
+                y: {"value": float(w), "unit": f"1/{u}" if u not in ("", "1") else "1"}
+                for y, w, u in zip(outputs, f.weights, units[1])}
+
     def _figures(self, res, f, records, sigs, data, inputs, outputs, units):
         for a, y in enumerate(outputs):
             traces = [Trace(t, Yd[:, a], yh[:, a], Ud[:, 0], rec.label)
@@ -349,7 +370,8 @@ class StateSpace(Experiment):
         res.diagnostics["validation"] = [r.to_json() for r in recs]
         # the first record's fit % under the key models-and-linear.md names (kept for scripts)
         res.diagnostics["validation_fit_percent"] = recs[0].fit_percent
-        res.warnings.extend(carry_over_warnings(res.diagnostics["fit_percent"], recs))
+        res.warnings.extend(carry_over_warnings(res.diagnostics.get(
+            "fit_percent_simulation", res.diagnostics["fit_percent"]), recs))
 
 
 def structure_note(f, asked: str) -> str:

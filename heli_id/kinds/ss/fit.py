@@ -51,6 +51,7 @@ class SSFit:
     shared: list[tuple[str, float, float]] = field(default_factory=list)   # (C entry, value, se)
     stderr_kind: dict = field(default_factory=dict)   # which errors (white or HAC), see polish
     why: str = ""                     # auto: why this structure (structure.py)
+    weights: np.ndarray | None = None # per output, the residuals' 1/σ of the weighted fit
 
 
 def _bic(r: np.ndarray, p: int) -> float:
@@ -520,7 +521,8 @@ def polish(model: ss.Model, records, sv, trials, names_in, names_out, units, sta
                  poles_discrete=poles if not S.continuous else discrete_map(S, poles),
                  gain=gain, gain_se=gse, yhat=yhat, fit_percent=records_fit(records, yhat),
                  singular_values=np.asarray(sv), trials=trials,
-                 status=status if status != "converged" else lm.status, stderr_kind=kind)
+                 status=status if status != "converged" else lm.status, stderr_kind=kind,
+                 weights=None if weights is None else np.asarray(weights, float))
 
 
 def robust_errors(fit: FitResult, records, l: int):
