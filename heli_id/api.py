@@ -249,8 +249,11 @@ def load(path: PathLike, *, model: str | None = None):
     """The typed stored model of a parameter file of any kind (``heli_id.kinds``): a
     :class:`heli_id.kinds.tf.model.TFModel`, ``ArxModel``, ``SSModel``, ``GreyBoxModel``,
     ``RigFile``, … with ``.simulate(record)``, ``.validate(record, …)``, and ``.poles``,
-    ``.zeros``, ``.freqresp(w)`` where linear. ``model``: a model file or bundled name (a
-    grey-box file that records none, or a rig file's values put into that model)."""
+    ``.zeros``, ``.freqresp(w)`` where linear. A record may be given as a log's path;
+    ``.validate`` scores a model fit's own window unless given ``window=(t0, t1)`` (``(None,
+    None)``: the whole record), as ``heli-id validate`` does. ``model``: a model file or
+    bundled name (a grey-box file that records none, or a rig file's values put into that
+    model)."""
     from heli_id import kinds
 
     return kinds.load(os.fspath(path), model=model)

@@ -135,21 +135,28 @@ def test_a_fit_with_a_truth_file_as_params_is_the_fits_model(runner, tmp_path):
 
 
 def test_the_simulated_linear_model_is_the_validated_one(files):
-    """simulate from rest equals validate's simulation from rest (the same stored model)."""
+    """simulate from rest equals validate's simulation from rest over the whole record (the
+    same stored model); by default validate scores the fit's own window, as the command."""
     log = load_records(str(DATA / "arx_prbs_validation.csv"))[0]
     model = api.load(files["tf"])
+    whole = (None, None)
     sim = model.simulate(log, x0="zero")
-    rec = model.validate([log], x0="zero").records[0]
+    rec = model.validate([log], x0="zero", window=whole).records[0]
     y = log.signal("y_elev")
     fp = 100 * (1 - np.linalg.norm(y - sim["y_elev"]) / np.linalg.norm(y - y.mean()))
     assert rec.fit_percent == pytest.approx(fp, rel=1e-12)
     # one record, several, or a list of them: the same records (interface: .validate(records…))
-    one = model.validate(log, x0="zero")
+    one = model.validate(log, x0="zero", window=whole)
     assert one.records[0].fit_percent == rec.fit_percent
-    assert [r.fit_percent for r in model.validate(log, log, x0="zero").records] == \
-        [rec.fit_percent] * 2
+    assert [r.fit_percent for r in model.validate(log, log, x0="zero", window=whole).records] \
+        == [rec.fit_percent] * 2
     # one output's fit % keyed by its name, as the file names it (never '')
     assert one.diagnostics["fit_percent"] == {"y_elev": rec.fit_percent}
+    # the default: the fit's own window, said, and what heli-id validate gives
+    own = model.validate(log, x0="zero")
+    assert any(n.startswith("window: the fit's own") for n in own.notes)
+    cli_own = api.validate(files["tf"], str(DATA / "arx_prbs_validation.csv"), x0="zero")
+    assert own.records[0].fit_percent == cli_own.records[0].fit_percent != rec.fit_percent
 
 
 def test_two_output_tf_in_the_loop(files, runner, tmp_path):

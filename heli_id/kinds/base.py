@@ -233,12 +233,25 @@ class StoredModel:
         super().__init_subclass__(**kw)
         if not cls.kind:
             raise TypeError(f"{cls.__name__}: a stored model names its kind")
-        own = cls.__dict__.get("simulate")
-        if own is not None:              # every kind's simulate takes a record or its path
-            @functools.wraps(own)
+        sim = cls.__dict__.get("simulate")
+        if sim is not None:              # every kind's simulate takes a record or its path
+            @functools.wraps(sim)
             def simulate(self, record, *args, **kwargs):
-                return own(self, one_record(record, "simulate"), *args, **kwargs)
+                return sim(self, one_record(record, "simulate"), *args, **kwargs)
             cls.simulate = simulate
+        val = cls.__dict__.get("validate")
+        if val is not None:              # and its validate scores the fit's own window
+            @functools.wraps(val)
+            def validate(self, *records, window=None, **kwargs):
+                own = fit_window(self) if window is None else None
+                out = val(self, *records, window=own or window or (None, None), **kwargs)
+                if own:
+                    out.notes.append("window: the fit's own, t = " + " … ".join(
+                        word if v is None else f"{v:g} s" for v, word in zip(own, (
+                            "start", "end"))) + " (as fit --validate scores a record by "
+                        "default; --t-start/--t-end to choose another)")
+                return out
+            cls.validate = validate
 
     # ------------------------------------------------------------------ the file
     @classmethod
@@ -289,6 +302,21 @@ class StoredModel:
         if all(record.has(o) for o in self.outputs):
             return self.x0_mode(None)
         return "zero"
+
+
+def fit_window(stored: "StoredModel") -> tuple[float | None, float | None] | None:
+    """The window a model fit's file was fitted on (its --t-start/--t-end), which ``fit
+    --validate`` scores a validation record over by default: a stored model's ``validate``
+    (``heli-id validate``, ``api.validate``, ``api.load(F).validate``) does the same, so that
+    they list the same records. None for a rig's file or a fit of whole records."""
+    if stored.kind == "rig":
+        return None
+    opts = (last_fit(stored.params, (stored.kind,)) or {}).get("options") or {}
+    win = tuple(opts.get(k) for k in ("t_start", "t_end"))
+    if all(v is None for v in win) or not all(v is None or isinstance(v, (int, float))
+                                              for v in win):
+        return None
+    return win
 
 
 def estimation_fit(params: ParameterSet, kinds: Sequence[str]):

@@ -25,29 +25,5 @@ def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=No
     records = [r for d in data for r in load_records(d, columns=columns, var=var)]
     extra = {"setup": setup, "typical": typical, "typical_hint": typical_hint} \
         if stored.kind == "rig" else {}
-    own = t_start is None and t_end is None and fit_window(stored)
-    if own:
-        t_start, t_end = own
-    out = stored.validate(records, window=(t_start, t_end), x0=x0, command=command, **extra)
-    if own:
-        out.notes.append("window: the fit's own, t = " + " … ".join(
-            word if v is None else f"{v:g} s" for v, word in zip(own, ("start", "end")))
-            + " (as fit --validate scores a "
-            "record by default; --t-start/--t-end to choose another)")
-    return out
-
-
-def fit_window(stored) -> tuple[float | None, float | None] | None:
-    """The window a model fit's file was fitted on (its --t-start/--t-end), which ``fit
-    --validate`` scores a validation record over by default: ``validate`` does the same, so
-    that the two list the same records. None for a rig's file or a fit of whole records."""
-    from heli_id.kinds.base import last_fit
-
-    if stored.kind == "rig":
-        return None
-    opts = (last_fit(stored.params, (stored.kind,)) or {}).get("options") or {}
-    win = tuple(opts.get(k) for k in ("t_start", "t_end"))
-    if all(v is None for v in win) or not all(v is None or isinstance(v, (int, float))
-                                              for v in win):
-        return None
-    return win
+    window = None if t_start is None and t_end is None else (t_start, t_end)
+    return stored.validate(records, window=window, x0=x0, command=command, **extra)
