@@ -172,6 +172,26 @@ def test_convert_refuses_a_resampling_far_finer_than_the_logs(runner, tmp_path):
     assert "1001 samples" in res.output
 
 
+@pytest.mark.parametrize("ts", ["inf", "nan", "0", "-0.01", "-inf", "1e308"])
+def test_convert_names_a_resample_that_is_no_sample_time(runner, tmp_path, ts):
+    """Not 'the logs share no stretch of time' (they share 1 s): the option and a valid value."""
+    from heli_id import api
+
+    t = np.arange(101) * 0.01
+    a = write(tmp_path / "a.csv", "t,u1\n" + "\n".join(f"{x:.2f},{np.sin(x):.6f}" for x in t))
+    b = write(tmp_path / "b.csv", "t,y_elev\n" + "\n".join(f"{x:.2f},{np.cos(x):.6f}"
+                                                          for x in t))
+    out = tmp_path / "x.csv"
+    err = refused(runner.invoke(cli, ["convert", a, b, f"--resample={ts}", "-o", str(out)]),
+                  f"--resample {float(ts):g}", "finite sample time in seconds, > 0",
+                  written=[out])
+    assert "share no stretch" not in err, err
+    with pytest.raises(InputError, match="finite sample time in seconds"):
+        api.convert([a, b], resample=float(ts))
+    with pytest.raises(InputError, match="--resample 'x': not a number"):
+        api.convert([a, b], resample="x")
+
+
 # ---------------------------------------------------------------- 7. small option checks
 def _fit(runner, tmp_path, *args):
     out = tmp_path / "o.toml"

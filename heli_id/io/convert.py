@@ -70,12 +70,21 @@ MAX_UPSAMPLING = 10
 
 
 def _resampled(recs: list[Record], ts: float) -> tuple[np.ndarray, list[dict]]:
-    if not ts > 0:
-        raise InputError(f"--resample {ts}: give a sample time in seconds (> 0)")
+    try:
+        ts = float(ts)
+    except (TypeError, ValueError):
+        raise InputError(f"--resample {ts!r}: not a number; give a finite sample time in "
+                         "seconds, > 0 (e.g. --resample 0.01)") from None
+    if not (np.isfinite(ts) and ts > 0):
+        raise InputError(f"--resample {ts:g}: not a sample time; give a finite sample time "
+                         "in seconds, > 0 (e.g. --resample 0.01)")
     lo = max(float(r.signal("t")[0]) for r in recs)
     hi = min(float(r.signal("t")[-1]) for r in recs)
-    if hi - lo < ts:
+    if hi <= lo:
         raise InputError("the logs share no stretch of time to resample onto")
+    if hi - lo < ts:
+        raise InputError(f"--resample {ts:g} s is longer than the {hi - lo:g} s the logs share: "
+                         f"give a finite sample time in seconds, > 0 and at most {hi - lo:g} s")
     n = np.floor((hi - lo) / ts + 1e-9) + 1
     most = max(r.signal("t").size for r in recs)
     if n > MAX_UPSAMPLING * most:
