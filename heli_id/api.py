@@ -260,8 +260,8 @@ def validate(params: PathLike, data: Paths, *more: PathLike,
              controller: PathLike | None = None, linear: bool = False,
              model: str | None = None, x0: str | None = None, t_start: float | None = None,
              t_end: float | None = None, compare: Sequence[PathLike] = (),
-             resample: bool = False, setup: str = "auto", columns: str | None = None,
-             var: str | None = None, typical: bool = False, command: str | None = None,
+             resample: bool = False, setup: str | None = None, columns: str | None = None,
+             var: str | None = None, typical: bool | None = None, command: str | None = None,
              typical_hint: str = "pass typical=True") -> Validation:
     """Compare a model with records it was not fitted to (``heli-id validate``), the same
     numbers as the command.
@@ -283,7 +283,9 @@ def validate(params: PathLike, data: Paths, *more: PathLike,
     x0 : str, optional
         Open loop: the initial-state rule (estimate, fit, zero, data; default: the fit's own).
     t_start, t_end : float, optional
-        The window [s]. ``setup``, ``typical``, ``columns``, ``var``: as on the command line.
+        The window [s]. ``setup``, ``typical``, ``columns``, ``var``: as on the command line
+        (setup and typical are the CE150 model's: refused for another kind's file when given,
+        whatever the value; setup left out: auto, and refused with ``controller``).
 
     Returns
     -------
@@ -308,9 +310,12 @@ def validate(params: PathLike, data: Paths, *more: PathLike,
         raise TypeError("controller compares one log in the loop: give one record")
     params = os.fspath(params)
     if controller:
+        from heli_id.workflows.simulate import given_options, refuse_in_loop
+
+        refuse_in_loop(given_options(setup=setup))
         out = validation.validate_closed_loop(params, logs[0], os.fspath(controller),
                                               linear=linear, compare=_paths(compare),
-                                              resample=resample, typical=typical,
+                                              resample=resample, typical=bool(typical),
                                               command=command or "", columns=columns, var=var,
                                               model=model, window=(t_start, t_end))
     else:
@@ -322,10 +327,11 @@ def validate(params: PathLike, data: Paths, *more: PathLike,
 
 
 def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = None,
-             model: str | None = None, resample: bool = False, setup: str = "standard",
-             noise: bool = False, seed: int = 0, from_equilibrium: bool = False,
-             columns: str | None = None, var: str | None = None,
-             typical: bool = False, typical_hint: str = "pass typical=True") -> Simulation:
+             model: str | None = None, resample: bool = False, setup: str | None = None,
+             noise: bool | None = None, seed: int | None = None,
+             from_equilibrium: bool | None = None, columns: str | None = None,
+             var: str | None = None, typical: bool | None = None,
+             typical_hint: str = "pass typical=True") -> Simulation:
     """Simulate an identified model (``heli-id simulate``).
 
     Parameters
@@ -337,8 +343,10 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
         Inputs (t, u1[, u2]; a model's own inputs), or with ``controller`` the references of
         the closed loop.
     controller, model, resample, setup, noise, seed, from_equilibrium, columns, var, typical
-        As the command line's options (setup, noise, seed, from_equilibrium and typical are
-        the CE150 model's: refused for another kind's file).
+        As the command line's options. setup, noise, seed, from_equilibrium and typical are
+        the CE150 model's: refused for another kind's file when given, whatever the value
+        (left out: standard, no noise, seed 0, from rest); setup, noise, seed and
+        from_equilibrium are open loop's, refused with ``controller``.
 
     Returns
     -------
@@ -359,28 +367,35 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
     sources = (rig, inputs) + tuple(os.fspath(p) for p in (controller,) if p) + \
         ((model,) if model and os.path.isfile(model) else ())
     kind = kinds.kind_of(read_params(rig), model)
-    if controller:
-        from heli_id.workflows.simulate import closed_loop_file
+    from heli_id.workflows.simulate import given_options
 
-        out, units = closed_loop_file(rig, inputs, os.fspath(controller), typical=typical,
+    open_loop = given_options(setup=setup, noise=noise, seed=seed,
+                              from_equilibrium=from_equilibrium)
+    if controller:
+        from heli_id.workflows.simulate import closed_loop_file, refuse_in_loop
+
+        refuse_in_loop(open_loop)
+        out, units = closed_loop_file(rig, inputs, os.fspath(controller), typical=bool(typical),
                                       resample=resample, columns=columns, var=var, model=model)
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
     elif kind == "rig" and read_params(rig).rig_kind != "quanser":   # the CE150's options
         from heli_id.models import rig as rigmodel
 
-        m = rigmodel.load_rig(rig, setup, typical, typical_hint)
-        out = rigmodel.simulate_file(m, inputs, noise=noise, seed=seed,
-                                     from_equilibrium=from_equilibrium, columns=columns, var=var)
+        setup = setup or "standard"
+        m = rigmodel.load_rig(rig, setup, bool(typical), typical_hint)
+        out = rigmodel.simulate_file(m, inputs, noise=bool(noise), seed=seed or 0,
+                                     from_equilibrium=bool(from_equilibrium), columns=columns,
+                                     var=var)
         units = rigmodel.simulated_units()
-        meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup, "noise": noise}
+        meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup,
+                "noise": bool(noise)}
     else:
         from heli_id.workflows.simulate import stored_open_loop
 
-        given = {"--setup": setup != "standard", "--noise": noise, "--seed": seed != 0,
-                 "--from-equilibrium": from_equilibrium, "--typical": typical}
         out, units = stored_open_loop(rig, inputs, model=model, columns=columns, var=var,
-                                      rig_options=given)
+                                      rig_options={**open_loop,
+                                                   **given_options(typical=typical)})
         meta = {"source": f"heli-id simulate {rig} {inputs}"
                 + (f" --model {model}" if model else "")}
     return Simulation(out, meta, sources, units)

@@ -157,3 +157,42 @@ def test_simulate_a_closed_loop_on_references(rig, runner, tmp_path):
     assert {"t", "w_elev", "u1", "u2", "y_elev", "y_azim"} <= set(r.columns)
     y = r.signal("y_elev")
     assert abs(y[-1] - w_e[-1]) < abs(y[500] - w_e[-1])      # it moves toward the reference
+
+
+@pytest.mark.parametrize("extra,why", [
+    (["--setup", "standard"], "configuration follows the controller's loops"),
+    (["--noise"], "without the sensor model"), (["--seed", "3"], "--seed seeds --noise"),
+    (["--from-equilibrium"], "starts the model settled"),
+    (["--noise", "--seed", "0"], "--noise, --seed: for an open-loop simulation")])
+def test_simulate_refuses_the_open_loop_options_with_a_controller(rig, runner, tmp_path, extra,
+                                                                  why):
+    """They were taken and ignored (exit 0: no noise in the loop, the setup the loops')."""
+    from heli_id import api
+
+    f = rig["files"]
+    out = tmp_path / "loop.csv"
+    res = runner.invoke(cli, ["simulate", f["truth.toml"], f["closed_loop_pid.csv"],
+                              "--controller", f["pid.toml"], "-o", str(out), *extra])
+    assert res.exit_code == 1 and not out.exists(), (res.output, res.stderr)
+    line = res.stderr.strip()
+    assert len(line.splitlines()) == 1 and "not with --controller" in line and why in line
+    assert extra[0] in line and "Traceback" not in line
+    with pytest.raises(InputError, match="--setup: for an open-loop simulation"):
+        api.simulate(f["truth.toml"], f["closed_loop_pid.csv"], controller=f["pid.toml"],
+                     setup="standard")
+    with pytest.raises(InputError, match="--setup: for an open-loop simulation"):
+        api.validate(f["truth.toml"], f["closed_loop_pid.csv"], controller=f["pid.toml"],
+                     setup="auto")
+
+
+def test_typical_with_a_model_file_in_the_loop_is_refused(rig, runner, tmp_path):
+    """--typical fills the CE150 model's parameters: with --model it was taken and ignored."""
+    f = rig["files"]
+    out = tmp_path / "loop.csv"
+    for cmd in (["simulate", f["truth.toml"], f["closed_loop_pid.csv"], "-o", str(out)],
+                ["validate", f["truth.toml"], f["closed_loop_pid.csv"], "--no-report"]):
+        res = runner.invoke(cli, [*cmd, "--controller", f["pid.toml"], "--model", "ce150",
+                                  "--typical"])
+        assert res.exit_code == 1 and not out.exists(), (res.output, res.stderr)
+        assert "--typical fills the CE150 model's missing parameters: not with --model" \
+            in res.stderr.strip() and len(res.stderr.strip().splitlines()) == 1

@@ -8,6 +8,7 @@ name with the unit in every CSV header, infinite standard errors TOML floats eve
 from __future__ import annotations
 
 import math
+import os
 import re
 import tomllib
 
@@ -201,6 +202,30 @@ def test_rig_options_are_refused_for_a_model_kind_file(files, runner, tmp_path, 
     assert not (tmp_path / "s.csv").exists()
     with pytest.raises(InputError, match="for rig files"):
         api.simulate(files["ss"], files["val"], noise=True)
+
+
+@pytest.mark.parametrize("extra", [["--setup", "standard"], ["--seed", "0"]])
+def test_rig_options_at_their_default_values_are_refused_too(files, runner, tmp_path, extra):
+    """Typed is given: ``--setup standard`` on a tf file is ignored as ``--setup banked`` is."""
+    out = tmp_path / "s.csv"
+    for path in (files["tf"], files["hw"]):
+        line = _one_error_line(runner.invoke(cli, ["simulate", path, files["val"], "-o",
+                                                   str(out), *extra]))
+        assert f"{extra[0]} is for rig files" in line and os.path.basename(path) in line
+        assert not out.exists()
+    key = extra[0][2:]
+    with pytest.raises(InputError, match=f"--{key} is for rig files"):
+        api.simulate(files["ss"], files["val"],
+                     **{key: extra[1] if key == "setup" else int(extra[1])})
+    with pytest.raises(InputError, match="--noise is for rig files"):
+        api.simulate(files["arx"], files["val"], noise=False)
+    line = _one_error_line(runner.invoke(cli, ["validate", files["tf"], files["val"], "--setup",
+                                               "auto"]))
+    assert "--setup is for rig files" in line
+    with pytest.raises(InputError, match="--setup, --typical are for rig files"):
+        api.validate(files["tf"], files["val"], setup="auto", typical=False)
+    assert runner.invoke(cli, ["simulate", files["tf"], files["val"], "-o", str(out)]
+                         ).exit_code == 0
 
 
 def test_validate_refuses_setup_and_typical_for_a_model_kind_file(files, runner):

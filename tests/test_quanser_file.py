@@ -154,7 +154,8 @@ def test_the_ce150s_options_are_refused_for_a_quanser_file(runner, tmp_path):
     data = Path(__file__).resolve().parent.parent / "datasets" / "quanser-a"
     truth, flight = data / "truth.toml", data / "flight.csv"
     for extra in (["--noise"], ["--seed", "3"], ["--setup", "azimuth-fixed"],
-                  ["--from-equilibrium"], ["--typical"]):
+                  ["--from-equilibrium"], ["--typical"],
+                  ["--setup", "standard"], ["--seed", "0"]):     # typed at their defaults too
         out = tmp_path / "q.csv"
         res = runner.invoke(cli, ["simulate", str(truth), str(flight), "-o", str(out), *extra])
         assert res.exit_code == 1 and not out.exists(), (extra, res.output)

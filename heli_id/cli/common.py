@@ -95,3 +95,14 @@ def parse_init(values) -> dict[str, float]:
             raise HeliIdError(f"--init {k}={v!r}: the starting value must be a number")
         out[k] = float(v)
     return out
+
+
+def typed_options(**values) -> dict:
+    """The current command's ``values`` (keyed by parameter name), None for each the user left
+    at its default: an option typed on the command line counts as given whatever its value
+    (``--setup standard`` on a file it does not apply to is refused as ``--setup banked`` is)."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context()
+    unset = (ParameterSource.DEFAULT, ParameterSource.DEFAULT_MAP, None)
+    return {k: None if ctx.get_parameter_source(k) in unset else v for k, v in values.items()}

@@ -7,7 +7,8 @@ import json
 
 import click
 
-from heli_id.cli.common import TYPICAL_HINT, command_line, handle_errors, note_typical
+from heli_id.cli.common import TYPICAL_HINT, command_line, handle_errors, note_typical, \
+    typed_options
 
 
 def data_options(fn):
@@ -60,9 +61,10 @@ def simulate(rig, inputs, output, controller, model, resample, setup, noise, see
 
     check_outputs([("-o", output)], [rig, inputs] + [p for p in (controller, model) if p],
                   {"-o": (".csv",)})
+    given = typed_options(setup=setup, noise=noise, seed=seed,
+                          from_equilibrium=from_equilibrium, typical=typical)
     out = api.simulate(rig, inputs, controller=controller, model=model, resample=resample,
-                       setup=setup, noise=noise, seed=seed, from_equilibrium=from_equilibrium,
-                       columns=columns, var=var, typical=typical, typical_hint=TYPICAL_HINT)
+                       columns=columns, var=var, typical_hint=TYPICAL_HINT, **given)
     if typical and not controller and not model:
         from heli_id.models.rig import load_rig
 
@@ -128,8 +130,8 @@ def validate(rig, data, controller, linear, model, x0, t_start, t_end, compare, 
     with drawer(report) as draw:     # matplotlib loads while the model runs
         out = api.validate(rig, list(data), controller=controller, linear=linear, model=model,
                            x0=x0, t_start=t_start, t_end=t_end, compare=compare,
-                           resample=resample, setup=setup, columns=columns, var=var,
-                           typical=typical, command=command_line(),
+                           resample=resample, columns=columns, var=var,
+                           **typed_options(setup=setup, typical=typical), command=command_line(),
                            typical_hint=TYPICAL_HINT).validation
         if report:
             draw.write_report(out.document(), report)

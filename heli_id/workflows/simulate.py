@@ -69,6 +69,28 @@ def refuse_rig_options(path: str, stored, given: Mapping[str, bool]) -> None:
                          f"rig files (the CE150's model), not {stored.what}{what}")
 
 
+#: why each open-loop option of the CE150 model means nothing in the loop with a controller
+IN_LOOP = {"--setup": "the CE150's configuration follows the controller's loops",
+           "--noise": "the loop runs the model without the sensor model",
+           "--seed": "--seed seeds --noise",
+           "--from-equilibrium": "the loop starts the model settled at its first input"}
+
+
+def given_options(**values) -> dict[str, bool]:
+    """``--option`` -> whether the keyword was given (not None, whatever its value)."""
+    return {"--" + k.replace("_", "-"): v is not None for k, v in values.items()}
+
+
+def refuse_in_loop(given: Mapping[str, bool]) -> None:
+    """The CE150 model's open-loop options (``--setup``, ``--noise``, ``--seed``,
+    ``--from-equilibrium``) given with ``--controller``, which would ignore them: refused in
+    one line saying why."""
+    named = [k for k, on in given.items() if on]
+    if named:
+        raise InputError(f"{', '.join(named)}: for an open-loop simulation, not with "
+                         f"--controller ({'; '.join(IN_LOOP[k] for k in named)})")
+
+
 def units_of(columns, rec, known: Mapping[str, str] | None = None) -> dict[str, str]:
     """Each simulated column's unit: ``known`` (a model file's states), else the record's or
     the interface's for its name ('1' when neither says); ``t`` in s."""

@@ -54,6 +54,9 @@ def loop_plants(rig_path, loops, t, sig, linear: bool, compare, typical, model_s
         if linear:
             raise InputError("--linear linearises the CE150 model: not with --model (compare a "
                              "fit tf model with --compare instead)")
+        if typical:
+            raise InputError("--typical fills the CE150 model's missing parameters: not with "
+                             "--model (the model file takes the file's values)")
         gb = GreyBoxModel.from_params(rig_path, model=model_spec)
         plants, setup, filled = [(f"model {model_spec}", ModelFilePlant(gb.model, gb.values,
                                                                         dt))], None, []

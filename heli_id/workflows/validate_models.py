@@ -14,16 +14,19 @@ from heli_id.kinds.base import Validation
 
 
 def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=None,
-                  model=None, columns=None, var=None, command: str = "", setup: str = "auto",
-                  typical: bool = False, typical_hint: str = "pass typical=True") -> Validation:
+                  model=None, columns=None, var=None, command: str = "",
+                  setup: str | None = None, typical: bool | None = None,
+                  typical_hint: str = "pass typical=True") -> Validation:
     """``heli-id validate PARAMS.toml LOG...``: one :class:`heli_id.kinds.base.Validation`
-    whose ``diagnostics.validation`` lists one record per log (per run of a log)."""
-    from heli_id.workflows.simulate import refuse_rig_options
+    whose ``diagnostics.validation`` lists one record per log (per run of a log). ``setup``
+    and ``typical`` (the CE150 model's; None: not given, auto and none) are refused for
+    another kind's file whatever their value."""
+    from heli_id.workflows.simulate import given_options, refuse_rig_options
 
     stored = load(path, model=model)
-    refuse_rig_options(path, stored, {"--setup": setup != "auto", "--typical": typical})
+    refuse_rig_options(path, stored, given_options(setup=setup, typical=typical))
     records = [r for d in data for r in load_records(d, columns=columns, var=var)]
-    extra = {"setup": setup, "typical": typical, "typical_hint": typical_hint} \
+    extra = {"setup": setup or "auto", "typical": bool(typical), "typical_hint": typical_hint} \
         if stored.kind == "rig" else {}
     own = t_start is None and t_end is None and fit_window(stored)
     if own:
