@@ -160,3 +160,34 @@ def test_the_ce150s_options_are_refused_for_a_quanser_file(runner, tmp_path):
         res = runner.invoke(cli, ["simulate", str(truth), str(flight), "-o", str(out), *extra])
         assert res.exit_code == 1 and not out.exists(), (extra, res.output)
         assert f"{extra[0]} is for rig files (the CE150's model), not the Quanser" in res.stderr
+
+
+def test_model_quanser_on_the_chains_file_is_the_file_itself(quanser_rig, merged, runner,
+                                                             tmp_path):
+    """--model quanser asked the rig's file for the grey-box model's own ratios (K_g, K_l,
+    d_p, …) by name and refused: the file is a model of the Quanser already, with its values."""
+    from heli_id.cli import cli
+    from heli_id.kinds.rig.quanser import QuanserFile
+
+    assert isinstance(api.load(merged, model="quanser"), QuanserFile)
+    log = quanser_rig["files"]["elev_37.csv"]
+    plain = api.validate(merged, log, t_start=1.4)
+    named = api.validate(merged, log, t_start=1.4, model="quanser")
+    assert [r.to_json() for r in named.records] == [r.to_json() for r in plain.records]
+    assert named.records[0].fit_percent["elev"] > 75            # the model, not a refusal
+    res = runner.invoke(cli, ["validate", merged, log, "--t-start", "1.4", "--model", "quanser",
+                              "--no-report"])
+    assert res.exit_code == 0, res.output + res.stderr
+    assert "note: --model quanser: the file's own model (the Quanser 3-DOF model)" in res.output
+    hover = quanser_rig["files"]["hover.csv"]
+    sims = {}
+    for extra in ([], ["--model", "quanser"]):
+        out = tmp_path / f"sim{len(extra)}.csv"
+        res = runner.invoke(cli, ["simulate", merged, hover, "-o", str(out), *extra])
+        assert res.exit_code == 0, res.output + res.stderr
+        sims[len(extra)] = load_records(str(out))[0]
+    for k in ("pitch", "elev", "travel"):
+        assert np.array_equal(sims[0].signal(k), sims[2].signal(k))
+    # another bundled model of the rig keeps asking for its own parameters
+    with pytest.raises(Exception, match="lacks the parameters"):
+        api.validate(merged, log, model="quanser-laas")

@@ -79,4 +79,19 @@ def load(source, *, model: str | None = None):
     from heli_id.kinds.base import as_params
 
     params, _ = as_params(source if not isinstance(source, os.PathLike) else os.fspath(source))
+    if model and is_rigs_own_model(params, model):
+        model = None                    # the file's own model, with the file's values
     return model_class(kind_of(params, model)).from_params(params, model=model)
+
+
+def is_rigs_own_model(params, model: str) -> bool:
+    """Whether ``model`` names the bundled model a Quanser rig's file is a model of itself
+    (``quanser``: the same dynamics in the ratios K1, K_g, K2, K_l, d_* a log identifies, which
+    the file's physical values give): ``--model quanser`` on that file is then the file as it
+    stands, as without ``--model`` (:class:`heli_id.kinds.rig.quanser.QuanserFile`), not the
+    grey-box model asking for its ratios by name."""
+    from heli_id.models.modelfile import bundled_path, resolve
+
+    if params.model_kind is not None or params.rig_kind != "quanser" or kind_of(params) != "rig":
+        return False
+    return os.path.samefile(resolve(model), bundled_path("quanser"))

@@ -32,6 +32,9 @@ def validate_file(path: str, data: list[str], *, t_start=None, t_end=None, x0=No
     if own:
         t_start, t_end = own
     out = stored.validate(records, window=(t_start, t_end), x0=x0, command=command, **extra)
+    if model and stored.kind == "rig":
+        out.notes.append(f"--model {model}: the file's own model ({stored.what}), with the "
+                         "file's values")
     if own:
         out.notes.append("window: the fit's own, t = " + " … ".join(
             "—" if v is None else f"{v:g} s" for v in own) + " (as fit --validate scores a "
