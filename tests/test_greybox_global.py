@@ -29,13 +29,16 @@ from test_greybox_model import MODEL, simulate_truth
 from test_validation_fits import TANK, TANK_TRUTH, TANK_X0, tank_record
 
 FAR = {"k1": 0.03, "k2": 0.03, "k3": 0.03}
+#: the tanks' model file starting every k at 0.03 (its own start, not an --init beside it)
+FAR_TANK = TANK.replace('"value": 0.1, "lower"', '"value": 0.03, "lower"')
 
 
 @pytest.fixture(scope="module")
 def tanks(tmp_path_factory):
     d = tmp_path_factory.mktemp("tanks_global")
     write_csv(d / "est.csv", tank_record(1))
-    return {"model": write(d / "tanks.py", TANK), "est": os.fspath(d / "est.csv"), "dir": d}
+    return {"model": write(d / "tanks.py", TANK), "est": os.fspath(d / "est.csv"), "dir": d,
+            "far": write(d / "tanks_far.py", FAR_TANK)}
 
 
 def _fit(tanks, init=None, **options):
@@ -44,12 +47,14 @@ def _fit(tanks, init=None, **options):
 
 
 def test_far_starts_reach_the_optimum_of_a_good_start(tanks):
-    """From 0.03 for every k the start alone stops at a second optimum (a higher cost); the
-    global search reaches the good start's optimum (the same parameters to a small fraction
-    of their errors), the truth within four standard errors and 3 %, and lists the optima."""
+    """From 0.03 for every k (the model file's start) the start alone stops at a second
+    optimum (a higher cost); the global search reaches the good start's optimum (the same
+    parameters to a small fraction of their errors), the truth within four standard errors
+    and 3 %, and lists the optima."""
+    assert FAR_TANK.count('"value": 0.03') == 3
     good = _fit(tanks)
-    far = _fit(tanks, init=FAR)
-    alone = _fit(tanks, init=FAR, starts=0)
+    far = _fit(tanks, model=tanks["far"])
+    alone = _fit(tanks, model=tanks["far"], starts=0)
     assert alone.diagnostics["ssr"] > good.diagnostics["ssr"] * 1.02     # a worse optimum
     assert far.diagnostics["ssr"] == pytest.approx(good.diagnostics["ssr"], rel=1e-6)
     for k, v in TANK_TRUTH.items():
@@ -63,9 +68,41 @@ def test_far_starts_reach_the_optimum_of_a_good_start(tanks):
     assert any("global search: distinct optima" in n for n in far.notes)
 
 
+def test_a_far_init_is_one_start_beside_the_models_own(tanks, runner, tmp_path):
+    """--init k=1000 for every k (twenty thousand times the truth) replaced the model's start
+    and the fit diverged; it is one start beside the model's own, each searched, and the
+    better kept: the truth within four standard errors and 3 %, the notes saying which won.
+    A better --init wins over a poor own start (the far model file, its search off)."""
+    init = {"k1": 1e3, "k2": 1e3, "k3": 1e3}
+    r = _fit(tanks, init=init)
+    for k, v in TANK_TRUTH.items():
+        p = r.parameters[k]
+        assert within(p.value, v, p.stderr, k=4, rel=0.03), (k, p.value, p.stderr)
+    assert r.diagnostics["starts"]["kept"] == "own" and r.diagnostics["starts"]["init"] == init
+    costs = r.diagnostics["starts"]["cost"]
+    assert costs["init"] is None or costs["init"] > costs["own"]
+    assert any(n.startswith("starts: --init's (k1 = 1000, k2 = 1000, k3 = 1000) beside the "
+                            "model's own (k1 = 0.1, k2 = 0.1, k3 = 0.1), each searched: the "
+                            "model's own kept") for n in r.notes), r.notes
+    poor = _fit(tanks, model=tanks["far"], starts=0)
+    good = _fit(tanks, model=tanks["far"], starts=0, init=dict(TANK_TRUTH))
+    assert good.diagnostics["starts"]["kept"] == "init"
+    assert good.diagnostics["ssr"] < poor.diagnostics["ssr"] / 1.02
+    for k, v in TANK_TRUTH.items():
+        p = good.parameters[k]
+        assert within(p.value, v, p.stderr, k=4, rel=0.03), (k, p.value, p.stderr)
+    assert any("each searched: --init's kept" in n for n in good.notes), good.notes
+    assert "starts" not in _fit(tanks, init={"k4": 0.04}).diagnostics   # a held one: its value
+    out = tmp_path / "p.toml"
+    res = runner.invoke(cli, ["fit", "greybox", tanks["est"], "--model", tanks["model"],
+                              *[a for k, v in init.items() for a in ("--init", f"{k}={v:g}")],
+                              "-o", str(out), "--no-report"])
+    assert res.exit_code == 0 and out.exists(), (res.output, res.stderr)
+
+
 def test_the_search_is_deterministic(tanks):
-    a = _fit(tanks, init=FAR, starts=3)
-    b = _fit(tanks, init=FAR, starts=3)
+    a = _fit(tanks, model=tanks["far"], starts=3)
+    b = _fit(tanks, model=tanks["far"], starts=3)
     assert a.diagnostics["optima"] == b.diagnostics["optima"]
 
 

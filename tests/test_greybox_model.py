@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -99,10 +100,16 @@ def test_truth_recovered_from_a_poor_start(files, weights):
 
 
 def test_a_far_start_is_lifted_to_multiple_shooting(files):
-    """Gains of the wrong sign and a pendulum ten times too slow: single shooting from there
-    is lost; auto lifts it (nodes from the data) and reaches the truth."""
-    out = run_experiment("greybox", [files["est"]], options={"model": files["model"]},
-                         init={"a": 0.4, "b": 3.0, "c": -4.0, "T": 2.0}).result
+    """Gains of the wrong sign and a pendulum ten times too slow (the model file's start: an
+    --init is a start beside the file's own): single shooting from there is lost; auto lifts
+    it (nodes from the data) and reaches the truth."""
+    far = MODEL
+    for k, v in {"a": 0.4, "b": 3.0, "c": -4.0, "T": 2.0}.items():
+        old = next(ln for ln in MODEL.splitlines() if ln.startswith(f'    "{k}": '))
+        far = far.replace(old, re.sub(r'"value": [^,]+', f'"value": {v}', old))
+    assert far.count('"value"') == 4 and '"c": {"value": -4.0' in far
+    out = run_experiment("greybox", [files["est"]],
+                         options={"model": write(files["dir"] / "far.py", far)}).result
     assert out.diagnostics["shooting"] == "multiple" and out.diagnostics["lifted_because"]
     for k, v in TRUTH.items():
         p = out.parameters[k]

@@ -31,8 +31,11 @@ lifts the problem to multiple shooting by itself when single shooting fails or d
 
 Initial states (--x0): zero starts every record from rest (nlgreyest's default); estimate
 estimates them all (started from the measured outputs); data holds the states measured as
-outputs at their first values and estimates the rest. --fix NAME holds a parameter at its
-value; --params files give values (and standard errors, propagated into the fitted ones when
+outputs at their first values and estimates the rest. --init NAME=VALUE of a fitted
+parameter is a start fitted beside the model's own (the model file's values, --params'),
+each with its own search, the better kept and said in the notes
+(:mod:`heli_id.kinds.greybox.starts`); of a held parameter, its value. --fix NAME holds a
+parameter at its value; --params files give values (and standard errors, propagated into the fitted ones when
 held fixed). --validate FILE simulates the fitted model on another record (its initial states
 treated as in the fit, by ``validate``'s rule) and reports the fit % per output there.
 
@@ -68,6 +71,7 @@ from heli_id.experiments.base import (Experiment, ExperimentResult, Option, Para
                                       fit_diagnostics, names)
 from heli_id.kinds.validating import (check_validation, record_figure, validate_options,
                                       validation_inputs, x0_mode)
+from heli_id.kinds.greybox.starts import Run, attempt, best_run
 from heli_id.kinds.greybox.validation import (check_horizon_x0, horizon_pieces, joined,
                                               percent_kind, validate_greybox_record)
 from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, residual_weights,
@@ -225,7 +229,10 @@ class GreyBox(Experiment):
         return tuple(states) + tuple(f"x0.{s}" for s in states)
 
     def _start(self, model, upstream, options, init):
-        """Start values (model file, then --params, then --init) and the fitted names."""
+        """The starts and the fitted names: the model's own start ("own": the model file's
+        values, then --params'), and with --init of a fitted parameter --init's beside it
+        ("init": the own start with those values), each searched; --init of a held
+        parameter is its value in both."""
         fix = set(names(options["fix"]))
         unknown = sorted(fix - set(model.parameters) - set(self.init_names(options)))
         if unknown:
@@ -234,15 +241,18 @@ class GreyBox(Experiment):
                              f"{', '.join(model.states)})")
         values = {k: (upstream.value(k) if k in upstream else d.value)
                   for k, d in model.parameters.items()}
-        values.update({k: v for k, v in init.items() if k in values})
-        for k, d in model.parameters.items():
-            if not d.lower <= values[k] <= d.upper:
-                raise InputError(f"greybox: the start {k} = {values[k]:g} lies outside its "
-                                 f"bounds [{d.lower:g}, {d.upper:g}] in {model.path}")
         fit = [k for k, d in model.parameters.items() if not d.fixed and k not in fix]
+        values.update({k: v for k, v in init.items() if k in values and k not in fit})
+        moved = {k: float(v) for k, v in init.items() if k in fit and v != values[k]}
+        starts = {"own": values, **({"init": {**values, **moved}} if moved else {})}
+        for start in starts.values():
+            for k, d in model.parameters.items():
+                if not d.lower <= start[k] <= d.upper:
+                    raise InputError(f"greybox: the start {k} = {start[k]:g} lies outside its "
+                                     f"bounds [{d.lower:g}, {d.upper:g}] in {model.path}")
         if not fit:
             raise InputError("greybox: every parameter is fixed: nothing to fit")
-        return values, fit
+        return starts, fit
 
     def _solve(self, model, preps, values, fit, upstream, options):
         """The fit; with --weights noise refitted (from the solution) with the outputs'
@@ -267,21 +277,31 @@ class GreyBox(Experiment):
                         optima=g.optima)      # the search ran on the first pass
         return prob, g, w
 
-    def _fit(self, records, upstream, options, init):
+    def _fit_from(self, model, records, values, fit, upstream, options, init) -> Run:
+        """The fit from one start (its records prepared at its values)."""
         from heli_id.models.modelfile import prepare
 
-        model = self._model(options)
-        values, fit = self._start(model, upstream, options, init)
         whole = preps = with_state_starts(
             model, prepare(model, records, options["x0"],
                            p=[values[k] for k in model.parameters]), options, init)
+        counts = None
+        if options["horizon"] is not None:
+            preps, counts = horizon_pieces(model, whole, values, options["horizon"])
+        return Run(whole, preps, counts, *self._solve(model, preps, values, fit, upstream,
+                                                      options))
+
+    def _fit(self, records, upstream, options, init):
+        model = self._model(options)
+        starts, fit = self._start(model, upstream, options, init)
         horizon = options["horizon"]
-        if horizon is not None:
-            if options["x0"] != "estimate":
-                raise InputError(f"greybox: --x0 {options['x0']} and --horizon: with a horizon "
-                                 "every piece starts from its own estimated state")
-            preps, counts = horizon_pieces(model, whole, values, horizon)
-        prob, g, w = self._solve(model, preps, values, fit, upstream, options)
+        if horizon is not None and options["x0"] != "estimate":
+            raise InputError(f"greybox: --x0 {options['x0']} and --horizon: with a horizon "
+                             "every piece starts from its own estimated state")
+        runs = {k: attempt(lambda v=v: self._fit_from(model, records, v, fit, upstream,
+                                                      options, init), len(starts) == 1)
+                for k, v in starts.items()}
+        (whole, preps, counts, prob, g, w), start_notes, compared = best_run(
+            runs, starts, fit, options["weights"])
         res = g.result
         if not np.isfinite(res.ssr):
             raise FitError("greybox: the fit diverged; try --x0 zero, --shooting multiple or "
@@ -337,8 +357,10 @@ class GreyBox(Experiment):
             diags["validation_fit_percent"] = checked[0].fit_percent
             diags["validation_fit_percent_kind"] = percent_kind(horizon)
             warns.extend(carry_over_warnings(diags["fit_percent"], checked))
+        if compared:
+            diags["starts"] = compared
         notes = fit_notes(prob, preps, len(whole), g, horizon) + policy + \
-            optima_note(diags["optima"])
+            optima_note(diags["optima"]) + start_notes
         warns.extend(w for w in (r.time_hint() for r in records) if w and model.rig_kind is None)
         x0 = {"value": [float(v) for v in g.x0[0]], "unit": "", "states": list(model.states),
               "state_units": list(model.state_units), "record": preps[0].label}
