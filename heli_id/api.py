@@ -402,10 +402,11 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
 
 
 def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = None,
-              setup: str = "standard", typical: bool = False,
+              setup: str | None = None, typical: bool | None = None,
               typical_hint: str = "pass typical=True") -> LinearModel:
     """Linearise a rig's model (``heli-id model linearize``): the CE150 at a setpoint, a
-    Quanser parameter file at hover.
+    Quanser parameter file at hover (elev, u1, setup, typical refused for it, given at any
+    value).
 
     Parameters
     ----------
@@ -415,9 +416,10 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
         CE150: the setpoint's elevation [rad] (or give ``u1``).
     u1 : float, optional
         CE150: the setpoint's main-rotor command [MU] (default 0.5 when neither is given).
-    setup : str
-        CE150 configuration: ``standard``, ``azimuth-fixed`` or ``elevation-fixed``.
-    typical : bool
+    setup : str, optional
+        CE150 configuration: ``standard`` (the default), ``azimuth-fixed`` or
+        ``elevation-fixed``.
+    typical : bool, optional
         Fill parameters the file lacks with the manual's typical values.
 
     Returns
@@ -429,14 +431,15 @@ def linearize(rig: PathLike, *, elev: float | None = None, u1: float | None = No
 
     rig = os.fspath(rig)
     if rigmodel.rig_kind(rig) == "quanser":
-        if elev is not None or u1 is not None:
-            raise TypeError("the Quanser helicopter is linearised at hover (no elev or u1)")
+        if any(v is not None for v in (elev, u1, setup, typical)):
+            raise TypeError("the Quanser helicopter is linearised at hover with the file's "
+                            "values (no elev, u1, setup or typical)")
         return LinearModel(rigmodel.linearize_quanser(rig), (rig,))
     if elev is not None and u1 is not None:
         raise TypeError("give elev or u1, not both")
     from heli_id.kinds.rig.model import rig_file
 
-    m = rigmodel.load_rig(rig_file(rig), setup, typical, typical_hint)
+    m = rigmodel.load_rig(rig_file(rig), setup or "standard", bool(typical), typical_hint)
     return LinearModel(rigmodel.linearize(m, elev=elev, u1=u1), (rig,),
                        rigmodel.typical_text(m))
 

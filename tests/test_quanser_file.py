@@ -162,6 +162,26 @@ def test_the_ce150s_options_are_refused_for_a_quanser_file(runner, tmp_path):
         assert f"{extra[0]} is for rig files (the CE150's model), not the Quanser" in res.stderr
 
 
+def test_model_linearize_refuses_the_ce150s_options_for_a_quanser_file(runner):
+    """--setup (any value, the default too) and --typical were taken and ignored: the Quanser
+    linearisation is at hover with the file's values."""
+    from pathlib import Path
+
+    from heli_id.cli import cli
+
+    truth = str(Path(__file__).resolve().parent.parent / "datasets" / "quanser-a" / "truth.toml")
+    for extra in (["--setup", "elevation-fixed"], ["--setup", "standard"], ["--typical"]):
+        res = runner.invoke(cli, ["model", "linearize", truth, *extra])
+        assert res.exit_code == 2 and "Traceback" not in res.output, (extra, res.output)
+        assert f"{extra[0]}: the CE150 model's; the Quanser helicopter is linearised at " \
+               "hover" in res.output, res.output
+    assert runner.invoke(cli, ["model", "linearize", truth]).exit_code == 0
+    for kw in ({"setup": "standard"}, {"typical": False}):
+        with pytest.raises(TypeError, match="linearised at hover with the file's values"):
+            api.linearize(truth, **kw)
+    assert api.linearize(truth).poles.shape == (6,)
+
+
 def test_model_quanser_on_the_chains_file_is_the_file_itself(quanser_rig, merged, runner,
                                                              tmp_path):
     """--model quanser asked the rig's file for the grey-box model's own ratios (K_g, K_l,

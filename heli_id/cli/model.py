@@ -8,7 +8,7 @@ import json
 import click
 
 from heli_id.cli.common import (TYPICAL_HINT, SuggestingGroup, command_line, handle_errors,
-                                note_typical)
+                                note_typical, typed_options)
 
 
 def model_options(fn):
@@ -69,6 +69,11 @@ def linearize(rig, elev, u1, setup, typical, as_json, output, report, frf_path):
         if elev is not None or u1 is not None:
             raise click.UsageError("the Quanser helicopter is linearised at hover "
                                    "(no --elev or --u1)")
+        named = [f"--{k}" for k, v in typed_options(setup=setup, typical=typical).items()
+                 if v is not None]
+        if named:
+            raise click.UsageError(f"{', '.join(named)}: the CE150 model's; the Quanser "
+                                   "helicopter is linearised at hover with the file's values")
         if report or frf_path:
             raise click.UsageError("--report and --frf draw the CE150's channels; the Quanser "
                                    "linearisation has no report yet")
