@@ -11,7 +11,10 @@ averaged at the excited harmonics: Ĝ = Ȳ/Ū. The noise comes from the spread o
 
 **spa** (Blackman–Tukey, MATLAB ``spa``): covariances for |τ| ≤ M lags under a Hann lag
 window, Φ_u, Φ_yu, Φ_y at each frequency, Ĝ = Φ_yu Φ_u⁻¹ (several inputs: the matrix
-inverse), Φ_v = Φ_y − Φ_yu Φ_u⁻¹ Φ_uy, and (Ljung, *System Identification*, 2nd ed., §6.4)
+inverse), the noise spectrum Φ_v = Φ_y − Φ_yu Φ_u⁻¹ Φ_uy of the spectra smoothed by a non-negative
+Hann kernel of ± one resolution (the lag-windowed spectra, whose spectral window has negative side
+lobes, can give Φ_v < 0: no estimate there, not zero noise), and (Ljung, *System
+Identification*, 2nd ed., §6.4)
 
     var Ĝ_ij ≈ (Σ w_τ²/N)·Φ_v,ii·(Φ_u⁻¹)_jj,      resolution ≈ 1/(M·Ts) Hz
 
@@ -110,22 +113,47 @@ def spa(u: np.ndarray, y: np.ndarray, Ts: float, lags: int | None = None,
     z = np.hstack([y2, u2])
     R = _covariances(z, z, M)                                       # lags × (l+m) × (l+m)
     Phi = np.einsum("ft,tij->fij", E, R) * Ts
-    Pyy, Pyu, Puu = Phi[:, :l, :l], Phi[:, :l, l:], Phi[:, l:, l:]
+    Pyu, Puu = Phi[:, :l, l:], Phi[:, l:, l:]
     Pui = np.linalg.pinv(Puu, hermitian=True)     # a constant input: no information, no crash
     G = Pyu @ Pui
-    Pv = Pyy - G @ np.conj(np.transpose(Pyu, (0, 2, 1)))
-    pv = np.real(np.diagonal(Pv, axis1=1, axis2=2))                 # F × l
+    pv, py = _noise_spectrum(z, l, Ts, np.asarray(freq_hz, float), 1 / (M * Ts), M)
     pui = np.real(np.diagonal(Pui, axis1=1, axis2=2))               # F × m
     c = (w ** 2).sum() / N
     var = c * pv[:, :, None] * pui[:, None, :]
-    py = np.real(np.diagonal(Pyy, axis1=1, axis2=2))
     coh = 1 - pv / np.where(py > 0, py, np.inf)
     coh = np.repeat(np.clip(coh, 0, 1)[:, :, None], m, axis=2)
     out = FRF(freq_hz=np.asarray(freq_hz, float), G=G, stderr=np.sqrt(np.clip(var, 0, None)),
               coherence=coh, method="spa", resolution_hz=1 / (M * Ts),
               diagnostics={"lags": M, "window": "Hann lag window",
-                           "variance_factor": float(c)})
+                           "variance_factor": float(c), "noise": NOISE})
     return _squeeze(out, m, l)
+
+
+NOISE = ("Phi_y - Phi_yu Phi_u^-1 Phi_uy of the periodograms smoothed by a Hann kernel of "
+         "+/- one resolution (non-negative; the Hann lag window's spectra can give < 0)")
+
+
+def _noise_spectrum(z, l, Ts, freq_hz, width, M):
+    """Φ_v and Φ_y (F × l) of z = [y u] (N × (l+m), means removed): the periodogram matrices
+    (Ts/N) Z(f_k) Z(f_k)ᴴ on a DFT grid of L ≥ max(N, 4M) points averaged under a Hann kernel
+    of half-width ``width`` (the main lobe of the Hann lag window), then Φ_v = Φ_y −
+    Φ_yu Φ_u⁻¹ Φ_uy. A non-negative kernel keeps the smoothed spectral matrix positive
+    semi-definite, so Φ_v ≥ 0 (Cauchy–Schwarz), zero only where every periodogram under the
+    kernel is of one direction. The Hann lag window's own spectral window has negative side
+    lobes: under a step's strong low-frequency power its Φ_y − Φ_yu Φ_u⁻¹ Φ_uy went below
+    zero, and a clipped Φ_v = 0 claimed exact knowledge (zero stderr, coherence 1)."""
+    N = z.shape[0]
+    L = 1 << int(np.ceil(np.log2(max(N, 4 * M))))
+    Z = np.fft.rfft(z, L, axis=0)
+    fk = np.arange(Z.shape[0]) / (L * Ts)
+    pv, py = np.empty((freq_hz.size, l)), np.empty((freq_hz.size, l))
+    for i, f in enumerate(freq_hz):
+        a, b = np.searchsorted(fk, [f - width, f + width])
+        k = 0.5 * (1 + np.cos(np.pi * (fk[a:b] - f) / width))
+        S = (Z[a:b].T * k) @ Z[a:b].conj() * (Ts / (N * k.sum()))
+        Sv = S[:l, :l] - S[:l, l:] @ np.linalg.pinv(S[l:, l:], hermitian=True) @ S[l:, :l]
+        pv[i], py[i] = np.real(np.diag(Sv)), np.real(np.diag(S[:l, :l]))
+    return np.clip(pv, 0, None), py
 
 
 def _squeeze(f: FRF, m: int, l: int) -> FRF:
@@ -173,31 +201,42 @@ def detect_period(u: np.ndarray, min_periods: int = 3) -> int | None:
     return None
 
 
-def leakage_warnings(frf: FRF, coherent: float = 0.8) -> list[str]:
+def leakage_warnings(frf: FRF, z: float = 2.0) -> list[str]:
     """A windowed estimate flattens a resonance whose half-power width is not wider than
-    about three resolutions: the largest peak among the well-determined frequencies (coherence
-    ≥ ``coherent``) is checked so."""
+    about three resolutions. The candidate is the frequency where |Ĝ| − z·stderr is largest
+    (the estimate's surest peak; leakage lowers the coherence at a sharp resonance itself, so
+    a coherence gate would pick a flank of it). It is a resonance only if |Ĝ| falls below
+    half power on both sides and its |Ĝ| − z·stderr stands above |Ĝ| + z·stderr at the lowest
+    point of each side: a ripple of a noisy estimate (the flat floor of a step record) does
+    not stand out of its own error band, and a maximum at the lowest frequency is no peak."""
     if frf.method == "periodic":
         return []
     g = np.abs(frf.G if frf.G.ndim == 1 else frf.G[:, 0, 0])
-    c = frf.coherence if frf.coherence.ndim == 1 else frf.coherence[:, 0, 0]
+    se = frf.stderr if frf.stderr.ndim == 1 else frf.stderr[:, 0, 0]
     f = frf.freq_hz
-    ok = np.flatnonzero(c >= coherent)
-    if ok.size < 3:
-        return []
-    k = ok[np.argmax(g[ok])]
-    half = g[k] / np.sqrt(2)
-    lo = np.flatnonzero(g[:k] < half)
-    hi = np.flatnonzero(g[k:] < half)
-    if not lo.size or not hi.size:
+    k = int(np.argmax(g - z * se))
+    edges = _half_power(g, k)
+    if edges is None:
         return []                       # no peak: a low-pass or a rising edge
-    width = f[k + hi[0]] - f[lo[-1]]
+    top = g + z * se
+    if min(top[:k].min(), top[k + 1:].min()) >= g[k] - z * se[k]:
+        return []                       # not out of its error band on both sides
+    k = edges[0] + 1 + int(np.argmax(g[edges[0] + 1:edges[1]]))   # the estimate's own peak
+    lo, hi = _half_power(g, k) or edges
+    width = f[hi] - f[lo]
     if width > 3 * frf.resolution_hz:
         return []
     return [f"the resonance at {f[k]:.3g} Hz (half-power width {width:.3g} Hz) is not wider "
             f"than three resolutions ({frf.resolution_hz:.3g} Hz each): leakage flattens its "
             "peak, a bias beyond the standard errors; use more lags (--lags), a longer record "
             "or a periodic excitation"]
+
+
+def _half_power(g: np.ndarray, k: int) -> tuple[int, int] | None:
+    """The nearest frequencies either side of ``k`` where |Ĝ| is below |Ĝ_k|/√2, or None."""
+    lo = np.flatnonzero(g[:k] < g[k] / np.sqrt(2))
+    hi = np.flatnonzero(g[k:] < g[k] / np.sqrt(2))
+    return (int(lo[-1]), k + int(hi[0])) if lo.size and hi.size else None
 
 
 def response(A, B, C, D, freq_hz, Ts: float | None = None) -> np.ndarray:
