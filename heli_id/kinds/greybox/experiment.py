@@ -73,7 +73,8 @@ from heli_id.kinds.greybox.validation import (check_horizon_x0, horizon_pieces, 
 from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, residual_weights,
                                                spread_weights)
 from heli_id.solvers.metrics import fit_percent
-from heli_id.solvers.residuals import Trace, check_simulation
+from heli_id.kinds.greybox.residuals import output_residuals
+from heli_id.solvers.residuals import Trace
 from heli_id.solvers.validation_records import carry_over_warnings
 from heli_id.io.params import Parameter
 from heli_id.models.modelfile import model_for  # noqa: F401 (re-exported)
@@ -366,23 +367,17 @@ class GreyBox(Experiment):
     @staticmethod
     def _checks(model, preps, g, units=None, kind="simulation"):
         """Fit % per output (all records together), residual tests and figures per output;
-        the residuals are tested against the input that drives that output most (the one
-        it correlates with most)."""
+        each output's residuals tested against every input
+        (:func:`heli_id.kinds.greybox.residuals.output_residuals`, as ``validate`` tests them)."""
         diags, figs, warns = {"fit_percent": {}, "fit_percent_records": {},
                               "residuals_white": {}, "rmse_outputs": {}, "rmse_unit": {},
                               "residual_tests": {}}, [], []
-        U = np.vstack([p.U for p in preps]) if preps[0].U.shape[1] else None
-        Y = np.vstack([p.Y for p in preps])
         for j, out in enumerate(model.outputs):
-            k = 0
-            if U is not None and U.shape[1] > 1:
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    c = [abs(np.nan_to_num(np.corrcoef(U[:, i], Y[:, j])[0, 1]))
-                         for i in range(U.shape[1])]
-                k = int(np.argmax(c))
-            traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, k] if p.U.shape[1] else None,
-                            f"{p.label}: {out}") for p, yp in zip(preps, g.predictions)]
-            check = check_simulation(traces, unit=(units or {}).get(out, ""))
+            traces = [Trace(p.t, p.Y[:, j], yp[:, j], None, f"{p.label}: {out}")
+                      for p, yp in zip(preps, g.predictions)]
+            res = output_residuals(traces, [p.U for p in preps], model.inputs,
+                                   (units or {}).get(out, ""))
+            check = res.check
             ys = np.concatenate([tr.y for tr in traces])
             yh = np.concatenate([tr.yhat for tr in traces])
             diags["fit_percent"][out] = fit_percent(ys, yh)
@@ -390,12 +385,10 @@ class GreyBox(Experiment):
             diags["residuals_white"][out] = check.tests["autocorrelation"]["white"]
             diags["rmse_outputs"][out] = float(np.sqrt(np.mean((ys - yh) ** 2)))
             diags["rmse_unit"][out] = (units or {}).get(out, "")
-            diags["residual_tests"][out] = residual_tests(
-                check, model.inputs[k] if model.inputs else "input")
-            warns.extend(f"{out}: {w}" for w in check.warnings)
+            diags["residual_tests"][out] = res.tests
+            warns.extend(f"{out}: {w}" for w in res.warnings)
             figs += simulation_figures(f"greybox_{out}", traces, check, out,
-                                       (units or {}).get(out, ""),
-                                       model.inputs[k] if model.inputs else "input", kind)
+                                       (units or {}).get(out, ""), res.figure_input, kind)
         diags["fit_percent_kind"] = "simulation"
         diags["estimation_windows_s"] = [[float(p.t[0]), float(p.t[-1])] for p in preps]
         return diags, figs, warns
@@ -436,18 +429,6 @@ def cost_pictures(g, res) -> list:
     names = list(res.names[:g.n_params])
     profiles = cost_figures(profile(g.residual, res, names=names), units)
     return [f for pair in zip(slices, profiles) for f in pair]
-
-
-def residual_tests(check, input_name: str) -> dict:
-    """One output's residual tests for the report's verdicts: the whiteness p-value, the
-    input-residual p-value by input, the correlation length [samples]."""
-    ac = check.tests["autocorrelation"]
-    out = {"whiteness_p": ac["p_value"]}
-    if "correlation_length" in ac:
-        out["correlation_length_samples"] = ac["correlation_length"]
-    if "cross_correlation" in check.tests:
-        out["input_residual_p"] = {input_name: check.tests["cross_correlation"]["p_value"]}
-    return out
 
 
 def model_record(model) -> dict:

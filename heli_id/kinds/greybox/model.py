@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.solvers.residuals import Trace, check_simulation
+from heli_id.kinds.greybox.residuals import output_residuals
+from heli_id.solvers.residuals import Trace
 from heli_id.solvers.metrics import fit_percent
 from heli_id.kinds.base import (StoredModel, Validation, as_params, as_records, file_hashes,
                                 last_fit, windowed)
@@ -216,13 +217,12 @@ class GreyBoxModel(StoredModel):
         if self.horizon is not None:
             diags["horizon_s"] = self.horizon
         for j, name in enumerate(mf.outputs):
-            traces = [Trace(p.t, p.Y[:, j], yp[:, j], p.U[:, 0] if p.U.shape[1] else None,
-                            p.label) for _, (p, yp, _) in done]
+            traces = [Trace(p.t, p.Y[:, j], yp[:, j], None, p.label) for _, (p, yp, _) in done]
             unit = recs[0].unit(name)
-            check = check_simulation(traces, unit=unit)
-            figs += simulation_figures(name, traces, check, name, unit,
-                                       mf.inputs[0] if mf.inputs else "input")
-            warns += [f"{name}: {w}" for w in check.warnings]
+            res = output_residuals(traces, [p.U for _, (p, _, _) in done], mf.inputs, unit)
+            figs += simulation_figures(name, traces, res.check, name, unit, res.figure_input)
+            warns += [f"{name}: {w}" for w in res.warnings]
+            diags.setdefault("residual_tests", {})[name] = res.tests
             ys, yh = (np.concatenate([getattr(tr, a) for tr in traces]) for a in ("y", "yhat"))
             diags["fit_percent"][name] = fit_percent(ys, yh)
             diags["rmse"][name] = float(np.sqrt(np.mean((ys - yh) ** 2)))
