@@ -281,6 +281,10 @@ def test_ctu_meas3b_beats_nlgreyest():
     # the physics: gravity restoring elevation, input gains positive, damping positive
     assert p["ae1"].value + p["ae2"].value > 0 and p["be"].value > 0 and p["bt"].value > 0
     assert p["cl"].value > 0 and p["ce"].value > 0
+    # ct's optimum lies 0.01 standard errors over its bound 0: said at its bound, as a window
+    # whose fit holds it on 0 says
+    assert abs(p["ct"].value) < 0.1 * p["ct"].stderr
+    assert any(w.startswith("ct at its bound") for w in out.result.warnings), out.result.warnings
 
 
 @needs_real

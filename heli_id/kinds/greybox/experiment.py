@@ -324,11 +324,7 @@ class GreyBox(Experiment):
             warns.append("the model follows " + ", ".join(f"{k} at only {v:.1f} %"
                                                           for k, v in poor.items())
                          + f": {POOR_FIT_HINT}")
-        if res.at_bound:
-            one = len(res.at_bound) == 1
-            warns.append(f"{', '.join(res.at_bound)} at {'its bound' if one else 'their bounds'}: "
-                         f"the data pull {'it' if one else 'them'} beyond (a sign the model "
-                         "misses something, or the record does not excite it)")
+        warns.extend(bound_warnings(prob.lower, prob.upper, res))
         warns.extend(res.identifiability.warnings)
         vrecs = validation_inputs(options)
         if vrecs:
@@ -408,6 +404,25 @@ class GreyBox(Experiment):
             figs.extend(record_figure(f"greybox_{name}", rec, p.t, p.Y[:, j], yp[:, j], name,
                                       units[name]) for j, name in enumerate(model.outputs))
         return out
+
+
+def bound_warnings(lower: dict, upper: dict, res, share: float = 0.1) -> list[str]:
+    """The parameters at a bound (``lower``, ``upper``: name → bound): where the solver
+    stopped on it (``res.at_bound``), or within ``share`` of their (published) standard error
+    of it: the data cannot tell them from the bound, whether the optimum lies a hair inside
+    (LM's active set holds a variable exactly on it; the multiple-shooting line search clips to
+    it) or beyond. One rule for a whole record and a window of it: the CTU log's ct = 0.00018
+    ± 0.018 1/s over its lower bound 0 is at it as much as a window's ct = 0."""
+    at = list(res.at_bound) + [
+        n for n, v, s in zip(res.names, res.values, res.stderr) if n not in res.at_bound
+        and np.isfinite(s) and any(abs(v - b) <= share * s for b in
+                                   (lower.get(n, -np.inf), upper.get(n, np.inf)))]
+    if not at:
+        return []
+    one = len(at) == 1
+    return [f"{', '.join(at)} at {'its bound' if one else 'their bounds'} (within a tenth of "
+            f"{'its' if one else 'their'} standard error): the data pull {'it' if one else 'them'}"
+            " to or beyond (a sign the model misses something, or the record does not excite it)"]
 
 
 PROFILE_BUDGET = 5e4     # residuals × decision variables × parameters: a profile up to this

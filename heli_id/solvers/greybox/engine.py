@@ -426,9 +426,10 @@ class Engine:
 
     def _at_bounds(self, wv) -> list[str]:
         lay = self._lay
-        return [n for n, v, a, b in zip(lay.names, wv, lay.lo, lay.hi)
-                if (np.isfinite(a) and v - a < 1e-6 * max(abs(v), 1e-12)) or
-                (np.isfinite(b) and b - v < 1e-6 * max(abs(v), 1e-12))]
+        # to 1e-6 of the variable's scale: relative to the value alone, a bound 0 had none
+        return [n for n, v, a, b, s in zip(lay.names, wv, lay.lo, lay.hi, lay.scale)
+                if (np.isfinite(a) and v - a < 1e-6 * max(abs(v), s)) or
+                (np.isfinite(b) and b - v < 1e-6 * max(abs(v), s))]
 
     def simulate(self, wv):
         """Simulated outputs, states and initial states of every record at w."""
