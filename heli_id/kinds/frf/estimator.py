@@ -11,10 +11,10 @@ averaged at the excited harmonics: Ĝ = Ȳ/Ū. The noise comes from the spread o
 
 **spa** (Blackman–Tukey, MATLAB ``spa``): covariances for |τ| ≤ M lags under a Hann lag
 window, Φ_u, Φ_yu, Φ_y at each frequency, Ĝ = Φ_yu Φ_u⁻¹ (several inputs: the matrix
-inverse), the noise spectrum Φ_v = Φ_y − Φ_yu Φ_u⁻¹ Φ_uy of the spectra smoothed by a non-negative
-Hann kernel of ± one resolution (the lag-windowed spectra, whose spectral window has negative side
-lobes, can give Φ_v < 0: no estimate there, not zero noise), and (Ljung, *System
-Identification*, 2nd ed., §6.4)
+inverse), the noise spectrum Φ_v = Φ_y − Φ_yu Φ_u⁻¹ Φ_uy of the spectra smoothed by a
+non-negative Hann kernel of ± one resolution (the lag-windowed spectra, whose spectral window
+has negative side lobes, can give Φ_v < 0: no estimate there, not zero noise), and (Ljung,
+*System Identification*, 2nd ed., §6.4)
 
     var Ĝ_ij ≈ (Σ w_τ²/N)·Φ_v,ii·(Φ_u⁻¹)_jj,      resolution ≈ 1/(M·Ts) Hz
 
