@@ -158,7 +158,7 @@ def test_an_input_the_output_does_not_follow_is_said(tmp_path):
                         options={"input": "u1", "output": "y_elev", "decimate": "1",
                                  "na": "2", "nb": "2", "nk": "1"})
     assert not any("every b coefficient" in w for w in ok.result.warnings)
-    g = ok.result.diagnostics["outputs"]["y_elev"]["static_gain"]["u1"]
+    g = ok.result.diagnostics["outputs"]["y_elev"]["static_gain"]["u1"]["value"]
     assert g == pytest.approx(sum(B_TRUE) / sum(A_TRUE), rel=0.05)
 
 

@@ -167,6 +167,72 @@ def fit_arx(y, U, output: str, inputs: Sequence[str], na: int, nb: Sequence[int]
     return ArxModel(output, list(inputs), na, list(nb), list(nk), Ts, fit.values, fit, names)
 
 
+def coefficient_units(out_unit: str, in_units: Sequence[str], na: int,
+                      nb: Sequence[int]) -> list[str]:
+    """The unit of each coefficient of :func:`coefficient_names`: A's are dimensionless, an
+    input's b's the output's unit per the input's (y = b·u)."""
+    from heli_id.kinds.bode import gain_unit
+
+    return ["1"] * na + [gain_unit(out_unit, u) for j, u in enumerate(in_units)
+                         for _ in range(nb[j])]
+
+
+def coefficient_parameters(m: ArxModel, units: dict, experiment: str) -> dict:
+    """The model's coefficients as parameters (value, standard error, unit; ``units``: each
+    signal's unit)."""
+    from heli_id.io.params import Parameter
+
+    cu = coefficient_units(units.get(m.output, ""), [units.get(u, "") for u in m.inputs],
+                           m.na, m.nb)
+    return {n: Parameter(float(v), c, float(s), experiment)
+            for n, v, s, c in zip(m.names, m.theta, m.fit.stderr, cu)}
+
+
+def polynomial_matrices(m: ArxModel, units: dict) -> dict:
+    """``arx_A_Y`` (unit 1) and each input's ``arx_B_Y_U`` (Y's unit per U's)."""
+    from heli_id.kinds.bode import gain_unit
+
+    out = {f"arx_A_{m.output}": {"value": m.A.tolist(), "unit": "1"}}
+    for k, u in enumerate(m.inputs):
+        out[f"arx_B_{m.output}_{u}"] = {"value": m.B(k).tolist(), "unit": gain_unit(
+            units.get(m.output, ""), units.get(u, ""))}
+    return out
+
+
+def static_gains(m: ArxModel, out: str, inputs, units: dict) -> tuple[dict, list[str]]:
+    """B_j(1)/A(1) per input as {value, stderr, unit}, the standard error by the delta method
+    over the coefficients' covariance (∂g/∂b_i = 1/A(1), ∂g/∂a_i = −g/A(1)); a warning for an
+    input whose every b coefficient lies within two standard errors of zero, or whose gain
+    does (its effect, or the gain's sign, is not resolved)."""
+    from heli_id.kinds.bode import gain_unit
+
+    gains, warns = {}, []
+    A1 = float(np.sum(m.A))
+    for k, u in enumerate(inputs):
+        sl = m.b_slice(k)
+        b, sb = m.theta[sl], m.fit.stderr[sl]
+        unit = gain_unit(units.get(out, ""), units.get(u, ""))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g = float(np.sum(b) / A1)
+            idx = np.r_[np.arange(m.na), np.arange(sl.start, sl.stop)]
+            grad = np.r_[np.full(m.na, -g / A1), np.full(sl.stop - sl.start, 1.0 / A1)]
+            var = float(grad @ m.fit.covariance[np.ix_(idx, idx)] @ grad)
+        se = float(np.sqrt(var)) if np.isfinite(var) and var >= 0 else float("inf")
+        gains[u] = {"value": g, "stderr": se, "unit": unit}
+        said = f"{g:.3g} ± {se:.2g} {unit}"
+        if np.all(np.abs(b) < 2 * sb):
+            warns.append(f"{out}: every b coefficient of {u} lies within 2 standard errors of "
+                         f"zero: the effect of {u} (static gain {said}, even its sign) is not resolved; "
+                         f"fit a window where {u} drives {out} (--t-start/--t-end), or fit tf")
+        elif not abs(g) >= 2 * se:
+            warns.append(f"{out}: the static gain of {out}/{u} ({said}) lies within 2 standard "
+                         "errors of zero: the record does not resolve it, nor its sign (A(1) "
+                         f"= {A1:.3g} is near 0, or {u} hardly moves about its operating "
+                         f"point); fit a window where {u} drives {out} over a range "
+                         "(--t-start/--t-end), or fit tf")
+    return gains, warns
+
+
 MAX_ORDER = 100         # na, nb, nk: past it an ARX model is a filter, not a rig's dynamics
 
 

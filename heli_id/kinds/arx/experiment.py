@@ -50,15 +50,15 @@ import numpy as np
 
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, names
-from heli_id.kinds.arx.estimator import (decimation_auto, downsample, fit_arx, fit_arx_iv, order_table,
-                                         parse_range)
+from heli_id.kinds.arx.estimator import (coefficient_parameters, decimation_auto, downsample,
+                                         fit_arx, fit_arx_iv, order_table, parse_range,
+                                         polynomial_matrices, static_gains)
 from heli_id.kinds.arx.validation import X0_HELP as ARX_X0_HELP, X0_MODES as ARX_X0_MODES
 from heli_id.kinds.validating import (check_columns, validate_options, validation_inputs,
                                       x0_mode)
 from heli_id.solvers.residuals import residual_input_lag, residual_report
 from heli_id.solvers.metrics import fit_percent
 from heli_id.solvers.validation_records import carry_over_warnings
-from heli_id.io.params import Parameter
 from heli_id.report.figures import (Figure, Series, Table, correlation_figures,
                                     pole_zero_figure)
 
@@ -72,6 +72,12 @@ class Prepared(NamedTuple):
     ymean: np.ndarray        # mean of the raw outputs
     detrend: str             # what was removed
     decimation: dict
+    t0: float = 0.0          # the record's first time [s]
+    units: dict = {}         # signal -> its unit
+
+    def times(self) -> np.ndarray:
+        """The decimated samples' times [s]."""
+        return self.t0 + np.arange(self.Y.shape[0]) * self.Ts
 
 
 def at_rest_start(U, Y, min_samples: int = 10) -> int | None:
@@ -140,31 +146,56 @@ def check_options(options) -> None:
                          "--detrend prefix is a positive length")
 
 
-def prepare(rec, inputs, outputs, options, q_fixed: int | None = None) -> Prepared:
+def to_model_rate(label: str, dt: float, Ts: float, n: int) -> int:
+    """The whole factor that decimates a record of ``n`` samples every ``dt`` s to a model's
+    sample time ``Ts`` [s] (1: a record at Ts, as ``heli-id simulate`` writes one); else one
+    line."""
+    q = int(round(Ts / dt))
+    if q < 1 or abs(q * dt - Ts) > 1e-4 * Ts:
+        raise InputError(f"{label}: sampled every {dt:g} s: the ARX model's sample time "
+                         f"{Ts:g} s is not a whole multiple of it (an ARX model runs at its "
+                         f"own Ts: give a record sampled every {Ts:g} s or a whole fraction)")
+    if n // q < 20:
+        raise InputError(f"{label}: {n} samples of {dt:g} s decimated to the ARX model's "
+                         f"sample time {Ts:g} s (by {q}) leave {n // q}: too few to simulate "
+                         "(at least 20)")
+    return q
+
+
+def prepare(rec, inputs, outputs, options, model=None) -> Prepared:
+    """The record's signals about their operating point, decimated: by ``--detrend`` and
+    ``--decimate`` (an estimation record), or (``model``: a fitted model's (Ts, u0, y0)) about
+    the model's operating point, the estimation record's and not the record's own, decimated
+    to the model's sample time Ts (a record to score may rest)."""
     t = rec.uniform_time(20, "an ARX fit", any_rate=True)
     U = np.column_stack([rec.signal(u) for u in inputs])
-    for k, u in enumerate(inputs if q_fixed is None else ()):   # a record to score may rest
+    for k, u in enumerate(inputs if model is None else ()):
         if np.ptp(U[:, k]) <= 1e-12 * max(1.0, float(np.max(np.abs(U[:, k])))):
             hint = (" (a step at the record's first sample: fit tf --x0 zero fits it from rest)"
                     if U[0, k] != 0 else "")
             raise InputError(f"{rec.label}: column '{u}' is constant: it excites nothing; give a "
                              f"window where the input moves{hint}")
     Y = np.column_stack([rec.signal(y) for y in outputs])
-    u0, y0, how = operating_point(rec, t, U, Y, inputs, outputs, options)
-    Ud, Yd = U - u0, Y - y0
     dt = float(t[1] - t[0])
-    if q_fixed is not None:
-        q, info = q_fixed, {"q": q_fixed, "rule": "that of the estimation record"}
-    elif decimation(options) is None:
-        q, info = decimation_auto(Ud[:, 0], Yd[:, 0], dt)
+    if model is not None:
+        q = to_model_rate(rec.label, dt, model[0], t.size)
+        u0, y0 = (np.asarray(v, float) for v in model[1:])
+        how, info = "the estimation record's operating point", {
+            "q": q, "rule": "to the model's sample time"}
     else:
-        q = decimation(options)
-        info = {"q": q, "rule": "given (--decimate)"}
-    if t.size // q < 20:
-        raise InputError(f"{rec.label}: --decimate {q} leaves too few samples")
-    Ud = np.column_stack([downsample(c, q) for c in Ud.T])
-    Yd = np.column_stack([downsample(c, q) for c in Yd.T])
-    return Prepared(Ud, Yd, dt * q, u0, y0, Y.mean(axis=0), how, {**info, "Ts_s": dt * q})
+        u0, y0, how = operating_point(rec, t, U, Y, inputs, outputs, options)
+        if decimation(options) is None:
+            q, info = decimation_auto(U[:, 0] - u0[0], Y[:, 0] - y0[0], dt)
+        else:
+            q = decimation(options)
+            info = {"q": q, "rule": "given (--decimate)"}
+        if t.size // q < 20:
+            raise InputError(f"{rec.label}: --decimate {q} leaves {t.size // q} of its "
+                             f"{t.size} samples: too few (at least 20)")
+    Ud = np.column_stack([downsample(c, q) for c in (U - u0).T])
+    Yd = np.column_stack([downsample(c, q) for c in (Y - y0).T])
+    return Prepared(Ud, Yd, dt * q, u0, y0, Y.mean(axis=0), how, {**info, "Ts_s": dt * q},
+                    float(t[0]), {c: rec.unit(c) for c in [*inputs, *outputs]})
 
 
 def choose_order(rows, sims, out: str, select: str) -> tuple[dict, list[str]]:
@@ -192,21 +223,6 @@ def choose_order(rows, sims, out: str, select: str) -> tuple[dict, list[str]]:
     if not any(r["stable"] for r in rows):
         notes.append(f"{out}: no order in the ranges has a stable A(z)")
     return best, notes
-
-
-def static_gains(m, out: str, inputs) -> tuple[dict[str, float], list[str]]:
-    """B_j(1)/A(1) per input, and a warning for an input whose every b coefficient lies
-    within two standard errors of zero (its effect, and the gain's sign, are not resolved)."""
-    gains, warns = {}, []
-    for k, u in enumerate(inputs):
-        b, sb = m.theta[m.b_slice(k)], m.fit.stderr[m.b_slice(k)]
-        gains[u] = float(np.sum(m.B(k)) / np.sum(m.A))
-        if np.all(np.abs(b) < 2 * sb):
-            warns.append(f"{out}: every b coefficient of {u} lies within 2 standard errors of "
-                         f"zero: the effect of {u} (static gain {gains[u]:.3g}, even its sign) "
-                         f"is not resolved; fit a window where {u} drives {out} "
-                         "(--t-start/--t-end), or fit tf")
-    return gains, warns
 
 
 def robust_model(m):
@@ -257,8 +273,9 @@ def pendulum_poles(upstream, out, ymean):
     return np.roots([I, B, tg * math.cos(psi)]).astype(complex)
 
 
-def output_figures(out, inputs, rows, tv, yv, ysim, ypred, fsim, fpred, rr, sp, phys, vlabel):
-    figs = [Figure(f"validation_{out}", "t [s]", f"{out} − operating point",
+def output_figures(out, inputs, rows, tv, yv, ysim, ypred, fsim, fpred, rr, sp, phys, vlabel,
+                   unit: str = ""):
+    figs = [Figure(f"validation_{out}", "t [s]", f"{out} [{unit or '1'}]",
                    [Series(tv, yv, "measured"),
                     Series(tv, ysim, f"simulation ({fsim:.1f} %)", "dashed"),
                     Series(tv, ypred, f"one-step prediction ({fpred:.1f} %)", "dashed")],
@@ -287,6 +304,32 @@ def order_rows_table(out, rows, sims) -> Table:
                   "simulation fit [%]"],
                  [[r["na"], r["nb"], r["nk"], r["d"], r["loss"], r["aic"], r["fpe"],
                    "yes" if r["stable"] else "no", sims.get(id(r), float("nan"))] for r in rows])
+
+
+def scored(res, out, m, sp: "Split", j: int, prep: Prepared):
+    """The model simulated and predicted on the split's record, about the estimation
+    record's operating point, on the raw signals (y = ȳ + G(u − ū), as every consumer of
+    the file simulates it) over the part scored: (t, measured, simulated, predicted, the
+    first input, what it is scored on); a held-out part that hardly moves is said and the
+    whole record scored, and a stretch where the measured output rests while the model
+    moves it is warned about (:mod:`heli_id.solvers.rests`)."""
+    from heli_id.solvers.rests import held_warning
+
+    y0 = prep.y0[j]
+    yv_all = sp.Yv[:, j]
+    ysim_all, ypred_all = m.simulate(yv_all, sp.Uv), m.predict(yv_all, sp.Uv)
+    score, scored_on = sp.score, sp.label
+    yv = yv_all[score]
+    if score != slice(None) and np.linalg.norm(yv - yv.mean()) < \
+            0.1 * np.linalg.norm(yv_all - yv_all.mean()):
+        res.warnings.append(f"{out}: the held-out part hardly moves (under 10 % of the "
+                            "record's spread): its fit % would mean little, so the fit % is "
+                            "the whole record's (estimation data included)")
+        score, scored_on = slice(None), "whole record (the held-out part hardly moves)"
+    tv, yv, ysim = prep.times()[score], y0 + yv_all[score], y0 + ysim_all[score]
+    held = held_warning(tv, yv, ysim, prep.units[out])
+    res.warnings.extend([f"{out}: {held}"] if held else [])
+    return tv, yv, ysim, y0 + ypred_all[score], sp.Uv[score][:, 0], scored_on
 
 
 class Split(NamedTuple):
@@ -369,7 +412,8 @@ class Arx(Experiment):
             "Ts": prep.Ts, "decimation": prep.decimation,
             "detrend": prep.detrend, "method": options["method"],
             "operating_point": {**{u: float(v) for u, v in zip(inputs, prep.u0)},
-                                **{y: float(v) for y, v in zip(outputs, prep.y0)}}})
+                                **{y: float(v) for y, v in zip(outputs, prep.y0)}},
+            "operating_point_units": {c: prep.units[c] or "1" for c in [*inputs, *outputs]}})
         per_output, models = {}, {}
         for j, out in enumerate(outputs):
             per_output[out], models[out] = self._one_output(res, out, inputs, sp, j, ranges,
@@ -398,18 +442,17 @@ class Arx(Experiment):
         return res
 
     def _validate(self, res, models, vrec, inputs, outputs, prep, options):
-        """The models simulated on a validation record (its operating point removed as on
-        the estimation record, decimated alike), started by --validate-x0
+        """The models simulated on a validation record (about the estimation record's
+        operating point, decimated to the model's sample time), started by --validate-x0
         (:mod:`heli_id.kinds.arx.validation`): the record's ValidationRecord, its figures
         into ``res``."""
         from heli_id.kinds.arx.validation import arx_validation, check_x0
 
         mode = check_x0(x0_mode(options, own="data"), "--validate-x0", "arx")
-        q = int(round(prep.decimation["q"]))
         rec, figs = arx_validation(
-            vrec, prepare(vrec, inputs, outputs, options, q_fixed=q),
+            vrec, prepare(vrec, inputs, outputs, options, model=(prep.Ts, prep.u0, prep.y0)),
             {o: models[o].A for o in outputs},
-            {o: [models[o].B(k) for k in range(len(inputs))] for o in outputs}, outputs, q,
+            {o: [models[o].B(k) for k in range(len(inputs))] for o in outputs}, outputs,
             prep.Ts, mode)
         res.figures.extend(figs)
         return rec
@@ -440,31 +483,17 @@ class Arx(Experiment):
         res.warnings.extend(edge_warnings(out, best, ranges))
         if not m.fit.identifiability.identifiable:
             res.warnings.extend(f"{out}: {w}" for w in m.fit.identifiability.warnings)
-        for n, v, s in zip(m.names, m.theta, m.fit.stderr):
-            res.parameters[n] = Parameter(float(v), "1", float(s), self.name)
-        res.matrices[f"arx_A_{out}"] = {"value": m.A.tolist(), "unit": "1"}
-        for k, u in enumerate(inputs):
-            res.matrices[f"arx_B_{out}_{u}"] = {"value": m.B(k).tolist(), "unit": "1"}
-        yv_all = sp.Yv[:, j]
-        ysim_all, ypred_all = m.simulate(yv_all, sp.Uv), m.predict(yv_all, sp.Uv)
-        yv, ysim, ypred = yv_all[sp.score], ysim_all[sp.score], ypred_all[sp.score]
-        scored_on = sp.label
-        if sp.score != slice(None) and np.linalg.norm(yv - yv.mean()) < \
-                0.1 * np.linalg.norm(yv_all - yv_all.mean()):
-            res.warnings.append(f"{out}: the held-out part hardly moves (under 10 % of the "
-                                "record's spread): its fit % would mean little, so the fit % is "
-                                "the whole record's (estimation data included)")
-            yv, ysim, ypred = yv_all, ysim_all, ypred_all
-            scored_on = "whole record (the held-out part hardly moves)"
+        res.parameters.update(coefficient_parameters(m, prep.units, self.name))
+        res.matrices.update(polynomial_matrices(m, prep.units))
+        tv, yv, ysim, ypred, uv, scored_on = scored(res, out, m, sp, j, prep)
         fsim, fpred = fit_percent(yv, ysim), fit_percent(yv, ypred)
         na = best["na"]
-        rr = residual_report((yv - ypred)[na:], sp.Uv[sp.score][na:, 0] if yv.size <
-                             yv_all.size else sp.Uv[na:, 0])
+        rr = residual_report((yv - ypred)[na:], uv[na:])
         res.warnings.extend(f"{out}: {w}" for w in rr["warnings"])
         zp, spc = m.poles(), m.poles_continuous()
         res.warnings.extend(pole_warnings(out, spc, prep.Ts, fsim,
                                           bool(prep.decimation.get("capped"))))
-        gains, gain_warns = static_gains(m, out, inputs)
+        gains, gain_warns = static_gains(m, out, inputs, prep.units)
         res.warnings.extend(gain_warns)
         d = {"na": na, "nb": best["nb"], "nk": best["nk"], "fit_percent_simulation": fsim,
              "fit_percent_prediction": fpred, "fit_percent_on": scored_on,
@@ -482,8 +511,7 @@ class Arx(Experiment):
                       "pole_distance": dist, "pole_distance_relative": rel})
             res.notes.append(f"{out}: the ARX poles nearest the body-dynamics pendulum lie "
                              f"{100 * max(rel):.1f} % of |s| away")
-        lag = residual_input_lag((yv - ypred)[na:], sp.Uv[sp.score][na:, 0] if yv.size <
-                                 yv_all.size else sp.Uv[na:, 0], best["nk"] + best["nb"] - 2)
+        lag = residual_input_lag((yv - ypred)[na:], uv[na:], best["nk"] + best["nb"] - 2)
         if lag is not None:
             d["residual_input_lag_s"] = lag[0] * prep.Ts
             res.warnings.append(f"{out}: the one-step residuals correlate most with {inputs[0]} "
@@ -493,8 +521,8 @@ class Arx(Experiment):
                                 f"{prep.Ts:.4g} s): a dead time it lacks? raise --nk (or give "
                                 "a range, --nk A:B)")
         res.tables.append(order_rows_table(out, rows, sims))
-        res.figures.extend(output_figures(out, inputs, rows, np.arange(yv.size) * prep.Ts, yv,
-                                          ysim, ypred, fsim, fpred, rr, spc, phys, sp.label))
+        res.figures.extend(output_figures(out, inputs, rows, tv, yv, ysim, ypred, fsim, fpred,
+                                          rr, spc, phys, sp.label, prep.units[out]))
         res.deferred.append(lambda out=out, j=j, m=m: bode_of_arx(out, inputs, sp, j, m, prep.Ts))
         return d, m
 

@@ -2,7 +2,10 @@
 
 The file holds, per output y and input u, ``[matrices.arx_A_y]`` (A(q), a_0 = 1) and
 ``[matrices.arx_B_y_u]`` (B(q)) at the model's sample time Ts (the record's, decimated by q),
-and in its fit's provenance Ts, the decimation and the operating point the fit took off.
+and in its fit's provenance Ts, the decimation and the operating point the fit took off
+(``diagnostics.operating_point``: the estimation record's ū, ȳ, their units in
+``operating_point_units``): every record is simulated about it, y = ȳ + G(u − ū), and
+decimated to Ts (a record already at Ts, as ``heli-id simulate`` writes one, as it is).
 Only this module reads those keys. Its simulation starts from each record's first samples
 (``x0`` "data", the fit's own), from rest (``zero``) or from the past's free response fitted
 to the record (``estimate``), as ``fit arx --validate-x0`` (:mod:`heli_id.kinds.arx.validation`).
@@ -10,7 +13,7 @@ to the record (``estimate``), as ``fit arx --validate-x0`` (:mod:`heli_id.kinds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -35,6 +38,7 @@ class ArxModel(StoredModel):
     decimation: int
     operating_point: dict[str, float]
     options: dict[str, Any]                        # the fit's options, resolved
+    signal_units: dict[str, str] = field(default_factory=dict)   # operating_point_units
 
     @classmethod
     def from_params(cls, source, *, model: str | None = None) -> "ArxModel":
@@ -59,12 +63,26 @@ class ArxModel(StoredModel):
         q = (diag.get("decimation") or {}).get("q", 1) if isinstance(
             diag.get("decimation"), dict) else 1
         op = diag.get("operating_point") if isinstance(diag.get("operating_point"), dict) else {}
+        op = {k: float(v) for k, v in op.items()
+              if isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)}
+        lacking = [c for c in [*inputs, *outputs] if c not in op]
+        if lacking:
+            raise InputError(f"{path}: the arx provenance's diagnostics.operating_point has no "
+                             f"finite value of {', '.join(lacking)}: the model was fitted about "
+                             "the estimation record's operating point and is simulated about it")
         Ts = diag.get("Ts")
+        if not isinstance(Ts, (int, float)) or isinstance(Ts, bool) or not 0 < Ts < np.inf:
+            raise InputError(f"{path}: the arx provenance's diagnostics.Ts is {Ts!r}: an ARX "
+                             "model runs at its sample time (a positive number of seconds)")
         return cls(path=path, params=params, inputs=tuple(inputs), outputs=tuple(outputs),
-                   x0="data", A=A, B=B, Ts=float(Ts) if Ts else None,
-                   decimation=int(round(float(q))), options=opts,
-                   operating_point={k: float(v) for k, v in op.items()
-                                    if isinstance(v, (int, float))})
+                   x0="data", A=A, B=B, Ts=float(Ts), decimation=int(round(float(q))),
+                   options=opts, operating_point=op, signal_units={
+                       k: str(v) for k, v in (diag.get("operating_point_units") or {}).items()}
+                   if isinstance(diag.get("operating_point_units"), dict) else {})
+
+    def units(self) -> dict[str, str]:
+        """The units of the signals the fit recorded with its operating point."""
+        return dict(self.signal_units)
 
     # ------------------------------------------------------------------ linear
     @property
@@ -121,18 +139,20 @@ class ArxModel(StoredModel):
 
         mode = check_x0(self.x0_mode(x0), "--x0", self.path)
         v = prepare(rec, list(self.inputs), list(self.outputs), self.options,
-                    q_fixed=self.decimation)
-        return (arx_validation if figures else arx_on_record)(
-            rec, v, self.A, self._b_lists(), self.outputs, self.decimation, self.Ts, mode,
-            source=self.path)
+                    model=(self.Ts, [self.operating_point[u] for u in self.inputs],
+                           [self.operating_point[o] for o in self.outputs]))
+        out = (arx_validation if figures else arx_on_record)(
+            rec, v, self.A, self._b_lists(), self.outputs, self.Ts, mode, source=self.path)
+        return out if figures else (*out, {u: v.u0[k] + v.U[:, k]
+                                           for k, u in enumerate(self.inputs)})
 
     def _b_lists(self) -> dict[str, list[np.ndarray]]:
         """Each output's B_j(q) in the order of the inputs."""
         return {o: [self.B[o][u] for u in self.inputs] for o in self.outputs}
 
     def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:
-        t, _, yh = self._simulate(record, x0)
-        return {"t": t, **yh}
+        t, _, yh, u = self._simulate(record, x0)
+        return {"t": t, **u, **yh}
 
     def validate(self, *records, window=(None, None), x0: str | None = None,
                  command: str = ""):

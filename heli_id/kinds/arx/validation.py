@@ -1,8 +1,9 @@
 """An ARX model on a record (``fit arx --validate`` and ``heli-id validate`` of its file, by
 one code path): how its simulation starts, and the record's validation record.
 
-A(q)·y = Σ_j B_j(q)·u_j simulated on a record (its operating point removed and decimated as
-on the estimation record) needs what the record does not hold: the outputs and inputs before
+A(q)·(y − ȳ) = Σ_j B_j(q)·(u_j − ū_j) simulated on a record (about the estimation record's
+operating point ū, ȳ, stored in the file, not the record's own; decimated to the model's
+sample time) needs what the record does not hold: the outputs and inputs before
 its first sample. ``x0`` says how they are taken (MATLAB ``compare``'s InitialCondition for an
 idpoly model):
 
@@ -77,32 +78,33 @@ def arx_response(A, Bs, y, U, mode: str) -> np.ndarray:
     return rest + (H / scale) @ c
 
 
-def arx_on_record(vrec, v, A, B, outputs, q: int, Ts: float | None, mode: str,
-                  source: str = ""):
+def arx_on_record(vrec, v, A, B, outputs, Ts: float | None, mode: str, source: str = ""):
     """The model (``A``: output -> A(q); ``B``: output -> its B_j(q), in the order of the
-    inputs) on one record ``vrec``, ``v`` its signals prepared as the estimation record's were
-    (:func:`heli_id.kinds.arx.experiment.prepare`, decimated by ``q`` to the model's ``Ts``
-    [s]): (t, measured, simulated), the last two by output; a simulation that overflows is
+    inputs) on one record ``vrec``, ``v`` its signals about the model's operating point and
+    decimated to its sample time ``Ts`` [s] (:func:`heli_id.kinds.arx.experiment.prepare`):
+    (t, measured, simulated), the last two by output and raw, y = ȳ + G(u − ū) (the
+    estimation record's ȳ, ū: never the record's own mean); a simulation that overflows is
     refused naming ``source`` (the parameter file, or the fit)."""
     from heli_id.kinds.base import finite_simulation
 
-    if Ts and abs(v.Ts - Ts) > 1e-6 * v.Ts:
-        raise InputError(f"{vrec.label}: sample time {v.Ts:g} s (decimated by {q}) differs "
-                         f"from the model's {Ts:g} s")
-    tv = vrec.signal("t")[0] + np.arange(v.Y.shape[0]) * v.Ts
-    ys = {o: v.Y[:, j] for j, o in enumerate(outputs)}
+    if Ts and abs(v.Ts - Ts) > 1e-4 * Ts:
+        raise InputError(f"{vrec.label}: sample time {v.Ts:g} s differs from the model's "
+                         f"{Ts:g} s")
+    tv = v.times()
+    ys = {o: v.y0[j] + v.Y[:, j] for j, o in enumerate(outputs)}
     with np.errstate(over="ignore", invalid="ignore"):      # an overflow is refused below
-        yh = {o: arx_response(A[o], B[o], v.Y[:, j], v.U, mode) for j, o in enumerate(outputs)}
+        yh = {o: v.y0[j] + arx_response(A[o], B[o], v.Y[:, j], v.U, mode)
+              for j, o in enumerate(outputs)}
     finite_simulation(source or "arx", vrec.label, tv, yh)
     return tv, ys, yh
 
 
-def arx_validation(vrec, v, A, B, outputs, q: int, Ts, mode: str, source: str = ""):
+def arx_validation(vrec, v, A, B, outputs, Ts, mode: str, source: str = ""):
     """One record's ValidationRecord (:func:`arx_on_record`) and its figures."""
     from heli_id.kinds.validating import record_figure
     from heli_id.solvers.validation_records import validation_record
 
-    tv, ys, yh = arx_on_record(vrec, v, A, B, outputs, q, Ts, mode, source)
+    tv, ys, yh = arx_on_record(vrec, v, A, B, outputs, Ts, mode, source)
     rec = validation_record(file=vrec.label, t=tv, y=ys, yhat=yh, x0=mode,
                             single=len(outputs) == 1,
                             units={o: vrec.unit(o) for o in outputs}, kind="simulation")
