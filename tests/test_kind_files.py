@@ -128,18 +128,20 @@ def test_a_simulation_that_overflows_is_refused_and_nothing_written(files, runne
 
 def test_an_unstable_model_that_stays_finite_is_simulated_and_validate_warns(files, runner,
                                                                              tmp_path):
-    """A(q) = 1 − 1.05 q⁻¹ (a pole at z = 1.05): its simulation grows but stays finite;
-    simulate writes it, validate says it is unstable (exit 0: a user may want to see it)."""
-    f = _set_matrix(files["arx"], tmp_path / "arx.toml", "matrices.arx_A_y_elev", [1.0, -1.05])
-    f = _set_parameter(f, f, "arx_y_elev_a1", "-1.05")
+    """A(q) = 1 − 1.1 q⁻¹ (a pole at z = 1.1; at 1.05 the free mode over the 75 samples could
+    stay small by chance): its simulation grows but stays finite; simulate writes it,
+    validate says it is unstable (exit 0: a user may want to see it)."""
+    f = _set_matrix(files["arx"], tmp_path / "arx.toml", "matrices.arx_A_y_elev", [1.0, -1.1])
+    f = _set_parameter(f, f, "arx_y_elev_a1", "-1.1")
     res = runner.invoke(cli, ["validate", f, files["val"]])
     assert res.exit_code == 0, res.output
-    assert "the model is unstable" in res.stderr and "|z| = 1.05" in res.stderr
+    assert "the model is unstable" in res.stderr and "|z| = 1.1" in res.stderr
     res = runner.invoke(cli, ["simulate", f, files["val"], "-o", str(tmp_path / "s.csv")])
     assert res.exit_code == 0, res.output
     from heli_id.io.load import load_records
 
     y = load_records(str(tmp_path / "s.csv"))[0].signal("y_elev")
+    y = y - api.load(f).operating_point["y_elev"]          # about the fit's operating point
     assert np.all(np.isfinite(y)) and abs(y[-1]) > 10 * abs(y[10])       # it grows
     # a continuous one alike: the tf's right-half-plane pair
     f = _set_matrix(files["tf"], tmp_path / "tf.toml", "matrices.den", [1.0, -0.1, 4.0])
@@ -231,10 +233,15 @@ def test_every_kinds_simulation_has_units_in_every_header_and_keys_by_name(files
     assert heads["rig"][:4] == ["t [s]", "u1 [MU]", "u2 [MU]", "y_elev [MU]"]
     assert "elev_rate [rad/s]" in heads["rig"] and "m1a [MU]" in heads["rig"]
     assert heads["tf"] == heads["ss"] == heads["hw"] == ["t [s]", "u1 [MU]", "y_elev [MU]"]
-    # ARX simulates at its decimated sample time: the inputs beside it at those times
+    # ARX simulates at its decimated sample time: beside it the inputs it was driven by (the
+    # record's, anti-alias filtered and decimated to those times)
+    from heli_id.kinds.arx.estimator import downsample
+
     rec = load_records(files["val"])[0]
     arx = api.simulate(files["arx"], files["val"]).columns
-    assert np.allclose(arx["u1"], np.interp(arx["t"], rec.signal("t"), rec.signal("u1")))
+    q = int(round((arx["t"][1] - arx["t"][0]) / (rec.signal("t")[1] - rec.signal("t")[0])))
+    assert q > 1 and np.allclose(arx["t"], rec.signal("t")[::q])
+    assert np.allclose(arx["u1"], downsample(rec.signal("u1"), q))
 
 
 # ------------------------------------------------------------------ 6. infinite errors
