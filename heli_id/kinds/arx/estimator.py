@@ -222,8 +222,9 @@ def static_gains(m: ArxModel, out: str, inputs, units: dict) -> tuple[dict, list
         said = f"{g:.3g} ± {se:.2g} {unit}"
         if np.all(np.abs(b) < 2 * sb):
             warns.append(f"{out}: every b coefficient of {u} lies within 2 standard errors of "
-                         f"zero: the effect of {u} (static gain {said}, even its sign) is not resolved; "
-                         f"fit a window where {u} drives {out} (--t-start/--t-end), or fit tf")
+                         f"zero: the effect of {u} (static gain {said}, even its sign) is not "
+                         f"resolved; fit a window where {u} drives {out} (--t-start/--t-end), "
+                         "or fit tf")
         elif not abs(g) >= 2 * se:
             warns.append(f"{out}: the static gain of {out}/{u} ({said}) lies within 2 standard "
                          "errors of zero: the record does not resolve it, nor its sign (A(1) "

@@ -72,8 +72,8 @@ class Prepared(NamedTuple):
     ymean: np.ndarray        # mean of the raw outputs
     detrend: str             # what was removed
     decimation: dict
-    t0: float = 0.0          # the record's first time [s]
-    units: dict = {}         # signal -> its unit
+    t0: float                # the record's first time [s]
+    units: dict              # signal -> its unit
 
     def times(self) -> np.ndarray:
         """The decimated samples' times [s]."""
