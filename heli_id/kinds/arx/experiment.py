@@ -9,7 +9,10 @@ inputs (``--input``). Defaults that work on raw logs:
 - ``--detrend auto``: the metadata ``<signal>_setpoint`` values when the log has them; else a
   log that starts at rest (the input constant until it first changes, the output settled
   there) keeps its step, and only that rest level is removed; else the record mean. Also
-  ``prefix`` (the mean of the first ``--prefix`` s), ``mean``, ``setpoint``, ``none``.
+  ``prefix`` (the mean of the first ``--prefix`` s), ``mean``, ``setpoint``, ``none``. The
+  operating point taken off is stored (``diagnostics.operating_point``, its units beside):
+  the fit %, every validation record and ``simulate`` take y = ȳ + G(u − ū) about it on the
+  raw signals, never a record's own mean.
 - ``--decimate auto``: chapter 4's rule on the record itself (the Bode magnitude of a first
   ARX(2,2,1) estimate falls to 3 % of its peak at the Nyquist frequency ω_N: Ts = π/ω_N),
   at most n/60; ``diagnostics.decimation`` says what was chosen and why. A raw 50-100 Hz log
