@@ -383,6 +383,7 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
     elif kind == "rig" and read_params(rig).rig_kind != "quanser":   # the CE150's options
+        from heli_id.kinds.base import finite_simulation
         from heli_id.models import rig as rigmodel
 
         setup = setup or "standard"
@@ -390,6 +391,7 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
         out = rigmodel.simulate_file(m, inputs, noise=bool(noise), seed=seed or 0,
                                      from_equilibrium=bool(from_equilibrium), columns=columns,
                                      var=var)
+        finite_simulation(rig, inputs, out["t"], {k: v for k, v in out.items() if k != "t"})
         units = rigmodel.simulated_units()
         meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup,
                 "noise": bool(noise)}
@@ -538,7 +540,6 @@ def sampling(rig: PathLike, *, elev: float | None = None, u1: float | None = Non
              typical_hint: str = "pass typical=True") -> Sampling:
     """The manual's two sampling-period rules per channel of a CE150 parameter file and one
     recommended Ts (``heli-id sampling``): ``.summary``, ``.report(path)``."""
-    from heli_id.models import ce150
     from heli_id.models import rig as rigmodel
 
     from heli_id.kinds.rig.model import rig_file
@@ -547,7 +548,7 @@ def sampling(rig: PathLike, *, elev: float | None = None, u1: float | None = Non
     m = rigmodel.load_rig(rig_file(os.fspath(rig)), setup, typical, typical_hint)
     if elev is None and u1 is None:
         u1 = 0.5
-    return Sampling(m, ce150.analyse(m.values, elev=elev, u1=u1, config=m.config))
+    return Sampling(m, rigmodel.analyse(m, elev, u1))
 
 
 def batch(manifests: Paths, *, out: PathLike = "batch", jobs: int = 1,

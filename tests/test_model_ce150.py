@@ -173,3 +173,55 @@ def test_linearize_simulate_sampling_commands(rig, runner, tmp_path):
                         str(cal), "--no-report"])
     res = runner.invoke(cli, ["model", "linearize", str(cal)])
     assert res.exit_code == 1 and "needs tau_g" in res.stderr
+
+
+def test_coarsely_sampled_inputs_are_integrated_with_the_substeps_the_model_needs(rig, runner,
+                                                                               tmp_path):
+    """Inputs logged every 5 s (and held between samples, as a log means) are simulated with
+    as many RK4 substeps as the fastest dynamics need: the outputs at the coarse times are the
+    fine-grid simulation's, never NaN (4 substeps per 5 s sample diverged)."""
+    from heli_id import api
+
+    truth = rig["files"]["truth.toml"]
+    t = np.arange(0.0, 200.0 + 1e-9, 5.0)
+    u1 = np.where((t // 40) % 2 == 0, 0.3, 0.45)
+    inputs = tmp_path / "coarse.csv"
+    inputs.write_text("t,u1,u2\n" + "".join(f"{a:g},{b:g},0.1\n" for a, b in zip(t, u1)))
+    res = runner.invoke(cli, ["simulate", truth, str(inputs), "-o", str(tmp_path / "o.csv")])
+    assert res.exit_code == 0, res.output
+    coarse = api.simulate(truth, inputs).columns
+    assert np.all(np.isfinite(coarse["y_elev"])) and np.all(np.isfinite(coarse["y_azim"]))
+    vals = {k: v for k, v in rig["truth"].items() if k in ce150.PARAMS}
+    fine_t = np.arange(0.0, 200.0 + 1e-9, 0.01)
+    held = np.column_stack([np.repeat(u1, 500)[:fine_t.size], np.full(fine_t.size, 0.1)])
+    _, Y = ce150.simulate(vals, fine_t, held, substeps=4)
+    at = np.round(t / 0.01).astype(int)
+    for i, name in enumerate(("y_elev", "y_azim")):
+        np.testing.assert_allclose(coarse[name], Y[at, i], rtol=1e-4, atol=1e-5)
+
+
+def _with_value(path, tmp_path, key: str, value: str):
+    import re
+
+    text = open(path).read()
+    out = tmp_path / f"{key}_{value}.toml"
+    out.write_text(re.sub(rf"(\[parameters\.{key}\]\nvalue = )[^\n]*", rf"\g<1>{value}", text,
+                          count=1))
+    return str(out)
+
+
+def test_a_parameter_that_overflows_the_linearisation_is_refused_by_name(rig, runner, tmp_path):
+    """I_elev = 1e-300 kg·m² (positive, so read) makes ψ'' = τ/I overflow the transfer
+    functions: linearize and sampling refuse in one line naming the file and I_elev (they ended
+    in a traceback), simulate too (it wrote rows of NaN)."""
+    bad = _with_value(rig["files"]["truth.toml"], tmp_path, "I_elev", "1e-300")
+    inputs = tmp_path / "in.csv"
+    inputs.write_text("t,u1,u2\n" + "".join(f"{k * 0.01:.2f},0.4,0.05\n" for k in range(300)))
+    for args in (["model", "linearize", bad], ["model", "linearize", bad, "--json"],
+                 ["sampling", bad], ["simulate", bad, str(inputs), "-o",
+                                     str(tmp_path / "o.csv")]):
+        res = runner.invoke(cli, args)
+        assert res.exit_code == 1, (args, res.output)
+        assert res.stdout == "" and len(res.stderr.strip().splitlines()) == 1, res.output
+        assert bad in res.stderr and "I_elev = 1e-300 kg*m^2 is out of range" in res.stderr
+    assert not (tmp_path / "o.csv").exists()

@@ -31,6 +31,8 @@ from typing import Mapping
 
 import numpy as np
 
+from heli_id.errors import InputError
+
 STATES = ("elev", "elev_rate", "azim", "azim_rate", "m1a", "m1b", "m2a", "m2b", "r")
 STATE_UNITS = ("rad", "rad/s", "rad", "rad/s", "MU", "MU", "MU", "MU", "MU")
 INPUTS = ("u1", "u2")
@@ -140,10 +142,14 @@ def dynamics(config: Config = STANDARD):
     return ca.Function("ce150", [x, u, p, d], [xdot, y], ["x", "u", "p", "d"], ["xdot", "y"])
 
 
+UNROLLED = 16    # RK4 substeps written out in one expression; more are folded (see rk4_step)
+
+
 @lru_cache(maxsize=64)
 def rk4_step(config: Config, dt: float, substeps: int = 4):
     """CasADi Function F(x, u, p, d) -> x after one sample time ``dt`` (inputs held):
-    the external torque d rides along with u as a held input."""
+    the external torque d rides along with u as a held input. Past :data:`UNROLLED`
+    substeps, a step of 8 substeps is repeated (a fold) over ⌈substeps/8⌉ parts of ``dt``."""
     import casadi as ca
 
     from heli_id.models.integrate import rk4
@@ -153,10 +159,60 @@ def rk4_step(config: Config, dt: float, substeps: int = 4):
     ud = ca.SX.sym("ud", len(INPUTS) + 2)
     p = ca.SX.sym("p", len(PARAMS))
     g = ca.Function("f_ud", [x, ud, p], [f(x, ud[:2], p, ud[2:])[0]])
-    F = rk4(g, len(STATES), len(INPUTS) + 2, len(PARAMS), dt, substeps, name="ce150_rk4_ud")
+    parts = 1 if substeps <= UNROLLED else -(-substeps // 8)
+    F = rk4(g, len(STATES), len(INPUTS) + 2, len(PARAMS), dt / parts,
+            substeps if parts == 1 else 8, name="ce150_rk4_ud")
     u = ca.SX.sym("u", len(INPUTS))
     d = ca.SX.sym("d", 2)
-    return ca.Function("ce150_rk4", [x, u, p, d], [F(x, ca.vertcat(u, d), p)])
+    if parts == 1:
+        return ca.Function("ce150_rk4", [x, u, p, d], [F(x, ca.vertcat(u, d), p)])
+    xm, um, pm, dm = (ca.MX.sym(n, k) for n, k in (("x", len(STATES)), ("u", len(INPUTS)),
+                                                    ("p", len(PARAMS)), ("d", 2)))
+    held = F.fold(parts)(xm, ca.repmat(ca.vertcat(um, dm), 1, parts), ca.repmat(pm, 1, parts))
+    return ca.Function("ce150_rk4", [xm, um, pm, dm], [held])
+
+
+@lru_cache(maxsize=32)
+def state_jacobian(config: Config = STANDARD):
+    """CasADi Function J(x, u, p) = ∂ẋ/∂x (no external torque)."""
+    import casadi as ca
+
+    x, u, p = ca.SX.sym("x", len(STATES)), ca.SX.sym("u", len(INPUTS)), ca.SX.sym("p", len(PARAMS))
+    xdot = dynamics(config)(x, u, p, ca.DM.zeros(2))[0]
+    return ca.Function("ce150_jac_x", [x, u, p], [ca.jacobian(xdot, x)])
+
+
+def fastest_rate(vals: Mapping[str, float], x0, u: np.ndarray,
+                 config: Config = STANDARD) -> float:
+    """The largest |λ| [1/s] of ∂ẋ/∂x over the start ``x0`` and the states settled at up to 64
+    of the input rows ``u`` (N×2), elevation and azimuth held at ``x0``'s: the model's
+    fastest dynamics, which the RK4 step must resolve (inf where ∂ẋ/∂x or λ is not finite)."""
+    J, p = state_jacobian(config), param_vector(vals)
+    x0 = np.zeros(len(STATES)) if x0 is None else np.asarray(x0, float)
+    rows = np.asarray(u, float)[np.unique(np.linspace(0, len(u) - 1, 64).astype(int))]
+    fastest = 0.0
+    for ui in rows:
+        for xi in (x0, state(elev=x0[0], azim=x0[2], u1=ui[0], u2=ui[1])):
+            with np.errstate(all="ignore"):
+                A = np.array(J(xi, ui, p))
+                lam = np.linalg.eigvals(A) if np.all(np.isfinite(A)) else np.array([np.inf])
+            if not np.all(np.isfinite(lam)):
+                return float("inf")
+            fastest = max(fastest, float(np.max(np.abs(lam))))
+    return fastest
+
+
+def substeps_for(vals: Mapping[str, float], t, u, x0=None, config: Config = STANDARD,
+                 least: int = 4) -> float:
+    """RK4 substeps per sample of ``t`` (uniform) so that h·|λ| ≤ 0.5 for the fastest
+    eigenvalue λ (:func:`fastest_rate`), as the grey-box simulation picks them
+    (:func:`heli_id.models.modelfile.substeps_at`), at least ``least``; inf where λ is not
+    finite. The inputs stay held over each sample (zero-order hold)."""
+    import math
+
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
+    lam = fastest_rate(vals, x0, np.atleast_2d(u), config)
+    return float("inf") if not math.isfinite(lam * dt) else max(least, math.ceil(lam * dt / 0.5))
 
 
 def simulate(params: Mapping[str, float], t: np.ndarray, u: np.ndarray, x0=None,
@@ -297,7 +353,15 @@ def analyse(vals: Mapping[str, float], *, elev: float | None = None, u1: float |
     eq = equilibrium(vals, elev=elev, u1=u1, config=config)
     A, B, C, D = linearize(vals, eq["x"], eq["u"], config)
     A, B, C, D, states = reduce_states(A, B, C, D, config)
-    tfs = {(i, j): lin.channel_tf(A, B, C, D, i, j) for i in range(2) for j in range(2)}
+    with np.errstate(all="ignore"):
+        try:
+            tfs = {(i, j): lin.channel_tf(A, B, C, D, i, j) for i in range(2) for j in range(2)}
+            why = not_finite(A, B, C, D, tfs)
+        except (np.linalg.LinAlgError, ValueError):
+            why = "its transfer functions overflow"
+    if why:
+        raise NotFinite(f"the linearisation at elev = {eq['elev']:.4g} rad is not finite "
+                        f"({why})")
     transfer = {}
     sampling = {}
     for (i, j), tf in tfs.items():
@@ -322,6 +386,30 @@ def analyse(vals: Mapping[str, float], *, elev: float | None = None, u1: float |
         "sampling": sampling,
         "recommended_sampling": lin.recommended_ts(sampling),
     }, tfs)
+
+
+class NotFinite(InputError):
+    """A linearisation whose matrices, transfer functions or frequency responses leave the
+    floating-point range: a parameter far out of range (an inertia of 1e-300 kg·m²)."""
+
+
+def not_finite(A, B, C, D, tfs) -> str:
+    """What of a linear model is not finite: A, B, C, D, a channel's transfer function, or its
+    frequency response (with integrators and without) over :data:`heli_id.models.linear.W`
+    ("" when everything is; numpy's overflow warnings are the caller's to silence)."""
+    from heli_id.models import linear as lin
+
+    for name, M in zip("ABCD", (A, B, C, D)):
+        if not np.all(np.isfinite(M)):
+            return f"matrix {name}"
+    for (i, j), tf in tfs.items():
+        if tf.get("zero"):
+            continue
+        parts = (tf["num"], tf["den"], tf["poles"], tf["zeros"], lin.freqresp(tf),
+                 lin.freqresp(lin.rate_form(tf)[0]))
+        if not all(np.all(np.isfinite(np.asarray(v, complex))) for v in parts):
+            return f"{OUTPUTS[i]}/{INPUTS[j]}'s transfer function overflows"
+    return ""
 
 
 @lru_cache(maxsize=32)

@@ -147,10 +147,24 @@ def linearize(rig: RigModel, elev: float | None = None, u1: float | None = None)
     check_setpoint(elev, u1)
     if elev is None and u1 is None:
         u1 = 0.5
-    res = dict(ce150.analyse(rig.values, elev=elev, u1=u1, config=rig.config).summary)
+    res = dict(analyse(rig, elev, u1).summary)
     if rig.filled:
         res["typical_values_used"] = rig.filled
     return res
+
+
+def analyse(rig: RigModel, elev: float | None = None, u1: float | None = None):
+    """:func:`heli_id.models.ce150.analyse` of the rig's values; a linearisation that is not
+    finite refused in one line naming the file and the parameter out of range."""
+    try:
+        return ce150.analyse(rig.values, elev=elev, u1=u1, config=rig.config)
+    except ce150.NotFinite as e:
+        def finite(v):
+            try:
+                return bool(ce150.analyse(v, elev=elev, u1=u1, config=rig.config))
+            except InputError:
+                return False
+        raise InputError(f"{rig.path}: {e}{out_of_range(rig, finite)}") from None
 
 
 def save_mat(result: dict[str, Any], path: str) -> None:
@@ -195,7 +209,9 @@ def simulate_record(rig: RigModel, rec, *, noise: bool = False, seed: int = 0,
     if from_equilibrium:
         eq = ce150.equilibrium(rig.values, u1=float(u1[0]), config=rig.config)
         x0 = eq["x"]
-    X, Y = ce150.simulate(rig.values, t, np.column_stack([u1, u2]), x0=x0, config=rig.config)
+    U = np.column_stack([u1, u2])
+    n = stiff_substeps(rig, t, U, x0)
+    X, Y = ce150.simulate(rig.values, t, U, x0=x0, config=rig.config, substeps=n)
     if noise:
         from heli_id.models.sensors import Sensor
 
@@ -205,6 +221,41 @@ def simulate_record(rig: RigModel, rec, *, noise: bool = False, seed: int = 0,
     out = {"t": t, "u1": u1, "u2": u2, "y_elev": Y[:, 0], "y_azim": Y[:, 1]}
     out.update({name: X[:, i] for i, name in enumerate(ce150.STATES)})
     return out
+
+
+#: RK4 substeps in all that a simulation may take (about a minute's work at most)
+MOST_SUBSTEPS = 20_000_000
+
+
+def stiff_substeps(rig: RigModel, t, U, x0=None) -> int:
+    """The RK4 substeps per sample the model's fastest dynamics need on this record
+    (:func:`heli_id.models.ce150.substeps_for`, inputs held between samples); a model too
+    stiff for that (more than :data:`MOST_SUBSTEPS` in all, or not finite) is refused in one
+    line naming the file and the parameter out of range."""
+    n = ce150.substeps_for(rig.values, t, U, x0, rig.config)
+    if n * (len(t) - 1) <= MOST_SUBSTEPS:
+        return int(n)
+    dt = float(np.median(np.diff(t)))
+    lam = ce150.fastest_rate(rig.values, x0, U, rig.config)
+    what = ("its linearisation is not finite" if not math.isfinite(lam) else
+            f"its fastest dynamics (|λ| = {lam:.3g} 1/s) need {n:.3g} RK4 substeps per "
+            f"{dt:g} s sample, more than {MOST_SUBSTEPS:.3g} in all")
+    culprit = out_of_range(rig, lambda v: ce150.substeps_for(v, t, U, x0, rig.config) * (
+        len(t) - 1) <= MOST_SUBSTEPS)
+    raise InputError(f"{rig.path}: the model cannot be simulated: {what}{culprit}")
+
+
+def out_of_range(rig: RigModel, ok) -> str:
+    """Which parameter puts the model out of range: ", I_elev = 1e-300 kg*m^2 is out of
+    range (with the manual's typical value it is not)" for the parameters whose typical value
+    alone makes ``ok(values)`` true ("" when none does)."""
+    bad = [k for k in ce150.PARAMS if k in rig.values and rig.values[k] != ce150.TYPICAL[k]
+           and ok({**rig.values, k: ce150.TYPICAL[k]})]
+    if not bad:
+        return ""
+    return ": " + ", ".join(f"{k} = {rig.values[k]:.4g} {ce150.UNITS[k]}".rstrip()
+                            for k in bad) + (" is" if len(bad) == 1 else " are") + \
+        " out of range (with the manual's typical value it is not)"
 
 
 def simulated_units() -> dict[str, str]:
