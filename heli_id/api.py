@@ -71,10 +71,12 @@ def _wrong_type(where: str, key: str, want: str, value: Any):
 
 
 def _check_arguments(where: str, given: Mapping[str, Any], types: Mapping[str, type],
-                     required: Sequence[str] = ()) -> None:
+                     required: Sequence[str] = (),
+                     ranges: Mapping[str, tuple] | None = None) -> None:
     """Keywords of a function without an experiment's declarations: each given one of its
-    type (a text one a str), the ``required`` ones given; else
-    :class:`heli_id.errors.ArgumentError` naming the keyword, before any work."""
+    type (a text one a str), the ``required`` ones given, each in ``ranges`` (key -> (test,
+    what)) passing its test; else :class:`heli_id.errors.ArgumentError` naming the keyword,
+    before any work."""
     from heli_id.errors import ArgumentError
 
     for k in required:
@@ -85,6 +87,9 @@ def _check_arguments(where: str, given: Mapping[str, Any], types: Mapping[str, t
         v = given.get(k)
         if v is not None and not (isinstance(v, str) if kind is str else _type_ok(v, kind)):
             raise _wrong_type(where, k, kind.__name__, v)
+    for k, (test, what) in (ranges or {}).items():
+        if given.get(k) is not None and not test(given[k]):
+            raise ArgumentError(f"{where}: keyword {k!r} = {given[k]!r}: {what}")
 
 
 def _check_types(where: str, given: Mapping[str, Any], experiment: str) -> None:
@@ -383,16 +388,13 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
     elif kind == "rig" and read_params(rig).rig_kind != "quanser":   # the CE150's options
-        from heli_id.kinds.base import finite_simulation
-        from heli_id.models import rig as rigmodel
+        from heli_id.workflows.simulate import rig_open_loop
 
         setup = setup or "standard"
-        m = rigmodel.load_rig(rig, setup, bool(typical), typical_hint)
-        out = rigmodel.simulate_file(m, inputs, noise=bool(noise), seed=seed or 0,
-                                     from_equilibrium=bool(from_equilibrium), columns=columns,
-                                     var=var)
-        finite_simulation(rig, inputs, out["t"], {k: v for k, v in out.items() if k != "t"})
-        units = rigmodel.simulated_units()
+        out, units = rig_open_loop(rig, inputs, setup, bool(typical), typical_hint,
+                                   noise=bool(noise), seed=seed or 0,
+                                   from_equilibrium=bool(from_equilibrium), columns=columns,
+                                   var=var)
         meta = {"source": f"heli-id simulate {rig} {inputs}", "setup": setup,
                 "noise": bool(noise)}
     else:
@@ -484,6 +486,8 @@ def convert(sources: Sequence[str], *, resample: float | None = None, var: str |
     from heli_id.errors import InputError
     from heli_id.io.convert import join, left_out, parse_source
 
+    _check_arguments("convert()", {"resample": resample, "var": var, "set": set},
+                     {"resample": float, "var": str, "set": Mapping})
     sources = _paths(sources, "sources")
     if not sources:
         raise InputError("convert: no log given: name at least one FILE[:COLUMNS]")
@@ -558,6 +562,11 @@ def batch(manifests: Paths, *, out: PathLike = "batch", jobs: int = 1,
     ``.statuses``, ``.params_path``, ``.drift``)."""
     from heli_id.workflows.batch import run_batch
 
+    _check_arguments("batch()", {"jobs": jobs, "drift_sigma": drift_sigma, "scheduler": scheduler},
+                     {"jobs": int, "drift_sigma": float, "scheduler": str}, ranges={
+                         "jobs": (lambda v: 1 <= v <= 256, "1 to 256 rigs at once (--jobs)"),
+                         "drift_sigma": (lambda v: 0 < v < np.inf, "a positive, finite number "
+                                         "of combined standard errors (--drift-sigma)")})
     return run_batch(_paths(manifests, "manifests"), os.fspath(out), jobs=jobs,
                      scheduler=scheduler, force=force,
                      baseline=os.fspath(baseline) if baseline else None,
@@ -577,6 +586,8 @@ def report(files: Paths, output: PathLike, *, title: str | None = None) -> int:
     number of parts written."""
     from heli_id.workflows.lab_report import lab_report
 
+    _check_arguments("report()", {"title": title, "files": _paths(files, "files")},
+                     {"title": str}, ranges={"files": (bool, "give at least one parameter file")})
     return lab_report(_paths(files, "files"), os.fspath(output), title)
 
 

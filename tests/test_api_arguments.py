@@ -47,3 +47,28 @@ def test_an_unusable_value_is_one_line(call, says):
 def test_a_mistyped_fit_keyword_is_an_input_error_too():
     with pytest.raises(InputError, match="'t_start'"):
         api.fit("tf", PRBS, t_start="a")
+
+
+@pytest.mark.parametrize("call, says", [
+    (lambda out: api.batch([LAB / "none.toml"], out=out, jobs=0), "'jobs' = 0: 1 to 256"),
+    (lambda out: api.batch([LAB / "none.toml"], out=out, jobs="2"),
+     "'jobs' must be an int, not str"),
+    (lambda out: api.batch([LAB / "none.toml"], out=out, drift_sigma=float("nan")),
+     "'drift_sigma' = nan: a positive, finite"),
+    (lambda out: api.batch([LAB / "none.toml"], out=out, drift_sigma=0.0),
+     "'drift_sigma' = 0.0: a positive, finite"),
+    (lambda out: api.convert([PRBS], resample="0.1"), "'resample' must be a float, not str"),
+    (lambda out: api.convert([PRBS], set=["a=1"]), "'set' must be a Mapping, not list"),
+    (lambda out: api.report([TRUTH], out / "r.pdf", title=5), "'title' must be a str, not int"),
+    (lambda out: api.report([], out / "r.pdf"), "'files' = \\[\\]: give at least one"),
+])
+def test_keywords_the_command_line_refuses_are_argument_errors_before_any_work(call, says,
+                                                                               tmp_path):
+    """batch(jobs=0) ran although --jobs refuses 0; jobs='2', convert(resample='0.1'),
+    set=['a=1'], report(title=5) raised Python's raw TypeError or ValueError; report([]) wrote a
+    PDF of nothing: each is an ArgumentError naming the keyword, and nothing is written."""
+    out = tmp_path / "out"
+    with pytest.raises(ArgumentError, match=says) as e:
+        call(out)
+    assert "\n" not in str(e.value)
+    assert not out.exists() and not (out / "r.pdf").exists()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from heli_id.cli import cli
-from heli_id.errors import InputError
+from heli_id.errors import ArgumentError, InputError
 
 from conftest import ROOT, write
 
@@ -188,8 +188,8 @@ def test_convert_names_a_resample_that_is_no_sample_time(runner, tmp_path, ts):
     assert "share no stretch" not in err, err
     with pytest.raises(InputError, match="finite sample time in seconds"):
         api.convert([a, b], resample=float(ts))
-    with pytest.raises(InputError, match="--resample 'x': not a number"):
-        api.convert([a, b], resample="x")
+    with pytest.raises(ArgumentError, match="'resample' must be a float, not str"):
+        api.convert([a, b], resample="x")        # a keyword of the wrong type, before any work
 
 
 # ---------------------------------------------------------------- 7. small option checks
@@ -263,3 +263,48 @@ def test_greybox_bounds_lower_above_upper(tmp_path):
         load_model(write(tmp_path / "n.py", GREYBOX.replace('"lower": 1.0', '"lower": '
                                                              'float("nan")')))
     assert Path(path).exists()
+
+
+# ------------------------------------------------- 11. rig experiments' numeric options
+@pytest.mark.parametrize("window,words", [("0", ["'window' = 0.0", "positive"]),
+                                          ("-1", ["'window' = -1.0", "positive"]),
+                                          ("0.001", ["0.001 s is 0 samples", "at least 5",
+                                                     "0.05 s"]),
+                                          ("0.04", ["0.04 s is 4 samples", "at least 5"])])
+def test_gyro_gain_refuses_a_window_below_the_differentiators_five_samples(runner, tmp_path,
+                                                                           window, words):
+    """--window 0, -1, 0.001 were replaced by 5 samples and fitted (exit 0): a window that is
+    not positive, or shorter than the cubic Savitzky-Golay differentiator's 5 samples, is
+    refused; 0.05 s (5 samples at 100 Hz) is taken."""
+    out = tmp_path / "g.toml"
+    base = ["fit", "gyro-gain", str(CE150 / "gyro.csv"), "--params", str(CE150 / "truth.toml"),
+            "-o", str(out), "--no-report"]
+    refused(runner.invoke(cli, base + ["--window", window]), *words, written=[out])
+    res = runner.invoke(cli, base + ["--window", "0.05"])
+    assert res.exit_code == 0 and out.exists(), res.output
+
+
+@pytest.mark.parametrize("value", ["0", "-5", "1"])
+def test_motor_static_refuses_fewer_than_two_settled_samples(runner, tmp_path, value):
+    """--min-samples 0 or -5 (and min_samples = -4 in a manifest, the API's keyword) were
+    taken: a level's standard error needs at least 2 settled samples."""
+    from heli_id import api
+
+    out = tmp_path / "m.toml"
+    refused(runner.invoke(cli, ["fit", "motor-static", str(CE150 / "motor_static.csv"),
+                                "--params", str(CE150 / "truth.toml"), "--min-samples", value,
+                                "-o", str(out), "--no-report"]),
+            f"'min_samples' = {value}", "at least 2", written=[out])
+    with pytest.raises(InputError, match="at least 2"):
+        api.fit("motor-static", CE150 / "motor_static.csv", params=CE150 / "truth.toml",
+                min_samples=int(value))
+
+
+@pytest.mark.parametrize("sigma", ["0", "-1", "nan", "inf"])
+def test_batch_refuses_a_drift_threshold_that_is_not_positive_and_finite(runner, tmp_path,
+                                                                         sigma):
+    """--drift-sigma -1, 0, nan, inf were taken (every parameter 'drifted at 0.0 sigma')."""
+    out = tmp_path / "b"
+    refused(runner.invoke(cli, ["batch", str(ROOT / "experiments" / "ce150-a.toml"), "--out",
+                                str(out), "--drift-sigma", sigma]),
+            f"--drift-sigma {float(sigma)}", "positive, finite", written=[out])

@@ -7,7 +7,7 @@ import time
 
 import click
 
-from heli_id.cli.common import handle_errors
+from heli_id.cli.common import handle_errors, refuse
 
 
 class Progress:
@@ -60,6 +60,9 @@ def batch(manifests, jobs, scheduler, tls_ca_file, tls_cert, tls_key, out, force
     from heli_id import api
     from heli_id.workflows.batch import plain_tcp_warning, sigma_text
 
+    if not 0 < drift_sigma < float("inf"):
+        refuse(f"--drift-sigma {drift_sigma}: the drift threshold is a positive, finite number "
+               "of combined standard errors")
     tls = {k: v for k, v in (("ca_file", tls_ca_file), ("cert", tls_cert), ("key", tls_key)) if v}
     if tls and not scheduler:
         raise click.UsageError("--tls-* options go with --scheduler")

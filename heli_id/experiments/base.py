@@ -60,6 +60,8 @@ class Option:
     #                              --input u2; a str "u1,u2" from a manifest too): a list
     #                              of names (:func:`names`) end to end
     bounds: tuple[float, float] | None = None    # a number's range (sizes a run can afford)
+    least: tuple[float, str] | None = None       # a number's smallest meaningful value and
+    #                                              why; 0: a positive number (0 excluded)
 
     def coerce(self, value: Any, experiment: str) -> Any:
         if self.repeatable:
@@ -90,6 +92,10 @@ class Option:
             raise InputError(f"{where} = {value!r} is not a {self.type.__name__}") from None
         if isinstance(v, float) and not math.isfinite(v):
             raise InputError(f"{where} must be finite")
+        if self.least is not None and not (v >= self.least[0] if self.least[0] else v > 0):
+            raise InputError(f"{where} = {v!r}: must be "
+                             + (f"at least {self.least[0]:g}" if self.least[0] else "positive")
+                             + f" ({self.least[1]})")
         if self.bounds is not None and not self.bounds[0] <= v <= self.bounds[1]:
             raise InputError(f"{where} = {v!r}: must be from {self.bounds[0]:g} to "
                              f"{self.bounds[1]:g}")

@@ -35,6 +35,20 @@ def closed_loop_file(rig_path: str, ref_path: str, controller: str, *, typical: 
     return cols, units_of(cols, rec)
 
 
+def rig_open_loop(rig: str, inputs: str, setup: str, typical: bool, typical_hint: str,
+                  **options) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """The CE150 model of a rig file open loop on a file of inputs (``options``: those of
+    :func:`heli_id.models.rig.simulate_file`): (columns, units); a simulation that leaves the
+    floating-point range refused in one line (nothing to write)."""
+    from heli_id.kinds.base import finite_simulation
+    from heli_id.models import rig as rigmodel
+
+    out = rigmodel.simulate_file(rigmodel.load_rig(rig, setup, typical, typical_hint), inputs,
+                                 **options)
+    finite_simulation(rig, inputs, out["t"], {k: v for k, v in out.items() if k != "t"})
+    return out, rigmodel.simulated_units()
+
+
 def stored_open_loop(path: str, inputs_path: str, *, model: str | None = None, columns=None,
                      var=None, rig_options: Mapping[str, bool] | None = None
                      ) -> tuple[dict[str, np.ndarray], dict[str, str]]:

@@ -52,6 +52,9 @@ def lagged(u: np.ndarray, dt: float, T: float, n: int) -> np.ndarray:
     return out
 
 
+FEWEST = 5     # samples: the shortest odd Savitzky-Golay window a cubic fits (4 coefficients)
+
+
 class GyroGain(Experiment):
     name = "gyro-gain"
     rig_kind = "ce150"
@@ -65,7 +68,8 @@ class GyroGain(Experiment):
     options = (
         Option("method", str, "dynamic", "dynamic elevation balance, or the manual's "
                "quasi-static eq. 44", choices=("dynamic", "quasi-static")),
-        Option("window", float, 0.31, "Savitzky-Golay window for the derivatives [s]"),
+        Option("window", float, 0.31, "Savitzky-Golay window for the derivatives [s], at "
+               f"least {FEWEST} samples", least=(0, "a duration in s")),
     )
 
     def needs(self, options):
@@ -89,7 +93,13 @@ class GyroGain(Experiment):
             ya, va, _ = measured_output(rec, "azim", vals, self.name)
             psi = angle(ye, "elev", ve)
             phi = angle(ya, "azim", va)
-            win = max(5, int(round(options["window"] / dt)) | 1)
+            win = int(round(options["window"] / dt))
+            if win < FEWEST:
+                raise InputError(f"{self.name}: option 'window' = {options['window']:g} s is "
+                                 f"{win} samples of {rec.label} (dt = {dt:g} s): the cubic "
+                                 f"differentiator needs at least {FEWEST}, more than a cubic's 4 "
+                                 f"coefficients (a window of at least {FEWEST * dt:g} s)")
+            win |= 1
             if win >= t.size:
                 raise InputError(f"{rec.label}: the record is shorter than the differentiator "
                                  f"window ({options['window']} s)")

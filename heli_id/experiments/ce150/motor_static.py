@@ -219,7 +219,8 @@ class MotorStatic(Experiment):
                "inclined azimuth)", choices=("main", "side")),
         Option("model", str, "empirical", "empirical a*u|u| + b*u, or the physical model "
                "(identifiable kappa, s)", choices=("empirical", "physical")),
-        Option("min_samples", int, 20, "fewest settled samples a staircase level must have"),
+        Option("min_samples", int, 20, "fewest settled samples a staircase level must have",
+               least=(2, "a level's mean needs 2 settled samples for its standard error")),
     )
 
     def check_record(self, record, options):
