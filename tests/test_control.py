@@ -196,3 +196,28 @@ def test_typical_with_a_model_file_in_the_loop_is_refused(rig, runner, tmp_path)
         assert res.exit_code == 1 and not out.exists(), (res.output, res.stderr)
         assert "--typical fills the CE150 model's missing parameters: not with --model" \
             in res.stderr.strip() and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_zero_derivative_time_is_a_pi_loop_and_a_zero_integral_time_is_refused(rig, tmp_path):
+    """Td = 0.0 was refused ('must be positive') while leaving Td out ran as PI: both are the
+    same PI loop now (same simulated loop, sample for sample); Td < 0 and Ti = 0 (an infinite
+    integral gain, K·Ts/Ti) stay refused, Ti = 0 saying to leave Ti out for no integral."""
+    import re
+
+    from heli_id.workflows.validate import validate_closed_loop
+
+    f = rig["files"]
+    base = open(f["pid.toml"]).read()
+    zero, left_out = tmp_path / "td0.toml", tmp_path / "pi.toml"
+    zero.write_text(re.sub(r"\nTd = [^\n]*", "\nTd = 0.0", base))
+    left_out.write_text(re.sub(r"\nTd = [^\n]*", "", base))
+    assert [lp.Td for lp in load_controller(zero)] == [0.0, 0.0]
+    a = validate_closed_loop(f["truth.toml"], f["closed_loop_pid.csv"], str(zero))
+    b = validate_closed_loop(f["truth.toml"], f["closed_loop_pid.csv"], str(left_out))
+    assert a.diagnostics["fit_percent_by_model"] == b.diagnostics["fit_percent_by_model"]
+    for old, new, msg in (("Td", "Td = -0.5", "'Td' = -0.5 must be 0 \\(no derivative action"),
+                          ("Ti", "Ti = 0.0", "'Ti' = 0.0 must be positive")):
+        p = tmp_path / "bad.toml"
+        p.write_text(re.sub(rf"\n{old} = [^\n]*", "\n" + new, base, count=1))
+        with pytest.raises(InputError, match=msg):
+            load_controller(p)

@@ -308,3 +308,18 @@ def test_batch_refuses_a_drift_threshold_that_is_not_positive_and_finite(runner,
     refused(runner.invoke(cli, ["batch", str(ROOT / "experiments" / "ce150-a.toml"), "--out",
                                 str(out), "--drift-sigma", sigma]),
             f"--drift-sigma {float(sigma)}", "positive, finite", written=[out])
+
+
+@pytest.mark.parametrize("init,words", [
+    ("I_elev=-1", ["--init I_elev=-1: I_elev is positive", "> 0 kg*m^2"]),
+    ("I_elev=0", ["--init I_elev=0: I_elev is positive"]),
+    ("B_elev=-1", ["--init B_elev=-1: B_elev is at least 1e-08 N*m*s in this fit"])])
+def test_an_init_outside_a_parameters_bound_is_refused_before_fitting(runner, tmp_path, init,
+                                                                      words):
+    """--init I_elev=-1 printed numpy's overflow warnings and 'did not converge (diverged)';
+    I_elev=0 a message for model-file authors ('ode gives -inf … ca.sqrt'): a start outside
+    the parameter's sign or the fit's bound is refused in one line, before any fitting."""
+    out = tmp_path / "b.toml"
+    refused(runner.invoke(cli, ["fit", "body-dynamics", str(CE150 / "body_dynamics_06.csv"),
+                                "--params", str(CE150 / "truth.toml"), "--init", init,
+                                "-o", str(out), "--no-report"]), *words, written=[out])

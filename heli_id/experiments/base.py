@@ -192,6 +192,9 @@ class Experiment:
                                            and abs(v) <= MAX_MAGNITUDE):
                 raise InputError(f"{self.name}: --init {k}={v!r}: a starting value is a finite "
                                  f"number of magnitude at most {MAX_MAGNITUDE:g}")
+            if k in self.positive() and not v > 0:
+                raise InputError(f"{self.name}: --init {k}={v:g}: {k} is positive (its bound: "
+                                 f"> 0{self.unit_of(k)}); start it from a positive value")
         if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):
             records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
                        for r in records]
@@ -212,6 +215,20 @@ class Experiment:
             for k in sorted(init)])
         return replace(result, options={k: v for k, v in opts.items() if v is not None},
                        warnings=list(result.warnings) + said + significance_warnings(result))
+
+    def positive(self) -> tuple[str, ...]:
+        """The parameters positive by their physics on this experiment's rig (the schema's:
+        :data:`heli_id.io.schema.RULES`): a fit keeps them above 0, an --init starts there."""
+        from heli_id.io.schema import RULES
+
+        return RULES.get(self.rig_kind or "", ({}, ()))[1]
+
+    def unit_of(self, key: str) -> str:
+        """" UNIT" of a rig parameter in the schema ("" when it has none or is unitless)."""
+        from heli_id.io.schema import RULES
+
+        unit = RULES.get(self.rig_kind or "", ({}, ()))[0].get(key, "1")
+        return "" if unit == "1" else f" {unit}"
 
     def _init_refused(self, key: str, gives, opts) -> str:
         """The line for an --init the fit has no use for: what it does start, or why it

@@ -4,9 +4,9 @@ compare the responses of the simulated and real system"; 5.1.3: two loops at onc
 
 A controller file (TOML) holds one ``[[loop]]`` per loop: the actuator it drives (``input``, a
 column of the log), the signal it feeds back as logged (``output``), the column holding its
-reference, and the PID: ``K``, ``Ti`` [s] (omitted: no integral action), ``Td`` [s] (omitted:
-none), ``N`` (derivative filter), ``Ts`` [s], ``u_min``, ``u_max``, ``offset`` (the operating-
-point input added to the PID output), and optionally ``anti_windup = "clamp"``. At each
+reference, and the PID: ``K``, ``Ti`` [s] (omitted: no integral action), ``Td`` [s] (omitted
+or 0: none), ``N`` (derivative filter), ``Ts`` [s], ``u_min``, ``u_max``, ``offset`` (the
+operating-point input added to the PID output), and optionally ``anti_windup = "clamp"``. At each
 sample k, with the signs of the manual's equations put right:
 
     e_k = w_k − y_k,    P_k = K·e_k,    I_k = I_(k−1) + K·Ts/Ti·e_k,
@@ -48,14 +48,18 @@ class Loop:
     anti_windup: str | None = None
 
 
-def _number(where: str, d: Mapping, key: str, default=None, positive: bool = False):
+def _number(where: str, d: Mapping, key: str, default=None, positive: bool = False,
+            zero: str = ""):
+    """A finite number of the loop's table (``positive``: > 0; with ``zero``, what 0 means,
+    0 is taken too)."""
     v = d.get(key, default)
     if v is None:
         return None
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise InputError(f"{where}: '{key}' = {v!r} is not a number")
-    if positive and not v > 0:
-        raise InputError(f"{where}: '{key}' = {v!r} must be positive")
+    if positive and not (v >= 0 if zero else v > 0):
+        raise InputError(f"{where}: '{key}' = {v!r} must be "
+                         + (f"0 ({zero}) or positive" if zero else "positive"))
     return float(v)
 
 
@@ -79,7 +83,8 @@ def parse_loop(path: str, i: int, d) -> Loop:
         raise InputError(f"{where}: u_min {lo:g} must be below u_max {hi:g}")
     return Loop(str(d.get("name", f"loop {i + 1}")), d["input"], d["output"], d["reference"],
                 _number(where, d, "K"), _number(where, d, "Ts", positive=True),
-                _number(where, d, "Ti", positive=True), _number(where, d, "Td", positive=True),
+                _number(where, d, "Ti", positive=True),
+                _number(where, d, "Td", positive=True, zero="no derivative action, as omitted"),
                 _number(where, d, "N", 10.0, positive=True), lo, hi,
                 _number(where, d, "offset", 0.0), None if aw == "none" else aw)
 

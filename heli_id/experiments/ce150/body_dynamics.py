@@ -40,8 +40,9 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics)
-from heli_id.experiments.ce150.common import (OTHER_AXIS, angle, commands, extra_mass_torque,
-                                              measured_output, require_axis, simulate_cost)
+from heli_id.experiments.ce150.common import (OTHER_AXIS, angle, bounded, commands,
+                                              extra_mass_torque, measured_output, require_axis,
+                                              simulate_cost)
 from heli_id.solvers import linear_lsq
 from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
 from heli_id.solvers.greybox.engine import fit_greybox
@@ -252,7 +253,8 @@ def nonlinear_fit(rels: list[Release], axis: str, setup: Setup, options, init, u
     prob = GreyBoxProblem(ce150.ode(setup.config), ce150.output(setup.config, out), ce150.PARAMS,
                           vals, [setup.inertia, setup.damping], ce150.UNITS, recs,
                           local=(setup.damping,) if multi else (),
-                          lower={setup.inertia: 1e-7, setup.damping: 1e-8},
+                          lower=bounded("body-dynamics", init, {setup.inertia: 1e-7,
+                                                                 setup.damping: 1e-8}),
                           state_names=ce150.STATES, state_units=ce150.STATE_UNITS,
                           upstream_se=up_se)
     g = fit_greybox(prob, shooting=options["shooting"])

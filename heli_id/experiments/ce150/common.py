@@ -112,6 +112,16 @@ def simulate_cost(vals, t, U, x0, config, y, which: int) -> float:
     return float(e @ e) if np.all(np.isfinite(e)) else float("inf")
 
 
+def bounded(experiment: str, init: Mapping[str, float], lower: dict[str, float]):
+    """The lower bounds of a grey-box fit (``lower``, returned), an --init below one refused
+    in one line before fitting (the fit would start outside them and diverge)."""
+    for k, lo in lower.items():
+        if k in init and not init[k] >= lo:
+            raise InputError(f"{experiment}: --init {k}={init[k]:g}: {k} is at least {lo:g} "
+                             f"{ce150.UNITS[k]} in this fit (its bound); start it there or above")
+    return lower
+
+
 def commands(n: int, **levels) -> np.ndarray:
     """The N×2 input matrix [u1, u2] with the given columns or constant levels (others 0)."""
     U = np.zeros((n, 2))

@@ -23,7 +23,7 @@ import numpy as np
 from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics)
-from heli_id.experiments.ce150.common import angle, measured_output, simulate_cost
+from heli_id.experiments.ce150.common import angle, bounded, measured_output, simulate_cost
 from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
 from heli_id.solvers.greybox.engine import fit_greybox
 from heli_id.solvers.residuals import Trace, check_simulation
@@ -119,7 +119,8 @@ class CrossCoupling(Experiment):
                               {**vals, **start}, list(FITTED), ce150.UNITS,
                               [GreyBoxRecord(t, U, y[:, None], x0,
                                              ce150.free_states("azim", "azim_rate"), rec.label)],
-                              lower={"K_r": 1e-8, "T0r": 1e-4, "Tpr": 1e-4},
+                              lower=bounded(self.name, init,
+                                            {"K_r": 1e-8, "T0r": 1e-4, "Tpr": 1e-4}),
                               state_names=ce150.STATES, state_units=ce150.STATE_UNITS,
                               upstream_se=upstream.stderrs(NEEDS + self.uses(options)))
         g = fit_greybox(prob, shooting=options["shooting"])

@@ -22,7 +22,7 @@ from heli_id.errors import FitError, InputError
 from heli_id.experiments.base import (Experiment, ExperimentResult, Option, ParamSpec,
                                       fit_diagnostics)
 from heli_id.report.figures import Table
-from heli_id.experiments.ce150.common import (AXES, OTHER_MOTOR, angle, commands,
+from heli_id.experiments.ce150.common import (AXES, OTHER_MOTOR, angle, bounded, commands,
                                               measured_output, require_axis, simulate_cost)
 from heli_id.solvers.greybox.problem import GreyBoxProblem, GreyBoxRecord
 from heli_id.solvers.greybox.engine import fit_greybox
@@ -91,7 +91,8 @@ def fit_order(step: Step, setup: Setup, motor: str, n: int, init, up_se, shootin
                           {**step.vals, setup.T: T0}, [setup.T], ce150.UNITS,
                           [GreyBoxRecord(step.t, step.U, step.y[:, None], step.x0, free,
                                          step.label)],
-                          lower={setup.T: 1e-4}, state_names=ce150.STATES,
+                          lower=bounded("motor-dynamics", init, {setup.T: 1e-4}),
+                          state_names=ce150.STATES,
                           state_units=ce150.STATE_UNITS, upstream_se=up_se)
     return fit_greybox(prob, shooting=shooting), T0
 
