@@ -221,3 +221,33 @@ def test_a_zero_derivative_time_is_a_pi_loop_and_a_zero_integral_time_is_refused
         p.write_text(re.sub(rf"\n{old} = [^\n]*", "\n" + new, base, count=1))
         with pytest.raises(InputError, match=msg):
             load_controller(p)
+
+
+def test_a_closed_loop_simulations_reference_is_headed_in_its_outputs_unit(rig, runner,
+                                                                          tmp_path):
+    """The reference column was headed 'w_elev [1]' though it is compared with y_elev [MU]."""
+    f = rig["files"]
+    t = np.arange(0, 2, 0.01)
+    ref = tmp_path / "refs.csv"
+    ref.write_text("t,w_elev,w_azim\n" + "".join(f"{a:.2f},-0.38,0\n" for a in t))
+    out = tmp_path / "loop.csv"
+    res = runner.invoke(cli, ["simulate", f["truth.toml"], str(ref), "--controller",
+                              f["pid.toml"], "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    header = next(line for line in out.read_text().splitlines() if not line.startswith("#"))
+    assert {"w_elev [MU]", "w_azim [MU]", "y_elev [MU]"} <= set(header.split(",")), header
+
+
+def test_a_compared_model_without_a_loops_input_is_named(rig, runner, tmp_path):
+    """--compare tf.toml (u1 -> y_elev only) beside a two-loop controller failed with "loop
+    'azimuth': the model has no input 'u2'", without saying which model: it names the file."""
+    f = rig["files"]
+    tf = tmp_path / "tf.toml"
+    res = runner.invoke(cli, ["fit", "tf", f["arx_prbs.csv"], "--input", "u1", "--output",
+                              "y_elev", "--poles", "2", "--zeros", "0", "-o", str(tf),
+                              "--no-report"])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(cli, ["validate", f["truth.toml"], f["closed_loop_pid.csv"],
+                              "--controller", f["pid.toml"], "--compare", str(tf)])
+    assert res.exit_code == 1 and len(res.stderr.strip().splitlines()) == 1, res.output
+    assert f"loop 'azimuth': the model of {tf} has no input 'u2' (inputs: u1)" in res.stderr

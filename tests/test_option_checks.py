@@ -323,3 +323,15 @@ def test_an_init_outside_a_parameters_bound_is_refused_before_fitting(runner, tm
     refused(runner.invoke(cli, ["fit", "body-dynamics", str(CE150 / "body_dynamics_06.csv"),
                                 "--params", str(CE150 / "truth.toml"), "--init", init,
                                 "-o", str(out), "--no-report"]), *words, written=[out])
+
+
+def test_a_figure_format_without_figures_is_refused(runner, tmp_path):
+    """--format png without --figures was silently ignored (the report is a PDF anyway)."""
+    out = tmp_path / "c.toml"
+    refused(runner.invoke(cli, ["fit", "sensor-calibration", str(CE150 / "calibration.csv"),
+                                "--format", "png", "-o", str(out)]),
+            "--format png", "--figures DIR", written=[out, tmp_path / "c.pdf"])
+    res = runner.invoke(cli, ["fit", "sensor-calibration", str(CE150 / "calibration.csv"),
+                              "--format", "png", "--figures", str(tmp_path / "figs"), "-o",
+                              str(out), "--no-report"])
+    assert res.exit_code == 0 and any(p.suffix == ".png" for p in (tmp_path / "figs").iterdir())

@@ -10,9 +10,10 @@ import sys
 import click
 
 from heli_id import experiments
+from heli_id.errors import HeliIdError
 from heli_id.io.atomic import check_outputs
 from heli_id.cli.common import (LazyHelpCommand, SuggestingGroup, command_line, handle_errors,
-                                parse_init, parse_pairs)
+                                parse_init, parse_pairs, typed_options)
 
 
 def shared_options(fn, long_output: bool = True):
@@ -150,6 +151,9 @@ def make_command(name: str) -> click.Command:
         for k in {o.name for o in exp.all_options() if o.repeatable} & set(exp_opts):
             exp_opts[k] = list(exp_opts[k]) or None       # repeated: a list, end to end
         exp_opts = {k: v for k, v in exp_opts.items() if v is not None}
+        if typed_options(fig_format=fig_format)["fig_format"] and not figures:
+            raise HeliIdError(f"--format {fig_format}: the format of the figures --figures DIR "
+                              "writes; give --figures DIR too (the report is always a PDF)")
 
         if getattr(exp, "csv_output", False):          # fit frf: a table, no parameter file
             from heli_id.cli.frf import run_table

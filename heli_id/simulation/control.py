@@ -156,13 +156,15 @@ class Plant(Protocol):
 
 
 def check_loops(loops: Sequence[Loop], plant: Plant, columns: Sequence[str], dt: float,
-                label: str, require_outputs: bool = True) -> None:
+                label: str, require_outputs: bool = True, model: str = "the model") -> None:
+    """Each loop's input and output the plant's (``model``: how a refusal names the plant,
+    "the model of tf.toml"), its columns in the log, its Ts the log's."""
     for lp in loops:
         if lp.input not in plant.inputs:
-            raise InputError(f"loop '{lp.name}': the model has no input '{lp.input}' (inputs: "
+            raise InputError(f"loop '{lp.name}': {model} has no input '{lp.input}' (inputs: "
                              f"{', '.join(plant.inputs)})")
         if lp.output not in plant.outputs:
-            raise InputError(f"loop '{lp.name}': the model has no output '{lp.output}' "
+            raise InputError(f"loop '{lp.name}': {model} has no output '{lp.output}' "
                              f"(outputs: {', '.join(plant.outputs)})")
         wanted = [lp.reference] + ([lp.output] if require_outputs else [])
         for col in wanted:

@@ -32,7 +32,10 @@ def closed_loop_file(rig_path: str, ref_path: str, controller: str, *, typical: 
     refs = {lp.reference: sig[lp.reference] for lp in loops}
     cols = {"t": t, **refs, **{k: out[k] for k in plant.inputs},
             **{k: out[k] for k in plant.outputs}}
-    return cols, units_of(cols, rec)
+    units = units_of(cols, rec)
+    # a reference is compared with its loop's output (e = w − y): it is in the output's unit
+    units.update({lp.reference: units[lp.output] for lp in loops if lp.output in units})
+    return cols, units
 
 
 def rig_open_loop(rig: str, inputs: str, setup: str, typical: bool, typical_hint: str,

@@ -89,7 +89,9 @@ def validate_closed_loop(rig_path: str, data_path: str, controller: str, *, line
     fits, figs, warns, diags = {}, [], [], {}
     runs = {}
     for label, plant in plants:
-        check_loops(loops, plant, list(sig), float(t[1] - t[0]), rec.label)
+        check_loops(loops, plant, list(sig), float(t[1] - t[0]), rec.label,
+                    model=label.replace("model ", "the model of ", 1) if label.startswith(
+                        "model ") else f"the {label} of {rig_path}")
         out = closed_loop(plant, loops, t, sig)
         if not all(np.all(np.isfinite(v)) for v in out.values()):
             raise FitError(f"validate: the {label} diverges in the loop on {rec.label}")
