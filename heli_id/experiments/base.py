@@ -192,9 +192,9 @@ class Experiment:
                                            and abs(v) <= MAX_MAGNITUDE):
                 raise InputError(f"{self.name}: --init {k}={v!r}: a starting value is a finite "
                                  f"number of magnitude at most {MAX_MAGNITUDE:g}")
-            if k in self.positive() and not v > 0:
+            if k in self.positive_parameters() and not v > 0:
                 raise InputError(f"{self.name}: --init {k}={v:g}: {k} is positive (its bound: "
-                                 f"> 0{self.unit_of(k)}); start it from a positive value")
+                                 f"> 0{self.schema_unit(k)}); start it from a positive value")
         if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):
             records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
                        for r in records]
@@ -216,15 +216,15 @@ class Experiment:
         return replace(result, options={k: v for k, v in opts.items() if v is not None},
                        warnings=list(result.warnings) + said + significance_warnings(result))
 
-    def positive(self) -> tuple[str, ...]:
+    def positive_parameters(self) -> tuple[str, ...]:
         """The parameters positive by their physics on this experiment's rig (the schema's:
         :data:`heli_id.io.schema.RULES`): a fit keeps them above 0, an --init starts there."""
         from heli_id.io.schema import RULES
 
         return RULES.get(self.rig_kind or "", ({}, ()))[1]
 
-    def unit_of(self, key: str) -> str:
-        """" UNIT" of a rig parameter in the schema ("" when it has none or is unitless)."""
+    def schema_unit(self, key: str) -> str:
+        """A rig parameter's unit in the schema as " UNIT" ("" when it has none or is 1)."""
         from heli_id.io.schema import RULES
 
         unit = RULES.get(self.rig_kind or "", ({}, ()))[0].get(key, "1")
