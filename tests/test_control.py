@@ -196,3 +196,58 @@ def test_typical_with_a_model_file_in_the_loop_is_refused(rig, runner, tmp_path)
         assert res.exit_code == 1 and not out.exists(), (res.output, res.stderr)
         assert "--typical fills the CE150 model's missing parameters: not with --model" \
             in res.stderr.strip() and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_zero_derivative_time_is_a_pi_loop_and_a_zero_integral_time_is_refused(rig, tmp_path):
+    """Td = 0.0 was refused ('must be positive') while leaving Td out ran as PI: both are the
+    same PI loop now (same simulated loop, sample for sample); Td < 0 and Ti = 0 (an infinite
+    integral gain, K·Ts/Ti) stay refused, Ti = 0 saying to leave Ti out for no integral."""
+    import re
+
+    from heli_id.workflows.validate import validate_closed_loop
+
+    f = rig["files"]
+    base = open(f["pid.toml"]).read()
+    zero, left_out = tmp_path / "td0.toml", tmp_path / "pi.toml"
+    zero.write_text(re.sub(r"\nTd = [^\n]*", "\nTd = 0.0", base))
+    left_out.write_text(re.sub(r"\nTd = [^\n]*", "", base))
+    assert [lp.Td for lp in load_controller(zero)] == [0.0, 0.0]
+    a = validate_closed_loop(f["truth.toml"], f["closed_loop_pid.csv"], str(zero))
+    b = validate_closed_loop(f["truth.toml"], f["closed_loop_pid.csv"], str(left_out))
+    assert a.diagnostics["fit_percent_by_model"] == b.diagnostics["fit_percent_by_model"]
+    for old, new, msg in (("Td", "Td = -0.5", "'Td' = -0.5 must be 0 \\(no derivative action"),
+                          ("Ti", "Ti = 0.0", "'Ti' = 0.0 must be positive")):
+        p = tmp_path / "bad.toml"
+        p.write_text(re.sub(rf"\n{old} = [^\n]*", "\n" + new, base, count=1))
+        with pytest.raises(InputError, match=msg):
+            load_controller(p)
+
+
+def test_a_closed_loop_simulations_reference_is_headed_in_its_outputs_unit(rig, runner,
+                                                                          tmp_path):
+    """The reference column was headed 'w_elev [1]' though it is compared with y_elev [MU]."""
+    f = rig["files"]
+    t = np.arange(0, 2, 0.01)
+    ref = tmp_path / "refs.csv"
+    ref.write_text("t,w_elev,w_azim\n" + "".join(f"{a:.2f},-0.38,0\n" for a in t))
+    out = tmp_path / "loop.csv"
+    res = runner.invoke(cli, ["simulate", f["truth.toml"], str(ref), "--controller",
+                              f["pid.toml"], "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    header = next(line for line in out.read_text().splitlines() if not line.startswith("#"))
+    assert {"w_elev [MU]", "w_azim [MU]", "y_elev [MU]"} <= set(header.split(",")), header
+
+
+def test_a_compared_model_without_a_loops_input_is_named(rig, runner, tmp_path):
+    """--compare tf.toml (u1 -> y_elev only) beside a two-loop controller failed with "loop
+    'azimuth': the model has no input 'u2'", without saying which model: it names the file."""
+    f = rig["files"]
+    tf = tmp_path / "tf.toml"
+    res = runner.invoke(cli, ["fit", "tf", f["arx_prbs.csv"], "--input", "u1", "--output",
+                              "y_elev", "--poles", "2", "--zeros", "0", "-o", str(tf),
+                              "--no-report"])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(cli, ["validate", f["truth.toml"], f["closed_loop_pid.csv"],
+                              "--controller", f["pid.toml"], "--compare", str(tf)])
+    assert res.exit_code == 1 and len(res.stderr.strip().splitlines()) == 1, res.output
+    assert f"loop 'azimuth': the model of {tf} has no input 'u2' (inputs: u1)" in res.stderr

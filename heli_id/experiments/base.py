@@ -60,6 +60,8 @@ class Option:
     #                              --input u2; a str "u1,u2" from a manifest too): a list
     #                              of names (:func:`names`) end to end
     bounds: tuple[float, float] | None = None    # a number's range (sizes a run can afford)
+    least: tuple[float, str] | None = None       # a number's smallest meaningful value and
+    #                                              why; 0: a positive number (0 excluded)
 
     def coerce(self, value: Any, experiment: str) -> Any:
         if self.repeatable:
@@ -90,6 +92,10 @@ class Option:
             raise InputError(f"{where} = {value!r} is not a {self.type.__name__}") from None
         if isinstance(v, float) and not math.isfinite(v):
             raise InputError(f"{where} must be finite")
+        if self.least is not None and not (v >= self.least[0] if self.least[0] else v > 0):
+            raise InputError(f"{where} = {v!r}: must be "
+                             + (f"at least {self.least[0]:g}" if self.least[0] else "positive")
+                             + f" ({self.least[1]})")
         if self.bounds is not None and not self.bounds[0] <= v <= self.bounds[1]:
             raise InputError(f"{where} = {v!r}: must be from {self.bounds[0]:g} to "
                              f"{self.bounds[1]:g}")
@@ -186,6 +192,9 @@ class Experiment:
                                            and abs(v) <= MAX_MAGNITUDE):
                 raise InputError(f"{self.name}: --init {k}={v!r}: a starting value is a finite "
                                  f"number of magnitude at most {MAX_MAGNITUDE:g}")
+            if k in self.positive_parameters() and not v > 0:
+                raise InputError(f"{self.name}: --init {k}={v:g}: {k} is positive (its bound: "
+                                 f"> 0{self.schema_unit(k)}); start it from a positive value")
         if self.time_series and (opts.get("t_start") is not None or opts.get("t_end") is not None):
             records = [r.window(opts["t_start"], opts["t_end"]) if "t" in r.columns else r
                        for r in records]
@@ -206,6 +215,20 @@ class Experiment:
             for k in sorted(init)])
         return replace(result, options={k: v for k, v in opts.items() if v is not None},
                        warnings=list(result.warnings) + said + significance_warnings(result))
+
+    def positive_parameters(self) -> tuple[str, ...]:
+        """The parameters positive by their physics on this experiment's rig (the schema's:
+        :data:`heli_id.io.schema.RULES`): a fit keeps them above 0, an --init starts there."""
+        from heli_id.io.schema import RULES
+
+        return RULES.get(self.rig_kind or "", ({}, ()))[1]
+
+    def schema_unit(self, key: str) -> str:
+        """A rig parameter's unit in the schema as " UNIT" ("" when it has none or is 1)."""
+        from heli_id.io.schema import RULES
+
+        unit = RULES.get(self.rig_kind or "", ({}, ()))[0].get(key, "1")
+        return "" if unit == "1" else f" {unit}"
 
     def _init_refused(self, key: str, gives, opts) -> str:
         """The line for an --init the fit has no use for: what it does start, or why it
