@@ -235,3 +235,26 @@ def test_a_loaded_model_takes_a_logs_path_as_it_takes_a_record(tmp_path):
     note = next(n for n in api.validate(tmp_path / "tf.toml", tmp_path / "rec.csv").notes
                 if n.startswith("window"))
     assert "t = start … 20 s" in note, note
+
+
+def test_a_record_outside_the_fits_own_window_says_which_window(tmp_path):
+    """A record that ends before the window the file was fitted on: the refusal says the
+    window is the fit's own (validate's default) and how to choose another; the whole
+    record is scored when asked for; the signature shows the default."""
+    import inspect
+
+    from heli_id.errors import InputError
+    from heli_id.io.csv import write_csv
+    from test_tf import zoh_record
+
+    t, u, y = zoh_record(seed=22)
+    write_csv(tmp_path / "rec.csv", {"t": t, "u1": u, "y_elev": y})
+    short = t < 15.0
+    write_csv(tmp_path / "short.csv", {"t": t[short], "u1": u[short], "y_elev": y[short]})
+    api.fit("tf", tmp_path / "rec.csv", poles=2, zeros=1, t_start=20.0).to_params(
+        tmp_path / "tf.toml")
+    m = api.load(tmp_path / "tf.toml")
+    with pytest.raises(InputError, match="the fit's own window"):
+        m.validate(tmp_path / "short.csv")
+    assert m.validate(tmp_path / "short.csv", window=(None, None)).records[0].window[1] < 15
+    assert inspect.signature(type(m).validate).parameters["window"].default is None

@@ -85,3 +85,24 @@ def test_resonance_warning_fires_on_a_sharp_mode():
         est = frf.spa(u, lfilter(b, a, u) + 0.05 * rng.standard_normal(N), Ts)
         f = _resonance_at(frf.leakage_warnings(est))
         assert f is not None and abs(f - 1.0) < 0.15
+
+
+def test_a_peak_that_stands_out_on_one_side_only_is_no_resonance():
+    """The peak must stand above the error band on each side: a sharp peak whose left flank
+    is lost in its band is not warned of, the same peak with both flanks clear is."""
+    from heli_id.kinds.frf.estimator import FRF, leakage_warnings
+
+    f = np.linspace(0.1, 5.0, 50)
+    g = 1.0 + 9.0 * np.exp(-((f - 2.0) / 0.08) ** 2)          # a sharp peak at 2 Hz
+    k = int(np.argmin(np.abs(f - 2.0)))
+    se = np.full(f.size, 0.01)
+
+    def warned(stderr):
+        est = FRF(freq_hz=f, G=g.astype(complex), stderr=stderr, coherence=np.ones(f.size),
+                  method="spa", resolution_hz=0.1)
+        return leakage_warnings(est)
+
+    assert warned(se)                                          # both flanks clear: warned
+    noisy = se.copy()
+    noisy[:k] = 6.0                                            # the left flank in its band
+    assert warned(noisy) == []

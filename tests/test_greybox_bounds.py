@@ -31,11 +31,12 @@ def _fit_with(c_over_se: float, at_bound=()):
 
 def test_a_value_a_hair_over_its_bound_is_at_it():
     (w,) = bound_warnings({"c": 0.0, "a": 0.0}, {}, _fit_with(0.01))
-    assert w.startswith("c at its bound")
+    assert w.startswith("c at its bound (c: within a tenth of its standard error)")
 
 
 def test_the_solver_s_own_verdict_is_kept_and_a_clear_value_is_not_flagged():
-    (w,) = bound_warnings({"c": 0.0}, {}, _fit_with(0.0, at_bound=["c"]))
-    assert w.startswith("c at its bound")
+    # half a standard error off its bound: only the solver's own verdict can flag it
+    (w,) = bound_warnings({"c": 0.0}, {}, _fit_with(0.5, at_bound=["c"]))
+    assert w.startswith("c at its bound (c: the fit stopped on it)")
     assert bound_warnings({"c": 0.0}, {}, _fit_with(0.5)) == []
     assert bound_warnings({}, {"c": 0.0}, _fit_with(-0.05))[0].startswith("c at its bound")

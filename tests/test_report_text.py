@@ -401,7 +401,7 @@ def test_fit_table_marks_the_carry_over_per_output_and_says_what_a_fit_is_of():
     """The carry-over column says "yes" only for the outputs the warning names; a table
     whose estimation fit % is of predictions says so per row, and its heading does not call
     it a simulation."""
-    from heli_id.report.adapters import _carry_over_said
+    from heli_id.report.adapters import _carry_over_said, _of
     from heli_id.report.summary import FitRow, Summary, ModelText, fit_table, page_one
     from heli_id.solvers.validation_records import ValidationRecord, carry_over_warnings
 
@@ -427,3 +427,10 @@ def test_fit_table_marks_the_carry_over_per_output_and_says_what_a_fit_is_of():
         "prediction (one step)", "simulation", "simulation"]
     heading = page_one(Summary(model=ModelText(heading="m"), fits=rows))[1][0]
     assert "simulation" not in heading and "MATLAB compare" in heading
+    # ARX says where its simulation ran; a simulation it stays, as a validation's
+    assert _of("simulation on the estimation record") == _of(None) == "simulation"
+    rows[0] = FitRow(record="est.csv", role="estimation", window=None, x0_rule="estimate",
+                     fit_percent={"pitch": 80.0}, kind=_of("simulation on the estimation record"))
+    assert "fit of" not in fit_table(rows).columns
+    assert page_one(Summary(model=ModelText(heading="m"), fits=rows))[1][0].startswith(
+        "Fit (simulation; ")

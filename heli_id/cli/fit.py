@@ -77,7 +77,7 @@ def fit_lines(diags) -> list[str]:
     out = []
     kind = diags.get("fit_percent_kind")
     for key, what in (("fit_percent", f"fit ({kind})" if kind else "fit"),
-                      ("fit_percent_simulation", "fit (simulation, initial state estimated)")):
+                      ("fit_percent_simulation", "fit (simulation)")):
         v = diags.get(key)
         if isinstance(v, dict):
             v = ", ".join(f"{k} {x:.2f} %" for k, x in v.items() if isinstance(x, (int, float)))

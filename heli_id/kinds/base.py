@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import inspect
 import os
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Sequence
@@ -244,13 +245,24 @@ class StoredModel:
             @functools.wraps(val)
             def validate(self, *records, window=None, **kwargs):
                 own = fit_window(self) if window is None else None
-                out = val(self, *records, window=own or window or (None, None), **kwargs)
+                try:
+                    out = val(self, *records, window=own or window or (None, None), **kwargs)
+                except InputError as e:
+                    if not own:
+                        raise
+                    raise InputError(f"{e} (the fit's own window, which validate scores by "
+                                     "default: --t-start/--t-end, or window=(t0, t1) in "
+                                     "Python, for another)") from None
                 if own:
                     out.notes.append("window: the fit's own, t = " + " … ".join(
                         word if v is None else f"{v:g} s" for v, word in zip(own, (
                             "start", "end"))) + " (as fit --validate scores a record by "
                         "default; --t-start/--t-end to choose another)")
                 return out
+            sig = inspect.signature(val)
+            validate.__signature__ = sig.replace(parameters=[
+                p.replace(default=None) if p.name == "window" else p
+                for p in sig.parameters.values()])
             cls.validate = validate
 
     # ------------------------------------------------------------------ the file

@@ -249,7 +249,7 @@ def fit_rows(f: Facts) -> list[FitRow]:
     if f.options.get("t_start") is not None or f.options.get("t_end") is not None:
         window = (f.options.get("t_start"), f.options.get("t_end"))
     x0 = str(d.get("x0") or f.options.get("x0") or "—")
-    kind = str(d.get("fit_percent_kind") or "simulation")
+    kind = _of(d.get("fit_percent_kind"))
     rows = []
     fp = by_output(d.get("fit_percent"))
     recs = d.get("fit_percent_records")
@@ -281,8 +281,14 @@ def fit_rows(f: Facts) -> list[FitRow]:
                            window=tuple(v["window"]), x0_rule=str(v.get("x0", "")),
                            fit_percent=fp, rmse=rmse, rmse_unit=units,
                            carry_over_warning=_carry_over_said(str(v["file"]), fp, f.warnings),
-                           kind=str(v.get("fit_percent_kind") or "simulation")))
+                           kind=_of(v.get("fit_percent_kind"))))
     return rows
+
+
+def _of(kind) -> str:
+    """What a fit % is of, without where ("simulation on the estimation record" is a
+    simulation, as a validation record's is)."""
+    return str(kind or "simulation").split(" on the ")[0] or "simulation"
 
 
 def _carry_over_said(file: str, fp: Mapping[str, float], warnings) -> dict[str, bool]:

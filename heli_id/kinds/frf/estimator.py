@@ -219,8 +219,8 @@ def leakage_warnings(frf: FRF, z: float = 2.0) -> list[str]:
     if edges is None:
         return []                       # no peak: a low-pass or a rising edge
     top = g + z * se
-    if min(top[:k].min(), top[k + 1:].min()) >= g[k] - z * se[k]:
-        return []                       # not out of its error band on both sides
+    if max(top[:k].min(), top[k + 1:].min()) >= g[k] - z * se[k]:
+        return []                       # not out of its error band on each side
     k = edges[0] + 1 + int(np.argmax(g[edges[0] + 1:edges[1]]))   # the estimate's own peak
     lo, hi = _half_power(g, k) or edges
     width = f[hi] - f[lo]

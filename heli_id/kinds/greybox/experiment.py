@@ -391,7 +391,7 @@ class GreyBox(Experiment):
                               "residuals_white": {}, "rmse_outputs": {}, "rmse_unit": {},
                               "residual_tests": {}}, [], []
         for j, out in enumerate(model.outputs):
-            traces = [Trace(p.t, p.Y[:, j], yp[:, j], None, f"{p.label}: {out}")
+            traces = [Trace(p.t, p.Y[:, j], yp[:, j], None, p.label)    # said with out
                       for p, yp in zip(preps, g.predictions)]
             res = output_residuals(traces, [p.U for p in preps], model.inputs,
                                    (units or {}).get(out, ""))
@@ -435,16 +435,19 @@ def bound_warnings(lower: dict, upper: dict, res, share: float = 0.1) -> list[st
     (LM's active set holds a variable exactly on it; the multiple-shooting line search clips to
     it) or beyond. One rule for a whole record and a window of it: the CTU log's ct = 0.00018
     ± 0.018 1/s over its lower bound 0 is at it as much as a window's ct = 0."""
-    at = list(res.at_bound) + [
-        n for n, v, s in zip(res.names, res.values, res.stderr) if n not in res.at_bound
-        and np.isfinite(s) and any(abs(v - b) <= share * s for b in
-                                   (lower.get(n, -np.inf), upper.get(n, np.inf)))]
+    near = [n for n, v, s in zip(res.names, res.values, res.stderr) if n not in res.at_bound
+            and np.isfinite(s) and any(abs(v - b) <= share * s for b in
+                                       (lower.get(n, -np.inf), upper.get(n, np.inf)))]
+    at = list(res.at_bound) + near
     if not at:
         return []
     one = len(at) == 1
-    return [f"{', '.join(at)} at {'its bound' if one else 'their bounds'} (within a tenth of "
-            f"{'its' if one else 'their'} standard error): the data pull {'it' if one else 'them'}"
-            " to or beyond (a sign the model misses something, or the record does not excite it)"]
+    how = [f"{', '.join(res.at_bound)}: the fit stopped on it"] if res.at_bound else []
+    how += [f"{', '.join(near)}: within a tenth of {'its' if len(near) == 1 else 'their'} "
+            "standard error"] if near else []
+    return [f"{', '.join(at)} at {'its bound' if one else 'their bounds'} ({'; '.join(how)}): "
+            f"the data pull {'it' if one else 'them'} to or beyond (a sign the model misses "
+            "something, or the record does not excite it)"]
 
 
 PROFILE_BUDGET = 5e4     # residuals × decision variables × parameters: a profile up to this

@@ -56,11 +56,13 @@ def best_run(runs: dict, starts: dict, fit, weighting: str) -> tuple[Run, list[s
     if len(runs) == 1:
         return next(iter(runs.values())), [], {}
     ok = {k: r for k, r in runs.items() if isinstance(r, Run)}
-    if not ok:
-        raise runs["init"]
+    if not ok:                          # both failed: say both
+        e = runs["init"]
+        raise type(e)(f"{e}; from the model's own start: {runs['own']}") from None
     moved = {k: starts["init"][k] for k in fit if starts["init"][k] != starts["own"][k]}
     cost = {k: run_cost(r, weighting) for k, r in ok.items()}
-    lost = {k: r.g.solver_status == "max_iter" or not np.isfinite(cost[k]) for k, r in ok.items()}
+    lost = {k: r.g.solver_status in ("max_iter", "stalled") or not np.isfinite(cost[k])
+            for k, r in ok.items()}
     kept = min(ok, key=lambda k: (lost[k], cost[k]))
     other = "own" if kept == "init" else "init"
     said = {"init": "--init's", "own": "the model's own"}

@@ -208,7 +208,7 @@ class StateSpace(Experiment):
         self._figures(res, f, records, sigs, data, inputs, outputs, units)
         if setup["pem"]:               # what a validation's simulation is compared with
             sim = validate_model(f.model, records, inputs, outputs, u0, delays, Ts,
-                                 t_start=None, t_end=None, x0="estimate")
+                                 t_start=None, t_end=None, x0=x0_mode(options))
             fp = [r.by_output() for r in sim]
             res.diagnostics["fit_percent_simulation"] = (
                 float(np.mean([v[""] for v in fp])) if len(outputs) == 1 else
