@@ -477,3 +477,20 @@ def test_a_replaced_recursion_kernel_is_rebuilt_not_loaded(tmp_path, monkeypatch
     assert not verified_library(lib)
     assert recursion._build() == lib               # rebuilt: the planted bytes never loaded
     assert open(lib, "rb").read() != planted and verified_library(lib)
+
+
+# ------------------------------------------------------------------ demo --out
+@pytest.mark.parametrize("linked", ["datasets/quanser-a", "datasets", "manifests"])
+def test_demo_refuses_a_linked_folder_inside_its_output(runner, tmp_path, sentinel, monkeypatch,
+                                                        linked):
+    """A folder the demo writes its generated logs into is a symbolic link planted in --out:
+    refused in one line before anything is generated, never followed."""
+    monkeypatch.chdir(tmp_path)                    # no clone's experiments/: logs are generated
+    before = tree_sum(sentinel)
+    link = tmp_path / "r2" / linked
+    link.parent.mkdir(parents=True)
+    link.symlink_to(sentinel / "outside", target_is_directory=True)
+    res = runner.invoke(cli, ["demo", "--out", str(tmp_path / "r2")])
+    assert "symbolic link" in _one_error_line(res)
+    assert tree_sum(sentinel) == before
+    assert not (tmp_path / "r2" / "ce150-a").exists()

@@ -89,18 +89,20 @@ def _prepare(out: str) -> tuple[list[str], list[str]]:
     mans = [os.path.join(here, "experiments", f"{r}.toml") for r in DEMO_RIGS]
     if all(os.path.exists(m) for m in mans):
         return mans, []
-    data_root = os.path.join(out, "datasets")
-    made = []
-    for rig_id, kind, chain, gen in RIGS:
-        if rig_id not in DEMO_RIGS:
-            continue
-        target = os.path.join(data_root, rig_id)
-        import importlib
+    import importlib
 
+    from heli_id.io.atomic import inside
+
+    # folders inside --out are untrusted: a symbolic link there is refused, never followed
+    # (every one checked before anything is generated; the logs replace links, not targets)
+    data_root = os.path.join(out, "datasets")
+    folder = inside(out, "manifests")
+    targets = [(inside(out, "datasets", rig_id), rig_id, gen) for rig_id, _, _, gen in RIGS
+               if rig_id in DEMO_RIGS]
+    for target, rig_id, gen in targets:
         importlib.import_module(f"heli_id.virtual.{gen[0]}").generate(target, seed=gen[1],
                                                                        rig_id=rig_id)
-        made.append(target)
-    folder = os.path.join(out, "manifests")
+    made = [t for t, _, _ in targets]
     paths = write_manifests(folder, data_root)
     return [p for p in paths if os.path.basename(p)[:-5] in DEMO_RIGS], made
 
