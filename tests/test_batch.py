@@ -160,6 +160,48 @@ def test_bad_manifests_are_refused_in_one_line(tmp_path, setup, message):
         load_manifest(str(setup(tmp_path)))
 
 
+_RUN = '[[run]]\nname = "c"\nexperiment = "sensor-calibration"\ndata = ["c.csv"]\n'
+
+
+@pytest.mark.parametrize("text, message", [
+    ('extra = 3\n[rig]\nid = "r"\nkind = "ce150"\n' + _RUN,
+     r"the top level: unknown key 'extra' \(known keys: rig, run\)"),
+    ('[rig]\nid = "r"\nkind = "ce150"\nlab = 2\n' + _RUN, r"\[rig\] unknown key 'lab'"),
+    ('[rig]\nid = "r"\nkind = "ce150"\n' + _RUN + _RUN.replace('"c"', '"d"') + "bogus_key = 1\n",
+     r"run 2: \[\[run\]\] unknown key 'bogus_key' \(known keys: name, experiment, data"),
+    ('[rig]\nid = "r"\nkind = "boeing"\n' + _RUN,
+     r"\[rig\] kind = 'boeing' is not a rig kind \(kinds: ce150, quanser, twin-rotor\)"),
+])
+def test_unknown_manifest_keys_and_kinds_are_refused_at_load(tmp_path, text, message):
+    from heli_id.errors import InputError
+
+    (tmp_path / "m.toml").write_text(text)
+    with pytest.raises(InputError, match=f"m.toml: {message}"):
+        load_manifest(str(tmp_path / "m.toml"))
+
+
+@pytest.mark.parametrize("written", ["summary.csv", "comparison.pdf", "r1/params.toml",
+                                     "r1/runs/c/calibration.csv"])
+def test_an_output_naming_a_run_input_is_refused_before_writing(rig, tmp_path, runner, written):
+    """A run reading a file the batch writes (summary.csv, comparison.pdf, anything in the
+    rig's folder) would have it replaced: refused in one line, the file untouched, nothing
+    written."""
+    out = tmp_path / "out"
+    log = out / written
+    log.parent.mkdir(parents=True)
+    shutil.copy(rig["files"]["calibration.csv"], log)
+    before = log.read_bytes()
+    m = tmp_path / "m.toml"
+    m.write_text(f'[rig]\nid = "r1"\nkind = "ce150"\n[[run]]\nname = "c"\n'
+                 f'experiment = "sensor-calibration"\ndata = ["out/{written}"]\n')
+    res = runner.invoke(cli, ["batch", str(m), "--out", str(out)])
+    assert res.exit_code == 1 and "Traceback" not in res.stderr
+    assert f"run c: data {log} is a file this batch writes" in res.stderr
+    assert log.read_bytes() == before
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == \
+        [written]
+
+
 # ------------------------------------------------ option files, version, cache, output folder
 def _arx_manifest(tmp_path, rig, validation: str):
     files = dict(rig["files"], validation=validation)

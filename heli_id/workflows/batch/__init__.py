@@ -35,6 +35,7 @@ from typing import Any, Callable
 from heli_id import experiments
 from heli_id.errors import HeliIdError, InputError
 from heli_id.workflows.batch import cache
+from heli_id.workflows.batch.checks import check_inputs, check_keys, option_files
 from heli_id.io.atomic import inside, read_nofollow, remove_stale
 from heli_id.io.params import ParameterSet, load_toml
 from heli_id.models.modelfile import is_path
@@ -84,6 +85,7 @@ def check_name(value: Any, what: str, where: str) -> str:
 
 def load_manifest(path: str) -> Manifest:
     doc = load_toml(path, "manifest")
+    check_keys(doc, path)
     rig = doc.get("rig")
     if not isinstance(rig, dict) or not isinstance(rig.get("id"), str):
         raise InputError(f"{path}: the manifest needs [rig] with id = \"…\"")
@@ -151,14 +153,12 @@ def check_model_files(man: Manifest, out: str) -> None:
     running the batch. One line naming the run."""
     root = os.path.realpath(out)
     for r in man.runs:
-        for o in experiments.get(r.experiment).all_options():
-            v = r.options.get(o.name)
-            if o.file and isinstance(v, str) and is_path(v):
-                real = os.path.realpath(v)
-                if os.path.commonpath([root, real]) == root:
-                    raise InputError(f"{man.path}: run {r.name}: {o.name} = {v!r} is inside the "
-                                     f"output folder {out} ({real}): a model file is never run "
-                                     "from an output folder")
+        for name, v, executed in option_files(r):
+            real = os.path.realpath(v)
+            if executed and os.path.commonpath([root, real]) == root:
+                raise InputError(f"{man.path}: run {r.name}: {name} = {v!r} is inside the "
+                                 f"output folder {out} ({real}): a model file is never run "
+                                 "from an output folder")
 
 
 def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
@@ -509,15 +509,17 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
                          "or leave --scheduler out to run here")
     if baseline:
         check_baseline(baseline)
-    os.makedirs(out, exist_ok=True)
-    remove_stale(out)
-    ids = {}
+    ids, mans = {}, []
     for m in manifests:
         man = load_manifest(m)
         if man.rig_id in ids:
             raise InputError(f"{m}: rig '{man.rig_id}' is also in {ids[man.rig_id]}")
         ids[man.rig_id] = m
         check_model_files(man, out)
+        mans.append(man)
+    check_inputs(mans, out)                 # before anything is written
+    os.makedirs(out, exist_ok=True)
+    remove_stale(out)
     args = [(m, out, force, baseline, drift_sigma) for m in manifests]
     if scheduler:
         client, own = _client(scheduler, tls)
