@@ -202,6 +202,58 @@ def test_an_output_naming_a_run_input_is_refused_before_writing(rig, tmp_path, r
         [written]
 
 
+def test_a_bad_option_fails_its_run_alone_named_by_rig_and_run(rig, tmp_path, runner):
+    """An unknown option or a bad value fails that run (named), the runs not depending on it
+    still run, those depending on it are skipped; a cycle and a broken baseline file name the
+    rig (and the cycle its runs)."""
+    m = _manifest(tmp_path / "m.toml", "r-opt", rig["files"],
+                  [("calibration", "sensor-calibration", "calibration.csv", {}),
+                   ("gravity", "gravity-torque", "gravity_torque.csv", {"axs": "elev"}),
+                   ("motor", "motor-static", "motor_static.csv", {}),
+                   ("azim", "gravity-torque", "gravity_torque_azim.csv", {"axis": "diagonal"})])
+    res = runner.invoke(cli, ["batch", m, "--out", str(tmp_path / "out")])
+    assert res.exit_code == 1 and "Traceback" not in res.stderr
+    assert "r-opt: 1/4 runs ok" in res.stdout
+    assert "failed: gravity (gravity-torque): gravity-torque: unknown option 'axs'" in res.stdout
+    assert "skipped: motor (motor-static): depends on failed run" in res.stdout
+    assert "failed: azim (gravity-torque): gravity-torque: option 'axis' is 'diagonal'" \
+        in res.stdout
+    assert "manifest (-)" not in res.stdout
+    # the rig as a whole: named, and said to be the whole rig
+    (tmp_path / "out" / "r-opt" / "runs").rename(tmp_path / "elsewhere")
+    (tmp_path / "out" / "r-opt" / "runs").symlink_to(tmp_path / "elsewhere")
+    res = runner.invoke(cli, ["batch", m, "--out", str(tmp_path / "out")])
+    assert "failed: rig r-opt (every run): " in res.stdout and "symbolic link" in res.stdout
+    # a broken baseline file: refused before any run, naming the rig
+    (tmp_path / "base" / "r-opt").mkdir(parents=True)
+    (tmp_path / "base" / "r-opt" / "params.toml").write_text("garbage [[\n")
+    res = runner.invoke(cli, ["batch", m, "--out", str(tmp_path / "out2"), "--baseline",
+                              str(tmp_path / "base")])
+    assert res.exit_code == 1 and "Traceback" not in res.stderr
+    assert f"--baseline {tmp_path / 'base'}: rig r-opt: " in res.stderr
+    assert "no run was run" in res.stderr and not (tmp_path / "out2").exists()
+
+
+def test_a_cycle_names_the_rig_and_its_runs(tmp_path):
+    from heli_id.errors import InputError
+
+    m = tmp_path / "m.toml"
+    m.write_text('[rig]\nid = "r-cyc"\nkind = "ce150"\n'
+                 '[[run]]\nname = "gravity"\nexperiment = "gravity-torque"\ndata = ["g.csv"]\n'
+                 '[[run]]\nname = "grey"\nexperiment = "greybox"\ndata = ["c.csv"]\n'
+                 'options = { model = "ce150" }\n')
+    with pytest.raises(InputError, match=r"m.toml: rig r-cyc: the runs depend on each other in "
+                                         r"a cycle \(.*grey.*\): no run of the rig was run"):
+        order_runs(load_manifest(str(m)))
+
+
+def test_a_drift_beyond_any_scale_prints_three_digits():
+    from heli_id.workflows.batch import sigma_text
+
+    assert sigma_text(3.3734070804231533e153) == "3.37e+153 sigma"
+    assert sigma_text(4.04) == "4.04 sigma"
+
+
 # ------------------------------------------------ option files, version, cache, output folder
 def _arx_manifest(tmp_path, rig, validation: str):
     files = dict(rig["files"], validation=validation)

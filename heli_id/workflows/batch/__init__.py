@@ -169,7 +169,10 @@ def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
     gives, wants = {}, {}
     for r in man.runs:
         e = experiments.get(r.experiment)
-        opts = e.resolve_options(r.options)
+        try:
+            opts = e.resolve_options(r.options)
+        except HeliIdError:       # the run fails on its own when run; placed as by default
+            opts = e.resolve_options({})
         gives[r.name] = {p.key for p in e.gives(opts)}
         wants[r.name] = set(e.needs(opts)) | set(e.uses(opts))
     deps: dict[str, set[str]] = {r.name: set() for r in man.runs}
@@ -183,8 +186,8 @@ def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
     try:
         ts.prepare()
     except CycleError as e:
-        raise InputError(f"{man.path}: the runs depend on each other in a cycle "
-                         f"({', '.join(e.args[1])})") from None
+        raise InputError(f"{man.path}: rig {man.rig_id}: the runs depend on each other in a "
+                         f"cycle ({', '.join(e.args[1])}): no run of the rig was run") from None
     by_name = {r.name: r for r in man.runs}
     order, ready = [], []
     while ts.is_active():
@@ -251,10 +254,14 @@ def _execute(run: Run, merged: ParameterSet, man: Manifest, say):
 def _one_run(run: Run, merged: ParameterSet, man: Manifest, runs_dir: str, force: bool,
              reports: bool, say):
     """(outcome or None, state, failure message): reused from the cache when its key is
-    unchanged, else run, stored, and its report pages drawn."""
-    folder = inside(runs_dir, run.name)
-    remove_stale(folder)
-    key = run_key(run, merged)
+    unchanged, else run, stored, and its report pages drawn. A bad option or a linked run
+    folder fails this run alone."""
+    try:
+        folder = inside(runs_dir, run.name)
+        remove_stale(folder)
+        key = run_key(run, merged)
+    except HeliIdError as e:
+        return None, "failed", str(e)
     if not force:
         try:
             outcome = cache.load(folder, key)
@@ -492,9 +499,13 @@ def _in_processes(args: list, jobs: int) -> list[RigResult]:
 def _one_rig(m, out, force, baseline, sigma, say) -> RigResult:
     try:
         return run_rig(m, out, force=force, baseline=baseline, drift_sigma=sigma, progress=say)
-    except HeliIdError as e:
-        return RigResult(os.path.basename(m), m, [RunStatus("manifest", "-", "failed",
-                                                            message=str(e))], None, None, {})
+    except HeliIdError as e:       # the rig as a whole (a cycle, a linked rig folder): said so
+        try:
+            rig_id = load_manifest(m).rig_id
+        except HeliIdError:
+            rig_id = os.path.basename(m)
+        return RigResult(rig_id, m, [RunStatus(f"rig {rig_id}", "every run", "failed",
+                                               message=str(e))], None, None, {})
 
 
 def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
@@ -507,8 +518,6 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
     if isinstance(scheduler, str) and not scheduler.strip():
         raise InputError("--scheduler '': give the dask scheduler's address (tls://HOST:PORT), "
                          "or leave --scheduler out to run here")
-    if baseline:
-        check_baseline(baseline)
     ids, mans = {}, []
     for m in manifests:
         man = load_manifest(m)
@@ -518,6 +527,8 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
         check_model_files(man, out)
         mans.append(man)
     check_inputs(mans, out)                 # before anything is written
+    if baseline:
+        check_baseline(baseline, [m.rig_id for m in mans])
     os.makedirs(out, exist_ok=True)
     remove_stale(out)
     args = [(m, out, force, baseline, drift_sigma) for m in manifests]

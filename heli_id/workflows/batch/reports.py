@@ -89,9 +89,10 @@ def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
     return True
 
 
-def check_baseline(baseline: str) -> None:
+def check_baseline(baseline: str, rig_ids=()) -> None:
     """A baseline is an earlier batch's output folder: one with rig folders holding
-    params.toml (not a rig folder itself, not a missing path)."""
+    params.toml (not a rig folder itself, not a missing path); the files of the rigs
+    ``rig_ids`` there are read (a broken one refused before any run)."""
     if not os.path.isdir(baseline):
         raise InputError(f"{baseline}: no such baseline folder (give the --out folder of an "
                          "earlier batch)")
@@ -102,6 +103,14 @@ def check_baseline(baseline: str) -> None:
                for d in os.listdir(baseline)):
         raise InputError(f"{baseline}: holds no rig's params.toml: not the output folder of a "
                          "batch")
+    for rig_id in rig_ids:
+        path = os.path.join(baseline, rig_id, "params.toml")
+        try:
+            if os.path.exists(path):
+                read_params(path)
+        except HeliIdError as e:
+            raise InputError(f"--baseline {baseline}: rig {rig_id}: {e} (no run was "
+                             "run)") from None
 
 
 def compare_baseline(now: ParameterSet, old_path: str, k: float) -> list[dict[str, Any]]:
@@ -155,7 +164,7 @@ def summary_blocks(man, statuses, merged, drift, superseded=()):
 
 
 def sigma_text(z: float) -> str:
-    return f"{z:.1f} sigma" if math.isfinite(z) else "changed, no standard error"
+    return f"{z:.3g} sigma" if math.isfinite(z) else "changed, no standard error"
 
 
 def other_rigs(out: str, ids: set[str]) -> list[RigResult]:
