@@ -234,6 +234,33 @@ def test_a_bad_option_fails_its_run_alone_named_by_rig_and_run(rig, tmp_path, ru
     assert "no run was run" in res.stderr and not (tmp_path / "out2").exists()
 
 
+def test_no_params_file_for_a_rig_without_a_successful_run(rig, tmp_path, runner):
+    """A rig whose every run failed gets no params.toml (nothing could read it back), said on
+    its line; an earlier one the batch wrote is removed, a foreign one is left as it was."""
+    bad = tmp_path / "bad.csv"
+    bad.write_text("y_elev,elev\n0.1,abc\n")
+    good = _manifest(tmp_path / "m.toml", "r-none", rig["files"],
+                     [("calibration", "sensor-calibration", "calibration.csv", {})])
+    out = tmp_path / "out"
+    assert runner.invoke(cli, ["batch", good, "--out", str(out)]).exit_code == 0
+    params = out / "r-none" / "params.toml"
+    assert params.exists()
+    shutil.rmtree(out / "r-none" / "runs")                    # no last good result to keep
+    failing = _manifest(tmp_path / "m.toml", "r-none", dict(rig["files"], bad=str(bad)),
+                        [("calibration", "sensor-calibration", "bad", {})])
+    res = runner.invoke(cli, ["batch", failing, "--out", str(out)])
+    assert res.exit_code == 1 and "Traceback" not in res.stderr
+    assert "r-none: 0/1 runs ok (0 reused), no run succeeded: no params.toml written" \
+        in res.stdout
+    assert not params.exists() and not (out / "r-none" / ".params.toml.key").exists()
+    foreign = '[heli_id]\nschema = 1\n[rig]\nid = "r-none"\n# someone else\'s\n'
+    params.write_text(foreign)
+    said = []
+    run_batch([failing], str(out), progress=said.append)
+    assert params.read_text() == foreign
+    assert any("not the batch's own" in s for s in said), said
+
+
 def test_a_cycle_names_the_rig_and_its_runs(tmp_path):
     from heli_id.errors import InputError
 

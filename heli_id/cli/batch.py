@@ -75,7 +75,8 @@ def batch(manifests, jobs, scheduler, tls_ca_file, tls_cert, tls_key, out, force
         n_ok = sum(s.state in ("done", "reused") for s in r.statuses)
         reused = sum(s.state == "reused" for s in r.statuses)
         click.echo(f"{r.rig_id}: {n_ok}/{len(r.statuses)} runs ok ({reused} reused)"
-                   + (f", {r.params_path}" if r.params_path else ""))
+                   + (f", {r.params_path}" if r.params_path else
+                      ", no run succeeded: no params.toml written"))
         for s in r.statuses:
             if s.state in ("failed", "skipped"):
                 bad += 1

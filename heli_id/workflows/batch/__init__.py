@@ -42,8 +42,9 @@ from heli_id.models.modelfile import is_path
 from heli_id.report.document import value_text
 from heli_id.workflows.batch.reports import (RigResult, RunStatus, check_baseline,  # noqa: F401
                                              compare_baseline, draw_if_changed, other_rigs,
-                                             outliers, readable_pdf, sigma_text, summary_blocks,
-                                             write_comparison, write_summary)
+                                             outliers, readable_pdf, remove_own, sigma_text,
+                                             summary_blocks, write_comparison, write_own,
+                                             write_summary)
 
 KEY_VERSION = 2
 
@@ -368,7 +369,13 @@ REPORT_LAYOUT = 2    # the rig report's layout (2: contents, bookmarks, page num
 def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
                 reports, say=lambda s: None, superseded=()) -> RigResult:
     params_path = os.path.join(rig_dir, "params.toml")
-    merged.write(params_path)
+    if done:
+        write_own(params_path, merged.write)
+    else:              # nothing to read back: none written, an old one of the batch's removed
+        left = remove_own(params_path)
+        params_path = None
+        say(f"[{man.rig_id}] no run succeeded: no params.toml written"
+            + (f" ({left})" if left else ""))
     drift = []
     if baseline:
         drift = compare_baseline(merged, os.path.join(baseline, man.rig_id, "params.toml"),

@@ -89,6 +89,35 @@ def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
     return True
 
 
+def _own_key(path: str) -> str:
+    return os.path.join(os.path.dirname(path), f".{os.path.basename(path)}.key")
+
+
+def write_own(path: str, write: Callable[[str], None]) -> None:
+    """``write(path)``, then beside it ``.NAME.key``: the SHA-256 of the bytes written, by
+    which a later batch knows the file as its own (:func:`remove_own`)."""
+    write(path)
+    write_text(_own_key(path), hashlib.sha256(read_nofollow(path)).hexdigest() + "\n")
+
+
+def remove_own(path: str) -> str | None:
+    """Remove ``path`` and its key file if the batch wrote it (its bytes match the SHA-256 in
+    the key file; a link is never followed): None. Otherwise, where there is a file, it is
+    left as it was, and why is returned (a foreign or hand-edited file)."""
+    if not os.path.lexists(path):
+        return None
+    try:
+        stored = read_nofollow(_own_key(path), 4096).decode("ascii").strip()
+        own = hashlib.sha256(read_nofollow(path)).hexdigest() == stored
+    except (OSError, UnicodeDecodeError):
+        own = False
+    if not own:
+        return f"{path} is not the batch's own (no matching key): left as it was"
+    for p in (path, _own_key(path)):
+        os.unlink(p)
+    return None
+
+
 def check_baseline(baseline: str, rig_ids=()) -> None:
     """A baseline is an earlier batch's output folder: one with rig folders holding
     params.toml (not a rig folder itself, not a missing path); the files of the rigs
