@@ -162,6 +162,40 @@ def test_a_folder_named_as_an_output_file_is_one_line(args, option, tmp_path, ru
     assert os.listdir(folder) == [] and os.listdir(tmp_path) == ["out" + folder[len(str(d)):]]
 
 
+EMPTY_OUTPUTS = FOLDER_OUTPUTS + [
+    (["excite", "prbs", "--duration", "10", "--amplitude", "0.1", "--clock", "0.1", "-o",
+      "x.csv", "--report", "{d}"], "--report"),
+    (["fit", "frf", PRBS, "--input", "u1", "--output", "y_elev", "--report", "{d}"], "--report"),
+    (["batch", str(ROOT / "experiments" / "ce150-a.toml"), "--out", "{d}"], "--out"),
+    (["demo", "--out", "{d}"], "--out"),
+]
+
+
+@pytest.mark.parametrize("args, option", EMPTY_OUTPUTS)
+def test_an_empty_output_path_is_refused_in_one_line(args, option, tmp_path, runner,
+                                                     monkeypatch):
+    """An empty path is refused naming the option (never taken as "not given", never a
+    temporary file left in the working folder)."""
+    monkeypatch.chdir(tmp_path)
+    args = ["" if a.startswith("{d}") else a for a in args]
+    res = runner.invoke(cli, args)
+    assert res.exit_code == 1, res.output + res.stderr
+    (line,) = res.stderr.strip().splitlines()
+    assert line == f"heli-id: error: {option}: an empty path: give a name (nothing was written)"
+    assert os.listdir(tmp_path) == []
+
+
+def test_the_api_writers_refuse_an_empty_path(cal, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fit = api.fit("sensor-calibration", LAB / "calibration.csv")
+    sig = api.excite("prbs", duration=5, amplitude=0.1, clock=0.1)
+    for writer, name in ((fit.to_params, "to_params"), (fit.report, "report"),
+                         (sig.to_csv, "to_csv"), (sig.report, "report")):
+        with pytest.raises(InputError, match=rf"^{name}\(\): an empty path"):
+            writer("")
+    assert os.listdir(tmp_path) == []
+
+
 def _pdf_text(path) -> str:
     from pypdf import PdfReader
 

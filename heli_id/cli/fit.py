@@ -169,7 +169,7 @@ def make_command(name: str) -> click.Command:
                              ".toml" + (" (-o and --output name the parameter file here; the "
                                         "signals fitted are the model's OUTPUTS)"
                                         if long_output else ""))
-        report_path = None if no_report else (report or (
+        report_path = None if no_report else (report if report is not None else (
             os.path.splitext(output)[0] + ".pdf" if output else None))
         check_outputs([("-o", output), ("--report", report_path), ("--figures", figures)],
                       list(data) + list(params), {"--report": (".pdf",)}, ("--figures",))

@@ -27,7 +27,7 @@ def run_table(name, data, *, sets, inits, out_file, report, no_report, as_json, 
         refuse_overwriting([out_file], list(data))
         raise InputError(f"-o {out_file}: fit {name} writes its frequency response as a CSV "
                          "table: give a name ending in .csv (it writes no parameter file)")
-    report_path = None if no_report else (report or (
+    report_path = None if no_report else (report if report is not None else (
         os.path.splitext(out_file)[0] + ".pdf" if out_file else None))
     check_outputs([("-o", out_file), ("--report", report_path), ("--figures", figures)],
                   list(data) + list(params), {"--report": (".pdf",)}, ("--figures",))

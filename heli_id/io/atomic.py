@@ -43,6 +43,13 @@ def _label(option: str | None, path: str) -> str:
     return f"{option} {path}" if option else path
 
 
+def refuse_empty(path: str | os.PathLike, option: str | None = None) -> None:
+    """An output named by an empty (or blank) path is refused, never taken as "not given"."""
+    if not os.fspath(path).strip():
+        raise InputError(f"{option or 'output'}: an empty path: give a name (nothing was "
+                         "written)")
+
+
 def check_location(path: str | os.PathLike, option: str | None = None) -> None:
     """One output's place: not a folder, its folder there and writable, not read-only."""
     path = os.fspath(path)
@@ -87,7 +94,9 @@ def check_outputs(outputs: Iterable[tuple[str | None, str | os.PathLike | None]
     files read (an output naming one would destroy it); ``suffixes``: option → the endings its
     writer's format takes (``{"-o": (".mat",)}``); ``folders``: the options naming a folder."""
     pairs = [o if isinstance(o, tuple) else (None, o) for o in outputs]
-    pairs = [(opt, os.fspath(p)) for opt, p in pairs if p]
+    pairs = [(opt, os.fspath(p)) for opt, p in pairs if p is not None]
+    for opt, p in pairs:
+        refuse_empty(p, opt)
     real_in = {os.path.realpath(os.fspath(p)): os.fspath(p) for p in inputs if p}
     for opt, p in pairs:
         if os.path.realpath(p) in real_in:

@@ -133,8 +133,10 @@ def _closed_loop(result, manifests) -> Iterator[str]:
 
 
 def run_demo(out: str) -> Iterator[str]:
+    from heli_id.io.atomic import refuse_empty
     from heli_id.workflows.batch import run_batch
 
+    refuse_empty(out, "--out")
     os.makedirs(out, exist_ok=True)
     manifests, made = _prepare(out)
     for m in made:

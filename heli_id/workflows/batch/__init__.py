@@ -36,7 +36,7 @@ from heli_id import experiments
 from heli_id.errors import HeliIdError, InputError
 from heli_id.workflows.batch import cache
 from heli_id.workflows.batch.checks import check_inputs, check_keys, option_files
-from heli_id.io.atomic import inside, read_nofollow, remove_stale
+from heli_id.io.atomic import inside, read_nofollow, refuse_empty, remove_stale
 from heli_id.io.params import ParameterSet, load_toml
 from heli_id.models.modelfile import is_path
 from heli_id.report.document import value_text
@@ -522,6 +522,7 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
     """Every rig of the manifests; then summary.csv and comparison.pdf over every rig in
     ``out`` (those of earlier batches too: ``merged_rigs`` on the first result says which)."""
     say = progress or (lambda s: None)
+    refuse_empty(out, "--out")
     if isinstance(scheduler, str) and not scheduler.strip():
         raise InputError("--scheduler '': give the dask scheduler's address (tls://HOST:PORT), "
                          "or leave --scheduler out to run here")
