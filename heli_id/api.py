@@ -475,17 +475,17 @@ def merge_params(files: Paths) -> Parameters:
 
 
 def convert(sources: Sequence[str], *, resample: float | None = None, var: str | None = None,
-            set: Mapping[str, Any] | None = None) -> Joined:
+            set: Mapping[str, Any] | None = None, run: str | None = None) -> Joined:
     """Logs that share a time vector (or put on one with ``resample`` [s]) joined into one
     record (``heli-id convert FILE[:COLUMNS]...``): ``.columns``, ``.meta``, ``.left_out``,
-    ``.write(path)``."""
+    ``.write(path)``; ``run`` picks the run of every HDF5 source holding several."""
     from heli_id.errors import InputError
     from heli_id.io.convert import join, left_out, parse_source
 
     sources = _paths(sources, "sources")
     if not sources:
         raise InputError("convert: no log given: name at least one FILE[:COLUMNS]")
-    cols, meta, recs = join(sources, resample=resample, var=var, sets=dict(set or {}))
+    cols, meta, recs = join(sources, resample=resample, var=var, sets=dict(set or {}), run=run)
     return Joined(cols, meta, recs, left_out(sources, recs, var),
                   tuple(parse_source(x)[0] for x in sources))
 

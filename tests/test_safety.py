@@ -343,6 +343,36 @@ def test_convert_names_every_column_left_out(runner, tmp_path):
         assert "left out of" in res.stderr and why in res.stderr, res.stderr
 
 
+def test_convert_reads_one_run_of_a_multi_run_hdf5_file(runner, tmp_path):
+    """--run NAME (spelt as fit's) picks the run of an HDF5 file holding several; without it
+    the refusal lists the runs and says how to choose; a --run with no HDF5 source is refused."""
+    import h5py
+
+    from heli_id import api
+    from heli_id.io.csv import load_csv
+
+    t = np.arange(200) * 0.01
+    with h5py.File(tmp_path / "ab.h5", "w") as h:
+        for name, k in (("a", 1.0), ("b", 2.0)):
+            h[f"{name}/t"] = t
+            h[f"{name}/y_elev"] = k * np.sin(t)
+    out = tmp_path / "b.csv"
+    res = runner.invoke(cli, ["convert", str(tmp_path / "ab.h5"), "--run", "b", "-o", str(out)])
+    assert res.exit_code == 0, res.output + res.stderr
+    rec = load_csv(str(out))
+    np.testing.assert_allclose(rec.signal("y_elev"), 2.0 * np.sin(t), rtol=1e-6, atol=1e-12)
+    assert rec.meta["source"].endswith("--run b")
+    assert api.convert([str(tmp_path / "ab.h5")], run="a").columns["y_elev [MU]"][1] == \
+        pytest.approx(np.sin(0.01), rel=1e-12)
+    res = runner.invoke(cli, ["convert", str(tmp_path / "ab.h5"), "-o", str(tmp_path / "x.csv")])
+    assert "holds 2 runs (a, b)" in _one_error_line(res) and "--run NAME" in res.stderr
+    write(tmp_path / "c.csv", "t,y_elev\n0,1\n0.01,2\n0.02,3\n")
+    res = runner.invoke(cli, ["convert", str(tmp_path / "c.csv"), "--run", "a", "-o",
+                              str(tmp_path / "y.csv")])
+    assert "none of the sources is an HDF5 file" in _one_error_line(res)
+    assert not (tmp_path / "x.csv").exists() and not (tmp_path / "y.csv").exists()
+
+
 def test_simulate_writes_only_a_csv(rig, runner, tmp_path):
     res = runner.invoke(cli, ["simulate", rig["files"]["truth.toml"],
                               rig["files"]["arx_prbs_validation.csv"], "--typical", "-o",

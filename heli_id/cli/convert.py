@@ -18,8 +18,10 @@ from heli_id.cli.common import handle_errors, parse_pairs
                    "must share their time vector.")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
               help="Metadata to add (repeatable), e.g. --set rig=aero-1.")
+@click.option("--run", metavar="NAME",
+              help="HDF5 run (group) to read from every HDF5 file holding several runs.")
 @handle_errors
-def convert(sources, output, var, resample, sets):
+def convert(sources, output, var, resample, sets, run):
     """Join logs that share a time vector into one record (CSV or HDF5)."""
     from heli_id import api
     from heli_id.io.atomic import check_outputs
@@ -28,7 +30,7 @@ def convert(sources, output, var, resample, sets):
     check_outputs([("-o", output)], [parse_source(s)[0] for s in sources],
                   {"-o": (".csv", ".h5", ".hdf5")})
     joined = api.convert(list(sources), resample=resample, var=var,
-                         set=parse_pairs(sets, "--set"))
+                         set=parse_pairs(sets, "--set"), run=run)
     joined.write(output)
     cols, dropped = joined.columns, joined.left_out
     n = len(next(iter(cols.values())))

@@ -35,13 +35,29 @@ def parse_source(text: str) -> tuple[str, str | None]:
     return path, cols
 
 
-def _read(sources: Sequence[str], var: str | None) -> list[Record]:
-    recs = []
-    for src in sources:
-        path, cols = parse_source(src)
-        got = load_records(path, columns=cols, var=var)
+def _is_hdf5(path: str) -> bool:
+    from heli_id.io.atomic import read_regular
+    from heli_id.io.record import HDF5_SIGNATURE
+
+    try:
+        return read_regular(path, None)[:8] == HDF5_SIGNATURE
+    except OSError:
+        return False                       # load_records says why, in one line
+
+
+def _read(sources: Sequence[str], var: str | None, run: str | None = None) -> list[Record]:
+    """One record per source; ``run`` (``--run NAME``) picks the run of every HDF5 source
+    that holds several."""
+    recs, paths = [], [parse_source(src) for src in sources]
+    hdf5 = [_is_hdf5(p) for p, _ in paths]
+    if run is not None and not any(hdf5):
+        raise InputError(f"--run {run}: names an HDF5 run; none of the sources is an HDF5 file")
+    for (path, cols), h5 in zip(paths, hdf5):
+        got = load_records(path, columns=cols, var=var, run=run if h5 else None)
         if len(got) != 1:
-            raise InputError(f"{path}: holds {len(got)} runs: convert takes one record per file")
+            names = ", ".join(r.run or "?" for r in got)
+            raise InputError(f"{path}: holds {len(got)} runs ({names}): convert takes one "
+                             "record per file: choose one with --run NAME")
         recs.append(got[0])
     return recs
 
@@ -98,9 +114,10 @@ def _resampled(recs: list[Record], ts: float) -> tuple[np.ndarray, list[dict]]:
 
 
 def join(sources: Sequence[str], *, resample: float | None = None, var: str | None = None,
-         sets: Mapping[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict, list]:
+         sets: Mapping[str, Any] | None = None,
+         run: str | None = None) -> tuple[dict[str, np.ndarray], dict, list]:
     """(columns in canonical units with their header names, metadata, the records read)."""
-    recs = _read(sources, var)
+    recs = _read(sources, var, run)
     if resample is None:
         t = _same_time(recs)
         parts = [{k: r.signal(k) for k in r.columns if k != "t"} for r in recs]
@@ -116,7 +133,8 @@ def join(sources: Sequence[str], *, resample: float | None = None, var: str | No
             seen[k] = r.label
             unit = r.unit(k)
             cols[f"{k} [{unit}]" if unit != "1" else k] = v
-    meta = {"source": "heli-id convert " + " ".join(sources)}
+    meta = {"source": "heli-id convert " + " ".join(sources)
+            + (f" --run {run}" if run is not None else "")}
     for r in recs:
         meta.update({k: v for k, v in r.meta.items() if not k.startswith("mat_")})
     meta.update(dict(sets or {}))
