@@ -63,12 +63,26 @@ def test_merge_refuses_different_rigs(tmp_path):
     ("[heli_id]\nschema = 1\n[parameters.a]\nunit = 'x'\n", r"\[parameters.a\] has no 'value'"),
     ("[heli_id]\nschema = 1\n[parameters.a]\nvalue = 'x'\nunit = 'x'\n", "is not a number"),
     ("[heli_id]\nschema = 9\n", "schema 9 is not supported"),
+    ('[heli_id]\nschema = "1"\n', r'\[heli_id\] schema = "1": the schema is the integer 1 '
+                                   r'\(schema = 1\)$'),
+    ("[heli_id]\nschema = true\n", "schema = true: the schema is the integer 1"),
+    ("[heli_id]\nschema = 1.0\n", "schema = 1.0: the schema is the integer 1"),
 ])
 def test_bad_parameter_files(tmp_path, text, message):
     p = tmp_path / "bad.toml"
     p.write_text(text)
     with pytest.raises(InputError, match=message):
         read_params(p)
+
+
+def test_a_parameter_file_saved_with_a_byte_order_mark_is_read(tmp_path):
+    """An editor's "UTF-8 with BOM": read as the same file (the CSV reader accepts it too)."""
+    p = tmp_path / "g.toml"
+    _set(tau_g=0.0383).write(p)
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + p.read_bytes())
+    assert read_params(bom).parameters["tau_g"].value == 0.0383
+    assert read_params(bom).parameters == read_params(p).parameters
 
 
 def test_atomic_write_leaves_nothing_on_failure(tmp_path):

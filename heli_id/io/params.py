@@ -225,7 +225,9 @@ def load_toml(path: str, what: str, limit: int = MAX_TOML_BYTES) -> dict[str, An
     from heli_id.io.atomic import read_regular
 
     try:
-        text = read_regular(path, limit).decode("utf-8")
+        # a leading byte-order mark (an editor's UTF-8 with BOM) is not TOML: dropped, as the
+        # CSV reader drops it
+        text = read_regular(path, limit).decode("utf-8").removeprefix("\ufeff")
     except FileNotFoundError:
         raise InputError(f"{path}: no such {what}") from None
     except UnicodeDecodeError as e:
@@ -379,6 +381,11 @@ def params_from_doc(doc: Mapping[str, Any], path: str) -> ParameterSet:
     head = doc.get("heli_id")
     if not isinstance(head, Mapping) or "schema" not in head:
         raise InputError(f"{path}: not a heli-id parameter file (no [heli_id] schema)")
+    if type(head["schema"]) is not int:          # not "1", 1.0 nor true (which equal 1)
+        import json
+
+        raise InputError(f"{path}: [heli_id] schema = {json.dumps(head['schema'], default=str)}"
+                         f": the schema is the integer {SCHEMA} (schema = {SCHEMA})")
     if head["schema"] != SCHEMA:
         raise InputError(f"{path}: parameter file schema {head['schema']} is not supported "
                          f"(this version reads schema {SCHEMA})")
