@@ -141,6 +141,20 @@ def test_controller_file_refusals(rig, tmp_path):
     assert len(load_controller(f["pid.toml"])) == 2
 
 
+@pytest.mark.parametrize("old, new, message", [
+    ("Ti = 3.0", "Ti = 3.0\nKp_typo = 3.0", r"pid.toml: loop 1: unknown key 'Kp_typo' \(known "
+                                             r"keys: name, input, output, reference, type, K,"),
+    ("[[loop]]", "gain = 2\n[[loop]]", r"pid.toml: unknown key 'gain' \(known keys: loop\)"),
+])
+def test_a_controller_file_with_an_unknown_key_is_refused(rig, tmp_path, old, new, message):
+    """A misspelt key (Kp_typo for K) would leave the loop as the file's other keys make it,
+    silently: refused, naming the file, the loop and the key."""
+    p = tmp_path / "pid.toml"
+    p.write_text(open(rig["files"]["pid.toml"]).read().replace(old, new, 1))
+    with pytest.raises(InputError, match=message):
+        load_controller(str(p))
+
+
 def test_simulate_a_closed_loop_on_references(rig, runner, tmp_path):
     f = rig["files"]
     t = np.arange(0, 20, 0.01)

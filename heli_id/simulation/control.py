@@ -84,6 +84,10 @@ def parse_loop(path: str, i: int, d) -> Loop:
                 _number(where, d, "offset", 0.0), None if aw == "none" else aw)
 
 
+LOOP_KEYS = ("name", "input", "output", "reference", "type", "K", "Ti", "Td", "N", "Ts", "u_min",
+             "u_max", "offset", "anti_windup")
+
+
 def load_controller(path: str | os.PathLike) -> list[Loop]:
     """The loops of a controller file, each checked (one line naming the file and the loop)."""
     from heli_id.io.params import load_toml
@@ -93,6 +97,12 @@ def load_controller(path: str | os.PathLike) -> list[Loop]:
     loops = doc.get("loop")
     if not isinstance(loops, list) or not loops:
         raise InputError(f"{path}: no [[loop]] tables (a controller file holds one per loop)")
+    for where, table, known in [(path, doc, ("loop",))] + [
+            (f"{path}: loop {i + 1}", d, LOOP_KEYS) for i, d in enumerate(loops)
+            if isinstance(d, Mapping)]:
+        bad = [k for k in table if k not in known]        # a misspelt key is never ignored
+        if bad:
+            raise InputError(f"{where}: unknown key {bad[0]!r} (known keys: {', '.join(known)})")
     out = [parse_loop(path, i, d) for i, d in enumerate(loops)]
     seen = {}
     for lp in out:
