@@ -202,6 +202,21 @@ def test_an_output_naming_a_run_input_is_refused_before_writing(rig, tmp_path, r
         [written]
 
 
+
+def test_a_log_beside_the_batchs_files_in_a_rig_folder_is_read(rig, tmp_path):
+    """Only the files the batch writes are refused as inputs: another log in the rig's folder
+    is read (and kept)."""
+    out = tmp_path / "out"
+    (out / "r1").mkdir(parents=True)
+    shutil.copy(rig["files"]["calibration.csv"], out / "r1" / "calibration.csv")
+    m = tmp_path / "m.toml"
+    m.write_text('[rig]\nid = "r1"\nkind = "ce150"\n[[run]]\nname = "c"\n'
+                 'experiment = "sensor-calibration"\ndata = ["out/r1/calibration.csv"]\n')
+    assert [s.state for s in run_batch([str(m)], str(out))[0].statuses] == ["done"]
+    assert (out / "r1" / "calibration.csv").read_bytes() == \
+        open(rig["files"]["calibration.csv"], "rb").read()
+
+
 def test_a_bad_option_fails_its_run_alone_named_by_rig_and_run(rig, tmp_path, runner):
     """An unknown option or a bad value fails that run (named), the runs not depending on it
     still run, those depending on it are skipped; a cycle and a broken baseline file name the

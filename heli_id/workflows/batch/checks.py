@@ -16,6 +16,9 @@ KEYS = {"": ("rig", "run"), "[rig]": ("id", "kind"),
         "[[run]]": ("name", "experiment", "data", "options", "set", "run")}
 
 
+RIG_FILES = ("params.toml", "report.pdf")         # the batch's own files in a rig's folder
+
+
 def rig_kinds() -> list[str]:
     """The rig kinds the experiments are declared for."""
     return sorted({e.rig for e in experiments.REGISTRY.values() if e.rig})
@@ -60,20 +63,22 @@ def option_files(run) -> Iterator[tuple[str, str, bool]]:
 
 def check_inputs(manifests: list, out: str) -> None:
     """No input of any run (its data, the files its options name) is a file the batch writes
-    (links resolved): ``summary.csv``, ``comparison.pdf`` (and their key files) in ``out``, or
-    anything in the folder of one of this batch's rigs (``params.toml``, ``report.pdf``,
-    ``runs/…``). One line naming the manifest, the run and the file; nothing is written."""
+    (links resolved): ``summary.csv``, ``comparison.pdf`` in ``out``, a rig's ``params.toml``
+    and ``report.pdf`` (each with its key file), anything in a rig's ``runs/``. One line naming
+    the manifest, the run and the file; nothing is written."""
     from heli_id.workflows.batch import RESERVED
 
     root = os.path.realpath(out)
-    written = {os.path.join(root, n) for f in RESERVED for n in (f, f".{f}.key")}
     rigs = [os.path.join(root, m.rig_id) for m in manifests]
+    named = [(root, f) for f in RESERVED] + [(d, f) for d in rigs for f in RIG_FILES]
+    written = {os.path.join(d, n) for d, f in named for n in (f, f".{f}.key")}
+    runs = [os.path.join(d, "runs") for d in rigs]
     for man in manifests:
         for r in man.runs:
             for what, p in [("data", d) for d in r.data] + \
                            [(o, p) for o, p, _ in option_files(r)]:
                 real = os.path.realpath(p)
-                if real in written or any(os.path.commonpath([d, real]) == d for d in rigs):
+                if real in written or any(os.path.commonpath([d, real]) == d for d in runs):
                     raise InputError(f"{man.path}: run {r.name}: {what} {p} is a file this "
                                      f"batch writes in {out}: it would be overwritten (copy it "
                                      "elsewhere first; nothing was written)")
