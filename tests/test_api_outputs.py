@@ -168,6 +168,8 @@ EMPTY_OUTPUTS = FOLDER_OUTPUTS + [
     (["fit", "frf", PRBS, "--input", "u1", "--output", "y_elev", "--report", "{d}"], "--report"),
     (["batch", str(ROOT / "experiments" / "ce150-a.toml"), "--out", "{d}"], "--out"),
     (["demo", "--out", "{d}"], "--out"),
+    (["demo", "--write-manifests", "{d}"], "--write-manifests"),
+    (["datasets", "generate", "--out", "{d}"], "--out"),
 ]
 
 

@@ -28,6 +28,9 @@ def generate(kind, seed, rig_id, out):
     real thrust table)."""
     import importlib
 
+    from heli_id.io.atomic import refuse_empty
+
+    refuse_empty(out, "--out")
     rig = importlib.import_module("heli_id.kinds.hw.virtual" if kind == "hw" else
                                   f"heli_id.virtual.{kind.replace('-', '_')}")
 

@@ -21,7 +21,7 @@ def demo(out, manifests_dir):
     through the batch runner and write parameter files and reports."""
     from heli_id import api
 
-    if manifests_dir:
+    if manifests_dir is not None:
         from heli_id.workflows.demo import write_manifests
 
         for p in write_manifests(manifests_dir, "datasets"):

@@ -71,8 +71,9 @@ def manifest_text(rig_id: str, kind: str, chain, data_dir: str) -> str:
 
 
 def write_manifests(folder: str, data_root: str) -> list[str]:
-    from heli_id.io.atomic import write_text
+    from heli_id.io.atomic import refuse_empty, write_text
 
+    refuse_empty(folder, "--write-manifests")
     os.makedirs(folder, exist_ok=True)             # the demo's own --out folder
     paths = []
     for rig_id, kind, chain, _ in RIGS:
