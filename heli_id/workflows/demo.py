@@ -146,8 +146,9 @@ def run_demo(out: str) -> Iterator[str]:
     results = run_batch(manifests, out, progress=lines.append)
     yield from lines
     for r in results:
-        yield f"{r.rig_id}: {sum(s.state in ('done', 'reused') for s in r.statuses)}/" \
-              f"{len(r.statuses)} runs, parameters in {r.params_path}, report {r.report_path}"
+        yield (f"{r.rig_id}: {sum(s.state in ('done', 'reused') for s in r.statuses)}/"
+               f"{len(r.statuses)} runs, parameters in "
+               f"{r.params_path or 'none (no run succeeded)'}, report {r.report_path}")
         for s in r.statuses:
             if s.state in ("failed", "skipped"):
                 yield f"  {s.state}: {s.name}: {s.message}"
