@@ -160,6 +160,142 @@ def test_bad_manifests_are_refused_in_one_line(tmp_path, setup, message):
         load_manifest(str(setup(tmp_path)))
 
 
+_RUN = '[[run]]\nname = "c"\nexperiment = "sensor-calibration"\ndata = ["c.csv"]\n'
+
+
+@pytest.mark.parametrize("text, message", [
+    ('extra = 3\n[rig]\nid = "r"\nkind = "ce150"\n' + _RUN,
+     r"the top level: unknown key 'extra' \(known keys: rig, run\)"),
+    ('[rig]\nid = "r"\nkind = "ce150"\nlab = 2\n' + _RUN, r"\[rig\] unknown key 'lab'"),
+    ('[rig]\nid = "r"\nkind = "ce150"\n' + _RUN + _RUN.replace('"c"', '"d"') + "bogus_key = 1\n",
+     r"run 2: \[\[run\]\] unknown key 'bogus_key' \(known keys: name, experiment, data"),
+    ('[rig]\nid = "r"\nkind = "boeing"\n' + _RUN,
+     r"\[rig\] kind = 'boeing' is not a rig kind \(kinds: ce150, quanser, twin-rotor\)"),
+])
+def test_unknown_manifest_keys_and_kinds_are_refused_at_load(tmp_path, text, message):
+    from heli_id.errors import InputError
+
+    (tmp_path / "m.toml").write_text(text)
+    with pytest.raises(InputError, match=f"m.toml: {message}"):
+        load_manifest(str(tmp_path / "m.toml"))
+
+
+@pytest.mark.parametrize("written", ["summary.csv", "comparison.pdf", "r1/params.toml",
+                                     "r1/runs/c/calibration.csv"])
+def test_an_output_naming_a_run_input_is_refused_before_writing(rig, tmp_path, runner, written):
+    """A run reading a file the batch writes (summary.csv, comparison.pdf, anything in the
+    rig's folder) would have it replaced: refused in one line, the file untouched, nothing
+    written."""
+    out = tmp_path / "out"
+    log = out / written
+    log.parent.mkdir(parents=True)
+    shutil.copy(rig["files"]["calibration.csv"], log)
+    before = log.read_bytes()
+    m = tmp_path / "m.toml"
+    m.write_text(f'[rig]\nid = "r1"\nkind = "ce150"\n[[run]]\nname = "c"\n'
+                 f'experiment = "sensor-calibration"\ndata = ["out/{written}"]\n')
+    res = runner.invoke(cli, ["batch", str(m), "--out", str(out)])
+    assert res.exit_code == 1 and "Traceback" not in res.stderr
+    assert f"run c: data {log} is a file this batch writes" in res.stderr
+    assert log.read_bytes() == before
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == \
+        [written]
+
+
+
+def test_a_log_beside_the_batchs_files_in_a_rig_folder_is_read(rig, tmp_path):
+    """Only the files the batch writes are refused as inputs: another log in the rig's folder
+    is read (and kept)."""
+    out = tmp_path / "out"
+    (out / "r1").mkdir(parents=True)
+    shutil.copy(rig["files"]["calibration.csv"], out / "r1" / "calibration.csv")
+    m = tmp_path / "m.toml"
+    m.write_text('[rig]\nid = "r1"\nkind = "ce150"\n[[run]]\nname = "c"\n'
+                 'experiment = "sensor-calibration"\ndata = ["out/r1/calibration.csv"]\n')
+    assert [s.state for s in run_batch([str(m)], str(out))[0].statuses] == ["done"]
+    assert (out / "r1" / "calibration.csv").read_bytes() == \
+        open(rig["files"]["calibration.csv"], "rb").read()
+
+
+def test_a_bad_option_fails_its_run_alone_named_by_rig_and_run(rig, tmp_path, runner):
+    """An unknown option or a bad value fails that run (named), the runs not depending on it
+    still run, those depending on it are skipped; a cycle and a broken baseline file name the
+    rig (and the cycle its runs)."""
+    m = _manifest(tmp_path / "m.toml", "r-opt", rig["files"],
+                  [("calibration", "sensor-calibration", "calibration.csv", {}),
+                   ("gravity", "gravity-torque", "gravity_torque.csv", {"axs": "elev"}),
+                   ("motor", "motor-static", "motor_static.csv", {}),
+                   ("azim", "gravity-torque", "gravity_torque_azim.csv", {"axis": "diagonal"})])
+    res = runner.invoke(cli, ["batch", m, "--out", str(tmp_path / "out")])
+    assert res.exit_code == 1 and "Traceback" not in res.stderr
+    assert "r-opt: 1/4 runs ok" in res.stdout
+    assert "failed: gravity (gravity-torque): gravity-torque: unknown option 'axs'" in res.stdout
+    assert "skipped: motor (motor-static): depends on failed run" in res.stdout
+    assert "failed: azim (gravity-torque): gravity-torque: option 'axis' is 'diagonal'" \
+        in res.stdout
+    assert "manifest (-)" not in res.stdout
+    # the rig as a whole: named, and said to be the whole rig
+    (tmp_path / "out" / "r-opt" / "runs").rename(tmp_path / "elsewhere")
+    (tmp_path / "out" / "r-opt" / "runs").symlink_to(tmp_path / "elsewhere")
+    res = runner.invoke(cli, ["batch", m, "--out", str(tmp_path / "out")])
+    assert "failed: rig r-opt (every run): " in res.stdout and "symbolic link" in res.stdout
+    # a broken baseline file: refused before any run, naming the rig
+    (tmp_path / "base" / "r-opt").mkdir(parents=True)
+    (tmp_path / "base" / "r-opt" / "params.toml").write_text("garbage [[\n")
+    res = runner.invoke(cli, ["batch", m, "--out", str(tmp_path / "out2"), "--baseline",
+                              str(tmp_path / "base")])
+    assert res.exit_code == 1 and "Traceback" not in res.stderr
+    assert f"--baseline {tmp_path / 'base'}: rig r-opt: " in res.stderr
+    assert "no run was run" in res.stderr and not (tmp_path / "out2").exists()
+
+
+def test_no_params_file_for_a_rig_without_a_successful_run(rig, tmp_path, runner):
+    """A rig whose every run failed gets no params.toml (nothing could read it back), said on
+    its line; an earlier one the batch wrote is removed, a foreign one is left as it was."""
+    bad = tmp_path / "bad.csv"
+    bad.write_text("y_elev,elev\n0.1,abc\n")
+    good = _manifest(tmp_path / "m.toml", "r-none", rig["files"],
+                     [("calibration", "sensor-calibration", "calibration.csv", {})])
+    out = tmp_path / "out"
+    assert runner.invoke(cli, ["batch", good, "--out", str(out)]).exit_code == 0
+    params = out / "r-none" / "params.toml"
+    assert params.exists()
+    shutil.rmtree(out / "r-none" / "runs")                    # no last good result to keep
+    failing = _manifest(tmp_path / "m.toml", "r-none", dict(rig["files"], bad=str(bad)),
+                        [("calibration", "sensor-calibration", "bad", {})])
+    res = runner.invoke(cli, ["batch", failing, "--out", str(out)])
+    assert res.exit_code == 1 and "Traceback" not in res.stderr
+    assert "r-none: 0/1 runs ok (0 reused), no run succeeded: no params.toml written" \
+        in res.stdout
+    assert not params.exists() and not (out / "r-none" / ".params.toml.key").exists()
+    foreign = '[heli_id]\nschema = 1\n[rig]\nid = "r-none"\n# someone else\'s\n'
+    params.write_text(foreign)
+    said = []
+    run_batch([failing], str(out), progress=said.append)
+    assert params.read_text() == foreign
+    assert any("not the batch's own" in s for s in said), said
+
+
+def test_a_cycle_names_the_rig_and_its_runs(tmp_path):
+    from heli_id.errors import InputError
+
+    m = tmp_path / "m.toml"
+    m.write_text('[rig]\nid = "r-cyc"\nkind = "ce150"\n'
+                 '[[run]]\nname = "gravity"\nexperiment = "gravity-torque"\ndata = ["g.csv"]\n'
+                 '[[run]]\nname = "grey"\nexperiment = "greybox"\ndata = ["c.csv"]\n'
+                 'options = { model = "ce150" }\n')
+    with pytest.raises(InputError, match=r"m.toml: rig r-cyc: the runs depend on each other in "
+                                         r"a cycle \(.*grey.*\): no run of the rig was run"):
+        order_runs(load_manifest(str(m)))
+
+
+def test_a_drift_beyond_any_scale_prints_three_digits():
+    from heli_id.workflows.batch import sigma_text
+
+    assert sigma_text(3.3734070804231533e153) == "3.37e+153 sigma"
+    assert sigma_text(4.04) == "4.04 sigma"
+
+
 # ------------------------------------------------ option files, version, cache, output folder
 def _arx_manifest(tmp_path, rig, validation: str):
     files = dict(rig["files"], validation=validation)

@@ -71,8 +71,9 @@ def manifest_text(rig_id: str, kind: str, chain, data_dir: str) -> str:
 
 
 def write_manifests(folder: str, data_root: str) -> list[str]:
-    from heli_id.io.atomic import write_text
+    from heli_id.io.atomic import refuse_empty, write_text
 
+    refuse_empty(folder, "--write-manifests")
     os.makedirs(folder, exist_ok=True)             # the demo's own --out folder
     paths = []
     for rig_id, kind, chain, _ in RIGS:
@@ -89,18 +90,20 @@ def _prepare(out: str) -> tuple[list[str], list[str]]:
     mans = [os.path.join(here, "experiments", f"{r}.toml") for r in DEMO_RIGS]
     if all(os.path.exists(m) for m in mans):
         return mans, []
-    data_root = os.path.join(out, "datasets")
-    made = []
-    for rig_id, kind, chain, gen in RIGS:
-        if rig_id not in DEMO_RIGS:
-            continue
-        target = os.path.join(data_root, rig_id)
-        import importlib
+    import importlib
 
+    from heli_id.io.atomic import inside
+
+    # folders inside --out are untrusted: a symbolic link there is refused, never followed
+    # (every one checked before anything is generated; the logs replace links, not targets)
+    data_root = os.path.join(out, "datasets")
+    folder = inside(out, "manifests")
+    targets = [(inside(out, "datasets", rig_id), rig_id, gen) for rig_id, _, _, gen in RIGS
+               if rig_id in DEMO_RIGS]
+    for target, rig_id, gen in targets:
         importlib.import_module(f"heli_id.virtual.{gen[0]}").generate(target, seed=gen[1],
                                                                        rig_id=rig_id)
-        made.append(target)
-    folder = os.path.join(out, "manifests")
+    made = [t for t, _, _ in targets]
     paths = write_manifests(folder, data_root)
     return [p for p in paths if os.path.basename(p)[:-5] in DEMO_RIGS], made
 
@@ -131,8 +134,10 @@ def _closed_loop(result, manifests) -> Iterator[str]:
 
 
 def run_demo(out: str) -> Iterator[str]:
+    from heli_id.io.atomic import refuse_empty
     from heli_id.workflows.batch import run_batch
 
+    refuse_empty(out, "--out")
     os.makedirs(out, exist_ok=True)
     manifests, made = _prepare(out)
     for m in made:
@@ -141,8 +146,9 @@ def run_demo(out: str) -> Iterator[str]:
     results = run_batch(manifests, out, progress=lines.append)
     yield from lines
     for r in results:
-        yield f"{r.rig_id}: {sum(s.state in ('done', 'reused') for s in r.statuses)}/" \
-              f"{len(r.statuses)} runs, parameters in {r.params_path}, report {r.report_path}"
+        yield (f"{r.rig_id}: {sum(s.state in ('done', 'reused') for s in r.statuses)}/"
+               f"{len(r.statuses)} runs, parameters in "
+               f"{r.params_path or 'none (no run succeeded)'}, report {r.report_path}")
         for s in r.statuses:
             if s.state in ("failed", "skipped"):
                 yield f"  {s.state}: {s.name}: {s.message}"

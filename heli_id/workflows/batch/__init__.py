@@ -35,14 +35,16 @@ from typing import Any, Callable
 from heli_id import experiments
 from heli_id.errors import HeliIdError, InputError
 from heli_id.workflows.batch import cache
-from heli_id.io.atomic import inside, read_nofollow, remove_stale
+from heli_id.workflows.batch.checks import check_inputs, check_keys, option_files
+from heli_id.io.atomic import inside, read_nofollow, refuse_empty, remove_stale
 from heli_id.io.params import ParameterSet, load_toml
 from heli_id.models.modelfile import is_path
 from heli_id.report.document import value_text
 from heli_id.workflows.batch.reports import (RigResult, RunStatus, check_baseline,  # noqa: F401
                                              compare_baseline, draw_if_changed, other_rigs,
-                                             outliers, readable_pdf, sigma_text, summary_blocks,
-                                             write_comparison, write_summary)
+                                             outliers, readable_pdf, remove_own, sigma_text,
+                                             summary_blocks, write_comparison, write_own,
+                                             write_summary)
 
 KEY_VERSION = 2
 
@@ -84,6 +86,7 @@ def check_name(value: Any, what: str, where: str) -> str:
 
 def load_manifest(path: str) -> Manifest:
     doc = load_toml(path, "manifest")
+    check_keys(doc, path)
     rig = doc.get("rig")
     if not isinstance(rig, dict) or not isinstance(rig.get("id"), str):
         raise InputError(f"{path}: the manifest needs [rig] with id = \"…\"")
@@ -151,14 +154,12 @@ def check_model_files(man: Manifest, out: str) -> None:
     running the batch. One line naming the run."""
     root = os.path.realpath(out)
     for r in man.runs:
-        for o in experiments.get(r.experiment).all_options():
-            v = r.options.get(o.name)
-            if o.file and isinstance(v, str) and is_path(v):
-                real = os.path.realpath(v)
-                if os.path.commonpath([root, real]) == root:
-                    raise InputError(f"{man.path}: run {r.name}: {o.name} = {v!r} is inside the "
-                                     f"output folder {out} ({real}): a model file is never run "
-                                     "from an output folder")
+        for name, v, executed in option_files(r):
+            real = os.path.realpath(v)
+            if executed and os.path.commonpath([root, real]) == root:
+                raise InputError(f"{man.path}: run {r.name}: {name} = {v!r} is inside the "
+                                 f"output folder {out} ({real}): a model file is never run "
+                                 "from an output folder")
 
 
 def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
@@ -169,7 +170,10 @@ def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
     gives, wants = {}, {}
     for r in man.runs:
         e = experiments.get(r.experiment)
-        opts = e.resolve_options(r.options)
+        try:
+            opts = e.resolve_options(r.options)
+        except HeliIdError:       # the run fails on its own when run; placed as by default
+            opts = e.resolve_options({})
         gives[r.name] = {p.key for p in e.gives(opts)}
         wants[r.name] = set(e.needs(opts)) | set(e.uses(opts))
     deps: dict[str, set[str]] = {r.name: set() for r in man.runs}
@@ -183,8 +187,8 @@ def order_runs(man: Manifest) -> tuple[list[Run], dict[str, set[str]]]:
     try:
         ts.prepare()
     except CycleError as e:
-        raise InputError(f"{man.path}: the runs depend on each other in a cycle "
-                         f"({', '.join(e.args[1])})") from None
+        raise InputError(f"{man.path}: rig {man.rig_id}: the runs depend on each other in a "
+                         f"cycle ({', '.join(e.args[1])}): no run of the rig was run") from None
     by_name = {r.name: r for r in man.runs}
     order, ready = [], []
     while ts.is_active():
@@ -251,10 +255,14 @@ def _execute(run: Run, merged: ParameterSet, man: Manifest, say):
 def _one_run(run: Run, merged: ParameterSet, man: Manifest, runs_dir: str, force: bool,
              reports: bool, say):
     """(outcome or None, state, failure message): reused from the cache when its key is
-    unchanged, else run, stored, and its report pages drawn."""
-    folder = inside(runs_dir, run.name)
-    remove_stale(folder)
-    key = run_key(run, merged)
+    unchanged, else run, stored, and its report pages drawn. A bad option or a linked run
+    folder fails this run alone."""
+    try:
+        folder = inside(runs_dir, run.name)
+        remove_stale(folder)
+        key = run_key(run, merged)
+    except HeliIdError as e:
+        return None, "failed", str(e)
     if not force:
         try:
             outcome = cache.load(folder, key)
@@ -361,7 +369,13 @@ REPORT_LAYOUT = 2    # the rig report's layout (2: contents, bookmarks, page num
 def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
                 reports, say=lambda s: None, superseded=()) -> RigResult:
     params_path = os.path.join(rig_dir, "params.toml")
-    merged.write(params_path)
+    if done:
+        write_own(params_path, merged.write)
+    else:              # nothing to read back: none written, an old one of the batch's removed
+        left = remove_own(params_path)
+        params_path = None
+        say(f"[{man.rig_id}] no run succeeded: no params.toml written"
+            + (f" ({left})" if left else ""))
     drift = []
     if baseline:
         drift = compare_baseline(merged, os.path.join(baseline, man.rig_id, "params.toml"),
@@ -492,9 +506,13 @@ def _in_processes(args: list, jobs: int) -> list[RigResult]:
 def _one_rig(m, out, force, baseline, sigma, say) -> RigResult:
     try:
         return run_rig(m, out, force=force, baseline=baseline, drift_sigma=sigma, progress=say)
-    except HeliIdError as e:
-        return RigResult(os.path.basename(m), m, [RunStatus("manifest", "-", "failed",
-                                                            message=str(e))], None, None, {})
+    except HeliIdError as e:       # the rig as a whole (a cycle, a linked rig folder): said so
+        try:
+            rig_id = load_manifest(m).rig_id
+        except HeliIdError:
+            rig_id = os.path.basename(m)
+        return RigResult(rig_id, m, [RunStatus(f"rig {rig_id}", "every run", "failed",
+                                               message=str(e))], None, None, {})
 
 
 def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
@@ -504,20 +522,23 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
     """Every rig of the manifests; then summary.csv and comparison.pdf over every rig in
     ``out`` (those of earlier batches too: ``merged_rigs`` on the first result says which)."""
     say = progress or (lambda s: None)
+    refuse_empty(out, "--out")
     if isinstance(scheduler, str) and not scheduler.strip():
         raise InputError("--scheduler '': give the dask scheduler's address (tls://HOST:PORT), "
                          "or leave --scheduler out to run here")
-    if baseline:
-        check_baseline(baseline)
-    os.makedirs(out, exist_ok=True)
-    remove_stale(out)
-    ids = {}
+    ids, mans = {}, []
     for m in manifests:
         man = load_manifest(m)
         if man.rig_id in ids:
             raise InputError(f"{m}: rig '{man.rig_id}' is also in {ids[man.rig_id]}")
         ids[man.rig_id] = m
         check_model_files(man, out)
+        mans.append(man)
+    check_inputs(mans, out)                 # before anything is written
+    if baseline:
+        check_baseline(baseline, [m.rig_id for m in mans])
+    os.makedirs(out, exist_ok=True)
+    remove_stale(out)
     args = [(m, out, force, baseline, drift_sigma) for m in manifests]
     if scheduler:
         client, own = _client(scheduler, tls)
