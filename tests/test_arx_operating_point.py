@@ -157,3 +157,24 @@ def test_units_and_the_static_gain_with_its_delta_method_error(tmp_path):
         ses.append(gu["stderr"])
     assert np.std(gains) == pytest.approx(np.mean(ses), rel=0.2), (np.std(gains), np.mean(ses))
     assert abs(np.mean(gains) - GAIN) < 4 * np.std(gains) / np.sqrt(len(gains))
+
+
+def test_simulate_from_the_inputs_alone_starts_from_rest(runner, tmp_path):
+    """heli-id simulate FILE INPUTS.csv of an ARX file (no output columns): from rest at the
+    estimation record's operating point, as --x0 zero on the whole record, and that follows
+    the noise-free truth from rest (the record starts at rest at the operating point)."""
+    est, _, _ = _record(tmp_path / "est.csv", 5, 3000)
+    val, uv, cv = _record(tmp_path / "val.csv", 6, 800)
+    out = tmp_path / "arx.toml"
+    res = runner.invoke(cli, ["fit", "arx", est, *OPTS, "--detrend", "mean", "--decimate", "1",
+                              "-o", str(out), "--no-report"])
+    assert res.exit_code == 0, res.output
+    inputs = tmp_path / "inputs.csv"
+    write_csv(inputs, {"t [s]": np.arange(uv.size) * DT, "u [V]": uv})
+    res = runner.invoke(cli, ["simulate", str(out), str(inputs), "-o", str(tmp_path / "s.csv")])
+    assert res.exit_code == 0, res.output
+    (s,) = load_records(str(tmp_path / "s.csv"))
+    zero = api.load(out).simulate(load_records(val)[0], x0="zero")["y"]
+    np.testing.assert_allclose(s.signal("y"), zero, rtol=1e-8, atol=1e-12)   # CSV digits
+    err = s.signal("y") - cv
+    assert abs(err.mean()) < 3 * NOISE and np.sqrt(np.mean(err ** 2)) < 5 * NOISE

@@ -64,7 +64,9 @@ def stored_open_loop(path: str, inputs_path: str, *, model: str | None = None, c
     stored = kinds.load(path, model=model)
     refuse_rig_options(path, stored, rig_options or {})
     (rec,) = load_records(inputs_path, columns=columns, var=var)[:1]
-    start = stored.open_loop_x0 if stored.open_loop_x0 in stored.x0_modes else None
+    measured = all(rec.has(o) for o in stored.outputs)     # else from rest: inputs only
+    start = stored.open_loop_x0 if stored.open_loop_x0 in stored.x0_modes and measured \
+        else None
     out = stored.simulate(rec, x0=start)
     t = out["t"]
 

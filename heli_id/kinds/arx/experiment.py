@@ -178,8 +178,11 @@ def prepare(rec, inputs, outputs, options, model=None) -> Prepared:
                     if U[0, k] != 0 else "")
             raise InputError(f"{rec.label}: column '{u}' is constant: it excites nothing; give a "
                              f"window where the input moves{hint}")
-    Y = np.column_stack([rec.signal(y) for y in outputs])
     dt = float(t[1] - t[0])
+    if model is not None and not all(rec.has(y) for y in outputs):
+        Y = np.tile(np.asarray(model[2], float), (t.size, 1))     # inputs only: from rest
+    else:
+        Y = np.column_stack([rec.signal(y) for y in outputs])
     if model is not None:
         q = to_model_rate(rec.label, dt, model[0], t.size)
         u0, y0 = (np.asarray(v, float) for v in model[1:])

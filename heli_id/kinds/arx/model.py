@@ -151,7 +151,9 @@ class ArxModel(StoredModel):
         return {o: [self.B[o][u] for u in self.inputs] for o in self.outputs}
 
     def simulate(self, record, x0: str | None = None) -> dict[str, np.ndarray]:
-        t, _, yh, u = self._simulate(record, x0)
+        """From the record's first samples (its outputs' past), or from rest when the
+        record holds only the inputs (``heli-id simulate FILE INPUTS.csv``)."""
+        t, _, yh, u = self._simulate(record, self.simulate_x0(record, x0))
         return {"t": t, **u, **yh}
 
     def validate(self, *records, window=(None, None), x0: str | None = None,

@@ -77,8 +77,7 @@ from heli_id.kinds.greybox.validation import (check_horizon_x0, horizon_pieces, 
 from heli_id.solvers.greybox.modelfile import (build_problem, fit_model, residual_weights,
                                                spread_weights)
 from heli_id.solvers.metrics import fit_percent
-from heli_id.kinds.greybox.residuals import output_residuals
-from heli_id.solvers.residuals import Trace
+from heli_id.solvers.residuals import Trace, output_residuals
 from heli_id.solvers.validation_records import carry_over_warnings
 from heli_id.io.params import Parameter
 from heli_id.models.modelfile import model_for  # noqa: F401 (re-exported)
@@ -386,7 +385,7 @@ class GreyBox(Experiment):
     def _checks(model, preps, g, units=None, kind="simulation"):
         """Fit % per output (all records together), residual tests and figures per output;
         each output's residuals tested against every input
-        (:func:`heli_id.kinds.greybox.residuals.output_residuals`, as ``validate`` tests them)."""
+        (:func:`heli_id.solvers.residuals.output_residuals`, as ``validate`` tests them)."""
         diags, figs, warns = {"fit_percent": {}, "fit_percent_records": {},
                               "residuals_white": {}, "rmse_outputs": {}, "rmse_unit": {},
                               "residual_tests": {}}, [], []

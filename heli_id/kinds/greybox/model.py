@@ -17,8 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_id.errors import InputError
-from heli_id.kinds.greybox.residuals import output_residuals
-from heli_id.solvers.residuals import Trace
+from heli_id.solvers.residuals import Trace, output_residuals
 from heli_id.solvers.metrics import fit_percent
 from heli_id.kinds.base import (StoredModel, Validation, as_params, as_records, file_hashes,
                                 last_fit, windowed)

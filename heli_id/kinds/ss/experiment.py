@@ -48,7 +48,7 @@ from heli_id.kinds.validating import (check_columns, check_delay, validate_optio
                                       window_names, window_of, x0_mode)
 from heli_id.experiments.base import Experiment, ExperimentResult, Option, names
 from heli_id.solvers.validation_records import carry_over_warnings, validation_record
-from heli_id.solvers.residuals import Trace, check_simulation, cross_correlation_test
+from heli_id.solvers.residuals import Trace, output_residuals
 from heli_id.io.params import Parameter
 from heli_id.report.figures import Figure, Series, Table, bode_figures, simulation_figures
 
@@ -303,22 +303,15 @@ class StateSpace(Experiment):
 
     def _figures(self, res, f, records, sigs, data, inputs, outputs, units):
         for a, y in enumerate(outputs):
-            traces = [Trace(t, Yd[:, a], yh[:, a], Ud[:, 0], rec.label)
-                      for rec, (t, _, _, _), (Ud, Yd), yh in zip(records, sigs, data, f.yhat)]
-            check = check_simulation(traces, unit=units[1][a])
-            d = check.diagnostics()
-            extra = {}
-            for j in range(1, len(inputs)):
-                e = np.concatenate([tr.y - tr.yhat for tr in traces])
-                uj = np.concatenate([Ud[:, j] for Ud, _ in data])
-                if np.ptp(uj) > 0:
-                    extra[inputs[j]] = cross_correlation_test(uj, e)["p_value"]
+            traces = [Trace(t, Yd[:, a], yh[:, a], None, rec.label)
+                      for rec, (t, _, _, _), (_, Yd), yh in zip(records, sigs, data, f.yhat)]
+            out = output_residuals(traces, [Ud for Ud, _ in data], inputs, units[1][a])
             res.diagnostics.setdefault("residual_tests", {})[y] = {
-                "whiteness_p": d["residual_whiteness_p"],
-                "input_residual_p": {inputs[0]: d.get("input_residual_p"), **extra}}
-            res.warnings.extend(f"{y}: {w}" for w in check.warnings)
-            res.figures.extend(simulation_figures(f"ss_{y}", traces, check, y, units[1][a],
-                                                  inputs[0], kind="simulation"
+                "whiteness_p": out.tests["whiteness_p"],
+                "input_residual_p": out.tests.get("input_residual_p", {})}
+            res.warnings.extend(f"{y}: {w}" for w in out.warnings)
+            res.figures.extend(simulation_figures(f"ss_{y}", traces, out.check, y, units[1][a],
+                                                  out.figure_input, kind="simulation"
                                                   if not f.model.setup.pem else "prediction"))
         self._contributions(res, f, data, inputs, outputs)
         res.figures.append(pole_figure(f))
