@@ -486,8 +486,8 @@ def convert(sources: Sequence[str], *, resample: float | None = None, var: str |
     from heli_id.errors import InputError
     from heli_id.io.convert import join, left_out, parse_source
 
-    _check_arguments("convert()", {"resample": resample, "var": var, "set": set},
-                     {"resample": float, "var": str, "set": Mapping})
+    _check_arguments("convert()", {"resample": resample, "var": var, "set": set, "run": run},
+                     {"resample": float, "var": str, "set": Mapping, "run": str})
     sources = _paths(sources, "sources")
     if not sources:
         raise InputError("convert: no log given: name at least one FILE[:COLUMNS]")
@@ -562,8 +562,10 @@ def batch(manifests: Paths, *, out: PathLike = "batch", jobs: int = 1,
     ``.statuses``, ``.params_path``, ``.drift``)."""
     from heli_id.workflows.batch import run_batch
 
-    _check_arguments("batch()", {"jobs": jobs, "drift_sigma": drift_sigma, "scheduler": scheduler},
-                     {"jobs": int, "drift_sigma": float, "scheduler": str}, ranges={
+    given = {"jobs": jobs, "drift_sigma": drift_sigma,      # scheduler: an address or a Client
+             "scheduler": None if hasattr(scheduler, "submit") else scheduler}
+    _check_arguments("batch()", given, {"jobs": int, "drift_sigma": float, "scheduler": str},
+                     ranges={
                          "jobs": (lambda v: 1 <= v <= 256, "1 to 256 rigs at once (--jobs)"),
                          "drift_sigma": (lambda v: 0 < v < np.inf, "a positive, finite number "
                                          "of combined standard errors (--drift-sigma)")})

@@ -72,3 +72,26 @@ def test_keywords_the_command_line_refuses_are_argument_errors_before_any_work(c
         call(out)
     assert "\n" not in str(e.value)
     assert not out.exists() and not (out / "r.pdf").exists()
+
+
+def test_convert_run_is_checked_and_batch_takes_a_client():
+    """api.convert(run=3) is an ArgumentError before any work; api.batch takes a scheduler
+    object (a dask Client: anything with submit) as well as an address."""
+    from heli_id import api
+    from heli_id.errors import ArgumentError
+
+    with pytest.raises(ArgumentError, match="'run' must be a str"):
+        api.convert(["x.h5"], run=3)
+
+    class Client:                               # what the batch asks of a scheduler object
+        def submit(self, *a, **k):
+            raise RuntimeError("submitted")
+
+    with pytest.raises(ArgumentError, match="'scheduler' must be a str"):
+        api.batch(["m.toml"], scheduler=5)
+    try:
+        api.batch(["/nonexistent/m.toml"], scheduler=Client())
+    except ArgumentError as e:                  # the object itself is not refused
+        pytest.fail(str(e))
+    except Exception:
+        pass

@@ -180,6 +180,20 @@ def test_unknown_manifest_keys_and_kinds_are_refused_at_load(tmp_path, text, mes
         load_manifest(str(tmp_path / "m.toml"))
 
 
+def test_a_rig_of_another_kind_is_batched_with_the_general_methods(tmp_path):
+    """A lab's rig heli-id has no model of (kind = "heli2dof", or the "unknown" a model fit
+    writes) is batched with the general methods; a rig's own experiment on it is refused."""
+    from heli_id.errors import InputError
+
+    arx = '[[run]]\nname = "a"\nexperiment = "arx"\ndata = ["a.csv"]\n'
+    for kind in ("heli2dof", "unknown"):
+        (tmp_path / "m.toml").write_text(f'[rig]\nid = "r"\nkind = "{kind}"\n' + arx)
+        assert [r.experiment for r in load_manifest(str(tmp_path / "m.toml")).runs] == ["arx"]
+    (tmp_path / "m.toml").write_text('[rig]\nid = "r"\nkind = "heli2dof"\n' + arx + _RUN)
+    with pytest.raises(InputError, match="sensor-calibration is an experiment of"):
+        load_manifest(str(tmp_path / "m.toml"))
+
+
 @pytest.mark.parametrize("written", ["summary.csv", "comparison.pdf", "r1/params.toml",
                                      "r1/runs/c/calibration.csv"])
 def test_an_output_naming_a_run_input_is_refused_before_writing(rig, tmp_path, runner, written):
@@ -268,6 +282,9 @@ def test_no_params_file_for_a_rig_without_a_successful_run(rig, tmp_path, runner
     assert "r-none: 0/1 runs ok (0 reused), no run succeeded: no params.toml written" \
         in res.stdout
     assert not params.exists() and not (out / "r-none" / ".params.toml.key").exists()
+    assert (out / "r-none" / "report.pdf").exists()   # the first batch's report: kept, said
+    assert "report.pdf is an earlier batch's: left as it was" in res.stdout + res.stderr
+    assert "no comparison.pdf" in res.stdout or (out / "comparison.pdf").exists()
     foreign = '[heli_id]\nschema = 1\n[rig]\nid = "r-none"\n# someone else\'s\n'
     params.write_text(foreign)
     said = []

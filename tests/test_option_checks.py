@@ -335,3 +335,26 @@ def test_a_figure_format_without_figures_is_refused(runner, tmp_path):
                               "--format", "png", "--figures", str(tmp_path / "figs"), "-o",
                               str(out), "--no-report"])
     assert res.exit_code == 0 and any(p.suffix == ".png" for p in (tmp_path / "figs").iterdir())
+
+
+def test_gyro_gains_default_window_is_widened_on_a_coarse_record(runner, tmp_path):
+    """The default 0.31 s is 4 samples of a record sampled every 0.08 s: it is widened to the
+    differentiator's 5 samples and said (a given --window that short is refused, above); the
+    fit holds the virtual rig's truth within 4 standard errors and 1 %."""
+    import json
+
+    from heli_id.io.csv import write_csv
+    from heli_id.io.load import load_records
+    from heli_id.io.params import read_params
+
+    (r,) = load_records(str(CE150 / "gyro.csv"))
+    write_csv(tmp_path / "g8.csv", {f"{k} [{r.unit(k)}]" if r.unit(k) not in ("", "1") else k:
+                                    r.columns[k][::8] for k in r.columns})
+    res = runner.invoke(cli, ["fit", "gyro-gain", str(tmp_path / "g8.csv"), "--params",
+                              str(CE150 / "truth.toml"), "--no-report", "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert any("widened to 5 samples" in n for n in doc["notes"]), doc["notes"]
+    k, se = doc["parameters"]["K_gyro"]["value"], doc["parameters"]["K_gyro"]["stderr"]
+    truth = read_params(CE150 / "truth.toml").value("K_gyro")
+    assert abs(k - truth) < 4 * se and abs(k - truth) < 0.01 * truth, (k, se, truth)

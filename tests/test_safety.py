@@ -371,6 +371,20 @@ def test_convert_reads_one_run_of_a_multi_run_hdf5_file(runner, tmp_path):
                               str(tmp_path / "y.csv")])
     assert "none of the sources is an HDF5 file" in _one_error_line(res)
     assert not (tmp_path / "x.csv").exists() and not (tmp_path / "y.csv").exists()
+    # beside a file whose root is its only run, --run picks among the other's runs only
+    with h5py.File(tmp_path / "one.h5", "w") as h:
+        h["t"] = t
+        h["u1"] = np.cos(t)
+    res = runner.invoke(cli, ["convert", str(tmp_path / "ab.h5"), str(tmp_path / "one.h5"),
+                              "--run", "b", "-o", str(tmp_path / "z.csv")])
+    assert res.exit_code == 0, res.output + res.stderr
+    z = load_csv(str(tmp_path / "z.csv"))
+    np.testing.assert_allclose(z.signal("y_elev"), 2.0 * np.sin(t), rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(z.signal("u1"), np.cos(t), rtol=1e-6, atol=1e-12)
+    # a missing source is named as missing, before what --run needs
+    res = runner.invoke(cli, ["convert", str(tmp_path / "none.h5"), "--run", "a", "-o",
+                              str(tmp_path / "w.csv")])
+    assert f"{tmp_path / 'none.h5'}: no such file" in _one_error_line(res)
 
 
 def test_simulate_writes_only_a_csv(rig, runner, tmp_path):

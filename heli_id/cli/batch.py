@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -88,7 +89,9 @@ def batch(manifests, jobs, scheduler, tls_ca_file, tls_cert, tls_key, out, force
         for d in moved:
             click.echo(f"  drift: {d['parameter']} {d['old']:.6g} -> {d['new']:.6g} {d['unit']} "
                        f"({sigma_text(d['sigma'])})")
-    click.echo(f"wrote {out}/summary.csv and {out}/comparison.pdf")
+    drawn = os.path.exists(f"{out}/comparison.pdf")
+    click.echo(f"wrote {out}/summary.csv" + (f" and {out}/comparison.pdf" if drawn else
+                                             " (no rig has parameters: no comparison.pdf)"))
     if bad:
         click.echo(f"heli-id: error: {bad} run(s) failed or were skipped", err=True)
         sys.exit(1)

@@ -36,11 +36,14 @@ def parse_source(text: str) -> tuple[str, str | None]:
 
 
 def _is_hdf5(path: str) -> bool:
-    from heli_id.io.atomic import read_regular
+    """Whether the file starts with HDF5's signature (its first 8 bytes read)."""
     from heli_id.io.record import HDF5_SIGNATURE
 
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such file")
     try:
-        return read_regular(path, None)[:8] == HDF5_SIGNATURE
+        with open(path, "rb") as f:
+            return f.read(8) == HDF5_SIGNATURE
     except OSError:
         return False                       # load_records says why, in one line
 
@@ -53,7 +56,9 @@ def _read(sources: Sequence[str], var: str | None, run: str | None = None) -> li
     if run is not None and not any(hdf5):
         raise InputError(f"--run {run}: names an HDF5 run; none of the sources is an HDF5 file")
     for (path, cols), h5 in zip(paths, hdf5):
-        got = load_records(path, columns=cols, var=var, run=run if h5 else None)
+        got = load_records(path, columns=cols, var=var)
+        if h5 and run is not None and len(got) > 1:     # --run picks among several runs
+            got = load_records(path, columns=cols, var=var, run=run)
         if len(got) != 1:
             names = ", ".join(r.run or "?" for r in got)
             raise InputError(f"{path}: holds {len(got)} runs ({names}): convert takes one "

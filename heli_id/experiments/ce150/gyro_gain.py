@@ -53,6 +53,7 @@ def lagged(u: np.ndarray, dt: float, T: float, n: int) -> np.ndarray:
 
 
 FEWEST = 5     # samples: the shortest odd Savitzky-Golay window a cubic fits (4 coefficients)
+DEFAULT_WINDOW = 0.31   # s; on a record sampled coarser than it allows: FEWEST samples
 
 
 class GyroGain(Experiment):
@@ -68,8 +69,9 @@ class GyroGain(Experiment):
     options = (
         Option("method", str, "dynamic", "dynamic elevation balance, or the manual's "
                "quasi-static eq. 44", choices=("dynamic", "quasi-static")),
-        Option("window", float, 0.31, "Savitzky-Golay window for the derivatives [s], at "
-               f"least {FEWEST} samples", least=(0, "a duration in s")),
+        Option("window", float, DEFAULT_WINDOW, "Savitzky-Golay window for the derivatives "
+               f"[s], at least {FEWEST} samples (the default: widened to {FEWEST} on a "
+               "coarser record)", least=(0, "a duration in s")),
     )
 
     def needs(self, options):
@@ -94,7 +96,9 @@ class GyroGain(Experiment):
             psi = angle(ye, "elev", ve)
             phi = angle(ya, "azim", va)
             win = int(round(options["window"] / dt))
-            if win < FEWEST:
+            if win < FEWEST and options["window"] == DEFAULT_WINDOW:
+                win = FEWEST            # the default on a coarse record: the shortest window
+            elif win < FEWEST:
                 raise InputError(f"{self.name}: option 'window' = {options['window']:g} s is "
                                  f"{win} samples of {rec.label} (dt = {dt:g} s): the cubic "
                                  f"differentiator needs at least {FEWEST}, more than a cubic's 4 "
@@ -167,6 +171,12 @@ class GyroGain(Experiment):
                        caption="azimuth rate from the smoothing differentiator")]
         notes = [f"standard error from Newey-West with lag {lag} (the white-noise value "
                  f"{fit.stderr[0]:.3g} ignores the smoothing's correlation)"]
+        dts = [float(np.median(np.diff(r.signal("t")))) for r in records]
+        if options["window"] == DEFAULT_WINDOW and any(DEFAULT_WINDOW / d < FEWEST - 0.5
+                                                        for d in dts):
+            notes.append(f"window: the default {DEFAULT_WINDOW:g} s is under {FEWEST} samples "
+                         f"at dt = {max(dts):g} s: widened to {FEWEST} samples (--window to "
+                         "choose)")
         return ExperimentResult(experiment=self.name, parameters=params, diagnostics=diags,
                                 notes=notes, figures=figs,
                                 upstream_used=used)

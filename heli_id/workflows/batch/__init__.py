@@ -376,6 +376,8 @@ def _finish_rig(man, rig_dir, merged, done, statuses, baseline, drift_sigma,
         params_path = None
         say(f"[{man.rig_id}] no run succeeded: no params.toml written"
             + (f" ({left})" if left else ""))
+        if os.path.lexists(os.path.join(rig_dir, "report.pdf")):
+            say(f"[{man.rig_id}] report.pdf is an earlier batch's: left as it was, not redrawn")
     drift = []
     if baseline:
         drift = compare_baseline(merged, os.path.join(baseline, man.rig_id, "params.toml"),

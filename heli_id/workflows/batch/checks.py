@@ -36,15 +36,22 @@ def _refuse_unknown(table: Any, where: str, path: str) -> None:
 
 
 def check_keys(doc: dict, path: str) -> None:
-    """Every key of the manifest known, and the rig's kind one of the rig kinds: one line
+    """Every key of the manifest known, and the rig's kind one of the rig kinds where a run's
+    experiment is a rig's own (the general methods, tf, arx, ss, greybox, … fit any rig: a
+    lab's other rig, of a kind heli-id has no model of, is batched with them): one line
     naming the manifest, the table (the run by its number) and the key."""
     _refuse_unknown(doc, "", path)
     rig = doc.get("rig")
     _refuse_unknown(rig, "[rig]", path)
-    if isinstance(rig, dict) and "kind" in rig and rig["kind"] not in rig_kinds():
-        raise InputError(f"{path}: [rig] kind = {rig['kind']!r} is not a rig kind (kinds: "
-                         f"{', '.join(rig_kinds())})")
     runs = doc.get("run")
+    if isinstance(rig, dict) and "kind" in rig and rig["kind"] not in rig_kinds():
+        own = sorted({str(r.get("experiment")) for r in (runs if isinstance(runs, list) else [])
+                      if isinstance(r, dict) and r.get("experiment") in experiments.REGISTRY
+                      and experiments.REGISTRY[r["experiment"]].rig})
+        if own:
+            raise InputError(f"{path}: [rig] kind = {rig['kind']!r} is not a rig kind (kinds: "
+                             f"{', '.join(rig_kinds())}), which {', '.join(own)} "
+                             f"{'is' if len(own) == 1 else 'are'} an experiment of")
     for i, r in enumerate(runs if isinstance(runs, list) else []):
         _refuse_unknown(r, "[[run]]", f"{path}: run {i + 1}")
 
