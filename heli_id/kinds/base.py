@@ -247,8 +247,8 @@ class StoredModel:
                 own = fit_window(self) if window is None else None
                 try:
                     out = val(self, *records, window=own or window or (None, None), **kwargs)
-                except InputError as e:
-                    if not own:
+                except InputError as e:          # a record the window leaves nothing of
+                    if not own or not any(o in str(e) for o in ("--t-start", "--t-end")):
                         raise
                     raise InputError(f"{e} (the fit's own window, which validate scores by "
                                      "default: --t-start/--t-end, or window=(t0, t1) in "
