@@ -374,7 +374,8 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
     rig, inputs = os.fspath(rig), os.fspath(inputs)
     sources = (rig, inputs) + tuple(os.fspath(p) for p in (controller,) if p) + \
         ((model,) if model and os.path.isfile(model) else ())
-    kind = kinds.kind_of(read_params(rig), model)
+    params = read_params(rig)
+    kind = kinds.kind_of(params, model)
     from heli_id.workflows.simulate import given_options
 
     open_loop = given_options(setup=setup, noise=noise, seed=seed,
@@ -387,7 +388,7 @@ def simulate(rig: PathLike, inputs: PathLike, *, controller: PathLike | None = N
                                       resample=resample, columns=columns, var=var, model=model)
         meta = {"source": f"heli-id simulate {rig} {inputs} --controller {controller}"
                 + (f" --model {model}" if model else "")}
-    elif kind == "rig" and read_params(rig).rig_kind != "quanser":   # the CE150's options
+    elif kind == "rig" and params.rig_kind != "quanser":   # the CE150's options
         from heli_id.workflows.simulate import rig_open_loop
 
         setup = setup or "standard"

@@ -284,7 +284,7 @@ def test_no_params_file_for_a_rig_without_a_successful_run(rig, tmp_path, runner
     assert not params.exists() and not (out / "r-none" / ".params.toml.key").exists()
     assert (out / "r-none" / "report.pdf").exists()   # the first batch's report: kept, said
     assert "report.pdf is an earlier batch's: left as it was" in res.stdout + res.stderr
-    assert "no comparison.pdf" in res.stdout or (out / "comparison.pdf").exists()
+    assert "comparison.pdf not drawn" in res.stderr and "comparison.pdf" not in res.stdout
     foreign = '[heli_id]\nschema = 1\n[rig]\nid = "r-none"\n# someone else\'s\n'
     params.write_text(foreign)
     said = []

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 
@@ -61,7 +60,7 @@ def batch(manifests, jobs, scheduler, tls_ca_file, tls_cert, tls_key, out, force
     from heli_id import api
     from heli_id.workflows.batch import plain_tcp_warning, sigma_text
 
-    if not 0 < drift_sigma < float("inf"):
+    if not 0 < drift_sigma < float("inf"):    # in the option's own words (the API: keyword's)
         refuse(f"--drift-sigma {drift_sigma}: the drift threshold is a positive, finite number "
                "of combined standard errors")
     tls = {k: v for k, v in (("ca_file", tls_ca_file), ("cert", tls_cert), ("key", tls_key)) if v}
@@ -89,9 +88,8 @@ def batch(manifests, jobs, scheduler, tls_ca_file, tls_cert, tls_key, out, force
         for d in moved:
             click.echo(f"  drift: {d['parameter']} {d['old']:.6g} -> {d['new']:.6g} {d['unit']} "
                        f"({sigma_text(d['sigma'])})")
-    drawn = os.path.exists(f"{out}/comparison.pdf")
-    click.echo(f"wrote {out}/summary.csv" + (f" and {out}/comparison.pdf" if drawn else
-                                             " (no rig has parameters: no comparison.pdf)"))
+    click.echo(f"wrote {out}/summary.csv" + (f" and {out}/comparison.pdf" if any(
+        r.params_path for r in results) else ""))
     if bad:
         click.echo(f"heli-id: error: {bad} run(s) failed or were skipped", err=True)
         sys.exit(1)

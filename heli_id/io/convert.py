@@ -58,7 +58,8 @@ def _read(sources: Sequence[str], var: str | None, run: str | None = None) -> li
     for (path, cols), h5 in zip(paths, hdf5):
         got = load_records(path, columns=cols, var=var)
         if h5 and run is not None and len(got) > 1:     # --run picks among several runs
-            got = load_records(path, columns=cols, var=var, run=run)
+            got = [r for r in got if r.run == run] or \
+                load_records(path, columns=cols, var=var, run=run)    # which says why not
         if len(got) != 1:
             names = ", ".join(r.run or "?" for r in got)
             raise InputError(f"{path}: holds {len(got)} runs ({names}): convert takes one "

@@ -223,6 +223,8 @@ class StoredModel:
     open_loop_x0: ClassVar[str] = "zero"
     #: whether the CE150 model's options (--setup, --noise, --typical, …) apply
     ce150_options: ClassVar[bool] = False
+    #: whether its poles are s's (continuous time), else z's (a kind in discrete time says so)
+    continuous: ClassVar[bool] = True
 
     path: str
     params: ParameterSet
@@ -352,7 +354,7 @@ def records_validation(model: StoredModel, records, recs: list[ValidationRecord]
 
     est = estimation_fit(model.params, (model.kind,))
     warns = carry_over_warnings(est, recs, hint=VALIDATE_HINT, windows="--t-start/--t-end")
-    warns = unstable_warning(model.path, model.poles, getattr(model, "continuous", True)) + warns
+    warns = unstable_warning(model.path, model.poles, model.continuous) + warns
     diags: dict[str, Any] = {"kind": model.kind, "validation": [r.to_json() for r in recs]}
     if recs:
         one = model.outputs[0] if len(model.outputs) == 1 else ""

@@ -35,7 +35,6 @@ class ArxModel(StoredModel):
     A: dict[str, np.ndarray]                       # output -> A(q)
     B: dict[str, dict[str, np.ndarray]]            # output -> input -> B(q)
     Ts: float | None
-    decimation: int
     operating_point: dict[str, float]
     options: dict[str, Any]                        # the fit's options, resolved
     signal_units: dict[str, str] = field(default_factory=dict)   # operating_point_units
@@ -60,8 +59,6 @@ class ArxModel(StoredModel):
             B[o] = dict(zip(inputs, Bs))
             if not all(np.all(np.isfinite(v)) for v in [A[o], *Bs]):
                 raise InputError(f"{path}: the ARX polynomials of {o} hold a non-finite entry")
-        q = (diag.get("decimation") or {}).get("q", 1) if isinstance(
-            diag.get("decimation"), dict) else 1
         op = diag.get("operating_point") if isinstance(diag.get("operating_point"), dict) else {}
         op = {k: float(v) for k, v in op.items()
               if isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)}
@@ -75,7 +72,7 @@ class ArxModel(StoredModel):
             raise InputError(f"{path}: the arx provenance's diagnostics.Ts is {Ts!r}: an ARX "
                              "model runs at its sample time (a positive number of seconds)")
         return cls(path=path, params=params, inputs=tuple(inputs), outputs=tuple(outputs),
-                   x0="data", A=A, B=B, Ts=float(Ts), decimation=int(round(float(q))),
+                   x0="data", A=A, B=B, Ts=float(Ts),
                    options=opts, operating_point=op, signal_units={
                        k: str(v) for k, v in (diag.get("operating_point_units") or {}).items()}
                    if isinstance(diag.get("operating_point_units"), dict) else {})

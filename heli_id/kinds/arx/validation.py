@@ -87,9 +87,6 @@ def arx_on_record(vrec, v, A, B, outputs, Ts: float | None, mode: str, source: s
     refused naming ``source`` (the parameter file, or the fit)."""
     from heli_id.kinds.base import finite_simulation
 
-    if Ts and abs(v.Ts - Ts) > 1e-4 * Ts:
-        raise InputError(f"{vrec.label}: sample time {v.Ts:g} s differs from the model's "
-                         f"{Ts:g} s")
     tv = v.times()
     ys = {o: v.y0[j] + v.Y[:, j] for j, o in enumerate(outputs)}
     with np.errstate(over="ignore", invalid="ignore"):      # an overflow is refused below

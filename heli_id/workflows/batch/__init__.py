@@ -561,4 +561,6 @@ def run_batch(manifests: list[str], out: str, *, jobs: int = 1, scheduler=None,
     write_summary(everything, out)
     if any(r.parameters for r in everything):
         write_comparison(everything, out, force, say)
+    else:
+        say(f"no rig in {out} has parameters: comparison.pdf not drawn")
     return results

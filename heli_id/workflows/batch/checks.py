@@ -74,11 +74,12 @@ def check_inputs(manifests: list, out: str) -> None:
     and ``report.pdf`` (each with its key file), anything in a rig's ``runs/``. One line naming
     the manifest, the run and the file; nothing is written."""
     from heli_id.workflows.batch import RESERVED
+    from heli_id.workflows.batch.reports import key_file
 
     root = os.path.realpath(out)
     rigs = [os.path.join(root, m.rig_id) for m in manifests]
     named = [(root, f) for f in RESERVED] + [(d, f) for d in rigs for f in RIG_FILES]
-    written = {os.path.join(d, n) for d, f in named for n in (f, f".{f}.key")}
+    written = {p for d, f in named for p in (os.path.join(d, f), key_file(os.path.join(d, f)))}
     runs = [os.path.join(d, "runs") for d in rigs]
     for man in manifests:
         for r in man.runs:

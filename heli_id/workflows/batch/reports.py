@@ -70,7 +70,7 @@ def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
     key = hashlib.sha256(json.dumps([__version__, content], sort_keys=True,
                                     default=lambda o: sorted(o) if isinstance(o, (set, frozenset))
                                     else str(o)).encode()).hexdigest()
-    side = os.path.join(os.path.dirname(pdf), f".{os.path.basename(pdf)}.key")
+    side = key_file(pdf)
     name = os.path.basename(pdf)
     try:
         stored = read_nofollow(side, 4096).decode("ascii").strip()
@@ -89,7 +89,8 @@ def draw_if_changed(pdf: str, content: Any, draw: Callable[[], None],
     return True
 
 
-def _own_key(path: str) -> str:
+def key_file(path: str) -> str:
+    """The key file the batch keeps beside a file it writes: ``.NAME.key``."""
     return os.path.join(os.path.dirname(path), f".{os.path.basename(path)}.key")
 
 
@@ -97,7 +98,7 @@ def write_own(path: str, write: Callable[[str], None]) -> None:
     """``write(path)``, then beside it ``.NAME.key``: the SHA-256 of the bytes written, by
     which a later batch knows the file as its own (:func:`remove_own`)."""
     write(path)
-    write_text(_own_key(path), hashlib.sha256(read_nofollow(path)).hexdigest() + "\n")
+    write_text(key_file(path), hashlib.sha256(read_nofollow(path)).hexdigest() + "\n")
 
 
 def remove_own(path: str) -> str | None:
@@ -107,13 +108,13 @@ def remove_own(path: str) -> str | None:
     if not os.path.lexists(path):
         return None
     try:
-        stored = read_nofollow(_own_key(path), 4096).decode("ascii").strip()
+        stored = read_nofollow(key_file(path), 4096).decode("ascii").strip()
         own = hashlib.sha256(read_nofollow(path)).hexdigest() == stored
     except (OSError, UnicodeDecodeError):
         own = False
     if not own:
         return f"{path} is not the batch's own (no matching key): left as it was"
-    for p in (path, _own_key(path)):
+    for p in (path, key_file(path)):
         os.unlink(p)
     return None
 
